@@ -1,0 +1,213 @@
+"""HAP-IAPF (paper eqs. 10-17) and the baselines APF (eqs. 5-9) and OAPF.
+
+A controller maps one AUV's belief to a desired velocity ("force", m/s); the
+brain turns that into an acceleration command. Controllers see only the
+belief: own state, the sensed obstacles, the estimated neighbours and target.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios.schema import ApfConfig, HapIapfConfig, OapfConfig, Scenario
+
+_EPS = 1e-9
+# Distances below this are treated as this, so forces stay finite when two
+# points coincide (an AUV on an obstacle centre, two AUVs on one spot).
+_MIN_DIST_M = 0.05
+
+
+@dataclass(frozen=True, slots=True)
+class Belief:
+    """What one AUV knows at a tick, in metres and m/s."""
+
+    t_s: float
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    target_m: np.ndarray
+    target_vel_mps: np.ndarray
+    neighbours_m: np.ndarray  # (k, 2), estimates of the other AUVs
+    obstacles_m: np.ndarray   # (m, 2), sensed obstacle centres
+
+
+def _offsets(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectors from ``points`` to ``pos`` and their lengths (floored)."""
+    off = pos - points
+    d = np.sqrt((off * off).sum(axis=1))
+    return off, np.maximum(d, _MIN_DIST_M)
+
+
+def mu(x: float) -> float:
+    """Eq. (15): mu(0) = 1, mu(0.5) = 0.5, mu(1) = 0."""
+    x = min(max(x, 0.0), 1.0)
+    return 0.5 * (1.0 - math.tan(x * math.pi / 2 - math.pi / 4))
+
+
+def _norm(v: np.ndarray) -> float:
+    return math.hypot(v[0], v[1])
+
+
+def _saturate(v: np.ndarray, limit: float) -> np.ndarray:
+    n = _norm(v)
+    return v * (limit / n) if n > limit else v
+
+
+class HapIapf:
+    """Hybrid adaptive preference with improved potential fields."""
+
+    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+        self.cfg: HapIapfConfig = sc.controller.hap_iapf
+        self.n = sc.fleet.count
+        self.L = sc.fleet.sensing_range_m
+        self.R_T = sc.task.hunt_radius_m
+        self.rng = rng
+        # eqs. (11)-(12): the neighbour term is zero at 1 / c_n.
+        half = math.sin(math.pi / max(self.n, 2))
+        if self.cfg.neighbour_balance == "literal":
+            self.c_n = 2 * half / self.L            # zero at L / (2 sin(pi/n))
+        else:
+            self.c_n = 1 / (2 * self.R_T * half)    # zero at the ring chord
+
+    def weights(self, c_in: float) -> tuple[float, float, float]:
+        """Eq. (16), with k_a read as 2(1 - mu) unless 'literal' is asked for."""
+        m = mu(c_in)
+        k_a = 2 * m if self.cfg.weights == "literal" else 2 * (1 - m)
+        k_b = self.cfg.neighbour_constant
+        return k_a, k_b, k_b * m
+
+    def force(self, b: Belief) -> np.ndarray:
+        cfg = self.cfg
+        R = cfg.obstacle_range_m
+        # eq. (10): pull in outside R_T, push out inside.
+        to_t = b.target_m - b.pos_m
+        d_t = max(_norm(to_t), _EPS)
+        f_t = _saturate(cfg.target_gain * (d_t - self.R_T) / d_t * to_t, cfg.target_force_max)
+        # eq. (13) and the control input of eq. (14).
+        f_o = np.zeros(2)
+        c_in = 1.0
+        if len(b.obstacles_m):
+            off, d = _offsets(b.pos_m, b.obstacles_m)
+            near = d <= R
+            if near.any():
+                dn = d[near]
+                c_in = float(dn.min()) / R
+                f_o = ((1 / dn - 1 / R) / dn**2)[:, None] * off[near]
+                f_o = f_o.sum(axis=0)
+        # eq. (11) far from obstacles, eq. (12) near them.
+        f_n = np.zeros(2)
+        if len(b.neighbours_m):
+            off, d = _offsets(b.pos_m, b.neighbours_m)
+            near = d <= self.L
+            if near.any():
+                dn = d[near]
+                power = 2 if c_in >= 1.0 else 3
+                f_n = (((1 / dn - self.c_n) / dn**power)[:, None] * off[near]).sum(axis=0)
+        k_a, k_b, k_c = self.weights(c_in)
+        f = k_a * f_t + k_b * cfg.neighbour_gain * f_n + k_c * cfg.obstacle_gain * f_o
+        if cfg.target_feedforward:
+            f = f + 0.5 * k_a * b.target_vel_mps
+        if _norm(f) < cfg.perturbation:
+            # Forces cancel: a local minimum. Step aside, perpendicular to the
+            # target line, the side drawn from this AUV's own stream.
+            side = 1.0 if self.rng.random() < 0.5 else -1.0
+            f = f + side * cfg.perturbation * np.array([-to_t[1], to_t[0]]) / d_t
+        return f
+
+
+class Apf:
+    """Traditional APF, eqs. (5)-(9); neighbours repel like obstacles within L."""
+
+    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+        self.cfg: ApfConfig = sc.controller.apf
+        self.L = sc.fleet.sensing_range_m
+
+    @staticmethod
+    def _repulsion(pos: np.ndarray, points: np.ndarray, gain: float, rho0: float) -> np.ndarray:
+        """Eq. (9): k (1/rho - 1/rho0) (1/rho^2) d(rho^2)/dX within rho0."""
+        if not len(points) or gain == 0:
+            return np.zeros(2)
+        off, d = _offsets(pos, points)
+        near = d <= rho0
+        if not near.any():
+            return np.zeros(2)
+        dn = d[near]
+        return ((2 * gain * (1 / dn - 1 / rho0) / dn**2)[:, None] * off[near]).sum(axis=0)
+
+    def force(self, b: Belief) -> np.ndarray:
+        cfg = self.cfg
+        f_a = cfg.attraction_gain * (b.target_m - b.pos_m)  # eq. (7)
+        return (f_a + self._repulsion(b.pos_m, b.obstacles_m, cfg.obstacle_gain,
+                                      cfg.obstacle_range_m)
+                + self._repulsion(b.pos_m, b.neighbours_m, cfg.neighbour_gain, self.L))
+
+
+class Oapf:
+    """Optimised APF after the idea of the paper's ref. [21] (our design).
+
+    Global minimum at the target: the obstacle repulsion is scaled by the
+    squared distance to the target, so it fades as the AUV reaches the
+    target. Step-length adjustment unit: along the force direction, the
+    speed is chosen among candidate fractions of V_max as the one whose next
+    position has the lowest potential.
+    """
+
+    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+        self.cfg: OapfConfig = sc.controller.oapf
+        self.L = sc.fleet.sensing_range_m
+        self.step_m = np.asarray(self.cfg.step_fractions) * sc.fleet.max_speed_mps * sc.run.dt_s
+        self.dt_s = sc.run.dt_s
+
+    def potential(self, x: np.ndarray, b: Belief) -> np.ndarray:
+        """The potential at each row of ``x`` (k, 2)."""
+        cfg = self.cfg
+        rho_t2 = ((x - b.target_m) ** 2).sum(axis=1)
+        u = 0.5 * cfg.attraction_gain * rho_t2
+        for pts, gain, rho0, goal in ((b.obstacles_m, cfg.obstacle_gain, cfg.obstacle_range_m,
+                                       True),
+                                      (b.neighbours_m, cfg.neighbour_gain, self.L, False)):
+            if not len(pts) or gain == 0:
+                continue
+            d = np.sqrt(((x[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2))
+            d = np.maximum(d, _MIN_DIST_M)
+            rep = np.where(d <= rho0, 0.5 * gain * (1 / d - 1 / rho0) ** 2, 0.0).sum(axis=1)
+            u = u + (rep * rho_t2 if goal else rep)
+        return u
+
+    def force(self, b: Belief) -> np.ndarray:
+        cfg = self.cfg
+        to_t = b.target_m - b.pos_m
+        rho_t2 = float(to_t @ to_t)
+        f = cfg.attraction_gain * to_t
+        if len(b.obstacles_m) and cfg.obstacle_gain:
+            off, d = _offsets(b.pos_m, b.obstacles_m)
+            near = d <= cfg.obstacle_range_m
+            if near.any():
+                dn, on = d[near], off[near]
+                g = 1 / dn - 1 / cfg.obstacle_range_m
+                f = f + ((cfg.obstacle_gain * g * rho_t2 / dn**3)[:, None] * on).sum(axis=0)
+                f = f + cfg.obstacle_gain * float((g * g).sum()) * to_t
+        if len(b.neighbours_m) and cfg.neighbour_gain:
+            off, d = _offsets(b.pos_m, b.neighbours_m)
+            near = d <= self.L
+            if near.any():
+                dn = d[near]
+                g = (1 / dn - 1 / self.L) / dn**3
+                f = f + ((cfg.neighbour_gain * g)[:, None] * off[near]).sum(axis=0)
+        nf = _norm(f)
+        if nf < _EPS:
+            return f
+        u = f / nf
+        cand = b.pos_m + self.step_m[:, None] * u
+        best = int(np.argmin(self.potential(cand, b)))
+        return u * (self.step_m[best] / self.dt_s)
+
+
+CONTROLLER_CLASSES = {"hap-iapf": HapIapf, "apf": Apf, "oapf": Oapf}
+
+
+def make_controller(sc: Scenario, rng: np.random.Generator,
+                    name: str | None = None) -> HapIapf | Apf | Oapf:
+    return CONTROLLER_CLASSES[name or sc.fleet.controller](sc, rng)

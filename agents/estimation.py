@@ -1,0 +1,76 @@
+"""Estimators: what an AUV believes about its neighbours and the target.
+
+The controller reads only an estimator's output. ``LastValue`` keeps the last
+report of each neighbour and the freshest target fix, as received;
+``DeadReckoning`` moves them on to now at their reported velocities.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.messages import Observation, Packet, TargetFix
+from scenarios.schema import Scenario
+
+
+class LastValue:
+    """Last received value of each neighbour and the freshest target fix."""
+
+    extrapolate = False
+
+    def __init__(self, agent_id: int, sc: Scenario) -> None:
+        self.agent_id = agent_id
+        self.timeout_s = sc.fleet.neighbour_timeout_s
+        self.prior_m = np.asarray(sc.target.start_m, dtype=float)
+        self._heard: dict[int, Packet] = {}
+        self.target_fix: TargetFix | None = None
+
+    def update(self, obs: Observation, inbox: list[Packet]) -> None:
+        for p in inbox:
+            if p.sender == self.agent_id:
+                continue
+            old = self._heard.get(p.sender)
+            if old is None or p.sent_ms > old.sent_ms:
+                self._heard[p.sender] = p
+            if p.has_target and (self.target_fix is None
+                                 or p.target_ms / 1000.0 > self.target_fix.t_s):
+                self.target_fix = TargetFix(
+                    np.array(p.target_cm, dtype=float) / 100.0,
+                    np.array(p.target_vel_cmps, dtype=float) / 100.0,
+                    p.target_ms / 1000.0, p.target_hops + 1)
+        if obs.target is not None:
+            self.target_fix = obs.target
+        # Forget neighbours not heard for timeout_s.
+        horizon_ms = (obs.t_s - self.timeout_s) * 1000.0
+        for j in [j for j, p in self._heard.items() if p.sent_ms < horizon_ms]:
+            del self._heard[j]
+
+    def neighbours_m(self, t_s: float) -> np.ndarray:
+        """(k, 2) believed positions of the neighbours, in sender id order."""
+        if not self._heard:
+            return np.zeros((0, 2))
+        ids = sorted(self._heard)
+        pos = np.array([self._heard[j].pos_cm for j in ids], dtype=float) / 100.0
+        if self.extrapolate:
+            vel = np.array([self._heard[j].vel_cmps for j in ids], dtype=float) / 100.0
+            age = t_s - np.array([self._heard[j].sent_ms for j in ids], dtype=float) / 1000.0
+            pos = pos + vel * age[:, None]
+        return pos
+
+    def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Believed target position and velocity (the a-priori start without a fix)."""
+        if self.target_fix is None:
+            return self.prior_m, np.zeros(2)
+        fix = self.target_fix
+        if self.extrapolate:
+            return fix.pos_m + fix.vel_mps * (t_s - fix.t_s), fix.vel_mps
+        return fix.pos_m, fix.vel_mps
+
+
+class DeadReckoning(LastValue):
+    """Last values moved on to now at their reported velocities."""
+
+    extrapolate = True
+
+
+ESTIMATORS = {"last": LastValue, "dead-reckoning": DeadReckoning}

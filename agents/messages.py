@@ -1,0 +1,204 @@
+"""Every message that crosses a boundary between world, channel and brains.
+
+One place for all of them, each with msgpack ``to_wire``/``from_wire``. The
+packet is what an AUV sends over the acoustic channel; its fields are the
+quantised integers that go on the wire (centimetres, milliseconds), so the
+in-process runtime uses exactly the values a distributed run decodes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import msgpack
+import numpy as np
+
+CM_PER_M = 100.0
+MS_PER_S = 1000.0
+NO_TARGET = -1  # target_ms value of a packet that carries no target fix
+
+
+def m_to_cm(x: float) -> int:
+    return int(round(x * CM_PER_M))
+
+
+def s_to_ms(t: float) -> int:
+    return int(round(t * MS_PER_S))
+
+
+class MessageError(ValueError):
+    """A payload that does not decode to a valid message."""
+
+
+def _ints(values: object, n: int, what: str) -> tuple[int, ...]:
+    if not isinstance(values, (list, tuple)) or len(values) != n:
+        raise MessageError(f"{what}: expected {n} fields")
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise MessageError(f"{what}: expected integers, got {v!r}")
+    return tuple(values)
+
+
+@dataclass(frozen=True, slots=True)
+class Packet:
+    """One AUV's broadcast state report (an acoustic frame).
+
+    Positions in cm, velocities in cm/s, times in ms since the run start.
+    ``target_ms`` is when the reported target fix was taken (NO_TARGET if the
+    sender has none); ``target_hops`` counts relays since the fix was sensed.
+    """
+
+    sender: int
+    seq: int
+    sent_ms: int
+    pos_cm: tuple[int, int]
+    vel_cmps: tuple[int, int]
+    target_cm: tuple[int, int]
+    target_vel_cmps: tuple[int, int]
+    target_ms: int
+    target_hops: int
+
+    def to_wire(self) -> bytes:
+        return msgpack.packb([self.sender, self.seq, self.sent_ms, *self.pos_cm,
+                              *self.vel_cmps, *self.target_cm, *self.target_vel_cmps,
+                              self.target_ms, self.target_hops])
+
+    @classmethod
+    def from_wire(cls, data: bytes) -> Packet:
+        try:
+            raw = msgpack.unpackb(data)
+        except Exception as exc:  # msgpack raises several unrelated types
+            raise MessageError(f"packet: not msgpack: {exc}") from None
+        f = _ints(raw, 13, "packet")
+        if f[0] < 0 or f[1] < 0:
+            raise MessageError("packet: negative sender or sequence number")
+        return cls(f[0], f[1], f[2], (f[3], f[4]), (f[5], f[6]), (f[7], f[8]),
+                   (f[9], f[10]), f[11], f[12])
+
+    @property
+    def sent_s(self) -> float:
+        return self.sent_ms / MS_PER_S
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        return np.array(self.pos_cm, dtype=float) / CM_PER_M
+
+    @property
+    def vel_mps(self) -> np.ndarray:
+        return np.array(self.vel_cmps, dtype=float) / CM_PER_M
+
+    @property
+    def has_target(self) -> bool:
+        return self.target_ms != NO_TARGET
+
+    @property
+    def size_bytes(self) -> int:
+        return len(self.to_wire())
+
+
+def make_packet(sender: int, seq: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
+                target: TargetFix | None) -> Packet:
+    """Quantise a state report into a packet."""
+    if target is None:
+        tc, tv, tms, hops = (0, 0), (0, 0), NO_TARGET, 0
+    else:
+        tc = (m_to_cm(target.pos_m[0]), m_to_cm(target.pos_m[1]))
+        tv = (m_to_cm(target.vel_mps[0]), m_to_cm(target.vel_mps[1]))
+        tms, hops = s_to_ms(target.t_s), target.hops
+    return Packet(sender, seq, s_to_ms(t_s), (m_to_cm(pos_m[0]), m_to_cm(pos_m[1])),
+                  (m_to_cm(vel_mps[0]), m_to_cm(vel_mps[1])), tc, tv, tms, hops)
+
+
+@dataclass(frozen=True, slots=True)
+class TargetFix:
+    """A target position and velocity known at time ``t_s``, ``hops`` relays old."""
+
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    t_s: float
+    hops: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the world tells AUV ``agent`` at tick ``tick`` (its own sensors).
+
+    ``obstacles_m`` and ``obstacle_vel_mps`` are (m, 2) arrays of the obstacles
+    within sensing range; ``target`` is a detection if the target is in range.
+    """
+
+    agent: int
+    tick: int
+    t_s: float
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    obstacles_m: np.ndarray
+    obstacle_vel_mps: np.ndarray
+    target: TargetFix | None
+
+    def to_wire(self) -> bytes:
+        tgt = None if self.target is None else [
+            *map(float, self.target.pos_m), *map(float, self.target.vel_mps),
+            float(self.target.t_s)]
+        return msgpack.packb([self.agent, self.tick, float(self.t_s),
+                              [float(v) for v in self.pos_m], [float(v) for v in self.vel_mps],
+                              self.obstacles_m.ravel().tolist(),
+                              self.obstacle_vel_mps.ravel().tolist(), tgt])
+
+    @classmethod
+    def from_wire(cls, data: bytes) -> Observation:
+        try:
+            raw = msgpack.unpackb(data)
+            agent, tick, t_s, pos, vel, obs, obv, tgt = raw
+            pos_a = _finite(pos, 2, "observation.pos")
+            vel_a = _finite(vel, 2, "observation.vel")
+            obs_a = _finite(obs, len(obs), "observation.obstacles").reshape(-1, 2)
+            obv_a = _finite(obv, len(obv), "observation.obstacle_vel").reshape(-1, 2)
+            if obs_a.shape != obv_a.shape:
+                raise MessageError("observation: obstacle arrays differ in size")
+            fix = None
+            if tgt is not None:
+                ta = _finite(tgt, 5, "observation.target")
+                fix = TargetFix(ta[:2], ta[2:4], float(ta[4]))
+            if isinstance(agent, bool) or not isinstance(agent, int) or not isinstance(
+                    tick, int):
+                raise MessageError("observation: agent and tick must be integers")
+            return cls(agent, tick, float(t_s), pos_a, vel_a, obs_a, obv_a, fix)
+        except MessageError:
+            raise
+        except Exception as exc:
+            raise MessageError(f"observation: {exc}") from None
+
+
+def _finite(values: object, n: int, what: str) -> np.ndarray:
+    if not isinstance(values, (list, tuple)) or len(values) != n or n % 1:
+        raise MessageError(f"{what}: expected {n} numbers")
+    arr = np.array(values, dtype=float)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise MessageError(f"{what}: expected {n} finite numbers")
+    return arr
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """An AUV's acceleration command for the coming step."""
+
+    agent: int
+    tick: int
+    accel_mps2: tuple[float, float]
+
+    def to_wire(self) -> bytes:
+        return msgpack.packb([self.agent, self.tick, *self.accel_mps2])
+
+    @classmethod
+    def from_wire(cls, data: bytes) -> Command:
+        try:
+            agent, tick, ax, ay = msgpack.unpackb(data)
+        except Exception as exc:
+            raise MessageError(f"command: {exc}") from None
+        if not (isinstance(agent, int) and isinstance(tick, int)) or isinstance(agent, bool):
+            raise MessageError("command: agent and tick must be integers")
+        if not all(isinstance(v, float) and math.isfinite(v) for v in (ax, ay)):
+            raise MessageError("command: acceleration must be two finite floats")
+        return cls(agent, tick, (ax, ay))

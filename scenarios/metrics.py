@@ -1,0 +1,64 @@
+"""Episode metrics, computed from the record alone (so every runtime agrees)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from scenarios.record import Record
+from scenarios.schema import Scenario
+from world.task import formation
+
+
+def heading_deflections(vel_mps: np.ndarray) -> np.ndarray:
+    """Per AUV, the number of steps whose heading turns by more than 90 degrees.
+
+    ``vel_mps`` is (K+1, n, 2); a turn above 90 degrees is a negative dot
+    product of consecutive velocities.
+    """
+    dots = (vel_mps[1:] * vel_mps[:-1]).sum(axis=2)
+    return (dots < 0).sum(axis=0)
+
+
+def path_lengths(pos_m: np.ndarray, window: list[int]) -> np.ndarray:
+    """Per AUV, the path length between steps window[0] and window[1]."""
+    first, last = window
+    last = min(last, len(pos_m) - 1)
+    if last <= first:
+        return np.zeros(pos_m.shape[1])
+    seg = np.diff(pos_m[first:last + 1], axis=0)
+    return np.sqrt((seg * seg).sum(axis=2)).sum(axis=0)
+
+
+def obstacle_distances(pos_m: np.ndarray, obstacles_m: np.ndarray) -> np.ndarray:
+    """(K+1, n, m) distances from each AUV to each obstacle centre."""
+    d = pos_m[:, :, None, :] - obstacles_m[:, None, :, :]
+    return np.sqrt((d * d).sum(axis=3))
+
+
+def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
+                    compute_time_s: float) -> dict[str, Any]:
+    pos, vel = rec.positions, rec.velocities
+    active = np.array([t["active"] for t in rec.ticks], dtype=bool)
+    live = active[-1]
+    min_obs = None
+    if sc.obstacles:
+        min_obs = float(obstacle_distances(pos, rec.obstacles).min())
+    form = formation(pos[-1][live], rec.targets[-1]) if live.any() else None
+    return {
+        "scenario": sc.run.name,
+        "controller": sc.fleet.controller,
+        "estimator": sc.fleet.estimator,
+        "seed": sc.run.seed,
+        "steps": len(rec.ticks) - 1,
+        "completed": completion_step is not None,
+        "completion_step": completion_step,
+        "min_obstacle_distance_m": min_obs,
+        "path_length_m": float(path_lengths(pos, sc.metrics.path_window).mean()),
+        "heading_deflections": float(heading_deflections(vel).mean()),
+        "compute_time_s": compute_time_s,
+        "formation": None if form is None else form.as_dict(),
+        "live_auvs": int(live.sum()),
+        "events": [e for t in rec.ticks for e in t["events"]],
+    }

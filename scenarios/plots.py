@@ -1,0 +1,105 @@
+"""Figures in the manner of the paper's Figs. 4-11, drawn from a record."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from scenarios.metrics import obstacle_distances  # noqa: E402
+from scenarios.record import Record  # noqa: E402
+
+
+def _obstacle_radii(rec: Record) -> list[float]:
+    return [float(o["radius_m"]) for o in rec.header["scenario"]["obstacles"]]
+
+
+def draw_trajectories(ax: plt.Axes, rec: Record, title: str = "") -> None:
+    pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
+    radii = _obstacle_radii(rec)
+    safety = rec.header["scenario"]["world"]["safety_distance_m"]
+    cmap = plt.get_cmap("tab10")
+    for i in range(pos.shape[1]):
+        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=cmap(i % 10), label=f"AUV {i + 1}")
+        ax.plot(*pos[0, i], "o", ms=3, color=cmap(i % 10))
+    ax.plot(tgt[:, 0], tgt[:, 1], "r--", lw=1.2, label="target")
+    ax.plot(*tgt[-1], "r*", ms=12)
+    for j, r in enumerate(radii):
+        ax.plot(obs[:, j, 0], obs[:, j, 1], ":", color="0.4", lw=0.8)
+        for k in ([0, len(obs) - 1] if np.ptp(obs[:, j], axis=0).any() else [len(obs) - 1]):
+            ax.add_patch(plt.Circle(obs[k, j], r, color="0.3", alpha=0.6 if k else 0.25))
+        ax.add_patch(plt.Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
+    final = pos[-1]
+    ring = np.vstack([final[np.argsort(np.arctan2(*(final - tgt[-1]).T[::-1]))]])
+    ax.fill(ring[:, 0], ring[:, 1], fill=False, ec="k", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+
+
+def trajectory_figure(rec: Record, path: str | Path, title: str = "") -> None:
+    """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10)."""
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    draw_trajectories(ax, rec, title)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def detail_figure(rec: Record, path: str | Path, title: str = "",
+                  completion_step: int | None = None) -> None:
+    """Start, obstacle passage, centre-to-target distance, obstacle distances
+    (cf. Figs. 5, 7, 9, 11)."""
+    pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
+    t = np.array([k["t"] for k in rec.ticks])
+    fig, axes = plt.subplots(2, 2, figsize=(11, 9))
+    a, b, c, d = axes.ravel()
+    cmap = plt.get_cmap("tab10")
+    for i in range(pos.shape[1]):
+        a.plot(*pos[0, i], "o", color=cmap(i % 10))
+        a.annotate(str(i + 1), pos[0, i], fontsize=7, xytext=(3, 3), textcoords="offset points")
+    a.set_aspect("equal")
+    a.set_title("(a) initial positions")
+    a.grid(alpha=0.3)
+    draw_trajectories(b, rec, "(b) passing the obstacles")
+    if obs.shape[1]:
+        cen = obs[:, :, :].reshape(-1, 2)
+        b.set_xlim(cen[:, 0].min() - 25, cen[:, 0].max() + 25)
+        b.set_ylim(cen[:, 1].min() - 25, cen[:, 1].max() + 25)
+    err = np.linalg.norm(pos.mean(axis=1) - tgt, axis=1)
+    c.plot(t, err, "k")
+    c.axhline(1.0, color="r", ls="--", lw=0.8, label="1 m")
+    if completion_step is not None:
+        c.axvline(t[completion_step], color="g", ls=":", label=f"complete at {completion_step}")
+    c.set_xlabel("time (s)")
+    c.set_ylabel("formation centre to target (m)")
+    c.set_yscale("log")
+    c.legend()
+    c.set_title("(c) formation centre to target")
+    c.grid(alpha=0.3)
+    if obs.shape[1]:
+        dist = obstacle_distances(pos, obs)
+        styles = ["-", "--", ":", "-."]
+        for j in range(obs.shape[1]):
+            for i in range(pos.shape[1]):
+                d.plot(t, dist[:, i, j], styles[j % 4], color=cmap(i % 10), lw=0.8,
+                       label=f"AUV {i + 1}" if j == 0 else None)
+        safety = rec.header["scenario"]["world"]["safety_distance_m"]
+        d.axhline(safety, color="r", lw=1, label=f"safety {safety:g} m")
+        d.set_ylim(0, 40)
+        d.legend(fontsize=6, ncol=2)
+    d.set_xlabel("time (s)")
+    d.set_ylabel("distance to obstacle centre (m)")
+    d.set_title("(d) distance to each obstacle (line style = obstacle)")
+    d.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

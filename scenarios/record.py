@@ -1,0 +1,99 @@
+"""The run record: a msgpack stream, one header then one object per tick.
+
+Append-only, so a run cut short still leaves a readable prefix. Both
+runtimes write the same objects; equivalence tests compare them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import msgpack
+import numpy as np
+
+FORMAT = "auvhunt-record/1"
+OUTCOME_CODES = {"delivered": 0, "lost_range": 1, "lost_snr": 2, "lost_collision": 3,
+                 "lost_half_duplex": 4, "lost_impairment": 5}
+OUTCOME_NAMES = {v: k for k, v in OUTCOME_CODES.items()}
+
+
+def _flat(a: np.ndarray) -> list[float]:
+    return [float(v) for v in np.asarray(a, dtype=float).ravel()]
+
+
+def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
+               target_m: np.ndarray, target_vel_mps: np.ndarray, obstacles_m: np.ndarray,
+               accel_mps2: np.ndarray | None, fates: list[Any], active: np.ndarray,
+               events: list[Any] | None = None) -> dict[str, Any]:
+    """One tick of truth, commands and packet fates, as plain msgpack types."""
+    return {
+        "tick": tick, "t": float(t_s), "pos": _flat(pos_m), "vel": _flat(vel_mps),
+        "target": _flat(target_m), "target_vel": _flat(target_vel_mps),
+        "obstacles": _flat(obstacles_m),
+        "accel": None if accel_mps2 is None else _flat(accel_mps2),
+        "fates": [[f.sender, f.seq, f.receiver, OUTCOME_CODES[f.outcome],
+                   f.arrival_s] for f in fates],
+        "active": [bool(a) for a in active],
+        "events": list(events or []),
+    }
+
+
+@dataclass
+class Record:
+    header: dict[str, Any]
+    ticks: list[dict[str, Any]] = field(default_factory=list)
+
+    def write(self, path: str | Path) -> None:
+        with open(path, "wb") as fh:
+            self.write_to(fh)
+
+    def write_to(self, fh: BinaryIO) -> None:
+        packer = msgpack.Packer()
+        fh.write(packer.pack({"format": FORMAT, **self.header}))
+        for t in self.ticks:
+            fh.write(packer.pack(t))
+
+    @classmethod
+    def read(cls, path: str | Path) -> Record:
+        """Read a record; a truncated last object is ignored."""
+        with open(path, "rb") as fh:
+            unpacker = msgpack.Unpacker(fh, raw=False)
+            objs = []
+            try:
+                for obj in unpacker:
+                    objs.append(obj)
+            except (msgpack.exceptions.ExtraData, msgpack.exceptions.FormatError,
+                    msgpack.exceptions.StackError, ValueError):
+                pass
+        if not objs or not isinstance(objs[0], dict) or objs[0].get("format") != FORMAT:
+            raise ValueError(f"{path}: not an auvhunt record")
+        header = dict(objs[0])
+        header.pop("format")
+        return cls(header, objs[1:])
+
+    # Arrays over the run: index 0..K are the states at t_0..t_K.
+    @property
+    def n(self) -> int:
+        return int(self.header["count"])
+
+    def array(self, key: str, width: int = 2) -> np.ndarray:
+        rows = [t[key] for t in self.ticks]
+        return np.array(rows, dtype=float).reshape(len(rows), -1, width)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.array("pos")
+
+    @property
+    def velocities(self) -> np.ndarray:
+        return self.array("vel")
+
+    @property
+    def targets(self) -> np.ndarray:
+        return np.array([t["target"] for t in self.ticks], dtype=float)
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        return self.array("obstacles")

@@ -1,0 +1,442 @@
+"""Typed scenario schema: TOML file -> validated, frozen dataclasses.
+
+Every key is declared once here with its type, unit, default and limits; the
+loader rejects unknown keys by name (with the nearest valid key), wrong
+types and out-of-range values, always naming file, key and value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input; the message names file, key and value."""
+
+
+def spec(default: Any, doc: str, unit: str = "-", lo: float | None = None,
+         hi: float | None = None, choices: tuple[str, ...] | None = None,
+         strict_lo: bool = False) -> Any:
+    """Declare a schema field with its documentation and limits."""
+    meta = {"doc": doc, "unit": unit, "lo": lo, "hi": hi, "choices": choices,
+            "strict_lo": strict_lo}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+CONTROLLERS = ("hap-iapf", "apf", "oapf")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    name: str = spec("scenario", "Scenario name, copied into metrics.json.")
+    seed: int = spec(0, "Seed of every random stream of the run.", lo=0)
+    steps: int = spec(100, "Maximum number of steps T (paper Table 1).", "steps", lo=1)
+    dt_s: float = spec(1.0, "Time step (paper Table 1).", "s", lo=0.0, strict_lo=True)
+    settle_steps: int = spec(
+        10, "Steps the run goes on after completion before it stops; "
+        "the final formation is measured at the last step.", "steps", lo=0)
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    count: int = spec(8, "Number of hunter AUVs n.", lo=1, hi=256)
+    controller: str = spec("hap-iapf", "Controller of every AUV.", choices=CONTROLLERS)
+    estimator: str = spec("dead-reckoning", "Neighbour and target estimator: 'last' "
+                          "(last report as is), 'dead-reckoning' (moved on at its "
+                          "reported velocity).", choices=("last", "dead-reckoning"))
+    start_center_m: list[float] = spec([0.0, 0.0], "Centre of the start grid.", "m")
+    start_spacing_m: float = spec(4.0, "Spacing of the start grid (4 columns).", "m",
+                                  lo=0.0, strict_lo=True)
+    start_jitter_m: float = spec(0.5, "Uniform random offset of each start "
+                                 "position, per axis, drawn from the world stream.", "m", lo=0.0)
+    start_positions_m: list[list[float]] = spec(
+        [], "Explicit start positions, one [x, y] per AUV; overrides the grid.", "m")
+    sensing_range_m: float = spec(10.0, "Sensing and communication range L.", "m",
+                                  lo=0.0, strict_lo=True)
+    max_speed_mps: float = spec(3.0, "V_max.", "m/s", lo=0.0, strict_lo=True)
+    min_speed_mps: float = spec(0.1, "V_min.", "m/s", lo=0.0)
+    max_accel_mps2: float = spec(1.5, "a_max (not given in the paper).", "m/s^2",
+                                 lo=0.0, strict_lo=True)
+    safety_governor: bool = spec(True, "Cap the closing speed towards each sensed "
+                                 "obstacle so the AUV can always brake before the "
+                                 "safety distance (open point 5; ours).")
+    safety_margin_m: float = spec(0.5, "Margin the governor keeps beyond "
+                                  "world.safety_distance_m.", "m", lo=0.0)
+    neighbour_timeout_s: float = spec(2.0, "A neighbour not heard for this long is "
+                                      "forgotten.", "s", lo=0.0, strict_lo=True)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    start_m: list[float] = spec([100.0, 110.0], "Initial target position X_t, known "
+                                "a priori to every AUV (assumption 2).", "m")
+    sensing_range_m: float = spec(20.0, "Target sensing range r_T.", "m", lo=0.0,
+                                  strict_lo=True)
+    cruise_velocity_mps: list[float] = spec(
+        [-0.3, -0.5], "Cruise velocity V_T1, read as a vector like X_t in Table 1 "
+        "(open point 6).", "m/s")
+    cruise_heading_spread_deg: float = spec(
+        0.0, "The cruise heading is turned by an angle drawn uniformly from "
+        "[-spread, spread] once per run (the paper's 'random direction').", "deg",
+        lo=0.0, hi=180.0)
+    escape_speed_mps: float = spec(1.697, "Escape speed V_T2.", "m/s", lo=0.0)
+    avoid_obstacles: bool = spec(True, "The target steers away from obstacles "
+                                 "within obstacle_range_m (not in the paper).")
+    obstacle_range_m: float = spec(8.0, "Range at which the target shies away "
+                                   "from an obstacle centre.", "m", lo=0.0)
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    center_m: list[float] = spec([0.0, 0.0], "Centre at t = 0.", "m")
+    radius_m: float = spec(2.0, "Radius.", "m", lo=0.0)
+    velocity_mps: list[float] = spec([0.0, 0.0], "Constant velocity.", "m/s")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    disturbance_mps2: float = spec(0.0, "Bound of the random disturbance f_i(t) of "
+                                   "eq. (1), uniform in a disc.", "m/s^2", lo=0.0)
+    safety_distance_m: float = spec(3.0, "Safety distance from an obstacle centre.",
+                                    "m", lo=0.0)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    hunt_radius_m: float = spec(10.0, "Hunting convergence parameter R_T.", "m",
+                                lo=0.0, strict_lo=True)
+    centroid_tolerance_m: float = spec(1.0, "Completion: formation centre within this "
+                                       "distance of the target.", "m", lo=0.0,
+                                       strict_lo=True)
+    ring_tolerance: float = spec(0.5, "Completion: every AUV within "
+                                 "[1 - tol, 1 + tol] x R_T of the target.", lo=0.0, hi=1.0)
+
+
+@dataclass(frozen=True)
+class HapIapfConfig:
+    obstacle_range_m: float = spec(8.0, "Obstacle influence range R.", "m", lo=0.0,
+                                   strict_lo=True)
+    neighbour_constant: float = spec(1.0, "Friendly neighbour repulsion constant h_0.",
+                                     lo=0.0)
+    perturbation: float = spec(0.1, "Perturbation omega added perpendicular to the "
+                               "target line when the force vanishes.", "m/s", lo=0.0)
+    weights: str = spec("complement", "Attraction weight k_a: 'complement' = "
+                        "2(1 - mu(c_In)) (our reading), 'literal' = 2 mu(c_In) "
+                        "(eq. 16 as printed, cannot hunt).", choices=("complement", "literal"))
+    neighbour_balance: str = spec(
+        "literal", "Where the neighbour term of eqs. (11)-(12) changes sign: 'literal' "
+        "at L / (2 sin(pi/n)) (13.1 m, beyond L), 'chord' at the ring chord "
+        "2 R_T sin(pi/n) (7.65 m), so the even ring is an equilibrium (open point 2).",
+        choices=("literal", "chord"))
+    target_gain: float = spec(0.5, "Gain on F_T; with k_a = 2 far from obstacles, 0.5 "
+                              "makes the approach to the ring deadbeat at dt = 1 s "
+                              "(open points 4-5).", "1/s", lo=0.0, strict_lo=True)
+    target_force_max: float = spec(3.0, "Saturation of |F_T| (open point 4).", "m/s",
+                                   lo=0.0, strict_lo=True)
+    target_feedforward: bool = spec(True, "Add the estimated target velocity "
+                                    "(eq. 4 lists it as known) times k_a/2 to the "
+                                    "desired velocity (ours).")
+    neighbour_gain: float = spec(60.0, "Gain on F_ij (open point 4).", lo=0.0)
+    obstacle_gain: float = spec(80.0, "Gain on F_O (open point 4).", lo=0.0)
+
+
+@dataclass(frozen=True)
+class ApfConfig:
+    attraction_gain: float = spec(0.3, "k_1 of eq. (6).", "1/s", lo=0.0, strict_lo=True)
+    obstacle_gain: float = spec(40.0, "k_2 of eq. (8).", lo=0.0)
+    obstacle_range_m: float = spec(8.0, "rho_0 of eq. (8).", "m", lo=0.0, strict_lo=True)
+    neighbour_gain: float = spec(60.0, "Gain of the neighbour repulsion (eq. 8 "
+                                 "applied to neighbours within L).", lo=0.0)
+
+
+@dataclass(frozen=True)
+class OapfConfig:
+    attraction_gain: float = spec(0.3, "k_1 of the attractive field.", "1/s", lo=0.0,
+                                  strict_lo=True)
+    obstacle_gain: float = spec(0.1, "Gain of the goal-weighted repulsion "
+                                "(repulsion x distance-to-target^2).", lo=0.0)
+    obstacle_range_m: float = spec(8.0, "Obstacle influence range.", "m", lo=0.0,
+                                   strict_lo=True)
+    neighbour_gain: float = spec(60.0, "Gain of the neighbour repulsion.", lo=0.0)
+    step_fractions: list[float] = spec(
+        [0.25, 0.5, 0.75, 1.0], "Step-length adjustment unit: candidate speeds as "
+        "fractions of V_max; the one of lowest potential is taken.")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    hap_iapf: HapIapfConfig = field(default_factory=HapIapfConfig)
+    apf: ApfConfig = field(default_factory=ApfConfig)
+    oapf: OapfConfig = field(default_factory=OapfConfig)
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    model: str = spec("ideal", "Channel model.", choices=("ideal",))
+    range_m: float = spec(0.0, "Communication range; 0 means the fleet's sensing "
+                          "range L (paper assumption 3).", "m", lo=0.0)
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    path_window: list[int] = spec([20, 40], "Steps [first, last] over which "
+                                  "path_length_m is measured (paper Tables 2-3).", "steps")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    run: RunConfig = field(default_factory=RunConfig)
+    fleet: FleetConfig = field(default_factory=FleetConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    obstacles: list[ObstacleConfig] = field(default_factory=list)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    source: str = field(default="<defaults>", compare=False)
+
+    @property
+    def comm_range_m(self) -> float:
+        return self.channel.range_m or self.fleet.sensing_range_m
+
+
+# TOML spelling of sections whose Python name differs.
+_TOML_NAMES = {"hap_iapf": "hap-iapf"}
+_PY_NAMES = {v: k for k, v in _TOML_NAMES.items()}
+
+
+def _fail(source: str, key: str, msg: str) -> ScenarioError:
+    return ScenarioError(f"{source}: {key}: {msg}")
+
+
+def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise _fail(source, key, f"expected true or false, got {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _fail(source, key, f"expected an integer, got {value!r}")
+    elif typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _fail(source, key, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise _fail(source, key, f"expected a finite number, got {value!r}")
+    elif typ is str:
+        if not isinstance(value, str):
+            raise _fail(source, key, f"expected a string, got {value!r}")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            near = difflib.get_close_matches(value, choices, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise _fail(source, key, f"{value!r} is not one of {', '.join(choices)}{hint}")
+        return value
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and (value < lo or (meta.get("strict_lo") and value == lo)):
+        rel = "greater than" if meta.get("strict_lo") else "at least"
+        raise _fail(source, key, f"must be {rel} {lo:g}, got {value!r}")
+    if hi is not None and value > hi:
+        raise _fail(source, key, f"must be at most {hi:g}, got {value!r}")
+    return value
+
+
+def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
+    origin = getattr(typ, "__origin__", None)
+    if origin is list:
+        (inner,) = typ.__args__
+        if not isinstance(value, list):
+            raise _fail(source, key, f"expected a list, got {value!r}")
+        return [_check_value(source, f"{key}[{i}]", v, inner, meta)
+                for i, v in enumerate(value)]
+    if dataclasses.is_dataclass(typ):
+        return _build(source, key, value, typ)
+    return _check_scalar(source, key, value, typ, meta)
+
+
+def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
+    if not isinstance(table, dict):
+        raise _fail(source, prefix, f"expected a table, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    hints = _type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for raw_key, value in table.items():
+        name = _PY_NAMES.get(raw_key, raw_key)
+        key = f"{prefix}.{raw_key}" if prefix else raw_key
+        if name not in fields or raw_key in _TOML_NAMES:
+            valid = [_TOML_NAMES.get(n, n) for n in fields]
+            near = difflib.get_close_matches(raw_key, valid, n=1, cutoff=0.5)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise _fail(source, key, f"unknown key{hint}")
+        kwargs[name] = _check_value(source, key, value, hints[name],
+                                    dict(fields[name].metadata))
+    return cls(**kwargs)
+
+
+_HINTS: dict[Any, dict[str, Any]] = {}
+
+
+def _type_hints(cls: Any) -> dict[str, Any]:
+    if cls not in _HINTS:
+        import typing
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
+
+
+def _vec(source: str, key: str, value: list[float], n: int = 2) -> None:
+    if len(value) != n:
+        raise _fail(source, key, f"expected {n} numbers, got {value!r}")
+
+
+def _validate(sc: Scenario) -> None:
+    """Cross-field checks that single-key limits cannot express."""
+    src = sc.source
+    f, t = sc.fleet, sc.target
+    _vec(src, "fleet.start_center_m", f.start_center_m)
+    _vec(src, "target.start_m", t.start_m)
+    if f.min_speed_mps > f.max_speed_mps:
+        raise _fail(src, "fleet.min_speed_mps",
+                    f"V_min {f.min_speed_mps:g} exceeds fleet.max_speed_mps {f.max_speed_mps:g}")
+    _vec(src, "target.cruise_velocity_mps", t.cruise_velocity_mps)
+    if f.start_positions_m:
+        if len(f.start_positions_m) != f.count:
+            raise _fail(src, "fleet.start_positions_m",
+                        f"{len(f.start_positions_m)} positions for fleet.count = {f.count}")
+        for i, p in enumerate(f.start_positions_m):
+            _vec(src, f"fleet.start_positions_m[{i}]", p)
+    for i, ob in enumerate(sc.obstacles):
+        _vec(src, f"obstacles[{i}].center_m", ob.center_m)
+        _vec(src, f"obstacles[{i}].velocity_mps", ob.velocity_mps)
+    w = sc.metrics.path_window
+    if len(w) != 2 or not 0 <= w[0] <= w[1]:
+        raise _fail(src, "metrics.path_window", f"expected [first, last] with "
+                    f"0 <= first <= last, got {w!r}")
+    if len(sc.controller.oapf.step_fractions) == 0 or any(
+            not 0 < s <= 1 for s in sc.controller.oapf.step_fractions):
+        raise _fail(src, "controller.oapf.step_fractions",
+                    f"expected fractions in (0, 1], got {sc.controller.oapf.step_fractions!r}")
+    # A start inside an obstacle is a scenario error, not a collision to record.
+    from world.layout import start_positions  # local: schema stays importable alone
+    starts = start_positions(f, rng=None)
+    for i, ob in enumerate(sc.obstacles):
+        for j, p in enumerate(starts):
+            d = math.dist(p, ob.center_m)
+            if d <= ob.radius_m + f.start_jitter_m * math.sqrt(2):
+                raise _fail(src, f"obstacles[{i}].center_m",
+                            f"{ob.center_m!r} (radius {ob.radius_m:g} m) covers the start "
+                            f"of AUV {j} at [{p[0]:g}, {p[1]:g}]")
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``KEY=VALUE`` with a TOML value (bare words are strings)."""
+    if "=" not in text:
+        raise ScenarioError(f"--set {text}: expected KEY=VALUE")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ScenarioError(f"--set {text}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def _apply(data: dict, path: list[str], value: Any, text: str) -> None:
+    node = data
+    for part in path[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"--set {text}: {part} is not a table")
+    node[path[-1]] = value
+
+
+def from_dict(data: dict, source: str = "<dict>",
+              overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Build and validate a scenario from a TOML-shaped dict plus overrides."""
+    data = _deepcopy(data)
+    for text in overrides:
+        path, value = parse_override(text)
+        _apply(data, path, value, text)
+    sc = _build(source, "", data, Scenario)
+    sc = dataclasses.replace(sc, source=source)
+    _validate(sc)
+    return sc
+
+
+def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read and validate a scenario file; every failure is a ScenarioError."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{p}: file not found") from None
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    return from_dict(data, str(p), overrides)
+
+
+def to_dict(sc: Scenario) -> dict:
+    """The scenario as a TOML-shaped dict (round-trips through from_dict)."""
+    def conv(obj: Any) -> Any:
+        if dataclasses.is_dataclass(obj):
+            return {_TOML_NAMES.get(f.name, f.name): conv(getattr(obj, f.name))
+                    for f in dataclasses.fields(obj) if f.name != "source"}
+        if isinstance(obj, list):
+            return [conv(v) for v in obj]
+        return obj
+    return conv(sc)
+
+
+def _deepcopy(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _deepcopy(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_deepcopy(v) for v in obj]
+    return obj
+
+
+def describe() -> list[tuple[str, str, str, str]]:
+    """(key, unit, default, doc) for every key, for docs/scenarios.md."""
+    rows: list[tuple[str, str, str, str]] = []
+
+    def walk(cls: Any, prefix: str) -> None:
+        hints = _type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if f.name == "source":
+                continue
+            key = prefix + _TOML_NAMES.get(f.name, f.name)
+            typ = hints[f.name]
+            if dataclasses.is_dataclass(typ):
+                walk(typ, key + ".")
+            elif getattr(typ, "__origin__", None) is list and dataclasses.is_dataclass(
+                    typ.__args__[0]):
+                walk(typ.__args__[0], f"{key}[].")
+            else:
+                default = (f.default_factory() if f.default_factory is not dataclasses.MISSING
+                           else f.default)
+                rows.append((key, f.metadata.get("unit", "-"),
+                             _fmt_default(default), f.metadata.get("doc", "")))
+    walk(Scenario, "")
+    return rows
+
+
+def _fmt_default(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)

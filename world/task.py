@@ -1,0 +1,61 @@
+"""Task completion and the shape of the encircling formation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenarios.schema import TaskConfig
+
+
+@dataclass(frozen=True)
+class Formation:
+    centroid_error_m: float
+    radius_mean_m: float
+    radius_std_m: float
+    max_gap_deg: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"centroid_error_m": self.centroid_error_m, "radius_mean_m": self.radius_mean_m,
+                "radius_std_m": self.radius_std_m, "max_gap_deg": self.max_gap_deg}
+
+
+def max_angular_gap_deg(hunters_m: np.ndarray, target_m: np.ndarray) -> float:
+    """Largest gap between consecutive bearings of the hunters seen from the target.
+
+    A gap under 180 degrees means the target lies strictly inside the hunters'
+    convex hull; an even ring of n has gaps of 360/n.
+    """
+    if len(hunters_m) == 0:
+        return 360.0
+    rel = hunters_m - target_m
+    ang = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
+    gaps = np.diff(np.concatenate([ang, ang[:1] + 2 * np.pi]))
+    return float(np.degrees(gaps.max()))
+
+
+def formation(hunters_m: np.ndarray, target_m: np.ndarray) -> Formation:
+    r = np.linalg.norm(hunters_m - target_m, axis=1)
+    return Formation(
+        centroid_error_m=float(np.linalg.norm(hunters_m.mean(axis=0) - target_m)),
+        radius_mean_m=float(r.mean()), radius_std_m=float(r.std()),
+        max_gap_deg=max_angular_gap_deg(hunters_m, target_m))
+
+
+def is_complete(hunters_m: np.ndarray, target_m: np.ndarray, task: TaskConfig) -> bool:
+    """Paper's test (formation centre within 1 m) and a real encirclement.
+
+    Every hunter within [1 - tol, 1 + tol] x R_T of the target, and the
+    target inside the hunters' convex hull.
+    """
+    if len(hunters_m) < 3:
+        return False
+    if np.linalg.norm(hunters_m.mean(axis=0) - target_m) > task.centroid_tolerance_m:
+        return False
+    r = np.linalg.norm(hunters_m - target_m, axis=1)
+    lo = (1 - task.ring_tolerance) * task.hunt_radius_m
+    hi = (1 + task.ring_tolerance) * task.hunt_radius_m
+    if np.any(r < lo) or np.any(r > hi):
+        return False
+    return max_angular_gap_deg(hunters_m, target_m) < 180.0

@@ -1,0 +1,160 @@
+"""Ground truth: hunter kinematics (eq. 1), obstacles, the escaping target, sensing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.messages import Observation, TargetFix
+from scenarios.schema import FleetConfig, Scenario, TargetConfig
+from world.layout import start_positions
+
+_EPS = 1e-9
+
+
+def clamp_norm(v: np.ndarray, limit: float) -> np.ndarray:
+    """Scale the rows of ``v`` (or ``v`` itself) down to norm ``limit``."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v * np.minimum(1.0, limit / np.maximum(n, _EPS))
+
+
+def integrate(pos: np.ndarray, vel: np.ndarray, accel: np.ndarray, dt_s: float,
+              fleet: FleetConfig, disturbance: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """One step of eq. (1) for (n, 2) arrays; returns new (pos, vel).
+
+    The command is clipped to |a| <= a_max, the disturbance f_i is added, the
+    speed is clamped to [V_min, V_max] (a speed below V_min keeps its heading,
+    or the previous heading if it is zero), and the position advances with the
+    new velocity (semi-implicit Euler), so |dp| <= V_max dt always holds.
+    """
+    a = clamp_norm(accel, fleet.max_accel_mps2)
+    if disturbance is not None:
+        a = a + disturbance
+    v = vel + a * dt_s
+    speed = np.linalg.norm(v, axis=1, keepdims=True)
+    old_speed = np.linalg.norm(vel, axis=1, keepdims=True)
+    heading = np.where(speed > _EPS, v / np.maximum(speed, _EPS),
+                       vel / np.maximum(old_speed, _EPS))
+    v = heading * np.clip(speed, fleet.min_speed_mps, fleet.max_speed_mps)
+    return pos + v * dt_s, v
+
+
+def disc_samples(rng: np.random.Generator, n: int, radius: float) -> np.ndarray:
+    """n points uniform in a disc of the given radius."""
+    r = radius * np.sqrt(rng.random(n))
+    th = 2 * np.pi * rng.random(n)
+    return np.stack([r * np.cos(th), r * np.sin(th)], axis=1)
+
+
+def target_velocity(cfg: TargetConfig, target_m: np.ndarray, cruise_mps: np.ndarray,
+                    hunters_m: np.ndarray, obstacles_m: np.ndarray) -> np.ndarray:
+    """The intelligent target's velocity (paper section 2.2).
+
+    With no hunter within r_T it cruises (``cruise_mps``). Otherwise it flees
+    along the mean of the unit vectors pointing away from each hunter in range,
+    at V_T2 times that mean's length (the mean resultant length of the threat
+    bearings): chased from one side it runs at V_T2, from a half ring at about
+    0.64 V_T2, and a closed even ring leaves it nowhere to go ("its speed and
+    movement direction will be affected due to the hunting influence",
+    section 2.2). Obstacles within ``obstacle_range_m`` push it away as well
+    (our addition).
+    """
+    away = target_m - hunters_m
+    d = np.linalg.norm(away, axis=1)
+    near = (d <= cfg.sensing_range_m) & (d > _EPS)
+    push = np.zeros(2)
+    if cfg.avoid_obstacles and len(obstacles_m):
+        off = target_m - obstacles_m
+        do = np.linalg.norm(off, axis=1)
+        close = (do < cfg.obstacle_range_m) & (do > _EPS)
+        if close.any():
+            w = cfg.obstacle_range_m / do[close] - 1.0
+            push = (off[close] / do[close, None] * w[:, None]).sum(axis=0)
+    if not near.any():
+        if not push.any():
+            return cruise_mps.copy()
+        steer = cruise_mps + push * np.linalg.norm(cruise_mps)
+        return steer / max(np.linalg.norm(steer), _EPS) * np.linalg.norm(cruise_mps)
+    s = (away[near] / d[near, None]).mean(axis=0) + push
+    return cfg.escape_speed_mps * clamp_norm(s, 1.0)
+
+
+@dataclass
+class WorldState:
+    tick: int
+    t_s: float
+    pos_m: np.ndarray        # (n, 2) hunters
+    vel_mps: np.ndarray      # (n, 2)
+    target_m: np.ndarray     # (2,)
+    target_vel_mps: np.ndarray
+    obstacles_m: np.ndarray  # (m, 2)
+
+
+class World:
+    """The ground truth of one episode, advanced one tick at a time."""
+
+    def __init__(self, scenario: Scenario, rng: np.random.Generator) -> None:
+        self.sc = scenario
+        self.rng = rng
+        f, t = scenario.fleet, scenario.target
+        pos = start_positions(f, rng)
+        target0 = np.asarray(t.start_m, dtype=float)
+        to_target = target0 - pos
+        heading = to_target / np.maximum(np.linalg.norm(to_target, axis=1, keepdims=True), _EPS)
+        turn = np.radians(rng.uniform(-1, 1) * t.cruise_heading_spread_deg)
+        c, s_ = np.cos(turn), np.sin(turn)
+        vx, vy = t.cruise_velocity_mps
+        self.cruise_mps = np.array([c * vx - s_ * vy, s_ * vx + c * vy])
+        obs = scenario.obstacles
+        self.obstacle_vel_mps = np.array([o.velocity_mps for o in obs], dtype=float).reshape(-1, 2)
+        self.obstacle_radius_m = np.array([o.radius_m for o in obs], dtype=float)
+        self.state = WorldState(
+            tick=0, t_s=0.0, pos_m=pos, vel_mps=heading * f.min_speed_mps,
+            target_m=target0,
+            target_vel_mps=np.zeros(2),
+            obstacles_m=np.array([o.center_m for o in obs], dtype=float).reshape(-1, 2))
+        self.state.target_vel_mps = target_velocity(
+            t, target0, self.cruise_mps, pos, self.state.obstacles_m)
+
+    @property
+    def n(self) -> int:
+        return self.sc.fleet.count
+
+    def observe(self, i: int) -> Observation:
+        """AUV i's own sensing: navigation state, obstacles and target within L."""
+        s = self.state
+        p = s.pos_m[i]
+        rng_m = self.sc.fleet.sensing_range_m
+        seen = np.linalg.norm(s.obstacles_m - p, axis=1) <= rng_m
+        target = None
+        if np.linalg.norm(s.target_m - p) <= rng_m:
+            target = TargetFix(s.target_m.copy(), s.target_vel_mps.copy(), s.t_s)
+        return Observation(i, s.tick, s.t_s, p.copy(), s.vel_mps[i].copy(),
+                           s.obstacles_m[seen], self.obstacle_vel_mps[seen], target)
+
+    def step(self, accel_mps2: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Apply every AUV's command and advance the world to the next tick.
+
+        ``active`` masks the AUVs that take part (all by default); the others
+        are left where they are and are invisible to the target.
+        """
+        s, sc = self.state, self.sc
+        dt = sc.run.dt_s
+        dist = None
+        if sc.world.disturbance_mps2 > 0:
+            dist = disc_samples(self.rng, self.n, sc.world.disturbance_mps2)
+        hunters = s.pos_m if active is None else s.pos_m[active]
+        # The target decides from the state at t_k, like the hunters did.
+        s.target_vel_mps = target_velocity(sc.target, s.target_m, self.cruise_mps,
+                                           hunters, s.obstacles_m)
+        pos, vel = integrate(s.pos_m, s.vel_mps, accel_mps2, dt, sc.fleet, dist)
+        if active is not None:
+            pos = np.where(active[:, None], pos, s.pos_m)
+            vel = np.where(active[:, None], vel, s.vel_mps)
+        s.pos_m, s.vel_mps = pos, vel
+        s.target_m = s.target_m + s.target_vel_mps * dt
+        s.obstacles_m = s.obstacles_m + self.obstacle_vel_mps * dt
+        s.tick += 1
+        s.t_s = s.tick * dt
