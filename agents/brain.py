@@ -26,7 +26,7 @@ def govern(v_des: np.ndarray, pos_m: np.ndarray, obstacles_m: np.ndarray,
     """Cap the closing speed towards each obstacle and slide along it.
 
     The speed taken off the approach is given to the tangent on the side the
-    AUV already leans to, so a head-on approach turns into a sidestep rather
+    AUV already leans to relative to the obstacle, so a head-on approach turns into a sidestep rather
     than a standstill (a local minimum the perturbation cannot leave when the
     force itself is not zero).
     """
@@ -41,7 +41,8 @@ def govern(v_des: np.ndarray, pos_m: np.ndarray, obstacles_m: np.ndarray,
         if closing > allowed:
             cut = closing - allowed
             t = np.array([-n[1], n[0]])
-            side = 1.0 if float(v_des @ t) >= 0 else -1.0
+            # Decide the side in the obstacle's frame: pass behind a mover.
+            side = 1.0 if float((v_des - vo) @ t) >= 0 else -1.0
             v_des = v_des - cut * n + side * cut * t
     return v_des
 

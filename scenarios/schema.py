@@ -153,7 +153,7 @@ class ApfConfig:
     attraction_gain: float = spec(0.3, "k_1 of eq. (6).", "1/s", lo=0.0, strict_lo=True)
     obstacle_gain: float = spec(40.0, "k_2 of eq. (8).", lo=0.0)
     obstacle_range_m: float = spec(8.0, "rho_0 of eq. (8).", "m", lo=0.0, strict_lo=True)
-    neighbour_gain: float = spec(60.0, "Gain of the neighbour repulsion (eq. 8 "
+    neighbour_gain: float = spec(150.0, "Gain of the neighbour repulsion (eq. 8 "
                                  "applied to neighbours within L).", lo=0.0)
 
 
@@ -165,7 +165,7 @@ class OapfConfig:
                                 "(repulsion x distance-to-target^2).", lo=0.0)
     obstacle_range_m: float = spec(8.0, "Obstacle influence range.", "m", lo=0.0,
                                    strict_lo=True)
-    neighbour_gain: float = spec(60.0, "Gain of the neighbour repulsion.", lo=0.0)
+    neighbour_gain: float = spec(150.0, "Gain of the neighbour repulsion.", lo=0.0)
     step_fractions: list[float] = spec(
         [0.25, 0.5, 0.75, 1.0], "Step-length adjustment unit: candidate speeds as "
         "fractions of V_max; the one of lowest potential is taken.")
