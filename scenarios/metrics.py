@@ -37,6 +37,14 @@ def obstacle_distances(pos_m: np.ndarray, obstacles_m: np.ndarray) -> np.ndarray
     return np.sqrt((d * d).sum(axis=3))
 
 
+def centroid_step(pos_m: np.ndarray, target_m: np.ndarray, tol_m: float) -> int | None:
+    """First step at which the formation centre is within ``tol_m`` of the
+    target: the paper's completion test alone (section 4.1)."""
+    err = np.linalg.norm(pos_m.mean(axis=1) - target_m, axis=1)
+    hits = np.flatnonzero(err <= tol_m)
+    return int(hits[0]) if len(hits) else None
+
+
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
                     compute_time_s: float) -> dict[str, Any]:
     pos, vel = rec.positions, rec.velocities
@@ -54,8 +62,12 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "steps": len(rec.ticks) - 1,
         "completed": completion_step is not None,
         "completion_step": completion_step,
+        "centroid_step": centroid_step(pos[:, live] if live.any() else pos, rec.targets,
+                                       sc.task.centroid_tolerance_m),
         "min_obstacle_distance_m": min_obs,
         "path_length_m": float(path_lengths(pos, sc.metrics.path_window).mean()),
+        "path_to_completion_m": float(path_lengths(
+            pos, [0, completion_step if completion_step is not None else len(pos) - 1]).mean()),
         "heading_deflections": float(heading_deflections(vel).mean()),
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),

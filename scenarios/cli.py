@@ -1,0 +1,204 @@
+"""The ``auvhunt`` command line. Exit codes: 0 ok, 1 failure, 2 bad input."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from scenarios.schema import CONTROLLERS, Scenario, ScenarioError, load
+
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class BadInput(ValueError):
+    """A command-line argument that is wrong (not a scenario key)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse exits 2 already; keep one line
+        self.exit(EXIT_BAD_INPUT, f"auvhunt: error: {message}\n")
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a scenario value by dotted key "
+                   "(repeatable), e.g. --set fleet.count=12")
+
+
+def _progress_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar")
+
+
+def _load(args: argparse.Namespace, extra: list[str] | None = None) -> Scenario:
+    return load(args.scenario, [*args.overrides, *(extra or [])])
+
+
+def _controllers(text: str) -> list[str]:
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    if not names:
+        raise BadInput("--controllers: empty list")
+    for c in names:
+        if c not in CONTROLLERS:
+            raise BadInput(f"--controllers: unknown controller {c!r} "
+                           f"(choose from {', '.join(CONTROLLERS)})")
+    return names
+
+
+def _positive(name: str, value: int) -> int:
+    if value < 1:
+        raise BadInput(f"{name}: must be at least 1, got {value}")
+    return value
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+
+
+def _episode_summary(m: dict[str, Any]) -> str:
+    form = m["formation"] or {}
+    done = (f"completed at step {m['completion_step']}" if m["completed"]
+            else f"not completed in {m['steps']} steps")
+    mo = m["min_obstacle_distance_m"]
+    return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {done}; "
+            f"path {m['path_length_m']:.1f} m; deflections {m['heading_deflections']:.2f}; "
+            f"min obstacle distance {'-' if mo is None else f'{mo:.2f} m'}; "
+            f"ring radius {form.get('radius_mean_m', float('nan')):.2f} "
+            f"+- {form.get('radius_std_m', float('nan')):.2f} m, "
+            f"max gap {form.get('max_gap_deg', float('nan')):.0f} deg")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from scenarios.plots import trajectory_figure
+    from scenarios.runtime import run_episode
+
+    extra = []
+    if args.controller:
+        extra.append(f"fleet.controller={args.controller}")
+    if args.seed is not None:
+        extra.append(f"run.seed={args.seed}")
+    sc = _load(args, extra)
+    out = Path(args.out or f"out/{sc.run.name}/{sc.fleet.controller}-seed{sc.run.seed}")
+    ep = run_episode(sc)
+    out.mkdir(parents=True, exist_ok=True)
+    ep.record.write(out / "record.msgpack")
+    _write_json(out / "metrics.json", ep.metrics)
+    trajectory_figure(ep.record, out / "trajectory.png",
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}")
+    print(_episode_summary(ep.metrics))
+    print(f"wrote {out}/metrics.json, {out}/record.msgpack, {out}/trajectory.png")
+    return EXIT_OK
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from scenarios.montecarlo import run_many, summary, summary_markdown
+
+    controllers = _controllers(args.controllers)
+    runs = _positive("--runs", args.runs)
+    sc = _load(args)
+    out = Path(args.out or f"out/{sc.run.name}/montecarlo")
+    results = run_many(sc, controllers, runs, args.jobs, args.progress)
+    summ = summary(sc, results)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / "summary.json", summ)
+    md = summary_markdown(summ)
+    (out / "summary.md").write_text(md, encoding="utf-8")
+    print(md)
+    print(f"wrote {out}/summary.json, {out}/summary.md")
+    return EXIT_OK
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from scenarios.reproduce import reproduce
+
+    runs = _positive("--runs", args.runs)
+    out = Path(args.out or "out/reproduce")
+    index = reproduce(out, runs, args.jobs, args.progress)
+    print(f"wrote {index}")
+    return EXIT_OK
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    sc = _load(args)
+    print(f"{sc.source}: ok ({sc.fleet.count} AUVs, {len(sc.obstacles)} obstacles, "
+          f"controller {sc.fleet.controller}, channel {sc.channel.model})")
+    return EXIT_OK
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from scenarios.plots import detail_figure, trajectory_figure
+    from scenarios.record import Record
+
+    path = Path(args.record)
+    if not path.is_file():
+        raise BadInput(f"{path}: file not found")
+    try:
+        rec = Record.read(path)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    out = Path(args.out) if args.out else path.parent
+    out.mkdir(parents=True, exist_ok=True)
+    title = f"{rec.header.get('name')}: {rec.header.get('controller')}, seed {rec.header.get('seed')}"
+    trajectory_figure(rec, out / "trajectory.png", title)
+    detail_figure(rec, out / "detail.png", title)
+    print(f"wrote {out}/trajectory.png, {out}/detail.png")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="auvhunt", description="Cooperative hunting by AUV swarms "
+                "(HAP-IAPF, APF, OAPF) under weak underwater communication.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run one episode in this process")
+    _scenario_args(r)
+    r.add_argument("--controller", choices=CONTROLLERS)
+    r.add_argument("--seed", type=int)
+    r.add_argument("--out", help="output folder (default out/NAME/CONTROLLER-seedN)")
+    r.set_defaults(func=cmd_run)
+
+    m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
+    _scenario_args(m)
+    m.add_argument("--runs", type=int, default=100, help="seeds per controller")
+    m.add_argument("--controllers", default="hap-iapf,apf,oapf")
+    m.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
+    m.add_argument("--out", help="output folder (default out/NAME/montecarlo)")
+    _progress_arg(m)
+    m.set_defaults(func=cmd_montecarlo)
+
+    rp = sub.add_parser("reproduce", help="the paper's figures and tables")
+    rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")
+    rp.add_argument("--jobs", type=int, default=0)
+    rp.add_argument("--out", help="output folder (default out/reproduce)")
+    _progress_arg(rp)
+    rp.set_defaults(func=cmd_reproduce)
+
+    v = sub.add_parser("validate", help="check a scenario file")
+    _scenario_args(v)
+    v.set_defaults(func=cmd_validate)
+
+    pl = sub.add_parser("plot", help="draw the figures of a run record")
+    pl.add_argument("record", help="record.msgpack of a run")
+    pl.add_argument("--out", help="output folder (default: beside the record)")
+    pl.set_defaults(func=cmd_plot)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ScenarioError, BadInput) as exc:
+        print(f"auvhunt: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("auvhunt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,148 @@
+"""Monte Carlo over seeds and controllers, in parallel processes, and summaries."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import multiprocessing
+import os
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from scenarios.paper import TABLE4
+from scenarios.runtime import run_episode
+from scenarios.schema import Scenario
+
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
+    sc, controller, seed = args
+    sc = dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=seed),
+                             fleet=dataclasses.replace(sc.fleet, controller=controller))
+    return run_episode(sc).metrics
+
+
+def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
+             progress: bool = True) -> dict[str, list[dict[str, Any]]]:
+    """Episodes for seeds run.seed .. run.seed + runs - 1, for each controller.
+
+    ``jobs`` processes (0: one per core). Results come back in seed order,
+    whatever order the workers finish in.
+    """
+    tasks = [(sc, c, sc.run.seed + i) for c in controllers for i in range(runs)]
+    jobs = jobs or os.cpu_count() or 1
+    bar = tqdm(total=len(tasks), disable=not progress, unit="run", desc="montecarlo")
+    results: list[dict[str, Any]] = []
+    if jobs == 1 or len(tasks) == 1:
+        for t in tasks:
+            results.append(_task(t))
+            bar.update()
+    else:
+        # fork: workers inherit the imported model, so start-up costs
+        # milliseconds; the context is local, nothing global is changed.
+        ctx = multiprocessing.get_context("fork")
+        chunk = max(1, len(tasks) // (jobs * 8))
+        with ctx.Pool(jobs) as pool:
+            for m in pool.imap(_task, tasks, chunksize=chunk):
+                results.append(m)
+                bar.update()
+    bar.close()
+    out: dict[str, list[dict[str, Any]]] = {c: [] for c in controllers}
+    for m in results:
+        out[m["controller"]].append(m)
+    return out
+
+
+def stats(values: Iterable[float]) -> dict[str, Any]:
+    """mean, median and a normal 95 % interval of the mean (None when empty)."""
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    if len(v) == 0:
+        return {"n": 0, "mean": None, "median": None, "ci95": None}
+    mean = float(v.mean())
+    half = Z95 * float(v.std(ddof=1)) / math.sqrt(len(v)) if len(v) > 1 else 0.0
+    return {"n": int(len(v)), "mean": mean, "median": float(np.median(v)),
+            "ci95": [mean - half, mean + half]}
+
+
+def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
+    """Aggregate the metrics of one controller's runs."""
+    done = [m for m in results if m["completed"]]
+    obs = [m["min_obstacle_distance_m"] for m in results
+           if m["min_obstacle_distance_m"] is not None]
+    ct = [m["compute_time_s"] for m in results]
+    forms = [m["formation"] for m in done if m["formation"]]
+    return {
+        "runs": len(results),
+        "success_rate": len(done) / len(results) if results else 0.0,
+        "completion_step": stats(m["completion_step"] for m in done),
+        # Failed runs counted as run.steps: a fair time-to-capture across methods.
+        "completion_step_censored": stats(
+            m["completion_step"] if m["completed"] else steps for m in results),
+        "centroid_step": stats(m["centroid_step"] for m in results),
+        "path_length_m": stats(m["path_length_m"] for m in results),
+        "path_to_completion_m": stats(m["path_to_completion_m"] for m in done),
+        "heading_deflections": stats(m["heading_deflections"] for m in results),
+        "min_obstacle_distance_m": {"min": min(obs) if obs else None,
+                                    "mean": float(np.mean(obs)) if obs else None},
+        "compute_time_s": {"total": float(sum(ct)), "mean": float(np.mean(ct)) if ct else 0.0},
+        "final_formation": {
+            "max_gap_deg_max": max((f["max_gap_deg"] for f in forms), default=None),
+            "radius_std_m_max": max((f["radius_std_m"] for f in forms), default=None),
+        },
+        "live_auvs_min": min((m["live_auvs"] for m in results), default=None),
+    }
+
+
+def summary(sc: Scenario, results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    return {"scenario": sc.run.name, "source": sc.source, "first_seed": sc.run.seed,
+            "controllers": {c: summarise(r, sc.run.steps) for c, r in results.items()}}
+
+
+def _fmt(x: Any, nd: int = 1) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.{nd}f}"
+    return str(x)
+
+
+def summary_markdown(summ: dict[str, Any]) -> str:
+    """A table shaped like the paper's Table 4, the paper's values beside ours."""
+    name = summ["scenario"]
+    paper = TABLE4.get(name, {})
+    lines = [
+        f"# Monte Carlo summary: {name}",
+        "",
+        f"Source `{summ['source']}`; seeds from {summ['first_seed']}. Ours = mean over the "
+        "runs (completion: completed runs; path and deflections: all runs); "
+        "paper = Table 4 (MATLAB, i7-8700, 100 runs).",
+        "",
+        "| algorithm | runs | success | completion step ours (median) [95% CI] | paper "
+        "| centroid-only step ours | path length m ours | paper | heading deflections ours "
+        "| paper | min obstacle dist m ours | paper (one run) | compute s total ours "
+        "| paper |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c, s in summ["controllers"].items():
+        p = paper.get(c, {})
+        cs = s["completion_step"]
+        ci = cs["ci95"]
+        cstr = (f"{_fmt(cs['mean'])} ({_fmt(cs['median'], 0)}) [{_fmt(ci[0])}, {_fmt(ci[1])}]"
+                if cs["mean"] is not None else "-")
+        lines.append(
+            f"| {c} | {s['runs']} | {s['success_rate']:.2f} | {cstr} | {_fmt(p.get('steps'))} "
+            f"| {_fmt(s['centroid_step']['mean'])} "
+            f"| {_fmt(s['path_length_m']['mean'])} | {_fmt(p.get('path_m'))} "
+            f"| {_fmt(s['heading_deflections']['mean'], 2)} | {_fmt(p.get('deflections'))} "
+            f"| {_fmt(s['min_obstacle_distance_m']['min'], 2)} "
+            f"| {_fmt(p.get('min_obstacle_m'))} "
+            f"| {_fmt(s['compute_time_s']['total'], 3)} | {_fmt(p.get('time_s'))} |")
+    lines += ["", "Completion (ours): formation centre within 1 m of the target, every AUV "
+              "within [0.5, 1.5] R_T of it, and the target inside the AUVs' convex hull. "
+              "Centroid-only step: the paper's 1 m test alone. Compute time: time spent in "
+              "the AUVs' decision code, summed over the runs.", ""]
+    return "\n".join(lines)

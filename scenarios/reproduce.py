@@ -1,0 +1,84 @@
+"""Reproduce the paper: Figs. 4-11 in kind, Tables 2-4 beside the paper's values."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+from scenarios.montecarlo import run_many, summary, summary_markdown
+from scenarios.paper import TABLE23
+from scenarios.plots import detail_figure, trajectory_figure
+from scenarios.runtime import run_episode
+from scenarios.schema import CONTROLLERS, load
+
+CASES = ("paper_static", "paper_dynamic")
+FIGURE_SEED = 0
+
+
+def scenario_path(name: str) -> Path:
+    """A bundled scenario file by name."""
+    return Path(str(resources.files("scenarios") / f"{name}.toml"))
+
+
+def _table23(name: str, per_auv: dict[str, list[float]], window: list[int]) -> list[str]:
+    paper = TABLE23.get(name, {})
+    n = len(next(iter(per_auv.values())))
+    head = "| algorithm | " + " | ".join(str(i + 1) for i in range(n)) + " | average |"
+    lines = [f"Path length of each AUV during steps {window[0]}-{window[1]} (m), seed "
+             f"{FIGURE_SEED}; paper rows in italics.", "", head,
+             "|---" * (n + 2) + "|"]
+    for c, vals in per_auv.items():
+        lines.append(f"| {c} | " + " | ".join(f"{v:.1f}" for v in vals)
+                     + f" | {sum(vals) / len(vals):.1f} |")
+        if c in paper and len(paper[c]) == n:
+            p = paper[c]
+            lines.append(f"| *paper {c}* | " + " | ".join(f"*{v:.1f}*" for v in p)
+                         + f" | *{sum(p) / len(p):.1f}* |")
+    return lines
+
+
+def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True) -> Path:
+    """Write figures, tables and a README into ``out``; return the README path."""
+    from scenarios.metrics import path_lengths
+
+    out.mkdir(parents=True, exist_ok=True)
+    readme = ["# Reproduction of HAP-IAPF (J. Mar. Sci. Eng. 2022, 10, 1266)", "",
+              f"Made by `auvhunt reproduce --runs {runs}`. Figures: seed {FIGURE_SEED} of "
+              "each case; tables: Monte Carlo over "
+              f"{runs} seeds per controller. The paper's values stand beside ours; "
+              "docs/paper-notes.md says how each open point of the paper was read.", ""]
+    fig_no = {"paper_static": {"hap-iapf": (4, 5), "apf": (6, 7), "oapf": ("-", "-")},
+              "paper_dynamic": {"hap-iapf": (8, 9), "apf": (10, 11), "oapf": ("-", "-")}}
+    for name in CASES:
+        base = load(scenario_path(name))
+        readme += [f"## {name}", ""]
+        per_auv: dict[str, list[float]] = {}
+        for c in CONTROLLERS:
+            sc = load(scenario_path(name), [f"fleet.controller={c}", f"run.seed={FIGURE_SEED}"])
+            ep = run_episode(sc)
+            stem = f"{name}_{c}"
+            trajectory_figure(ep.record, out / f"{stem}_trajectory.png",
+                              f"{name}: {c} (cf. Fig. {fig_no[name][c][0]})")
+            detail_figure(ep.record, out / f"{stem}_detail.png",
+                          f"{name}: {c} (cf. Fig. {fig_no[name][c][1]})",
+                          ep.metrics["completion_step"])
+            ep.record.write(out / f"{stem}.record.msgpack")
+            (out / f"{stem}_metrics.json").write_text(json.dumps(ep.metrics, indent=2) + "\n")
+            per_auv[c] = [float(v) for v in path_lengths(ep.record.positions,
+                                                         sc.metrics.path_window)]
+            m = ep.metrics
+            readme += [f"- {c}: completed at step {m['completion_step']}, min obstacle "
+                       f"distance {m['min_obstacle_distance_m']:.2f} m, final ring gap "
+                       f"{m['formation']['max_gap_deg']:.0f} deg. "
+                       f"![{stem}]({stem}_trajectory.png) ![{stem} detail]({stem}_detail.png)"]
+        readme += [""] + _table23(name, {c: per_auv[c] for c in ("hap-iapf", "apf")},
+                                  base.metrics.path_window) + [""]
+        summ = summary(base, run_many(base, CONTROLLERS, runs, jobs, progress))
+        (out / f"{name}_summary.json").write_text(json.dumps(summ, indent=2) + "\n")
+        md = summary_markdown(summ)
+        (out / f"{name}_summary.md").write_text(md)
+        readme += ["Table 4 in kind:", ""] + md.splitlines()[2:] + [""]
+    index = out / "README.md"
+    index.write_text("\n".join(readme) + "\n", encoding="utf-8")
+    return index
