@@ -129,6 +129,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_keys(args: argparse.Namespace) -> int:
+    from scenarios.schema import keys_markdown
+
+    print(keys_markdown())
+    return EXIT_OK
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from scenarios.plots import detail_figure, trajectory_figure
     from scenarios.record import Record
@@ -180,6 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a scenario file")
     _scenario_args(v)
     v.set_defaults(func=cmd_validate)
+
+    k = sub.add_parser("keys", help="print every scenario key as a markdown table")
+    k.set_defaults(func=cmd_keys)
 
     pl = sub.add_parser("plot", help="draw the figures of a run record")
     pl.add_argument("record", help="record.msgpack of a run")

@@ -440,3 +440,11 @@ def _fmt_default(v: Any) -> str:
     if isinstance(v, str):
         return f'"{v}"'
     return repr(v)
+
+
+def keys_markdown() -> str:
+    """The table of every key for docs/scenarios.md (``auvhunt keys``)."""
+    lines = ["| key | unit | default | meaning |", "|---|---|---|---|"]
+    for key, unit, default, doc in describe():
+        lines.append(f"| `{key}` | {unit} | `{default}` | {doc} |")
+    return "\n".join(lines)

@@ -1,0 +1,37 @@
+"""Issue 2's acceptance: 100-run Monte Carlo of every controller in both paper cases."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from scenarios.montecarlo import run_many, summarise
+from scenarios.schema import CONTROLLERS, load
+from tests.conftest import DYNAMIC, STATIC
+
+RUNS = 100
+
+
+def _apart(a: dict, b: dict) -> bool:
+    """95 % intervals of two means do not overlap, a below b."""
+    return a["ci95"][1] < b["ci95"][0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path,median_band", [(STATIC, (54, 74)), (DYNAMIC, (53, 73))])
+def test_paper_monte_carlo(path: Path, median_band: tuple[int, int]) -> None:
+    sc = load(path)
+    res = run_many(sc, CONTROLLERS, RUNS, jobs=0, progress=False)
+    s = {c: summarise(r, sc.run.steps) for c, r in res.items()}
+    h, apf = s["hap-iapf"], s["apf"]
+    assert h["success_rate"] >= 0.95
+    assert median_band[0] <= h["completion_step"]["median"] <= median_band[1]
+    assert all(m["min_obstacle_distance_m"] >= 3.0 for m in res["hap-iapf"])
+    for m in res["hap-iapf"]:
+        if m["completed"]:
+            assert m["formation"]["max_gap_deg"] <= 60 and m["formation"]["radius_std_m"] <= 0.5
+    # HAP-IAPF beats APF: time to capture (failures counted as T), heading deflections
+    assert _apart(h["completion_step_censored"], apf["completion_step_censored"])
+    assert h["heading_deflections"]["mean"] < apf["heading_deflections"]["mean"]
+    assert h["success_rate"] > apf["success_rate"]

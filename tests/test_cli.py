@@ -1,0 +1,76 @@
+"""The command line as a user runs it: real processes, real files, exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.conftest import ROOT, STATIC
+
+
+def auvhunt(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT)
+
+
+def test_run_writes_metrics_record_and_figure(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = auvhunt("run", str(STATIC), "--controller", "apf", "--seed", "2", "--out", str(out),
+                "--set", "run.steps=30")
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert (m["controller"], m["seed"], m["steps"]) == ("apf", 2, 30)
+    assert (out / "trajectory.png").stat().st_size > 10_000
+    assert "apf" in r.stdout and str(out) in r.stdout
+    r = auvhunt("plot", str(out / "record.msgpack"), "--out", str(tmp_path / "fig"))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "fig" / "detail.png").stat().st_size > 10_000
+
+
+def test_montecarlo_summary(tmp_path: Path) -> None:
+    out = tmp_path / "mc"
+    r = auvhunt("montecarlo", str(STATIC), "--runs", "4", "--controllers", "hap-iapf,apf",
+                "--jobs", "2", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    h = s["controllers"]["hap-iapf"]
+    assert h["runs"] == 4 and 0 <= h["success_rate"] <= 1
+    for key in ("completion_step", "path_length_m", "heading_deflections"):
+        assert set(h[key]) >= {"mean", "median", "ci95"}
+    assert set(h["min_obstacle_distance_m"]) == {"min", "mean"}
+    assert set(h["compute_time_s"]) == {"total", "mean"}
+    md = (out / "summary.md").read_text()
+    assert "| hap-iapf |" in md and "| apf |" in md and "64" in md  # paper value beside ours
+
+
+def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
+    cases = [
+        ("montecarlo", str(STATIC), "--runs", "3", "--controllers", "hap-iapf,bogus"),
+        ("montecarlo", str(STATIC), "--runs", "0"),
+        ("run", str(tmp_path / "missing.toml")),
+        ("run", str(STATIC), "--set", "fleet.coutn=3"),
+        ("run", str(STATIC), "--set", "nonsense"),
+        ("plot", str(tmp_path / "missing.msgpack")),
+    ]
+    for args in cases:
+        r = auvhunt(*args, timeout=60)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_bad_input_keeps_earlier_results(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert auvhunt("run", str(STATIC), "--out", str(out), "--set", "run.steps=5").returncode == 0
+    before = (out / "metrics.json").read_bytes()
+    r = auvhunt("run", str(STATIC), "--out", str(out), "--set", "fleet.count=-1")
+    assert r.returncode == 2
+    assert (out / "metrics.json").read_bytes() == before
+
+
+def test_help_everywhere() -> None:
+    for cmd in ("run", "montecarlo", "reproduce", "validate", "plot", "keys"):
+        r = auvhunt(cmd, "--help", timeout=60)
+        assert r.returncode == 0 and "usage" in r.stdout

@@ -1,0 +1,148 @@
+"""Controllers against hand-checked values of the paper's equations."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agents.brain import govern, safe_closing_speed
+from agents.controllers import Apf, Belief, HapIapf, Oapf, mu
+from scenarios.runtime import run_episode
+from scenarios.schema import Scenario, load
+from tests.conftest import STATIC
+
+
+def belief(pos, target, neighbours=(), obstacles=()) -> Belief:
+    return Belief(0.0, np.asarray(pos, float), np.zeros(2), np.asarray(target, float),
+                  np.zeros(2), np.asarray(neighbours, float).reshape(-1, 2),
+                  np.asarray(obstacles, float).reshape(-1, 2))
+
+
+def bare(sc: Scenario, **hap) -> Scenario:
+    """HAP-IAPF with unit gains, so the forces are the paper's equations."""
+    cfg = dataclasses.replace(sc.controller.hap_iapf, target_gain=1.0, target_force_max=1e9,
+                              neighbour_gain=1.0, obstacle_gain=1.0, perturbation=0.0,
+                              target_feedforward=False, **hap)
+    return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, hap_iapf=cfg))
+
+
+def test_mu_eq15() -> None:
+    assert mu(0.0) == pytest.approx(1.0)
+    assert mu(0.5) == pytest.approx(0.5)
+    assert mu(1.0) == pytest.approx(0.0, abs=1e-12)
+    assert mu(0.25) == pytest.approx(0.5 * (1 - math.tan(-math.pi / 8)))
+
+
+def test_target_term_eq10_signs(static: Scenario) -> None:
+    c = HapIapf(bare(static), np.random.default_rng(0))
+    # far away (30 m, k_a = 2): pull of 2 * (30 - 10) towards the target
+    assert np.allclose(c.force(belief([0, 0], [30, 0])), [40.0, 0.0])
+    # inside R_T: pushed outward
+    assert c.force(belief([0, 0], [4, 0]))[0] < 0
+    # on the ring: no force
+    assert np.allclose(c.force(belief([0, 0], [10, 0])), [0.0, 0.0])
+
+
+def test_neighbour_term_eq11_balance(static: Scenario) -> None:
+    c = HapIapf(bare(static), np.random.default_rng(0))
+    d0 = 10 / (2 * math.sin(math.pi / 8))
+    assert d0 == pytest.approx(13.066, abs=1e-3)  # beyond L: in range it only repels
+    f = c.force(belief([0, 0], [10, 0], neighbours=[[0, 5]]))
+    # (1/5 - 2 sin(pi/8)/10) / 5^2 * 5 = 0.02469 away from the neighbour, times h_0 = 1
+    assert np.allclose(f, [0.0, -(1 / 5 - 2 * math.sin(math.pi / 8) / 10) / 5])
+    # beyond L: nothing
+    assert np.allclose(c.force(belief([0, 0], [10, 0], neighbours=[[0, 10.5]])), 0)
+    chord = HapIapf(bare(static, neighbour_balance="chord"), np.random.default_rng(0))
+    ring_chord = 2 * 10 * math.sin(math.pi / 8)
+    assert np.allclose(chord.force(belief([0, 0], [10, 0], neighbours=[[0, ring_chord]])), 0)
+
+
+def test_obstacle_term_eq13_and_weights_eq16(static: Scenario) -> None:
+    c = HapIapf(bare(static), np.random.default_rng(0))
+    # AUV on its ring (F_T = 0), obstacle 3 m away: F_O = (1/3 - 1/8) / 3^2 * 3
+    f = c.force(belief([0, 0], [10, 0], obstacles=[[0, 3]]))
+    k_a, k_b, k_c = c.weights(3 / 8)
+    assert k_c == pytest.approx(mu(3 / 8))
+    assert np.allclose(f, [0.0, -k_c * (1 / 3 - 1 / 8) / 3])
+    assert (1 / 3 - 1 / 8) / 3 == pytest.approx(0.0694, abs=1e-4)  # open point 4
+    # complement reading: full attraction far from obstacles, none at the centre
+    assert c.weights(1.0) == pytest.approx((2.0, 1.0, 0.0))
+    assert c.weights(0.0)[0] == pytest.approx(0.0)
+
+
+def test_literal_eq16_has_no_attraction_and_cannot_hunt(static: Scenario) -> None:
+    lit = HapIapf(bare(static, weights="literal"), np.random.default_rng(0))
+    assert lit.weights(1.0)[0] == pytest.approx(0.0, abs=1e-12)
+    assert np.allclose(lit.force(belief([0, 0], [100, 0])), 0)
+    sc = load(STATIC, ["controller.hap-iapf.weights=literal"])
+    ep = run_episode(sc)
+    assert not ep.metrics["completed"]
+    centre = ep.record.positions.mean(axis=1)
+    assert np.linalg.norm(centre[-1] - centre[0]) < 5.0  # the fleet never sets off
+    assert run_episode(load(STATIC)).metrics["completed"]
+
+
+def test_perturbation_when_forces_cancel(static: Scenario) -> None:
+    sc = bare(static)
+    sc = dataclasses.replace(sc, controller=dataclasses.replace(
+        sc.controller, hap_iapf=dataclasses.replace(sc.controller.hap_iapf, perturbation=0.1)))
+    c = HapIapf(sc, np.random.default_rng(0))
+    f = c.force(belief([0, 0], [10, 0]))  # on the ring, nothing else: F = 0
+    assert np.linalg.norm(f) == pytest.approx(0.1)
+    assert abs(f[0]) < 1e-12  # perpendicular to the target line
+
+
+def test_apf_eq7_eq9(static: Scenario) -> None:
+    c = Apf(static, np.random.default_rng(0))
+    k1, k2 = static.controller.apf.attraction_gain, static.controller.apf.obstacle_gain
+    assert np.allclose(c.force(belief([0, 0], [20, 0])), [k1 * 20, 0])
+    f = c.force(belief([0, 0], [0, 0], obstacles=[[4, 0]]))
+    # k2 (1/4 - 1/8) (1/16) * d(rho^2)/dX = k2 * 0.125 / 16 * 2 * (-4)
+    assert np.allclose(f, [-k2 * 0.125 / 16 * 8, 0])
+
+
+def test_oapf_global_minimum_at_target_and_step_choice(static: Scenario) -> None:
+    c = Oapf(static, np.random.default_rng(0))
+    b = belief([0, 0], [1.0, 0], obstacles=[[0.5, 3.0]])
+    # repulsion vanishes at the target: the potential there is zero and lowest
+    xs = np.array([[1.0, 0.0], [0.0, 0.0], [2.0, 0.0], [1.0, 1.0]])
+    u = c.potential(xs, b)
+    assert u[0] == pytest.approx(0.0) and np.all(u[1:] > 0)
+    # the step-length unit stops short rather than overshooting a target 1 m away
+    v = c.force(b)
+    assert np.linalg.norm(v) == pytest.approx(0.75)  # 0.25 * V_max
+
+
+@settings(max_examples=200, deadline=None)
+@given(pts=st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=1,
+                    max_size=8),
+       dup=st.booleans(), on_obstacle=st.booleans())
+def test_forces_finite_for_any_configuration(pts, dup: bool, on_obstacle: bool) -> None:
+    sc = load(STATIC)
+    pos = np.array(pts[0], float)
+    neigh = np.array(pts[1:] + ([pts[0]] if dup else []), float).reshape(-1, 2)
+    obst = np.array([pts[0]] if on_obstacle else [[5.0, 5.0]], float)
+    for cls in (HapIapf, Apf, Oapf):
+        for target in (pos, pos + 1e-12, np.array([30.0, 30.0])):
+            f = cls(sc, np.random.default_rng(0)).force(belief(pos, target, neigh, obst))
+            assert np.all(np.isfinite(f))
+
+
+def test_safe_closing_speed_hand_value() -> None:
+    # v dt + v^2 / (2 a) = gap: a = 1.5, dt = 1, gap = 4.5 -> v = 1.5 (-1 + sqrt(7))
+    v = safe_closing_speed(4.5, 1.5, 1.0)
+    assert v == pytest.approx(1.5 * (-1 + math.sqrt(7)))
+    assert v * 1.0 + v * v / 3.0 == pytest.approx(4.5)
+    assert safe_closing_speed(-1.0, 1.5, 1.0) == 0.0
+
+
+def test_governor_turns_head_on_approach_into_slide() -> None:
+    v = govern(np.array([3.0, 0.0]), np.zeros(2), np.array([[5.0, 0.0]]),
+               np.zeros((1, 2)), keep_m=3.5, a_max=1.5, dt_s=1.0)
+    assert v[0] == pytest.approx(safe_closing_speed(1.5, 1.5, 1.0))
+    assert abs(v[1]) > 1.0  # the speed taken off goes sideways

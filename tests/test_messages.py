@@ -1,0 +1,57 @@
+"""Messages: msgpack round trips, sizes, and rejection of malformed payloads."""
+
+from __future__ import annotations
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from agents.messages import (Command, MessageError, Observation, Packet, TargetFix,
+                             make_packet)
+
+i16 = st.integers(-30000, 30000)
+
+
+@given(sender=st.integers(0, 255), seq=st.integers(0, 2**20), t=st.integers(0, 10**7),
+       p=st.tuples(i16, i16), v=st.tuples(i16, i16), tp=st.tuples(i16, i16),
+       tv=st.tuples(i16, i16), tms=st.integers(-1, 10**7), hops=st.integers(0, 100))
+def test_packet_round_trip(sender, seq, t, p, v, tp, tv, tms, hops) -> None:
+    pk = Packet(sender, seq, t, p, v, tp, tv, tms, hops)
+    assert Packet.from_wire(pk.to_wire()) == pk
+
+
+def test_default_state_packet_fits_64_bytes() -> None:
+    fix = TargetFix(np.array([112.34, 98.76]), np.array([1.2, -0.9]), 63.0, 2)
+    pk = make_packet(7, 99, 64.0, np.array([103.21, 91.05]), np.array([2.91, -0.44]), fix)
+    # 13 msgpack integers: a 100-step mission over a 300 m field
+    assert pk.size_bytes <= 40
+    worst = make_packet(255, 65535, 3600.0, np.array([-3000.0, 3000.0]),
+                        np.array([-3.0, 3.0]), TargetFix(np.array([-3000.0, 3000.0]),
+                                                         np.array([-3.0, 3.0]), 3600.0, 255))
+    assert worst.size_bytes <= 64
+
+
+@pytest.mark.parametrize("payload", [b"", b"\xc1", msgpack.packb([1, 2, 3]),
+                                     msgpack.packb([1.5] * 13), msgpack.packb({"a": 1}),
+                                     msgpack.packb([-1] + [0] * 12)])
+def test_packet_rejects_malformed(payload: bytes) -> None:
+    with pytest.raises(MessageError):
+        Packet.from_wire(payload)
+
+
+def test_observation_and_command_round_trip() -> None:
+    obs = Observation(3, 12, 12.0, np.array([1.5, 2.5]), np.array([0.1, -0.2]),
+                      np.array([[80.0, 70.0], [80.0, 90.0]]), np.zeros((2, 2)),
+                      TargetFix(np.array([100.0, 110.0]), np.array([-0.3, -0.5]), 12.0))
+    back = Observation.from_wire(obs.to_wire())
+    assert back.agent == 3 and back.tick == 12
+    assert np.array_equal(back.obstacles_m, obs.obstacles_m)
+    assert back.target is not None and np.array_equal(back.target.pos_m, obs.target.pos_m)
+    cmd = Command(3, 12, (0.25, -1.5))
+    assert Command.from_wire(cmd.to_wire()) == cmd
+    with pytest.raises(MessageError):
+        Command.from_wire(msgpack.packb([3, 12, float("nan"), 0.0]))
+    with pytest.raises(MessageError):
+        Observation.from_wire(msgpack.packb([3, 12, 1.0, [1.0], [0.0, 0.0], [], [], None]))

@@ -1,0 +1,84 @@
+"""In-process runtime: determinism, golden results, the record, the hunt itself."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios.record import Record
+from scenarios.runtime import run_episode
+from scenarios.schema import load
+from tests.conftest import DYNAMIC, STATIC
+
+
+def _bytes(rec: Record) -> bytes:
+    buf = io.BytesIO()
+    rec.write_to(buf)
+    return buf.getvalue()
+
+
+def test_same_seed_same_record_different_seed_differs() -> None:
+    a = run_episode(load(STATIC, ["run.seed=3"])).record
+    b = run_episode(load(STATIC, ["run.seed=3"])).record
+    c = run_episode(load(STATIC, ["run.seed=4"])).record
+    assert _bytes(a) == _bytes(b)
+    assert _bytes(a) != _bytes(c)
+
+
+def test_golden_seed0() -> None:
+    """Regression guard: change these only with a reason in the commit message."""
+    m = run_episode(load(STATIC)).metrics
+    assert (m["completed"], m["completion_step"], m["steps"]) == (True, 69, 79)
+    assert m["min_obstacle_distance_m"] == pytest.approx(3.849, abs=1e-3)
+    m = run_episode(load(DYNAMIC)).metrics
+    assert m["completed"] and m["completion_step"] == 72
+
+
+def test_record_round_trip_and_truncation(tmp_path: Path) -> None:
+    ep = run_episode(load(STATIC, ["run.seed=1"]))
+    path = tmp_path / "record.msgpack"
+    ep.record.write(path)
+    back = Record.read(path)
+    assert back.header["seed"] == 1 and len(back.ticks) == len(ep.record.ticks)
+    assert np.array_equal(back.positions, ep.record.positions)
+    # a run cut short leaves a readable prefix
+    raw = path.read_bytes()
+    path.write_bytes(raw[: len(raw) * 2 // 3])
+    part = Record.read(path)
+    assert 0 < len(part.ticks) < len(back.ticks)
+    assert np.array_equal(part.positions, back.positions[: len(part.ticks)])
+
+
+def test_record_rejects_other_files(tmp_path: Path) -> None:
+    p = tmp_path / "x.msgpack"
+    p.write_bytes(b"hello")
+    with pytest.raises(ValueError):
+        Record.read(p)
+
+
+@pytest.mark.parametrize("path", [STATIC, DYNAMIC])
+def test_fleet_hunts_and_keeps_safe(path: Path) -> None:
+    done = 0
+    for seed in range(6):
+        m = run_episode(load(path, [f"run.seed={seed}"])).metrics
+        assert m["min_obstacle_distance_m"] >= 3.0, (path.name, seed)
+        if m["completed"]:
+            done += 1
+            f = m["formation"]
+            assert f["max_gap_deg"] <= 60 and f["radius_std_m"] <= 0.5, (path.name, seed)
+    assert done >= 5  # the rate itself is test_acceptance's
+
+
+def test_metrics_have_the_documented_keys() -> None:
+    m = run_episode(load(STATIC)).metrics
+    for key in ("scenario", "controller", "seed", "steps", "completed", "completion_step",
+                "min_obstacle_distance_m", "path_length_m", "heading_deflections",
+                "compute_time_s", "formation"):
+        assert key in m
+    assert set(m["formation"]) == {"centroid_error_m", "radius_mean_m", "radius_std_m",
+                                   "max_gap_deg"}
+    no_obstacles = run_episode(load(STATIC, ["obstacles=[]"])).metrics
+    assert no_obstacles["min_obstacle_distance_m"] is None

@@ -1,0 +1,125 @@
+"""Scenario schema: every bad input is a one-line error naming file, key and value."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenarios.schema import ScenarioError, describe, from_dict, load, to_dict
+from tests.conftest import DYNAMIC, ROOT, STATIC, write
+
+
+def _error(path: Path, *overrides: str) -> str:
+    with pytest.raises(ScenarioError) as exc:
+        load(path, list(overrides))
+    msg = str(exc.value)
+    assert "\n" not in msg
+    return msg
+
+
+def test_presets_load_with_table1_values() -> None:
+    sc = load(STATIC)
+    assert (sc.fleet.count, sc.fleet.sensing_range_m, sc.fleet.max_speed_mps,
+            sc.fleet.min_speed_mps) == (8, 10.0, 3.0, 0.1)
+    assert (sc.target.start_m, sc.target.sensing_range_m, sc.target.escape_speed_mps) == (
+        [100.0, 110.0], 20.0, 1.697)
+    assert sc.target.cruise_velocity_mps == [-0.3, -0.5]
+    assert sc.controller.hap_iapf.obstacle_range_m == 8.0
+    assert sc.task.hunt_radius_m == 10.0
+    assert [o.center_m for o in sc.obstacles] == [[80.0, 70.0], [80.0, 90.0]]
+    dyn = load(DYNAMIC)
+    speeds = sorted(round((o.velocity_mps[0] ** 2 + o.velocity_mps[1] ** 2) ** 0.5, 3)
+                    for o in dyn.obstacles)
+    assert speeds == [0.3, 1.2]
+    assert dyn.metrics.path_window == [20, 60]
+
+
+def test_unknown_key_names_file_key_and_nearest(tmp_path: Path) -> None:
+    p = write(tmp_path, "[fleet]\ncout = 8\n")
+    msg = _error(p)
+    assert str(p) in msg and "fleet.cout" in msg and "'count'" in msg
+
+
+def test_misspelt_section_is_rejected(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, "[flet]\ncount = 8\n"))
+    assert "flet" in msg and "'fleet'" in msg
+
+
+def test_misspelt_override_is_rejected() -> None:
+    msg = _error(STATIC, "fleet.max_sped_mps=2")
+    assert "fleet.max_sped_mps" in msg and "max_speed_mps" in msg
+
+
+def test_wrong_type(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, '[fleet]\ncount = "eight"\n'))
+    assert "fleet.count" in msg and "'eight'" in msg and "integer" in msg
+
+
+def test_negative_range(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, "[fleet]\nsensing_range_m = -5.0\n"))
+    assert "fleet.sensing_range_m" in msg and "-5.0" in msg
+
+
+def test_vmin_above_vmax(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, "[fleet]\nmin_speed_mps = 4.0\nmax_speed_mps = 3.0\n"))
+    assert "fleet.min_speed_mps" in msg and "4" in msg and "3" in msg
+
+
+def test_start_inside_obstacle(tmp_path: Path) -> None:
+    text = "[[obstacles]]\ncenter_m = [2.0, 2.0]\nradius_m = 2.0\n"
+    msg = _error(write(tmp_path, text))
+    assert "obstacles[0].center_m" in msg and "[2.0, 2.0]" in msg
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    msg = _error(tmp_path / "nope.toml")
+    assert "nope.toml" in msg and "not found" in msg
+
+
+def test_bad_choice_suggests(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, '[fleet]\ncontroller = "hap-iaf"\n'))
+    assert "fleet.controller" in msg and "'hap-iapf'" in msg
+
+
+def test_not_toml(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, "[fleet\ncount = 8\n"))
+    assert "not valid TOML" in msg
+
+
+def test_override_changes_value_and_type_checks() -> None:
+    assert load(STATIC, ["fleet.count=12"]).fleet.count == 12
+    assert load(STATIC, ["fleet.controller=apf"]).fleet.controller == "apf"
+    assert "fleet.count" in _error(STATIC, "fleet.count=1.5")
+
+
+def test_round_trip_through_dict() -> None:
+    sc = load(DYNAMIC)
+    again = from_dict(to_dict(sc), sc.source)
+    assert again == sc
+
+
+@pytest.mark.parametrize("bad", [
+    "[fleet]\nmin_speed_mps = 4.0\n",
+    "[fleet]\ncount = 0\n",
+    "[run]\ndt_s = 0.0\n",
+    "[target]\nstart_m = [1.0]\n",
+    "[metrics]\npath_window = [40, 20]\n",
+])
+def test_cli_validate_bad_input_is_one_line_exit_2(tmp_path: Path, bad: str) -> None:
+    p = write(tmp_path, bad)
+    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "validate", str(p)],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and str(p) in r.stderr
+
+
+def test_every_key_is_documented() -> None:
+    doc = (ROOT / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    documented = set(re.findall(r"^\| `([^`]+)` \|", doc, flags=re.M))
+    keys = {row[0] for row in describe()}
+    assert keys == documented, f"missing {keys - documented}, stale {documented - keys}"
