@@ -20,49 +20,50 @@ def safe_closing_speed(gap_m: float, a_max: float, dt_s: float) -> float:
     return a_max * (-dt_s + math.sqrt(dt_s * dt_s + 2 * gap_m / a_max))
 
 
-def govern(v_des: np.ndarray, pos_m: np.ndarray, obstacles_m: np.ndarray,
+def govern(vx: float, vy: float, px: float, py: float, obstacles_m: np.ndarray,
            obstacle_vel_mps: np.ndarray, keep_m: float, a_max: float,
-           dt_s: float) -> np.ndarray:
+           dt_s: float) -> tuple[float, float]:
     """Cap the closing speed towards each obstacle and slide along it.
 
     The speed taken off the approach is given to the tangent on the side the
-    AUV already leans to relative to the obstacle, so a head-on approach turns into a sidestep rather
-    than a standstill (a local minimum the perturbation cannot leave when the
-    force itself is not zero).
+    AUV already leans to relative to the obstacle, so a head-on approach turns
+    into a sidestep rather than a standstill (a local minimum the perturbation
+    cannot leave when the force itself is not zero).
     """
-    for o, vo in zip(obstacles_m, obstacle_vel_mps, strict=True):
-        off = o - pos_m
-        d = math.hypot(off[0], off[1])
+    for (ox, oy), (wx, wy) in zip(obstacles_m.tolist(), obstacle_vel_mps.tolist(),
+                                  strict=True):
+        dx, dy = ox - px, oy - py
+        d = math.hypot(dx, dy)
         if d < 1e-9:
             continue
-        n = off / d
-        allowed = safe_closing_speed(d - keep_m, a_max, dt_s) + float(vo @ n)
-        closing = float(v_des @ n)
+        nx, ny = dx / d, dy / d
+        allowed = safe_closing_speed(d - keep_m, a_max, dt_s) + wx * nx + wy * ny
+        closing = vx * nx + vy * ny
         if closing > allowed:
             cut = closing - allowed
-            t = np.array([-n[1], n[0]])
             # Decide the side in the obstacle's frame: pass behind a mover.
-            side = 1.0 if float((v_des - vo) @ t) >= 0 else -1.0
-            v_des = v_des - cut * n + side * cut * t
-    return v_des
+            side = 1.0 if (vx - wx) * -ny + (vy - wy) * nx >= 0 else -1.0
+            vx, vy = vx - cut * nx - side * cut * ny, vy - cut * ny + side * cut * nx
+    return vx, vy
 
 
-def velocity_command(v_des: np.ndarray, vel_mps: np.ndarray, v_max: float,
-                     a_max: float, dt_s: float) -> np.ndarray:
-    """Acceleration that tracks the desired velocity (saturated at V_max) within a_max.
+def velocity_command(vx: float, vy: float, wx: float, wy: float, v_max: float,
+                     a_max: float, dt_s: float) -> tuple[float, float]:
+    """Acceleration that tracks the desired velocity (vx, vy), saturated at
+    V_max, from the current velocity (wx, wy), within a_max.
 
     The paper gives no force -> acceleration map (open point 5): this is a
     proportional velocity loop that reaches the desired velocity in one step
     when a_max allows.
     """
-    n = float(np.hypot(*v_des))
+    n = math.hypot(vx, vy)
     if n > v_max:
-        v_des = v_des * (v_max / n)
-    a = (v_des - vel_mps) / dt_s
-    na = float(np.hypot(*a))
+        vx, vy = vx * v_max / n, vy * v_max / n
+    ax, ay = (vx - wx) / dt_s, (vy - wy) / dt_s
+    na = math.hypot(ax, ay)
     if na > a_max:
-        a = a * (a_max / na)
-    return a
+        ax, ay = ax * a_max / na, ay * a_max / na
+    return ax, ay
 
 
 class Brain:
@@ -82,16 +83,18 @@ class Brain:
         target_m, target_vel = est.target(obs.t_s)
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         est.neighbours_m(obs.t_s), obs.obstacles_m)
-        v_des = self.controller.force(belief)
+        vx, vy = self.controller.force(belief).tolist()
         f, dt = self.sc.fleet, self.sc.run.dt_s
-        n = float(np.hypot(*v_des))
+        n = math.hypot(vx, vy)
         if n > f.max_speed_mps:
-            v_des = v_des * (f.max_speed_mps / n)
+            vx, vy = vx * f.max_speed_mps / n, vy * f.max_speed_mps / n
+        px, py = obs.pos_m.tolist()
         if f.safety_governor and len(obs.obstacles_m):
-            v_des = govern(v_des, obs.pos_m, obs.obstacles_m, obs.obstacle_vel_mps,
-                           self.keep_m, f.max_accel_mps2, dt)
-        accel = velocity_command(v_des, obs.vel_mps, f.max_speed_mps, f.max_accel_mps2, dt)
+            vx, vy = govern(vx, vy, px, py, obs.obstacles_m, obs.obstacle_vel_mps,
+                            self.keep_m, f.max_accel_mps2, dt)
+        wx, wy = obs.vel_mps.tolist()
+        accel = velocity_command(vx, vy, wx, wy, f.max_speed_mps, f.max_accel_mps2, dt)
         packet = make_packet(self.agent_id, self.seq, obs.t_s, obs.pos_m, obs.vel_mps,
                              est.target_fix)
         self.seq += 1
-        return Command(self.agent_id, obs.tick, (float(accel[0]), float(accel[1]))), [packet]
+        return Command(self.agent_id, obs.tick, accel), [packet]

@@ -40,6 +40,30 @@ def _offsets(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return off, np.maximum(d, _MIN_DIST_M)
 
 
+def _central_sum(px: float, py: float, points: np.ndarray, reach: float, c: float,
+                 power: int) -> tuple[float, float, float]:
+    """Sum over points within ``reach`` of (1/d - c) / d^power * (p - q).
+
+    The one shape of eqs. (9), (11)-(13); returns the sum and the nearest
+    distance in reach (inf if none). Plain floats: for a handful of
+    neighbours this is several times faster than numpy.
+    """
+    fx = fy = 0.0
+    nearest = math.inf
+    r2 = reach * reach
+    for qx, qy in points.tolist():
+        dx, dy = px - qx, py - qy
+        d2 = dx * dx + dy * dy
+        if d2 > r2:
+            continue
+        d = max(math.sqrt(d2), _MIN_DIST_M)
+        nearest = min(nearest, d)
+        w = (1.0 / d - c) / d**power
+        fx += w * dx
+        fy += w * dy
+    return fx, fy, nearest
+
+
 def mu(x: float) -> float:
     """Eq. (15): mu(0) = 1, mu(0.5) = 0.5, mu(1) = 0."""
     x = min(max(x, 0.0), 1.0)
@@ -48,11 +72,6 @@ def mu(x: float) -> float:
 
 def _norm(v: np.ndarray) -> float:
     return math.hypot(v[0], v[1])
-
-
-def _saturate(v: np.ndarray, limit: float) -> np.ndarray:
-    n = _norm(v)
-    return v * (limit / n) if n > limit else v
 
 
 class HapIapf:
@@ -81,40 +100,36 @@ class HapIapf:
     def force(self, b: Belief) -> np.ndarray:
         cfg = self.cfg
         R = cfg.obstacle_range_m
+        px, py = b.pos_m.tolist()
+        tx, ty = b.target_m.tolist()
         # eq. (10): pull in outside R_T, push out inside.
-        to_t = b.target_m - b.pos_m
-        d_t = max(_norm(to_t), _EPS)
-        f_t = _saturate(cfg.target_gain * (d_t - self.R_T) / d_t * to_t, cfg.target_force_max)
+        ux, uy = tx - px, ty - py
+        d_t = max(math.hypot(ux, uy), _EPS)
+        g = cfg.target_gain * (d_t - self.R_T) / d_t
+        ftx, fty = g * ux, g * uy
+        nt = abs(g) * d_t
+        if nt > cfg.target_force_max:
+            ftx, fty = ftx * cfg.target_force_max / nt, fty * cfg.target_force_max / nt
         # eq. (13) and the control input of eq. (14).
-        f_o = np.zeros(2)
-        c_in = 1.0
-        if len(b.obstacles_m):
-            off, d = _offsets(b.pos_m, b.obstacles_m)
-            near = d <= R
-            if near.any():
-                dn = d[near]
-                c_in = float(dn.min()) / R
-                f_o = ((1 / dn - 1 / R) / dn**2)[:, None] * off[near]
-                f_o = f_o.sum(axis=0)
+        fox, foy, nearest = _central_sum(px, py, b.obstacles_m, R, 1.0 / R, 2)
+        c_in = min(nearest / R, 1.0)
         # eq. (11) far from obstacles, eq. (12) near them.
-        f_n = np.zeros(2)
-        if len(b.neighbours_m):
-            off, d = _offsets(b.pos_m, b.neighbours_m)
-            near = d <= self.L
-            if near.any():
-                dn = d[near]
-                power = 2 if c_in >= 1.0 else 3
-                f_n = (((1 / dn - self.c_n) / dn**power)[:, None] * off[near]).sum(axis=0)
+        fnx, fny, _ = _central_sum(px, py, b.neighbours_m, self.L, self.c_n,
+                                   2 if c_in >= 1.0 else 3)
         k_a, k_b, k_c = self.weights(c_in)
-        f = k_a * f_t + k_b * cfg.neighbour_gain * f_n + k_c * cfg.obstacle_gain * f_o
+        kn, ko = k_b * cfg.neighbour_gain, k_c * cfg.obstacle_gain
+        fx = k_a * ftx + kn * fnx + ko * fox
+        fy = k_a * fty + kn * fny + ko * foy
         if cfg.target_feedforward:
-            f = f + 0.5 * k_a * b.target_vel_mps
-        if _norm(f) < cfg.perturbation:
+            vx, vy = b.target_vel_mps.tolist()
+            fx, fy = fx + 0.5 * k_a * vx, fy + 0.5 * k_a * vy
+        if math.hypot(fx, fy) < cfg.perturbation:
             # Forces cancel: a local minimum. Step aside, perpendicular to the
             # target line, the side drawn from this AUV's own stream.
             side = 1.0 if self.rng.random() < 0.5 else -1.0
-            f = f + side * cfg.perturbation * np.array([-to_t[1], to_t[0]]) / d_t
-        return f
+            fx -= side * cfg.perturbation * uy / d_t
+            fy += side * cfg.perturbation * ux / d_t
+        return np.array([fx, fy])
 
 
 class Apf:
@@ -124,24 +139,17 @@ class Apf:
         self.cfg: ApfConfig = sc.controller.apf
         self.L = sc.fleet.sensing_range_m
 
-    @staticmethod
-    def _repulsion(pos: np.ndarray, points: np.ndarray, gain: float, rho0: float) -> np.ndarray:
-        """Eq. (9): k (1/rho - 1/rho0) (1/rho^2) d(rho^2)/dX within rho0."""
-        if not len(points) or gain == 0:
-            return np.zeros(2)
-        off, d = _offsets(pos, points)
-        near = d <= rho0
-        if not near.any():
-            return np.zeros(2)
-        dn = d[near]
-        return ((2 * gain * (1 / dn - 1 / rho0) / dn**2)[:, None] * off[near]).sum(axis=0)
-
     def force(self, b: Belief) -> np.ndarray:
         cfg = self.cfg
-        f_a = cfg.attraction_gain * (b.target_m - b.pos_m)  # eq. (7)
-        return (f_a + self._repulsion(b.pos_m, b.obstacles_m, cfg.obstacle_gain,
-                                      cfg.obstacle_range_m)
-                + self._repulsion(b.pos_m, b.neighbours_m, cfg.neighbour_gain, self.L))
+        px, py = b.pos_m.tolist()
+        tx, ty = b.target_m.tolist()
+        fx, fy = cfg.attraction_gain * (tx - px), cfg.attraction_gain * (ty - py)  # eq. (7)
+        # eq. (9): k (1/rho - 1/rho0) (1/rho^2) d(rho^2)/dX, d(rho^2)/dX = 2 (X - X_o)
+        rho0 = cfg.obstacle_range_m
+        ox, oy, _ = _central_sum(px, py, b.obstacles_m, rho0, 1.0 / rho0, 2)
+        nx, ny, _ = _central_sum(px, py, b.neighbours_m, self.L, 1.0 / self.L, 2)
+        ko, kn = 2 * cfg.obstacle_gain, 2 * cfg.neighbour_gain
+        return np.array([fx + ko * ox + kn * nx, fy + ko * oy + kn * ny])
 
 
 class Oapf:

@@ -23,6 +23,8 @@ class LastValue:
         self.timeout_s = sc.fleet.neighbour_timeout_s
         self.prior_m = np.asarray(sc.target.start_m, dtype=float)
         self._heard: dict[int, Packet] = {}
+        # per neighbour: x, y (m), vx, vy (m/s), sent (s), decoded once on arrival
+        self._state: dict[int, tuple[float, float, float, float, float]] = {}
         self.target_fix: TargetFix | None = None
 
     def update(self, obs: Observation, inbox: list[Packet]) -> None:
@@ -32,6 +34,9 @@ class LastValue:
             old = self._heard.get(p.sender)
             if old is None or p.sent_ms > old.sent_ms:
                 self._heard[p.sender] = p
+                self._state[p.sender] = (p.pos_cm[0] / 100.0, p.pos_cm[1] / 100.0,
+                                         p.vel_cmps[0] / 100.0, p.vel_cmps[1] / 100.0,
+                                         p.sent_ms / 1000.0)
             if p.has_target and (self.target_fix is None
                                  or p.target_ms / 1000.0 > self.target_fix.t_s):
                 self.target_fix = TargetFix(
@@ -44,18 +49,17 @@ class LastValue:
         horizon_ms = (obs.t_s - self.timeout_s) * 1000.0
         for j in [j for j, p in self._heard.items() if p.sent_ms < horizon_ms]:
             del self._heard[j]
+            del self._state[j]
 
     def neighbours_m(self, t_s: float) -> np.ndarray:
         """(k, 2) believed positions of the neighbours, in sender id order."""
-        if not self._heard:
+        if not self._state:
             return np.zeros((0, 2))
-        ids = sorted(self._heard)
-        pos = np.array([self._heard[j].pos_cm for j in ids], dtype=float) / 100.0
+        rows = [self._state[j] for j in sorted(self._state)]
         if self.extrapolate:
-            vel = np.array([self._heard[j].vel_cmps for j in ids], dtype=float) / 100.0
-            age = t_s - np.array([self._heard[j].sent_ms for j in ids], dtype=float) / 1000.0
-            pos = pos + vel * age[:, None]
-        return pos
+            return np.array([(x + vx * (t_s - ts), y + vy * (t_s - ts))
+                             for x, y, vx, vy, ts in rows])
+        return np.array([(x, y) for x, y, _, _, _ in rows])
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Believed target position and velocity (the a-priori start without a fix)."""

@@ -99,15 +99,17 @@ class Packet:
 
 def make_packet(sender: int, seq: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
                 target: TargetFix | None) -> Packet:
-    """Quantise a state report into a packet."""
+    """Quantise a state report into a packet (round half to even)."""
+    vals = pos_m.tolist() + vel_mps.tolist()
     if target is None:
         tc, tv, tms, hops = (0, 0), (0, 0), NO_TARGET, 0
     else:
-        tc = (m_to_cm(target.pos_m[0]), m_to_cm(target.pos_m[1]))
-        tv = (m_to_cm(target.vel_mps[0]), m_to_cm(target.vel_mps[1]))
+        vals += target.pos_m.tolist() + target.vel_mps.tolist()
         tms, hops = s_to_ms(target.t_s), target.hops
-    return Packet(sender, seq, s_to_ms(t_s), (m_to_cm(pos_m[0]), m_to_cm(pos_m[1])),
-                  (m_to_cm(vel_mps[0]), m_to_cm(vel_mps[1])), tc, tv, tms, hops)
+    q = [round(v * CM_PER_M) for v in vals]
+    if target is not None:
+        tc, tv = (q[4], q[5]), (q[6], q[7])
+    return Packet(sender, seq, s_to_ms(t_s), (q[0], q[1]), (q[2], q[3]), tc, tv, tms, hops)
 
 
 @dataclass(frozen=True, slots=True)

@@ -69,8 +69,9 @@ def run_episode(sc: Scenario) -> Episode:
         inboxes = channel.deliver(s.t_s)
         accel = np.zeros((sc.fleet.count, 2))
         packets = []
+        observations = world.observe_all()
         for i, brain in enumerate(brains):
-            obs = world.observe(i)
+            obs = observations[i]
             t0 = time.perf_counter()
             cmd, out = brain.step(obs, inboxes[i])
             compute_s += time.perf_counter() - t0

@@ -142,7 +142,7 @@ def test_safe_closing_speed_hand_value() -> None:
 
 
 def test_governor_turns_head_on_approach_into_slide() -> None:
-    v = govern(np.array([3.0, 0.0]), np.zeros(2), np.array([[5.0, 0.0]]),
-               np.zeros((1, 2)), keep_m=3.5, a_max=1.5, dt_s=1.0)
+    v = govern(3.0, 0.0, 0.0, 0.0, np.array([[5.0, 0.0]]), np.zeros((1, 2)),
+               keep_m=3.5, a_max=1.5, dt_s=1.0)
     assert v[0] == pytest.approx(safe_closing_speed(1.5, 1.5, 1.0))
     assert abs(v[1]) > 1.0  # the speed taken off goes sideways

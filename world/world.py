@@ -124,15 +124,32 @@ class World:
 
     def observe(self, i: int) -> Observation:
         """AUV i's own sensing: navigation state, obstacles and target within L."""
+        return self.observe_all()[i]
+
+    def observe_all(self) -> list[Observation]:
+        """Every AUV's observation of this tick, in id order (one pass for all)."""
         s = self.state
-        p = s.pos_m[i]
-        rng_m = self.sc.fleet.sensing_range_m
-        seen = np.linalg.norm(s.obstacles_m - p, axis=1) <= rng_m
-        target = None
-        if np.linalg.norm(s.target_m - p) <= rng_m:
-            target = TargetFix(s.target_m.copy(), s.target_vel_mps.copy(), s.t_s)
-        return Observation(i, s.tick, s.t_s, p.copy(), s.vel_mps[i].copy(),
-                           s.obstacles_m[seen], self.obstacle_vel_mps[seen], target)
+        r2 = self.sc.fleet.sensing_range_m ** 2
+        pos, vel = s.pos_m.copy(), s.vel_mps.copy()
+        dt = s.target_m - pos
+        sees_target = (dt * dt).sum(axis=1) <= r2
+        fix = TargetFix(s.target_m.copy(), s.target_vel_mps.copy(), s.t_s)
+        if len(s.obstacles_m):
+            do = pos[:, None, :] - s.obstacles_m[None, :, :]
+            seen = (do * do).sum(axis=2) <= r2
+        else:
+            seen = np.zeros((self.n, 0), dtype=bool)
+        out = []
+        none = np.zeros((0, 2))
+        for i in range(self.n):
+            row = seen[i]
+            if row.any():
+                om, ov = s.obstacles_m[row], self.obstacle_vel_mps[row]
+            else:
+                om, ov = none, none
+            out.append(Observation(i, s.tick, s.t_s, pos[i], vel[i], om, ov,
+                                   fix if sees_target[i] else None))
+        return out
 
     def step(self, accel_mps2: np.ndarray, active: np.ndarray | None = None) -> None:
         """Apply every AUV's command and advance the world to the next tick.

@@ -1,0 +1,54 @@
+"""Benchmark: wall time of the 100-run HAP-IAPF Monte Carlo on the static scenario.
+
+Prints figures only (no pass/fail): the per-episode time in one process, and
+the wall time of `run_many` with 1 and 2 worker processes, with their ratio.
+Usage: python benchmarks/montecarlo.py [--runs N] [--scenario FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import time
+from pathlib import Path
+
+from scenarios.montecarlo import run_many
+from scenarios.runtime import run_episode
+from scenarios.schema import load
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper_static.toml"))
+    ap.add_argument("--controller", default="hap-iapf")
+    args = ap.parse_args()
+    sc = load(args.scenario)
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}")
+    run_episode(sc)  # warm caches
+    t0 = time.perf_counter()
+    n = 20
+    for s in range(n):
+        run_episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=s)))
+    per = (time.perf_counter() - t0) / n
+    print(f"one episode, in-process: {per * 1e3:.1f} ms")
+    walls = {}
+    for jobs in (1, 2):
+        t0 = time.perf_counter()
+        res = run_many(sc, [args.controller], args.runs, jobs=jobs, progress=False)
+        walls[jobs] = time.perf_counter() - t0
+        done = sum(m["completed"] for m in res[args.controller])
+        print(f"{args.runs}-run {args.controller} Monte Carlo, {jobs} process(es): "
+              f"{walls[jobs]:.2f} s wall ({done}/{args.runs} completed)")
+    print(f"speed-up 2 vs 1 process: {walls[1] / walls[2]:.2f}x")
+    print(f"paper (MATLAB, i7-8700, 100 runs): 119.78 s; ours / paper = "
+          f"{walls[2] / 119.78:.4f}")
+
+
+if __name__ == "__main__":
+    main()
