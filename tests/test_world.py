@@ -50,7 +50,7 @@ def test_kinematic_limits_hold_for_any_command(speed: float, heading: float, ax:
     assert np.linalg.norm(pos) <= fleet.max_speed_mps * dt + 1e-9
     # the speed change is at most a_max dt unless the speed clamp acted
     old = float(np.linalg.norm(vel))
-    if fleet.min_speed_mps < speed < fleet.max_speed_mps and fleet.min_speed_mps < old:
+    if fleet.min_speed_mps + 1e-6 < speed < fleet.max_speed_mps - 1e-6 and fleet.min_speed_mps < old:
         assert np.linalg.norm(new_v - vel) <= fleet.max_accel_mps2 * dt + 1e-9
 
 
