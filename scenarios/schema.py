@@ -88,6 +88,10 @@ class TargetConfig:
         "[-spread, spread] once per run (the paper's 'random direction').", "deg",
         lo=0.0, hi=180.0)
     escape_speed_mps: float = spec(1.697, "Escape speed V_T2.", "m/s", lo=0.0)
+    escape_model: str = spec(
+        "resultant", "Escape speed: 'resultant' = V_T2 times the mean resultant length "
+        "of the threat bearings (hemmed in, it slows), 'constant' = always V_T2.",
+        choices=("resultant", "constant"))
     avoid_obstacles: bool = spec(True, "The target steers away from obstacles "
                                  "within obstacle_range_m (not in the paper).")
     obstacle_range_m: float = spec(8.0, "Range at which the target shies away "

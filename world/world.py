@@ -78,6 +78,8 @@ def target_velocity(cfg: TargetConfig, target_m: np.ndarray, cruise_mps: np.ndar
         steer = cruise_mps + push * np.linalg.norm(cruise_mps)
         return steer / max(np.linalg.norm(steer), _EPS) * np.linalg.norm(cruise_mps)
     s = (away[near] / d[near, None]).mean(axis=0) + push
+    if cfg.escape_model == "constant":
+        return cfg.escape_speed_mps * s / max(float(np.linalg.norm(s)), _EPS)
     return cfg.escape_speed_mps * clamp_norm(s, 1.0)
 
 
