@@ -213,9 +213,11 @@ class Oapf:
         return u * (self.step_m[best] / self.dt_s)
 
 
-CONTROLLER_CLASSES = {"hap-iapf": HapIapf, "apf": Apf, "oapf": Oapf}
+Controller = HapIapf | Apf | Oapf
+CONTROLLER_CLASSES: dict[str, type[Controller]] = {"hap-iapf": HapIapf, "apf": Apf,
+                                                   "oapf": Oapf}
 
 
 def make_controller(sc: Scenario, rng: np.random.Generator,
-                    name: str | None = None) -> HapIapf | Apf | Oapf:
+                    name: str | None = None) -> Controller:
     return CONTROLLER_CLASSES[name or sc.fleet.controller](sc, rng)

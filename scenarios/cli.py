@@ -149,7 +149,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
         raise BadInput(str(exc)) from None
     out = Path(args.out) if args.out else path.parent
     out.mkdir(parents=True, exist_ok=True)
-    title = f"{rec.header.get('name')}: {rec.header.get('controller')}, seed {rec.header.get('seed')}"
+    h = rec.header
+    title = f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}"
     trajectory_figure(rec, out / "trajectory.png", title)
     detail_figure(rec, out / "detail.png", title)
     print(f"wrote {out}/trajectory.png, {out}/detail.png")

@@ -27,7 +27,9 @@ def spec(default: Any, doc: str, unit: str = "-", lo: float | None = None,
     meta = {"doc": doc, "unit": unit, "lo": lo, "hi": hi, "choices": choices,
             "strict_lo": strict_lo}
     if isinstance(default, (list, dict)):
-        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+        def factory(d: Any = default) -> Any:
+            return type(d)(d)
+        return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
 
 

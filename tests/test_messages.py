@@ -8,8 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from agents.messages import (Command, MessageError, Observation, Packet, TargetFix,
-                             make_packet)
+from agents.messages import Command, MessageError, Observation, Packet, TargetFix, make_packet
 
 i16 = st.integers(-30000, 30000)
 

@@ -40,8 +40,8 @@ def test_integrate_hand_values(static: Scenario) -> None:
        dt=st.floats(0.05, 2.0))
 def test_kinematic_limits_hold_for_any_command(speed: float, heading: float, ax: float,
                                                 ay: float, dt: float) -> None:
-    from tests.conftest import STATIC
     from scenarios.schema import load
+    from tests.conftest import STATIC
     fleet = load(STATIC).fleet
     vel = speed * np.array([[np.cos(heading), np.sin(heading)]])
     pos, new_v = integrate(np.zeros((1, 2)), vel, np.array([[ax, ay]]), dt, fleet)
@@ -50,7 +50,8 @@ def test_kinematic_limits_hold_for_any_command(speed: float, heading: float, ax:
     assert np.linalg.norm(pos) <= fleet.max_speed_mps * dt + 1e-9
     # the speed change is at most a_max dt unless the speed clamp acted
     old = float(np.linalg.norm(vel))
-    if fleet.min_speed_mps + 1e-6 < speed < fleet.max_speed_mps - 1e-6 and fleet.min_speed_mps < old:
+    free = fleet.min_speed_mps + 1e-6 < speed < fleet.max_speed_mps - 1e-6
+    if free and fleet.min_speed_mps < old:
         assert np.linalg.norm(new_v - vel) <= fleet.max_accel_mps2 * dt + 1e-9
 
 
