@@ -22,48 +22,72 @@ def safe_closing_speed(gap_m: float, a_max: float, dt_s: float) -> float:
 
 def govern(vx: float, vy: float, px: float, py: float, obstacles_m: np.ndarray,
            obstacle_vel_mps: np.ndarray, keep_m: float, a_max: float,
-           dt_s: float) -> tuple[float, float]:
+           dt_s: float) -> tuple[float, float, tuple[float, float] | None]:
     """Cap the closing speed towards each obstacle and slide along it.
 
     The speed taken off the approach is given to the tangent on the side the
     AUV already leans to relative to the obstacle, so a head-on approach turns
     into a sidestep rather than a standstill (a local minimum the perturbation
-    cannot leave when the force itself is not zero).
+    cannot leave when the force itself is not zero). Also returns the unit
+    normal of the most binding obstacle (None if none binds): the velocity loop
+    spends its acceleration budget on braking along it first.
     """
-    for (ox, oy), (wx, wy) in zip(obstacles_m.tolist(), obstacle_vel_mps.tolist(),
-                                  strict=True):
-        dx, dy = ox - px, oy - py
-        d = math.hypot(dx, dy)
-        if d < 1e-9:
-            continue
-        nx, ny = dx / d, dy / d
-        allowed = safe_closing_speed(d - keep_m, a_max, dt_s) + wx * nx + wy * ny
-        closing = vx * nx + vy * ny
-        if closing > allowed:
-            cut = closing - allowed
-            # Decide the side in the obstacle's frame: pass behind a mover.
-            side = 1.0 if (vx - wx) * -ny + (vy - wy) * nx >= 0 else -1.0
-            vx, vy = vx - cut * nx - side * cut * ny, vy - cut * ny + side * cut * nx
-    return vx, vy
+    worst, brake = 0.0, None
+    obs = list(zip(obstacles_m.tolist(), obstacle_vel_mps.tolist(), strict=True))
+    # Pass 1 caps and slides; pass 2 only caps, so a slide round one obstacle
+    # cannot speed the AUV towards another.
+    for slide in (True, False):
+        for (ox, oy), (wx, wy) in obs:
+            dx, dy = ox - px, oy - py
+            d = math.hypot(dx, dy)
+            if d < 1e-9:
+                continue
+            nx, ny = dx / d, dy / d
+            allowed = safe_closing_speed(d - keep_m, a_max, dt_s) + wx * nx + wy * ny
+            closing = vx * nx + vy * ny
+            if closing > allowed:
+                cut = closing - allowed
+                if cut > worst:
+                    worst, brake = cut, (nx, ny)
+                vx, vy = vx - cut * nx, vy - cut * ny
+                if slide:
+                    # Decide the side in the obstacle's frame: pass behind a mover.
+                    side = 1.0 if (vx - wx) * -ny + (vy - wy) * nx >= 0 else -1.0
+                    vx, vy = vx - side * cut * ny, vy + side * cut * nx
+    return vx, vy, brake
 
 
 def velocity_command(vx: float, vy: float, wx: float, wy: float, v_max: float,
-                     a_max: float, dt_s: float) -> tuple[float, float]:
+                     a_max: float, dt_s: float,
+                     brake: tuple[float, float] | None = None) -> tuple[float, float]:
     """Acceleration that tracks the desired velocity (vx, vy), saturated at
     V_max, from the current velocity (wx, wy), within a_max.
 
     The paper gives no force -> acceleration map (open point 5): this is a
     proportional velocity loop that reaches the desired velocity in one step
-    when a_max allows.
+    when a_max allows. Beyond a_max the command is scaled down, except that
+    with a ``brake`` direction (unit, towards an obstacle) the braking part
+    along it is kept first and the rest of the budget goes to the other part.
     """
     n = math.hypot(vx, vy)
     if n > v_max:
         vx, vy = vx * v_max / n, vy * v_max / n
     ax, ay = (vx - wx) / dt_s, (vy - wy) / dt_s
     na = math.hypot(ax, ay)
-    if na > a_max:
-        ax, ay = ax * a_max / na, ay * a_max / na
-    return ax, ay
+    if na <= a_max:
+        return ax, ay
+    if brake is not None:
+        bx, by = brake
+        an = ax * bx + ay * by
+        if an < 0:  # braking away from the obstacle: that part first
+            tx, ty = ax - an * bx, ay - an * by
+            if -an >= a_max:
+                return -a_max * bx, -a_max * by
+            rest = math.sqrt(a_max * a_max - an * an)
+            nt = math.hypot(tx, ty)
+            k = min(1.0, rest / nt) if nt > 0 else 0.0
+            return an * bx + k * tx, an * by + k * ty
+    return ax * a_max / na, ay * a_max / na
 
 
 class Brain:
@@ -76,24 +100,33 @@ class Brain:
         self.controller = make_controller(sc, rng)
         self.seq = 0
         self.keep_m = sc.world.safety_distance_m + sc.fleet.safety_margin_m
+        # What the controller used at the last step, for the record:
+        # [[neighbour id, x, y], ...] and [target x, y].
+        self.last_belief: list = []
 
     def step(self, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
         est = self.estimator
         est.update(obs, inbox)
         target_m, target_vel = est.target(obs.t_s)
+        neighbours = est.neighbours_m(obs.t_s)
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
-                        est.neighbours_m(obs.t_s), obs.obstacles_m)
+                        neighbours, obs.obstacles_m)
+        self.last_belief = [[[j, *xy] for j, xy in zip(est.neighbour_ids(),
+                                                        neighbours.tolist(), strict=True)],
+                            target_m.tolist()]
         vx, vy = self.controller.force(belief).tolist()
         f, dt = self.sc.fleet, self.sc.run.dt_s
         n = math.hypot(vx, vy)
         if n > f.max_speed_mps:
             vx, vy = vx * f.max_speed_mps / n, vy * f.max_speed_mps / n
         px, py = obs.pos_m.tolist()
+        brake = None
         if f.safety_governor and len(obs.obstacles_m):
-            vx, vy = govern(vx, vy, px, py, obs.obstacles_m, obs.obstacle_vel_mps,
-                            self.keep_m, f.max_accel_mps2, dt)
+            vx, vy, brake = govern(vx, vy, px, py, obs.obstacles_m, obs.obstacle_vel_mps,
+                                   self.keep_m, f.max_accel_mps2, dt)
         wx, wy = obs.vel_mps.tolist()
-        accel = velocity_command(vx, vy, wx, wy, f.max_speed_mps, f.max_accel_mps2, dt)
+        accel = velocity_command(vx, vy, wx, wy, f.max_speed_mps, f.max_accel_mps2, dt,
+                                 brake)
         packet = make_packet(self.agent_id, self.seq, obs.t_s, obs.pos_m, obs.vel_mps,
                              est.target_fix)
         self.seq += 1

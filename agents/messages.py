@@ -46,7 +46,8 @@ class Packet:
 
     Positions in cm, velocities in cm/s, times in ms since the run start.
     ``target_ms`` is when the reported target fix was taken (NO_TARGET if the
-    sender has none); ``target_hops`` counts relays since the fix was sensed.
+    sender has none); ``target_sigma_cm``, its quality, is the standard
+    deviation of the fix's position error per axis.
     """
 
     sender: int
@@ -57,12 +58,12 @@ class Packet:
     target_cm: tuple[int, int]
     target_vel_cmps: tuple[int, int]
     target_ms: int
-    target_hops: int
+    target_sigma_cm: int
 
     def to_wire(self) -> bytes:
         return msgpack.packb([self.sender, self.seq, self.sent_ms, *self.pos_cm,
                               *self.vel_cmps, *self.target_cm, *self.target_vel_cmps,
-                              self.target_ms, self.target_hops])
+                              self.target_ms, self.target_sigma_cm])
 
     @classmethod
     def from_wire(cls, data: bytes) -> Packet:
@@ -71,8 +72,8 @@ class Packet:
         except Exception as exc:  # msgpack raises several unrelated types
             raise MessageError(f"packet: not msgpack: {exc}") from None
         f = _ints(raw, 13, "packet")
-        if f[0] < 0 or f[1] < 0:
-            raise MessageError("packet: negative sender or sequence number")
+        if f[0] < 0 or f[1] < 0 or f[12] < 0:
+            raise MessageError("packet: negative sender, sequence number or sigma")
         return cls(f[0], f[1], f[2], (f[3], f[4]), (f[5], f[6]), (f[7], f[8]),
                    (f[9], f[10]), f[11], f[12])
 
@@ -102,24 +103,25 @@ def make_packet(sender: int, seq: int, t_s: float, pos_m: np.ndarray, vel_mps: n
     """Quantise a state report into a packet (round half to even)."""
     vals = pos_m.tolist() + vel_mps.tolist()
     if target is None:
-        tc, tv, tms, hops = (0, 0), (0, 0), NO_TARGET, 0
+        tc, tv, tms, sigma = (0, 0), (0, 0), NO_TARGET, 0
     else:
         vals += target.pos_m.tolist() + target.vel_mps.tolist()
-        tms, hops = s_to_ms(target.t_s), target.hops
+        tms, sigma = s_to_ms(target.t_s), m_to_cm(target.sigma_m)
     q = [round(v * CM_PER_M) for v in vals]
     if target is not None:
         tc, tv = (q[4], q[5]), (q[6], q[7])
-    return Packet(sender, seq, s_to_ms(t_s), (q[0], q[1]), (q[2], q[3]), tc, tv, tms, hops)
+    return Packet(sender, seq, s_to_ms(t_s), (q[0], q[1]), (q[2], q[3]), tc, tv, tms, sigma)
 
 
 @dataclass(frozen=True, slots=True)
 class TargetFix:
-    """A target position and velocity known at time ``t_s``, ``hops`` relays old."""
+    """A target position and velocity known at time ``t_s``; ``sigma_m`` is the
+    standard deviation of its position error per axis (its quality)."""
 
     pos_m: np.ndarray
     vel_mps: np.ndarray
     t_s: float
-    hops: int = 0
+    sigma_m: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,7 +144,7 @@ class Observation:
     def to_wire(self) -> bytes:
         tgt = None if self.target is None else [
             *map(float, self.target.pos_m), *map(float, self.target.vel_mps),
-            float(self.target.t_s)]
+            float(self.target.t_s), float(self.target.sigma_m)]
         return msgpack.packb([self.agent, self.tick, float(self.t_s),
                               [float(v) for v in self.pos_m], [float(v) for v in self.vel_mps],
                               self.obstacles_m.ravel().tolist(),
@@ -161,8 +163,8 @@ class Observation:
                 raise MessageError("observation: obstacle arrays differ in size")
             fix = None
             if tgt is not None:
-                ta = _finite(tgt, 5, "observation.target")
-                fix = TargetFix(ta[:2], ta[2:4], float(ta[4]))
+                ta = _finite(tgt, 6, "observation.target")
+                fix = TargetFix(ta[:2], ta[2:4], float(ta[4]), float(ta[5]))
             if isinstance(agent, bool) or not isinstance(agent, int) or not isinstance(
                     tick, int):
                 raise MessageError("observation: agent and tick must be integers")

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from channel.base import Channel
-from channel.ideal import IdealChannel
-from scenarios.schema import Scenario
+if TYPE_CHECKING:
+    import numpy as np
 
-MODELS = {"ideal": IdealChannel}
+    from channel.base import Channel
+    from scenarios.schema import Scenario
 
 
 def make_channel(sc: Scenario, rng: np.random.Generator) -> Channel:
-    return MODELS[sc.channel.model](sc.fleet.count, sc.comm_range_m, rng)
+    """The scenario's channel model (imported here: channel.physics stays light)."""
+    from channel.acoustic import AcousticChannel
+    from channel.ideal import IdealChannel
+
+    models: dict[str, type[Channel]] = {"ideal": IdealChannel, "acoustic": AcousticChannel}
+    return models[sc.channel.model](sc.fleet.count, sc.channel, sc.comm_range_m, rng,
+                                    sc.run.dt_s)

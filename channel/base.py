@@ -1,17 +1,42 @@
-"""The channel interface: who receives a packet, when, and whether it survives."""
+"""The channel: who receives a packet, when, and whether it survives.
+
+Shared by every model: the MAC (when each packet goes on the air), the
+impairments (fixed loss, extra delay, jitter), the pending receptions and the
+inboxes. A model decides the physics of one reception (``_receptions`` and
+``_decide``).
+
+Timing in the lockstep clock: ``transmit(t_k, ...)`` takes the outboxes of tick
+k; a packet starts at or after t_k. ``deliver(t_k)`` first settles the fate of
+every reception that ended by t_k, then hands out the packets that arrive
+by t_k, per receiver, sorted by (arrival time, sender id). A reception ending
+by t_k can only overlap transmissions that started before t_k, and those were
+all handed in by then, so settling it is exact. A packet sent at t_k is
+delivered at t_{k+1} at the earliest, since tick k's inboxes closed before the
+agents spoke.
+"""
 
 from __future__ import annotations
 
 import heapq
-from typing import NamedTuple
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from agents.messages import Packet
 
+if TYPE_CHECKING:
+    from scenarios.schema import ChannelConfig
+
 DELIVERED = "delivered"
 LOST_RANGE = "lost_range"
-OUTCOMES = (DELIVERED, LOST_RANGE)
+LOST_SNR = "lost_snr"
+LOST_COLLISION = "lost_collision"
+LOST_HALF_DUPLEX = "lost_half_duplex"
+LOST_IMPAIRMENT = "lost_impairment"
+OUTCOMES = (DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX,
+            LOST_IMPAIRMENT)
 
 
 class Fate(NamedTuple):
@@ -21,50 +46,193 @@ class Fate(NamedTuple):
     seq: int
     receiver: int
     outcome: str
-    sent_s: float
-    arrival_s: float | None  # end of reception, None if lost
+    created_s: float         # when the sender made the packet (its state time)
+    arrival_s: float | None  # when it reached the inbox, None if lost
+
+
+@dataclass
+class Transmission:
+    """One packet on the air."""
+
+    packet: Packet
+    start_s: float
+    airtime_s: float
+    tx_pos_m: np.ndarray        # sender position
+    rx_pos_m: np.ndarray        # (n, 2) every AUV's position, at hand-in time
+    receivers: list[int]
+    # per receiver: (start, end) of the reception, filled by the model
+    windows: dict[int, tuple[float, float]] = field(default_factory=dict)
+    levels_db: dict[int, float] = field(default_factory=dict)
+    launched: bool = False
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.airtime_s
+
+
+class TxRecord(NamedTuple):
+    """A packet put on the air (for the record and the 'sent' count)."""
+
+    sender: int
+    seq: int
+    start_s: float
+    airtime_s: float
+    size_bytes: int
 
 
 class Channel:
-    """Base class: keeps the pending receptions and hands out inboxes.
+    """Base class of every channel model."""
 
-    Subclasses decide each packet's fate in ``_fates``. ``transmit`` is called
-    once per tick with every outbox of that tick; ``deliver(t)`` returns, per
-    receiver, the packets whose reception completed by ``t`` and were not yet
-    delivered, sorted by (arrival time, sender id). A packet sent at t_k is
-    therefore delivered at t_{k+1} at the earliest: tick k's inboxes were
-    closed before the agents spoke.
-    """
-
-    def __init__(self, n: int, range_m: float, rng: np.random.Generator) -> None:
+    def __init__(self, n: int, cfg: ChannelConfig, range_m: float,
+                 rng: np.random.Generator, dt_s: float) -> None:
         self.n = n
+        self.cfg = cfg
         self.range_m = range_m
         self.rng = rng
-        self._pending: list[tuple[float, int, int, int, Packet]] = []
+        self.dt_s = dt_s
+        self._queued: dict[int, Transmission] = {}    # MAC queue: one per sender
+        self._air: list[Transmission] = []            # started or scheduled
+        self._unsettled: list[tuple[float, int, int, int, Transmission]] = []
+        self._arrivals: list[tuple[float, int, int, int, Packet]] = []
+        self._fates: list[Fate] = []
+        self.sent: list[TxRecord] = []      # since the last deliver()
+        self.mac_dropped: list[tuple[int, int]] = []
 
-    def _fates(self, t_s: float, packets: list[Packet], positions_m: np.ndarray,
-               active: np.ndarray) -> list[Fate]:
+    # -- model hooks --------------------------------------------------------
+    def airtime(self, packet: Packet) -> float:
+        return 0.0
+
+    def _receptions(self, tx: Transmission) -> None:
+        """Fill tx.windows (and levels) for each receiver; out of range: none."""
         raise NotImplementedError
 
+    def _decide(self, tx: Transmission, r: int) -> str:
+        """The physical outcome of reception of ``tx`` at ``r`` (model)."""
+        return DELIVERED
+
+    # -- MAC ----------------------------------------------------------------
+    def _slot_start(self, sender: int, t_s: float) -> float:
+        cfg = self.cfg
+        frame = self.n * cfg.tdma_slot_s
+        offset = sender * cfg.tdma_slot_s
+        m = math.ceil((t_s - offset) / frame - 1e-12)
+        return m * frame + offset
+
     def transmit(self, t_s: float, packets: list[Packet], positions_m: np.ndarray,
-                 active: np.ndarray | None = None) -> list[Fate]:
-        """Schedule the packets sent at ``t_s`` from the true positions."""
+                 active: np.ndarray | None = None) -> None:
+        """Hand the outboxes of the tick at ``t_s`` to the MAC."""
         if active is None:
             active = np.ones(self.n, dtype=bool)
-        packets = sorted(packets, key=lambda p: (p.sender, p.seq))
-        fates = self._fates(t_s, packets, positions_m, active)
-        by_key = {(p.sender, p.seq): p for p in packets}
-        for f in fates:
-            if f.outcome == DELIVERED:
-                assert f.arrival_s is not None
-                heapq.heappush(self._pending, (f.arrival_s, f.sender, f.seq, f.receiver,
-                                               by_key[(f.sender, f.seq)]))
-        return fates
+        receivers_all = [r for r in range(self.n) if active[r]]
+        for p in sorted(packets, key=lambda p: (p.sender, p.seq)):
+            mac = self.cfg.mac
+            if mac == "every_tick":
+                start = t_s
+            elif mac == "aloha":
+                go = self.rng.random() < self.cfg.aloha_probability
+                offset = self.rng.random() * self.dt_s
+                if not go:
+                    self.mac_dropped.append((p.sender, p.seq))
+                    continue
+                start = t_s + offset
+            else:  # tdma: the next own slot; a fresher packet replaces a queued one
+                start = self._slot_start(p.sender, t_s)
+                old = self._queued.get(p.sender)
+                if old is not None and not old.launched:
+                    self._air.remove(old)
+                    self.mac_dropped.append((old.packet.sender, old.packet.seq))
+                elif old is not None and old.start_s >= start - 1e-9:
+                    # that slot is taken already: the next frame's
+                    start = self._slot_start(p.sender, old.start_s + 1e-6)
+            tx = Transmission(p, start, self.airtime(p), positions_m[p.sender].copy(),
+                              positions_m.copy(),
+                              [r for r in receivers_all if r != p.sender])
+            self._queued[p.sender] = tx
+            self._air.append(tx)
 
-    def deliver(self, t_s: float) -> list[list[Packet]]:
+    # -- settling and delivery ---------------------------------------------
+    def _launch(self, t_s: float) -> None:
+        """Transmissions that have started by t_s get their receptions."""
+        for tx in self._air:
+            if tx.launched or tx.start_s > t_s + 1e-9:
+                continue
+            tx.launched = True
+            self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
+                                      tx.airtime_s, tx.packet.size_bytes))
+            self._receptions(tx)
+            created = tx.packet.sent_s
+            for r in tx.receivers:
+                if r in tx.windows:
+                    end = tx.windows[r][1]
+                    heapq.heappush(self._unsettled, (end, tx.packet.sender, tx.packet.seq,
+                                                     r, tx))
+                else:
+                    self._fates.append(Fate(tx.packet.sender, tx.packet.seq, r, LOST_RANGE,
+                                            created, None))
+
+    def deliver(self, t_s: float) -> tuple[list[list[Packet]], list[Fate]]:
+        """Inboxes for the tick at ``t_s`` and the fates settled since the last call."""
+        self._launch(t_s)
+        cfg = self.cfg
+        while self._unsettled and self._unsettled[0][0] <= t_s + 1e-9:
+            end, _, _, r, tx = heapq.heappop(self._unsettled)
+            p = tx.packet
+            outcome = self._decide(tx, r)
+            if outcome == DELIVERED and cfg.loss_probability > 0:
+                if self.rng.random() < cfg.loss_probability:
+                    outcome = LOST_IMPAIRMENT
+            if outcome != DELIVERED:
+                self._fates.append(Fate(p.sender, p.seq, r, outcome, p.sent_s, None))
+                continue
+            arrival = end + cfg.extra_delay_s
+            if cfg.jitter_s > 0:
+                arrival += self.rng.random() * cfg.jitter_s
+            self._fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, arrival))
+            heapq.heappush(self._arrivals, (arrival, p.sender, p.seq, r, p))
         inboxes: list[list[Packet]] = [[] for _ in range(self.n)]
-        pend = self._pending
-        while pend and pend[0][0] <= t_s + 1e-9:
-            _, _, _, receiver, packet = heapq.heappop(pend)
-            inboxes[receiver].append(packet)
-        return inboxes
+        while self._arrivals and self._arrivals[0][0] <= t_s + 1e-9:
+            _, _, _, r, packet = heapq.heappop(self._arrivals)
+            inboxes[r].append(packet)
+        self._prune(t_s)
+        fates, self._fates = self._fates, []
+        return inboxes, fates
+
+    def take_sent(self) -> tuple[list[TxRecord], list[tuple[int, int]]]:
+        """Packets put on the air and packets the MAC dropped, since the last call."""
+        sent, dropped = self.sent, self.mac_dropped
+        self.sent, self.mac_dropped = [], []
+        return sent, dropped
+
+    def _prune(self, t_s: float) -> None:
+        """Forget transmissions that can no longer overlap an unsettled reception.
+
+        An unsettled reception ends at or after ``horizon`` and lasts at most
+        the longest airtime, so anything over well before that is history.
+        """
+        if not self._air:
+            return
+        horizon = min((u[0] for u in self._unsettled), default=t_s)
+        longest = max(tx.airtime_s for tx in self._air)
+        cutoff = horizon - 2 * longest - 10.0
+        self._air = [tx for tx in self._air if not tx.launched or max(
+            (w[1] for w in tx.windows.values()), default=tx.end_s) > cutoff
+            or tx.end_s > cutoff]
+
+    def overlapping(self, r: int, start: float, end: float,
+                    exclude: Transmission) -> list[Transmission]:
+        """Launched transmissions whose reception at r overlaps [start, end)."""
+        out = []
+        for tx in self._air:
+            if tx is exclude or r not in tx.windows:
+                continue
+            a, b = tx.windows[r]
+            if a < end and start < b:
+                out.append(tx)
+        return out
+
+    def transmitting(self, r: int, start: float, end: float) -> bool:
+        """Whether AUV r has a transmission on the air during [start, end)."""
+        for tx in self._air:
+            if tx.packet.sender == r and tx.start_s < end and start < tx.end_s:
+                return True
+        return False

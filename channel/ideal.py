@@ -1,26 +1,19 @@
-"""The paper's channel (assumption 3): every AUV within L hears at once, intact."""
+"""The paper's channel (assumption 3): every AUV within range hears at once, intact.
+
+Impairments (fixed loss, extra delay, jitter) and the MAC still apply if the
+scenario asks for them.
+"""
 
 from __future__ import annotations
 
-import numpy as np
 
-from agents.messages import Packet
-from channel.base import DELIVERED, LOST_RANGE, Channel, Fate
+from channel.base import Channel, Transmission
 
 
 class IdealChannel(Channel):
-    def _fates(self, t_s: float, packets: list[Packet], positions_m: np.ndarray,
-               active: np.ndarray) -> list[Fate]:
-        fates = []
-        diff = positions_m[:, None, :] - positions_m[None, :, :]
-        in_range = (diff * diff).sum(axis=2) <= self.range_m ** 2
-        for p in packets:
-            row = in_range[p.sender]
-            for r in range(self.n):
-                if r == p.sender or not active[r]:
-                    continue
-                if row[r]:
-                    fates.append(Fate(p.sender, p.seq, r, DELIVERED, t_s, t_s))
-                else:
-                    fates.append(Fate(p.sender, p.seq, r, LOST_RANGE, t_s, None))
-        return fates
+    def _receptions(self, tx: Transmission) -> None:
+        sx, sy = tx.tx_pos_m.tolist()
+        r2 = self.range_m ** 2
+        for r, (x, y) in zip(tx.receivers, tx.rx_pos_m[tx.receivers].tolist(), strict=True):
+            if (x - sx) ** 2 + (y - sy) ** 2 <= r2:
+                tx.windows[r] = (tx.start_s, tx.start_s)

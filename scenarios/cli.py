@@ -132,7 +132,17 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_keys(args: argparse.Namespace) -> int:
     from scenarios.schema import keys_markdown
 
-    print(keys_markdown())
+    table = keys_markdown()
+    if not args.write:
+        print(table)
+        return EXIT_OK
+    path = Path(args.write)
+    if not path.is_file():
+        raise BadInput(f"{path}: file not found")
+    text = path.read_text(encoding="utf-8")
+    head = text.split("| key | unit | default | meaning |")[0]
+    path.write_text(head + table + "\n", encoding="utf-8")
+    print(f"wrote {path}")
     return EXIT_OK
 
 
@@ -190,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=cmd_validate)
 
     k = sub.add_parser("keys", help="print every scenario key as a markdown table")
+    k.add_argument("--write", metavar="FILE", help="replace the key table at the end of "
+                   "FILE (docs/scenarios.md) instead of printing it")
     k.set_defaults(func=cmd_keys)
 
     pl = sub.add_parser("plot", help="draw the figures of a run record")

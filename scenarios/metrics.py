@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.record import Record
+from scenarios.record import OUTCOME_CODES, OUTCOME_NAMES, Record
 from scenarios.schema import Scenario
 from world.task import formation
 
@@ -45,6 +45,39 @@ def centroid_step(pos_m: np.ndarray, target_m: np.ndarray, tol_m: float) -> int 
     return int(hits[0]) if len(hits) else None
 
 
+def channel_metrics(rec: Record) -> dict[str, Any]:
+    """Packets on the air, and the fate of each (packet, receiver) pair."""
+    counts = dict.fromkeys(OUTCOME_CODES, 0)
+    latency = []
+    for t in rec.ticks:
+        for f in t["fates"]:
+            name = OUTCOME_NAMES[f[3]]
+            counts[name] += 1
+            if name == "delivered":
+                latency.append(f[5] - f[4])
+    return {"sent": sum(len(t["sent"]) for t in rec.ticks),
+            "mac_dropped": sum(len(t["mac_dropped"]) for t in rec.ticks),
+            **counts,
+            "latency_s": {"mean": float(np.mean(latency)) if latency else None,
+                          "max": float(np.max(latency)) if latency else None}}
+
+
+def estimation_metrics(rec: Record) -> dict[str, Any]:
+    """RMS error of what the controllers used against the truth at the same tick."""
+    nb_sq, tg_sq = [], []
+    for t in rec.ticks:
+        if not t["beliefs"]:
+            continue
+        pos = np.asarray(t["pos"], dtype=float).reshape(-1, 2)
+        tgt = np.asarray(t["target"], dtype=float)
+        for neighbours, target in t["beliefs"]:
+            for j, x, y in neighbours:
+                nb_sq.append((x - pos[j][0]) ** 2 + (y - pos[j][1]) ** 2)
+            tg_sq.append((target[0] - tgt[0]) ** 2 + (target[1] - tgt[1]) ** 2)
+    return {"neighbour_rmse_m": float(np.sqrt(np.mean(nb_sq))) if nb_sq else None,
+            "target_rmse_m": float(np.sqrt(np.mean(tg_sq))) if tg_sq else None}
+
+
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
                     compute_time_s: float) -> dict[str, Any]:
     pos, vel = rec.positions, rec.velocities
@@ -72,5 +105,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),
         "live_auvs": int(live.sum()),
+        "channel": channel_metrics(rec),
+        "estimation": estimation_metrics(rec),
         "events": [e for t in rec.ticks for e in t["events"]],
     }

@@ -26,15 +26,26 @@ def _flat(a: np.ndarray) -> list[float]:
 def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
                target_m: np.ndarray, target_vel_mps: np.ndarray, obstacles_m: np.ndarray,
                accel_mps2: np.ndarray | None, fates: list[Any], active: np.ndarray,
-               events: list[Any] | None = None) -> dict[str, Any]:
-    """One tick of truth, commands and packet fates, as plain msgpack types."""
+               events: list[Any] | None = None, sent: list[Any] | None = None,
+               mac_dropped: list[Any] | None = None,
+               beliefs: list[Any] | None = None) -> dict[str, Any]:
+    """One tick of truth, commands, channel activity and beliefs, as msgpack types.
+
+    ``fates`` [sender, seq, receiver, outcome code, created s, arrival s or None]
+    are those settled at this tick; ``sent`` [sender, seq, start s, airtime s,
+    bytes] the packets that went on the air; ``beliefs`` per AUV [[neighbour
+    id, x, y]..., [target x, y]] what its controller used.
+    """
     return {
         "tick": tick, "t": float(t_s), "pos": _flat(pos_m), "vel": _flat(vel_mps),
         "target": _flat(target_m), "target_vel": _flat(target_vel_mps),
         "obstacles": _flat(obstacles_m),
         "accel": None if accel_mps2 is None else _flat(accel_mps2),
-        "fates": [[f.sender, f.seq, f.receiver, OUTCOME_CODES[f.outcome],
+        "fates": [[f.sender, f.seq, f.receiver, OUTCOME_CODES[f.outcome], f.created_s,
                    f.arrival_s] for f in fates],
+        "sent": [list(x) for x in sent or []],
+        "mac_dropped": [list(x) for x in mac_dropped or []],
+        "beliefs": beliefs or [],
         "active": [bool(a) for a in active],
         "events": list(events or []),
     }

@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 
 from agents.brain import Brain
+from agents.estimation import ESTIMATORS
+from agents.messages import Observation, Packet
 from channel import make_channel
 from scenarios.metrics import episode_metrics
 from scenarios.record import Record, tick_entry
@@ -52,12 +54,44 @@ class Stopper:
         return tick >= self.end_tick
 
 
-def run_episode(sc: Scenario) -> Episode:
-    """Run one episode in this process and return its record and metrics."""
+class ShadowScore:
+    """Estimators run beside the live one on the same observations and inboxes,
+    scored against the truth like the live one (for ablations: 'kalman' vs
+    'last' on the very same packets)."""
+
+    def __init__(self, sc: Scenario, names: tuple[str, ...]) -> None:
+        self.est = {name: [ESTIMATORS[name](i, sc) for i in range(sc.fleet.count)]
+                    for name in names}
+        self.sq: dict[str, list[float]] = {name: [] for name in names}
+        self.tsq: dict[str, list[float]] = {name: [] for name in names}
+
+    def step(self, i: int, obs: Observation, inbox: list[Packet], truth_m: np.ndarray,
+             target_m: np.ndarray) -> None:
+        for name, ests in self.est.items():
+            e = ests[i]
+            e.update(obs, inbox)
+            for j, xy in zip(e.neighbour_ids(), e.neighbours_m(obs.t_s), strict=True):
+                self.sq[name].append(float(((xy - truth_m[j]) ** 2).sum()))
+            self.tsq[name].append(float(((e.target(obs.t_s)[0] - target_m) ** 2).sum()))
+
+    def metrics(self) -> dict[str, dict[str, float | None]]:
+        def rms(v: list[float]) -> float | None:
+            return float(np.sqrt(np.mean(v))) if v else None
+        return {name: {"neighbour_rmse_m": rms(self.sq[name]),
+                       "target_rmse_m": rms(self.tsq[name])} for name in self.est}
+
+
+def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> Episode:
+    """Run one episode in this process and return its record and metrics.
+
+    ``shadows`` names estimators to score beside the live one (metrics key
+    ``estimation_shadow``); they do not steer anything.
+    """
     seed = sc.run.seed
     world = World(sc, stream(seed, ROLE_WORLD))
     channel = make_channel(sc, stream(seed, ROLE_CHANNEL))
     brains = [Brain(i, sc, stream(seed, ROLE_AGENT, i)) for i in range(sc.fleet.count)]
+    shadow = ShadowScore(sc, shadows) if shadows else None
     rec = Record(record_header(sc))
     stopper = Stopper(sc)
     active = np.ones(sc.fleet.count, dtype=bool)
@@ -66,7 +100,7 @@ def run_episode(sc: Scenario) -> Episode:
         s = world.state
         if stopper.check(s.tick, s.pos_m, s.target_m):
             break
-        inboxes = channel.deliver(s.t_s)
+        inboxes, fates = channel.deliver(s.t_s)
         accel = np.zeros((sc.fleet.count, 2))
         packets = []
         observations = world.observe_all()
@@ -75,13 +109,21 @@ def run_episode(sc: Scenario) -> Episode:
             t0 = time.perf_counter()
             cmd, out = brain.step(obs, inboxes[i])
             compute_s += time.perf_counter() - t0
+            if shadow is not None:
+                shadow.step(i, obs, inboxes[i], s.pos_m, s.target_m)
             accel[i] = cmd.accel_mps2
             packets.extend(out)
-        fates = channel.transmit(s.t_s, packets, s.pos_m, active)
+        channel.transmit(s.t_s, packets, s.pos_m, active)
+        sent, dropped = channel.take_sent()
         rec.ticks.append(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m,
-                                    s.target_vel_mps, s.obstacles_m, accel, fates, active))
+                                    s.target_vel_mps, s.obstacles_m, accel, fates, active,
+                                    sent=sent, mac_dropped=dropped,
+                                    beliefs=[b.last_belief for b in brains]))
         world.step(accel)
     s = world.state
     rec.ticks.append(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m,
                                 s.target_vel_mps, s.obstacles_m, None, [], active))
-    return Episode(rec, episode_metrics(sc, rec, stopper.completion_step, compute_s))
+    metrics = episode_metrics(sc, rec, stopper.completion_step, compute_s)
+    if shadow is not None:
+        metrics["estimation_shadow"] = shadow.metrics()
+    return Episode(rec, metrics)

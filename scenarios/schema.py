@@ -12,6 +12,8 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
+
+from channel.physics import F_MAX_KHZ, F_MIN_KHZ
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +55,8 @@ class FleetConfig:
     controller: str = spec("hap-iapf", "Controller of every AUV.", choices=CONTROLLERS)
     estimator: str = spec("dead-reckoning", "Neighbour and target estimator: 'last' "
                           "(last report as is), 'dead-reckoning' (moved on at its "
-                          "reported velocity).", choices=("last", "dead-reckoning"))
+                          "reported velocity), 'kalman' (filterpy tracks).",
+                          choices=("last", "dead-reckoning", "kalman"))
     start_center_m: list[float] = spec([0.0, 0.0], "Centre of the start grid.", "m")
     start_spacing_m: float = spec(4.0, "Spacing of the start grid (4 columns).", "m",
                                   lo=0.0, strict_lo=True)
@@ -113,6 +116,31 @@ class WorldConfig:
                                    "eq. (1), uniform in a disc.", "m/s^2", lo=0.0)
     safety_distance_m: float = spec(3.0, "Safety distance from an obstacle centre.",
                                     "m", lo=0.0)
+    nav_position_std_m: float = spec(0.0, "Navigation noise on an AUV's own position "
+                                     "(per axis).", "m", lo=0.0)
+    nav_velocity_std_mps: float = spec(0.0, "Navigation noise on an AUV's own velocity "
+                                       "(per axis).", "m/s", lo=0.0)
+    target_position_std_m: float = spec(0.0, "Detection noise on the target's position.",
+                                        "m", lo=0.0)
+    target_velocity_std_mps: float = spec(0.0, "Detection noise on the target's "
+                                          "velocity.", "m/s", lo=0.0)
+    obstacle_position_std_m: float = spec(0.0, "Detection noise on obstacle centres.",
+                                          "m", lo=0.0)
+    target_range_m: float = spec(0.0, "Target detection range; 0 means L.", "m", lo=0.0)
+    obstacle_range_m: float = spec(0.0, "Obstacle detection range; 0 means L.", "m",
+                                   lo=0.0)
+
+
+@dataclass(frozen=True)
+class EstimationConfig:
+    neighbour_accel_std_mps2: float = spec(0.75, "Kalman process noise of neighbour "
+                                           "tracks (white acceleration).", "m/s^2",
+                                           lo=0.0, strict_lo=True)
+    target_accel_std_mps2: float = spec(0.75, "Kalman process noise of the target "
+                                        "track.", "m/s^2", lo=0.0, strict_lo=True)
+    prior_position_std_m: float = spec(10.0, "Standard deviation of the a-priori "
+                                       "target position (the track's start).", "m",
+                                       lo=0.0, strict_lo=True)
 
 
 @dataclass(frozen=True)
@@ -184,11 +212,71 @@ class ControllerConfig:
     oapf: OapfConfig = field(default_factory=OapfConfig)
 
 
+# Modem presets: approximations of public modem classes. Figures marked
+# "assumed" are not published with the modem; see docs/channel.md.
+CHANNEL_PRESETS: dict[str, dict[str, Any]] = {
+    # Newcastle nanomodem V3: 24-32 kHz, ~168 dB re 1 uPa @ 1 m, 640 bit/s raw,
+    # BPSK-based keying, messages up to 64 B, > 2 km. Preamble assumed.
+    "nanomodem-v3": {"carrier_khz": 28.0, "bandwidth_hz": 8000.0, "bitrate_bps": 640.0,
+                     "source_level_db": 168.0, "modulation": "bpsk", "preamble_s": 0.1,
+                     "frame_bytes": 64},
+    # WHOI Micro-Modem, PSK: 5 kHz band, burst ~5000 bit/s, ~0.3 s probe and null
+    # before the packet. Band centre, modulation order and source level assumed.
+    "micromodem-psk": {"carrier_khz": 25.0, "bandwidth_hz": 5000.0, "bitrate_bps": 5000.0,
+                       "source_level_db": 185.0, "modulation": "qpsk", "preamble_s": 0.3,
+                       "frame_bytes": 64},
+    # WHOI Micro-Modem, FH-FSK: 4 kHz band, 80 bit/s. Band centre and source
+    # level assumed.
+    "micromodem-fsk": {"carrier_khz": 25.0, "bandwidth_hz": 4000.0, "bitrate_bps": 80.0,
+                       "source_level_db": 185.0, "modulation": "bfsk", "preamble_s": 0.3,
+                       "frame_bytes": 64},
+}
+
+
 @dataclass(frozen=True)
 class ChannelConfig:
-    model: str = spec("ideal", "Channel model.", choices=("ideal",))
-    range_m: float = spec(0.0, "Communication range; 0 means the fleet's sensing "
-                          "range L (paper assumption 3).", "m", lo=0.0)
+    model: str = spec("ideal", "Channel model: 'ideal' (paper assumption 3) or "
+                      "'acoustic' (delay, airtime, link budget, collisions).",
+                      choices=("ideal", "acoustic"))
+    preset: str = spec("", "Modem preset giving defaults for the modem keys "
+                       "(explicit keys win): " + ", ".join(CHANNEL_PRESETS) + ".",
+                       choices=("", *CHANNEL_PRESETS))
+    range_m: float = spec(0.0, "Hard range limit; 0 means the fleet's sensing range L "
+                          "for 'ideal' and none (the link budget decides) for "
+                          "'acoustic'.", "m", lo=0.0)
+    mac: str = spec("every_tick", "Medium access: 'every_tick' (every AUV sends at "
+                    "each tick), 'tdma' (own slot in a frame of n slots), 'aloha' "
+                    "(send with a probability, at a random instant of the tick).",
+                    choices=("every_tick", "tdma", "aloha"))
+    tdma_slot_s: float = spec(0.0, "TDMA slot length; 0 means the airtime of a full "
+                              "frame plus the guard time.", "s", lo=0.0)
+    tdma_guard_s: float = spec(0.1, "TDMA guard time (covers propagation delay).", "s",
+                               lo=0.0)
+    aloha_probability: float = spec(0.5, "ALOHA: probability of sending a tick's "
+                                    "packet.", lo=0.0, hi=1.0)
+    loss_probability: float = spec(0.0, "Impairment: a delivered packet is then lost "
+                                   "with this probability.", lo=0.0, hi=1.0)
+    extra_delay_s: float = spec(0.0, "Impairment: added to every arrival.", "s", lo=0.0)
+    jitter_s: float = spec(0.0, "Impairment: uniform [0, jitter] added to every "
+                           "arrival.", "s", lo=0.0)
+    frame_bytes: int = spec(64, "Largest frame the modem carries.", "bytes", lo=16)
+    carrier_khz: float = spec(28.0, "Carrier frequency.", "kHz", lo=0.0, strict_lo=True)
+    bandwidth_hz: float = spec(8000.0, "Signal bandwidth B.", "Hz", lo=0.0, strict_lo=True)
+    bitrate_bps: float = spec(640.0, "Bit rate R.", "bit/s", lo=0.0, strict_lo=True)
+    source_level_db: float = spec(168.0, "Source level SL.", "dB re 1 uPa @ 1 m")
+    modulation: str = spec("bpsk", "Modulation for the BER formula.",
+                           choices=("bpsk", "qpsk", "bfsk"))
+    preamble_s: float = spec(0.1, "Preamble before the data bits.", "s", lo=0.0)
+    spreading: float = spec(1.5, "Spreading factor k (1 cylindrical, 1.5 practical, "
+                            "2 spherical).", lo=1.0, hi=2.0)
+    shipping: float = spec(0.5, "Shipping activity s of the noise model.", lo=0.0, hi=1.0)
+    wind_mps: float = spec(5.0, "Wind speed of the noise model.", "m/s", lo=0.0)
+    sound_speed_mps: float = spec(1500.0, "Sound speed; 0 means Mackenzie (1981) from "
+                                  "temperature, salinity and depth.", "m/s", lo=0.0)
+    temperature_c: float = spec(10.0, "Water temperature (Mackenzie).", "degC",
+                                lo=-2.0, hi=30.0)
+    salinity_ppt: float = spec(35.0, "Salinity (Mackenzie).", "ppt", lo=25.0, hi=40.0)
+    depth_m: float = spec(20.0, "Depth (Mackenzie).", "m", lo=0.0, hi=8000.0)
 
 
 @dataclass(frozen=True)
@@ -205,6 +293,7 @@ class Scenario:
     obstacles: list[ObstacleConfig] = field(default_factory=list)
     world: WorldConfig = field(default_factory=WorldConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
@@ -212,7 +301,10 @@ class Scenario:
 
     @property
     def comm_range_m(self) -> float:
-        return self.channel.range_m or self.fleet.sensing_range_m
+        """The channel's hard range limit (inf: none)."""
+        if self.channel.range_m > 0:
+            return self.channel.range_m
+        return self.fleet.sensing_range_m if self.channel.model == "ideal" else math.inf
 
 
 # TOML spelling of sections whose Python name differs.
@@ -330,6 +422,20 @@ def _validate(sc: Scenario) -> None:
             not 0 < s <= 1 for s in sc.controller.oapf.step_fractions):
         raise _fail(src, "controller.oapf.step_fractions",
                     f"expected fractions in (0, 1], got {sc.controller.oapf.step_fractions!r}")
+    ch = sc.channel
+    if not F_MIN_KHZ <= ch.carrier_khz <= F_MAX_KHZ:
+        raise _fail(src, "channel.carrier_khz",
+                    f"{ch.carrier_khz:g} kHz is outside the range of the absorption and "
+                    f"noise formulas ({F_MIN_KHZ:g}-{F_MAX_KHZ:g} kHz)")
+    if ch.mac == "tdma" and ch.tdma_slot_s > 0:
+        need = frame_airtime_s(ch)
+        if ch.tdma_slot_s < need:
+            raise _fail(src, "channel.tdma_slot_s",
+                        f"{ch.tdma_slot_s:g} s is shorter than the airtime of a "
+                        f"{ch.frame_bytes}-byte frame ({need:.3f} s)")
+    if ch.mac == "tdma" and ch.tdma_slot_s == 0 and ch.model == "ideal" and \
+            ch.tdma_guard_s == 0:
+        raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard")
     # A start inside an obstacle is a scenario error, not a collision to record.
     from world.layout import start_positions  # local: schema stays importable alone
     starts = start_positions(f, rng=None)
@@ -373,10 +479,40 @@ def from_dict(data: dict, source: str = "<dict>",
     for text in overrides:
         path, value = parse_override(text)
         _apply(data, path, value, text)
+    _apply_preset(data, source)
     sc = _build(source, "", data, Scenario)
     sc = dataclasses.replace(sc, source=source)
     _validate(sc)
-    return sc
+    return _resolve_slot(sc)
+
+
+def _apply_preset(data: dict, source: str) -> None:
+    """Put a channel preset's values under the keys the file leaves out."""
+    ch = data.get("channel")
+    if not isinstance(ch, dict) or not ch.get("preset"):
+        return
+    name = ch["preset"]
+    if not isinstance(name, str) or name not in CHANNEL_PRESETS:
+        near = difflib.get_close_matches(str(name), list(CHANNEL_PRESETS), n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise _fail(source, "channel.preset",
+                    f"{name!r} is not one of {', '.join(CHANNEL_PRESETS)}{hint}")
+    data["channel"] = {**CHANNEL_PRESETS[name], **ch}
+
+
+def frame_airtime_s(ch: ChannelConfig) -> float:
+    """Airtime of a full frame; zero on the ideal channel."""
+    if ch.model == "ideal":
+        return 0.0
+    return ch.preamble_s + 8 * ch.frame_bytes / ch.bitrate_bps
+
+
+def _resolve_slot(sc: Scenario) -> Scenario:
+    ch = sc.channel
+    if ch.mac != "tdma" or ch.tdma_slot_s > 0:
+        return sc
+    slot = frame_airtime_s(ch) + ch.tdma_guard_s
+    return dataclasses.replace(sc, channel=dataclasses.replace(ch, tdma_slot_s=slot))
 
 
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:

@@ -142,7 +142,17 @@ def test_safe_closing_speed_hand_value() -> None:
 
 
 def test_governor_turns_head_on_approach_into_slide() -> None:
-    v = govern(3.0, 0.0, 0.0, 0.0, np.array([[5.0, 0.0]]), np.zeros((1, 2)),
-               keep_m=3.5, a_max=1.5, dt_s=1.0)
-    assert v[0] == pytest.approx(safe_closing_speed(1.5, 1.5, 1.0))
-    assert abs(v[1]) > 1.0  # the speed taken off goes sideways
+    vx, vy, brake = govern(3.0, 0.0, 0.0, 0.0, np.array([[5.0, 0.0]]), np.zeros((1, 2)),
+                           keep_m=3.5, a_max=1.5, dt_s=1.0)
+    assert vx == pytest.approx(safe_closing_speed(1.5, 1.5, 1.0))
+    assert abs(vy) > 1.0  # the speed taken off goes sideways
+    assert brake == (1.0, 0.0)
+
+
+def test_velocity_loop_brakes_first() -> None:
+    from agents.brain import velocity_command
+    # moving at (2, 0) towards an obstacle on +x; desired (0, 3): braking comes first
+    ax, ay = velocity_command(0.0, 3.0, 2.0, 0.0, 3.0, 1.5, 1.0, brake=(1.0, 0.0))
+    assert ax == pytest.approx(-1.5) and ay == pytest.approx(0.0)
+    ax, ay = velocity_command(0.0, 3.0, 1.0, 0.0, 3.0, 1.5, 1.0, brake=(1.0, 0.0))
+    assert ax == pytest.approx(-1.0) and math.hypot(ax, ay) == pytest.approx(1.5)

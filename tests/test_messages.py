@@ -15,20 +15,20 @@ i16 = st.integers(-30000, 30000)
 
 @given(sender=st.integers(0, 255), seq=st.integers(0, 2**20), t=st.integers(0, 10**7),
        p=st.tuples(i16, i16), v=st.tuples(i16, i16), tp=st.tuples(i16, i16),
-       tv=st.tuples(i16, i16), tms=st.integers(-1, 10**7), hops=st.integers(0, 100))
-def test_packet_round_trip(sender, seq, t, p, v, tp, tv, tms, hops) -> None:
-    pk = Packet(sender, seq, t, p, v, tp, tv, tms, hops)
+       tv=st.tuples(i16, i16), tms=st.integers(-1, 10**7), sigma=st.integers(0, 100000))
+def test_packet_round_trip(sender, seq, t, p, v, tp, tv, tms, sigma) -> None:
+    pk = Packet(sender, seq, t, p, v, tp, tv, tms, sigma)
     assert Packet.from_wire(pk.to_wire()) == pk
 
 
 def test_default_state_packet_fits_64_bytes() -> None:
-    fix = TargetFix(np.array([112.34, 98.76]), np.array([1.2, -0.9]), 63.0, 2)
+    fix = TargetFix(np.array([112.34, 98.76]), np.array([1.2, -0.9]), 63.0, 0.35)
     pk = make_packet(7, 99, 64.0, np.array([103.21, 91.05]), np.array([2.91, -0.44]), fix)
     # 13 msgpack integers: a 100-step mission over a 300 m field
     assert pk.size_bytes <= 40
     worst = make_packet(255, 65535, 3600.0, np.array([-3000.0, 3000.0]),
                         np.array([-3.0, 3.0]), TargetFix(np.array([-3000.0, 3000.0]),
-                                                         np.array([-3.0, 3.0]), 3600.0, 255))
+                                                         np.array([-3.0, 3.0]), 3600.0, 500.0))
     assert worst.size_bytes <= 64
 
 

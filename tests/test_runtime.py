@@ -34,7 +34,7 @@ def test_golden_seed0() -> None:
     assert (m["completed"], m["completion_step"], m["steps"]) == (True, 69, 79)
     assert m["min_obstacle_distance_m"] == pytest.approx(3.849, abs=1e-3)
     m = run_episode(load(DYNAMIC)).metrics
-    assert m["completed"] and m["completion_step"] == 72
+    assert m["completed"] and m["completion_step"] == 70
 
 
 def test_record_round_trip_and_truncation(tmp_path: Path) -> None:

@@ -129,28 +129,53 @@ class World:
         return self.observe_all()[i]
 
     def observe_all(self) -> list[Observation]:
-        """Every AUV's observation of this tick, in id order (one pass for all)."""
-        s = self.state
-        r2 = self.sc.fleet.sensing_range_m ** 2
+        """Every AUV's observation of this tick, in id order (one pass for all).
+
+        Ranges decide on the truth; the noise of world.* is then added (drawn
+        for every AUV every tick when its std is set, so the stream does not
+        depend on who sees what).
+        """
+        s, w, n = self.state, self.sc.world, self.n
+        L = self.sc.fleet.sensing_range_m
+        rt2 = (w.target_range_m or L) ** 2
+        ro2 = (w.obstacle_range_m or L) ** 2
         pos, vel = s.pos_m.copy(), s.vel_mps.copy()
         dt = s.target_m - pos
-        sees_target = (dt * dt).sum(axis=1) <= r2
-        fix = TargetFix(s.target_m.copy(), s.target_vel_mps.copy(), s.t_s)
-        if len(s.obstacles_m):
+        sees_target = (dt * dt).sum(axis=1) <= rt2
+        m = len(s.obstacles_m)
+        if m:
             do = pos[:, None, :] - s.obstacles_m[None, :, :]
-            seen = (do * do).sum(axis=2) <= r2
+            seen = (do * do).sum(axis=2) <= ro2
         else:
-            seen = np.zeros((self.n, 0), dtype=bool)
+            seen = np.zeros((n, 0), dtype=bool)
+        g = self.rng
+        nav_p = g.normal(0, w.nav_position_std_m, (n, 2)) if w.nav_position_std_m else None
+        nav_v = g.normal(0, w.nav_velocity_std_mps, (n, 2)) if w.nav_velocity_std_mps else None
+        tp = g.normal(0, w.target_position_std_m, (n, 2)) if w.target_position_std_m else None
+        tv = (g.normal(0, w.target_velocity_std_mps, (n, 2))
+              if w.target_velocity_std_mps else None)
+        op = (g.normal(0, w.obstacle_position_std_m, (n, m, 2))
+              if w.obstacle_position_std_m and m else None)
+        own_p = pos + nav_p if nav_p is not None else pos
+        own_v = vel + nav_v if nav_v is not None else vel
+        exact = TargetFix(s.target_m.copy(), s.target_vel_mps.copy(), s.t_s,
+                          w.target_position_std_m)
         out = []
         none = np.zeros((0, 2))
-        for i in range(self.n):
+        for i in range(n):
             row = seen[i]
             if row.any():
-                om, ov = s.obstacles_m[row], self.obstacle_vel_mps[row]
+                om = s.obstacles_m[row] if op is None else s.obstacles_m[row] + op[i][row]
+                ov = self.obstacle_vel_mps[row]
             else:
                 om, ov = none, none
-            out.append(Observation(i, s.tick, s.t_s, pos[i], vel[i], om, ov,
-                                   fix if sees_target[i] else None))
+            fix = None
+            if sees_target[i]:
+                fix = exact if tp is None and tv is None else TargetFix(
+                    s.target_m + (tp[i] if tp is not None else 0.0),
+                    s.target_vel_mps + (tv[i] if tv is not None else 0.0), s.t_s,
+                    w.target_position_std_m)
+            out.append(Observation(i, s.tick, s.t_s, own_p[i], own_v[i], om, ov, fix))
         return out
 
     def step(self, accel_mps2: np.ndarray, active: np.ndarray | None = None) -> None:

@@ -1,0 +1,83 @@
+"""Acoustic channel: delay, airtime, link budget, interference and half-duplex.
+
+A reception at distance d starts at send + d / c and lasts the airtime. It is
+lost by range beyond ``channel.range_m`` (if set), by half-duplex if the
+receiver transmits during it, and otherwise survives with probability
+1 - PER(SINR): one uniform draw u, lost_snr if u < PER(SNR) (noise alone would
+have killed it), lost_collision if PER(SNR) <= u < PER(SINR) (the overlapping
+receptions did), delivered otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from agents.messages import Packet
+from channel import physics
+from channel.base import (DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_SNR, Channel,
+                          Transmission)
+
+if TYPE_CHECKING:
+    from scenarios.schema import ChannelConfig
+
+
+def sound_speed(cfg: ChannelConfig) -> float:
+    """channel.sound_speed_mps, or Mackenzie (1981) from water properties when 0."""
+    if cfg.sound_speed_mps > 0:
+        return cfg.sound_speed_mps
+    return physics.mackenzie_sound_speed(cfg.temperature_c, cfg.salinity_ppt, cfg.depth_m)
+
+
+class AcousticChannel(Channel):
+    def __init__(self, n: int, cfg: ChannelConfig, range_m: float,
+                 rng: np.random.Generator, dt_s: float) -> None:
+        super().__init__(n, cfg, range_m, rng, dt_s)
+        self.c_mps = sound_speed(cfg)
+        self.noise_db = physics.noise_level_db(cfg.carrier_khz, cfg.bandwidth_hz,
+                                               cfg.shipping, cfg.wind_mps)
+
+    def airtime(self, packet: Packet) -> float:
+        return physics.airtime_s(packet.size_bytes, self.cfg.bitrate_bps, self.cfg.preamble_s)
+
+    def level_db(self, d_m: float) -> float:
+        cfg = self.cfg
+        return cfg.source_level_db - physics.transmission_loss_db(d_m, cfg.carrier_khz,
+                                                                  cfg.spreading)
+
+    def per(self, sinr_db: float, n_bytes: int) -> float:
+        cfg = self.cfg
+        ber = physics.bit_error_rate(cfg.modulation,
+                                     physics.ebn0_db(sinr_db, cfg.bandwidth_hz, cfg.bitrate_bps))
+        return physics.packet_error_rate(ber, n_bytes)
+
+    def _receptions(self, tx: Transmission) -> None:
+        sx, sy = tx.tx_pos_m.tolist()
+        for r, (x, y) in zip(tx.receivers, tx.rx_pos_m[tx.receivers].tolist(), strict=True):
+            d = math.hypot(x - sx, y - sy)
+            if 0 < self.range_m < d:
+                continue
+            a = tx.start_s + d / self.c_mps
+            tx.windows[r] = (a, a + tx.airtime_s)
+            tx.levels_db[r] = self.level_db(d)
+
+    def _decide(self, tx: Transmission, r: int) -> str:
+        a, b = tx.windows[r]
+        if self.transmitting(r, a, b):
+            return LOST_HALF_DUPLEX
+        size = tx.packet.size_bytes
+        level = tx.levels_db[r]
+        per_noise = self.per(level - self.noise_db, size)
+        others = self.overlapping(r, a, b, tx)
+        per_all = per_noise
+        if others:
+            noise = physics.add_levels_db(self.noise_db, *(o.levels_db[r] for o in others))
+            per_all = max(per_noise, self.per(level - noise, size))
+        u = self.rng.random()
+        if u < per_noise:
+            return LOST_SNR
+        if u < per_all:
+            return LOST_COLLISION
+        return DELIVERED
