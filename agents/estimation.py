@@ -8,7 +8,7 @@ report of each neighbour and the freshest target fix, as received;
 from __future__ import annotations
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
+from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 
 from agents.messages import Observation, Packet, TargetFix
@@ -102,7 +102,7 @@ class Track:
         self.kf = kf
         self.t_s = t_s
         self.last_update_s = t_s
-        self.var = accel_std ** 2
+        self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
 
     @staticmethod
     def transition(dt: float) -> np.ndarray:
@@ -113,7 +113,13 @@ class Track:
         dt = t_s - self.t_s
         if dt <= 0:
             return
-        q = Q_discrete_white_noise(dim=2, dt=dt, var=self.var, block_size=2)
+        # Continuous white-noise acceleration (full rank). The piecewise-
+        # constant model (Q_discrete_white_noise) is rank one per axis: over
+        # a long gap it forbids any manoeuvre but one constant acceleration,
+        # and the filter then half-ignores a report of a turn (measured on a
+        # 6.4 s TDMA frame: neighbour RMSE 5.3 m against 4.7 m for plain
+        # dead reckoning).
+        q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.var, block_size=2)
         self.kf.predict(F=self.transition(dt), Q=q)
         self.t_s = t_s
 

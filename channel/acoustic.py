@@ -17,8 +17,14 @@ import numpy as np
 
 from agents.messages import Packet
 from channel import physics
-from channel.base import (DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_SNR, Channel,
-                          Transmission)
+from channel.base import (
+    DELIVERED,
+    LOST_COLLISION,
+    LOST_HALF_DUPLEX,
+    LOST_SNR,
+    Channel,
+    Transmission,
+)
 
 if TYPE_CHECKING:
     from scenarios.schema import ChannelConfig

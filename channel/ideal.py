@@ -6,7 +6,6 @@ scenario asks for them.
 
 from __future__ import annotations
 
-
 from channel.base import Channel, Transmission
 
 

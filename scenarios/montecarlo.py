@@ -94,7 +94,27 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
             "radius_std_m_max": max((f["radius_std_m"] for f in forms), default=None),
         },
         "live_auvs_min": min((m["live_auvs"] for m in results), default=None),
+        "channel": _channel_summary(results),
+        "estimation": {k: stats(m["estimation"][k] for m in results)
+                       for k in ("neighbour_rmse_m", "target_rmse_m")},
     }
+
+
+def _channel_summary(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Channel counts summed over the runs; latency mean of the runs' means, max of maxes."""
+    if not results:
+        return {}
+    keys = [k for k in results[0]["channel"] if k != "latency_s"]
+    out: dict[str, Any] = {k: int(sum(m["channel"][k] for m in results)) for k in keys}
+    means = [m["channel"]["latency_s"]["mean"] for m in results
+             if m["channel"]["latency_s"]["mean"] is not None]
+    maxes = [m["channel"]["latency_s"]["max"] for m in results
+             if m["channel"]["latency_s"]["max"] is not None]
+    out["latency_s"] = {"mean": float(np.mean(means)) if means else None,
+                        "max": float(max(maxes)) if maxes else None}
+    pairs = sum(out[k] for k in keys if k == "delivered" or k.startswith("lost_"))
+    out["delivery_ratio"] = out["delivered"] / pairs if pairs else None
+    return out
 
 
 def summary(sc: Scenario, results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:

@@ -12,10 +12,10 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
-
-from channel.physics import F_MAX_KHZ, F_MIN_KHZ
 from pathlib import Path
 from typing import Any
+
+from channel.physics import F_MAX_KHZ, F_MIN_KHZ
 
 
 class ScenarioError(ValueError):

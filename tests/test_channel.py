@@ -11,8 +11,7 @@ import pytest
 from agents.messages import make_packet
 from channel import physics
 from channel.acoustic import AcousticChannel
-from channel.base import (DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT,
-                          LOST_RANGE)
+from channel.base import DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT, LOST_RANGE
 from channel.ideal import IdealChannel
 from scenarios.schema import ChannelConfig, ScenarioError, load
 from tests.conftest import STATIC
