@@ -94,7 +94,8 @@ class Track:
     """A constant-velocity filterpy Kalman track, state [x, vx, y, vy] at ``t_s``."""
 
     def __init__(self, z: np.ndarray, r_diag: np.ndarray, t_s: float, accel_std: float,
-                 p0_diag: np.ndarray | None = None) -> None:
+                 p0_diag: np.ndarray | None = None,
+                 cache: dict[float, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         kf = KalmanFilter(dim_x=4, dim_z=4)
         kf.x = z.astype(float).copy()
         kf.P = np.diag(p0_diag if p0_diag is not None else r_diag)
@@ -103,6 +104,9 @@ class Track:
         self.t_s = t_s
         self.last_update_s = t_s
         self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
+        # (F, Q) by time step: the steps repeat (ticks, TDMA frames), and
+        # building Q costs more than the filter update itself.
+        self.cache = cache if cache is not None else {}
 
     @staticmethod
     def transition(dt: float) -> np.ndarray:
@@ -113,31 +117,37 @@ class Track:
         dt = t_s - self.t_s
         if dt <= 0:
             return
+        fq = self.cache.get(dt)
+        if fq is None:
+            fq = self.cache[dt] = (self.transition(dt), self._q(dt))
+        self.kf.predict(F=fq[0], Q=fq[1])
+        self.t_s = t_s
+
+    def _q(self, dt: float) -> np.ndarray:
         # Continuous white-noise acceleration (full rank). The piecewise-
         # constant model (Q_discrete_white_noise) is rank one per axis: over
         # a long gap it forbids any manoeuvre but one constant acceleration,
         # and the filter then half-ignores a report of a turn (measured on a
         # 6.4 s TDMA frame: neighbour RMSE 5.3 m against 4.7 m for plain
         # dead reckoning).
-        q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.var, block_size=2)
-        self.kf.predict(F=self.transition(dt), Q=q)
-        self.t_s = t_s
+        return Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.var, block_size=2)
 
-    def update(self, z: np.ndarray, r_diag: np.ndarray, t_s: float) -> bool:
-        """Fuse a measurement taken at ``t_s``; an old one (before the track's
-        time) is refused, so it cannot drag the estimate back."""
+    def update(self, z: np.ndarray, r: np.ndarray, t_s: float) -> bool:
+        """Fuse a measurement z (covariance r) taken at ``t_s``; an old one
+        (before the track's time) is refused, so it cannot drag the estimate
+        back."""
         if t_s < self.t_s - 1e-9:
             return False
         self.predict_to(t_s)
-        self.kf.update(z, R=np.diag(r_diag))
+        self.kf.update(z, R=r)
         self.last_update_s = t_s
         return True
 
-    def position_at(self, t_s: float) -> np.ndarray:
+    def position_at(self, t_s: float) -> tuple[float, float]:
         """Predicted position at ``t_s`` (the track itself is not moved)."""
-        x = self.kf.x
+        x0, v0, y0, w0 = self.kf.x.tolist()
         dt = max(t_s - self.t_s, 0.0)
-        return np.array([x[0] + dt * x[1], x[2] + dt * x[3]])
+        return x0 + dt * v0, y0 + dt * w0
 
     @property
     def velocity(self) -> np.ndarray:
@@ -171,11 +181,14 @@ class Kalman(LastValue):
         self.tg_std = est.target_accel_std_mps2
         # Measurement noise: the sensors' stated accuracy, floored at the
         # packet's 1 cm quantisation.
-        self.r_nav = np.array([max(w.nav_position_std_m, 0.01) ** 2,
-                               max(w.nav_velocity_std_mps, 0.01) ** 2] * 2)
+        self.r_nav_diag = np.array([max(w.nav_position_std_m, 0.01) ** 2,
+                                    max(w.nav_velocity_std_mps, 0.01) ** 2] * 2)
+        self.r_nav = np.diag(self.r_nav_diag)
+        self._fix_rs: dict[float, np.ndarray] = {}
         self.v_sigma = max(w.target_velocity_std_mps, 0.05)
         self.tracks: dict[int, Track] = {}
         self.refused = 0
+        self._nb_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         vmax = sc.fleet.max_speed_mps
         self.target_track = Track(_z(self.prior_m, (0.0, 0.0)),
                                   np.ones(4), 0.0, self.tg_std,
@@ -184,18 +197,23 @@ class Kalman(LastValue):
         self._fused_fix_s = -np.inf
 
     def _fix_r(self, fix: TargetFix) -> np.ndarray:
-        sp = max(fix.sigma_m, 0.01)
-        return np.array([sp * sp, self.v_sigma ** 2] * 2)
+        r = self._fix_rs.get(fix.sigma_m)
+        if r is None:
+            sp = max(fix.sigma_m, 0.01)
+            r = self._fix_rs[fix.sigma_m] = np.diag([sp * sp, self.v_sigma ** 2] * 2)
+        return r
 
     def update(self, obs: Observation, inbox: list[Packet]) -> None:
         fixes: list[TargetFix] = []
         for p in inbox:
             if p.sender == self.agent_id:
                 continue
-            z = _z(np.array(p.pos_cm) / 100.0, np.array(p.vel_cmps) / 100.0)
+            (x, y), (vx, vy) = p.pos_cm, p.vel_cmps
+            z = np.array([x / 100.0, vx / 100.0, y / 100.0, vy / 100.0])
             tr = self.tracks.get(p.sender)
             if tr is None:
-                self.tracks[p.sender] = Track(z, self.r_nav, p.sent_s, self.nb_std)
+                self.tracks[p.sender] = Track(z, self.r_nav_diag, p.sent_s, self.nb_std,
+                                              cache=self._nb_cache)
             elif not tr.update(z, self.r_nav, p.sent_s):
                 self.refused += 1
             if p.has_target:
@@ -221,9 +239,10 @@ class Kalman(LastValue):
             return np.zeros((0, 2))
         return np.array([self.tracks[j].position_at(t_s) for j in sorted(self.tracks)])
 
+
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         tr = self.target_track
-        return tr.position_at(t_s), tr.velocity
+        return np.array(tr.position_at(t_s)), tr.velocity
 
 
 ESTIMATORS["kalman"] = Kalman

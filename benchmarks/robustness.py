@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-
 from scenarios.montecarlo import run_many, summarise
 from scenarios.schema import load
 

@@ -69,7 +69,7 @@ class AcousticChannel(Channel):
             tx.windows[r] = (a, a + tx.airtime_s)
             tx.levels_db[r] = self.level_db(d)
 
-    def _decide(self, tx: Transmission, r: int) -> str:
+    def _decide(self, tx: Transmission, r: int) -> int:
         a, b = tx.windows[r]
         if self.transmitting(r, a, b):
             return LOST_HALF_DUPLEX

@@ -29,14 +29,10 @@ from agents.messages import Packet
 if TYPE_CHECKING:
     from scenarios.schema import ChannelConfig
 
-DELIVERED = "delivered"
-LOST_RANGE = "lost_range"
-LOST_SNR = "lost_snr"
-LOST_COLLISION = "lost_collision"
-LOST_HALF_DUPLEX = "lost_half_duplex"
-LOST_IMPAIRMENT = "lost_impairment"
-OUTCOMES = (DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX,
-            LOST_IMPAIRMENT)
+# Outcome codes, as recorded; OUTCOMES[code] is the name used in metrics.
+DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)
+OUTCOMES = ("delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
+            "lost_impairment")
 
 
 class Fate(NamedTuple):
@@ -45,12 +41,12 @@ class Fate(NamedTuple):
     sender: int
     seq: int
     receiver: int
-    outcome: str
+    outcome: int             # DELIVERED, LOST_RANGE, ... (OUTCOMES gives the name)
     created_s: float         # when the sender made the packet (its state time)
     arrival_s: float | None  # when it reached the inbox, None if lost
 
 
-@dataclass
+@dataclass(eq=False)  # identity: one object per transmission
 class Transmission:
     """One packet on the air."""
 
@@ -64,6 +60,7 @@ class Transmission:
     windows: dict[int, tuple[float, float]] = field(default_factory=dict)
     levels_db: dict[int, float] = field(default_factory=dict)
     launched: bool = False
+    last_end_s: float = 0.0   # end of its last reception (or of its airtime)
 
     @property
     def end_s(self) -> float:
@@ -106,7 +103,7 @@ class Channel:
         """Fill tx.windows (and levels) for each receiver; out of range: none."""
         raise NotImplementedError
 
-    def _decide(self, tx: Transmission, r: int) -> str:
+    def _decide(self, tx: Transmission, r: int) -> int:
         """The physical outcome of reception of ``tx`` at ``r`` (model)."""
         return DELIVERED
 
@@ -160,6 +157,7 @@ class Channel:
             self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
                                       tx.airtime_s, tx.packet.size_bytes))
             self._receptions(tx)
+            tx.last_end_s = max([w[1] for w in tx.windows.values()] + [tx.end_s])
             created = tx.packet.sent_s
             for r in tx.receivers:
                 if r in tx.windows:
@@ -211,12 +209,10 @@ class Channel:
         """
         if not self._air:
             return
-        horizon = min((u[0] for u in self._unsettled), default=t_s)
+        horizon = self._unsettled[0][0] if self._unsettled else t_s
         longest = max(tx.airtime_s for tx in self._air)
         cutoff = horizon - 2 * longest - 10.0
-        self._air = [tx for tx in self._air if not tx.launched or max(
-            (w[1] for w in tx.windows.values()), default=tx.end_s) > cutoff
-            or tx.end_s > cutoff]
+        self._air = [tx for tx in self._air if not tx.launched or tx.last_end_s > cutoff]
 
     def overlapping(self, r: int, start: float, end: float,
                     exclude: Transmission) -> list[Transmission]:

@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.record import OUTCOME_CODES, OUTCOME_NAMES, Record
+from channel.base import OUTCOMES
+from scenarios.record import Record
 from scenarios.schema import Scenario
 from world.task import formation
 
@@ -47,13 +48,12 @@ def centroid_step(pos_m: np.ndarray, target_m: np.ndarray, tol_m: float) -> int 
 
 def channel_metrics(rec: Record) -> dict[str, Any]:
     """Packets on the air, and the fate of each (packet, receiver) pair."""
-    counts = dict.fromkeys(OUTCOME_CODES, 0)
+    counts = dict.fromkeys(OUTCOMES, 0)
     latency = []
     for t in rec.ticks:
         for f in t["fates"]:
-            name = OUTCOME_NAMES[f[3]]
-            counts[name] += 1
-            if name == "delivered":
+            counts[OUTCOMES[f[3]]] += 1
+            if f[3] == 0:  # delivered
                 latency.append(f[5] - f[4])
     return {"sent": sum(len(t["sent"]) for t in rec.ticks),
             "mac_dropped": sum(len(t["mac_dropped"]) for t in rec.ticks),
@@ -64,17 +64,23 @@ def channel_metrics(rec: Record) -> dict[str, Any]:
 
 def estimation_metrics(rec: Record) -> dict[str, Any]:
     """RMS error of what the controllers used against the truth at the same tick."""
-    nb_sq, tg_sq = [], []
+    nb_sq = 0.0
+    nb_n = 0
+    tg_sq: list[float] = []
     for t in rec.ticks:
-        if not t["beliefs"]:
+        beliefs = t["beliefs"]
+        if not beliefs:
             continue
         pos = np.asarray(t["pos"], dtype=float).reshape(-1, 2)
-        tgt = np.asarray(t["target"], dtype=float)
-        for neighbours, target in t["beliefs"]:
-            for j, x, y in neighbours:
-                nb_sq.append((x - pos[j][0]) ** 2 + (y - pos[j][1]) ** 2)
-            tg_sq.append((target[0] - tgt[0]) ** 2 + (target[1] - tgt[1]) ** 2)
-    return {"neighbour_rmse_m": float(np.sqrt(np.mean(nb_sq))) if nb_sq else None,
+        rows = [r for neighbours, _ in beliefs for r in neighbours]
+        if rows:
+            a = np.asarray(rows, dtype=float)
+            d = a[:, 1:] - pos[a[:, 0].astype(int)]
+            nb_sq += float((d * d).sum())
+            nb_n += len(rows)
+        tgt = np.asarray([b[1] for b in beliefs], dtype=float) - np.asarray(t["target"])
+        tg_sq.extend((tgt * tgt).sum(axis=1).tolist())
+    return {"neighbour_rmse_m": float(np.sqrt(nb_sq / nb_n)) if nb_n else None,
             "target_rmse_m": float(np.sqrt(np.mean(tg_sq))) if tg_sq else None}
 
 

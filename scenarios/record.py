@@ -14,9 +14,6 @@ import msgpack
 import numpy as np
 
 FORMAT = "auvhunt-record/1"
-OUTCOME_CODES = {"delivered": 0, "lost_range": 1, "lost_snr": 2, "lost_collision": 3,
-                 "lost_half_duplex": 4, "lost_impairment": 5}
-OUTCOME_NAMES = {v: k for k, v in OUTCOME_CODES.items()}
 
 
 def _flat(a: np.ndarray) -> list[float]:
@@ -41,8 +38,7 @@ def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
         "target": _flat(target_m), "target_vel": _flat(target_vel_mps),
         "obstacles": _flat(obstacles_m),
         "accel": None if accel_mps2 is None else _flat(accel_mps2),
-        "fates": [[f.sender, f.seq, f.receiver, OUTCOME_CODES[f.outcome], f.created_s,
-                   f.arrival_s] for f in fates],
+        "fates": [list(f) for f in fates],
         "sent": [list(x) for x in sent or []],
         "mac_dropped": [list(x) for x in mac_dropped or []],
         "beliefs": beliefs or [],
