@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import msgpack
 import numpy as np
@@ -186,23 +187,102 @@ def _finite(values: object, n: int, what: str) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True)
 class Command:
-    """An AUV's acceleration command for the coming step."""
+    """An AUV's acceleration command for the coming step.
+
+    ``compute_s`` (time in the brain) and ``belief`` (what its controller used:
+    [[[neighbour id, x, y], ...], [target x, y]]) travel with it for the record.
+    """
 
     agent: int
     tick: int
     accel_mps2: tuple[float, float]
+    compute_s: float = 0.0
+    belief: Any = None
 
     def to_wire(self) -> bytes:
-        return msgpack.packb([self.agent, self.tick, *self.accel_mps2])
+        return msgpack.packb([self.agent, self.tick, *self.accel_mps2, self.compute_s,
+                              self.belief])
 
     @classmethod
     def from_wire(cls, data: bytes) -> Command:
         try:
-            agent, tick, ax, ay = msgpack.unpackb(data)
+            agent, tick, ax, ay, compute_s, belief = msgpack.unpackb(data)
         except Exception as exc:
             raise MessageError(f"command: {exc}") from None
         if not (isinstance(agent, int) and isinstance(tick, int)) or isinstance(agent, bool):
             raise MessageError("command: agent and tick must be integers")
-        if not all(isinstance(v, float) and math.isfinite(v) for v in (ax, ay)):
-            raise MessageError("command: acceleration must be two finite floats")
-        return cls(agent, tick, (ax, ay))
+        if not all(isinstance(v, float) and math.isfinite(v) for v in (ax, ay, compute_s)):
+            raise MessageError("command: acceleration and time must be finite floats")
+        if not _valid_belief(belief):
+            raise MessageError("command: malformed belief")
+        return cls(agent, tick, (ax, ay), compute_s, belief)
+
+
+def _valid_belief(b: Any) -> bool:
+    if b is None:
+        return True
+    if not (isinstance(b, list) and len(b) == 2 and isinstance(b[0], list)
+            and isinstance(b[1], list)):
+        return False
+    for row in b[0]:
+        if not (isinstance(row, list) and len(row) == 3 and isinstance(row[0], int)
+                and all(isinstance(v, float) and math.isfinite(v) for v in row[1:])):
+            return False
+    return len(b[1]) in (0, 2) and all(isinstance(v, float) and math.isfinite(v)
+                                       for v in b[1])
+
+
+def _packets_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:
+    return msgpack.packb([agent, tick, [p.to_wire() for p in packets]])
+
+
+def _packets_from_wire(data: bytes, what: str) -> tuple[int, int, list[Packet]]:
+    try:
+        agent, tick, raw = msgpack.unpackb(data)
+    except Exception as exc:
+        raise MessageError(f"{what}: {exc}") from None
+    if not (isinstance(agent, int) and isinstance(tick, int) and isinstance(raw, list)) \
+            or isinstance(agent, bool) or agent < 0 or tick < 0:
+        raise MessageError(f"{what}: expected [agent, tick, [packets]]")
+    packets = []
+    for r in raw:
+        if not isinstance(r, bytes):
+            raise MessageError(f"{what}: a packet is not bytes")
+        packets.append(Packet.from_wire(r))
+    return agent, tick, packets
+
+
+@dataclass(frozen=True, slots=True)
+class Inbox:
+    """The packets the channel delivered to ``agent`` for ``tick`` (maybe none)."""
+
+    agent: int
+    tick: int
+    packets: list[Packet]
+
+    def to_wire(self) -> bytes:
+        return _packets_wire(self.agent, self.tick, self.packets)
+
+    @classmethod
+    def from_wire(cls, data: bytes) -> Inbox:
+        return cls(*_packets_from_wire(data, "inbox"))
+
+
+@dataclass(frozen=True, slots=True)
+class Outbox:
+    """The packets ``agent`` hands to the channel at ``tick``."""
+
+    agent: int
+    tick: int
+    packets: list[Packet]
+
+    def to_wire(self) -> bytes:
+        return _packets_wire(self.agent, self.tick, self.packets)
+
+    @classmethod
+    def from_wire(cls, data: bytes) -> Outbox:
+        return cls(*_packets_from_wire(data, "outbox"))
+
+
+def inbox_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:
+    return Inbox(agent, tick, packets).to_wire()

@@ -94,6 +94,67 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_launch(args: argparse.Namespace) -> int:
+    from scenarios.launcher import launch
+    from scenarios.metrics import episode_metrics
+    from scenarios.plots import trajectory_figure
+    from scenarios.record import Record
+
+    extra = [f"run.seed={args.seed}"] if args.seed is not None else []
+    sc = _load(args, extra)
+    overrides = [*args.overrides, *extra]
+    out = Path(args.out or f"out/{sc.run.name}/launch-seed{sc.run.seed}")
+    try:
+        res = launch(sc, args.scenario, overrides, out, args.start_timeout)
+    except KeyboardInterrupt:
+        print(f"auvhunt: interrupted; every node stopped; record so far in "
+              f"{out}/record.msgpack", file=sys.stderr)
+        return 130
+    if res["world_rc"] != 0:
+        detail = "; ".join(f"{k}: {v.splitlines()[-1]}" for k, v in res["errors"].items()
+                           if v) or f"world exited with {res['world_rc']}"
+        print(f"auvhunt: error: the fleet did not run: {detail}", file=sys.stderr)
+        return EXIT_FAIL
+    rec = Record.read(res["record"])
+    foot = rec.footer or {}
+    m = episode_metrics(sc, rec, foot.get("completion_step"),
+                        float(foot.get("compute_time_s", 0.0)))
+    m["runtime"] = "distributed"
+    m["nodes"] = res["nodes"]
+    m["malformed_dropped"] = foot.get("dropped", {})
+    _write_json(out / "metrics.json", m)
+    trajectory_figure(rec, out / "trajectory.png",
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)")
+    print(f"launched {len(res['nodes'])} processes (world, channel, recorder, "
+          f"{sc.fleet.count} agents), run {res['run_id']}")
+    print(_episode_summary(m))
+    print(f"wrote {out}/metrics.json, {out}/record.msgpack, {out}/trajectory.png")
+    return EXIT_OK
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    from scenarios.node import NodeOptions, recorder_main, run_node
+
+    extra = [f"run.seed={args.seed}"] if args.seed is not None else []
+    sc = load(args.scenario, [*args.overrides, *extra])
+    opts = NodeOptions(args.run_id, args.connect, args.listen, args.zenoh_config, args.cfg,
+                       args.start_timeout)
+    if args.role == "world":
+        from world.node import world_main
+        return run_node(world_main(sc), opts, "world")
+    if args.role == "channel":
+        from channel.node import channel_main
+        return run_node(channel_main(sc), opts, "channel")
+    if args.role == "recorder":
+        path = Path(args.record or f"out/{sc.run.name}/{args.run_id}/record.msgpack")
+        return run_node(recorder_main(sc, path), opts, "recorder")
+    if args.id is None or not 0 <= args.id < sc.fleet.count:
+        raise BadInput(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
+                       f"got {args.id}")
+    from agents.node import agent_main
+    return run_node(agent_main(sc, args.id), opts, "agent", args.id)
+
+
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     from scenarios.montecarlo import run_many, summary, summary_markdown
 
@@ -178,6 +239,34 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int)
     r.add_argument("--out", help="output folder (default out/NAME/CONTROLLER-seedN)")
     r.set_defaults(func=cmd_run)
+
+    la = sub.add_parser("launch", help="run one episode as a fleet of processes over Zenoh")
+    _scenario_args(la)
+    la.add_argument("--seed", type=int)
+    la.add_argument("--out", help="output folder (default out/NAME/launch-seedN)")
+    la.add_argument("--start-timeout", type=float, default=20.0,
+                    help="seconds the world waits for every node (default 20)")
+    la.set_defaults(func=cmd_launch)
+
+    nd = sub.add_parser("node", help="run one node alone (for fleets started by hand or "
+                        "across machines)")
+    nd.add_argument("role", choices=("world", "channel", "recorder", "agent"))
+    nd.add_argument("--id", type=int, help="agent id")
+    nd.add_argument("--scenario", required=True)
+    nd.add_argument("--run-id", required=True, help="namespaces every key of the run")
+    nd.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="KEY=VALUE")
+    nd.add_argument("--seed", type=int)
+    nd.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                    help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447")
+    nd.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    nd.add_argument("--zenoh-config", help="Zenoh JSON5 config file (replaces the "
+                    "loopback default)")
+    nd.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
+                    help="one Zenoh config key, JSON5 value")
+    nd.add_argument("--record", help="recorder: where to write the record")
+    nd.add_argument("--start-timeout", type=float, default=20.0)
+    nd.set_defaults(func=cmd_node)
 
     m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
     _scenario_args(m)

@@ -51,6 +51,7 @@ def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
 class Record:
     header: dict[str, Any]
     ticks: list[dict[str, Any]] = field(default_factory=list)
+    footer: dict[str, Any] | None = None  # how the run ended (distributed runs)
 
     def write(self, path: str | Path) -> None:
         with open(path, "wb") as fh:
@@ -78,7 +79,10 @@ class Record:
             raise ValueError(f"{path}: not an auvhunt record")
         header = dict(objs[0])
         header.pop("format")
-        return cls(header, objs[1:])
+        ticks = [o for o in objs[1:] if isinstance(o, dict) and "tick" in o]
+        footer = next((o["footer"] for o in objs[1:] if isinstance(o, dict)
+                       and "footer" in o), None)
+        return cls(header, ticks, footer)
 
     # Arrays over the run: index 0..K are the states at t_0..t_K.
     @property

@@ -75,6 +75,9 @@ class FleetConfig:
                                  "safety distance (open point 5; ours).")
     safety_margin_m: float = spec(0.5, "Margin the governor keeps beyond "
                                   "world.safety_distance_m.", "m", lo=0.0)
+    on_agent_loss: str = spec("hold", "When an agent process vanishes: its AUV keeps "
+                              "its last command ('hold') or brakes ('stop').",
+                              choices=("hold", "stop"))
     neighbour_timeout_s: float = spec(2.0, "A neighbour not heard for this long is "
                                       "forgotten.", "s", lo=0.0, strict_lo=True)
 

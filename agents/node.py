@@ -1,0 +1,61 @@
+"""The agent node: one AUV's brain in its own process.
+
+Per tick: wait for its ``obs/<i>`` and ``inbox/<i>`` of that tick, step the
+brain, publish the command (with the brain's compute time and what its
+controller believed) on ``cmd/<i>`` and its packets on ``tx/<i>``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import zenoh
+
+from agents.brain import Brain
+from agents.messages import Command, Inbox, MessageError, Observation, Outbox
+from scenarios.node import Bus, decode_map
+from scenarios.runtime import ROLE_AGENT, stream
+from scenarios.schema import Scenario
+
+
+def agent_main(sc: Scenario, index: int):
+    def main(session: zenoh.Session, bus: Bus) -> int:
+        k = bus.keys
+        bus.subscribe(k(f"obs/{index}"), "obs")
+        bus.subscribe(k(f"inbox/{index}"), "inbox")
+        bus.subscribe(k("ctl"), "ctl")
+        bus.announce()
+        brain = Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index))
+        observations: dict[int, Observation] = {}
+        inboxes: dict[int, Inbox] = {}
+        while True:
+            tag, key, payload, _ = bus.get()
+            try:
+                if tag == "ctl":
+                    if decode_map(payload, ("type",))["type"] in ("end", "abort"):
+                        bus.publish_stats()
+                        time.sleep(0.1)
+                        return 0
+                    continue
+                if tag == "obs":
+                    obs = Observation.from_wire(payload)
+                    if obs.agent != index:
+                        raise MessageError("observation for another agent")
+                    observations[obs.tick] = obs
+                else:
+                    box = Inbox.from_wire(payload)
+                    if box.agent != index:
+                        raise MessageError("inbox for another agent")
+                    inboxes[box.tick] = box
+            except MessageError:
+                bus.dropped += 1
+                continue
+            for tick in sorted(set(observations) & set(inboxes)):
+                obs, box = observations.pop(tick), inboxes.pop(tick)
+                t0 = time.perf_counter()
+                cmd, out = brain.step(obs, box.packets)
+                dt = time.perf_counter() - t0
+                bus.put(k(f"cmd/{index}"), Command(index, tick, cmd.accel_mps2, dt,
+                                                   brain.last_belief).to_wire())
+                bus.put(k(f"tx/{index}"), Outbox(index, tick, out).to_wire())
+    return main

@@ -1,0 +1,162 @@
+"""``auvhunt launch``: start every node as its own OS process, run, collect.
+
+The world listens on a free loopback port; every other node connects to it
+(Zenoh peer mode, multicast scouting off, no router). The nodes and their pids
+are written to ``DIR/nodes.json`` as soon as they start. Ctrl-C or SIGTERM
+stops every node within a few seconds; the record written so far stays
+readable. Nothing is left running, whatever happens.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from scenarios.schema import Scenario
+
+
+@dataclass
+class Node:
+    role: str
+    index: int
+    proc: subprocess.Popen
+
+    @property
+    def name(self) -> str:
+        return f"{self.role} {self.index}" if self.role == "agent" else self.role
+
+
+class LaunchError(RuntimeError):
+    """The fleet did not run to the end (a node failed or was missing)."""
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def node_command(role: str, index: int, scenario_path: str, overrides: list[str],
+                 run_id: str, connect: list[str], listen: list[str],
+                 record: Path | None, start_timeout_s: float) -> list[str]:
+    cmd = [sys.executable, "-m", "scenarios.cli", "node", role, "--id", str(index),
+           "--scenario", scenario_path, "--run-id", run_id,
+           "--start-timeout", str(start_timeout_s)]
+    for o in overrides:
+        cmd += ["--set", o]
+    for e in connect:
+        cmd += ["--connect", e]
+    for e in listen:
+        cmd += ["--listen", e]
+    if record is not None:
+        cmd += ["--record", str(record)]
+    return cmd
+
+
+def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
+           start_timeout_s: float = 20.0, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Run the fleet; return {'record': path, 'nodes': {...}, 'world_rc': int}.
+
+    ``skip`` names nodes not to start ("agent 3", "channel"), for tests of a
+    missing node.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    run_id = f"{sc.run.name}-{sc.run.seed}-{uuid.uuid4().hex[:8]}"
+    port = free_port()
+    hub = [f"tcp/127.0.0.1:{port}"]
+    record = out / "record.msgpack"
+    specs = [("world", 0), ("channel", 0), ("recorder", 0)] + [
+        ("agent", i) for i in range(sc.fleet.count)]
+    nodes: list[Node] = []
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    stopping = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stopping["signal"] = signum
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for role, i in specs:
+            name = f"{role} {i}" if role == "agent" else role
+            if name in skip:
+                continue
+            listen = hub if role == "world" else ["tcp/127.0.0.1:0"]
+            connect = [] if role == "world" else hub
+            cmd = node_command(role, i, scenario_path, overrides, run_id, connect, listen,
+                               record if role == "recorder" else None, start_timeout_s)
+            logs = out / "logs"
+            logs.mkdir(exist_ok=True)
+            log = open(logs / f"{role}{i if role == 'agent' else ''}.log", "wb")
+            proc = subprocess.Popen(cmd, env=env, start_new_session=True,
+                                    stdout=subprocess.DEVNULL, stderr=log)
+            log.close()
+            nodes.append(Node(role, i, proc))
+        info = {"run_id": run_id, "endpoint": hub[0],
+                "nodes": {n.name: n.proc.pid for n in nodes}}
+        (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
+        world = next((n for n in nodes if n.role == "world"), None)
+        deadline = time.monotonic() + start_timeout_s + 60.0 + 2.0 * sc.run.steps
+        while world is not None and world.proc.poll() is None:
+            if stopping["signal"] is not None:
+                raise KeyboardInterrupt
+            if time.monotonic() > deadline:
+                raise LaunchError("the run did not finish in time")
+            time.sleep(0.05)
+        world_rc = world.proc.returncode if world is not None else 1
+        recorder = next((n for n in nodes if n.role == "recorder"), None)
+        if recorder is not None:
+            _wait(recorder.proc, 10.0)
+        for n in nodes:
+            _wait(n.proc, 5.0)
+        errors = {n.name: _stderr(out, n) for n in nodes
+                  if n.proc.returncode is not None and n.proc.returncode > 0}
+        return {"record": record, "nodes": info["nodes"], "world_rc": world_rc,
+                "errors": errors, "run_id": run_id}
+    finally:
+        _stop_all(nodes)
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _wait(proc: subprocess.Popen, timeout_s: float) -> None:
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        pass
+
+
+def _stderr(out: Path, node: Node) -> str:
+    name = f"{node.role}{node.index if node.role == 'agent' else ''}.log"
+    try:
+        return (out / "logs" / name).read_text(errors="replace").strip()
+    except OSError:
+        return ""
+
+
+def _stop_all(nodes: list[Node], grace_s: float = 3.0) -> None:
+    """SIGTERM every node still running, then SIGKILL what is left after grace_s."""
+    live = [n for n in nodes if n.proc.poll() is None]
+    for n in live:
+        try:
+            os.killpg(n.proc.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + grace_s
+    for n in live:
+        _wait(n.proc, max(0.0, deadline - time.monotonic()))
+    for n in nodes:
+        if n.proc.poll() is None:
+            try:
+                os.killpg(n.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            _wait(n.proc, 2.0)

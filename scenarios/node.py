@@ -1,0 +1,265 @@
+"""Zenoh plumbing shared by every node, and the recorder node.
+
+Key expressions, all under ``auvhunt/<run>/``: ``obs/<i>``, ``inbox/<i>``,
+``cmd/<i>``, ``tx/<i>`` (per agent), ``truth`` and ``rec`` (world), ``chan``
+(channel), ``ctl`` (control: start, end, abort), ``stats/<role>/<i>`` (each
+node's count of dropped payloads) and liveliness tokens ``alive/<role>/<i>``.
+
+Callbacks only put samples on a queue: no Zenoh call and no blocking inside a
+callback. Every wait is bounded: a stall beyond ``stall_timeout_s`` aborts the
+node with an error (it is failure detection, never a decision).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import zenoh
+
+from agents.messages import MessageError
+from scenarios.schema import Scenario
+
+ROLES = ("world", "channel", "recorder", "agent")
+STALL_TIMEOUT_S = 60.0
+
+
+class NodeError(RuntimeError):
+    """A node cannot go on (missing peers, stalled run)."""
+
+
+@dataclass
+class NodeOptions:
+    """How a node joins Zenoh: layered as file, then flags, then --cfg pairs."""
+
+    run_id: str
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    zenoh_config: str | None = None
+    cfg: list[str] = field(default_factory=list)
+    start_timeout_s: float = 20.0
+    stall_timeout_s: float = STALL_TIMEOUT_S
+
+
+def zenoh_config(opts: NodeOptions) -> zenoh.Config:
+    """Peer mode on loopback with multicast scouting off, unless told otherwise."""
+    conf = zenoh.Config.from_file(opts.zenoh_config) if opts.zenoh_config else zenoh.Config()
+    if not opts.zenoh_config:
+        conf.insert_json5("mode", json.dumps("peer"))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", json.dumps(opts.listen or ["tcp/127.0.0.1:0"]))
+    elif opts.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(opts.listen))
+    if opts.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(opts.connect))
+    for item in opts.cfg:
+        key, _, value = item.partition(":")
+        conf.insert_json5(key, value)
+    return conf
+
+
+class Keys:
+    def __init__(self, run_id: str) -> None:
+        self.base = f"auvhunt/{run_id}"
+
+    def __call__(self, *parts: object) -> str:
+        return "/".join([self.base, *map(str, parts)])
+
+    def alive(self, role: str, index: int = 0) -> str:
+        return self(f"alive/{role}/{index}")
+
+
+class Bus:
+    """One node's Zenoh session: publishers, subscribers into one queue, liveliness."""
+
+    def __init__(self, session: zenoh.Session, opts: NodeOptions, role: str,
+                 index: int = 0) -> None:
+        self.s = session
+        self.opts = opts
+        self.keys = Keys(opts.run_id)
+        self.role, self.index = role, index
+        self.q: queue.Queue[tuple[str, str, bytes, bool]] = queue.Queue()
+        self._subs: list[Any] = []
+        self._pubs: dict[str, Any] = {}
+        self.dropped = 0   # malformed payloads counted and dropped
+        self._token: Any = None
+
+    def subscribe(self, key: str, tag: str) -> None:
+        def cb(sample: zenoh.Sample, tag: str = tag) -> None:
+            self.q.put((tag, str(sample.key_expr), sample.payload.to_bytes(),
+                        sample.kind == zenoh.SampleKind.DELETE))
+        self._subs.append(self.s.declare_subscriber(key, cb))
+
+    def watch_liveliness(self) -> None:
+        """Liveliness of every node of the run, with the ones already there."""
+        def cb(sample: zenoh.Sample) -> None:
+            self.q.put(("alive", str(sample.key_expr), b"",
+                        sample.kind == zenoh.SampleKind.DELETE))
+        self._subs.append(self.s.liveliness().declare_subscriber(
+            self.keys("alive/**"), cb, history=True))
+
+    def announce(self) -> None:
+        """Declare this node's liveliness token (after its subscribers)."""
+        self._token = self.s.liveliness().declare_token(self.keys.alive(self.role, self.index))
+
+    def put(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = self.s.declare_publisher(key)
+        pub.put(payload)
+
+    def get(self, timeout_s: float | None = None) -> tuple[str, str, bytes, bool]:
+        try:
+            return self.q.get(timeout=timeout_s or self.opts.stall_timeout_s)
+        except queue.Empty:
+            raise NodeError(f"{self.role} {self.index}: nothing heard for "
+                            f"{timeout_s or self.opts.stall_timeout_s:g} s") from None
+
+    def publish_stats(self) -> None:
+        self.put(self.keys(f"stats/{self.role}/{self.index}"),
+                 msgpack.packb({"role": self.role, "index": self.index,
+                                "dropped": self.dropped}))
+
+
+def parse_alive(key: str) -> tuple[str, int] | None:
+    """(role, index) of a liveliness key, None if it is not one of ours."""
+    parts = key.split("/")
+    try:
+        i = parts.index("alive")
+        role, index = parts[i + 1], int(parts[i + 2])
+    except (ValueError, IndexError):
+        return None
+    return (role, index) if role in ROLES else None
+
+
+def key_index(key: str) -> int | None:
+    """The trailing integer of a per-agent key (``.../cmd/3`` -> 3)."""
+    try:
+        return int(key.rsplit("/", 1)[1])
+    except (ValueError, IndexError):
+        return None
+
+
+def decode_map(payload: bytes, required: tuple[str, ...]) -> dict[str, Any]:
+    """A msgpack map with the given keys, or MessageError."""
+    try:
+        obj = msgpack.unpackb(payload, raw=False)
+    except Exception as exc:
+        raise MessageError(f"not msgpack: {exc}") from None
+    if not isinstance(obj, dict) or any(k not in obj for k in required):
+        raise MessageError(f"expected a map with {', '.join(required)}")
+    return obj
+
+
+def run_node(main: Callable[[zenoh.Session, Bus], int], opts: NodeOptions, role: str,
+             index: int = 0) -> int:
+    """Open the session (after the process started: a forked session is dead),
+    run ``main``, close cleanly. Exit code 1 on NodeError."""
+    try:
+        with zenoh.open(zenoh_config(opts)) as session:
+            bus = Bus(session, opts, role, index)
+            return main(session, bus)
+    except NodeError as exc:
+        print(f"auvhunt node {role} {index}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+# -- the recorder ---------------------------------------------------------------
+def recorder_main(sc: Scenario, out_path: Path) -> Callable[[zenoh.Session, Bus], int]:
+    """Write the run's record from what crosses Zenoh: the world's tick entries
+    merged with the channel's fates and transmissions, one object per tick,
+    flushed as it goes (a run cut short leaves a readable prefix)."""
+    from scenarios.record import FORMAT
+    from scenarios.runtime import record_header
+
+    def main(session: zenoh.Session, bus: Bus) -> int:
+        k = bus.keys
+        bus.subscribe(k("rec"), "rec")
+        bus.subscribe(k("chan"), "chan")
+        bus.subscribe(k("ctl"), "ctl")
+        bus.subscribe(k("stats/**"), "stats")
+        bus.announce()
+        world: dict[int, dict[str, Any]] = {}
+        chan: dict[int, dict[str, Any]] = {}
+        stats: dict[str, int] = {}
+        end: dict[str, Any] | None = None
+        next_tick = 0
+        packer = msgpack.Packer()
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(out_path, "wb") as fh:
+            fh.write(packer.pack({"format": FORMAT, **record_header(sc)}))
+            fh.flush()
+            while True:
+                tag, key, payload, _ = bus.get()
+                try:
+                    if tag == "rec":
+                        entry = decode_map(payload, ("tick", "pos", "final"))
+                        world[int(entry["tick"])] = entry
+                    elif tag == "chan":
+                        rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
+                        chan[int(rep["tick"])] = rep
+                    elif tag == "stats":
+                        st = decode_map(payload, ("role", "index", "dropped"))
+                        stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
+                    elif tag == "ctl":
+                        msg = decode_map(payload, ("type",))
+                        if msg["type"] in ("end", "abort"):
+                            end = msg
+                except (MessageError, TypeError, ValueError):
+                    bus.dropped += 1
+                    continue
+                # write every tick whose parts are all in, in order
+                while next_tick in world and (world[next_tick]["final"] or next_tick in chan):
+                    entry = world.pop(next_tick)
+                    final = entry.pop("final")
+                    part = chan.pop(next_tick, None)
+                    if part is not None:
+                        for f in ("fates", "sent", "mac_dropped"):
+                            entry[f] = part[f]
+                    fh.write(packer.pack(entry))
+                    fh.flush()
+                    next_tick += 1
+                    if final:
+                        break
+                if end is not None and (end["type"] == "abort" or not world):
+                    _collect_stats(bus, stats, sc.fleet.count + 2)
+                    stats[f"recorder/{bus.index}"] = bus.dropped
+                    fh.write(packer.pack({"footer": {**end, "dropped": stats}}))
+                    fh.flush()
+                    return 0
+    return main
+
+
+def _collect_stats(bus: Bus, stats: dict[str, int], expected: int,
+                   grace_s: float = 3.0) -> None:
+    """Wait (bounded) for the other nodes' dropped-payload counts."""
+    deadline = time.monotonic() + grace_s
+    while len(stats) < expected and time.monotonic() < deadline:
+        try:
+            tag, _, payload, _ = bus.q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            return
+        if tag != "stats":
+            continue
+        try:
+            st = decode_map(payload, ("role", "index", "dropped"))
+            stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
+        except (MessageError, TypeError, ValueError):
+            bus.dropped += 1
+
+
+def wait_quiet(bus: Bus, seconds: float) -> None:
+    """Drain the queue for a moment (lets stats arrive before a node exits)."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            bus.q.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            return
