@@ -1,5 +1,5 @@
 # Two commands set everything up on a fresh machine:
-#   make run   - create .venv, install, run the paper's static fleet
+#   make run   - create .venv, install, launch the paper's static fleet (one process per AUV)
 #   make test  - create .venv, install with test tools, run the whole suite
 
 PYTHON ?= python3
@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/auvhunt run scenarios/paper_static.toml --out out/paper_static
+	$(BIN)/auvhunt launch scenarios/paper_static.toml --out out/paper_static
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -24,6 +24,8 @@ def agent_main(sc: Scenario, index: int):
         bus.subscribe(k(f"obs/{index}"), "obs")
         bus.subscribe(k(f"inbox/{index}"), "inbox")
         bus.subscribe(k("ctl"), "ctl")
+        mine = [k(f"cmd/{index}"), k(f"tx/{index}")]
+        bus.declare(*mine, k(f"ready/agent/{index}"), k(f"stats/agent/{index}"))
         bus.announce()
         brain = Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index))
         observations: dict[int, Observation] = {}
@@ -32,7 +34,10 @@ def agent_main(sc: Scenario, index: int):
             tag, key, payload, _ = bus.get()
             try:
                 if tag == "ctl":
-                    if decode_map(payload, ("type",))["type"] in ("end", "abort"):
+                    kind = decode_map(payload, ("type",))["type"]
+                    if kind == "start":
+                        bus.ready(mine)
+                    elif kind in ("end", "abort"):
                         bus.publish_stats()
                         time.sleep(0.1)
                         return 0

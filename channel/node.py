@@ -32,6 +32,8 @@ def channel_main(sc: Scenario):
         bus.subscribe(k("tx/*"), "tx")
         bus.subscribe(k("ctl"), "ctl")
         bus.watch_liveliness()
+        mine = [k(f"inbox/{i}") for i in range(n)] + [k("chan")]
+        bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"))
         bus.announce()
         channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
         lost: set[int] = set()
@@ -46,7 +48,10 @@ def channel_main(sc: Scenario):
                     lost.add(who[1])
             elif tag == "ctl":
                 try:
-                    if decode_map(payload, ("type",))["type"] in ("end", "abort"):
+                    kind = decode_map(payload, ("type",))["type"]
+                    if kind == "start":
+                        bus.ready(mine)
+                    elif kind in ("end", "abort"):
                         bus.publish_stats()
                         return 0
                 except MessageError:

@@ -78,8 +78,10 @@ def estimation_metrics(rec: Record) -> dict[str, Any]:
             d = a[:, 1:] - pos[a[:, 0].astype(int)]
             nb_sq += float((d * d).sum())
             nb_n += len(rows)
-        tgt = np.asarray([b[1] for b in beliefs], dtype=float) - np.asarray(t["target"])
-        tg_sq.extend((tgt * tgt).sum(axis=1).tolist())
+        own = [b[1] for b in beliefs if len(b[1]) == 2]  # a lost agent believes nothing
+        if own:
+            tgt = np.asarray(own, dtype=float) - np.asarray(t["target"])
+            tg_sq.extend((tgt * tgt).sum(axis=1).tolist())
     return {"neighbour_rmse_m": float(np.sqrt(nb_sq / nb_n)) if nb_n else None,
             "target_rmse_m": float(np.sqrt(np.mean(tg_sq))) if tg_sq else None}
 

@@ -110,10 +110,34 @@ class Bus:
         self._token = self.s.liveliness().declare_token(self.keys.alive(self.role, self.index))
 
     def put(self, key: str, payload: bytes) -> None:
+        # Lockstep cannot lose a message: publishers block rather than drop
+        # when a queue is full, and ask for reliable delivery.
+        self.put_publisher(key).put(payload)
+
+    def declare(self, *keys: str) -> None:
+        """Declare publishers ahead of use (their matching takes a moment)."""
+        for key in keys:
+            self.put_publisher(key)
+
+    def put_publisher(self, key: str) -> Any:
         pub = self._pubs.get(key)
         if pub is None:
-            pub = self._pubs[key] = self.s.declare_publisher(key)
-        pub.put(payload)
+            pub = self._pubs[key] = self.s.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE)
+        return pub
+
+    def matched(self, keys: list[str]) -> bool:
+        """Whether every one of these publishers reaches a subscriber."""
+        return all(self.put_publisher(k).matching_status.matching for k in keys)
+
+    def ready(self, must_reach: list[str]) -> None:
+        """Answer the world's start call, once this node's own publishers reach
+        their subscribers (a first message on an unmatched publisher is lost).
+        The world repeats the call, so a 'not yet' costs one round."""
+        key = self.keys(f"ready/{self.role}/{self.index}")
+        if self.matched([*must_reach, key]):
+            self.put(key, b"1")
 
     def get(self, timeout_s: float | None = None) -> tuple[str, str, bytes, bool]:
         try:
@@ -176,8 +200,10 @@ def recorder_main(sc: Scenario, out_path: Path) -> Callable[[zenoh.Session, Bus]
     """Write the run's record from what crosses Zenoh: the world's tick entries
     merged with the channel's fates and transmissions, one object per tick,
     flushed as it goes (a run cut short leaves a readable prefix)."""
-    from scenarios.record import FORMAT
+    from scenarios.record import FORMAT, valid_channel_report, valid_world_entry
     from scenarios.runtime import record_header
+
+    n, m = sc.fleet.count, len(sc.obstacles)
 
     def main(session: zenoh.Session, bus: Bus) -> int:
         k = bus.keys
@@ -185,12 +211,14 @@ def recorder_main(sc: Scenario, out_path: Path) -> Callable[[zenoh.Session, Bus]
         bus.subscribe(k("chan"), "chan")
         bus.subscribe(k("ctl"), "ctl")
         bus.subscribe(k("stats/**"), "stats")
+        bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
         bus.announce()
         world: dict[int, dict[str, Any]] = {}
         chan: dict[int, dict[str, Any]] = {}
         stats: dict[str, int] = {}
         end: dict[str, Any] | None = None
         next_tick = 0
+        wrote_final = False
         packer = msgpack.Packer()
         out_path.parent.mkdir(parents=True, exist_ok=True)
         with open(out_path, "wb") as fh:
@@ -201,16 +229,22 @@ def recorder_main(sc: Scenario, out_path: Path) -> Callable[[zenoh.Session, Bus]
                 try:
                     if tag == "rec":
                         entry = decode_map(payload, ("tick", "pos", "final"))
-                        world[int(entry["tick"])] = entry
+                        if not valid_world_entry(entry, n, m):
+                            raise MessageError("malformed tick entry")
+                        world[entry["tick"]] = entry
                     elif tag == "chan":
                         rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
-                        chan[int(rep["tick"])] = rep
+                        if not valid_channel_report(rep, n):
+                            raise MessageError("malformed channel report")
+                        chan[rep["tick"]] = rep
                     elif tag == "stats":
                         st = decode_map(payload, ("role", "index", "dropped"))
                         stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
                     elif tag == "ctl":
                         msg = decode_map(payload, ("type",))
-                        if msg["type"] in ("end", "abort"):
+                        if msg["type"] == "start":
+                            bus.ready([])
+                        elif msg["type"] in ("end", "abort"):
                             end = msg
                 except (MessageError, TypeError, ValueError):
                     bus.dropped += 1
@@ -227,8 +261,11 @@ def recorder_main(sc: Scenario, out_path: Path) -> Callable[[zenoh.Session, Bus]
                     fh.flush()
                     next_tick += 1
                     if final:
+                        wrote_final = True
                         break
-                if end is not None and (end["type"] == "abort" or not world):
+                # 'end' travels on another key than the entries and may overtake
+                # them: finish only once the final entry is written.
+                if end is not None and (end["type"] == "abort" or wrote_final):
                     _collect_stats(bus, stats, sc.fleet.count + 2)
                     stats[f"recorder/{bus.index}"] = bus.dropped
                     fh.write(packer.pack({"footer": {**end, "dropped": stats}}))

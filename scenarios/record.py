@@ -6,6 +6,7 @@ runtimes write the same objects; equivalence tests compare them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -14,6 +15,10 @@ import msgpack
 import numpy as np
 
 FORMAT = "auvhunt-record/1"
+
+
+TICK_KEYS = ("tick", "t", "pos", "vel", "target", "target_vel", "obstacles", "accel", "fates",
+             "sent", "mac_dropped", "beliefs", "active", "events")
 
 
 def _flat(a: np.ndarray) -> list[float]:
@@ -108,3 +113,40 @@ class Record:
     @property
     def obstacles(self) -> np.ndarray:
         return self.array("obstacles")
+
+
+def _floats(v: Any, n: int | None = None) -> bool:
+    return (isinstance(v, list) and (n is None or len(v) == n)
+            and all(isinstance(x, float) and math.isfinite(x) for x in v))
+
+
+def _int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def valid_world_entry(e: Any, n: int, m: int) -> bool:
+    """Whether a decoded 'rec' message is a well-formed tick entry of this run."""
+    if not isinstance(e, dict) or set(e) != {*TICK_KEYS, "final"}:
+        return False
+    return (_int(e["tick"]) and isinstance(e["t"], float) and math.isfinite(e["t"])
+            and _floats(e["pos"], 2 * n) and _floats(e["vel"], 2 * n)
+            and _floats(e["target"], 2) and _floats(e["target_vel"], 2)
+            and _floats(e["obstacles"], 2 * m)
+            and (e["accel"] is None or _floats(e["accel"], 2 * n))
+            and isinstance(e["active"], list) and len(e["active"]) == n
+            and all(isinstance(a, bool) for a in e["active"])
+            and isinstance(e["final"], bool) and isinstance(e["events"], list)
+            and isinstance(e["beliefs"], list) and len(e["beliefs"]) in (0, n)
+            and e["fates"] == [] and e["sent"] == [] and e["mac_dropped"] == [])
+
+
+def valid_channel_report(r: Any, n: int) -> bool:
+    """Whether a decoded 'chan' message is a well-formed channel report."""
+    if not isinstance(r, dict) or set(r) != {"tick", "fates", "sent", "mac_dropped"}:
+        return False
+    def rows(v: Any, width: int) -> bool:
+        return isinstance(v, list) and all(isinstance(x, list) and len(x) == width
+                                           for x in v)
+    return (_int(r["tick"]) and rows(r["fates"], 6) and rows(r["sent"], 5)
+            and rows(r["mac_dropped"], 2)
+            and all(_int(f[0]) and f[0] < n and _int(f[2]) and f[2] < n for f in r["fates"]))

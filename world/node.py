@@ -10,6 +10,7 @@ into the record.
 
 from __future__ import annotations
 
+import queue
 import time
 
 import msgpack
@@ -30,16 +31,18 @@ def world_main(sc: Scenario):
     def main(session: zenoh.Session, bus: Bus) -> int:
         k = bus.keys
         bus.subscribe(k("cmd/*"), "cmd")
+        bus.subscribe(k("ready/**"), "ready")
         bus.watch_liveliness()
+        mine = [k(f"obs/{i}") for i in range(n)] + [k("truth"), k("rec"), k("ctl")]
+        bus.declare(*mine, k("stats/world/0"))
         bus.announce()
-        _wait_for_fleet(bus, n)
+        _wait_for_fleet(bus, n, mine)
         world = World(sc, stream(sc.run.seed, ROLE_WORLD))
         stopper = Stopper(sc)
         active = np.ones(n, dtype=bool)
         last_cmd = np.zeros((n, 2))
         compute_s = 0.0
         events: list[dict] = []
-        bus.put(k("ctl"), msgpack.packb({"type": "start"}))
         while True:
             s = world.state
             if stopper.check(s.tick, s.pos_m[active], s.target_m):
@@ -54,6 +57,8 @@ def world_main(sc: Scenario):
             tick_events: list[dict] = []
             while any(active[i] and i not in got for i in range(n)):
                 tag, key, payload, deleted = bus.get()
+                if tag == "ready":
+                    continue
                 if tag == "alive":
                     who = parse_alive(key)
                     if deleted and who and who[0] == "agent" and active[who[1]]:
@@ -95,36 +100,55 @@ def world_main(sc: Scenario):
         bus.put(k("rec"), msgpack.packb({**entry, "final": True}))
         bus.publish_stats()
         bus.put(k("ctl"), msgpack.packb({
-            "type": "end", "completion_step": stopper.completion_step,
+            "type": "end", "final_tick": s.tick, "completion_step": stopper.completion_step,
             "compute_time_s": compute_s, "events": events}))
         time.sleep(0.2)  # let the last messages leave before the session closes
         return 0
     return main
 
 
-def _wait_for_fleet(bus: Bus, n: int) -> None:
-    """Start only when every node is there; a start timeout names the missing."""
+def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
+    """Start only when every node is there and hears the world.
+
+    Liveliness says a node exists; the start handshake (the world repeats
+    ``start`` until every node answers on ``ready/<role>/<i>``) says its
+    subscriptions reach the world's publications, so no first message is
+    lost. A start timeout names the nodes still missing.
+    """
     want = {("channel", 0), ("recorder", 0)} | {("agent", i) for i in range(n)}
     seen: set[tuple[str, int]] = set()
+    ready: set[tuple[str, int]] = set()
     deadline = time.monotonic() + bus.opts.start_timeout_s
-    while not want <= seen:
-        left = deadline - time.monotonic()
-        if left <= 0:
-            missing = sorted(want - seen)
+    next_call = 0.0
+    while not (want <= ready and bus.matched(mine)):
+        now = time.monotonic()
+        if now > deadline:
+            missing = sorted(want - seen) or sorted(want - ready)
             names = ", ".join(f"{r} {i}" if r == "agent" else r for r, i in missing)
             bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort",
                                                     "reason": f"missing: {names}"}))
             raise NodeError(f"start timeout ({bus.opts.start_timeout_s:g} s): "
                             f"missing {names}")
+        if want <= seen and now >= next_call:
+            bus.put(bus.keys("ctl"), msgpack.packb({"type": "start"}))
+            next_call = now + 0.2
         try:
-            tag, key, _, deleted = bus.q.get(timeout=min(left, 0.5))
-        except Exception:
+            tag, key, _, deleted = bus.q.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        who = parse_alive(key) if tag == "alive" else _parse_ready(key) if tag == "ready" else None
+        if who is None:
             continue
         if tag == "alive":
-            who = parse_alive(key)
-            if who is None:
-                continue
-            if deleted:
-                seen.discard(who)
-            else:
-                seen.add(who)
+            (seen.discard if deleted else seen.add)(who)
+        else:
+            ready.add(who)
+
+
+def _parse_ready(key: str) -> tuple[str, int] | None:
+    parts = key.split("/")
+    try:
+        i = parts.index("ready")
+        return parts[i + 1], int(parts[i + 2])
+    except (ValueError, IndexError):
+        return None

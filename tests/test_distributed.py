@@ -1,0 +1,213 @@
+"""The distributed runtime: real processes, real Zenoh sessions, bounded waits.
+
+Every test checks that no process it caused is left running.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import msgpack
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from scenarios.record import Record
+from scenarios.runtime import run_episode
+from scenarios.schema import load
+from tests.conftest import ROOT, STATIC
+
+ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
+pytestmark = pytest.mark.process
+
+
+def alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def start(scenario: Path, out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "launch", str(scenario),
+                             "--out", str(out), *extra], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(cond, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def nodes_of(out: Path) -> dict[str, int]:
+    p = out / "nodes.json"
+    return json.loads(p.read_text())["nodes"] if p.exists() else {}
+
+
+def ticks_written(out: Path) -> int:
+    try:
+        return len(Record.read(out / "record.msgpack").ticks)
+    except (OSError, ValueError):
+        return 0
+
+
+def finish(proc: subprocess.Popen, out: Path, timeout_s: float = 120) -> tuple[int, str, str]:
+    try:
+        so, se = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for pid in nodes_of(out).values():
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    return proc.returncode, so, se
+
+
+@pytest.mark.parametrize("scenario", [STATIC, ACOUSTIC], ids=["paper", "acoustic"])
+def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
+    for seed in (0, 1, 2):
+        out = tmp_path / f"seed{seed}"
+        rc, so, se = finish(start(scenario, out, "--seed", str(seed)), out)
+        assert rc == 0, se
+        dist = Record.read(out / "record.msgpack")
+        local = run_episode(load(scenario, [f"run.seed={seed}"])).record
+        assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks), (scenario.name, seed)
+        m = json.loads((out / "metrics.json").read_text())
+        ml = run_episode(load(scenario, [f"run.seed={seed}"])).metrics
+        for key in ("completion_step", "steps", "min_obstacle_distance_m", "path_length_m",
+                    "heading_deflections", "formation", "channel", "estimation"):
+            assert m[key] == ml[key], key
+
+
+def test_one_process_per_node_and_none_left(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = start(STATIC, out, "--set", "run.steps=40")
+    nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
+    assert set(nodes) == {"world", "channel", "recorder"} | {f"agent {i}" for i in range(8)}
+    pids = list(nodes.values())
+    assert len(set(pids)) == 11 and os.getpid() not in pids
+    wait_for(lambda: ticks_written(out) >= 1, 60, "the first tick")
+    assert all(alive(p) for p in pids)
+    rc, so, se = finish(proc, out)
+    assert rc == 0, se
+    assert "launched 11 processes" in so
+    assert not any(alive(p) for p in pids)
+
+
+def test_sigkill_one_agent_at_tick_30(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = start(STATIC, out)
+    nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
+    wait_for(lambda: ticks_written(out) >= 30, 90, "tick 30")
+    os.kill(nodes["agent 3"], signal.SIGKILL)
+    rc, so, se = finish(proc, out)
+    assert rc == 0, se
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["live_auvs"] == 7
+    lost = [e for e in m["events"] if e["event"] == "agent_lost"]
+    assert [e["agent"] for e in lost] == [3] and lost[0]["tick"] >= 30
+    rec = Record.read(out / "record.msgpack")
+    assert not rec.ticks[-1]["active"][3] and rec.ticks[-1]["tick"] > lost[0]["tick"]
+    assert not any(alive(p) for p in nodes.values())
+
+
+def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
+    from scenarios.launcher import launch
+    sc = load(STATIC)
+    t0 = time.monotonic()
+    res = launch(sc, str(STATIC), [], tmp_path, start_timeout_s=3.0, skip=("agent 5",))
+    took = time.monotonic() - t0
+    assert res["world_rc"] == 1
+    assert "missing agent 5" in res["errors"]["world"]
+    assert took < 3.0 + 12.0
+    assert not any(alive(p) for p in res["nodes"].values())
+
+
+def test_ctrl_c_stops_every_node_and_keeps_the_record(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = start(STATIC, out)
+    nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
+    wait_for(lambda: ticks_written(out) >= 10, 90, "tick 10")
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    rc, so, se = finish(proc, out, timeout_s=10)
+    assert time.monotonic() - t0 < 5.0
+    assert rc == 130 and "record so far" in se
+    assert not any(alive(p) for p in nodes.values())
+    assert ticks_written(out) >= 10
+
+
+def _garbage() -> st.SearchStrategy[bytes]:
+    nums = st.one_of(st.integers(-10, 10**6), st.floats(allow_nan=True), st.text(max_size=4))
+    structured = st.one_of(
+        st.lists(nums, max_size=16),
+        st.dictionaries(st.sampled_from(["tick", "t", "pos", "active", "type", "fates",
+                                         "sent", "mac_dropped", "final", "role", "index",
+                                         "dropped"]), nums, max_size=6),
+        st.tuples(st.integers(0, 7), st.integers(0, 5), st.floats(allow_nan=True),
+                  st.just(float("nan")), st.floats(), st.none()).map(list),
+    ).map(lambda o: msgpack.packb(o, use_bin_type=True))
+    return st.one_of(st.binary(max_size=64), structured)
+
+
+KEYS = ["obs/{i}", "inbox/{i}", "cmd/{i}", "tx/{i}", "truth", "rec", "chan", "stats/agent/{i}"]
+
+
+@settings(max_examples=1, deadline=None, suppress_health_check=list(HealthCheck))
+@given(payloads=st.lists(_garbage(), min_size=160, max_size=160, unique=True))
+def test_garbage_on_every_key_crashes_nothing(tmp_path_factory, payloads: list[bytes]) -> None:
+    import zenoh
+
+    out = tmp_path_factory.mktemp("garbage")
+    proc = start(STATIC, out)
+    try:
+        info = wait_for(lambda: (out / "nodes.json").exists()
+                        and json.loads((out / "nodes.json").read_text()), 30, "nodes.json")
+        wait_for(lambda: ticks_written(out) >= 2, 90, "tick 2")
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+        conf.insert_json5("connect/endpoints", json.dumps([info["endpoint"]]))
+        base = f"auvhunt/{info['run_id']}/"
+        # a well-formed command under another agent's key, and a NaN one
+        spoofed = [("cmd/3", msgpack.packb([2, 5, 0.0, 0.0, 0.0, None])),
+                   ("cmd/4", msgpack.packb([4, 5, math.nan, 0.0, 0.0, None]))]
+        with zenoh.open(conf) as s:
+            keys = sorted({KEYS[n % len(KEYS)].format(i=n % 8) for n in range(len(payloads))}
+                          | {k for k, _ in spoofed})
+            pubs = {k: s.declare_publisher(base + k) for k in keys}
+            # a fresh publisher's first puts are lost until it matches its subscribers
+            wait_for(lambda: all(p.matching_status.matching for p in pubs.values()), 20,
+                     "garbage publishers matching")
+            for n, payload in enumerate(payloads):
+                pubs[KEYS[n % len(KEYS)].format(i=n % 8)].put(payload)
+                if n % 20 == 0:
+                    time.sleep(0.05)
+            for key, payload in spoofed:
+                pubs[key].put(payload)
+            time.sleep(0.5)
+        rc, so, se = finish(proc, out)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert rc == 0, se
+    m = json.loads((out / "metrics.json").read_text())
+    assert sum(m["malformed_dropped"].values()) > 0
+    local = run_episode(load(STATIC)).metrics
+    assert m["completion_step"] == local["completion_step"]  # garbage changed nothing
+    assert not any(alive(p) for p in info["nodes"].values())
