@@ -37,7 +37,7 @@ def channel_main(sc: Scenario):
         bus.announce()
         channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
         lost: set[int] = set()
-        truths: dict[int, dict[str, Any]] = {}
+        truths: dict[int, dict[str, Any] | None] = {}
         outboxes: dict[int, dict[int, Outbox]] = {}
         tick, collecting = 0, None  # collecting: (t_s, pos, active) of `tick`
         while True:

@@ -66,16 +66,16 @@ def world_main(sc: Scenario):
                         tick_events.append({"tick": s.tick, "event": "agent_lost",
                                             "agent": who[1]})
                     continue
-                i = key_index(key)
+                idx = key_index(key)
                 try:
                     cmd = Command.from_wire(payload)
                 except MessageError:
                     bus.dropped += 1
                     continue
-                if i is None or cmd.agent != i or not 0 <= i < n or cmd.tick != s.tick:
+                if idx is None or cmd.agent != idx or not 0 <= idx < n or cmd.tick != s.tick:
                     bus.dropped += 1
                     continue
-                got[i] = cmd
+                got[idx] = cmd
             accel = last_cmd.copy()
             beliefs = []
             for i in range(n):
