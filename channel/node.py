@@ -37,7 +37,7 @@ def channel_main(sc: Scenario):
         bus.announce()
         channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
         lost: set[int] = set()
-        truths: dict[int, dict[str, Any] | None] = {}
+        truths: dict[int, dict[str, Any]] = {}
         outboxes: dict[int, dict[int, Outbox]] = {}
         tick, collecting = 0, None  # collecting: (t_s, pos, active) of `tick`
         while True:
@@ -77,9 +77,9 @@ def channel_main(sc: Scenario):
             # advance as far as the buffers allow
             while True:
                 if collecting is None:
-                    tr = truths.pop(tick, None)
-                    if tr is None:
+                    if tick not in truths:
                         break
+                    tr = truths.pop(tick)
                     inboxes, fates = channel.deliver(float(tr["t"]))
                     for i in range(n):
                         if tr["active"][i]:
