@@ -1,11 +1,13 @@
 """The channel node: the emulated acoustic medium between agent processes.
 
-Per tick k, on the world's ``truth``: settle receptions and hand out every
-active agent's ``inbox/<i>`` (an empty one too, so the agent knows the tick
-is complete); collect every active agent's ``tx/<i>`` of tick k; schedule them
-from the true positions; report fates and transmissions on ``chan``. Messages
-that arrive early wait in per-tick buffers; ticks are handled strictly in
-order, so the channel object sees the same calls as in-process.
+Per tick k: collect the world's ``truth`` (positions, who is active) and every
+active agent's ``tx/<i>`` of tick k; schedule them; report tick k's fates and
+transmissions on ``chan``; then settle receptions up to t_{k+1} and hand out
+every live agent's ``inbox/<i>`` of tick k+1 (an empty one too, so the agent
+knows the tick is complete) at once: an inbox depends only on what was sent
+before, so it is ready before the world asks, and the tick's critical path
+loses a hop. The channel object sees the same calls in the same order as
+in-process (deliver t_0, transmit t_0, deliver t_1, ...).
 """
 
 from __future__ import annotations
@@ -36,10 +38,23 @@ def channel_main(sc: Scenario):
         bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"))
         bus.announce()
         channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
+        dt = sc.run.dt_s
         lost: set[int] = set()
         truths: dict[int, dict[str, Any]] = {}
         outboxes: dict[int, dict[int, Outbox]] = {}
-        tick, collecting = 0, None  # collecting: (t_s, pos, active) of `tick`
+        tick = 0
+        fates: list = []
+
+        def hand_out(k_next: int) -> list:
+            """deliver(t_k) and the inboxes of tick k: they depend only on what
+            was transmitted before, so they go out before the world asks."""
+            inboxes, settled = channel.deliver(k_next * dt)
+            for i in range(n):
+                if i not in lost:
+                    bus.put(k(f"inbox/{i}"), inbox_wire(i, k_next, inboxes[i]))
+            return settled
+
+        started = False
         while True:
             tag, key, payload, deleted = bus.get()
             if tag == "alive":
@@ -74,29 +89,25 @@ def channel_main(sc: Scenario):
                     outboxes.setdefault(out.tick, {})[i] = out
                 except MessageError:
                     bus.dropped += 1
+            if not started and 0 in truths:
+                # the world has started: tick 0's inboxes
+                fates, started = hand_out(0), True
             # advance as far as the buffers allow
-            while True:
-                if collecting is None:
-                    if tick not in truths:
-                        break
-                    tr = truths.pop(tick)
-                    inboxes, fates = channel.deliver(float(tr["t"]))
-                    for i in range(n):
-                        if tr["active"][i]:
-                            bus.put(k(f"inbox/{i}"), inbox_wire(i, tick, inboxes[i]))
-                    collecting = (float(tr["t"]), tr["pos"], tr["active"], fates)
-                t_s, pos, active, fates = collecting
+            while started and tick in truths:
+                tr = truths[tick]
                 have = outboxes.get(tick, {})
-                need = [i for i in range(n) if active[i] and i not in lost]
+                need = [i for i in range(n) if tr["active"][i] and i not in lost]
                 if any(i not in have for i in need):
                     break
                 packets = [p for i in sorted(have) if i in need for p in have[i].packets]
-                channel.transmit(t_s, packets, pos, active)
+                channel.transmit(float(tr["t"]), packets, tr["pos"], tr["active"])
                 sent, dropped = channel.take_sent()
                 bus.put(k("chan"), msgpack.packb({
                     "tick": tick, "fates": [list(f) for f in fates],
                     "sent": [list(x) for x in sent],
                     "mac_dropped": [list(x) for x in dropped]}))
+                del truths[tick]
                 outboxes.pop(tick, None)
-                tick, collecting = tick + 1, None
+                tick += 1
+                fates = hand_out(tick)
     return main

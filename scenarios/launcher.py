@@ -35,6 +35,11 @@ class Node:
         return f"{self.role} {self.index}" if self.role == "agent" else self.role
 
 
+ZENOH_RUNTIME_SMALL = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
+                       "tx: (worker_threads: 1), rx: (worker_threads: 1), "
+                       "net: (worker_threads: 1))")
+
+
 class LaunchError(RuntimeError):
     """The fleet did not run to the end (a node failed or was missing)."""
 
@@ -78,6 +83,10 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
         ("agent", i) for i in range(sc.fleet.count)]
     nodes: list[Node] = []
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
+    # otherwise spend the time switching between their thread pools
+    # (measured: 168-182 -> 215 ticks/s for 8 AUVs). A user's setting wins.
+    env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
     stopping = {"signal": None}
 
     def on_signal(signum: int, _frame: Any) -> None:

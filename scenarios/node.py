@@ -122,9 +122,11 @@ class Bus:
     def put_publisher(self, key: str) -> Any:
         pub = self._pubs.get(key)
         if pub is None:
+            # express: send at once rather than batch; the lockstep tick is
+            # a chain of small messages, so latency is what counts.
             pub = self._pubs[key] = self.s.declare_publisher(
                 key, congestion_control=zenoh.CongestionControl.BLOCK,
-                reliability=zenoh.Reliability.RELIABLE)
+                reliability=zenoh.Reliability.RELIABLE, express=True)
         return pub
 
     def matched(self, keys: list[str]) -> bool:

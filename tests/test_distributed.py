@@ -167,17 +167,23 @@ def _garbage() -> st.SearchStrategy[bytes]:
 KEYS = ["obs/{i}", "inbox/{i}", "cmd/{i}", "tx/{i}", "truth", "rec", "chan", "stats/agent/{i}"]
 
 
-@settings(max_examples=1, deadline=None, suppress_health_check=list(HealthCheck))
-@given(payloads=st.lists(_garbage(), min_size=160, max_size=160, unique=True))
-def test_garbage_on_every_key_crashes_nothing(tmp_path_factory, payloads: list[bytes]) -> None:
+def _launch_with_garbage(out: Path, payloads: list[bytes]):
+    """Launch the paper fleet and publish the payloads on every key from the
+    start until the run ends. Returns (rc, stderr, payloads sent, nodes.json)."""
     import zenoh
 
-    out = tmp_path_factory.mktemp("garbage")
     proc = start(STATIC, out)
     try:
         info = wait_for(lambda: (out / "nodes.json").exists()
                         and json.loads((out / "nodes.json").read_text()), 30, "nodes.json")
-        wait_for(lambda: ticks_written(out) >= 2, 90, "tick 2")
+        host, port = info["endpoint"].split("/")[1].rsplit(":", 1)
+
+        def listening() -> bool:
+            import socket
+            with socket.socket() as sock:
+                sock.settimeout(0.2)
+                return sock.connect_ex((host, int(port))) == 0
+        wait_for(listening, 30, "the world's endpoint")  # else zenoh.open backs off
         conf = zenoh.Config()
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("scouting/multicast/enabled", "false")
@@ -187,27 +193,37 @@ def test_garbage_on_every_key_crashes_nothing(tmp_path_factory, payloads: list[b
         # a well-formed command under another agent's key, and a NaN one
         spoofed = [("cmd/3", msgpack.packb([2, 5, 0.0, 0.0, 0.0, None])),
                    ("cmd/4", msgpack.packb([4, 5, math.nan, 0.0, 0.0, None]))]
+        stream = [(KEYS[n % len(KEYS)].format(i=n % 8), p) for n, p in enumerate(payloads)]
+        stream += spoofed
+        sent = 0
         with zenoh.open(conf) as s:
-            keys = sorted({KEYS[n % len(KEYS)].format(i=n % 8) for n in range(len(payloads))}
-                          | {k for k, _ in spoofed})
-            pubs = {k: s.declare_publisher(base + k) for k in keys}
-            # a fresh publisher's first puts are lost until it matches its subscribers
-            wait_for(lambda: all(p.matching_status.matching for p in pubs.values()), 20,
-                     "garbage publishers matching")
-            for n, payload in enumerate(payloads):
-                pubs[KEYS[n % len(KEYS)].format(i=n % 8)].put(payload)
-                if n % 20 == 0:
-                    time.sleep(0.05)
-            for key, payload in spoofed:
-                pubs[key].put(payload)
-            time.sleep(0.5)
+            pubs = {k: s.declare_publisher(base + k) for k, _ in stream}
+            deadline = time.monotonic() + 120
+            while proc.poll() is None and time.monotonic() < deadline:
+                for key, payload in stream:
+                    if pubs[key].matching_status.matching:
+                        pubs[key].put(payload)
+                        sent += 1
+                time.sleep(0.05)
         rc, so, se = finish(proc, out)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert rc == 0, se
-    m = json.loads((out / "metrics.json").read_text())
-    assert sum(m["malformed_dropped"].values()) > 0
+    return rc, se, sent, info
+
+
+@settings(max_examples=1, deadline=None, suppress_health_check=list(HealthCheck))
+@given(payloads=st.lists(_garbage(), min_size=160, max_size=160, unique=True))
+def test_garbage_on_every_key_crashes_nothing(tmp_path_factory, payloads: list[bytes]) -> None:
     local = run_episode(load(STATIC)).metrics
-    assert m["completion_step"] == local["completion_step"]  # garbage changed nothing
-    assert not any(alive(p) for p in info["nodes"].values())
+    for _attempt in range(2):
+        out = tmp_path_factory.mktemp("garbage")
+        rc, se, sent, info = _launch_with_garbage(out, payloads)
+        assert rc == 0, se                      # nothing crashed, whatever arrived
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["completion_step"] == local["completion_step"]  # garbage changed nothing
+        assert not any(alive(p) for p in info["nodes"].values())
+        if sent > 0 and sum(m["malformed_dropped"].values()) > 0:
+            return                              # injected, counted, dropped
+        # the harness reached no node in time (the run is short): once more
+    raise AssertionError(f"garbage never reached a node (sent {sent})")

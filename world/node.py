@@ -43,6 +43,8 @@ def world_main(sc: Scenario):
         last_cmd = np.zeros((n, 2))
         compute_s = 0.0
         events: list[dict] = []
+        # Wall-clock stamps for benchmarks only: nothing is decided on them.
+        first_tick_wall = time.time()
         while True:
             s = world.state
             if stopper.check(s.tick, s.pos_m[active], s.target_m):
@@ -101,7 +103,8 @@ def world_main(sc: Scenario):
         bus.publish_stats()
         bus.put(k("ctl"), msgpack.packb({
             "type": "end", "final_tick": s.tick, "completion_step": stopper.completion_step,
-            "compute_time_s": compute_s, "events": events}))
+            "compute_time_s": compute_s, "events": events,
+            "first_tick_wall": first_tick_wall, "end_wall": time.time()}))
         time.sleep(0.2)  # let the last messages leave before the session closes
         return 0
     return main

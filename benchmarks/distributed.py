@@ -1,0 +1,55 @@
+"""Benchmark: the distributed runtime against the in-process one, same scenario.
+
+For 8, 16 and 32 AUVs: lockstep ticks per second of `auvhunt launch` (from
+the world's first tick to its last), the time from starting the processes to
+the first tick, and in-process ticks per second, with their ratio.
+Usage: python benchmarks/distributed.py [--steps N] [--counts 8,16,32]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from scenarios.launcher import launch
+from scenarios.record import Record
+from scenarios.runtime import run_episode
+from scenarios.schema import load
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "paper_static.toml"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--counts", default="8,16,32")
+    args = ap.parse_args()
+    print("| AUVs | processes | launch to first tick s | distributed ticks/s "
+          "| in-process ticks/s | in-process / distributed |")
+    print("|---|---|---|---|---|---|")
+    for n in (int(c) for c in args.counts.split(",")):
+        overrides = [f"fleet.count={n}", f"run.steps={args.steps}"]
+        sc = load(SCENARIO, overrides)
+        t0 = time.perf_counter()
+        ep = run_episode(sc)
+        local_tps = (len(ep.record.ticks) - 1) / (time.perf_counter() - t0)
+        with tempfile.TemporaryDirectory() as d:
+            wall0 = time.time()
+            res = launch(sc, str(SCENARIO), overrides, Path(d), start_timeout_s=60.0)
+            if res["world_rc"] != 0:
+                print(f"| {n} | failed: {res['errors']} |")
+                continue
+            rec = Record.read(res["record"])
+            foot = rec.footer or {}
+            ticks = len(rec.ticks) - 1
+            dist_tps = ticks / (foot["end_wall"] - foot["first_tick_wall"])
+            first = foot["first_tick_wall"] - wall0
+        print(f"| {n} | {n + 3} | {first:.2f} | {dist_tps:.0f} | {local_tps:.0f} "
+              f"| {local_tps / dist_tps:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
