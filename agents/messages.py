@@ -253,8 +253,8 @@ def _packets_from_wire(data: bytes, what: str) -> tuple[int, int, list[Packet]]:
 
 
 @dataclass(frozen=True, slots=True)
-class Inbox:
-    """The packets the channel delivered to ``agent`` for ``tick`` (maybe none)."""
+class PacketBatch:
+    """Packets of one agent at one tick, as one message."""
 
     agent: int
     tick: int
@@ -264,24 +264,20 @@ class Inbox:
         return _packets_wire(self.agent, self.tick, self.packets)
 
     @classmethod
-    def from_wire(cls, data: bytes) -> Inbox:
-        return cls(*_packets_from_wire(data, "inbox"))
+    def from_wire(cls, data: bytes) -> Any:
+        return cls(*_packets_from_wire(data, cls.__name__.lower()))
 
 
-@dataclass(frozen=True, slots=True)
-class Outbox:
-    """The packets ``agent`` hands to the channel at ``tick``."""
+class Inbox(PacketBatch):
+    """What the channel delivered to ``agent`` for ``tick`` (maybe nothing)."""
 
-    agent: int
-    tick: int
-    packets: list[Packet]
+    __slots__ = ()
 
-    def to_wire(self) -> bytes:
-        return _packets_wire(self.agent, self.tick, self.packets)
 
-    @classmethod
-    def from_wire(cls, data: bytes) -> Outbox:
-        return cls(*_packets_from_wire(data, "outbox"))
+class Outbox(PacketBatch):
+    """What ``agent`` hands to the channel at ``tick``."""
+
+    __slots__ = ()
 
 
 def inbox_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:

@@ -54,3 +54,20 @@ def test_observation_and_command_round_trip() -> None:
         Command.from_wire(msgpack.packb([3, 12, float("nan"), 0.0]))
     with pytest.raises(MessageError):
         Observation.from_wire(msgpack.packb([3, 12, 1.0, [1.0], [0.0, 0.0], [], [], None]))
+
+
+def test_inbox_outbox_and_command_with_belief_round_trip() -> None:
+    from agents.messages import Inbox, Outbox
+    p = make_packet(1, 2, 3.0, np.array([1.0, 2.0]), np.zeros(2), None)
+    for cls in (Inbox, Outbox):
+        box = cls(1, 7, [p, p])
+        back = cls.from_wire(box.to_wire())
+        assert back == box and type(back) is cls
+    cmd = Command(2, 9, (0.5, -0.25), 1.5e-5, [[[1, 3.0, 4.0]], [100.0, 110.0]])
+    assert Command.from_wire(cmd.to_wire()) == cmd
+    for bad in (msgpack.packb([1, 7, [b"junk"]]), msgpack.packb([1, -1, []]),
+                msgpack.packb([1, 7, "x"])):
+        with pytest.raises(MessageError):
+            Inbox.from_wire(bad)
+    with pytest.raises(MessageError):
+        Command.from_wire(msgpack.packb([2, 9, 0.5, 0.5, 0.0, [[[1, "x", 4.0]], []]]))
