@@ -55,7 +55,11 @@ def channel_main(sc: Scenario):
             return settled
 
         started = False
+        end_tick: int | None = None  # set by 'end': report every tick before it, then go
         while True:
+            if end_tick is not None and tick >= end_tick:
+                bus.publish_stats()
+                return 0
             tag, key, payload, deleted = bus.get()
             if tag == "alive":
                 who = parse_alive(key)
@@ -63,13 +67,18 @@ def channel_main(sc: Scenario):
                     lost.add(who[1])
             elif tag == "ctl":
                 try:
-                    kind = decode_map(payload, ("type",))["type"]
+                    msg = decode_map(payload, ("type",))
+                    kind = msg["type"]
                     if kind == "start":
                         bus.ready(mine)
-                    elif kind in ("end", "abort"):
+                    elif kind == "abort":
                         bus.publish_stats()
                         return 0
-                except MessageError:
+                    elif kind == "end":
+                        # 'end' may overtake the last outboxes (another key):
+                        # finish the ticks the world completed first.
+                        end_tick = int(msg["final_tick"])
+                except (MessageError, KeyError, TypeError, ValueError):
                     bus.dropped += 1
             elif tag == "truth":
                 try:
