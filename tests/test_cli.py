@@ -53,6 +53,9 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("run", str(STATIC), "--set", "fleet.coutn=3"),
         ("run", str(STATIC), "--set", "nonsense"),
         ("plot", str(tmp_path / "missing.msgpack")),
+        ("launch", str(STATIC), "--set", "fleet.cout=3"),
+        ("node", "agent", "--scenario", str(STATIC), "--run-id", "x", "--id", "99"),
+        ("node", "world", "--scenario", str(tmp_path / "missing.toml"), "--run-id", "x"),
     ]
     for args in cases:
         r = auvhunt(*args, timeout=60)
@@ -71,6 +74,7 @@ def test_bad_input_keeps_earlier_results(tmp_path: Path) -> None:
 
 
 def test_help_everywhere() -> None:
-    for cmd in ("run", "montecarlo", "reproduce", "validate", "plot", "keys"):
+    for cmd in ("run", "launch", "node", "montecarlo", "reproduce", "validate", "plot",
+                "keys"):
         r = auvhunt(cmd, "--help", timeout=60)
         assert r.returncode == 0 and "usage" in r.stdout
