@@ -80,6 +80,10 @@ class TxRecord(NamedTuple):
 class Channel:
     """Base class of every channel model."""
 
+    # A model whose receptions cannot interfere (zero airtime) settles each
+    # reception when it launches; the others wait until it has ended.
+    settle_at_launch = False
+
     def __init__(self, n: int, cfg: ChannelConfig, range_m: float,
                  rng: np.random.Generator, dt_s: float) -> None:
         self.n = n
@@ -121,6 +125,7 @@ class Channel:
         if active is None:
             active = np.ones(self.n, dtype=bool)
         receivers_all = [r for r in range(self.n) if active[r]]
+        snapshot = positions_m.copy()  # one copy per tick, shared by its packets
         for p in sorted(packets, key=lambda p: (p.sender, p.seq)):
             mac = self.cfg.mac
             if mac == "every_tick":
@@ -141,8 +146,7 @@ class Channel:
                 elif old is not None and old.start_s >= start - 1e-9:
                     # that slot is taken already: the next frame's
                     start = self._slot_start(p.sender, old.start_s + 1e-6)
-            tx = Transmission(p, start, self.airtime(p), positions_m[p.sender].copy(),
-                              positions_m.copy(),
+            tx = Transmission(p, start, self.airtime(p), snapshot[p.sender], snapshot,
                               [r for r in receivers_all if r != p.sender])
             self._queued[p.sender] = tx
             self._air.append(tx)
@@ -162,8 +166,11 @@ class Channel:
             for r in tx.receivers:
                 if r in tx.windows:
                     end = tx.windows[r][1]
-                    heapq.heappush(self._unsettled, (end, tx.packet.sender, tx.packet.seq,
-                                                     r, tx))
+                    if self.settle_at_launch:
+                        self._settle(tx, r, end)
+                    else:
+                        heapq.heappush(self._unsettled, (end, tx.packet.sender,
+                                                         tx.packet.seq, r, tx))
                 else:
                     self._fates.append(Fate(tx.packet.sender, tx.packet.seq, r, LOST_RANGE,
                                             created, None))
@@ -171,22 +178,9 @@ class Channel:
     def deliver(self, t_s: float) -> tuple[list[list[Packet]], list[Fate]]:
         """Inboxes for the tick at ``t_s`` and the fates settled since the last call."""
         self._launch(t_s)
-        cfg = self.cfg
         while self._unsettled and self._unsettled[0][0] <= t_s + 1e-9:
             end, _, _, r, tx = heapq.heappop(self._unsettled)
-            p = tx.packet
-            outcome = self._decide(tx, r)
-            if outcome == DELIVERED and cfg.loss_probability > 0:
-                if self.rng.random() < cfg.loss_probability:
-                    outcome = LOST_IMPAIRMENT
-            if outcome != DELIVERED:
-                self._fates.append(Fate(p.sender, p.seq, r, outcome, p.sent_s, None))
-                continue
-            arrival = end + cfg.extra_delay_s
-            if cfg.jitter_s > 0:
-                arrival += self.rng.random() * cfg.jitter_s
-            self._fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, arrival))
-            heapq.heappush(self._arrivals, (arrival, p.sender, p.seq, r, p))
+            self._settle(tx, r, end)
         inboxes: list[list[Packet]] = [[] for _ in range(self.n)]
         while self._arrivals and self._arrivals[0][0] <= t_s + 1e-9:
             _, _, _, r, packet = heapq.heappop(self._arrivals)
@@ -194,6 +188,23 @@ class Channel:
         self._prune(t_s)
         fates, self._fates = self._fates, []
         return inboxes, fates
+
+    def _settle(self, tx: Transmission, r: int, end: float) -> None:
+        """Decide one reception's fate (physics, then impairments); schedule
+        its arrival if it survives."""
+        cfg, p = self.cfg, tx.packet
+        outcome = self._decide(tx, r)
+        if outcome == DELIVERED and cfg.loss_probability > 0:
+            if self.rng.random() < cfg.loss_probability:
+                outcome = LOST_IMPAIRMENT
+        if outcome != DELIVERED:
+            self._fates.append(Fate(p.sender, p.seq, r, outcome, p.sent_s, None))
+            return
+        arrival = end + cfg.extra_delay_s
+        if cfg.jitter_s > 0:
+            arrival += self.rng.random() * cfg.jitter_s
+        self._fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, arrival))
+        heapq.heappush(self._arrivals, (arrival, p.sender, p.seq, r, p))
 
     def take_sent(self) -> tuple[list[TxRecord], list[tuple[int, int]]]:
         """Packets put on the air and packets the MAC dropped, since the last call."""
@@ -208,6 +219,9 @@ class Channel:
         the longest airtime, so anything over well before that is history.
         """
         if not self._air:
+            return
+        if self.settle_at_launch:  # settled already: only the MAC queue matters
+            self._air = [tx for tx in self._air if not tx.launched]
             return
         horizon = self._unsettled[0][0] if self._unsettled else t_s
         longest = max(tx.airtime_s for tx in self._air)

@@ -10,6 +10,8 @@ from channel.base import Channel, Transmission
 
 
 class IdealChannel(Channel):
+    settle_at_launch = True  # zero airtime: nothing can overlap
+
     def _receptions(self, tx: Transmission) -> None:
         sx, sy = tx.tx_pos_m.tolist()
         r2 = self.range_m ** 2
