@@ -184,3 +184,16 @@ def test_presets_fill_unset_keys_only() -> None:
                        "channel.bitrate_bps=100"])
     assert (sc.channel.bandwidth_hz, sc.channel.modulation, sc.channel.bitrate_bps) == (
         4000.0, "bfsk", 100.0)
+
+
+def test_ideal_fast_path_matches_general_path(monkeypatch) -> None:
+    import msgpack
+
+    from scenarios.runtime import run_episode
+    for path in ("paper_static", "paper_dynamic"):
+        sc = load(STATIC.parent / f"{path}.toml", ["run.seed=4"])
+        fast = run_episode(sc).record
+        monkeypatch.setattr(IdealChannel, "fast_path", False)
+        slow = run_episode(sc).record
+        monkeypatch.setattr(IdealChannel, "fast_path", True)
+        assert msgpack.packb(fast.ticks) == msgpack.packb(slow.ticks), path
