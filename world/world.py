@@ -178,26 +178,21 @@ class World:
             out.append(Observation(i, s.tick, s.t_s, own_p[i], own_v[i], om, ov, fix))
         return out
 
-    def step(self, accel_mps2: np.ndarray, active: np.ndarray | None = None) -> None:
+    def step(self, accel_mps2: np.ndarray) -> None:
         """Apply every AUV's command and advance the world to the next tick.
 
-        ``active`` masks the AUVs that take part (all by default); the others
-        are left where they are and are invisible to the target.
+        An AUV whose agent is lost still moves (on its held or braking
+        command) and is still seen by the target: it is physically there.
         """
         s, sc = self.state, self.sc
         dt = sc.run.dt_s
         dist = None
         if sc.world.disturbance_mps2 > 0:
             dist = disc_samples(self.rng, self.n, sc.world.disturbance_mps2)
-        hunters = s.pos_m if active is None else s.pos_m[active]
         # The target decides from the state at t_k, like the hunters did.
         s.target_vel_mps = target_velocity(sc.target, s.target_m, self.cruise_mps,
-                                           hunters, s.obstacles_m)
-        pos, vel = integrate(s.pos_m, s.vel_mps, accel_mps2, dt, sc.fleet, dist)
-        if active is not None:
-            pos = np.where(active[:, None], pos, s.pos_m)
-            vel = np.where(active[:, None], vel, s.vel_mps)
-        s.pos_m, s.vel_mps = pos, vel
+                                           s.pos_m, s.obstacles_m)
+        s.pos_m, s.vel_mps = integrate(s.pos_m, s.vel_mps, accel_mps2, dt, sc.fleet, dist)
         s.target_m = s.target_m + s.target_vel_mps * dt
         s.obstacles_m = s.obstacles_m + self.obstacle_vel_mps * dt
         s.tick += 1
