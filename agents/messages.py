@@ -83,14 +83,6 @@ class Packet:
         return self.sent_ms / MS_PER_S
 
     @property
-    def pos_m(self) -> np.ndarray:
-        return np.array(self.pos_cm, dtype=float) / CM_PER_M
-
-    @property
-    def vel_mps(self) -> np.ndarray:
-        return np.array(self.vel_cmps, dtype=float) / CM_PER_M
-
-    @property
     def has_target(self) -> bool:
         return self.target_ms != NO_TARGET
 

@@ -95,7 +95,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from scenarios.launcher import launch
+    from scenarios.launcher import LaunchError, launch
     from scenarios.metrics import episode_metrics
     from scenarios.plots import trajectory_figure
     from scenarios.record import Record
@@ -110,6 +110,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         print(f"auvhunt: interrupted; every node stopped; record so far in "
               f"{out}/record.msgpack", file=sys.stderr)
         return 130
+    except LaunchError as exc:
+        print(f"auvhunt: error: {exc}; every node stopped; record so far in "
+              f"{out}/record.msgpack, node logs in {out}/logs", file=sys.stderr)
+        return EXIT_FAIL
     if res["world_rc"] != 0:
         detail = "; ".join(f"{k}: {v.splitlines()[-1]}" for k, v in res["errors"].items()
                            if v) or f"world exited with {res['world_rc']}"

@@ -292,13 +292,3 @@ def _collect_stats(bus: Bus, stats: dict[str, int], expected: int,
             stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
         except (MessageError, TypeError, ValueError):
             bus.dropped += 1
-
-
-def wait_quiet(bus: Bus, seconds: float) -> None:
-    """Drain the queue for a moment (lets stats arrive before a node exits)."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        try:
-            bus.q.get(timeout=max(0.0, deadline - time.monotonic()))
-        except queue.Empty:
-            return
