@@ -90,77 +90,100 @@ class DeadReckoning(LastValue):
 ESTIMATORS = {"last": LastValue, "dead-reckoning": DeadReckoning}
 
 
-class Track:
-    """A constant-velocity filterpy Kalman track, state [x, vx, y, vy] at ``t_s``."""
+# (F, Q) by (time step, spectral density), shared by every track in this
+# process: the steps repeat (ticks, TDMA frames, across AUVs and Monte Carlo
+# runs), and building Q costs ten times the filter update.
+_FQ_CACHE: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
+_H = np.eye(2)
 
-    def __init__(self, z: np.ndarray, r_diag: np.ndarray, t_s: float, accel_std: float,
-                 p0_diag: np.ndarray | None = None,
-                 cache: dict[float, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
-        kf = KalmanFilter(dim_x=4, dim_z=4)
-        kf.x = z.astype(float).copy()
-        kf.P = np.diag(p0_diag if p0_diag is not None else r_diag)
-        kf.H = np.eye(4)
+
+def _inv2(s: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of a 2 x 2 matrix (filterpy's ``inv`` hook)."""
+    a, b, c, d = s.ravel().tolist()
+    det = a * d - b * c
+    return np.array([[d / det, -b / det], [-c / det, a / det]])
+
+
+class Track:
+    """A constant-velocity filterpy Kalman track of a point in the plane.
+
+    The state is a (2, 2) matrix [[x, y], [vx, vy]]: one column per axis,
+    position over velocity. The axes are independent and alike (the same
+    transition, process noise and measurement noise per axis, and a prior
+    that is the same per axis), so one 2 x 2 covariance P serves both: this
+    is exactly the 4-state filter [x, vx, y, vy] with its block-diagonal
+    covariance, at half the cost (``test_track_equals_four_state_filter``).
+    """
+
+    def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
+                 r_diag: tuple[float, float], t_s: float, accel_std: float,
+                 p0_diag: tuple[float, float] | None = None) -> None:
+        kf = KalmanFilter(dim_x=2, dim_z=2)
+        kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
+        kf.P = np.diag(p0_diag if p0_diag is not None else r_diag).astype(float)
+        kf.inv = _inv2
         self.kf = kf
         self.t_s = t_s
         self.last_update_s = t_s
         self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
-        # (F, Q) by time step: the steps repeat (ticks, TDMA frames), and
-        # building Q costs more than the filter update itself.
-        self.cache = cache if cache is not None else {}
+        self._xy = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
 
-    @staticmethod
-    def transition(dt: float) -> np.ndarray:
-        return np.array([[1.0, dt, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0],
-                         [0.0, 0.0, 1.0, dt], [0.0, 0.0, 0.0, 1.0]])
+    def _fq(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        key = (round(dt, 9), self.var)
+        fq = _FQ_CACHE.get(key)
+        if fq is None:
+            # Continuous white-noise acceleration (full rank). The piecewise-
+            # constant model (Q_discrete_white_noise) is rank one: over a long
+            # gap it forbids any manoeuvre but one constant acceleration, and
+            # the filter then half-ignores a report of a turn (measured on a
+            # 6.4 s TDMA frame: neighbour RMSE 5.3 m against 4.7 m for plain
+            # dead reckoning).
+            fq = _FQ_CACHE[key] = (
+                np.array([[1.0, dt], [0.0, 1.0]]),
+                Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.var))
+        return fq
 
     def predict_to(self, t_s: float) -> None:
         dt = t_s - self.t_s
         if dt <= 0:
             return
-        fq = self.cache.get(dt)
-        if fq is None:
-            fq = self.cache[dt] = (self.transition(dt), self._q(dt))
-        self.kf.predict(F=fq[0], Q=fq[1])
+        # Matrices are set as attributes, not passed: filterpy then skips its
+        # scalar checks, a fifth of the call.
+        self.kf.F, self.kf.Q = self._fq(dt)
+        self.kf.predict()
         self.t_s = t_s
-
-    def _q(self, dt: float) -> np.ndarray:
-        # Continuous white-noise acceleration (full rank). The piecewise-
-        # constant model (Q_discrete_white_noise) is rank one per axis: over
-        # a long gap it forbids any manoeuvre but one constant acceleration,
-        # and the filter then half-ignores a report of a turn (measured on a
-        # 6.4 s TDMA frame: neighbour RMSE 5.3 m against 4.7 m for plain
-        # dead reckoning).
-        return Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.var, block_size=2)
+        self._refresh()
 
     def update(self, z: np.ndarray, r: np.ndarray, t_s: float) -> bool:
-        """Fuse a measurement z (covariance r) taken at ``t_s``; an old one
-        (before the track's time) is refused, so it cannot drag the estimate
-        back."""
+        """Fuse a measurement z = [[x, y], [vx, vy]] (per-axis covariance r)
+        taken at ``t_s``; an old one (before the track's time) is refused, so
+        it cannot drag the estimate back."""
         if t_s < self.t_s - 1e-9:
             return False
         self.predict_to(t_s)
-        self.kf.update(z, R=r)
+        self.kf.R = r
+        self.kf.update(z, H=_H)
         self.last_update_s = t_s
+        self._refresh()
         return True
+
+    def _refresh(self) -> None:
+        (x, y), (vx, vy) = self.kf.x.tolist()
+        self._xy = (x, y, vx, vy)
 
     def position_at(self, t_s: float) -> tuple[float, float]:
         """Predicted position at ``t_s`` (the track itself is not moved)."""
-        x0, v0, y0, w0 = self.kf.x.tolist()
+        x, y, vx, vy = self._xy
         dt = max(t_s - self.t_s, 0.0)
-        return x0 + dt * v0, y0 + dt * w0
+        return x + dt * vx, y + dt * vy
 
     @property
     def velocity(self) -> np.ndarray:
-        return np.array([self.kf.x[1], self.kf.x[3]])
+        return np.array(self._xy[2:])
 
     @property
     def position_sigma(self) -> float:
-        return float(np.sqrt(0.5 * (self.kf.P[0, 0] + self.kf.P[2, 2])))
-
-
-def _z(pos: tuple[float, float] | np.ndarray, vel: tuple[float, float] | np.ndarray
-       ) -> np.ndarray:
-    return np.array([pos[0], vel[0], pos[1], vel[1]], dtype=float)
+        return float(np.sqrt(self.kf.P[0, 0]))
 
 
 class Kalman(LastValue):
@@ -179,28 +202,26 @@ class Kalman(LastValue):
         est, w = sc.estimation, sc.world
         self.nb_std = est.neighbour_accel_std_mps2
         self.tg_std = est.target_accel_std_mps2
-        # Measurement noise: the sensors' stated accuracy, floored at the
-        # packet's 1 cm quantisation.
-        self.r_nav_diag = np.array([max(w.nav_position_std_m, 0.01) ** 2,
-                                    max(w.nav_velocity_std_mps, 0.01) ** 2] * 2)
+        # Measurement noise per axis (position, velocity): the sensors'
+        # stated accuracy, floored at the packet's 1 cm quantisation.
+        self.r_nav_diag = (max(w.nav_position_std_m, 0.01) ** 2,
+                           max(w.nav_velocity_std_mps, 0.01) ** 2)
         self.r_nav = np.diag(self.r_nav_diag)
         self._fix_rs: dict[float, np.ndarray] = {}
         self.v_sigma = max(w.target_velocity_std_mps, 0.05)
         self.tracks: dict[int, Track] = {}
         self.refused = 0
-        self._nb_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         vmax = sc.fleet.max_speed_mps
-        self.target_track = Track(_z(self.prior_m, (0.0, 0.0)),
-                                  np.ones(4), 0.0, self.tg_std,
-                                  p0_diag=np.array([est.prior_position_std_m ** 2, vmax ** 2,
-                                                    est.prior_position_std_m ** 2, vmax ** 2]))
+        px, py = self.prior_m.tolist()
+        self.target_track = Track((px, py), (0.0, 0.0), (1.0, 1.0), 0.0, self.tg_std,
+                                  p0_diag=(est.prior_position_std_m ** 2, vmax ** 2))
         self._fused_fix_s = -np.inf
 
     def _fix_r(self, fix: TargetFix) -> np.ndarray:
         r = self._fix_rs.get(fix.sigma_m)
         if r is None:
             sp = max(fix.sigma_m, 0.01)
-            r = self._fix_rs[fix.sigma_m] = np.diag([sp * sp, self.v_sigma ** 2] * 2)
+            r = self._fix_rs[fix.sigma_m] = np.diag([sp * sp, self.v_sigma ** 2])
         return r
 
     def update(self, obs: Observation, inbox: list[Packet]) -> None:
@@ -209,22 +230,21 @@ class Kalman(LastValue):
             if p.sender == self.agent_id:
                 continue
             (x, y), (vx, vy) = p.pos_cm, p.vel_cmps
-            z = np.array([x / 100.0, vx / 100.0, y / 100.0, vy / 100.0])
             tr = self.tracks.get(p.sender)
             if tr is None:
-                self.tracks[p.sender] = Track(z, self.r_nav_diag, p.sent_s, self.nb_std,
-                                              cache=self._nb_cache)
-            elif not tr.update(z, self.r_nav, p.sent_s):
+                self.tracks[p.sender] = Track((x / 100.0, y / 100.0), (vx / 100.0, vy / 100.0),
+                                              self.r_nav_diag, p.sent_s, self.nb_std)
+            elif not tr.update(np.array([[x, y], [vx, vy]]) / 100.0, self.r_nav, p.sent_s):
                 self.refused += 1
-            if p.has_target:
+            if p.has_target and p.target_ms / 1000.0 > self._fused_fix_s:
                 fixes.append(fix_of(p))
         if obs.target is not None:
             fixes.append(obs.target)
         for fix in sorted(fixes, key=lambda f: f.t_s):
             if fix.t_s <= self._fused_fix_s:
                 continue  # already fused (the same fix relayed again) or older
-            if self.target_track.update(_z(fix.pos_m, fix.vel_mps), self._fix_r(fix),
-                                        fix.t_s):
+            z = np.array([fix.pos_m, fix.vel_mps])
+            if self.target_track.update(z, self._fix_r(fix), fix.t_s):
                 self._fused_fix_s = fix.t_s
                 self.target_fix = fix
         for j in [j for j, tr in self.tracks.items()
@@ -238,7 +258,6 @@ class Kalman(LastValue):
         if not self.tracks:
             return np.zeros((0, 2))
         return np.array([self.tracks[j].position_at(t_s) for j in sorted(self.tracks)])
-
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         tr = self.target_track

@@ -81,3 +81,35 @@ def test_kalman_beats_last_on_the_same_packets() -> None:
     last = m["estimation_shadow"]["last"]["neighbour_rmse_m"]
     assert m["channel"]["lost_impairment"] > 0
     assert k <= 0.7 * last, (k, last)
+
+
+def test_track_equals_four_state_filter() -> None:
+    """The (2, 2)-state track with one shared covariance is exactly the usual
+    4-state [x, vx, y, vy] filter, on irregular report times."""
+    from filterpy.common import Q_continuous_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    from agents.estimation import Track
+
+    rng = np.random.default_rng(7)
+    r_diag, var = (0.04, 0.01), 0.3 ** 2
+    track = Track((1.0, -2.0), (0.5, 0.2), r_diag, 0.0, 0.3, p0_diag=(4.0, 9.0))
+    ref = KalmanFilter(dim_x=4, dim_z=4)
+    ref.x = np.array([1.0, 0.5, -2.0, 0.2])
+    ref.P = np.diag([4.0, 9.0, 4.0, 9.0])
+    ref.H = np.eye(4)
+    t = 0.0
+    for _ in range(40):
+        t += float(rng.choice([0.8, 1.0, 6.4, 2.3]))
+        pos, vel = rng.normal(size=2) * 5, rng.normal(size=2)
+        assert track.update(np.array([pos, vel]), np.diag(r_diag), t)
+        dt = t - (ref.t if hasattr(ref, "t") else 0.0)
+        ref.t = t
+        f = np.array([[1.0, dt, 0, 0], [0, 1, 0, 0], [0, 0, 1, dt], [0, 0, 0, 1]])
+        ref.predict(F=f, Q=Q_continuous_white_noise(dim=2, dt=dt, spectral_density=var,
+                                                      block_size=2))
+        ref.update(np.array([pos[0], vel[0], pos[1], vel[1]]), R=np.diag(r_diag * 2))
+        assert np.allclose(track.position_at(t), ref.x[[0, 2]], atol=1e-9)
+        assert np.allclose(track.velocity, ref.x[[1, 3]], atol=1e-9)
+        assert np.allclose(track.kf.P, ref.P[:2, :2], atol=1e-9)
+        assert np.allclose(ref.P[:2, 2:], 0.0) and np.allclose(ref.P[2:, 2:], ref.P[:2, :2])
