@@ -213,19 +213,24 @@ class Channel:
         return sent, dropped
 
     def _prune(self, t_s: float) -> None:
-        """Forget transmissions that can no longer overlap an unsettled reception.
+        """Forget transmissions that can no longer matter to any decision.
 
-        An unsettled reception ends at or after ``horizon`` and lasts at most
-        the longest airtime, so anything over well before that is history.
+        Every reception still to be decided starts at or after ``cutoff``: an
+        unsettled one ends at or after the earliest unsettled end and lasts
+        at most the longest airtime; one not launched yet starts at or after
+        t_s (it was handed in at t_s or later). Windows overlap only if they
+        share an instant (strict bounds), so a launched transmission whose
+        receptions and own airtime all ended by ``cutoff`` is history.
         """
         if not self._air:
             return
         if self.settle_at_launch:  # settled already: only the MAC queue matters
             self._air = [tx for tx in self._air if not tx.launched]
             return
-        horizon = self._unsettled[0][0] if self._unsettled else t_s
-        longest = max(tx.airtime_s for tx in self._air)
-        cutoff = horizon - 2 * longest - 10.0
+        cutoff = t_s
+        if self._unsettled:
+            longest = max(tx.airtime_s for tx in self._air)
+            cutoff = min(cutoff, self._unsettled[0][0] - longest)
         self._air = [tx for tx in self._air if not tx.launched or tx.last_end_s > cutoff]
 
     def overlapping(self, r: int, start: float, end: float,

@@ -197,3 +197,22 @@ def test_ideal_fast_path_matches_general_path(monkeypatch) -> None:
         slow = run_episode(sc).record
         monkeypatch.setattr(IdealChannel, "fast_path", True)
         assert msgpack.packb(fast.ticks) == msgpack.packb(slow.ticks), path
+
+
+def test_pruning_changes_no_fate(monkeypatch) -> None:
+    """Forgetting old transmissions is exact: with pruning off, every fate of
+    a collision-rich run (ALOHA, no range limit, so delays up to seconds) is
+    the same."""
+    import msgpack
+
+    from channel.base import Channel
+    from scenarios.runtime import run_episode
+    sc = load(STATIC.parent / "acoustic_static.toml",
+              ["run.seed=2", "run.steps=60", "channel.mac=aloha", "channel.range_m=0",
+               "channel.aloha_probability=0.6", "channel.jitter_s=0.4"])
+    pruned = run_episode(sc).record
+    monkeypatch.setattr(Channel, "_prune", lambda self, t_s: None)
+    kept = run_episode(sc).record
+    fates = [f for t in kept.ticks for f in t["fates"]]
+    assert sum(f[3] == LOST_COLLISION for f in fates) > 10
+    assert msgpack.packb(pruned.ticks) == msgpack.packb(kept.ticks)
