@@ -108,12 +108,11 @@ class Brain:
         est = self.estimator
         est.update(obs, inbox)
         target_m, target_vel = est.target(obs.t_s)
-        neighbours = est.neighbours_m(obs.t_s)
+        rows = est.neighbours(obs.t_s)
+        neighbours = np.array([r[1:] for r in rows]).reshape(-1, 2)
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         neighbours, obs.obstacles_m)
-        self.last_belief = [[[j, *xy] for j, xy in zip(est.neighbour_ids(),
-                                                        neighbours.tolist(), strict=True)],
-                            target_m.tolist()]
+        self.last_belief = [rows, target_m.tolist()]
         vx, vy = self.controller.force(belief).tolist()
         f, dt = self.sc.fleet, self.sc.run.dt_s
         n = math.hypot(vx, vy)

@@ -50,6 +50,8 @@ def _central_sum(px: float, py: float, points: np.ndarray, reach: float, c: floa
     """
     fx = fy = 0.0
     nearest = math.inf
+    if not len(points):
+        return fx, fy, nearest
     r2 = reach * reach
     for qx, qy in points.tolist():
         dx, dy = px - qx, py - qy

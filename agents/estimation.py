@@ -7,6 +7,8 @@ report of each neighbour and the freshest target fix, as received;
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
@@ -57,19 +59,20 @@ class LastValue:
             del self._heard[j]
             del self._state[j]
 
+    def neighbours(self, t_s: float) -> list[list[float]]:
+        """[id, x, y] of each believed neighbour at ``t_s``, in id order."""
+        if self.extrapolate:
+            return [[j, x + vx * (t_s - ts), y + vy * (t_s - ts)]
+                    for j, (x, y, vx, vy, ts) in sorted(self._state.items())]
+        return [[j, x, y] for j, (x, y, _, _, _) in sorted(self._state.items())]
+
     def neighbour_ids(self) -> list[int]:
         """Ids of the neighbours in ``neighbours_m`` order."""
-        return sorted(self._state)
+        return [int(r[0]) for r in self.neighbours(0.0)]
 
     def neighbours_m(self, t_s: float) -> np.ndarray:
         """(k, 2) believed positions of the neighbours, in sender id order."""
-        if not self._state:
-            return np.zeros((0, 2))
-        rows = [self._state[j] for j in sorted(self._state)]
-        if self.extrapolate:
-            return np.array([(x + vx * (t_s - ts), y + vy * (t_s - ts))
-                             for x, y, vx, vy, ts in rows])
-        return np.array([(x, y) for x, y, _, _, _ in rows])
+        return np.array([r[1:] for r in self.neighbours(t_s)]).reshape(-1, 2)
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Believed target position and velocity (the a-priori start without a fix)."""
@@ -90,10 +93,25 @@ class DeadReckoning(LastValue):
 ESTIMATORS = {"last": LastValue, "dead-reckoning": DeadReckoning}
 
 
-# (F, Q) by (time step, spectral density), shared by every track in this
-# process: the steps repeat (ticks, TDMA frames, across AUVs and Monte Carlo
-# runs), and building Q costs ten times the filter update.
-_FQ_CACHE: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = {}
+@functools.lru_cache(maxsize=4096)
+def _transition_and_noise(dt: float, var: float) -> tuple[np.ndarray, np.ndarray]:
+    """F and Q of one axis over ``dt`` (read-only). Memoised: the steps repeat
+    (ticks, TDMA frames, across AUVs and runs), and building Q costs ten
+    times a filter update.
+
+    Q is the continuous white-noise acceleration model (full rank). The
+    piecewise-constant one (Q_discrete_white_noise) is rank one: over a long
+    gap it forbids any manoeuvre but one constant acceleration, and the filter
+    then half-ignores a report of a turn (measured on a 6.4 s TDMA frame:
+    neighbour RMSE 5.3 m against 4.7 m for plain dead reckoning).
+    """
+    f = np.array([[1.0, dt], [0.0, 1.0]])
+    q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=var)
+    f.setflags(write=False)
+    q.setflags(write=False)
+    return f, q
+
+
 _H = np.eye(2)
 
 
@@ -128,31 +146,17 @@ class Track:
         self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
         self._xy = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
 
-    def _fq(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        key = (round(dt, 9), self.var)
-        fq = _FQ_CACHE.get(key)
-        if fq is None:
-            # Continuous white-noise acceleration (full rank). The piecewise-
-            # constant model (Q_discrete_white_noise) is rank one: over a long
-            # gap it forbids any manoeuvre but one constant acceleration, and
-            # the filter then half-ignores a report of a turn (measured on a
-            # 6.4 s TDMA frame: neighbour RMSE 5.3 m against 4.7 m for plain
-            # dead reckoning).
-            fq = _FQ_CACHE[key] = (
-                np.array([[1.0, dt], [0.0, 1.0]]),
-                Q_continuous_white_noise(dim=2, dt=dt, spectral_density=self.var))
-        return fq
-
-    def predict_to(self, t_s: float) -> None:
+    def _predict_to(self, t_s: float) -> None:
+        """Move the filter on to ``t_s``; only ``update`` calls it, and it
+        refreshes the cached state that ``position_at`` reads."""
         dt = t_s - self.t_s
         if dt <= 0:
             return
         # Matrices are set as attributes, not passed: filterpy then skips its
         # scalar checks, a fifth of the call.
-        self.kf.F, self.kf.Q = self._fq(dt)
+        self.kf.F, self.kf.Q = _transition_and_noise(round(dt, 9), self.var)
         self.kf.predict()
         self.t_s = t_s
-        self._refresh()
 
     def update(self, z: np.ndarray, r: np.ndarray, t_s: float) -> bool:
         """Fuse a measurement z = [[x, y], [vx, vy]] (per-axis covariance r)
@@ -160,7 +164,7 @@ class Track:
         it cannot drag the estimate back."""
         if t_s < self.t_s - 1e-9:
             return False
-        self.predict_to(t_s)
+        self._predict_to(t_s)
         self.kf.R = r
         self.kf.update(z, H=_H)
         self.last_update_s = t_s
@@ -234,7 +238,8 @@ class Kalman(LastValue):
             if tr is None:
                 self.tracks[p.sender] = Track((x / 100.0, y / 100.0), (vx / 100.0, vy / 100.0),
                                               self.r_nav_diag, p.sent_s, self.nb_std)
-            elif not tr.update(np.array([[x, y], [vx, vy]]) / 100.0, self.r_nav, p.sent_s):
+            elif not tr.update(np.array([[x / 100.0, y / 100.0], [vx / 100.0, vy / 100.0]]),
+                                self.r_nav, p.sent_s):
                 self.refused += 1
             if p.has_target and p.target_ms / 1000.0 > self._fused_fix_s:
                 fixes.append(fix_of(p))
@@ -251,13 +256,8 @@ class Kalman(LastValue):
                   if obs.t_s - tr.last_update_s > self.timeout_s]:
             del self.tracks[j]
 
-    def neighbour_ids(self) -> list[int]:
-        return sorted(self.tracks)
-
-    def neighbours_m(self, t_s: float) -> np.ndarray:
-        if not self.tracks:
-            return np.zeros((0, 2))
-        return np.array([self.tracks[j].position_at(t_s) for j in sorted(self.tracks)])
+    def neighbours(self, t_s: float) -> list[list[float]]:
+        return [[j, *tr.position_at(t_s)] for j, tr in sorted(self.tracks.items())]
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         tr = self.target_track

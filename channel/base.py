@@ -53,6 +53,7 @@ class Transmission:
     packet: Packet
     start_s: float
     airtime_s: float
+    size_bytes: int
     tx_pos_m: np.ndarray        # sender position
     rx_pos_m: np.ndarray        # (n, 2) every AUV's position, at hand-in time
     receivers: list[int]
@@ -100,7 +101,8 @@ class Channel:
         self.mac_dropped: list[tuple[int, int]] = []
 
     # -- model hooks --------------------------------------------------------
-    def airtime(self, packet: Packet) -> float:
+    def airtime(self, size_bytes: int) -> float:
+        """Time on the air of a packet of ``size_bytes``."""
         return 0.0
 
     def _receptions(self, tx: Transmission) -> None:
@@ -146,7 +148,8 @@ class Channel:
                 elif old is not None and old.start_s >= start - 1e-9:
                     # that slot is taken already: the next frame's
                     start = self._slot_start(p.sender, old.start_s + 1e-6)
-            tx = Transmission(p, start, self.airtime(p), snapshot[p.sender], snapshot,
+            size = p.size_bytes
+            tx = Transmission(p, start, self.airtime(size), size, snapshot[p.sender], snapshot,
                               [r for r in receivers_all if r != p.sender])
             self._queued[p.sender] = tx
             self._air.append(tx)
@@ -159,7 +162,7 @@ class Channel:
                 continue
             tx.launched = True
             self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
-                                      tx.airtime_s, tx.packet.size_bytes))
+                                      tx.airtime_s, tx.size_bytes))
             self._receptions(tx)
             tx.last_end_s = max([w[1] for w in tx.windows.values()] + [tx.end_s])
             created = tx.packet.sent_s

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -64,26 +65,30 @@ def channel_metrics(rec: Record) -> dict[str, Any]:
 
 def estimation_metrics(rec: Record) -> dict[str, Any]:
     """RMS error of what the controllers used against the truth at the same tick."""
-    nb_sq = 0.0
-    nb_n = 0
-    tg_sq: list[float] = []
-    for t in rec.ticks:
-        beliefs = t["beliefs"]
-        if not beliefs:
-            continue
-        pos = np.asarray(t["pos"], dtype=float).reshape(-1, 2)
-        rows = [r for neighbours, _ in beliefs for r in neighbours]
-        if rows:
-            a = np.asarray(rows, dtype=float)
-            d = a[:, 1:] - pos[a[:, 0].astype(int)]
-            nb_sq += float((d * d).sum())
-            nb_n += len(rows)
-        own = [b[1] for b in beliefs if len(b[1]) == 2]  # a lost agent believes nothing
-        if own:
-            tgt = np.asarray(own, dtype=float) - np.asarray(t["target"])
-            tg_sq.extend((tgt * tgt).sum(axis=1).tolist())
-    return {"neighbour_rmse_m": float(np.sqrt(nb_sq / nb_n)) if nb_n else None,
-            "target_rmse_m": float(np.sqrt(np.mean(tg_sq))) if tg_sq else None}
+    rows: list[list[float]] = []   # [neighbour id, x, y], tick by tick
+    row_ticks: list[int] = []      # the tick index of each belief, and its row count
+    row_counts: list[int] = []
+    own: list[list[float]] = []    # believed target [x, y]
+    own_ticks: list[int] = []
+    for k, t in enumerate(rec.ticks):
+        for neighbours, target in t["beliefs"]:
+            rows.extend(neighbours)
+            row_ticks.append(k)
+            row_counts.append(len(neighbours))
+            if len(target) == 2:  # a lost agent believes nothing
+                own.append(target)
+                own_ticks.append(k)
+    out: dict[str, Any] = {"neighbour_rmse_m": None, "target_rmse_m": None}
+    if rows:
+        a = np.fromiter(chain.from_iterable(rows), float, 3 * len(rows)).reshape(-1, 3)
+        at = np.repeat(row_ticks, row_counts)
+        d = a[:, 1:] - rec.positions[at, a[:, 0].astype(int)]
+        out["neighbour_rmse_m"] = float(np.sqrt((d * d).sum(axis=1).mean()))
+    if own:
+        a = np.fromiter(chain.from_iterable(own), float, 2 * len(own)).reshape(-1, 2)
+        d = a - rec.targets[own_ticks]
+        out["target_rmse_m"] = float(np.sqrt((d * d).sum(axis=1).mean()))
+    return out
 
 
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,

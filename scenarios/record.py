@@ -22,7 +22,7 @@ TICK_KEYS = ("tick", "t", "pos", "vel", "target", "target_vel", "obstacles", "ac
 
 
 def _flat(a: np.ndarray) -> list[float]:
-    return [float(v) for v in np.asarray(a, dtype=float).ravel()]
+    return np.asarray(a, dtype=float).ravel().tolist()  # type: ignore[no-any-return]
 
 
 def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,

@@ -162,15 +162,17 @@ class World:
                           w.target_position_std_m)
         out = []
         none = np.zeros((0, 2))
+        any_seen = seen.any(axis=1).tolist()
+        target_seen = sees_target.tolist()
         for i in range(n):
-            row = seen[i]
-            if row.any():
+            if any_seen[i]:
+                row = seen[i]
                 om = s.obstacles_m[row] if op is None else s.obstacles_m[row] + op[i][row]
                 ov = self.obstacle_vel_mps[row]
             else:
                 om, ov = none, none
             fix = None
-            if sees_target[i]:
+            if target_seen[i]:
                 fix = exact if tp is None and tv is None else TargetFix(
                     s.target_m + (tp[i] if tp is not None else 0.0),
                     s.target_vel_mps + (tv[i] if tv is not None else 0.0), s.t_s,
