@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import multiprocessing
 import os
@@ -26,6 +27,14 @@ def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
     return run_episode(sc).metrics
 
 
+def _worker_init() -> None:
+    # Everything the worker inherited (the imported model, numpy, ...) is
+    # moved out of the collector's sight: an episode allocates many
+    # long-lived containers (its record), and each full collection would
+    # otherwise walk all of those objects again (about 8 % of an episode).
+    gc.freeze()
+
+
 def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
              progress: bool = True) -> dict[str, list[dict[str, Any]]]:
     """Episodes for seeds run.seed .. run.seed + runs - 1, for each controller.
@@ -45,8 +54,10 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
         # fork: workers inherit the imported model, so start-up costs
         # milliseconds; the context is local, nothing global is changed.
         ctx = multiprocessing.get_context("fork")
-        chunk = max(1, len(tasks) // (jobs * 8))
-        with ctx.Pool(jobs) as pool:
+        # Small chunks: the last one finishes alone, so its size is the idle
+        # tail of the other worker; a task's round trip costs well under 1 ms.
+        chunk = max(1, len(tasks) // (jobs * 32))
+        with ctx.Pool(jobs, initializer=_worker_init) as pool:
             for m in pool.imap(_task, tasks, chunksize=chunk):
                 results.append(m)
                 bar.update()
