@@ -143,9 +143,15 @@ class Channel:
                 start = self._slot_start(p.sender, t_s)
                 old = self._queued.get(p.sender)
                 if old is not None and not old.launched:
-                    self._air.remove(old)
+                    # Not on the air yet: the fresher packet takes its place.
                     self.mac_dropped.append((old.packet.sender, old.packet.seq))
-                elif old is not None and old.start_s >= start - 1e-9:
+                    size = p.size_bytes
+                    old.packet, old.start_s = p, start
+                    old.airtime_s, old.size_bytes = self.airtime(size), size
+                    old.tx_pos_m, old.rx_pos_m = snapshot[p.sender], snapshot
+                    old.receivers = [r for r in receivers_all if r != p.sender]
+                    continue
+                if old is not None and old.start_s >= start - 1e-9:
                     # that slot is taken already: the next frame's
                     start = self._slot_start(p.sender, old.start_s + 1e-6)
             size = p.size_bytes
@@ -156,10 +162,12 @@ class Channel:
 
     # -- settling and delivery ---------------------------------------------
     def _launch(self, t_s: float) -> None:
-        """Transmissions that have started by t_s get their receptions."""
-        for tx in self._air:
-            if tx.launched or tx.start_s > t_s + 1e-9:
-                continue
+        """Transmissions that have started by t_s get their receptions, in
+        order of start (then sender)."""
+        due = [tx for tx in self._air if not tx.launched and tx.start_s <= t_s + 1e-9]
+        if len(due) > 1:
+            due.sort(key=lambda tx: (tx.start_s, tx.packet.sender))
+        for tx in due:
             tx.launched = True
             self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
                                       tx.airtime_s, tx.size_bytes))
