@@ -29,9 +29,9 @@ def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
 
 def _worker_init() -> None:
     # Everything the worker inherited (the imported model, numpy, ...) is
-    # moved out of the collector's sight: an episode allocates many
-    # long-lived containers (its record), and each full collection would
-    # otherwise walk all of those objects again (about 8 % of an episode).
+    # moved out of the collector's sight, so full collections do not walk it
+    # (nor touch, and so copy, the pages shared with the parent). The cyclic
+    # collector is about 2 % of an episode's instructions (callgrind).
     gc.freeze()
 
 
