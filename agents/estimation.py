@@ -144,7 +144,8 @@ class Track:
         self.t_s = t_s
         self.last_update_s = t_s
         self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
-        self._xy = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
+        # x, y, vx, vy at t_s as floats, kept in step with kf.x
+        self.state = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
 
     def _predict_to(self, t_s: float) -> None:
         """Move the filter on to ``t_s``; only ``update`` calls it, and it
@@ -173,17 +174,17 @@ class Track:
 
     def _refresh(self) -> None:
         (x, y), (vx, vy) = self.kf.x.tolist()
-        self._xy = (x, y, vx, vy)
+        self.state = (x, y, vx, vy)
 
     def position_at(self, t_s: float) -> tuple[float, float]:
         """Predicted position at ``t_s`` (the track itself is not moved)."""
-        x, y, vx, vy = self._xy
+        x, y, vx, vy = self.state
         dt = max(t_s - self.t_s, 0.0)
         return x + dt * vx, y + dt * vy
 
     @property
     def velocity(self) -> np.ndarray:
-        return np.array(self._xy[2:])
+        return np.array(self.state[2:])
 
     @property
     def position_sigma(self) -> float:
@@ -257,7 +258,12 @@ class Kalman(LastValue):
             del self.tracks[j]
 
     def neighbours(self, t_s: float) -> list[list[float]]:
-        return [[j, *tr.position_at(t_s)] for j, tr in sorted(self.tracks.items())]
+        rows = []
+        for j, tr in sorted(self.tracks.items()):
+            x, y, vx, vy = tr.state
+            dt = max(t_s - tr.t_s, 0.0)
+            rows.append([j, x + dt * vx, y + dt * vy])
+        return rows
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         tr = self.target_track
