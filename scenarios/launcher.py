@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -44,7 +45,32 @@ class LaunchError(RuntimeError):
     """The fleet did not run to the end (a node failed or was missing)."""
 
 
-def free_port() -> int:
+def ephemeral_low() -> int:
+    """Lowest port the kernel hands out on its own (outgoing connections, port 0)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
+def free_port(rng: random.Random | None = None, attempts: int = 64) -> int:
+    """A loopback port that is free now, below the kernel's ephemeral range.
+
+    The world binds it a moment later, in its own process. A port the kernel
+    itself picked (bind to 0) can meanwhile become the local end of another
+    session's outgoing connection ("Address already in use", seen once in
+    the test suite); ports below the ephemeral range are never handed out so.
+    """
+    rng = rng or random.Random()
+    low = max(ephemeral_low(), 10001)
+    for _ in range(attempts):
+        port = rng.randrange(10000, low)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
@@ -121,11 +147,14 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
                 raise LaunchError("the run did not finish in time")
             time.sleep(0.05)
         world_rc = world.proc.returncode if world is not None else 1
-        recorder = next((n for n in nodes if n.role == "recorder"), None)
-        if recorder is not None:
-            _wait(recorder.proc, 10.0)
-        for n in nodes:
-            _wait(n.proc, 5.0)
+        if world_rc == 0:  # the others finish on the world's 'end'
+            recorder = next((n for n in nodes if n.role == "recorder"), None)
+            if recorder is not None:
+                _wait(recorder.proc, 10.0)
+            for n in nodes:
+                _wait(n.proc, 5.0)
+        else:  # the world failed: nobody will tick, stop them now
+            _stop_all(nodes)
         errors = {n.name: _stderr(out, n) for n in nodes
                   if n.proc.returncode is not None and n.proc.returncode > 0}
         return {"record": record, "nodes": info["nodes"], "world_rc": world_rc,

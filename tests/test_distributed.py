@@ -137,6 +137,34 @@ def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
     assert not any(alive(p) for p in res["nodes"].values())
 
 
+def test_free_port_is_below_the_ephemeral_range() -> None:
+    import socket
+
+    from scenarios.launcher import ephemeral_low, free_port
+    for _ in range(20):
+        port = free_port()
+        assert 10000 <= port < ephemeral_low()
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", port))  # free indeed
+
+
+def test_world_that_cannot_listen_stops_the_fleet_at_once(tmp_path: Path, monkeypatch) -> None:
+    import socket
+
+    from scenarios import launcher
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        monkeypatch.setattr(launcher, "free_port", lambda: taken.getsockname()[1])
+        t0 = time.monotonic()
+        res = launcher.launch(load(STATIC), str(STATIC), [], tmp_path, start_timeout_s=20.0)
+        took = time.monotonic() - t0
+    assert res["world_rc"] != 0
+    assert "Address already in use" in res["errors"]["world"]
+    assert took < 15.0  # not the agents' 20 s start timeout, nor the per-node waits
+    assert not any(alive(p) for p in res["nodes"].values())
+
+
 def test_ctrl_c_stops_every_node_and_keeps_the_record(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = start(STATIC, out)
