@@ -20,9 +20,10 @@ _EPS = 1e-9
 _MIN_DIST_M = 0.05
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Belief:
-    """What one AUV knows at a tick, in metres and m/s."""
+    """What one AUV knows at a tick, in metres and m/s (a value: not changed
+    after it is made; not frozen for speed, see agents/messages.py)."""
 
     t_s: float
     pos_m: np.ndarray

@@ -4,6 +4,14 @@ One place for all of them, each with msgpack ``to_wire``/``from_wire``. The
 packet is what an AUV sends over the acoustic channel; its fields are the
 quantised integers that go on the wire (centimetres, milliseconds), so the
 in-process runtime uses exactly the values a distributed run decodes.
+
+Messages are values: never change one after it is made. In-process, one
+packet object reaches every receiver and one target fix every AUV that sees
+the target. The per-tick ones (packet, fix, observation, command) are not
+``frozen`` all the same: building a frozen dataclass costs four times as much
+(about 1 us against 0.25 us), 8 % of an acoustic episode's instructions. The
+distributed runtime decodes a copy per process, so its equivalence tests
+(tests/test_distributed.py) would show any change made to a shared one.
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ def _ints(values: object, n: int, what: str) -> tuple[int, ...]:
     return tuple(values)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Packet:
     """One AUV's broadcast state report (an acoustic frame).
 
@@ -106,7 +114,7 @@ def make_packet(sender: int, seq: int, t_s: float, pos_m: np.ndarray, vel_mps: n
     return Packet(sender, seq, s_to_ms(t_s), (q[0], q[1]), (q[2], q[3]), tc, tv, tms, sigma)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class TargetFix:
     """A target position and velocity known at time ``t_s``; ``sigma_m`` is the
     standard deviation of its position error per axis (its quality)."""
@@ -117,7 +125,7 @@ class TargetFix:
     sigma_m: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Observation:
     """What the world tells AUV ``agent`` at tick ``tick`` (its own sensors).
 
@@ -177,7 +185,7 @@ def _finite(values: object, n: int, what: str) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Command:
     """An AUV's acceleration command for the coming step.
 
