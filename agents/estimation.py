@@ -7,6 +7,7 @@ report of each neighbour and the freshest target fix, as received;
 
 from __future__ import annotations
 
+import copy
 import functools
 
 import numpy as np
@@ -135,8 +136,13 @@ class Track:
 
     def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
                  r_diag: tuple[float, float], t_s: float, accel_std: float,
-                 p0_diag: tuple[float, float] | None = None) -> None:
-        kf = KalmanFilter(dim_x=2, dim_z=2)
+                 p0_diag: tuple[float, float] | None = None,
+                 template: KalmanFilter | None = None) -> None:
+        # A shallow copy of a fresh filter is one: filterpy's predict and
+        # update assign new arrays, never write into old ones
+        # (test_tracks_from_one_template_are_independent), and building a
+        # KalmanFilter costs 30 us, two fused reports.
+        kf = copy.copy(template) if template is not None else KalmanFilter(dim_x=2, dim_z=2)
         kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
         kf.P = np.diag(p0_diag if p0_diag is not None else r_diag).astype(float)
         kf.inv = _inv2
@@ -215,6 +221,7 @@ class Kalman(LastValue):
         self._fix_rs: dict[float, np.ndarray] = {}
         self.v_sigma = max(w.target_velocity_std_mps, 0.05)
         self.tracks: dict[int, Track] = {}
+        self._template = KalmanFilter(dim_x=2, dim_z=2)
         self.refused = 0
         vmax = sc.fleet.max_speed_mps
         px, py = self.prior_m.tolist()
@@ -238,7 +245,8 @@ class Kalman(LastValue):
             tr = self.tracks.get(p.sender)
             if tr is None:
                 self.tracks[p.sender] = Track((x / 100.0, y / 100.0), (vx / 100.0, vy / 100.0),
-                                              self.r_nav_diag, p.sent_s, self.nb_std)
+                                              self.r_nav_diag, p.sent_s, self.nb_std,
+                                              template=self._template)
             elif not tr.update(np.array([[x / 100.0, y / 100.0], [vx / 100.0, vy / 100.0]]),
                                 self.r_nav, p.sent_s):
                 self.refused += 1

@@ -113,3 +113,19 @@ def test_track_equals_four_state_filter() -> None:
         assert np.allclose(track.velocity, ref.x[[1, 3]], atol=1e-9)
         assert np.allclose(track.kf.P, ref.P[:2, :2], atol=1e-9)
         assert np.allclose(ref.P[:2, 2:], 0.0) and np.allclose(ref.P[2:, 2:], ref.P[:2, :2])
+
+
+def test_tracks_from_one_template_are_independent() -> None:
+    from filterpy.kalman import KalmanFilter
+
+    from agents.estimation import Track
+
+    template = KalmanFilter(dim_x=2, dim_z=2)
+    a = Track((0.0, 0.0), (1.0, 0.0), (1e-4, 1e-4), 0.0, 0.3, template=template)
+    b = Track((5.0, 5.0), (0.0, 1.0), (1e-4, 1e-4), 0.0, 0.3, template=template)
+    b_x, b_p = b.kf.x.copy(), b.kf.P.copy()
+    for k in range(1, 6):
+        assert a.update(np.array([[k * 1.0, 0.2], [1.0, 0.1]]), np.diag([1e-4, 1e-4]), float(k))
+    assert np.array_equal(b.kf.x, b_x) and np.array_equal(b.kf.P, b_p)
+    assert np.array_equal(template.x, np.zeros((2, 1))) and np.array_equal(template.P, np.eye(2))
+    assert a.position_at(5.0)[0] == pytest.approx(5.0, abs=0.05)
