@@ -113,7 +113,7 @@ class Brain:
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         neighbours, obs.obstacles_m)
         self.last_belief = [rows, target_m.tolist()]
-        vx, vy = self.controller.force(belief).tolist()
+        vx, vy = self.controller.force(belief)
         f, dt = self.sc.fleet, self.sc.run.dt_s
         n = math.hypot(vx, vy)
         if n > f.max_speed_mps:

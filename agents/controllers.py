@@ -1,7 +1,7 @@
 """HAP-IAPF (paper eqs. 10-17) and the baselines APF (eqs. 5-9) and OAPF.
 
-A controller maps one AUV's belief to a desired velocity ("force", m/s); the
-brain turns that into an acceleration command. Controllers see only the
+A controller maps one AUV's belief to a desired velocity ("force", m/s, a pair
+of floats); the brain turns that into an acceleration command. Controllers see only the
 belief: own state, the sensed obstacles, the estimated neighbours and target.
 """
 
@@ -92,15 +92,19 @@ class HapIapf:
             self.c_n = 2 * half / self.L            # zero at L / (2 sin(pi/n))
         else:
             self.c_n = 1 / (2 * self.R_T * half)    # zero at the ring chord
+        self._free: tuple[float, float, float] | None = None
+        self._free = self.weights(1.0)
 
     def weights(self, c_in: float) -> tuple[float, float, float]:
         """Eq. (16), with k_a read as 2(1 - mu) unless 'literal' is asked for."""
+        if c_in == 1.0 and self._free is not None:
+            return self._free  # no obstacle in reach: most steps
         m = mu(c_in)
         k_a = 2 * m if self.cfg.weights == "literal" else 2 * (1 - m)
         k_b = self.cfg.neighbour_constant
         return k_a, k_b, k_b * m
 
-    def force(self, b: Belief) -> np.ndarray:
+    def force(self, b: Belief) -> tuple[float, float]:
         cfg = self.cfg
         R = cfg.obstacle_range_m
         px, py = b.pos_m.tolist()
@@ -132,7 +136,7 @@ class HapIapf:
             side = 1.0 if self.rng.random() < 0.5 else -1.0
             fx -= side * cfg.perturbation * uy / d_t
             fy += side * cfg.perturbation * ux / d_t
-        return np.array([fx, fy])
+        return fx, fy
 
 
 class Apf:
@@ -142,7 +146,7 @@ class Apf:
         self.cfg: ApfConfig = sc.controller.apf
         self.L = sc.fleet.sensing_range_m
 
-    def force(self, b: Belief) -> np.ndarray:
+    def force(self, b: Belief) -> tuple[float, float]:
         cfg = self.cfg
         px, py = b.pos_m.tolist()
         tx, ty = b.target_m.tolist()
@@ -152,7 +156,7 @@ class Apf:
         ox, oy, _ = _central_sum(px, py, b.obstacles_m, rho0, 1.0 / rho0, 2)
         nx, ny, _ = _central_sum(px, py, b.neighbours_m, self.L, 1.0 / self.L, 2)
         ko, kn = 2 * cfg.obstacle_gain, 2 * cfg.neighbour_gain
-        return np.array([fx + ko * ox + kn * nx, fy + ko * oy + kn * ny])
+        return fx + ko * ox + kn * nx, fy + ko * oy + kn * ny
 
 
 class Oapf:
@@ -187,7 +191,7 @@ class Oapf:
             u = u + (rep * rho_t2 if goal else rep)
         return u
 
-    def force(self, b: Belief) -> np.ndarray:
+    def force(self, b: Belief) -> tuple[float, float]:
         cfg = self.cfg
         to_t = b.target_m - b.pos_m
         rho_t2 = float(to_t @ to_t)
@@ -209,11 +213,13 @@ class Oapf:
                 f = f + ((cfg.neighbour_gain * g)[:, None] * off[near]).sum(axis=0)
         nf = _norm(f)
         if nf < _EPS:
-            return f
+            fx, fy = f.tolist()
+            return fx, fy
         u = f / nf
         cand = b.pos_m + self.step_m[:, None] * u
         best = int(np.argmin(self.potential(cand, b)))
-        return u * (self.step_m[best] / self.dt_s)
+        fx, fy = (u * (self.step_m[best] / self.dt_s)).tolist()
+        return fx, fy
 
 
 Controller = HapIapf | Apf | Oapf

@@ -16,9 +16,18 @@ from pathlib import Path
 
 from scenarios.montecarlo import run_many
 from scenarios.runtime import run_episode
-from scenarios.schema import load
+from scenarios.schema import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def episode_s(sc: Scenario, n: int = 20) -> float:
+    """Mean wall time of one in-process episode over seeds 0..n-1 (after a warm-up)."""
+    run_episode(sc)
+    t0 = time.perf_counter()
+    for s in range(n):
+        run_episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=s)))
+    return (time.perf_counter() - t0) / n
 
 
 def main() -> None:
@@ -30,13 +39,15 @@ def main() -> None:
     sc = load(args.scenario)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}")
-    run_episode(sc)  # warm caches
-    t0 = time.perf_counter()
-    n = 20
-    for s in range(n):
-        run_episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=s)))
-    per = (time.perf_counter() - t0) / n
+    per = episode_s(sc)
     print(f"one episode, in-process: {per * 1e3:.1f} ms")
+    static = load(ROOT / "scenarios" / "paper_static.toml")
+    if sc.run.name != static.run.name:
+        # This machine's speed drifts by up to 1.8x: a ratio taken in one
+        # run is the figure to compare across sessions.
+        per_static = episode_s(static)
+        print(f"one paper_static episode, same run: {per_static * 1e3:.1f} ms; "
+              f"ratio {per / per_static:.2f}")
     walls = {}
     for jobs in (1, 2):
         t0 = time.perf_counter()
@@ -46,8 +57,9 @@ def main() -> None:
         print(f"{args.runs}-run {args.controller} Monte Carlo, {jobs} process(es): "
               f"{walls[jobs]:.2f} s wall ({done}/{args.runs} completed)")
     print(f"speed-up 2 vs 1 process: {walls[1] / walls[2]:.2f}x")
-    print(f"paper (MATLAB, i7-8700, 100 runs): 119.78 s; ours / paper = "
-          f"{walls[2] / 119.78:.4f}")
+    if args.runs == 100:
+        print(f"paper (MATLAB, i7-8700, 100 runs): 119.78 s; ours / paper = "
+              f"{walls[2] / 119.78:.4f}")
 
 
 if __name__ == "__main__":
