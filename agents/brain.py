@@ -109,7 +109,7 @@ class Brain:
         est.update(obs, inbox)
         target_m, target_vel = est.target(obs.t_s)
         rows = est.neighbours(obs.t_s)
-        neighbours = np.array([r[1:] for r in rows]).reshape(-1, 2)
+        neighbours = [(x, y) for _, x, y in rows]
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         neighbours, obs.obstacles_m)
         self.last_belief = [rows, target_m.tolist()]

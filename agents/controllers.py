@@ -8,6 +8,7 @@ belief: own state, the sensed obstacles, the estimated neighbours and target.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +31,7 @@ class Belief:
     vel_mps: np.ndarray
     target_m: np.ndarray
     target_vel_mps: np.ndarray
-    neighbours_m: np.ndarray  # (k, 2), estimates of the other AUVs
+    neighbours_m: list[tuple[float, float]]  # estimates of the other AUVs
     obstacles_m: np.ndarray   # (m, 2), sensed obstacle centres
 
 
@@ -41,8 +42,8 @@ def _offsets(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return off, np.maximum(d, _MIN_DIST_M)
 
 
-def _central_sum(px: float, py: float, points: np.ndarray, reach: float, c: float,
-                 power: int) -> tuple[float, float, float]:
+def _central_sum(px: float, py: float, points: Sequence[Sequence[float]], reach: float,
+                 c: float, power: int) -> tuple[float, float, float]:
     """Sum over points within ``reach`` of (1/d - c) / d^power * (p - q).
 
     The one shape of eqs. (9), (11)-(13); returns the sum and the nearest
@@ -51,10 +52,8 @@ def _central_sum(px: float, py: float, points: np.ndarray, reach: float, c: floa
     """
     fx = fy = 0.0
     nearest = math.inf
-    if not len(points):
-        return fx, fy, nearest
     r2 = reach * reach
-    for qx, qy in points.tolist():
+    for qx, qy in points:
         dx, dy = px - qx, py - qy
         d2 = dx * dx + dy * dy
         if d2 > r2:
@@ -118,7 +117,7 @@ class HapIapf:
         if nt > cfg.target_force_max:
             ftx, fty = ftx * cfg.target_force_max / nt, fty * cfg.target_force_max / nt
         # eq. (13) and the control input of eq. (14).
-        fox, foy, nearest = _central_sum(px, py, b.obstacles_m, R, 1.0 / R, 2)
+        fox, foy, nearest = _central_sum(px, py, b.obstacles_m.tolist(), R, 1.0 / R, 2)
         c_in = min(nearest / R, 1.0)
         # eq. (11) far from obstacles, eq. (12) near them.
         fnx, fny, _ = _central_sum(px, py, b.neighbours_m, self.L, self.c_n,
@@ -153,7 +152,7 @@ class Apf:
         fx, fy = cfg.attraction_gain * (tx - px), cfg.attraction_gain * (ty - py)  # eq. (7)
         # eq. (9): k (1/rho - 1/rho0) (1/rho^2) d(rho^2)/dX, d(rho^2)/dX = 2 (X - X_o)
         rho0 = cfg.obstacle_range_m
-        ox, oy, _ = _central_sum(px, py, b.obstacles_m, rho0, 1.0 / rho0, 2)
+        ox, oy, _ = _central_sum(px, py, b.obstacles_m.tolist(), rho0, 1.0 / rho0, 2)
         nx, ny, _ = _central_sum(px, py, b.neighbours_m, self.L, 1.0 / self.L, 2)
         ko, kn = 2 * cfg.obstacle_gain, 2 * cfg.neighbour_gain
         return fx + ko * ox + kn * nx, fy + ko * oy + kn * ny
@@ -180,9 +179,10 @@ class Oapf:
         cfg = self.cfg
         rho_t2 = ((x - b.target_m) ** 2).sum(axis=1)
         u = 0.5 * cfg.attraction_gain * rho_t2
+        neighbours = np.asarray(b.neighbours_m, dtype=float).reshape(-1, 2)
         for pts, gain, rho0, goal in ((b.obstacles_m, cfg.obstacle_gain, cfg.obstacle_range_m,
                                        True),
-                                      (b.neighbours_m, cfg.neighbour_gain, self.L, False)):
+                                      (neighbours, cfg.neighbour_gain, self.L, False)):
             if not len(pts) or gain == 0:
                 continue
             d = np.sqrt(((x[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2))
@@ -205,7 +205,7 @@ class Oapf:
                 f = f + ((cfg.obstacle_gain * g * rho_t2 / dn**3)[:, None] * on).sum(axis=0)
                 f = f + cfg.obstacle_gain * float((g * g).sum()) * to_t
         if len(b.neighbours_m) and cfg.neighbour_gain:
-            off, d = _offsets(b.pos_m, b.neighbours_m)
+            off, d = _offsets(b.pos_m, np.asarray(b.neighbours_m, dtype=float))
             near = d <= self.L
             if near.any():
                 dn = d[near]

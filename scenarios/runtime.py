@@ -101,7 +101,7 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> Episode:
         if stopper.check(s.tick, s.pos_m, s.target_m):
             break
         inboxes, fates = channel.deliver(s.t_s)
-        accel = np.zeros((sc.fleet.count, 2))
+        accels = []
         packets = []
         observations = world.observe_all()
         for i, brain in enumerate(brains):
@@ -111,8 +111,9 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> Episode:
             compute_s += time.perf_counter() - t0
             if shadow is not None:
                 shadow.step(i, obs, inboxes[i], s.pos_m, s.target_m)
-            accel[i] = cmd.accel_mps2
+            accels.append(cmd.accel_mps2)
             packets.extend(out)
+        accel = np.array(accels, dtype=float).reshape(-1, 2)
         channel.transmit(s.t_s, packets, s.pos_m, active)
         sent, dropped = channel.take_sent()
         rec.ticks.append(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m,

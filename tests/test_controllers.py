@@ -19,7 +19,8 @@ from tests.conftest import STATIC
 
 def belief(pos, target, neighbours=(), obstacles=()) -> Belief:
     return Belief(0.0, np.asarray(pos, float), np.zeros(2), np.asarray(target, float),
-                  np.zeros(2), np.asarray(neighbours, float).reshape(-1, 2),
+                  np.zeros(2), [(x, y) for x, y in np.asarray(neighbours, float).reshape(-1, 2)
+                                .tolist()],
                   np.asarray(obstacles, float).reshape(-1, 2))
 
 
