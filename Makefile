@@ -23,7 +23,7 @@ test: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check agents world channel scenarios tests
-	$(BIN)/mypy agents world channel
+	$(BIN)/mypy agents world channel scenarios
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/montecarlo.py

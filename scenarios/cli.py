@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from scenarios.schema import CONTROLLERS, Scenario, ScenarioError, load
 
@@ -18,7 +18,7 @@ class BadInput(ValueError):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse exits 2 already; keep one line
+    def error(self, message: str) -> NoReturn:  # argparse exits 2 already; keep one line
         self.exit(EXIT_BAD_INPUT, f"auvhunt: error: {message}\n")
 
 

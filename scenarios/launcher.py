@@ -113,7 +113,7 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
     # otherwise spend the time switching between their thread pools
     # (measured: 168-182 -> 215 ticks/s for 8 AUVs). A user's setting wins.
     env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
-    stopping = {"signal": None}
+    stopping: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: Any) -> None:
         stopping["signal"] = signum

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 # Table 4: calculation time for 100 runs (s), path length (m), heading
 # deflections (times), completion time (steps); minimum obstacle distance
 # from the text of sections 4.1-4.2 (m, single runs).
-TABLE4 = {
+TABLE4: dict[str, dict[str, dict[str, Any]]] = {
     "paper_static": {
         "hap-iapf": {"time_s": 119.78, "path_m": 57.4, "deflections": 4.12, "steps": 64,
                      "min_obstacle_m": 3.24},
