@@ -71,13 +71,12 @@ class AcousticChannel(Channel):
             tx.levels_db[r] = self.level_db(d)
 
     def _decide(self, tx: Transmission, r: int) -> int:
-        a, b = tx.windows[r]
-        if self.transmitting(r, a, b):
+        others = self.interferers(tx, r)
+        if others is None:
             return LOST_HALF_DUPLEX
         size = tx.size_bytes
         level = tx.levels_db[r]
         per_noise = self.per(level - self.noise_db, size)
-        others = self.overlapping(r, a, b, tx)
         per_all = per_noise
         if others:
             noise = physics.add_levels_db(self.noise_db, *(o.levels_db[r] for o in others))

@@ -244,21 +244,20 @@ class Channel:
             cutoff = min(cutoff, self._unsettled[0][0] - longest)
         self._air = [tx for tx in self._air if not tx.launched or tx.last_end_s > cutoff]
 
-    def overlapping(self, r: int, start: float, end: float,
-                    exclude: Transmission) -> list[Transmission]:
-        """Launched transmissions whose reception at r overlaps [start, end)."""
+    def interferers(self, tx: Transmission, r: int) -> list[Transmission] | None:
+        """The other launched transmissions whose reception at r overlaps that
+        of ``tx``; None if r itself is on the air meanwhile (half-duplex).
+        One pass over the air: this runs for every (packet, receiver)."""
+        a, b = tx.windows[r]
         out = []
-        for tx in self._air:
-            if tx is exclude or r not in tx.windows:
+        for o in self._air:
+            if o is tx:
                 continue
-            a, b = tx.windows[r]
-            if a < end and start < b:
-                out.append(tx)
+            if o.packet.sender == r:
+                if o.start_s < b and a < o.start_s + o.airtime_s:
+                    return None
+                continue
+            w = o.windows.get(r)
+            if w is not None and w[0] < b and a < w[1]:
+                out.append(o)
         return out
-
-    def transmitting(self, r: int, start: float, end: float) -> bool:
-        """Whether AUV r has a transmission on the air during [start, end)."""
-        for tx in self._air:
-            if tx.packet.sender == r and tx.start_s < end and start < tx.end_s:
-                return True
-        return False
