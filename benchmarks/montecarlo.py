@@ -2,7 +2,7 @@
 
 Prints figures only (no pass/fail): the per-episode time in one process, and
 the wall time of `run_many` with 1 and 2 worker processes, with their ratio.
-Usage: python benchmarks/montecarlo.py [--runs N] [--scenario FILE]
+Usage: python benchmarks/montecarlo.py [--runs N] [--scenario FILE] [--repeat K]
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import argparse
 import dataclasses
 import os
 import platform
+import statistics
 import time
 from pathlib import Path
 
@@ -35,6 +36,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper_static.toml"))
     ap.add_argument("--controller", default="hap-iapf")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="repeats of the 2-process Monte Carlo (spread of this machine)")
     args = ap.parse_args()
     sc = load(args.scenario)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -57,6 +60,17 @@ def main() -> None:
         print(f"{args.runs}-run {args.controller} Monte Carlo, {jobs} process(es): "
               f"{walls[jobs]:.2f} s wall ({done}/{args.runs} completed)")
     print(f"speed-up 2 vs 1 process: {walls[1] / walls[2]:.2f}x")
+    if args.repeat > 1:
+        # Other tenants slow this machine down in bursts: the spread of a few
+        # repeats says more than one figure. (timeit's convention is the
+        # minimum; the median is the cautious one.)
+        more = [walls[2]]
+        for _ in range(args.repeat - 1):
+            t0 = time.perf_counter()
+            run_many(sc, [args.controller], args.runs, jobs=2, progress=False)
+            more.append(time.perf_counter() - t0)
+        print(f"2 processes, {len(more)} repeats: " + " ".join(f"{w:.2f}" for w in more)
+              + f" s; min {min(more):.2f}, median {statistics.median(more):.2f} s")
     if args.runs == 100:
         print(f"paper (MATLAB, i7-8700, 100 runs): 119.78 s; ours / paper = "
               f"{walls[2] / 119.78:.4f}")
