@@ -1,8 +1,9 @@
 """HAP-IAPF (paper eqs. 10-17) and the baselines APF (eqs. 5-9) and OAPF.
 
-A controller maps one AUV's belief to a desired velocity ("force", m/s, a pair
-of floats); the brain turns that into an acceleration command. Controllers see only the
-belief: own state, the sensed obstacles, the estimated neighbours and target.
+A controller maps one AUV's belief to a desired velocity ("force", m/s, a
+pair of floats); the brain turns that into an acceleration command.
+Controllers see only the belief: own state, the sensed obstacles, the
+estimated neighbours and target.
 """
 
 from __future__ import annotations
