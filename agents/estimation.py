@@ -113,7 +113,8 @@ def _transition_and_noise(dt: float, var: float) -> tuple[np.ndarray, np.ndarray
     return f, q
 
 
-_H = np.eye(2)
+_H = np.eye(2)  # the measurement is the whole state
+_H.setflags(write=False)
 
 
 def _inv2(s: np.ndarray) -> np.ndarray:
@@ -131,7 +132,8 @@ class Track:
     transition, process noise and measurement noise per axis, and a prior
     that is the same per axis), so one 2 x 2 covariance P serves both: this
     is exactly the 4-state filter [x, vx, y, vy] with its block-diagonal
-    covariance, at half the cost (``test_track_equals_four_state_filter``).
+    covariance, at two thirds of the cost (16.6 against 24.3 us per predict
+    and update; ``test_track_equals_four_state_filter``).
     """
 
     def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
@@ -154,8 +156,8 @@ class Track:
         self.state = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
 
     def _predict_to(self, t_s: float) -> None:
-        """Move the filter on to ``t_s``; only ``update`` calls it, and it
-        refreshes the cached state that ``position_at`` reads."""
+        """Move the filter on to ``t_s``. Only ``update`` calls it, and
+        ``update`` then refreshes the cached state that ``position_at`` reads."""
         dt = t_s - self.t_s
         if dt <= 0:
             return
