@@ -143,15 +143,9 @@ class Channel:
                 start = self._slot_start(p.sender, t_s)
                 old = self._queued.get(p.sender)
                 if old is not None and not old.launched:
-                    # Not on the air yet: the fresher packet takes its place.
+                    self._air.remove(old)  # not on the air yet: the fresher one goes
                     self.mac_dropped.append((old.packet.sender, old.packet.seq))
-                    size = p.size_bytes
-                    old.packet, old.start_s = p, start
-                    old.airtime_s, old.size_bytes = self.airtime(size), size
-                    old.tx_pos_m, old.rx_pos_m = snapshot[p.sender], snapshot
-                    old.receivers = [r for r in receivers_all if r != p.sender]
-                    continue
-                if old is not None and old.start_s >= start - 1e-9:
+                elif old is not None and old.start_s >= start - 1e-9:
                     # that slot is taken already: the next frame's
                     start = self._slot_start(p.sender, old.start_s + 1e-6)
             size = p.size_bytes
@@ -254,7 +248,7 @@ class Channel:
             if o is tx:
                 continue
             if o.packet.sender == r:
-                if o.start_s < b and a < o.start_s + o.airtime_s:
+                if o.start_s < b and a < o.end_s:
                     return None
                 continue
             w = o.windows.get(r)

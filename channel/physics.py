@@ -22,14 +22,10 @@ def thorp_db_per_km(f_khz: float) -> float:
     return 0.002 + 0.11 * f2 / (1 + f2) + 0.011 * f2
 
 
-def spreading_loss_db(d_m: float, spreading: float = 1.5) -> float:
-    """The spreading part of TL, k 10 log10(d); d >= 1 m (levels are re 1 m)."""
-    return spreading * 10 * math.log10(max(d_m, 1.0))
-
-
 def transmission_loss_db(d_m: float, f_khz: float, spreading: float = 1.5) -> float:
     """TL = k 10 log10(d) + (d / 1000) alpha(f); d >= 1 m (levels are re 1 m)."""
-    return spreading_loss_db(d_m, spreading) + max(d_m, 1.0) / 1000.0 * thorp_db_per_km(f_khz)
+    d = max(d_m, 1.0)
+    return spreading * 10 * math.log10(d) + d / 1000.0 * thorp_db_per_km(f_khz)
 
 
 def noise_psd_db(f_khz: float, shipping: float = 0.5, wind_mps: float = 0.0) -> float:
