@@ -92,13 +92,9 @@ class HapIapf:
             self.c_n = 2 * half / self.L            # zero at L / (2 sin(pi/n))
         else:
             self.c_n = 1 / (2 * self.R_T * half)    # zero at the ring chord
-        self._free: tuple[float, float, float] | None = None
-        self._free = self.weights(1.0)
 
     def weights(self, c_in: float) -> tuple[float, float, float]:
         """Eq. (16), with k_a read as 2(1 - mu) unless 'literal' is asked for."""
-        if c_in == 1.0 and self._free is not None:
-            return self._free  # no obstacle in reach: most steps
         m = mu(c_in)
         k_a = 2 * m if self.cfg.weights == "literal" else 2 * (1 - m)
         k_b = self.cfg.neighbour_constant

@@ -67,14 +67,6 @@ class LastValue:
                     for j, (x, y, vx, vy, ts) in sorted(self._state.items())]
         return [[j, x, y] for j, (x, y, _, _, _) in sorted(self._state.items())]
 
-    def neighbour_ids(self) -> list[int]:
-        """Ids of the neighbours in ``neighbours_m`` order."""
-        return [int(r[0]) for r in self.neighbours(0.0)]
-
-    def neighbours_m(self, t_s: float) -> np.ndarray:
-        """(k, 2) believed positions of the neighbours, in sender id order."""
-        return np.array([r[1:] for r in self.neighbours(t_s)]).reshape(-1, 2)
-
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Believed target position and velocity (the a-priori start without a fix)."""
         if self.target_fix is None:
@@ -137,8 +129,7 @@ class Track:
     """
 
     def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
-                 r_diag: tuple[float, float], t_s: float, accel_std: float,
-                 p0_diag: tuple[float, float] | None = None,
+                 p0_diag: tuple[float, float], t_s: float, accel_std: float,
                  template: KalmanFilter | None = None) -> None:
         # A shallow copy of a fresh filter is one: filterpy's predict and
         # update assign new arrays, never write into old ones
@@ -146,7 +137,7 @@ class Track:
         # KalmanFilter costs 30 us, two fused reports.
         kf = copy.copy(template) if template is not None else KalmanFilter(dim_x=2, dim_z=2)
         kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
-        kf.P = np.diag(p0_diag if p0_diag is not None else r_diag).astype(float)
+        kf.P = np.diag(p0_diag).astype(float)  # per axis: position, velocity
         kf.inv = _inv2
         self.kf = kf
         self.t_s = t_s
@@ -194,10 +185,6 @@ class Track:
     def velocity(self) -> np.ndarray:
         return np.array(self.state[2:])
 
-    @property
-    def position_sigma(self) -> float:
-        return float(np.sqrt(self.kf.P[0, 0]))
-
 
 class Kalman(LastValue):
     """filterpy Kalman tracks: one per neighbour, one for the target.
@@ -227,8 +214,8 @@ class Kalman(LastValue):
         self.refused = 0
         vmax = sc.fleet.max_speed_mps
         px, py = self.prior_m.tolist()
-        self.target_track = Track((px, py), (0.0, 0.0), (1.0, 1.0), 0.0, self.tg_std,
-                                  p0_diag=(est.prior_position_std_m ** 2, vmax ** 2))
+        self.target_track = Track((px, py), (0.0, 0.0),
+                                  (est.prior_position_std_m ** 2, vmax ** 2), 0.0, self.tg_std)
         self._fused_fix_s = -np.inf
 
     def _fix_r(self, fix: TargetFix) -> np.ndarray:
@@ -268,12 +255,7 @@ class Kalman(LastValue):
             del self.tracks[j]
 
     def neighbours(self, t_s: float) -> list[list[float]]:
-        rows = []
-        for j, tr in sorted(self.tracks.items()):
-            x, y, vx, vy = tr.state
-            dt = max(t_s - tr.t_s, 0.0)
-            rows.append([j, x + dt * vx, y + dt * vy])
-        return rows
+        return [[j, *tr.position_at(t_s)] for j, tr in sorted(self.tracks.items())]
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         tr = self.target_track

@@ -70,8 +70,9 @@ class ShadowScore:
         for name, ests in self.est.items():
             e = ests[i]
             e.update(obs, inbox)
-            for j, xy in zip(e.neighbour_ids(), e.neighbours_m(obs.t_s), strict=True):
-                self.sq[name].append(float(((xy - truth_m[j]) ** 2).sum()))
+            for j, x, y in e.neighbours(obs.t_s):
+                tx, ty = truth_m[int(j)].tolist()
+                self.sq[name].append((x - tx) ** 2 + (y - ty) ** 2)
             self.tsq[name].append(float(((e.target(obs.t_s)[0] - target_m) ** 2).sum()))
 
     def metrics(self) -> dict[str, dict[str, float | None]]:

@@ -17,6 +17,15 @@ def _obs(t: float) -> Observation:
                        np.zeros((0, 2)), None)
 
 
+def _positions(est, t: float) -> np.ndarray:
+    """(k, 2) believed neighbour positions at t, in id order."""
+    return np.array([r[1:] for r in est.neighbours(t)]).reshape(-1, 2)
+
+
+def _ids(est) -> list[int]:
+    return [r[0] for r in est.neighbours(0.0)]
+
+
 def _report(t: float, v=(2.0, 1.0), p0=(10.0, 20.0), seq: int = 0):
     pos = np.array(p0) + np.array(v) * t
     return make_packet(1, seq, t, pos, np.array(v, dtype=float), None)
@@ -27,7 +36,7 @@ def test_straight_neighbour_converges() -> None:
     for k in range(10):
         est.update(_obs(float(k)), [_report(float(k), seq=k)])
     truth = np.array([10.0, 20.0]) + np.array([2.0, 1.0]) * 9.5
-    assert np.linalg.norm(est.neighbours_m(9.5)[0] - truth) < 0.02
+    assert np.linalg.norm(_positions(est, 9.5)[0] - truth) < 0.02
 
 
 def test_late_packet_is_compensated() -> None:
@@ -37,17 +46,17 @@ def test_late_packet_is_compensated() -> None:
         e.update(_obs(0.0), [_report(0.0)])
         e.update(_obs(8.0), [_report(5.0, seq=1)])  # sent at 5, heard at 8
     truth = np.array([10.0, 20.0]) + np.array([2.0, 1.0]) * 8.0
-    assert np.linalg.norm(k.neighbours_m(8.0)[0] - truth) < 0.05
-    assert np.linalg.norm(last.neighbours_m(8.0)[0] - truth) == pytest.approx(
+    assert np.linalg.norm(_positions(k, 8.0)[0] - truth) < 0.05
+    assert np.linalg.norm(_positions(last, 8.0)[0] - truth) == pytest.approx(
         np.hypot(6.0, 3.0), abs=0.02)  # as received: 3 s behind
 
 
 def test_old_packet_after_new_does_not_drag_back() -> None:
     est = Kalman(0, load(STATIC, ["fleet.neighbour_timeout_s=10"]))
     est.update(_obs(10.0), [_report(10.0, seq=10)])
-    before = est.neighbours_m(10.0)[0].copy()
+    before = _positions(est, 10.0)[0].copy()
     est.update(_obs(10.0), [_report(7.0, seq=7, p0=(-50.0, -50.0))])  # old and wrong
-    assert np.allclose(est.neighbours_m(10.0)[0], before)
+    assert np.allclose(_positions(est, 10.0)[0], before)
     assert est.refused == 1
 
 
@@ -55,9 +64,9 @@ def test_stale_track_is_dropped() -> None:
     est = Kalman(0, load(STATIC))  # timeout 2 s
     est.update(_obs(0.0), [_report(0.0)])
     est.update(_obs(1.5), [])
-    assert est.neighbour_ids() == [1]
+    assert _ids(est) == [1]
     est.update(_obs(3.0), [])
-    assert est.neighbour_ids() == []
+    assert _ids(est) == []
 
 
 def test_target_track_starts_at_prior_and_fuses_fixes() -> None:
@@ -93,7 +102,7 @@ def test_track_equals_four_state_filter() -> None:
 
     rng = np.random.default_rng(7)
     r_diag, var = (0.04, 0.01), 0.3 ** 2
-    track = Track((1.0, -2.0), (0.5, 0.2), r_diag, 0.0, 0.3, p0_diag=(4.0, 9.0))
+    track = Track((1.0, -2.0), (0.5, 0.2), (4.0, 9.0), 0.0, 0.3)
     ref = KalmanFilter(dim_x=4, dim_z=4)
     ref.x = np.array([1.0, 0.5, -2.0, 0.2])
     ref.P = np.diag([4.0, 9.0, 4.0, 9.0])
