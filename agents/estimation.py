@@ -89,8 +89,8 @@ ESTIMATORS = {"last": LastValue, "dead-reckoning": DeadReckoning}
 @functools.lru_cache(maxsize=4096)
 def _transition_and_noise(dt: float, var: float) -> tuple[np.ndarray, np.ndarray]:
     """F and Q of one axis over ``dt`` (read-only). Memoised: the steps repeat
-    (ticks, TDMA frames, across AUVs and runs), and building Q costs ten
-    times a filter update.
+    (ticks, TDMA frames, across AUVs and runs), and building Q costs about
+    twice a filter update (33 us, timeit).
 
     Q is the continuous white-noise acceleration model (full rank). The
     piecewise-constant one (Q_discrete_white_noise) is rank one: over a long
@@ -134,7 +134,7 @@ class Track:
         # A shallow copy of a fresh filter is one: filterpy's predict and
         # update assign new arrays, never write into old ones
         # (test_tracks_from_one_template_are_independent), and building a
-        # KalmanFilter costs 30 us, two fused reports.
+        # KalmanFilter costs 11 us against 3 us for the copy (timeit).
         kf = copy.copy(template) if template is not None else KalmanFilter(dim_x=2, dim_z=2)
         kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
         kf.P = np.diag(p0_diag).astype(float)  # per axis: position, velocity
