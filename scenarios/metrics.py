@@ -24,12 +24,19 @@ def heading_deflections(vel_mps: np.ndarray) -> np.ndarray:
 
 
 def path_lengths(pos_m: np.ndarray, window: list[int]) -> np.ndarray:
-    """Per AUV, the path length between steps window[0] and window[1]."""
+    """Per AUV, the path travelled during steps window[0] to window[1] inclusive.
+
+    Step k moves an AUV from its position at t_k to the one at t_k+1 (eq. 1),
+    so steps 20-40 are 21 moves, positions 20 to 41. The paper counts so:
+    its largest per-AUV values, 62.9 m (Table 2) and 123.0 m (Table 3), reach
+    V_max x 21 = 63 m and V_max x 41 = 123 m (docs/paper-notes.md, point 12).
+    A window past the end of the run stops at its last position.
+    """
     first, last = window
-    last = min(last, len(pos_m) - 1)
-    if last <= first:
+    end = min(last + 1, len(pos_m) - 1)
+    if end <= first:
         return np.zeros(pos_m.shape[1])
-    seg = np.diff(pos_m[first:last + 1], axis=0)
+    seg = np.diff(pos_m[first:end + 1], axis=0)
     return np.sqrt((seg * seg).sum(axis=2)).sum(axis=0)
 
 
@@ -112,8 +119,10 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
                                        sc.task.centroid_tolerance_m),
         "min_obstacle_distance_m": min_obs,
         "path_length_m": float(path_lengths(pos, sc.metrics.path_window).mean()),
+        # from the start to the position at completion: the moves of steps 0 .. c - 1
         "path_to_completion_m": float(path_lengths(
-            pos, [0, completion_step if completion_step is not None else len(pos) - 1]).mean()),
+            pos, [0, (completion_step if completion_step is not None else len(pos) - 1) - 1]
+        ).mean()),
         "heading_deflections": float(heading_deflections(vel).mean()),
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),

@@ -284,8 +284,9 @@ class ChannelConfig:
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    path_window: list[int] = spec([20, 40], "Steps [first, last] over which "
-                                  "path_length_m is measured (paper Tables 2-3).", "steps")
+    path_window: list[int] = spec([20, 40], "Steps [first, last], both included, "
+                                  "whose moves path_length_m adds up (paper Tables 2-3: "
+                                  "[20, 40] is 21 moves).", "steps")
 
 
 @dataclass(frozen=True)

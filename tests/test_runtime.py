@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scenarios.metrics import path_lengths
 from scenarios.record import Record
 from scenarios.runtime import run_episode
 from scenarios.schema import load
@@ -35,6 +36,18 @@ def test_golden_seed0() -> None:
     assert m["min_obstacle_distance_m"] == pytest.approx(3.849, abs=1e-3)
     m = run_episode(load(DYNAMIC)).metrics
     assert m["completed"] and m["completion_step"] == 70
+
+
+def test_path_window_counts_the_moves_of_its_steps_inclusive() -> None:
+    # One AUV moving 3 m per step along x: steps 20-40 are 21 moves, 63 m, the
+    # bound the paper's Table 2 reaches (62.9 m); a second one moves 1 m a step.
+    k = np.arange(101, dtype=float)
+    pos = np.stack([np.stack([3 * k, 0 * k], axis=1), np.stack([k, k * 0], axis=1)], axis=1)
+    assert path_lengths(pos, [20, 40]).tolist() == [63.0, 21.0]
+    assert path_lengths(pos, [20, 60]).tolist() == [123.0, 41.0]
+    # Past the end of a 100-step run: the moves that exist (steps 90-99).
+    assert path_lengths(pos, [90, 120]).tolist() == [30.0, 10.0]
+    assert path_lengths(pos, [0, -1]).tolist() == [0.0, 0.0]
 
 
 def test_record_round_trip_and_truncation(tmp_path: Path) -> None:
