@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from agents.controllers import Belief, make_controller
-from agents.estimation import ESTIMATORS
+from agents.estimation import estimator_class
 from agents.messages import Command, Observation, Packet, make_packet
 from scenarios.schema import Scenario
 
@@ -96,7 +96,7 @@ class Brain:
     def __init__(self, agent_id: int, sc: Scenario, rng: np.random.Generator) -> None:
         self.agent_id = agent_id
         self.sc = sc
-        self.estimator = ESTIMATORS[sc.fleet.estimator](agent_id, sc)
+        self.estimator = estimator_class(sc.fleet.estimator)(agent_id, sc)
         self.controller = make_controller(sc, rng)
         self.seq = 0
         self.keep_m = sc.world.safety_distance_m + sc.fleet.safety_margin_m

@@ -2,17 +2,16 @@
 
 The controller reads only an estimator's output. ``LastValue`` keeps the last
 report of each neighbour and the freshest target fix, as received;
-``DeadReckoning`` moves them on to now at their reported velocities.
+``DeadReckoning`` moves them on to now at their reported velocities; the
+filterpy Kalman tracks are in agents/kalman.py. ``estimator_class`` picks one
+by its ``fleet.estimator`` name.
 """
 
 from __future__ import annotations
 
-import copy
-import functools
+import importlib
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
 
 from agents.messages import Observation, Packet, TargetFix
 from scenarios.schema import Scenario
@@ -83,183 +82,17 @@ class DeadReckoning(LastValue):
     extrapolate = True
 
 
-ESTIMATORS = {"last": LastValue, "dead-reckoning": DeadReckoning}
+
+# name -> (module, class). The Kalman module is imported only when a run asks
+# for it: filterpy imports scipy.stats, 0.6 s at the start of every process
+# (world, channel and each AUV of a launched fleet) that imports it.
+_ESTIMATORS = {"last": ("agents.estimation", "LastValue"),
+               "dead-reckoning": ("agents.estimation", "DeadReckoning"),
+               "kalman": ("agents.kalman", "Kalman")}
 
 
-@functools.lru_cache(maxsize=4096)
-def _transition_and_noise(dt: float, var: float) -> tuple[np.ndarray, np.ndarray]:
-    """F and Q of one axis over ``dt`` (read-only). Memoised: the steps repeat
-    (ticks, TDMA frames, across AUVs and runs), and building Q costs about
-    twice a filter update (33 us, timeit).
-
-    Q is the continuous white-noise acceleration model (full rank). The
-    piecewise-constant one (Q_discrete_white_noise) is rank one: over a long
-    gap it forbids any manoeuvre but one constant acceleration, and the filter
-    then half-ignores a report of a turn (measured on a 6.4 s TDMA frame:
-    neighbour RMSE 5.3 m against 4.7 m for plain dead reckoning).
-    """
-    f = np.array([[1.0, dt], [0.0, 1.0]])
-    q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=var)
-    f.setflags(write=False)
-    q.setflags(write=False)
-    return f, q
-
-
-_H = np.eye(2)  # the measurement is the whole state
-_H.setflags(write=False)
-
-
-def _inv2(s: np.ndarray) -> np.ndarray:
-    """Closed-form inverse of a 2 x 2 matrix (filterpy's ``inv`` hook)."""
-    a, b, c, d = s.ravel().tolist()
-    det = a * d - b * c
-    return np.array([[d / det, -b / det], [-c / det, a / det]])
-
-
-class Track:
-    """A constant-velocity filterpy Kalman track of a point in the plane.
-
-    The state is a (2, 2) matrix [[x, y], [vx, vy]]: one column per axis,
-    position over velocity. The axes are independent and alike (the same
-    transition, process noise and measurement noise per axis, and a prior
-    that is the same per axis), so one 2 x 2 covariance P serves both: this
-    is exactly the 4-state filter [x, vx, y, vy] with its block-diagonal
-    covariance, at two thirds of the cost (16.6 against 24.3 us per predict
-    and update; ``test_track_equals_four_state_filter``).
-    """
-
-    def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
-                 p0_diag: tuple[float, float], t_s: float, accel_std: float,
-                 template: KalmanFilter | None = None) -> None:
-        # A shallow copy of a fresh filter is one: filterpy's predict and
-        # update assign new arrays, never write into old ones
-        # (test_tracks_from_one_template_are_independent), and building a
-        # KalmanFilter costs 11 us against 3 us for the copy (timeit).
-        kf = copy.copy(template) if template is not None else KalmanFilter(dim_x=2, dim_z=2)
-        kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
-        kf.P = np.diag(p0_diag).astype(float)  # per axis: position, velocity
-        kf.inv = _inv2
-        self.kf = kf
-        self.t_s = t_s
-        self.last_update_s = t_s
-        self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
-        # x, y, vx, vy at t_s as floats, kept in step with kf.x
-        self.state = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
-
-    def _predict_to(self, t_s: float) -> None:
-        """Move the filter on to ``t_s``. Only ``update`` calls it, and
-        ``update`` then refreshes the cached state that ``position_at`` reads."""
-        dt = t_s - self.t_s
-        if dt <= 0:
-            return
-        # Matrices are set as attributes, not passed: filterpy then skips its
-        # scalar checks, a fifth of the call.
-        self.kf.F, self.kf.Q = _transition_and_noise(round(dt, 9), self.var)
-        self.kf.predict()
-        self.t_s = t_s
-
-    def update(self, z: np.ndarray, r: np.ndarray, t_s: float) -> bool:
-        """Fuse a measurement z = [[x, y], [vx, vy]] (per-axis covariance r)
-        taken at ``t_s``; an old one (before the track's time) is refused, so
-        it cannot drag the estimate back."""
-        if t_s < self.t_s - 1e-9:
-            return False
-        self._predict_to(t_s)
-        self.kf.R = r
-        self.kf.update(z, H=_H)
-        self.last_update_s = t_s
-        self._refresh()
-        return True
-
-    def _refresh(self) -> None:
-        (x, y), (vx, vy) = self.kf.x.tolist()
-        self.state = (x, y, vx, vy)
-
-    def position_at(self, t_s: float) -> tuple[float, float]:
-        """Predicted position at ``t_s`` (the track itself is not moved)."""
-        x, y, vx, vy = self.state
-        dt = max(t_s - self.t_s, 0.0)
-        return x + dt * vx, y + dt * vy
-
-    @property
-    def velocity(self) -> np.ndarray:
-        return np.array(self.state[2:])
-
-
-class Kalman(LastValue):
-    """filterpy Kalman tracks: one per neighbour, one for the target.
-
-    A report is fused at the time it describes (its send time, or the fix
-    time for the target), after predicting the track there; the belief is the
-    track predicted to now. Reports older than the track are refused (counted
-    in ``refused``). The target track starts at the a-priori target position
-    with a wide covariance and fuses own detections and neighbours' fixes,
-    each fix once (fixes are identified by their time).
-    """
-
-    def __init__(self, agent_id: int, sc: Scenario) -> None:
-        super().__init__(agent_id, sc)
-        est, w = sc.estimation, sc.world
-        self.nb_std = est.neighbour_accel_std_mps2
-        self.tg_std = est.target_accel_std_mps2
-        # Measurement noise per axis (position, velocity): the sensors'
-        # stated accuracy, floored at the packet's 1 cm quantisation.
-        self.r_nav_diag = (max(w.nav_position_std_m, 0.01) ** 2,
-                           max(w.nav_velocity_std_mps, 0.01) ** 2)
-        self.r_nav = np.diag(self.r_nav_diag)
-        self._fix_rs: dict[float, np.ndarray] = {}
-        self.v_sigma = max(w.target_velocity_std_mps, 0.05)
-        self.tracks: dict[int, Track] = {}
-        self._template = KalmanFilter(dim_x=2, dim_z=2)
-        self.refused = 0
-        vmax = sc.fleet.max_speed_mps
-        px, py = self.prior_m.tolist()
-        self.target_track = Track((px, py), (0.0, 0.0),
-                                  (est.prior_position_std_m ** 2, vmax ** 2), 0.0, self.tg_std)
-        self._fused_fix_s = -np.inf
-
-    def _fix_r(self, fix: TargetFix) -> np.ndarray:
-        r = self._fix_rs.get(fix.sigma_m)
-        if r is None:
-            sp = max(fix.sigma_m, 0.01)
-            r = self._fix_rs[fix.sigma_m] = np.diag([sp * sp, self.v_sigma ** 2])
-        return r
-
-    def update(self, obs: Observation, inbox: list[Packet]) -> None:
-        fixes: list[TargetFix] = []
-        for p in inbox:
-            if p.sender == self.agent_id:
-                continue
-            (x, y), (vx, vy) = p.pos_cm, p.vel_cmps
-            tr = self.tracks.get(p.sender)
-            if tr is None:
-                self.tracks[p.sender] = Track((x / 100.0, y / 100.0), (vx / 100.0, vy / 100.0),
-                                              self.r_nav_diag, p.sent_s, self.nb_std,
-                                              template=self._template)
-            elif not tr.update(np.array([[x / 100.0, y / 100.0], [vx / 100.0, vy / 100.0]]),
-                                self.r_nav, p.sent_s):
-                self.refused += 1
-            if p.has_target and p.target_ms / 1000.0 > self._fused_fix_s:
-                fixes.append(fix_of(p))
-        if obs.target is not None:
-            fixes.append(obs.target)
-        for fix in sorted(fixes, key=lambda f: f.t_s):
-            if fix.t_s <= self._fused_fix_s:
-                continue  # already fused (the same fix relayed again) or older
-            z = np.array([fix.pos_m, fix.vel_mps])
-            if self.target_track.update(z, self._fix_r(fix), fix.t_s):
-                self._fused_fix_s = fix.t_s
-                self.target_fix = fix
-        for j in [j for j, tr in self.tracks.items()
-                  if obs.t_s - tr.last_update_s > self.timeout_s]:
-            del self.tracks[j]
-
-    def neighbours(self, t_s: float) -> list[list[float]]:
-        return [[j, *tr.position_at(t_s)] for j, tr in sorted(self.tracks.items())]
-
-    def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        tr = self.target_track
-        return np.array(tr.position_at(t_s)), tr.velocity
-
-
-ESTIMATORS["kalman"] = Kalman
+def estimator_class(name: str) -> type[LastValue]:
+    """The estimator class of a ``fleet.estimator`` name."""
+    module, cls = _ESTIMATORS[name]
+    estimator: type[LastValue] = getattr(importlib.import_module(module), cls)
+    return estimator

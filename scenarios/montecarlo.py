@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from agents.estimation import estimator_class
 from scenarios.paper import TABLE4
 from scenarios.runtime import run_episode
 from scenarios.schema import Scenario
@@ -53,6 +54,7 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
     else:
         # fork: workers inherit the imported model, so start-up costs
         # milliseconds; the context is local, nothing global is changed.
+        estimator_class(sc.fleet.estimator)  # imported here, not once per worker
         ctx = multiprocessing.get_context("fork")
         # Small chunks: the last one finishes alone, so its size is the idle
         # tail of the other worker; a task's round trip costs well under 1 ms.

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from agents.brain import Brain
-from agents.estimation import ESTIMATORS
+from agents.estimation import estimator_class
 from agents.messages import Observation, Packet
 from channel import make_channel
 from scenarios.metrics import episode_metrics
@@ -60,7 +60,7 @@ class ShadowScore:
     'last' on the very same packets)."""
 
     def __init__(self, sc: Scenario, names: tuple[str, ...]) -> None:
-        self.est = {name: [ESTIMATORS[name](i, sc) for i in range(sc.fleet.count)]
+        self.est = {name: [estimator_class(name)(i, sc) for i in range(sc.fleet.count)]
                     for name in names}
         self.sq: dict[str, list[float]] = {name: [] for name in names}
         self.tsq: dict[str, list[float]] = {name: [] for name in names}

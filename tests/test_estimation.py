@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
-from agents.estimation import Kalman, LastValue
+from agents.estimation import LastValue, estimator_class
+from agents.kalman import Kalman
 from agents.messages import Observation, make_packet
 from scenarios.runtime import run_episode
 from scenarios.schema import load
-from tests.conftest import STATIC
+from tests.conftest import ROOT, STATIC
 
 
 def _obs(t: float) -> Observation:
@@ -98,7 +102,7 @@ def test_track_equals_four_state_filter() -> None:
     from filterpy.common import Q_continuous_white_noise
     from filterpy.kalman import KalmanFilter
 
-    from agents.estimation import Track
+    from agents.kalman import Track
 
     rng = np.random.default_rng(7)
     r_diag, var = (0.04, 0.01), 0.3 ** 2
@@ -127,7 +131,7 @@ def test_track_equals_four_state_filter() -> None:
 def test_tracks_from_one_template_are_independent() -> None:
     from filterpy.kalman import KalmanFilter
 
-    from agents.estimation import Track
+    from agents.kalman import Track
 
     template = KalmanFilter(dim_x=2, dim_z=2)
     a = Track((0.0, 0.0), (1.0, 0.0), (1e-4, 1e-4), 0.0, 0.3, template=template)
@@ -138,3 +142,28 @@ def test_tracks_from_one_template_are_independent() -> None:
     assert np.array_equal(b.kf.x, b_x) and np.array_equal(b.kf.P, b_p)
     assert np.array_equal(template.x, np.zeros((2, 1))) and np.array_equal(template.P, np.eye(2))
     assert a.position_at(5.0)[0] == pytest.approx(5.0, abs=0.05)
+
+
+def test_every_schema_estimator_resolves() -> None:
+    import dataclasses
+
+    from scenarios.schema import FleetConfig
+
+    field = next(f for f in dataclasses.fields(FleetConfig) if f.name == "estimator")
+    for name in field.metadata["choices"]:
+        est = estimator_class(name)(0, load(STATIC, [f"fleet.estimator={name}"]))
+        assert est.neighbours(0.0) == [] and isinstance(est, LastValue)
+    assert estimator_class("kalman") is Kalman
+
+
+def test_nodes_of_a_fleet_without_kalman_do_not_import_filterpy() -> None:
+    """filterpy imports scipy.stats (0.6 s per process): a fleet that does not
+    filter must not pay it in each of its n + 2 processes."""
+    code = ("import sys, world.node, channel.node, agents.node, scenarios.launcher; "
+            "from agents.brain import Brain; from scenarios.schema import load; "
+            f"import numpy as np; Brain(0, load({str(STATIC)!r}), np.random.default_rng(0)); "
+            "print('filterpy' in sys.modules, 'scipy' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "False"]
