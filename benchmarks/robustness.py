@@ -1,8 +1,10 @@
 """Weak-communication robustness study behind docs/robustness.md.
 
 HAP-IAPF on the paper's static scenario: fixed loss 0, 0.1, 0.3, 0.5 with each
-estimator; then the acoustic study case (modem, TDMA) and MAC variants.
-Prints markdown tables. Usage: python benchmarks/robustness.py [--runs N]
+estimator; the acoustic study case (modem, TDMA) and MAC variants; latency
+against update period on an otherwise ideal channel.
+Prints markdown tables.
+Usage: python benchmarks/robustness.py [--runs N] [--sections loss,acoustic,latency]
 """
 
 from __future__ import annotations
@@ -40,11 +42,7 @@ HEAD = ("| case | success | median step | mean step | neighbour RMSE m | deliver
         "| latency s | min obstacle m |\n|---|---|---|---|---|---|---|---|")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=100)
-    args = ap.parse_args()
-    n = args.runs
+def loss_section(n: int) -> None:
     print(f"## Fixed loss on the paper's static scenario ({n} seeds each)\n")
     print(HEAD)
     for loss in (0.0, 0.1, 0.3, 0.5):
@@ -52,7 +50,10 @@ def main() -> None:
             print(row(f"loss {loss:.1f}, {est}", STATIC,
                       [f"channel.loss_probability={loss}", f"fleet.estimator={est}"], n),
                   flush=True)
-    print(f"\n## Acoustic study case, scenarios/acoustic_static.toml ({n} seeds each)\n")
+
+
+def acoustic_section(n: int) -> None:
+    print(f"## Acoustic study case, scenarios/acoustic_static.toml ({n} seeds each)\n")
     print(HEAD)
     for est in ESTIMATORS:
         print(row(f"nanomodem, TDMA, {est}", ACOUSTIC, [f"fleet.estimator={est}"], n),
@@ -67,6 +68,46 @@ def main() -> None:
                        ["world.nav_position_std_m=0.5", "world.nav_velocity_std_mps=0.1",
                         "fleet.estimator=dead-reckoning"])]:
         print(row(label, ACOUSTIC, ov, n), flush=True)
+
+
+def latency_section(n: int) -> None:
+    """Latency and update period apart: the ideal channel, but every AUV hears
+    every other (range 1000 m, as the acoustic modem does), tracks kept 20 s
+    (as in the acoustic case), Kalman."""
+    print(f"## Latency against update period, paper static world ({n} seeds each)\n")
+    print(HEAD)
+    base = ["fleet.estimator=kalman", "channel.range_m=1000", "fleet.neighbour_timeout_s=20"]
+    for d in (0, 1, 2, 3, 4, 5):
+        print(row(f"every tick, extra delay {d} s", STATIC, base + [f"channel.extra_delay_s={d}"],
+                  n), flush=True)
+    for slot in (0.2, 0.4, 0.8):
+        print(row(f"TDMA, frame {8 * slot:.1f} s", STATIC,
+                  base + ["channel.mac=tdma", f"channel.tdma_slot_s={slot}"], n), flush=True)
+    print(row("TDMA, frame 6.4 s, extra delay 1 s", STATIC,
+              base + ["channel.mac=tdma", "channel.tdma_slot_s=0.8", "channel.extra_delay_s=1"],
+              n), flush=True)
+    print(row("every tick, extra delay 3 s, tracks kept 2 s (the default)", STATIC,
+              ["fleet.estimator=kalman", "channel.range_m=1000", "channel.extra_delay_s=3"], n),
+          flush=True)
+
+
+SECTIONS = {"loss": loss_section, "acoustic": acoustic_section, "latency": latency_section}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--sections", default=",".join(SECTIONS),
+                    help="comma-separated: " + ", ".join(SECTIONS))
+    args = ap.parse_args()
+    names = args.sections.split(",")
+    unknown = [x for x in names if x not in SECTIONS]
+    if unknown:
+        ap.error(f"--sections: unknown {', '.join(unknown)} (known: {', '.join(SECTIONS)})")
+    for i, name in enumerate(names):
+        if i:
+            print()
+        SECTIONS[name](args.runs)
 
 
 if __name__ == "__main__":

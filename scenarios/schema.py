@@ -78,8 +78,12 @@ class FleetConfig:
     on_agent_loss: str = spec("hold", "When an agent process vanishes: its AUV keeps "
                               "its last command ('hold') or brakes ('stop').",
                               choices=("hold", "stop"))
-    neighbour_timeout_s: float = spec(2.0, "A neighbour not heard for this long is "
-                                      "forgotten.", "s", lo=0.0, strict_lo=True)
+    neighbour_timeout_s: float = spec(2.0, "A neighbour whose latest report is older "
+                                      "than this (its age since it was made, not since "
+                                      "it arrived) is forgotten: keep it above the "
+                                      "channel's latency plus its update period "
+                                      "(docs/robustness.md).", "s", lo=0.0,
+                                      strict_lo=True)
 
 
 @dataclass(frozen=True)
