@@ -9,8 +9,6 @@ by its ``fleet.estimator`` name.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 
 from agents.messages import Observation, Packet, TargetFix
@@ -82,17 +80,12 @@ class DeadReckoning(LastValue):
     extrapolate = True
 
 
-
-# name -> (module, class). The Kalman module is imported only when a run asks
-# for it: filterpy imports scipy.stats, 0.6 s at the start of every process
-# (world, channel and each AUV of a launched fleet) that imports it.
-_ESTIMATORS = {"last": ("agents.estimation", "LastValue"),
-               "dead-reckoning": ("agents.estimation", "DeadReckoning"),
-               "kalman": ("agents.kalman", "Kalman")}
-
-
 def estimator_class(name: str) -> type[LastValue]:
     """The estimator class of a ``fleet.estimator`` name."""
-    module, cls = _ESTIMATORS[name]
-    estimator: type[LastValue] = getattr(importlib.import_module(module), cls)
-    return estimator
+    if name == "kalman":
+        # Imported only when a run asks for it: filterpy imports scipy.stats,
+        # 0.6 s at the start of every process (world, channel, each AUV of a
+        # launched fleet) that imports it.
+        from agents.kalman import Kalman
+        return Kalman
+    return {"last": LastValue, "dead-reckoning": DeadReckoning}[name]
