@@ -120,9 +120,13 @@ class HapIapf:
         fnx, fny, _ = _central_sum(px, py, b.neighbours_m, self.L, self.c_n,
                                    2 if c_in >= 1.0 else 3)
         k_a, k_b, k_c = self.weights(c_in)
-        kn, ko = k_b * cfg.neighbour_gain, k_c * cfg.obstacle_gain
-        fx = k_a * ftx + kn * fnx + ko * fox
-        fy = k_a * fty + kn * fny + ko * foy
+        fnx, fny = fnx * k_b * cfg.neighbour_gain, fny * k_b * cfg.neighbour_gain
+        nn = math.hypot(fnx, fny)
+        if nn > cfg.neighbour_force_max:  # open point 4: saturated like F_T
+            fnx, fny = fnx * cfg.neighbour_force_max / nn, fny * cfg.neighbour_force_max / nn
+        ko = k_c * cfg.obstacle_gain
+        fx = k_a * ftx + fnx + ko * fox
+        fy = k_a * fty + fny + ko * foy
         if cfg.target_feedforward:
             vx, vy = b.target_vel_mps.tolist()
             fx, fy = fx + 0.5 * k_a * vx, fy + 0.5 * k_a * vy

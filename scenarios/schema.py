@@ -186,6 +186,11 @@ class HapIapfConfig:
                                     "(eq. 4 lists it as known) times k_a/2 to the "
                                     "desired velocity (ours).")
     neighbour_gain: float = spec(60.0, "Gain on F_ij (open point 4).", lo=0.0)
+    neighbour_force_max: float = spec(3.0, "Saturation of the weighted neighbour term "
+                                      "|k_b x gain x F_ij|, like target_force_max: a "
+                                      "neighbour, or a stale report of one, asks for at "
+                                      "most this speed (ours; open point 4).", "m/s",
+                                      lo=0.0, strict_lo=True)
     obstacle_gain: float = spec(80.0, "Gain on F_O (open point 4).", lo=0.0)
 
 

@@ -27,8 +27,8 @@ def belief(pos, target, neighbours=(), obstacles=()) -> Belief:
 def bare(sc: Scenario, **hap) -> Scenario:
     """HAP-IAPF with unit gains, so the forces are the paper's equations."""
     cfg = dataclasses.replace(sc.controller.hap_iapf, target_gain=1.0, target_force_max=1e9,
-                              neighbour_gain=1.0, obstacle_gain=1.0, perturbation=0.0,
-                              target_feedforward=False, **hap)
+                              neighbour_gain=1.0, neighbour_force_max=1e9, obstacle_gain=1.0,
+                              perturbation=0.0, target_feedforward=False, **hap)
     return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, hap_iapf=cfg))
 
 
@@ -61,6 +61,23 @@ def test_neighbour_term_eq11_balance(static: Scenario) -> None:
     chord = HapIapf(bare(static, neighbour_balance="chord"), np.random.default_rng(0))
     ring_chord = 2 * 10 * math.sin(math.pi / 8)
     assert np.allclose(chord.force(belief([0, 0], [10, 0], neighbours=[[0, ring_chord]])), 0)
+
+
+def test_neighbour_term_saturates(static: Scenario) -> None:
+    # The preset's gains: 60 x eq. (11). On the ring (7.65 m, the chord of 8 on
+    # R_T = 10 m) one neighbour asks for 60 (1/7.65 - 0.0765) / 7.65 = 0.425 m/s,
+    # under the cap; at 2 m it would ask for 60 (1/2 - 0.0765) / 2 = 12.7 m/s,
+    # and the term is held at neighbour_force_max = 3 m/s, direction kept.
+    c = HapIapf(static, np.random.default_rng(0))
+    assert static.controller.hap_iapf.neighbour_force_max == 3.0
+    cn = 2 * math.sin(math.pi / 8) / 10
+    chord = 2 * 10 * math.sin(math.pi / 8)
+    on_ring = c.force(belief([0, 0], [10, 0], neighbours=[[0, chord]]))
+    assert np.allclose(on_ring, [0.0, -60 * (1 / chord - cn) / chord])
+    assert 60 * (1 / chord - cn) / chord == pytest.approx(0.425, abs=1e-3)
+    near = c.force(belief([0, 0], [10, 0], neighbours=[[0, 2.0], [0, 2.0]]))
+    assert np.allclose(near, [0.0, -3.0])
+    assert 2 * 60 * (1 / 2 - cn) / 2 == pytest.approx(25.4, abs=0.1)  # what it would be
 
 
 def test_obstacle_term_eq13_and_weights_eq16(static: Scenario) -> None:
