@@ -99,7 +99,12 @@ class Brain:
         self.estimator = estimator_class(sc.fleet.estimator)(agent_id, sc)
         self.controller = make_controller(sc, rng)
         self.seq = 0
-        self.keep_m = sc.world.safety_distance_m + sc.fleet.safety_margin_m
+        # The gap to an obstacle is sensed from two noisy positions (own and
+        # obstacle); keep clear of the safety distance by their error too.
+        w = sc.world
+        self.keep_m = (w.safety_distance_m + sc.fleet.safety_margin_m
+                       + sc.fleet.safety_noise_sigmas
+                       * math.hypot(w.nav_position_std_m, w.obstacle_position_std_m))
         # What the controller used at the last step, for the record:
         # [[neighbour id, x, y], ...] and [target x, y].
         self.last_belief: list = []

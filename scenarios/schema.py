@@ -75,6 +75,11 @@ class FleetConfig:
                                  "safety distance (open point 5; ours).")
     safety_margin_m: float = spec(0.5, "Margin the governor keeps beyond "
                                   "world.safety_distance_m.", "m", lo=0.0)
+    safety_noise_sigmas: float = spec(3.0, "The governor also keeps this many standard "
+                                      "deviations of the sensed gap's error: "
+                                      "hypot(world.nav_position_std_m, "
+                                      "world.obstacle_position_std_m) (zero in the "
+                                      "paper presets).", lo=0.0)
     on_agent_loss: str = spec("hold", "When an agent process vanishes: its AUV keeps "
                               "its last command ('hold') or brakes ('stop').",
                               choices=("hold", "stop"))

@@ -159,6 +159,15 @@ def test_safe_closing_speed_hand_value() -> None:
     assert safe_closing_speed(-1.0, 1.5, 1.0) == 0.0
 
 
+def test_governor_keeps_clear_of_sensing_noise(static: Scenario) -> None:
+    from agents.brain import Brain
+
+    rng = np.random.default_rng(0)
+    assert Brain(0, static, rng).keep_m == 3.0 + 0.5  # noise-free presets
+    noisy = load(STATIC, ["world.nav_position_std_m=0.3", "world.obstacle_position_std_m=0.4"])
+    assert Brain(0, noisy, rng).keep_m == pytest.approx(3.0 + 0.5 + 3 * 0.5)  # 3 x hypot
+
+
 def test_governor_turns_head_on_approach_into_slide() -> None:
     vx, vy, brake = govern(3.0, 0.0, 0.0, 0.0, np.array([[5.0, 0.0]]), np.zeros((1, 2)),
                            keep_m=3.5, a_max=1.5, dt_s=1.0)
