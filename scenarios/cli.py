@@ -34,6 +34,14 @@ def _progress_arg(p: argparse.ArgumentParser) -> None:
                    help="no progress bar")
 
 
+def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str, out: str) -> None:
+    p.add_argument("--runs", type=int, default=100, help="seeds per controller (and point)")
+    p.add_argument("--controllers", default=controllers)
+    p.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--out", help=f"output folder (default {out})")
+    _progress_arg(p)
+
+
 def _load(args: argparse.Namespace, extra: list[str] | None = None) -> Scenario:
     return load(args.scenario, [*args.overrides, *(extra or [])])
 
@@ -177,6 +185,38 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _axes(specs: list[str]) -> list[tuple[str, list[str]]]:
+    from scenarios.sweep import split_values
+
+    if not specs:
+        raise BadInput("--vary: give at least one KEY=V1,V2,...")
+    axes: list[tuple[str, list[str]]] = []
+    for spec in specs:
+        key, sep, rest = spec.partition("=")
+        values = split_values(rest) if sep else []
+        if not key.strip() or not sep or not all(values):
+            raise BadInput(f"--vary {spec!r}: expected KEY=V1,V2,... (no empty value)")
+        if key.strip() in (k for k, _ in axes):
+            raise BadInput(f"--vary: {key.strip()!r} given twice")
+        axes.append((key.strip(), values))
+    return axes
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from scenarios.sweep import run_sweep
+
+    axes = _axes(args.vary)
+    controllers = _controllers(args.controllers)
+    runs = _positive("--runs", args.runs)
+    sc = _load(args)  # the base scenario; every point is checked before any runs
+    out = Path(args.out or f"out/{sc.run.name}/sweep")
+    rows = run_sweep(args.scenario, args.overrides, axes, controllers, runs, out, args.jobs,
+                     args.progress)
+    print((out / "sweep.md").read_text(encoding="utf-8"))
+    print(f"wrote {out}/sweep.jsonl, {out}/sweep.json, {out}/sweep.md ({len(rows)} points)")
+    return EXIT_OK
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from scenarios.reproduce import reproduce
 
@@ -274,12 +314,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
     _scenario_args(m)
-    m.add_argument("--runs", type=int, default=100, help="seeds per controller")
-    m.add_argument("--controllers", default="hap-iapf,apf,oapf")
-    m.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
-    m.add_argument("--out", help="output folder (default out/NAME/montecarlo)")
-    _progress_arg(m)
+    _monte_carlo_args(m, "hap-iapf,apf,oapf", "out/NAME/montecarlo")
     m.set_defaults(func=cmd_montecarlo)
+
+    sw = sub.add_parser("sweep", help="a Monte Carlo at every point of a grid of "
+                        "scenario values (robustness studies)")
+    _scenario_args(sw)
+    sw.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="an axis of the grid (repeatable; the grid is every "
+                    "combination), e.g. --vary channel.loss_probability=0,0.1,0.3")
+    _monte_carlo_args(sw, "hap-iapf", "out/NAME/sweep")
+    sw.set_defaults(func=cmd_sweep)
 
     rp = sub.add_parser("reproduce", help="the paper's figures and tables")
     rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")

@@ -45,6 +45,50 @@ def test_montecarlo_summary(tmp_path: Path) -> None:
     assert "| hap-iapf |" in md and "| apf |" in md and "64" in md  # paper value beside ours
 
 
+def test_sweep_runs_every_point_of_the_grid(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    r = auvhunt("sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.5",
+                "--vary", "fleet.estimator=kalman,last", "--runs", "3", "--jobs", "2",
+                "--set", "run.steps=60", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    rows = json.loads((out / "sweep.json").read_text())
+    assert [tuple(row["values"].values()) for row in rows] == [
+        ("0", "kalman"), ("0", "last"), ("0.5", "kalman"), ("0.5", "last")]
+    assert rows[0]["overrides"] == ["run.steps=60", "channel.loss_probability=0",
+                                    "fleet.estimator=kalman"]
+    for row in rows:
+        h = row["summary"]["controllers"]["hap-iapf"]
+        assert h["runs"] == 3
+        lost = h["channel"]["lost_impairment"]
+        assert (lost > 0) == (row["values"]["channel.loss_probability"] == "0.5")
+    # the points differ only by their values: the same seeds everywhere
+    assert {row["summary"]["first_seed"] for row in rows} == {0}
+    assert len((out / "sweep.jsonl").read_text().splitlines()) == 4
+    md = (out / "sweep.md").read_text()
+    assert md.count("| hap-iapf | 3 |") == 4 and "| 0.5 | last |" in md
+
+
+def test_sweep_values_with_commas_inside_brackets() -> None:
+    from scenarios.sweep import grid, split_values
+
+    assert split_values("[100.0, 110.0],[150.0, 150.0]") == ["[100.0, 110.0]",
+                                                            "[150.0, 150.0]"]
+    assert split_values("0, 0.1 ,0.3") == ["0", "0.1", "0.3"]
+    assert grid([("a", ["1", "2"]), ("b", ["x"])]) == [["a=1", "b=x"], ["a=2", "b=x"]]
+
+
+def test_sweep_checks_every_point_before_running(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    # the second value of the axis is invalid: nothing runs, nothing is written
+    r = auvhunt("sweep", str(STATIC), "--vary", "channel.loss_probability=0.1,1.5",
+                "--runs", "2", "--out", str(out))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert "channel.loss_probability" in r.stderr and "1.5" in r.stderr
+    assert str(STATIC.name) in r.stderr
+    assert not out.exists()
+
+
 def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
     cases = [
         ("montecarlo", str(STATIC), "--runs", "3", "--controllers", "hap-iapf,bogus"),
@@ -56,6 +100,9 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("launch", str(STATIC), "--set", "fleet.cout=3"),
         ("node", "agent", "--scenario", str(STATIC), "--run-id", "x", "--id", "99"),
         ("node", "world", "--scenario", str(tmp_path / "missing.toml"), "--run-id", "x"),
+        ("sweep", str(STATIC), "--vary", "fleet.cuont=4,6"),
+        ("sweep", str(STATIC), "--vary", "fleet.count"),
+        ("sweep", str(STATIC)),
     ]
     for args in cases:
         r = auvhunt(*args, timeout=60)
@@ -74,7 +121,7 @@ def test_bad_input_keeps_earlier_results(tmp_path: Path) -> None:
 
 
 def test_help_everywhere() -> None:
-    for cmd in ("run", "launch", "node", "montecarlo", "reproduce", "validate", "plot",
-                "keys"):
+    for cmd in ("run", "launch", "node", "montecarlo", "sweep", "reproduce", "validate",
+                "plot", "keys"):
         r = auvhunt(cmd, "--help", timeout=60)
         assert r.returncode == 0 and "usage" in r.stdout

@@ -1,0 +1,106 @@
+"""Sweeps: a Monte Carlo at every point of a grid of scenario values.
+
+The robustness studies of this field are grids: loss rate x estimator, delay x
+update period, modem x MAC. ``auvhunt sweep`` runs one Monte Carlo per point
+(the same seeds at every point, so the points differ only by their values),
+appends each point's summary to ``sweep.jsonl`` as soon as it is done (a sweep
+cut short keeps its finished points), and ends with ``sweep.json`` and a
+table, ``sweep.md``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from scenarios.montecarlo import run_many, summary
+from scenarios.schema import Scenario, load
+
+
+def split_values(text: str) -> list[str]:
+    """'0,0.1,0.3' -> ['0', '0.1', '0.3']; commas inside [...] or quotes stay
+    ('[1.0, 2.0],[3.0, 4.0]' is two values)."""
+    values: list[str] = []
+    cur: list[str] = []
+    depth, quote = 0, ""
+    for ch in text:
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            values.append("".join(cur).strip())
+            cur = []
+            continue
+        cur.append(ch)
+    values.append("".join(cur).strip())
+    return values
+
+
+def grid(axes: list[tuple[str, list[str]]]) -> list[list[str]]:
+    """Every combination of the axes' values, as ``--set`` overrides, first axis slowest."""
+    return [[f"{key}={v}" for (key, _), v in zip(axes, combo, strict=True)]
+            for combo in itertools.product(*(values for _, values in axes))]
+
+
+def _fmt(x: Any, nd: int = 2) -> str:
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> str:
+    lines = [f"# Sweep: {name}", "",
+             "Per point and controller: success rate, completion step of completed runs "
+             "(median), time to capture with failures counted as run.steps (mean and 95 % "
+             "interval), estimation errors, share of (packet, receiver) pairs delivered, "
+             "mean latency, smallest AUV-to-obstacle-centre distance.", "",
+             "| " + " | ".join(keys) + " | controller | runs | success | median step "
+             "| time to capture [95% CI] | neighbour RMSE m | target RMSE m | delivered "
+             "| latency s | min obstacle m |",
+             "|" + "---|" * (len(keys) + 10)]
+    for row in rows:
+        for c, s in row["summary"]["controllers"].items():
+            cc, ch = s["completion_step_censored"], s["channel"]
+            med = s["completion_step"]["median"]
+            lines.append(
+                "| " + " | ".join(row["values"][k] for k in keys)
+                + f" | {c} | {s['runs']} | {s['success_rate']:.2f} "
+                f"| {'-' if med is None else f'{med:.0f}'} "
+                f"| {cc['mean']:.1f} [{cc['ci95'][0]:.1f}, {cc['ci95'][1]:.1f}] "
+                f"| {_fmt(s['estimation']['neighbour_rmse_m']['mean'])} "
+                f"| {_fmt(s['estimation']['target_rmse_m']['mean'])} "
+                f"| {_fmt(ch.get('delivery_ratio'))} | {_fmt(ch['latency_s']['mean'])} "
+                f"| {_fmt(s['min_obstacle_distance_m']['min'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def run_sweep(path: str | Path, overrides: list[str], axes: list[tuple[str, list[str]]],
+              controllers: list[str], runs: int, out: Path, jobs: int = 0,
+              progress: bool = True) -> list[dict[str, Any]]:
+    """Run the grid; every point's scenario is validated before the first runs."""
+    cells = grid(axes)
+    points: list[tuple[list[str], Scenario]] = [(c, load(path, [*overrides, *c]))
+                                                for c in cells]
+    keys = [key for key, _ in axes]
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    with open(out / "sweep.jsonl", "w", encoding="utf-8") as log:
+        for cell, sc in tqdm(points, disable=not progress, unit="point", desc="sweep"):
+            row = {"values": {k: o.split("=", 1)[1] for k, o in zip(keys, cell, strict=True)},
+                   "overrides": [*overrides, *cell],
+                   "summary": summary(sc, run_many(sc, controllers, runs, jobs,
+                                                   progress=False))}
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            rows.append(row)
+    (out / "sweep.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+    name = points[0][1].run.name if points else Path(path).stem
+    (out / "sweep.md").write_text(sweep_markdown(name, keys, rows), encoding="utf-8")
+    return rows
