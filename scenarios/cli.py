@@ -210,8 +210,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     runs = _positive("--runs", args.runs)
     sc = _load(args)  # the base scenario; every point is checked before any runs
     out = Path(args.out or f"out/{sc.run.name}/sweep")
-    rows = run_sweep(args.scenario, args.overrides, axes, controllers, runs, out, args.jobs,
-                     args.progress)
+    try:
+        rows = run_sweep(args.scenario, args.overrides, axes, controllers, runs, out,
+                         args.jobs, args.progress)
+    except KeyboardInterrupt:
+        print(f"auvhunt: interrupted; the finished points are in {out}/sweep.jsonl",
+              file=sys.stderr)
+        return 130
     print((out / "sweep.md").read_text(encoding="utf-8"))
     print(f"wrote {out}/sweep.jsonl, {out}/sweep.json, {out}/sweep.md ({len(rows)} points)")
     return EXIT_OK

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from tests.conftest import ROOT, STATIC
@@ -75,6 +77,32 @@ def test_sweep_values_with_commas_inside_brackets() -> None:
                                                             "[150.0, 150.0]"]
     assert split_values("0, 0.1 ,0.3") == ["0", "0.1", "0.3"]
     assert grid([("a", ["1", "2"]), ("b", ["x"])]) == [["a=1", "b=x"], ["a=2", "b=x"]]
+
+
+def test_interrupted_sweep_keeps_its_finished_points(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    p = subprocess.Popen([sys.executable, "-m", "scenarios.cli", "sweep", str(STATIC),
+                          "--vary", "channel.loss_probability=0,0.1,0.2,0.3", "--runs", "20",
+                          "--out", str(out), "--no-progress"], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = out / "sweep.jsonl"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and p.poll() is None:
+            if log.exists() and log.read_text().endswith("\n"):
+                break
+            time.sleep(0.05)
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 130, err
+    assert f"{out}/sweep.jsonl" in err
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert 1 <= len(rows) < 4 and rows[0]["values"] == {"channel.loss_probability": "0"}
+    assert rows[0]["summary"]["controllers"]["hap-iapf"]["runs"] == 20
 
 
 def test_sweep_checks_every_point_before_running(tmp_path: Path) -> None:
