@@ -193,12 +193,13 @@ def _axes(specs: list[str]) -> list[tuple[str, list[str]]]:
     axes: list[tuple[str, list[str]]] = []
     for spec in specs:
         key, sep, rest = spec.partition("=")
+        key = key.strip()
         values = split_values(rest) if sep else []
-        if not key.strip() or not sep or not all(values):
+        if not key or not sep or not all(values):
             raise BadInput(f"--vary {spec!r}: expected KEY=V1,V2,... (no empty value)")
-        if key.strip() in (k for k, _ in axes):
-            raise BadInput(f"--vary: {key.strip()!r} given twice")
-        axes.append((key.strip(), values))
+        if key in (k for k, _ in axes):
+            raise BadInput(f"--vary: {key!r} given twice")
+        axes.append((key, values))
     return axes
 
 

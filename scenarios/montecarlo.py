@@ -135,7 +135,8 @@ def summary(sc: Scenario, results: dict[str, list[dict[str, Any]]]) -> dict[str,
             "controllers": {c: summarise(r, sc.run.steps) for c, r in results.items()}}
 
 
-def _fmt(x: Any, nd: int = 1) -> str:
+def fmt(x: Any, nd: int = 1) -> str:
+    """A table cell: '-' for None, floats to ``nd`` decimals."""
     if x is None:
         return "-"
     if isinstance(x, float):
@@ -164,16 +165,16 @@ def summary_markdown(summ: dict[str, Any]) -> str:
         p = paper.get(c, {})
         cs = s["completion_step"]
         ci = cs["ci95"]
-        cstr = (f"{_fmt(cs['mean'])} ({_fmt(cs['median'], 0)}) [{_fmt(ci[0])}, {_fmt(ci[1])}]"
+        cstr = (f"{fmt(cs['mean'])} ({fmt(cs['median'], 0)}) [{fmt(ci[0])}, {fmt(ci[1])}]"
                 if cs["mean"] is not None else "-")
         lines.append(
-            f"| {c} | {s['runs']} | {s['success_rate']:.2f} | {cstr} | {_fmt(p.get('steps'))} "
-            f"| {_fmt(s['centroid_step']['mean'])} "
-            f"| {_fmt(s['path_length_m']['mean'])} | {_fmt(p.get('path_m'))} "
-            f"| {_fmt(s['heading_deflections']['mean'], 2)} | {_fmt(p.get('deflections'))} "
-            f"| {_fmt(s['min_obstacle_distance_m']['min'], 2)} "
-            f"| {_fmt(p.get('min_obstacle_m'))} "
-            f"| {_fmt(s['compute_time_s']['total'], 3)} | {_fmt(p.get('time_s'))} |")
+            f"| {c} | {s['runs']} | {s['success_rate']:.2f} | {cstr} | {fmt(p.get('steps'))} "
+            f"| {fmt(s['centroid_step']['mean'])} "
+            f"| {fmt(s['path_length_m']['mean'])} | {fmt(p.get('path_m'))} "
+            f"| {fmt(s['heading_deflections']['mean'], 2)} | {fmt(p.get('deflections'))} "
+            f"| {fmt(s['min_obstacle_distance_m']['min'], 2)} "
+            f"| {fmt(p.get('min_obstacle_m'))} "
+            f"| {fmt(s['compute_time_s']['total'], 3)} | {fmt(p.get('time_s'))} |")
     lines += ["", "Completion (ours): formation centre within 1 m of the target, every AUV "
               "within [0.5, 1.5] R_T of it, and the target inside the AUVs' convex hull. "
               "Centroid-only step: the paper's 1 m test alone. Compute time: time spent in "

@@ -17,7 +17,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from scenarios.montecarlo import run_many, summary
+from scenarios.montecarlo import fmt, run_many, summary
 from scenarios.schema import Scenario, load
 
 
@@ -51,10 +51,6 @@ def grid(axes: list[tuple[str, list[str]]]) -> list[list[str]]:
             for combo in itertools.product(*(values for _, values in axes))]
 
 
-def _fmt(x: Any, nd: int = 2) -> str:
-    return "-" if x is None else f"{x:.{nd}f}"
-
-
 def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> str:
     lines = [f"# Sweep: {name}", "",
              "Per point and controller: success rate, completion step of completed runs "
@@ -74,10 +70,10 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> st
                 + f" | {c} | {s['runs']} | {s['success_rate']:.2f} "
                 f"| {'-' if med is None else f'{med:.0f}'} "
                 f"| {cc['mean']:.1f} [{cc['ci95'][0]:.1f}, {cc['ci95'][1]:.1f}] "
-                f"| {_fmt(s['estimation']['neighbour_rmse_m']['mean'])} "
-                f"| {_fmt(s['estimation']['target_rmse_m']['mean'])} "
-                f"| {_fmt(ch.get('delivery_ratio'))} | {_fmt(ch['latency_s']['mean'])} "
-                f"| {_fmt(s['min_obstacle_distance_m']['min'])} |")
+                f"| {fmt(s['estimation']['neighbour_rmse_m']['mean'], 2)} "
+                f"| {fmt(s['estimation']['target_rmse_m']['mean'], 2)} "
+                f"| {fmt(ch.get('delivery_ratio'), 2)} | {fmt(ch['latency_s']['mean'], 2)} "
+                f"| {fmt(s['min_obstacle_distance_m']['min'], 2)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -101,6 +97,6 @@ def run_sweep(path: str | Path, overrides: list[str], axes: list[tuple[str, list
             log.flush()
             rows.append(row)
     (out / "sweep.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
-    name = points[0][1].run.name if points else Path(path).stem
-    (out / "sweep.md").write_text(sweep_markdown(name, keys, rows), encoding="utf-8")
+    (out / "sweep.md").write_text(sweep_markdown(points[0][1].run.name, keys, rows),
+                                  encoding="utf-8")
     return rows
