@@ -77,34 +77,27 @@ class Track:
         # x, y, vx, vy at t_s as floats, kept in step with kf.x
         self.state = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
 
-    def _predict_to(self, t_s: float) -> None:
-        """Move the filter on to ``t_s``. Only ``update`` calls it, and
-        ``update`` then refreshes the cached state that ``position_at`` reads."""
-        dt = t_s - self.t_s
-        if dt <= 0:
-            return
-        # Matrices are set as attributes, not passed: filterpy then skips its
-        # scalar checks, a fifth of the call.
-        self.kf.F, self.kf.Q = _transition_and_noise(round(dt, 9), self.var)
-        self.kf.predict()
-        self.t_s = t_s
-
     def update(self, z: np.ndarray, r: np.ndarray, t_s: float) -> bool:
         """Fuse a measurement z = [[x, y], [vx, vy]] (per-axis covariance r)
-        taken at ``t_s``; an old one (before the track's time) is refused, so
-        it cannot drag the estimate back."""
+        taken at ``t_s``, after predicting the filter there; an old one
+        (before the track's time) is refused, so it cannot drag the estimate
+        back."""
         if t_s < self.t_s - 1e-9:
             return False
-        self._predict_to(t_s)
-        self.kf.R = r
-        self.kf.update(z, H=_H)
+        kf = self.kf
+        dt = t_s - self.t_s
+        if dt > 0:
+            # Matrices are set as attributes, not passed: filterpy then skips
+            # its scalar checks, a fifth of the call.
+            kf.F, kf.Q = _transition_and_noise(round(dt, 9), self.var)
+            kf.predict()
+            self.t_s = t_s
+        kf.R = r
+        kf.update(z, H=_H)
         self.last_update_s = t_s
-        self._refresh()
-        return True
-
-    def _refresh(self) -> None:
-        (x, y), (vx, vy) = self.kf.x.tolist()
+        (x, y), (vx, vy) = kf.x.tolist()
         self.state = (x, y, vx, vy)
+        return True
 
     def position_at(self, t_s: float) -> tuple[float, float]:
         """Predicted position at ``t_s`` (the track itself is not moved)."""
@@ -186,7 +179,14 @@ class Kalman(LastValue):
             del self.tracks[j]
 
     def neighbours(self, t_s: float) -> list[list[float]]:
-        return [[j, *tr.position_at(t_s)] for j, tr in sorted(self.tracks.items())]
+        rows = []
+        for j, tr in sorted(self.tracks.items()):  # Track.position_at, inlined
+            x, y, vx, vy = tr.state
+            dt = t_s - tr.t_s
+            if dt < 0.0:
+                dt = 0.0
+            rows.append([j, x + dt * vx, y + dt * vy])
+        return rows
 
     def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         tr = self.target_track

@@ -43,19 +43,21 @@ class AcousticChannel(Channel):
         self.c_mps = sound_speed(cfg)
         self.noise_db = physics.noise_level_db(cfg.carrier_khz, cfg.bandwidth_hz,
                                                cfg.shipping, cfg.wind_mps)
+        # Constant per channel, computed once: the absorption at the carrier
+        # and the SNR -> Eb/N0 offset (each reception used to redo them).
+        self.alpha_db_per_km = physics.thorp_db_per_km(cfg.carrier_khz)
+        self.ebn0_offset_db = physics.ebn0_db(0.0, cfg.bandwidth_hz, cfg.bitrate_bps)
 
     def airtime(self, size_bytes: int) -> float:
         return physics.airtime_s(size_bytes, self.cfg.bitrate_bps, self.cfg.preamble_s)
 
     def level_db(self, d_m: float) -> float:
         cfg = self.cfg
-        return cfg.source_level_db - physics.transmission_loss_db(d_m, cfg.carrier_khz,
-                                                                  cfg.spreading)
+        return cfg.source_level_db - physics.transmission_loss_db(
+            d_m, cfg.carrier_khz, cfg.spreading, self.alpha_db_per_km)
 
     def per(self, sinr_db: float, n_bytes: int) -> float:
-        cfg = self.cfg
-        ber = physics.bit_error_rate(cfg.modulation,
-                                     physics.ebn0_db(sinr_db, cfg.bandwidth_hz, cfg.bitrate_bps))
+        ber = physics.bit_error_rate(self.cfg.modulation, sinr_db + self.ebn0_offset_db)
         return physics.packet_error_rate(ber, n_bytes)
 
     def _receptions(self, tx: Transmission) -> None:

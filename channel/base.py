@@ -52,11 +52,13 @@ class Transmission:
 
     packet: Packet
     start_s: float
-    airtime_s: float
-    size_bytes: int
     tx_pos_m: np.ndarray        # sender position
     rx_pos_m: np.ndarray        # (n, 2) every AUV's position, at hand-in time
     receivers: list[int]
+    # size and time on the air: set at launch (a queued packet a fresher one
+    # replaces never needs them)
+    airtime_s: float = 0.0
+    size_bytes: int = 0
     # per receiver: (start, end) of the reception, filled by the model
     windows: dict[int, tuple[float, float]] = field(default_factory=dict)
     levels_db: dict[int, float] = field(default_factory=dict)
@@ -143,13 +145,17 @@ class Channel:
                 start = self._slot_start(p.sender, t_s)
                 old = self._queued.get(p.sender)
                 if old is not None and not old.launched:
-                    self._air.remove(old)  # not on the air yet: the fresher one goes
+                    # Not on the air yet: the fresher packet takes its place
+                    # (most packets under TDMA end so).
                     self.mac_dropped.append((old.packet.sender, old.packet.seq))
-                elif old is not None and old.start_s >= start - 1e-9:
+                    old.packet, old.start_s = p, start
+                    old.tx_pos_m, old.rx_pos_m = snapshot[p.sender], snapshot
+                    old.receivers = [r for r in receivers_all if r != p.sender]
+                    continue
+                if old is not None and old.start_s >= start - 1e-9:
                     # that slot is taken already: the next frame's
                     start = self._slot_start(p.sender, old.start_s + 1e-6)
-            size = p.size_bytes
-            tx = Transmission(p, start, self.airtime(size), size, snapshot[p.sender], snapshot,
+            tx = Transmission(p, start, snapshot[p.sender], snapshot,
                               [r for r in receivers_all if r != p.sender])
             self._queued[p.sender] = tx
             self._air.append(tx)
@@ -163,6 +169,8 @@ class Channel:
             due.sort(key=lambda tx: (tx.start_s, tx.packet.sender))
         for tx in due:
             tx.launched = True
+            tx.size_bytes = tx.packet.size_bytes
+            tx.airtime_s = self.airtime(tx.size_bytes)
             self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
                                       tx.airtime_s, tx.size_bytes))
             self._receptions(tx)

@@ -22,10 +22,13 @@ def thorp_db_per_km(f_khz: float) -> float:
     return 0.002 + 0.11 * f2 / (1 + f2) + 0.011 * f2
 
 
-def transmission_loss_db(d_m: float, f_khz: float, spreading: float = 1.5) -> float:
-    """TL = k 10 log10(d) + (d / 1000) alpha(f); d >= 1 m (levels are re 1 m)."""
+def transmission_loss_db(d_m: float, f_khz: float, spreading: float = 1.5,
+                         alpha_db_per_km: float | None = None) -> float:
+    """TL = k 10 log10(d) + (d / 1000) alpha(f); d >= 1 m (levels are re 1 m).
+    ``alpha_db_per_km``: Thorp's alpha(f) if already known."""
     d = max(d_m, 1.0)
-    return spreading * 10 * math.log10(d) + d / 1000.0 * thorp_db_per_km(f_khz)
+    alpha = thorp_db_per_km(f_khz) if alpha_db_per_km is None else alpha_db_per_km
+    return spreading * 10 * math.log10(d) + d / 1000.0 * alpha
 
 
 def noise_psd_db(f_khz: float, shipping: float = 0.5, wind_mps: float = 0.0) -> float:

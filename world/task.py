@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +50,14 @@ def is_complete(hunters_m: np.ndarray, target_m: np.ndarray, task: TaskConfig) -
     Every hunter within [1 - tol, 1 + tol] x R_T of the target, and the
     target inside the hunters' convex hull.
     """
-    if len(hunters_m) < 3:
+    n = len(hunters_m)
+    if n < 3:
+        return False
+    # Most ticks are far from done: a float pre-check (a third of the numpy
+    # test's cost, every tick) settles those; the numpy test decides near the edge.
+    xs, ys = hunters_m.T.tolist()
+    tx, ty = target_m.tolist()
+    if math.hypot(sum(xs) / n - tx, sum(ys) / n - ty) > task.centroid_tolerance_m + 1e-6:
         return False
     if np.linalg.norm(hunters_m.mean(axis=0) - target_m) > task.centroid_tolerance_m:
         return False
