@@ -30,10 +30,20 @@ def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
 
 def _worker_init() -> None:
     # Everything the worker inherited (the imported model, numpy, ...) is
-    # moved out of the collector's sight, so full collections do not walk it
-    # (nor touch, and so copy, the pages shared with the parent). The cyclic
-    # collector is about 2 % of an episode's instructions (callgrind).
+    # moved out of the collector's sight, so a collection does not walk it
+    # (nor touch, and so copy, the pages shared with the parent). An episode
+    # leaves 3 objects in reference cycles, yet the automatic collector, run
+    # by allocation counts, costs 1.1 % of an acoustic episode's instructions
+    # (callgrind): a worker collects once after each episode instead.
     gc.freeze()
+    gc.disable()
+
+
+def _worker_task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
+    try:
+        return _task(args)
+    finally:
+        gc.collect()
 
 
 def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
@@ -60,7 +70,7 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
         # tail of the other worker; a task's round trip costs well under 1 ms.
         chunk = max(1, len(tasks) // (jobs * 32))
         with ctx.Pool(jobs, initializer=_worker_init) as pool:
-            for m in pool.imap(_task, tasks, chunksize=chunk):
+            for m in pool.imap(_worker_task, tasks, chunksize=chunk):
                 results.append(m)
                 bar.update()
     bar.close()

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from scenarios.metrics import path_lengths
+from scenarios.montecarlo import run_many
 from scenarios.record import Record
 from scenarios.runtime import run_episode
 from scenarios.schema import load
-from tests.conftest import DYNAMIC, STATIC
+from tests.conftest import DYNAMIC, ROOT, STATIC
 
 
 def _bytes(rec: Record) -> bytes:
@@ -27,6 +28,20 @@ def test_same_seed_same_record_different_seed_differs() -> None:
     c = run_episode(load(STATIC, ["run.seed=4"])).record
     assert _bytes(a) == _bytes(b)
     assert _bytes(a) != _bytes(c)
+
+
+def test_monte_carlo_workers_give_the_one_process_results() -> None:
+    """Forked workers (their own collector setting, results back in seed
+    order) change nothing but the time taken."""
+    sc = load(ROOT / "scenarios" / "acoustic_static.toml", ["run.steps=30"])
+
+    def runs(jobs: int) -> list[dict]:
+        out = run_many(sc, ["hap-iapf"], 4, jobs=jobs, progress=False)["hap-iapf"]
+        return [{k: v for k, v in m.items() if k != "compute_time_s"} for m in out]
+
+    one = runs(1)
+    assert [m["seed"] for m in one] == [0, 1, 2, 3]
+    assert runs(2) == one
 
 
 def test_golden_seed0() -> None:
