@@ -40,11 +40,22 @@ _H = np.eye(2)  # the measurement is the whole state
 _H.setflags(write=False)
 
 
+def _mat2(a: float, b: float, c: float, d: float) -> np.ndarray:
+    """A new array [[a, b], [c, d]]: filling an empty one costs half of
+    ``np.array`` on nested lists (timeit), and this runs twice per report."""
+    m = np.empty((2, 2))
+    m[0, 0] = a
+    m[0, 1] = b
+    m[1, 0] = c
+    m[1, 1] = d
+    return m
+
+
 def _inv2(s: np.ndarray) -> np.ndarray:
     """Closed-form inverse of a 2 x 2 matrix (filterpy's ``inv`` hook)."""
-    a, b, c, d = s.ravel().tolist()
+    (a, b), (c, d) = s.tolist()
     det = a * d - b * c
-    return np.array([[d / det, -b / det], [-c / det, a / det]])
+    return _mat2(d / det, -b / det, -c / det, a / det)
 
 
 class Track:
@@ -160,7 +171,7 @@ class Kalman(LastValue):
                 self.tracks[p.sender] = Track((x / 100.0, y / 100.0), (vx / 100.0, vy / 100.0),
                                               self.r_nav_diag, p.sent_s, self.nb_std,
                                               template=self._template)
-            elif not tr.update(np.array([[x / 100.0, y / 100.0], [vx / 100.0, vy / 100.0]]),
+            elif not tr.update(_mat2(x / 100.0, y / 100.0, vx / 100.0, vy / 100.0),
                                 self.r_nav, p.sent_s):
                 self.refused += 1
             if p.has_target and p.target_ms / 1000.0 > self._fused_fix_s:
