@@ -95,7 +95,8 @@ class Channel:
         self.rng = rng
         self.dt_s = dt_s
         self._queued: dict[int, Transmission] = {}    # MAC queue: one per sender
-        self._air: list[Transmission] = []            # started or scheduled
+        self._pending: list[Transmission] = []        # handed in, not started yet
+        self._air: list[Transmission] = []            # started, still able to interfere
         self._unsettled: list[tuple[float, int, int, int, Transmission]] = []
         self._arrivals: list[tuple[float, int, int, int, Packet]] = []
         self._fates: list[Fate] = []
@@ -158,17 +159,22 @@ class Channel:
             tx = Transmission(p, start, snapshot[p.sender], snapshot,
                               [r for r in receivers_all if r != p.sender])
             self._queued[p.sender] = tx
-            self._air.append(tx)
+            self._pending.append(tx)
 
     # -- settling and delivery ---------------------------------------------
     def _launch(self, t_s: float) -> None:
         """Transmissions that have started by t_s get their receptions, in
         order of start (then sender)."""
-        due = [tx for tx in self._air if not tx.launched and tx.start_s <= t_s + 1e-9]
+        if not self._pending:
+            return
+        now = t_s + 1e-9
+        due = [tx for tx in self._pending if tx.start_s <= now]
+        self._pending = [tx for tx in self._pending if tx.start_s > now]
         if len(due) > 1:
             due.sort(key=lambda tx: (tx.start_s, tx.packet.sender))
         for tx in due:
             tx.launched = True
+            self._air.append(tx)
             tx.size_bytes = tx.packet.size_bytes
             tx.airtime_s = self.airtime(tx.size_bytes)
             self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
@@ -230,26 +236,28 @@ class Channel:
 
         Every reception still to be decided starts at or after ``cutoff``: an
         unsettled one ends at or after the earliest unsettled end and lasts
-        at most the longest airtime; one not launched yet starts at or after
-        t_s (it was handed in at t_s or later). Windows overlap only if they
-        share an instant (strict bounds), so a launched transmission whose
-        receptions and own airtime all ended by ``cutoff`` is history.
+        at most the longest airtime; one not launched yet starts after t_s.
+        Windows overlap only if they share an instant (strict bounds), so a
+        launched transmission whose receptions and own airtime all ended by
+        ``cutoff`` is history.
         """
         if not self._air:
             return
-        if self.settle_at_launch:  # settled already: only the MAC queue matters
-            self._air = [tx for tx in self._air if not tx.launched]
+        if self.settle_at_launch:  # all settled at launch already
+            self._air = []
             return
         cutoff = t_s
         if self._unsettled:
             longest = max(tx.airtime_s for tx in self._air)
             cutoff = min(cutoff, self._unsettled[0][0] - longest)
-        self._air = [tx for tx in self._air if not tx.launched or tx.last_end_s > cutoff]
+        self._air = [tx for tx in self._air if tx.last_end_s > cutoff]
 
     def interferers(self, tx: Transmission, r: int) -> list[Transmission] | None:
         """The other launched transmissions whose reception at r overlaps that
         of ``tx``; None if r itself is on the air meanwhile (half-duplex).
-        One pass over the air: this runs for every (packet, receiver)."""
+        One pass over the launched ones: this runs for every (packet,
+        receiver), and a reception is decided only once it has ended, so a
+        transmission that has not started by then cannot overlap it."""
         a, b = tx.windows[r]
         out = []
         for o in self._air:
