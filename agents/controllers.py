@@ -59,8 +59,11 @@ def _central_sum(px: float, py: float, points: Sequence[Sequence[float]], reach:
         d2 = dx * dx + dy * dy
         if d2 > r2:
             continue
-        d = max(math.sqrt(d2), _MIN_DIST_M)
-        nearest = min(nearest, d)
+        d = math.sqrt(d2)
+        if d < _MIN_DIST_M:  # comparisons, not max/min: this runs per neighbour
+            d = _MIN_DIST_M
+        if d < nearest:
+            nearest = d
         w = (1.0 / d - c) / d**power
         fx += w * dx
         fy += w * dy
