@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -168,19 +169,26 @@ def cmd_node(args: argparse.Namespace) -> int:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from scenarios.montecarlo import run_many, summary, summary_markdown
+    from scenarios.montecarlo import run_many, summary, summary_markdown, worker_count
 
     controllers = _controllers(args.controllers)
     runs = _positive("--runs", args.runs)
     sc = _load(args)
     out = Path(args.out or f"out/{sc.run.name}/montecarlo")
-    results = run_many(sc, controllers, runs, args.jobs, args.progress)
-    summ = summary(sc, results)
+    jobs = worker_count(args.jobs)
+    t0 = time.perf_counter()
+    results = run_many(sc, controllers, runs, jobs, args.progress)
+    wall = time.perf_counter() - t0
+    # How long the study took (imports and start-up not included), for
+    # planning bigger ones; docs/benchmarks.md has the measured figures.
+    summ = {**summary(sc, results), "wall_time_s": wall, "jobs": jobs}
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "summary.json", summ)
     md = summary_markdown(summ)
     (out / "summary.md").write_text(md, encoding="utf-8")
     print(md)
+    print(f"{runs} runs x {len(controllers)} controller(s) in {wall:.2f} s "
+          f"on {jobs} process(es)")
     print(f"wrote {out}/summary.json, {out}/summary.md")
     return EXIT_OK
 

@@ -46,6 +46,11 @@ def _worker_task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
         gc.collect()
 
 
+def worker_count(jobs: int) -> int:
+    """The processes ``jobs`` asks for: 0 is one per core."""
+    return jobs or os.cpu_count() or 1
+
+
 def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
              progress: bool = True) -> dict[str, list[dict[str, Any]]]:
     """Episodes for seeds run.seed .. run.seed + runs - 1, for each controller.
@@ -54,7 +59,7 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
     whatever order the workers finish in.
     """
     tasks = [(sc, c, sc.run.seed + i) for c in controllers for i in range(runs)]
-    jobs = jobs or os.cpu_count() or 1
+    jobs = worker_count(jobs)
     bar = tqdm(total=len(tasks), disable=not progress, unit="run", desc="montecarlo")
     results: list[dict[str, Any]] = []
     if jobs == 1 or len(tasks) == 1:

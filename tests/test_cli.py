@@ -43,6 +43,8 @@ def test_montecarlo_summary(tmp_path: Path) -> None:
         assert set(h[key]) >= {"mean", "median", "ci95"}
     assert set(h["min_obstacle_distance_m"]) == {"min", "mean"}
     assert set(h["compute_time_s"]) == {"total", "mean"}
+    assert s["jobs"] == 2 and 0 < s["wall_time_s"] < 600
+    assert f"in {s['wall_time_s']:.2f} s on 2 process(es)" in r.stdout
     md = (out / "summary.md").read_text()
     assert "| hap-iapf |" in md and "| apf |" in md and "64" in md  # paper value beside ours
 
