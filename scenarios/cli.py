@@ -176,11 +176,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     sc = _load(args)
     out = Path(args.out or f"out/{sc.run.name}/montecarlo")
     jobs = worker_count(args.jobs)
+    # How long the runs took, for planning bigger studies: the clock starts
+    # after the estimator's import (filterpy brings scipy: 0.6 s, once per
+    # command), as in benchmarks/montecarlo.py.
+    from agents.estimation import estimator_class
+    estimator_class(sc.fleet.estimator)
     t0 = time.perf_counter()
     results = run_many(sc, controllers, runs, jobs, args.progress)
     wall = time.perf_counter() - t0
-    # How long the study took (imports and start-up not included), for
-    # planning bigger ones; docs/benchmarks.md has the measured figures.
     summ = {**summary(sc, results), "wall_time_s": wall, "jobs": jobs}
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "summary.json", summ)
