@@ -147,7 +147,8 @@ class Channel:
                 old = self._queued.get(p.sender)
                 if old is not None and not old.launched:
                     # Not on the air yet: the fresher packet takes its place
-                    # (most packets under TDMA end so).
+                    # (the fate of most packets here: a sender makes one a
+                    # tick, and its slot comes once a frame).
                     self.mac_dropped.append((old.packet.sender, old.packet.seq))
                     old.packet, old.start_s = p, start
                     old.tx_pos_m, old.rx_pos_m = snapshot[p.sender], snapshot
