@@ -65,6 +65,7 @@ def test_sweep_runs_every_point_of_the_grid(tmp_path: Path) -> None:
         assert h["runs"] == 3
         lost = h["channel"]["lost_impairment"]
         assert (lost > 0) == (row["values"]["channel.loss_probability"] == "0.5")
+        assert 0 < row["wall_time_s"] < 600
     # the points differ only by their values: the same seeds everywhere
     assert {row["summary"]["first_seed"] for row in rows} == {0}
     assert len((out / "sweep.jsonl").read_text().splitlines()) == 4
