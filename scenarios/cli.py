@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -169,21 +168,14 @@ def cmd_node(args: argparse.Namespace) -> int:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from scenarios.montecarlo import run_many, summary, summary_markdown, worker_count
+    from scenarios.montecarlo import run_timed, summary, summary_markdown, worker_count
 
     controllers = _controllers(args.controllers)
     runs = _positive("--runs", args.runs)
     sc = _load(args)
     out = Path(args.out or f"out/{sc.run.name}/montecarlo")
     jobs = worker_count(args.jobs)
-    # How long the runs took, for planning bigger studies: the clock starts
-    # after the estimator's import (filterpy brings scipy: 0.6 s, once per
-    # command), as in benchmarks/montecarlo.py.
-    from agents.estimation import estimator_class
-    estimator_class(sc.fleet.estimator)
-    t0 = time.perf_counter()
-    results = run_many(sc, controllers, runs, jobs, args.progress)
-    wall = time.perf_counter() - t0
+    results, wall = run_timed(sc, controllers, runs, jobs, args.progress)
     summ = {**summary(sc, results), "wall_time_s": wall, "jobs": jobs}
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "summary.json", summ)

@@ -7,6 +7,7 @@ import gc
 import math
 import multiprocessing
 import os
+import time
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -83,6 +84,17 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
     for m in results:
         out[m["controller"]].append(m)
     return out
+
+
+def run_timed(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
+              progress: bool = True) -> tuple[dict[str, list[dict[str, Any]]], float]:
+    """``run_many`` and its wall time in seconds, for planning bigger studies.
+    The clock starts after the estimator's import (filterpy brings scipy:
+    0.6 s, once per process), as benchmarks/montecarlo.py counts."""
+    estimator_class(sc.fleet.estimator)
+    t0 = time.perf_counter()
+    results = run_many(sc, controllers, runs, jobs, progress)
+    return results, time.perf_counter() - t0
 
 
 def stats(values: Iterable[float]) -> dict[str, Any]:

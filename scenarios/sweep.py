@@ -12,14 +12,12 @@ from __future__ import annotations
 
 import itertools
 import json
-import time
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
-from agents.estimation import estimator_class
-from scenarios.montecarlo import fmt, run_many, summary
+from scenarios.montecarlo import fmt, run_timed, summary
 from scenarios.schema import Scenario, load
 
 
@@ -91,12 +89,10 @@ def run_sweep(path: str | Path, overrides: list[str], axes: list[tuple[str, list
     rows: list[dict[str, Any]] = []
     with open(out / "sweep.jsonl", "w", encoding="utf-8") as log:
         for cell, sc in tqdm(points, disable=not progress, unit="point", desc="sweep"):
-            estimator_class(sc.fleet.estimator)  # its import is not the point's time
-            t0 = time.perf_counter()
-            results = run_many(sc, controllers, runs, jobs, progress=False)
+            results, wall = run_timed(sc, controllers, runs, jobs, progress=False)
             row = {"values": {k: o.split("=", 1)[1] for k, o in zip(keys, cell, strict=True)},
                    "overrides": [*overrides, *cell],
-                   "wall_time_s": time.perf_counter() - t0,
+                   "wall_time_s": wall,
                    "summary": summary(sc, results)}
             log.write(json.dumps(row) + "\n")
             log.flush()
