@@ -15,7 +15,7 @@ import statistics
 import time
 from pathlib import Path
 
-from scenarios.montecarlo import run_many
+from scenarios.montecarlo import run_timed
 from scenarios.runtime import run_episode
 from scenarios.schema import Scenario, load
 
@@ -53,9 +53,8 @@ def main() -> None:
               f"ratio {per / per_static:.2f}")
     walls = {}
     for jobs in (1, 2):
-        t0 = time.perf_counter()
-        res = run_many(sc, [args.controller], args.runs, jobs=jobs, progress=False)
-        walls[jobs] = time.perf_counter() - t0
+        res, walls[jobs] = run_timed(sc, [args.controller], args.runs, jobs=jobs,
+                                     progress=False)
         done = sum(m["completed"] for m in res[args.controller])
         print(f"{args.runs}-run {args.controller} Monte Carlo, {jobs} process(es): "
               f"{walls[jobs]:.2f} s wall ({done}/{args.runs} completed)")
@@ -66,9 +65,7 @@ def main() -> None:
         # minimum; the median is the cautious one.)
         more = [walls[2]]
         for _ in range(args.repeat - 1):
-            t0 = time.perf_counter()
-            run_many(sc, [args.controller], args.runs, jobs=2, progress=False)
-            more.append(time.perf_counter() - t0)
+            more.append(run_timed(sc, [args.controller], args.runs, jobs=2, progress=False)[1])
         print(f"2 processes, {len(more)} repeats: " + " ".join(f"{w:.2f}" for w in more)
               + f" s; min {min(more):.2f}, median {statistics.median(more):.2f} s")
     if args.runs == 100:
