@@ -34,7 +34,7 @@ def _worker_init() -> None:
     # moved out of the collector's sight, so a collection does not walk it
     # (nor touch, and so copy, the pages shared with the parent). An episode
     # leaves 3 objects in reference cycles, yet the automatic collector, run
-    # by allocation counts, costs 1.1 % of an acoustic episode's instructions
+    # by allocation counts, costs 1.1-1.3 % of an acoustic episode's instructions
     # (callgrind): a worker collects once after each episode instead.
     gc.freeze()
     gc.disable()
