@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import gc
 import math
 import multiprocessing
 import os
+import signal
+import sys
 import time
 from collections.abc import Iterable, Sequence
 from typing import Any
@@ -19,6 +22,7 @@ from scenarios.paper import TABLE4
 from scenarios.runtime import run_episode
 from scenarios.schema import Scenario
 
+PR_SET_PDEATHSIG = 1  # prctl(2)
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
@@ -29,7 +33,25 @@ def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
     return run_episode(sc).metrics
 
 
-def _worker_init() -> None:
+def _die_with(parent_pid: int) -> None:
+    """Have the kernel kill this worker when the process that made it ends.
+
+    An interrupt (Ctrl-C on a sweep) can reach the parent while the pool's
+    worker-handler thread is replacing workers; the replacements then wait
+    forever on the task queue, orphaned, holding the parent's stdout open
+    (seen in the interrupted-sweep test, about 1 run in 8). Linux only; the
+    parent may have gone before the request took effect, hence the check.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _worker_init(parent_pid: int) -> None:
+    _die_with(parent_pid)
     # Everything the worker inherited (the imported model, numpy, ...) is
     # moved out of the collector's sight, so a collection does not walk it
     # (nor touch, and so copy, the pages shared with the parent). An episode
@@ -75,7 +97,7 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
         # Small chunks: the last one finishes alone, so its size is the idle
         # tail of the other worker; a task's round trip costs well under 1 ms.
         chunk = max(1, len(tasks) // (jobs * 32))
-        with ctx.Pool(jobs, initializer=_worker_init) as pool:
+        with ctx.Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
             for m in pool.imap(_worker_task, tasks, chunksize=chunk):
                 results.append(m)
                 bar.update()

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import io
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +47,50 @@ def test_monte_carlo_workers_give_the_one_process_results() -> None:
     one = runs(1)
     assert [m["seed"] for m in one] == [0, 1, 2, 3]
     assert runs(2) == one
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie waiting for its reaper counts as ended)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        return False
+    return fields[0] != "Z"
+
+
+def test_monte_carlo_workers_end_with_their_parent() -> None:
+    """A worker stuck for good (as pool replacements made during an interrupt
+    were, on a lock nobody releases) ends when its parent does: the parent
+    here is killed outright while its worker sleeps."""
+    code = ("import multiprocessing as mp, os, time\n"
+            "from scenarios.montecarlo import _worker_init\n"
+            "def stuck(parent):\n"
+            "    _worker_init(parent)\n"
+            "    time.sleep(600)\n"
+            "w = mp.get_context('fork').Process(target=stuck, args=(os.getpid(),))\n"
+            "w.start()\n"
+            "print(w.pid, flush=True)\n"
+            "time.sleep(600)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                         text=True)
+    worker = 0
+    try:
+        assert p.stdout is not None
+        worker = int(p.stdout.readline())
+        time.sleep(0.5)  # the worker has made its request by now
+        assert _alive(worker)
+        p.kill()
+        p.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _alive(worker):
+            time.sleep(0.05)
+        assert not _alive(worker)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        if worker and _alive(worker):
+            os.kill(worker, signal.SIGKILL)
 
 
 def test_golden_seed0() -> None:
