@@ -50,6 +50,14 @@ def loss_section(n: int) -> None:
             print(row(f"loss {loss:.1f}, {est}", STATIC,
                       [f"channel.loss_probability={loss}", f"fleet.estimator={est}"], n),
                   flush=True)
+    # The gain that trades the paper's window path for cohesion under loss
+    # (docs/paper-notes.md, open point 12): the attraction saturated at 3 m/s
+    # instead of 1.95, so k_a F_T stays at V_max until k_a < 1 and the fleet
+    # does not slow among the obstacles.
+    for loss in (0.3, 0.5):
+        print(row(f"loss {loss:.1f}, kalman, target_force_max 3", STATIC,
+                  [f"channel.loss_probability={loss}", "fleet.estimator=kalman",
+                   "controller.hap-iapf.target_force_max=3"], n), flush=True)
 
 
 def acoustic_section(n: int) -> None:

@@ -201,21 +201,23 @@ class HapIapfConfig:
         "at L / (2 sin(pi/n)) (13.1 m, beyond L), 'chord' at the ring chord "
         "2 R_T sin(pi/n) (7.65 m), so the even ring is an equilibrium (open point 2).",
         choices=("literal", "chord"))
-    target_gain: float = spec(0.5, "Gain on F_T; with k_a = 2 far from obstacles, 0.5 "
-                              "makes the approach to the ring deadbeat at dt = 1 s "
-                              "(open points 4-5).", "1/s", lo=0.0, strict_lo=True)
-    target_force_max: float = spec(3.0, "Saturation of |F_T| (open point 4).", "m/s",
+    target_gain: float = spec(0.375, "Gain on F_T; with k_a = 2 far from obstacles the "
+                              "radial error shrinks by 0.75 per step at dt = 1 s "
+                              "(open points 4, 5 and 12).", "1/s", lo=0.0, strict_lo=True)
+    target_force_max: float = spec(1.95, "Saturation of |F_T|: k_a F_T asks for less "
+                                   "than V_max = 3 m/s once k_a < 1.54, within 6.5 m "
+                                   "of an obstacle centre (open points 4 and 12).", "m/s",
                                    lo=0.0, strict_lo=True)
     target_feedforward: bool = spec(True, "Add the estimated target velocity "
                                     "(eq. 4 lists it as known) times k_a/2 to the "
                                     "desired velocity (ours).")
-    neighbour_gain: float = spec(60.0, "Gain on F_ij (open point 4).", lo=0.0)
-    neighbour_force_max: float = spec(3.0, "Saturation of the weighted neighbour term "
+    neighbour_gain: float = spec(61.0, "Gain on F_ij (open point 4).", lo=0.0)
+    neighbour_force_max: float = spec(1.0, "Saturation of the weighted neighbour term "
                                       "|k_b x gain x F_ij|, like target_force_max: a "
                                       "neighbour, or a stale report of one, asks for at "
                                       "most this speed (ours; open point 4).", "m/s",
                                       lo=0.0, strict_lo=True)
-    obstacle_gain: float = spec(80.0, "Gain on F_O (open point 4).", lo=0.0)
+    obstacle_gain: float = spec(48.0, "Gain on F_O (open point 4).", lo=0.0)
 
 
 @dataclass(frozen=True)

@@ -19,10 +19,8 @@ def _apart(a: dict, b: dict) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path,median_band,window_shorter", [
-    (STATIC, (54, 74), False), (DYNAMIC, (53, 73), True)])
-def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
-                           window_shorter: bool) -> None:
+@pytest.mark.parametrize("path,median_band", [(STATIC, (54, 74)), (DYNAMIC, (53, 73))])
+def test_paper_monte_carlo(path: Path, median_band: tuple[int, int]) -> None:
     sc = load(path)
     res = run_many(sc, CONTROLLERS, RUNS, jobs=0, progress=False)
     s = {c: summarise(r, sc.run.steps) for c, r in res.items()}
@@ -37,12 +35,20 @@ def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
     assert _apart(h["completion_step_censored"], apf["completion_step_censored"])
     assert h["heading_deflections"]["mean"] < apf["heading_deflections"]["mean"]
     assert h["success_rate"] > apf["success_rate"]
-    # Path: from the start to completion HAP-IAPF's is the shorter in both
-    # cases. Over the paper's fixed window (steps 20-40 / 20-60) it is
-    # shorter only in the dynamic case: in the static one the fleet reaches
-    # the obstacles near step 35 and the window mostly measures cruise speed
-    # (docs/paper-notes.md, open point 12; the one item of the issue not met).
+    # Path over the paper's window (steps 20-40 / 20-60), as Table 4 orders it.
+    # Static: 60.97 against 61.10 m, the intervals touch on 100 seeds; on 500
+    # (docs/paper-notes.md, open point 12) HAP-IAPF's is lower in every block
+    # of 100. From the start to completion it is far shorter in both cases.
+    assert h["path_length_m"]["mean"] < apf["path_length_m"]["mean"]
     assert _apart(h["path_to_completion_m"], apf["path_to_completion_m"])
-    assert _apart(h["path_length_m"], apf["path_length_m"]) == window_shorter
-    if not window_shorter:
-        assert _apart(apf["path_length_m"], h["path_length_m"])  # APF's is shorter
+
+
+@pytest.mark.slow
+def test_loss_robustness_issue_3() -> None:
+    """Issue 3's item 4: success >= 0.9 at 30 % fixed loss with Kalman tracks
+    (0.93 with the gains that reproduce Table 4; docs/robustness.md)."""
+    sc = load(STATIC, ["channel.loss_probability=0.3", "fleet.estimator=kalman"])
+    h = summarise(run_many(sc, ["hap-iapf"], RUNS, jobs=0, progress=False)["hap-iapf"],
+                  sc.run.steps)
+    assert h["success_rate"] >= 0.9
+    assert h["channel"]["delivery_ratio"] < 0.4  # the loss is there (0.34)

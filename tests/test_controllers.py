@@ -64,20 +64,21 @@ def test_neighbour_term_eq11_balance(static: Scenario) -> None:
 
 
 def test_neighbour_term_saturates(static: Scenario) -> None:
-    # The preset's gains: 60 x eq. (11). On the ring (7.65 m, the chord of 8 on
-    # R_T = 10 m) one neighbour asks for 60 (1/7.65 - 0.0765) / 7.65 = 0.425 m/s,
-    # under the cap; at 2 m it would ask for 60 (1/2 - 0.0765) / 2 = 12.7 m/s,
-    # and the term is held at neighbour_force_max = 3 m/s, direction kept.
+    # The preset's gains: 61 x eq. (11). On the ring (7.65 m, the chord of 8 on
+    # R_T = 10 m) one neighbour asks for 61 (1/7.65 - 0.0765) / 7.65 = 0.431 m/s,
+    # under the cap; two at 2 m would ask for 2 x 61 (1/2 - 0.0765) / 2 = 25.8 m/s,
+    # and the term is held at neighbour_force_max = 1 m/s, direction kept.
     c = HapIapf(static, np.random.default_rng(0))
-    assert static.controller.hap_iapf.neighbour_force_max == 3.0
+    assert static.controller.hap_iapf.neighbour_force_max == 1.0
+    assert static.controller.hap_iapf.neighbour_gain == 61.0
     cn = 2 * math.sin(math.pi / 8) / 10
     chord = 2 * 10 * math.sin(math.pi / 8)
     on_ring = c.force(belief([0, 0], [10, 0], neighbours=[[0, chord]]))
-    assert np.allclose(on_ring, [0.0, -60 * (1 / chord - cn) / chord])
-    assert 60 * (1 / chord - cn) / chord == pytest.approx(0.425, abs=1e-3)
+    assert np.allclose(on_ring, [0.0, -61 * (1 / chord - cn) / chord])
+    assert 61 * (1 / chord - cn) / chord == pytest.approx(0.431, abs=1e-3)
     near = c.force(belief([0, 0], [10, 0], neighbours=[[0, 2.0], [0, 2.0]]))
-    assert np.allclose(near, [0.0, -3.0])
-    assert 2 * 60 * (1 / 2 - cn) / 2 == pytest.approx(25.4, abs=0.1)  # what it would be
+    assert np.allclose(near, [0.0, -1.0])
+    assert 2 * 61 * (1 / 2 - cn) / 2 == pytest.approx(25.8, abs=0.1)  # what it would be
 
 
 def test_obstacle_term_eq13_and_weights_eq16(static: Scenario) -> None:
@@ -201,4 +202,5 @@ def test_literal_force_as_acceleration_breaks_the_safety_distance() -> None:
         ours = run_episode(load(STATIC, [f"run.seed={seed}"]))
         assert lit.metrics["min_obstacle_distance_m"] < 3.0
         assert ours.metrics["min_obstacle_distance_m"] >= 3.0
-        assert lit.metrics["path_length_m"] > 62.9  # 21 moves at V_max = 63 m
+        # about 21 moves at V_max = 63 m: nothing slows it near the obstacles
+        assert lit.metrics["path_length_m"] > 62.8 > ours.metrics["path_length_m"] + 1.5

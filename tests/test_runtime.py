@@ -96,10 +96,10 @@ def test_monte_carlo_workers_end_with_their_parent() -> None:
 def test_golden_seed0() -> None:
     """Regression guard: change these only with a reason in the commit message."""
     m = run_episode(load(STATIC)).metrics
-    assert (m["completed"], m["completion_step"], m["steps"]) == (True, 69, 79)
-    assert m["min_obstacle_distance_m"] == pytest.approx(3.981, abs=1e-3)
+    assert (m["completed"], m["completion_step"], m["steps"]) == (True, 72, 82)
+    assert m["min_obstacle_distance_m"] == pytest.approx(3.660, abs=1e-3)
     m = run_episode(load(DYNAMIC)).metrics
-    assert m["completed"] and m["completion_step"] == 66
+    assert m["completed"] and m["completion_step"] == 74
 
 
 def test_path_window_counts_the_moves_of_its_steps_inclusive() -> None:
