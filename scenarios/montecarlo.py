@@ -248,7 +248,7 @@ def summary_markdown(summ: dict[str, Any]) -> str:
         lines.append(
             f"| {c} | {s['runs']} | {sstr} | {cstr} | {fmt(p.get('steps'))} "
             f"| {fmt(s['centroid_step']['mean'])} "
-            f"| {fmt(s['path_length_m']['mean'])} | {fmt(p.get('path_m'))} "
+            f"| {fmt(s['path_length_m']['mean'], 2)} | {fmt(p.get('path_m'))} "
             f"| {fmt(s['path_to_completion_m']['mean'])} "
             f"| {fmt(s['heading_deflections']['mean'], 2)} | {fmt(p.get('deflections'))} "
             f"| {fmt(s['min_obstacle_distance_m']['min'], 2)} "
