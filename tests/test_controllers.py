@@ -94,6 +94,28 @@ def test_obstacle_term_eq13_and_weights_eq16(static: Scenario) -> None:
     assert c.weights(0.0)[0] == pytest.approx(0.0)
 
 
+def test_adaptive_weight_slows_an_auv_near_an_obstacle(static: Scenario) -> None:
+    """Open point 12: with the shipped saturation (1.95 m/s) the attraction
+    k_a F_T asks for V_max and more in free water, but less within 6.5 m of
+    an obstacle centre, so an AUV slows there as in the paper's Table 2."""
+    c = HapIapf(static, np.random.default_rng(0))
+    cfg = static.controller.hap_iapf
+    assert (cfg.target_force_max, cfg.obstacle_gain) == (1.95, 48.0)
+    free = c.force(belief([0, 0], [100, 0]))
+    assert np.allclose(free, [2 * 1.95, 0.0])  # k_a = 2: 3.9 m/s, the loop clips it at V_max
+    # Obstacle 5 m off the target line: c_In = 5/8, mu(5/8) = 0.4006,
+    # k_a = 2 (1 - 0.4006) = 1.199, so k_a F_T = 2.338 m/s < V_max; the
+    # repulsion is 0.4006 x 48 x (1/5 - 1/8) / 5^2 x 5 = 0.288 m/s away from it.
+    near = c.force(belief([0, 0], [100, 0], obstacles=[[0, 5]]))
+    m = mu(5 / 8)
+    assert m == pytest.approx(0.4006, abs=1e-4)
+    assert np.allclose(near, [2 * (1 - m) * 1.95, -m * 48 * (1 / 5 - 1 / 8) / 5])
+    assert near[0] == pytest.approx(2.338, abs=1e-3) and near[0] < static.fleet.max_speed_mps
+    # The edge of that zone: k_a 1.95 = V_max at c_In = 0.815, 6.5 m.
+    k_a_edge = c.weights(6.52 / 8)[0]
+    assert k_a_edge * 1.95 == pytest.approx(3.0, abs=0.01)
+
+
 def test_literal_eq16_has_no_attraction_and_cannot_hunt(static: Scenario) -> None:
     lit = HapIapf(bare(static, weights="literal"), np.random.default_rng(0))
     assert lit.weights(1.0)[0] == pytest.approx(0.0, abs=1e-12)
