@@ -72,9 +72,9 @@ def margins(h: dict[str, Any], apf: dict[str, Any],
 STRICT = {"completion apart", "deflections", "path"}  # "beats": a tie misses
 
 
-def misses(h: dict[str, Any], apf: dict[str, Any], band: tuple[int, int]) -> list[str]:
-    """The items of issue 2 that this HAP-IAPF summary does not meet."""
-    return [f"{k} {shown}" for k, (m, shown) in margins(h, apf, band).items()
+def misses(items: dict[str, tuple[float, str]]) -> list[str]:
+    """The items of issue 2, as ``margins`` gives them, that are not met."""
+    return [f"{k} {shown}" for k, (m, shown) in items.items()
             if m < 0 or (m == 0 and k in STRICT)]
 
 
@@ -85,10 +85,10 @@ def evaluate(gains: dict[str, float], runs: int,
         sc = load(path, overrides(gains))
         h = summarise(run_many(sc, ["hap-iapf"], runs, progress=False)["hap-iapf"],
                       sc.run.steps)
+        items = margins(h, apf[case], band)
         row[case] = {"path": h["path_length_m"]["mean"], "success": h["success_rate"],
                      "median": h["completion_step"]["median"],
-                     "margin": min(m for m, _ in margins(h, apf[case], band).values()),
-                     "misses": misses(h, apf[case], band)}
+                     "margin": min(m for m, _ in items.values()), "misses": misses(items)}
     row["margin"] = min(row[case]["margin"] for case in CASES)
     row["ok"] = not any(row[case]["misses"] for case in CASES)
     return row
