@@ -21,10 +21,19 @@ from pathlib import Path
 from scenarios.launcher import launch
 from scenarios.record import Record
 from scenarios.runtime import run_episode
-from scenarios.schema import load
+from scenarios.schema import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"
+
+
+def launched(sc: Scenario, overrides: list[str]) -> Record | str:
+    """The record of one `auvhunt launch` of the fleet, or why it failed."""
+    with tempfile.TemporaryDirectory() as d:
+        res = launch(sc, str(SCENARIO), overrides, Path(d), start_timeout_s=60.0)
+        if res["world_rc"] != 0:
+            return str(res["errors"])
+        return Record.read(res["record"])
 
 
 def main() -> None:
@@ -45,17 +54,14 @@ def main() -> None:
         t0 = time.perf_counter()
         ep = run_episode(sc)
         local_tps = (len(ep.record.ticks) - 1) / (time.perf_counter() - t0)
-        with tempfile.TemporaryDirectory() as d:
-            wall0 = time.time()
-            res = launch(sc, str(SCENARIO), overrides, Path(d), start_timeout_s=60.0)
-            if res["world_rc"] != 0:
-                print(f"| {n} | failed: {res['errors']} |")
-                continue
-            rec = Record.read(res["record"])
-            foot = rec.footer or {}
-            ticks = len(rec.ticks) - 1
-            dist_tps = ticks / (foot["end_wall"] - foot["first_tick_wall"])
-            first = foot["first_tick_wall"] - wall0
+        wall0 = time.time()
+        rec = launched(sc, overrides)
+        if isinstance(rec, str):
+            print(f"| {n} | failed: {rec} |")
+            continue
+        foot = rec.footer or {}
+        dist_tps = (len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"])
+        first = foot["first_tick_wall"] - wall0
         print(f"| {n} | {n + 3} | {first:.2f} | {dist_tps:.0f} | {local_tps:.0f} "
               f"| {local_tps / dist_tps:.2f} |", flush=True)
 
@@ -68,12 +74,10 @@ def realtime(steps: int, factors: list[float]) -> None:
         overrides = ["run.clock=realtime", f"run.realtime_factor={f:g}",
                      f"run.steps={steps}"]
         sc = load(SCENARIO, overrides)
-        with tempfile.TemporaryDirectory() as d:
-            res = launch(sc, str(SCENARIO), overrides, Path(d), start_timeout_s=60.0)
-            if res["world_rc"] != 0:
-                print(f"| {f:g} | failed: {res['errors']} |")
-                continue
-            rec = Record.read(res["record"])
+        rec = launched(sc, overrides)
+        if isinstance(rec, str):
+            print(f"| {f:g} | failed: {rec} |")
+            continue
         foot = rec.footer or {}
         late = sum(e["event"] == "command_late" for t in rec.ticks for e in t["events"])
         period = sc.run.dt_s / f
