@@ -19,8 +19,10 @@ def _apart(a: dict, b: dict) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path,median_band", [(STATIC, (54, 74)), (DYNAMIC, (53, 73))])
-def test_paper_monte_carlo(path: Path, median_band: tuple[int, int]) -> None:
+@pytest.mark.parametrize("path,median_band,window_apart", [
+    (STATIC, (54, 74), False), (DYNAMIC, (53, 73), True)])
+def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
+                           window_apart: bool) -> None:
     sc = load(path)
     res = run_many(sc, CONTROLLERS, RUNS, jobs=0, progress=False)
     s = {c: summarise(r, sc.run.steps) for c, r in res.items()}
@@ -38,8 +40,11 @@ def test_paper_monte_carlo(path: Path, median_band: tuple[int, int]) -> None:
     # Path over the paper's window (steps 20-40 / 20-60), as Table 4 orders it.
     # Static: 60.97 against 61.10 m, the intervals touch on 100 seeds; on 500
     # (docs/paper-notes.md, open point 12) HAP-IAPF's is lower in every block
-    # of 100. From the start to completion it is far shorter in both cases.
+    # of 100. Dynamic: 103.8 against 109.5 m, the intervals apart. From the
+    # start to completion it is far shorter in both cases.
     assert h["path_length_m"]["mean"] < apf["path_length_m"]["mean"]
+    if window_apart:
+        assert _apart(h["path_length_m"], apf["path_length_m"])
     assert _apart(h["path_to_completion_m"], apf["path_to_completion_m"])
 
 
