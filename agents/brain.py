@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from agents.controllers import Belief, make_controller
-from agents.estimation import estimator_class
-from agents.messages import Command, Observation, Packet, make_packet
-from scenarios.schema import Scenario
+from auvhunt.agents.controllers import Belief, make_controller
+from auvhunt.agents.estimation import estimator_class
+from auvhunt.messages import Command, Observation, Packet, make_packet
+from auvhunt.scenarios.schema import Scenario
 
 
 def safe_closing_speed(gap_m: float, a_max: float, dt_s: float) -> float:
@@ -113,9 +113,6 @@ class Brain:
         self.keep_m = (w.safety_distance_m + sc.fleet.safety_margin_m
                        + sc.fleet.safety_noise_sigmas
                        * math.hypot(w.nav_position_std_m, w.obstacle_position_std_m))
-        # What the controller used at the last step, for the record:
-        # [[neighbour id, x, y], ...] and [target x, y].
-        self.last_belief: list = []
 
     def step(self, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
         est = self.estimator
@@ -125,7 +122,9 @@ class Brain:
         neighbours = [(x, y) for _, x, y in rows]
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         neighbours, obs.obstacles_m)
-        self.last_belief = [rows, target_m.tolist()]
+        # What the controller used, for the record: [[neighbour id, x, y], ...]
+        # and [target x, y].
+        belief_row = [rows, target_m.tolist()]
         vx, vy = self.controller.force(belief)
         f, dt = self.sc.fleet, self.sc.run.dt_s
         n = math.hypot(vx, vy)
@@ -145,4 +144,4 @@ class Brain:
         packet = make_packet(self.agent_id, self.seq, obs.t_s, obs.pos_m, obs.vel_mps,
                              est.target_fix)
         self.seq += 1
-        return Command(self.agent_id, obs.tick, accel), [packet]
+        return Command(self.agent_id, obs.tick, accel, 0.0, belief_row), [packet]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.schema import ApfConfig, HapIapfConfig, OapfConfig, Scenario
+from auvhunt.scenarios.schema import ApfConfig, HapIapfConfig, OapfConfig, Scenario
 
 _EPS = 1e-9
 # Distances below this are treated as this, so forces stay finite when two

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.messages import Observation, Packet, TargetFix
-from scenarios.schema import Scenario
+from auvhunt.messages import Observation, Packet, TargetFix
+from auvhunt.scenarios.schema import Scenario
 
 
 def fix_of(p: Packet) -> TargetFix:
@@ -86,6 +86,6 @@ def estimator_class(name: str) -> type[LastValue]:
         # Imported only when a run asks for it: filterpy imports scipy.stats,
         # 0.6 s at the start of every process (world, channel, each AUV of a
         # launched fleet) that imports it.
-        from agents.kalman import Kalman
+        from auvhunt.agents.kalman import Kalman
         return Kalman
     return {"last": LastValue, "dead-reckoning": DeadReckoning}[name]

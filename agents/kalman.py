@@ -12,9 +12,9 @@ import numpy as np
 from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
 
-from agents.estimation import LastValue, fix_of
-from agents.messages import Observation, Packet, TargetFix
-from scenarios.schema import Scenario
+from auvhunt.agents.estimation import LastValue, fix_of
+from auvhunt.messages import Observation, Packet, TargetFix
+from auvhunt.scenarios.schema import Scenario
 
 
 @functools.lru_cache(maxsize=4096)

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.montecarlo import run_many
-from scenarios.schema import load
+from auvhunt.studies.montecarlo import run_many
+from auvhunt.scenarios.schema import load
 
 ROOT = Path(__file__).resolve().parents[1]
 S, D = ROOT / "scenarios" / "paper_static.toml", ROOT / "scenarios" / "paper_dynamic.toml"

@@ -18,10 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from scenarios.launcher import launch
-from scenarios.record import Record
+from auvhunt.fleet.launcher import launch
+from auvhunt.engine.record import Record
 from scenarios.runtime import run_episode
-from scenarios.schema import Scenario, load
+from auvhunt.scenarios.schema import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.montecarlo import run_many, summarise
-from scenarios.schema import load
+from auvhunt.studies.montecarlo import run_many, summarise
+from auvhunt.scenarios.schema import load
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {"static": (ROOT / "scenarios" / "paper_static.toml", (54, 74)),

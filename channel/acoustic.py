@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from channel import physics
-from channel.base import (
+from auvhunt.channel import physics
+from auvhunt.channel.base import (
     DELIVERED,
     LOST_COLLISION,
     LOST_HALF_DUPLEX,
@@ -28,7 +28,7 @@ from channel.base import (
 )
 
 if TYPE_CHECKING:
-    from scenarios.schema import ChannelConfig
+    from auvhunt.scenarios.schema import ChannelConfig
 
 
 def sound_speed(cfg: ChannelConfig) -> float:

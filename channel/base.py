@@ -24,10 +24,10 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from agents.messages import Packet
+from auvhunt.messages import Packet
 
 if TYPE_CHECKING:
-    from scenarios.schema import ChannelConfig
+    from auvhunt.scenarios.schema import ChannelConfig
 
 # Outcome codes, as recorded; OUTCOMES[code] is the name used in metrics.
 DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.messages import Packet
-from channel.base import DELIVERED, LOST_RANGE, Channel, Fate, Transmission, TxRecord
+from auvhunt.messages import Packet
+from auvhunt.channel.base import DELIVERED, LOST_RANGE, Channel, Fate, Transmission, TxRecord
 
 
 class IdealChannel(Channel):

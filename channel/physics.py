@@ -1,4 +1,4 @@
-"""Underwater acoustic link budget: the formulas of DESIGN.md, with their sources.
+"""Underwater acoustic link budget: the formulas of docs/channel.md, with their sources.
 
 Frequencies in kHz where the formulas take kHz (Thorp, noise), levels in dB
 re 1 uPa (source, received) or dB re 1 uPa^2/Hz (noise spectral density).
@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import math
 
-# Where the empirical formulas below are used here (carrier frequency).
-F_MIN_KHZ, F_MAX_KHZ = 0.1, 100.0
-
-MODULATIONS = ("bpsk", "qpsk", "bfsk")
+# The carrier frequencies where the empirical formulas below are used is
+# checked by the scenario schema (auvhunt.scenarios.schema.F_MIN_KHZ, F_MAX_KHZ).
 
 
 def thorp_db_per_km(f_khz: float) -> float:

@@ -12,10 +12,11 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from channel.physics import F_MAX_KHZ, F_MIN_KHZ
+from auvhunt.scenarios.layout import start_positions
 
 
 class ScenarioError(ValueError):
@@ -36,6 +37,9 @@ def spec(default: Any, doc: str, unit: str = "-", lo: float | None = None,
 
 
 CONTROLLERS = ("hap-iapf", "apf", "oapf")
+# Carrier frequencies where the absorption and noise formulas of
+# auvhunt.channel.physics are used (Thorp; Wenz-type noise), kHz.
+F_MIN_KHZ, F_MAX_KHZ = 0.1, 100.0
 
 
 @dataclass(frozen=True)
@@ -344,6 +348,16 @@ class Scenario:
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     source: str = field(default="<defaults>", compare=False)
+    # The TOML-shaped values it was built from (file and overrides, before
+    # presets and derived values): ``replace`` starts again from them.
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def replace(self, changes: Mapping[str, Any] | Sequence[str]) -> Scenario:
+        """A new, validated scenario with these values changed: dotted keys and
+        typed values, ``{"channel.loss_probability": 0.3}`` (or ``KEY=VALUE``
+        strings, as ``--set`` takes them). A bad key or value raises
+        ScenarioError naming it."""
+        return from_dict(self.raw, self.source, changes)
 
     @property
     def comm_range_m(self) -> float:
@@ -353,6 +367,8 @@ class Scenario:
         return self.fleet.sensing_range_m if self.channel.model == "ideal" else math.inf
 
 
+# Fields of Scenario that are not scenario keys.
+_META = ("source", "raw")
 # TOML spelling of sections whose Python name differs.
 _TOML_NAMES = {"hap_iapf": "hap-iapf"}
 _PY_NAMES = {v: k for k, v in _TOML_NAMES.items()}
@@ -410,7 +426,7 @@ def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any
 def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
     if not isinstance(table, dict):
         raise _fail(source, prefix, f"expected a table, got {table!r}")
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in _META}
     hints = _type_hints(cls)
     kwargs: dict[str, Any] = {}
     for raw_key, value in table.items():
@@ -483,7 +499,6 @@ def _validate(sc: Scenario) -> None:
             ch.tdma_guard_s == 0:
         raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard")
     # A start inside an obstacle is a scenario error, not a collision to record.
-    from world.layout import start_positions  # local: schema stays importable alone
     starts = start_positions(f, rng=None)
     for i, ob in enumerate(sc.obstacles):
         for j, p in enumerate(starts):
@@ -509,25 +524,49 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
-def _apply(data: dict, path: list[str], value: Any, text: str) -> None:
+def _apply(data: dict, path: list[str], value: Any, what: str) -> None:
     node = data
     for part in path[:-1]:
         node = node.setdefault(part, {})
         if not isinstance(node, dict):
-            raise ScenarioError(f"--set {text}: {part} is not a table")
-    node[path[-1]] = value
+            raise ScenarioError(f"{what}: {part} is not a table")
+    old = node.get(path[-1])
+    if isinstance(value, Mapping) and isinstance(old, dict):  # a table merges key by key
+        for k, v in value.items():
+            _apply(old, [str(k)], v, what)
+    else:
+        node[path[-1]] = _deepcopy(value)
 
 
-def from_dict(data: dict, source: str = "<dict>",
-              overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Build and validate a scenario from a TOML-shaped dict plus overrides."""
+Overrides = Mapping[str, Any] | Sequence[str]
+
+
+def _changes(overrides: Overrides) -> list[tuple[list[str], Any, str]]:
+    """(key path, value, how to name it in an error) of each override."""
+    if isinstance(overrides, Mapping):
+        out = []
+        for key, value in overrides.items():
+            if not isinstance(key, str) or not key.strip() or "" in key.split("."):
+                raise ScenarioError(f"override {key!r}: expected a dotted key such as "
+                                    "'fleet.count'")
+            out.append((key.strip().split("."), value, f"override {key}"))
+        return out
+    if isinstance(overrides, str):
+        raise ScenarioError(f"overrides {overrides!r}: expected a dict of dotted keys "
+                            "or a list of KEY=VALUE strings")
+    return [(*parse_override(text), f"--set {text}") for text in overrides]
+
+
+def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> Scenario:
+    """Build and validate a scenario from a TOML-shaped dict plus overrides
+    (dotted keys and typed values, or ``KEY=VALUE`` strings)."""
     data = _deepcopy(data)
-    for text in overrides:
-        path, value = parse_override(text)
-        _apply(data, path, value, text)
+    for path, value, what in _changes(overrides):
+        _apply(data, path, value, what)
+    raw = _deepcopy(data)
     _apply_preset(data, source)
     sc = _build(source, "", data, Scenario)
-    sc = dataclasses.replace(sc, source=source)
+    sc = dataclasses.replace(sc, source=source, raw=raw)
     _validate(sc)
     return _resolve_slot(sc)
 
@@ -561,8 +600,10 @@ def _resolve_slot(sc: Scenario) -> Scenario:
     return dataclasses.replace(sc, channel=dataclasses.replace(ch, tdma_slot_s=slot))
 
 
-def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Read and validate a scenario file; every failure is a ScenarioError."""
+def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
+    """Read and validate a scenario file, with overrides (dotted keys and
+    typed values, ``{"fleet.count": 12}``, or ``KEY=VALUE`` strings); every
+    failure is a ScenarioError that names the file, the key and the value."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -582,7 +623,7 @@ def to_dict(sc: Scenario) -> dict:
     def conv(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj):
             return {_TOML_NAMES.get(f.name, f.name): conv(getattr(obj, f.name))
-                    for f in dataclasses.fields(obj) if f.name != "source"}
+                    for f in dataclasses.fields(obj) if f.name not in _META}
         if isinstance(obj, list):
             return [conv(v) for v in obj]
         return obj
@@ -590,9 +631,9 @@ def to_dict(sc: Scenario) -> dict:
 
 
 def _deepcopy(obj: Any) -> Any:
-    if isinstance(obj, dict):
+    if isinstance(obj, Mapping):
         return {k: _deepcopy(v) for k, v in obj.items()}
-    if isinstance(obj, list):
+    if isinstance(obj, (list, tuple)):
         return [_deepcopy(v) for v in obj]
     return obj
 
@@ -604,7 +645,7 @@ def describe() -> list[tuple[str, str, str, str]]:
     def walk(cls: Any, prefix: str) -> None:
         hints = _type_hints(cls)
         for f in dataclasses.fields(cls):
-            if f.name == "source":
+            if f.name in _META:
                 continue
             key = prefix + _TOML_NAMES.get(f.name, f.name)
             typ = hints[f.name]

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 from pathlib import Path
 
 import pytest
 
-from scenarios.schema import Scenario, load
+from auvhunt.scenarios.schema import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"
@@ -37,3 +39,19 @@ def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
     p = tmp_path / name
     p.write_text(text, encoding="utf-8")
     return p
+
+
+@pytest.fixture(autouse=True)
+def _processes_need_the_marker(request: pytest.FixtureRequest,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """A test that starts an OS process (subprocess, fork, a worker pool)
+    must carry the ``process`` marker, so ``-m 'not process'`` means it."""
+    if request.node.get_closest_marker("process"):
+        return
+
+    def refuse(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError(f"{request.node.nodeid} starts a process: mark it "
+                             "@pytest.mark.process")
+
+    monkeypatch.setattr(subprocess.Popen, "_execute_child", refuse)
+    monkeypatch.setattr(os, "fork", refuse)

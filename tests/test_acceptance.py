@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.montecarlo import run_many, summarise
-from scenarios.schema import CONTROLLERS, load
+from auvhunt.studies.montecarlo import run_many, summarise
+from auvhunt.scenarios.schema import CONTROLLERS, load
 from tests.conftest import DYNAMIC, STATIC
 
 RUNS = 100

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from agents.messages import make_packet
-from channel import physics
-from channel.acoustic import AcousticChannel
-from channel.base import DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT, LOST_RANGE
-from channel.ideal import IdealChannel
-from scenarios.schema import ChannelConfig, ScenarioError, load
+from auvhunt.messages import make_packet
+from auvhunt.channel import physics
+from auvhunt.channel.acoustic import AcousticChannel
+from auvhunt.channel.base import DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT, LOST_RANGE
+from auvhunt.channel.ideal import IdealChannel
+from auvhunt.scenarios.schema import ChannelConfig, ScenarioError, load
 from tests.conftest import STATIC
 
 
@@ -236,12 +236,12 @@ def test_presets_fill_unset_keys_only() -> None:
 def test_ideal_fast_path_matches_general_path(monkeypatch) -> None:
     import msgpack
 
-    from scenarios.runtime import run_episode
+    import auvhunt as ah
     for path in ("paper_static", "paper_dynamic"):
         sc = load(STATIC.parent / f"{path}.toml", ["run.seed=4"])
-        fast = run_episode(sc).record
+        fast = ah.run(sc).record
         monkeypatch.setattr(IdealChannel, "fast_path", False)
-        slow = run_episode(sc).record
+        slow = ah.run(sc).record
         monkeypatch.setattr(IdealChannel, "fast_path", True)
         assert msgpack.packb(fast.ticks) == msgpack.packb(slow.ticks), path
 
@@ -252,14 +252,14 @@ def test_pruning_changes_no_fate(monkeypatch) -> None:
     the same."""
     import msgpack
 
-    from channel.base import Channel
-    from scenarios.runtime import run_episode
+    from auvhunt.channel.base import Channel
+    import auvhunt as ah
     sc = load(STATIC.parent / "acoustic_static.toml",
               ["run.seed=2", "run.steps=60", "channel.mac=aloha", "channel.range_m=0",
                "channel.aloha_probability=0.6", "channel.jitter_s=0.4"])
-    pruned = run_episode(sc).record
+    pruned = ah.run(sc).record
     monkeypatch.setattr(Channel, "_prune", lambda self, t_s: None)
-    kept = run_episode(sc).record
+    kept = ah.run(sc).record
     fates = [f for t in kept.ticks for f in t["fates"]]
     assert sum(f[3] == LOST_COLLISION for f in fates) > 10
     assert msgpack.packb(pruned.ticks) == msgpack.packb(kept.ticks)

@@ -9,11 +9,15 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import ROOT, STATIC
+
+pytestmark = pytest.mark.process  # every test here runs the command as a user does
 
 
 def auvhunt(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "auvhunt", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=ROOT)
 
 
@@ -59,15 +63,15 @@ def test_sweep_runs_every_point_of_the_grid(tmp_path: Path) -> None:
                 "--set", "run.steps=60", "--out", str(out), "--no-progress")
     assert r.returncode == 0, r.stderr
     rows = json.loads((out / "sweep.json").read_text())
+    # axis values keep their TOML types
     assert [tuple(row["values"].values()) for row in rows] == [
-        ("0", "kalman"), ("0", "last"), ("0.5", "kalman"), ("0.5", "last")]
-    assert rows[0]["overrides"] == ["run.steps=60", "channel.loss_probability=0",
-                                    "fleet.estimator=kalman"]
+        (0, "kalman"), (0, "last"), (0.5, "kalman"), (0.5, "last")]
     for row in rows:
         h = row["summary"]["controllers"]["hap-iapf"]
         assert h["runs"] == 3
+        assert h["completion_step_censored"]["mean"] <= 60  # the fixed --set holds
         lost = h["channel"]["lost_impairment"]
-        assert (lost > 0) == (row["values"]["channel.loss_probability"] == "0.5")
+        assert (lost > 0) == (row["values"]["channel.loss_probability"] == 0.5)
         assert 0 < row["wall_time_s"] < 600
     # the points differ only by their values: the same seeds everywhere
     assert {row["summary"]["first_seed"] for row in rows} == {0}
@@ -79,7 +83,7 @@ def test_sweep_runs_every_point_of_the_grid(tmp_path: Path) -> None:
 
 
 def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None:
-    from scenarios.plots import sweep_series
+    from auvhunt.studies.plots import sweep_series
 
     def point(loss: str, est: str, c: dict) -> dict:
         return {"values": {"channel.loss_probability": loss, "fleet.estimator": est},
@@ -109,17 +113,17 @@ def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None
 
 
 def test_sweep_values_with_commas_inside_brackets() -> None:
-    from scenarios.sweep import grid, split_values
+    from auvhunt.studies.sweep import grid, split_values
 
     assert split_values("[100.0, 110.0],[150.0, 150.0]") == ["[100.0, 110.0]",
                                                             "[150.0, 150.0]"]
     assert split_values("0, 0.1 ,0.3") == ["0", "0.1", "0.3"]
-    assert grid([("a", ["1", "2"]), ("b", ["x"])]) == [["a=1", "b=x"], ["a=2", "b=x"]]
+    assert grid([("a", [1, 2]), ("b", ["x"])]) == [{"a": 1, "b": "x"}, {"a": 2, "b": "x"}]
 
 
 def test_interrupted_sweep_keeps_its_finished_points(tmp_path: Path) -> None:
     out = tmp_path / "sweep"
-    p = subprocess.Popen([sys.executable, "-m", "scenarios.cli", "sweep", str(STATIC),
+    p = subprocess.Popen([sys.executable, "-m", "auvhunt", "sweep", str(STATIC),
                           "--vary", "channel.loss_probability=0,0.1,0.2,0.3", "--runs", "20",
                           "--out", str(out), "--no-progress"], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -139,7 +143,7 @@ def test_interrupted_sweep_keeps_its_finished_points(tmp_path: Path) -> None:
     assert p.returncode == 130, err
     assert f"{out}/sweep.jsonl" in err
     rows = [json.loads(line) for line in log.read_text().splitlines()]
-    assert 1 <= len(rows) < 4 and rows[0]["values"] == {"channel.loss_probability": "0"}
+    assert 1 <= len(rows) < 4 and rows[0]["values"] == {"channel.loss_probability": 0}
     assert rows[0]["summary"]["controllers"]["hap-iapf"]["runs"] == 20
     # what a cut sweep found can still be drawn
     r = auvhunt("plot", str(log), "--out", str(tmp_path / "fig"))

@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agents.brain import govern, safe_closing_speed
-from agents.controllers import Apf, Belief, HapIapf, Oapf, mu
-from scenarios.runtime import run_episode
-from scenarios.schema import Scenario, load
+from auvhunt.agents.brain import govern, safe_closing_speed
+from auvhunt.agents.controllers import Apf, Belief, HapIapf, Oapf, mu
+import auvhunt as ah
+from auvhunt.scenarios.schema import Scenario, load
 from tests.conftest import STATIC
 
 
@@ -121,11 +121,11 @@ def test_literal_eq16_has_no_attraction_and_cannot_hunt(static: Scenario) -> Non
     assert lit.weights(1.0)[0] == pytest.approx(0.0, abs=1e-12)
     assert np.allclose(lit.force(belief([0, 0], [100, 0])), 0)
     sc = load(STATIC, ["controller.hap-iapf.weights=literal"])
-    ep = run_episode(sc)
+    ep = ah.run(sc)
     assert not ep.metrics["completed"]
     centre = ep.record.positions.mean(axis=1)
     assert np.linalg.norm(centre[-1] - centre[0]) < 5.0  # the fleet never sets off
-    assert run_episode(load(STATIC)).metrics["completed"]
+    assert ah.run(load(STATIC)).metrics["completed"]
 
 
 def test_perturbation_when_forces_cancel(static: Scenario) -> None:
@@ -183,7 +183,7 @@ def test_safe_closing_speed_hand_value() -> None:
 
 
 def test_governor_keeps_clear_of_sensing_noise(static: Scenario) -> None:
-    from agents.brain import Brain
+    from auvhunt.agents.brain import Brain
 
     rng = np.random.default_rng(0)
     assert Brain(0, static, rng).keep_m == 3.0 + 0.5  # noise-free presets
@@ -200,7 +200,7 @@ def test_governor_turns_head_on_approach_into_slide() -> None:
 
 
 def test_velocity_loop_brakes_first() -> None:
-    from agents.brain import velocity_command
+    from auvhunt.agents.brain import velocity_command
     # moving at (2, 0) towards an obstacle on +x; desired (0, 3): braking comes first
     ax, ay = velocity_command(0.0, 3.0, 2.0, 0.0, 3.0, 1.5, 1.0, brake=(1.0, 0.0))
     assert ax == pytest.approx(-1.5) and ay == pytest.approx(0.0)
@@ -214,14 +214,14 @@ def test_literal_force_as_acceleration_breaks_the_safety_distance() -> None:
     through the whole path window and cannot brake in time: every run
     comes closer than the 3 m safety distance, where the shipped velocity
     loop keeps clear on the same seeds."""
-    from agents.brain import literal_command
+    from auvhunt.agents.brain import literal_command
 
     assert literal_command(3.0, 4.0, 1.5) == pytest.approx((0.9, 1.2))  # |F| 5 -> a_max
     assert literal_command(0.3, 0.4, 1.5) == pytest.approx((0.3, 0.4))  # within a_max
     assert literal_command(0.0, 0.0, 1.5) == (0.0, 0.0)
     for seed in range(4):
-        lit = run_episode(load(STATIC, [f"run.seed={seed}", "fleet.command_map=acceleration"]))
-        ours = run_episode(load(STATIC, [f"run.seed={seed}"]))
+        lit = ah.run(load(STATIC, [f"run.seed={seed}", "fleet.command_map=acceleration"]))
+        ours = ah.run(load(STATIC, [f"run.seed={seed}"]))
         assert lit.metrics["min_obstacle_distance_m"] < 3.0
         assert ours.metrics["min_obstacle_distance_m"] >= 3.0
         # about 21 moves at V_max = 63 m: nothing slows it near the obstacles

@@ -21,9 +21,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from scenarios.record import Record
-from scenarios.runtime import run_episode
-from scenarios.schema import load
+from auvhunt.engine.record import Record
+import auvhunt as ah
+from auvhunt.scenarios.schema import load
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
 
 ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
@@ -39,7 +39,7 @@ def alive(pid: int) -> bool:
 
 
 def start(scenario: Path, out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "launch", str(scenario),
+    return subprocess.Popen([sys.executable, "-m", "auvhunt", "launch", str(scenario),
                              "--out", str(out), *extra], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
@@ -86,10 +86,10 @@ def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
         rc, so, se = finish(start(scenario, out, "--seed", str(seed)), out)
         assert rc == 0, se
         dist = Record.read(out / "record.msgpack")
-        local = run_episode(load(scenario, [f"run.seed={seed}"])).record
+        local = ah.run(load(scenario, [f"run.seed={seed}"])).record
         assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks), (scenario.name, seed)
         m = json.loads((out / "metrics.json").read_text())
-        ml = run_episode(load(scenario, [f"run.seed={seed}"])).metrics
+        ml = ah.run(load(scenario, [f"run.seed={seed}"])).metrics
         for key in ("completion_step", "steps", "min_obstacle_distance_m", "path_length_m",
                     "heading_deflections", "formation", "channel", "estimation"):
             assert m[key] == ml[key], key
@@ -100,7 +100,7 @@ def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> 
     loopback): one starts the world, channel, recorder and agents 0-3, the
     other agents 4-7. Together they are the fleet: the record is the
     in-process one, and each command says which nodes it ran."""
-    from scenarios.launcher import free_port
+    from auvhunt.fleet.launcher import free_port
 
     hub = f"tcp/127.0.0.1:{free_port()}"
     a, b = tmp_path / "a", tmp_path / "b"
@@ -116,7 +116,7 @@ def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> 
     assert "ran agent 4, agent 5, agent 6, agent 7 of run parts-1 here" in sob
     assert not (b / "record.msgpack").exists()  # the record is where the recorder ran
     dist = Record.read(a / "record.msgpack")
-    local = run_episode(load(STATIC, ["run.seed=1"]))
+    local = ah.run(load(STATIC, ["run.seed=1"]))
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
     m = json.loads((a / "metrics.json").read_text())
     assert m["completion_step"] == local.metrics["completion_step"] is not None
@@ -124,7 +124,7 @@ def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> 
 
 
 def test_scenario_digest_follows_the_values_not_the_path(tmp_path: Path) -> None:
-    from scenarios.node import scenario_digest
+    from auvhunt.fleet.bus import scenario_digest
 
     copy = tmp_path / "elsewhere.toml"
     copy.write_text(STATIC.read_text())
@@ -140,7 +140,7 @@ def test_parts_with_different_scenarios_are_stopped_before_the_first_tick(
     answers the world's start call with its scenario's digest, and the world
     stops the run at once, naming a node of the other part, before any tick.
     Both launches fail, saying why."""
-    from scenarios.launcher import free_port
+    from auvhunt.fleet.launcher import free_port
 
     hub = f"tcp/127.0.0.1:{free_port()}"
     a, b = tmp_path / "a", tmp_path / "b"
@@ -161,7 +161,7 @@ def test_a_part_whose_world_never_comes_ends_at_its_start_timeout(tmp_path: Path
     """Agents started on a machine whose world is not there (wrong address,
     not started): they give up at the start timeout, not at the 60 s stall,
     and the launch names them together with the reason and the endpoint."""
-    from scenarios.launcher import free_port
+    from auvhunt.fleet.launcher import free_port
 
     hub = f"tcp/127.0.0.1:{free_port()}"  # nobody listens there
     out = tmp_path / "part"
@@ -188,7 +188,7 @@ def test_realtime_clock_keeps_pace_and_equals_lockstep_when_nobody_is_late(
                               *set_args((*REALTIME, "run.steps=40"))), out)
     assert rc == 0, se
     rec = Record.read(out / "record.msgpack")
-    local = run_episode(load(STATIC, ["run.seed=1", "run.steps=40"])).record
+    local = ah.run(load(STATIC, ["run.seed=1", "run.steps=40"])).record
     assert msgpack.packb(rec.ticks) == msgpack.packb(local.ticks)
     # tick k starts at t0 + k x 100 ms: 41 entries, the last tick starts 3.9 s in
     wall = rec.footer["end_wall"] - rec.footer["first_tick_wall"]
@@ -261,9 +261,9 @@ def test_launch_equals_run_with_fading_and_shadowing(tmp_path: Path) -> None:
     rc, so, se = finish(start(ACOUSTIC, tmp_path, "--seed", "2", *set_args(fades)), tmp_path)
     assert rc == 0, se
     dist = Record.read(tmp_path / "record.msgpack")
-    local = run_episode(load(ACOUSTIC, ["run.seed=2", *fades]))
+    local = ah.run(load(ACOUSTIC, ["run.seed=2", *fades]))
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
-    plain = run_episode(load(ACOUSTIC, ["run.seed=2", fades[0]]))
+    plain = ah.run(load(ACOUSTIC, ["run.seed=2", fades[0]]))
     assert local.metrics["channel"]["lost_snr"] > plain.metrics["channel"]["lost_snr"] + 50
 
 
@@ -317,10 +317,10 @@ def test_losing_the_channel_or_recorder_stops_the_run_at_once(node: str, tmp_pat
 
 
 def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
-    from scenarios.launcher import launch
+    from auvhunt.fleet.launcher import launch
     sc = load(STATIC)
     t0 = time.monotonic()
-    res = launch(sc, str(STATIC), [], tmp_path, start_timeout_s=3.0, skip=("agent 5",))
+    res = launch(sc, tmp_path, start_timeout_s=3.0, skip=("agent 5",))
     took = time.monotonic() - t0
     assert res["world_rc"] == 1
     assert "missing agent 5" in res["errors"]["world"]
@@ -331,7 +331,7 @@ def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
 def test_free_port_is_below_the_ephemeral_range() -> None:
     import socket
 
-    from scenarios.launcher import ephemeral_low, free_port
+    from auvhunt.fleet.launcher import ephemeral_low, free_port
     for _ in range(20):
         port = free_port()
         assert 10000 <= port < ephemeral_low()
@@ -342,13 +342,13 @@ def test_free_port_is_below_the_ephemeral_range() -> None:
 def test_world_that_cannot_listen_stops_the_fleet_at_once(tmp_path: Path, monkeypatch) -> None:
     import socket
 
-    from scenarios import launcher
+    from auvhunt.fleet import launcher
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         monkeypatch.setattr(launcher, "free_port", lambda: taken.getsockname()[1])
         t0 = time.monotonic()
-        res = launcher.launch(load(STATIC), str(STATIC), [], tmp_path, start_timeout_s=20.0)
+        res = launcher.launch(load(STATIC), tmp_path, start_timeout_s=20.0)
         took = time.monotonic() - t0
     assert res["world_rc"] != 0
     assert "Address already in use" in res["errors"]["world"]
@@ -434,7 +434,7 @@ def _launch_with_garbage(out: Path, payloads: list[bytes]):
 @settings(max_examples=1, deadline=None, suppress_health_check=list(HealthCheck))
 @given(payloads=st.lists(_garbage(), min_size=160, max_size=160, unique=True))
 def test_garbage_on_every_key_crashes_nothing(tmp_path_factory, payloads: list[bytes]) -> None:
-    local = run_episode(load(STATIC)).metrics
+    local = ah.run(load(STATIC)).metrics
     for _attempt in range(2):
         out = tmp_path_factory.mktemp("garbage")
         rc, se, sent, info = _launch_with_garbage(out, payloads)

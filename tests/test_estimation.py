@@ -8,11 +8,13 @@ import sys
 import numpy as np
 import pytest
 
-from agents.estimation import LastValue, estimator_class
-from agents.kalman import Kalman
-from agents.messages import Observation, make_packet
-from scenarios.runtime import run_episode
-from scenarios.schema import load
+from auvhunt.agents.estimation import LastValue, estimator_class
+from auvhunt.agents.kalman import Kalman
+from auvhunt.messages import Observation, make_packet
+import auvhunt as ah
+from auvhunt.engine import run_episode
+from auvhunt.studies.metrics import run_metrics
+from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC
 
 
@@ -74,7 +76,7 @@ def test_stale_track_is_dropped() -> None:
 
 
 def test_target_track_starts_at_prior_and_fuses_fixes() -> None:
-    from agents.messages import TargetFix
+    from auvhunt.messages import TargetFix
     sc = load(STATIC)
     est = Kalman(0, sc)
     assert np.allclose(est.target(0.0)[0], sc.target.start_m)
@@ -89,9 +91,10 @@ def test_target_track_starts_at_prior_and_fuses_fixes() -> None:
 def test_kalman_beats_last_on_the_same_packets() -> None:
     sc = load(STATIC, ["fleet.estimator=kalman", "channel.loss_probability=0.3",
                        "channel.mac=every_tick"])
-    m = run_episode(sc, shadows=("last",)).metrics
+    result = run_episode(sc, shadows=("last",))
+    m = run_metrics(sc, result)
     k = m["estimation"]["neighbour_rmse_m"]
-    last = m["estimation_shadow"]["last"]["neighbour_rmse_m"]
+    last = result.shadow["last"]["neighbour_rmse_m"]
     assert m["channel"]["lost_impairment"] > 0
     assert k <= 0.7 * last, (k, last)
 
@@ -102,7 +105,7 @@ def test_track_equals_four_state_filter() -> None:
     from filterpy.common import Q_continuous_white_noise
     from filterpy.kalman import KalmanFilter
 
-    from agents.kalman import Track
+    from auvhunt.agents.kalman import Track
 
     rng = np.random.default_rng(7)
     r_diag, var = (0.04, 0.01), 0.3 ** 2
@@ -131,7 +134,7 @@ def test_track_equals_four_state_filter() -> None:
 def test_tracks_from_one_template_are_independent() -> None:
     from filterpy.kalman import KalmanFilter
 
-    from agents.kalman import Track
+    from auvhunt.agents.kalman import Track
 
     template = KalmanFilter(dim_x=2, dim_z=2)
     a = Track((0.0, 0.0), (1.0, 0.0), (1e-4, 1e-4), 0.0, 0.3, template=template)
@@ -147,7 +150,7 @@ def test_tracks_from_one_template_are_independent() -> None:
 def test_every_schema_estimator_resolves() -> None:
     import dataclasses
 
-    from scenarios.schema import FleetConfig
+    from auvhunt.scenarios.schema import FleetConfig
 
     field = next(f for f in dataclasses.fields(FleetConfig) if f.name == "estimator")
     for name in field.metadata["choices"]:
@@ -156,11 +159,13 @@ def test_every_schema_estimator_resolves() -> None:
     assert estimator_class("kalman") is Kalman
 
 
+@pytest.mark.process
 def test_nodes_of_a_fleet_without_kalman_do_not_import_filterpy() -> None:
     """filterpy imports scipy.stats (0.6 s per process): a fleet that does not
     filter must not pay it in each of its n + 2 processes."""
-    code = ("import sys, world.node, channel.node, agents.node, scenarios.launcher; "
-            "from agents.brain import Brain; from scenarios.schema import load; "
+    code = ("import sys, auvhunt.fleet.world_node, auvhunt.fleet.channel_node, "
+            "auvhunt.fleet.agent_node, auvhunt.fleet.recorder_node, auvhunt.fleet.launcher; "
+            "from auvhunt.agents.brain import Brain; from auvhunt.scenarios import load; "
             f"import numpy as np; Brain(0, load({str(STATIC)!r}), np.random.default_rng(0)); "
             "print('filterpy' in sys.modules, 'scipy' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -24,10 +24,10 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from scenarios.node import default_listen
-from scenarios.record import Record
-from scenarios.runtime import run_episode
-from scenarios.schema import load
+from auvhunt.fleet.bus import default_listen
+from auvhunt.engine.record import Record
+import auvhunt as ah
+from auvhunt.scenarios.schema import load
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
 
 pytestmark = pytest.mark.process
@@ -140,7 +140,7 @@ class Fleet:
                 with open(self.out / f"{name}.log", "wb") as log:
                     self.procs[name] = subprocess.Popen(
                         ["ip", "netns", "exec", self.lan.hosts[host], sys.executable, "-m",
-                         "scenarios.cli", "node", role, *extra, *self.common],
+                         "auvhunt", "node", role, *extra, *self.common],
                         cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=log,
                         start_new_session=True)
         except BaseException:
@@ -198,7 +198,7 @@ def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan:
         assert spaces["channel"] == spaces["agent0"] and spaces["agent4"] == spaces["agent7"]
         fleet.wait(list(fleet.procs))
     dist = Record.read(fleet.record)
-    local = run_episode(load(scenario, [f"run.seed={seed}"])).record
+    local = ah.run(load(scenario, [f"run.seed={seed}"])).record
     assert len(dist.ticks) == len(local.ticks) > 50
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
     assert dist.footer is not None and dist.footer["completion_step"] is not None
@@ -216,7 +216,7 @@ def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],
         for host, nodes, extra in parts:
             procs.append(subprocess.Popen(
                 ["ip", "netns", "exec", lan.hosts[host], sys.executable, "-m",
-                 "scenarios.cli", "launch", str(STATIC), "--nodes", nodes, *extra, *common,
+                 "auvhunt", "launch", str(STATIC), "--nodes", nodes, *extra, *common,
                  "--out", str(out / f"host{host}")],
                 cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                 start_new_session=True))
@@ -243,7 +243,7 @@ def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     assert [r[0] for r in res] == [0, 0, 0], [r[2][-400:] for r in res]
     assert "ran agent 4, agent 5, agent 6, agent 7 of run parts-3 here" in res[2][1]
     dist = Record.read(tmp_path / "host1" / "record.msgpack")
-    local = run_episode(load(STATIC, [f"run.seed={seed}"]))
+    local = ah.run(load(STATIC, [f"run.seed={seed}"]))
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
     assert "completed at step" in res[1][1] and (tmp_path / "host1" / "metrics.json").exists()
     assert lan.rx_bytes(0) > 100_000 and lan.rx_bytes(2) > 100_000  # across the switch
@@ -273,7 +273,7 @@ def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
                        ["--seed", str(seed), "--run-id", "fw-routed", "--start-timeout", "30"])
     assert [r[0] for r in res] == [0, 0, 0], [r[2][-300:] for r in res]
     dist = Record.read(tmp_path / "routed" / "host1" / "record.msgpack")
-    local = run_episode(load(STATIC, [f"run.seed={seed}"]))
+    local = ah.run(load(STATIC, [f"run.seed={seed}"]))
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
 
 
@@ -336,7 +336,7 @@ def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: P
         fleet.wait(list(fleet.procs))
     dist = Record.read(fleet.record)
     assert during < len(dist.ticks)
-    local = run_episode(load(STATIC, [f"run.seed={seed}", *LONG_RUN])).record
+    local = ah.run(load(STATIC, [f"run.seed={seed}", *LONG_RUN])).record
     assert not [e for t in dist.ticks for e in t["events"]]  # nobody was lost
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from agents.messages import Command, MessageError, Observation, Packet, TargetFix, make_packet
+from auvhunt.messages import Command, MessageError, Observation, Packet, TargetFix, make_packet
 
 i16 = st.integers(-30000, 30000)
 
@@ -57,7 +57,7 @@ def test_observation_and_command_round_trip() -> None:
 
 
 def test_inbox_outbox_and_command_with_belief_round_trip() -> None:
-    from agents.messages import Inbox, Outbox
+    from auvhunt.messages import Inbox, Outbox
     p = make_packet(1, 2, 3.0, np.array([1.0, 2.0]), np.zeros(2), None)
     for cls in (Inbox, Outbox):
         box = cls(1, 7, [p, p])

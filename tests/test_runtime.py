@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.metrics import path_lengths
-from scenarios.montecarlo import run_many
-from scenarios.record import Record
-from scenarios.runtime import run_episode
-from scenarios.schema import load
+from auvhunt.studies.metrics import path_lengths
+from auvhunt.studies.montecarlo import run_many
+from auvhunt.engine.record import Record
+import auvhunt as ah
+from auvhunt.scenarios.schema import load
 from tests.conftest import DYNAMIC, ROOT, STATIC
 
 
@@ -28,13 +28,14 @@ def _bytes(rec: Record) -> bytes:
 
 
 def test_same_seed_same_record_different_seed_differs() -> None:
-    a = run_episode(load(STATIC, ["run.seed=3"])).record
-    b = run_episode(load(STATIC, ["run.seed=3"])).record
-    c = run_episode(load(STATIC, ["run.seed=4"])).record
+    a = ah.run(load(STATIC, ["run.seed=3"])).record
+    b = ah.run(load(STATIC, ["run.seed=3"])).record
+    c = ah.run(load(STATIC, ["run.seed=4"])).record
     assert _bytes(a) == _bytes(b)
     assert _bytes(a) != _bytes(c)
 
 
+@pytest.mark.process
 def test_monte_carlo_workers_give_the_one_process_results() -> None:
     """Forked workers (their own collector setting, results back in seed
     order) change nothing but the time taken."""
@@ -58,12 +59,13 @@ def _alive(pid: int) -> bool:
     return fields[0] != "Z"
 
 
+@pytest.mark.process
 def test_monte_carlo_workers_end_with_their_parent() -> None:
     """A worker stuck for good (as pool replacements made during an interrupt
     were, on a lock nobody releases) ends when its parent does: the parent
     here is killed outright while its worker sleeps."""
     code = ("import multiprocessing as mp, os, time\n"
-            "from scenarios.montecarlo import _worker_init\n"
+            "from auvhunt.studies.montecarlo import _worker_init\n"
             "def stuck(parent):\n"
             "    _worker_init(parent)\n"
             "    time.sleep(600)\n"
@@ -95,10 +97,10 @@ def test_monte_carlo_workers_end_with_their_parent() -> None:
 
 def test_golden_seed0() -> None:
     """Regression guard: change these only with a reason in the commit message."""
-    m = run_episode(load(STATIC)).metrics
+    m = ah.run(load(STATIC)).metrics
     assert (m["completed"], m["completion_step"], m["steps"]) == (True, 72, 82)
     assert m["min_obstacle_distance_m"] == pytest.approx(3.660, abs=1e-3)
-    m = run_episode(load(DYNAMIC)).metrics
+    m = ah.run(load(DYNAMIC)).metrics
     assert m["completed"] and m["completion_step"] == 74
 
 
@@ -115,7 +117,7 @@ def test_path_window_counts_the_moves_of_its_steps_inclusive() -> None:
 
 
 def test_record_round_trip_and_truncation(tmp_path: Path) -> None:
-    ep = run_episode(load(STATIC, ["run.seed=1"]))
+    ep = ah.run(load(STATIC, ["run.seed=1"]))
     path = tmp_path / "record.msgpack"
     ep.record.write(path)
     back = Record.read(path)
@@ -140,7 +142,7 @@ def test_record_rejects_other_files(tmp_path: Path) -> None:
 def test_fleet_hunts_and_keeps_safe(path: Path) -> None:
     done = 0
     for seed in range(6):
-        m = run_episode(load(path, [f"run.seed={seed}"])).metrics
+        m = ah.run(load(path, [f"run.seed={seed}"])).metrics
         assert m["min_obstacle_distance_m"] >= 3.0, (path.name, seed)
         if m["completed"]:
             done += 1
@@ -150,14 +152,14 @@ def test_fleet_hunts_and_keeps_safe(path: Path) -> None:
 
 
 def test_metrics_have_the_documented_keys() -> None:
-    m = run_episode(load(STATIC)).metrics
+    m = ah.run(load(STATIC)).metrics
     for key in ("scenario", "controller", "seed", "steps", "completed", "completion_step",
                 "min_obstacle_distance_m", "path_length_m", "heading_deflections",
                 "compute_time_s", "formation"):
         assert key in m
     assert set(m["formation"]) == {"centroid_error_m", "radius_mean_m", "radius_std_m",
                                    "max_gap_deg"}
-    no_obstacles = run_episode(load(STATIC, ["obstacles=[]"])).metrics
+    no_obstacles = ah.run(load(STATIC, ["obstacles=[]"])).metrics
     assert no_obstacles["min_obstacle_distance_m"] is None
 
 
@@ -166,7 +168,7 @@ def test_success_interval_is_wilsons() -> None:
     0 of 10 the textbook upper bound 0.2775; for others scipy's Wilson."""
     from scipy.stats import binomtest
 
-    from scenarios.montecarlo import wilson95
+    from auvhunt.studies.montecarlo import wilson95
 
     assert wilson95(0, 10) == [0.0, pytest.approx(0.27753, abs=1e-5)]
     for k, n in ((86, 100), (21, 100), (100, 100), (1, 2), (7, 40)):

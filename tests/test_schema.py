@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.schema import ScenarioError, describe, from_dict, load, to_dict
+from auvhunt.scenarios.schema import ScenarioError, describe, from_dict, load, to_dict
 from tests.conftest import DYNAMIC, ROOT, STATIC, write
 
 
@@ -109,9 +109,10 @@ def test_round_trip_through_dict() -> None:
     "[target]\nstart_m = [1.0]\n",
     "[metrics]\npath_window = [40, 20]\n",
 ])
+@pytest.mark.process
 def test_cli_validate_bad_input_is_one_line_exit_2(tmp_path: Path, bad: str) -> None:
     p = write(tmp_path, bad)
-    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "validate", str(p)],
+    r = subprocess.run([sys.executable, "-m", "auvhunt", "validate", str(p)],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr

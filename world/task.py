@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenarios.schema import TaskConfig
+from auvhunt.scenarios.schema import TaskConfig
 
 
 @dataclass(frozen=True)

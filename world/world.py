@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.messages import Observation, TargetFix
-from scenarios.schema import FleetConfig, Scenario, TargetConfig
-from world.layout import start_positions
+from auvhunt.messages import Observation, TargetFix
+from auvhunt.scenarios.schema import FleetConfig, Scenario, TargetConfig
+from auvhunt.scenarios.layout import start_positions
 
 _EPS = 1e-9
 

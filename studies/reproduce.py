@@ -6,11 +6,12 @@ import json
 from importlib import resources
 from pathlib import Path
 
-from scenarios.montecarlo import run_many, summary, summary_markdown
-from scenarios.paper import TABLE23
-from scenarios.plots import detail_figure, trajectory_figure
-from scenarios.runtime import run_episode
-from scenarios.schema import CONTROLLERS, load
+from auvhunt.engine import run_episode
+from auvhunt.scenarios.schema import CONTROLLERS, load
+from auvhunt.studies.metrics import path_lengths, run_metrics
+from auvhunt.studies.montecarlo import run_many, summary, summary_markdown
+from auvhunt.studies.paper import TABLE23
+from auvhunt.studies.plots import detail_figure, trajectory_figure
 
 CASES = ("paper_static", "paper_dynamic")
 FIGURE_SEED = 0
@@ -18,13 +19,13 @@ FIGURE_SEED = 0
 
 def scenario_path(name: str) -> Path:
     """A bundled scenario file by name."""
-    return Path(str(resources.files("scenarios") / f"{name}.toml"))
+    return Path(str(resources.files("auvhunt.scenarios") / f"{name}.toml"))
 
 
 def _table23(name: str, per_auv: dict[str, list[float]], window: list[int]) -> list[str]:
     paper = TABLE23.get(name, {})
     n = len(next(iter(per_auv.values())))
-    head = "| algorithm | " + " | ".join(str(i + 1) for i in range(n)) + " | average |"
+    head = "| algorithm | " + " | ".join(f"AUV {i}" for i in range(n)) + " | average |"
     lines = [f"Path length of each AUV during steps {window[0]}-{window[1]} (m), seed "
              f"{FIGURE_SEED}; paper rows in italics.", "", head,
              "|---" * (n + 2) + "|"]
@@ -40,8 +41,6 @@ def _table23(name: str, per_auv: dict[str, list[float]], window: list[int]) -> l
 
 def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True) -> Path:
     """Write figures, tables and a README into ``out``; return the README path."""
-    from scenarios.metrics import path_lengths
-
     out.mkdir(parents=True, exist_ok=True)
     readme = ["# Reproduction of HAP-IAPF (J. Mar. Sci. Eng. 2022, 10, 1266)", "",
               f"Made by `auvhunt reproduce --runs {runs}`. Figures: seed {FIGURE_SEED} of "
@@ -56,18 +55,19 @@ def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True) -> Pat
         per_auv: dict[str, list[float]] = {}
         for c in CONTROLLERS:
             sc = load(scenario_path(name), [f"fleet.controller={c}", f"run.seed={FIGURE_SEED}"])
-            ep = run_episode(sc)
+            run = run_episode(sc)
+            metrics = run_metrics(sc, run)
             stem = f"{name}_{c}"
-            trajectory_figure(ep.record, out / f"{stem}_trajectory.png",
+            trajectory_figure(run.record, out / f"{stem}_trajectory.png",
                               f"{name}: {c} (cf. Fig. {fig_no[name][c][0]})")
-            detail_figure(ep.record, out / f"{stem}_detail.png",
+            detail_figure(run.record, out / f"{stem}_detail.png",
                           f"{name}: {c} (cf. Fig. {fig_no[name][c][1]})",
-                          ep.metrics["completion_step"])
-            ep.record.write(out / f"{stem}.record.msgpack")
-            (out / f"{stem}_metrics.json").write_text(json.dumps(ep.metrics, indent=2) + "\n")
-            per_auv[c] = [float(v) for v in path_lengths(ep.record.positions,
+                          metrics["completion_step"])
+            run.record.write(out / f"{stem}.record.msgpack")
+            (out / f"{stem}_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+            per_auv[c] = [float(v) for v in path_lengths(run.record.positions,
                                                          sc.metrics.path_window)]
-            m = ep.metrics
+            m = metrics
             readme += [f"- {c}: completed at step {m['completion_step']}, min obstacle "
                        f"distance {m['min_obstacle_distance_m']:.2f} m, final ring gap "
                        f"{m['formation']['max_gap_deg']:.0f} deg. "

@@ -7,10 +7,11 @@ from typing import Any
 
 import numpy as np
 
-from channel.base import OUTCOMES
-from scenarios.record import Record
-from scenarios.schema import Scenario
-from world.task import formation
+from auvhunt.channel.base import OUTCOMES
+from auvhunt.engine import EngineRun, run_episode
+from auvhunt.engine.record import Record
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.world.task import formation
 
 
 def heading_deflections(vel_mps: np.ndarray) -> np.ndarray:
@@ -131,3 +132,31 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "estimation": estimation_metrics(rec),
         "events": [e for t in rec.ticks for e in t["events"]],
     }
+
+
+def run_metrics(sc: Scenario, run: EngineRun) -> dict[str, Any]:
+    """The metrics of an in-process episode."""
+    return episode_metrics(sc, run.record, run.completion_step, run.compute_time_s)
+
+
+def episode(sc: Scenario) -> dict[str, Any]:
+    """Run one in-process episode and return its metrics."""
+    return run_metrics(sc, run_episode(sc))
+
+
+def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int]) -> dict[str, Any]:
+    """The metrics of a launched fleet's record (its footer says how it ended),
+    with what only a distributed run has: its nodes, the payloads they
+    dropped as malformed, the clock, late and stale commands."""
+    foot = rec.footer or {}
+    m = episode_metrics(sc, rec, foot.get("completion_step"),
+                        float(foot.get("compute_time_s", 0.0)))
+    m["runtime"] = "distributed"
+    m["nodes"] = nodes
+    m["malformed_dropped"] = foot.get("dropped", {})
+    m["clock"] = sc.run.clock
+    # real-time clock: commands not in by the end of their tick, and those
+    # that came after it (always 0 in lockstep)
+    m["late_commands"] = sum(e["event"] == "command_late" for e in m["events"])
+    m["stale_commands"] = int(foot.get("stale_commands", 0))
+    return m

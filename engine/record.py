@@ -14,11 +14,21 @@ from typing import Any, BinaryIO
 import msgpack
 import numpy as np
 
+from auvhunt.scenarios.schema import Scenario, to_dict
+
 FORMAT = "auvhunt-record/1"
 
 
 TICK_KEYS = ("tick", "t", "pos", "vel", "target", "target_vel", "obstacles", "accel", "fates",
              "sent", "mac_dropped", "beliefs", "active", "events")
+
+
+def record_header(sc: Scenario) -> dict[str, Any]:
+    """The record's first object (with ``format``): the whole scenario and
+    what identifies the run."""
+    return {"scenario": to_dict(sc), "name": sc.run.name, "seed": sc.run.seed,
+            "controller": sc.fleet.controller, "count": sc.fleet.count,
+            "dt_s": sc.run.dt_s}
 
 
 def _flat(a: np.ndarray) -> list[float]:
@@ -90,10 +100,6 @@ class Record:
         return cls(header, ticks, footer)
 
     # Arrays over the run: index 0..K are the states at t_0..t_K.
-    @property
-    def n(self) -> int:
-        return int(self.header["count"])
-
     def array(self, key: str, width: int = 2) -> np.ndarray:
         rows = [t[key] for t in self.ticks]
         return np.array(rows, dtype=float).reshape(len(rows), -1, width)

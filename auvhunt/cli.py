@@ -1,23 +1,41 @@
-"""The ``auvhunt`` command line. Exit codes: 0 ok, 1 failure, 2 bad input."""
+"""The ``auvhunt`` command line, a thin layer over ``auvhunt.api``.
+
+Exit codes: 0 ok, 1 failure, 2 bad input, 130 interrupted.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from scenarios.schema import CONTROLLERS, Scenario, ScenarioError, load
+from auvhunt import api
+from auvhunt.api import ArgumentError, FleetError
+from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, load, parse_override
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 
 
-class BadInput(ValueError):
+class BadInput(ArgumentError):
     """A command-line argument that is wrong (not a scenario key)."""
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, where it has one worth showing."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default in (None, [], True, False) or action.help is None:
+            return action.help
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> NoReturn:  # argparse exits 2 already; keep one line
         self.exit(EXIT_BAD_INPUT, f"auvhunt: error: {message}\n")
 
@@ -35,25 +53,29 @@ def _progress_arg(p: argparse.ArgumentParser) -> None:
 
 
 def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str, out: str) -> None:
-    p.add_argument("--runs", type=int, default=100, help="seeds per controller (and point)")
-    p.add_argument("--controllers", default=controllers)
+    p.add_argument("--runs", type=int, default=100, help="seeds per controller (and point): "
+                   "run.seed to run.seed + runs - 1")
+    p.add_argument("--controllers", default=controllers,
+                   help="comma-separated controllers, each run on the same seeds")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
     p.add_argument("--out", help=f"output folder (default {out})")
     _progress_arg(p)
 
 
-def _load(args: argparse.Namespace, extra: list[str] | None = None) -> Scenario:
-    return load(args.scenario, [*args.overrides, *(extra or [])])
+def _load(args: argparse.Namespace) -> Scenario:
+    return load(args.scenario, args.overrides)
 
 
 def _controllers(text: str) -> list[str]:
-    names = [c.strip() for c in text.split(",") if c.strip()]
-    if not names:
-        raise BadInput("--controllers: empty list")
+    names = [c.strip() for c in text.split(",")]
+    if any(not c for c in names):
+        raise BadInput(f"--controllers {text!r}: an empty name (a stray comma?)")
     for c in names:
         if c not in CONTROLLERS:
             raise BadInput(f"--controllers: unknown controller {c!r} "
                            f"(choose from {', '.join(CONTROLLERS)})")
+    if len(set(names)) < len(names):
+        raise BadInput(f"--controllers {text!r}: a controller named twice")
     return names
 
 
@@ -63,8 +85,10 @@ def _positive(name: str, value: int) -> int:
     return value
 
 
-def _write_json(path: Path, obj: Any) -> None:
-    path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+def _jobs(value: int) -> int:
+    if value < 0:
+        raise BadInput(f"--jobs: must be at least 0 (0: one per core), got {value}")
+    return value
 
 
 def _episode_summary(m: dict[str, Any]) -> str:
@@ -81,25 +105,14 @@ def _episode_summary(m: dict[str, Any]) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from scenarios.plots import trajectory_figure
-    from scenarios.runtime import run_episode
-
-    extra = []
-    if args.controller:
-        extra.append(f"fleet.controller={args.controller}")
-    if args.seed is not None:
-        extra.append(f"run.seed={args.seed}")
-    sc = _load(args, extra)
+    sc = _load(args)
     _lockstep_note(sc)
+    ep = api.run(sc, seed=args.seed, controller=args.controller)
+    sc = ep.scenario
     out = Path(args.out or f"out/{sc.run.name}/{sc.fleet.controller}-seed{sc.run.seed}")
-    ep = run_episode(sc)
-    out.mkdir(parents=True, exist_ok=True)
-    ep.record.write(out / "record.msgpack")
-    _write_json(out / "metrics.json", ep.metrics)
-    trajectory_figure(ep.record, out / "trajectory.png",
-                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}")
+    paths = ep.save(out)
     print(_episode_summary(ep.metrics))
-    print(f"wrote {out}/metrics.json, {out}/record.msgpack, {out}/trajectory.png")
+    print(f"wrote {', '.join(map(str, paths))}")
     return EXIT_OK
 
 
@@ -111,58 +124,32 @@ def _lockstep_note(sc: Scenario) -> None:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    from scenarios.launcher import LaunchError, launch
-    from scenarios.metrics import episode_metrics
-    from scenarios.plots import trajectory_figure
-    from scenarios.record import Record
-
-    extra = [f"run.seed={args.seed}"] if args.seed is not None else []
-    sc = _load(args, extra)
-    overrides = [*args.overrides, *extra]
-    part = _part(args, sc)
+    sc = _load(args)
+    _part(args, sc)
     zargs = _zenoh_args(args)
-    out = Path(args.out or f"out/{sc.run.name}/launch-seed{sc.run.seed}")
+    seed = sc.run.seed if args.seed is None else args.seed
+    out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
+    whole = args.nodes is None and not args.listen and not args.connect
     try:
-        res = launch(sc, args.scenario, overrides, out, args.start_timeout,
-                     nodes_to_start=part, run_id=args.run_id, listen=args.listen,
-                     connect=args.connect, zenoh_args=zargs)
+        fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
+                        listen=args.listen, connect=args.connect, zenoh_args=zargs,
+                        start_timeout_s=args.start_timeout)
     except KeyboardInterrupt:
         print(f"auvhunt: interrupted; every node stopped; record so far in "
               f"{out}/record.msgpack", file=sys.stderr)
         return 130
-    except LaunchError as exc:
-        print(f"auvhunt: error: {exc}; every node stopped; record so far in "
-              f"{out}/record.msgpack, node logs in {out}/logs", file=sys.stderr)
+    except FleetError as exc:
+        print(f"auvhunt: error: {exc}", file=sys.stderr)
         return EXIT_FAIL
-    if res["world_rc"] not in (0, None) or res["errors"]:
-        detail = _failures(res["errors"]) or f"world exited with {res['world_rc']}"
-        kept = (f"record so far in {out}/record.msgpack, " if "recorder" in res["nodes"]
-                else "")
-        print(f"auvhunt: error: the fleet did not run to the end: {detail}; {kept}node "
-              f"logs in {out}/logs", file=sys.stderr)
-        return EXIT_FAIL
-    if part is not None:
-        print(f"ran {', '.join(res['nodes'])} of run {res['run_id']} here, to the end")
-        if "recorder" not in res["nodes"]:
-            return EXIT_OK  # the metrics are made where the record is
-    rec = Record.read(res["record"])
-    foot = rec.footer or {}
-    m = episode_metrics(sc, rec, foot.get("completion_step"),
-                        float(foot.get("compute_time_s", 0.0)))
-    m["runtime"] = "distributed"
-    m["nodes"] = res["nodes"]
-    m["malformed_dropped"] = foot.get("dropped", {})
-    m["clock"] = sc.run.clock
-    # real-time clock: commands not in by the end of their tick, and those
-    # that came after it (always 0 in lockstep)
-    m["late_commands"] = sum(e["event"] == "command_late" for e in m["events"])
-    m["stale_commands"] = int(foot.get("stale_commands", 0))
-    _write_json(out / "metrics.json", m)
-    trajectory_figure(rec, out / "trajectory.png",
-                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)")
-    if part is None:
-        print(f"launched {len(res['nodes'])} processes (world, channel, recorder, "
-              f"{sc.fleet.count} agents), run {res['run_id']}")
+    sc = fl.scenario
+    if not whole:
+        print(f"ran {', '.join(fl.nodes)} of run {fl.run_id} here, to the end")
+    if fl.metrics is None:
+        return EXIT_OK  # the metrics are made where the record is
+    m = fl.metrics
+    if whole:
+        print(f"launched {len(fl.nodes)} processes (world, channel, recorder, "
+              f"{sc.fleet.count} agents), run {fl.run_id}")
     print(_episode_summary(m))
     if sc.run.clock == "realtime":
         print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
@@ -171,20 +158,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _failures(errors: dict[str, str]) -> str:
-    """The last line of each failed node's log, nodes with the same reason
-    named together: 'agent 4, agent 5: no world node ...'."""
-    by_reason: dict[str, list[str]] = {}
-    for name, log in errors.items():
-        if log:
-            line = log.splitlines()[-1]
-            by_reason.setdefault(line.partition(": error: ")[2] or line, []).append(name)
-    return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
-
-
 def _zenoh_args(args: argparse.Namespace) -> list[str]:
     """``launch``'s Zenoh options, checked, as each node's command line takes them."""
-    from scenarios.node import NodeOptions, OptionError, check_options
+    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options
 
     try:
         check_options(NodeOptions("check", zenoh_config=args.zenoh_config, cfg=args.cfg))
@@ -197,8 +173,8 @@ def _zenoh_args(args: argparse.Namespace) -> list[str]:
 def _part(args: argparse.Namespace, sc: Scenario) -> list[tuple[str, int]] | None:
     """The nodes of ``launch --nodes`` (None: the whole fleet on this machine),
     with the options a fleet spread over machines needs, checked."""
-    from scenarios.launcher import parse_nodes
-    from scenarios.node import OptionError, check_endpoint
+    from auvhunt.fleet.launcher import parse_nodes
+    from auvhunt.fleet.bus import OptionError, check_endpoint
 
     if args.nodes is None and not args.listen and not args.connect:
         return None
@@ -228,110 +204,85 @@ def _part(args: argparse.Namespace, sc: Scenario) -> list[tuple[str, int]] | Non
 
 
 def cmd_node(args: argparse.Namespace) -> int:
-    from scenarios.node import (
-        NodeOptions,
-        OptionError,
-        check_options,
-        recorder_main,
-        run_node,
-        scenario_digest,
-    )
+    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options, scenario_digest
+    from auvhunt.fleet.nodes import run_node
 
     extra = [f"run.seed={args.seed}"] if args.seed is not None else []
     sc = load(args.scenario, [*args.overrides, *extra])
     opts = NodeOptions(args.run_id, args.connect, args.listen, args.zenoh_config, args.cfg,
                        args.start_timeout, scenario_digest=scenario_digest(sc))
-    if sc.run.clock == "realtime":  # silence between ticks is the clock, not a stall
-        opts.stall_timeout_s = max(opts.stall_timeout_s,
-                                   3.0 * sc.run.dt_s / sc.run.realtime_factor)
     try:
         check_options(opts)
     except OptionError as exc:
         raise BadInput(str(exc)) from None
-    if args.role == "world":
-        from world.node import world_main
-        return run_node(world_main(sc), opts, "world")
-    if args.role == "channel":
-        from channel.node import channel_main
-        return run_node(channel_main(sc), opts, "channel")
-    if args.role == "recorder":
-        path = Path(args.record or f"out/{sc.run.name}/{args.run_id}/record.msgpack")
-        return run_node(recorder_main(sc, path), opts, "recorder")
-    if args.id is None or not 0 <= args.id < sc.fleet.count:
+    if args.role == "agent" and (args.id is None or not 0 <= args.id < sc.fleet.count):
         raise BadInput(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
                        f"got {args.id}")
-    from agents.node import agent_main
-    return run_node(agent_main(sc, args.id), opts, "agent", args.id)
+    index = args.id if args.role == "agent" else 0
+    return run_node(args.role, sc, opts, index, Path(args.record) if args.record else None)
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from scenarios.montecarlo import run_timed, summary, summary_markdown, worker_count
-
     controllers = _controllers(args.controllers)
     runs = _positive("--runs", args.runs)
+    jobs = _jobs(args.jobs)
     sc = _load(args)
     _lockstep_note(sc)
     out = Path(args.out or f"out/{sc.run.name}/montecarlo")
-    jobs = worker_count(args.jobs)
-    results, wall = run_timed(sc, controllers, runs, jobs, args.progress)
-    summ = {**summary(sc, results), "wall_time_s": wall, "jobs": jobs}
-    out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / "summary.json", summ)
-    md = summary_markdown(summ)
-    (out / "summary.md").write_text(md, encoding="utf-8")
-    print(md)
-    print(f"{runs} runs x {len(controllers)} controller(s) in {wall:.2f} s "
-          f"on {jobs} process(es)")
-    print(f"wrote {out}/summary.json, {out}/summary.md")
+    mc = api.monte_carlo(sc, runs, controllers, jobs, args.progress)
+    paths = mc.save(out)
+    print(mc.markdown())
+    print(f"{runs} runs x {len(controllers)} controller(s) in {mc.summary['wall_time_s']:.2f} s "
+          f"on {mc.summary['jobs']} process(es)")
+    print(f"wrote {', '.join(map(str, paths))}")
     return EXIT_OK
 
 
-def _axes(specs: list[str]) -> list[tuple[str, list[str]]]:
-    from scenarios.sweep import split_values
+def _axes(specs: list[str]) -> dict[str, list[Any]]:
+    """``--vary KEY=V1,V2`` axes, each value read as TOML (bare words are strings)."""
+    from auvhunt.studies.sweep import split_values
 
     if not specs:
         raise BadInput("--vary: give at least one KEY=V1,V2,...")
-    axes: list[tuple[str, list[str]]] = []
+    axes: dict[str, list[Any]] = {}
     for spec in specs:
         key, sep, rest = spec.partition("=")
         key = key.strip()
         values = split_values(rest) if sep else []
         if not key or not sep or not all(values):
             raise BadInput(f"--vary {spec!r}: expected KEY=V1,V2,... (no empty value)")
-        if key in (k for k, _ in axes):
+        if key in axes:
             raise BadInput(f"--vary: {key!r} given twice")
-        axes.append((key, values))
+        axes[key] = [parse_override(f"{key}={v}")[1] for v in values]
     return axes
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from scenarios.sweep import run_sweep
-
     axes = _axes(args.vary)
     controllers = _controllers(args.controllers)
     runs = _positive("--runs", args.runs)
+    jobs = _jobs(args.jobs)
     sc = _load(args)  # the base scenario; every point is checked before any runs
     _lockstep_note(sc)
     out = Path(args.out or f"out/{sc.run.name}/sweep")
     try:
-        rows = run_sweep(args.scenario, args.overrides, axes, controllers, runs, out,
-                         args.jobs, args.progress)
+        sw = api.sweep(sc, axes, runs, controllers, jobs, args.progress, out)
     except KeyboardInterrupt:
         print(f"auvhunt: interrupted; the finished points are in {out}/sweep.jsonl",
               file=sys.stderr)
         return 130
     print((out / "sweep.md").read_text(encoding="utf-8"))
     print(f"wrote {out}/sweep.jsonl, {out}/sweep.json, {out}/sweep.md, {out}/sweep.png "
-          f"({len(rows)} points)")
+          f"({len(sw.points)} points)")
     return EXIT_OK
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from scenarios.reproduce import reproduce
+    from auvhunt.studies.reproduce import reproduce
 
     runs = _positive("--runs", args.runs)
     out = Path(args.out or "out/reproduce")
-    index = reproduce(out, runs, args.jobs, args.progress)
+    index = reproduce(out, runs, _jobs(args.jobs), args.progress)
     print(f"wrote {index}")
     return EXIT_OK
 
@@ -344,7 +295,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
-    from scenarios.schema import keys_markdown
+    from auvhunt.scenarios.schema import keys_markdown
 
     table = keys_markdown()
     if not args.write:
@@ -361,14 +312,14 @@ def cmd_keys(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from scenarios.plots import detail_figure, trajectory_figure
-    from scenarios.record import Record
+    from auvhunt.studies.plots import detail_figure, trajectory_figure
+    from auvhunt.engine.record import Record
 
     path = Path(args.record)
     if not path.is_file():
         raise BadInput(f"{path}: file not found")
     if path.suffix == ".jsonl":  # a sweep's log: its finished points
-        from scenarios.sweep import draw, read_log
+        from auvhunt.studies.sweep import draw, read_log
 
         try:
             rows = read_log(path)
@@ -492,12 +443,18 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (ScenarioError, BadInput) as exc:
+    except (ScenarioError, ArgumentError) as exc:
         print(f"auvhunt: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("auvhunt: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of our output went away (`auvhunt run ... | head -1`):
+        # the work is done; say nothing more and do not fail on exit's flush.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

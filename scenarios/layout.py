@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from scenarios.schema import FleetConfig
+    from auvhunt.scenarios.schema import FleetConfig
 
 GRID_COLUMNS = 4
 

@@ -1,4 +1,4 @@
-"""Zenoh plumbing shared by every node, and the recorder node.
+"""Zenoh plumbing shared by every node: options, key expressions, the Bus.
 
 Key expressions, all under ``auvhunt/<run>/``: ``obs/<i>``, ``inbox/<i>``,
 ``cmd/<i>``, ``tx/<i>`` (per agent), ``truth`` and ``rec`` (world), ``chan``
@@ -12,6 +12,7 @@ node with an error (it is failure detection, never a decision).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import ipaddress
 import json
@@ -21,7 +22,7 @@ import queue
 import re
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,8 +30,8 @@ from typing import Any
 import msgpack
 import zenoh
 
-from agents.messages import MessageError
-from scenarios.schema import Scenario
+from auvhunt.messages import MessageError
+from auvhunt.scenarios.schema import Scenario
 
 ROLES = ("world", "channel", "recorder", "agent")
 STALL_TIMEOUT_S = 60.0
@@ -60,7 +61,7 @@ class NodeOptions:
 def scenario_digest(sc: Scenario) -> str:
     """A short digest of every value of a loaded scenario (file, --set and
     --seed together; not the file's path): equal on every node of a run."""
-    from scenarios.schema import to_dict
+    from auvhunt.scenarios.schema import to_dict
 
     return hashlib.sha256(msgpack.packb(to_dict(sc))).hexdigest()[:16]
 
@@ -373,123 +374,25 @@ ZENOH_RUNTIME_NODE = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
                       "net: (worker_threads: 1))")
 
 
-def run_node(main: Callable[[zenoh.Session, Bus], int], opts: NodeOptions, role: str,
-             index: int = 0) -> int:
-    """Open the session (after the process started: a forked session is dead),
-    run ``main``, close. Exit code 1 on NodeError or a session that cannot
-    open; a session that cannot close in time (a link to a vanished host)
-    keeps the node's own result and says so."""
-    name = f"auvhunt node {role} {index}"
+@contextlib.contextmanager
+def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
+    """A node's Zenoh session and its Bus, for a ``with`` block.
+
+    Opened here, after the process started (a forked session is dead), and
+    closed on the way out. A session that cannot open is a NodeError; one that
+    cannot close in time (a link to a vanished host) says so on stderr and
+    leaves the node's own result as it is.
+    """
     os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_NODE)  # read at first use
     try:
         session = zenoh.open(zenoh_config(opts))
     except zenoh.ZError as exc:
-        print(f"{name}: error: cannot open the Zenoh session: {exc}", file=sys.stderr)
-        return 1
+        raise NodeError(f"cannot open the Zenoh session: {exc}") from None
     try:
-        return main(session, Bus(session, opts, role, index))
-    except NodeError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
-        return 1
+        yield Bus(session, opts, role, index)
     finally:
         try:
             session.close()
         except zenoh.ZError as exc:
-            print(f"{name}: warning: closing the Zenoh session: {exc}", file=sys.stderr)
-
-
-# -- the recorder ---------------------------------------------------------------
-def recorder_main(sc: Scenario, out_path: Path) -> Callable[[zenoh.Session, Bus], int]:
-    """Write the run's record from what crosses Zenoh: the world's tick entries
-    merged with the channel's fates and transmissions, one object per tick,
-    flushed as it goes (a run cut short leaves a readable prefix)."""
-    from scenarios.record import FORMAT, valid_channel_report, valid_world_entry
-    from scenarios.runtime import record_header
-
-    n, m = sc.fleet.count, len(sc.obstacles)
-
-    def main(session: zenoh.Session, bus: Bus) -> int:
-        k = bus.keys
-        bus.subscribe(k("rec"), "rec")
-        bus.subscribe(k("chan"), "chan")
-        bus.subscribe(k("ctl"), "ctl")
-        bus.subscribe(k("stats/**"), "stats")
-        bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
-        bus.announce()
-        world: dict[int, dict[str, Any]] = {}
-        chan: dict[int, dict[str, Any]] = {}
-        stats: dict[str, int] = {}
-        end: dict[str, Any] | None = None
-        next_tick = 0
-        wrote_final = False
-        packer = msgpack.Packer()
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        with open(out_path, "wb") as fh:
-            fh.write(packer.pack({"format": FORMAT, **record_header(sc)}))
-            fh.flush()
-            while True:
-                tag, key, payload, _ = bus.get()
-                try:
-                    if tag == "rec":
-                        entry = decode_map(payload, ("tick", "pos", "final"))
-                        if not valid_world_entry(entry, n, m):
-                            raise MessageError("malformed tick entry")
-                        world[entry["tick"]] = entry
-                    elif tag == "chan":
-                        rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
-                        if not valid_channel_report(rep, n):
-                            raise MessageError("malformed channel report")
-                        chan[rep["tick"]] = rep
-                    elif tag == "stats":
-                        st = decode_map(payload, ("role", "index", "dropped"))
-                        stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
-                    elif tag == "ctl":
-                        msg = decode_map(payload, ("type",))
-                        if msg["type"] == "start":
-                            bus.ready([])
-                        elif msg["type"] in ("end", "abort"):
-                            end = msg
-                except (MessageError, TypeError, ValueError):
-                    bus.dropped += 1
-                    continue
-                # write every tick whose parts are all in, in order
-                while next_tick in world and (world[next_tick]["final"] or next_tick in chan):
-                    entry = world.pop(next_tick)
-                    final = entry.pop("final")
-                    part = chan.pop(next_tick, None)
-                    if part is not None:
-                        for f in ("fates", "sent", "mac_dropped"):
-                            entry[f] = part[f]
-                    fh.write(packer.pack(entry))
-                    fh.flush()
-                    next_tick += 1
-                    if final:
-                        wrote_final = True
-                        break
-                # 'end' travels on another key than the entries and may overtake
-                # them: finish only once the final entry is written.
-                if end is not None and (end["type"] == "abort" or wrote_final):
-                    _collect_stats(bus, stats, sc.fleet.count + 2)
-                    stats[f"recorder/{bus.index}"] = bus.dropped
-                    fh.write(packer.pack({"footer": {**end, "dropped": stats}}))
-                    fh.flush()
-                    return bus.aborted(end) if end["type"] == "abort" else 0
-    return main
-
-
-def _collect_stats(bus: Bus, stats: dict[str, int], expected: int,
-                   grace_s: float = 3.0) -> None:
-    """Wait (bounded) for the other nodes' dropped-payload counts."""
-    deadline = time.monotonic() + grace_s
-    while len(stats) < expected and time.monotonic() < deadline:
-        try:
-            tag, _, payload, _ = bus.q.get(timeout=max(0.01, deadline - time.monotonic()))
-        except queue.Empty:
-            return
-        if tag != "stats":
-            continue
-        try:
-            st = decode_map(payload, ("role", "index", "dropped"))
-            stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
-        except (MessageError, TypeError, ValueError):
-            bus.dropped += 1
+            print(f"auvhunt node {role} {index}: warning: closing the Zenoh session: {exc}",
+                  file=sys.stderr)

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import itertools
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
-from scenarios.montecarlo import fmt, run_timed, summary
-from scenarios.schema import Scenario, load
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.studies.montecarlo import fmt, run_timed, summary, value_text
 
 
 def split_values(text: str) -> list[str]:
@@ -46,9 +47,9 @@ def split_values(text: str) -> list[str]:
     return values
 
 
-def grid(axes: list[tuple[str, list[str]]]) -> list[list[str]]:
-    """Every combination of the axes' values, as ``--set`` overrides, first axis slowest."""
-    return [[f"{key}={v}" for (key, _), v in zip(axes, combo, strict=True)]
+def grid(axes: Sequence[tuple[str, Sequence[Any]]]) -> list[dict[str, Any]]:
+    """Every combination of the axes' values, as override dicts, first axis slowest."""
+    return [dict(zip((key for key, _ in axes), combo, strict=True))
             for combo in itertools.product(*(values for _, values in axes))]
 
 
@@ -68,7 +69,7 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> st
             cc, ch = s["completion_step_censored"], s["channel"]
             med = s["completion_step"]["median"]
             lines.append(
-                "| " + " | ".join(row["values"][k] for k in keys)
+                "| " + " | ".join(value_text(row["values"][k]) for k in keys)
                 + f" | {c} | {s['runs']} | {s['success_rate']:.2f} "
                 f"[{s['success_ci95'][0]:.2f}, {s['success_ci95'][1]:.2f}] "
                 f"| {'-' if med is None else f'{med:.0f}'} "
@@ -99,35 +100,46 @@ def read_log(path: Path) -> list[dict[str, Any]]:
 
 def draw(rows: list[dict[str, Any]], path: Path) -> None:
     """sweep.png of these points (matplotlib is imported only here)."""
-    from scenarios.plots import sweep_figure
+    from auvhunt.studies.plots import sweep_figure
 
     runs = max(s["runs"] for r in rows for s in r["summary"]["controllers"].values())
     sweep_figure(rows, list(rows[0]["values"]), path,
                  f"Sweep: {rows[0]['summary']['scenario']}, {runs} runs per point")
 
 
-def run_sweep(path: str | Path, overrides: list[str], axes: list[tuple[str, list[str]]],
-              controllers: list[str], runs: int, out: Path, jobs: int = 0,
-              progress: bool = True) -> list[dict[str, Any]]:
-    """Run the grid; every point's scenario is validated before the first runs."""
+def run_sweep(sc: Scenario, axes: Sequence[tuple[str, Sequence[Any]]],
+              controllers: Sequence[str], runs: int, jobs: int = 0, progress: bool = True,
+              out: Path | None = None) -> list[dict[str, Any]]:
+    """Run the grid; every point's scenario is validated before the first runs.
+
+    Returns one row per point: its ``values``, ``wall_time_s``, ``summary``
+    and ``results`` (controller -> the metrics of each run, in seed order).
+    With ``out`` the points also go to ``out/sweep.jsonl`` as each is done,
+    and ``sweep.json``, ``sweep.md`` and ``sweep.png`` follow at the end.
+    """
     cells = grid(axes)
-    points: list[tuple[list[str], Scenario]] = [(c, load(path, [*overrides, *c]))
-                                                for c in cells]
+    points = [(cell, sc.replace(cell)) for cell in cells]
     keys = [key for key, _ in axes]
-    out.mkdir(parents=True, exist_ok=True)
+    log = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        log = open(out / "sweep.jsonl", "w", encoding="utf-8")
     rows: list[dict[str, Any]] = []
-    with open(out / "sweep.jsonl", "w", encoding="utf-8") as log:
-        for cell, sc in tqdm(points, disable=not progress, unit="point", desc="sweep"):
-            results, wall = run_timed(sc, controllers, runs, jobs, progress=False)
-            row = {"values": {k: o.split("=", 1)[1] for k, o in zip(keys, cell, strict=True)},
-                   "overrides": [*overrides, *cell],
-                   "wall_time_s": wall,
-                   "summary": summary(sc, results)}
-            log.write(json.dumps(row) + "\n")
-            log.flush()
-            rows.append(row)
-    (out / "sweep.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
-    name = points[0][1].run.name
-    (out / "sweep.md").write_text(sweep_markdown(name, keys, rows), encoding="utf-8")
-    draw(rows, out / "sweep.png")
+    try:
+        for cell, point in tqdm(points, disable=not progress, unit="point", desc="sweep"):
+            results, wall = run_timed(point, controllers, runs, jobs, progress=False)
+            row = {"values": cell, "wall_time_s": wall, "summary": summary(point, results)}
+            if log is not None:
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+            rows.append({**row, "results": results})
+    finally:
+        if log is not None:
+            log.close()
+    if out is not None:
+        shown = [{k: v for k, v in r.items() if k != "results"} for r in rows]
+        (out / "sweep.json").write_text(json.dumps(shown, indent=2) + "\n", encoding="utf-8")
+        (out / "sweep.md").write_text(sweep_markdown(sc.run.name, keys, rows),
+                                      encoding="utf-8")
+        draw(shown, out / "sweep.png")
     return rows

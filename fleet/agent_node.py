@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import time
 
-import zenoh
+from auvhunt.agents.brain import Brain
+from auvhunt.engine.tick import think
+from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus
+from auvhunt.messages import Inbox, MessageError, Observation, Outbox
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.scenarios.seeding import ROLE_AGENT, stream
 
-from agents.brain import Brain
-from agents.messages import Command, Inbox, MessageError, Observation, Outbox
-from scenarios.node import Bus, decode_map
-from scenarios.runtime import ROLE_AGENT, stream
-from scenarios.schema import Scenario
 
-
-def agent_main(sc: Scenario, index: int):
-    def main(session: zenoh.Session, bus: Bus) -> int:
+def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
+    """Run agent ``index`` of run ``opts.run_id`` until the world ends it."""
+    with open_bus(opts, "agent", index) as bus:
         k = bus.keys
         bus.subscribe(k(f"obs/{index}"), "obs")
         bus.subscribe(k(f"inbox/{index}"), "inbox")
@@ -57,10 +57,6 @@ def agent_main(sc: Scenario, index: int):
                 continue
             for tick in sorted(set(observations) & set(inboxes)):
                 obs, box = observations.pop(tick), inboxes.pop(tick)
-                t0 = time.perf_counter()
-                cmd, out = brain.step(obs, box.packets)
-                dt = time.perf_counter() - t0
-                bus.put(k(f"cmd/{index}"), Command(index, tick, cmd.accel_mps2, dt,
-                                                   brain.last_belief).to_wire())
+                cmd, out = think(brain, obs, box.packets)
+                bus.put(k(f"cmd/{index}"), cmd.to_wire())
                 bus.put(k(f"tx/{index}"), Outbox(index, tick, out).to_wire())
-    return main

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from agents.estimation import estimator_class
-from scenarios.paper import TABLE4
-from scenarios.runtime import run_episode
-from scenarios.schema import Scenario
+from auvhunt.agents.estimation import estimator_class
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.studies.metrics import episode
+from auvhunt.studies.paper import TABLE4
 
 PR_SET_PDEATHSIG = 1  # prctl(2)
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
@@ -31,7 +31,7 @@ def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
     sc, controller, seed = args
     sc = dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=seed),
                              fleet=dataclasses.replace(sc.fleet, controller=controller))
-    return run_episode(sc).metrics
+    return episode(sc)
 
 
 def _die_with(parent_pid: int) -> None:
@@ -204,6 +204,17 @@ def fmt(x: Any, nd: int = 1) -> str:
     if isinstance(x, float):
         return f"{x:.{nd}f}"
     return str(x)
+
+
+def value_text(v: Any) -> str:
+    """An axis value as tables and figures show it (TOML spelling)."""
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(value_text(x) for x in v) + "]"
+    return repr(v)
 
 
 def _shown(path: str) -> str:

@@ -18,19 +18,18 @@ from typing import Any
 
 import msgpack
 import numpy as np
-import zenoh
 
-from agents.messages import MessageError, Outbox, inbox_wire
-from channel import make_channel
-from scenarios.node import Bus, decode_map, key_index, parse_alive
-from scenarios.runtime import ROLE_CHANNEL, stream
-from scenarios.schema import Scenario
+from auvhunt.channel import make_channel
+from auvhunt.fleet.bus import NodeOptions, decode_map, key_index, open_bus, parse_alive
+from auvhunt.messages import MessageError, Outbox, inbox_wire
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
 
 
-def channel_main(sc: Scenario):
+def main(sc: Scenario, opts: NodeOptions) -> int:
+    """Run the channel node of ``opts.run_id`` until the world ends the run."""
     n = sc.fleet.count
-
-    def main(session: zenoh.Session, bus: Bus) -> int:
+    with open_bus(opts, "channel") as bus:
         k = bus.keys
         bus.subscribe(k("truth"), "truth")
         bus.subscribe(k("tx/*"), "tx")
@@ -129,4 +128,3 @@ def channel_main(sc: Scenario):
                 late_in.pop(tick, None)
                 tick += 1
                 fates = hand_out(tick)
-    return main

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from scenarios.schema import Scenario
+from auvhunt.scenarios.schema import Scenario, to_dict
 
 
 @dataclass
@@ -78,15 +78,12 @@ def free_port(rng: random.Random | None = None, attempts: int = 64) -> int:
         return int(s.getsockname()[1])
 
 
-def node_command(role: str, index: int, scenario_path: str, overrides: list[str],
-                 run_id: str, connect: list[str], listen: list[str],
-                 record: Path | None, start_timeout_s: float,
-                 zenoh_args: list[str] | None = None) -> list[str]:
-    cmd = [sys.executable, "-m", "scenarios.cli", "node", role, "--id", str(index),
-           "--scenario", scenario_path, "--run-id", run_id,
+def node_command(role: str, index: int, scenario_path: Path, run_id: str,
+                 connect: list[str], listen: list[str], record: Path | None,
+                 start_timeout_s: float, zenoh_args: list[str] | None = None) -> list[str]:
+    cmd = [sys.executable, "-m", "auvhunt", "node", role, "--id", str(index),
+           "--scenario", str(scenario_path), "--run-id", run_id,
            "--start-timeout", str(start_timeout_s), *(zenoh_args or [])]
-    for o in overrides:
-        cmd += ["--set", o]
     for e in connect:
         cmd += ["--connect", e]
     for e in listen:
@@ -134,8 +131,15 @@ def _local(endpoint: str) -> str:
     return f"{proto}/{host}:{port}"
 
 
-def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
-           start_timeout_s: float = 20.0, skip: tuple[str, ...] = (),
+def write_scenario(sc: Scenario, path: Path) -> None:
+    """The scenario as the nodes load it: every value written out (presets and
+    derived values included), so a node rebuilds exactly ``sc``."""
+    import tomli_w
+
+    path.write_text(tomli_w.dumps(to_dict(sc)), encoding="utf-8")
+
+
+def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[str, ...] = (),
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
            zenoh_args: list[str] | None = None) -> dict[str, Any]:
@@ -148,9 +152,12 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
     part without it connects to ``connect``, and its nodes listen on every
     interface once the fleet spans machines. ``zenoh_args`` (``--cfg``,
     ``--zenoh-config``) go to every node started. ``skip`` names nodes not to
-    start ("agent 3", "channel"), for tests of a missing node.
+    start ("agent 3", "channel"), for tests of a missing node. The nodes load
+    ``sc`` from ``out/scenario.toml``, written first.
     """
     out.mkdir(parents=True, exist_ok=True)
+    scenario_path = out / "scenario.toml"
+    write_scenario(sc, scenario_path)
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)
     whole = specs == all_nodes_of(sc.fleet.count) and not listen and not connect
     run_id = run_id or f"{sc.run.name}-{sc.run.seed}-{uuid.uuid4().hex[:8]}"
@@ -164,7 +171,7 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
             raise ValueError("a part of the fleet without the world needs --connect "
                              "(the world's endpoint)")
         world_listen, hub, outward = [], connect, connect
-    from scenarios.node import default_listen  # imports Zenoh: only when launching
+    from auvhunt.fleet.bus import default_listen  # imports Zenoh: only when launching
 
     others_listen = default_listen(outward)
     record = out / "record.msgpack"
@@ -173,7 +180,7 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
     # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
     # otherwise spend the time switching between their thread pools
     # (measured: 168-182 -> 215 ticks/s for 8 AUVs). A user's setting wins.
-    # A fleet across machines keeps the nodes' own default (scenarios/node.py:
+    # A fleet across machines keeps the nodes' own default (auvhunt/fleet/bus.py:
     # more receive workers, so a vanished host costs one linger, not one each).
     if whole:
         env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
@@ -188,7 +195,7 @@ def launch(sc: Scenario, scenario_path: str, overrides: list[str], out: Path,
             name = f"{role} {i}" if role == "agent" else role
             if name in skip:
                 continue
-            cmd = node_command(role, i, scenario_path, overrides, run_id,
+            cmd = node_command(role, i, scenario_path, run_id,
                                [] if role == "world" else hub,
                                world_listen if role == "world" else others_listen,
                                record if role == "recorder" else None, start_timeout_s,

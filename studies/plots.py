@@ -1,38 +1,47 @@
-"""Figures in the manner of the paper's Figs. 4-11, drawn from a record."""
+"""Figures in the manner of the paper's Figs. 4-11, drawn from a record.
+
+Figures are made as ``matplotlib.figure.Figure`` objects and saved straight
+to files: no pyplot state and no backend is chosen, so importing this
+module changes nothing for a notebook or a script that draws its own.
+AUVs are labelled by their ids, 0 to n - 1, as in logs and metrics.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from auvhunt.engine.record import Record
+from auvhunt.studies.metrics import obstacle_distances
+from auvhunt.studies.montecarlo import value_text
 
-from scenarios.metrics import obstacle_distances  # noqa: E402
-from scenarios.record import Record  # noqa: E402
+_CMAP = matplotlib.colormaps["tab10"]
 
 
 def _obstacle_radii(rec: Record) -> list[float]:
     return [float(o["radius_m"]) for o in rec.header["scenario"]["obstacles"]]
 
 
-def draw_trajectories(ax: plt.Axes, rec: Record, title: str = "") -> None:
+def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
     radii = _obstacle_radii(rec)
     safety = rec.header["scenario"]["world"]["safety_distance_m"]
-    cmap = plt.get_cmap("tab10")
+    cmap = _CMAP
     for i in range(pos.shape[1]):
-        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=cmap(i % 10), label=f"AUV {i + 1}")
+        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=cmap(i % 10), label=f"AUV {i}")
         ax.plot(*pos[0, i], "o", ms=3, color=cmap(i % 10))
     ax.plot(tgt[:, 0], tgt[:, 1], "r--", lw=1.2, label="target")
     ax.plot(*tgt[-1], "r*", ms=12)
     for j, r in enumerate(radii):
         ax.plot(obs[:, j, 0], obs[:, j, 1], ":", color="0.4", lw=0.8)
         for k in ([0, len(obs) - 1] if np.ptp(obs[:, j], axis=0).any() else [len(obs) - 1]):
-            ax.add_patch(plt.Circle(obs[k, j], r, color="0.3", alpha=0.6 if k else 0.25))
-        ax.add_patch(plt.Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
+            ax.add_patch(Circle(obs[k, j], r, color="0.3", alpha=0.6 if k else 0.25))
+        ax.add_patch(Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
     final = pos[-1]
     ring = np.vstack([final[np.argsort(np.arctan2(*(final - tgt[-1]).T[::-1]))]])
     ax.fill(ring[:, 0], ring[:, 1], fill=False, ec="k", lw=0.8)
@@ -45,12 +54,12 @@ def draw_trajectories(ax: plt.Axes, rec: Record, title: str = "") -> None:
 
 def trajectory_figure(rec: Record, path: str | Path, title: str = "") -> None:
     """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10)."""
-    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    fig = Figure(figsize=(6.5, 6.5))
+    ax = fig.subplots()
     draw_trajectories(ax, rec, title)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def detail_figure(rec: Record, path: str | Path, title: str = "",
@@ -59,12 +68,13 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     (cf. Figs. 5, 7, 9, 11)."""
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
     t = np.array([k["t"] for k in rec.ticks])
-    fig, axes = plt.subplots(2, 2, figsize=(11, 9))
+    fig = Figure(figsize=(11, 9))
+    axes = fig.subplots(2, 2)
     a, b, c, d = axes.ravel()
-    cmap = plt.get_cmap("tab10")
+    cmap = _CMAP
     for i in range(pos.shape[1]):
         a.plot(*pos[0, i], "o", color=cmap(i % 10))
-        a.annotate(str(i + 1), pos[0, i], fontsize=7, xytext=(3, 3), textcoords="offset points")
+        a.annotate(str(i), pos[0, i], fontsize=7, xytext=(3, 3), textcoords="offset points")
     a.set_aspect("equal")
     a.set_title("(a) initial positions")
     a.grid(alpha=0.3)
@@ -90,7 +100,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
         for j in range(obs.shape[1]):
             for i in range(pos.shape[1]):
                 d.plot(t, dist[:, i, j], styles[j % 4], color=cmap(i % 10), lw=0.8,
-                       label=f"AUV {i + 1}" if j == 0 else None)
+                       label=f"AUV {i}" if j == 0 else None)
         safety = rec.header["scenario"]["world"]["safety_distance_m"]
         d.axhline(safety, color="r", lw=1, label=f"safety {safety:g} m")
         d.set_ylim(0, 40)
@@ -102,13 +112,12 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _number(text: str) -> float | None:
     try:
         return float(text)
-    except ValueError:
+    except (TypeError, ValueError):
         return None
 
 
@@ -121,10 +130,10 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
     lines: dict[str, list[dict]] = {}
     many = len({c for r in rows for c in r["summary"]["controllers"]}) > 1
     for row in rows:
-        x = row["values"][keys[0]]
+        x = value_text(row["values"][keys[0]])
         if x not in xs:
             xs.append(x)
-        rest = [f"{k}={row['values'][k]}" for k in keys[1:]]
+        rest = [f"{k}={value_text(row['values'][k])}" for k in keys[1:]]
         for c, s in row["summary"]["controllers"].items():
             label = ", ".join([*rest, *([c] if many or not rest else [])])
             lines.setdefault(label, []).append({
@@ -141,7 +150,8 @@ def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str
     nums = [_number(x) for x in xs]
     numeric = all(n is not None for n in nums)
     where = {x: (n if numeric else i) for i, (x, n) in enumerate(zip(xs, nums, strict=True))}
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig = Figure(figsize=(11, 4.5))
+    a, b = fig.subplots(1, 2)
     for label, pts in lines.items():
         x = np.array([where[p["x"]] for p in pts], dtype=float)
         for ax, key in ((a, "success"), (b, "capture")):
@@ -165,4 +175,3 @@ def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

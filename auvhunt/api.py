@@ -1,0 +1,302 @@
+"""The public Python API; the ``auvhunt`` command line is a thin layer over it.
+
+::
+
+    import auvhunt as ah
+    sc = ah.load("scenarios/paper_static.toml", {"fleet.count": 12})
+    sc2 = sc.replace({"channel.loss_probability": 0.3})
+    ep = ah.run(sc2, seed=3)                      # .metrics, .record
+    mc = ah.monte_carlo(sc2, runs=100, controllers=["hap-iapf", "apf"], progress=False)
+    sw = ah.sweep(sc, vary={"channel.loss_probability": [0, 0.3]}, runs=50)
+    fl = ah.launch(sc2, seed=3, out="out/fleet")  # the real multi-process fleet
+
+Bad scenario values raise ``ScenarioError`` and bad arguments
+``ArgumentError``, both ``ValueError`` with a one-line message. Nothing is
+written to disk unless a call is given ``out`` (``launch`` always needs a
+folder: its nodes write their record and logs there).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from auvhunt.engine.record import Record
+from auvhunt.scenarios.schema import CONTROLLERS, Overrides, Scenario
+from auvhunt.scenarios.schema import load as _load
+
+
+class ArgumentError(ValueError):
+    """A bad argument to an API call or a command (not a scenario value)."""
+
+
+class FleetError(RuntimeError):
+    """A launched fleet did not run to the end; the message says which node
+    failed and why, and where the record so far and the logs are."""
+
+
+def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
+    """Read and validate a scenario file, with overrides as a dict of dotted
+    keys and typed values (``{"fleet.count": 12}``)."""
+    return _load(path, overrides)
+
+
+def _with(sc: Scenario, seed: int | None, controller: str | None) -> Scenario:
+    changes: dict[str, Any] = {}
+    if seed is not None:
+        changes["run.seed"] = seed
+    if controller is not None:
+        changes["fleet.controller"] = controller
+    return sc.replace(changes) if changes else sc
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+
+
+def flat(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested metrics as one level of dotted keys (``channel.delivered``)."""
+    out: dict[str, Any] = {}
+    for key, value in metrics.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            out.update(flat(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
+
+
+# -- one episode -----------------------------------------------------------------
+@dataclass
+class Episode:
+    """One in-process episode: its scenario, record and metrics."""
+
+    scenario: Scenario
+    record: Record
+    metrics: dict[str, Any]
+
+    def save(self, out: str | Path) -> list[Path]:
+        """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
+        into ``out``; return their paths."""
+        from auvhunt.studies.plots import trajectory_figure
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        sc = self.scenario
+        paths = [out / "metrics.json", out / "record.msgpack", out / "trajectory.png"]
+        self.record.write(paths[1])
+        _write_json(paths[0], self.metrics)
+        trajectory_figure(self.record, paths[2],
+                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}")
+        return paths
+
+
+def run(sc: Scenario, seed: int | None = None, controller: str | None = None) -> Episode:
+    """One episode in this process (the lockstep clock, whatever ``run.clock``
+    says), with ``run.seed`` and ``fleet.controller`` replaced when given."""
+    from auvhunt.engine import run_episode
+    from auvhunt.studies.metrics import run_metrics
+
+    sc = _with(sc, seed, controller)
+    result = run_episode(sc)
+    return Episode(sc, result.record, run_metrics(sc, result))
+
+
+# -- Monte Carlo and sweeps ---------------------------------------------------------
+def _controllers(sc: Scenario, controllers: Sequence[str] | None) -> list[str]:
+    names = [sc.fleet.controller] if controllers is None else list(controllers)
+    if isinstance(controllers, str):
+        raise ArgumentError(f"controllers {controllers!r}: expected a list of names")
+    if not names:
+        raise ArgumentError("controllers: empty list")
+    for c in names:
+        if c not in CONTROLLERS:
+            raise ArgumentError(f"controllers: unknown controller {c!r} "
+                                f"(choose from {', '.join(CONTROLLERS)})")
+    if len(set(names)) < len(names):
+        raise ArgumentError(f"controllers: {', '.join(names)} names one twice")
+    return names
+
+
+def _counts(runs: int, jobs: int) -> None:
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ArgumentError(f"runs: must be an integer of at least 1, got {runs!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise ArgumentError(f"jobs: must be an integer of at least 0 (0: one per core), "
+                            f"got {jobs!r}")
+
+
+def _rows(results: Mapping[str, list[dict[str, Any]]],
+          values: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
+    return [{**(values or {}), "controller": c, "seed": m["seed"], **flat(m)}
+            for c, ms in results.items() for m in ms]
+
+
+@dataclass
+class MonteCarlo:
+    """Many seeds per controller: ``results`` (controller -> the metrics of
+    each run, in seed order), ``summary`` (what summary.json holds) and
+    ``rows`` (one flat dict per run)."""
+
+    scenario: Scenario
+    results: dict[str, list[dict[str, Any]]]
+    summary: dict[str, Any]
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        return _rows(self.results)
+
+    def markdown(self) -> str:
+        """The summary as a table shaped like the paper's Table 4."""
+        from auvhunt.studies.montecarlo import summary_markdown
+
+        return summary_markdown(self.summary)
+
+    def save(self, out: str | Path) -> list[Path]:
+        """Write ``summary.json`` and ``summary.md`` into ``out``."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        _write_json(out / "summary.json", self.summary)
+        (out / "summary.md").write_text(self.markdown(), encoding="utf-8")
+        return [out / "summary.json", out / "summary.md"]
+
+
+def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None = None,
+                jobs: int = 0, progress: bool = True) -> MonteCarlo:
+    """``runs`` in-process episodes per controller, seeds ``run.seed`` to
+    ``run.seed + runs - 1``, on ``jobs`` processes (0: one per core).
+    ``controllers`` defaults to the scenario's own."""
+    from auvhunt.studies.montecarlo import run_timed, summary, worker_count
+
+    names = _controllers(sc, controllers)
+    _counts(runs, jobs)
+    jobs = worker_count(jobs)
+    results, wall = run_timed(sc, names, runs, jobs, progress)
+    return MonteCarlo(sc, results, {**summary(sc, results), "wall_time_s": wall, "jobs": jobs})
+
+
+@dataclass
+class Sweep:
+    """A Monte Carlo at every point of a grid: ``points`` (per point its
+    ``values``, ``wall_time_s`` and ``summary``) and ``rows`` (one flat dict
+    per run, with the point's values)."""
+
+    scenario: Scenario
+    keys: list[str]
+    points: list[dict[str, Any]]
+    results: list[dict[str, list[dict[str, Any]]]] = field(repr=False)
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        return [row for p, res in zip(self.points, self.results, strict=True)
+                for row in _rows(res, p["values"])]
+
+
+def sweep(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int = 100,
+          controllers: Sequence[str] | None = None, jobs: int = 0, progress: bool = True,
+          out: str | Path | None = None) -> Sweep:
+    """A Monte Carlo at every combination of the ``vary`` values (dotted keys,
+    typed values; the first key varies slowest), the same seeds at every
+    point. Every point is validated before the first runs. Writes nothing
+    unless ``out`` is given (then sweep.jsonl as points finish, and
+    sweep.json, sweep.md and sweep.png)."""
+    from auvhunt.studies.sweep import run_sweep
+
+    names = _controllers(sc, controllers)
+    _counts(runs, jobs)
+    if not isinstance(vary, Mapping) or not vary:
+        raise ArgumentError("vary: give at least one key and its values, e.g. "
+                            "{'channel.loss_probability': [0, 0.3]}")
+    axes = []
+    for key, values in vary.items():
+        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
+            raise ArgumentError(f"vary: {key}: expected a non-empty list of values, "
+                                f"got {values!r}")
+        axes.append((key, list(values)))
+    rows = run_sweep(sc, axes, names, runs, jobs, progress, Path(out) if out else None)
+    return Sweep(sc, [k for k, _ in axes], [{k: v for k, v in r.items() if k != "results"}
+                                            for r in rows], [r["results"] for r in rows])
+
+
+# -- the distributed fleet -----------------------------------------------------------
+@dataclass
+class Fleet:
+    """A launched fleet, or this machine's part of one: its nodes (name ->
+    pid) and run id; with the recorder here also its record and metrics."""
+
+    scenario: Scenario
+    out: Path
+    run_id: str
+    nodes: dict[str, int]
+    record: Record | None
+    metrics: dict[str, Any] | None
+
+
+def _failures(errors: Mapping[str, str]) -> str:
+    """The last line of each failed node's log, nodes with the same reason
+    named together: 'agent 4, agent 5: no world node ...'."""
+    by_reason: dict[str, list[str]] = {}
+    for name, log in errors.items():
+        if log:
+            line = log.splitlines()[-1]
+            by_reason.setdefault(line.partition(": error: ")[2] or line, []).append(name)
+    return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
+
+
+def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
+           nodes: str | None = None, run_id: str | None = None,
+           listen: Sequence[str] = (), connect: Sequence[str] = (),
+           zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0) -> Fleet:
+    """Run one episode as a fleet of OS processes over Zenoh (lockstep or
+    real time, as ``run.clock`` says) and wait for its end; no process is
+    left behind, whatever happens.
+
+    ``out`` (default ``out/NAME/launch-seedN``) gets the record, the node
+    logs, ``nodes.json``, ``scenario.toml`` (what the nodes loaded),
+    ``metrics.json`` and ``trajectory.png``. For a fleet spread over
+    machines, ``nodes`` names this machine's part ("world,channel,recorder,
+    agents:0-3"), with the shared ``run_id`` and ``listen`` (the part with the
+    world) or ``connect`` (the others). Raises FleetError if the fleet did not
+    run to the end, ArgumentError for a bad part.
+    """
+    from auvhunt.fleet.launcher import LaunchError, parse_nodes
+    from auvhunt.fleet.launcher import launch as start_fleet
+    from auvhunt.studies.metrics import fleet_metrics
+
+    sc = _with(sc, seed, None)
+    folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
+    part = None
+    if nodes is not None or listen or connect:
+        try:
+            part = parse_nodes(nodes or "world,channel,recorder,agents", sc.fleet.count)
+        except ValueError as exc:
+            raise ArgumentError(str(exc)) from None
+        if not run_id:
+            raise ArgumentError("run_id: a fleet spread over machines needs one run id, "
+                                "the same on every machine")
+    try:
+        res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
+                          listen=list(listen), connect=list(connect),
+                          zenoh_args=list(zenoh_args))
+    except LaunchError as exc:
+        raise FleetError(f"{exc}; every node stopped; record so far in "
+                         f"{folder}/record.msgpack, node logs in {folder}/logs") from None
+    if res["world_rc"] not in (0, None) or res["errors"]:
+        detail = _failures(res["errors"]) or f"world exited with {res['world_rc']}"
+        kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res["nodes"]
+                else "")
+        raise FleetError(f"the fleet did not run to the end: {detail}; {kept}node logs in "
+                         f"{folder}/logs")
+    if "recorder" not in res["nodes"]:  # the metrics are made where the record is
+        return Fleet(sc, folder, res["run_id"], res["nodes"], None, None)
+    from auvhunt.studies.plots import trajectory_figure
+
+    rec = Record.read(res["record"])
+    m = fleet_metrics(sc, rec, res["nodes"])
+    _write_json(folder / "metrics.json", m)
+    trajectory_figure(rec, folder / "trajectory.png",
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)")
+    return Fleet(sc, folder, res["run_id"], res["nodes"], rec, m)

@@ -1,0 +1,187 @@
+"""The tick (lockstep clock of DESIGN), written once for every runtime.
+
+Per tick k: the world observes; ``exchange`` hands the observations to the
+agents and brings back their commands (in-process: it steps the channel and
+the brains; in the world node: it publishes over Zenoh and waits); the
+commands that did not come in are resolved (hold the last one, or brake); the
+tick's record entry is emitted; the world integrates to t_{k+1}.
+
+The clocks differ only in how they wait, as SimPy's real-time environment
+differs from the simulated one only in ``step()``: ``Lockstep`` never waits
+and gives a tick no deadline, ``Realtime`` starts tick k at k dt / factor of
+wall time and ends it when the next one starts.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from auvhunt.agents.brain import Brain
+from auvhunt.engine.record import tick_entry
+from auvhunt.messages import Command, Observation, Packet
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.world.task import is_complete
+from auvhunt.world.world import World, WorldState
+
+
+class Stopper:
+    """Decides when the episode ends: run.steps, or settle_steps after completion."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.sc = sc
+        self.completion_step: int | None = None
+        self.end_tick = sc.run.steps
+
+    def check(self, tick: int, hunters_m: np.ndarray, target_m: np.ndarray) -> bool:
+        """Update with the state at ``tick``; True when the run should stop there."""
+        if self.completion_step is None and is_complete(hunters_m, target_m, self.sc.task):
+            self.completion_step = tick
+            self.end_tick = min(self.end_tick, tick + self.sc.run.settle_steps)
+        return tick >= self.end_tick
+
+
+class Lockstep:
+    """Every tick waits for every live agent, however long it takes."""
+
+    def start(self) -> None:
+        """Called once, just before tick 0."""
+
+    def wait_for(self, tick: int) -> None:
+        """Block until ``tick`` may start (never, here)."""
+
+    def deadline(self, tick: int) -> float | None:
+        """``time.monotonic()`` by which ``tick``'s commands must be in (None: none)."""
+        return None
+
+
+class Realtime(Lockstep):
+    """Ticks paced by the wall clock: tick k starts at t0 + k period and its
+    commands are due when the next tick starts. A world behind its own
+    schedule still gives the agents half a period, so a hiccup of its own
+    does not make the whole fleet late."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.t0 = time.monotonic()
+
+    def start(self) -> None:
+        self.t0 = time.monotonic()
+
+    def wait_for(self, tick: int) -> None:
+        time.sleep(max(0.0, self.t0 + tick * self.period_s - time.monotonic()))
+
+    def deadline(self, tick: int) -> float | None:
+        return max(self.t0 + (tick + 1) * self.period_s, time.monotonic() + self.period_s / 2)
+
+
+def clock_of(sc: Scenario) -> Lockstep:
+    """The clock ``run.clock`` names (the in-process engine is always lockstep)."""
+    if sc.run.clock == "realtime":
+        return Realtime(sc.run.dt_s / sc.run.realtime_factor)
+    return Lockstep()
+
+
+@dataclass
+class Exchanged:
+    """What one tick's exchange brought back: each agent's command of this
+    tick (missing: lost or late), events, and the channel's activity of the
+    tick when the runtime knows it (in-process; the recorder adds it in a
+    distributed run)."""
+
+    commands: dict[int, Command]
+    events: list[dict[str, Any]] = field(default_factory=list)
+    fates: list[Any] = field(default_factory=list)
+    sent: list[Any] = field(default_factory=list)
+    mac_dropped: list[Any] = field(default_factory=list)
+
+
+class Exchange(Protocol):
+    def __call__(self, ticks: Ticks, state: WorldState,
+                 observations: list[Observation]) -> Exchanged: ...
+
+
+def think(brain: Brain, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
+    """One agent's part of a tick: the brain's step, timed (``compute_s``)."""
+    t0 = time.perf_counter()
+    cmd, out = brain.step(obs, inbox)
+    dt = time.perf_counter() - t0
+    return Command(cmd.agent, cmd.tick, cmd.accel_mps2, dt, cmd.belief), out
+
+
+class Ticks:
+    """The ticks of one episode: the world's side of the fleet.
+
+    ``active`` (agents still alive) and ``late`` (agents whose command of the
+    tick before did not come in time) are read by the exchange; it marks a
+    lost agent inactive itself and reports the event.
+    """
+
+    def __init__(self, sc: Scenario, world: World, clock: Lockstep) -> None:
+        n = sc.fleet.count
+        self.sc, self.world, self.clock = sc, world, clock
+        self.stopper = Stopper(sc)
+        self.active = np.ones(n, dtype=bool)
+        self.late: list[int] = []
+        self.events: list[dict[str, Any]] = []
+        self.compute_s = 0.0
+        self._last_cmd = np.zeros((n, 2))
+        self._fresh = np.zeros(n, dtype=int)  # tick of each agent's latest command
+
+    @property
+    def completion_step(self) -> int | None:
+        return self.stopper.completion_step
+
+    def run(self, exchange: Exchange, emit: Callable[[dict[str, Any], bool], None]) -> None:
+        """Tick until the stopper says so; ``emit(entry, final)`` gets every
+        record entry, the final state's last."""
+        world, active = self.world, self.active
+        self.clock.start()
+        while True:
+            s = world.state
+            if self.stopper.check(s.tick, s.pos_m[active], s.target_m):
+                break
+            self.clock.wait_for(s.tick)
+            got = exchange(self, s, world.observe_all())
+            accel, beliefs = self._resolve(s, got)
+            emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
+                            s.obstacles_m, accel, got.fates, active, events=got.events,
+                            sent=got.sent, mac_dropped=got.mac_dropped, beliefs=beliefs),
+                 False)
+            world.step(accel)
+        s = world.state
+        emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
+                        s.obstacles_m, None, [], active), True)
+
+    def _resolve(self, s: WorldState, got: Exchanged) -> tuple[np.ndarray, list[Any]]:
+        """Every AUV's acceleration of this tick: its command, or, without
+        one, its last (lost: 'hold'; late: held) or a brake (lost: 'stop';
+        late: once the vehicle watchdog ``fleet.command_timeout_s`` runs out)."""
+        sc, active, cmds = self.sc, self.active, got.commands
+        n = sc.fleet.count
+        self.late = [i for i in range(n) if active[i] and i not in cmds]
+        got.events += [{"tick": s.tick, "event": "command_late", "agent": i}
+                       for i in self.late]
+        self.events += got.events
+        accel = self._last_cmd.copy()
+        beliefs: list[Any] = []
+        timeout = sc.fleet.command_timeout_s
+        for i in range(n):
+            cmd = cmds.get(i)
+            if cmd is not None:
+                accel[i] = cmd.accel_mps2
+                self.compute_s += cmd.compute_s
+                beliefs.append(cmd.belief)
+                self._fresh[i] = s.tick
+            else:
+                stale_s = (s.tick - self._fresh[i]) * sc.run.dt_s
+                if (not active[i] and sc.fleet.on_agent_loss == "stop") or (
+                        active[i] and timeout and stale_s >= timeout):
+                    accel[i] = -s.vel_mps[i] / sc.run.dt_s
+                beliefs.append([[], []])
+        self._last_cmd = accel
+        return accel, beliefs

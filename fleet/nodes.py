@@ -1,0 +1,43 @@
+"""One node of a fleet, by role: what ``auvhunt node`` runs in each process."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from auvhunt.fleet.bus import ROLES, NodeError, NodeOptions
+from auvhunt.scenarios.schema import Scenario
+
+
+
+def node_options(sc: Scenario, opts: NodeOptions) -> NodeOptions:
+    """``opts`` as the scenario needs them: under the real-time clock silence
+    between ticks is the clock, not a stall."""
+    if sc.run.clock != "realtime":
+        return opts
+    period_s = sc.run.dt_s / sc.run.realtime_factor
+    return dataclasses.replace(opts, stall_timeout_s=max(opts.stall_timeout_s, 3.0 * period_s))
+
+
+def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
+             record: Path | None = None) -> int:
+    """Run one node to its end; exit code 0, or 1 with a one-line reason on
+    stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on."""
+    opts = node_options(sc, opts)
+    try:
+        if role == "world":
+            from auvhunt.fleet import world_node
+            return world_node.main(sc, opts)
+        if role == "channel":
+            from auvhunt.fleet import channel_node
+            return channel_node.main(sc, opts)
+        if role == "recorder":
+            from auvhunt.fleet import recorder_node
+            path = record or Path(f"out/{sc.run.name}/{opts.run_id}/record.msgpack")
+            return recorder_node.main(sc, opts, path)
+        from auvhunt.fleet import agent_node
+        return agent_node.main(sc, opts, index)
+    except NodeError as exc:
+        print(f"auvhunt node {role} {index}: error: {exc}", file=sys.stderr)
+        return 1

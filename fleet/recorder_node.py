@@ -1,0 +1,110 @@
+"""The recorder node: writes the run's record from what crosses Zenoh.
+
+The world's tick entries (``rec``) are merged with the channel's fates and
+transmissions (``chan``), one object per tick, in order, flushed as it goes
+(a run cut short leaves a readable prefix); the world's ``end`` (or
+``abort``) and every node's dropped-payload count close it as a footer.
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from pathlib import Path
+from typing import Any
+
+import msgpack
+
+from auvhunt.engine.record import FORMAT, record_header, valid_channel_report, valid_world_entry
+from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
+from auvhunt.messages import MessageError
+from auvhunt.scenarios.schema import Scenario
+
+
+def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
+    """Record run ``opts.run_id`` into ``out_path`` until the world ends it."""
+    n, m = sc.fleet.count, len(sc.obstacles)
+    with open_bus(opts, "recorder") as bus:
+        k = bus.keys
+        bus.subscribe(k("rec"), "rec")
+        bus.subscribe(k("chan"), "chan")
+        bus.subscribe(k("ctl"), "ctl")
+        bus.subscribe(k("stats/**"), "stats")
+        bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
+        bus.announce()
+        world: dict[int, dict[str, Any]] = {}
+        chan: dict[int, dict[str, Any]] = {}
+        stats: dict[str, int] = {}
+        end: dict[str, Any] | None = None
+        next_tick = 0
+        wrote_final = False
+        packer = msgpack.Packer()
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(out_path, "wb") as fh:
+            fh.write(packer.pack({"format": FORMAT, **record_header(sc)}))
+            fh.flush()
+            while True:
+                tag, key, payload, _ = bus.get()
+                try:
+                    if tag == "rec":
+                        entry = decode_map(payload, ("tick", "pos", "final"))
+                        if not valid_world_entry(entry, n, m):
+                            raise MessageError("malformed tick entry")
+                        world[entry["tick"]] = entry
+                    elif tag == "chan":
+                        rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
+                        if not valid_channel_report(rep, n):
+                            raise MessageError("malformed channel report")
+                        chan[rep["tick"]] = rep
+                    elif tag == "stats":
+                        st = decode_map(payload, ("role", "index", "dropped"))
+                        stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
+                    elif tag == "ctl":
+                        msg = decode_map(payload, ("type",))
+                        if msg["type"] == "start":
+                            bus.ready([])
+                        elif msg["type"] in ("end", "abort"):
+                            end = msg
+                except (MessageError, TypeError, ValueError):
+                    bus.dropped += 1
+                    continue
+                # write every tick whose parts are all in, in order
+                while next_tick in world and (world[next_tick]["final"] or next_tick in chan):
+                    entry = world.pop(next_tick)
+                    final = entry.pop("final")
+                    part = chan.pop(next_tick, None)
+                    if part is not None:
+                        for f in ("fates", "sent", "mac_dropped"):
+                            entry[f] = part[f]
+                    fh.write(packer.pack(entry))
+                    fh.flush()
+                    next_tick += 1
+                    if final:
+                        wrote_final = True
+                        break
+                # 'end' travels on another key than the entries and may overtake
+                # them: finish only once the final entry is written.
+                if end is not None and (end["type"] == "abort" or wrote_final):
+                    _collect_stats(bus, stats, sc.fleet.count + 2)
+                    stats[f"recorder/{bus.index}"] = bus.dropped
+                    fh.write(packer.pack({"footer": {**end, "dropped": stats}}))
+                    fh.flush()
+                    return bus.aborted(end) if end["type"] == "abort" else 0
+
+
+def _collect_stats(bus: Bus, stats: dict[str, int], expected: int,
+                   grace_s: float = 3.0) -> None:
+    """Wait (bounded) for the other nodes' dropped-payload counts."""
+    deadline = time.monotonic() + grace_s
+    while len(stats) < expected and time.monotonic() < deadline:
+        try:
+            tag, _, payload, _ = bus.q.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            return
+        if tag != "stats":
+            continue
+        try:
+            st = decode_map(payload, ("role", "index", "dropped"))
+            stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
+        except (MessageError, TypeError, ValueError):
+            bus.dropped += 1

@@ -1,0 +1,187 @@
+"""The world node: the truth, the sensing, and the lockstep clock of the fleet.
+
+Per tick k: publish ``truth`` (time, positions, who is active) and each active
+agent's ``obs/<i>``; wait for every active agent's ``cmd/<i>`` of tick k; publish
+the tick's record entry on ``rec``; integrate to t_{k+1}. An agent whose
+liveliness token vanishes is marked lost: its AUV keeps its last command
+('hold') or brakes ('stop'), as ``fleet.on_agent_loss`` says, and the event goes
+into the record. A vanished channel or recorder stops the run: every node is
+told to abort, and the record so far stays readable.
+
+Under the real-time clock (``run.clock = "realtime"``) tick k starts at
+t0 + k dt / realtime_factor of wall time and waits for commands only until
+the next tick starts: an agent not in by then is late (a ``command_late``
+event), its AUV holds its last command, and a command that comes later is
+counted as stale and dropped. With ``fleet.command_timeout_s`` the vehicle
+brakes instead once its latest command is that old. Nothing is late when
+every agent keeps up, and the record is then the lockstep one.
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+
+import msgpack
+
+from auvhunt.engine.tick import Exchanged, Ticks, clock_of
+from auvhunt.fleet.bus import Bus, NodeError, NodeOptions, key_index, open_bus, parse_alive
+from auvhunt.messages import Command, MessageError, Observation
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.scenarios.seeding import ROLE_WORLD, stream
+from auvhunt.world.world import World, WorldState
+
+
+def main(sc: Scenario, opts: NodeOptions) -> int:
+    """Run the world node of ``opts.run_id`` to the end of the episode."""
+    n = sc.fleet.count
+    with open_bus(opts, "world") as bus:
+        k = bus.keys
+        bus.subscribe(k("cmd/*"), "cmd")
+        bus.subscribe(k("ready/**"), "ready")
+        bus.watch_liveliness()
+        mine = [k(f"obs/{i}") for i in range(n)] + [k("truth"), k("rec"), k("ctl")]
+        bus.declare(*mine, k("stats/world/0"))
+        bus.announce()
+        _wait_for_fleet(bus, n, mine)
+        ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
+        stale = [0]  # commands that came after their tick had ended (real-time clock)
+        # Wall-clock stamps for benchmarks only: nothing is decided on them
+        # (the real-time clock paces the ticks by its own).
+        first_tick_wall = time.time()
+
+        def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
+            bus.put(k("truth"), msgpack.packb({
+                "tick": s.tick, "t": s.t_s, "pos": s.pos_m.ravel().tolist(),
+                "active": ticks.active.tolist(), "late_before": ticks.late}))
+            for i, obs in enumerate(observations):
+                if ticks.active[i]:
+                    bus.put(k(f"obs/{i}"), obs.to_wire())
+            return _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), stale)
+
+        def emit(entry: dict, final: bool) -> None:
+            bus.put(k("rec"), msgpack.packb({**entry, "final": final}))
+
+        ticks.run(exchange, emit)
+        bus.publish_stats()
+        bus.put(k("ctl"), msgpack.packb({
+            "type": "end", "final_tick": ticks.world.state.tick,
+            "completion_step": ticks.completion_step,
+            "compute_time_s": ticks.compute_s, "events": ticks.events,
+            "stale_commands": stale[0], "late_before": ticks.late,
+            "first_tick_wall": first_tick_wall, "end_wall": time.time()}))
+        time.sleep(0.2)  # let the last messages leave before the session closes
+        return 0
+
+
+def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
+             stale: list[int]) -> Exchanged:
+    """Every live agent's command of ``tick``, until ``deadline`` (the
+    real-time clock; lockstep waits for all). A vanished agent is marked
+    lost; a vanished channel or recorder stops the run."""
+    n, active = len(ticks.active), ticks.active
+    got: dict[int, Command] = {}
+    events: list[dict] = []
+    while any(active[i] and i not in got for i in range(n)):
+        item = bus.get() if deadline is None else bus.get_before(deadline)
+        if item is None:  # the tick is over: who is not in is late
+            break
+        tag, key, payload, deleted = item
+        if tag == "ready":
+            continue
+        if tag == "alive":
+            who = parse_alive(key)
+            if deleted and who and who[0] == "agent" and active[who[1]]:
+                active[who[1]] = False
+                events.append({"tick": tick, "event": "agent_lost", "agent": who[1]})
+            elif deleted and who and who[0] in ("channel", "recorder"):
+                # The fleet cannot go on without its medium or its record:
+                # stop every node now, not at a stall timeout.
+                reason = f"the {who[0]} node vanished at tick {tick}"
+                bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort", "reason": reason}))
+                raise NodeError(reason)
+            continue
+        idx = key_index(key)
+        try:
+            cmd = Command.from_wire(payload)
+        except MessageError:
+            bus.dropped += 1
+            continue
+        if deadline is not None and idx == cmd.agent and cmd.tick < tick:
+            stale[0] += 1  # a late agent catching up: its tick is gone
+            continue
+        if idx is None or cmd.agent != idx or not 0 <= idx < n or cmd.tick != tick:
+            bus.dropped += 1
+            continue
+        got[idx] = cmd
+    return Exchanged(got, events)
+
+
+def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
+    """Start only when every node is there and hears the world.
+
+    Liveliness says a node exists; the start handshake (the world repeats
+    ``start`` until every node answers on ``ready/<role>/<i>``) says its
+    subscriptions reach the world's publications, so no first message is
+    lost. Each answer carries the node's scenario digest: a node whose
+    scenario differs from the world's stops the start at once, named. A start
+    timeout names the nodes still missing.
+    """
+    want = {("channel", 0), ("recorder", 0)} | {("agent", i) for i in range(n)}
+    seen: set[tuple[str, int]] = set()
+    ready: set[tuple[str, int]] = set()
+    deadline = time.monotonic() + bus.opts.start_timeout_s
+    next_call = 0.0
+    while not (want <= ready and bus.matched(mine)):
+        now = time.monotonic()
+        if now > deadline:
+            reason = _start_failure(want, seen, ready)
+            bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort", "reason": reason}))
+            raise NodeError(f"start timeout ({bus.opts.start_timeout_s:g} s): {reason}")
+        if want <= seen and now >= next_call:
+            bus.put(bus.keys("ctl"), msgpack.packb({"type": "start"}))
+            next_call = now + 0.2
+        try:
+            tag, key, payload, deleted = bus.q.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        who = parse_alive(key) if tag == "alive" else _parse_ready(key) if tag == "ready" else None
+        if who is None:
+            continue
+        if tag == "alive":
+            (seen.discard if deleted else seen.add)(who)
+            continue
+        if payload != bus.opts.scenario_digest.encode():
+            # Across machines each node loads its own copy of the scenario:
+            # one that differs would run another episode without a word.
+            name = f"{who[0]} {who[1]}" if who[0] == "agent" else who[0]
+            reason = (f"{name} runs another scenario than the world (its scenario file, "
+                      f"--set or --seed differ)")
+            bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort", "reason": reason}))
+            raise NodeError(reason)
+        ready.add(who)
+
+
+def _start_failure(want: set[tuple[str, int]], seen: set[tuple[str, int]],
+                   ready: set[tuple[str, int]]) -> str:
+    """Why the fleet did not start: nodes never seen, or seen but unable to
+    reach the nodes they publish to (on several hosts: a node listening on an
+    address the others cannot reach)."""
+    def names(nodes: set[tuple[str, int]]) -> str:
+        return ", ".join(f"{r} {i}" if r == "agent" else r for r, i in sorted(nodes))
+    if want - seen:
+        return f"missing {names(want - seen)}"
+    if want - ready:
+        return (f"{names(want - ready)} alive but not reaching the nodes they publish "
+                "to (across hosts every node must listen on an address the other hosts "
+                "can reach; see docs/distributed.md)")
+    return "the world's publications reach no subscriber"
+
+
+def _parse_ready(key: str) -> tuple[str, int] | None:
+    parts = key.split("/")
+    try:
+        i = parts.index("ready")
+        return parts[i + 1], int(parts[i + 2])
+    except (ValueError, IndexError):
+        return None
