@@ -7,23 +7,32 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 
-.PHONY: run test lint bench reproduce clean
+LAYERS  = $(VENV)/layers
+
+.PHONY: run test lint lint-imports bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet --upgrade pip 'setuptools>=70'
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
 run: $(STAMP)
 	$(BIN)/auvhunt launch scenarios/paper_static.toml --out out/paper_static
 
-test: $(STAMP)
+test: lint-imports
 	$(BIN)/python -m pytest
 
-lint: $(STAMP)
-	$(BIN)/ruff check agents world channel scenarios tests
-	$(BIN)/mypy agents world channel scenarios
+# The layer contracts of pyproject.toml, checked on the package as pip installs
+# it (auvhunt/ with every folder mapped into it), away from the source tree.
+lint-imports: $(STAMP)
+	rm -rf $(LAYERS)
+	$(BIN)/pip install --quiet --no-deps --no-build-isolation --target $(LAYERS) .
+	cd $(LAYERS) && PYTHONPATH=. $(CURDIR)/$(BIN)/lint-imports --no-cache $(CURDIR)/pyproject.toml
+
+lint: lint-imports
+	$(BIN)/ruff check auvhunt scenarios messages world agents channel engine fleet studies tests benchmarks examples
+	cd $(LAYERS) && MYPYPATH=. $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p auvhunt.scenarios -p auvhunt.messages -p auvhunt.world -p auvhunt.agents -p auvhunt.channel -p auvhunt.engine
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/montecarlo.py

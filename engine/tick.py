@@ -117,8 +117,8 @@ class Ticks:
     """The ticks of one episode: the world's side of the fleet.
 
     ``active`` (agents still alive) and ``late`` (agents whose command of the
-    tick before did not come in time) are read by the exchange; it marks a
-    lost agent inactive itself and reports the event.
+    tick before did not come in time) are read by the exchange; it reports a
+    lost agent with ``lose``.
     """
 
     def __init__(self, sc: Scenario, world: World, clock: Lockstep) -> None:
@@ -126,11 +126,12 @@ class Ticks:
         self.sc, self.world, self.clock = sc, world, clock
         self.stopper = Stopper(sc)
         self.active = np.ones(n, dtype=bool)
+        self._everyone = True  # no agent lost yet
         self.late: list[int] = []
         self.events: list[dict[str, Any]] = []
         self.compute_s = 0.0
         self._last_cmd = np.zeros((n, 2))
-        self._fresh = np.zeros(n, dtype=int)  # tick of each agent's latest command
+        self._fresh = [0] * n  # tick of each agent's latest command
 
     @property
     def completion_step(self) -> int | None:
@@ -143,7 +144,8 @@ class Ticks:
         self.clock.start()
         while True:
             s = world.state
-            if self.stopper.check(s.tick, s.pos_m[active], s.target_m):
+            hunters = s.pos_m if self._everyone else s.pos_m[active]
+            if self.stopper.check(s.tick, hunters, s.target_m):
                 break
             self.clock.wait_for(s.tick)
             got = exchange(self, s, world.observe_all())
@@ -157,12 +159,28 @@ class Ticks:
         emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
                         s.obstacles_m, None, [], active), True)
 
+    def lose(self, agent: int, tick: int) -> dict[str, Any]:
+        """Mark ``agent`` lost (its process vanished); the event to record."""
+        self.active[agent] = False
+        self._everyone = False
+        return {"tick": tick, "event": "agent_lost", "agent": agent}
+
     def _resolve(self, s: WorldState, got: Exchanged) -> tuple[np.ndarray, list[Any]]:
         """Every AUV's acceleration of this tick: its command, or, without
         one, its last (lost: 'hold'; late: held) or a brake (lost: 'stop';
         late: once the vehicle watchdog ``fleet.command_timeout_s`` runs out)."""
-        sc, active, cmds = self.sc, self.active, got.commands
+        sc, cmds = self.sc, got.commands
         n = sc.fleet.count
+        if len(cmds) == n:  # everyone is in: in-process always, lockstep as a rule
+            self.late = []
+            self.events += got.events
+            rows = [cmds[i] for i in range(n)]
+            self.compute_s += sum(c.compute_s for c in rows)
+            self._fresh = [s.tick] * n
+            accel = np.array([c.accel_mps2 for c in rows], dtype=float).reshape(n, 2)
+            self._last_cmd = accel
+            return accel, [c.belief for c in rows]
+        active = self.active.tolist()
         self.late = [i for i in range(n) if active[i] and i not in cmds]
         got.events += [{"tick": s.tick, "event": "command_late", "agent": i}
                        for i in self.late]

@@ -91,9 +91,8 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             continue
         if tag == "alive":
             who = parse_alive(key)
-            if deleted and who and who[0] == "agent" and active[who[1]]:
-                active[who[1]] = False
-                events.append({"tick": tick, "event": "agent_lost", "agent": who[1]})
+            if deleted and who and who[0] == "agent" and 0 <= who[1] < n and active[who[1]]:
+                events.append(ticks.lose(who[1], tick))
             elif deleted and who and who[0] in ("channel", "recorder"):
                 # The fleet cannot go on without its medium or its record:
                 # stop every node now, not at a stall timeout.

@@ -26,9 +26,10 @@ def belief(pos, target, neighbours=(), obstacles=()) -> Belief:
 
 def bare(sc: Scenario, **hap) -> Scenario:
     """HAP-IAPF with unit gains, so the forces are the paper's equations."""
-    cfg = dataclasses.replace(sc.controller.hap_iapf, target_gain=1.0, target_force_max=1e9,
-                              neighbour_gain=1.0, neighbour_force_max=1e9, obstacle_gain=1.0,
-                              perturbation=0.0, target_feedforward=False, **hap)
+    unit = dict(target_gain=1.0, target_force_max=1e9, neighbour_gain=1.0,
+                neighbour_force_max=1e9, obstacle_gain=1.0, perturbation=0.0,
+                target_feedforward=False)
+    cfg = dataclasses.replace(sc.controller.hap_iapf, **{**unit, **hap})
     return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, hap_iapf=cfg))
 
 
@@ -51,8 +52,11 @@ def test_target_term_eq10_signs(static: Scenario) -> None:
 
 def test_neighbour_term_eq11_balance(static: Scenario) -> None:
     c = HapIapf(bare(static), np.random.default_rng(0))
-    d0 = 10 / (2 * math.sin(math.pi / 8))
-    assert d0 == pytest.approx(13.066, abs=1e-3)  # beyond L: in range it only repels
+    # The balance lies at L / (2 sin(pi/8)) = 13.07 m, beyond L = 10 m (open
+    # point 2): every neighbour in range repels, whatever its distance.
+    for d in (0.5, 2.0, 5.0, 7.65, 9.99):
+        fy = c.force(belief([0, 0], [10, 0], neighbours=[[0, d]]))[1]
+        assert fy < 0, d
     f = c.force(belief([0, 0], [10, 0], neighbours=[[0, 5]]))
     # (1/5 - 2 sin(pi/8)/10) / 5^2 * 5 = 0.02469 away from the neighbour, times h_0 = 1
     assert np.allclose(f, [0.0, -(1 / 5 - 2 * math.sin(math.pi / 8) / 10) / 5])
@@ -75,10 +79,12 @@ def test_neighbour_term_saturates(static: Scenario) -> None:
     chord = 2 * 10 * math.sin(math.pi / 8)
     on_ring = c.force(belief([0, 0], [10, 0], neighbours=[[0, chord]]))
     assert np.allclose(on_ring, [0.0, -61 * (1 / chord - cn) / chord])
-    assert 61 * (1 / chord - cn) / chord == pytest.approx(0.431, abs=1e-3)
+    assert math.hypot(*on_ring) == pytest.approx(0.431, abs=1e-3)
     near = c.force(belief([0, 0], [10, 0], neighbours=[[0, 2.0], [0, 2.0]]))
     assert np.allclose(near, [0.0, -1.0])
-    assert 2 * 61 * (1 / 2 - cn) / 2 == pytest.approx(25.8, abs=0.1)  # what it would be
+    uncapped = HapIapf(bare(static, neighbour_gain=61.0), np.random.default_rng(0))
+    asked = uncapped.force(belief([0, 0], [10, 0], neighbours=[[0, 2.0], [0, 2.0]]))
+    assert math.hypot(*asked) == pytest.approx(25.8, abs=0.1)  # what the cap holds back
 
 
 def test_obstacle_term_eq13_and_weights_eq16(static: Scenario) -> None:
@@ -88,7 +94,8 @@ def test_obstacle_term_eq13_and_weights_eq16(static: Scenario) -> None:
     k_a, k_b, k_c = c.weights(3 / 8)
     assert k_c == pytest.approx(mu(3 / 8))
     assert np.allclose(f, [0.0, -k_c * (1 / 3 - 1 / 8) / 3])
-    assert (1 / 3 - 1 / 8) / 3 == pytest.approx(0.0694, abs=1e-4)  # open point 4
+    # open point 4: unweighted, F_O at the 3 m safety distance is only 0.0694
+    assert math.hypot(*f) / k_c == pytest.approx(0.0694, abs=1e-4)
     # complement reading: full attraction far from obstacles, none at the centre
     assert c.weights(1.0) == pytest.approx((2.0, 1.0, 0.0))
     assert c.weights(0.0)[0] == pytest.approx(0.0)

@@ -151,14 +151,23 @@ def test_fleet_hunts_and_keeps_safe(path: Path) -> None:
     assert done >= 5  # the rate itself is test_acceptance's
 
 
-def test_metrics_have_the_documented_keys() -> None:
-    m = ah.run(load(STATIC)).metrics
-    for key in ("scenario", "controller", "seed", "steps", "completed", "completion_step",
-                "min_obstacle_distance_m", "path_length_m", "heading_deflections",
-                "compute_time_s", "formation"):
-        assert key in m
-    assert set(m["formation"]) == {"centroid_error_m", "radius_mean_m", "radius_std_m",
-                                   "max_gap_deg"}
+def test_metrics_agree_with_the_record() -> None:
+    ep = ah.run(load(STATIC))
+    m, rec = ep.metrics, ep.record
+    assert (m["scenario"], m["controller"], m["seed"]) == ("paper_static", "hap-iapf", 0)
+    assert m["steps"] == len(rec.ticks) - 1
+    assert m["completed"] == (m["completion_step"] is not None)
+    # the run stops settle_steps after completion
+    assert m["steps"] == m["completion_step"] + 10
+    pos = rec.positions
+    d = np.linalg.norm(pos[:, :, None, :] - rec.obstacles[:, None, :, :], axis=3)
+    assert m["min_obstacle_distance_m"] == pytest.approx(d.min())
+    assert 0 < m["path_length_m"] <= 3.0 * 21 + 1e-9  # V_max x 21 moves of steps 20-40
+    assert m["compute_time_s"] > 0
+    f = m["formation"]
+    r = np.linalg.norm(pos[-1] - rec.targets[-1], axis=1)
+    assert f["radius_mean_m"] == pytest.approx(r.mean()) and f["radius_std_m"] == pytest.approx(
+        r.std())
     no_obstacles = ah.run(load(STATIC, ["obstacles=[]"])).metrics
     assert no_obstacles["min_obstacle_distance_m"] is None
 

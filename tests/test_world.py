@@ -87,11 +87,11 @@ def test_sensing_is_limited_to_L(static: Scenario) -> None:
                     "target": {"start_m": [9.9, 0.0]},
                     "obstacles": [{"center_m": [0.0, 10.0]}, {"center_m": [0.0, -10.5]}]})
     w = World(sc, np.random.default_rng(0))
-    obs = w.observe(0)
+    obs = w.observe_all()[0]
     assert obs.target is not None and np.allclose(obs.target.pos_m, [9.9, 0.0])
     assert np.allclose(obs.obstacles_m, [[0.0, 10.0]])
     sc2 = dataclasses.replace(sc, target=dataclasses.replace(sc.target, start_m=[10.1, 0.0]))
-    assert World(sc2, np.random.default_rng(0)).observe(0).target is None
+    assert World(sc2, np.random.default_rng(0)).observe_all()[0].target is None
 
 
 def test_obstacles_move_uniformly(dynamic: Scenario) -> None:

@@ -144,10 +144,6 @@ class World:
     def n(self) -> int:
         return self.sc.fleet.count
 
-    def observe(self, i: int) -> Observation:
-        """AUV i's own sensing: navigation state, obstacles and target within L."""
-        return self.observe_all()[i]
-
     def observe_all(self) -> list[Observation]:
         """Every AUV's observation of this tick, in id order (one pass for all).
 

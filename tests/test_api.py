@@ -1,0 +1,184 @@
+"""The public Python API (auvhunt.api), as a script or a notebook uses it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import auvhunt as ah
+from auvhunt.engine import run_episode
+from auvhunt.scenarios.schema import frame_airtime_s
+from tests.conftest import ROOT, STATIC
+
+ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
+
+
+def test_load_takes_typed_overrides_and_replace_validates() -> None:
+    sc = ah.load(STATIC, {"fleet.count": 12, "target.start_m": (90, 100)})
+    assert sc.fleet.count == 12 and sc.target.start_m == [90.0, 100.0]
+    sc2 = sc.replace({"channel.loss_probability": 0.3})
+    assert sc2.channel.loss_probability == 0.3 and sc2.fleet.count == 12
+    assert sc.channel.loss_probability == 0.0  # a new scenario; the old one is unchanged
+    assert sc2 == ah.load(STATIC, ["fleet.count=12", "target.start_m=[90, 100]",
+                                   "channel.loss_probability=0.3"])
+    # a table merges key by key
+    merged = sc.replace({"fleet": {"controller": "apf"}})
+    assert merged.fleet.controller == "apf" and merged.fleet.count == 12
+
+
+def test_replace_starts_from_the_files_values_not_the_derived_ones() -> None:
+    """The TDMA slot of acoustic_static is derived from the frame's airtime:
+    a replaced frame size gets its own slot, not the old one."""
+    sc = ah.load(ACOUSTIC)
+    big = sc.replace({"channel.frame_bytes": 64})
+    assert big.channel.tdma_slot_s == pytest.approx(frame_airtime_s(big.channel) + 0.1)
+    assert big.channel.tdma_slot_s > sc.channel.tdma_slot_s
+
+
+@pytest.mark.parametrize("changes,key", [
+    ({"fleet.cuont": 3}, "fleet.cuont: unknown key (did you mean 'count'?)"),
+    ({"fleet.count": 0}, "fleet.count: must be at least 1, got 0"),
+    ({"channel.loss_probability": "high"}, "channel.loss_probability: expected a number"),
+    ({"fleet..count": 3}, "override 'fleet..count': expected a dotted key"),
+])
+def test_bad_overrides_raise_scenario_error_naming_the_key(changes: dict, key: str) -> None:
+    with pytest.raises(ah.ScenarioError) as err:
+        ah.load(STATIC).replace(changes)
+    assert isinstance(err.value, ValueError)
+    assert key in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.process
+def test_the_cli_prints_the_apis_message(tmp_path: Path) -> None:
+    with pytest.raises(ah.ScenarioError) as err:
+        ah.load(STATIC, {"fleet.cuont": 3})
+    r = subprocess.run([sys.executable, "-m", "auvhunt", "validate", str(STATIC), "--set",
+                        "fleet.cuont=3"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr == f"auvhunt: error: {err.value}\n"
+
+
+def test_run_is_the_engines_episode_and_writes_nothing(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    sc = ah.load(STATIC)
+    ep = ah.run(sc, seed=3)
+    assert ep.scenario.run.seed == 3 and ep.metrics["seed"] == 3
+    engine = run_episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=3)))
+    assert ep.record.ticks == engine.record.ticks
+    assert ep.metrics["completion_step"] == engine.completion_step is not None
+    assert ep.metrics["steps"] == len(ep.record.ticks) - 1
+    assert list(tmp_path.iterdir()) == []
+    paths = ep.save(tmp_path / "ep")
+    assert json.loads(paths[0].read_text())["completion_step"] == engine.completion_step
+    assert ah.run(sc, seed=3, controller="apf").metrics["controller"] == "apf"
+
+
+def test_monte_carlo_rows_and_summary() -> None:
+    sc = ah.load(STATIC, {"run.steps": 40})
+    mc = ah.monte_carlo(sc, runs=3, controllers=["hap-iapf", "apf"], jobs=1, progress=False)
+    assert [(r["controller"], r["seed"]) for r in mc.rows] == [
+        ("hap-iapf", 0), ("hap-iapf", 1), ("hap-iapf", 2), ("apf", 0), ("apf", 1), ("apf", 2)]
+    row = mc.rows[4]
+    m = mc.results["apf"][1]
+    assert row["channel.delivered"] == m["channel"]["delivered"] > 0
+    assert row["path_length_m"] == m["path_length_m"]
+    assert row["formation.max_gap_deg"] == m["formation"]["max_gap_deg"]
+    s = mc.summary["controllers"]["apf"]
+    assert s["runs"] == 3 and mc.summary["first_seed"] == 0 and mc.summary["jobs"] == 1
+    assert s["path_length_m"]["mean"] == pytest.approx(
+        sum(r["path_length_m"] for r in mc.rows[3:]) / 3)
+    assert "| apf | 3 |" in mc.markdown()
+
+
+@pytest.mark.parametrize("kwargs,msg", [
+    ({"runs": 0}, "runs: must be an integer of at least 1"),
+    ({"jobs": -1}, "jobs: must be an integer of at least 0"),
+    ({"controllers": ["hap-iapf", "hap-iapf"]}, "names one twice"),
+    ({"controllers": ["hap-iapf", ""]}, "unknown controller ''"),
+    ({"controllers": "apf"}, "expected a list of names"),
+])
+def test_bad_study_arguments_raise_argument_error(kwargs: dict, msg: str) -> None:
+    with pytest.raises(ah.ArgumentError, match=msg):
+        ah.monte_carlo(ah.load(STATIC), **{"runs": 2, "progress": False, **kwargs})
+
+
+def test_sweep_writes_nothing_unless_asked(tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    sc = ah.load(STATIC, {"run.steps": 30})
+    sw = ah.sweep(sc, vary={"channel.loss_probability": [0, 0.3]}, runs=2, jobs=1,
+                  progress=False)
+    assert list(tmp_path.iterdir()) == []
+    assert [p["values"] for p in sw.points] == [{"channel.loss_probability": 0},
+                                               {"channel.loss_probability": 0.3}]
+    assert [(r["channel.loss_probability"], r["seed"]) for r in sw.rows] == [
+        (0, 0), (0, 1), (0.3, 0), (0.3, 1)]
+    assert sw.rows[0]["channel.lost_impairment"] == 0 < sw.rows[2]["channel.lost_impairment"]
+    with pytest.raises(ah.ScenarioError, match="channel.loss_probability"):
+        ah.sweep(sc, vary={"channel.loss_probability": [0.1, 1.5]}, runs=2, jobs=1)
+    with pytest.raises(ah.ArgumentError, match="vary"):
+        ah.sweep(sc, vary={"channel.loss_probability": 0.3}, runs=2)
+    ah.sweep(sc, vary={"fleet.estimator": ["last"]}, runs=1, jobs=1, progress=False,
+             out=tmp_path / "sw")
+    assert sorted(p.name for p in (tmp_path / "sw").iterdir()) == [
+        "sweep.json", "sweep.jsonl", "sweep.md", "sweep.png"]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.process
+def test_launch_runs_the_fleet_and_leaves_no_process(tmp_path: Path) -> None:
+    sc = ah.load(STATIC, {"channel.loss_probability": 0.3})
+    fl = ah.launch(sc, seed=3, out=tmp_path / "fleet")
+    assert len(fl.nodes) == 11 and not any(_alive(pid) for pid in fl.nodes.values())
+    assert fl.record.ticks == ah.run(sc, seed=3).record.ticks
+    assert fl.metrics["runtime"] == "distributed" and fl.metrics["seed"] == 3
+    written = json.loads((tmp_path / "fleet" / "metrics.json").read_text())
+    assert written["completion_step"] == fl.metrics["completion_step"]
+    # the nodes loaded what the script built, every value written out
+    assert ah.load(tmp_path / "fleet" / "scenario.toml") == sc.replace({"run.seed": 3})
+
+
+@pytest.mark.process
+def test_a_failed_launch_raises_and_leaves_no_process(tmp_path: Path) -> None:
+    from auvhunt.fleet.launcher import launch
+
+    res = launch(ah.load(STATIC), tmp_path, start_timeout_s=2.0, skip=("channel",))
+    assert res["world_rc"] == 1 and "missing channel" in res["errors"]["world"]
+    assert not any(_alive(pid) for pid in res["nodes"].values())
+    with pytest.raises(ah.ArgumentError, match="run_id"):
+        ah.launch(ah.load(STATIC), out=tmp_path / "part", nodes="agents:0-3")
+
+
+@pytest.mark.process
+def test_the_example_script_runs(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "examples/api_tour.py", str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "record equal to the in-process one: True" in r.stdout
+    assert "loss 0: success" in r.stdout and "hap-iapf: success" in r.stdout
+
+
+@pytest.mark.process
+def test_importing_auvhunt_starts_nothing_and_leaves_matplotlib_alone() -> None:
+    code = ("import sys, matplotlib; before = matplotlib.rcParams._get('backend'); "
+            "import auvhunt, auvhunt.studies.plots; "
+            "print(sorted(m for m in ('zenoh', 'filterpy', 'matplotlib.pyplot') "
+            "if m in sys.modules), matplotlib.rcParams._get('backend') == before)")
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["[]", "True"]
