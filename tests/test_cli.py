@@ -182,6 +182,11 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("launch", str(STATIC), "--nodes", "agents:4-9", "--run-id", "x", "--connect",
          "tcp/127.0.0.1:7447"),
         ("launch", str(STATIC), "--nodes", "wrold", "--run-id", "x"),
+        ("montecarlo", str(STATIC), "--runs", "2", "--jobs", "-1"),
+        ("sweep", str(STATIC), "--vary", "fleet.estimator=last", "--jobs", "-1"),
+        ("reproduce", "--runs", "2", "--jobs", "-1"),
+        ("montecarlo", str(STATIC), "--runs", "2", "--controllers", "hap-iapf,"),
+        ("montecarlo", str(STATIC), "--runs", "2", "--controllers", "apf,apf"),
     ]
     # a sweep log whose second line was cut mid-write: named with its line
     (tmp_path / "cut.jsonl").write_text('{"values": {}, "summary": {"controllers": {}}}\n'
@@ -193,6 +198,10 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
         if args[0] == "plot" and args[1].endswith(".jsonl"):
             assert "cut.jsonl line 2: not a sweep point" in r.stderr
+        if "--jobs" in args:
+            assert "--jobs: must be at least 0" in r.stderr
+        if "hap-iapf," in args:
+            assert "an empty name" in r.stderr
 
 
 def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> None:
@@ -227,6 +236,21 @@ def test_help_everywhere() -> None:
                 "plot", "keys"):
         r = auvhunt(cmd, "--help", timeout=60)
         assert r.returncode == 0 and "usage" in r.stdout
+    # the defaults are shown
+    r = auvhunt("montecarlo", "--help", timeout=60)
+    flat = " ".join(r.stdout.split())
+    assert "(default: 100)" in flat and "(default: hap-iapf,apf,oapf)" in flat
+    assert "(default: 20.0)" in " ".join(auvhunt("launch", "--help").stdout.split())
+
+
+def test_output_cut_by_a_closed_pipe_is_no_error(tmp_path: Path) -> None:
+    """`auvhunt run ... | head -1`: the reader is gone before the summary is
+    printed (here at once, `| true`); no traceback, exit 0, files written."""
+    r = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m auvhunt run "
+                        f"{STATIC} --out {tmp_path / 'r'} | true"],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert (r.returncode, r.stderr) == (0, "")
+    assert (tmp_path / "r" / "metrics.json").exists()
 
 
 def test_launch_in_parts_names_what_is_missing() -> None:

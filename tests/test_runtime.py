@@ -184,3 +184,16 @@ def test_success_interval_is_wilsons() -> None:
         ci = binomtest(k, n).proportion_ci(method="wilson")
         assert wilson95(k, n) == [pytest.approx(ci.low), pytest.approx(ci.high)]
     assert wilson95(0, 0) is None
+
+
+def test_figures_label_auvs_by_their_ids() -> None:
+    """One numbering for everything a user sees: ids 0 .. n-1, as in metrics and logs."""
+    from matplotlib.figure import Figure
+
+    from auvhunt.studies.plots import draw_trajectories
+
+    rec = ah.run(load(STATIC, ["run.steps=5"])).record
+    ax = Figure().subplots()
+    draw_trajectories(ax, rec)
+    labels = [line.get_label() for line in ax.get_lines() if line.get_label().startswith("AUV")]
+    assert labels == [f"AUV {i}" for i in range(8)]
