@@ -173,8 +173,8 @@ def _zenoh_args(args: argparse.Namespace) -> list[str]:
 def _part(args: argparse.Namespace, sc: Scenario) -> list[tuple[str, int]] | None:
     """The nodes of ``launch --nodes`` (None: the whole fleet on this machine),
     with the options a fleet spread over machines needs, checked."""
-    from auvhunt.fleet.launcher import parse_nodes
     from auvhunt.fleet.bus import OptionError, check_endpoint
+    from auvhunt.fleet.launcher import parse_nodes
 
     if args.nodes is None and not args.listen and not args.connect:
         return None
@@ -312,8 +312,8 @@ def cmd_keys(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from auvhunt.studies.plots import detail_figure, trajectory_figure
     from auvhunt.engine.record import Record
+    from auvhunt.studies.plots import detail_figure, trajectory_figure
 
     path = Path(args.record)
     if not path.is_file():

@@ -12,9 +12,8 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-
-from auvhunt.studies.montecarlo import run_many
 from auvhunt.scenarios.schema import load
+from auvhunt.studies.montecarlo import run_many
 
 ROOT = Path(__file__).resolve().parents[1]
 S, D = ROOT / "scenarios" / "paper_static.toml", ROOT / "scenarios" / "paper_dynamic.toml"

@@ -18,19 +18,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from auvhunt.engine import Record, run_episode
 from auvhunt.fleet.launcher import launch
-from auvhunt.engine.record import Record
-from scenarios.runtime import run_episode
-from auvhunt.scenarios.schema import Scenario, load
+from auvhunt.scenarios import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"
 
 
-def launched(sc: Scenario, overrides: list[str]) -> Record | str:
+def launched(sc: Scenario) -> Record | str:
     """The record of one `auvhunt launch` of the fleet, or why it failed."""
     with tempfile.TemporaryDirectory() as d:
-        res = launch(sc, str(SCENARIO), overrides, Path(d), start_timeout_s=60.0)
+        res = launch(sc, Path(d), start_timeout_s=60.0)
         if res["world_rc"] != 0:
             return str(res["errors"])
         return Record.read(res["record"])
@@ -55,7 +54,7 @@ def main() -> None:
         ep = run_episode(sc)
         local_tps = (len(ep.record.ticks) - 1) / (time.perf_counter() - t0)
         wall0 = time.time()
-        rec = launched(sc, overrides)
+        rec = launched(sc)
         if isinstance(rec, str):
             print(f"| {n} | failed: {rec} |")
             continue
@@ -74,7 +73,7 @@ def realtime(steps: int, factors: list[float]) -> None:
         overrides = ["run.clock=realtime", f"run.realtime_factor={f:g}",
                      f"run.steps={steps}"]
         sc = load(SCENARIO, overrides)
-        rec = launched(sc, overrides)
+        rec = launched(sc)
         if isinstance(rec, str):
             print(f"| {f:g} | failed: {rec} |")
             continue

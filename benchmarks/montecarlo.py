@@ -15,9 +15,9 @@ import statistics
 import time
 from pathlib import Path
 
+from auvhunt.engine import run_episode
+from auvhunt.scenarios import Scenario, load
 from auvhunt.studies.montecarlo import run_timed
-from scenarios.runtime import run_episode
-from auvhunt.scenarios.schema import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from auvhunt.studies.montecarlo import run_many, summarise
 from auvhunt.scenarios.schema import load
+from auvhunt.studies.montecarlo import run_many, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"

@@ -25,9 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from auvhunt.studies.montecarlo import run_many, summarise
 from auvhunt.scenarios.schema import load
+from auvhunt.studies.montecarlo import run_many, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {"static": (ROOT / "scenarios" / "paper_static.toml", (54, 74)),

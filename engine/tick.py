@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-
 from auvhunt.agents.brain import Brain
 from auvhunt.engine.record import tick_entry
 from auvhunt.messages import Command, Observation, Packet

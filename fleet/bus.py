@@ -24,12 +24,10 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import msgpack
 import zenoh
-
 from auvhunt.messages import MessageError
 from auvhunt.scenarios.schema import Scenario
 

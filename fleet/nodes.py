@@ -6,9 +6,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from auvhunt.fleet.bus import ROLES, NodeError, NodeOptions
+from auvhunt.fleet.bus import NodeError, NodeOptions
 from auvhunt.scenarios.schema import Scenario
-
 
 
 def node_options(sc: Scenario, opts: NodeOptions) -> NodeOptions:

@@ -12,8 +12,8 @@ from auvhunt.messages.wire import (
     PacketBatch,
     TargetFix,
     inbox_wire,
-    make_packet,
     m_to_cm,
+    make_packet,
     s_to_ms,
 )
 

@@ -11,8 +11,8 @@ import dataclasses
 import difflib
 import math
 import tomllib
-from dataclasses import dataclass, field
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 

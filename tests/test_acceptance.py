@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from auvhunt.studies.montecarlo import run_many, summarise
 from auvhunt.scenarios.schema import CONTROLLERS, load
+from auvhunt.studies.montecarlo import run_many, summarise
+
 from tests.conftest import DYNAMIC, STATIC
 
 RUNS = 100
@@ -19,6 +19,7 @@ def _apart(a: dict, b: dict) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.process  # forked Monte Carlo workers
 @pytest.mark.parametrize("path,median_band,window_apart", [
     (STATIC, (54, 74), False), (DYNAMIC, (53, 73), True)])
 def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
@@ -49,6 +50,7 @@ def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
 
 
 @pytest.mark.slow
+@pytest.mark.process  # forked Monte Carlo workers
 def test_loss_robustness_issue_3() -> None:
     """Issue 3's item 4: success >= 0.9 at 30 % fixed loss with Kalman tracks
     (0.93 with the gains that reproduce Table 4; docs/robustness.md)."""

@@ -7,13 +7,19 @@ import math
 
 import numpy as np
 import pytest
-
-from auvhunt.messages import make_packet
 from auvhunt.channel import physics
 from auvhunt.channel.acoustic import AcousticChannel
-from auvhunt.channel.base import DELIVERED, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT, LOST_RANGE
+from auvhunt.channel.base import (
+    DELIVERED,
+    LOST_COLLISION,
+    LOST_HALF_DUPLEX,
+    LOST_IMPAIRMENT,
+    LOST_RANGE,
+)
 from auvhunt.channel.ideal import IdealChannel
+from auvhunt.messages import make_packet
 from auvhunt.scenarios.schema import ChannelConfig, ScenarioError, load
+
 from tests.conftest import STATIC
 
 
@@ -251,8 +257,8 @@ def test_pruning_changes_no_fate(monkeypatch) -> None:
     a collision-rich run (ALOHA, no range limit, so delays up to seconds) is
     the same."""
     import msgpack
-
     from auvhunt.channel.base import Channel
+
     import auvhunt as ah
     sc = load(STATIC.parent / "acoustic_static.toml",
               ["run.seed=2", "run.steps=60", "channel.mac=aloha", "channel.range_m=0",

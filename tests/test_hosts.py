@@ -23,11 +23,11 @@ from pathlib import Path
 
 import msgpack
 import pytest
-
-from auvhunt.fleet.bus import default_listen
 from auvhunt.engine.record import Record
-import auvhunt as ah
+from auvhunt.fleet.bus import default_listen
 from auvhunt.scenarios.schema import load
+
+import auvhunt as ah
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
 
 pytestmark = pytest.mark.process

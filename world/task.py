@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
 from auvhunt.scenarios.schema import TaskConfig
 
 
