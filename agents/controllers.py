@@ -48,7 +48,7 @@ def _central_sum(px: float, py: float, points: Sequence[Sequence[float]], reach:
 
     The one shape of eqs. (9), (11)-(13); returns the sum and the nearest
     distance in reach (inf if none). Plain floats: for a handful of
-    neighbours this is several times faster than numpy.
+    neighbours this is faster than numpy on tiny arrays.
     """
     fx = fy = 0.0
     nearest = math.inf

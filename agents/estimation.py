@@ -83,8 +83,8 @@ def estimator_class(name: str) -> type[LastValue]:
     """The estimator class of a ``fleet.estimator`` name."""
     if name == "kalman":
         # Imported only when a run asks for it: filterpy imports scipy.stats,
-        # 0.6 s at the start of every process (world, channel, each AUV of a
-        # launched fleet) that imports it.
+        # a slow start for every process (world, channel, each AUV of a
+        # launched fleet) that imports it (docs/benchmarks.md).
         from auvhunt.agents.kalman import Kalman
         return Kalman
     return {"last": LastValue, "dead-reckoning": DeadReckoning}[name]

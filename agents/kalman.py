@@ -19,14 +19,14 @@ from filterpy.kalman import KalmanFilter
 @functools.lru_cache(maxsize=4096)
 def _transition_and_noise(dt: float, var: float) -> tuple[np.ndarray, np.ndarray]:
     """F and Q of one axis over ``dt`` (read-only). Memoised: the steps repeat
-    (ticks, TDMA frames, across AUVs and runs), and building Q costs about
-    twice a filter update (33 us, timeit).
+    (ticks, TDMA frames, across AUVs and runs), and building Q costs more
+    than a filter update.
 
     Q is the continuous white-noise acceleration model (full rank). The
     piecewise-constant one (Q_discrete_white_noise) is rank one: over a long
     gap it forbids any manoeuvre but one constant acceleration, and the filter
-    then half-ignores a report of a turn (measured on a 6.4 s TDMA frame:
-    neighbour RMSE 5.3 m against 4.7 m for plain dead reckoning).
+    then half-ignores a report of a turn (on a 6.4 s TDMA frame it tracked
+    worse than plain dead reckoning; docs/robustness.md).
     """
     f = np.array([[1.0, dt], [0.0, 1.0]])
     q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=var)
@@ -40,8 +40,8 @@ _H.setflags(write=False)
 
 
 def _mat2(a: float, b: float, c: float, d: float) -> np.ndarray:
-    """A new array [[a, b], [c, d]]: filling an empty one costs half of
-    ``np.array`` on nested lists (timeit), and this runs twice per report."""
+    """A new array [[a, b], [c, d]]: filling an empty one is cheaper than
+    ``np.array`` on nested lists, and this runs twice per report."""
     m = np.empty((2, 2))
     m[0, 0] = a
     m[0, 1] = b
@@ -65,8 +65,7 @@ class Track:
     transition, process noise and measurement noise per axis, and a prior
     that is the same per axis), so one 2 x 2 covariance P serves both: this
     is exactly the 4-state filter [x, vx, y, vy] with its block-diagonal
-    covariance, at two thirds of the cost (16.6 against 24.3 us per predict
-    and update; ``test_track_equals_four_state_filter``).
+    covariance, at a lower cost (``test_track_equals_four_state_filter``).
     """
 
     def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
@@ -75,7 +74,7 @@ class Track:
         # A shallow copy of a fresh filter is one: filterpy's predict and
         # update assign new arrays, never write into old ones
         # (test_tracks_from_one_template_are_independent), and building a
-        # KalmanFilter costs 11 us against 3 us for the copy (timeit).
+        # KalmanFilter costs several copies.
         kf = copy.copy(template) if template is not None else KalmanFilter(dim_x=2, dim_z=2)
         kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
         kf.P = np.diag(p0_diag).astype(float)  # per axis: position, velocity

@@ -17,28 +17,46 @@ package loads only the schema and the record format: the rest (numerics,
 filterpy, Zenoh, matplotlib) comes when first used.
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-from auvhunt.api import (
-    ArgumentError,
-    Episode,
-    Fleet,
-    FleetError,
-    MonteCarlo,
-    Sweep,
-    launch,
-    load,
-    monte_carlo,
-    run,
-    sweep,
-)
+from typing import TYPE_CHECKING, Any
+
 from auvhunt.scenarios.schema import Scenario, ScenarioError
 
-try:
-    __version__ = version("auvhunt")
-except PackageNotFoundError:  # run from a tree that was never installed
-    __version__ = "unknown"
+if TYPE_CHECKING:
+    from auvhunt.api import (
+        ArgumentError,
+        Episode,
+        Fleet,
+        FleetError,
+        MonteCarlo,
+        Sweep,
+        launch,
+        load,
+        monte_carlo,
+        run,
+        sweep,
+    )
 
 __all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo", "Scenario",
            "ScenarioError", "Sweep", "__version__", "launch", "load", "monte_carlo", "run",
            "sweep"]
+_API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}
+
+
+def __getattr__(name: str) -> Any:
+    # The API and the version are looked up on first use: a node or a Monte
+    # Carlo worker that imports auvhunt.engine does not carry them in its heap
+    # (the cyclic collector walks every object it holds).
+    if name in _API:
+        from auvhunt import api
+
+        return getattr(api, name)
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("auvhunt")
+        except PackageNotFoundError:  # a tree that was never installed
+            return "unknown"
+    raise AttributeError(f"module 'auvhunt' has no attribute {name!r}")

@@ -7,6 +7,7 @@ with an exchange that steps the channel and every brain in this process.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,7 +16,7 @@ from auvhunt.agents.brain import Brain
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.channel import make_channel
 from auvhunt.engine.record import Record, record_header
-from auvhunt.engine.tick import Exchanged, Lockstep, Ticks, think
+from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
 from auvhunt.messages import Observation, Packet
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, ROLE_CHANNEL, ROLE_WORLD, stream
@@ -78,15 +79,17 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
         inboxes, fates = channel.deliver(s.t_s)
         commands = {}
         packets: list[Packet] = []
+        compute_s = 0.0
         for i, brain in enumerate(brains):
-            cmd, out = think(brain, observations[i], inboxes[i])
+            t0 = time.perf_counter()
+            commands[i], out = brain.step(observations[i], inboxes[i])
+            compute_s += time.perf_counter() - t0
             if shadow is not None:
                 shadow.step(i, observations[i], inboxes[i], s.pos_m, s.target_m)
-            commands[i] = cmd
             packets.extend(out)
         channel.transmit(s.t_s, packets, s.pos_m, ticks.active)
         sent, dropped = channel.take_sent()
-        return Exchanged(commands, [], fates, sent, dropped)
+        return Exchanged(commands, compute_s, [], fates, sent, dropped)
 
     def emit(entry: dict[str, Any], final: bool) -> None:
         rec.ticks.append(entry)

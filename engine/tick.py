@@ -20,9 +20,8 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from auvhunt.agents.brain import Brain
 from auvhunt.engine.record import tick_entry
-from auvhunt.messages import Command, Observation, Packet
+from auvhunt.messages import Command, Observation
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.world.task import is_complete
 from auvhunt.world.world import World, WorldState
@@ -88,11 +87,12 @@ def clock_of(sc: Scenario) -> Lockstep:
 @dataclass
 class Exchanged:
     """What one tick's exchange brought back: each agent's command of this
-    tick (missing: lost or late), events, and the channel's activity of the
-    tick when the runtime knows it (in-process; the recorder adds it in a
-    distributed run)."""
+    tick (missing: lost or late), the time its brains took (s), events, and
+    the channel's activity of the tick when the runtime knows it (in-process;
+    the recorder adds it in a distributed run)."""
 
     commands: dict[int, Command]
+    compute_s: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)
     fates: list[Any] = field(default_factory=list)
     sent: list[Any] = field(default_factory=list)
@@ -102,14 +102,6 @@ class Exchanged:
 class Exchange(Protocol):
     def __call__(self, ticks: Ticks, state: WorldState,
                  observations: list[Observation]) -> Exchanged: ...
-
-
-def think(brain: Brain, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
-    """One agent's part of a tick: the brain's step, timed (``compute_s``)."""
-    t0 = time.perf_counter()
-    cmd, out = brain.step(obs, inbox)
-    dt = time.perf_counter() - t0
-    return Command(cmd.agent, cmd.tick, cmd.accel_mps2, dt, cmd.belief), out
 
 
 class Ticks:
@@ -170,11 +162,11 @@ class Ticks:
         late: once the vehicle watchdog ``fleet.command_timeout_s`` runs out)."""
         sc, cmds = self.sc, got.commands
         n = sc.fleet.count
+        self.compute_s += got.compute_s
         if len(cmds) == n:  # everyone is in: in-process always, lockstep as a rule
             self.late = []
             self.events += got.events
             rows = [cmds[i] for i in range(n)]
-            self.compute_s += sum(c.compute_s for c in rows)
             self._fresh = [s.tick] * n
             accel = np.array([c.accel_mps2 for c in rows], dtype=float).reshape(n, 2)
             self._last_cmd = accel
@@ -191,7 +183,6 @@ class Ticks:
             cmd = cmds.get(i)
             if cmd is not None:
                 accel[i] = cmd.accel_mps2
-                self.compute_s += cmd.compute_s
                 beliefs.append(cmd.belief)
                 self._fresh[i] = s.tick
             else:

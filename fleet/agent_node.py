@@ -10,9 +10,8 @@ from __future__ import annotations
 import time
 
 from auvhunt.agents.brain import Brain
-from auvhunt.engine.tick import think
 from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus
-from auvhunt.messages import Inbox, MessageError, Observation, Outbox
+from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, stream
 
@@ -57,6 +56,9 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
                 continue
             for tick in sorted(set(observations) & set(inboxes)):
                 obs, box = observations.pop(tick), inboxes.pop(tick)
-                cmd, out = think(brain, obs, box.packets)
-                bus.put(k(f"cmd/{index}"), cmd.to_wire())
+                t0 = time.perf_counter()
+                cmd, out = brain.step(obs, box.packets)
+                dt = time.perf_counter() - t0  # travels with the command: compute_time_s
+                bus.put(k(f"cmd/{index}"), Command(index, tick, cmd.accel_mps2, dt,
+                                                   cmd.belief).to_wire())
                 bus.put(k(f"tx/{index}"), Outbox(index, tick, out).to_wire())

@@ -363,8 +363,8 @@ def decode_map(payload: bytes, required: tuple[str, ...]) -> dict[str, Any]:
 # TCP sockets a 10 s SO_LINGER, and a link whose host has vanished closes
 # with unsent data: the close holds its rx worker for those 10 s. Zenoh's
 # default of 2 rx workers (the launcher's 1) then drops the links of a lost
-# host one or two per 10 s, and the fleet waits (4 agents on a cut host: 40 s
-# instead of 10, tests/test_hosts.py). With 8, up to 8 links close at once;
+# host one or two per linger, and the fleet waits a linger per link
+# (tests/test_hosts.py cuts a host of 4 agents). With 8, up to 8 links close at once;
 # one worker each elsewhere, as in the launcher. Lockstep speed is the same
 # (docs/benchmarks.md). A user's ZENOH_RUNTIME wins.
 ZENOH_RUNTIME_NODE = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "

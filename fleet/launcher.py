@@ -179,7 +179,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
     # otherwise spend the time switching between their thread pools
-    # (measured: 168-182 -> 215 ticks/s for 8 AUVs). A user's setting wins.
+    # (docs/benchmarks.md). A user's setting wins.
     # A fleet across machines keeps the nodes' own default (auvhunt/fleet/bus.py:
     # more receive workers, so a vanished host costs one linger, not one each).
     if whole:

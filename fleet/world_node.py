@@ -112,7 +112,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             bus.dropped += 1
             continue
         got[idx] = cmd
-    return Exchanged(got, events)
+    return Exchanged(got, sum(c.compute_s for c in got.values()), events)
 
 
 def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:

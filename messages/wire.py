@@ -8,8 +8,8 @@ in-process runtime uses exactly the values a distributed run decodes.
 Messages are values: never change one after it is made. In-process, one
 packet object reaches every receiver and one target fix every AUV that sees
 the target. The per-tick ones (packet, fix, observation, command) are not
-``frozen`` all the same: building a frozen dataclass costs four times as much
-(about 1 us against 0.25 us), 8 % of an acoustic episode's instructions. The
+``frozen`` all the same: a frozen dataclass costs several times as much to
+build, and these are built every tick (docs/benchmarks.md). The
 distributed runtime decodes a copy per process, so its equivalence tests
 (tests/test_distributed.py) would show any change made to a shared one.
 """

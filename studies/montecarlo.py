@@ -55,9 +55,9 @@ def _worker_init(parent_pid: int) -> None:
     # Everything the worker inherited (the imported model, numpy, ...) is
     # moved out of the collector's sight, so a collection does not walk it
     # (nor touch, and so copy, the pages shared with the parent). An episode
-    # leaves 3 objects in reference cycles, yet the automatic collector, run
-    # by allocation counts, costs 1.1-1.3 % of an acoustic episode's instructions
-    # (callgrind): a worker collects once after each episode instead.
+    # leaves a few objects in reference cycles, yet the automatic collector,
+    # run by allocation counts, walks the whole heap again and again: a worker
+    # collects once after each episode instead.
     gc.freeze()
     gc.disable()
 
@@ -95,7 +95,8 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
         estimator_class(sc.fleet.estimator)  # imported here, not once per worker
         ctx = multiprocessing.get_context("fork")
         # Small chunks: the last one finishes alone, so its size is the idle
-        # tail of the other worker; a task's round trip costs well under 1 ms.
+        # tail of the other worker; a task's round trip costs far less than
+        # an episode.
         chunk = max(1, len(tasks) // (jobs * 32))
         with ctx.Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
             for m in pool.imap(_worker_task, tasks, chunksize=chunk):
@@ -111,8 +112,8 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
 def run_timed(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
               progress: bool = True) -> tuple[dict[str, list[dict[str, Any]]], float]:
     """``run_many`` and its wall time in seconds, for planning bigger studies.
-    The clock starts after the estimator's import (filterpy brings scipy:
-    0.6 s, once per process), as benchmarks/montecarlo.py counts."""
+    The clock starts after the estimator's import (filterpy brings scipy, a
+    slow import once per process), as benchmarks/montecarlo.py counts."""
     estimator_class(sc.fleet.estimator)
     t0 = time.perf_counter()
     results = run_many(sc, controllers, runs, jobs, progress)

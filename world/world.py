@@ -22,8 +22,8 @@ def integrate(pos: np.ndarray, vel: np.ndarray, accel: np.ndarray, dt_s: float,
     speed is clamped to [V_min, V_max] (a speed below V_min keeps its heading,
     or the previous heading if it is zero), and the position advances with the
     new velocity (semi-implicit Euler), so |dp| <= V_max dt always holds.
-    Plain floats per AUV: for a fleet of a few tens this is twice as fast as
-    numpy on (n, 2) arrays, and gives the same bits.
+    Plain floats per AUV: for a fleet of a few tens this is faster than numpy
+    on (n, 2) arrays, and gives the same bits.
     """
     a_max, v_min, v_max = fleet.max_accel_mps2, fleet.min_speed_mps, fleet.max_speed_mps
     dist = disturbance.tolist() if disturbance is not None else None
@@ -66,7 +66,7 @@ def target_velocity(cfg: TargetConfig, target_m: np.ndarray, cruise_mps: np.ndar
     0.64 V_T2, and a closed even ring leaves it nowhere to go ("its speed and
     movement direction will be affected due to the hunting influence",
     section 2.2). Obstacles within ``obstacle_range_m`` push it away as well
-    (our addition). Plain floats: ten times faster than numpy here.
+    (our addition). Plain floats: faster than numpy on two-element arrays.
     """
     tx, ty = target_m.tolist()
     px = py = 0.0  # the obstacles' push
