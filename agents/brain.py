@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from auvhunt.agents.controllers import Belief, make_controller
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.messages import Command, Observation, Packet, make_packet

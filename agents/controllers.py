@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from auvhunt.scenarios.schema import ApfConfig, HapIapfConfig, OapfConfig, Scenario
 
 _EPS = 1e-9

@@ -10,6 +10,7 @@ by its ``fleet.estimator`` name.
 from __future__ import annotations
 
 import numpy as np
+
 from auvhunt.messages import Observation, Packet, TargetFix
 from auvhunt.scenarios.schema import Scenario
 

@@ -9,11 +9,12 @@ import copy
 import functools
 
 import numpy as np
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import KalmanFilter
+
 from auvhunt.agents.estimation import LastValue, fix_of
 from auvhunt.messages import Observation, Packet, TargetFix
 from auvhunt.scenarios.schema import Scenario
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
 
 
 @functools.lru_cache(maxsize=4096)

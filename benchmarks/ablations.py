@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.montecarlo import run_many
 

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.montecarlo import run_many, summarise
 

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import numpy as np
+
     from auvhunt.channel.base import Channel
     from auvhunt.scenarios.schema import Scenario
 

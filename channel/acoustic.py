@@ -16,6 +16,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from auvhunt.channel import physics
 from auvhunt.channel.base import (
     DELIVERED,

@@ -9,6 +9,7 @@ records of the general path (test_ideal_fast_path_matches_general_path).
 from __future__ import annotations
 
 import numpy as np
+
 from auvhunt.channel.base import DELIVERED, LOST_RANGE, Channel, Fate, Transmission, TxRecord
 from auvhunt.messages import Packet
 

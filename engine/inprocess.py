@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from auvhunt.agents.brain import Brain
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.channel import make_channel

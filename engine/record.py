@@ -13,6 +13,7 @@ from typing import Any, BinaryIO
 
 import msgpack
 import numpy as np
+
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 FORMAT = "auvhunt-record/1"

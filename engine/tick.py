@@ -17,9 +17,10 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
+
 from auvhunt.engine.record import tick_entry
 from auvhunt.messages import Command, Observation
 from auvhunt.scenarios.schema import Scenario
@@ -99,9 +100,9 @@ class Exchanged:
     mac_dropped: list[Any] = field(default_factory=list)
 
 
-class Exchange(Protocol):
-    def __call__(self, ticks: Ticks, state: WorldState,
-                 observations: list[Observation]) -> Exchanged: ...
+# One tick's exchange with the agents: (the ticks, the state at t_k, each
+# agent's observation) -> what came back.
+Exchange = Callable[["Ticks", WorldState, list[Observation]], Exchanged]
 
 
 class Ticks:

@@ -28,6 +28,7 @@ from typing import Any
 
 import msgpack
 import zenoh
+
 from auvhunt.messages import MessageError
 from auvhunt.scenarios.schema import Scenario
 

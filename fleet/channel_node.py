@@ -18,6 +18,7 @@ from typing import Any
 
 import msgpack
 import numpy as np
+
 from auvhunt.channel import make_channel
 from auvhunt.fleet.bus import NodeOptions, decode_map, key_index, open_bus, parse_alive
 from auvhunt.messages import MessageError, Outbox, inbox_wire

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
+
 from auvhunt.engine.record import FORMAT, record_header, valid_channel_report, valid_world_entry
 from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
 from auvhunt.messages import MessageError

@@ -23,6 +23,7 @@ import queue
 import time
 
 import msgpack
+
 from auvhunt.engine.tick import Exchanged, Ticks, clock_of
 from auvhunt.fleet.bus import Bus, NodeError, NodeOptions, key_index, open_bus, parse_alive
 from auvhunt.messages import Command, MessageError, Observation

@@ -6,6 +6,7 @@ from itertools import chain
 from typing import Any
 
 import numpy as np
+
 from auvhunt.channel.base import OUTCOMES
 from auvhunt.engine import EngineRun, run_episode
 from auvhunt.engine.record import Record

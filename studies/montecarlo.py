@@ -16,11 +16,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
+
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.metrics import episode
 from auvhunt.studies.paper import TABLE4
-from tqdm import tqdm
 
 PR_SET_PDEATHSIG = 1  # prctl(2)
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile

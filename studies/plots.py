@@ -12,12 +12,13 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
-from auvhunt.engine.record import Record
-from auvhunt.studies.metrics import obstacle_distances
-from auvhunt.studies.montecarlo import value_text
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+
+from auvhunt.engine.record import Record
+from auvhunt.studies.metrics import obstacle_distances
+from auvhunt.studies.montecarlo import value_text
 
 _CMAP = matplotlib.colormaps["tab10"]
 

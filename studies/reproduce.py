@@ -27,7 +27,8 @@ def _table23(name: str, per_auv: dict[str, list[float]], window: list[int]) -> l
     n = len(next(iter(per_auv.values())))
     head = "| algorithm | " + " | ".join(f"AUV {i}" for i in range(n)) + " | average |"
     lines = [f"Path length of each AUV during steps {window[0]}-{window[1]} (m), seed "
-             f"{FIGURE_SEED}; paper rows in italics.", "", head,
+             f"{FIGURE_SEED}; paper rows in italics (columns in order: our AUVs by id from "
+             "0, the paper's numbered from 1).", "", head,
              "|---" * (n + 2) + "|"]
     for c, vals in per_auv.items():
         lines.append(f"| {c} | " + " | ".join(f"{v:.1f}" for v in vals)

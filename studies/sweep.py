@@ -17,9 +17,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.montecarlo import fmt, run_timed, summary, value_text
-from tqdm import tqdm
 
 
 def split_values(text: str) -> list[str]:

@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
 from auvhunt.scenarios.schema import Scenario, load
 
 ROOT = Path(__file__).resolve().parents[1]

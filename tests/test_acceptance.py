@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
 from auvhunt.scenarios.schema import CONTROLLERS, load
 from auvhunt.studies.montecarlo import run_many, summarise
-
 from tests.conftest import DYNAMIC, STATIC
 
 RUNS = 100

@@ -10,10 +10,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from auvhunt.engine import run_episode
-from auvhunt.scenarios.schema import frame_airtime_s
 
 import auvhunt as ah
+from auvhunt.engine import run_episode
+from auvhunt.scenarios.schema import frame_airtime_s
 from tests.conftest import ROOT, STATIC
 
 ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"

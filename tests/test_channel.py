@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from auvhunt.channel import physics
 from auvhunt.channel.acoustic import AcousticChannel
 from auvhunt.channel.base import (
@@ -19,7 +20,6 @@ from auvhunt.channel.base import (
 from auvhunt.channel.ideal import IdealChannel
 from auvhunt.messages import make_packet
 from auvhunt.scenarios.schema import ChannelConfig, ScenarioError, load
-
 from tests.conftest import STATIC
 
 
@@ -257,9 +257,9 @@ def test_pruning_changes_no_fate(monkeypatch) -> None:
     a collision-rich run (ALOHA, no range limit, so delays up to seconds) is
     the same."""
     import msgpack
-    from auvhunt.channel.base import Channel
 
     import auvhunt as ah
+    from auvhunt.channel.base import Channel
     sc = load(STATIC.parent / "acoustic_static.toml",
               ["run.seed=2", "run.steps=60", "channel.mac=aloha", "channel.range_m=0",
                "channel.aloha_probability=0.6", "channel.jitter_s=0.4"])

@@ -7,13 +7,13 @@ import math
 
 import numpy as np
 import pytest
-from auvhunt.agents.brain import govern, safe_closing_speed
-from auvhunt.agents.controllers import Apf, Belief, HapIapf, Oapf, mu
-from auvhunt.scenarios.schema import Scenario, load
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import auvhunt as ah
+from auvhunt.agents.brain import govern, safe_closing_speed
+from auvhunt.agents.controllers import Apf, Belief, HapIapf, Oapf, mu
+from auvhunt.scenarios.schema import Scenario, load
 from tests.conftest import STATIC
 
 

@@ -18,12 +18,12 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import pytest
-from auvhunt.engine.record import Record
-from auvhunt.scenarios.schema import load
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import auvhunt as ah
+from auvhunt.engine.record import Record
+from auvhunt.scenarios.schema import load
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
 
 ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"

@@ -7,13 +7,13 @@ import sys
 
 import numpy as np
 import pytest
+
 from auvhunt.agents.estimation import LastValue, estimator_class
 from auvhunt.agents.kalman import Kalman
 from auvhunt.engine import run_episode
 from auvhunt.messages import Observation, make_packet
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.metrics import run_metrics
-
 from tests.conftest import ROOT, STATIC
 
 
@@ -101,9 +101,10 @@ def test_kalman_beats_last_on_the_same_packets() -> None:
 def test_track_equals_four_state_filter() -> None:
     """The (2, 2)-state track with one shared covariance is exactly the usual
     4-state [x, vx, y, vy] filter, on irregular report times."""
-    from auvhunt.agents.kalman import Track
     from filterpy.common import Q_continuous_white_noise
     from filterpy.kalman import KalmanFilter
+
+    from auvhunt.agents.kalman import Track
 
     rng = np.random.default_rng(7)
     r_diag, var = (0.04, 0.01), 0.3 ** 2
@@ -130,8 +131,9 @@ def test_track_equals_four_state_filter() -> None:
 
 
 def test_tracks_from_one_template_are_independent() -> None:
-    from auvhunt.agents.kalman import Track
     from filterpy.kalman import KalmanFilter
+
+    from auvhunt.agents.kalman import Track
 
     template = KalmanFilter(dim_x=2, dim_z=2)
     a = Track((0.0, 0.0), (1.0, 0.0), (1e-4, 1e-4), 0.0, 0.3, template=template)

@@ -23,11 +23,11 @@ from pathlib import Path
 
 import msgpack
 import pytest
+
+import auvhunt as ah
 from auvhunt.engine.record import Record
 from auvhunt.fleet.bus import default_listen
 from auvhunt.scenarios.schema import load
-
-import auvhunt as ah
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
 
 pytestmark = pytest.mark.process
@@ -282,7 +282,7 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     lost together when their Zenoh lease (10 s) runs out, the rest of the
     fleet goes on to the end, and the record says who was lost and when.
     With the launcher's one rx worker per node instead of the node default
-    (scenarios/node.py, ZENOH_RUNTIME_NODE), the four links close one by one,
+    (fleet/bus.py, ZENOH_RUNTIME_NODE), the four links close one by one,
     10 s each, and the healthy agents give up waiting (60 s stall)."""
     seed = 0
     with Fleet(lan, tmp_path, seed, LONG_RUN) as fleet:

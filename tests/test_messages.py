@@ -5,9 +5,10 @@ from __future__ import annotations
 import msgpack
 import numpy as np
 import pytest
-from auvhunt.messages import Command, MessageError, Observation, Packet, TargetFix, make_packet
 from hypothesis import given
 from hypothesis import strategies as st
+
+from auvhunt.messages import Command, MessageError, Observation, Packet, TargetFix, make_packet
 
 i16 = st.integers(-30000, 30000)
 

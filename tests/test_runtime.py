@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import auvhunt as ah
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.metrics import path_lengths
 from auvhunt.studies.montecarlo import run_many
-
-import auvhunt as ah
 from tests.conftest import DYNAMIC, ROOT, STATIC
 
 
@@ -175,8 +175,9 @@ def test_metrics_agree_with_the_record() -> None:
 def test_success_interval_is_wilsons() -> None:
     """The success rate's 95 % interval is the Wilson score interval: for
     0 of 10 the textbook upper bound 0.2775; for others scipy's Wilson."""
-    from auvhunt.studies.montecarlo import wilson95
     from scipy.stats import binomtest
+
+    from auvhunt.studies.montecarlo import wilson95
 
     assert wilson95(0, 10) == [0.0, pytest.approx(0.27753, abs=1e-5)]
     for k, n in ((86, 100), (21, 100), (100, 100), (1, 2), (7, 40)):
@@ -187,8 +188,9 @@ def test_success_interval_is_wilsons() -> None:
 
 def test_figures_label_auvs_by_their_ids() -> None:
     """One numbering for everything a user sees: ids 0 .. n-1, as in metrics and logs."""
-    from auvhunt.studies.plots import draw_trajectories
     from matplotlib.figure import Figure
+
+    from auvhunt.studies.plots import draw_trajectories
 
     rec = ah.run(load(STATIC, ["run.steps=5"])).record
     ax = Figure().subplots()

@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from auvhunt.scenarios.schema import ScenarioError, describe, from_dict, load, to_dict
 
+from auvhunt.scenarios.schema import ScenarioError, describe, from_dict, load, to_dict
 from tests.conftest import DYNAMIC, ROOT, STATIC, write
 
 

@@ -6,11 +6,12 @@ import dataclasses
 import math
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from auvhunt.scenarios.schema import Scenario, from_dict
 from auvhunt.world.task import formation, is_complete, max_angular_gap_deg
 from auvhunt.world.world import World, integrate, target_velocity
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 
@@ -40,7 +41,6 @@ def test_integrate_hand_values(static: Scenario) -> None:
 def test_kinematic_limits_hold_for_any_command(speed: float, heading: float, ax: float,
                                                 ay: float, dt: float) -> None:
     from auvhunt.scenarios.schema import load
-
     from tests.conftest import STATIC
     fleet = load(STATIC).fleet
     vel = speed * np.array([[np.cos(heading), np.sin(heading)]])

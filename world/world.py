@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from auvhunt.messages import Observation, TargetFix
 from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.schema import FleetConfig, Scenario, TargetConfig
