@@ -67,15 +67,10 @@ def _load(args: argparse.Namespace) -> Scenario:
 
 
 def _controllers(text: str) -> list[str]:
+    """``--controllers a,b``: the names (the API checks them)."""
     names = [c.strip() for c in text.split(",")]
     if any(not c for c in names):
         raise BadInput(f"--controllers {text!r}: an empty name (a stray comma?)")
-    for c in names:
-        if c not in CONTROLLERS:
-            raise BadInput(f"--controllers: unknown controller {c!r} "
-                           f"(choose from {', '.join(CONTROLLERS)})")
-    if len(set(names)) < len(names):
-        raise BadInput(f"--controllers {text!r}: a controller named twice")
     return names
 
 
