@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -55,18 +55,6 @@ def _with(sc: Scenario, seed: int | None, controller: str | None) -> Scenario:
 
 def _write_json(path: Path, obj: Any) -> None:
     path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
-
-
-def flat(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested metrics as one level of dotted keys (``channel.delivered``)."""
-    out: dict[str, Any] = {}
-    for key, value in metrics.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping) and value:
-            out.update(flat(value, f"{name}."))
-        else:
-            out[name] = value
-    return out
 
 
 # -- one episode -----------------------------------------------------------------
@@ -106,10 +94,10 @@ def run(sc: Scenario, seed: int | None = None, controller: str | None = None) ->
 
 
 # -- Monte Carlo and sweeps ---------------------------------------------------------
-def _controllers(sc: Scenario, controllers: Sequence[str] | None) -> list[str]:
-    names = [sc.fleet.controller] if controllers is None else list(controllers)
+def _controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
     if isinstance(controllers, str):
         raise ArgumentError(f"controllers {controllers!r}: expected a list of names")
+    names = list(controllers)
     if not names:
         raise ArgumentError("controllers: empty list")
     for c in names:
@@ -129,25 +117,70 @@ def _counts(runs: int, jobs: int) -> None:
                             f"got {jobs!r}")
 
 
-def _rows(results: Mapping[str, list[dict[str, Any]]],
-          values: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
-    return [{**(values or {}), "controller": c, "seed": m["seed"], **flat(m)}
-            for c, ms in results.items() for m in ms]
+def _seeds(sc: Scenario, runs: int, seeds: Sequence[int] | None) -> list[int]:
+    if seeds is None:
+        return list(range(sc.run.seed, sc.run.seed + runs))
+    seeds = list(seeds)
+    if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in seeds):
+        raise ArgumentError(f"seeds: expected integers of at least 0, got {seeds!r}")
+    if len(set(seeds)) < len(seeds):
+        raise ArgumentError("seeds: a seed is given twice")
+    return seeds
+
+
+def _study(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int,
+           controllers: Sequence[str] | None, jobs: int, seeds: Sequence[int] | None,
+           fixed: Mapping[str, Any] | None) -> Any:
+    from auvhunt.studies.study import StudyError, make_study
+
+    _counts(runs, jobs)
+    names = None if controllers is None else _controllers(sc, controllers)
+    if seeds is not None and "run.seed" in (fixed or {}):
+        raise ArgumentError("--set run.seed: the study's seeds are given, so this value "
+                            "would be ignored")
+    try:
+        return make_study(sc, vary, names, _seeds(sc, runs, seeds), fixed)
+    except StudyError as exc:
+        raise ArgumentError(str(exc)) from None
+
+
+def _run(study: Any, jobs: int, progress: bool, out: str | Path | None, resume: bool,
+         force: bool, command: str | None) -> tuple[list[dict[str, Any]], float, int]:
+    """The study's rows, the wall time of this call (after the imports that
+    a run needs, as benchmarks/montecarlo.py counts) and the runs it made."""
+    import time
+
+    from auvhunt.agents.estimation import estimator_class
+    from auvhunt.studies.montecarlo import worker_count
+    from auvhunt.studies.study import StudyError, run_study
+
+    for name in sorted({p.fleet.estimator for _, p in study.points}):
+        estimator_class(name)
+    made = [0]
+
+    def count(_row: dict[str, Any]) -> None:
+        made[0] += 1
+
+    t0 = time.perf_counter()
+    try:
+        rows = run_study(study, worker_count(jobs), progress, Path(out) if out else None,
+                         resume, force, command, on_row=count)
+    except StudyError as exc:
+        raise ArgumentError(str(exc)) from None
+    return rows, time.perf_counter() - t0, made[0]
 
 
 @dataclass
 class MonteCarlo:
-    """Many seeds per controller: ``results`` (controller -> the metrics of
-    each run, in seed order), ``summary`` (what summary.json holds) and
-    ``rows`` (one flat dict per run)."""
+    """Many seeds per controller: ``rows`` (one flat dict per run, as
+    runs.csv holds them), ``results`` (controller -> the nested metrics of
+    each run, in seed order) and ``summary`` (what summary.json holds)."""
 
     scenario: Scenario
+    rows: list[dict[str, Any]]
     results: dict[str, list[dict[str, Any]]]
     summary: dict[str, Any]
-
-    @property
-    def rows(self) -> list[dict[str, Any]]:
-        return _rows(self.results)
+    made: int = 0  # runs this call ran (the rest were in the table already)
 
     def markdown(self) -> str:
         """The summary as a table shaped like the paper's Table 4."""
@@ -165,60 +198,73 @@ class MonteCarlo:
 
 
 def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None = None,
-                jobs: int = 0, progress: bool = True) -> MonteCarlo:
-    """``runs`` in-process episodes per controller, seeds ``run.seed`` to
-    ``run.seed + runs - 1``, on ``jobs`` processes (0: one per core).
-    ``controllers`` defaults to the scenario's own."""
-    from auvhunt.studies.montecarlo import run_timed, summary, worker_count
+                jobs: int = 0, progress: bool = True, seeds: Sequence[int] | None = None,
+                out: str | Path | None = None, resume: bool = False, force: bool = False,
+                fixed: Mapping[str, Any] | None = None,
+                command: str | None = None) -> MonteCarlo:
+    """In-process episodes of every controller on the same seeds: ``seeds``,
+    or ``run.seed`` to ``run.seed + runs - 1``; on ``jobs`` processes (0: one
+    per core). ``controllers`` defaults to the scenario's own.
 
-    names = _controllers(sc, controllers)
-    _counts(runs, jobs)
-    jobs = worker_count(jobs)
-    results, wall = run_timed(sc, names, runs, jobs, progress)
-    return MonteCarlo(sc, results, {**summary(sc, results), "wall_time_s": wall, "jobs": jobs})
+    With ``out`` every run is appended to ``out/runs.csv`` as it finishes and
+    ``study.json``, ``summary.json`` and ``summary.md`` are written; a folder
+    that holds a study is refused unless ``resume`` (run only what is missing)
+    or ``force`` (start again). ``fixed`` names the overrides behind ``sc``
+    (they go into study.json, and one the study would ignore is an error)."""
+    from auvhunt.studies.montecarlo import summary, worker_count
+    from auvhunt.studies.study import grouped
+
+    study = _study(sc, {}, runs, controllers, jobs, seeds, fixed)
+    rows, wall, made = _run(study, jobs, progress, out, resume, force, command)
+    ((_, point, results),) = grouped(study, rows, keys=[])
+    mc = MonteCarlo(sc, rows, results, {**summary(point, results), "wall_time_s": wall,
+                                        "jobs": worker_count(jobs)}, made)
+    if out is not None:
+        mc.save(out)
+    return mc
 
 
 @dataclass
 class Sweep:
     """A Monte Carlo at every point of a grid: ``points`` (per point its
-    ``values``, ``wall_time_s`` and ``summary``) and ``rows`` (one flat dict
-    per run, with the point's values)."""
+    ``values`` and ``summary``) and ``rows`` (one flat dict per run, with the
+    point's values, as runs.csv holds them)."""
 
     scenario: Scenario
     keys: list[str]
     points: list[dict[str, Any]]
-    results: list[dict[str, list[dict[str, Any]]]] = field(repr=False)
-
-    @property
-    def rows(self) -> list[dict[str, Any]]:
-        return [row for p, res in zip(self.points, self.results, strict=True)
-                for row in _rows(res, p["values"])]
+    rows: list[dict[str, Any]]
+    made: int = 0  # runs this call ran (the rest were in the table already)
 
 
 def sweep(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int = 100,
           controllers: Sequence[str] | None = None, jobs: int = 0, progress: bool = True,
-          out: str | Path | None = None) -> Sweep:
+          out: str | Path | None = None, seeds: Sequence[int] | None = None,
+          resume: bool = False, force: bool = False, fixed: Mapping[str, Any] | None = None,
+          command: str | None = None) -> Sweep:
     """A Monte Carlo at every combination of the ``vary`` values (dotted keys,
-    typed values; the first key varies slowest), the same seeds at every
-    point. Every point is validated before the first runs. Writes nothing
-    unless ``out`` is given (then sweep.jsonl as points finish, and
-    sweep.json, sweep.md and sweep.png)."""
-    from auvhunt.studies.sweep import run_sweep
+    typed values, the first key slowest; ``fleet.controller`` is a key like
+    any other, ``controllers`` a shorthand for it), the same seeds at every
+    point. Every point is validated before the first run. Writes nothing
+    unless ``out`` is given (then runs.csv as runs finish, study.json,
+    sweep.json, sweep.md and sweep.png; ``resume`` and ``force`` as for
+    ``monte_carlo``)."""
+    from auvhunt.studies.study import point_keys
+    from auvhunt.studies.sweep import points_of, write_outputs
 
-    names = _controllers(sc, controllers)
-    _counts(runs, jobs)
     if not isinstance(vary, Mapping) or not vary:
         raise ArgumentError("vary: give at least one key and its values, e.g. "
                             "{'channel.loss_probability': [0, 0.3]}")
-    axes = []
     for key, values in vary.items():
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
             raise ArgumentError(f"vary: {key}: expected a non-empty list of values, "
                                 f"got {values!r}")
-        axes.append((key, list(values)))
-    rows = run_sweep(sc, axes, names, runs, jobs, progress, Path(out) if out else None)
-    return Sweep(sc, [k for k, _ in axes], [{k: v for k, v in r.items() if k != "results"}
-                                            for r in rows], [r["results"] for r in rows])
+    study = _study(sc, vary, runs, controllers, jobs, seeds, fixed)
+    rows, _, made = _run(study, jobs, progress, out, resume, force, command)
+    points = points_of(study, rows)
+    if out is not None:
+        write_outputs(study, points, Path(out))
+    return Sweep(sc, point_keys(study), points, rows, made)
 
 
 # -- the distributed fleet -----------------------------------------------------------

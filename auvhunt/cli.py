@@ -13,7 +13,14 @@ from typing import Any, NoReturn
 
 from auvhunt import api
 from auvhunt.api import ArgumentError, FleetError
-from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, load, parse_override
+from auvhunt.scenarios.schema import (
+    CONTROLLERS,
+    Scenario,
+    ScenarioError,
+    digest,
+    load,
+    parse_override,
+)
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -26,7 +33,8 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
     """Shows each option's default, where it has one worth showing."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
-        if action.default in (None, [], True, False) or action.help is None:
+        if (action.default is None or isinstance(action.default, bool)
+                or action.default == [] or action.help is None):
             return action.help
         return super()._get_help_string(action)
 
@@ -52,14 +60,45 @@ def _progress_arg(p: argparse.ArgumentParser) -> None:
                    help="no progress bar")
 
 
-def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str, out: str) -> None:
+def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str | None, out: str,
+                      default_controllers: str) -> None:
     p.add_argument("--runs", type=int, default=100, help="seeds per controller (and point): "
                    "run.seed to run.seed + runs - 1")
+    p.add_argument("--seeds", help="the seeds instead, e.g. 100-199 or 1,5,9 (what a seed "
+                   "changes: docs/studies.md)")
     p.add_argument("--controllers", default=controllers,
-                   help="comma-separated controllers, each run on the same seeds")
+                   help="comma-separated controllers, each run on the same seeds (the "
+                   f"fleet.controller axis); default: {default_controllers}")
     p.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
     p.add_argument("--out", help=f"output folder (default {out})")
+    p.add_argument("--resume", action="store_true", help="complete the study in --out: "
+                   "run only what its runs.csv lacks")
+    p.add_argument("--force", action="store_true", help="start the study in --out again, "
+                   "deleting its runs")
     _progress_arg(p)
+
+
+def _study_args(args: argparse.Namespace) -> dict[str, Any]:
+    """What montecarlo and sweep share: seeds, the fixed overrides, the folder."""
+    from auvhunt.studies.study import StudyError, parse_seeds
+
+    if args.resume and args.force:
+        raise BadInput("--resume and --force: give one")
+    runs = _positive("--runs", args.runs)
+    try:
+        seeds = parse_seeds(args.seeds) if args.seeds else None
+    except StudyError as exc:
+        raise BadInput(str(exc)) from None
+    fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
+    return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
+            "resume": args.resume, "force": args.force, "progress": args.progress,
+            "command": " ".join(["auvhunt", *sys.argv[1:]])}
+
+
+def _ran(made: int, total: int, wall_s: float | None = None) -> str:
+    took = f" in {wall_s:.2f} s" if wall_s is not None else ""
+    return (f"ran {made} run(s){took}" + (f"; {total - made} were in the table already"
+                                          if total > made else ""))
 
 
 def _load(args: argparse.Namespace) -> Scenario:
@@ -199,13 +238,13 @@ def _part(args: argparse.Namespace, sc: Scenario) -> list[tuple[str, int]] | Non
 
 
 def cmd_node(args: argparse.Namespace) -> int:
-    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options, scenario_digest
+    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options
     from auvhunt.fleet.nodes import run_node
 
     extra = [f"run.seed={args.seed}"] if args.seed is not None else []
     sc = load(args.scenario, [*args.overrides, *extra])
     opts = NodeOptions(args.run_id, args.connect, args.listen, args.zenoh_config, args.cfg,
-                       args.start_timeout, scenario_digest=scenario_digest(sc))
+                       args.start_timeout, scenario_digest=digest(sc))
     try:
         check_options(opts)
     except OptionError as exc:
@@ -218,19 +257,36 @@ def cmd_node(args: argparse.Namespace) -> int:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    controllers = _controllers(args.controllers)
-    runs = _positive("--runs", args.runs)
-    jobs = _jobs(args.jobs)
+    kw = _study_args(args)
+    if args.controllers:
+        controllers: list[str] | None = _controllers(args.controllers)
+    elif "fleet.controller" in kw["fixed"]:
+        controllers = None  # --set fleet.controller=X: that one
+    else:
+        controllers = list(CONTROLLERS)
     sc = _load(args)
-    _lockstep_note(sc)
+    if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
+        _lockstep_note(sc)
     out = Path(args.out or f"out/{sc.run.name}/montecarlo")
-    mc = api.monte_carlo(sc, runs, controllers, jobs, args.progress)
-    paths = mc.save(out)
+    try:
+        mc = api.monte_carlo(sc, controllers=controllers, out=out, **kw)
+    except KeyboardInterrupt:
+        return _interrupted(out)
     print(mc.markdown())
-    print(f"{runs} runs x {len(controllers)} controller(s) in {mc.summary['wall_time_s']:.2f} s "
-          f"on {mc.summary['jobs']} process(es)")
-    print(f"wrote {', '.join(map(str, paths))}")
+    print(f"{_ran(mc.made, len(mc.rows), mc.summary['wall_time_s'])} on "
+          f"{mc.summary['jobs']} process(es)")
+    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/summary.json, {out}/summary.md")
     return EXIT_OK
+
+
+def _interrupted(out: Path) -> int:
+    from auvhunt.studies.study import TABLE
+
+    table = out / TABLE
+    n = max(0, len(table.read_text(encoding="utf-8").splitlines()) - 1) if table.exists() else 0
+    print(f"auvhunt: interrupted; {n} finished run(s) in {table}; the same command with "
+          "--resume completes the study", file=sys.stderr)
+    return 130
 
 
 def _axes(specs: list[str]) -> dict[str, list[Any]]:
@@ -254,21 +310,20 @@ def _axes(specs: list[str]) -> dict[str, list[Any]]:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     axes = _axes(args.vary)
-    controllers = _controllers(args.controllers)
-    runs = _positive("--runs", args.runs)
-    jobs = _jobs(args.jobs)
+    controllers = _controllers(args.controllers) if args.controllers else None
+    kw = _study_args(args)
     sc = _load(args)  # the base scenario; every point is checked before any runs
-    _lockstep_note(sc)
+    if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
+        _lockstep_note(sc)
     out = Path(args.out or f"out/{sc.run.name}/sweep")
     try:
-        sw = api.sweep(sc, axes, runs, controllers, jobs, args.progress, out)
+        sw = api.sweep(sc, axes, controllers=controllers, out=out, **kw)
     except KeyboardInterrupt:
-        print(f"auvhunt: interrupted; the finished points are in {out}/sweep.jsonl",
-              file=sys.stderr)
-        return 130
+        return _interrupted(out)
     print((out / "sweep.md").read_text(encoding="utf-8"))
-    print(f"wrote {out}/sweep.jsonl, {out}/sweep.json, {out}/sweep.md, {out}/sweep.png "
-          f"({len(sw.points)} points)")
+    print(_ran(sw.made, len(sw.rows)))
+    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/sweep.json, {out}/sweep.md, "
+          f"{out}/sweep.png ({len(sw.points)} points)")
     return EXIT_OK
 
 
@@ -311,20 +366,22 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from auvhunt.studies.plots import detail_figure, trajectory_figure
 
     path = Path(args.record)
-    if not path.is_file():
-        raise BadInput(f"{path}: file not found")
-    if path.suffix == ".jsonl":  # a sweep's log: its finished points
-        from auvhunt.studies.sweep import draw, read_log
+    if path.is_dir():  # a study's folder: its figure, from its table
+        from auvhunt.studies.study import StudyError
+        from auvhunt.studies.sweep import draw, folder_points
 
         try:
-            rows = read_log(path)
-        except ValueError as exc:
+            points, done, total = folder_points(path)
+        except StudyError as exc:
             raise BadInput(str(exc)) from None
-        out = Path(args.out) if args.out else path.parent
+        out = Path(args.out) if args.out else path
         out.mkdir(parents=True, exist_ok=True)
-        draw(rows, out / "sweep.png")
-        print(f"wrote {out}/sweep.png ({len(rows)} points)")
+        partial = f" (partial: {done} of {total} runs)" if done < total else ""
+        draw(points, out / "sweep.png", partial)
+        print(f"wrote {out}/sweep.png ({len(points)} points{partial})")
         return EXIT_OK
+    if not path.is_file():
+        raise BadInput(f"{path}: file not found")
     try:
         rec = Record.read(path)
     except ValueError as exc:
@@ -398,7 +455,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
     _scenario_args(m)
-    _monte_carlo_args(m, "hap-iapf,apf,oapf", "out/NAME/montecarlo")
+    _monte_carlo_args(m, None, "out/NAME/montecarlo",
+                      "hap-iapf,apf,oapf, or the one of --set fleet.controller")
     m.set_defaults(func=cmd_montecarlo)
 
     sw = sub.add_parser("sweep", help="a Monte Carlo at every point of a grid of "
@@ -407,7 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
                     help="an axis of the grid (repeatable; the grid is every "
                     "combination), e.g. --vary channel.loss_probability=0,0.1,0.3")
-    _monte_carlo_args(sw, "hap-iapf", "out/NAME/sweep")
+    _monte_carlo_args(sw, None, "out/NAME/sweep", "the scenario's own")
     sw.set_defaults(func=cmd_sweep)
 
     rp = sub.add_parser("reproduce", help="the paper's figures and tables")
@@ -427,8 +485,8 @@ def build_parser() -> argparse.ArgumentParser:
     k.set_defaults(func=cmd_keys)
 
     pl = sub.add_parser("plot", help="draw the figures of a run record, or of a sweep")
-    pl.add_argument("record", help="record.msgpack of a run, or sweep.jsonl of a sweep "
-                    "(its finished points)")
+    pl.add_argument("record", help="record.msgpack of a run, or the folder of a study "
+                    "(montecarlo or sweep; an unfinished one too)")
     pl.add_argument("--out", help="output folder (default: beside the record)")
     pl.set_defaults(func=cmd_plot)
     return p

@@ -13,7 +13,6 @@ node with an error (it is failure detection, never a decision).
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import ipaddress
 import json
 import math
@@ -30,7 +29,6 @@ import msgpack
 import zenoh
 
 from auvhunt.messages import MessageError
-from auvhunt.scenarios.schema import Scenario
 
 ROLES = ("world", "channel", "recorder", "agent")
 STALL_TIMEOUT_S = 60.0
@@ -55,14 +53,6 @@ class NodeOptions:
     start_timeout_s: float = 20.0
     stall_timeout_s: float = STALL_TIMEOUT_S
     scenario_digest: str = ""  # of the scenario this node runs (``scenario_digest``)
-
-
-def scenario_digest(sc: Scenario) -> str:
-    """A short digest of every value of a loaded scenario (file, --set and
-    --seed together; not the file's path): equal on every node of a run."""
-    from auvhunt.scenarios.schema import to_dict
-
-    return hashlib.sha256(msgpack.packb(to_dict(sc))).hexdigest()[:16]
 
 
 def _on_loopback(endpoint: str) -> bool:

@@ -618,6 +618,16 @@ def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
     return from_dict(data, str(p), overrides)
 
 
+def digest(sc: Scenario) -> str:
+    """A short digest of every value of a scenario (file, overrides and seed
+    together; not the file's path): equal for equal scenarios, on any host."""
+    import hashlib
+
+    import msgpack
+
+    return hashlib.sha256(msgpack.packb(to_dict(sc))).hexdigest()[:16]
+
+
 def to_dict(sc: Scenario) -> dict:
     """The scenario as a TOML-shaped dict (round-trips through from_dict)."""
     def conv(obj: Any) -> Any:

@@ -160,3 +160,41 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int]) -> dict[str,
     m["late_commands"] = sum(e["event"] == "command_late" for e in m["events"])
     m["stale_commands"] = int(foot.get("stale_commands", 0))
     return m
+
+
+FORMATION_KEYS = ("centroid_error_m", "radius_mean_m", "radius_std_m", "max_gap_deg")
+
+
+def flat_metrics(m: dict[str, Any]) -> dict[str, Any]:
+    """An episode's metrics as one row: nested dicts as dotted keys
+    (``channel.delivered``), the same columns for every run (a run without a
+    final formation has its four columns empty); the seed is the study's
+    column, not repeated."""
+    out: dict[str, Any] = {}
+
+    def walk(d: dict[str, Any], prefix: str) -> None:
+        for key, value in d.items():
+            if key == "formation" and not prefix and value is None:
+                value = dict.fromkeys(FORMATION_KEYS)
+            if isinstance(value, dict) and value:
+                walk(value, f"{prefix}{key}.")
+            else:
+                out[f"{prefix}{key}"] = value
+
+    walk({k: v for k, v in m.items() if k != "seed"}, "")
+    return out
+
+
+def nested_metrics(row: dict[str, Any], columns: Any) -> dict[str, Any]:
+    """The inverse of ``flat_metrics`` for the metric ``columns`` of a row."""
+    out: dict[str, Any] = {}
+    for col in columns:
+        node = out
+        *parents, leaf = col.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = row[col]
+    if isinstance(out.get("formation"), dict) and all(
+            v is None for v in out["formation"].values()):
+        out["formation"] = None
+    return out

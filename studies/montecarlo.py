@@ -11,7 +11,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +27,9 @@ PR_SET_PDEATHSIG = 1  # prctl(2)
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
-def _task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
-    sc, controller, seed = args
-    sc = dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=seed),
-                             fleet=dataclasses.replace(sc.fleet, controller=controller))
-    return episode(sc)
+def _task(args: tuple[Scenario, int]) -> dict[str, Any]:
+    sc, seed = args
+    return episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=seed)))
 
 
 def _die_with(parent_pid: int) -> None:
@@ -63,9 +61,10 @@ def _worker_init(parent_pid: int) -> None:
     gc.disable()
 
 
-def _worker_task(args: tuple[Scenario, str, int]) -> dict[str, Any]:
+def _worker_task(item: tuple[int, tuple[Scenario, int]]) -> tuple[int, dict[str, Any]]:
+    index, args = item
     try:
-        return _task(args)
+        return index, _task(args)
     finally:
         gc.collect()
 
@@ -75,6 +74,29 @@ def worker_count(jobs: int) -> int:
     return jobs or os.cpu_count() or 1
 
 
+def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0
+             ) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Run one in-process episode per (scenario, seed) task, on ``jobs``
+    processes (0: one per core); yield (task index, metrics) as each
+    finishes, in any order."""
+    jobs = worker_count(jobs)
+    if jobs == 1 or len(tasks) <= 1:
+        for i, t in enumerate(tasks):
+            yield i, _task(t)
+        return
+    # fork: workers inherit the imported model, so start-up costs
+    # milliseconds; the context is local, nothing global is changed.
+    for name in sorted({sc.fleet.estimator for sc, _ in tasks}):
+        estimator_class(name)  # imported here, not once per worker
+    ctx = multiprocessing.get_context("fork")
+    # Small chunks: the last one finishes alone, so its size is the idle
+    # tail of the other worker; a task's round trip costs far less than
+    # an episode.
+    chunk = max(1, len(tasks) // (jobs * 32))
+    with ctx.Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
+        yield from pool.imap_unordered(_worker_task, enumerate(tasks), chunksize=chunk)
+
+
 def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
              progress: bool = True) -> dict[str, list[dict[str, Any]]]:
     """Episodes for seeds run.seed .. run.seed + runs - 1, for each controller.
@@ -82,28 +104,13 @@ def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
     ``jobs`` processes (0: one per core). Results come back in seed order,
     whatever order the workers finish in.
     """
-    tasks = [(sc, c, sc.run.seed + i) for c in controllers for i in range(runs)]
-    jobs = worker_count(jobs)
-    bar = tqdm(total=len(tasks), disable=not progress, unit="run", desc="montecarlo")
-    results: list[dict[str, Any]] = []
-    if jobs == 1 or len(tasks) == 1:
-        for t in tasks:
-            results.append(_task(t))
+    tasks = [(dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=c)),
+              sc.run.seed + i) for c in controllers for i in range(runs)]
+    results: list[dict[str, Any]] = [{} for _ in tasks]
+    with tqdm(total=len(tasks), disable=not progress, unit="run", desc="montecarlo") as bar:
+        for i, m in episodes(tasks, jobs):
+            results[i] = m
             bar.update()
-    else:
-        # fork: workers inherit the imported model, so start-up costs
-        # milliseconds; the context is local, nothing global is changed.
-        estimator_class(sc.fleet.estimator)  # imported here, not once per worker
-        ctx = multiprocessing.get_context("fork")
-        # Small chunks: the last one finishes alone, so its size is the idle
-        # tail of the other worker; a task's round trip costs far less than
-        # an episode.
-        chunk = max(1, len(tasks) // (jobs * 32))
-        with ctx.Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
-            for m in pool.imap(_worker_task, tasks, chunksize=chunk):
-                results.append(m)
-                bar.update()
-    bar.close()
     out: dict[str, list[dict[str, Any]]] = {c: [] for c in controllers}
     for m in results:
         out[m["controller"]].append(m)
@@ -193,9 +200,29 @@ def _channel_summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def seed_text(seeds: Sequence[int]) -> str:
+    """Seeds as ranges: [0, 1, 2, 5] -> '0-2, 5'."""
+    spans: list[list[int]] = []
+    for seed in seeds:
+        if spans and seed == spans[-1][1] + 1:
+            spans[-1][1] = seed
+        else:
+            spans.append([seed, seed])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in spans)
+
+
 def summary(sc: Scenario, results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
-    return {"scenario": sc.run.name, "source": sc.source, "first_seed": sc.run.seed,
-            "controllers": {c: summarise(r, sc.run.steps) for c, r in results.items()}}
+    return summary_of(sc.run.name, sc.source, sc.run.steps, results)
+
+
+def summary_of(name: str, source: str, steps: int,
+               results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """What summary.json holds: per controller the aggregates of its runs
+    (``steps``: the run length a failed run counts as)."""
+    seeds = sorted({m["seed"] for r in results.values() for m in r})
+    return {"scenario": name, "source": source,
+            "first_seed": seeds[0] if seeds else None, "seeds": seed_text(seeds),
+            "controllers": {c: summarise(r, steps) for c, r in results.items()}}
 
 
 def fmt(x: Any, nd: int = 1) -> str:
@@ -237,7 +264,8 @@ def summary_markdown(summ: dict[str, Any]) -> str:
     lines = [
         f"# Monte Carlo summary: {name}",
         "",
-        f"Source `{_shown(summ['source'])}`; seeds from {summ['first_seed']}. Ours = mean "
+        f"Source `{_shown(summ['source'])}`; seeds {summ.get('seeds', summ['first_seed'])}. "
+        "Ours = mean "
         "over the "
         "runs (completion: completed runs; path and deflections: all runs); "
         "paper = Table 4 (MATLAB, i7-8700, 100 runs).",

@@ -1,26 +1,32 @@
 """Sweeps: a Monte Carlo at every point of a grid of scenario values.
 
 The robustness studies of this field are grids: loss rate x estimator, delay x
-update period, modem x MAC. ``auvhunt sweep`` runs one Monte Carlo per point
-(the same seeds at every point, so the points differ only by their values),
-appends each point's summary to ``sweep.jsonl`` as soon as it is done (a sweep
-cut short keeps its finished points), and ends with ``sweep.json`` and a
-table, ``sweep.md``, and a figure, ``sweep.png`` (success and time to
-capture over the first axis, a line per value of the other axes).
+update period, modem x MAC. A sweep is a study (``auvhunt.studies.study``):
+the same seeds at every point, one row per run in ``runs.csv``. From the
+rows it writes ``sweep.json`` (per point its values and summary), a table,
+``sweep.md``, and a figure, ``sweep.png`` (success and time to capture over
+the first axis, a line per value of the other axes).
 """
 
 from __future__ import annotations
 
-import itertools
 import json
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
-from auvhunt.scenarios.schema import Scenario
-from auvhunt.studies.montecarlo import fmt, run_timed, summary, value_text
+from auvhunt.studies.metrics import nested_metrics
+from auvhunt.studies.montecarlo import fmt, summary, summary_of, value_text
+from auvhunt.studies.study import (
+    CONTROLLER,
+    PROVENANCE,
+    SEED,
+    TABLE,
+    Study,
+    StudyError,
+    grouped,
+    point_keys,
+    read_table,
+)
 
 
 def split_values(text: str) -> list[str]:
@@ -45,12 +51,6 @@ def split_values(text: str) -> list[str]:
         cur.append(ch)
     values.append("".join(cur).strip())
     return values
-
-
-def grid(axes: Sequence[tuple[str, Sequence[Any]]]) -> list[dict[str, Any]]:
-    """Every combination of the axes' values, as override dicts, first axis slowest."""
-    return [dict(zip((key for key, _ in axes), combo, strict=True))
-            for combo in itertools.product(*(values for _, values in axes))]
 
 
 def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> str:
@@ -81,65 +81,56 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> st
     return "\n".join(lines) + "\n"
 
 
-def read_log(path: Path) -> list[dict[str, Any]]:
-    """The finished points of a sweep.jsonl (of a sweep cut short, too)."""
-    rows: list[dict[str, Any]] = []
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        try:
-            row = json.loads(line)
-        except ValueError:
-            row = None
-        if not (isinstance(row, dict) and isinstance(row.get("values"), dict)
-                and isinstance(row.get("summary"), dict) and "controllers" in row["summary"]):
-            raise ValueError(f"{path} line {n}: not a sweep point")
-        rows.append(row)
-    if not rows:
-        raise ValueError(f"{path}: no finished point")
-    return rows
-
-
-def draw(rows: list[dict[str, Any]], path: Path) -> None:
-    """sweep.png of these points (matplotlib is imported only here)."""
+def draw(rows: list[dict[str, Any]], path: Path, partial: str = "") -> None:
+    """sweep.png of these points (matplotlib is imported only here);
+    ``partial`` marks an unfinished study in the title."""
     from auvhunt.studies.plots import sweep_figure
 
     runs = max(s["runs"] for r in rows for s in r["summary"]["controllers"].values())
     sweep_figure(rows, list(rows[0]["values"]), path,
-                 f"Sweep: {rows[0]['summary']['scenario']}, {runs} runs per point")
+                 f"Sweep: {rows[0]['summary']['scenario']}, {runs} runs per point{partial}")
 
 
-def run_sweep(sc: Scenario, axes: Sequence[tuple[str, Sequence[Any]]],
-              controllers: Sequence[str], runs: int, jobs: int = 0, progress: bool = True,
-              out: Path | None = None) -> list[dict[str, Any]]:
-    """Run the grid; every point's scenario is validated before the first runs.
+def folder_points(out: Path) -> tuple[list[dict[str, Any]], int, int]:
+    """The points of the study in folder ``out`` (study.json and runs.csv; an
+    unfinished one too), with the runs done and the runs it has in all."""
+    prov_path, table = out / PROVENANCE, out / TABLE
+    if not prov_path.is_file() or not table.is_file():
+        raise StudyError(f"{out}: not a study folder (no {PROVENANCE} and {TABLE})")
+    prov = json.loads(prov_path.read_text(encoding="utf-8"))
+    keys = list(prov["axes"])
+    shown = [k for k in keys if k != CONTROLLER] or [CONTROLLER]
+    rows = read_table(table, keys)
+    if not rows:
+        raise StudyError(f"{table}: no finished run")
+    metric_cols = [c for c in rows[0] if c not in keys and c != SEED]
+    groups: dict[tuple[str, ...], tuple[dict[str, Any], dict[str, list]]] = {}
+    for row in rows:
+        values = {k: row[k] for k in shown}
+        entry = groups.setdefault(tuple(value_text(v) for v in values.values()), (values, {}))
+        m = nested_metrics(row, metric_cols)
+        m["seed"] = row[SEED]
+        entry[1].setdefault(value_text(row[CONTROLLER]), []).append(m)
+    points = [{"values": values, "summary": summary_of(
+        prov["scenario"]["name"], prov["scenario"]["source"],
+        int(values.get("run.steps", prov.get("run_steps") or max(r["steps"] for r in rows))),
+        results)}
+        for values, results in groups.values()]
+    return points, len(rows), int(prov["runs_total"])
 
-    Returns one row per point: its ``values``, ``wall_time_s``, ``summary``
-    and ``results`` (controller -> the metrics of each run, in seed order).
-    With ``out`` the points also go to ``out/sweep.jsonl`` as each is done,
-    and ``sweep.json``, ``sweep.md`` and ``sweep.png`` follow at the end.
-    """
-    cells = grid(axes)
-    points = [(cell, sc.replace(cell)) for cell in cells]
-    keys = [key for key, _ in axes]
-    log = None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        log = open(out / "sweep.jsonl", "w", encoding="utf-8")
-    rows: list[dict[str, Any]] = []
-    try:
-        for cell, point in tqdm(points, disable=not progress, unit="point", desc="sweep"):
-            results, wall = run_timed(point, controllers, runs, jobs, progress=False)
-            row = {"values": cell, "wall_time_s": wall, "summary": summary(point, results)}
-            if log is not None:
-                log.write(json.dumps(row) + "\n")
-                log.flush()
-            rows.append({**row, "results": results})
-    finally:
-        if log is not None:
-            log.close()
-    if out is not None:
-        shown = [{k: v for k, v in r.items() if k != "results"} for r in rows]
-        (out / "sweep.json").write_text(json.dumps(shown, indent=2) + "\n", encoding="utf-8")
-        (out / "sweep.md").write_text(sweep_markdown(sc.run.name, keys, rows),
-                                      encoding="utf-8")
-        draw(shown, out / "sweep.png")
-    return rows
+
+def points_of(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per point of the study (``point_keys``): its ``values`` and the
+    ``summary`` of its runs, as sweep.json holds them."""
+    return [{"values": values, "summary": summary(sc, results)}
+            for values, sc, results in grouped(study, rows)]
+
+
+def write_outputs(study: Study, points: list[dict[str, Any]], out: Path) -> list[Path]:
+    """sweep.json, sweep.md and sweep.png of a study's points."""
+    keys = point_keys(study)
+    paths = [out / "sweep.json", out / "sweep.md", out / "sweep.png"]
+    paths[0].write_text(json.dumps(points, indent=2) + "\n", encoding="utf-8")
+    paths[1].write_text(sweep_markdown(study.base.run.name, keys, points), encoding="utf-8")
+    draw(points, paths[2])
+    return paths

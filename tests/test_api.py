@@ -109,6 +109,7 @@ def test_bad_study_arguments_raise_argument_error(kwargs: dict, msg: str) -> Non
         ah.monte_carlo(ah.load(STATIC), **{"runs": 2, "progress": False, **kwargs})
 
 
+@pytest.mark.process  # with out=, study.json asks git for the commit
 def test_sweep_writes_nothing_unless_asked(tmp_path: Path,
                                           monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
@@ -128,7 +129,7 @@ def test_sweep_writes_nothing_unless_asked(tmp_path: Path,
     ah.sweep(sc, vary={"fleet.estimator": ["last"]}, runs=1, jobs=1, progress=False,
              out=tmp_path / "sw")
     assert sorted(p.name for p in (tmp_path / "sw").iterdir()) == [
-        "sweep.json", "sweep.jsonl", "sweep.md", "sweep.png"]
+        "runs.csv", "study.json", "sweep.json", "sweep.md", "sweep.png"]
 
 
 def _alive(pid: int) -> bool:

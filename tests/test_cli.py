@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import signal
 import subprocess
@@ -62,24 +63,49 @@ def test_sweep_runs_every_point_of_the_grid(tmp_path: Path) -> None:
                 "--vary", "fleet.estimator=kalman,last", "--runs", "3", "--jobs", "2",
                 "--set", "run.steps=60", "--out", str(out), "--no-progress")
     assert r.returncode == 0, r.stderr
-    rows = json.loads((out / "sweep.json").read_text())
+    points = json.loads((out / "sweep.json").read_text())
     # axis values keep their TOML types
-    assert [tuple(row["values"].values()) for row in rows] == [
+    assert [tuple(p["values"].values()) for p in points] == [
         (0, "kalman"), (0, "last"), (0.5, "kalman"), (0.5, "last")]
-    for row in rows:
-        h = row["summary"]["controllers"]["hap-iapf"]
+    for p in points:
+        h = p["summary"]["controllers"]["hap-iapf"]
         assert h["runs"] == 3
         assert h["completion_step_censored"]["mean"] <= 60  # the fixed --set holds
         lost = h["channel"]["lost_impairment"]
-        assert (lost > 0) == (row["values"]["channel.loss_probability"] == 0.5)
-        assert 0 < row["wall_time_s"] < 600
+        assert (lost > 0) == (p["values"]["channel.loss_probability"] == 0.5)
     # the points differ only by their values: the same seeds everywhere
-    assert {row["summary"]["first_seed"] for row in rows} == {0}
-    assert len((out / "sweep.jsonl").read_text().splitlines()) == 4
+    assert {p["summary"]["seeds"] for p in points} == {"0-2"}
+    table = (out / "runs.csv").read_text().splitlines()
+    assert len(table) == 1 + 4 * 3
+    assert table[0].startswith("channel.loss_probability,fleet.estimator,fleet.controller,seed,")
+    assert table[1].startswith("0,kalman,hap-iapf,0,")  # in grid order once complete
+    assert table[-1].startswith("0.5,last,hap-iapf,2,")
+    prov = json.loads((out / "study.json").read_text())
+    assert prov["fixed_overrides"] == {"run.steps": "60"} and prov["seeds"] == [0, 1, 2]
+    assert prov["runs_done"] == prov["runs_total"] == 12 and prov["finished"]
+    assert "--vary channel.loss_probability=0,0.5" in prov["command"]
     md = (out / "sweep.md").read_text()
     assert md.count("| hap-iapf | 3 |") == 4 and "| 0.5 | last |" in md
     assert (out / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert f"{out}/sweep.png" in r.stdout
+    assert f"{out}/sweep.png" in r.stdout and "ran 12 run(s)" in r.stdout
+
+
+def test_a_controller_axis_runs_each_controller(tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    r = auvhunt("sweep", str(STATIC), "--vary", "fleet.controller=hap-iapf,apf", "--runs",
+                "2", "--set", "run.steps=40", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert [(x["fleet.controller"], x["controller"]) for x in rows] == [
+        ("hap-iapf", "hap-iapf"), ("hap-iapf", "hap-iapf"), ("apf", "apf"), ("apf", "apf")]
+    paths = {x["controller"]: x["path_length_m"] for x in rows if x["seed"] == "0"}
+    assert paths["hap-iapf"] != paths["apf"]  # different runs, not the same one twice
+    # --set fleet.controller counts when nothing varies it
+    m = auvhunt("montecarlo", str(STATIC), "--runs", "2", "--set", "fleet.controller=apf",
+                "--set", "run.steps=40", "--out", str(tmp_path / "m"), "--no-progress")
+    assert m.returncode == 0, m.stderr
+    assert {x["controller"] for x in csv.DictReader((tmp_path / "m" / "runs.csv").open())} == {
+        "apf"}
 
 
 def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None:
@@ -113,7 +139,8 @@ def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None
 
 
 def test_sweep_values_with_commas_inside_brackets() -> None:
-    from auvhunt.studies.sweep import grid, split_values
+    from auvhunt.studies.study import grid
+    from auvhunt.studies.sweep import split_values
 
     assert split_values("[100.0, 110.0],[150.0, 150.0]") == ["[100.0, 110.0]",
                                                             "[150.0, 150.0]"]
@@ -121,19 +148,36 @@ def test_sweep_values_with_commas_inside_brackets() -> None:
     assert grid([("a", [1, 2]), ("b", ["x"])]) == [{"a": 1, "b": "x"}, {"a": 2, "b": "x"}]
 
 
-def test_interrupted_sweep_keeps_its_finished_points(tmp_path: Path) -> None:
-    out = tmp_path / "sweep"
-    p = subprocess.Popen([sys.executable, "-m", "auvhunt", "sweep", str(STATIC),
-                          "--vary", "channel.loss_probability=0,0.1,0.2,0.3", "--runs", "20",
-                          "--out", str(out), "--no-progress"], cwd=ROOT,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _no_wall_time(obj: object) -> object:
+    """``obj`` without its compute_time_s entries (wall-clock, not results)."""
+    if isinstance(obj, dict):
+        return {k: _no_wall_time(v) for k, v in obj.items() if k != "compute_time_s"}
+    if isinstance(obj, list):
+        return [_no_wall_time(v) for v in obj]
+    return obj
+
+
+def _table(out: Path) -> list[dict[str, str]]:
+    """runs.csv's rows without the wall-clock column, sorted."""
+    rows = [{k: v for k, v in r.items() if k != "compute_time_s"}
+            for r in csv.DictReader((out / "runs.csv").open())]
+    return sorted(rows, key=lambda r: sorted(r.items()))
+
+
+def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Path) -> None:
+    args = ["sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.3",
+            "--vary", "fleet.estimator=kalman,last", "--runs", "12", "--jobs", "2",
+            "--no-progress"]
+    cut = tmp_path / "cut"
+    p = subprocess.Popen([sys.executable, "-m", "auvhunt", *args, "--out", str(cut)],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        log = out / "sweep.jsonl"
+        table = cut / "runs.csv"
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and p.poll() is None:
-            if log.exists() and log.read_text().endswith("\n"):
+        while time.monotonic() < deadline and p.poll() is None:  # a few runs in, not all
+            if table.exists() and len(table.read_text().splitlines()) > 6:
                 break
-            time.sleep(0.05)
+            time.sleep(0.02)
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:
@@ -141,15 +185,30 @@ def test_interrupted_sweep_keeps_its_finished_points(tmp_path: Path) -> None:
             p.kill()
             p.communicate()
     assert p.returncode == 130, err
-    assert f"{out}/sweep.jsonl" in err
-    rows = [json.loads(line) for line in log.read_text().splitlines()]
-    assert 1 <= len(rows) < 4 and rows[0]["values"] == {"channel.loss_probability": 0}
-    assert rows[0]["summary"]["controllers"]["hap-iapf"]["runs"] == 20
-    # what a cut sweep found can still be drawn
-    r = auvhunt("plot", str(log), "--out", str(tmp_path / "fig"))
-    assert r.returncode == 0, r.stderr
-    assert f"({len(rows)} points)" in r.stdout
-    assert (tmp_path / "fig" / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    assert f"in {cut}/runs.csv" in err and "--resume" in err
+    before = (cut / "runs.csv").read_bytes()
+    n_before = len(_table(cut))
+    assert 5 <= n_before < 48
+    # the same command again, without --resume: refused, nothing touched
+    again = auvhunt(*args, "--out", str(cut))
+    assert again.returncode == 2 and "--resume" in again.stderr
+    assert len(again.stderr.strip().splitlines()) == 1
+    assert (cut / "runs.csv").read_bytes() == before
+    # a cut study can be drawn as it is
+    fig = auvhunt("plot", str(cut), "--out", str(tmp_path / "fig"))
+    assert fig.returncode == 0 and f"partial: {n_before} of 48 runs" in fig.stdout
+    # --resume runs only what is missing, into the table a whole sweep writes
+    done = auvhunt(*args, "--out", str(cut), "--resume")
+    assert done.returncode == 0, done.stderr
+    assert f"ran {48 - n_before} run(s); {n_before} were in the table already" in done.stdout
+    whole = tmp_path / "whole"
+    assert auvhunt(*args, "--out", str(whole)).returncode == 0
+    assert _table(cut) == _table(whole)
+    assert _no_wall_time(json.loads((cut / "sweep.json").read_text())) == _no_wall_time(
+        json.loads((whole / "sweep.json").read_text()))
+    # --force starts again
+    forced = auvhunt(*args[:-3], "--runs", "1", "--jobs", "1", "--out", str(cut), "--force")
+    assert forced.returncode == 0 and len(_table(cut)) == 4
 
 
 def test_sweep_checks_every_point_before_running(tmp_path: Path) -> None:
@@ -178,7 +237,15 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("sweep", str(STATIC), "--vary", "fleet.cuont=4,6"),
         ("sweep", str(STATIC), "--vary", "fleet.count"),
         ("sweep", str(STATIC)),
-        ("plot", str(tmp_path / "cut.jsonl")),
+        ("plot", str(tmp_path)),
+        ("sweep", str(STATIC), "--vary", "run.clock=lockstep,realtime"),
+        ("sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.1,0"),
+        ("sweep", str(STATIC), "--vary", "fleet.controller=apf", "--controllers", "apf"),
+        ("montecarlo", str(STATIC), "--set", "fleet.controller=apf", "--controllers", "apf"),
+        ("montecarlo", str(STATIC), "--seeds", "5-2"),
+        ("montecarlo", str(STATIC), "--seeds", "3,3"),
+        ("montecarlo", str(STATIC), "--seeds", "0-2", "--set", "run.seed=4"),
+        ("montecarlo", str(STATIC), "--set", "run.clock=realtime"),
         ("launch", str(STATIC), "--nodes", "agents:4-9", "--run-id", "x", "--connect",
          "tcp/127.0.0.1:7447"),
         ("launch", str(STATIC), "--nodes", "wrold", "--run-id", "x"),
@@ -188,16 +255,13 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("montecarlo", str(STATIC), "--runs", "2", "--controllers", "hap-iapf,"),
         ("montecarlo", str(STATIC), "--runs", "2", "--controllers", "apf,apf"),
     ]
-    # a sweep log whose second line was cut mid-write: named with its line
-    (tmp_path / "cut.jsonl").write_text('{"values": {}, "summary": {"controllers": {}}}\n'
-                                        '{"values": {"a": ')
     for args in cases:
         r = auvhunt(*args, timeout=60)
         assert r.returncode == 2, (args, r.stderr)
         assert "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
-        if args[0] == "plot" and args[1].endswith(".jsonl"):
-            assert "cut.jsonl line 2: not a sweep point" in r.stderr
+        if args[0] == "plot" and args[1] == str(tmp_path):
+            assert "not a study folder" in r.stderr
         if "--jobs" in args:
             assert "--jobs: must be at least 0" in r.stderr
         if "hap-iapf," in args:
@@ -239,7 +303,8 @@ def test_help_everywhere() -> None:
     # the defaults are shown
     r = auvhunt("montecarlo", "--help", timeout=60)
     flat = " ".join(r.stdout.split())
-    assert "(default: 100)" in flat and "(default: hap-iapf,apf,oapf)" in flat
+    assert "(default: 100)" in flat and "(default: 0)" in flat
+    assert "or the one of --set fleet.controller" in flat
     assert "(default: 20.0)" in " ".join(auvhunt("launch", "--help").stdout.split())
 
 

@@ -124,7 +124,7 @@ def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> 
 
 
 def test_scenario_digest_follows_the_values_not_the_path(tmp_path: Path) -> None:
-    from auvhunt.fleet.bus import scenario_digest
+    from auvhunt.scenarios.schema import digest as scenario_digest
 
     copy = tmp_path / "elsewhere.toml"
     copy.write_text(STATIC.read_text())
