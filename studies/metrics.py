@@ -71,8 +71,16 @@ def channel_metrics(rec: Record) -> dict[str, Any]:
                           "max": float(np.max(latency)) if latency else None}}
 
 
-def estimation_metrics(rec: Record) -> dict[str, Any]:
-    """RMS error of what the controllers used against the truth at the same tick."""
+def first_detection_tick(rec: Record, sense_m: float) -> int:
+    """The first tick at which any AUV senses the target (K+1 if none does)."""
+    d = np.linalg.norm(rec.positions - rec.targets[:, None, :], axis=2)
+    hits = np.flatnonzero((d <= sense_m).any(axis=1))
+    return int(hits[0]) if len(hits) else len(rec.ticks)
+
+
+def estimation_metrics(rec: Record, first_detection: int = 0) -> dict[str, Any]:
+    """RMS error of what the controllers used against the truth at the same
+    tick; the target's also before and after ``first_detection`` (a tick)."""
     rows: list[list[float]] = []   # [neighbour id, x, y], tick by tick
     row_ticks: list[int] = []      # the tick index of each belief, and its row count
     row_counts: list[int] = []
@@ -86,7 +94,9 @@ def estimation_metrics(rec: Record) -> dict[str, Any]:
             if len(target) == 2:  # a lost agent believes nothing
                 own.append(target)
                 own_ticks.append(k)
-    out: dict[str, Any] = {"neighbour_rmse_m": None, "target_rmse_m": None}
+    out: dict[str, Any] = {"neighbour_rmse_m": None, "target_rmse_m": None,
+                           "target_rmse_before_detection_m": None,
+                           "target_rmse_after_detection_m": None}
     if rows:
         a = np.fromiter(chain.from_iterable(rows), float, 3 * len(rows)).reshape(-1, 3)
         at = np.repeat(row_ticks, row_counts)
@@ -95,8 +105,107 @@ def estimation_metrics(rec: Record) -> dict[str, Any]:
     if own:
         a = np.fromiter(chain.from_iterable(own), float, 2 * len(own)).reshape(-1, 2)
         d = a - rec.targets[own_ticks]
-        out["target_rmse_m"] = float(np.sqrt((d * d).sum(axis=1).mean()))
+        sq = (d * d).sum(axis=1)
+        out["target_rmse_m"] = float(np.sqrt(sq.mean()))
+        # before and after the fleet's first detection: the a-priori start is
+        # all an AUV has until then, whatever the channel
+        after = np.asarray(own_ticks) >= first_detection
+        for name, part in (("before", ~after), ("after", after)):
+            out[f"target_rmse_{name}_detection_m"] = (float(np.sqrt(sq[part].mean()))
+                                                      if part.any() else None)
     return out
+
+
+def deliveries(rec: Record) -> np.ndarray:
+    """(m, 5) every delivered (packet, receiver): tick of arrival, sender,
+    receiver, creation time s, arrival time s; in tick order."""
+    rows = [(k, f[0], f[2], f[4], f[5]) for k, t in enumerate(rec.ticks)
+            for f in t["fates"] if f[3] == 0]
+    return np.array(rows, dtype=float).reshape(-1, 5)
+
+
+def target_fix_ages(rec: Record, sense_m: float,
+                    delivered: np.ndarray | None = None) -> np.ndarray:
+    """(K+1, n) age in s of the freshest target fix each AUV holds at each
+    tick (its age of information, AoI), NaN before its first fix.
+
+    Rebuilt from the record, whatever the estimator: an AUV's fix is fresh
+    when it senses the target itself (within ``sense_m`` at that tick), and
+    a delivered packet carries the fix its sender held when it made the
+    packet; an AUV keeps the freshest it has (as agents/estimation.py does).
+    """
+    d = deliveries(rec) if delivered is None else delivered
+    times = np.array([t["t"] for t in rec.ticks])
+    dt = float(rec.header["dt_s"])
+    sees = np.linalg.norm(rec.positions - rec.targets[:, None, :], axis=2) <= sense_m
+    held = np.full(sees.shape, np.nan)  # time of the fix held, per tick and AUV
+    fix = np.full(sees.shape[1], np.nan)
+    bounds = np.searchsorted(d[:, 0], np.arange(len(times) + 1))
+    senders, receivers = d[:, 1].astype(int), d[:, 2].astype(int)
+    made = np.rint(d[:, 3] / dt).astype(int)
+    for k in range(len(times)):
+        a, b = bounds[k], bounds[k + 1]
+        if b > a:  # fmax keeps the fresher of two and ignores a missing one
+            np.fmax.at(fix, receivers[a:b], held[made[a:b], senders[a:b]])
+        fix[sees[k]] = times[k]
+        held[k] = fix
+    return times[:, None] - held
+
+
+def algebraic_connectivity(rec: Record, memory_s: float,
+                           delivered: np.ndarray | None = None) -> np.ndarray:
+    """(K+1,) algebraic connectivity (Fiedler's lambda_2 of the graph
+    Laplacian) of the communication graph at each tick: AUVs i and j are
+    linked while a packet of one reached the other within the last
+    ``memory_s`` (the neighbour timeout). 0 means the fleet is split."""
+    d = deliveries(rec) if delivered is None else delivered
+    times = np.array([t["t"] for t in rec.ticks])
+    n = len(rec.ticks[0]["active"])
+    last = np.full((n, n), -np.inf)  # last delivery time between each pair
+    adj = np.zeros((len(times), n, n))
+    bounds = np.searchsorted(d[:, 0], np.arange(len(times) + 1))
+    s_, r_ = d[:, 1].astype(int), d[:, 2].astype(int)
+    for k in range(len(times)):
+        a, b = bounds[k], bounds[k + 1]
+        np.maximum.at(last, (s_[a:b], r_[a:b]), d[a:b, 4])
+        np.maximum.at(last, (r_[a:b], s_[a:b]), d[a:b, 4])
+        adj[k] = last >= times[k] - memory_s
+    idx = np.arange(n)
+    adj[:, idx, idx] = 0.0
+    lap = -adj
+    lap[:, idx, idx] = adj.sum(axis=2)
+    lam = np.linalg.eigvalsh(lap)[:, 1] if n > 1 else np.zeros(len(times))
+    return np.where(lam > 1e-9, lam, 0.0)
+
+
+def stragglers(pos_m: np.ndarray, range_m: float) -> int:
+    """AUVs more than ``range_m`` from every other one (at one instant)."""
+    if len(pos_m) < 2:
+        return 0
+    d = np.linalg.norm(pos_m[:, None, :] - pos_m[None, :, :], axis=2)
+    np.fill_diagonal(d, np.inf)
+    return int((d.min(axis=1) > range_m).sum())
+
+
+def weak_comm_metrics(sc: Scenario, rec: Record) -> dict[str, Any]:
+    """Age of the target fix, the communication graph's connectivity, the
+    stragglers at the end (docs/robustness.md defines each, with sources)."""
+    d = deliveries(rec)
+    ages = target_fix_ages(rec, sc.world.target_range_m or sc.fleet.sensing_range_m, d)
+    seen = ages[~np.isnan(ages)]
+    memory = sc.fleet.neighbour_timeout_s
+    times = np.array([t["t"] for t in rec.ticks])
+    # once the graph's memory has filled (before it, links are still forming)
+    lam = algebraic_connectivity(rec, memory, d)[times >= min(memory, times[-1])]
+    live = np.array(rec.ticks[-1]["active"], dtype=bool)
+    return {
+        "target_aoi_s": {"mean": float(seen.mean()) if seen.size else None,
+                         "max": float(seen.max()) if seen.size else None,
+                         "no_fix_share": float(np.isnan(ages).mean())},
+        "connectivity": {"mean": float(lam.mean()), "min": float(lam.min()),
+                         "connected_share": float((lam > 0).mean())},
+        "stragglers": stragglers(rec.positions[-1][live], sc.fleet.sensing_range_m),
+    }
 
 
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
@@ -129,7 +238,9 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "formation": None if form is None else form.as_dict(),
         "live_auvs": int(live.sum()),
         "channel": channel_metrics(rec),
-        "estimation": estimation_metrics(rec),
+        "estimation": estimation_metrics(rec, first_detection_tick(
+            rec, sc.world.target_range_m or sc.fleet.sensing_range_m)),
+        **weak_comm_metrics(sc, rec),
         "events": [e for t in rec.ticks for e in t["events"]],
     }
 

@@ -178,8 +178,19 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
         },
         "live_auvs_min": min((m["live_auvs"] for m in results), default=None),
         "channel": _channel_summary(results),
-        "estimation": {k: stats(m["estimation"][k] for m in results)
-                       for k in ("neighbour_rmse_m", "target_rmse_m")},
+        "estimation": {k: stats(m["estimation"].get(k) for m in results)
+                       for k in ("neighbour_rmse_m", "target_rmse_m",
+                                 "target_rmse_before_detection_m",
+                                 "target_rmse_after_detection_m")},
+        "target_aoi_s": stats(m.get("target_aoi_s", {}).get("mean") for m in results),
+        "connectivity": stats(m.get("connectivity", {}).get("mean") for m in results),
+        "connected_share": stats(m.get("connectivity", {}).get("connected_share")
+                                 for m in results),
+        # of the runs that failed, how many end with an AUV out of everyone's range
+        "failed_with_straggler": {
+            "failed": sum(not m["completed"] for m in results),
+            "with_straggler": sum(not m["completed"] and m.get("stragglers", 0) > 0
+                                  for m in results)},
     }
 
 
