@@ -275,7 +275,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     print(mc.markdown())
     print(f"{_ran(mc.made, len(mc.rows), mc.summary['wall_time_s'])} on "
           f"{mc.summary['jobs']} process(es)")
-    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/summary.json, {out}/summary.md")
+    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/summary.json, {out}/summary.md, "
+          f"{out}/summary.png")
     return EXIT_OK
 
 
@@ -322,8 +323,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _interrupted(out)
     print((out / "sweep.md").read_text(encoding="utf-8"))
     print(_ran(sw.made, len(sw.rows)))
-    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/sweep.json, {out}/sweep.md, "
-          f"{out}/sweep.png ({len(sw.points)} points)")
+    names = ["runs.csv", "study.json", "sweep.json", "sweep.md", "sweep.png",
+             "sweep_heatmap.png"]
+    print("wrote " + ", ".join(f"{out}/{n}" for n in names if (out / n).exists())
+          + f" ({len(sw.points)} points)")
     return EXIT_OK
 
 
@@ -368,7 +371,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     path = Path(args.record)
     if path.is_dir():  # a study's folder: its figure, from its table
         from auvhunt.studies.study import StudyError
-        from auvhunt.studies.sweep import draw, folder_points
+        from auvhunt.studies.sweep import draw, draw_heatmap, folder_points
 
         try:
             points, done, total = folder_points(path)
@@ -378,7 +381,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         partial = f" (partial: {done} of {total} runs)" if done < total else ""
         draw(points, out / "sweep.png", partial)
-        print(f"wrote {out}/sweep.png ({len(points)} points{partial})")
+        wrote = [out / "sweep.png"]
+        if len(points[0]["values"]) == 2:
+            draw_heatmap(points, out / "sweep_heatmap.png", partial)
+            wrote.append(out / "sweep_heatmap.png")
+        print(f"wrote {', '.join(map(str, wrote))} ({len(points)} points{partial})")
         return EXIT_OK
     if not path.is_file():
         raise BadInput(f"{path}: file not found")

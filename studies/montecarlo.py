@@ -231,7 +231,7 @@ def summary_of(name: str, source: str, steps: int,
     """What summary.json holds: per controller the aggregates of its runs
     (``steps``: the run length a failed run counts as)."""
     seeds = sorted({m["seed"] for r in results.values() for m in r})
-    return {"scenario": name, "source": source,
+    return {"scenario": name, "source": source, "run_steps": steps,
             "first_seed": seeds[0] if seeds else None, "seeds": seed_text(seeds),
             "controllers": {c: summarise(r, steps) for c, r in results.items()}}
 

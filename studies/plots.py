@@ -121,11 +121,31 @@ def _number(text: str) -> float | None:
         return None
 
 
+def _mean(s: dict, *path: str) -> float:
+    """A summary's mean at ``path`` (NaN when there is none)."""
+    node: object = s
+    for key in path:
+        node = node.get(key) if isinstance(node, dict) else None
+    value = node.get("mean") if isinstance(node, dict) else node
+    return float("nan") if value is None else float(value)
+
+
+# The panels of a sweep figure: (key, title, y label); the first two have
+# 95 % intervals.
+PANELS = (("success", "(a) success", "success rate (Wilson 95 %)"),
+          ("capture", "(b) time to capture", "steps, failures = run length (95 % CI)"),
+          ("delivered", "(c) packets delivered", "share of (packet, receiver) pairs"),
+          ("neighbour", "(d) neighbour error", "neighbour RMSE (m)"),
+          ("aoi", "(e) age of the target fix", "target AoI (s)"),
+          ("connected", "(f) communication graph", "share of ticks connected"))
+
+
 def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str, list[dict]]]:
     """A sweep's points as lines over its first axis: the first axis's values
-    in grid order, and per line (the other axes' values and the controller)
-    one entry per value with its success rate, Wilson interval and time to
-    capture."""
+    (sorted when they are all numbers, in grid order otherwise), and per line
+    (the other axes' values and the controller) one entry per value with its
+    success rate, Wilson interval, time to capture (interval clipped to the
+    run length) and the mechanism figures."""
     xs: list[str] = []
     lines: dict[str, list[dict]] = {}
     many = len({c for r in rows for c in r["summary"]["controllers"]}) > 1
@@ -134,44 +154,106 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
         if x not in xs:
             xs.append(x)
         rest = [f"{k}={value_text(row['values'][k])}" for k in keys[1:]]
+        steps = row["summary"].get("run_steps")
         for c, s in row["summary"]["controllers"].items():
             label = ", ".join([*rest, *([c] if many or not rest else [])])
+            cap = s["completion_step_censored"]
+            ci = cap["ci95"] if steps is None else [max(0.0, cap["ci95"][0]),
+                                                     min(float(steps), cap["ci95"][1])]
             lines.setdefault(label, []).append({
                 "x": x, "success": s["success_rate"], "success_ci95": s["success_ci95"],
-                "capture": s["completion_step_censored"]["mean"],
-                "capture_ci95": s["completion_step_censored"]["ci95"]})
+                "capture": cap["mean"], "capture_ci95": ci,
+                "delivered": _mean(s, "channel", "delivery_ratio"),
+                "neighbour": _mean(s, "estimation", "neighbour_rmse_m"),
+                "aoi": _mean(s, "target_aoi_s"), "connected": _mean(s, "connected_share")})
+    nums = [_number(x) for x in xs]
+    if all(n is not None for n in nums):
+        xs = sorted(xs, key=lambda x: float(x))
+        for pts in lines.values():
+            pts.sort(key=lambda p: float(p["x"]))
     return xs, lines
 
 
+def axis_label(key: str) -> str:
+    """A scenario key with its unit from the schema: 'channel.range_m (m)'."""
+    from auvhunt.scenarios.schema import describe
+
+    unit = next((u for k, u, _, _ in describe() if k == key), "-")
+    return key if unit in ("-", "") else f"{key} ({unit})"
+
+
 def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str = "") -> None:
-    """Success rate (Wilson 95 % interval) and time to capture (failures
-    counted as run.steps, 95 % interval of the mean) over the first axis."""
+    """Success (Wilson 95 %), time to capture (failures counted as the run
+    length, 95 % interval of the mean) and what explains them (delivered
+    share, neighbour error, age of the target fix, connectivity) over the
+    first axis, one line per value of the other axes (or per controller)."""
     xs, lines = sweep_series(rows, keys)
     nums = [_number(x) for x in xs]
     numeric = all(n is not None for n in nums)
-    where = {x: (n if numeric else i) for i, (x, n) in enumerate(zip(xs, nums, strict=True))}
-    fig = Figure(figsize=(11, 4.5))
-    a, b = fig.subplots(1, 2)
-    for label, pts in lines.items():
-        x = np.array([where[p["x"]] for p in pts], dtype=float)
-        for ax, key in ((a, "success"), (b, "capture")):
+    where = {x: (float(x) if numeric else i) for i, x in enumerate(xs)}
+    fig = Figure(figsize=(14, 8))
+    axes = fig.subplots(2, 3).ravel()
+    # text axes: the lines side by side around each tick instead of on top
+    shared = max(sum(any(p["x"] == x for p in pts) for pts in lines.values()) for x in xs)
+    spread = 0.0 if numeric or shared < 2 else 0.5 / len(lines)
+    for j, (label, pts) in enumerate(lines.items()):
+        shift = (j - (len(lines) - 1) / 2) * spread
+        x = np.array([where[p["x"]] + shift for p in pts], dtype=float)
+        for ax, (key, _, _) in zip(axes, PANELS, strict=True):
             y = np.array([p[key] for p in pts], dtype=float)
-            ci = np.array([p[f"{key}_ci95"] for p in pts], dtype=float)
-            err = np.clip([y - ci[:, 0], ci[:, 1] - y], 0.0, None)  # rounding: -1e-16
-            ax.errorbar(x, y, yerr=err, marker="o", ms=4, ls="-" if numeric else "none",
-                        capsize=3, lw=1.2, label=label)
-    for ax in (a, b):
-        ax.set_xlabel(keys[0])
+            style = {"marker": "o", "ms": 4, "ls": "-" if numeric else "none", "lw": 1.2,
+                     "label": label}
+            if f"{key}_ci95" in pts[0]:
+                ci = np.array([p[f"{key}_ci95"] for p in pts], dtype=float)
+                err = np.clip([y - ci[:, 0], ci[:, 1] - y], 0.0, None)  # rounding: -1e-16
+                ax.errorbar(x, y, yerr=err, capsize=3, **style)
+            else:
+                ax.plot(x, y, **style)
+    for ax, (key, name, ylabel) in zip(axes, PANELS, strict=True):
+        ax.set_xlabel(axis_label(keys[0]))
+        ax.set_ylabel(ylabel)
+        ax.set_title(name)
         if not numeric:
             ax.set_xticks(range(len(xs)), xs)
         ax.grid(alpha=0.3)
-    a.set_ylim(-0.03, 1.03)
-    a.set_ylabel("success rate (Wilson 95 %)")
-    a.set_title("(a) success")
-    b.set_ylabel("time to capture, failures = run.steps (steps)")
-    b.set_title("(b) time to capture")
+        if key in ("success", "delivered", "connected"):
+            ax.set_ylim(-0.03, 1.03)
     if len(lines) > 1 or next(iter(lines), ""):
-        a.legend(fontsize=7)
+        axes[0].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
+
+
+def heatmap_figure(rows: list[dict], keys: list[str], path: str | Path,
+                   title: str = "") -> None:
+    """Success rate over a two-axis grid, one panel per controller."""
+    xs = list(dict.fromkeys(value_text(r["values"][keys[0]]) for r in rows))
+    ys = list(dict.fromkeys(value_text(r["values"][keys[1]]) for r in rows))
+    if all(_number(v) is not None for v in xs):
+        xs.sort(key=float)
+    if all(_number(v) is not None for v in ys):
+        ys.sort(key=float)
+    controllers = list(dict.fromkeys(c for r in rows for c in r["summary"]["controllers"]))
+    fig = Figure(figsize=(4.5 * len(controllers) + 1, 4.4), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(controllers)))
+    for ax, c in zip(axes, controllers, strict=True):
+        grid = np.full((len(ys), len(xs)), np.nan)
+        for r in rows:
+            s = r["summary"]["controllers"].get(c)
+            if s is not None:
+                grid[ys.index(value_text(r["values"][keys[1]])),
+                     xs.index(value_text(r["values"][keys[0]]))] = s["success_rate"]
+        im = ax.imshow(grid, origin="lower", vmin=0, vmax=1, cmap="viridis", aspect="auto")
+        for (yi, xi), v in np.ndenumerate(grid):
+            if not np.isnan(v):
+                ax.text(xi, yi, f"{v:.2f}", ha="center", va="center", fontsize=8,
+                        color="w" if v < 0.6 else "k")
+        ax.set_xticks(range(len(xs)), xs)
+        ax.set_yticks(range(len(ys)), ys)
+        ax.set_xlabel(axis_label(keys[0]))
+        ax.set_ylabel(axis_label(keys[1]))
+        ax.set_title(f"success: {c}")
+    fig.colorbar(im, ax=list(axes), shrink=0.85)
+    fig.suptitle(title)
+    fig.savefig(path, dpi=100)

@@ -86,9 +86,11 @@ def draw(rows: list[dict[str, Any]], path: Path, partial: str = "") -> None:
     ``partial`` marks an unfinished study in the title."""
     from auvhunt.studies.plots import sweep_figure
 
+    keys = list(rows[0]["values"])
     runs = max(s["runs"] for r in rows for s in r["summary"]["controllers"].values())
-    sweep_figure(rows, list(rows[0]["values"]), path,
-                 f"Sweep: {rows[0]['summary']['scenario']}, {runs} runs per point{partial}")
+    kind = "Monte Carlo" if keys == [CONTROLLER] else "Sweep"
+    sweep_figure(rows, keys, path, f"{kind}: {rows[0]['summary']['scenario']}, {runs} runs "
+                 f"per {'controller' if kind == 'Monte Carlo' else 'point'}{partial}")
 
 
 def folder_points(out: Path) -> tuple[list[dict[str, Any]], int, int]:
@@ -127,10 +129,21 @@ def points_of(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def write_outputs(study: Study, points: list[dict[str, Any]], out: Path) -> list[Path]:
-    """sweep.json, sweep.md and sweep.png of a study's points."""
+    """sweep.json, sweep.md and sweep.png of a study's points, and
+    sweep_heatmap.png for a grid of two axes."""
     keys = point_keys(study)
     paths = [out / "sweep.json", out / "sweep.md", out / "sweep.png"]
     paths[0].write_text(json.dumps(points, indent=2) + "\n", encoding="utf-8")
     paths[1].write_text(sweep_markdown(study.base.run.name, keys, points), encoding="utf-8")
     draw(points, paths[2])
+    if len(keys) == 2:
+        paths.append(out / "sweep_heatmap.png")
+        draw_heatmap(points, paths[-1])
     return paths
+
+
+def draw_heatmap(rows: list[dict[str, Any]], path: Path, partial: str = "") -> None:
+    from auvhunt.studies.plots import heatmap_figure
+
+    heatmap_figure(rows, list(rows[0]["values"]), path,
+                   f"Sweep: {rows[0]['summary']['scenario']}{partial}")

@@ -136,6 +136,12 @@ def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None
            for e in ("last", "kalman")]
     xs, lines = sweep_series(two, ["fleet.estimator"])
     assert xs == ["last", "kalman"] and list(lines) == ["hap-iapf", "apf"]
+    # a numeric axis typed out of order is drawn in order, not as a zigzag
+    zig = [point(v, "kalman", {"hap-iapf": ctl(r, 80)}) for v, r in
+           ((0.5, 0.2), (0, 0.9), (0.25, 0.6))]
+    xs, lines = sweep_series(zig, ["channel.loss_probability", "fleet.estimator"])
+    assert xs == ["0", "0.25", "0.5"]
+    assert [p["success"] for p in lines["fleet.estimator=kalman"]] == [0.9, 0.6, 0.2]
 
 
 def test_sweep_values_with_commas_inside_brackets() -> None:
