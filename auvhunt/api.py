@@ -109,6 +109,14 @@ def _controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
     return names
 
 
+def _cluster(cluster: str | None, chunk: int) -> None:
+    if cluster is not None and not (isinstance(cluster, str) and "://" in cluster):
+        raise ArgumentError(f"cluster {cluster!r}: expected a scheduler address such as "
+                            "tcp://HOST:8786")
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ArgumentError(f"chunk: must be an integer of at least 1, got {chunk!r}")
+
+
 def _counts(runs: int, jobs: int) -> None:
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ArgumentError(f"runs: must be an integer of at least 1, got {runs!r}")
@@ -145,7 +153,8 @@ def _study(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int,
 
 
 def _run(study: Any, jobs: int, progress: bool, out: str | Path | None, resume: bool,
-         force: bool, command: str | None) -> tuple[list[dict[str, Any]], float, int]:
+         force: bool, command: str | None, cluster: str | None = None,
+         chunk: int = 1) -> tuple[list[dict[str, Any]], float, int]:
     """The study's rows, the wall time of this call (after the imports that
     a run needs, as benchmarks/montecarlo.py counts) and the runs it made."""
     import time
@@ -154,6 +163,7 @@ def _run(study: Any, jobs: int, progress: bool, out: str | Path | None, resume: 
     from auvhunt.studies.montecarlo import worker_count
     from auvhunt.studies.study import StudyError, run_study
 
+    _cluster(cluster, chunk)
     for name in sorted({p.fleet.estimator for _, p in study.points}):
         estimator_class(name)
     made = [0]
@@ -164,7 +174,7 @@ def _run(study: Any, jobs: int, progress: bool, out: str | Path | None, resume: 
     t0 = time.perf_counter()
     try:
         rows = run_study(study, worker_count(jobs), progress, Path(out) if out else None,
-                         resume, force, command, on_row=count)
+                         resume, force, command, on_row=count, cluster=cluster, chunk=chunk)
     except StudyError as exc:
         raise ArgumentError(str(exc)) from None
     return rows, time.perf_counter() - t0, made[0]
@@ -200,8 +210,8 @@ class MonteCarlo:
 def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None = None,
                 jobs: int = 0, progress: bool = True, seeds: Sequence[int] | None = None,
                 out: str | Path | None = None, resume: bool = False, force: bool = False,
-                fixed: Mapping[str, Any] | None = None,
-                command: str | None = None) -> MonteCarlo:
+                fixed: Mapping[str, Any] | None = None, command: str | None = None,
+                cluster: str | None = None, chunk: int = 1) -> MonteCarlo:
     """In-process episodes of every controller on the same seeds: ``seeds``,
     or ``run.seed`` to ``run.seed + runs - 1``; on ``jobs`` processes (0: one
     per core). ``controllers`` defaults to the scenario's own.
@@ -210,12 +220,15 @@ def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None
     ``study.json``, ``summary.json`` and ``summary.md`` are written; a folder
     that holds a study is refused unless ``resume`` (run only what is missing)
     or ``force`` (start again). ``fixed`` names the overrides behind ``sc``
-    (they go into study.json, and one the study would ignore is an error)."""
+    (they go into study.json, and one the study would ignore is an error).
+    ``cluster`` (``tcp://HOST:8786``) runs the episodes on that
+    ``dask.distributed`` scheduler instead, ``chunk`` runs per work unit."""
     from auvhunt.studies.montecarlo import summary, worker_count
     from auvhunt.studies.study import grouped
 
     study = _study(sc, {}, runs, controllers, jobs, seeds, fixed)
-    rows, wall, made = _run(study, jobs, progress, out, resume, force, command)
+    rows, wall, made = _run(study, jobs, progress, out, resume, force, command, cluster,
+                            chunk)
     ((_, point, results),) = grouped(study, rows, keys=[])
     mc = MonteCarlo(sc, rows, results, {**summary(point, results), "wall_time_s": wall,
                                         "jobs": worker_count(jobs)}, made)
@@ -244,14 +257,14 @@ def sweep(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int = 100,
           controllers: Sequence[str] | None = None, jobs: int = 0, progress: bool = True,
           out: str | Path | None = None, seeds: Sequence[int] | None = None,
           resume: bool = False, force: bool = False, fixed: Mapping[str, Any] | None = None,
-          command: str | None = None) -> Sweep:
+          command: str | None = None, cluster: str | None = None, chunk: int = 1) -> Sweep:
     """A Monte Carlo at every combination of the ``vary`` values (dotted keys,
     typed values, the first key slowest; ``fleet.controller`` is a key like
     any other, ``controllers`` a shorthand for it), the same seeds at every
     point. Every point is validated before the first run. Writes nothing
     unless ``out`` is given (then runs.csv as runs finish, study.json,
-    sweep.json, sweep.md and sweep.png; ``resume`` and ``force`` as for
-    ``monte_carlo``)."""
+    sweep.json, sweep.md and sweep.png; ``resume``, ``force``, ``cluster``
+    and ``chunk`` as for ``monte_carlo``)."""
     from auvhunt.studies.study import point_keys
     from auvhunt.studies.sweep import points_of, write_outputs
 
@@ -263,7 +276,7 @@ def sweep(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int = 100,
             raise ArgumentError(f"vary: {key}: expected a non-empty list of values, "
                                 f"got {values!r}")
     study = _study(sc, vary, runs, controllers, jobs, seeds, fixed)
-    rows, _, made = _run(study, jobs, progress, out, resume, force, command)
+    rows, _, made = _run(study, jobs, progress, out, resume, force, command, cluster, chunk)
     points = points_of(study, rows)
     if out is not None:
         write_outputs(study, points, Path(out))

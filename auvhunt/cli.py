@@ -75,6 +75,11 @@ def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str | None, out: 
                    "run only what its runs.csv lacks")
     p.add_argument("--force", action="store_true", help="start the study in --out again, "
                    "deleting its runs")
+    p.add_argument("--cluster", metavar="ADDRESS", help="run on this dask.distributed "
+                   "scheduler, e.g. tcp://HOST:8786, instead of local processes "
+                   "(docs/studies.md)")
+    p.add_argument("--chunk", type=int, default=1, help="with --cluster: runs per work "
+                   "unit")
     _progress_arg(p)
 
 
@@ -92,6 +97,7 @@ def _study_args(args: argparse.Namespace) -> dict[str, Any]:
     fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
     return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
             "resume": args.resume, "force": args.force, "progress": args.progress,
+            "cluster": args.cluster, "chunk": _positive("--chunk", args.chunk),
             "command": " ".join(["auvhunt", *sys.argv[1:]])}
 
 
@@ -273,8 +279,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return _interrupted(out)
     print(mc.markdown())
-    print(f"{_ran(mc.made, len(mc.rows), mc.summary['wall_time_s'])} on "
-          f"{mc.summary['jobs']} process(es)")
+    where = (f"the cluster at {args.cluster}" if args.cluster
+             else f"{mc.summary['jobs']} process(es)")
+    print(f"{_ran(mc.made, len(mc.rows), mc.summary['wall_time_s'])} on {where}")
     print(f"wrote {out}/runs.csv, {out}/study.json, {out}/summary.json, {out}/summary.md, "
           f"{out}/summary.png")
     return EXIT_OK
@@ -509,6 +516,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("auvhunt: interrupted", file=sys.stderr)
         return 130
+    except ConnectionError as exc:  # a Dask scheduler that cannot be reached, ...
+        print(f"auvhunt: error: {exc}", file=sys.stderr)
+        return EXIT_FAIL
     except BrokenPipeError:
         # The reader of our output went away (`auvhunt run ... | head -1`):
         # the work is done; say nothing more and do not fail on exit's flush.

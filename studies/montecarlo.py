@@ -74,11 +74,52 @@ def worker_count(jobs: int) -> int:
     return jobs or os.cpu_count() or 1
 
 
-def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0
+class ClusterError(ConnectionError):
+    """The Dask scheduler cannot be reached or used; the message says which."""
+
+
+def _dask_chunk(chunk: list[tuple[int, tuple[Scenario, int]]]
+                ) -> list[tuple[int, dict[str, Any]]]:
+    """A Dask worker's unit: a few (index, (scenario, seed)) runs."""
+    return [(i, _task(t)) for i, t in chunk]
+
+
+def _on_dask(tasks: Sequence[tuple[Scenario, int]], cluster: str, chunk: int
+             ) -> Iterator[tuple[int, dict[str, Any]]]:
+    """The tasks on the ``dask.distributed`` scheduler at ``cluster``, in
+    chunks of ``chunk`` runs; results as chunks finish. A chunk whose worker
+    dies is run again elsewhere (Dask's own rescheduling, and ``retries``)."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ClusterError("--cluster needs dask and distributed: pip install "
+                           "'auvhunt[cluster]'") from None
+    items = list(enumerate(tasks))
+    parts = [items[i:i + chunk] for i in range(0, len(items), chunk)]
+    try:
+        client = Client(cluster, timeout="10s")
+    except OSError as exc:
+        raise ClusterError(f"--cluster {cluster}: no Dask scheduler answers there "
+                           f"({str(exc).splitlines()[0]})") from None
+    with client:
+        futures = client.map(_dask_chunk, parts, pure=False, retries=3)
+        try:
+            for fut in as_completed(futures):
+                yield from fut.result()
+        finally:
+            client.cancel([f for f in futures if not f.done()])
+
+
+def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0,
+             cluster: str | None = None, chunk: int = 1
              ) -> Iterator[tuple[int, dict[str, Any]]]:
     """Run one in-process episode per (scenario, seed) task, on ``jobs``
-    processes (0: one per core); yield (task index, metrics) as each
+    processes (0: one per core), or on the Dask scheduler at ``cluster``
+    (``chunk`` runs per work unit); yield (task index, metrics) as each
     finishes, in any order."""
+    if cluster:
+        yield from _on_dask(tasks, cluster, chunk)
+        return
     jobs = worker_count(jobs)
     if jobs == 1 or len(tasks) <= 1:
         for i, t in enumerate(tasks):

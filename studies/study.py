@@ -287,11 +287,14 @@ def _prepare(study: Study, out: Path, resume: bool, force: bool) -> set[tuple[st
 
 def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | None = None,
               resume: bool = False, force: bool = False, command: str | None = None,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+              on_row: Callable[[dict[str, Any]], None] | None = None,
+              cluster: str | None = None, chunk: int = 1) -> list[dict[str, Any]]:
     """Run every (point, seed) of ``study`` not yet in ``out/runs.csv`` and
     return all its rows (point by point, seeds in order). Without ``out``
     nothing is written. With it, a folder that holds a study is refused
-    unless ``resume`` (which must be the same study) or ``force``."""
+    unless ``resume`` (which must be the same study) or ``force``. The runs
+    go to ``jobs`` local processes, or to the Dask scheduler at ``cluster``
+    (``chunk`` runs per work unit); rows stream into the table either way."""
     done: set[tuple[str, ...]] = set()
     table = None
     if out is not None:
@@ -310,7 +313,7 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
         with tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
                   unit="run", desc="study", smoothing=0.1) as bar:
             work = [(scenarios[id(tasks[i][0])], tasks[i][1]) for i in todo]
-            for j, metrics in episodes(work, jobs):
+            for j, metrics in episodes(work, jobs, cluster, chunk):
                 cell, seed = tasks[todo[j]]
                 row = {**cell, SEED: seed, **flat_metrics(metrics)}
                 if table is not None:
