@@ -80,8 +80,19 @@ class ClusterError(ConnectionError):
 
 def _dask_chunk(chunk: list[tuple[int, tuple[Scenario, int]]]
                 ) -> list[tuple[int, dict[str, Any]]]:
-    """A Dask worker's unit: a few (index, (scenario, seed)) runs."""
-    return [(i, _task(t)) for i, t in chunk]
+    """A Dask worker's unit: a few (index, (scenario, seed)) runs, with the
+    automatic collector off during them as in the local workers."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        out = []
+        for i, t in chunk:
+            out.append((i, _task(t)))
+            gc.collect(0)
+        return out
+    finally:
+        if was:
+            gc.enable()
 
 
 def _on_dask(tasks: Sequence[tuple[Scenario, int]], cluster: str, chunk: int

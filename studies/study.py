@@ -330,10 +330,27 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
         rows = _in_task_order(study, read_table(out / TABLE, study.keys))
         if len(rows) == len(tasks):  # complete: the table in grid order, replaced whole
             _rewrite(out / TABLE, rows)
+        write_parquet(rows, out / "runs.parquet")
         prov = json.loads((out / PROVENANCE).read_text(encoding="utf-8"))
         prov.update(finished=_now(), runs_done=len(rows))
         (out / PROVENANCE).write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")
     return rows
+
+
+def write_parquet(rows: list[dict[str, Any]], path: Path) -> bool:
+    """runs.parquet beside runs.csv, the same rows with typed columns, when
+    pyarrow is installed (``pip install 'auvhunt[parquet]'``); lists (the
+    events) as JSON text. Whether it was written."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return False
+    cols = list(rows[0]) if rows else []
+    data = {c: [json.dumps(r[c]) if isinstance(r[c], (list, dict)) else r[c] for r in rows]
+            for c in cols}
+    pq.write_table(pa.table(data), path)
+    return True
 
 
 def _rewrite(path: Path, rows: list[dict[str, Any]]) -> None:

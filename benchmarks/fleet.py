@@ -7,7 +7,7 @@ With ``--realtime 10,50,100``: instead, the real-time clock at each of these
 factors (8 AUVs, 1 s ticks): the tick it asks for, the pace it kept and the
 commands that came late, i.e. how far the fleet can be sped up on this machine
 before agents fall behind.
-Usage: python benchmarks/distributed.py [--steps N] [--counts 8,16,32]
+Usage: python benchmarks/fleet.py [--steps N] [--counts 8,16,32]
        [--realtime F1,F2,...]
 """
 
