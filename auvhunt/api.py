@@ -233,10 +233,10 @@ def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None
     mc = MonteCarlo(sc, rows, results, {**summary(point, results), "wall_time_s": wall,
                                         "jobs": worker_count(jobs)}, made)
     if out is not None:
-        from auvhunt.studies.sweep import draw, points_of
+        from auvhunt.studies.sweep import caption, draw, points_of
 
         mc.save(out)
-        draw(points_of(study, rows), Path(out) / "summary.png")
+        draw(points_of(study, rows), Path(out) / "summary.png", made=caption(Path(out)))
     return mc
 
 

@@ -378,7 +378,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     path = Path(args.record)
     if path.is_dir():  # a study's folder: its figure, from its table
         from auvhunt.studies.study import StudyError
-        from auvhunt.studies.sweep import draw, draw_heatmap, folder_points
+        from auvhunt.studies.sweep import caption, draw, draw_heatmap, folder_points
 
         try:
             points, done, total = folder_points(path)
@@ -387,7 +387,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else path
         out.mkdir(parents=True, exist_ok=True)
         partial = f" (partial: {done} of {total} runs)" if done < total else ""
-        draw(points, out / "sweep.png", partial)
+        draw(points, out / "sweep.png", partial, caption(path))
         wrote = [out / "sweep.png"]
         if len(points[0]["values"]) == 2:
             draw_heatmap(points, out / "sweep_heatmap.png", partial)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from auvhunt.studies.metrics import nested_metrics
-from auvhunt.studies.montecarlo import fmt, summary, summary_of, value_text
+from auvhunt.studies.montecarlo import fmt, seed_text, summary, summary_of, value_text
 from auvhunt.studies.study import (
     CONTROLLER,
     PROVENANCE,
@@ -53,8 +53,22 @@ def split_values(text: str) -> list[str]:
     return values
 
 
-def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> str:
-    lines = [f"# Sweep: {name}", "",
+def caption(out: Path) -> str:
+    """How the study in ``out`` was made, in one line (from its study.json)."""
+    try:
+        prov = json.loads((out / PROVENANCE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return ""
+    fixed = ", ".join(f"{k}={v}" for k, v in prov.get("fixed_overrides", {}).items())
+    commit = (prov.get("git_commit") or "")[:12]
+    return (f"{prov['scenario']['source']}; seeds {seed_text(prov['seeds'])}"
+            + (f"; --set {fixed}" if fixed else "")
+            + f"; auvhunt {prov.get('version')}" + (f" ({commit})" if commit else ""))
+
+
+def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]],
+                   made: str = "") -> str:
+    lines = [f"# Sweep: {name}", "", *([f"Made from {made}.", ""] if made else []),
              "Per point and controller: success rate (Wilson 95 % interval), completion "
              "step of completed runs (median), time to capture with failures counted as "
              "run.steps (mean and 95 % interval), estimation errors, share of (packet, "
@@ -81,16 +95,18 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]]) -> st
     return "\n".join(lines) + "\n"
 
 
-def draw(rows: list[dict[str, Any]], path: Path, partial: str = "") -> None:
+def draw(rows: list[dict[str, Any]], path: Path, partial: str = "", made: str = "") -> None:
     """sweep.png of these points (matplotlib is imported only here);
-    ``partial`` marks an unfinished study in the title."""
+    ``partial`` marks an unfinished study in the title, ``made`` says how it
+    was made below it."""
     from auvhunt.studies.plots import sweep_figure
 
     keys = list(rows[0]["values"])
     runs = max(s["runs"] for r in rows for s in r["summary"]["controllers"].values())
     kind = "Monte Carlo" if keys == [CONTROLLER] else "Sweep"
     sweep_figure(rows, keys, path, f"{kind}: {rows[0]['summary']['scenario']}, {runs} runs "
-                 f"per {'controller' if kind == 'Monte Carlo' else 'point'}{partial}")
+                 f"per {'controller' if kind == 'Monte Carlo' else 'point'}{partial}"
+                 + (f"\n{made}" if made else ""))
 
 
 def folder_points(out: Path) -> tuple[list[dict[str, Any]], int, int]:
@@ -132,10 +148,12 @@ def write_outputs(study: Study, points: list[dict[str, Any]], out: Path) -> list
     """sweep.json, sweep.md and sweep.png of a study's points, and
     sweep_heatmap.png for a grid of two axes."""
     keys = point_keys(study)
+    made = caption(out)
     paths = [out / "sweep.json", out / "sweep.md", out / "sweep.png"]
     paths[0].write_text(json.dumps(points, indent=2) + "\n", encoding="utf-8")
-    paths[1].write_text(sweep_markdown(study.base.run.name, keys, points), encoding="utf-8")
-    draw(points, paths[2])
+    paths[1].write_text(sweep_markdown(study.base.run.name, keys, points, made),
+                        encoding="utf-8")
+    draw(points, paths[2], made=made)
     if len(keys) == 2:
         paths.append(out / "sweep_heatmap.png")
         draw_heatmap(points, paths[-1])
