@@ -516,15 +516,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("auvhunt: interrupted", file=sys.stderr)
         return 130
-    except ConnectionError as exc:  # a Dask scheduler that cannot be reached, ...
-        print(f"auvhunt: error: {exc}", file=sys.stderr)
-        return EXIT_FAIL
     except BrokenPipeError:
         # The reader of our output went away (`auvhunt run ... | head -1`):
         # the work is done; say nothing more and do not fail on exit's flush.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return EXIT_OK
+    except ConnectionError as exc:  # (after BrokenPipeError, one of them) a Dask
+        print(f"auvhunt: error: {exc}", file=sys.stderr)  # scheduler out of reach
+        return EXIT_FAIL
 
 
 if __name__ == "__main__":
