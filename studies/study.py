@@ -249,16 +249,23 @@ def _now() -> str:
     return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
 
 
-def provenance(study: Study, command: str | None) -> dict[str, Any]:
-    from auvhunt import __version__
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
+        return version("auvhunt")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def provenance(study: Study, command: str | None) -> dict[str, Any]:
     return {"command": command if command is not None else " ".join(sys.argv),
             "scenario": {"source": study.base.source, "name": study.base.run.name},
             **study.spec(), "fixed_overrides": {k: value_text(v) for k, v in
                                                 study.fixed.items()},
             "runs_total": len(study.points) * len(study.seeds),
             "run_steps": study.base.run.steps,
-            "version": __version__, "git_commit": _git_commit(),
+            "version": _version(), "git_commit": _git_commit(),
             "started": _now(), "finished": None, "runs_done": None}
 
 
