@@ -3,10 +3,10 @@
 A 200-run acoustic study (scenarios/acoustic_static.toml, HAP-IAPF) on the
 local process pool (1 and 2 processes) and on a dask.distributed scheduler
 with 1 and 2 one-thread workers on loopback (started warm: a worker's
-imports are paid once in its life), back to back in one run; then the Dask
-overhead per run (1 worker against 1 local process) and the ratio of 2 Dask
-workers to the 2-process pool. Prints figures only.
-Usage: python benchmarks/studies.py [--runs N] [--chunks 1,4]
+imports are paid once in its life), local and Dask alternating in rounds so
+that the machine's swings hit both; the ratio Dask / local per round.
+Prints figures only.
+Usage: python benchmarks/studies.py [--runs N] [--chunk 8] [--rounds 2]
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -63,40 +64,38 @@ def stop(procs: list[subprocess.Popen]) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200)
-    ap.add_argument("--chunks", default="1,8", help="runs per Dask work unit to try")
+    ap.add_argument("--chunk", type=int, default=8, help="runs per Dask work unit")
+    ap.add_argument("--rounds", type=int, default=2, help="alternating rounds per pair")
     args = ap.parse_args()
     sc = ah.load(ROOT / "scenarios" / "acoustic_static.toml")
     ah.run(sc)  # imports and caches warm, outside the clock
-    walls: dict[str, float] = {}
 
-    def timed(name: str, **kw: object) -> None:
+    def timed(**kw: object) -> float:
         t0 = time.perf_counter()
-        mc = ah.monte_carlo(sc, runs=args.runs, progress=False, **kw)  # type: ignore[arg-type]
-        walls[name] = time.perf_counter() - t0
-        done = sum(r["completed"] for r in mc.rows)
-        print(f"| {name} | {walls[name]:.2f} | {args.runs / walls[name]:.1f} | "
-              f"{done}/{args.runs} |", flush=True)
+        ah.monte_carlo(sc, runs=args.runs, progress=False, **kw)  # type: ignore[arg-type]
+        return time.perf_counter() - t0
 
-    print("| where | wall s | runs/s | completed |")
-    print("|---|---|---|---|")
-    timed("local, 1 process", jobs=1)
-    timed("local, 2 processes", jobs=2)
+    print("| pair | round | local s | Dask s | Dask / local | local runs/s | Dask runs/s |")
+    print("|---|---|---|---|---|---|---|")
+    ratios: dict[int, list[float]] = {}
     for workers in (1, 2):
         address, procs = cluster(workers)
         try:
             # a worker imports the model (and filterpy, scipy) at its first
             # run, once in its life: warm it up outside the clock
             ah.monte_carlo(sc, runs=4 * workers, progress=False, cluster=address, chunk=1)
-            for chunk in (int(c) for c in args.chunks.split(",")):
-                timed(f"Dask, {workers} worker(s), chunk {chunk}", cluster=address, chunk=chunk)
+            for r in range(args.rounds):  # alternating: the machine's phase hits both
+                local = timed(jobs=workers)
+                dask = timed(cluster=address, chunk=args.chunk)
+                ratios.setdefault(workers, []).append(dask / local)
+                print(f"| {workers} local process(es) vs {workers} Dask worker(s) | {r + 1} "
+                      f"| {local:.2f} | {dask:.2f} | {dask / local:.2f} "
+                      f"| {args.runs / local:.1f} | {args.runs / dask:.1f} |", flush=True)
         finally:
             stop(procs)
-    one = min(v for k, v in walls.items() if k.startswith("Dask, 1 worker"))
-    two = min(v for k, v in walls.items() if k.startswith("Dask, 2 worker"))
-    print(f"\nDask overhead per run (best 1-worker chunk against 1 local process): "
-          f"{(one - walls['local, 1 process']) / args.runs * 1e3:.1f} ms")
-    print(f"2 Dask workers / 2 local processes (best chunk): "
-          f"{two / walls['local, 2 processes']:.2f}")
+    for workers, rs in ratios.items():
+        print(f"\n{workers} worker(s): Dask / local, median of {len(rs)} rounds: "
+              f"{statistics.median(rs):.2f}")
 
 
 if __name__ == "__main__":
