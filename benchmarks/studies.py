@@ -78,6 +78,7 @@ def main() -> None:
     print("| pair | round | local s | Dask s | Dask / local | local runs/s | Dask runs/s |")
     print("|---|---|---|---|---|---|---|")
     ratios: dict[int, list[float]] = {}
+    extra: dict[int, list[float]] = {}  # Dask's wall time beyond local, per run (s)
     for workers in (1, 2):
         address, procs = cluster(workers)
         try:
@@ -88,6 +89,7 @@ def main() -> None:
                 local = timed(jobs=workers)
                 dask = timed(cluster=address, chunk=args.chunk)
                 ratios.setdefault(workers, []).append(dask / local)
+                extra.setdefault(workers, []).append((dask - local) / args.runs)
                 print(f"| {workers} local process(es) vs {workers} Dask worker(s) | {r + 1} "
                       f"| {local:.2f} | {dask:.2f} | {dask / local:.2f} "
                       f"| {args.runs / local:.1f} | {args.runs / dask:.1f} |", flush=True)
@@ -95,7 +97,8 @@ def main() -> None:
             stop(procs)
     for workers, rs in ratios.items():
         print(f"\n{workers} worker(s): Dask / local, median of {len(rs)} rounds: "
-              f"{statistics.median(rs):.2f}")
+              f"{statistics.median(rs):.2f}; Dask's overhead per run (median): "
+              f"{statistics.median(extra[workers]) * 1e3:+.1f} ms")
 
 
 if __name__ == "__main__":
