@@ -506,7 +506,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
+    """Warnings as one line each: a study's notes, anything else by its kind."""
+    kind = "note" if category.__name__ == "StudyNote" else category.__name__
+    print(f"auvhunt: {kind}: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    warnings.showwarning = _note  # type: ignore[assignment]
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

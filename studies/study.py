@@ -19,6 +19,7 @@ import os
 import subprocess
 import sys
 import tomllib
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,11 @@ IGNORED = {
 }
 TABLE, PROVENANCE = "runs.csv", "study.json"
 SEED = "seed"
+
+
+class StudyNote(UserWarning):
+    """Something about a study worth saying that is not an error (a one-value
+    axis); the command line prints it as a note."""
 
 
 class StudyError(ValueError):
@@ -74,7 +80,6 @@ class Study:
     axes: list[tuple[str, list[Any]]]  # first slowest; fleet.controller among them
     seeds: list[int]
     fixed: dict[str, Any] = field(default_factory=dict)  # overrides behind ``base``
-    notes: list[str] = field(default_factory=list)
     points: list[tuple[dict[str, Any], Scenario]] = field(default_factory=list)
 
     @property
@@ -110,7 +115,6 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
     point is a StudyError or ScenarioError that names it."""
     fixed = dict(fixed or {})
     axes: list[tuple[str, list[Any]]] = []
-    notes = []
     for key, values in vary.items():
         if key in IGNORED:
             raise StudyError(f"--vary {key}: a study run ignores it ({IGNORED[key]})")
@@ -121,8 +125,6 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
         dup = next((t for i, t in enumerate(texts) if t in texts[:i]), None)
         if dup is not None:
             raise StudyError(f"--vary {key}: the value {dup} is given twice")
-        if len(values) == 1:
-            notes.append(f"--vary {key} has one value ({texts[0]}): every run uses it")
         axes.append((key, values))
     if controllers is not None:
         if CONTROLLER in vary:
@@ -140,8 +142,13 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
                              "value would be ignored")
     if not seeds:
         raise StudyError("--seeds: no seed")
-    study = Study(base, axes, list(seeds), fixed, notes)
+    study = Study(base, axes, list(seeds), fixed)
     study.points = [(cell, base.replace(cell)) for cell in grid(axes)]
+    for key, values in axes:
+        if len(values) == 1 and key in vary:
+            warnings.warn(StudyNote(f"--vary {key} has one value "
+                                    f"({value_text(values[0])}): every run uses it"),
+                          stacklevel=2)
     return study
 
 
