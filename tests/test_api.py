@@ -126,16 +126,20 @@ def test_sweep_writes_nothing_unless_asked(tmp_path: Path,
         ah.sweep(sc, vary={"channel.loss_probability": [0.1, 1.5]}, runs=2, jobs=1)
     with pytest.raises(ah.ArgumentError, match="vary"):
         ah.sweep(sc, vary={"channel.loss_probability": 0.3}, runs=2)
-    ah.sweep(sc, vary={"fleet.estimator": ["last"]}, runs=1, jobs=1, progress=False,
-             out=tmp_path / "sw")
+    from auvhunt.studies.study import StudyNote
+
+    with pytest.warns(StudyNote, match="fleet.estimator has one value"):
+        ah.sweep(sc, vary={"fleet.estimator": ["last"]}, runs=1, jobs=1, progress=False,
+                 out=tmp_path / "sw")
     assert sorted(p.name for p in (tmp_path / "sw").iterdir()) == [
         "runs.csv", "runs.parquet", "study.json", "sweep.json", "sweep.md", "sweep.png"]
     # the same rows, typed, in both tables
     import pyarrow.parquet as pq
 
     table = pq.read_table(tmp_path / "sw" / "runs.parquet").to_pylist()
-    written = ah.sweep(sc, vary={"fleet.estimator": ["last"]}, runs=1, jobs=1,
-                       progress=False).rows
+    with pytest.warns(StudyNote):
+        written = ah.sweep(sc, vary={"fleet.estimator": ["last"]}, runs=1, jobs=1,
+                           progress=False).rows
     assert [r["seed"] for r in table] == [0] and table[0]["fleet.estimator"] == "last"
     assert table[0]["path_length_m"] == written[0]["path_length_m"]
     assert isinstance(table[0]["completed"], bool) and table[0]["events"] == "[]"
