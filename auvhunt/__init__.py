@@ -13,8 +13,8 @@ reproduction, metrics, plots); ``auvhunt.fleet`` (the distributed runtime)
 over ``auvhunt.engine`` (the tick, the in-process runtime, the record); the
 model, ``auvhunt.world``, ``auvhunt.agents`` and ``auvhunt.channel``; and
 ``auvhunt.scenarios`` and ``auvhunt.messages`` (the spec). Importing this
-package loads only the schema and the record format: the rest (numerics,
-filterpy, Zenoh, matplotlib) comes when first used.
+package loads only the scenario schema: the API and everything under it
+(filterpy, Zenoh, matplotlib, Dask) come when first used.
 """
 
 from __future__ import annotations
