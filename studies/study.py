@@ -86,9 +86,9 @@ class Study:
     def keys(self) -> list[str]:
         return [k for k, _ in self.axes]
 
-    def tasks(self) -> list[tuple[dict[str, Any], int]]:
-        """Every (point values, seed), point by point, seeds in order."""
-        return [(cell, seed) for cell, _ in self.points for seed in self.seeds]
+    def tasks(self) -> list[tuple[dict[str, Any], Scenario, int]]:
+        """Every (point values, point scenario, seed), point by point, seeds in order."""
+        return [(cell, sc, seed) for cell, sc in self.points for seed in self.seeds]
 
     def row_key(self, cell: Mapping[str, Any], seed: Any) -> tuple[str, ...]:
         return (*(value_text(cell[k]) for k in self.keys), str(seed))
@@ -321,15 +321,15 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
         (out / PROVENANCE).write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")
         table = Table(out / TABLE)
     tasks = study.tasks()
-    todo = [i for i, (cell, seed) in enumerate(tasks) if study.row_key(cell, seed) not in done]
-    scenarios = {id(cell): sc for cell, sc in study.points}
+    todo = [i for i, (cell, _, seed) in enumerate(tasks)
+            if study.row_key(cell, seed) not in done]
     fresh: dict[int, dict[str, Any]] = {}
     try:
         with tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
                   unit="run", desc="study", smoothing=0.1) as bar:
-            work = [(scenarios[id(tasks[i][0])], tasks[i][1]) for i in todo]
+            work = [(tasks[i][1], tasks[i][2]) for i in todo]
             for j, metrics in episodes(work, jobs, cluster, chunk):
-                cell, seed = tasks[todo[j]]
+                cell, _, seed = tasks[todo[j]]
                 row = {**cell, SEED: seed, **flat_metrics(metrics)}
                 if table is not None:
                     table.append(row)
@@ -381,7 +381,7 @@ def _rewrite(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def _in_task_order(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    order = {study.row_key(c, s): i for i, (c, s) in enumerate(study.tasks())}
+    order = {study.row_key(c, s): i for i, (c, _, s) in enumerate(study.tasks())}
     return sorted((r for r in rows if study.row_key(r, r[SEED]) in order),
                   key=lambda r: order[study.row_key(r, r[SEED])])
 
@@ -393,25 +393,31 @@ def point_keys(study: Study) -> list[str]:
     return [k for k in study.keys if k != CONTROLLER] or [CONTROLLER]
 
 
+def group_rows(rows: Sequence[Mapping[str, Any]], axis_keys: Sequence[str],
+               by: Sequence[str]) -> dict[tuple[str, ...], tuple[dict[str, Any], dict]]:
+    """Table rows per value of the axes ``by``: key -> (those values,
+    controller -> the nested metrics of each run, in row order); the metric
+    columns are those that are neither an axis of ``axis_keys`` nor the seed."""
+    metric_cols = [c for c in (rows[0] if rows else {}) if c not in axis_keys and c != SEED]
+    groups: dict[tuple[str, ...], tuple[dict[str, Any], dict]] = {}
+    for row in rows:
+        values = {k: row[k] for k in by}
+        entry = groups.setdefault(tuple(value_text(v) for v in values.values()), (values, {}))
+        m = nested_metrics(row, metric_cols)
+        m["seed"] = row[SEED]
+        entry[1].setdefault(value_text(row[CONTROLLER]), []).append(m)
+    return groups
+
+
 def grouped(study: Study, rows: Sequence[Mapping[str, Any]],
             keys: Sequence[str] | None = None
             ) -> list[tuple[dict[str, Any], Scenario, dict[str, list[dict[str, Any]]]]]:
-    """The rows per point of ``keys`` (default ``point_keys``): (those axis
-    values, the point's scenario, controller -> nested metrics of each run in
-    seed order). Points with no row yet are left out."""
-    others = point_keys(study) if keys is None else list(keys)
-    metric_cols = [c for c in (rows[0] if rows else {}) if c not in study.keys and c != SEED]
-    out: dict[tuple[str, ...], tuple[dict[str, Any], Scenario, dict[str, list]]] = {}
-    first_sc = {}
+    """The rows per point of ``keys`` (default ``point_keys``), in grid order:
+    (those axis values, the point's scenario, controller -> nested metrics of
+    each run in seed order). Points with no row yet are left out."""
+    by = point_keys(study) if keys is None else list(keys)
+    groups = group_rows(rows, study.keys, by)
+    scenario: dict[tuple[str, ...], Scenario] = {}
     for cell, sc in study.points:
-        key = tuple(value_text(cell[k]) for k in others)
-        first_sc.setdefault(key, ({k: cell[k] for k in others}, sc))
-    for row in rows:
-        key = tuple(value_text(row[k]) for k in others)
-        values, sc = first_sc[key]
-        entry = out.setdefault(key, (values, sc, {}))
-        m = nested_metrics(row, metric_cols)
-        m["seed"] = row[SEED]
-        entry[2].setdefault(value_text(row[CONTROLLER]), []).append(m)
-    order = list(first_sc)
-    return [out[k] for k in order if k in out]
+        scenario.setdefault(tuple(value_text(cell[k]) for k in by), sc)
+    return [(groups[k][0], sc, groups[k][1]) for k, sc in scenario.items() if k in groups]

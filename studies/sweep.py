@@ -14,15 +14,14 @@ import json
 from pathlib import Path
 from typing import Any
 
-from auvhunt.studies.metrics import nested_metrics
 from auvhunt.studies.montecarlo import fmt, seed_text, summary, summary_of, value_text
 from auvhunt.studies.study import (
     CONTROLLER,
     PROVENANCE,
-    SEED,
     TABLE,
     Study,
     StudyError,
+    group_rows,
     grouped,
     point_keys,
     read_table,
@@ -121,14 +120,7 @@ def folder_points(out: Path) -> tuple[list[dict[str, Any]], int, int]:
     rows = read_table(table, keys)
     if not rows:
         raise StudyError(f"{table}: no finished run")
-    metric_cols = [c for c in rows[0] if c not in keys and c != SEED]
-    groups: dict[tuple[str, ...], tuple[dict[str, Any], dict[str, list]]] = {}
-    for row in rows:
-        values = {k: row[k] for k in shown}
-        entry = groups.setdefault(tuple(value_text(v) for v in values.values()), (values, {}))
-        m = nested_metrics(row, metric_cols)
-        m["seed"] = row[SEED]
-        entry[1].setdefault(value_text(row[CONTROLLER]), []).append(m)
+    groups = group_rows(rows, keys, shown)
     points = [{"values": values, "summary": summary_of(
         prov["scenario"]["name"], prov["scenario"]["source"],
         int(values.get("run.steps", prov.get("run_steps") or max(r["steps"] for r in rows))),
