@@ -14,6 +14,8 @@ from typing import Any, BinaryIO
 import msgpack
 import numpy as np
 
+from auvhunt.channel.base import OUTCOMES
+from auvhunt.messages import valid_belief
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 FORMAT = "auvhunt-record/1"
@@ -130,29 +132,48 @@ def _int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and v >= 0
 
 
+def _num(v: Any) -> bool:
+    return isinstance(v, float) and math.isfinite(v)
+
+
+def valid_events(events: Any) -> bool:
+    """A list of events, each a map with a ``tick`` and an ``event`` name."""
+    return isinstance(events, list) and all(
+        isinstance(e, dict) and _int(e.get("tick")) and isinstance(e.get("event"), str)
+        for e in events)
+
+
 def valid_world_entry(e: Any, n: int, m: int) -> bool:
-    """Whether a decoded 'rec' message is a well-formed tick entry of this run."""
+    """Whether a decoded 'rec' message is a well-formed tick entry of this run,
+    down to every field the metrics read."""
     if not isinstance(e, dict) or set(e) != {*TICK_KEYS, "final"}:
         return False
-    return (_int(e["tick"]) and isinstance(e["t"], float) and math.isfinite(e["t"])
+    return (_int(e["tick"]) and _num(e["t"])
             and _floats(e["pos"], 2 * n) and _floats(e["vel"], 2 * n)
             and _floats(e["target"], 2) and _floats(e["target_vel"], 2)
             and _floats(e["obstacles"], 2 * m)
             and (e["accel"] is None or _floats(e["accel"], 2 * n))
             and isinstance(e["active"], list) and len(e["active"]) == n
             and all(isinstance(a, bool) for a in e["active"])
-            and isinstance(e["final"], bool) and isinstance(e["events"], list)
+            and isinstance(e["final"], bool) and valid_events(e["events"])
             and isinstance(e["beliefs"], list) and len(e["beliefs"]) in (0, n)
+            and all(valid_belief(b, n) for b in e["beliefs"])
             and e["fates"] == [] and e["sent"] == [] and e["mac_dropped"] == [])
 
 
 def valid_channel_report(r: Any, n: int) -> bool:
-    """Whether a decoded 'chan' message is a well-formed channel report."""
+    """Whether a decoded 'chan' message is a well-formed channel report:
+    fates [sender, seq, receiver, outcome, created s, arrival s or None],
+    sent [sender, seq, start s, airtime s, bytes], MAC drops [sender, seq]."""
     if not isinstance(r, dict) or set(r) != {"tick", "fates", "sent", "mac_dropped"}:
         return False
+
     def rows(v: Any, width: int) -> bool:
         return isinstance(v, list) and all(isinstance(x, list) and len(x) == width
+                                           and _int(x[0]) and x[0] < n and _int(x[1])
                                            for x in v)
     return (_int(r["tick"]) and rows(r["fates"], 6) and rows(r["sent"], 5)
             and rows(r["mac_dropped"], 2)
-            and all(_int(f[0]) and f[0] < n and _int(f[2]) and f[2] < n for f in r["fates"]))
+            and all(_int(f[2]) and f[2] < n and _int(f[3]) and f[3] < len(OUTCOMES)
+                    and _num(f[4]) and (f[5] is None or _num(f[5])) for f in r["fates"])
+            and all(_num(x[2]) and _num(x[3]) and _int(x[4]) for x in r["sent"]))

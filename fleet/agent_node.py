@@ -29,6 +29,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
         brain = Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index))
         observations: dict[int, Observation] = {}
         inboxes: dict[int, Inbox] = {}
+        done = -1  # the last tick this brain has stepped
         while True:
             tag, key, payload, _ = bus.get()
             try:
@@ -36,7 +37,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
                     msg = decode_map(payload, ("type",))
                     if msg["type"] == "start":
                         bus.ready(mine)
-                    elif msg["type"] in ("end", "abort"):
+                    elif msg["type"] in ("end", "abort") and bus.world_left():
                         bus.publish_stats()
                         time.sleep(0.1)
                         return bus.aborted(msg) if msg["type"] == "abort" else 0
@@ -45,17 +46,24 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
                     obs = Observation.from_wire(payload)
                     if obs.agent != index:
                         raise MessageError("observation for another agent")
+                    if obs.tick <= done or obs.tick in observations:
+                        bus.duplicates += 1  # the first of a tick counts
+                        continue
                     observations[obs.tick] = obs
                 else:
                     box = Inbox.from_wire(payload)
                     if box.agent != index:
                         raise MessageError("inbox for another agent")
+                    if box.tick <= done or box.tick in inboxes:
+                        bus.duplicates += 1
+                        continue
                     inboxes[box.tick] = box
             except MessageError:
                 bus.dropped += 1
                 continue
             for tick in sorted(set(observations) & set(inboxes)):
                 obs, box = observations.pop(tick), inboxes.pop(tick)
+                done = tick
                 t0 = time.perf_counter()
                 cmd, out = brain.step(obs, box.packets)
                 dt = time.perf_counter() - t0  # travels with the command: compute_time_s

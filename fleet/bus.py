@@ -12,6 +12,7 @@ node with an error (it is failure detection, never a decision).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import ipaddress
 import json
@@ -180,6 +181,9 @@ class Bus:
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
         self.dropped = 0   # malformed payloads counted and dropped
+        self.duplicates = 0  # valid payloads for a key and tick already served
+        self.foreign_ctl = 0  # 'end' or 'abort' the world did not send
+        self._held: collections.deque[tuple[str, str, bytes, bool]] = collections.deque()
         self._token: Any = None
         self._ended = False  # the world has said 'end' or 'abort'
         self._world_seen = role == "world"  # its liveliness token, once
@@ -274,7 +278,8 @@ class Bus:
                 if time.monotonic() >= due:
                     raise NodeError("the world node vanished before the end of the run")
             try:
-                item = self.q.get(timeout=max(0.0, due - time.monotonic()))
+                item = self._held.popleft() if self._held else self.q.get(
+                    timeout=max(0.0, due - time.monotonic()))
             except queue.Empty:
                 if until is not None and time.monotonic() >= until:
                     return None
@@ -306,6 +311,61 @@ class Bus:
                 continue
             return item
 
+    def poll(self, timeout_s: float) -> tuple[str, str, bytes, bool] | None:
+        """The next sample within ``timeout_s``, None if none came; no world
+        checks (for the start handshake and the end's last counts)."""
+        if self._held:
+            return self._held.popleft()
+        try:
+            return self.q.get(timeout=max(0.0, timeout_s))
+        except queue.Empty:
+            return None
+
+    def world_left(self, wait_s: float = WORLD_GONE_GRACE_S) -> bool:
+        """After an 'end' or 'abort': whether it came from the world.
+
+        Zenoh in plain mode does not say who published a sample, but the
+        world sends 'end' and 'abort' only as it leaves, withdrawing its
+        liveliness token at once: a genuine one is followed by the token's
+        deletion, and a peer's forgery is not. Waits up to ``wait_s`` for the
+        deletion; samples that come meanwhile are kept for the next ``get``.
+        A forgery is counted (``foreign_ctl``) and the node goes on.
+        """
+        if self._world_gone_at is not None:
+            return True
+        deadline = time.monotonic() + wait_s
+        held: list[tuple[str, str, bytes, bool]] = []
+        try:
+            while True:
+                try:
+                    item = self._held.popleft() if self._held else self.q.get(
+                        timeout=max(0.0, deadline - time.monotonic()))
+                except queue.Empty:
+                    break
+                if item[0] == "world_gone":
+                    self._world_gone_at = time.monotonic()
+                    return True
+                if item[0] == "world_here":
+                    self._world_seen = True
+                elif item[0] != "ctl":  # a second 'end' proves nothing either
+                    held.append(item)
+                if time.monotonic() >= deadline and not self._held:
+                    break
+        finally:
+            self._held.extendleft(reversed(held))
+        self.foreign_ctl += 1
+        self._ended = False
+        print(f"auvhunt node {self.role} {self.index}: warning: ignored an 'end' or "
+              "'abort' that the world did not send (its node is still there)",
+              file=sys.stderr)
+        return False
+
+    def withdraw(self) -> None:
+        """Undeclare this node's liveliness token (the world, as it ends)."""
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+
     def aborted(self, msg: dict[str, Any]) -> int:
         """The world's 'abort': say why on stderr; exit code 1, so that a
         machine running only part of the fleet reports the failure too."""
@@ -316,7 +376,8 @@ class Bus:
     def publish_stats(self) -> None:
         self.put(self.keys(f"stats/{self.role}/{self.index}"),
                  msgpack.packb({"role": self.role, "index": self.index,
-                                "dropped": self.dropped}))
+                                "dropped": self.dropped, "duplicates": self.duplicates,
+                                "foreign_ctl": self.foreign_ctl}))
 
 
 def parse_alive(key: str) -> tuple[str, int] | None:

@@ -71,6 +71,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 try:
                     msg = decode_map(payload, ("type",))
                     kind = msg["type"]
+                    if kind in ("end", "abort") and not bus.world_left():
+                        continue
                     if kind == "start":
                         bus.ready(mine)
                     elif kind == "abort":
@@ -88,6 +90,9 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                     tr = decode_map(payload, ("tick", "t", "pos", "active"))
                     tr["pos"] = np.asarray(tr["pos"], dtype=float).reshape(n, 2)
                     tr["active"] = np.asarray(tr["active"], dtype=bool).reshape(n)
+                    if int(tr["tick"]) < tick or int(tr["tick"]) in truths:
+                        bus.duplicates += 1  # the first of a tick counts
+                        continue
                     truths[int(tr["tick"])] = tr
                     # the world's list of agents late in the tick before
                     late_in[int(tr["tick"]) - 1] = {int(i) for i in tr.get("late_before", [])}
@@ -101,7 +106,11 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                             p.sender != i for p in out.packets):
                         raise MessageError("sender does not match its key")
                     if out.tick >= tick:  # older: a late agent's, its tick is closed
-                        outboxes.setdefault(out.tick, {})[i] = out
+                        have = outboxes.setdefault(out.tick, {})
+                        if i in have:
+                            bus.duplicates += 1
+                        else:
+                            have[i] = out
                 except MessageError:
                     bus.dropped += 1
             if not started and 0 in truths:

@@ -8,7 +8,6 @@ transmissions (``chan``), one object per tick, in order, flushed as it goes
 
 from __future__ import annotations
 
-import queue
 import time
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
         bus.announce()
         world: dict[int, dict[str, Any]] = {}
         chan: dict[int, dict[str, Any]] = {}
-        stats: dict[str, int] = {}
+        stats: dict[str, dict[str, int]] = {}
         end: dict[str, Any] | None = None
         next_tick = 0
         wrote_final = False
@@ -50,20 +49,25 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                         entry = decode_map(payload, ("tick", "pos", "final"))
                         if not valid_world_entry(entry, n, m):
                             raise MessageError("malformed tick entry")
+                        if entry["tick"] < next_tick or entry["tick"] in world:
+                            bus.duplicates += 1  # the first of a tick counts
+                            continue
                         world[entry["tick"]] = entry
                     elif tag == "chan":
                         rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
                         if not valid_channel_report(rep, n):
                             raise MessageError("malformed channel report")
+                        if rep["tick"] < next_tick or rep["tick"] in chan:
+                            bus.duplicates += 1
+                            continue
                         chan[rep["tick"]] = rep
                     elif tag == "stats":
-                        st = decode_map(payload, ("role", "index", "dropped"))
-                        stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
+                        _take_stats(payload, stats)
                     elif tag == "ctl":
                         msg = decode_map(payload, ("type",))
                         if msg["type"] == "start":
                             bus.ready([])
-                        elif msg["type"] in ("end", "abort"):
+                        elif msg["type"] in ("end", "abort") and bus.world_left():
                             end = msg
                 except (MessageError, TypeError, ValueError):
                     bus.dropped += 1
@@ -86,25 +90,43 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                 # them: finish only once the final entry is written.
                 if end is not None and (end["type"] == "abort" or wrote_final):
                     _collect_stats(bus, stats, sc.fleet.count + 2)
-                    stats[f"recorder/{bus.index}"] = bus.dropped
-                    fh.write(packer.pack({"footer": {**end, "dropped": stats}}))
+                    stats[f"recorder/{bus.index}"] = {"dropped": bus.dropped,
+                                                      "duplicates": bus.duplicates,
+                                                      "foreign_ctl": bus.foreign_ctl}
+                    fh.write(packer.pack({"footer": {**end, **_by_count(stats)}}))
                     fh.flush()
                     return bus.aborted(end) if end["type"] == "abort" else 0
 
 
-def _collect_stats(bus: Bus, stats: dict[str, int], expected: int,
+COUNTS = ("dropped", "duplicates", "foreign_ctl")
+
+
+def _take_stats(payload: bytes, stats: dict[str, dict[str, int]]) -> None:
+    """One node's counts (``Bus.publish_stats``), checked."""
+    st = decode_map(payload, ("role", "index", *COUNTS))
+    values = [st[c] for c in COUNTS]
+    if not (isinstance(st["role"], str) and isinstance(st["index"], int) and all(
+            isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)):
+        raise MessageError("malformed stats")
+    stats[f"{st['role']}/{st['index']}"] = dict(zip(COUNTS, values, strict=True))
+
+
+def _by_count(stats: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """{node: {count: n}} as the footer keeps it: {count: {node: n}}."""
+    return {c: {node: v[c] for node, v in sorted(stats.items())} for c in COUNTS}
+
+
+def _collect_stats(bus: Bus, stats: dict[str, dict[str, int]], expected: int,
                    grace_s: float = 3.0) -> None:
-    """Wait (bounded) for the other nodes' dropped-payload counts."""
+    """Wait (bounded) for the other nodes' counts."""
     deadline = time.monotonic() + grace_s
     while len(stats) < expected and time.monotonic() < deadline:
-        try:
-            tag, _, payload, _ = bus.q.get(timeout=max(0.01, deadline - time.monotonic()))
-        except queue.Empty:
+        item = bus.poll(max(0.01, deadline - time.monotonic()))
+        if item is None:
             return
-        if tag != "stats":
+        if item[0] != "stats":
             continue
         try:
-            st = decode_map(payload, ("role", "index", "dropped"))
-            stats[f"{st['role']}/{st['index']}"] = int(st["dropped"])
+            _take_stats(item[2], stats)
         except (MessageError, TypeError, ValueError):
             bus.dropped += 1

@@ -19,7 +19,6 @@ every agent keeps up, and the record is then the lockstep one.
 
 from __future__ import annotations
 
-import queue
 import time
 
 import msgpack
@@ -45,7 +44,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.announce()
         _wait_for_fleet(bus, n, mine)
         ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
-        stale = [0]  # commands that came after their tick had ended (real-time clock)
+        intake = Intake(n)
         # Wall-clock stamps for benchmarks only: nothing is decided on them
         # (the real-time clock paces the ticks by its own).
         first_tick_wall = time.time()
@@ -57,7 +56,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             for i, obs in enumerate(observations):
                 if ticks.active[i]:
                     bus.put(k(f"obs/{i}"), obs.to_wire())
-            return _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), stale)
+            return _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
 
         def emit(entry: dict, final: bool) -> None:
             bus.put(k("rec"), msgpack.packb({**entry, "final": final}))
@@ -68,16 +67,31 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             "type": "end", "final_tick": ticks.world.state.tick,
             "completion_step": ticks.completion_step,
             "compute_time_s": ticks.compute_s, "events": ticks.events,
-            "stale_commands": stale[0], "late_before": ticks.late,
+            "stale_commands": intake.stale, "duplicate_commands": intake.duplicates,
+            "late_before": ticks.late,
             "first_tick_wall": first_tick_wall, "end_wall": time.time()}))
+        bus.withdraw()  # the sign that the 'end' is the world's (Bus.world_left)
         time.sleep(0.2)  # let the last messages leave before the session closes
         return 0
 
 
+class Intake:
+    """What the world has taken from the agents: the tick of each agent's
+    latest command, and what it refused: commands that came after their tick
+    had ended (stale, real-time clock) and further commands for a tick that
+    already had one (duplicates: the first valid command of a tick counts,
+    so a peer that repeats an agent's key cannot replace its command)."""
+
+    def __init__(self, n: int) -> None:
+        self.taken = [-1] * n
+        self.stale = 0
+        self.duplicates = [0] * n
+
+
 def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
-             stale: list[int]) -> Exchanged:
-    """Every live agent's command of ``tick``, until ``deadline`` (the
-    real-time clock; lockstep waits for all). A vanished agent is marked
+             intake: Intake) -> Exchanged:
+    """Every live agent's first valid command of ``tick``, until ``deadline``
+    (the real-time clock; lockstep waits for all). A vanished agent is marked
     lost; a vanished channel or recorder stops the run."""
     n, active = len(ticks.active), ticks.active
     got: dict[int, Command] = {}
@@ -102,17 +116,20 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             continue
         idx = key_index(key)
         try:
-            cmd = Command.from_wire(payload)
+            cmd = Command.from_wire(payload, n)
         except MessageError:
             bus.dropped += 1
             continue
-        if deadline is not None and idx == cmd.agent and cmd.tick < tick:
-            stale[0] += 1  # a late agent catching up: its tick is gone
-            continue
-        if idx is None or cmd.agent != idx or not 0 <= idx < n or cmd.tick != tick:
+        if idx != cmd.agent or cmd.tick > tick:
             bus.dropped += 1
             continue
-        got[idx] = cmd
+        if cmd.tick <= intake.taken[idx]:
+            intake.duplicates[idx] += 1
+        elif cmd.tick < tick:
+            intake.stale += 1  # a late agent catching up: its tick is gone
+        else:
+            got[idx] = cmd
+            intake.taken[idx] = tick
     return Exchanged(got, sum(c.compute_s for c in got.values()), events)
 
 
@@ -140,10 +157,10 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
         if want <= seen and now >= next_call:
             bus.put(bus.keys("ctl"), msgpack.packb({"type": "start"}))
             next_call = now + 0.2
-        try:
-            tag, key, payload, deleted = bus.q.get(timeout=0.1)
-        except queue.Empty:
+        item = bus.poll(0.1)
+        if item is None:
             continue
+        tag, key, payload, deleted = item
         who = parse_alive(key) if tag == "alive" else _parse_ready(key) if tag == "ready" else None
         if who is None:
             continue

@@ -15,7 +15,9 @@ from auvhunt.messages.wire import (
     m_to_cm,
     make_packet,
     s_to_ms,
+    valid_belief,
 )
 
 __all__ = ["NO_TARGET", "Command", "Inbox", "MessageError", "Observation", "Outbox", "Packet",
-           "PacketBatch", "TargetFix", "inbox_wire", "m_to_cm", "make_packet", "s_to_ms"]
+           "PacketBatch", "TargetFix", "inbox_wire", "m_to_cm", "make_packet", "s_to_ms",
+           "valid_belief"]

@@ -17,7 +17,7 @@ distributed runtime decodes a copy per process, so its equivalence tests
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import msgpack
@@ -199,35 +199,46 @@ class Command:
     tick: int
     accel_mps2: tuple[float, float]
     compute_s: float = 0.0
-    belief: Any = None
+    belief: Any = field(default_factory=lambda: [[], []])  # none: no neighbour, no target
 
     def to_wire(self) -> bytes:
         return msgpack.packb([self.agent, self.tick, *self.accel_mps2, self.compute_s,
                               self.belief])
 
     @classmethod
-    def from_wire(cls, data: bytes) -> Command:
+    def from_wire(cls, data: bytes, n_agents: int | None = None) -> Command:
+        """Decode and check every field; with ``n_agents`` the agent and the
+        neighbour ids of the belief must be ids of that fleet."""
         try:
             agent, tick, ax, ay, compute_s, belief = msgpack.unpackb(data)
         except Exception as exc:
             raise MessageError(f"command: {exc}") from None
-        if not (isinstance(agent, int) and isinstance(tick, int)) or isinstance(agent, bool):
-            raise MessageError("command: agent and tick must be integers")
-        if not all(isinstance(v, float) and math.isfinite(v) for v in (ax, ay, compute_s)):
-            raise MessageError("command: acceleration and time must be finite floats")
-        if not _valid_belief(belief):
+        if not (_id(agent, n_agents) and _id(tick, None)):
+            raise MessageError("command: agent and tick must be non-negative integers"
+                               + ("" if n_agents is None else f", agent below {n_agents}"))
+        if not all(isinstance(v, float) and math.isfinite(v) for v in (ax, ay, compute_s)) \
+                or compute_s < 0:
+            raise MessageError("command: acceleration and time must be finite floats, "
+                               "the time not negative")
+        if not valid_belief(belief, n_agents):
             raise MessageError("command: malformed belief")
         return cls(agent, tick, (ax, ay), compute_s, belief)
 
 
-def _valid_belief(b: Any) -> bool:
-    if b is None:
-        return True
+def _id(v: Any, n: int | None) -> bool:
+    return (isinstance(v, int) and not isinstance(v, bool) and v >= 0
+            and (n is None or v < n))
+
+
+def valid_belief(b: Any, n_agents: int | None = None) -> bool:
+    """Whether ``b`` is a controller's belief as the record keeps it:
+    [[[neighbour id, x, y], ...], [] or [target x, y]], finite floats, ids
+    of a fleet of ``n_agents`` when given."""
     if not (isinstance(b, list) and len(b) == 2 and isinstance(b[0], list)
             and isinstance(b[1], list)):
         return False
     for row in b[0]:
-        if not (isinstance(row, list) and len(row) == 3 and isinstance(row[0], int)
+        if not (isinstance(row, list) and len(row) == 3 and _id(row[0], n_agents)
                 and all(isinstance(v, float) and math.isfinite(v) for v in row[1:])):
             return False
     return len(b[1]) in (0, 2) and all(isinstance(v, float) and math.isfinite(v)

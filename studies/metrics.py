@@ -258,7 +258,9 @@ def episode(sc: Scenario) -> dict[str, Any]:
 def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int]) -> dict[str, Any]:
     """The metrics of a launched fleet's record (its footer says how it ended),
     with what only a distributed run has: its nodes, the payloads they
-    dropped as malformed, the clock, late and stale commands."""
+    dropped as malformed, the clock, late and stale commands, and what the
+    nodes refused as repeats (a second command of a tick, a second message
+    of a key and tick) or as not the world's (an 'end' or 'abort')."""
     foot = rec.footer or {}
     m = episode_metrics(sc, rec, foot.get("completion_step"),
                         float(foot.get("compute_time_s", 0.0)))
@@ -270,6 +272,10 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int]) -> dict[str,
     # that came after it (always 0 in lockstep)
     m["late_commands"] = sum(e["event"] == "command_late" for e in m["events"])
     m["stale_commands"] = int(foot.get("stale_commands", 0))
+    # what peers other than the fleet's own nodes may have sent (docs/distributed.md)
+    m["duplicate_commands"] = int(sum(foot.get("duplicate_commands", [])))
+    m["duplicates"] = foot.get("duplicates", {})
+    m["foreign_ctl"] = int(sum(foot.get("foreign_ctl", {}).values()))
     return m
 
 

@@ -386,6 +386,29 @@ def _garbage() -> st.SearchStrategy[bytes]:
 KEYS = ["obs/{i}", "inbox/{i}", "cmd/{i}", "tx/{i}", "truth", "rec", "chan", "stats/agent/{i}"]
 
 
+def _outsider(out: Path):
+    """A Zenoh config of a peer that is not the fleet's, connected to the
+    launched fleet's world, and the fleet's nodes.json."""
+    import zenoh
+
+    info = wait_for(lambda: (out / "nodes.json").exists()
+                    and json.loads((out / "nodes.json").read_text()), 30, "nodes.json")
+    host, port = info["endpoint"].split("/")[1].rsplit(":", 1)
+
+    def listening() -> bool:
+        import socket
+        with socket.socket() as sock:
+            sock.settimeout(0.2)
+            return sock.connect_ex((host, int(port))) == 0
+    wait_for(listening, 30, "the world's endpoint")  # else zenoh.open backs off
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    conf.insert_json5("connect/endpoints", json.dumps([info["endpoint"]]))
+    return conf, info
+
+
 def _launch_with_garbage(out: Path, payloads: list[bytes]):
     """Launch the paper fleet and publish the payloads on every key from the
     start until the run ends. Returns (rc, stderr, payloads sent, nodes.json)."""
@@ -393,21 +416,7 @@ def _launch_with_garbage(out: Path, payloads: list[bytes]):
 
     proc = start(STATIC, out)
     try:
-        info = wait_for(lambda: (out / "nodes.json").exists()
-                        and json.loads((out / "nodes.json").read_text()), 30, "nodes.json")
-        host, port = info["endpoint"].split("/")[1].rsplit(":", 1)
-
-        def listening() -> bool:
-            import socket
-            with socket.socket() as sock:
-                sock.settimeout(0.2)
-                return sock.connect_ex((host, int(port))) == 0
-        wait_for(listening, 30, "the world's endpoint")  # else zenoh.open backs off
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
-        conf.insert_json5("connect/endpoints", json.dumps([info["endpoint"]]))
+        conf, info = _outsider(out)
         base = f"auvhunt/{info['run_id']}/"
         # a well-formed command under another agent's key, and a NaN one
         spoofed = [("cmd/3", msgpack.packb([2, 5, 0.0, 0.0, 0.0, None])),
@@ -446,3 +455,67 @@ def test_garbage_on_every_key_crashes_nothing(tmp_path_factory, payloads: list[b
             return                              # injected, counted, dropped
         # the harness reached no node in time (the run is short): once more
     raise AssertionError(f"garbage never reached a node (sent {sent})")
+
+
+def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
+        tmp_path: Path) -> None:
+    """Plain mode: a peer that reads the run's keys and repeats them (an
+    agent's command right after each real one, an 'abort' and an 'end' from
+    nowhere, a tick entry whose belief is None) is refused and counted, and
+    the run ends normally with its metrics."""
+    import zenoh
+
+    local = ah.run(load(STATIC)).metrics
+    out = tmp_path / "out"
+    proc = start(STATIC, out)
+    forged = {"abort": 0, "end": 0, "cmd": 0}
+    try:
+        conf, info = _outsider(out)
+        base = f"auvhunt/{info['run_id']}/"
+        seen: list[tuple[str, bytes]] = []
+        with zenoh.open(conf) as s:
+            s.declare_subscriber(base + "cmd/3", lambda x: seen.append(
+                ("cmd", x.payload.to_bytes())))
+            s.declare_subscriber(base + "rec", lambda x: seen.append(
+                ("rec", x.payload.to_bytes())))
+            cmd, ctl, rec = (s.declare_publisher(base + k) for k in ("cmd/3", "ctl", "rec"))
+            deadline = time.monotonic() + 120
+            while proc.poll() is None and time.monotonic() < deadline:
+                while seen:
+                    kind, payload = seen.pop(0)
+                    if kind == "cmd" and payload and msgpack.unpackb(payload)[2] != 9.0:
+                        agent, tick, *_ = msgpack.unpackb(payload)
+                        cmd.put(msgpack.packb([agent, tick, 9.0, 9.0, 0.0, [[], []]]))
+                        forged["cmd"] += 1
+                    elif kind == "rec":
+                        entry = msgpack.unpackb(payload)
+                        if entry["beliefs"] and entry["beliefs"][0] is not None:
+                            entry["tick"] += 1
+                            entry["beliefs"] = [None] * len(entry["beliefs"])
+                            rec.put(msgpack.packb(entry))
+                for kind, after in (("abort", 10), ("end", 40)):
+                    if forged["cmd"] >= after and not forged[kind]:
+                        ctl.put(msgpack.packb({"type": kind, "reason": "forged",
+                                               "final_tick": 3, "late_before": [0, 1]}))
+                        forged[kind] += 1
+                time.sleep(0.002)
+        rc, so, se = finish(proc, out)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert forged["cmd"] > 20 and forged["abort"] == forged["end"] == 1
+    assert rc == 0, se
+    m = json.loads((out / "metrics.json").read_text())
+    # Each forged command left after the real one of its tick, so the world
+    # refused nearly all of them; in plain mode one may still overtake the
+    # real one on the way (only secure mode stops that), and the last may
+    # come after the world's last tick.
+    assert forged["cmd"] - 4 <= m["duplicate_commands"] <= forged["cmd"]
+    assert m["completed"] and abs(m["completion_step"] - local["completion_step"]) <= 5
+    assert sum(m["malformed_dropped"].values()) >= 10  # the tick entries without belief
+    assert m["foreign_ctl"] == 2 * (len(info["nodes"]) - 1)  # every node but the world
+    for log in (out / "logs").glob("*.log"):
+        said = log.read_text().count("ignored an 'end' or 'abort' that the world did not send")
+        assert said == (0 if log.name == "world.log" else 2), log.name
+    assert (out / "trajectory.png").stat().st_size > 0
+    assert not any(alive(p) for p in info["nodes"].values())

@@ -71,3 +71,23 @@ def test_inbox_outbox_and_command_with_belief_round_trip() -> None:
             Inbox.from_wire(bad)
     with pytest.raises(MessageError):
         Command.from_wire(msgpack.packb([2, 9, 0.5, 0.5, 0.0, [[[1, "x", 4.0]], []]]))
+
+
+@pytest.mark.parametrize("fields", [
+    [3, 12, 0.1, 0.2, 0.0, None],                         # no belief at all (crashed metrics)
+    [3, 12, 0.1, 0.2, 0.0, [[[8, 1.0, 2.0]], []]],        # a neighbour the fleet lacks
+    [3, 12, 0.1, 0.2, 0.0, [[[-1, 1.0, 2.0]], []]],       # negative id: numpy would wrap it
+    [3, 12, 0.1, 0.2, -1.0, [[], []]],                    # negative compute time
+    [8, 12, 0.1, 0.2, 0.0, [[], []]],                     # an agent the fleet lacks
+    [3, -1, 0.1, 0.2, 0.0, [[], []]],                     # negative tick
+    [3, 12, 0.1, 0.2, 0.0, [[], [1.0]]],                  # half a target
+])
+def test_command_fields_are_checked_against_the_fleet(fields: list) -> None:
+    with pytest.raises(MessageError):
+        Command.from_wire(msgpack.packb(fields), n_agents=8)
+
+
+def test_a_command_without_belief_says_it_believes_nothing() -> None:
+    cmd = Command(3, 12, (0.25, -1.5))
+    assert cmd.belief == [[], []]
+    assert Command.from_wire(cmd.to_wire(), n_agents=8) == cmd
