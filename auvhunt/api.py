@@ -357,8 +357,11 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     from auvhunt.studies.plots import trajectory_figure
 
     rec = Record.read(res["record"])
-    m = fleet_metrics(sc, rec, res["nodes"])
+    m = fleet_metrics(sc, rec, res["nodes"], res["faults"])
     _write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
                       f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)")
+    if res["fault_errors"]:
+        raise FleetError(f"a scripted fault could not be carried out: "
+                         f"{'; '.join(res['fault_errors'])}; metrics in {folder}/metrics.json")
     return Fleet(sc, folder, res["run_id"], res["nodes"], rec, m)

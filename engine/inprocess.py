@@ -82,6 +82,8 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
         packets: list[Packet] = []
         compute_s = 0.0
         for i, brain in enumerate(brains):
+            if not ticks.active[i]:  # lost (a scripted kill): no brain, no packets
+                continue
             t0 = time.perf_counter()
             commands[i], out = brain.step(observations[i], inboxes[i])
             compute_s += time.perf_counter() - t0
@@ -95,7 +97,7 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
     def emit(entry: dict[str, Any], final: bool) -> None:
         rec.ticks.append(entry)
 
-    ticks = Ticks(sc, world, Lockstep())
+    ticks = Ticks(sc, world, Lockstep(), scripted_kills=True)
     ticks.run(exchange, emit)
     return EngineRun(rec, ticks.completion_step, ticks.compute_s,
                      shadow.scores() if shadow is not None else None)

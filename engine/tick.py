@@ -1,6 +1,7 @@
 """The tick (lockstep clock of DESIGN), written once for every runtime.
 
-Per tick k: the world observes; ``exchange`` hands the observations to the
+Per tick k: the world's safety watch notes contacts that begin (collision,
+safety breach); the world observes; ``exchange`` hands the observations to the
 agents and brings back their commands (in-process: it steps the channel and
 the brains; in the world node: it publishes over Zenoh and waits); the
 commands that did not come in are resolved (hold the last one, or brake); the
@@ -25,7 +26,7 @@ from auvhunt.engine.record import tick_entry
 from auvhunt.messages import Command, Observation
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.world.task import is_complete
-from auvhunt.world.world import World, WorldState
+from auvhunt.world.world import SafetyWatch, World, WorldState
 
 
 class Stopper:
@@ -113,7 +114,8 @@ class Ticks:
     lost agent with ``lose``.
     """
 
-    def __init__(self, sc: Scenario, world: World, clock: Lockstep) -> None:
+    def __init__(self, sc: Scenario, world: World, clock: Lockstep,
+                 scripted_kills: bool = False) -> None:
         n = sc.fleet.count
         self.sc, self.world, self.clock = sc, world, clock
         self.stopper = Stopper(sc)
@@ -124,6 +126,14 @@ class Ticks:
         self.compute_s = 0.0
         self._last_cmd = np.zeros((n, 2))
         self._fresh = [0] * n  # tick of each agent's latest command
+        self.safety = SafetyWatch(sc, world.obstacle_radius_m)
+        # The scenario's agent kills, carried out here (in-process); the
+        # launcher kills the processes of a distributed run instead.
+        self._kills: dict[int, list[int]] = {}
+        if scripted_kills:
+            for f in sc.faults:
+                if f.kind == "kill" and f.agent() is not None:
+                    self._kills.setdefault(f.at_tick, []).append(f.agent())  # type: ignore[arg-type]
 
     @property
     def completion_step(self) -> int | None:
@@ -140,7 +150,11 @@ class Ticks:
             if self.stopper.check(s.tick, hunters, s.target_m):
                 break
             self.clock.wait_for(s.tick)
+            contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
+            contacts += [self.lose(i, s.tick, "scripted") for i in self._kills.get(s.tick, [])
+                         if active[i]]
             got = exchange(self, s, world.observe_all())
+            got.events[:0] = contacts
             accel, beliefs = self._resolve(s, got)
             emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
                             s.obstacles_m, accel, got.fates, active, events=got.events,
@@ -148,14 +162,18 @@ class Ticks:
                  False)
             world.step(accel)
         s = world.state
+        contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
+        self.events += contacts
         emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
-                        s.obstacles_m, None, [], active), True)
+                        s.obstacles_m, None, [], active, events=contacts), True)
 
-    def lose(self, agent: int, tick: int) -> dict[str, Any]:
-        """Mark ``agent`` lost (its process vanished); the event to record."""
+    def lose(self, agent: int, tick: int, why: str = "") -> dict[str, Any]:
+        """Mark ``agent`` lost (its process vanished; ``why`` "scripted": a
+        scenario fault in-process); the event to record."""
         self.active[agent] = False
         self._everyone = False
-        return {"tick": tick, "event": "agent_lost", "agent": agent}
+        event = {"tick": tick, "event": "agent_lost", "agent": agent}
+        return {**event, "cause": why} if why else event
 
     def _resolve(self, s: WorldState, got: Exchanged) -> tuple[np.ndarray, list[Any]]:
         """Every AUV's acceleration of this tick: its command, or, without

@@ -210,34 +210,61 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         info = {"run_id": run_id, "endpoint": hub[0],
                 "nodes": {n.name: n.proc.pid for n in nodes}}
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
-        world = next((n for n in nodes if n.role == "world"), None)
-        # generous: lockstep runs at hundreds of ticks per second; the
-        # real-time clock takes dt / factor per tick by design
-        paced = sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime" else 0.0
-        budget_s = start_timeout_s + 60.0 + (2.0 + paced) * sc.run.steps
-        if world is None and not has_world:  # the world runs elsewhere: wait for ours
-            _watch(lambda: all(n.proc.poll() is not None for n in nodes), stopping, budget_s)
-            errors = {n.name: _stderr(out, n) for n in nodes if n.proc.returncode != 0}
-            return {"record": record, "nodes": info["nodes"], "world_rc": None,
-                    "errors": errors, "run_id": run_id}
-        _watch(lambda: world is None or world.proc.poll() is not None, stopping, budget_s)
-        world_rc = world.proc.returncode if world is not None else 1
-        if world_rc == 0:  # the others finish on the world's 'end'
-            recorder = next((n for n in nodes if n.role == "recorder"), None)
-            if recorder is not None:
-                _wait(recorder.proc, 10.0)
-            for n in nodes:
-                _wait(n.proc, 5.0)
-        else:  # the world failed: nobody will tick, stop them now
-            _stop_all(nodes)
-        errors = {n.name: _stderr(out, n) for n in nodes
-                  if n.proc.returncode is not None and n.proc.returncode > 0}
-        return {"record": record, "nodes": info["nodes"], "world_rc": world_rc,
-                "errors": errors, "run_id": run_id}
+        with _faults(sc, info, has_world, run_id, hub, zenoh_args) as faults:
+            res = _run(sc, out, nodes, info, has_world, start_timeout_s, stopping, record,
+                       run_id)
+        return {**res, "faults": faults.events, "fault_errors": faults.errors}
     finally:
         _stop_all(nodes)
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
+            hub: list[str], zenoh_args: list[str] | None) -> Any:
+    """The scenario's faults that fall to this launcher, running (a no-op
+    without any)."""
+    from auvhunt.fleet.bus import NodeOptions
+    from auvhunt.fleet.faults import FaultRunner
+
+    opts = NodeOptions(run_id, connect=hub, listen=["tcp/127.0.0.1:0"])
+    args = list(zenoh_args or [])
+    for flag, value in zip(args[::2], args[1::2], strict=True):
+        if flag == "--cfg":
+            opts.cfg.append(value)
+        elif flag == "--zenoh-config":
+            opts.zenoh_config = value
+    return FaultRunner(sc, info["nodes"], cuts=has_world).running(opts)
+
+
+def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_world: bool,
+         start_timeout_s: float, stopping: dict[str, int | None], record: Path,
+         run_id: str) -> dict[str, Any]:
+    """Wait for the nodes of this launcher to finish; what became of them."""
+    world = next((n for n in nodes if n.role == "world"), None)
+    # generous: lockstep runs at hundreds of ticks per second; the
+    # real-time clock takes dt / factor per tick by design
+    paced = sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime" else 0.0
+    budget_s = start_timeout_s + 60.0 + (2.0 + paced) * sc.run.steps
+    if world is None and not has_world:  # the world runs elsewhere: wait for ours
+        _watch(lambda: all(n.proc.poll() is not None for n in nodes), stopping, budget_s)
+        errors = {n.name: _stderr(out, n) for n in nodes if n.proc.returncode != 0}
+        return {"record": record, "nodes": info["nodes"], "world_rc": None,
+                "errors": errors, "run_id": run_id}
+    _watch(lambda: world is None or world.proc.poll() is not None, stopping, budget_s)
+    world_rc = world.proc.returncode if world is not None else 1
+    if world_rc == 0:  # the others finish on the world's 'end'
+        recorder = next((n for n in nodes if n.role == "recorder"), None)
+        if recorder is not None:
+            _wait(recorder.proc, 10.0)
+        for n in nodes:
+            _wait(n.proc, 5.0)
+    else:  # the world failed: nobody will tick, stop them now
+        _stop_all(nodes)
+    errors = {n.name: _stderr(out, n) for n in nodes
+              if n.proc.returncode is not None and n.proc.returncode > 0}
+    return {"record": record, "nodes": info["nodes"], "world_rc": world_rc,
+            "errors": errors, "run_id": run_id}
 
 
 def _watch(done: Callable[[], bool], stopping: dict[str, int | None],

@@ -83,6 +83,9 @@ class FleetConfig:
     min_speed_mps: float = spec(0.1, "V_min.", "m/s", lo=0.0)
     max_accel_mps2: float = spec(1.5, "a_max (not given in the paper).", "m/s^2",
                                  lo=0.0, strict_lo=True)
+    body_radius_m: float = spec(0.5, "Hull radius of an AUV (not given in the paper): "
+                                "a hull that touches an obstacle or another hull is a "
+                                "collision event.", "m", lo=0.0)
     command_map: str = spec("velocity", "How the controller's output becomes the "
                             "acceleration of eq. (1): 'velocity' = it is the desired "
                             "velocity, tracked within a_max (ours, open point 5); "
@@ -335,6 +338,33 @@ class MetricsConfig:
                                   "[20, 40] is 21 moves).", "steps")
 
 
+FAULT_KINDS = ("kill", "pause", "cut")
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    kind: str = spec("kill", "What happens: 'kill' (the node's process is killed; "
+                     "in-process, the agent is lost), 'pause' (the process is stopped "
+                     "for duration_s, then continued), 'cut' (the link ``device`` of "
+                     "network namespace ``netns`` is down for duration_s). The "
+                     "launcher carries faults out; in-process only 'kill' of an agent "
+                     "has a meaning.", choices=FAULT_KINDS)
+    node: str = spec("", "kill, pause: the node, 'agent N', 'channel', 'recorder' or "
+                     "'world'.")
+    at_tick: int = spec(0, "The tick at which the fault begins (the launcher acts as "
+                        "soon as the world reaches it).", "ticks", lo=0)
+    duration_s: float = spec(0.0, "pause, cut: how long it lasts (wall clock).", "s",
+                             lo=0.0)
+    netns: str = spec("", "cut: the network namespace whose link goes down (one "
+                      "that the deployment test made: ip netns).")
+    device: str = spec("eth0", "cut: the link inside netns.")
+
+    def agent(self) -> int | None:
+        """The agent id of ``node`` ('agent N'), None for another node."""
+        role, _, index = self.node.partition(" ")
+        return int(index) if role == "agent" and index.isdigit() else None
+
+
 @dataclass(frozen=True)
 class Scenario:
     run: RunConfig = field(default_factory=RunConfig)
@@ -347,6 +377,7 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    faults: list[FaultConfig] = field(default_factory=list)
     source: str = field(default="<defaults>", compare=False)
     # The TOML-shaped values it was built from (file and overrides, before
     # presets and derived values): ``replace`` starts again from them.
@@ -498,6 +529,8 @@ def _validate(sc: Scenario) -> None:
     if ch.mac == "tdma" and ch.tdma_slot_s == 0 and ch.model == "ideal" and \
             ch.tdma_guard_s == 0:
         raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard")
+    for i, fault in enumerate(sc.faults):
+        _check_fault(src, f"faults[{i}]", fault, f.count)
     # A start inside an obstacle is a scenario error, not a collision to record.
     starts = start_positions(f, rng=None)
     for i, ob in enumerate(sc.obstacles):
@@ -507,6 +540,26 @@ def _validate(sc: Scenario) -> None:
                 raise _fail(src, f"obstacles[{i}].center_m",
                             f"{ob.center_m!r} (radius {ob.radius_m:g} m) covers the start "
                             f"of AUV {j} at [{p[0]:g}, {p[1]:g}]")
+
+
+def _check_fault(src: str, key: str, fault: FaultConfig, count: int) -> None:
+    if fault.kind in ("kill", "pause"):
+        agent = fault.agent()
+        if fault.node not in ("channel", "recorder", "world") and (
+                agent is None or agent >= count):
+            raise _fail(src, f"{key}.node", f"{fault.node!r} is not a node: give "
+                        f"'agent N' (N from 0 to {count - 1}), 'channel', 'recorder' or "
+                        "'world'")
+    elif fault.node:
+        raise _fail(src, f"{key}.node", "a cut takes netns and device, not a node")
+    if fault.kind == "cut" and not fault.netns:
+        raise _fail(src, f"{key}.netns", "a cut needs the network namespace whose "
+                    "link goes down")
+    if fault.kind in ("pause", "cut") and fault.duration_s <= 0:
+        raise _fail(src, f"{key}.duration_s", f"a {fault.kind} needs a duration above 0 s, "
+                    f"got {fault.duration_s:g}")
+    if fault.kind == "kill" and fault.duration_s:
+        raise _fail(src, f"{key}.duration_s", "a kill lasts for good: leave it out")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

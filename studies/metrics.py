@@ -208,6 +208,17 @@ def weak_comm_metrics(sc: Scenario, rec: Record) -> dict[str, Any]:
     }
 
 
+def safety_metrics(rec: Record) -> dict[str, Any]:
+    """How many contacts began (collisions, safety-distance breaches; see
+    ``world.SafetyWatch``) and the tick of the first of each kind."""
+    out: dict[str, Any] = {}
+    for kind, name in (("collision", "collisions"), ("safety_breach", "breaches")):
+        ticks = [e["tick"] for t in rec.ticks for e in t["events"] if e["event"] == kind]
+        out[name] = len(ticks)
+        out[f"first_{kind}_tick"] = min(ticks) if ticks else None
+    return out
+
+
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
                     compute_time_s: float) -> dict[str, Any]:
     pos, vel = rec.positions, rec.velocities
@@ -237,6 +248,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),
         "live_auvs": int(live.sum()),
+        "safety": safety_metrics(rec),
         "channel": channel_metrics(rec),
         "estimation": estimation_metrics(rec, first_detection_tick(
             rec, sc.world.target_range_m or sc.fleet.sensing_range_m)),
@@ -255,7 +267,8 @@ def episode(sc: Scenario) -> dict[str, Any]:
     return run_metrics(sc, run_episode(sc))
 
 
-def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int]) -> dict[str, Any]:
+def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
+                  faults: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     """The metrics of a launched fleet's record (its footer says how it ended),
     with what only a distributed run has: its nodes, the payloads they
     dropped as malformed, the clock, late and stale commands, and what the
@@ -276,6 +289,10 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int]) -> dict[str,
     m["duplicate_commands"] = int(sum(foot.get("duplicate_commands", [])))
     m["duplicates"] = foot.get("duplicates", {})
     m["foreign_ctl"] = int(sum(foot.get("foreign_ctl", {}).values()))
+    # what the launcher did to its nodes and links (the scenario's faults),
+    # among the world's events by tick
+    m["faults"] = list(faults or [])
+    m["events"] = sorted(m["events"] + m["faults"], key=lambda e: e["tick"])
     return m
 
 

@@ -222,7 +222,8 @@ def test_realtime_clock_holds_a_stalled_agents_command(tmp_path: Path) -> None:
     and dropped) and drives its AUV again."""
     out = tmp_path / "rt"
     rec = run_with_agent_3_stalled(out, REALTIME)
-    events = [e for t in rec.ticks for e in t["events"]]
+    events = [e for t in rec.ticks for e in t["events"]  # held commands may touch
+              if e["event"] not in ("collision", "safety_breach")]
     late = [e["tick"] for e in events if e["event"] == "command_late"]
     assert {e["agent"] for e in events} == {3} and {e["event"] for e in events} == {
         "command_late"}  # nobody lost, nobody else late
@@ -519,3 +520,29 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
         assert said == (0 if log.name == "world.log" else 2), log.name
     assert (out / "trajectory.png").stat().st_size > 0
     assert not any(alive(p) for p in info["nodes"].values())
+
+
+def test_a_scenario_with_faults_is_one_launch_and_records_them(tmp_path: Path) -> None:
+    """``scenarios/deploy_faults.toml`` (real-time clock x10): agent 3's process
+    killed at tick 30, agent 5's paused for 2 s (20 ticks) at tick 40. One
+    ``auvhunt launch`` carries both out; metrics.json lists them with the
+    world's events; in-process the kill leaves as many live AUVs."""
+    scenario = ROOT / "scenarios" / "deploy_faults.toml"
+    out = tmp_path / "out"
+    proc = start(scenario, out)
+    rc, so, se = finish(proc, out)
+    assert rc == 0, se
+    m = json.loads((out / "metrics.json").read_text())
+    faults = [(e["event"], e["kind"], e["node"]) for e in m["faults"]]
+    assert faults == [("fault", "kill", "agent 3"), ("fault", "pause", "agent 5"),
+                      ("fault_end", "pause", "agent 5")]
+    kill, pause, resume = m["faults"]
+    assert 30 <= kill["tick"] <= 32 and 40 <= pause["tick"] <= 42
+    assert 1.9 <= resume["wall_s"] - pause["wall_s"] <= 2.5
+    lost = [e for e in m["events"] if e["event"] == "agent_lost"]
+    assert [e["agent"] for e in lost] == [3] and kill["tick"] <= lost[0]["tick"] <= kill["tick"] + 3
+    late5 = [e["tick"] for e in m["events"] if e["event"] == "command_late" and e["agent"] == 5]
+    assert 15 <= len(late5) <= 25 and min(late5) >= pause["tick"]
+    assert m["events"] == sorted(m["events"], key=lambda e: e["tick"])
+    assert m["live_auvs"] == 7 == ah.run(load(scenario)).metrics["live_auvs"]
+    assert not any(alive(p) for p in nodes_of(out).values())

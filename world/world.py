@@ -215,3 +215,51 @@ class World:
         s.obstacles_m = s.obstacles_m + self.obstacle_vel_mps * dt
         s.tick += 1
         s.t_s = s.tick * dt
+
+
+class SafetyWatch:
+    """Collisions and safety-distance breaches, as events, tick by tick.
+
+    ``collision``: an AUV's hull (``fleet.body_radius_m``) touches an
+    obstacle (centre distance below radius + hull radius) or another hull
+    (below two hull radii). ``safety_breach``: an AUV closer to an obstacle
+    centre than ``world.safety_distance_m``. An event marks the tick a
+    contact begins (it is not repeated while the contact lasts) and gives the
+    closest distance of that tick, in metres between centres.
+    """
+
+    def __init__(self, sc: Scenario, obstacle_radius_m: np.ndarray) -> None:
+        body = sc.fleet.body_radius_m
+        self.hit_m = obstacle_radius_m + body
+        self.hull_m = 2 * body
+        self.safety_m = sc.world.safety_distance_m
+        self._open: set[tuple[str, int, int]] = set()  # contacts going on
+
+    def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
+              ) -> list[dict[str, object]]:
+        """The events that begin at ``tick`` (state positions)."""
+        now: dict[tuple[str, int, int], float] = {}
+        if len(obstacles_m):
+            d = np.linalg.norm(pos_m[:, None, :] - obstacles_m[None, :, :], axis=2)
+            for i, j in zip(*np.nonzero(d < np.maximum(self.hit_m, self.safety_m)),
+                            strict=True):
+                if d[i, j] < self.hit_m[j]:
+                    now["obstacle", int(i), int(j)] = float(d[i, j])
+                if d[i, j] < self.safety_m:
+                    now["safety", int(i), int(j)] = float(d[i, j])
+        if self.hull_m > 0 and len(pos_m) > 1:
+            d = np.linalg.norm(pos_m[:, None, :] - pos_m[None, :, :], axis=2)
+            for i, j in zip(*np.nonzero(np.triu(d < self.hull_m, 1)), strict=True):
+                now["auv", int(i), int(j)] = float(d[i, j])
+        events: list[dict[str, object]] = []
+        for (kind, i, j), dist in sorted(now.items()):
+            if (kind, i, j) in self._open:
+                continue
+            e: dict[str, object] = {
+                "tick": tick, "event": "safety_breach" if kind == "safety" else "collision",
+                "agent": i, "other_agent" if kind == "auv" else "obstacle": j,
+                "distance_m": dist}
+            events.append(e)
+        self._open = set(now)
+        return events
+
