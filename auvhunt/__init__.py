@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     )
 
 __all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo", "Scenario",
-           "ScenarioError", "Sweep", "__version__", "launch", "load", "monte_carlo", "run",
+           "ScenarioError", "Sweep", "__version__", "certs", "launch", "load", "monte_carlo", "run",
            "sweep"]
 _API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}
 

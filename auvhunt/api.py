@@ -308,10 +308,20 @@ def _failures(errors: Mapping[str, str]) -> str:
     return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
 
 
+def certs(sc: Scenario, folder: str | Path, days: float = 365.0) -> list[str]:
+    """Make a fleet CA and a certificate and key per node of ``sc``'s fleet in
+    ``folder``, for secure mode (``launch(..., secure=folder)``); returns the
+    node names (the certificates' common names)."""
+    from auvhunt.fleet.secure import make_certs
+
+    return make_certs(Path(folder), sc.fleet.count, days)
+
+
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
-           zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0) -> Fleet:
+           zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
+           secure: str | Path | None = None) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -322,7 +332,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     machines, ``nodes`` names this machine's part ("world,channel,recorder,
     agents:0-3"), with the shared ``run_id`` and ``listen`` (the part with the
     world) or ``connect`` (the others). Raises FleetError if the fleet did not
-    run to the end, ArgumentError for a bad part.
+    run to the end, ArgumentError for a bad part. ``secure`` (a folder of
+    ``certs``) runs every node in secure mode: mutual TLS and access rules.
     """
     from auvhunt.fleet.launcher import LaunchError, parse_nodes
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -339,10 +350,21 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         if not run_id:
             raise ArgumentError("run_id: a fleet spread over machines needs one run id, "
                                 "the same on every machine")
+    zargs = list(zenoh_args)
+    if secure is not None:
+        from auvhunt.fleet.secure import SecureError, check_identity, identity
+
+        try:
+            for role, i in part or [("world", 0), ("channel", 0), ("recorder", 0),
+                                    *(("agent", i) for i in range(sc.fleet.count))]:
+                check_identity(Path(secure), identity(role, i))
+        except SecureError as exc:
+            raise ArgumentError(str(exc)) from None
+        zargs += ["--secure", str(Path(secure).resolve())]
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
-                          zenoh_args=list(zenoh_args))
+                          zenoh_args=zargs)
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None

@@ -165,8 +165,7 @@ def _lockstep_note(sc: Scenario) -> None:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     sc = _load(args)
-    _part(args, sc)
-    zargs = _zenoh_args(args)
+    zargs = _zenoh_args(args, sc, _part(args, sc))
     seed = sc.run.seed if args.seed is None else args.seed
     out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
     whole = args.nodes is None and not args.listen and not args.connect
@@ -198,16 +197,35 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _zenoh_args(args: argparse.Namespace) -> list[str]:
+def _zenoh_args(args: argparse.Namespace, sc: Scenario,
+                part: list[tuple[str, int]] | None) -> list[str]:
     """``launch``'s Zenoh options, checked, as each node's command line takes them."""
-    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options
+    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options, exposed
+    from auvhunt.fleet.launcher import all_nodes_of
+    from auvhunt.fleet.secure import SecureError, check_identity, identity
 
     try:
-        check_options(NodeOptions("check", zenoh_config=args.zenoh_config, cfg=args.cfg))
-    except OptionError as exc:
+        check_options(NodeOptions("check", args.connect, args.listen, args.zenoh_config,
+                                  args.cfg, secure=args.secure))
+        if args.secure:
+            for role, i in part or all_nodes_of(sc.fleet.count):
+                check_identity(Path(args.secure), identity(role, i))
+            if sc.faults:
+                check_identity(Path(args.secure), "launcher")
+    except (OptionError, SecureError) as exc:
         raise BadInput(str(exc)) from None
+    if not args.secure and exposed(args.listen):
+        _open_warning(args.listen)
     extra = ["--zenoh-config", str(Path(args.zenoh_config).resolve())] if args.zenoh_config else []
+    if args.secure:
+        extra += ["--secure", str(Path(args.secure).resolve())]
     return extra + [a for item in args.cfg for a in ("--cfg", item)]
+
+
+def _open_warning(listen: list[str]) -> None:
+    print(f"auvhunt: warning: listening on {', '.join(listen)} without --secure: any "
+          "host that reaches it can read the run and put commands (docs/distributed.md, "
+          "secure mode)", file=sys.stderr)
 
 
 def _part(args: argparse.Namespace, sc: Scenario) -> list[tuple[str, int]] | None:
@@ -243,18 +261,50 @@ def _part(args: argparse.Namespace, sc: Scenario) -> list[tuple[str, int]] | Non
     return part
 
 
+def cmd_certs(args: argparse.Namespace) -> int:
+    sc = _load(args)
+    folder = Path(args.dir)
+    if (folder / "ca.pem").exists() and not args.force:
+        raise BadInput(f"{folder}: holds a fleet CA already (ca.pem); certificates made "
+                       "now would not be trusted by nodes that hold the old one. Give "
+                       "--force to make a new CA and new certificates for every node")
+    if args.days <= 0:
+        raise BadInput(f"--days: must be above 0, got {args.days:g}")
+    names = api.certs(sc, folder, days=args.days)
+    print(f"wrote {folder}/ca.pem (and ca.key: keep it offline) and a certificate and "
+          f"key for each of {len(names)} nodes: {', '.join(names)}, valid "
+          f"{args.days:g} days")
+    print(f"copy ca.pem and each node's NAME.pem and NAME.key to its machine; then "
+          f"auvhunt launch {sc.source} --secure {folder}")
+    return EXIT_OK
+
+
 def cmd_node(args: argparse.Namespace) -> int:
-    from auvhunt.fleet.bus import NodeOptions, OptionError, check_options
+    from auvhunt.fleet.bus import (
+        NodeOptions,
+        OptionError,
+        check_options,
+        default_listen,
+        exposed,
+    )
     from auvhunt.fleet.nodes import run_node
+    from auvhunt.fleet.secure import SecureError, check_identity, identity
 
     extra = [f"run.seed={args.seed}"] if args.seed is not None else []
     sc = load(args.scenario, [*args.overrides, *extra])
     opts = NodeOptions(args.run_id, args.connect, args.listen, args.zenoh_config, args.cfg,
-                       args.start_timeout, scenario_digest=digest(sc))
+                       args.start_timeout, scenario_digest=digest(sc),
+                       secure=str(Path(args.secure).resolve()) if args.secure else None,
+                       fleet_count=sc.fleet.count)
     try:
         check_options(opts)
-    except OptionError as exc:
+        if args.secure:
+            check_identity(Path(args.secure), identity(args.role, args.id or 0))
+    except (OptionError, SecureError) as exc:
         raise BadInput(str(exc)) from None
+    if not args.secure and (exposed(args.listen) or (
+            not args.listen and exposed(default_listen(args.connect)))):
+        _open_warning(args.listen or default_listen(args.connect))
     if args.role == "agent" and (args.id is None or not 0 <= args.id < sc.fleet.count):
         raise BadInput(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
                        f"got {args.id}")
@@ -445,7 +495,21 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
                     help="one Zenoh config key for every node started, e.g. "
                     "'mode:\"client\"'")
+    la.add_argument("--secure", metavar="DIR", help="secure mode: mutual TLS with the "
+                    "certificates of DIR (auvhunt certs) and access rules that let each "
+                    "node put and read only its own keys")
     la.set_defaults(func=cmd_launch)
+
+    ce = sub.add_parser("certs", help="make a fleet CA and a certificate per node, for "
+                        "--secure")
+    ce.add_argument("dir", help="folder to write them to")
+    ce.add_argument("--scenario", required=True, help="scenario TOML file (its "
+                    "fleet.count says how many agents)")
+    ce.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="KEY=VALUE", help="override a scenario value by dotted key")
+    ce.add_argument("--days", type=float, default=365.0, help="validity (default 365)")
+    ce.add_argument("--force", action="store_true", help="replace a CA already there")
+    ce.set_defaults(func=cmd_certs)
 
     nd = sub.add_parser("node", help="run one node alone (for fleets started by hand or "
                         "across machines)")
@@ -464,6 +528,8 @@ def build_parser() -> argparse.ArgumentParser:
     nd.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
                     help="one Zenoh config key, JSON5 value")
     nd.add_argument("--record", help="recorder: where to write the record")
+    nd.add_argument("--secure", metavar="DIR", help="secure mode: this node's certificate "
+                    "and the fleet CA from DIR (auvhunt certs)")
     nd.add_argument("--start-timeout", type=float, default=20.0)
     nd.set_defaults(func=cmd_node)
 

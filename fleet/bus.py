@@ -24,6 +24,7 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import msgpack
@@ -54,6 +55,8 @@ class NodeOptions:
     start_timeout_s: float = 20.0
     stall_timeout_s: float = STALL_TIMEOUT_S
     scenario_digest: str = ""  # of the scenario this node runs (``scenario_digest``)
+    secure: str | None = None  # secure mode: the certificate folder (auvhunt.fleet.secure)
+    fleet_count: int = 0  # agents of the fleet, for secure mode's access rules
 
 
 def _on_loopback(endpoint: str) -> bool:
@@ -69,14 +72,21 @@ def _on_loopback(endpoint: str) -> bool:
         return False
 
 
-def default_listen(connect: list[str]) -> list[str]:
+def default_listen(connect: list[str], secure: bool = False) -> list[str]:
     """Where a node listens when not told: loopback for a fleet on one
     machine; every interface once it connects to another machine, since peers
     talk to each other directly (the world does not forward between them), so
-    the nodes on other hosts must be able to reach this one."""
+    the nodes on other hosts must be able to reach this one. TLS in secure
+    mode."""
+    proto = "tls" if secure else "tcp"
     if all(_on_loopback(e) for e in connect):
-        return ["tcp/127.0.0.1:0"]
-    return ["tcp/0.0.0.0:0"]
+        return [f"{proto}/127.0.0.1:0"]
+    return [f"{proto}/0.0.0.0:0"]
+
+
+def exposed(endpoints: list[str]) -> list[str]:
+    """The endpoints that listen beyond this machine's loopback."""
+    return [e for e in endpoints if not _on_loopback(e)]
 
 
 class OptionError(ValueError):
@@ -117,6 +127,9 @@ def check_options(opts: NodeOptions) -> None:
     for flag, endpoints in (("--connect", opts.connect), ("--listen", opts.listen)):
         for e in endpoints:
             check_endpoint(flag, e)
+            if opts.secure and not e.startswith("tls/"):
+                raise OptionError(f"{flag} {e!r}: secure mode speaks TLS only; give "
+                                  f"tls/{e.partition('/')[2] or 'HOST:PORT'}")
     if opts.zenoh_config:
         try:
             zenoh.Config.from_file(opts.zenoh_config)
@@ -133,15 +146,17 @@ def check_options(opts: NodeOptions) -> None:
             raise OptionError(f"--cfg {item!r}: {_zenoh_message(exc)}") from None
 
 
-def zenoh_config(opts: NodeOptions) -> zenoh.Config:
+def zenoh_config(opts: NodeOptions, identity: str = "") -> zenoh.Config:
     """Peer mode with multicast scouting off, listening per ``default_listen``
-    unless told otherwise."""
+    unless told otherwise; in secure mode, mTLS with ``identity``'s
+    certificate and the fleet's access rules (auvhunt.fleet.secure)."""
     conf = zenoh.Config.from_file(opts.zenoh_config) if opts.zenoh_config else zenoh.Config()
     if not opts.zenoh_config:
         conf.insert_json5("mode", json.dumps("peer"))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("listen/endpoints",
-                          json.dumps(opts.listen or default_listen(opts.connect)))
+                          json.dumps(opts.listen or default_listen(opts.connect,
+                                                                   bool(opts.secure))))
         # A client (--cfg mode:"client", behind a router) gives up at once by
         # default when its router is not up yet: let it wait as long as the
         # start timeout, like the rest of the start (peers retry anyway).
@@ -151,6 +166,10 @@ def zenoh_config(opts: NodeOptions) -> zenoh.Config:
         conf.insert_json5("listen/endpoints", json.dumps(opts.listen))
     if opts.connect:
         conf.insert_json5("connect/endpoints", json.dumps(opts.connect))
+    if opts.secure:
+        from auvhunt.fleet.secure import insert_secure
+
+        insert_secure(conf, Path(opts.secure), identity, opts.run_id, opts.fleet_count)
     for item in opts.cfg:
         key, _, value = item.partition(":")
         conf.insert_json5(key, value)
@@ -435,7 +454,7 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     """
     os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_NODE)  # read at first use
     try:
-        session = zenoh.open(zenoh_config(opts))
+        session = zenoh.open(zenoh_config(opts, f"agent-{index}" if role == "agent" else role))
     except zenoh.ZError as exc:
         raise NodeError(f"cannot open the Zenoh session: {exc}") from None
     try:

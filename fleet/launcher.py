@@ -151,7 +151,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     every machine shares; the part with the world listens on ``listen``, a
     part without it connects to ``connect``, and its nodes listen on every
     interface once the fleet spans machines. ``zenoh_args`` (``--cfg``,
-    ``--zenoh-config``) go to every node started. ``skip`` names nodes not to
+    ``--zenoh-config``, ``--secure DIR``) go to every node started. ``skip`` names nodes not to
     start ("agent 3", "channel"), for tests of a missing node. The nodes load
     ``sc`` from ``out/scenario.toml``, written first.
     """
@@ -162,8 +162,9 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     whole = specs == all_nodes_of(sc.fleet.count) and not listen and not connect
     run_id = run_id or f"{sc.run.name}-{sc.run.seed}-{uuid.uuid4().hex[:8]}"
     has_world = ("world", 0) in specs
+    secure = "--secure" in (zenoh_args or [])
     if has_world:
-        world_listen = listen or [f"tcp/127.0.0.1:{free_port()}"]
+        world_listen = listen or [f"{'tls' if secure else 'tcp'}/127.0.0.1:{free_port()}"]
         hub = connect or [_local(e) for e in world_listen]
         outward = world_listen
     else:
@@ -173,7 +174,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         world_listen, hub, outward = [], connect, connect
     from auvhunt.fleet.bus import default_listen  # imports Zenoh: only when launching
 
-    others_listen = default_listen(outward)
+    others_listen = default_listen(outward, secure)
     record = out / "record.msgpack"
     nodes: list[Node] = []
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -227,8 +228,11 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
     from auvhunt.fleet.bus import NodeOptions
     from auvhunt.fleet.faults import FaultRunner
 
-    opts = NodeOptions(run_id, connect=hub, listen=["tcp/127.0.0.1:0"])
     args = list(zenoh_args or [])
+    secure = dict(zip(args[::2], args[1::2], strict=True)).get("--secure")
+    opts = NodeOptions(run_id, connect=hub,
+                       listen=[f"{'tls' if secure else 'tcp'}/127.0.0.1:0"],
+                       secure=secure, fleet_count=sc.fleet.count)
     for flag, value in zip(args[::2], args[1::2], strict=True):
         if flag == "--cfg":
             opts.cfg.append(value)

@@ -142,9 +142,8 @@ def test_safety_events_on_a_hand_made_crossing(static: Scenario) -> None:
     (1.95 m < 2.5 m). AUVs 1 and 2 meet head on from x = -/+10.2: their gap
     20.4 - 1.5 k is below two hull radii (1 m) first at k = 13 (0.9 m). Each
     contact is one event, at the tick it begins."""
-    from auvhunt.studies.metrics import safety_metrics
-
     from auvhunt.scenarios.schema import to_dict
+    from auvhunt.studies.metrics import safety_metrics
 
     raw = to_dict(static)
     raw["fleet"].update(count=3, start_positions_m=[[-10.2, 0.0], [-10.2, 30.0],

@@ -1,0 +1,227 @@
+"""Secure mode: a fleet CA, one certificate per node, mutual TLS and the
+access-control rules that let each node put and read only its own keys.
+
+``auvhunt certs DIR --scenario S`` writes ``DIR/ca.pem`` (and ``ca.key``,
+to keep offline) and ``DIR/NAME.pem`` + ``DIR/NAME.key`` for every node of
+the scenario's fleet: ``world``, ``channel``, ``recorder``, ``agent-0`` ..
+``agent-(n-1)``, ``viewer`` (reads, writes nothing) and ``launcher`` (the
+launcher's own session that follows the ticks to carry out faults; reads
+``truth`` only). The certificate's common name is the node's identity.
+
+With ``--secure DIR`` every session speaks TLS only (``tls/`` endpoints),
+presents its own certificate and requires one from each peer signed by the
+fleet CA (mTLS), and carries the same generated ``access_control`` block:
+default deny; for each common name, what it may put (ingress), what may be
+sent to it (egress), what it may subscribe to, and its liveliness token.
+Each session enforces the rules on what crosses its own links, so a peer
+holding agent 2's certificate can put ``cmd/2`` and ``tx/2`` and nothing
+else, whoever it talks to. A peer without a certificate of this CA does not
+get a link at all.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import ipaddress
+import json
+from pathlib import Path
+from typing import Any
+
+ROLE_NAMES = ("world", "channel", "recorder")
+EXTRA_NAMES = ("viewer", "launcher")
+
+
+class SecureError(ValueError):
+    """A secure-mode directory or certificate that cannot be used; the message
+    names the file and what is wrong with it."""
+
+
+def identity(role: str, index: int = 0) -> str:
+    """The common name of a node: 'world', 'agent-3', 'viewer'."""
+    return f"agent-{index}" if role == "agent" else role
+
+
+def fleet_names(count: int) -> list[str]:
+    return [*ROLE_NAMES, *(f"agent-{i}" for i in range(count)), *EXTRA_NAMES]
+
+
+def make_certs(folder: Path, count: int, days: float = 365.0,
+               names: list[str] | None = None) -> list[str]:
+    """A fleet CA and a key pair per node in ``folder``; the names written.
+    ECDSA P-256 keys; each node's certificate serves both ends of a link
+    (server and client authentication)."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+    folder.mkdir(parents=True, exist_ok=True)
+    now = dt.datetime.now(dt.UTC)
+    start, end = now - dt.timedelta(minutes=5), now + dt.timedelta(days=days)
+
+    def name(cn: str) -> x509.Name:
+        return x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "auvhunt fleet"),
+                          x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+    def write_key(key: ec.EllipticCurvePrivateKey, path: Path) -> None:
+        path.write_bytes(key.private_bytes(serialization.Encoding.PEM,
+                                           serialization.PrivateFormat.PKCS8,
+                                           serialization.NoEncryption()))
+        path.chmod(0o600)
+
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca = (x509.CertificateBuilder().subject_name(name("auvhunt fleet CA"))
+          .issuer_name(name("auvhunt fleet CA")).public_key(ca_key.public_key())
+          .serial_number(x509.random_serial_number()).not_valid_before(start)
+          .not_valid_after(end)
+          .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+          .add_extension(x509.KeyUsage(False, False, False, False, False, True, True, False,
+                                       False), critical=True)
+          .add_extension(x509.SubjectKeyIdentifier.from_public_key(ca_key.public_key()),
+                         critical=False)
+          .sign(ca_key, hashes.SHA256()))
+    (folder / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    write_key(ca_key, folder / "ca.key")
+    chosen = names or fleet_names(count)
+    for cn in chosen:
+        key = ec.generate_private_key(ec.SECP256R1())
+        cert = (x509.CertificateBuilder().subject_name(name(cn)).issuer_name(ca.subject)
+                .public_key(key.public_key()).serial_number(x509.random_serial_number())
+                .not_valid_before(start).not_valid_after(end)
+                .add_extension(x509.BasicConstraints(ca=False, path_length=None),
+                               critical=True)
+                .add_extension(x509.KeyUsage(True, False, False, False, False, False, False,
+                                             False, False), critical=True)
+                .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
+                                                      ExtendedKeyUsageOID.CLIENT_AUTH]),
+                               critical=False)
+                # Peers connect by address; names are not checked on connect
+                # (verify_name_on_connect off), the CA and the common name are.
+                .add_extension(x509.SubjectAlternativeName([
+                    x509.DNSName(cn), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
+                    critical=False)
+                .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
+                    ca_key.public_key()), critical=False)
+                .sign(ca_key, hashes.SHA256()))
+        (folder / f"{cn}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+        write_key(key, folder / f"{cn}.key")
+    return chosen
+
+
+def check_identity(folder: Path, cn: str) -> None:
+    """That ``folder`` holds a certificate for ``cn``, signed by its CA and valid
+    now; SecureError naming the file otherwise (said before any session
+    opens, rather than a start timeout)."""
+    from cryptography import x509
+    from cryptography.exceptions import InvalidSignature
+
+    paths = {"CA certificate": folder / "ca.pem", "certificate": folder / f"{cn}.pem",
+             "private key": folder / f"{cn}.key"}
+    for what, p in paths.items():
+        if not p.is_file():
+            raise SecureError(f"--secure {folder}: no {what} {p.name} for {cn} (make them "
+                              f"with: auvhunt certs {folder} --scenario SCENARIO)")
+    try:
+        ca = x509.load_pem_x509_certificate(paths["CA certificate"].read_bytes())
+        cert = x509.load_pem_x509_certificate(paths["certificate"].read_bytes())
+    except ValueError as exc:
+        raise SecureError(f"--secure {folder}: {cn}.pem or ca.pem is not a PEM "
+                          f"certificate ({exc})") from None
+    try:
+        cert.verify_directly_issued_by(ca)
+    except (ValueError, TypeError, InvalidSignature):
+        raise SecureError(f"--secure {folder}: {cn}.pem is not signed by this folder's "
+                          "ca.pem (unknown CA)") from None
+    now = dt.datetime.now(dt.UTC)
+    for what, c, f in (("certificate", cert, f"{cn}.pem"), ("CA certificate", ca, "ca.pem")):
+        if now > c.not_valid_after_utc:
+            raise SecureError(f"--secure {folder}: {f}: the {what} expired on "
+                              f"{c.not_valid_after_utc:%Y-%m-%d %H:%M} UTC")
+        if now < c.not_valid_before_utc:
+            raise SecureError(f"--secure {folder}: {f}: the {what} is valid only from "
+                              f"{c.not_valid_before_utc:%Y-%m-%d %H:%M} UTC")
+    got = [a.value for a in cert.subject.get_attributes_for_oid(
+        x509.oid.NameOID.COMMON_NAME)]
+    if got != [cn]:
+        raise SecureError(f"--secure {folder}: {cn}.pem is the certificate of {got!r}, "
+                          f"not of {cn}")
+
+
+def permissions(count: int) -> dict[str, dict[str, list[str]]]:
+    """Per common name, the keys (under ``auvhunt/<run>/``) it puts, the key
+    expressions it subscribes to, its liveliness token and the liveliness it
+    watches: exactly what the nodes of auvhunt.fleet declare."""
+    def agent(i: int) -> dict[str, list[str]]:
+        return {"put": [f"cmd/{i}", f"tx/{i}", f"ready/agent/{i}", f"stats/agent/{i}"],
+                "sub": [f"obs/{i}", f"inbox/{i}", "ctl"],
+                "token": [f"alive/agent/{i}"], "watch": ["alive/world/0"]}
+    table = {
+        "world": {"put": ["truth", "obs/*", "rec", "ctl", "stats/world/0"],
+                  "sub": ["cmd/*", "ready/**"], "token": ["alive/world/0"],
+                  "watch": ["alive/**"]},
+        "channel": {"put": ["inbox/*", "chan", "ready/channel/0", "stats/channel/0"],
+                    "sub": ["truth", "tx/*", "ctl"], "token": ["alive/channel/0"],
+                    "watch": ["alive/**", "alive/world/0"]},
+        "recorder": {"put": ["ready/recorder/0", "stats/recorder/0"],
+                     "sub": ["rec", "chan", "ctl", "stats/**"],
+                     "token": ["alive/recorder/0"], "watch": ["alive/world/0"]},
+        # reads what an operator watches; puts nothing, has no token
+        "viewer": {"put": [], "sub": ["truth", "rec", "chan", "ctl", "obs/*", "cmd/*"],
+                   "token": [], "watch": ["alive/**"]},
+        "launcher": {"put": [], "sub": ["truth"], "token": [], "watch": []},
+    }
+    table.update({f"agent-{i}": agent(i) for i in range(count)})
+    return table
+
+
+def access_control(run_id: str, count: int) -> dict[str, Any]:
+    """The ``access_control`` block every node of run ``run_id`` carries."""
+    base = f"auvhunt/{run_id}"
+    perms = permissions(count)
+    rules: list[dict[str, Any]] = []
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+
+    def rule(rid: str, flows: list[str], messages: list[str], keys: list[str]) -> str | None:
+        if not keys:
+            return None
+        rules.append({"id": rid, "permission": "allow", "flows": flows,
+                      "messages": messages, "key_exprs": [f"{base}/{k}" for k in keys]})
+        return rid
+
+    for cn, p in perms.items():
+        mine = [
+            rule(f"{cn} puts", ["ingress"], ["put", "delete"], p["put"]),
+            rule(f"to {cn}", ["egress"], ["put", "delete"], p["sub"]),
+            rule(f"{cn} subscribes", ["ingress"], ["declare_subscriber"], p["sub"]),
+            rule(f"{cn} is alive", ["ingress"], ["liveliness_token"], p["token"]),
+            rule(f"{cn} watches", ["ingress"], ["declare_liveliness_subscriber",
+                                                "liveliness_query"], p["watch"]),
+            # what this session tells cn: its own interests and liveliness
+            # (declarations carry no data; the puts above carry the data)
+            rule(f"tell {cn}", ["egress"], ["declare_subscriber", "liveliness_token",
+                                            "declare_liveliness_subscriber",
+                                            "liveliness_query"], ["**"]),
+        ]
+        subjects.append({"id": cn, "cert_common_names": [cn]})
+        policies.append({"id": f"policy {cn}", "subjects": [cn],
+                         "rules": [r for r in mine if r is not None]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+def tls_settings(folder: Path, cn: str) -> dict[str, Any]:
+    """``transport/link/tls`` for node ``cn``: its key pair on both ends of a
+    link, the fleet CA, client certificates required."""
+    key, cert = str((folder / f"{cn}.key").resolve()), str((folder / f"{cn}.pem").resolve())
+    return {"root_ca_certificate": str((folder / "ca.pem").resolve()),
+            "listen_private_key": key, "listen_certificate": cert,
+            "connect_private_key": key, "connect_certificate": cert,
+            "enable_mtls": True, "verify_name_on_connect": False,
+            "close_link_on_expiration": True}
+
+
+def insert_secure(conf: Any, folder: Path, cn: str, run_id: str, count: int) -> None:
+    """Put secure mode into a ``zenoh.Config``."""
+    conf.insert_json5("transport/link/tls", json.dumps(tls_settings(folder, cn)))
+    conf.insert_json5("access_control", json.dumps(access_control(run_id, count)))
