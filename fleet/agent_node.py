@@ -37,7 +37,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
                     msg = decode_map(payload, ("type",))
                     if msg["type"] == "start":
                         bus.ready(mine)
-                    elif msg["type"] in ("end", "abort") and bus.world_left():
+                    elif msg["type"] in ("end", "abort"):
                         bus.publish_stats()
                         time.sleep(0.1)
                         return bus.aborted(msg) if msg["type"] == "abort" else 0

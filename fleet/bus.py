@@ -12,8 +12,9 @@ node with an error (it is failure detection, never a decision).
 
 from __future__ import annotations
 
-import collections
 import contextlib
+import hashlib
+import hmac
 import ipaddress
 import json
 import math
@@ -37,6 +38,17 @@ STALL_TIMEOUT_S = 60.0
 # How long a node waits for the world's 'end' once the world's liveliness
 # token has vanished before it.
 WORLD_GONE_GRACE_S = 2.0
+
+
+# A secret of the run shared by its nodes out of band (the launcher passes its
+# own to the nodes it starts; nodes started by hand take it from here): the
+# world signs every 'ctl' with it, and the others drop a 'ctl' it did not sign.
+RUN_KEY_ENV = "AUVHUNT_RUN_KEY"
+
+
+def ctl_mac(key: bytes, payload: bytes) -> bytes:
+    """The world's signature of a 'ctl' payload (HMAC-SHA256 under the run key)."""
+    return hmac.new(key, payload, hashlib.sha256).digest()
 
 
 class NodeError(RuntimeError):
@@ -202,16 +214,25 @@ class Bus:
         self.dropped = 0   # malformed payloads counted and dropped
         self.duplicates = 0  # valid payloads for a key and tick already served
         self.foreign_ctl = 0  # 'end' or 'abort' the world did not send
-        self._held: collections.deque[tuple[str, str, bytes, bool]] = collections.deque()
         self._token: Any = None
-        self._ended = False  # the world has said 'end' or 'abort'
+        self._ended = False  # the world has said 'end' or 'abort' (and left)
+        self._ending: tuple[tuple[str, str, bytes, bool], float] | None = None
+        self.run_key = os.environ.get(RUN_KEY_ENV, "").encode()
         self._world_seen = role == "world"  # its liveliness token, once
         self._world_due = math.inf  # when a node gives up waiting for the world
         self._world_gone_at: float | None = None  # its token vanished (before 'end'?)
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:
-            self.q.put((tag, str(sample.key_expr), sample.payload.to_bytes(),
+            payload = sample.payload.to_bytes()
+            if tag == "ctl" and self.run_key:
+                mark = sample.attachment
+                if mark is None or not hmac.compare_digest(
+                        mark.to_bytes(), ctl_mac(self.run_key, payload)):
+                    self._count_foreign()  # not signed with the run key: not the world's
+                    return
+                tag = "ctl_signed"
+            self.q.put((tag, str(sample.key_expr), payload,
                         sample.kind == zenoh.SampleKind.DELETE))
         self._subs.append(self.s.declare_subscriber(key, cb))
 
@@ -242,6 +263,15 @@ class Bus:
         # Lockstep cannot lose a message: publishers block rather than drop
         # when a queue is full, and ask for reliable delivery.
         self.put_publisher(key).put(payload)
+
+    def put_ctl(self, msg: dict[str, Any]) -> None:
+        """The world's 'ctl', signed when the run has a key."""
+        payload = msgpack.packb(msg)
+        pub = self.put_publisher(self.keys("ctl"))
+        if self.run_key:
+            pub.put(payload, attachment=ctl_mac(self.run_key, payload))
+        else:
+            pub.put(payload)
 
     def declare(self, *keys: str) -> None:
         """Declare publishers ahead of use (their matching takes a moment)."""
@@ -286,22 +316,31 @@ class Bus:
     def _next(self, wait: float, until: float | None) -> tuple[str, str, bytes, bool] | None:
         deadline = time.monotonic() + wait
         while True:
+            now = time.monotonic()
             due = deadline if self._world_seen else min(deadline, self._world_due)
             if until is not None:
-                if time.monotonic() >= until:
+                if now >= until:
                     return None
                 due = min(due, until)
+            if self._ending is not None:  # an 'end' or 'abort' waiting for the world to go
+                if now >= self._ending[1] + WORLD_GONE_GRACE_S:
+                    self._foreign()
+                else:
+                    due = min(due, self._ending[1] + WORLD_GONE_GRACE_S)
             gone_at = None if self._ended else self._world_gone_at
             if gone_at is not None:
                 due = min(due, gone_at + WORLD_GONE_GRACE_S)
-                if time.monotonic() >= due:
+                if now >= due:
                     raise NodeError("the world node vanished before the end of the run")
             try:
-                item = self._held.popleft() if self._held else self.q.get(
-                    timeout=max(0.0, due - time.monotonic()))
+                item = self.q.get(timeout=max(0.0, due - time.monotonic()))
             except queue.Empty:
                 if until is not None and time.monotonic() >= until:
                     return None
+                if self._ending is not None or (
+                        not self._ended and self._world_gone_at is not None
+                        and time.monotonic() < self._world_gone_at + WORLD_GONE_GRACE_S):
+                    continue  # the checks above decide
                 if gone_at is not None:
                     raise NodeError("the world node vanished before the end of the run"
                                     ) from None
@@ -316,12 +355,29 @@ class Bus:
             if item[0] == "world_here":
                 self._world_seen = True
                 continue
-            if item[0] == "ctl" and not self._ended:
-                try:
-                    self._ended = decode_map(item[2], ("type",))["type"] in ("end", "abort")
-                except MessageError:  # the node's own decoding counts it
-                    pass
+            if item[0] == "ctl_signed":  # the world's for sure: no need to wait
+                item = ("ctl", *item[1:])
+                self._ended = self._ended or _final(item[2])
+                return item
+            if item[0] == "ctl" and not self._ended and self.role != "world":
+                if _final(item[2]):
+                    # Zenoh in plain mode does not say who published a sample,
+                    # but the world sends 'end' and 'abort' only as it leaves,
+                    # withdrawing its liveliness token at once: one is the
+                    # world's if the token goes within WORLD_GONE_GRACE_S. Till
+                    # then the node goes on (a forgery costs it nothing); the
+                    # latest one is taken, the others count as foreign.
+                    if self._world_gone_at is not None:
+                        self._ended = True
+                        return item
+                    if self._ending is not None:
+                        self._foreign()
+                    self._ending = (item, time.monotonic())
+                    continue
             elif item[0] == "world_gone":
+                if self._ending is not None:
+                    item, self._ending, self._ended = self._ending[0], None, True
+                    return item
                 # Liveliness travels apart from data: the world's last 'end'
                 # may still be on its way (seen across hosts). Wait for it a
                 # moment; without it the world really vanished.
@@ -330,54 +386,27 @@ class Bus:
                 continue
             return item
 
+    def _foreign(self) -> None:
+        """Drop the 'end' or 'abort' the world did not send."""
+        self._ending = None
+        self._count_foreign()
+
+    def _count_foreign(self) -> None:
+        self.foreign_ctl += 1
+        if self.foreign_ctl in (1, 10, 100, 1000):
+            why = ("not signed with the run key" if self.run_key
+                   else "its node is still there")
+            print(f"auvhunt node {self.role} {self.index}: warning: ignored a 'ctl' that "
+                  f"the world did not send ({why}; {self.foreign_ctl} so far)",
+                  file=sys.stderr)
+
     def poll(self, timeout_s: float) -> tuple[str, str, bytes, bool] | None:
         """The next sample within ``timeout_s``, None if none came; no world
         checks (for the start handshake and the end's last counts)."""
-        if self._held:
-            return self._held.popleft()
         try:
             return self.q.get(timeout=max(0.0, timeout_s))
         except queue.Empty:
             return None
-
-    def world_left(self, wait_s: float = WORLD_GONE_GRACE_S) -> bool:
-        """After an 'end' or 'abort': whether it came from the world.
-
-        Zenoh in plain mode does not say who published a sample, but the
-        world sends 'end' and 'abort' only as it leaves, withdrawing its
-        liveliness token at once: a genuine one is followed by the token's
-        deletion, and a peer's forgery is not. Waits up to ``wait_s`` for the
-        deletion; samples that come meanwhile are kept for the next ``get``.
-        A forgery is counted (``foreign_ctl``) and the node goes on.
-        """
-        if self._world_gone_at is not None:
-            return True
-        deadline = time.monotonic() + wait_s
-        held: list[tuple[str, str, bytes, bool]] = []
-        try:
-            while True:
-                try:
-                    item = self._held.popleft() if self._held else self.q.get(
-                        timeout=max(0.0, deadline - time.monotonic()))
-                except queue.Empty:
-                    break
-                if item[0] == "world_gone":
-                    self._world_gone_at = time.monotonic()
-                    return True
-                if item[0] == "world_here":
-                    self._world_seen = True
-                elif item[0] != "ctl":  # a second 'end' proves nothing either
-                    held.append(item)
-                if time.monotonic() >= deadline and not self._held:
-                    break
-        finally:
-            self._held.extendleft(reversed(held))
-        self.foreign_ctl += 1
-        self._ended = False
-        print(f"auvhunt node {self.role} {self.index}: warning: ignored an 'end' or "
-              "'abort' that the world did not send (its node is still there)",
-              file=sys.stderr)
-        return False
 
     def withdraw(self) -> None:
         """Undeclare this node's liveliness token (the world, as it ends)."""
@@ -397,6 +426,15 @@ class Bus:
                  msgpack.packb({"role": self.role, "index": self.index,
                                 "dropped": self.dropped, "duplicates": self.duplicates,
                                 "foreign_ctl": self.foreign_ctl}))
+
+
+def _final(payload: bytes) -> bool:
+    """Whether a 'ctl' payload is an 'end' or an 'abort' (a malformed one is
+    the node's own decoding to count)."""
+    try:
+        return decode_map(payload, ("type",))["type"] in ("end", "abort")
+    except MessageError:
+        return False
 
 
 def parse_alive(key: str) -> tuple[str, int] | None:

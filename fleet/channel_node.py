@@ -71,8 +71,6 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 try:
                     msg = decode_map(payload, ("type",))
                     kind = msg["type"]
-                    if kind in ("end", "abort") and not bus.world_left():
-                        continue
                     if kind == "start":
                         bus.ready(mine)
                     elif kind == "abort":

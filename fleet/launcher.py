@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import secrets
 import signal
 import socket
 import subprocess
@@ -172,7 +173,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             raise ValueError("a part of the fleet without the world needs --connect "
                              "(the world's endpoint)")
         world_listen, hub, outward = [], connect, connect
-    from auvhunt.fleet.bus import default_listen  # imports Zenoh: only when launching
+    # imports Zenoh: only when launching
+    from auvhunt.fleet.bus import RUN_KEY_ENV, default_listen
 
     others_listen = default_listen(outward, secure)
     record = out / "record.msgpack"
@@ -185,6 +187,9 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     # more receive workers, so a vanished host costs one linger, not one each).
     if whole:
         env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
+        # the run's key, which signs the world's 'ctl' (fleet/bus.py); the
+        # parts of a fleet over machines share the user's, if any
+        env.setdefault(RUN_KEY_ENV, secrets.token_hex(16))
     stopping: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: Any) -> None:

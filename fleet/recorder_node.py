@@ -67,7 +67,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                         msg = decode_map(payload, ("type",))
                         if msg["type"] == "start":
                             bus.ready([])
-                        elif msg["type"] in ("end", "abort") and bus.world_left():
+                        elif msg["type"] in ("end", "abort"):
                             end = msg
                 except (MessageError, TypeError, ValueError):
                     bus.dropped += 1

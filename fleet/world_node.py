@@ -63,14 +63,18 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
 
         ticks.run(exchange, emit)
         bus.publish_stats()
-        bus.put(k("ctl"), msgpack.packb({
+        bus.put_ctl({
             "type": "end", "final_tick": ticks.world.state.tick,
             "completion_step": ticks.completion_step,
             "compute_time_s": ticks.compute_s, "events": ticks.events,
             "stale_commands": intake.stale, "duplicate_commands": intake.duplicates,
             "late_before": ticks.late,
-            "first_tick_wall": first_tick_wall, "end_wall": time.time()}))
-        bus.withdraw()  # the sign that the 'end' is the world's (Bus.world_left)
+            "first_tick_wall": first_tick_wall, "end_wall": time.time()})
+        # Then withdraw the token, the sign that the 'end' was the world's
+        # (Bus._next), a moment later: liveliness travels apart from data and
+        # must not overtake the 'end'.
+        time.sleep(0.05)
+        bus.withdraw()
         time.sleep(0.2)  # let the last messages leave before the session closes
         return 0
 
@@ -111,7 +115,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
                 # The fleet cannot go on without its medium or its record:
                 # stop every node now, not at a stall timeout.
                 reason = f"the {who[0]} node vanished at tick {tick}"
-                bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort", "reason": reason}))
+                bus.put_ctl({"type": "abort", "reason": reason})
                 raise NodeError(reason)
             continue
         idx = key_index(key)
@@ -152,10 +156,10 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
         now = time.monotonic()
         if now > deadline:
             reason = _start_failure(want, seen, ready)
-            bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort", "reason": reason}))
+            bus.put_ctl({"type": "abort", "reason": reason})
             raise NodeError(f"start timeout ({bus.opts.start_timeout_s:g} s): {reason}")
         if want <= seen and now >= next_call:
-            bus.put(bus.keys("ctl"), msgpack.packb({"type": "start"}))
+            bus.put_ctl({"type": "start"})
             next_call = now + 0.2
         item = bus.poll(0.1)
         if item is None:
@@ -173,7 +177,7 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
             name = f"{who[0]} {who[1]}" if who[0] == "agent" else who[0]
             reason = (f"{name} runs another scenario than the world (its scenario file, "
                       f"--set or --seed differ)")
-            bus.put(bus.keys("ctl"), msgpack.packb({"type": "abort", "reason": reason}))
+            bus.put_ctl({"type": "abort", "reason": reason})
             raise NodeError(reason)
         ready.add(who)
 

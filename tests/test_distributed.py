@@ -516,8 +516,8 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
     assert sum(m["malformed_dropped"].values()) >= 10  # the tick entries without belief
     assert m["foreign_ctl"] == 2 * (len(info["nodes"]) - 1)  # every node but the world
     for log in (out / "logs").glob("*.log"):
-        said = log.read_text().count("ignored an 'end' or 'abort' that the world did not send")
-        assert said == (0 if log.name == "world.log" else 2), log.name
+        said = log.read_text().count("ignored a 'ctl' that the world did not send (not signed")
+        assert said == (0 if log.name == "world.log" else 1), log.name  # said once
     assert (out / "trajectory.png").stat().st_size > 0
     assert not any(alive(p) for p in info["nodes"].values())
 

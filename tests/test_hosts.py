@@ -43,12 +43,12 @@ def ip(*args: str) -> None:
 class Lan:
     """HOSTS namespaces, each joined by a veth pair to a bridge in a switch namespace."""
 
-    def __init__(self) -> None:
+    def __init__(self, hosts: int = HOSTS) -> None:
         tag = f"ah{os.getpid() % 100000}"
         self.switch = f"{tag}sw"
-        self.hosts = [f"{tag}h{k}" for k in range(HOSTS)]
+        self.hosts = [f"{tag}h{k}" for k in range(hosts)]
         net = 1 + os.getpid() % 250
-        self.addr = [f"10.231.{net}.{k + 1}" for k in range(HOSTS)]
+        self.addr = [f"10.231.{net}.{k + 1}" for k in range(hosts)]
         self.created: list[str] = []
 
     def up(self) -> None:
@@ -80,9 +80,14 @@ class Lan:
 
 @pytest.fixture
 def lan() -> Iterator[Lan]:
+    yield from make_lan(HOSTS)
+
+
+def make_lan(hosts: int) -> Iterator[Lan]:
+    """A Lan of ``hosts`` namespaces, removed afterwards (skips without root)."""
     if os.geteuid() != 0 or shutil.which("ip") is None:
         pytest.skip("network namespaces need root and iproute2")
-    net = Lan()
+    net = Lan(hosts)
     try:
         net.up()
     except subprocess.CalledProcessError as exc:
@@ -116,13 +121,16 @@ class Fleet:
     default). Every process is killed when the block ends."""
 
     def __init__(self, lan: Lan, out: Path, seed: int, overrides: tuple[str, ...] = (),
-                 scenario: Path = STATIC) -> None:
+                 scenario: Path = STATIC, secure: Path | None = None,
+                 run_key: str = "") -> None:
         self.lan, self.out = lan, out
         self.record = out / "record.msgpack"
-        self.hub = f"tcp/{lan.addr[0]}:{PORT}"
-        self.common = ["--scenario", str(scenario), "--run-id", f"lan-{seed}", "--seed",
+        self.hub = f"{'tls' if secure else 'tcp'}/{lan.addr[0]}:{PORT}"
+        self.run_id = f"lan-{seed}"
+        self.run_key = run_key  # AUVHUNT_RUN_KEY of every node (docs/distributed.md)
+        self.common = ["--scenario", str(scenario), "--run-id", self.run_id, "--seed",
                        str(seed), "--start-timeout", "30",
-                       *set_args(overrides)]
+                       *set_args(overrides), *(["--secure", str(secure)] if secure else [])]
         half = load(scenario).fleet.count // 2
         self.plan = [(0, "world", ["--listen", self.hub]), (1, "channel", []),
                      (1, "recorder", ["--record", str(self.record)])]
@@ -131,7 +139,10 @@ class Fleet:
         self.procs: dict[str, subprocess.Popen] = {}
 
     def __enter__(self) -> Fleet:
-        env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("ZENOH_RUNTIME", "AUVHUNT_RUN_KEY")}
+        if self.run_key:
+            env["AUVHUNT_RUN_KEY"] = self.run_key
         try:
             for host, role, extra in self.plan:
                 if role != "world":

@@ -1,0 +1,134 @@
+"""Secure mode across hosts: who may join a fleet, and what each may put.
+
+Three hosts run the fleet as in tests/test_hosts.py (network namespaces on
+one switch); a fourth runs tests/intruder.py, which attacks the run for its
+whole length: commands for AUV 3, inboxes with a ghost packet, a ``ctl``
+abort, a forged ``truth``. In secure mode an intruder without a certificate
+of the fleet's CA gets no link; one holding agent 2's certificate or the
+viewer's gets a link but none of those puts through, and the record is the
+in-process one bit for bit. In plain mode the same attacks reach the nodes,
+are counted and crash nothing. Needs root; every namespace and process is
+removed when the test ends.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import msgpack
+import pytest
+
+import auvhunt as ah
+from auvhunt.engine.record import Record
+from auvhunt.fleet.secure import make_certs
+from auvhunt.scenarios.schema import load
+from tests.conftest import ROOT, STATIC
+from tests.test_hosts import PORT, Fleet, Lan, make_lan
+
+pytestmark = pytest.mark.process
+INTRUDER = 3  # the host index of the intruder
+RUN = ("run.steps=300", "run.settle_steps=300")  # all 300 ticks, under attack
+ATTACK_S = 20.0  # the intruders' time: from before the fleet's start to after its end
+
+
+@pytest.fixture
+def lan4() -> Iterator[Lan]:
+    yield from make_lan(4)
+
+
+def attack(lan: Lan, fleet: Fleet, identity: str, certs: Path, seconds: float
+           ) -> subprocess.Popen:
+    proto = "tcp" if identity == "plain" else "tls"
+    return subprocess.Popen(
+        ["ip", "netns", "exec", lan.hosts[INTRUDER], sys.executable, str(ROOT / "tests" /
+         "intruder.py"), "--connect", f"{proto}/{lan.addr[0]}:{PORT}", "--address",
+         lan.addr[INTRUDER], "--run-id", fleet.run_id, "--identity", identity,
+         "--certs", str(certs), "--seconds", str(seconds)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, env={**os.environ, "PYTHONPATH": str(ROOT),
+                                     "RUST_LOG": "warn"})
+
+
+def results(procs: dict[str, subprocess.Popen]) -> dict[str, dict]:
+    out = {}
+    for name, p in procs.items():
+        try:
+            so, se = p.communicate(timeout=60)
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.communicate()
+        assert p.returncode == 0, (name, se[-600:])
+        out[name] = {**json.loads(so.strip().splitlines()[-1]), "stderr": se[-1500:]}
+    return out
+
+
+def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
+        lan4: Lan, tmp_path: Path) -> None:
+    certs, stranger = tmp_path / "certs", tmp_path / "stranger"
+    make_certs(certs, 8)
+    make_certs(stranger, 8)  # a CA the fleet does not know, with an agent-2 of its own
+    seed = 3
+    attackers: dict[str, subprocess.Popen] = {}
+    fleet = Fleet(lan4, tmp_path, seed, RUN, secure=certs)
+    try:
+        # the intruders are there from before the start to after the end
+        for name, ident, folder in (("no certificate", "none", certs),
+                                    ("another CA", "agent-2", stranger),
+                                    ("agent 2", "agent-2", certs),
+                                    ("viewer", "viewer", certs)):
+            attackers[name] = attack(lan4, fleet, ident, folder, ATTACK_S)
+        with fleet:
+            fleet.wait(list(fleet.procs), timeout_s=180)
+        got = results(attackers)
+    finally:
+        for p in attackers.values():
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+    for name in ("no certificate", "another CA"):
+        assert got[name]["peers"] == 0, (name, got[name])   # no link at all
+        assert sum(got[name]["received"].values()) == 0, (name, got[name])
+    for name in ("agent 2", "viewer"):
+        assert got[name]["peers"] >= 1 and got[name]["puts"] > 100, (name, got[name]["stderr"])
+    # each reads what its certificate may read, and nothing else
+    a2, viewer = got["agent 2"]["received"], got["viewer"]["received"]
+    assert a2["obs/2"] > 10 and a2["inbox/2"] > 10
+    assert a2["truth"] == a2["cmd/*"] == a2["rec"] == 0, a2
+    assert viewer["truth"] > 10 and viewer["cmd/*"] > 10 and viewer["rec"] > 10
+    assert viewer["obs/2"] > 0 and viewer["inbox/2"] == 0, viewer
+    # none of the puts went through: nothing dropped, repeated or foreign, and
+    # the record is the in-process one bit for bit
+    dist = Record.read(fleet.record)
+    foot = dist.footer
+    assert foot is not None and foot["type"] == "end"
+    for count in ("dropped", "duplicates", "foreign_ctl"):
+        assert sum(foot[count].values()) == 0, (count, foot[count])
+    assert sum(foot["duplicate_commands"]) == 0
+    local = ah.run(load(STATIC, [f"run.seed={seed}", *RUN])).record
+    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+
+
+def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
+        lan4: Lan, tmp_path: Path) -> None:
+    seed = 3
+    fleet = Fleet(lan4, tmp_path, seed, RUN, run_key="a secret of this run")
+    intruder = attack(lan4, fleet, "plain", tmp_path, ATTACK_S)
+    try:
+        with fleet:
+            fleet.wait(list(fleet.procs), timeout_s=180)  # every node ends with 0
+    finally:
+        got = results({"plain": intruder})["plain"]
+    assert got["peers"] >= 1 and got["received"]["truth"] > 10
+    foot = Record.read(fleet.record).footer
+    assert foot is not None and foot["type"] == "end"
+    assert sum(foot["foreign_ctl"].values()) >= 10   # the aborts, refused
+    assert sum(foot["duplicate_commands"]) + sum(foot["dropped"].values()) > 0
+    assert sum(foot["duplicates"].values()) > 0       # truth, inboxes
+    m = ah.run(load(STATIC, [f"run.seed={seed}", *RUN])).metrics
+    assert m["completed"]
