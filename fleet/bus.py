@@ -21,6 +21,7 @@ import math
 import os
 import queue
 import re
+import socket
 import sys
 import time
 from collections.abc import Iterator
@@ -33,7 +34,7 @@ import zenoh
 
 from auvhunt.messages import MessageError
 
-ROLES = ("world", "channel", "recorder", "agent")
+ROLES = ("world", "channel", "recorder", "agent", "launcher")
 STALL_TIMEOUT_S = 60.0
 # How long a node waits for the world's 'end' once the world's liveliness
 # token has vanished before it.
@@ -49,6 +50,14 @@ RUN_KEY_ENV = "AUVHUNT_RUN_KEY"
 def ctl_mac(key: bytes, payload: bytes) -> bytes:
     """The world's signature of a 'ctl' payload (HMAC-SHA256 under the run key)."""
     return hmac.new(key, payload, hashlib.sha256).digest()
+
+
+def say(role: str, index: int, level: str, msg: str) -> None:
+    """One line on the node's stderr (its log), stamped with UTC wall time."""
+    stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
+    ms = int(time.time() * 1000) % 1000
+    print(f"{stamp}.{ms:03d}Z auvhunt node {role} {index}: {level}: {msg}", file=sys.stderr,
+          flush=True)
 
 
 class NodeError(RuntimeError):
@@ -396,9 +405,8 @@ class Bus:
         if self.foreign_ctl in (1, 10, 100, 1000):
             why = ("not signed with the run key" if self.run_key
                    else "its node is still there")
-            print(f"auvhunt node {self.role} {self.index}: warning: ignored a 'ctl' that "
-                  f"the world did not send ({why}; {self.foreign_ctl} so far)",
-                  file=sys.stderr)
+            say(self.role, self.index, "warning", f"ignored a 'ctl' that the world did not "
+                f"send ({why}; {self.foreign_ctl} so far)")
 
     def poll(self, timeout_s: float) -> tuple[str, str, bytes, bool] | None:
         """The next sample within ``timeout_s``, None if none came; no world
@@ -417,15 +425,33 @@ class Bus:
     def aborted(self, msg: dict[str, Any]) -> int:
         """The world's 'abort': say why on stderr; exit code 1, so that a
         machine running only part of the fleet reports the failure too."""
-        print(f"auvhunt node {self.role} {self.index}: error: the world aborted the run: "
-              f"{msg.get('reason', 'no reason given')}", file=sys.stderr)
+        say(self.role, self.index, "error",
+            f"the world aborted the run: {msg.get('reason', 'no reason given')}")
         return 1
 
     def publish_stats(self) -> None:
         self.put(self.keys(f"stats/{self.role}/{self.index}"),
                  msgpack.packb({"role": self.role, "index": self.index,
                                 "dropped": self.dropped, "duplicates": self.duplicates,
-                                "foreign_ctl": self.foreign_ctl}))
+                                "foreign_ctl": self.foreign_ctl, "host": self.host()}))
+
+    def host(self) -> str:
+        """This node's host as the others see it: its address on the way to
+        the world (the world: where it listens), so that the nodes of one
+        machine of a fleet over several share it."""
+        ends = self.opts.connect or self.opts.listen
+        addr = ends[0].partition("/")[2].split("?")[0].split("#")[0] if ends else ""
+        hostname, _, port = addr.rpartition(":")
+        hostname = hostname.strip("[]")
+        if not hostname or hostname in ("0.0.0.0", "::"):
+            return socket.gethostname()
+        try:
+            with socket.socket(socket.AF_INET6 if ":" in hostname else socket.AF_INET,
+                               socket.SOCK_DGRAM) as s:
+                s.connect((hostname, int(port or 9)))  # picks a route, sends nothing
+                return str(s.getsockname()[0])
+        except (OSError, ValueError):
+            return socket.gethostname()
 
 
 def _final(payload: bytes) -> bool:
@@ -501,5 +527,4 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
         try:
             session.close()
         except zenoh.ZError as exc:
-            print(f"auvhunt node {role} {index}: warning: closing the Zenoh session: {exc}",
-                  file=sys.stderr)
+            say(role, index, "warning", f"closing the Zenoh session: {exc}")

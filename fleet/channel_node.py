@@ -14,6 +14,7 @@ in it (its next ``truth``, or its ``end``, lists them).
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import msgpack
@@ -36,13 +37,15 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.subscribe(k("ctl"), "ctl")
         bus.watch_liveliness()
         mine = [k(f"inbox/{i}") for i in range(n)] + [k("chan")]
-        bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"))
+        bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"), k("tel/channel"))
         bus.announce()
         channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
         dt = sc.run.dt_s
         lost: set[int] = set()
         late_in: dict[int, set[int]] = {}  # tick -> agents late in it (real-time clock)
         truths: dict[int, dict[str, Any]] = {}
+        heard: dict[int, float] = {}  # tick -> when its truth came (perf_counter)
+        outbox_ms: dict[int, dict[str, float]] = {}  # tick -> agent -> ms after that
         outboxes: dict[int, dict[int, Outbox]] = {}
         tick = 0
         fates: list = []
@@ -92,6 +95,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                         bus.duplicates += 1  # the first of a tick counts
                         continue
                     truths[int(tr["tick"])] = tr
+                    heard[int(tr["tick"])] = time.perf_counter()
                     # the world's list of agents late in the tick before
                     late_in[int(tr["tick"]) - 1] = {int(i) for i in tr.get("late_before", [])}
                 except (MessageError, TypeError, ValueError):
@@ -109,6 +113,9 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                             bus.duplicates += 1
                         else:
                             have[i] = out
+                            if out.tick in heard:
+                                outbox_ms.setdefault(out.tick, {})[str(i)] = round(
+                                    (time.perf_counter() - heard[out.tick]) * 1000.0, 3)
                 except MessageError:
                     bus.dropped += 1
             if not started and 0 in truths:
@@ -130,7 +137,10 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                     "tick": tick, "fates": [list(f) for f in fates],
                     "sent": [list(x) for x in sent],
                     "mac_dropped": [list(x) for x in dropped]}))
+                bus.put(k("tel/channel"), msgpack.packb(
+                    {"tick": tick, "outbox_ms": outbox_ms.pop(tick, {})}))
                 del truths[tick]
+                heard.pop(tick, None)
                 outboxes.pop(tick, None)
                 late_in.pop(tick, None)
                 tick += 1

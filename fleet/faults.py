@@ -93,12 +93,17 @@ class FaultRunner:
         self._undo = keep
 
     def run(self, bus: Bus) -> None:
-        """Follow the world's ticks and act, until ``stop``."""
+        """Follow the world's ticks and act, until ``stop``. The world waits
+        for this session's answer to its start call (when the scenario has
+        faults), so that the first tick is seen."""
         while not self._stop.is_set():
             try:
                 tag, _key, payload, _ = bus.q.get(timeout=0.01)
                 if tag == "truth":
                     self.tick = max(self.tick, int(decode_map(payload, ("tick",))["tick"]))
+                elif tag in ("ctl", "ctl_signed") and decode_map(
+                        payload, ("type",))["type"] == "start":
+                    bus.ready([])
             except queue.Empty:
                 pass
             except (MessageError, TypeError, ValueError):
@@ -109,14 +114,17 @@ class FaultRunner:
         self._finish(due_only=False)  # nothing stays paused or cut
 
     @contextlib.contextmanager
-    def running(self, opts: NodeOptions) -> Iterator[FaultRunner]:
+    def running(self, opts: NodeOptions, has_world: bool) -> Iterator[FaultRunner]:
         """The runner's thread and session for a ``with`` block; on the way
         out every paused node is continued and every cut link is up."""
-        if not self.pending:
+        if not self.pending and not has_world:
             yield self
             return
         with open_bus(opts, "launcher") as bus:
             bus.subscribe(bus.keys("truth"), "truth")
+            bus.subscribe(bus.keys("ctl"), "ctl")
+            bus.declare(bus.keys("ready/launcher/0"))
+            bus.announce()
             self._thread = threading.Thread(target=self.run, args=(bus,), daemon=True,
                                             name="faults")
             self._thread.start()

@@ -219,6 +219,9 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         with _faults(sc, info, has_world, run_id, hub, zenoh_args) as faults:
             res = _run(sc, out, nodes, info, has_world, start_timeout_s, stopping, record,
                        run_id)
+        if faults.events or faults.errors:  # also where no record is made
+            (out / "faults.json").write_text(json.dumps(
+                {"faults": faults.events, "errors": faults.errors}, indent=2) + "\n")
         return {**res, "faults": faults.events, "fault_errors": faults.errors}
     finally:
         _stop_all(nodes)
@@ -235,15 +238,21 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
 
     args = list(zenoh_args or [])
     secure = dict(zip(args[::2], args[1::2], strict=True)).get("--secure")
+    from auvhunt.scenarios.schema import digest
+
     opts = NodeOptions(run_id, connect=hub,
                        listen=[f"{'tls' if secure else 'tcp'}/127.0.0.1:0"],
-                       secure=secure, fleet_count=sc.fleet.count)
+                       secure=secure, fleet_count=sc.fleet.count,
+                       scenario_digest=digest(sc))
     for flag, value in zip(args[::2], args[1::2], strict=True):
         if flag == "--cfg":
             opts.cfg.append(value)
         elif flag == "--zenoh-config":
             opts.zenoh_config = value
-    return FaultRunner(sc, info["nodes"], cuts=has_world).running(opts)
+    # with the world here and faults in the scenario, the world waits for
+    # this session (even if no fault falls to this machine)
+    return FaultRunner(sc, info["nodes"], cuts=has_world).running(
+        opts, has_world and bool(sc.faults))
 
 
 def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_world: bool,

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 
-from auvhunt.fleet.bus import NodeError, NodeOptions
+from auvhunt.fleet.bus import NodeError, NodeOptions, say
 from auvhunt.scenarios.schema import Scenario
 
 
@@ -38,5 +37,5 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
         from auvhunt.fleet import agent_node
         return agent_node.main(sc, opts, index)
     except NodeError as exc:
-        print(f"auvhunt node {role} {index}: error: {exc}", file=sys.stderr)
+        say(role, index, "error", str(exc))
         return 1

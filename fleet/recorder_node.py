@@ -3,11 +3,14 @@
 The world's tick entries (``rec``) are merged with the channel's fates and
 transmissions (``chan``), one object per tick, in order, flushed as it goes
 (a run cut short leaves a readable prefix); the world's ``end`` (or
-``abort``) and every node's dropped-payload count close it as a footer.
+``abort``) and every node's counts close it as a footer. The world's and the
+channel's per-tick telemetry (``tel/*``, wall-clock arrival times) go to
+``telemetry.jsonl`` beside the record, one JSON object per line.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -29,17 +32,19 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
         bus.subscribe(k("chan"), "chan")
         bus.subscribe(k("ctl"), "ctl")
         bus.subscribe(k("stats/**"), "stats")
+        bus.subscribe(k("tel/*"), "tel")
         bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
         bus.announce()
         world: dict[int, dict[str, Any]] = {}
         chan: dict[int, dict[str, Any]] = {}
-        stats: dict[str, dict[str, int]] = {}
+        stats: dict[str, dict[str, Any]] = {}
         end: dict[str, Any] | None = None
         next_tick = 0
         wrote_final = False
         packer = msgpack.Packer()
         out_path.parent.mkdir(parents=True, exist_ok=True)
-        with open(out_path, "wb") as fh:
+        tel_path = out_path.with_name("telemetry.jsonl")
+        with open(out_path, "wb") as fh, open(tel_path, "w", encoding="utf-8") as tel:
             fh.write(packer.pack({"format": FORMAT, **record_header(sc)}))
             fh.flush()
             while True:
@@ -63,13 +68,18 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                         chan[rep["tick"]] = rep
                     elif tag == "stats":
                         _take_stats(payload, stats)
+                    elif tag == "tel":
+                        line = decode_map(payload, ("tick",))
+                        line["from"] = key.rsplit("/", 1)[1]
+                        tel.write(json.dumps(line, allow_nan=False) + "\n")
+                        tel.flush()
                     elif tag == "ctl":
                         msg = decode_map(payload, ("type",))
                         if msg["type"] == "start":
                             bus.ready([])
                         elif msg["type"] in ("end", "abort"):
                             end = msg
-                except (MessageError, TypeError, ValueError):
+                except (MessageError, TypeError, ValueError):  # json: NaN or bytes too
                     bus.dropped += 1
                     continue
                 # write every tick whose parts are all in, in order
@@ -92,7 +102,8 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                     _collect_stats(bus, stats, sc.fleet.count + 2)
                     stats[f"recorder/{bus.index}"] = {"dropped": bus.dropped,
                                                       "duplicates": bus.duplicates,
-                                                      "foreign_ctl": bus.foreign_ctl}
+                                                      "foreign_ctl": bus.foreign_ctl,
+                                                      "host": bus.host()}
                     fh.write(packer.pack({"footer": {**end, **_by_count(stats)}}))
                     fh.flush()
                     return bus.aborted(end) if end["type"] == "abort" else 0
@@ -101,22 +112,25 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
 COUNTS = ("dropped", "duplicates", "foreign_ctl")
 
 
-def _take_stats(payload: bytes, stats: dict[str, dict[str, int]]) -> None:
+def _take_stats(payload: bytes, stats: dict[str, dict[str, Any]]) -> None:
     """One node's counts (``Bus.publish_stats``), checked."""
     st = decode_map(payload, ("role", "index", *COUNTS))
     values = [st[c] for c in COUNTS]
     if not (isinstance(st["role"], str) and isinstance(st["index"], int) and all(
             isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)):
         raise MessageError("malformed stats")
-    stats[f"{st['role']}/{st['index']}"] = dict(zip(COUNTS, values, strict=True))
+    stats[f"{st['role']}/{st['index']}"] = {**dict(zip(COUNTS, values, strict=True)),
+                                            "host": str(st.get("host", ""))}
 
 
-def _by_count(stats: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
-    """{node: {count: n}} as the footer keeps it: {count: {node: n}}."""
-    return {c: {node: v[c] for node, v in sorted(stats.items())} for c in COUNTS}
+def _by_count(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """{node: {count: n}} as the footer keeps it: {count: {node: n}}, and
+    each node's host."""
+    return {c: {node: v.get(c, 0) for node, v in sorted(stats.items())}
+            for c in (*COUNTS, "host")}
 
 
-def _collect_stats(bus: Bus, stats: dict[str, dict[str, int]], expected: int,
+def _collect_stats(bus: Bus, stats: dict[str, dict[str, Any]], expected: int,
                    grace_s: float = 3.0) -> None:
     """Wait (bounded) for the other nodes' counts."""
     deadline = time.monotonic() + grace_s

@@ -6,7 +6,8 @@ to keep offline) and ``DIR/NAME.pem`` + ``DIR/NAME.key`` for every node of
 the scenario's fleet: ``world``, ``channel``, ``recorder``, ``agent-0`` ..
 ``agent-(n-1)``, ``viewer`` (reads, writes nothing) and ``launcher`` (the
 launcher's own session that follows the ticks to carry out faults; reads
-``truth`` only). The certificate's common name is the node's identity.
+``truth`` and ``ctl``, answers the start call). The certificate's common
+name is the node's identity.
 
 With ``--secure DIR`` every session speaks TLS only (``tls/`` endpoints),
 presents its own certificate and requires one from each peer signed by the
@@ -156,19 +157,21 @@ def permissions(count: int) -> dict[str, dict[str, list[str]]]:
                 "sub": [f"obs/{i}", f"inbox/{i}", "ctl"],
                 "token": [f"alive/agent/{i}"], "watch": ["alive/world/0"]}
     table = {
-        "world": {"put": ["truth", "obs/*", "rec", "ctl", "stats/world/0"],
+        "world": {"put": ["truth", "obs/*", "rec", "ctl", "stats/world/0", "tel/world"],
                   "sub": ["cmd/*", "ready/**"], "token": ["alive/world/0"],
                   "watch": ["alive/**"]},
-        "channel": {"put": ["inbox/*", "chan", "ready/channel/0", "stats/channel/0"],
+        "channel": {"put": ["inbox/*", "chan", "ready/channel/0", "stats/channel/0",
+                            "tel/channel"],
                     "sub": ["truth", "tx/*", "ctl"], "token": ["alive/channel/0"],
                     "watch": ["alive/**", "alive/world/0"]},
         "recorder": {"put": ["ready/recorder/0", "stats/recorder/0"],
-                     "sub": ["rec", "chan", "ctl", "stats/**"],
+                     "sub": ["rec", "chan", "ctl", "stats/**", "tel/*"],
                      "token": ["alive/recorder/0"], "watch": ["alive/world/0"]},
         # reads what an operator watches; puts nothing, has no token
         "viewer": {"put": [], "sub": ["truth", "rec", "chan", "ctl", "obs/*", "cmd/*"],
                    "token": [], "watch": ["alive/**"]},
-        "launcher": {"put": [], "sub": ["truth"], "token": [], "watch": []},
+        "launcher": {"put": ["ready/launcher/0"], "sub": ["truth", "ctl"],
+                     "token": ["alive/launcher/0"], "watch": ["alive/world/0"]},
     }
     table.update({f"agent-{i}": agent(i) for i in range(count)})
     return table

@@ -24,7 +24,16 @@ import time
 import msgpack
 
 from auvhunt.engine.tick import Exchanged, Ticks, clock_of
-from auvhunt.fleet.bus import Bus, NodeError, NodeOptions, key_index, open_bus, parse_alive
+from auvhunt.fleet.bus import (
+    Bus,
+    NodeError,
+    NodeOptions,
+    key_index,
+    open_bus,
+    parse_alive,
+    say,
+)
+from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import Command, MessageError, Observation
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_WORLD, stream
@@ -42,21 +51,32 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         mine = [k(f"obs/{i}") for i in range(n)] + [k("truth"), k("rec"), k("ctl")]
         bus.declare(*mine, k("stats/world/0"))
         bus.announce()
-        _wait_for_fleet(bus, n, mine)
+        _wait_for_fleet(bus, n, mine, tap=bool(sc.faults))
         ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
-        intake = Intake(n)
+        tel = Telemetry(sc.run.clock == "realtime")
+        intake = Intake(n, tel)
+        bus.declare(k("tel/world"))
         # Wall-clock stamps for benchmarks only: nothing is decided on them
         # (the real-time clock paces the ticks by its own).
         first_tick_wall = time.time()
 
         def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
+            tel.start()
             bus.put(k("truth"), msgpack.packb({
                 "tick": s.tick, "t": s.t_s, "pos": s.pos_m.ravel().tolist(),
                 "active": ticks.active.tolist(), "late_before": ticks.late}))
             for i, obs in enumerate(observations):
                 if ticks.active[i]:
                     bus.put(k(f"obs/{i}"), obs.to_wire())
-            return _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
+            got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
+            active = ticks.active.tolist()
+            seen = len(tel.events)
+            line = tel.end(s.tick, active, [i for i in range(n)
+                                            if active[i] and i not in got.commands])
+            bus.put(k("tel/world"), msgpack.packb(line))
+            for e in tel.events[seen:]:
+                say("world", 0, "event", _event_line(e))
+            return got
 
         def emit(entry: dict, final: bool) -> None:
             bus.put(k("rec"), msgpack.packb({**entry, "final": final}))
@@ -68,7 +88,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             "completion_step": ticks.completion_step,
             "compute_time_s": ticks.compute_s, "events": ticks.events,
             "stale_commands": intake.stale, "duplicate_commands": intake.duplicates,
-            "late_before": ticks.late,
+            "late_before": ticks.late, "telemetry": tel.summary(),
             "first_tick_wall": first_tick_wall, "end_wall": time.time()})
         # Then withdraw the token, the sign that the 'end' was the world's
         # (Bus._next), a moment later: liveliness travels apart from data and
@@ -86,7 +106,8 @@ class Intake:
     already had one (duplicates: the first valid command of a tick counts,
     so a peer that repeats an agent's key cannot replace its command)."""
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, tel: Telemetry) -> None:
+        self.tel = tel
         self.taken = [-1] * n
         self.stale = 0
         self.duplicates = [0] * n
@@ -109,6 +130,9 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             continue
         if tag == "alive":
             who = parse_alive(key)
+            if who is not None and who[0] not in ("world", "launcher"):
+                say("world", 0, "event", _event_line(
+                    intake.tel.liveliness(*who, lost=deleted, tick=tick)))
             if deleted and who and who[0] == "agent" and 0 <= who[1] < n and active[who[1]]:
                 events.append(ticks.lose(who[1], tick))
             elif deleted and who and who[0] in ("channel", "recorder"):
@@ -134,10 +158,21 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         else:
             got[idx] = cmd
             intake.taken[idx] = tick
+            intake.tel.arrived(idx)
     return Exchanged(got, sum(c.compute_s for c in got.values()), events)
 
 
-def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
+def _event_line(e: dict) -> str:
+    """A telemetry event as one log line."""
+    if e["event"] == "stall":
+        waited = ", ".join(e["waited_for"]) or "no agent (the world itself, or the channel)"
+        return (f"stall at ticks {e['tick']}-{e['until_tick']}: {e['wall_s']:.2f} s "
+                f"(a tick takes {1000 * (e['median_tick_s'] or 0):.1f} ms); waited for "
+                f"{waited}")
+    return f"{e['event'].replace('_', ' ')} at tick {e['tick']}: {e['node']}"
+
+
+def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> None:
     """Start only when every node is there and hears the world.
 
     Liveliness says a node exists; the start handshake (the world repeats
@@ -148,6 +183,8 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str]) -> None:
     timeout names the nodes still missing.
     """
     want = {("channel", 0), ("recorder", 0)} | {("agent", i) for i in range(n)}
+    if tap:  # scripted faults: the launcher's session that carries them out
+        want.add(("launcher", 0))
     seen: set[tuple[str, int]] = set()
     ready: set[tuple[str, int]] = set()
     deadline = time.monotonic() + bus.opts.start_timeout_s

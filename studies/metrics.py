@@ -289,11 +289,44 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
     m["duplicate_commands"] = int(sum(foot.get("duplicate_commands", [])))
     m["duplicates"] = foot.get("duplicates", {})
     m["foreign_ctl"] = int(sum(foot.get("foreign_ctl", {}).values()))
+    m["network"] = network_metrics(foot)
     # what the launcher did to its nodes and links (the scenario's faults),
     # among the world's events by tick
     m["faults"] = list(faults or [])
     m["events"] = sorted(m["events"] + m["faults"], key=lambda e: e["tick"])
     return m
+
+
+def network_metrics(foot: dict[str, Any]) -> dict[str, Any]:
+    """The world's telemetry (fleet/telemetry.py) from a record's footer, with
+    a summary per host (the address each node reached the world from): its
+    agents, when their commands reached the world (the worst mean and the
+    worst max, ms after the tick's start), and the stalls that waited for one
+    of its nodes."""
+    tel = foot.get("telemetry") or {}
+    hosts = foot.get("host") or {}
+    arrival = tel.get("command_arrival_ms", {})
+    events = tel.get("events", [])
+    stalls = [e for e in events if e.get("event") == "stall"]
+    by_host: dict[str, dict[str, Any]] = {}
+    for node, host in sorted(hosts.items()):
+        role, _, index = node.partition("/")
+        part = by_host.setdefault(host or "?", {"nodes": [], "arrival_mean_ms": None,
+                                                "arrival_max_ms": None, "stalls": 0,
+                                                "stalled_s": 0.0})
+        name = f"agent {index}" if role == "agent" else role
+        part["nodes"].append(name)
+        a = arrival.get(index) if role == "agent" else None
+        for key, field_ in (("arrival_mean_ms", "mean"), ("arrival_max_ms", "max")):
+            if a and a.get(field_) is not None:
+                part[key] = max(part[key] or 0.0, a[field_])
+    for part in by_host.values():
+        mine = [e for e in stalls if set(e.get("waited_for", [])) & set(part["nodes"])]
+        part["stalls"] = len(mine)
+        part["stalled_s"] = round(sum(e["wall_s"] for e in mine), 3)
+    return {"stalls": stalls, "liveliness": [e for e in events if e not in stalls],
+            "tick_ms": tel.get("tick_ms"), "command_arrival_ms": arrival,
+            "by_host": by_host}
 
 
 FORMATION_KEYS = ("centroid_error_m", "radius_mean_m", "radius_std_m", "max_gap_deg")

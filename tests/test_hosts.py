@@ -12,7 +12,9 @@ namespace and process is removed when the test ends, pass or fail.
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -219,7 +221,8 @@ def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan:
 
 
 def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],
-                 common: list[str], timeout_s: float = 180) -> list[tuple[int, str, str]]:
+                 common: list[str], timeout_s: float = 180,
+                 scenario: Path = STATIC) -> list[tuple[int, str, str]]:
     """One `auvhunt launch --nodes PART` per host; (exit code, stdout, stderr) each."""
     env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
     procs: list[subprocess.Popen] = []
@@ -227,7 +230,7 @@ def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],
         for host, nodes, extra in parts:
             procs.append(subprocess.Popen(
                 ["ip", "netns", "exec", lan.hosts[host], sys.executable, "-m",
-                 "auvhunt", "launch", str(STATIC), "--nodes", nodes, *extra, *common,
+                 "auvhunt", "launch", str(scenario), "--nodes", nodes, *extra, *common,
                  "--out", str(out / f"host{host}")],
                 cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                 start_new_session=True))
@@ -379,3 +382,60 @@ def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
         assert len({accel[k] for k in range(ticks[0] - 1, ticks[-1] + 1)}) == 1  # held
         assert accel[ticks[-1] + 1] != accel[ticks[-1]]  # back in control
 
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
+        clock: str, lan: Lan, tmp_path: Path) -> None:
+    """A deployment test as a scenario file: ``[[faults]]`` cuts host 2's link
+    (agents 4-7) for 2 s at tick 30, carried out by the launcher of the
+    world's host. The world's telemetry names the stall and the agents it
+    waited for, host by host, in the record's footer, metrics.json and the
+    world's log. In lockstep the ticks stay the in-process ones bit for bit."""
+    seed = 0
+    run = [*LONG_RUN] if clock == "lockstep" else [
+        "run.clock=realtime", "run.realtime_factor=10", "run.steps=100",
+        "run.settle_steps=100"]
+    text = (ROOT / "scenarios" / "paper_static.toml").read_text()
+    text += (f'\n[[faults]]\nkind = "cut"\nnetns = "{lan.hosts[2]}"\ndevice = "eth0"\n'
+             f"at_tick = 30\nduration_s = 2.0\n")
+    scenario = tmp_path / "cut.toml"
+    scenario.write_text(text)
+    hub = f"tcp/{lan.addr[0]}:{PORT}"
+    common = ["--seed", str(seed), "--run-id", f"cut-{clock}", "--start-timeout", "30",
+              *set_args(run)]
+    parts = [(0, "world,channel,recorder", ["--listen", hub]),
+             (1, "agents:0-3", ["--connect", hub]), (2, "agents:4-7", ["--connect", hub])]
+    res = launch_parts(lan, tmp_path, parts, common, scenario=scenario)
+    assert [r[0] for r in res] == [0, 0, 0], [r[2][-400:] for r in res]
+    out = tmp_path / "host0"
+    m = json.loads((out / "metrics.json").read_text())
+    cut = [e for e in m["faults"] if e["kind"] == "cut"]
+    assert [e["event"] for e in cut] == ["fault", "fault_end"] and cut[0]["tick"] >= 30
+    stalls = m["network"]["stalls"]
+    assert stalls, m["network"]
+    big = max(stalls, key=lambda e: e["wall_s"])
+    assert 30 <= big["tick"] <= cut[0]["tick"] + 3 and big["wall_s"] >= 1.0, big
+    # the agents whose commands were not in when the link went (all or some
+    # of host 2's), and none of host 1's
+    waited = {int(a.split()[1]) for e in stalls for a in e["waited_for"]}
+    assert waited and waited <= {4, 5, 6, 7}, stalls
+    assert 30 <= cut[0]["tick"] <= 32  # the world waited for the launcher's session
+    hosts = m["network"]["by_host"]
+    assert hosts[lan.addr[2]]["stalls"] >= 1 and hosts[lan.addr[1]]["stalls"] == 0, hosts
+    assert hosts[lan.addr[2]]["stalled_s"] >= 1.0
+    if clock == "lockstep":  # the commands it waited for came after the cut
+        assert hosts[lan.addr[2]]["arrival_max_ms"] > 1000.0 > hosts[lan.addr[1]][
+            "arrival_max_ms"]
+    rec = Record.read(out / "record.msgpack")
+    assert rec.footer is not None and big in rec.footer["telemetry"]["events"]
+    log = (out / "logs" / "world.log").read_text()
+    assert re.search(r"Z auvhunt node world 0: event: stall at ticks \d+-\d+: \d\.\d\d s", log)
+    assert (out / "telemetry.jsonl").stat().st_size > 0
+    if clock == "lockstep":
+        local = ah.run(load(scenario, [f"run.seed={seed}", *run])).record
+        assert msgpack.packb(rec.ticks) == msgpack.packb(local.ticks)
+    else:
+        late = {e["agent"] for t in rec.ticks for e in t["events"]
+                if e["event"] == "command_late"}
+        assert late == {4, 5, 6, 7}, late

@@ -1,0 +1,109 @@
+"""What the network did during a run, as the world saw it (wall clock).
+
+Per tick, when each agent's command reached the world after the tick's
+start (ms); stalls, one event per stretch of ticks that took far longer than
+the run's median tick (STALL_FACTOR times, and STALL_MIN_S more) or, under
+the real-time clock, had late commands, naming the nodes the world waited
+for; and every node's liveliness lost and regained. None of it goes into the
+tick entries of the record, which stay the in-process ones bit for bit: the
+ticks go to ``telemetry.jsonl`` beside the record (through the recorder), the
+events and a summary into the record's footer, the logs and metrics.json.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections import deque
+from typing import Any
+
+STALL_FACTOR = 10.0
+STALL_MIN_S = 0.1
+HISTORY = 50  # ticks whose median is "normal"
+
+
+def node_name(role: str, index: int) -> str:
+    return f"agent {index}" if role == "agent" else role
+
+
+class Telemetry:
+    """The world's wall-clock view of one run."""
+
+    def __init__(self, realtime: bool) -> None:
+        self.realtime = realtime
+        self.events: list[dict[str, Any]] = []
+        self._durations: deque[float] = deque(maxlen=HISTORY)
+        self._t0 = 0.0
+        self._arrivals: dict[int, float] = {}
+        self._stall: dict[str, Any] | None = None  # the stall going on
+        self.arrivals_ms: dict[int, list[float]] = {}
+        self.tick_ms: list[float] = []
+
+    def start(self) -> None:
+        """A tick's exchange begins (the world publishes its observations)."""
+        self._t0 = time.perf_counter()
+        self._arrivals = {}
+
+    def arrived(self, agent: int) -> None:
+        self._arrivals[agent] = (time.perf_counter() - self._t0) * 1000.0
+
+    def end(self, tick: int, active: list[bool], late: list[int]) -> dict[str, Any]:
+        """The tick's exchange is over; its telemetry line. A stall that
+        begins or ends here becomes an event."""
+        dur_s = time.perf_counter() - self._t0
+        normal = statistics.median(self._durations) if len(self._durations) >= 5 else None
+        slow = normal is not None and dur_s > max(STALL_FACTOR * normal,
+                                                  normal + STALL_MIN_S)
+        if slow or (self.realtime and late):
+            cutoff_ms = 1000.0 * (normal or 0.0) * 2
+            waited = sorted({*late, *(a for a, t in self._arrivals.items() if t > cutoff_ms)})
+            if self._stall is None:
+                self._stall = {"tick": tick, "event": "stall", "until_tick": tick,
+                               "wall_s": 0.0, "median_tick_s": normal,
+                               "waited_for": []}
+            st = self._stall
+            st["until_tick"], st["wall_s"] = tick, st["wall_s"] + dur_s
+            st["waited_for"] = sorted({*st["waited_for"], *(f"agent {a}" for a in waited)},
+                                      key=_order)
+        else:
+            self._close()
+            self._durations.append(dur_s)
+        for a, t in self._arrivals.items():
+            self.arrivals_ms.setdefault(a, []).append(t)
+        self.tick_ms.append(dur_s * 1000.0)
+        return {"tick": tick, "tick_ms": round(dur_s * 1000.0, 3),
+                "arrival_ms": {str(a): round(t, 3) for a, t in sorted(self._arrivals.items())},
+                "late": late, "active": active}
+
+    def _close(self) -> None:
+        if self._stall is not None:
+            self.events.append(self._stall)
+            self._stall = None
+
+    def liveliness(self, role: str, index: int, lost: bool, tick: int) -> dict[str, Any]:
+        e = {"tick": tick, "event": "liveliness_lost" if lost else "liveliness_back",
+             "node": node_name(role, index)}
+        self.events.append(e)
+        return e
+
+    def summary(self) -> dict[str, Any]:
+        """Per agent: when its commands reached the world (ms after the tick's
+        start: mean, 95th percentile, max); the ticks' wall time; the events."""
+        self._close()
+
+        def stats(v: list[float]) -> dict[str, float | None]:
+            if not v:
+                return {"mean": None, "p95": None, "max": None}
+            s = sorted(v)
+            return {"mean": round(sum(s) / len(s), 3),
+                    "p95": round(s[min(len(s) - 1, int(0.95 * len(s)))], 3),
+                    "max": round(s[-1], 3)}
+        return {"command_arrival_ms": {str(a): stats(v)
+                                       for a, v in sorted(self.arrivals_ms.items())},
+                "tick_ms": stats(self.tick_ms),
+                "events": sorted(self.events, key=lambda e: e["tick"])}
+
+
+def _order(name: str) -> tuple[str, int]:
+    role, _, i = name.partition(" ")
+    return role, int(i) if i.isdigit() else 0
