@@ -20,6 +20,7 @@ from auvhunt.scenarios.schema import (
     digest,
     load,
     parse_override,
+    to_dict,
 )
 
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
@@ -294,6 +295,7 @@ def cmd_node(args: argparse.Namespace) -> int:
     sc = load(args.scenario, [*args.overrides, *extra])
     opts = NodeOptions(args.run_id, args.connect, args.listen, args.zenoh_config, args.cfg,
                        args.start_timeout, scenario_digest=digest(sc),
+                       scenario_values=to_dict(sc),
                        secure=str(Path(args.secure).resolve()) if args.secure else None,
                        fleet_count=sc.fleet.count)
     try:

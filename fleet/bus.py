@@ -76,6 +76,7 @@ class NodeOptions:
     start_timeout_s: float = 20.0
     stall_timeout_s: float = STALL_TIMEOUT_S
     scenario_digest: str = ""  # of the scenario this node runs (``scenario_digest``)
+    scenario_values: dict[str, Any] = field(default_factory=dict)  # its to_dict
     secure: str | None = None  # secure mode: the certificate folder (auvhunt.fleet.secure)
     fleet_count: int = 0  # agents of the fleet, for secure mode's access rules
 
@@ -307,7 +308,8 @@ class Bus:
         The world repeats the call, so a 'not yet' costs one round."""
         key = self.keys(f"ready/{self.role}/{self.index}")
         if self.matched([*must_reach, key]):
-            self.put(key, self.opts.scenario_digest.encode())
+            self.put(key, msgpack.packb({"digest": self.opts.scenario_digest,
+                                         "values": self.opts.scenario_values}))
 
     def get(self, timeout_s: float | None = None) -> tuple[str, str, bytes, bool]:
         """The next sample. A world that vanishes before its 'end' or 'abort'
@@ -354,11 +356,7 @@ class Bus:
                     raise NodeError("the world node vanished before the end of the run"
                                     ) from None
                 if not self._world_seen:
-                    raise NodeError(
-                        f"no world node of run {self.opts.run_id!r} appeared within "
-                        f"{self.opts.start_timeout_s:g} s (is it running, with this "
-                        f"--run-id, reachable at {' '.join(self.opts.connect) or 'loopback'}?)"
-                    ) from None
+                    raise NodeError(self._no_world()) from None
                 raise NodeError(f"{self.role} {self.index}: nothing heard for "
                                 f"{wait:g} s") from None
             if item[0] == "world_here":
@@ -394,6 +392,23 @@ class Bus:
                     self._world_gone_at = time.monotonic()
                 continue
             return item
+
+    def _no_world(self) -> str:
+        """Why no world came: nothing listens at the endpoint, or something
+        does but it is not a world of this run (another run id; in secure
+        mode, a peer that refused this node's certificate)."""
+        wait = f"within {self.opts.start_timeout_s:g} s"
+        ends = [e for e in self.opts.connect if e.startswith(("tcp/", "tls/"))]
+        if not ends:
+            return f"no world node of run {self.opts.run_id!r} appeared {wait}"
+        idle = [e for e in ends if probe(e) == "nothing"]
+        if idle:
+            return (f"nothing listens at {', '.join(idle)} ({wait}): is the world "
+                    "running there, and reachable from this machine?")
+        extra = (" or refused this node's certificate (is it of the fleet's CA, "
+                 "and still valid?)" if self.opts.secure else "")
+        return (f"something listens at {', '.join(ends)}, but no world node of run "
+                f"{self.opts.run_id!r} appeared there {wait}: another --run-id{extra}?")
 
     def _foreign(self) -> None:
         """Drop the 'end' or 'abort' the world did not send."""
@@ -507,6 +522,33 @@ ZENOH_RUNTIME_NODE = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
                       "net: (worker_threads: 1))")
 
 
+_LISTEN_HINTS = {"99": "this machine has no such address",
+                 "98": "another process listens there already"}
+
+
+def _open_failure(text: str) -> str:
+    """Why a session did not open, in one line: a listener that cannot bind
+    names its endpoint and the reason, without Zenoh's source locations."""
+    bind = re.search(r"bound to (\S+?): \[.*?: (.*?) \(os error (\d+)\)", text)
+    if bind:
+        endpoint, reason, errno = bind.groups()
+        hint = _LISTEN_HINTS.get(errno)
+        return (f"cannot listen on {endpoint}: {reason}" + (f" ({hint})" if hint else ""))
+    return f"cannot open the Zenoh session: {_zenoh_message(Exception(text))}"
+
+
+def probe(endpoint: str, timeout_s: float = 1.0) -> str:
+    """What is at a tcp/tls endpoint: 'nothing' (refused or unreachable) or
+    'something' (a listener accepted a connection)."""
+    addr = endpoint.partition("/")[2].split("?")[0].split("#")[0]
+    host, _, port = addr.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            return "something"
+    except (OSError, ValueError):
+        return "nothing"
+
+
 @contextlib.contextmanager
 def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     """A node's Zenoh session and its Bus, for a ``with`` block.
@@ -520,7 +562,7 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     try:
         session = zenoh.open(zenoh_config(opts, f"agent-{index}" if role == "agent" else role))
     except zenoh.ZError as exc:
-        raise NodeError(f"cannot open the Zenoh session: {exc}") from None
+        raise NodeError(_open_failure(str(exc))) from None
     try:
         yield Bus(session, opts, role, index)
     finally:

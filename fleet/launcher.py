@@ -132,6 +132,36 @@ def _local(endpoint: str) -> str:
     return f"{proto}/{host}:{port}"
 
 
+def _interface_addresses() -> list[str]:
+    """This machine's IPv4 addresses, one per interface that has one (Linux)."""
+    import fcntl
+    import struct
+
+    out = []
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _, name in socket.if_nameindex():
+            try:
+                raw = fcntl.ioctl(s.fileno(), 0x8915,  # SIOCGIFADDR
+                                  struct.pack("256s", name[:15].encode()))
+            except OSError:
+                continue
+            out.append(socket.inet_ntoa(raw[20:24]))
+    return out
+
+
+def _expand(endpoint: str) -> list[str]:
+    """The endpoints a world listening on ``endpoint`` can be reached at: its
+    own address, or every interface's for 0.0.0.0."""
+    proto, _, addr = endpoint.partition("/")
+    host, _, port = addr.split("?")[0].split("#")[0].rpartition(":")
+    if host != "0.0.0.0":
+        return [endpoint]
+    try:
+        return [f"{proto}/{a}:{port}" for a in _interface_addresses()] or [endpoint]
+    except (OSError, ImportError):
+        return [endpoint]
+
+
 def write_scenario(sc: Scenario, path: Path) -> None:
     """The scenario as the nodes load it: every value written out (presets and
     derived values included), so a node rebuilds exactly ``sc``."""
@@ -214,6 +244,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             log.close()
             nodes.append(Node(role, i, proc))
         info = {"run_id": run_id, "endpoint": hub[0],
+                "world_listens": [x for e in world_listen for x in _expand(e)],
                 "nodes": {n.name: n.proc.pid for n in nodes}}
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
         with _faults(sc, info, has_world, run_id, hub, zenoh_args) as faults:
@@ -243,7 +274,7 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
     opts = NodeOptions(run_id, connect=hub,
                        listen=[f"{'tls' if secure else 'tcp'}/127.0.0.1:0"],
                        secure=secure, fleet_count=sc.fleet.count,
-                       scenario_digest=digest(sc))
+                       scenario_digest=digest(sc), scenario_values=to_dict(sc))
     for flag, value in zip(args[::2], args[1::2], strict=True):
         if flag == "--cfg":
             opts.cfg.append(value)

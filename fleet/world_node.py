@@ -28,6 +28,7 @@ from auvhunt.fleet.bus import (
     Bus,
     NodeError,
     NodeOptions,
+    decode_map,
     key_index,
     open_bus,
     parse_alive,
@@ -208,15 +209,40 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         if tag == "alive":
             (seen.discard if deleted else seen.add)(who)
             continue
-        if payload != bus.opts.scenario_digest.encode():
+        try:
+            answer = decode_map(payload, ("digest", "values"))
+        except MessageError:
+            bus.dropped += 1
+            continue
+        if answer["digest"] != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.
             name = f"{who[0]} {who[1]}" if who[0] == "agent" else who[0]
-            reason = (f"{name} runs another scenario than the world (its scenario file, "
-                      f"--set or --seed differ)")
+            reason = (f"{name} runs another scenario than the world: "
+                      f"{_differences(bus.opts.scenario_values, answer['values'])}")
             bus.put_ctl({"type": "abort", "reason": reason})
             raise NodeError(reason)
         ready.add(who)
+
+
+def _differences(mine: dict, theirs: object, most: int = 4) -> str:
+    """The keys whose values differ between the world's scenario and a node's,
+    as 'key: here VALUE, there VALUE' (at most ``most`` of them)."""
+    def flat(d: object, prefix: str = "") -> dict[str, object]:
+        if not isinstance(d, dict):
+            return {prefix.rstrip("."): d}
+        out: dict[str, object] = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else
+                       {f"{prefix}{k}": v})
+        return out
+    a, b = flat(mine), flat(theirs)
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    if not keys:
+        return "(the same values, another digest: another version of auvhunt?)"
+    shown = "; ".join(f"{k}: here {a.get(k)!r}, there {b.get(k)!r}" for k in keys[:most])
+    more = f"; and {len(keys) - most} more" if len(keys) > most else ""
+    return f"{shown}{more} (its scenario file, --set or --seed differ)"
 
 
 def _start_failure(want: set[tuple[str, int]], seen: set[tuple[str, int]],

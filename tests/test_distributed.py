@@ -151,8 +151,8 @@ def test_parts_with_different_scenarios_are_stopped_before_the_first_tick(
     rb, _, seb = finish(pb, b, timeout_s=60)
     ra, _, sea = finish(pa, a, timeout_s=60)
     assert (ra, rb) == (1, 1), (sea, seb)
-    assert re.search(r"agent [4-7] runs another scenario than the world \(its scenario "
-                     r"file, --set or --seed differ\)", sea), sea
+    assert re.search(r"agent [4-7] runs another scenario than the world: run.seed: here 1, "
+                     r"there 2 \(its scenario file, --set or --seed differ\)", sea), sea
     assert "the world aborted the run: agent" in seb and "runs another scenario" in seb
     assert not Record.read(a / "record.msgpack").ticks  # stopped before the first tick
 
@@ -169,10 +169,32 @@ def test_a_part_whose_world_never_comes_ends_at_its_start_timeout(tmp_path: Path
                  "--start-timeout", "3")
     rc, so, se = finish(proc, out, timeout_s=45)  # well short of the stall timeout
     assert rc == 1, se
-    assert (f"agent 4, agent 5: no world node of run 'lonely' appeared within 3 s (is it "
-            f"running, with this --run-id, reachable at {hub}?)") in se
+    assert (f"agent 4, agent 5: nothing listens at {hub} (within 3 s): is the world "
+            "running there, and reachable from this machine?") in se
     assert "record so far" not in se  # no recorder ran here
     assert len(se.strip().splitlines()) == 1
+
+
+def test_a_part_that_finds_a_listener_but_no_world_of_its_run_says_so(
+        tmp_path: Path) -> None:
+    """Something listens at the endpoint (here a bare Zenoh peer, as a world
+    of another run would be), but no world of this run id comes: the message
+    says that, not that nothing is there."""
+    import zenoh
+
+    from auvhunt.fleet.launcher import free_port
+
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    conf = zenoh.Config()
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([hub]))
+    with zenoh.open(conf):
+        proc = start(STATIC, tmp_path / "part", "--nodes", "agent:4", "--connect", hub,
+                     "--run-id", "wrong-id", "--start-timeout", "3")
+        rc, so, se = finish(proc, tmp_path / "part", timeout_s=45)
+    assert rc == 1, se
+    assert (f"agent 4: something listens at {hub}, but no world node of run 'wrong-id' "
+            "appeared there within 3 s: another --run-id?") in se, se
 
 
 REALTIME = ("run.clock=realtime", "run.realtime_factor=10")  # 100 ms per tick
@@ -546,3 +568,11 @@ def test_a_scenario_with_faults_is_one_launch_and_records_them(tmp_path: Path) -
     assert m["events"] == sorted(m["events"], key=lambda e: e["tick"])
     assert m["live_auvs"] == 7 == ah.run(load(scenario)).metrics["live_auvs"]
     assert not any(alive(p) for p in nodes_of(out).values())
+
+
+def test_nodes_json_names_where_a_world_on_every_interface_listens() -> None:
+    from auvhunt.fleet.launcher import _expand
+
+    every = _expand("tcp/0.0.0.0:7447")
+    assert "tcp/127.0.0.1:7447" in every and "tcp/0.0.0.0:7447" not in every
+    assert _expand("tls/10.1.2.3:7447") == ["tls/10.1.2.3:7447"]
