@@ -321,7 +321,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
-           secure: str | Path | None = None) -> Fleet:
+           secure: str | Path | None = None, viewer_port: int | None = None) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -334,6 +334,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     world) or ``connect`` (the others). Raises FleetError if the fleet did not
     run to the end, ArgumentError for a bad part. ``secure`` (a folder of
     ``certs``) runs every node in secure mode: mutual TLS and access rules.
+    ``viewer_port`` adds a viewer node: the run live in Foxglove at
+    ws://127.0.0.1:PORT.
     """
     from auvhunt.fleet.launcher import LaunchError, parse_nodes
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -364,7 +366,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
-                          zenoh_args=zargs)
+                          zenoh_args=zargs, viewer_port=viewer_port)
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None

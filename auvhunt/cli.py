@@ -173,7 +173,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     try:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
-                        start_timeout_s=args.start_timeout)
+                        start_timeout_s=args.start_timeout, viewer_port=args.viewer)
     except KeyboardInterrupt:
         print(f"auvhunt: interrupted; every node stopped; record so far in "
               f"{out}/record.msgpack", file=sys.stderr)
@@ -213,6 +213,8 @@ def _zenoh_args(args: argparse.Namespace, sc: Scenario,
                 check_identity(Path(args.secure), identity(role, i))
             if sc.faults:
                 check_identity(Path(args.secure), "launcher")
+            if args.viewer is not None:
+                check_identity(Path(args.secure), "viewer")
     except (OptionError, SecureError) as exc:
         raise BadInput(str(exc)) from None
     if not args.secure and exposed(args.listen):
@@ -311,7 +313,8 @@ def cmd_node(args: argparse.Namespace) -> int:
         raise BadInput(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
                        f"got {args.id}")
     index = args.id if args.role == "agent" else 0
-    return run_node(args.role, sc, opts, index, Path(args.record) if args.record else None)
+    return run_node(args.role, sc, opts, index, Path(args.record) if args.record else None,
+                    (args.host, args.port))
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
@@ -423,6 +426,28 @@ def cmd_keys(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from auvhunt.engine.record import Record
+
+    path = Path(args.record)
+    if not path.is_file():
+        raise BadInput(f"{path}: file not found")
+    try:
+        Record.read(path)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    from auvhunt.fleet.scene import export_mcap
+
+    out = Path(args.mcap)
+    if out.suffix != ".mcap":
+        raise BadInput(f"--mcap {out}: give a .mcap file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ticks = export_mcap(path, out)
+    print(f"wrote {out}: {ticks} ticks on /scene and /metrics (open it in Foxglove; "
+          "layout: docs/foxglove-layout.json)")
+    return EXIT_OK
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from auvhunt.engine.record import Record
     from auvhunt.studies.plots import detail_figure, trajectory_figure
@@ -452,6 +477,22 @@ def cmd_plot(args: argparse.Namespace) -> int:
         rec = Record.read(path)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    if args.animate:
+        from auvhunt.studies.plots import animation
+
+        target = Path(args.animate)
+        if target.suffix not in (".gif", ".mp4"):
+            raise BadInput(f"--animate {target}: give a .gif or .mp4 file")
+        if target.suffix == ".mp4":
+            import shutil
+            if shutil.which("ffmpeg") is None:
+                raise BadInput(f"--animate {target}: an MP4 needs ffmpeg on the PATH; "
+                               "a .gif needs nothing more")
+        h = rec.header
+        frames = animation(rec, target, f"{h.get('name')}: {h.get('controller')}, "
+                           f"seed {h.get('seed')}")
+        print(f"wrote {target} ({frames} frames, one per tick)")
+        return EXIT_OK
     out = Path(args.out) if args.out else path.parent
     out.mkdir(parents=True, exist_ok=True)
     h = rec.header
@@ -500,6 +541,9 @@ def build_parser() -> argparse.ArgumentParser:
     la.add_argument("--secure", metavar="DIR", help="secure mode: mutual TLS with the "
                     "certificates of DIR (auvhunt certs) and access rules that let each "
                     "node put and read only its own keys")
+    la.add_argument("--viewer", nargs="?", type=int, const=8765, metavar="PORT",
+                    help="also start a viewer node: the fleet live in Foxglove at "
+                    "ws://127.0.0.1:PORT (default 8765)")
     la.set_defaults(func=cmd_launch)
 
     ce = sub.add_parser("certs", help="make a fleet CA and a certificate per node, for "
@@ -515,7 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     nd = sub.add_parser("node", help="run one node alone (for fleets started by hand or "
                         "across machines)")
-    nd.add_argument("role", choices=("world", "channel", "recorder", "agent"))
+    nd.add_argument("role", choices=("world", "channel", "recorder", "agent", "viewer"))
     nd.add_argument("--id", type=int, help="agent id")
     nd.add_argument("--scenario", required=True)
     nd.add_argument("--run-id", required=True, help="namespaces every key of the run")
@@ -532,6 +576,9 @@ def build_parser() -> argparse.ArgumentParser:
     nd.add_argument("--record", help="recorder: where to write the record")
     nd.add_argument("--secure", metavar="DIR", help="secure mode: this node's certificate "
                     "and the fleet CA from DIR (auvhunt certs)")
+    nd.add_argument("--host", default="127.0.0.1", help="viewer: the address its "
+                    "Foxglove WebSocket server binds (default 127.0.0.1)")
+    nd.add_argument("--port", type=int, default=8765, help="viewer: its port (default 8765)")
     nd.add_argument("--start-timeout", type=float, default=20.0)
     nd.set_defaults(func=cmd_node)
 
@@ -570,7 +617,14 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("record", help="record.msgpack of a run, or the folder of a study "
                     "(montecarlo or sweep; an unfinished one too)")
     pl.add_argument("--out", help="output folder (default: beside the record)")
+    pl.add_argument("--animate", metavar="FILE", help="a replay of a record instead, one "
+                    "frame per tick: FILE.gif (or .mp4, with ffmpeg)")
     pl.set_defaults(func=cmd_plot)
+
+    ex = sub.add_parser("export", help="turn a run record into an MCAP file for Foxglove")
+    ex.add_argument("record", help="record.msgpack of a run (in-process or launched)")
+    ex.add_argument("--mcap", required=True, metavar="FILE", help="the MCAP file to write")
+    ex.set_defaults(func=cmd_export)
     return p
 
 

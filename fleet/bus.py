@@ -254,11 +254,11 @@ class Bus:
         self._subs.append(self.s.liveliness().declare_subscriber(
             self.keys("alive/**"), cb, history=True))
 
-    def announce(self) -> None:
+    def announce(self, token: bool = True) -> None:
         """Declare this node's liveliness token (after its subscribers); every
         node but the world also watches the world's token (see ``get``): it
         must appear within the start timeout, and vanishes only after the
-        world's 'end' or 'abort'."""
+        world's 'end' or 'abort'. A viewer watches without a token of its own."""
         if self.role != "world":
             def world(sample: zenoh.Sample) -> None:
                 gone = sample.kind == zenoh.SampleKind.DELETE
@@ -267,7 +267,9 @@ class Bus:
             self._world_due = time.monotonic() + self.opts.start_timeout_s
             self._subs.append(self.s.liveliness().declare_subscriber(
                 self.keys.alive("world"), world, history=True))
-        self._token = self.s.liveliness().declare_token(self.keys.alive(self.role, self.index))
+        if token:
+            self._token = self.s.liveliness().declare_token(
+                self.keys.alive(self.role, self.index))
 
     def put(self, key: str, payload: bytes) -> None:
         # Lockstep cannot lose a message: publishers block rather than drop

@@ -173,7 +173,8 @@ def write_scenario(sc: Scenario, path: Path) -> None:
 def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[str, ...] = (),
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
-           zenoh_args: list[str] | None = None) -> dict[str, Any]:
+           zenoh_args: list[str] | None = None, viewer_port: int | None = None
+           ) -> dict[str, Any]:
     """Run the fleet, or this machine's part of it; return {'record': path,
     'nodes': {...}, 'world_rc': int or None, 'errors': {...}, 'run_id': str}.
 
@@ -226,6 +227,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         stopping["signal"] = signum
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    if viewer_port is not None:
+        specs = [*specs, ("viewer", 0)]
     try:
         for role, i in specs:
             name = f"{role} {i}" if role == "agent" else role
@@ -236,6 +239,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
                                world_listen if role == "world" else others_listen,
                                record if role == "recorder" else None, start_timeout_s,
                                zenoh_args)
+            if role == "viewer":
+                cmd += ["--port", str(viewer_port)]
             logs = out / "logs"
             logs.mkdir(exist_ok=True)
             log = open(logs / f"{role}{i if role == 'agent' else ''}.log", "wb")

@@ -19,7 +19,8 @@ def node_options(sc: Scenario, opts: NodeOptions) -> NodeOptions:
 
 
 def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
-             record: Path | None = None) -> int:
+             record: Path | None = None, viewer_at: tuple[str, int] = ("127.0.0.1", 8765)
+             ) -> int:
     """Run one node to its end; exit code 0, or 1 with a one-line reason on
     stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on."""
     opts = node_options(sc, opts)
@@ -34,6 +35,9 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
             from auvhunt.fleet import recorder_node
             path = record or Path(f"out/{sc.run.name}/{opts.run_id}/record.msgpack")
             return recorder_node.main(sc, opts, path)
+        if role == "viewer":
+            from auvhunt.fleet import viewer_node
+            return viewer_node.main(sc, opts, *viewer_at)
         from auvhunt.fleet import agent_node
         return agent_node.main(sc, opts, index)
     except NodeError as exc:

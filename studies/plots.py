@@ -127,7 +127,7 @@ def _mean(s: dict, *path: str) -> float:
     for key in path:
         node = node.get(key) if isinstance(node, dict) else None
     value = node.get("mean") if isinstance(node, dict) else node
-    return float("nan") if value is None else float(value)
+    return float("nan") if value is None else float(value)  # type: ignore[arg-type]
 
 
 # The panels of a sweep figure: (key, title, y label); the first two have
@@ -257,3 +257,60 @@ def heatmap_figure(rows: list[dict], keys: list[str], path: str | Path,
     fig.colorbar(im, ax=list(axes), shrink=0.85)
     fig.suptitle(title)
     fig.savefig(path, dpi=100)
+
+
+def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> int:
+    """A replay of the run, one frame per tick (GIF by Pillow, MP4 by ffmpeg,
+    from the file's suffix): AUVs with their trails, the target, obstacles
+    with their safety rings, the tick's delivered packets as links. Returns
+    the frame count."""
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+
+    pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
+    radii = _obstacle_radii(rec)
+    safety = rec.header["scenario"]["world"]["safety_distance_m"]
+    n = pos.shape[1]
+    fig = Figure(figsize=(6, 6))
+    ax = fig.subplots()
+    every = np.concatenate([pos.reshape(-1, 2), tgt, obs.reshape(-1, 2)])
+    lo, hi = every.min(axis=0) - 10, every.max(axis=0) + 10
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    trails = [ax.plot([], [], lw=0.8, color=_CMAP(i % 10))[0] for i in range(n)]
+    dots = ax.scatter(pos[0, :, 0], pos[0, :, 1], s=18, c=[_CMAP(i % 10) for i in range(n)],
+                      zorder=3)
+    target = ax.plot(*tgt[0], "r*", ms=12)[0]
+    bodies = [Circle(obs[0, j], r, color="0.3", alpha=0.6) for j, r in enumerate(radii)]
+    rings = [Circle(obs[0, j], safety, fill=False, ls="--", color="0.5", lw=0.6)
+             for j in range(len(radii))]
+    for patch in (*bodies, *rings):
+        ax.add_patch(patch)
+    links = ax.plot([], [], color="tab:green", lw=0.5, alpha=0.6)[0]
+    label = ax.set_title(title)
+
+    def frame(k: int) -> list:
+        for i, line in enumerate(trails):
+            line.set_data(pos[: k + 1, i, 0], pos[: k + 1, i, 1])
+        dots.set_offsets(pos[k])
+        target.set_data([tgt[k, 0]], [tgt[k, 1]])
+        for j in range(len(radii)):
+            bodies[j].center = rings[j].center = tuple(obs[k, j])
+        xs: list[float] = []
+        ys: list[float] = []
+        for f in rec.ticks[k]["fates"]:
+            if f[3] == 0 and f[0] < n and f[2] < n:
+                xs += [pos[k, f[0], 0], pos[k, f[2], 0], np.nan]
+                ys += [pos[k, f[0], 1], pos[k, f[2], 1], np.nan]
+        links.set_data(xs, ys)
+        label.set_text(f"{title}  t = {rec.ticks[k]['t']:.0f} s".strip())
+        return [*trails, dots, target, *bodies, *rings, links, label]
+
+    frames = len(rec.ticks)
+    anim = FuncAnimation(fig, frame, frames=frames, blit=False)
+    writer = FFMpegWriter(fps=fps) if str(path).endswith(".mp4") else PillowWriter(fps=fps)
+    anim.save(str(path), writer=writer, dpi=80)
+    return frames

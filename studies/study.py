@@ -403,7 +403,7 @@ def group_rows(rows: Sequence[Mapping[str, Any]], axis_keys: Sequence[str],
     for row in rows:
         values = {k: row[k] for k in by}
         entry = groups.setdefault(tuple(value_text(v) for v in values.values()), (values, {}))
-        m = nested_metrics(row, metric_cols)
+        m = nested_metrics(dict(row), metric_cols)
         m["seed"] = row[SEED]
         entry[1].setdefault(value_text(row[CONTROLLER]), []).append(m)
     return groups

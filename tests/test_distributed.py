@@ -576,3 +576,63 @@ def test_nodes_json_names_where_a_world_on_every_interface_listens() -> None:
     every = _expand("tcp/0.0.0.0:7447")
     assert "tcp/127.0.0.1:7447" in every and "tcp/0.0.0.0:7447" not in every
     assert _expand("tls/10.1.2.3:7447") == ["tls/10.1.2.3:7447"]
+
+
+# The Foxglove WebSocket protocol: foxglove.websocket.v1, and foxglove.sdk.v1,
+# its successor, which the Foxglove SDK's server speaks (the Foxglove app
+# speaks both).
+FOXGLOVE_PROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+
+
+def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
+    """``launch --viewer PORT``: a WebSocket client speaking the Foxglove
+    protocol (FOXGLOVE_PROTOCOLS) sees the /scene and /metrics
+    channels advertised, subscribes, and receives scene messages while the
+    fleet runs (real-time clock x10, 60 ticks: 6 s)."""
+    from websockets.sync.client import connect
+
+    from auvhunt.fleet.launcher import free_port
+
+    port = free_port()
+    out = tmp_path / "live"
+    proc = start(STATIC, out, "--viewer", str(port), *set_args(
+        ["run.clock=realtime", "run.realtime_factor=10", "run.steps=60",
+         "run.settle_steps=60"]))
+    frames: dict[int, int] = {}
+    try:
+        deadline = time.monotonic() + 30
+        ws = None
+        while ws is None:
+            assert time.monotonic() < deadline, "the viewer never listened"
+            try:
+                ws = connect(f"ws://127.0.0.1:{port}", subprotocols=FOXGLOVE_PROTOCOLS,
+                             open_timeout=2)
+            except OSError:
+                time.sleep(0.2)
+        with ws:
+            assert ws.subprotocol in FOXGLOVE_PROTOCOLS
+            channels: dict[str, dict] = {}
+            while len(channels) < 2:
+                msg = json.loads(ws.recv(timeout=10))
+                if msg["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in msg["channels"]})
+            assert channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+            assert channels["/metrics"]["encoding"] == "json"
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 1, "channelId": channels["/scene"]["id"]},
+                {"id": 2, "channelId": channels["/metrics"]["id"]}]}))
+            end = time.monotonic() + 20
+            last = None
+            while time.monotonic() < end and frames.get(1, 0) < 10:
+                data = ws.recv(timeout=10)
+                if isinstance(data, bytes) and data[0] == 1:  # message data
+                    sub = int.from_bytes(data[1:5], "little")
+                    frames[sub] = frames.get(sub, 0) + 1
+                    if sub == 2:
+                        last = json.loads(data[13:])
+    finally:
+        rc, so, se = finish(proc, out)
+    assert frames.get(1, 0) >= 10 and frames.get(2, 0) >= 5, frames
+    assert last is not None and last["live_auvs"] == 8 and last["formation_error_m"] >= 0
+    assert rc == 0, se
+    assert not any(alive(p) for p in nodes_of(out).values())
