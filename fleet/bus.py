@@ -446,11 +446,13 @@ class Bus:
             f"the world aborted the run: {msg.get('reason', 'no reason given')}")
         return 1
 
-    def publish_stats(self) -> None:
+    def publish_stats(self, events: list[dict[str, Any]] | None = None) -> None:
+        """This node's counts at the end (and its telemetry events: the channel)."""
         self.put(self.keys(f"stats/{self.role}/{self.index}"),
                  msgpack.packb({"role": self.role, "index": self.index,
                                 "dropped": self.dropped, "duplicates": self.duplicates,
-                                "foreign_ctl": self.foreign_ctl, "host": self.host()}))
+                                "foreign_ctl": self.foreign_ctl, "host": self.host(),
+                                "events": events or []}))
 
     def host(self) -> str:
         """This node's host as the others see it: its address on the way to

@@ -9,7 +9,9 @@ before, so it is ready before the world asks, and the tick's critical path
 loses a hop. The channel object sees the same calls in the same order as
 in-process (deliver t_0, transmit t_0, deliver t_1, ...). Under the real-time
 clock a tick closes without the outboxes of the agents the world found late
-in it (its next ``truth``, or its ``end``, lists them).
+in it (its next ``truth``, or its ``end``, lists them), or when its time is
+up (a period after its ``truth`` came), whichever is first: a late host's
+packets then miss their tick, and the other agents' inboxes do not wait.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ import msgpack
 import numpy as np
 
 from auvhunt.channel import make_channel
-from auvhunt.fleet.bus import NodeOptions, decode_map, key_index, open_bus, parse_alive
+from auvhunt.fleet.bus import NodeOptions, decode_map, key_index, open_bus, parse_alive, say
+from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import MessageError, Outbox, inbox_wire
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
@@ -44,7 +47,13 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         lost: set[int] = set()
         late_in: dict[int, set[int]] = {}  # tick -> agents late in it (real-time clock)
         truths: dict[int, dict[str, Any]] = {}
-        heard: dict[int, float] = {}  # tick -> when its truth came (perf_counter)
+        heard: dict[int, float] = {}  # tick -> when its truth came (monotonic)
+        tel = Telemetry(realtime=False)  # how long each tick waited for packets
+        # Under the real-time clock a tick is closed when its time is up (a
+        # period after its truth came), with the packets in by then: a host
+        # whose packets are late must not hold back the others' inboxes.
+        period = (sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime"
+                  else None)
         outbox_ms: dict[int, dict[str, float]] = {}  # tick -> agent -> ms after that
         outboxes: dict[int, dict[int, Outbox]] = {}
         tick = 0
@@ -63,9 +72,13 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         end_tick: int | None = None  # set by 'end': report every tick before it, then go
         while True:
             if end_tick is not None and tick >= end_tick:
-                bus.publish_stats()
+                bus.publish_stats(tel.summary()["events"])
                 return 0
-            tag, key, payload, deleted = bus.get()
+            due = heard.get(tick) if period is not None and started else None
+            item = bus.get() if due is None else bus.get_before(due + period)
+            # the real-time clock: tick's time is up, close it with what came
+            closing = item is None
+            tag, key, payload, deleted = item or ("deadline", "", b"", False)
             if tag == "alive":
                 who = parse_alive(key)
                 if deleted and who and who[0] == "agent":
@@ -95,7 +108,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                         bus.duplicates += 1  # the first of a tick counts
                         continue
                     truths[int(tr["tick"])] = tr
-                    heard[int(tr["tick"])] = time.perf_counter()
+                    heard[int(tr["tick"])] = time.monotonic()
                     # the world's list of agents late in the tick before
                     late_in[int(tr["tick"]) - 1] = {int(i) for i in tr.get("late_before", [])}
                 except (MessageError, TypeError, ValueError):
@@ -115,7 +128,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                             have[i] = out
                             if out.tick in heard:
                                 outbox_ms.setdefault(out.tick, {})[str(i)] = round(
-                                    (time.perf_counter() - heard[out.tick]) * 1000.0, 3)
+                                    (time.monotonic() - heard[out.tick]) * 1000.0, 3)
                 except MessageError:
                     bus.dropped += 1
             if not started and 0 in truths:
@@ -128,8 +141,9 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 need = [i for i in range(n) if tr["active"][i] and i not in lost]
                 if tick in late_in:  # real-time clock: late agents send nothing
                     need = [i for i in need if i not in late_in[tick]]
-                if any(i not in have for i in need):
+                if any(i not in have for i in need) and not closing:
                     break
+                closing = False
                 packets = [p for i in sorted(have) if i in need for p in have[i].packets]
                 channel.transmit(float(tr["t"]), packets, tr["pos"], tr["active"])
                 sent, dropped = channel.take_sent()
@@ -137,8 +151,15 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                     "tick": tick, "fates": [list(f) for f in fates],
                     "sent": [list(x) for x in sent],
                     "mac_dropped": [list(x) for x in dropped]}))
-                bus.put(k("tel/channel"), msgpack.packb(
-                    {"tick": tick, "outbox_ms": outbox_ms.pop(tick, {})}))
+                waits = outbox_ms.pop(tick, {})
+                seen = len(tel.events)
+                tel.observe(tick, time.monotonic() - heard.get(tick, time.monotonic()),
+                            {int(a): t for a, t in waits.items()}, [])
+                for e in tel.events[seen:]:
+                    say("channel", 0, "event", f"stall at ticks {e['tick']}-{e['until_tick']}: "
+                        f"{e['wall_s']:.2f} s waiting for the packets of "
+                        f"{', '.join(e['waited_for']) or 'no agent'}")
+                bus.put(k("tel/channel"), msgpack.packb({"tick": tick, "outbox_ms": waits}))
                 del truths[tick]
                 heard.pop(tick, None)
                 outboxes.pop(tick, None)

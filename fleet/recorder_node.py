@@ -17,7 +17,13 @@ from typing import Any
 
 import msgpack
 
-from auvhunt.engine.record import FORMAT, record_header, valid_channel_report, valid_world_entry
+from auvhunt.engine.record import (
+    FORMAT,
+    record_header,
+    valid_channel_report,
+    valid_events,
+    valid_world_entry,
+)
 from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
 from auvhunt.messages import MessageError
 from auvhunt.scenarios.schema import Scenario
@@ -119,15 +125,22 @@ def _take_stats(payload: bytes, stats: dict[str, dict[str, Any]]) -> None:
     if not (isinstance(st["role"], str) and isinstance(st["index"], int) and all(
             isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)):
         raise MessageError("malformed stats")
+    events = st.get("events", [])
+    if not valid_events(events):
+        raise MessageError("malformed stats events")
     stats[f"{st['role']}/{st['index']}"] = {**dict(zip(COUNTS, values, strict=True)),
-                                            "host": str(st.get("host", ""))}
+                                            "host": str(st.get("host", "")),
+                                            "events": events}
 
 
 def _by_count(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """{node: {count: n}} as the footer keeps it: {count: {node: n}}, and
     each node's host."""
-    return {c: {node: v.get(c, 0) for node, v in sorted(stats.items())}
-            for c in (*COUNTS, "host")}
+    out = {c: {node: v.get(c, 0) for node, v in sorted(stats.items())}
+           for c in (*COUNTS, "host")}
+    out["node_events"] = {node: v["events"] for node, v in sorted(stats.items())
+                          if v.get("events")}
+    return out
 
 
 def _collect_stats(bus: Bus, stats: dict[str, dict[str, Any]], expected: int,

@@ -8,6 +8,9 @@ for; and every node's liveliness lost and regained. None of it goes into the
 tick entries of the record, which stay the in-process ones bit for bit: the
 ticks go to ``telemetry.jsonl`` beside the record (through the recorder), the
 events and a summary into the record's footer, the logs and metrics.json.
+The channel keeps one too, of how long each tick waited for the agents'
+packets: a stall that starts there (a host whose packets do not come holds
+back every agent's inbox) names its real cause.
 """
 
 from __future__ import annotations
@@ -51,12 +54,21 @@ class Telemetry:
         """The tick's exchange is over; its telemetry line. A stall that
         begins or ends here becomes an event."""
         dur_s = time.perf_counter() - self._t0
+        self.observe(tick, dur_s, self._arrivals, late)
+        return {"tick": tick, "tick_ms": round(dur_s * 1000.0, 3),
+                "arrival_ms": {str(a): round(t, 3) for a, t in sorted(self._arrivals.items())},
+                "late": late, "active": active}
+
+    def observe(self, tick: int, dur_s: float, arrivals: dict[int, float],
+                late: list[int]) -> None:
+        """One tick that took ``dur_s`` of wall time, with when each agent's
+        message came (ms after its start) and who was not in."""
         normal = statistics.median(self._durations) if len(self._durations) >= 5 else None
         slow = normal is not None and dur_s > max(STALL_FACTOR * normal,
                                                   normal + STALL_MIN_S)
         if slow or (self.realtime and late):
             cutoff_ms = 1000.0 * (normal or 0.0) * 2
-            waited = sorted({*late, *(a for a, t in self._arrivals.items() if t > cutoff_ms)})
+            waited = sorted({*late, *(a for a, t in arrivals.items() if t > cutoff_ms)})
             if self._stall is None:
                 self._stall = {"tick": tick, "event": "stall", "until_tick": tick,
                                "wall_s": 0.0, "median_tick_s": normal,
@@ -68,12 +80,9 @@ class Telemetry:
         else:
             self._close()
             self._durations.append(dur_s)
-        for a, t in self._arrivals.items():
+        for a, t in arrivals.items():
             self.arrivals_ms.setdefault(a, []).append(t)
         self.tick_ms.append(dur_s * 1000.0)
-        return {"tick": tick, "tick_ms": round(dur_s * 1000.0, 3),
-                "arrival_ms": {str(a): round(t, 3) for a, t in sorted(self._arrivals.items())},
-                "late": late, "active": active}
 
     def _close(self) -> None:
         if self._stall is not None:

@@ -302,7 +302,7 @@ def network_metrics(foot: dict[str, Any]) -> dict[str, Any]:
     a summary per host (the address each node reached the world from): its
     agents, when their commands reached the world (the worst mean and the
     worst max, ms after the tick's start), and the stalls that waited for one
-    of its nodes."""
+    of its nodes (as the channel saw them when it saw them first)."""
     tel = foot.get("telemetry") or {}
     hosts = foot.get("host") or {}
     arrival = tel.get("command_arrival_ms", {})
@@ -320,8 +320,17 @@ def network_metrics(foot: dict[str, Any]) -> dict[str, Any]:
         for key, field_ in (("arrival_mean_ms", "mean"), ("arrival_max_ms", "max")):
             if a and a.get(field_) is not None:
                 part[key] = max(part[key] or 0.0, a[field_])
+    # A stall the channel saw begin first (it waited for some agents' packets,
+    # so every inbox came late) names its cause better than the world's view.
+    chan = (foot.get("node_events") or {}).get("channel/0", [])
+    for e in stalls:
+        cause = [c for c in chan if c.get("event") == "stall"
+                 and c["tick"] <= e["until_tick"] and c["until_tick"] >= e["tick"] - 1]
+        if cause:
+            e["channel_waited_for"] = sorted({a for c in cause for a in c["waited_for"]})
     for part in by_host.values():
-        mine = [e for e in stalls if set(e.get("waited_for", [])) & set(part["nodes"])]
+        mine = [e for e in stalls if set(e.get("channel_waited_for") or
+                                         e.get("waited_for", [])) & set(part["nodes"])]
         part["stalls"] = len(mine)
         part["stalled_s"] = round(sum(e["wall_s"] for e in mine), 3)
     return {"stalls": stalls, "liveliness": [e for e in events if e not in stalls],

@@ -416,9 +416,10 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
     assert stalls, m["network"]
     big = max(stalls, key=lambda e: e["wall_s"])
     assert 30 <= big["tick"] <= cut[0]["tick"] + 3 and big["wall_s"] >= 1.0, big
-    # the agents whose commands were not in when the link went (all or some
-    # of host 2's), and none of host 1's
-    waited = {int(a.split()[1]) for e in stalls for a in e["waited_for"]}
+    # what held the fleet back: some or all of host 2's agents, none of host
+    # 1's (their commands came late too, their inboxes waiting for host 2's
+    # packets: the channel saw the cause first)
+    waited = {int(a.split()[1]) for a in big.get("channel_waited_for") or big["waited_for"]}
     assert waited and waited <= {4, 5, 6, 7}, stalls
     assert 30 <= cut[0]["tick"] <= 32  # the world waited for the launcher's session
     hosts = m["network"]["by_host"]
@@ -428,7 +429,9 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
         assert hosts[lan.addr[2]]["arrival_max_ms"] > 1000.0 > hosts[lan.addr[1]][
             "arrival_max_ms"]
     rec = Record.read(out / "record.msgpack")
-    assert rec.footer is not None and big in rec.footer["telemetry"]["events"]
+    assert rec.footer is not None and any(
+        (e["event"], e["tick"], e["wall_s"]) == ("stall", big["tick"], big["wall_s"])
+        for e in rec.footer["telemetry"]["events"])
     log = (out / "logs" / "world.log").read_text()
     assert re.search(r"Z auvhunt node world 0: event: stall at ticks \d+-\d+: \d\.\d\d s", log)
     assert (out / "telemetry.jsonl").stat().st_size > 0

@@ -132,3 +132,76 @@ def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
     assert sum(foot["duplicates"].values()) > 0       # truth, inboxes
     m = ah.run(load(STATIC, [f"run.seed={seed}", *RUN])).metrics
     assert m["completed"]
+
+
+def test_a_nodes_own_certificate_is_checked_before_any_session(tmp_path: Path) -> None:
+    """Missing, signed by another CA, expired, or someone else's: one line
+    naming the file, before any session opens."""
+    from auvhunt.fleet.secure import SecureError, check_identity
+
+    good, other, old = tmp_path / "good", tmp_path / "other", tmp_path / "old"
+    make_certs(good, 4)
+    make_certs(other, 4)
+    make_certs(old, 4, days=1e-9)  # expired a moment after it was made
+    check_identity(good, "agent-3")
+    with pytest.raises(SecureError, match="no certificate agent-9.pem for agent-9"):
+        check_identity(good, "agent-9")
+    (tmp_path / "mixed").mkdir()
+    for name, src in (("ca.pem", good), ("agent-1.pem", other), ("agent-1.key", other)):
+        (tmp_path / "mixed" / name).write_bytes((src / name).read_bytes())
+    with pytest.raises(SecureError, match=r"agent-1.pem is not signed by this folder's "
+                                          r"ca.pem \(unknown CA\)"):
+        check_identity(tmp_path / "mixed", "agent-1")
+    with pytest.raises(SecureError, match=r"agent-2.pem: the certificate expired on "):
+        check_identity(old, "agent-2")
+    (good / "agent-0.pem").write_bytes((good / "agent-1.pem").read_bytes())
+    with pytest.raises(SecureError, match=r"agent-0.pem is the certificate of \['agent-1'\]"):
+        check_identity(good, "agent-0")
+
+
+def test_the_access_rules_give_each_node_its_own_keys_only() -> None:
+    from auvhunt.fleet.secure import access_control
+
+    acl = access_control("R", 3)
+    assert acl["default_permission"] == "deny"
+    rules = {r["id"]: r for r in acl["rules"]}
+    puts = rules["agent-2 puts"]
+    assert puts["flows"] == ["ingress"] and sorted(puts["key_exprs"]) == [
+        "auvhunt/R/cmd/2", "auvhunt/R/ready/agent/2", "auvhunt/R/stats/agent/2",
+        "auvhunt/R/tx/2"]
+    assert "viewer puts" not in rules  # the viewer puts nothing
+    assert rules["to viewer"]["flows"] == ["egress"]
+    assert "auvhunt/R/ctl" in rules["world puts"]["key_exprs"]
+    assert not any("ctl" in k for cn in ("channel", "recorder", "agent-0", "viewer",
+                                          "launcher") for k in rules.get(
+        f"{cn} puts", {"key_exprs": []})["key_exprs"])
+    assert {p["subjects"][0] for p in acl["policies"]} == {
+        "world", "channel", "recorder", "agent-0", "agent-1", "agent-2", "viewer", "launcher"}
+
+
+def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) -> None:
+    """``auvhunt certs`` then ``auvhunt launch --secure`` from the command line:
+    TLS with client certificates and the access rules, the same record."""
+    certs = tmp_path / "certs"
+    r = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs), "--scenario",
+                        str(STATIC)], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "13 nodes" in r.stdout, r.stderr
+    again = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs),
+                            "--scenario", str(STATIC)], cwd=ROOT, capture_output=True,
+                           text=True, timeout=60)
+    assert again.returncode == 2 and "holds a fleet CA already" in again.stderr
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure",
+                        str(certs), "--out", str(out)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    nodes = json.loads((out / "nodes.json").read_text())
+    assert nodes["endpoint"].startswith("tls/127.0.0.1:")
+    dist = Record.read(out / "record.msgpack")
+    local = ah.run(load(STATIC)).record
+    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    bad = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure",
+                          str(tmp_path / "none"), "--out", str(tmp_path / "o2")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "no CA certificate ca.pem for world" in bad.stderr
+    assert not (tmp_path / "o2").exists()  # nothing started
