@@ -1,4 +1,4 @@
-"""A tour of the Python API: load, change, run, Monte Carlo, sweep, launch.
+"""A tour of the Python API: load, change, run, Monte Carlo, sweep, launch, certs.
 
 Run from the repository root:  python examples/api_tour.py [OUT_DIR]
 (the test suite runs it with small counts: tests/test_api.py).
@@ -44,6 +44,13 @@ def main(out: Path, runs: int = RUNS) -> None:
     fl = ah.launch(lossy, seed=3, out=out / "fleet")
     same = fl.record.ticks == ep.record.ticks
     print(f"launched {len(fl.nodes)} processes; record equal to the in-process one: {same}")
+
+    # The same fleet in secure mode: a fleet CA, a certificate per node,
+    # mutual TLS and access rules that let each node put only its own keys.
+    names = ah.certs(lossy, out / "certs")
+    secure = ah.launch(lossy, seed=3, out=out / "secure", secure=out / "certs")
+    print(f"secure mode ({len(names)} certificates): record equal: "
+          f"{secure.record.ticks == ep.record.ticks}")
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -183,6 +184,7 @@ def test_the_example_script_runs(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     assert "record equal to the in-process one: True" in r.stdout
     assert "loss 0: success" in r.stdout and "hap-iapf: success" in r.stdout
+    assert re.search(r"secure mode \(\d+ certificates\): record equal: True", r.stdout)
 
 
 @pytest.mark.process

@@ -230,36 +230,45 @@ class SafetyWatch:
 
     def __init__(self, sc: Scenario, obstacle_radius_m: np.ndarray) -> None:
         body = sc.fleet.body_radius_m
-        self.hit_m = obstacle_radius_m + body
+        self._hit = (obstacle_radius_m + body).tolist()
         self.hull_m = 2 * body
         self.safety_m = sc.world.safety_distance_m
         self._open: set[tuple[str, int, int]] = set()  # contacts going on
 
     def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
               ) -> list[dict[str, object]]:
-        """The events that begin at ``tick`` (state positions)."""
+        """The events that begin at ``tick`` (state positions). Plain floats
+        with squared distances: every tick pays for it, and a fleet of a few
+        tens is faster so than with numpy."""
         now: dict[tuple[str, int, int], float] = {}
-        if len(obstacles_m):
-            d = np.linalg.norm(pos_m[:, None, :] - obstacles_m[None, :, :], axis=2)
-            for i, j in zip(*np.nonzero(d < np.maximum(self.hit_m, self.safety_m)),
-                            strict=True):
-                if d[i, j] < self.hit_m[j]:
-                    now["obstacle", int(i), int(j)] = float(d[i, j])
-                if d[i, j] < self.safety_m:
-                    now["safety", int(i), int(j)] = float(d[i, j])
-        if self.hull_m > 0 and len(pos_m) > 1:
-            d = np.linalg.norm(pos_m[:, None, :] - pos_m[None, :, :], axis=2)
-            for i, j in zip(*np.nonzero(np.triu(d < self.hull_m, 1)), strict=True):
-                now["auv", int(i), int(j)] = float(d[i, j])
+        pos = pos_m.tolist()
+        safety2 = self.safety_m * self.safety_m
+        for j, ((ox, oy), hit) in enumerate(zip(obstacles_m.tolist(), self._hit, strict=True)):
+            reach2 = max(hit * hit, safety2)
+            for i, (x, y) in enumerate(pos):
+                d2 = (x - ox) * (x - ox) + (y - oy) * (y - oy)
+                if d2 < reach2:
+                    d = math.sqrt(d2)
+                    if d < hit:
+                        now["obstacle", i, j] = d
+                    if d < self.safety_m:
+                        now["safety", i, j] = d
+        hull2 = self.hull_m * self.hull_m
+        for i, (x, y) in enumerate(pos):
+            for k in range(i + 1, len(pos)):
+                u, v = pos[k]
+                d2 = (x - u) * (x - u) + (y - v) * (y - v)
+                if d2 < hull2:
+                    now["auv", i, k] = math.sqrt(d2)
+        if not now and not self._open:
+            return []
         events: list[dict[str, object]] = []
         for (kind, i, j), dist in sorted(now.items()):
             if (kind, i, j) in self._open:
                 continue
-            e: dict[str, object] = {
+            events.append({
                 "tick": tick, "event": "safety_breach" if kind == "safety" else "collision",
                 "agent": i, "other_agent" if kind == "auv" else "obstacle": j,
-                "distance_m": dist}
-            events.append(e)
+                "distance_m": dist})
         self._open = set(now)
         return events
-
