@@ -6,7 +6,9 @@ each fault's tick: it follows the world's ``truth`` with a session of its own
 (SIGKILL), pauses it (SIGSTOP, SIGCONT after ``duration_s``), or takes a
 network namespace's link down (``ip -n NS link set DEV down``, up again after
 ``duration_s``; the launcher that runs the world does the cuts). Each action
-and each end of one is an event, with the tick the world was at; they go
+and each end of one is an event, with the tick the world was at once it was
+done (the world runs on meanwhile: a link cut lands a few ticks after its
+``at_tick`` in a fast lockstep run); they go
 into ``metrics.json`` beside the world's own events (the loss of a killed
 agent, the late commands of a paused one).
 """
@@ -49,6 +51,8 @@ class FaultRunner:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._t0 = time.monotonic()
+        self._bus: Bus | None = None
+        self._later_items: list[tuple[str, bytes]] = []  # not truth, seen catching up
 
     def _event(self, what: str, f: FaultConfig) -> dict[str, Any]:
         e: dict[str, Any] = {"tick": max(self.tick, 0), "event": what, "kind": f.kind,
@@ -75,6 +79,9 @@ class FaultRunner:
         except (OSError, subprocess.SubprocessError) as exc:
             self.errors.append(f"fault {f.kind} at tick {f.at_tick}: {exc}")
             return
+        # the world runs on while the action is done (``ip`` takes a moment):
+        # the event's tick is the world's when it was done
+        self._catch_up()
         self.events.append(self._event("fault", f))
 
     def _later(self, f: FaultConfig, undo: Callable[[], None]) -> None:
@@ -92,13 +99,33 @@ class FaultRunner:
             self.events.append(self._event("fault_end", ctx["fault"]))
         self._undo = keep
 
+    def _catch_up(self) -> None:
+        """Take the ticks the world reported meanwhile (without waiting)."""
+        bus = self._bus
+        while bus is not None:
+            try:
+                tag, _key, payload, _ = bus.q.get_nowait()
+            except queue.Empty:
+                return
+            if tag == "truth":
+                try:
+                    self.tick = max(self.tick, int(decode_map(payload, ("tick",))["tick"]))
+                except (MessageError, TypeError, ValueError):
+                    pass
+            else:
+                self._later_items.append((tag, payload))
+
     def run(self, bus: Bus) -> None:
         """Follow the world's ticks and act, until ``stop``. The world waits
         for this session's answer to its start call (when the scenario has
         faults), so that the first tick is seen."""
+        self._bus = bus
         while not self._stop.is_set():
             try:
-                tag, _key, payload, _ = bus.q.get(timeout=0.01)
+                if self._later_items:
+                    tag, payload = self._later_items.pop(0)
+                else:
+                    tag, _key, payload, _ = bus.q.get(timeout=0.01)
                 if tag == "truth":
                     self.tick = max(self.tick, int(decode_map(payload, ("tick",))["tick"]))
                 elif tag in ("ctl", "ctl_signed") and decode_map(

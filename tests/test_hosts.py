@@ -415,13 +415,15 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
     stalls = m["network"]["stalls"]
     assert stalls, m["network"]
     big = max(stalls, key=lambda e: e["wall_s"])
-    assert 30 <= big["tick"] <= cut[0]["tick"] + 3 and big["wall_s"] >= 1.0, big
+    # the stall begins once the link is down (the event's tick: the world's
+    # when ``ip`` was done)
+    assert 30 <= big["tick"] <= cut[0]["tick"] + 3 and big["wall_s"] >= 1.0, (big, cut)
     # what held the fleet back: some or all of host 2's agents, none of host
     # 1's (their commands came late too, their inboxes waiting for host 2's
     # packets: the channel saw the cause first)
     waited = {int(a.split()[1]) for a in big.get("channel_waited_for") or big["waited_for"]}
     assert waited and waited <= {4, 5, 6, 7}, stalls
-    assert 30 <= cut[0]["tick"] <= 32  # the world waited for the launcher's session
+    assert cut[0]["at_tick"] == 30 <= cut[0]["tick"]
     hosts = m["network"]["by_host"]
     assert hosts[lan.addr[2]]["stalls"] >= 1 and hosts[lan.addr[1]]["stalls"] == 0, hosts
     assert hosts[lan.addr[2]]["stalled_s"] >= 1.0
