@@ -80,6 +80,19 @@ def _norm(v: np.ndarray) -> float:
     return math.hypot(v[0], v[1])
 
 
+def ring_radius(sc: Scenario, margin: float) -> float:
+    """The encirclement radius the controller aims for: R_T, or with a margin
+    the largest radius whose ring chord 2 R sin(pi/n) is at most (1 - margin) L
+    (ring neighbours stay in range), kept within the completion band at
+    1.1 (1 - tol) R_T or more."""
+    r_t = sc.task.hunt_radius_m
+    if margin <= 0:
+        return r_t
+    n = max(sc.fleet.count, 2)
+    fit = (1 - margin) * sc.fleet.sensing_range_m / (2 * math.sin(math.pi / n))
+    return min(r_t, max(fit, 1.1 * (1 - sc.task.ring_tolerance) * r_t))
+
+
 class HapIapf:
     """Hybrid adaptive preference with improved potential fields."""
 
@@ -87,14 +100,17 @@ class HapIapf:
         self.cfg: HapIapfConfig = sc.controller.hap_iapf
         self.n = sc.fleet.count
         self.L = sc.fleet.sensing_range_m
-        self.R_T = sc.task.hunt_radius_m
         self.rng = rng
-        # eqs. (11)-(12): the neighbour term is zero at 1 / c_n.
         half = math.sin(math.pi / max(self.n, 2))
-        if self.cfg.neighbour_balance == "literal":
-            self.c_n = 2 * half / self.L            # zero at L / (2 sin(pi/n))
+        self.R_T = ring_radius(sc, self.cfg.ring_margin)
+        # eqs. (11)-(12): the neighbour term is zero at 1 / c_n.
+        literal, chord = self.L / (2 * half), 2 * self.R_T * half
+        if self.cfg.ring_margin > 0:  # a ring the fleet can hold: the farther one
+            self.c_n = 1 / max(literal, chord)
+        elif self.cfg.neighbour_balance == "literal":
+            self.c_n = 1 / literal                  # zero at L / (2 sin(pi/n))
         else:
-            self.c_n = 1 / (2 * self.R_T * half)    # zero at the ring chord
+            self.c_n = 1 / chord                    # zero at the ring chord
 
     def weights(self, c_in: float) -> tuple[float, float, float]:
         """Eq. (16), with k_a read as 2(1 - mu) unless 'literal' is asked for."""

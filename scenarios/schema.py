@@ -225,6 +225,15 @@ class HapIapfConfig:
                                       "most this speed (ours; open point 4).", "m/s",
                                       lo=0.0, strict_lo=True)
     obstacle_gain: float = spec(48.0, "Gain on F_O (open point 4).", lo=0.0)
+    ring_margin: float = spec(0.0, "A ring the fleet can hold (ours; 0: off, the "
+                              "paper's R_T): the controller's encirclement radius "
+                              "shrinks so that ring neighbours stay (1 - margin) L apart "
+                              "at most, 2 R sin(pi/n) <= (1 - margin) L, but not below "
+                              "1.1 (1 - task.ring_tolerance) R_T, inside the completion "
+                              "band; the neighbour term then changes sign at that "
+                              "ring's chord or at L / (2 sin(pi/n)), whichever is "
+                              "farther (small fleets: the chord, so that the even ring "
+                              "is an equilibrium).", lo=0.0, hi=0.9)
 
 
 @dataclass(frozen=True)

@@ -233,3 +233,47 @@ def test_literal_force_as_acceleration_breaks_the_safety_distance() -> None:
         assert ours.metrics["min_obstacle_distance_m"] >= 3.0
         # about 21 moves at V_max = 63 m: nothing slows it near the obstacles
         assert lit.metrics["path_length_m"] > 62.8 > ours.metrics["path_length_m"] + 1.5
+
+
+def test_a_ring_the_fleet_can_hold_keeps_ring_neighbours_within_range() -> None:
+    """``ring_margin``: for n = 5, R_T = 10 m, L = 10 m the paper's ring has a
+    chord of 2 R_T sin(36 deg) = 11.76 m > L. With a 10 % margin the radius is
+    0.9 L / (2 sin(36 deg)) = 7.655 m (chord 9 m), inside the completion band
+    [5, 15] m; a fleet large enough for R_T keeps it."""
+    from auvhunt.agents.controllers import ring_radius
+
+    five = load(STATIC, {"fleet.count": 5, "controller.hap-iapf.ring_margin": 0.1})
+    r = ring_radius(five, 0.1)
+    assert r == pytest.approx(9.0 / (2 * math.sin(math.pi / 5)))
+    assert 2 * r * math.sin(math.pi / 5) == pytest.approx(9.0) and 5.0 < r < 10.0
+    assert ring_radius(five, 0.0) == 10.0   # off: the paper's R_T
+    four = load(STATIC, {"fleet.count": 4})
+    assert 2 * ring_radius(four, 0.1) * math.sin(math.pi / 4) <= 9.0 + 1e-9
+    assert ring_radius(four, 0.9) == pytest.approx(1.1 * 0.5 * 10.0)  # the band's floor
+    assert ring_radius(load(STATIC), 0.1) == 10.0  # 8 AUVs: chord 7.65 m < 9 m already
+    ctl = HapIapf(five, np.random.default_rng(0))
+    assert ctl.R_T == pytest.approx(r)
+    # the neighbour term changes sign at the ring's chord (farther than L / (2 sin))
+    assert 1 / ctl.c_n == pytest.approx(9.0)
+
+
+def test_the_ring_margin_changes_nothing_for_the_paper_fleet() -> None:
+    """Eight AUVs on R_T = 10 m already fit (chord 7.65 m): the same record."""
+    plain = ah.run(load(STATIC)).record.ticks
+    held = ah.run(load(STATIC, {"controller.hap-iapf.ring_margin": 0.1})).record.ticks
+    assert held == plain
+
+
+@pytest.mark.process
+def test_small_fleets_hunt_with_a_ring_they_can_hold() -> None:
+    """Five AUVs on the paper's static world (L = R_T = 10 m): the paper's
+    ring cannot be held and no run of seeds 0-9 completes; with the ring
+    margin nearly all do."""
+    from auvhunt.studies.montecarlo import run_many
+
+    def success(margin: float) -> float:
+        sc = load(STATIC, {"fleet.count": 5, "controller.hap-iapf.ring_margin": margin})
+        runs = run_many(sc, ["hap-iapf"], 10, jobs=2, progress=False)["hap-iapf"]
+        return sum(m["completed"] for m in runs) / len(runs)
+    assert success(0.0) == 0.0
+    assert success(0.1) >= 0.9
