@@ -15,6 +15,12 @@ from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, stream
 
+# How far ahead of its last tick a node keeps what comes, so that a peer's
+# messages for far-off ticks cannot pile up without bound; generous, since
+# under the real-time clock a stalled agent catches up through every tick it
+# missed (a minute at 100 ticks/s).
+AHEAD = 10_000
+
 
 def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
     """Run agent ``index`` of run ``opts.run_id`` until the world ends it."""
@@ -46,6 +52,8 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
                     obs = Observation.from_wire(payload)
                     if obs.agent != index:
                         raise MessageError("observation for another agent")
+                    if obs.tick > done + AHEAD:
+                        raise MessageError("observation too far ahead")
                     if obs.tick <= done or obs.tick in observations:
                         bus.duplicates += 1  # the first of a tick counts
                         continue
@@ -54,6 +62,8 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
                     box = Inbox.from_wire(payload)
                     if box.agent != index:
                         raise MessageError("inbox for another agent")
+                    if box.tick > done + AHEAD:
+                        raise MessageError("inbox too far ahead")
                     if box.tick <= done or box.tick in inboxes:
                         bus.duplicates += 1
                         continue
@@ -61,7 +71,12 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
             except MessageError:
                 bus.dropped += 1
                 continue
-            for tick in sorted(set(observations) & set(inboxes)):
+            # Strictly in order: every tick has an observation and an inbox,
+            # so the next one is done + 1. A later tick that is complete first
+            # (a peer's inbox for it) waits: skipping this one would leave the
+            # channel waiting for its packets for good.
+            while done + 1 in observations and done + 1 in inboxes:
+                tick = done + 1
                 obs, box = observations.pop(tick), inboxes.pop(tick)
                 done = tick
                 t0 = time.perf_counter()

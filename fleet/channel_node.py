@@ -23,6 +23,7 @@ import msgpack
 import numpy as np
 
 from auvhunt.channel import make_channel
+from auvhunt.fleet.agent_node import AHEAD
 from auvhunt.fleet.bus import NodeOptions, decode_map, key_index, open_bus, parse_alive, say
 from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import MessageError, Outbox, inbox_wire
@@ -104,6 +105,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                     tr = decode_map(payload, ("tick", "t", "pos", "active"))
                     tr["pos"] = np.asarray(tr["pos"], dtype=float).reshape(n, 2)
                     tr["active"] = np.asarray(tr["active"], dtype=bool).reshape(n)
+                    if int(tr["tick"]) > tick + AHEAD:
+                        raise MessageError("truth too far ahead")
                     if int(tr["tick"]) < tick or int(tr["tick"]) in truths:
                         bus.duplicates += 1  # the first of a tick counts
                         continue
@@ -120,6 +123,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                     if i is None or out.agent != i or not 0 <= i < n or any(
                             p.sender != i for p in out.packets):
                         raise MessageError("sender does not match its key")
+                    if out.tick > tick + AHEAD:
+                        raise MessageError("outbox too far ahead")
                     if out.tick >= tick:  # older: a late agent's, its tick is closed
                         have = outboxes.setdefault(out.tick, {})
                         if i in have:

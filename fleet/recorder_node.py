@@ -24,6 +24,7 @@ from auvhunt.engine.record import (
     valid_events,
     valid_world_entry,
 )
+from auvhunt.fleet.agent_node import AHEAD
 from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
 from auvhunt.messages import MessageError
 from auvhunt.scenarios.schema import Scenario
@@ -60,6 +61,8 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                         entry = decode_map(payload, ("tick", "pos", "final"))
                         if not valid_world_entry(entry, n, m):
                             raise MessageError("malformed tick entry")
+                        if entry["tick"] > next_tick + AHEAD:
+                            raise MessageError("tick entry too far ahead")
                         if entry["tick"] < next_tick or entry["tick"] in world:
                             bus.duplicates += 1  # the first of a tick counts
                             continue
@@ -68,6 +71,8 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                         rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
                         if not valid_channel_report(rep, n):
                             raise MessageError("malformed channel report")
+                        if rep["tick"] > next_tick + AHEAD:
+                            raise MessageError("channel report too far ahead")
                         if rep["tick"] < next_tick or rep["tick"] in chan:
                             bus.duplicates += 1
                             continue
