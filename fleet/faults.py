@@ -117,7 +117,7 @@ class FaultRunner:
 
     def run(self, bus: Bus) -> None:
         """Follow the world's ticks and act, until ``stop``. The world waits
-        for this session's answer to its start call (when the scenario has
+        for the answer of this Zenoh session to to its start call (when the scenario has
         faults), so that the first tick is seen."""
         self._bus = bus
         while not self._stop.is_set():

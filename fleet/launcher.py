@@ -286,7 +286,7 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
         elif flag == "--zenoh-config":
             opts.zenoh_config = value
     # with the world here and faults in the scenario, the world waits for
-    # this session (even if no fault falls to this machine)
+    # the launcher's Zenoh session (even if no fault falls to this machine)
     return FaultRunner(sc, info["nodes"], cuts=has_world).running(
         opts, has_world and bool(sc.faults))
 
