@@ -117,8 +117,8 @@ class FaultRunner:
 
     def run(self, bus: Bus) -> None:
         """Follow the world's ticks and act, until ``stop``. The world waits
-        for the answer of this Zenoh session to to its start call (when the scenario has
-        faults), so that the first tick is seen."""
+        for this Zenoh session's answer to its start call (when the scenario
+        has faults), so that the first tick is seen."""
         self._bus = bus
         while not self._stop.is_set():
             try:

@@ -200,7 +200,7 @@ def access_control(run_id: str, count: int) -> dict[str, Any]:
             rule(f"{cn} is alive", ["ingress"], ["liveliness_token"], p["token"]),
             rule(f"{cn} watches", ["ingress"], ["declare_liveliness_subscriber",
                                                 "liveliness_query"], p["watch"]),
-            # what a node's Zenoh session tells cn: its own interests and liveliness
+            # what a node's Zenoh session tells cn: its interests and liveliness
             # (declarations carry no data; the puts above carry the data)
             rule(f"tell {cn}", ["egress"], ["declare_subscriber", "liveliness_token",
                                             "declare_liveliness_subscriber",
