@@ -67,8 +67,12 @@ class Telemetry:
         slow = normal is not None and dur_s > max(STALL_FACTOR * normal,
                                                   normal + STALL_MIN_S)
         if slow or (self.realtime and late):
+            # The real-time clock waits for nobody past the deadline: the late
+            # ones are the ones it waited for. Lockstep waits for all: those
+            # whose messages came well after a normal tick's time.
             cutoff_ms = 1000.0 * (normal or 0.0) * 2
-            waited = sorted({*late, *(a for a, t in arrivals.items() if t > cutoff_ms)})
+            waited = sorted(set(late) if self.realtime else
+                            {*late, *(a for a, t in arrivals.items() if t > cutoff_ms)})
             if self._stall is None:
                 self._stall = {"tick": tick, "event": "stall", "until_tick": tick,
                                "wall_s": 0.0, "median_tick_s": normal,

@@ -326,8 +326,9 @@ def network_metrics(foot: dict[str, Any]) -> dict[str, Any]:
     for e in stalls:
         cause = [c for c in chan if c.get("event") == "stall"
                  and c["tick"] <= e["until_tick"] and c["until_tick"] >= e["tick"] - 1]
-        if cause:
-            e["channel_waited_for"] = sorted({a for c in cause for a in c["waited_for"]})
+        waited = sorted({a for c in cause for a in c["waited_for"]})
+        if waited:
+            e["channel_waited_for"] = waited
     for part in by_host.values():
         mine = [e for e in stalls if set(e.get("channel_waited_for") or
                                          e.get("waited_for", [])) & set(part["nodes"])]

@@ -565,6 +565,10 @@ def test_a_scenario_with_faults_is_one_launch_and_records_them(tmp_path: Path) -
     assert [e["agent"] for e in lost] == [3] and kill["tick"] <= lost[0]["tick"] <= kill["tick"] + 3
     late5 = [e["tick"] for e in m["events"] if e["event"] == "command_late" and e["agent"] == 5]
     assert 15 <= len(late5) <= 25 and min(late5) >= pause["tick"]
+    # the world's telemetry: a stall of about the pause, waiting for agent 5 only
+    stalls = m["network"]["stalls"]
+    assert stalls and {a for e in stalls for a in e["waited_for"]} == {"agent 5"}, stalls
+    assert 1.5 <= max(e["wall_s"] for e in stalls) <= 2.5
     assert m["events"] == sorted(m["events"], key=lambda e: e["tick"])
     assert m["live_auvs"] == 7 == ah.run(load(scenario)).metrics["live_auvs"]
     assert not any(alive(p) for p in nodes_of(out).values())
