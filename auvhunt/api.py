@@ -337,7 +337,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     ``viewer_port`` adds a viewer node: the run live in Foxglove at
     ws://127.0.0.1:PORT.
     """
-    from auvhunt.fleet.launcher import LaunchError, parse_nodes
+    from auvhunt.fleet.launcher import LaunchError, all_nodes_of, parse_nodes
     from auvhunt.fleet.launcher import launch as start_fleet
     from auvhunt.studies.metrics import fleet_metrics
 
@@ -357,9 +357,10 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         from auvhunt.fleet.secure import SecureError, check_identity, identity
 
         try:
-            for role, i in part or [("world", 0), ("channel", 0), ("recorder", 0),
-                                    *(("agent", i) for i in range(sc.fleet.count))]:
-                check_identity(Path(secure), identity(role, i))
+            names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
+            names += ["launcher"] * bool(sc.faults) + ["viewer"] * (viewer_port is not None)
+            for name in names:
+                check_identity(Path(secure), name)
         except SecureError as exc:
             raise ArgumentError(str(exc)) from None
         zargs += ["--secure", str(Path(secure).resolve())]

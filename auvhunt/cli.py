@@ -166,14 +166,16 @@ def _lockstep_note(sc: Scenario) -> None:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     sc = _load(args)
-    zargs = _zenoh_args(args, sc, _part(args, sc))
+    _part(args, sc)
+    zargs = _zenoh_args(args)
     seed = sc.run.seed if args.seed is None else args.seed
     out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
     whole = args.nodes is None and not args.listen and not args.connect
     try:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
-                        start_timeout_s=args.start_timeout, viewer_port=args.viewer)
+                        start_timeout_s=args.start_timeout, secure=args.secure,
+                        viewer_port=args.viewer)
     except KeyboardInterrupt:
         print(f"auvhunt: interrupted; every node stopped; record so far in "
               f"{out}/record.msgpack", file=sys.stderr)
@@ -198,30 +200,19 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _zenoh_args(args: argparse.Namespace, sc: Scenario,
-                part: list[tuple[str, int]] | None) -> list[str]:
-    """``launch``'s Zenoh options, checked, as each node's command line takes them."""
+def _zenoh_args(args: argparse.Namespace) -> list[str]:
+    """``launch``'s Zenoh options, checked, as each node's command line takes
+    them (``--secure`` goes to the API, which checks the certificates)."""
     from auvhunt.fleet.bus import NodeOptions, OptionError, check_options, exposed
-    from auvhunt.fleet.launcher import all_nodes_of
-    from auvhunt.fleet.secure import SecureError, check_identity, identity
 
     try:
         check_options(NodeOptions("check", args.connect, args.listen, args.zenoh_config,
                                   args.cfg, secure=args.secure))
-        if args.secure:
-            for role, i in part or all_nodes_of(sc.fleet.count):
-                check_identity(Path(args.secure), identity(role, i))
-            if sc.faults:
-                check_identity(Path(args.secure), "launcher")
-            if args.viewer is not None:
-                check_identity(Path(args.secure), "viewer")
-    except (OptionError, SecureError) as exc:
+    except OptionError as exc:
         raise BadInput(str(exc)) from None
     if not args.secure and exposed(args.listen):
         _open_warning(args.listen)
     extra = ["--zenoh-config", str(Path(args.zenoh_config).resolve())] if args.zenoh_config else []
-    if args.secure:
-        extra += ["--secure", str(Path(args.secure).resolve())]
     return extra + [a for item in args.cfg for a in ("--cfg", item)]
 
 

@@ -205,3 +205,9 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no CA certificate ca.pem for world" in bad.stderr
     assert not (tmp_path / "o2").exists()  # nothing started
+    (certs / "viewer.pem").unlink()  # the viewer's certificate is checked with --viewer
+    no_viewer = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC),
+                                "--secure", str(certs), "--viewer", "--out",
+                                str(tmp_path / "o3")], cwd=ROOT, capture_output=True,
+                               text=True, timeout=60)
+    assert no_viewer.returncode == 2 and "no certificate viewer.pem" in no_viewer.stderr
