@@ -10,16 +10,10 @@ from __future__ import annotations
 import time
 
 from auvhunt.agents.brain import Brain
-from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus
+from auvhunt.fleet.bus import AHEAD, NodeOptions, decode_map, open_bus
 from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, stream
-
-# How far ahead of its last tick a node keeps what comes, so that a peer's
-# messages for far-off ticks cannot pile up without bound; generous, since
-# under the real-time clock a stalled agent catches up through every tick it
-# missed (a minute at 100 ticks/s).
-AHEAD = 10_000
 
 
 def main(sc: Scenario, opts: NodeOptions, index: int) -> int:

@@ -40,6 +40,12 @@ STALL_TIMEOUT_S = 60.0
 # token has vanished before it.
 WORLD_GONE_GRACE_S = 2.0
 
+# How far ahead of its last tick a node keeps what comes, so that a peer's
+# messages for far-off ticks cannot pile up without bound; generous, since
+# under the real-time clock a stalled agent catches up through every tick it
+# missed (a minute at 100 ticks/s).
+AHEAD = 10_000
+
 
 # A secret of the run shared by its nodes out of band (the launcher passes its
 # own to the nodes it starts; nodes started by hand take it from here): the

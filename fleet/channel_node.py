@@ -23,8 +23,7 @@ import msgpack
 import numpy as np
 
 from auvhunt.channel import make_channel
-from auvhunt.fleet.agent_node import AHEAD
-from auvhunt.fleet.bus import NodeOptions, decode_map, key_index, open_bus, parse_alive, say
+from auvhunt.fleet.bus import AHEAD, NodeOptions, decode_map, key_index, open_bus, parse_alive, say
 from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import MessageError, Outbox, inbox_wire
 from auvhunt.scenarios.schema import Scenario

@@ -24,8 +24,7 @@ from auvhunt.engine.record import (
     valid_events,
     valid_world_entry,
 )
-from auvhunt.fleet.agent_node import AHEAD
-from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
+from auvhunt.fleet.bus import AHEAD, Bus, NodeOptions, decode_map, open_bus
 from auvhunt.messages import MessageError
 from auvhunt.scenarios.schema import Scenario
 
