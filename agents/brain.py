@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 
+from auvhunt.agents.comms_aware import Rejoin
 from auvhunt.agents.controllers import Belief, make_controller
 from auvhunt.agents.estimation import estimator_class
-from auvhunt.messages import Command, Observation, Packet, make_packet
+from auvhunt.messages import Command, Observation, Packet, TargetFix, make_packet
 from auvhunt.scenarios.schema import Scenario
 
 
@@ -107,6 +108,11 @@ class Brain:
         self.estimator = estimator_class(sc.fleet.estimator)(agent_id, sc)
         self.controller = make_controller(sc, rng)
         self.seq = 0
+        self.own_fix: TargetFix | None = None  # the latest own sighting
+        hap = sc.controller.hap_iapf
+        self.rejoin = (Rejoin(agent_id, hap.rejoin_silence_s, hap.rejoin_horizon_s)
+                       if hap.rejoin_silence_s > 0 and sc.fleet.controller == "hap-iapf"
+                       else None)
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
         w = sc.world
@@ -120,8 +126,13 @@ class Brain:
         target_m, target_vel = est.target(obs.t_s)
         rows = est.neighbours(obs.t_s)
         neighbours = [(x, y) for _, x, y in rows]
+        rejoin_m = None
+        if self.rejoin is not None:
+            self.rejoin.update(obs.t_s, inbox)
+            fix = est.target_fix
+            rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s)
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
-                        neighbours, obs.obstacles_m)
+                        neighbours, obs.obstacles_m, rejoin_m)
         # What the controller used, for the record: [[neighbour id, x, y], ...]
         # and [target x, y].
         belief_row = [rows, target_m.tolist()]
@@ -141,7 +152,9 @@ class Brain:
         else:
             accel = velocity_command(vx, vy, wx, wy, f.max_speed_mps, f.max_accel_mps2,
                                      dt, brake)
+        if obs.target is not None:
+            self.own_fix = obs.target
         packet = make_packet(self.agent_id, self.seq, obs.t_s, obs.pos_m, obs.vel_mps,
-                             est.target_fix)
+                             est.target_fix if f.relay_target_fix else self.own_fix)
         self.seq += 1
         return Command(self.agent_id, obs.tick, accel, 0.0, belief_row), [packet]

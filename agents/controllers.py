@@ -34,6 +34,8 @@ class Belief:
     target_vel_mps: np.ndarray
     neighbours_m: list[tuple[float, float]]  # estimates of the other AUVs
     obstacles_m: np.ndarray   # (m, 2), sensed obstacle centres
+    # Where a straggler rejoins (agents/comms_aware.py); None: hunt as usual.
+    rejoin_m: tuple[float, float] | None = None
 
 
 def _offsets(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -124,10 +126,13 @@ class HapIapf:
         R = cfg.obstacle_range_m
         px, py = b.pos_m.tolist()
         tx, ty = b.target_m.tolist()
+        ring_m = self.R_T
+        if b.rejoin_m is not None:  # a straggler: the same pull, to the point itself
+            (tx, ty), ring_m = b.rejoin_m, 0.0
         # eq. (10): pull in outside R_T, push out inside.
         ux, uy = tx - px, ty - py
         d_t = max(math.hypot(ux, uy), _EPS)
-        g = cfg.target_gain * (d_t - self.R_T) / d_t
+        g = cfg.target_gain * (d_t - ring_m) / d_t
         ftx, fty = g * ux, g * uy
         nt = abs(g) * d_t
         if nt > cfg.target_force_max:

@@ -109,6 +109,11 @@ class FleetConfig:
                                     "an AUV whose latest command is at least this old "
                                     "brakes until a fresh one comes (0: off, it holds "
                                     "the last one).", "s", lo=0.0)
+    relay_target_fix: bool = spec(True, "Every packet carries the freshest target fix "
+                                  "its sender holds, its own or one it heard, with the "
+                                  "time the fix was taken, so a sighting spreads hop by "
+                                  "hop and receivers keep the freshest (false: only "
+                                  "its own sightings, an ablation).")
     neighbour_timeout_s: float = spec(2.0, "A neighbour whose latest report is older "
                                       "than this (its age since it was made, not since "
                                       "it arrived) is forgotten: keep it above the "
@@ -234,6 +239,20 @@ class HapIapfConfig:
                               "ring's chord or at L / (2 sin(pi/n)), whichever is "
                               "farther (small fleets: the chord, so that the even ring "
                               "is an equilibrium).", lo=0.0, hi=0.9)
+    comms_aware: bool = spec(False, "Every communication-aware extension on at its "
+                             "chosen settings (ours): the values of COMMS_AWARE go under "
+                             "the extension keys this scenario leaves out, so one of them "
+                             "can still be set, or turned off, by its own key "
+                             "(docs/robustness.md).")
+    rejoin_silence_s: float = spec(0.0, "Straggler rejoin (ours; 0: off): an AUV that "
+                                   "has heard no neighbour for this long and holds no "
+                                   "target fix steers for the predicted centre of the "
+                                   "neighbours it heard last instead of the a-priori "
+                                   "target point, until it hears one again "
+                                   "(agents/comms_aware.py).", "s", lo=0.0)
+    rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
+                                   "neighbours' reports on at their reported "
+                                   "velocities, at most.", "s", lo=0.0)
 
 
 @dataclass(frozen=True)
@@ -627,10 +646,26 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
         _apply(data, path, value, what)
     raw = _deepcopy(data)
     _apply_preset(data, source)
+    _apply_comms_aware(data)
     sc = _build(source, "", data, Scenario)
     sc = dataclasses.replace(sc, source=source, raw=raw)
     _validate(sc)
     return _resolve_slot(sc)
+
+
+# The communication-aware extensions' settings (controller.hap-iapf.comms_aware),
+# chosen on seeds 0-99 of the paper's static world at 50 % loss with Kalman
+# tracks and checked on other seeds and worlds (docs/robustness.md).
+COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "rejoin_silence_s": 5.0}
+
+
+def _apply_comms_aware(data: dict) -> None:
+    """Put COMMS_AWARE under the extension keys left out, when asked for."""
+    hap = data.get("controller", {})
+    hap = hap.get("hap-iapf") if isinstance(hap, dict) else None
+    if isinstance(hap, dict) and hap.get("comms_aware") is True:
+        for k, v in COMMS_AWARE.items():
+            hap.setdefault(k, v)
 
 
 def _apply_preset(data: dict, source: str) -> None:

@@ -1,0 +1,70 @@
+"""Communication-aware extensions of HAP-IAPF (ours; docs/robustness.md).
+
+The paper's method assumes every AUV keeps hearing its neighbours. When links
+are weak an AUV can fall out of range of the whole fleet before the target
+fix reaches it, and then rings the a-priori target point for ever
+(docs/paper-notes.md, "Limits"). ``Rejoin`` is the memory that notices this
+and says where to go instead. It reads only what the AUV received, so every
+runtime computes the same thing.
+"""
+
+from __future__ import annotations
+
+from auvhunt.messages import Packet
+
+
+class Rejoin:
+    """Straggler rejoin (``controller.hap-iapf.rejoin_silence_s``).
+
+    Keeps the latest report of every neighbour ever heard. Once the AUV has
+    heard nobody for ``silence_s`` and holds no target fix younger than
+    that, ``point`` is the predicted centre of the neighbours it heard last:
+    the reports made within ``silence_s`` of the newest one, each moved on at
+    its reported velocity for at most ``horizon_s`` (a fleet does not cruise
+    on for ever; it slows on its ring). A fresh fix needs no rejoin point:
+    the controller steers for the predicted target. An old one is not
+    trusted: its prediction runs on along the target's last velocity, and a
+    target that turned or stopped is no longer there.
+    """
+
+    def __init__(self, agent_id: int, silence_s: float, horizon_s: float) -> None:
+        self.agent_id = agent_id
+        self.silence_s = silence_s
+        self.horizon_s = horizon_s
+        self.last_heard_s = 0.0  # the fleet starts together, within range
+        # per neighbour: x, y (m), vx, vy (m/s), sent (s)
+        self._last: dict[int, tuple[float, float, float, float, float]] = {}
+
+    def update(self, t_s: float, inbox: list[Packet]) -> None:
+        for p in inbox:
+            if p.sender == self.agent_id:
+                continue
+            self.last_heard_s = t_s
+            old = self._last.get(p.sender)
+            sent_s = p.sent_ms / 1000.0
+            if old is None or sent_s > old[4]:
+                self._last[p.sender] = (p.pos_cm[0] / 100.0, p.pos_cm[1] / 100.0,
+                                        p.vel_cmps[0] / 100.0, p.vel_cmps[1] / 100.0, sent_s)
+
+    def silent(self, t_s: float) -> bool:
+        """Whether the AUV has heard nobody for ``silence_s`` or longer."""
+        return t_s - self.last_heard_s >= self.silence_s - 1e-9
+
+    def point(self, t_s: float, fix_s: float | None) -> tuple[float, float] | None:
+        """Where a silent AUV should steer (None: carry on); ``fix_s`` is when
+        its freshest target fix was taken (None: it holds none)."""
+        if not self._last or not self.silent(t_s):
+            return None
+        if fix_s is not None and t_s - fix_s < self.silence_s - 1e-9:
+            return None
+        newest = max(r[4] for r in self._last.values())
+        sx = sy = 0.0
+        k = 0
+        for x, y, vx, vy, sent in self._last.values():
+            if newest - sent > self.silence_s:
+                continue
+            dt = min(t_s - sent, self.horizon_s)
+            sx += x + vx * dt
+            sy += y + vy * dt
+            k += 1
+        return sx / k, sy / k
