@@ -85,14 +85,42 @@ def _norm(v: np.ndarray) -> float:
 def ring_radius(sc: Scenario, margin: float) -> float:
     """The encirclement radius the controller aims for: R_T, or with a margin
     the largest radius whose ring chord 2 R sin(pi/n) is at most (1 - margin) L
-    (ring neighbours stay in range), kept within the completion band at
-    1.1 (1 - tol) R_T or more."""
+    (ring neighbours stay in range) and that is at most (1 - margin) L itself
+    (every AUV on the ring senses the target, rather than living on relayed
+    fixes), kept within the completion band at 1.1 (1 - tol) R_T or more."""
     r_t = sc.task.hunt_radius_m
     if margin <= 0:
         return r_t
     n = max(sc.fleet.count, 2)
     fit = (1 - margin) * sc.fleet.sensing_range_m / (2 * math.sin(math.pi / n))
+    fit = min(fit, (1 - margin) * sc.fleet.sensing_range_m)
     return min(r_t, max(fit, 1.1 * (1 - sc.task.ring_tolerance) * r_t))
+
+
+def ring_spacing(ox: float, oy: float, others: Sequence[tuple[float, float]], ring_m: float,
+                 gain: float, cap_mps: float) -> float:
+    """Speed along the ring (counter-clockwise positive, m/s) that evens the
+    two angular gaps to the AUV's ring neighbours, for an AUV at (ox, oy)
+    from the target with the others at ``others`` (same frame): gain x (gap
+    ahead - gap behind) / 2 x radius, within +-cap (ours; cyclic spacing as in
+    Marshall, Broucke and Francis, IEEE TAC 49(11), 2004). Zero outside the
+    completion band [0.5, 1.5] x ring_m, or without a neighbour on the ring."""
+    r = math.hypot(ox, oy)
+    if not 0.5 * ring_m <= r <= 1.5 * ring_m:
+        return 0.0
+    me = math.atan2(oy, ox)
+    ahead = behind = math.inf
+    two_pi = 2 * math.pi
+    for qx, qy in others:
+        if not 0.5 * ring_m <= math.hypot(qx, qy) <= 1.5 * ring_m:
+            continue
+        d = (math.atan2(qy, qx) - me) % two_pi  # counter-clockwise from me, [0, 2 pi)
+        ahead = min(ahead, d)
+        behind = min(behind, two_pi - d)
+    if ahead == math.inf:
+        return 0.0
+    v = gain * (ahead - behind) / 2 * r
+    return max(-cap_mps, min(cap_mps, v))
 
 
 class HapIapf:
@@ -154,6 +182,11 @@ class HapIapf:
         if cfg.target_feedforward:
             vx, vy = b.target_vel_mps.tolist()
             fx, fy = fx + 0.5 * k_a * vx, fy + 0.5 * k_a * vy
+        if cfg.ring_spacing_gain > 0 and b.rejoin_m is None and b.neighbours_m:
+            vt = ring_spacing(px - tx, py - ty, [(qx - tx, qy - ty) for qx, qy in b.neighbours_m],
+                              self.R_T, cfg.ring_spacing_gain, cfg.neighbour_force_max)
+            if vt:
+                fx, fy = fx - vt * (py - ty) / d_t, fy + vt * (px - tx) / d_t
         if math.hypot(fx, fy) < cfg.perturbation:
             # Forces cancel: a local minimum. Step aside, perpendicular to the
             # target line, the side drawn from this AUV's own stream.

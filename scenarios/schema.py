@@ -233,7 +233,9 @@ class HapIapfConfig:
     ring_margin: float = spec(0.0, "A ring the fleet can hold (ours; 0: off, the "
                               "paper's R_T): the controller's encirclement radius "
                               "shrinks so that ring neighbours stay (1 - margin) L apart "
-                              "at most, 2 R sin(pi/n) <= (1 - margin) L, but not below "
+                              "at most, 2 R sin(pi/n) <= (1 - margin) L, and the target "
+                              "stays within each AUV's own sensing range, R <= (1 - "
+                              "margin) L, but not below "
                               "1.1 (1 - task.ring_tolerance) R_T, inside the completion "
                               "band; the neighbour term then changes sign at that "
                               "ring's chord or at L / (2 sin(pi/n)), whichever is "
@@ -244,6 +246,13 @@ class HapIapfConfig:
                              "the extension keys this scenario leaves out, so one of them "
                              "can still be set, or turned off, by its own key "
                              "(docs/robustness.md).")
+    ring_spacing_gain: float = spec(0.0, "Ring spacing by bearings (ours; 0: off): on "
+                                    "the ring (within [0.5, 1.5] of its radius), an AUV "
+                                    "also moves along it at gain x (gap ahead - gap "
+                                    "behind) / 2 x radius, within neighbour_force_max, so "
+                                    "the angular gaps to its ring neighbours even out; a "
+                                    "bearing drifts less than a position between stale "
+                                    "reports.", "1/s", lo=0.0)
     rejoin_silence_s: float = spec(0.0, "Straggler rejoin (ours; 0: off): an AUV that "
                                    "has heard no neighbour for this long and holds no "
                                    "target fix steers for the predicted centre of the "
@@ -656,7 +665,8 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
 # The communication-aware extensions' settings (controller.hap-iapf.comms_aware),
 # chosen on seeds 0-99 of the paper's static world at 50 % loss with Kalman
 # tracks and checked on other seeds and worlds (docs/robustness.md).
-COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "rejoin_silence_s": 5.0}
+COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
+                               "rejoin_silence_s": 5.0}
 
 
 def _apply_comms_aware(data: dict) -> None:

@@ -202,6 +202,36 @@ def wilson95(successes: int, runs: int) -> list[float] | None:
     return [max(0.0, centre - half), min(1.0, centre + half)]
 
 
+def paired_difference95(x: Sequence[bool], y: Sequence[bool]) -> tuple[float, float, float]:
+    """Success rate of ``x`` minus that of ``y`` on the same seeds, with its
+    95 % interval: Newcombe's method 10 (Stat. Med. 17, 2635-2650, 1998),
+    the two Wilson intervals combined with the correlation of the pairs, so
+    that runs that agree narrow it. Returns (difference, low, high)."""
+    if len(x) != len(y) or not x:
+        raise ValueError("paired_difference95: needs two equally long, non-empty lists")
+    n = len(x)
+    a = sum(1 for u, v in zip(x, y, strict=True) if u and v)
+    b = sum(1 for u, v in zip(x, y, strict=True) if u and not v)
+    c = sum(1 for u, v in zip(x, y, strict=True) if v and not u)
+    d = n - a - b - c
+    p1, p2 = (a + b) / n, (a + c) / n
+    l1, u1 = wilson95(a + b, n) or (0.0, 1.0)
+    l2, u2 = wilson95(a + c, n) or (0.0, 1.0)
+    phi = 0.0
+    margins = (a + b) * (c + d) * (a + c) * (b + d)
+    if margins:
+        ad_bc = a * d - b * c
+        # the method's continuity correction of the phi coefficient
+        num = ad_bc - n / 2 if ad_bc > n / 2 else (ad_bc if ad_bc < 0 else 0.0)
+        phi = num / math.sqrt(margins)
+    diff = p1 - p2
+    lo = diff - math.sqrt(max((p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2)
+                              + (u2 - p2) ** 2, 0.0))
+    hi = diff + math.sqrt(max((p2 - l2) ** 2 - 2 * phi * (p2 - l2) * (u1 - p1)
+                              + (u1 - p1) ** 2, 0.0))
+    return diff, max(lo, -1.0), min(hi, 1.0)
+
+
 def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
     """Aggregate the metrics of one controller's runs."""
     done = [m for m in results if m["completed"]]

@@ -250,18 +250,30 @@ def test_a_ring_the_fleet_can_hold_keeps_ring_neighbours_within_range() -> None:
     four = load(STATIC, {"fleet.count": 4})
     assert 2 * ring_radius(four, 0.1) * math.sin(math.pi / 4) <= 9.0 + 1e-9
     assert ring_radius(four, 0.9) == pytest.approx(1.1 * 0.5 * 10.0)  # the band's floor
-    assert ring_radius(load(STATIC), 0.1) == 10.0  # 8 AUVs: chord 7.65 m < 9 m already
+    # 8 AUVs: the chord 7.65 m fits already; the target in each AUV's own
+    # sensing range asks for R <= 0.9 L = 9 m
+    assert ring_radius(load(STATIC), 0.1) == pytest.approx(9.0)
     ctl = HapIapf(five, np.random.default_rng(0))
     assert ctl.R_T == pytest.approx(r)
     # the neighbour term changes sign at the ring's chord (farther than L / (2 sin))
     assert 1 / ctl.c_n == pytest.approx(9.0)
 
 
-def test_the_ring_margin_changes_nothing_for_the_paper_fleet() -> None:
-    """Eight AUVs on R_T = 10 m already fit (chord 7.65 m): the same record."""
-    plain = ah.run(load(STATIC)).record.ticks
-    held = ah.run(load(STATIC, {"controller.hap-iapf.ring_margin": 0.1})).record.ticks
-    assert held == plain
+def test_the_paper_presets_are_the_paper_method_unless_asked() -> None:
+    """Every communication-aware extension is off in the paper presets, and
+    ``comms_aware`` fills in only the extension keys a scenario leaves out."""
+    from auvhunt.scenarios.schema import COMMS_AWARE
+
+    for path in (STATIC, STATIC.with_name("paper_dynamic.toml")):
+        hap = load(path).controller.hap_iapf
+        assert (hap.comms_aware, hap.ring_margin, hap.ring_spacing_gain,
+                hap.rejoin_silence_s) == (False, 0.0, 0.0, 0.0)
+        assert load(path).fleet.relay_target_fix is True
+    on = load(STATIC, {"controller.hap-iapf.comms_aware": True}).controller.hap_iapf
+    assert {k: getattr(on, k) for k in COMMS_AWARE} == COMMS_AWARE
+    off_one = load(STATIC, {"controller.hap-iapf.comms_aware": True,
+                            "controller.hap-iapf.rejoin_silence_s": 0}).controller.hap_iapf
+    assert off_one.rejoin_silence_s == 0.0 and off_one.ring_margin == COMMS_AWARE["ring_margin"]
 
 
 @pytest.mark.process

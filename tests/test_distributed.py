@@ -95,6 +95,20 @@ def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
             assert m[key] == ml[key], key
 
 
+def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path: Path) -> None:
+    """Seed 0 at 50 % loss: AUV 0 goes silent, rejoins, and the ring spacing
+    and margin act on every AUV; the fleet's record is the in-process one."""
+    over = ["channel.loss_probability=0.5", "fleet.estimator=kalman",
+            "controller.hap-iapf.comms_aware=true"]
+    out = tmp_path / "fleet"
+    rc, so, se = finish(start(STATIC, out, *set_args(over)), out)
+    assert rc == 0, se
+    dist = Record.read(out / "record.msgpack")
+    local = ah.run(load(STATIC, over)).record
+    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    assert json.loads((out / "metrics.json").read_text())["completed"]
+
+
 def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> None:
     """Two `auvhunt launch --nodes` commands, as on two machines (here both on
     loopback): one starts the world, channel, recorder and agents 0-3, the

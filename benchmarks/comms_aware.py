@@ -1,0 +1,150 @@
+"""Communication-aware HAP-IAPF against the paper's method, on paired seeds.
+
+Every case runs every variant on the same seeds: plain HAP-IAPF; each
+extension alone (ring margin, ring spacing, straggler rejoin); all of them
+(``controller.hap-iapf.comms_aware``); all of them but one (the ablation);
+plain and all without target-fix relay (``fleet.relay_target_fix``, the
+gossip ablation); APF and OAPF. Per variant: success with its Wilson 95 %
+interval, the paired difference to plain HAP-IAPF with its 95 % interval
+(Newcombe's method 10), time to capture (failures counted as the run
+length), mean age of the target fix, the share of connected ticks and the
+share of runs that end with a straggler. Prints markdown tables
+(docs/robustness.md).
+
+Usage: python benchmarks/comms_aware.py [--seeds 0-99] [--sections loss,acoustic,sizes]
+       [--variants plain,all,...] [--cases TEXT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from auvhunt.scenarios.schema import load, parse_override
+from auvhunt.studies.montecarlo import episodes, paired_difference95, stats, wilson95
+from auvhunt.studies.study import parse_seeds
+
+ROOT = Path(__file__).resolve().parents[1]
+STATIC = ROOT / "scenarios" / "paper_static.toml"
+DYNAMIC = ROOT / "scenarios" / "paper_dynamic.toml"
+ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
+HAP = "controller.hap-iapf."
+
+# name -> (controller, overrides)
+VARIANTS: dict[str, tuple[str, list[str]]] = {
+    "plain": ("hap-iapf", []),
+    "ring": ("hap-iapf", [f"{HAP}ring_margin=0.1"]),
+    "spacing": ("hap-iapf", [f"{HAP}ring_spacing_gain=0.1"]),
+    "rejoin": ("hap-iapf", [f"{HAP}rejoin_silence_s=5"]),
+    "all": ("hap-iapf", [f"{HAP}comms_aware=true"]),
+    "all-ring": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}ring_margin=0"]),
+    "all-spacing": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}ring_spacing_gain=0"]),
+    "all-rejoin": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}rejoin_silence_s=0"]),
+    "plain-relay": ("hap-iapf", ["fleet.relay_target_fix=false"]),
+    "all-relay": ("hap-iapf", [f"{HAP}comms_aware=true", "fleet.relay_target_fix=false"]),
+    "apf": ("apf", []),
+    "oapf": ("oapf", []),
+}
+
+KALMAN = ["fleet.estimator=kalman"]
+NAV = ["world.nav_position_std_m=0.5", "world.nav_velocity_std_mps=0.1"]
+FADE = ["channel.source_level_db=95", "channel.fading=rayleigh"]
+SECTIONS: dict[str, list[tuple[str, Path, list[str]]]] = {
+    "loss": [(f"static, loss {p}, kalman", STATIC,
+              KALMAN + [f"channel.loss_probability={p}"]) for p in (0.0, 0.3, 0.5, 0.7)]
+    + [("dynamic, loss 0.5, kalman", DYNAMIC, KALMAN + ["channel.loss_probability=0.5"])],
+    "acoustic": [
+        ("acoustic_static (nanomodem, TDMA)", ACOUSTIC, []),
+        ("acoustic, ALOHA p = 0.3", ACOUSTIC, ["channel.mac=aloha",
+                                               "channel.aloha_probability=0.3"]),
+        ("acoustic, micromodem-psk", ACOUSTIC, ["channel.preset=micromodem-psk"]),
+        ("acoustic, SL 95 dB, Rayleigh fading", ACOUSTIC, FADE),
+        ("acoustic, nav noise 0.5 m", ACOUSTIC, NAV),
+    ],
+    "sizes": [(f"{world} world, {n} AUVs, ideal", path, [f"fleet.count={n}"])
+              for world, path in (("static", STATIC), ("dynamic", DYNAMIC))
+              for n in range(4, 17)],
+}
+DEFAULT_VARIANTS = {"loss": list(VARIANTS), "acoustic": list(VARIANTS),
+                    "sizes": ["plain", "ring", "all"]}
+
+
+def measure(path: Path, overrides: list[str], variants: list[str],
+            seeds: list[int]) -> dict[str, list[dict[str, Any]]]:
+    """Every variant's metrics, seed by seed (one pool for the whole case)."""
+    tasks, where = [], []
+    for name in variants:
+        controller, extra = VARIANTS[name]
+        sc = load(path, overrides + extra)
+        sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=controller))
+        tasks += [(sc, seed) for seed in seeds]
+        where += [(name, j) for j in range(len(seeds))]
+    out: dict[str, list[Any]] = {name: [None] * len(seeds) for name in variants}
+    for i, m in episodes(tasks):
+        name, j = where[i]
+        out[name][j] = m
+    return out
+
+
+HEAD = ("| variant | success [Wilson 95%] | minus plain [95%] | time to capture | "
+        "target fix age s | connected share | runs ending with a straggler |\n"
+        "|---|---|---|---|---|---|---|")
+
+
+def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
+    base = [bool(m["completed"]) for m in res.get("plain", [])]
+    lines = [HEAD]
+    for name, ms in res.items():
+        ok = [bool(m["completed"]) for m in ms]
+        lo, hi = wilson95(sum(ok), len(ok)) or (0.0, 1.0)
+        diff = "-"
+        if base and name != "plain":
+            d, dlo, dhi = paired_difference95(ok, base)
+            diff = f"{d:+.2f} [{dlo:+.2f}, {dhi:+.2f}]"
+        ttc = stats(m["completion_step"] if m["completed"] else steps for m in ms)
+        aoi = stats(m["target_aoi_s"]["mean"] for m in ms)
+        conn = stats(m["connectivity"]["connected_share"] for m in ms)
+        strag = sum(1 for m in ms if m["stragglers"]) / len(ms)
+        fmt = (lambda s: "-" if s["mean"] is None else f"{s['mean']:.1f}")
+        lines.append(f"| {name} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {diff} | "
+                     f"{fmt(ttc)} | {fmt(aoi)} | "
+                     f"{'-' if conn['mean'] is None else format(conn['mean'], '.2f')} | "
+                     f"{strag:.2f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="0-99", help="e.g. 0-99, 100-399 or 1,5,9")
+    ap.add_argument("--sections", default=",".join(SECTIONS),
+                    help="comma-separated: " + ", ".join(SECTIONS))
+    ap.add_argument("--variants", default="",
+                    help="comma-separated, default per section: " + ", ".join(VARIANTS))
+    ap.add_argument("--cases", default="", help="only the cases whose label contains this")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an override for every case (repeatable)")
+    args = ap.parse_args()
+    seeds = parse_seeds(args.seeds)
+    for text in args.set:
+        parse_override(text)
+    names = args.sections.split(",")
+    for bad in [x for x in names if x not in SECTIONS]:
+        ap.error(f"--sections: unknown {bad!r} (known: {', '.join(SECTIONS)})")
+    chosen = [v for v in args.variants.split(",") if v]
+    for bad in [v for v in chosen if v not in VARIANTS]:
+        ap.error(f"--variants: unknown {bad!r} (known: {', '.join(VARIANTS)})")
+    print(f"seeds {args.seeds}\n")
+    for section in names:
+        for label, path, overrides in SECTIONS[section]:
+            if args.cases not in label:
+                continue
+            variants = chosen or DEFAULT_VARIANTS[section]
+            res = measure(path, overrides + args.set, variants, seeds)
+            steps = load(path, overrides).run.steps
+            print(f"### {label}\n\n{table(res, steps)}\n", flush=True)
+
+
+if __name__ == "__main__":
+    main()
