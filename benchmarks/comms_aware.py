@@ -93,6 +93,10 @@ HEAD = ("| variant | success [Wilson 95%] | minus plain [95%] | time to capture 
         "|---|---|---|---|---|---|---|")
 
 
+def mean(s: dict[str, Any], spec: str) -> str:
+    return "-" if s["mean"] is None else format(s["mean"], spec)
+
+
 def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
     base = [bool(m["completed"]) for m in res.get("plain", [])]
     lines = [HEAD]
@@ -107,10 +111,8 @@ def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
         aoi = stats(m["target_aoi_s"]["mean"] for m in ms)
         conn = stats(m["connectivity"]["connected_share"] for m in ms)
         strag = sum(1 for m in ms if m["stragglers"]) / len(ms)
-        fmt = (lambda s: "-" if s["mean"] is None else f"{s['mean']:.1f}")
         lines.append(f"| {name} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {diff} | "
-                     f"{fmt(ttc)} | {fmt(aoi)} | "
-                     f"{'-' if conn['mean'] is None else format(conn['mean'], '.2f')} | "
+                     f"{mean(ttc, '.1f')} | {mean(aoi, '.1f')} | {mean(conn, '.2f')} | "
                      f"{strag:.2f} |")
     return "\n".join(lines)
 
