@@ -186,6 +186,34 @@ def test_success_interval_is_wilsons() -> None:
     assert wilson95(0, 0) is None
 
 
+def test_paired_difference_interval_covers_the_true_difference() -> None:
+    """Newcombe's method 10 for paired success rates: it swaps sign with the
+    pair, holds 0 when every pair agrees, and covers the true difference in
+    about 95 % of 2000 simulated 100-seed studies (seeded), also near 1."""
+    from auvhunt.studies.montecarlo import paired_difference95
+
+    x = [True] * 90 + [False] * 10
+    y = [True] * 85 + [False] * 5 + [True] * 3 + [False] * 7
+    d, lo, hi = paired_difference95(x, y)
+    assert d == pytest.approx(0.02) and lo < 0.02 < hi
+    assert paired_difference95(y, x) == pytest.approx((-d, -hi, -lo))
+    same = paired_difference95(x, x)
+    assert same[0] == 0.0 and same[1] < 0.0 < same[2] < 0.06
+    rng = np.random.default_rng(7)
+    for cells in ((0.80, 0.12, 0.03, 0.05), (0.93, 0.05, 0.01, 0.01)):
+        true = cells[1] - cells[2]
+        hits = 0
+        for _ in range(2000):
+            a, b, c, dd = rng.multinomial(100, cells)
+            x = [True] * (a + b) + [False] * (c + dd)
+            y = [True] * a + [False] * b + [True] * c + [False] * dd
+            _, lo, hi = paired_difference95(x, y)
+            hits += lo <= true <= hi
+        assert 0.93 <= hits / 2000 <= 0.985, (cells, hits)
+    with pytest.raises(ValueError):
+        paired_difference95([True], [True, False])
+
+
 def test_figures_label_auvs_by_their_ids() -> None:
     """One numbering for everything a user sees: ids 0 .. n-1, as in metrics and logs."""
     from matplotlib.figure import Figure
