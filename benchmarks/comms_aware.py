@@ -89,12 +89,20 @@ def measure(path: Path, overrides: list[str], variants: list[str],
 
 
 HEAD = ("| variant | success [Wilson 95%] | minus plain [95%] | time to capture | "
-        "target fix age s | connected share | runs ending with a straggler |\n"
-        "|---|---|---|---|---|---|---|")
+        "target fix age s | connected share | runs ending with a straggler | "
+        "success per block of 100 seeds |\n|---|---|---|---|---|---|---|---|")
 
 
 def mean(s: dict[str, Any], spec: str) -> str:
     return "-" if s["mean"] is None else format(s["mean"], spec)
+
+
+def blocks(ok: list[bool], size: int = 100) -> str:
+    """Success in consecutive blocks of ``size`` seeds ('-' for one block)."""
+    if len(ok) <= size:
+        return "-"
+    return ", ".join(f"{sum(ok[i:i + size]) / len(ok[i:i + size]):.2f}"
+                     for i in range(0, len(ok), size))
 
 
 def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
@@ -113,7 +121,7 @@ def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
         strag = sum(1 for m in ms if m["stragglers"]) / len(ms)
         lines.append(f"| {name} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {diff} | "
                      f"{mean(ttc, '.1f')} | {mean(aoi, '.1f')} | {mean(conn, '.2f')} | "
-                     f"{strag:.2f} |")
+                     f"{strag:.2f} | {blocks(ok)} |")
     return "\n".join(lines)
 
 
