@@ -123,6 +123,40 @@ def ring_spacing(ox: float, oy: float, others: Sequence[tuple[float, float]], ri
     return max(-cap_mps, min(cap_mps, v))
 
 
+# A critical link starts to pull when it is longer than this share of L.
+CONNECTIVITY_ONSET = 0.7
+
+
+def keep_critical_links(px: float, py: float, neighbours: Sequence[Sequence[float]],
+                        range_m: float, gain_mps: float) -> tuple[float, float]:
+    """Velocity (m/s) that resists opening the critical links of an AUV at
+    (px, py): those to a neighbour within ``range_m`` that no other believed
+    neighbour within ``range_m`` of both could relay for (the selective idea
+    of Sabattini, Gasparri, Secchi and Chopra, "Enhanced connectivity
+    maintenance for multi-robot systems", IFAC SYROCO 2012; the local test is
+    ours). Each pulls towards its neighbour with a speed rising from 0 at
+    CONNECTIVITY_ONSET x range to ``gain_mps`` at the range; the sum is
+    capped at ``gain_mps``."""
+    r2 = range_m * range_m
+    near = [(qx, qy) for qx, qy in neighbours
+            if (qx - px) ** 2 + (qy - py) ** 2 <= r2]
+    onset = CONNECTIVITY_ONSET * range_m
+    vx = vy = 0.0
+    for j, (qx, qy) in enumerate(near):
+        d = math.hypot(qx - px, qy - py)
+        if d <= onset:
+            continue
+        if any(k != j and (kx - qx) ** 2 + (ky - qy) ** 2 <= r2
+               for k, (kx, ky) in enumerate(near)):
+            continue  # a two-hop path through a common neighbour remains
+        w = gain_mps * (d - onset) / (range_m - onset) / d
+        vx, vy = vx + w * (qx - px), vy + w * (qy - py)
+    n = math.hypot(vx, vy)
+    if n > gain_mps:
+        vx, vy = vx * gain_mps / n, vy * gain_mps / n
+    return vx, vy
+
+
 class HapIapf:
     """Hybrid adaptive preference with improved potential fields."""
 
@@ -179,6 +213,10 @@ class HapIapf:
         ko = k_c * cfg.obstacle_gain
         fx = k_a * ftx + fnx + ko * fox
         fy = k_a * fty + fny + ko * foy
+        if cfg.connectivity_gain > 0 and b.neighbours_m:
+            # weighted like the target term: it fades where obstacles rule
+            kx, ky = keep_critical_links(px, py, b.neighbours_m, self.L, cfg.connectivity_gain)
+            fx, fy = fx + 0.5 * k_a * kx, fy + 0.5 * k_a * ky
         if cfg.target_feedforward:
             vx, vy = b.target_vel_mps.tolist()
             fx, fy = fx + 0.5 * k_a * vx, fy + 0.5 * k_a * vy

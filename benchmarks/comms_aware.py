@@ -1,15 +1,16 @@
 """Communication-aware HAP-IAPF against the paper's method, on paired seeds.
 
 Every case runs every variant on the same seeds: plain HAP-IAPF; each
-extension alone (ring margin, ring spacing, straggler rejoin); all of them
-(``controller.hap-iapf.comms_aware``); all of them but one (the ablation);
-plain and all without target-fix relay (``fleet.relay_target_fix``, the
-gossip ablation); APF and OAPF. Per variant: success with its Wilson 95 %
-interval, the paired difference to plain HAP-IAPF with its 95 % interval
-(Newcombe's method 10), time to capture (failures counted as the run
-length), mean age of the target fix, the share of connected ticks and the
-share of runs that end with a straggler. Prints markdown tables
-(docs/robustness.md).
+extension alone (ring margin, ring spacing, straggler rejoin, connectivity
+keeping); all of them (``controller.hap-iapf.comms_aware``); all of them
+but one (the ablation); all of them plus connectivity keeping, which
+``comms_aware`` leaves off; plain and all without target-fix relay
+(``fleet.relay_target_fix``, the gossip ablation); APF and OAPF. Per
+variant: success with its Wilson 95 % interval, the paired difference to
+plain HAP-IAPF with its 95 % interval (Newcombe's method 10), time to
+capture (failures counted as the run length), mean age of the target fix,
+the share of connected ticks and the share of runs that end with a
+straggler. Prints markdown tables (docs/robustness.md).
 
 Usage: python benchmarks/comms_aware.py [--seeds 0-99] [--sections loss,acoustic,sizes]
        [--variants plain,all,...] [--cases TEXT]
@@ -42,6 +43,8 @@ VARIANTS: dict[str, tuple[str, list[str]]] = {
     "all-ring": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}ring_margin=0"]),
     "all-spacing": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}ring_spacing_gain=0"]),
     "all-rejoin": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}rejoin_silence_s=0"]),
+    "conn": ("hap-iapf", [f"{HAP}connectivity_gain=0.5"]),
+    "all+conn": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}connectivity_gain=0.5"]),
     "plain-relay": ("hap-iapf", ["fleet.relay_target_fix=false"]),
     "all-relay": ("hap-iapf", [f"{HAP}comms_aware=true", "fleet.relay_target_fix=false"]),
     "apf": ("apf", []),

@@ -253,6 +253,12 @@ class HapIapfConfig:
                                     "the angular gaps to its ring neighbours even out; a "
                                     "bearing drifts less than a position between stale "
                                     "reports.", "1/s", lo=0.0)
+    connectivity_gain: float = spec(0.0, "Connectivity keeping (ours; 0: off): a link "
+                                    "to a believed neighbour that no other neighbour "
+                                    "could relay for pulls the two together, from 0 at "
+                                    "0.7 L to this speed at L, weighted by k_a / 2 so it "
+                                    "fades near obstacles (the braking governor still "
+                                    "has the last word).", "m/s", lo=0.0)
     rejoin_silence_s: float = spec(0.0, "Straggler rejoin (ours; 0: off): an AUV that "
                                    "has heard no neighbour for this long and holds no "
                                    "target fix steers for the predicted centre of the "

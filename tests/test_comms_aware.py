@@ -10,7 +10,7 @@ import pytest
 import auvhunt as ah
 from auvhunt.agents.brain import Brain
 from auvhunt.agents.comms_aware import Rejoin
-from auvhunt.agents.controllers import ring_spacing
+from auvhunt.agents.controllers import keep_critical_links, ring_spacing
 from auvhunt.messages import Observation, Packet, TargetFix, make_packet
 from auvhunt.scenarios.schema import Scenario, load
 from tests.conftest import STATIC
@@ -108,6 +108,19 @@ def test_ring_spacing_evens_the_gaps_by_hand() -> None:
     assert ring_spacing(10.0, 0.0, [(0.0, 30.0)], 10.0, 0.1, 1.0) == 0.0
     # a lone ring neighbour opposite: both gaps 180 deg, nothing to even
     assert ring_spacing(10.0, 0.0, [(-10.0, 0.0)], 10.0, 0.1, 1.0) == pytest.approx(0.0)
+
+
+def test_only_critical_links_are_kept_by_hand() -> None:
+    """L = 10 m, onset 7 m, gain 0.5 m/s. A lone neighbour 9 m east is a
+    critical link: pulled east at 0.5 x (9 - 7) / (10 - 7) = 0.333 m/s. A
+    second neighbour within L of both can relay: nothing. Within the onset,
+    or beyond L (not a link): nothing. The pull is capped at the gain."""
+    assert keep_critical_links(0, 0, [(9.0, 0.0)], 10.0, 0.5) == pytest.approx((1 / 3, 0.0))
+    assert keep_critical_links(0, 0, [(9.0, 0.0), (5.0, 3.0)], 10.0, 0.5) == (0.0, 0.0)
+    assert keep_critical_links(0, 0, [(6.0, 0.0), (10.5, 0.0)], 10.0, 0.5) == (0.0, 0.0)
+    two = keep_critical_links(0, 0, [(10.0, 0.0), (0.0, 10.0)], 10.0, 0.5)
+    assert math.hypot(*two) == pytest.approx(0.5)  # each asks 0.5: capped
+    assert two[0] == pytest.approx(two[1])
 
 
 def lossy(seed: int, **hap: object) -> Scenario:
