@@ -138,6 +138,9 @@ def main() -> None:
     ap.add_argument("--cases", default="", help="only the cases whose label contains this")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an override for every case (repeatable)")
+    ap.add_argument("--figure", default="", metavar="OUT.png",
+                    help="also draw every case's success (Wilson 95 %% bars) and time "
+                    "to capture per variant")
     args = ap.parse_args()
     seeds = parse_seeds(args.seeds)
     for text in args.set:
@@ -149,6 +152,7 @@ def main() -> None:
     for bad in [v for v in chosen if v not in VARIANTS]:
         ap.error(f"--variants: unknown {bad!r} (known: {', '.join(VARIANTS)})")
     print(f"seeds {args.seeds}\n")
+    drawn = []
     for section in names:
         for label, path, overrides in SECTIONS[section]:
             if args.cases not in label:
@@ -157,6 +161,50 @@ def main() -> None:
             res = measure(path, overrides + args.set, variants, seeds)
             steps = load(path, overrides).run.steps
             print(f"### {label}\n\n{table(res, steps)}\n", flush=True)
+            drawn.append((label, res, steps))
+    if args.figure:
+        figure(drawn, args.figure)
+        print(f"wrote {args.figure}")
+
+
+def figure(cases: list[tuple[str, dict[str, list[dict[str, Any]]], int]], out: str) -> None:
+    """Success with Wilson 95 % bars (top) and mean time to capture, failures
+    counted as the run length (bottom), per case and variant."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    variants = list(dict.fromkeys(v for _, res, _ in cases for v in res))
+    x = np.arange(len(cases))
+    width = 0.8 / len(variants)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(8, 1.1 * len(cases) + 3), 8),
+                                      sharex=True)
+    for k, name in enumerate(variants):
+        rate, lo, hi, ttc = [], [], [], []
+        for _, res, steps in cases:
+            ok = [bool(m["completed"]) for m in res[name]]
+            p = sum(ok) / len(ok)
+            w = wilson95(sum(ok), len(ok)) or [0.0, 1.0]
+            rate.append(p)
+            lo.append(p - w[0])
+            hi.append(w[1] - p)
+            ttc.append(stats(m["completion_step"] if m["completed"] else steps
+                             for m in res[name])["mean"])
+        pos = x - 0.4 + width * (k + 0.5)
+        top.bar(pos, rate, width, yerr=[lo, hi], capsize=2, label=name)
+        bottom.bar(pos, ttc, width, label=name)
+    top.set_ylabel("success (Wilson 95 %)")
+    top.set_ylim(0, 1.05)
+    top.legend(ncol=min(len(variants), 6), fontsize=8, loc="lower left")
+    bottom.set_ylabel("time to capture, steps\n(failures = run length)")
+    bottom.set_xticks(x, [label for label, _, _ in cases], rotation=30, ha="right",
+                      fontsize=8)
+    for ax in (top, bottom):
+        ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
