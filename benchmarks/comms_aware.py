@@ -187,8 +187,8 @@ def figure(cases: list[tuple[str, dict[str, list[dict[str, Any]]], int]], out: s
             p = sum(ok) / len(ok)
             w = wilson95(sum(ok), len(ok)) or [0.0, 1.0]
             rate.append(p)
-            lo.append(p - w[0])
-            hi.append(w[1] - p)
+            lo.append(max(p - w[0], 0.0))  # 0 - 0.0 can round below zero
+            hi.append(max(w[1] - p, 0.0))
             ttc.append(stats(m["completion_step"] if m["completed"] else steps
                              for m in res[name])["mean"])
         pos = x - 0.4 + width * (k + 0.5)
