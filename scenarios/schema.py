@@ -261,10 +261,11 @@ class HapIapfConfig:
                                     "has the last word).", "m/s", lo=0.0)
     rejoin_silence_s: float = spec(0.0, "Straggler rejoin (ours; 0: off): an AUV that "
                                    "has heard no neighbour for this long and holds no "
-                                   "target fix steers for the predicted centre of the "
-                                   "neighbours it heard last instead of the a-priori "
-                                   "target point, until it hears one again "
-                                   "(agents/comms_aware.py).", "s", lo=0.0)
+                                   "target fix younger than that steers for the "
+                                   "predicted centre of the neighbours it heard last "
+                                   "instead of the a-priori point or an old fix, until "
+                                   "it hears one again (agents/comms_aware.py).", "s",
+                                   lo=0.0)
     rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
                                    "neighbours' reports on at their reported "
                                    "velocities, at most.", "s", lo=0.0)
@@ -669,8 +670,9 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
 
 
 # The communication-aware extensions' settings (controller.hap-iapf.comms_aware),
-# chosen on seeds 0-99 of the paper's static world at 50 % loss with Kalman
-# tracks and checked on other seeds and worlds (docs/robustness.md).
+# chosen on seeds 0-99 (the rejoin on the paper's static world at 50 % loss with
+# Kalman tracks, the ring spacing on acoustic_static) and checked on other seeds
+# and on the dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
                                "rejoin_silence_s": 5.0}
 
