@@ -92,8 +92,8 @@ def ring_radius(sc: Scenario, margin: float) -> float:
     if margin <= 0:
         return r_t
     n = max(sc.fleet.count, 2)
-    fit = (1 - margin) * sc.fleet.sensing_range_m / (2 * math.sin(math.pi / n))
-    fit = min(fit, (1 - margin) * sc.fleet.sensing_range_m)
+    reach = (1 - margin) * sc.fleet.sensing_range_m
+    fit = min(reach / (2 * math.sin(math.pi / n)), reach)
     return min(r_t, max(fit, 1.1 * (1 - sc.task.ring_tolerance) * r_t))
 
 

@@ -167,6 +167,10 @@ def main() -> None:
         print(f"wrote {args.figure}")
 
 
+# How the figure names the variants that a reader meets first.
+NAMES = {"plain": "HAP-IAPF", "all": "comms-aware", "apf": "APF", "oapf": "OAPF"}
+
+
 def figure(cases: list[tuple[str, dict[str, list[dict[str, Any]]], int]], out: str) -> None:
     """Success with Wilson 95 % bars (top) and mean time to capture, failures
     counted as the run length (bottom), per case and variant."""
@@ -196,7 +200,8 @@ def figure(cases: list[tuple[str, dict[str, list[dict[str, Any]]], int]], out: s
         bottom.bar(pos, ttc, width, label=name)
     top.set_ylabel("success (Wilson 95 %)")
     top.set_ylim(0, 1.05)
-    top.legend(ncol=min(len(variants), 6), fontsize=8, loc="lower left")
+    top.legend([NAMES.get(v, v) for v in variants], ncol=min(len(variants), 6), fontsize=8,
+               loc="lower center", bbox_to_anchor=(0.5, 1.0))
     bottom.set_ylabel("time to capture, steps\n(failures = run length)")
     bottom.set_xticks(x, [label for label, _, _ in cases], rotation=30, ha="right",
                       fontsize=8)
