@@ -23,9 +23,9 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from auvhunt.scenarios.schema import load, parse_override
+from auvhunt.scenarios.schema import COMMS_AWARE, ScenarioError, load
 from auvhunt.studies.montecarlo import episodes, paired_difference95, stats, wilson95
-from auvhunt.studies.study import parse_seeds
+from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"
@@ -36,9 +36,10 @@ HAP = "controller.hap-iapf."
 # name -> (controller, overrides)
 VARIANTS: dict[str, tuple[str, list[str]]] = {
     "plain": ("hap-iapf", []),
-    "ring": ("hap-iapf", [f"{HAP}ring_margin=0.1"]),
-    "spacing": ("hap-iapf", [f"{HAP}ring_spacing_gain=0.1"]),
-    "rejoin": ("hap-iapf", [f"{HAP}rejoin_silence_s=5"]),
+    # each extension alone, at the value comms_aware gives it
+    "ring": ("hap-iapf", [f"{HAP}ring_margin={COMMS_AWARE['ring_margin']}"]),
+    "spacing": ("hap-iapf", [f"{HAP}ring_spacing_gain={COMMS_AWARE['ring_spacing_gain']}"]),
+    "rejoin": ("hap-iapf", [f"{HAP}rejoin_silence_s={COMMS_AWARE['rejoin_silence_s']}"]),
     "all": ("hap-iapf", [f"{HAP}comms_aware=true"]),
     "all-ring": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}ring_margin=0"]),
     "all-spacing": ("hap-iapf", [f"{HAP}comms_aware=true", f"{HAP}ring_spacing_gain=0"]),
@@ -142,9 +143,11 @@ def main() -> None:
                     help="also draw every case's success (Wilson 95 %% bars) and time "
                     "to capture per variant")
     args = ap.parse_args()
-    seeds = parse_seeds(args.seeds)
-    for text in args.set:
-        parse_override(text)
+    try:
+        seeds = parse_seeds(args.seeds)
+        load(STATIC, args.set)  # a misspelt or invalid --set fails here, in one line
+    except (ScenarioError, StudyError) as exc:
+        ap.error(str(exc))
     names = args.sections.split(",")
     for bad in [x for x in names if x not in SECTIONS]:
         ap.error(f"--sections: unknown {bad!r} (known: {', '.join(SECTIONS)})")
