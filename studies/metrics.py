@@ -210,12 +210,18 @@ def weak_comm_metrics(sc: Scenario, rec: Record) -> dict[str, Any]:
 
 def safety_metrics(rec: Record) -> dict[str, Any]:
     """How many contacts began (collisions, safety-distance breaches; see
-    ``world.SafetyWatch``) and the tick of the first of each kind."""
+    ``world.SafetyWatch``) and the tick of the first of each kind; of the
+    collisions, how many were between two hulls (``hull_contacts``) and how
+    many a hull on an obstacle (``obstacle_contacts``)."""
     out: dict[str, Any] = {}
     for kind, name in (("collision", "collisions"), ("safety_breach", "breaches")):
         ticks = [e["tick"] for t in rec.ticks for e in t["events"] if e["event"] == kind]
         out[name] = len(ticks)
         out[f"first_{kind}_tick"] = min(ticks) if ticks else None
+    hulls = sum(e["event"] == "collision" and "other_agent" in e
+                for t in rec.ticks for e in t["events"])
+    out["hull_contacts"] = hulls
+    out["obstacle_contacts"] = out["collisions"] - hulls
     return out
 
 
@@ -228,6 +234,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
     if sc.obstacles:
         min_obs = float(obstacle_distances(pos, rec.obstacles).min())
     form = formation(pos[-1][live], rec.targets[-1]) if live.any() else None
+    safety = safety_metrics(rec)
     return {
         "scenario": sc.run.name,
         "controller": sc.fleet.controller,
@@ -235,6 +242,10 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "seed": sc.run.seed,
         "steps": len(rec.ticks) - 1,
         "completed": completion_step is not None,
+        # the headline: captured with no collision of any kind and no
+        # safety-distance breach over the whole run
+        "completed_safely": (completion_step is not None and safety["collisions"] == 0
+                             and safety["breaches"] == 0),
         "completion_step": completion_step,
         "centroid_step": centroid_step(pos[:, live] if live.any() else pos, rec.targets,
                                        sc.task.centroid_tolerance_m),
@@ -248,7 +259,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),
         "live_auvs": int(live.sum()),
-        "safety": safety_metrics(rec),
+        "safety": safety,
         "channel": channel_metrics(rec),
         "estimation": estimation_metrics(rec, first_detection_tick(
             rec, sc.world.target_range_m or sc.fleet.sensing_range_m)),

@@ -235,6 +235,11 @@ def paired_difference95(x: Sequence[bool], y: Sequence[bool]) -> tuple[float, fl
 def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
     """Aggregate the metrics of one controller's runs."""
     done = [m for m in results if m["completed"]]
+    # a table written before completed_safely existed cannot say: None, not 0
+    known = all("completed_safely" in m for m in results)
+    safe = sum(bool(m.get("completed_safely")) for m in results)
+    hulls = [m.get("safety", {}).get("hull_contacts") for m in results]
+    hulls_known = bool(results) and all(h is not None for h in hulls)
     obs = [m["min_obstacle_distance_m"] for m in results
            if m["min_obstacle_distance_m"] is not None]
     ct = [m["compute_time_s"] for m in results]
@@ -243,6 +248,13 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
         "runs": len(results),
         "success_rate": len(done) / len(results) if results else 0.0,
         "success_ci95": wilson95(len(done), len(results)),
+        "safe_success_rate": (safe / len(results) if results else 0.0) if known else None,
+        "safe_success_ci95": wilson95(safe, len(results)) if known else None,
+        "hull_contacts": stats(hulls) if hulls_known else stats([]),
+        "hull_contact_free_rate": (sum(h == 0 for h in hulls) / len(hulls)
+                                   if hulls_known else None),
+        "hull_contact_free_ci95": (wilson95(sum(h == 0 for h in hulls), len(hulls))
+                                   if hulls_known else None),
         "completion_step": stats(m["completion_step"] for m in done),
         # Failed runs counted as run.steps: a fair time-to-capture across methods.
         "completion_step_censored": stats(
@@ -350,6 +362,15 @@ def _shown(path: str) -> str:
     return path
 
 
+def rate_text(s: dict[str, Any], name: str) -> str:
+    """'0.95 [0.91, 0.97]': a summary's rate ``name`` with its Wilson interval
+    ('-' when the table could not say)."""
+    rate, ci = s.get(f"{name}_rate"), s.get(f"{name}_ci95")
+    if rate is None or ci is None:
+        return "-"
+    return f"{rate:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
+
+
 def summary_markdown(summ: dict[str, Any]) -> str:
     """A table shaped like the paper's Table 4, the paper's values beside ours."""
     name = summ["scenario"]
@@ -363,12 +384,13 @@ def summary_markdown(summ: dict[str, Any]) -> str:
         "runs (completion: completed runs; path and deflections: all runs); "
         "paper = Table 4 (MATLAB, i7-8700, 100 runs).",
         "",
-        "| algorithm | runs | success [Wilson 95%] | completion step ours (median) [95% CI] "
+        "| algorithm | runs | success [Wilson 95%] | safe success [Wilson 95%] "
+        "| hull contacts per run | completion step ours (median) [95% CI] "
         "| paper | centroid-only step ours | path length m ours | paper "
         "| path to completion m ours | heading deflections ours "
         "| paper | min obstacle dist m ours | paper (one run) | compute s total ours "
         "| paper |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c, s in summ["controllers"].items():
         p = paper.get(c, {})
@@ -376,10 +398,9 @@ def summary_markdown(summ: dict[str, Any]) -> str:
         ci = cs["ci95"]
         cstr = (f"{fmt(cs['mean'])} ({fmt(cs['median'], 0)}) [{fmt(ci[0])}, {fmt(ci[1])}]"
                 if cs["mean"] is not None else "-")
-        sci = s["success_ci95"]
-        sstr = f"{s['success_rate']:.2f} [{sci[0]:.2f}, {sci[1]:.2f}]" if sci else "-"
         lines.append(
-            f"| {c} | {s['runs']} | {sstr} | {cstr} | {fmt(p.get('steps'))} "
+            f"| {c} | {s['runs']} | {rate_text(s, 'success')} | {rate_text(s, 'safe_success')} "
+            f"| {fmt(s['hull_contacts']['mean'], 2)} | {cstr} | {fmt(p.get('steps'))} "
             f"| {fmt(s['centroid_step']['mean'])} "
             f"| {fmt(s['path_length_m']['mean'], 2)} | {fmt(p.get('path_m'))} "
             f"| {fmt(s['path_to_completion_m']['mean'])} "
@@ -387,7 +408,9 @@ def summary_markdown(summ: dict[str, Any]) -> str:
             f"| {fmt(s['min_obstacle_distance_m']['min'], 2)} "
             f"| {fmt(p.get('min_obstacle_m'))} "
             f"| {fmt(s['compute_time_s']['total'], 3)} | {fmt(p.get('time_s'))} |")
-    lines += ["", "Completion (ours): formation centre within 1 m of the target, every AUV "
+    lines += ["", "Safe success: captured with no collision (hull on hull, hull on obstacle) "
+              "and no breach of the safety distance over the whole run. "
+              "Completion (ours): formation centre within 1 m of the target, every AUV "
               "within [0.5, 1.5] R_T of it, and the target inside the AUVs' convex hull. "
               "Centroid-only step: the paper's 1 m test alone. Path length: the paper's, "
               "over its fixed window of steps (20-40 static, 20-60 dynamic); path to "

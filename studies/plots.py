@@ -130,14 +130,17 @@ def _mean(s: dict, *path: str) -> float:
     return float("nan") if value is None else float(value)  # type: ignore[arg-type]
 
 
-# The panels of a sweep figure: (key, title, y label); the first two have
-# 95 % intervals.
-PANELS = (("success", "(a) success", "success rate (Wilson 95 %)"),
+# The panels of a sweep figure: (key, title, y label); those whose entries
+# have a ``<key>_ci95`` are drawn with their 95 % intervals. Panel (a) also
+# draws the safe success rate, dashed, in each line's colour.
+PANELS = (("success", "(a) success (solid) and safe success (dashed)",
+           "rate (Wilson 95 %)"),
           ("capture", "(b) time to capture", "steps, failures = run length (95 % CI)"),
-          ("delivered", "(c) packets delivered", "share of (packet, receiver) pairs"),
-          ("neighbour", "(d) neighbour error", "neighbour RMSE (m)"),
-          ("aoi", "(e) age of the target fix", "target AoI (s)"),
-          ("connected", "(f) communication graph", "share of ticks connected"))
+          ("hulls", "(c) hull contacts", "hull-on-hull contacts per run (95 % CI)"),
+          ("delivered", "(d) packets delivered", "share of (packet, receiver) pairs"),
+          ("neighbour", "(e) neighbour error", "neighbour RMSE (m)"),
+          ("aoi", "(f) age of the target fix", "target AoI (s)"),
+          ("connected", "(g) communication graph", "share of ticks connected"))
 
 
 def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str, list[dict]]]:
@@ -160,8 +163,14 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
             cap = s["completion_step_censored"]
             ci = cap["ci95"] if steps is None else [max(0.0, cap["ci95"][0]),
                                                      min(float(steps), cap["ci95"][1])]
+            hulls = s.get("hull_contacts") or {}
+            safe = s.get("safe_success_rate")
             lines.setdefault(label, []).append({
                 "x": x, "success": s["success_rate"], "success_ci95": s["success_ci95"],
+                "safe": float("nan") if safe is None else safe,
+                "safe_ci95": s.get("safe_success_ci95") or [float("nan")] * 2,
+                "hulls": _mean(s, "hull_contacts"),
+                "hulls_ci95": hulls.get("ci95") or [float("nan")] * 2,
                 "capture": cap["mean"], "capture_ci95": ci,
                 "delivered": _mean(s, "channel", "delivery_ratio"),
                 "neighbour": _mean(s, "estimation", "neighbour_rmse_m"),
@@ -183,16 +192,19 @@ def axis_label(key: str) -> str:
 
 
 def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str = "") -> None:
-    """Success (Wilson 95 %), time to capture (failures counted as the run
-    length, 95 % interval of the mean) and what explains them (delivered
-    share, neighbour error, age of the target fix, connectivity) over the
-    first axis, one line per value of the other axes (or per controller)."""
+    """Success and safe success (Wilson 95 %), time to capture (failures
+    counted as the run length, 95 % interval of the mean), hull contacts per
+    run and what explains them (delivered share, neighbour error, age of the
+    target fix, connectivity) over the first axis, one line per value of the
+    other axes (or per controller)."""
     xs, lines = sweep_series(rows, keys)
     nums = [_number(x) for x in xs]
     numeric = all(n is not None for n in nums)
     where = {x: (float(x) if numeric else i) for i, x in enumerate(xs)}
-    fig = Figure(figsize=(14, 8))
-    axes = fig.subplots(2, 3).ravel()
+    fig = Figure(figsize=(18, 8))
+    grid = fig.subplots(2, 4).ravel()
+    grid[-1].set_axis_off()
+    axes = grid[:len(PANELS)]
     # text axes: the lines side by side around each tick instead of on top
     shared = max(sum(any(p["x"] == x for p in pts) for pts in lines.values()) for x in xs)
     spread = 0.0 if numeric or shared < 2 else 0.5 / len(lines)
@@ -206,9 +218,16 @@ def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str
             if f"{key}_ci95" in pts[0]:
                 ci = np.array([p[f"{key}_ci95"] for p in pts], dtype=float)
                 err = np.clip([y - ci[:, 0], ci[:, 1] - y], 0.0, None)  # rounding: -1e-16
-                ax.errorbar(x, y, yerr=err, capsize=3, **style)
+                drawn = ax.errorbar(x, y, yerr=err, capsize=3, **style)
             else:
                 ax.plot(x, y, **style)
+            if key == "success":
+                ys = np.array([p["safe"] for p in pts], dtype=float)
+                ci = np.array([p["safe_ci95"] for p in pts], dtype=float)
+                err = np.clip([ys - ci[:, 0], ci[:, 1] - ys], 0.0, None)
+                ax.errorbar(x, ys, yerr=err, capsize=2, marker="s", ms=3, lw=1.0,
+                            ls="--" if numeric else "none", color=drawn[0].get_color(),
+                            alpha=0.8)
     for ax, (key, name, ylabel) in zip(axes, PANELS, strict=True):
         ax.set_xlabel(axis_label(keys[0]))
         ax.set_ylabel(ylabel)
@@ -218,6 +237,8 @@ def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str
         ax.grid(alpha=0.3)
         if key in ("success", "delivered", "connected"):
             ax.set_ylim(-0.03, 1.03)
+        if key == "hulls":
+            ax.set_ylim(bottom=0.0)
     if len(lines) > 1 or next(iter(lines), ""):
         axes[0].legend(fontsize=7)
     fig.suptitle(title)

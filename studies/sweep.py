@@ -14,7 +14,14 @@ import json
 from pathlib import Path
 from typing import Any
 
-from auvhunt.studies.montecarlo import fmt, seed_text, summary, summary_of, value_text
+from auvhunt.studies.montecarlo import (
+    fmt,
+    rate_text,
+    seed_text,
+    summary,
+    summary_of,
+    value_text,
+)
 from auvhunt.studies.study import (
     CONTROLLER,
     PROVENANCE,
@@ -68,23 +75,25 @@ def caption(out: Path) -> str:
 def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]],
                    made: str = "") -> str:
     lines = [f"# Sweep: {name}", "", *([f"Made from {made}.", ""] if made else []),
-             "Per point and controller: success rate (Wilson 95 % interval), completion "
+             "Per point and controller: success rate and safe success rate (captured "
+             "with no collision and no safety-distance breach; Wilson 95 % intervals), "
+             "hull-on-hull contacts per run (mean), completion "
              "step of completed runs (median), time to capture with failures counted as "
              "run.steps (mean and 95 % interval), estimation errors, share of (packet, "
              "receiver) pairs delivered, mean latency, smallest AUV-to-obstacle-centre "
              "distance.", "",
              "| " + " | ".join(keys) + " | controller | runs | success [Wilson 95%] "
-             "| median step | time to capture [95% CI] | neighbour RMSE m | target RMSE m "
+             "| safe success [Wilson 95%] | hull contacts per run | median step | time to capture [95% CI] | neighbour RMSE m | target RMSE m "
              "| delivered | latency s | min obstacle m |",
-             "|" + "---|" * (len(keys) + 10)]
+             "|" + "---|" * (len(keys) + 12)]
     for row in rows:
         for c, s in row["summary"]["controllers"].items():
             cc, ch = s["completion_step_censored"], s["channel"]
             med = s["completion_step"]["median"]
             lines.append(
                 "| " + " | ".join(value_text(row["values"][k]) for k in keys)
-                + f" | {c} | {s['runs']} | {s['success_rate']:.2f} "
-                f"[{s['success_ci95'][0]:.2f}, {s['success_ci95'][1]:.2f}] "
+                + f" | {c} | {s['runs']} | {rate_text(s, 'success')} "
+                f"| {rate_text(s, 'safe_success')} | {fmt(s['hull_contacts']['mean'], 2)} "
                 f"| {'-' if med is None else f'{med:.0f}'} "
                 f"| {cc['mean']:.1f} [{cc['ci95'][0]:.1f}, {cc['ci95'][1]:.1f}] "
                 f"| {fmt(s['estimation']['neighbour_rmse_m']['mean'], 2)} "

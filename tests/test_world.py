@@ -158,7 +158,8 @@ def test_safety_events_on_a_hand_made_crossing(static: Scenario) -> None:
     assert got == [(10, "safety_breach", 0, 0, 2.7), (11, "collision", 0, 0, 1.95),
                    (13, "collision", 1, 2, 0.9)]
     assert safety_metrics(rec) == {"collisions": 2, "first_collision_tick": 11,
-                                   "breaches": 1, "first_safety_breach_tick": 10}
+                                   "breaches": 1, "first_safety_breach_tick": 10,
+                                   "hull_contacts": 1, "obstacle_contacts": 1}
 
 
 def test_no_contact_on_the_paper_presets(static: Scenario, dynamic: Scenario) -> None:
@@ -167,4 +168,6 @@ def test_no_contact_on_the_paper_presets(static: Scenario, dynamic: Scenario) ->
     for sc in (static, dynamic):
         m = ah.run(sc).metrics
         assert m["safety"] == {"collisions": 0, "first_collision_tick": None,
-                               "breaches": 0, "first_safety_breach_tick": None}
+                               "breaches": 0, "first_safety_breach_tick": None,
+                               "hull_contacts": 0, "obstacle_contacts": 0}
+        assert m["completed_safely"]
