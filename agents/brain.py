@@ -9,16 +9,9 @@ import numpy as np
 from auvhunt.agents.comms_aware import Rejoin
 from auvhunt.agents.controllers import Belief, make_controller
 from auvhunt.agents.estimation import estimator_class
+from auvhunt.agents.safety import Barrier, safe_closing_speed
 from auvhunt.messages import Command, Observation, Packet, TargetFix, make_packet
 from auvhunt.scenarios.schema import Scenario
-
-
-def safe_closing_speed(gap_m: float, a_max: float, dt_s: float) -> float:
-    """Largest closing speed v with v dt + v^2 / (2 a_max) <= gap: one step at v,
-    then braking at a_max, ends short of the gap."""
-    if gap_m <= 0:
-        return 0.0
-    return a_max * (-dt_s + math.sqrt(dt_s * dt_s + 2 * gap_m / a_max))
 
 
 def govern(vx: float, vy: float, px: float, py: float, obstacles_m: np.ndarray,
@@ -116,9 +109,14 @@ class Brain:
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
         w = sc.world
-        self.keep_m = (w.safety_distance_m + sc.fleet.safety_margin_m
-                       + sc.fleet.safety_noise_sigmas
+        f = sc.fleet
+        self.keep_m = (w.safety_distance_m + f.safety_margin_m + f.safety_noise_sigmas
                        * math.hypot(w.nav_position_std_m, w.obstacle_position_std_m))
+        # The sonar measures offsets: only its own noise enters the gap.
+        self.barrier = Barrier(f.body_radius_m, f.safety_margin_m, w.safety_distance_m,
+                               f.safety_noise_sigmas * w.obstacle_position_std_m,
+                               f.max_accel_mps2, sc.run.dt_s,
+                               f.max_speed_mps) if f.safety_barrier else None
 
     def step(self, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
         est = self.estimator
@@ -143,7 +141,11 @@ class Brain:
             vx, vy = vx * f.max_speed_mps / n, vy * f.max_speed_mps / n
         px, py = obs.pos_m.tolist()
         brake = None
-        if f.safety_governor and len(obs.obstacles_m):
+        if self.barrier is not None:  # it takes over the governor's job
+            if obs.contacts is not None and len(obs.contacts):
+                wx, wy = obs.vel_mps.tolist()
+                vx, vy, brake = self.barrier.filter(vx, vy, px, py, wx, wy, obs.contacts)
+        elif f.safety_governor and len(obs.obstacles_m):
             vx, vy, brake = govern(vx, vy, px, py, obs.obstacles_m, obs.obstacle_vel_mps,
                                    self.keep_m, f.max_accel_mps2, dt)
         wx, wy = obs.vel_mps.tolist()

@@ -69,7 +69,7 @@ class Episode:
     def save(self, out: str | Path) -> list[Path]:
         """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
         into ``out``; return their paths."""
-        from auvhunt.studies.plots import trajectory_figure
+        from auvhunt.studies.plots import outcome_text, trajectory_figure
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -78,7 +78,8 @@ class Episode:
         self.record.write(paths[1])
         _write_json(paths[0], self.metrics)
         trajectory_figure(self.record, paths[2],
-                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}")
+                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}\n"
+                          f"{outcome_text(self.metrics)}")
         return paths
 
 
@@ -379,13 +380,14 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                          f"{folder}/logs")
     if "recorder" not in res["nodes"]:  # the metrics are made where the record is
         return Fleet(sc, folder, res["run_id"], res["nodes"], None, None)
-    from auvhunt.studies.plots import trajectory_figure
+    from auvhunt.studies.plots import outcome_text, trajectory_figure
 
     rec = Record.read(res["record"])
     m = fleet_metrics(sc, rec, res["nodes"], res["faults"])
     _write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
-                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)")
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)\n"
+                      f"{outcome_text(m)}")
     if res["fault_errors"]:
         raise FleetError(f"a scripted fault could not be carried out: "
                          f"{'; '.join(res['fault_errors'])}; metrics in {folder}/metrics.json")

@@ -395,7 +395,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     sc = _load(args)
-    print(f"{sc.source}: ok ({sc.fleet.count} AUVs, {len(sc.obstacles)} obstacles, "
+    g = sc.world.generate
+    drawn = (f" + {g.obstacles + g.moving_obstacles} drawn per seed"
+             if g.obstacles + g.moving_obstacles else "")
+    print(f"{sc.source}: ok ({sc.fleet.count} AUVs, {len(sc.obstacles)} obstacles{drawn}, "
           f"controller {sc.fleet.controller}, channel {sc.channel.model})")
     return EXIT_OK
 

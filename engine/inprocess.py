@@ -19,6 +19,7 @@ from auvhunt.channel import make_channel
 from auvhunt.engine.record import Record, record_header
 from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
 from auvhunt.messages import Observation, Packet
+from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, ROLE_CHANNEL, ROLE_WORLD, stream
 from auvhunt.world.world import World, WorldState
@@ -69,6 +70,7 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
     ``shadows`` names estimators to score beside the live one
     (``EngineRun.shadow``); they do not steer anything.
     """
+    sc = realise(sc)  # the world of this seed, when the scenario draws one
     seed = sc.run.seed
     world = World(sc, stream(seed, ROLE_WORLD))
     channel = make_channel(sc, stream(seed, ROLE_CHANNEL))

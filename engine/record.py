@@ -27,10 +27,15 @@ TICK_KEYS = ("tick", "t", "pos", "vel", "target", "target_vel", "obstacles", "ac
 
 def record_header(sc: Scenario) -> dict[str, Any]:
     """The record's first object (with ``format``): the whole scenario and
-    what identifies the run."""
-    return {"scenario": to_dict(sc), "name": sc.run.name, "seed": sc.run.seed,
+    what identifies the run; for a drawn world (scenarios/generate.py), the
+    concrete world is the scenario's, and ``world_drawn`` says how it was
+    drawn (the generator's table, how many obstacles it drew)."""
+    head = {"scenario": to_dict(sc), "name": sc.run.name, "seed": sc.run.seed,
             "controller": sc.fleet.controller, "count": sc.fleet.count,
             "dt_s": sc.run.dt_s}
+    if sc.drawn:
+        head["world_drawn"] = sc.drawn
+    return head
 
 
 def _flat(a: np.ndarray) -> list[float]:

@@ -6,7 +6,8 @@ import dataclasses
 from pathlib import Path
 
 from auvhunt.fleet.bus import NodeError, NodeOptions, say
-from auvhunt.scenarios.schema import Scenario
+from auvhunt.scenarios.generate import realise
+from auvhunt.scenarios.schema import Scenario, ScenarioError
 
 
 def node_options(sc: Scenario, opts: NodeOptions) -> NodeOptions:
@@ -25,6 +26,7 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
     stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on."""
     opts = node_options(sc, opts)
     try:
+        sc = realise(sc)  # every node draws the seed's world alike
         if role == "world":
             from auvhunt.fleet import world_node
             return world_node.main(sc, opts)
@@ -40,6 +42,6 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
             return viewer_node.main(sc, opts, *viewer_at)
         from auvhunt.fleet import agent_node
         return agent_node.main(sc, opts, index)
-    except NodeError as exc:
+    except (NodeError, ScenarioError) as exc:
         say(role, index, "error", str(exc))
         return 1

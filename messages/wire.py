@@ -128,11 +128,27 @@ class TargetFix:
 
 
 @dataclass(slots=True)
+class Contacts:
+    """Bodies one AUV's sonar senses this tick, nearest first and with no
+    identity: (k, 2) positions and velocities in the AUV's own navigation
+    frame (its believed position plus the sensed offset) and (k,) radii."""
+
+    pos_m: np.ndarray
+    vel_mps: np.ndarray
+    radius_m: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.radius_m)
+
+
+@dataclass(slots=True)
 class Observation:
     """What the world tells AUV ``agent`` at tick ``tick`` (its own sensors).
 
     ``obstacles_m`` and ``obstacle_vel_mps`` are (m, 2) arrays of the obstacles
     within sensing range; ``target`` is a detection if the target is in range.
+    ``contacts`` are the bodies the AUV's own sonar senses (other hulls and
+    obstacles, with no identity; empty unless ``fleet.safety_barrier``).
     """
 
     agent: int
@@ -143,21 +159,25 @@ class Observation:
     obstacles_m: np.ndarray
     obstacle_vel_mps: np.ndarray
     target: TargetFix | None
+    contacts: Contacts | None = None
 
     def to_wire(self) -> bytes:
         tgt = None if self.target is None else [
             *map(float, self.target.pos_m), *map(float, self.target.vel_mps),
             float(self.target.t_s), float(self.target.sigma_m)]
+        c = self.contacts
+        con = None if c is None else [c.pos_m.ravel().tolist(), c.vel_mps.ravel().tolist(),
+                                      c.radius_m.tolist()]
         return msgpack.packb([self.agent, self.tick, float(self.t_s),
                               [float(v) for v in self.pos_m], [float(v) for v in self.vel_mps],
                               self.obstacles_m.ravel().tolist(),
-                              self.obstacle_vel_mps.ravel().tolist(), tgt])
+                              self.obstacle_vel_mps.ravel().tolist(), tgt, con])
 
     @classmethod
     def from_wire(cls, data: bytes) -> Observation:
         try:
             raw = msgpack.unpackb(data)
-            agent, tick, t_s, pos, vel, obs, obv, tgt = raw
+            agent, tick, t_s, pos, vel, obs, obv, tgt, con = raw
             pos_a = _finite(pos, 2, "observation.pos")
             vel_a = _finite(vel, 2, "observation.vel")
             obs_a = _finite(obs, len(obs), "observation.obstacles").reshape(-1, 2)
@@ -168,10 +188,19 @@ class Observation:
             if tgt is not None:
                 ta = _finite(tgt, 6, "observation.target")
                 fix = TargetFix(ta[:2], ta[2:4], float(ta[4]), float(ta[5]))
+            contacts = None
+            if con is not None:
+                cp, cv, cr = con
+                k = len(cr)
+                contacts = Contacts(_finite(cp, 2 * k, "observation.contacts").reshape(-1, 2),
+                                    _finite(cv, 2 * k, "observation.contact_vel").reshape(-1, 2),
+                                    _finite(cr, k, "observation.contact_radius"))
+                if np.any(contacts.radius_m < 0):
+                    raise MessageError("observation: a negative contact radius")
             if isinstance(agent, bool) or not isinstance(agent, int) or not isinstance(
                     tick, int):
                 raise MessageError("observation: agent and tick must be integers")
-            return cls(agent, tick, float(t_s), pos_a, vel_a, obs_a, obv_a, fix)
+            return cls(agent, tick, float(t_s), pos_a, vel_a, obs_a, obv_a, fix, contacts)
         except MessageError:
             raise
         except Exception as exc:

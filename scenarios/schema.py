@@ -95,8 +95,18 @@ class FleetConfig:
     safety_governor: bool = spec(True, "Cap the closing speed towards each sensed "
                                  "obstacle so the AUV can always brake before the "
                                  "safety distance (open point 5; ours).")
+    safety_barrier: bool = spec(False, "A safety layer that needs no communication "
+                                "(agents/safety.py; ours): a control-barrier-function "
+                                "filter between the controller and the command over the "
+                                "bodies the AUV's own sonar senses (world.contact_range_m), "
+                                "other hulls and obstacles alike; it keeps hulls "
+                                "safety_margin_m apart and obstacle centres "
+                                "world.safety_distance_m + safety_margin_m away, and "
+                                "takes over the governor's job. On by default under "
+                                "controller.hap-iapf.comms_aware.")
     safety_margin_m: float = spec(0.5, "Margin the governor keeps beyond "
-                                  "world.safety_distance_m.", "m", lo=0.0)
+                                  "world.safety_distance_m, and the barrier beyond that and "
+                                  "beyond two touching hulls.", "m", lo=0.0)
     safety_noise_sigmas: float = spec(3.0, "The governor also keeps this many standard "
                                       "deviations of the sensed gap's error: "
                                       "hypot(world.nav_position_std_m, "
@@ -154,6 +164,49 @@ class ObstacleConfig:
 
 
 @dataclass(frozen=True)
+class GenerateConfig:
+    """A family of worlds: each seed draws its own (scenarios/generate.py)."""
+
+    obstacles: int = spec(0, "Static obstacles drawn per seed, besides the scenario's "
+                          "[[obstacles]] (0 with no moving ones: no generator).", lo=0, hi=200)
+    moving_obstacles: int = spec(0, "Obstacles drawn per seed that move at a constant "
+                                 "velocity, heading drawn uniformly.", lo=0, hi=200)
+    radius_m: list[float] = spec([1.0, 3.0], "Range [min, max] of the drawn radii "
+                                 "(uniform).", "m")
+    speed_mps: list[float] = spec([0.2, 0.8], "Range [min, max] of the moving obstacles' "
+                                  "speeds (uniform).", "m/s")
+    approach_share: float = spec(0.5, "Share of the drawn obstacles placed in the approach "
+                                 "corridor, the band of approach_width_m from the start "
+                                 "grid's centre to the target's start; the rest anywhere "
+                                 "in the area.", lo=0.0, hi=1.0)
+    approach_width_m: float = spec(30.0, "Width of the approach corridor.", "m", lo=0.0,
+                                   strict_lo=True)
+    area_margin_m: float = spec(30.0, "The area: the box round the start grid and the "
+                                "target's start, this much larger on every side.", "m",
+                                lo=0.0)
+    min_gap_m: float = spec(4.0, "Free water between the edges of any two obstacles (at "
+                            "t = 0).", "m", lo=0.0)
+    clearance_m: float = spec(10.0, "Free water between an obstacle's edge and every start "
+                              "position and the target's start; at least "
+                              "world.safety_distance_m plus the start jitter.", "m", lo=0.0)
+    target_distance_spread_m: float = spec(0.0, "The target's start is drawn in a disc of "
+                                           "this radius round target.start_m.", "m", lo=0.0)
+    target_bearing_spread_deg: float = spec(0.0, "Before that, target.start_m is turned "
+                                            "round the start grid's centre by an angle "
+                                            "drawn uniformly from [-spread, spread], and "
+                                            "target.cruise_velocity_mps with it (the "
+                                            "cruise heading has its own spread on top, "
+                                            "target.cruise_heading_spread_deg).", "deg",
+                                            lo=0.0, hi=180.0)
+
+    @property
+    def active(self) -> bool:
+        """Whether this table draws anything."""
+        return bool(self.obstacles or self.moving_obstacles or self.target_distance_spread_m
+                    or self.target_bearing_spread_deg)
+
+
+@dataclass(frozen=True)
 class WorldConfig:
     disturbance_mps2: float = spec(0.0, "Bound of the random disturbance f_i(t) of "
                                    "eq. (1), uniform in a disc.", "m/s^2", lo=0.0)
@@ -172,6 +225,12 @@ class WorldConfig:
     target_range_m: float = spec(0.0, "Target detection range; 0 means L.", "m", lo=0.0)
     obstacle_range_m: float = spec(0.0, "Obstacle detection range; 0 means L.", "m",
                                    lo=0.0)
+    contact_range_m: float = spec(0.0, "Range of each AUV's own sonar for nearby bodies "
+                                  "(other hulls and obstacles, with no identity; their "
+                                  "relative positions get world.obstacle_position_std_m "
+                                  "of noise); 0 means L. Sensed only when "
+                                  "fleet.safety_barrier is on, its one reader.", "m", lo=0.0)
+    generate: GenerateConfig = field(default_factory=GenerateConfig)
 
 
 @dataclass(frozen=True)
@@ -426,6 +485,9 @@ class Scenario:
     # The TOML-shaped values it was built from (file and overrides, before
     # presets and derived values): ``replace`` starts again from them.
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    # A realised world (scenarios/generate.py): the [world.generate] table it
+    # was drawn by, and how many of ``obstacles`` were drawn; empty otherwise.
+    drawn: dict = field(default_factory=dict, compare=False, repr=False)
 
     def replace(self, changes: Mapping[str, Any] | Sequence[str]) -> Scenario:
         """A new, validated scenario with these values changed: dotted keys and
@@ -443,7 +505,7 @@ class Scenario:
 
 
 # Fields of Scenario that are not scenario keys.
-_META = ("source", "raw")
+_META = ("source", "raw", "drawn")
 # TOML spelling of sections whose Python name differs.
 _TOML_NAMES = {"hap_iapf": "hap-iapf"}
 _PY_NAMES = {v: k for k, v in _TOML_NAMES.items()}
@@ -575,6 +637,7 @@ def _validate(sc: Scenario) -> None:
         raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard")
     for i, fault in enumerate(sc.faults):
         _check_fault(src, f"faults[{i}]", fault, f.count)
+    _check_generate(sc)
     # A start inside an obstacle is a scenario error, not a collision to record.
     starts = start_positions(f, rng=None)
     for i, ob in enumerate(sc.obstacles):
@@ -584,6 +647,34 @@ def _validate(sc: Scenario) -> None:
                 raise _fail(src, f"obstacles[{i}].center_m",
                             f"{ob.center_m!r} (radius {ob.radius_m:g} m) covers the start "
                             f"of AUV {j} at [{p[0]:g}, {p[1]:g}]")
+
+
+def _check_generate(sc: Scenario) -> None:
+    """A generator that can draw what it is asked to, and never on a start."""
+    from auvhunt.scenarios.generate import capacity
+
+    src, g = sc.source, sc.world.generate
+    key = "world.generate"
+    for name, lo in (("radius_m", 0.0), ("speed_mps", 0.0)):
+        v = getattr(g, name)
+        if len(v) != 2 or not lo <= v[0] <= v[1] or (name == "radius_m" and v[0] <= 0):
+            raise _fail(src, f"{key}.{name}", f"expected [min, max] with "
+                        f"{'0 < min' if name == 'radius_m' else '0 <= min'} <= max, got {v!r}")
+    if not g.active:
+        return
+    need = sc.world.safety_distance_m + sc.fleet.start_jitter_m * math.sqrt(2)
+    if g.clearance_m < need:
+        raise _fail(src, f"{key}.clearance_m",
+                    f"{g.clearance_m:g} m lets an obstacle be drawn on the start grid: it "
+                    f"must be at least world.safety_distance_m plus the start jitter "
+                    f"({need:.2f} m)")
+    for where, count, most in capacity(sc):
+        if count > most:
+            raise _fail(src, f"{key}.obstacles",
+                        f"{count} obstacles of radius up to {g.radius_m[1]:g} m "
+                        f"{g.min_gap_m:g} m apart cannot fit in the {where}: at most "
+                        f"{most} (fewer obstacles, smaller radii, a smaller min_gap_m, or a "
+                        "wider approach_width_m / area_margin_m)")
 
 
 def _check_fault(src: str, key: str, fault: FaultConfig, count: int) -> None:
@@ -677,6 +768,11 @@ COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
                                "rejoin_silence_s": 5.0}
 
 
+# ... and the fleet keys it sets when left out, for a HAP-IAPF fleet only (the
+# baselines keep their own method under a comms_aware axis).
+COMMS_AWARE_FLEET: dict[str, Any] = {"safety_barrier": True}
+
+
 def _apply_comms_aware(data: dict) -> None:
     """Put COMMS_AWARE under the extension keys left out, when asked for."""
     hap = data.get("controller", {})
@@ -684,6 +780,10 @@ def _apply_comms_aware(data: dict) -> None:
     if isinstance(hap, dict) and hap.get("comms_aware") is True:
         for k, v in COMMS_AWARE.items():
             hap.setdefault(k, v)
+        fleet = data.setdefault("fleet", {})
+        if isinstance(fleet, dict) and fleet.get("controller", "hap-iapf") == "hap-iapf":
+            for k, v in COMMS_AWARE_FLEET.items():
+                fleet.setdefault(k, v)
 
 
 def _apply_preset(data: dict, source: str) -> None:

@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 ROLE_WORLD, ROLE_CHANNEL, ROLE_AGENT = 0, 1, 2
+# The world generator's draws (scenarios/generate.py), apart from the world's
+# own stream so a scenario without a generator draws what it always did.
+ROLE_GENERATE = 3
 
 
 def stream(seed: int, role: int, index: int = 0) -> np.random.Generator:

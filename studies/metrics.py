@@ -231,7 +231,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
     active = np.array([t["active"] for t in rec.ticks], dtype=bool)
     live = active[-1]
     min_obs = None
-    if sc.obstacles:
+    if rec.obstacles.shape[1]:  # the record's: a generated world has its own
         min_obs = float(obstacle_distances(pos, rec.obstacles).min())
     form = formation(pos[-1][live], rec.targets[-1]) if live.any() else None
     safety = safety_metrics(rec)

@@ -52,11 +52,40 @@ def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     ax.grid(alpha=0.3)
 
 
+def outcome_text(m: dict) -> str:
+    """How an episode ended, in a few words, from its metrics: a capture with
+    a collision or a safety breach is not called a success."""
+    s = m.get("safety", {})
+    if not m.get("completed"):
+        verdict = "not captured"
+    elif m.get("completed_safely"):
+        verdict = f"captured safely at step {m['completion_step']}"
+    else:
+        verdict = f"captured at step {m['completion_step']}, not safely"
+    harm = [f"{s[k]} {name}" for k, name in (("hull_contacts", "hull contacts"),
+                                             ("obstacle_contacts", "obstacle contacts"),
+                                             ("breaches", "safety breaches")) if s.get(k)]
+    return verdict + (f" ({', '.join(harm)})" if harm else "")
+
+
+def world_text(rec: Record) -> str:
+    """'world drawn for seed 3: 14 obstacles, 6 of them moving' for a
+    generated world; '' for the scenario's own."""
+    drawn = rec.header.get("world_drawn")
+    if not drawn:
+        return ""
+    moving = drawn["generate"].get("moving_obstacles", 0)
+    return (f"world drawn for seed {rec.header['seed']}: {drawn['obstacles_drawn']} obstacles"
+            + (f", {moving} of them moving" if moving else ""))
+
+
 def trajectory_figure(rec: Record, path: str | Path, title: str = "") -> None:
-    """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10)."""
+    """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10);
+    a drawn world says so under the title."""
     fig = Figure(figsize=(6.5, 6.5))
     ax = fig.subplots()
-    draw_trajectories(ax, rec, title)
+    world = world_text(rec)
+    draw_trajectories(ax, rec, title + (f"\n{world}" if world else ""))
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

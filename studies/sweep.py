@@ -83,7 +83,8 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]],
              "receiver) pairs delivered, mean latency, smallest AUV-to-obstacle-centre "
              "distance.", "",
              "| " + " | ".join(keys) + " | controller | runs | success [Wilson 95%] "
-             "| safe success [Wilson 95%] | hull contacts per run | median step | time to capture [95% CI] | neighbour RMSE m | target RMSE m "
+             "| safe success [Wilson 95%] | hull contacts per run | median step "
+             "| time to capture [95% CI] | neighbour RMSE m | target RMSE m "
              "| delivered | latency s | min obstacle m |",
              "|" + "---|" * (len(keys) + 12)]
     for row in rows:

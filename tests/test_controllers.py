@@ -11,8 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import auvhunt as ah
-from auvhunt.agents.brain import govern, safe_closing_speed
+from auvhunt.agents.brain import govern
 from auvhunt.agents.controllers import Apf, Belief, HapIapf, Oapf, mu
+from auvhunt.agents.safety import safe_closing_speed
 from auvhunt.scenarios.schema import Scenario, load
 from tests.conftest import STATIC
 

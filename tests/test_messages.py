@@ -53,7 +53,28 @@ def test_observation_and_command_round_trip() -> None:
     with pytest.raises(MessageError):
         Command.from_wire(msgpack.packb([3, 12, float("nan"), 0.0]))
     with pytest.raises(MessageError):
-        Observation.from_wire(msgpack.packb([3, 12, 1.0, [1.0], [0.0, 0.0], [], [], None]))
+        Observation.from_wire(msgpack.packb([3, 12, 1.0, [1.0], [0.0, 0.0], [], [], None,
+                                             None]))
+
+
+def test_observation_with_contacts_round_trips_and_rejects_bad_ones() -> None:
+    from auvhunt.messages import Contacts
+
+    con = Contacts(np.array([[3.0, 4.0], [80.0, 70.0]]), np.array([[1.0, 0.0], [0.0, 0.0]]),
+                   np.array([0.5, 2.0]))
+    obs = Observation(1, 5, 5.0, np.zeros(2), np.zeros(2), np.zeros((0, 2)), np.zeros((0, 2)),
+                      None, con)
+    back = Observation.from_wire(obs.to_wire())
+    assert back.contacts is not None and len(back.contacts) == 2
+    for a, b in ((back.contacts.pos_m, con.pos_m), (back.contacts.vel_mps, con.vel_mps),
+                 (back.contacts.radius_m, con.radius_m)):
+        assert np.array_equal(a, b)
+    good = msgpack.unpackb(obs.to_wire())
+    for bad in ([[3.0, 4.0], [1.0, 0.0], [0.5, 2.0]],          # two radii, one position
+                [[3.0, 4.0], [1.0, 0.0], [-0.5]],              # a negative radius
+                [[3.0, float("nan")], [1.0, 0.0], [0.5]]):     # not finite
+        with pytest.raises(MessageError):
+            Observation.from_wire(msgpack.packb([*good[:8], bad]))
 
 
 def test_inbox_outbox_and_command_with_belief_round_trip() -> None:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvhunt.messages import Observation, TargetFix
+from auvhunt.messages import Contacts, Observation, TargetFix
 from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.schema import FleetConfig, Scenario, TargetConfig
 
@@ -174,6 +174,7 @@ class World:
               if w.obstacle_position_std_m and m else None)
         own_p = pos + nav_p if nav_p is not None else pos
         own_v = vel + nav_v if nav_v is not None else vel
+        contacts = self._contacts(own_p, own_v) if self.sc.fleet.safety_barrier else None
         exact = TargetFix(s.target_m.copy(), s.target_vel_mps.copy(), s.t_s,
                           w.target_position_std_m)
         out = []
@@ -193,7 +194,36 @@ class World:
                     s.target_m + (tp[i] if tp is not None else 0.0),
                     s.target_vel_mps + (tv[i] if tv is not None else 0.0), s.t_s,
                     w.target_position_std_m)
-            out.append(Observation(i, s.tick, s.t_s, own_p[i], own_v[i], om, ov, fix))
+            out.append(Observation(i, s.tick, s.t_s, own_p[i], own_v[i], om, ov, fix,
+                                   None if contacts is None else contacts[i]))
+        return out
+
+    def _contacts(self, own_p: np.ndarray, own_v: np.ndarray) -> list[Contacts]:
+        """What each AUV's own sonar senses: every other hull and every
+        obstacle whose centre is within ``world.contact_range_m``, nearest
+        first, with no identity. The sonar measures offsets, so a contact is
+        the AUV's believed position and velocity plus the true offset (and
+        ``world.obstacle_position_std_m`` of noise on the position offset,
+        drawn for every pair every tick, so the stream does not depend on who
+        senses whom)."""
+        s, sc, n = self.state, self.sc, self.n
+        reach = sc.world.contact_range_m or sc.fleet.sensing_range_m
+        bodies_p = np.concatenate([s.pos_m, s.obstacles_m])
+        bodies_v = np.concatenate([s.vel_mps, self.obstacle_vel_mps])
+        radii = np.concatenate([np.full(n, sc.fleet.body_radius_m), self.obstacle_radius_m])
+        off = bodies_p[None, :, :] - s.pos_m[:, None, :]          # (n, n + m, 2)
+        d2 = (off * off).sum(axis=2)
+        d2[np.arange(n), np.arange(n)] = np.inf                   # not itself
+        std = sc.world.obstacle_position_std_m
+        if std:
+            off = off + self.rng.normal(0, std, off.shape)
+        rel_v = bodies_v[None, :, :] - s.vel_mps[:, None, :]
+        out = []
+        for i in range(n):
+            near = np.flatnonzero(d2[i] <= reach * reach)
+            near = near[np.argsort(d2[i][near], kind="stable")]
+            out.append(Contacts(own_p[i] + off[i, near], own_v[i] + rel_v[i, near],
+                                radii[near]))
         return out
 
     def step(self, accel_mps2: np.ndarray) -> None:
