@@ -103,7 +103,8 @@ class Brain:
         self.seq = 0
         self.own_fix: TargetFix | None = None  # the latest own sighting
         hap = sc.controller.hap_iapf
-        self.rejoin = (Rejoin(agent_id, hap.rejoin_silence_s, hap.rejoin_horizon_s)
+        self.rejoin = (Rejoin(agent_id, hap.rejoin_silence_s, hap.rejoin_horizon_s,
+                              0.5 * sc.fleet.sensing_range_m)
                        if hap.rejoin_silence_s > 0 and sc.fleet.controller == "hap-iapf"
                        else None)
         # The gap to an obstacle is sensed from two noisy positions (own and
@@ -128,7 +129,8 @@ class Brain:
         if self.rejoin is not None:
             self.rejoin.update(obs.t_s, inbox)
             fix = est.target_fix
-            rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s)
+            rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s,
+                                         (float(obs.pos_m[0]), float(obs.pos_m[1])))
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         neighbours, obs.obstacles_m, rejoin_m)
         # What the controller used, for the record: [[neighbour id, x, y], ...]

@@ -10,6 +10,8 @@ runtime computes the same thing.
 
 from __future__ import annotations
 
+import math
+
 from auvhunt.messages import Packet
 
 
@@ -24,14 +26,20 @@ class Rejoin:
     on for ever; it slows on its ring). A fresh fix needs no rejoin point:
     the controller steers for the predicted target. An old one is not
     trusted: its prediction runs on along the target's last velocity, and a
-    target that turned or stopped is no longer there.
+    target that turned or stopped is no longer there. Reaching the point
+    and still hearing nobody (within ``reached_m`` of it), the AUV gives the
+    rejoin up until it hears someone again: the prediction has run out, and
+    the believed target is the better guess than a standstill there.
     """
 
-    def __init__(self, agent_id: int, silence_s: float, horizon_s: float) -> None:
+    def __init__(self, agent_id: int, silence_s: float, horizon_s: float,
+                 reached_m: float) -> None:
         self.agent_id = agent_id
         self.silence_s = silence_s
         self.horizon_s = horizon_s
+        self.reached_m = reached_m
         self.last_heard_s = 0.0  # the fleet starts together, within range
+        self.spent = False  # reached the point and still heard nobody
         # per neighbour: x, y (m), vx, vy (m/s), sent (s)
         self._last: dict[int, tuple[float, float, float, float, float]] = {}
 
@@ -40,6 +48,7 @@ class Rejoin:
             if p.sender == self.agent_id:
                 continue
             self.last_heard_s = t_s
+            self.spent = False
             old = self._last.get(p.sender)
             sent_s = p.sent_ms / 1000.0
             if old is None or sent_s > old[4]:
@@ -50,10 +59,12 @@ class Rejoin:
         """Whether the AUV has heard nobody for ``silence_s`` or longer."""
         return t_s - self.last_heard_s >= self.silence_s - 1e-9
 
-    def point(self, t_s: float, fix_s: float | None) -> tuple[float, float] | None:
-        """Where a silent AUV should steer (None: carry on); ``fix_s`` is when
-        its freshest target fix was taken (None: it holds none)."""
-        if not self._last or not self.silent(t_s):
+    def point(self, t_s: float, fix_s: float | None,
+              pos_m: tuple[float, float]) -> tuple[float, float] | None:
+        """Where a silent AUV at ``pos_m`` should steer (None: carry on);
+        ``fix_s`` is when its freshest target fix was taken (None: it holds
+        none)."""
+        if not self._last or not self.silent(t_s) or self.spent:
             return None
         if fix_s is not None and t_s - fix_s < self.silence_s - 1e-9:
             return None
@@ -67,4 +78,10 @@ class Rejoin:
             sx += x + vx * dt
             sy += y + vy * dt
             k += 1
-        return sx / k, sy / k
+        px, py = sx / k, sy / k
+        if math.hypot(px - pos_m[0], py - pos_m[1]) <= self.reached_m:
+            # There and still alone: the fleet went on where no report says.
+            # Hunt again (the believed target) until someone is heard.
+            self.spent = True
+            return None
+        return px, py

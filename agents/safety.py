@@ -12,14 +12,18 @@ may not exceed the speed from which one step, then braking at a_max, still
 stops short of it (``safe_closing_speed``). Their barrier h = sqrt(2 a gap) -
 closing is the continuous-time form of the same bound; with dt = 1 s and
 a_max = 1.5 m/s^2 the discrete form matters (a step covers up to 3 m). The
-constraint is linear in the AUV's next velocity. Between two AUVs it is
+constraint is linear in the AUV's next velocity. Between two AUVs closing head on it is
 shared, as their decentralised form shares it: while the pair closes slower
 than the bound, each AUV takes half of the slack, so that both together stay
 within it; an excess, each removes alone, so a peer pinned by an obstacle,
 which cannot give way, is still safe (the bound assumes one AUV's braking,
-so one can always remove it within a_max). The sonar gives no identity: a
-body of a hull's size is taken for a peer that runs the same layer, a larger
-one for an obstacle, which does not give way, so the AUV takes all of it.
+so one can always remove it within a_max). A peer moving away may brake at
+any time for a body ahead of it, so it also counts as a body that stops: the
+AUV keeps within its own stopping distance of where that peer would stop, as
+a car keeps its distance behind another. The sonar gives no identity: a body
+of a hull's size is taken for a peer that runs the same layer, a larger one
+for an obstacle, which does not give way (a constant velocity), so the AUV
+takes all of it.
 
 The filtered velocity solves a small quadratic programme exactly (in the
 plane, the optimum lies on at most two active constraints, so the candidates
@@ -84,9 +88,14 @@ class Barrier:
             mine = nx * vx + ny * vy
             theirs = nx * wx + ny * wy
             slack = safe_closing_speed(d - keep, self.a_max, self.dt_s) - (mine - theirs)
-            # A peer takes half of the pair's slack, but all of an excess: a
-            # peer pinned by an obstacle cannot give way.
+            # A peer coming on takes half of the pair's slack, but all of an
+            # excess: one pinned by an obstacle cannot give way.
             b = mine + (0.5 * slack if peer and slack > 0 else slack)
+            if peer and theirs > 0:
+                # A peer moving away may brake (for a body ahead of it): keep
+                # the gap it leaves if it stops, too, as a car keeps behind another.
+                b = min(b, safe_closing_speed(d - keep + theirs * theirs / (2 * self.a_max),
+                                              self.a_max, self.dt_s))
             if b < self.v_max:  # otherwise no velocity within V_max can break it
                 out.append((nx, ny, b, peer, wx, wy))
         return out

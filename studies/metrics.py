@@ -235,6 +235,8 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         min_obs = float(obstacle_distances(pos, rec.obstacles).min())
     form = formation(pos[-1][live], rec.targets[-1]) if live.any() else None
     safety = safety_metrics(rec)
+    sense_m = sc.world.target_range_m or sc.fleet.sensing_range_m
+    first_seen = first_detection_tick(rec, sense_m)
     return {
         "scenario": sc.run.name,
         "controller": sc.fleet.controller,
@@ -259,10 +261,11 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),
         "live_auvs": int(live.sum()),
+        # the first tick any AUV sensed the target itself (None: none ever did)
+        "first_detection_tick": first_seen if first_seen < len(rec.ticks) else None,
         "safety": safety,
         "channel": channel_metrics(rec),
-        "estimation": estimation_metrics(rec, first_detection_tick(
-            rec, sc.world.target_range_m or sc.fleet.sensing_range_m)),
+        "estimation": estimation_metrics(rec, first_seen),
         **weak_comm_metrics(sc, rec),
         "events": [e for t in rec.ticks for e in t["events"]],
     }

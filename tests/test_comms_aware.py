@@ -59,26 +59,40 @@ def test_a_silent_auv_rejoins_only_after_the_silence() -> None:
     """Heard at t = 0..3 s, then nothing: no rejoin point until t = 3 + 5 s;
     then the centre of the last reports moved on at their velocities (at most
     for the horizon); a fresh fix defers it, an old one does not."""
-    rj = Rejoin(agent_id=0, silence_s=5.0, horizon_s=20.0)
+    rj = Rejoin(agent_id=0, silence_s=5.0, horizon_s=20.0, reached_m=5.0)
+    far = (-50.0, 0.0)  # where this AUV is: far from the point
     for t in range(4):
         rj.update(float(t), [packet(1, t, (10.0 + t, 0.0), (1.0, 0.0)),
                              packet(2, t, (10.0 + t, 4.0), (1.0, 0.0))])
     for t in range(4, 8):
         rj.update(float(t), [])
-        assert rj.point(float(t), None) is None, t
+        assert rj.point(float(t), None, far) is None, t
     rj.update(8.0, [])
     # reports of t = 3 s: (13, 0) and (13, 4) at 1 m/s east, 5 s on
-    assert rj.point(8.0, None) == pytest.approx((18.0, 2.0))
-    assert rj.point(8.0, 4.0) is None             # a 4 s old fix: hunt on
-    assert rj.point(8.0, 3.0) == pytest.approx((18.0, 2.0))  # 5 s old: not trusted
-    assert rj.point(60.0, None) == pytest.approx((33.0, 2.0))  # the 20 s horizon
+    assert rj.point(8.0, None, far) == pytest.approx((18.0, 2.0))
+    assert rj.point(8.0, 4.0, far) is None        # a 4 s old fix: hunt on
+    assert rj.point(8.0, 3.0, far) == pytest.approx((18.0, 2.0))  # 5 s old: not trusted
+    assert rj.point(60.0, None, far) == pytest.approx((33.0, 2.0))  # the 20 s horizon
     rj.update(61.0, [packet(2, 61.0, (40.0, 4.0), (0.0, 0.0))])
-    assert rj.point(61.0, None) is None           # heard again
+    assert rj.point(61.0, None, far) is None      # heard again
     # its own echo is not a neighbour
-    lone = Rejoin(agent_id=3, silence_s=5.0, horizon_s=20.0)
+    lone = Rejoin(agent_id=3, silence_s=5.0, horizon_s=20.0, reached_m=5.0)
     lone.update(0.0, [packet(1, 0.0, (0.0, 0.0), (0.0, 0.0))])
     lone.update(9.0, [packet(3, 9.0, (5.0, 5.0), (0.0, 0.0))])
-    assert lone.point(9.0, None) == pytest.approx((0.0, 0.0))
+    assert lone.point(9.0, None, far) == pytest.approx((0.0, 0.0))
+
+
+def test_a_rejoin_point_reached_in_silence_is_given_up_until_someone_is_heard() -> None:
+    """At the predicted centre and still alone, the prediction has run out: no
+    more rejoin point (the AUV hunts its believed target) until a packet
+    comes, and then the memory starts again."""
+    rj = Rejoin(agent_id=0, silence_s=5.0, horizon_s=20.0, reached_m=5.0)
+    rj.update(0.0, [packet(1, 0.0, (10.0, 0.0), (0.0, 0.0))])
+    assert rj.point(6.0, None, (-20.0, 0.0)) == pytest.approx((10.0, 0.0))
+    assert rj.point(7.0, None, (7.0, 1.0)) is None        # reached: given up
+    assert rj.point(8.0, None, (-20.0, 0.0)) is None      # ... even when it drifts off
+    rj.update(9.0, [packet(2, 9.0, (30.0, 0.0), (0.0, 0.0))])
+    assert rj.point(15.0, None, (-20.0, 0.0)) == pytest.approx((30.0, 0.0))
 
 
 def test_a_rejoining_auv_steers_for_the_rejoin_point_not_the_prior() -> None:

@@ -109,6 +109,30 @@ def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path:
     assert json.loads((out / "metrics.json").read_text())["completed"]
 
 
+def test_launch_equals_run_bit_for_bit_on_a_drawn_world_with_the_safety_layer(
+        tmp_path: Path) -> None:
+    """A world of the moving family, drawn from seed 1001 by every node alike,
+    at 50 % loss, with the comms-aware HAP-IAPF and its safety layer: the
+    fleet's record (contacts sensed by the world node, filtered in each
+    agent process) is the in-process one, and so is the world it drew."""
+    moving = ROOT / "scenarios" / "worlds_moving.toml"
+    over = ["channel.loss_probability=0.5", "fleet.estimator=kalman",
+            "controller.hap-iapf.comms_aware=true", "run.seed=1001"]
+    out = tmp_path / "fleet"
+    rc, so, se = finish(start(moving, out, *set_args(over)), out)
+    assert rc == 0, se
+    dist = Record.read(out / "record.msgpack")
+    local = ah.run(load(moving, over))
+    assert load(moving, over).fleet.safety_barrier
+    assert dist.header["scenario"]["obstacles"] == local.record.header["scenario"]["obstacles"]
+    assert dist.header["world_drawn"] == local.record.header["world_drawn"]
+    assert len(dist.header["scenario"]["obstacles"]) == 10
+    assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed_safely"] == local.metrics["completed_safely"]
+    assert m["safety"] == local.metrics["safety"]
+
+
 def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> None:
     """Two `auvhunt launch --nodes` commands, as on two machines (here both on
     loopback): one starts the world, channel, recorder and agents 0-3, the

@@ -150,6 +150,11 @@ def test_barrier_bounds_against_hand_values() -> None:
                                               contacts((3.0, 0.0, -2.0, 0.0, 0.5)))
     slack = safe_closing_speed(1.5, 1.5, 1.0) - 4.0
     assert slack < 0 and bound == pytest.approx(2.0 + slack)
+    # a peer 6 m ahead moving away at 2 m/s, as fast as this AUV: it may brake
+    # for something ahead of it, so the bound keeps behind where it would stop
+    ((_, _, bound, _, _, _),) = b.constraints(0.0, 0.0, 2.0, 0.0,
+                                              contacts((6.0, 0.0, 2.0, 0.0, 0.5)))
+    assert bound == pytest.approx(safe_closing_speed(4.5 + 2.0 ** 2 / 3.0, 1.5, 1.0))
     # far bodies cannot bind within V_max and are left out
     assert b.constraints(0.0, 0.0, 3.0, 0.0, contacts((40.0, 0.0, 0.0, 0.0, 0.5))) == []
 

@@ -108,6 +108,10 @@ def test_round_trip_through_dict() -> None:
     "[run]\ndt_s = 0.0\n",
     "[target]\nstart_m = [1.0]\n",
     "[metrics]\npath_window = [40, 20]\n",
+    "[world.generate]\nobstacles = -2\n",                      # a negative count
+    "[world.generate]\nobstacles = 150\nradius_m = [2.0, 6.0]\n",  # cannot fit
+    "[world.generate]\nobstacles = 3\nclearance_m = 1.0\n",   # on the start grid
+    "[world.generate]\nobstacles = 3\nradius_m = [3.0, 1.0]\n",
 ])
 @pytest.mark.process
 def test_cli_validate_bad_input_is_one_line_exit_2(tmp_path: Path, bad: str) -> None:
