@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from auvhunt.agents.comms_aware import Rejoin
-from auvhunt.agents.controllers import Belief, make_controller
+from auvhunt.agents.comms_aware import Rejoin, Search
+from auvhunt.agents.controllers import Belief, make_controller, ring_radius
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.agents.safety import Barrier, safe_closing_speed
 from auvhunt.messages import Command, Observation, Packet, TargetFix, make_packet
@@ -107,6 +107,11 @@ class Brain:
                               0.5 * sc.fleet.sensing_range_m)
                        if hap.rejoin_silence_s > 0 and sc.fleet.controller == "hap-iapf"
                        else None)
+        self.search = (Search(hap.search_speed_mps, hap.search_max_m,
+                              hap.rejoin_silence_s or 5.0)
+                       if hap.search_speed_mps > 0 and sc.fleet.controller == "hap-iapf"
+                       else None)
+        self.ring_m = ring_radius(sc, hap.ring_margin)
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
         w = sc.world
@@ -131,8 +136,14 @@ class Brain:
             fix = est.target_fix
             rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s,
                                          (float(obs.pos_m[0]), float(obs.pos_m[1])))
+        search_m = 0.0
+        if self.search is not None and rejoin_m is None:
+            fix = est.target_fix
+            dist = math.dist(obs.pos_m.tolist(), target_m.tolist())
+            search_m = self.search.widen(obs.t_s, dist, self.ring_m,
+                                         None if fix is None else fix.t_s)
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
-                        neighbours, obs.obstacles_m, rejoin_m)
+                        neighbours, obs.obstacles_m, rejoin_m, search_m)
         # What the controller used, for the record: [[neighbour id, x, y], ...]
         # and [target x, y].
         belief_row = [rows, target_m.tolist()]

@@ -85,3 +85,38 @@ class Rejoin:
             self.spent = True
             return None
         return px, py
+
+
+class Search:
+    """A widening ring where the target is not (``controller.hap-iapf.search_speed_mps``).
+
+    An AUV rings where it believes the target is; with no fix for long (a
+    straggler that never got one, or lost the fleet and with it the relayed
+    fixes) that point is stale, and a ring of radius R_T round it senses,
+    and hears, only out to R_T + L. Once the AUV is on its ring (within
+    ``ARRIVED_M`` of its radius) and holds no fix younger than ``fresh_s``,
+    the ring widens at ``speed_mps``, up to ``max_m`` more, so the AUV sweeps
+    the water round the point until it senses the target or hears a peer
+    that relays a fix; a fresh fix gives the hunting ring back at once.
+    """
+
+    ARRIVED_M = 2.0
+
+    def __init__(self, speed_mps: float, max_m: float, fresh_s: float) -> None:
+        self.speed_mps = speed_mps
+        self.max_m = max_m
+        self.fresh_s = fresh_s
+        self.since_s: float | None = None  # when the search began
+
+    def widen(self, t_s: float, dist_m: float, ring_m: float, fix_s: float | None) -> float:
+        """The ring's extra radius (m) at ``t_s`` for an AUV ``dist_m`` from
+        the point it rings (radius ``ring_m``), whose freshest fix was taken
+        at ``fix_s`` (None: it holds none)."""
+        if fix_s is not None and t_s - fix_s < self.fresh_s - 1e-9:
+            self.since_s = None
+            return 0.0
+        if self.since_s is None:
+            if dist_m > ring_m + self.ARRIVED_M:
+                return 0.0
+            self.since_s = t_s
+        return min(self.speed_mps * (t_s - self.since_s), self.max_m)

@@ -36,6 +36,9 @@ class Belief:
     obstacles_m: np.ndarray   # (m, 2), sensed obstacle centres
     # Where a straggler rejoins (agents/comms_aware.py); None: hunt as usual.
     rejoin_m: tuple[float, float] | None = None
+    # How much wider the ring is while the AUV searches for a target it
+    # cannot see (agents/comms_aware.py: Search); 0: the hunting ring.
+    search_m: float = 0.0
 
 
 def _offsets(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +191,7 @@ class HapIapf:
         R = cfg.obstacle_range_m
         px, py = b.pos_m.tolist()
         tx, ty = b.target_m.tolist()
-        ring_m = self.R_T
+        ring_m = self.R_T + b.search_m
         if b.rejoin_m is not None:  # a straggler: the same pull, to the point itself
             (tx, ty), ring_m = b.rejoin_m, 0.0
         # eq. (10): pull in outside R_T, push out inside.
@@ -222,9 +225,14 @@ class HapIapf:
             fx, fy = fx + 0.5 * k_a * vx, fy + 0.5 * k_a * vy
         if cfg.ring_spacing_gain > 0 and b.rejoin_m is None and b.neighbours_m:
             vt = ring_spacing(px - tx, py - ty, [(qx - tx, qy - ty) for qx, qy in b.neighbours_m],
-                              self.R_T, cfg.ring_spacing_gain, cfg.neighbour_force_max)
+                              ring_m, cfg.ring_spacing_gain, cfg.neighbour_force_max)
             if vt:
                 fx, fy = fx - vt * (py - ty) / d_t, fy + vt * (px - tx) / d_t
+        if b.search_m > 0 and b.rejoin_m is None:
+            # searching: orbit the point (counter-clockwise) as the ring
+            # widens, so the widening ring is a spiral that sweeps round it
+            vt = cfg.neighbour_force_max
+            fx, fy = fx - vt * (py - ty) / d_t, fy + vt * (px - tx) / d_t
         if math.hypot(fx, fy) < cfg.perturbation:
             # Forces cancel: a local minimum. Step aside, perpendicular to the
             # target line, the side drawn from this AUV's own stream.

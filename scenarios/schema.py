@@ -302,8 +302,9 @@ class HapIapfConfig:
                               "is an equilibrium).", lo=0.0, hi=0.9)
     comms_aware: bool = spec(False, "Every communication-aware extension on at its "
                              "chosen settings (ours): the values of COMMS_AWARE go under "
-                             "the extension keys this scenario leaves out, so one of them "
-                             "can still be set, or turned off, by its own key "
+                             "the extension keys this scenario leaves out, and for a "
+                             "HAP-IAPF fleet fleet.safety_barrier = true unless set, so "
+                             "each can still be set, or turned off, by its own key "
                              "(docs/robustness.md).")
     ring_spacing_gain: float = spec(0.0, "Ring spacing by bearings (ours; 0: off): on "
                                     "the ring (within [0.5, 1.5] of its radius), an AUV "
@@ -325,6 +326,13 @@ class HapIapfConfig:
                                    "instead of the a-priori point or an old fix, until "
                                    "it hears one again (agents/comms_aware.py).", "s",
                                    lo=0.0)
+    search_speed_mps: float = spec(0.0, "Search where the target is not (ours; 0: off): "
+                                   "an AUV on its ring that holds no target fix younger "
+                                   "than rejoin_silence_s (or 5 s) widens its ring at this "
+                                   "speed, up to search_max_m more, until a fresh fix "
+                                   "comes (agents/comms_aware.py: Search).", "m/s", lo=0.0)
+    search_max_m: float = spec(20.0, "How much the search may widen the ring.", "m",
+                               lo=0.0)
     rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
                                    "neighbours' reports on at their reported "
                                    "velocities, at most.", "s", lo=0.0)
@@ -762,10 +770,12 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
 
 # The communication-aware extensions' settings (controller.hap-iapf.comms_aware),
 # chosen on seeds 0-99 (the rejoin on the paper's static world at 50 % loss with
-# Kalman tracks, the ring spacing on acoustic_static) and checked on other seeds
-# and on the dynamic world (docs/robustness.md).
+# Kalman tracks, the ring spacing on acoustic_static, the search speed of 0.25
+# and 0.5 m/s on the paper worlds at 60 % loss, acoustic_static and the three
+# families) and checked on other seeds (1000 and up for the search) and on the
+# dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
-                               "rejoin_silence_s": 5.0}
+                               "rejoin_silence_s": 5.0, "search_speed_mps": 0.25}
 
 
 # ... and the fleet keys it sets when left out, for a HAP-IAPF fleet only (the

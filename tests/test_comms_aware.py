@@ -155,3 +155,36 @@ def test_the_straggler_of_seed_0_at_half_loss_rejoins_and_the_fleet_captures() -
     every = ah.run(lossy(0, comms_aware=True))
     sizes = [s[4] for t in every.record.ticks for s in t["sent"]]
     assert sizes and max(sizes) <= 64
+
+
+def test_the_search_ring_widens_only_on_the_ring_without_a_fresh_fix() -> None:
+    from auvhunt.agents.comms_aware import Search
+
+    s = Search(speed_mps=0.5, max_m=20.0, fresh_s=5.0)
+    assert s.widen(10.0, 40.0, 9.0, None) == 0.0        # not on its ring yet
+    assert s.widen(12.0, 10.5, 9.0, None) == 0.0        # arrives (within 2 m): starts
+    assert s.widen(16.0, 12.0, 9.0, None) == pytest.approx(2.0)   # 4 s at 0.5 m/s
+    assert s.widen(200.0, 12.0, 9.0, None) == 20.0      # at most max_m
+    assert s.widen(201.0, 12.0, 9.0, 198.0) == 0.0      # a 3 s old fix: hunt again
+    assert s.since_s is None
+    assert s.widen(210.0, 9.0, 9.0, 198.0) == 0.0       # 12 s old: starts again
+    assert s.widen(214.0, 9.0, 9.0, 198.0) == pytest.approx(2.0)
+
+
+def test_a_searching_auv_spirals_round_the_point() -> None:
+    """The widened ring pulls outward and the search orbits counter-clockwise:
+    at (19, 0) from a point at the origin, on a ring widened to 20 m, the
+    force is mostly +y (the tangent)."""
+    from auvhunt.agents.controllers import Belief, HapIapf
+
+    sc = load(STATIC, {"controller.hap-iapf.search_speed_mps": 0.5,
+                       "controller.hap-iapf.target_feedforward": False})
+    c = HapIapf(sc, np.random.default_rng(0))
+    b = Belief(0.0, np.array([19.0, 0.0]), np.zeros(2), np.zeros(2), np.zeros(2), [],
+               np.zeros((0, 2)), None, 10.0)
+    fx, fy = c.force(b)
+    assert fy == pytest.approx(sc.controller.hap_iapf.neighbour_force_max)
+    assert fx > 0  # radius 20 > 19: the ring pulls it out
+    plain = c.force(Belief(0.0, np.array([19.0, 0.0]), np.zeros(2), np.zeros(2),
+                           np.zeros(2), [], np.zeros((0, 2))))
+    assert plain[1] == pytest.approx(0.0) and plain[0] < 0  # the hunting ring pulls in
