@@ -74,29 +74,31 @@ class Barrier:
         the half-plane nx vx' + ny vy' <= bound on the next velocity, n the
         unit vector towards the body."""
         out = []
-        rb = self.body_radius_m
-        for (qx, qy), (wx, wy), r in zip(contacts.pos_m.tolist(), contacts.vel_mps.tolist(),
-                                         contacts.radius_m.tolist(), strict=True):
+        rb, margin, noise = self.body_radius_m, self.margin_m, self.noise_m
+        a, dt, safety, v_max = self.a_max, self.dt_s, self.safety_distance_m, self.v_max
+        dt2 = dt * dt
+        for qx, qy, wx, wy, r in contacts.rows:
             dx, dy = qx - px, qy - py
             d = math.hypot(dx, dy)
             if d < _TOL:
                 continue
             nx, ny = dx / d, dy / d
             peer = r <= rb + _TOL
-            keep = max(rb + r, 0.0 if peer else self.safety_distance_m) + self.margin_m \
-                + self.noise_m
+            keep = (rb + r if peer or rb + r > safety else safety) + margin + noise
             mine = nx * vx + ny * vy
             theirs = nx * wx + ny * wy
-            slack = safe_closing_speed(d - keep, self.a_max, self.dt_s) - (mine - theirs)
+            gap = d - keep  # safe_closing_speed, inlined: this runs per contact
+            safe = a * (-dt + math.sqrt(dt2 + 2 * gap / a)) if gap > 0 else 0.0
+            slack = safe - (mine - theirs)
             # A peer coming on takes half of the pair's slack, but all of an
             # excess: one pinned by an obstacle cannot give way.
             b = mine + (0.5 * slack if peer and slack > 0 else slack)
             if peer and theirs > 0:
                 # A peer moving away may brake (for a body ahead of it): keep
                 # the gap it leaves if it stops, too, as a car keeps behind another.
-                b = min(b, safe_closing_speed(d - keep + theirs * theirs / (2 * self.a_max),
-                                              self.a_max, self.dt_s))
-            if b < self.v_max:  # otherwise no velocity within V_max can break it
+                gap += theirs * theirs / (2 * a)
+                b = min(b, a * (-dt + math.sqrt(dt2 + 2 * gap / a)) if gap > 0 else 0.0)
+            if b < v_max:  # otherwise no velocity within V_max can break it
                 out.append((nx, ny, b, peer, wx, wy))
         return out
 

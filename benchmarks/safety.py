@@ -55,6 +55,7 @@ def layer(episodes: int, rounds: int) -> None:
     ca = "controller.hap-iapf.comms_aware=true"
     for label, name, over in LAYER_CASES:
         path = ROOT / "scenarios" / f"{name}.toml"
+        per_tick(path, [*over, ca], 1)  # warm-up: imports (filterpy, scipy) and caches
         on, off, ratios = [], [], []
         for _ in range(rounds):
             a = per_tick(path, [*over, ca], episodes)

@@ -127,18 +127,32 @@ class TargetFix:
     sigma_m: float = 0.0
 
 
+Contact = tuple[float, float, float, float, float]  # x, y (m), vx, vy (m/s), radius (m)
+
+
 @dataclass(slots=True)
 class Contacts:
     """Bodies one AUV's sonar senses this tick, nearest first and with no
-    identity: (k, 2) positions and velocities in the AUV's own navigation
-    frame (its believed position plus the sensed offset) and (k,) radii."""
+    identity: per body its position and velocity in the AUV's own
+    navigation frame (its believed position plus the sensed offset) and its
+    radius, as plain floats (the safety layer reads them one by one)."""
 
-    pos_m: np.ndarray
-    vel_mps: np.ndarray
-    radius_m: np.ndarray
+    rows: list[Contact]
 
     def __len__(self) -> int:
-        return len(self.radius_m)
+        return len(self.rows)
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        return np.array([r[:2] for r in self.rows], dtype=float).reshape(-1, 2)
+
+    @property
+    def vel_mps(self) -> np.ndarray:
+        return np.array([r[2:4] for r in self.rows], dtype=float).reshape(-1, 2)
+
+    @property
+    def radius_m(self) -> np.ndarray:
+        return np.array([r[4] for r in self.rows], dtype=float)
 
 
 @dataclass(slots=True)
@@ -166,8 +180,7 @@ class Observation:
             *map(float, self.target.pos_m), *map(float, self.target.vel_mps),
             float(self.target.t_s), float(self.target.sigma_m)]
         c = self.contacts
-        con = None if c is None else [c.pos_m.ravel().tolist(), c.vel_mps.ravel().tolist(),
-                                      c.radius_m.tolist()]
+        con = None if c is None else [float(v) for row in c.rows for v in row]
         return msgpack.packb([self.agent, self.tick, float(self.t_s),
                               [float(v) for v in self.pos_m], [float(v) for v in self.vel_mps],
                               self.obstacles_m.ravel().tolist(),
@@ -190,13 +203,12 @@ class Observation:
                 fix = TargetFix(ta[:2], ta[2:4], float(ta[4]), float(ta[5]))
             contacts = None
             if con is not None:
-                cp, cv, cr = con
-                k = len(cr)
-                contacts = Contacts(_finite(cp, 2 * k, "observation.contacts").reshape(-1, 2),
-                                    _finite(cv, 2 * k, "observation.contact_vel").reshape(-1, 2),
-                                    _finite(cr, k, "observation.contact_radius"))
-                if np.any(contacts.radius_m < 0):
+                if not isinstance(con, list) or len(con) % 5:
+                    raise MessageError("observation.contacts: expected 5 numbers a body")
+                ca = _finite(con, len(con), "observation.contacts").reshape(-1, 5)
+                if np.any(ca[:, 4] < 0):
                     raise MessageError("observation: a negative contact radius")
+                contacts = Contacts([tuple(r) for r in ca.tolist()])
             if isinstance(agent, bool) or not isinstance(agent, int) or not isinstance(
                     tick, int):
                 raise MessageError("observation: agent and tick must be integers")

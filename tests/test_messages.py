@@ -60,8 +60,7 @@ def test_observation_and_command_round_trip() -> None:
 def test_observation_with_contacts_round_trips_and_rejects_bad_ones() -> None:
     from auvhunt.messages import Contacts
 
-    con = Contacts(np.array([[3.0, 4.0], [80.0, 70.0]]), np.array([[1.0, 0.0], [0.0, 0.0]]),
-                   np.array([0.5, 2.0]))
+    con = Contacts([(3.0, 4.0, 1.0, 0.0, 0.5), (80.0, 70.0, 0.0, 0.0, 2.0)])
     obs = Observation(1, 5, 5.0, np.zeros(2), np.zeros(2), np.zeros((0, 2)), np.zeros((0, 2)),
                       None, con)
     back = Observation.from_wire(obs.to_wire())
@@ -70,9 +69,11 @@ def test_observation_with_contacts_round_trips_and_rejects_bad_ones() -> None:
                  (back.contacts.radius_m, con.radius_m)):
         assert np.array_equal(a, b)
     good = msgpack.unpackb(obs.to_wire())
-    for bad in ([[3.0, 4.0], [1.0, 0.0], [0.5, 2.0]],          # two radii, one position
-                [[3.0, 4.0], [1.0, 0.0], [-0.5]],              # a negative radius
-                [[3.0, float("nan")], [1.0, 0.0], [0.5]]):     # not finite
+    assert back.contacts.rows == con.rows
+    for bad in ([3.0, 4.0, 1.0, 0.0],                           # four numbers, not five
+                [3.0, 4.0, 1.0, 0.0, -0.5],                     # a negative radius
+                [3.0, float("nan"), 1.0, 0.0, 0.5],             # not finite
+                "contacts"):
         with pytest.raises(MessageError):
             Observation.from_wire(msgpack.packb([*good[:8], bad]))
 

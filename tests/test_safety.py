@@ -130,8 +130,7 @@ def barrier(**kw: float) -> Barrier:
 
 
 def contacts(*rows: tuple[float, float, float, float, float]) -> Contacts:
-    a = np.array(rows, dtype=float).reshape(-1, 5)
-    return Contacts(a[:, :2], a[:, 2:4], a[:, 4])
+    return Contacts([tuple(map(float, r)) for r in rows])
 
 
 def test_barrier_bounds_against_hand_values() -> None:

@@ -208,22 +208,30 @@ class World:
         senses whom)."""
         s, sc, n = self.state, self.sc, self.n
         reach = sc.world.contact_range_m or sc.fleet.sensing_range_m
-        bodies_p = np.concatenate([s.pos_m, s.obstacles_m])
-        bodies_v = np.concatenate([s.vel_mps, self.obstacle_vel_mps])
-        radii = np.concatenate([np.full(n, sc.fleet.body_radius_m), self.obstacle_radius_m])
-        off = bodies_p[None, :, :] - s.pos_m[:, None, :]          # (n, n + m, 2)
-        d2 = (off * off).sum(axis=2)
-        d2[np.arange(n), np.arange(n)] = np.inf                   # not itself
+        r2 = reach * reach
+        rb = sc.fleet.body_radius_m
+        bodies = [(x, y, vx, vy, rb) for (x, y), (vx, vy)
+                  in zip(s.pos_m.tolist(), s.vel_mps.tolist(), strict=True)]
+        bodies += [(x, y, vx, vy, r) for (x, y), (vx, vy), r
+                   in zip(s.obstacles_m.tolist(), self.obstacle_vel_mps.tolist(),
+                          self.obstacle_radius_m.tolist(), strict=True)]
         std = sc.world.obstacle_position_std_m
-        if std:
-            off = off + self.rng.normal(0, std, off.shape)
-        rel_v = bodies_v[None, :, :] - s.vel_mps[:, None, :]
+        noise = self.rng.normal(0, std, (n, len(bodies), 2)).tolist() if std else None
         out = []
-        for i in range(n):
-            near = np.flatnonzero(d2[i] <= reach * reach)
-            near = near[np.argsort(d2[i][near], kind="stable")]
-            out.append(Contacts(own_p[i] + off[i, near], own_v[i] + rel_v[i, near],
-                                radii[near]))
+        # Plain floats: a few tens of bodies cost less so than in numpy.
+        for i, ((px, py, vx, vy, _), (ox, oy), (ux, uy)) in enumerate(
+                zip(bodies, own_p.tolist(), own_v.tolist())):
+            near = []
+            for j, (bx, by, wx, wy, r) in enumerate(bodies):
+                dx, dy = bx - px, by - py
+                d2 = dx * dx + dy * dy
+                if d2 <= r2 and j != i:
+                    if noise is not None:
+                        nx, ny = noise[i][j]
+                        dx, dy = dx + nx, dy + ny
+                    near.append((d2, j, ox + dx, oy + dy, ux + (wx - vx), uy + (wy - vy), r))
+            near.sort()  # nearest first (ties by index: never by who it is)
+            out.append(Contacts([c[2:] for c in near]))
         return out
 
     def step(self, accel_mps2: np.ndarray) -> None:
