@@ -139,11 +139,12 @@ def project(vx: float, vy: float,
     breaks the others (peers, which take their own share too) least; with
     none, the one that breaks the hard ones least."""
 
-    def violation(x: float, y: float, hard: bool | None = None) -> float:
+    def violation(c: tuple[float, float], hard: bool | None = None) -> float:
+        x, y = c
         return max((nx * x + ny * y - b for nx, ny, b, h in cons if hard is None or h == hard),
                    default=0.0)
 
-    if violation(vx, vy) <= _TOL:
+    if violation((vx, vy)) <= _TOL:
         return vx, vy
     cands = [(0.0, 0.0)]
     for nx, ny, b, _ in cons:
@@ -159,10 +160,10 @@ def project(vx: float, vy: float,
     def cost(c: tuple[float, float]) -> float:
         return (c[0] - vx) ** 2 + (c[1] - vy) ** 2
 
-    feasible = [c for c in cands if violation(*c) <= _TOL]
+    feasible = [c for c in cands if violation(c) <= _TOL]
     if feasible:
         return min(feasible, key=cost)
-    keep_hard = [c for c in cands if violation(*c, hard=True) <= _TOL]
+    keep_hard = [c for c in cands if violation(c, hard=True) <= _TOL]
     if keep_hard:
-        return min(keep_hard, key=lambda c: (violation(*c, hard=False), cost(c)))
-    return min(cands, key=lambda c: violation(*c, hard=True))
+        return min(keep_hard, key=lambda c: (violation(c, hard=False), cost(c)))
+    return min(cands, key=lambda c: violation(c, hard=True))

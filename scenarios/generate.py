@@ -118,7 +118,7 @@ def realise(sc: Scenario) -> Scenario:
     in_corridor, _ = _counts(sc)
     drawn = []
     for k in range(g.obstacles + g.moving_obstacles):
-        radius = float(rng.uniform(*g.radius_m))
+        radius = float(rng.uniform(g.radius_m[0], g.radius_m[1]))
         for _ in range(ATTEMPTS):
             if k < in_corridor:
                 p = centre + rng.uniform(0, length) * along \
@@ -138,7 +138,8 @@ def realise(sc: Scenario) -> Scenario:
         placed.append((p, radius))
         velocity = [0.0, 0.0]
         if k >= g.obstacles:  # the moving ones come last
-            speed, heading = float(rng.uniform(*g.speed_mps)), 2 * math.pi * rng.random()
+            speed = float(rng.uniform(g.speed_mps[0], g.speed_mps[1]))
+            heading = 2 * math.pi * rng.random()
             velocity = [speed * math.cos(heading), speed * math.sin(heading)]
         drawn.append(ObstacleConfig(center_m=[float(p[0]), float(p[1])], radius_m=radius,
                                     velocity_mps=velocity))

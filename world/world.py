@@ -220,7 +220,7 @@ class World:
         out = []
         # Plain floats: a few tens of bodies cost less so than in numpy.
         for i, ((px, py, vx, vy, _), (ox, oy), (ux, uy)) in enumerate(
-                zip(bodies, own_p.tolist(), own_v.tolist())):
+                zip(bodies, own_p.tolist(), own_v.tolist(), strict=False)):  # hulls first
             near = []
             for j, (bx, by, wx, wy, r) in enumerate(bodies):
                 dx, dy = bx - px, by - py
