@@ -69,7 +69,8 @@ class Episode:
     def save(self, out: str | Path) -> list[Path]:
         """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
         into ``out``; return their paths."""
-        from auvhunt.studies.plots import outcome_text, trajectory_figure
+        from auvhunt.studies.metrics import outcome_text
+        from auvhunt.studies.plots import trajectory_figure
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -380,7 +381,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                          f"{folder}/logs")
     if "recorder" not in res["nodes"]:  # the metrics are made where the record is
         return Fleet(sc, folder, res["run_id"], res["nodes"], None, None)
-    from auvhunt.studies.plots import outcome_text, trajectory_figure
+    from auvhunt.studies.metrics import outcome_text
+    from auvhunt.studies.plots import trajectory_figure
 
     rec = Record.read(res["record"])
     m = fleet_metrics(sc, rec, res["nodes"], res["faults"])

@@ -133,9 +133,10 @@ def _jobs(value: int) -> int:
 
 
 def _episode_summary(m: dict[str, Any]) -> str:
+    from auvhunt.studies.metrics import outcome_text
+
     form = m["formation"] or {}
-    done = (f"completed at step {m['completion_step']}" if m["completed"]
-            else f"not completed in {m['steps']} steps")
+    done = outcome_text(m)
     mo = m["min_obstacle_distance_m"]
     return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {done}; "
             f"path {m['path_length_m']:.1f} m; deflections {m['heading_deflections']:.2f}; "

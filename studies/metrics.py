@@ -271,6 +271,22 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
     }
 
 
+def outcome_text(m: dict[str, Any]) -> str:
+    """How an episode ended, in a few words, from its metrics: a capture with
+    a collision or a safety breach is not called safe."""
+    s = m.get("safety", {})
+    if not m.get("completed"):
+        verdict = f"not completed in {m['steps']} steps"
+    elif m.get("completed_safely"):
+        verdict = f"completed safely at step {m['completion_step']}"
+    else:
+        verdict = f"completed at step {m['completion_step']}, not safely"
+    harm = [f"{s[k]} {name}" for k, name in (("hull_contacts", "hull contacts"),
+                                             ("obstacle_contacts", "obstacle contacts"),
+                                             ("breaches", "safety breaches")) if s.get(k)]
+    return verdict + (f" ({', '.join(harm)})" if harm else "")
+
+
 def run_metrics(sc: Scenario, run: EngineRun) -> dict[str, Any]:
     """The metrics of an in-process episode."""
     return episode_metrics(sc, run.record, run.completion_step, run.compute_time_s)

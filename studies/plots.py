@@ -52,22 +52,6 @@ def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     ax.grid(alpha=0.3)
 
 
-def outcome_text(m: dict) -> str:
-    """How an episode ended, in a few words, from its metrics: a capture with
-    a collision or a safety breach is not called a success."""
-    s = m.get("safety", {})
-    if not m.get("completed"):
-        verdict = "not captured"
-    elif m.get("completed_safely"):
-        verdict = f"captured safely at step {m['completion_step']}"
-    else:
-        verdict = f"captured at step {m['completion_step']}, not safely"
-    harm = [f"{s[k]} {name}" for k, name in (("hull_contacts", "hull contacts"),
-                                             ("obstacle_contacts", "obstacle contacts"),
-                                             ("breaches", "safety breaches")) if s.get(k)]
-    return verdict + (f" ({', '.join(harm)})" if harm else "")
-
-
 def world_text(rec: Record) -> str:
     """'world drawn for seed 3: 14 obstacles, 6 of them moving' for a
     generated world; '' for the scenario's own."""

@@ -158,7 +158,7 @@ def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> 
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
     m = json.loads((a / "metrics.json").read_text())
     assert m["completion_step"] == local.metrics["completion_step"] is not None
-    assert "completed at step" in soa
+    assert re.search(r"completed (safely )?at step", soa)
 
 
 def test_scenario_digest_follows_the_values_not_the_path(tmp_path: Path) -> None:

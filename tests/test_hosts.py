@@ -259,7 +259,8 @@ def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     dist = Record.read(tmp_path / "host1" / "record.msgpack")
     local = ah.run(load(STATIC, [f"run.seed={seed}"]))
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
-    assert "completed at step" in res[1][1] and (tmp_path / "host1" / "metrics.json").exists()
+    assert re.search(r"completed (safely )?at step", res[1][1])
+    assert (tmp_path / "host1" / "metrics.json").exists()
     assert lan.rx_bytes(0) > 100_000 and lan.rx_bytes(2) > 100_000  # across the switch
 
 
