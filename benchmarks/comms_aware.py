@@ -19,12 +19,11 @@ Usage: python benchmarks/comms_aware.py [--seeds 0-99] [--sections loss,acoustic
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 from typing import Any
 
 from auvhunt.scenarios.schema import COMMS_AWARE, ScenarioError, load
-from auvhunt.studies.montecarlo import episodes, paired_difference95, stats, wilson95
+from auvhunt.studies.montecarlo import paired, paired_difference95, stats, wilson95
 from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,23 +77,12 @@ DEFAULT_VARIANTS = {"loss": list(VARIANTS), "acoustic": list(VARIANTS),
 def measure(path: Path, overrides: list[str], variants: list[str],
             seeds: list[int]) -> dict[str, list[dict[str, Any]]]:
     """Every variant's metrics, seed by seed (one pool for the whole case)."""
-    tasks, where = [], []
-    for name in variants:
-        controller, extra = VARIANTS[name]
-        sc = load(path, overrides + extra)
-        sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=controller))
-        tasks += [(sc, seed) for seed in seeds]
-        where += [(name, j) for j in range(len(seeds))]
-    out: dict[str, list[Any]] = {name: [None] * len(seeds) for name in variants}
-    for i, m in episodes(tasks):
-        name, j = where[i]
-        out[name][j] = m
-    return out
+    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds)
 
 
-HEAD = ("| variant | success [Wilson 95%] | minus plain [95%] | time to capture | "
-        "target fix age s | connected share | runs ending with a straggler | "
-        "success per block of 100 seeds |\n|---|---|---|---|---|---|---|---|")
+HEAD = ("| variant | success [Wilson 95%] | safe success | minus plain [95%] | time to capture "
+        "| target fix age s | connected share | runs ending with a straggler | "
+        "success per block of 100 seeds |\n|---|---|---|---|---|---|---|---|---|")
 
 
 def mean(s: dict[str, Any], spec: str) -> str:
@@ -123,7 +111,9 @@ def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
         aoi = stats(m["target_aoi_s"]["mean"] for m in ms)
         conn = stats(m["connectivity"]["connected_share"] for m in ms)
         strag = sum(1 for m in ms if m["stragglers"]) / len(ms)
-        lines.append(f"| {name} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | {diff} | "
+        safe = [bool(m["completed_safely"]) for m in ms]
+        lines.append(f"| {name} | {sum(ok) / len(ok):.2f} [{lo:.2f}, {hi:.2f}] | "
+                     f"{sum(safe) / len(safe):.2f} | {diff} | "
                      f"{mean(ttc, '.1f')} | {mean(aoi, '.1f')} | {mean(conn, '.2f')} | "
                      f"{strag:.2f} | {blocks(ok)} |")
     return "\n".join(lines)

@@ -34,12 +34,14 @@ def row(label: str, path: Path, overrides: list[str], runs: int) -> str:
     lat = ch["latency_s"]["mean"]
     nbs = "-" if nb is None else f"{nb:.2f}"
     lats = "-" if lat is None else f"{lat:.2f}"
-    return (f"| {label} | {s['success_rate']:.2f} | {med} | {mean} | {nbs} | "
+    return (f"| {label} | {s['success_rate']:.2f} | {s['safe_success_rate']:.2f} "
+            f"| {s['hull_contacts']['mean']:.2f} | {med} | {mean} | {nbs} | "
             f"{ch['delivery_ratio']:.2f} | {lats} | {obs:.2f} |")
 
 
-HEAD = ("| case | success | median step | mean step | neighbour RMSE m | delivered "
-        "| latency s | min obstacle m |\n|---|---|---|---|---|---|---|---|")
+HEAD = ("| case | success | safe success | hull contacts per run | median step | mean step "
+        "| neighbour RMSE m | delivered | latency s | min obstacle m |\n"
+        "|---|---|---|---|---|---|---|---|---|---|")
 
 
 def loss_section(n: int) -> None:

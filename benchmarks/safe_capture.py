@@ -23,13 +23,12 @@ Usage: python benchmarks/safe_capture.py [--seeds 1000-1199] [--cases TEXT]
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
 
 from auvhunt.scenarios.schema import ScenarioError, load
-from auvhunt.studies.montecarlo import episodes, paired_difference95, stats, wilson95
+from auvhunt.studies.montecarlo import paired, paired_difference95, stats, wilson95
 from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -61,18 +60,7 @@ CASES: list[tuple[str, Path, list[str], float | None]] = [
 def measure(path: Path, overrides: list[str], variants: list[str],
             seeds: list[int]) -> dict[str, list[dict[str, Any]]]:
     """Every variant's metrics, seed by seed (one pool for the whole case)."""
-    tasks, where = [], []
-    for name in variants:
-        controller, extra = VARIANTS[name]
-        sc = load(path, overrides + extra)
-        sc = dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=controller))
-        tasks += [(sc, seed) for seed in seeds]
-        where += [(name, j) for j in range(len(seeds))]
-    out: dict[str, list[Any]] = {name: [None] * len(seeds) for name in variants}
-    for i, m in episodes(tasks):
-        name, j = where[i]
-        out[name][j] = m
-    return out
+    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds)
 
 
 HEAD = ("| variant | success [Wilson 95%] | safe success [Wilson 95%] "
@@ -136,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         seeds = parse_seeds(args.seeds)
     except StudyError as exc:
-        print(f"safe_capture.py: --seeds {args.seeds!r}: {exc}", file=sys.stderr)
+        print(f"safe_capture.py: {exc}", file=sys.stderr)
         return 2
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [v for v in variants if v not in VARIANTS]

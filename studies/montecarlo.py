@@ -11,7 +11,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -147,6 +147,21 @@ def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0,
     chunk = max(1, len(tasks) // (jobs * 32))
     with ctx.Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
         yield from pool.imap_unordered(_worker_task, enumerate(tasks), chunksize=chunk)
+
+
+def paired(base: Scenario, variants: Mapping[str, tuple[str, Sequence[str]]],
+           seeds: Sequence[int], jobs: int = 0) -> dict[str, list[dict[str, Any]]]:
+    """Every variant's metrics on the same seeds, seed by seed (one pool for
+    all of them): the runs of a paired comparison. A variant is a controller
+    and the overrides it adds to ``base``."""
+    scenarios = [dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=c))
+                 for c, extra in variants.values() for sc in [base.replace(list(extra))]]
+    tasks = [(sc, seed) for sc in scenarios for seed in seeds]
+    names = list(variants)
+    out: dict[str, list[Any]] = {name: [None] * len(seeds) for name in names}
+    for i, m in episodes(tasks, jobs):
+        out[names[i // len(seeds)]][i % len(seeds)] = m
+    return out
 
 
 def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
