@@ -245,3 +245,18 @@ def test_a_scripted_kill_loses_the_agent_at_its_tick_in_process() -> None:
     assert all(t["beliefs"][3] == [[], []] for t in ticks[30:-1])
     plain = ah.run(load(STATIC, {"run.steps": 60, "run.settle_steps": 60})).record.ticks
     assert ticks[:30] == plain[:30]
+
+
+def test_paired_runs_every_variant_on_the_same_seeds() -> None:
+    from auvhunt.studies.montecarlo import paired
+
+    base = load(STATIC, {"run.steps": 8})
+    res = paired(base, {"plain": ("hap-iapf", []),
+                        "apf, lossy": ("apf", ["channel.loss_probability=0.5"])},
+                 [3, 5], jobs=1)
+    assert list(res) == ["plain", "apf, lossy"]
+    assert [m["seed"] for m in res["apf, lossy"]] == [3, 5]
+    assert res["apf, lossy"][1]["controller"] == "apf"
+    one = ah.run(base.replace({"channel.loss_probability": 0.5}), seed=5, controller="apf")
+    assert res["apf, lossy"][1]["channel"] == one.metrics["channel"]
+    assert res["plain"][0]["path_length_m"] == ah.run(base, seed=3).metrics["path_length_m"]
