@@ -13,8 +13,10 @@ to plain HAP-IAPF with its 95 % interval (Newcombe's method 10), hull
 contacts per run, the share of runs without any hull contact, and time to
 capture (failures counted as the run length), and how many failed runs
 never had the target within any AUV's own sensing range. Prints markdown tables
-(docs/robustness.md). ``--check`` also prints, per case, whether issue 20's
-acceptance bounds (the issue's) hold for the shipped comms-aware variant.
+(docs/robustness.md). ``--check`` also prints, per case, whether the bounds
+asked of the shipped comms-aware variant hold: safe success at least 0.95
+(0.90 at 60 % loss), never below plain HAP-IAPF, 99 % of runs without a hull
+contact.
 
 Usage: python benchmarks/safe_capture.py [--seeds 1000-1199] [--cases TEXT]
        [--variants plain,ca,ca+layer,apf,oapf] [--check]
