@@ -770,10 +770,10 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
 
 # The communication-aware extensions' settings (controller.hap-iapf.comms_aware),
 # chosen on seeds 0-99 (the rejoin on the paper's static world at 50 % loss with
-# Kalman tracks, the ring spacing on acoustic_static, the search speed of 0.25
-# and 0.5 m/s on the paper worlds at 60 % loss, acoustic_static and the three
-# families) and checked on other seeds (1000 and up for the search) and on the
-# dynamic world (docs/robustness.md).
+# Kalman tracks, the ring spacing on acoustic_static, the search speed, 0.25
+# against 0.5 m/s, on the paper worlds at 60 % loss, acoustic_static and the
+# three families) and checked on other seeds (1000-1199 for the search) and on
+# the dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
                                "rejoin_silence_s": 5.0, "search_speed_mps": 0.25}
 
