@@ -646,6 +646,20 @@ def _validate(sc: Scenario) -> None:
     for i, fault in enumerate(sc.faults):
         _check_fault(src, f"faults[{i}]", fault, f.count)
     _check_generate(sc)
+    if f.safety_barrier:  # its sonar tells a hull from an obstacle by size alone
+        rb = f.body_radius_m
+        for i, ob in enumerate(sc.obstacles):
+            if ob.radius_m <= rb:
+                raise _fail(src, f"obstacles[{i}].radius_m",
+                            f"{ob.radius_m:g} m is no larger than a hull ({rb:g} m): the "
+                            "safety layer (fleet.safety_barrier) would take it for a peer "
+                            "that gives way")
+        g = sc.world.generate
+        if g.active and g.radius_m[0] <= rb:
+            raise _fail(src, "world.generate.radius_m",
+                        f"{g.radius_m!r}: radii no larger than a hull ({rb:g} m) would be "
+                        "taken for peers that give way by the safety layer "
+                        "(fleet.safety_barrier)")
     # A start inside an obstacle is a scenario error, not a collision to record.
     starts = start_positions(f, rng=None)
     for i, ob in enumerate(sc.obstacles):

@@ -113,6 +113,10 @@ def test_the_record_keeps_the_drawn_world_and_the_figure_says_so(tmp_path) -> No
     ({"world.generate.obstacles": 3, "world.generate.approach_share": 1.5},
      "world.generate.approach_share"),
     ({"world.generate.obstalces": 3}, "world.generate.obstalces"),
+    ({"world.generate.obstacles": 3, "world.generate.radius_m": [0.4, 1.0],
+      "fleet.safety_barrier": True}, "world.generate.radius_m"),
+    ({"obstacles": [{"center_m": [50.0, 50.0], "radius_m": 0.5}],
+      "fleet.safety_barrier": True}, "obstacles[0].radius_m"),
 ])
 def test_bad_generator_values_name_the_key(changes, key) -> None:
     with pytest.raises(ScenarioError) as err:
