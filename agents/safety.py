@@ -33,6 +33,16 @@ velocity sideways by the speed it takes off, so a head-on meeting becomes a
 pass rather than a standstill, the deadlock barrier filters are known for:
 both AUVs keep to their right (starboard, as ships do, COLREG rule 14), and
 an obstacle is passed on the side the AUV already leans to, in its frame.
+
+Limits. Several peers closing on one AUV from all sides can leave no
+velocity that keeps every bound (1,483 ticks in the 3,200 comms-aware runs
+of docs/robustness.md); the AUV then keeps the obstacles' bounds and breaks
+the peers' least. In that study no hull touched, but five AUVs, deaf to each
+other, steered at one point from all sides touched once in a hypothesis
+search. Stopping instead avoided that case, and on the study's seeds let
+hulls touch on the dynamic world (0.01 contacts per run at 30 and 60 % loss)
+and lowered safe success at 60 % loss on the static one from 0.92 to 0.90,
+so the layer keeps the least violation.
 """
 
 from __future__ import annotations
