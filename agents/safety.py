@@ -86,7 +86,6 @@ class Barrier:
         out = []
         rb, margin, noise = self.body_radius_m, self.margin_m, self.noise_m
         a, dt, safety, v_max = self.a_max, self.dt_s, self.safety_distance_m, self.v_max
-        dt2 = dt * dt
         for qx, qy, wx, wy, r in contacts.rows:
             dx, dy = qx - px, qy - py
             d = math.hypot(dx, dy)
@@ -97,17 +96,15 @@ class Barrier:
             keep = (rb + r if peer or rb + r > safety else safety) + margin + noise
             mine = nx * vx + ny * vy
             theirs = nx * wx + ny * wy
-            gap = d - keep  # safe_closing_speed, inlined: this runs per contact
-            safe = a * (-dt + math.sqrt(dt2 + 2 * gap / a)) if gap > 0 else 0.0
-            slack = safe - (mine - theirs)
+            gap = d - keep
+            slack = safe_closing_speed(gap, a, dt) - (mine - theirs)
             # A peer coming on takes half of the pair's slack, but all of an
             # excess: one pinned by an obstacle cannot give way.
             b = mine + (0.5 * slack if peer and slack > 0 else slack)
             if peer and theirs > 0:
                 # A peer moving away may brake (for a body ahead of it): keep
                 # the gap it leaves if it stops, too, as a car keeps behind another.
-                gap += theirs * theirs / (2 * a)
-                b = min(b, a * (-dt + math.sqrt(dt2 + 2 * gap / a)) if gap > 0 else 0.0)
+                b = min(b, safe_closing_speed(gap + theirs * theirs / (2 * a), a, dt))
             if b < v_max:  # otherwise no velocity within V_max can break it
                 out.append((nx, ny, b, peer, wx, wy))
         return out
