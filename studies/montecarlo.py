@@ -255,6 +255,7 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
     safe = sum(bool(m.get("completed_safely")) for m in results)
     hulls = [m.get("safety", {}).get("hull_contacts") for m in results]
     hulls_known = bool(results) and all(h is not None for h in hulls)
+    free = sum(h == 0 for h in hulls) if hulls_known else 0
     obs = [m["min_obstacle_distance_m"] for m in results
            if m["min_obstacle_distance_m"] is not None]
     ct = [m["compute_time_s"] for m in results]
@@ -266,10 +267,8 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
         "safe_success_rate": (safe / len(results) if results else 0.0) if known else None,
         "safe_success_ci95": wilson95(safe, len(results)) if known else None,
         "hull_contacts": stats(hulls) if hulls_known else stats([]),
-        "hull_contact_free_rate": (sum(h == 0 for h in hulls) / len(hulls)
-                                   if hulls_known else None),
-        "hull_contact_free_ci95": (wilson95(sum(h == 0 for h in hulls), len(hulls))
-                                   if hulls_known else None),
+        "hull_contact_free_rate": free / len(hulls) if hulls_known else None,
+        "hull_contact_free_ci95": wilson95(free, len(hulls)) if hulls_known else None,
         "completion_step": stats(m["completion_step"] for m in done),
         # Failed runs counted as run.steps: a fair time-to-capture across methods.
         "completion_step_censored": stats(

@@ -260,3 +260,20 @@ def test_paired_runs_every_variant_on_the_same_seeds() -> None:
     one = ah.run(base.replace({"channel.loss_probability": 0.5}), seed=5, controller="apf")
     assert res["apf, lossy"][1]["channel"] == one.metrics["channel"]
     assert res["plain"][0]["path_length_m"] == ah.run(base, seed=3).metrics["path_length_m"]
+
+
+def test_summary_counts_safe_success_and_says_nothing_for_an_old_table() -> None:
+    from auvhunt.studies.montecarlo import rate_text, summarise
+
+    base = ah.run(load(STATIC, {"run.steps": 8})).metrics
+    runs = [{**base, "completed": c, "completed_safely": s,
+             "safety": {**base["safety"], "hull_contacts": h}}
+            for c, s, h in ((True, True, 0), (True, False, 2), (False, False, 0),
+                            (True, True, 0))]
+    s = summarise(runs, 100)
+    assert s["success_rate"] == 0.75 and s["safe_success_rate"] == 0.5
+    assert s["hull_contacts"]["mean"] == 0.5 and s["hull_contact_free_rate"] == 0.75
+    assert rate_text(s, "safe_success").startswith("0.50 [")
+    old = [{k: v for k, v in m.items() if k != "completed_safely"} for m in runs]
+    s = summarise(old, 100)
+    assert s["safe_success_rate"] is None and rate_text(s, "safe_success") == "-"
