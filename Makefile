@@ -1,6 +1,7 @@
 # Two commands set everything up on a fresh machine:
 #   make run   - create .venv, install, launch the paper's static fleet (one process per AUV)
-#   make test  - create .venv, install with test tools, run the whole suite
+#   make test  - create .venv, install with test tools, lint (ruff, mypy, layers), run the whole suite
+#   make test-fast - the tests that start no process (seconds), while you work
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -9,7 +10,7 @@ STAMP   = $(VENV)/.installed
 
 LAYERS  = $(VENV)/layers
 
-.PHONY: run test lint lint-imports bench reproduce clean
+.PHONY: run test test-fast lint lint-imports bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,8 +21,12 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/auvhunt launch scenarios/paper_static.toml --out out/paper_static
 
-test: lint-imports
+test: lint
 	$(BIN)/python -m pytest
+
+# No process, no network, no clock: the loop to run while working.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -m "not process and not slow"
 
 # The layer contracts of pyproject.toml, checked on the package as pip installs
 # it (auvhunt/ with every folder mapped into it), away from the source tree.
@@ -32,7 +37,7 @@ lint-imports: $(STAMP)
 
 lint: lint-imports
 	$(BIN)/ruff check auvhunt scenarios messages world agents channel engine fleet studies tests benchmarks examples
-	cd $(LAYERS) && MYPYPATH=. $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p auvhunt.scenarios -p auvhunt.messages -p auvhunt.world -p auvhunt.agents -p auvhunt.channel -p auvhunt.engine
+	cd $(LAYERS) && MYPYPATH=. $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p auvhunt
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/montecarlo.py

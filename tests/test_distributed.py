@@ -238,6 +238,7 @@ def test_a_part_that_finds_a_listener_but_no_world_of_its_run_says_so(
 REALTIME = ("run.clock=realtime", "run.realtime_factor=10")  # 100 ms per tick
 
 
+@pytest.mark.timing
 def test_realtime_clock_keeps_pace_and_equals_lockstep_when_nobody_is_late(
         tmp_path: Path) -> None:
     """Under the real-time clock the world paces the ticks (100 ms each here,
@@ -274,6 +275,7 @@ def run_with_agent_3_stalled(out: Path, overrides: tuple[str, ...]) -> Record:
     return Record.read(out / "record.msgpack")
 
 
+@pytest.mark.timing
 def test_realtime_clock_holds_a_stalled_agents_command(tmp_path: Path) -> None:
     """Agent 3's process is stopped (SIGSTOP) for 1.5 s of a real-time run:
     the fleet does not wait for it. Each tick it misses is a command_late
@@ -417,6 +419,7 @@ def test_world_that_cannot_listen_stops_the_fleet_at_once(tmp_path: Path, monkey
     assert not any(alive(p) for p in res["nodes"].values())
 
 
+@pytest.mark.timing
 def test_ctrl_c_stops_every_node_and_keeps_the_record(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = start(STATIC, out)
@@ -626,6 +629,7 @@ def test_nodes_json_names_where_a_world_on_every_interface_listens() -> None:
 FOXGLOVE_PROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 
+@pytest.mark.timing
 def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
     """``launch --viewer PORT``: a WebSocket client speaking the Foxglove
     protocol (FOXGLOVE_PROTOCOLS) sees the /scene and /metrics

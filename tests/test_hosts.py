@@ -193,6 +193,7 @@ class Fleet:
             return 0
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize("scenario", [STATIC, ACOUSTIC], ids=["paper", "acoustic"])
 def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan: Lan,
                                                             tmp_path: Path) -> None:
@@ -243,6 +244,7 @@ def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],
     return [(p.returncode, o[0], o[1]) for p, o in zip(procs, outs, strict=True)]
 
 
+@pytest.mark.timing
 def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     """The same deployment with one command per host, `auvhunt launch
     --nodes PART`: the world on host 0, channel, recorder and agents 0-3 on
@@ -264,6 +266,7 @@ def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     assert lan.rx_bytes(0) > 100_000 and lan.rx_bytes(2) > 100_000  # across the switch
 
 
+@pytest.mark.timing
 def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
                                                                   tmp_path: Path) -> None:
     """Hosts 1 and 2 cannot reach each other (blackhole routes), only host 0.
@@ -292,6 +295,7 @@ def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
 
 
+@pytest.mark.timing
 def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     """Host 2 (agents 4-7) loses its network at tick 30: its agents are marked
     lost together when their Zenoh lease (10 s) runs out, the rest of the
@@ -317,6 +321,7 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     assert rec.footer is not None
 
 
+@pytest.mark.timing
 def test_a_vanished_world_ends_every_node_at_once(lan: Lan, tmp_path: Path) -> None:
     """The world's process dies at tick 30: every other node, on every host,
     ends within seconds, saying why, instead of at its 60 s stall timeout."""
@@ -336,6 +341,7 @@ def test_a_vanished_world_ends_every_node_at_once(lan: Lan, tmp_path: Path) -> N
     assert Record.read(fleet.record).ticks  # the record so far stays readable
 
 
+@pytest.mark.timing
 def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: Path) -> None:
     """Host 2's link goes down for 3 s at tick 30, less than the Zenoh lease:
     TCP holds what was sent, the lockstep waits, and the record is still the
@@ -356,6 +362,7 @@ def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: P
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
 
 
+@pytest.mark.timing
 def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
         lan: Lan, tmp_path: Path) -> None:
     """The outage of the lockstep test above under the real-time clock (100 ms
@@ -385,6 +392,7 @@ def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
 
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
 def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
         clock: str, lan: Lan, tmp_path: Path) -> None:

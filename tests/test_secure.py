@@ -69,6 +69,7 @@ def results(procs: dict[str, subprocess.Popen]) -> dict[str, dict]:
     return out
 
 
+@pytest.mark.timing
 def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
         lan4: Lan, tmp_path: Path) -> None:
     certs, stranger = tmp_path / "certs", tmp_path / "stranger"
@@ -114,6 +115,7 @@ def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
     assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
 
 
+@pytest.mark.timing
 def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
         lan4: Lan, tmp_path: Path) -> None:
     seed = 3

@@ -1,0 +1,145 @@
+"""The command line's checks, run in this process (``cli.main``): bad input is
+one line and exit code 2, named before anything runs or any session opens;
+help everywhere. No process is started (the fast tier)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from auvhunt import cli
+from tests.conftest import STATIC
+
+
+@dataclass
+class Result:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture(autouse=True)
+def _keep_warnings(monkeypatch: pytest.MonkeyPatch) -> None:
+    """cli.main replaces warnings.showwarning; put it back after each test."""
+    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
+
+
+def cli_run(*args: str) -> Result:
+    """``auvhunt ARGS`` in this process: its exit code and what it printed."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(list(args))
+        except SystemExit as exc:  # argparse: --help, usage errors
+            code = exc.code if isinstance(exc.code, int) else 1
+    return Result(code, out.getvalue(), err.getvalue())
+
+
+def test_sweep_checks_every_point_before_running(tmp_path: Path) -> None:
+    out = tmp_path / "sweep"
+    # the second value of the axis is invalid: nothing runs, nothing is written
+    r = cli_run("sweep", str(STATIC), "--vary", "channel.loss_probability=0.1,1.5",
+                "--runs", "2", "--out", str(out))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert "channel.loss_probability" in r.stderr and "1.5" in r.stderr
+    assert str(STATIC.name) in r.stderr
+    assert not out.exists()
+
+
+def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
+    cases = [
+        ("montecarlo", str(STATIC), "--runs", "3", "--controllers", "hap-iapf,bogus"),
+        ("montecarlo", str(STATIC), "--runs", "0"),
+        ("run", str(tmp_path / "missing.toml")),
+        ("run", str(STATIC), "--set", "fleet.coutn=3"),
+        ("run", str(STATIC), "--set", "nonsense"),
+        ("plot", str(tmp_path / "missing.msgpack")),
+        ("launch", str(STATIC), "--set", "fleet.cout=3"),
+        ("node", "agent", "--scenario", str(STATIC), "--run-id", "x", "--id", "99"),
+        ("node", "world", "--scenario", str(tmp_path / "missing.toml"), "--run-id", "x"),
+        ("sweep", str(STATIC), "--vary", "fleet.cuont=4,6"),
+        ("sweep", str(STATIC), "--vary", "fleet.count"),
+        ("sweep", str(STATIC)),
+        ("plot", str(tmp_path)),
+        ("sweep", str(STATIC), "--vary", "run.clock=lockstep,realtime"),
+        ("sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.1,0"),
+        ("sweep", str(STATIC), "--vary", "fleet.controller=apf", "--controllers", "apf"),
+        ("montecarlo", str(STATIC), "--set", "fleet.controller=apf", "--controllers", "apf"),
+        ("montecarlo", str(STATIC), "--seeds", "5-2"),
+        ("montecarlo", str(STATIC), "--seeds", "3,3"),
+        ("montecarlo", str(STATIC), "--seeds", "0-2", "--set", "run.seed=4"),
+        ("montecarlo", str(STATIC), "--set", "run.clock=realtime"),
+        ("launch", str(STATIC), "--nodes", "agents:4-9", "--run-id", "x", "--connect",
+         "tcp/127.0.0.1:7447"),
+        ("launch", str(STATIC), "--nodes", "wrold", "--run-id", "x"),
+        ("montecarlo", str(STATIC), "--runs", "2", "--jobs", "-1"),
+        ("sweep", str(STATIC), "--vary", "fleet.estimator=last", "--jobs", "-1"),
+        ("reproduce", "--runs", "2", "--jobs", "-1"),
+        ("montecarlo", str(STATIC), "--runs", "2", "--controllers", "hap-iapf,"),
+        ("montecarlo", str(STATIC), "--runs", "2", "--controllers", "apf,apf"),
+    ]
+    for args in cases:
+        r = cli_run(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        if args[0] == "plot" and args[1] == str(tmp_path):
+            assert "not a study folder" in r.stderr
+        if "--jobs" in args:
+            assert "--jobs: must be at least 0" in r.stderr
+        if "hap-iapf," in args:
+            assert "an empty name" in r.stderr
+
+
+def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> None:
+    node = ("node", "agent", "--id", "0", "--scenario", str(STATIC), "--run-id", "x")
+    cases = [
+        (("--connect", "notanendpoint"), "--connect 'notanendpoint': expected PROTOCOL/ADDRESS"),
+        (("--connect", "tcp/127.0.0.1"), "--connect 'tcp/127.0.0.1': expected tcp/HOST:PORT"),
+        (("--listen", "tcp/127.0.0.1:70000"), "--listen 'tcp/127.0.0.1:70000'"),
+        (("--cfg", "nonsense"), "--cfg 'nonsense': expected KEY:VALUE"),
+        (("--cfg", 'mode:"peer"x'), "--cfg 'mode:\"peer\"x': not JSON5"),
+        (("--cfg", "no/such/key:1"), "--cfg 'no/such/key:1': unknown key"),
+        (("--zenoh-config", str(tmp_path / "none.json5")), f"--zenoh-config {tmp_path}"),
+    ]
+    for extra, message in cases:
+        r = cli_run(*node, *extra)
+        assert r.returncode == 2, (extra, r.stderr)
+        assert r.stderr.strip().splitlines() == [r.stderr.strip()], r.stderr
+        assert message in r.stderr, (message, r.stderr)
+
+
+def test_help_everywhere() -> None:
+    for cmd in ("run", "launch", "node", "montecarlo", "sweep", "reproduce", "validate",
+                "plot", "keys"):
+        r = cli_run(cmd, "--help")
+        assert r.returncode == 0 and "usage" in r.stdout
+    # the defaults are shown
+    r = cli_run("montecarlo", "--help")
+    flat = " ".join(r.stdout.split())
+    assert "(default: 100)" in flat and "(default: 0)" in flat
+    assert "or the one of --set fleet.controller" in flat
+    assert "(default: 20.0)" in " ".join(cli_run("launch", "--help").stdout.split())
+
+
+def test_launch_in_parts_names_what_is_missing() -> None:
+    """A part of a fleet spread over machines is checked before any node
+    starts: the option that is wrong or missing is named with its value."""
+    base = ("launch", str(STATIC), "--out", "/nonexistent/never-written")
+    cases = {
+        ("--nodes", "agents:4-9", "--run-id", "x", "--connect", "tcp/127.0.0.1:7447"):
+            "'agents:4-9': agent ids go from 0 to 7 (fleet.count = 8)",
+        ("--nodes", "agents:4-7", "--connect", "tcp/127.0.0.1:7447"): "--run-id",
+        ("--nodes", "agents:4-7", "--run-id", "x"): "--connect: --nodes 'agents:4-7' has no world",
+        ("--nodes", "world,channel", "--run-id", "x"): "--listen: --nodes 'world,channel' runs",
+        ("--nodes", "world", "--run-id", "x", "--listen", "tcp/0.0.0.0:0"): "fixed port",
+    }
+    for args, words in cases.items():
+        r = cli_run(*base, *args)
+        assert r.returncode == 2 and words in r.stderr, (args, r.stderr)
