@@ -39,8 +39,8 @@ if TYPE_CHECKING:
     )
 
 __all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo", "Scenario",
-           "ScenarioError", "Sweep", "__version__", "certs", "launch", "load", "monte_carlo", "run",
-           "sweep"]
+           "ScenarioError", "Sweep", "__version__", "certs", "launch", "load", "monte_carlo",
+           "reproduce", "run", "sweep"]
 _API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}
 
 

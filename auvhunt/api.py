@@ -310,6 +310,27 @@ def _failures(errors: Mapping[str, str]) -> str:
     return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
 
 
+def reproduce(out: str | Path = "out/reproduce", runs: int = 100, jobs: int = 0,
+              progress: bool = True, resume: bool = False, force: bool = False,
+              command: str | None = None) -> Path:
+    """The paper's figures and tables in ``out`` (Figs. 4-11 in kind, Tables
+    2-4 beside the paper's values); returns the path of its README. The
+    Monte Carlo of each case is a study in ``out/CASE`` (runs.csv,
+    study.json): ``resume`` runs only what it lacks, ``force`` starts it
+    again, and a folder that holds one is refused otherwise."""
+    from auvhunt.studies.montecarlo import worker_count
+    from auvhunt.studies.reproduce import reproduce as make
+    from auvhunt.studies.study import StudyError
+
+    _counts(runs, jobs)
+    if resume and force:
+        raise ArgumentError("resume and force: give one")
+    try:
+        return make(Path(out), runs, worker_count(jobs), progress, resume, force, command)
+    except StudyError as exc:
+        raise ArgumentError(str(exc)) from None
+
+
 def certs(sc: Scenario, folder: str | Path, days: float = 365.0) -> list[str]:
     """Make a fleet CA and a certificate and key per node of ``sc``'s fleet in
     ``folder``, for secure mode (``launch(..., secure=folder)``); returns the

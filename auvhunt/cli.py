@@ -385,11 +385,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from auvhunt.studies.reproduce import reproduce
-
-    runs = _positive("--runs", args.runs)
-    out = Path(args.out or "out/reproduce")
-    index = reproduce(out, runs, _jobs(args.jobs), args.progress)
+    if args.resume and args.force:
+        raise BadInput("--resume and --force: give one")
+    index = api.reproduce(args.out or "out/reproduce", _positive("--runs", args.runs),
+                          _jobs(args.jobs), args.progress, args.resume, args.force,
+                          " ".join(["auvhunt", *sys.argv[1:]]))
     print(f"wrote {index}")
     return EXIT_OK
 
@@ -596,6 +596,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")
     rp.add_argument("--jobs", type=int, default=0)
     rp.add_argument("--out", help="output folder (default out/reproduce)")
+    rp.add_argument("--resume", action="store_true", help="complete the Monte Carlo studies "
+                    "in --out (OUT/paper_static, OUT/paper_dynamic): run only what they lack")
+    rp.add_argument("--force", action="store_true", help="start them again, deleting their "
+                    "runs")
     _progress_arg(rp)
     rp.set_defaults(func=cmd_reproduce)
 

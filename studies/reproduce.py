@@ -9,9 +9,10 @@ from pathlib import Path
 from auvhunt.engine import run_episode
 from auvhunt.scenarios.schema import CONTROLLERS, load
 from auvhunt.studies.metrics import path_lengths, run_metrics
-from auvhunt.studies.montecarlo import run_many, summary, summary_markdown
+from auvhunt.studies.montecarlo import summary, summary_markdown
 from auvhunt.studies.paper import TABLE23
 from auvhunt.studies.plots import detail_figure, trajectory_figure
+from auvhunt.studies.study import Study, check_folder, grouped, make_study, run_study
 
 CASES = ("paper_static", "paper_dynamic")
 FIGURE_SEED = 0
@@ -40,13 +41,29 @@ def _table23(name: str, per_auv: dict[str, list[float]], window: list[int]) -> l
     return lines
 
 
-def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True) -> Path:
-    """Write figures, tables and a README into ``out``; return the README path."""
+def table4_study(name: str, runs: int) -> Study:
+    """The Monte Carlo of Table 4 for one case: every controller on seeds
+    run.seed .. run.seed + runs - 1."""
+    base = load(scenario_path(name))
+    return make_study(base, {}, CONTROLLERS, list(range(base.run.seed, base.run.seed + runs)))
+
+
+def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True,
+              resume: bool = False, force: bool = False, command: str | None = None) -> Path:
+    """Write figures, tables and a README into ``out``; return the README path.
+    The Monte Carlo of each case is a study in ``out/CASE`` (``resume`` runs
+    only what it lacks, ``force`` starts it again; a folder that holds one
+    is refused otherwise, before anything is written)."""
+    studies = {name: table4_study(name, runs) for name in CASES}
+    for name, study in studies.items():
+        check_folder(study, out / name, resume, force)
     out.mkdir(parents=True, exist_ok=True)
     readme = ["# Reproduction of HAP-IAPF (J. Mar. Sci. Eng. 2022, 10, 1266)", "",
               f"Made by `auvhunt reproduce --runs {runs}`. Figures: seed {FIGURE_SEED} of "
               "each case; tables: Monte Carlo over "
-              f"{runs} seeds per controller. The paper's values stand beside ours; "
+              f"{runs} seeds per controller, each case a study in its own folder "
+              "(`CASE/runs.csv`, `CASE/study.json`; `--resume` completes one cut short). "
+              "The paper's values stand beside ours; "
               "docs/paper-notes.md says how each open point of the paper was read.", ""]
     fig_no = {"paper_static": {"hap-iapf": (4, 5), "apf": (6, 7), "oapf": ("-", "-")},
               "paper_dynamic": {"hap-iapf": (8, 9), "apf": (10, 11), "oapf": ("-", "-")}}
@@ -75,7 +92,10 @@ def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True) -> Pat
                        f"![{stem}]({stem}_trajectory.png) ![{stem} detail]({stem}_detail.png)"]
         readme += [""] + _table23(name, {c: per_auv[c] for c in ("hap-iapf", "apf")},
                                   base.metrics.path_window) + [""]
-        summ = summary(base, run_many(base, CONTROLLERS, runs, jobs, progress))
+        study = studies[name]
+        rows = run_study(study, jobs, progress, out / name, resume, force, command)
+        ((_, point, results),) = grouped(study, rows, keys=[])
+        summ = summary(point, results)
         (out / f"{name}_summary.json").write_text(json.dumps(summ, indent=2) + "\n")
         md = summary_markdown(summ)
         (out / f"{name}_summary.md").write_text(md)

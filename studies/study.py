@@ -276,28 +276,34 @@ def provenance(study: Study, command: str | None) -> dict[str, Any]:
             "started": _now(), "finished": None, "runs_done": None}
 
 
-def _prepare(study: Study, out: Path, resume: bool, force: bool) -> set[tuple[str, ...]]:
-    """Check the folder, write study.json; the keys of the runs already done."""
+def check_folder(study: Study, out: Path, resume: bool, force: bool) -> None:
+    """Whether ``study`` may run into ``out``, reading only: a folder that
+    holds a study is refused unless ``force``, or ``resume`` of the same study."""
     table, prov = out / TABLE, out / PROVENANCE
-    held = table.exists() or prov.exists()
-    if held and force:
-        for p in (table, prov):
-            p.unlink(missing_ok=True)
-        held = False
-    if held and not resume:
+    if force or not (table.exists() or prov.exists()):
+        return
+    if not resume:
         n = len(read_table(table, study.keys)) if table.exists() else 0
         raise StudyError(f"{out}: already holds a study ({n} runs in {TABLE}); give "
                          "--resume to complete it or --force to start it again")
-    done: set[tuple[str, ...]] = set()
-    if held:
-        old = json.loads(prov.read_text(encoding="utf-8")) if prov.exists() else {}
-        for key, value in study.spec().items():
-            if old.get(key) != value:
-                raise StudyError(f"--resume: {out} holds another study ({key}: "
-                                 f"{old.get(key)!r} there, {value!r} here)")
-        if table.exists():
-            done = {study.row_key(r, r[SEED]) for r in read_table(table, study.keys)}
-    return done
+    old = json.loads(prov.read_text(encoding="utf-8")) if prov.exists() else {}
+    for key, value in study.spec().items():
+        if old.get(key) != value:
+            raise StudyError(f"--resume: {out} holds another study ({key}: "
+                             f"{old.get(key)!r} there, {value!r} here)")
+
+
+def _prepare(study: Study, out: Path, resume: bool, force: bool) -> set[tuple[str, ...]]:
+    """Check the folder (and empty it under ``force``); the keys of the runs
+    already done."""
+    check_folder(study, out, resume, force)
+    table, prov = out / TABLE, out / PROVENANCE
+    if force:
+        for p in (table, prov):
+            p.unlink(missing_ok=True)
+    if not table.exists():
+        return set()
+    return {study.row_key(r, r[SEED]) for r in read_table(table, study.keys)}
 
 
 def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | None = None,

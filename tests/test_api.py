@@ -146,6 +146,37 @@ def test_sweep_writes_nothing_unless_asked(tmp_path: Path,
     assert isinstance(table[0]["completed"], bool) and table[0]["events"] == "[]"
 
 
+@pytest.mark.process  # study.json asks git for the commit
+def test_reproduce_is_a_resumable_study_per_case(tmp_path: Path) -> None:
+    out = tmp_path / "rp"
+    index = ah.reproduce(out, runs=2, jobs=1, progress=False)
+    assert index == out / "README.md" and "`CASE/study.json`" in index.read_text()
+    whole = {}
+    for case in ("paper_static", "paper_dynamic"):
+        prov = json.loads((out / case / "study.json").read_text())
+        assert prov["seeds"] == [0, 1] and prov["runs_done"] == prov["runs_total"] == 6
+        assert prov["axes"] == {"fleet.controller": ["hap-iapf", "apf", "oapf"]}
+        whole[case] = json.loads((out / f"{case}_summary.json").read_text())
+    # a rerun into the folder is refused before anything is written
+    before = (out / "paper_dynamic" / "runs.csv").read_bytes()
+    with pytest.raises(ah.ArgumentError, match="paper_static: already holds a study"):
+        ah.reproduce(out, runs=2, jobs=1, progress=False)
+    with pytest.raises(ah.ArgumentError, match="holds another study"):
+        ah.reproduce(out, runs=3, jobs=1, progress=False, resume=True)
+    assert (out / "paper_dynamic" / "runs.csv").read_bytes() == before
+    # cut short: the last two runs of one case lost; resume makes just those
+    table = out / "paper_dynamic" / "runs.csv"
+    lines = table.read_text().splitlines(keepends=True)
+    table.write_text("".join(lines[:-2]))
+    ah.reproduce(out, runs=2, jobs=1, progress=False, resume=True)
+    assert table.read_bytes().count(b"\n") == before.count(b"\n")
+    for case, summ in whole.items():
+        again = json.loads((out / f"{case}_summary.json").read_text())
+        for c, s in summ["controllers"].items():
+            s.pop("compute_time_s"), again["controllers"][c].pop("compute_time_s")
+            assert again["controllers"][c] == s
+
+
 def _alive(pid: int) -> bool:
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
