@@ -1,0 +1,211 @@
+"""Validation: each value against its key's type and limits while the
+dataclasses are built (``_build``), then the cross-field checks that
+single-key limits cannot express (``_validate``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from typing import Any
+
+from auvhunt.scenarios.channel_config import F_MAX_KHZ, F_MIN_KHZ, frame_airtime_s
+from auvhunt.scenarios.config import _META, _PY_NAMES, _TOML_NAMES, FaultConfig, Scenario
+from auvhunt.scenarios.fields import _fail
+from auvhunt.scenarios.layout import start_positions
+
+
+def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise _fail(source, key, f"expected true or false, got {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _fail(source, key, f"expected an integer, got {value!r}")
+    elif typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _fail(source, key, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise _fail(source, key, f"expected a finite number, got {value!r}")
+    elif typ is str:
+        if not isinstance(value, str):
+            raise _fail(source, key, f"expected a string, got {value!r}")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            near = difflib.get_close_matches(value, choices, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise _fail(source, key, f"{value!r} is not one of {', '.join(choices)}{hint}")
+        return value
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and (value < lo or (meta.get("strict_lo") and value == lo)):
+        rel = "greater than" if meta.get("strict_lo") else "at least"
+        raise _fail(source, key, f"must be {rel} {lo:g}, got {value!r}")
+    if hi is not None and value > hi:
+        raise _fail(source, key, f"must be at most {hi:g}, got {value!r}")
+    return value
+
+
+def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
+    origin = getattr(typ, "__origin__", None)
+    if origin is list:
+        (inner,) = typ.__args__
+        if not isinstance(value, list):
+            raise _fail(source, key, f"expected a list, got {value!r}")
+        return [_check_value(source, f"{key}[{i}]", v, inner, meta)
+                for i, v in enumerate(value)]
+    if dataclasses.is_dataclass(typ):
+        return _build(source, key, value, typ)
+    return _check_scalar(source, key, value, typ, meta)
+
+
+def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
+    if not isinstance(table, dict):
+        raise _fail(source, prefix, f"expected a table, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in _META}
+    hints = _type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for raw_key, value in table.items():
+        name = _PY_NAMES.get(raw_key, raw_key)
+        key = f"{prefix}.{raw_key}" if prefix else raw_key
+        if name not in fields or raw_key in _TOML_NAMES:
+            valid = [_TOML_NAMES.get(n, n) for n in fields]
+            near = difflib.get_close_matches(raw_key, valid, n=1, cutoff=0.5)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise _fail(source, key, f"unknown key{hint}")
+        kwargs[name] = _check_value(source, key, value, hints[name],
+                                    dict(fields[name].metadata))
+    return cls(**kwargs)
+
+
+_HINTS: dict[Any, dict[str, Any]] = {}
+
+
+def _type_hints(cls: Any) -> dict[str, Any]:
+    if cls not in _HINTS:
+        import typing
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
+
+
+def _vec(source: str, key: str, value: list[float], n: int = 2) -> None:
+    if len(value) != n:
+        raise _fail(source, key, f"expected {n} numbers, got {value!r}")
+
+
+def _validate(sc: Scenario) -> None:
+    """Cross-field checks that single-key limits cannot express."""
+    src = sc.source
+    f, t = sc.fleet, sc.target
+    _vec(src, "fleet.start_center_m", f.start_center_m)
+    _vec(src, "target.start_m", t.start_m)
+    if f.min_speed_mps > f.max_speed_mps:
+        raise _fail(src, "fleet.min_speed_mps",
+                    f"V_min {f.min_speed_mps:g} exceeds fleet.max_speed_mps {f.max_speed_mps:g}")
+    _vec(src, "target.cruise_velocity_mps", t.cruise_velocity_mps)
+    if f.start_positions_m:
+        if len(f.start_positions_m) != f.count:
+            raise _fail(src, "fleet.start_positions_m",
+                        f"{len(f.start_positions_m)} positions for fleet.count = {f.count}")
+        for i, p in enumerate(f.start_positions_m):
+            _vec(src, f"fleet.start_positions_m[{i}]", p)
+    for i, ob in enumerate(sc.obstacles):
+        _vec(src, f"obstacles[{i}].center_m", ob.center_m)
+        _vec(src, f"obstacles[{i}].velocity_mps", ob.velocity_mps)
+    w = sc.metrics.path_window
+    if len(w) != 2 or not 0 <= w[0] <= w[1]:
+        raise _fail(src, "metrics.path_window", f"expected [first, last] with "
+                    f"0 <= first <= last, got {w!r}")
+    if len(sc.controller.oapf.step_fractions) == 0 or any(
+            not 0 < s <= 1 for s in sc.controller.oapf.step_fractions):
+        raise _fail(src, "controller.oapf.step_fractions",
+                    f"expected fractions in (0, 1], got {sc.controller.oapf.step_fractions!r}")
+    ch = sc.channel
+    if not F_MIN_KHZ <= ch.carrier_khz <= F_MAX_KHZ:
+        raise _fail(src, "channel.carrier_khz",
+                    f"{ch.carrier_khz:g} kHz is outside the range of the absorption and "
+                    f"noise formulas ({F_MIN_KHZ:g}-{F_MAX_KHZ:g} kHz)")
+    if ch.mac == "tdma" and ch.tdma_slot_s > 0:
+        need = frame_airtime_s(ch)
+        if ch.tdma_slot_s < need:
+            raise _fail(src, "channel.tdma_slot_s",
+                        f"{ch.tdma_slot_s:g} s is shorter than the airtime of a "
+                        f"{ch.frame_bytes}-byte frame ({need:.3f} s)")
+    if ch.mac == "tdma" and ch.tdma_slot_s == 0 and ch.model == "ideal" and \
+            ch.tdma_guard_s == 0:
+        raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard")
+    for i, fault in enumerate(sc.faults):
+        _check_fault(src, f"faults[{i}]", fault, f.count)
+    _check_generate(sc)
+    if f.safety_barrier:  # its sonar tells a hull from an obstacle by size alone
+        rb = f.body_radius_m
+        for i, ob in enumerate(sc.obstacles):
+            if ob.radius_m <= rb:
+                raise _fail(src, f"obstacles[{i}].radius_m",
+                            f"{ob.radius_m:g} m is no larger than a hull ({rb:g} m): the "
+                            "safety layer (fleet.safety_barrier) would take it for a peer "
+                            "that gives way")
+        g = sc.world.generate
+        if g.active and g.radius_m[0] <= rb:
+            raise _fail(src, "world.generate.radius_m",
+                        f"{g.radius_m!r}: radii no larger than a hull ({rb:g} m) would be "
+                        "taken for peers that give way by the safety layer "
+                        "(fleet.safety_barrier)")
+    # A start inside an obstacle is a scenario error, not a collision to record.
+    starts = start_positions(f, rng=None)
+    for i, ob in enumerate(sc.obstacles):
+        for j, p in enumerate(starts):
+            d = math.dist(p, ob.center_m)
+            if d <= ob.radius_m + f.start_jitter_m * math.sqrt(2):
+                raise _fail(src, f"obstacles[{i}].center_m",
+                            f"{ob.center_m!r} (radius {ob.radius_m:g} m) covers the start "
+                            f"of AUV {j} at [{p[0]:g}, {p[1]:g}]")
+
+
+def _check_generate(sc: Scenario) -> None:
+    """A generator that can draw what it is asked to, and never on a start."""
+    from auvhunt.scenarios.generate import capacity
+
+    src, g = sc.source, sc.world.generate
+    key = "world.generate"
+    for name, lo in (("radius_m", 0.0), ("speed_mps", 0.0)):
+        v = getattr(g, name)
+        if len(v) != 2 or not lo <= v[0] <= v[1] or (name == "radius_m" and v[0] <= 0):
+            raise _fail(src, f"{key}.{name}", f"expected [min, max] with "
+                        f"{'0 < min' if name == 'radius_m' else '0 <= min'} <= max, got {v!r}")
+    if not g.active:
+        return
+    need = sc.world.safety_distance_m + sc.fleet.start_jitter_m * math.sqrt(2)
+    if g.clearance_m < need:
+        raise _fail(src, f"{key}.clearance_m",
+                    f"{g.clearance_m:g} m lets an obstacle be drawn on the start grid: it "
+                    f"must be at least world.safety_distance_m plus the start jitter "
+                    f"({need:.2f} m)")
+    for where, count, most in capacity(sc):
+        if count > most:
+            raise _fail(src, f"{key}.obstacles",
+                        f"{count} obstacles of radius up to {g.radius_m[1]:g} m "
+                        f"{g.min_gap_m:g} m apart cannot fit in the {where}: at most "
+                        f"{most} (fewer obstacles, smaller radii, a smaller min_gap_m, or a "
+                        "wider approach_width_m / area_margin_m)")
+
+
+def _check_fault(src: str, key: str, fault: FaultConfig, count: int) -> None:
+    if fault.kind in ("kill", "pause"):
+        agent = fault.agent()
+        if fault.node not in ("channel", "recorder", "world") and (
+                agent is None or agent >= count):
+            raise _fail(src, f"{key}.node", f"{fault.node!r} is not a node: give "
+                        f"'agent N' (N from 0 to {count - 1}), 'channel', 'recorder' or "
+                        "'world'")
+    elif fault.node:
+        raise _fail(src, f"{key}.node", "a cut takes netns and device, not a node")
+    if fault.kind == "cut" and not fault.netns:
+        raise _fail(src, f"{key}.netns", "a cut needs the network namespace whose "
+                    "link goes down")
+    if fault.kind in ("pause", "cut") and fault.duration_s <= 0:
+        raise _fail(src, f"{key}.duration_s", f"a {fault.kind} needs a duration above 0 s, "
+                    f"got {fault.duration_s:g}")
+    if fault.kind == "kill" and fault.duration_s:
+        raise _fail(src, f"{key}.duration_s", "a kill lasts for good: leave it out")

@@ -1,0 +1,122 @@
+"""The controllers' keys: ``[controller.hap-iapf]``, ``[controller.apf]``,
+``[controller.oapf]``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from auvhunt.scenarios.fields import spec
+
+CONTROLLERS = ("hap-iapf", "apf", "oapf")
+
+
+@dataclass(frozen=True)
+class HapIapfConfig:
+    obstacle_range_m: float = spec(8.0, "Obstacle influence range R.", "m", lo=0.0,
+                                   strict_lo=True)
+    neighbour_constant: float = spec(1.0, "Friendly neighbour repulsion constant h_0.",
+                                     lo=0.0)
+    perturbation: float = spec(0.1, "Perturbation omega added perpendicular to the "
+                               "target line when the force vanishes.", "m/s", lo=0.0)
+    weights: str = spec("complement", "Attraction weight k_a: 'complement' = "
+                        "2(1 - mu(c_In)) (our reading), 'literal' = 2 mu(c_In) "
+                        "(eq. 16 as printed, cannot hunt).", choices=("complement", "literal"))
+    neighbour_balance: str = spec(
+        "literal", "Where the neighbour term of eqs. (11)-(12) changes sign: 'literal' "
+        "at L / (2 sin(pi/n)) (13.1 m, beyond L), 'chord' at the ring chord "
+        "2 R_T sin(pi/n) (7.65 m), so the even ring is an equilibrium (open point 2).",
+        choices=("literal", "chord"))
+    target_gain: float = spec(0.375, "Gain on F_T; with k_a = 2 far from obstacles the "
+                              "radial error shrinks by 0.75 per step at dt = 1 s "
+                              "(open points 4, 5 and 12).", "1/s", lo=0.0, strict_lo=True)
+    target_force_max: float = spec(1.95, "Saturation of |F_T|: k_a F_T asks for less "
+                                   "than V_max = 3 m/s once k_a < 1.54, within 6.5 m "
+                                   "of an obstacle centre (open points 4 and 12).", "m/s",
+                                   lo=0.0, strict_lo=True)
+    target_feedforward: bool = spec(True, "Add the estimated target velocity "
+                                    "(eq. 4 lists it as known) times k_a/2 to the "
+                                    "desired velocity (ours).")
+    neighbour_gain: float = spec(61.0, "Gain on F_ij (open point 4).", lo=0.0)
+    neighbour_force_max: float = spec(1.0, "Saturation of the weighted neighbour term "
+                                      "|k_b x gain x F_ij|, like target_force_max: a "
+                                      "neighbour, or a stale report of one, asks for at "
+                                      "most this speed (ours; open point 4).", "m/s",
+                                      lo=0.0, strict_lo=True)
+    obstacle_gain: float = spec(48.0, "Gain on F_O (open point 4).", lo=0.0)
+    ring_margin: float = spec(0.0, "A ring the fleet can hold (ours; 0: off, the "
+                              "paper's R_T): the controller's encirclement radius "
+                              "shrinks so that ring neighbours stay (1 - margin) L apart "
+                              "at most, 2 R sin(pi/n) <= (1 - margin) L, and the target "
+                              "stays within each AUV's own sensing range, R <= (1 - "
+                              "margin) L, but not below "
+                              "1.1 (1 - task.ring_tolerance) R_T, inside the completion "
+                              "band; the neighbour term then changes sign at that "
+                              "ring's chord or at L / (2 sin(pi/n)), whichever is "
+                              "farther (small fleets: the chord, so that the even ring "
+                              "is an equilibrium).", lo=0.0, hi=0.9)
+    comms_aware: bool = spec(False, "Every communication-aware extension on at its "
+                             "chosen settings (ours): the values of COMMS_AWARE go under "
+                             "the extension keys this scenario leaves out, and for a "
+                             "HAP-IAPF fleet fleet.safety_barrier = true unless set, so "
+                             "each can still be set, or turned off, by its own key "
+                             "(docs/robustness.md).")
+    ring_spacing_gain: float = spec(0.0, "Ring spacing by bearings (ours; 0: off): on "
+                                    "the ring (within [0.5, 1.5] of its radius), an AUV "
+                                    "also moves along it at gain x (gap ahead - gap "
+                                    "behind) / 2 x radius, within neighbour_force_max, so "
+                                    "the angular gaps to its ring neighbours even out; a "
+                                    "bearing drifts less than a position between stale "
+                                    "reports.", "1/s", lo=0.0)
+    connectivity_gain: float = spec(0.0, "Connectivity keeping (ours; 0: off): a link "
+                                    "to a believed neighbour that no other neighbour "
+                                    "could relay for pulls the two together, from 0 at "
+                                    "0.7 L to this speed at L, weighted by k_a / 2 so it "
+                                    "fades near obstacles (the braking governor still "
+                                    "has the last word).", "m/s", lo=0.0)
+    rejoin_silence_s: float = spec(0.0, "Straggler rejoin (ours; 0: off): an AUV that "
+                                   "has heard no neighbour for this long and holds no "
+                                   "target fix younger than that steers for the "
+                                   "predicted centre of the neighbours it heard last "
+                                   "instead of the a-priori point or an old fix, until "
+                                   "it hears one again (agents/comms_aware.py).", "s",
+                                   lo=0.0)
+    search_speed_mps: float = spec(0.0, "Search where the target is not (ours; 0: off): "
+                                   "an AUV on its ring that holds no target fix younger "
+                                   "than rejoin_silence_s (or 5 s) widens its ring at this "
+                                   "speed, up to search_max_m more, until a fresh fix "
+                                   "comes (agents/comms_aware.py: Search).", "m/s", lo=0.0)
+    search_max_m: float = spec(20.0, "How much the search may widen the ring.", "m",
+                               lo=0.0)
+    rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
+                                   "neighbours' reports on at their reported "
+                                   "velocities, at most.", "s", lo=0.0)
+
+
+@dataclass(frozen=True)
+class ApfConfig:
+    attraction_gain: float = spec(0.3, "k_1 of eq. (6).", "1/s", lo=0.0, strict_lo=True)
+    obstacle_gain: float = spec(40.0, "k_2 of eq. (8).", lo=0.0)
+    obstacle_range_m: float = spec(8.0, "rho_0 of eq. (8).", "m", lo=0.0, strict_lo=True)
+    neighbour_gain: float = spec(150.0, "Gain of the neighbour repulsion (eq. 8 "
+                                 "applied to neighbours within L).", lo=0.0)
+
+
+@dataclass(frozen=True)
+class OapfConfig:
+    attraction_gain: float = spec(0.3, "k_1 of the attractive field.", "1/s", lo=0.0,
+                                  strict_lo=True)
+    obstacle_gain: float = spec(0.1, "Gain of the goal-weighted repulsion "
+                                "(repulsion x distance-to-target^2).", lo=0.0)
+    obstacle_range_m: float = spec(8.0, "Obstacle influence range.", "m", lo=0.0,
+                                   strict_lo=True)
+    neighbour_gain: float = spec(150.0, "Gain of the neighbour repulsion.", lo=0.0)
+    step_fractions: list[float] = spec(
+        [0.25, 0.5, 0.75, 1.0], "Step-length adjustment unit: candidate speeds as "
+        "fractions of V_max; the one of lowest potential is taken.")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    hap_iapf: HapIapfConfig = field(default_factory=HapIapfConfig)
+    apf: ApfConfig = field(default_factory=ApfConfig)
+    oapf: OapfConfig = field(default_factory=OapfConfig)

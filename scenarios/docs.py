@@ -1,0 +1,51 @@
+"""The table of every scenario key, with unit, default and meaning, for
+docs/scenarios.md (``auvhunt keys``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from auvhunt.scenarios.checks import _type_hints
+from auvhunt.scenarios.config import _META, _TOML_NAMES, Scenario
+
+
+def describe() -> list[tuple[str, str, str, str]]:
+    """(key, unit, default, doc) for every key, for docs/scenarios.md."""
+    rows: list[tuple[str, str, str, str]] = []
+
+    def walk(cls: Any, prefix: str) -> None:
+        hints = _type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if f.name in _META:
+                continue
+            key = prefix + _TOML_NAMES.get(f.name, f.name)
+            typ = hints[f.name]
+            if dataclasses.is_dataclass(typ):
+                walk(typ, key + ".")
+            elif getattr(typ, "__origin__", None) is list and dataclasses.is_dataclass(
+                    typ.__args__[0]):
+                walk(typ.__args__[0], f"{key}[].")
+            else:
+                default = (f.default_factory() if f.default_factory is not dataclasses.MISSING
+                           else f.default)
+                rows.append((key, f.metadata.get("unit", "-"),
+                             _fmt_default(default), f.metadata.get("doc", "")))
+    walk(Scenario, "")
+    return rows
+
+
+def _fmt_default(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def keys_markdown() -> str:
+    """The table of every key for docs/scenarios.md (``auvhunt keys``)."""
+    lines = ["| key | unit | default | meaning |", "|---|---|---|---|"]
+    for key, unit, default, doc in describe():
+        lines.append(f"| `{key}` | {unit} | `{default}` | {doc} |")
+    return "\n".join(lines)

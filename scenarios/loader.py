@@ -1,0 +1,101 @@
+"""Loading: a TOML file or dict, plus overrides, becomes a validated
+``Scenario``; channel presets, the communication-aware settings and the TDMA
+slot are filled in on the way."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from auvhunt.scenarios.channel_config import CHANNEL_PRESETS, frame_airtime_s
+from auvhunt.scenarios.checks import _build, _validate
+from auvhunt.scenarios.config import Scenario
+from auvhunt.scenarios.fields import ScenarioError, _fail
+from auvhunt.scenarios.overrides import Overrides, _apply, _changes
+from auvhunt.scenarios.serialise import _deepcopy
+
+
+def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> Scenario:
+    """Build and validate a scenario from a TOML-shaped dict plus overrides
+    (dotted keys and typed values, or ``KEY=VALUE`` strings)."""
+    data = _deepcopy(data)
+    for path, value, what in _changes(overrides):
+        _apply(data, path, value, what)
+    raw = _deepcopy(data)
+    _apply_preset(data, source)
+    _apply_comms_aware(data)
+    sc = _build(source, "", data, Scenario)
+    sc = dataclasses.replace(sc, source=source, raw=raw)
+    _validate(sc)
+    return _resolve_slot(sc)
+
+
+# The communication-aware extensions' settings (controller.hap-iapf.comms_aware),
+# chosen on seeds 0-99 (the rejoin on the paper's static world at 50 % loss with
+# Kalman tracks, the ring spacing on acoustic_static, the search speed, 0.25
+# against 0.5 m/s, on the paper worlds at 60 % loss, acoustic_static and the
+# three families) and checked on other seeds (1000-1199 for the search) and on
+# the dynamic world (docs/robustness.md).
+COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
+                               "rejoin_silence_s": 5.0, "search_speed_mps": 0.25}
+
+
+# ... and the fleet keys it sets when left out, for a HAP-IAPF fleet only (the
+# baselines keep their own method under a comms_aware axis).
+COMMS_AWARE_FLEET: dict[str, Any] = {"safety_barrier": True}
+
+
+def _apply_comms_aware(data: dict) -> None:
+    """Put COMMS_AWARE under the extension keys left out, when asked for."""
+    hap = data.get("controller", {})
+    hap = hap.get("hap-iapf") if isinstance(hap, dict) else None
+    if isinstance(hap, dict) and hap.get("comms_aware") is True:
+        for k, v in COMMS_AWARE.items():
+            hap.setdefault(k, v)
+        fleet = data.setdefault("fleet", {})
+        if isinstance(fleet, dict) and fleet.get("controller", "hap-iapf") == "hap-iapf":
+            for k, v in COMMS_AWARE_FLEET.items():
+                fleet.setdefault(k, v)
+
+
+def _apply_preset(data: dict, source: str) -> None:
+    """Put a channel preset's values under the keys the file leaves out."""
+    ch = data.get("channel")
+    if not isinstance(ch, dict) or not ch.get("preset"):
+        return
+    name = ch["preset"]
+    if not isinstance(name, str) or name not in CHANNEL_PRESETS:
+        near = difflib.get_close_matches(str(name), list(CHANNEL_PRESETS), n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise _fail(source, "channel.preset",
+                    f"{name!r} is not one of {', '.join(CHANNEL_PRESETS)}{hint}")
+    data["channel"] = {**CHANNEL_PRESETS[name], **ch}
+
+
+def _resolve_slot(sc: Scenario) -> Scenario:
+    ch = sc.channel
+    if ch.mac != "tdma" or ch.tdma_slot_s > 0:
+        return sc
+    slot = frame_airtime_s(ch) + ch.tdma_guard_s
+    return dataclasses.replace(sc, channel=dataclasses.replace(ch, tdma_slot_s=slot))
+
+
+def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
+    """Read and validate a scenario file, with overrides (dotted keys and
+    typed values, ``{"fleet.count": 12}``, or ``KEY=VALUE`` strings); every
+    failure is a ScenarioError that names the file, the key and the value."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{p}: file not found") from None
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    return from_dict(data, str(p), overrides)
