@@ -86,15 +86,10 @@ def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str | None, out: 
 
 def _study_args(args: argparse.Namespace) -> dict[str, Any]:
     """What montecarlo and sweep share: seeds, the fixed overrides, the folder."""
-    from auvhunt.studies.study import StudyError, parse_seeds
-
     if args.resume and args.force:
         raise BadInput("--resume and --force: give one")
     runs = _positive("--runs", args.runs)
-    try:
-        seeds = parse_seeds(args.seeds) if args.seeds else None
-    except StudyError as exc:
-        raise BadInput(str(exc)) from None
+    seeds = api.parse_seeds(args.seeds) if args.seeds else None
     fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
     return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
             "resume": args.resume, "force": args.force, "progress": args.progress,
@@ -132,20 +127,6 @@ def _jobs(value: int) -> int:
     return value
 
 
-def _episode_summary(m: dict[str, Any]) -> str:
-    from auvhunt.studies.metrics import outcome_text
-
-    form = m["formation"] or {}
-    done = outcome_text(m)
-    mo = m["min_obstacle_distance_m"]
-    return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {done}; "
-            f"path {m['path_length_m']:.1f} m; deflections {m['heading_deflections']:.2f}; "
-            f"min obstacle distance {'-' if mo is None else f'{mo:.2f} m'}; "
-            f"ring radius {form.get('radius_mean_m', float('nan')):.2f} "
-            f"+- {form.get('radius_std_m', float('nan')):.2f} m, "
-            f"max gap {form.get('max_gap_deg', float('nan')):.0f} deg")
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     sc = _load(args)
     _lockstep_note(sc)
@@ -153,7 +134,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sc = ep.scenario
     out = Path(args.out or f"out/{sc.run.name}/{sc.fleet.controller}-seed{sc.run.seed}")
     paths = ep.save(out)
-    print(_episode_summary(ep.metrics))
+    print(api.summary_line(ep.metrics))
     print(f"wrote {', '.join(map(str, paths))}")
     return EXIT_OK
 
@@ -193,7 +174,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if whole:
         print(f"launched {len(fl.nodes)} processes (world, channel, recorder, "
               f"{sc.fleet.count} agents), run {fl.run_id}")
-    print(_episode_summary(m))
+    print(api.summary_line(m))
     if sc.run.clock == "realtime":
         print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
               f"command(s), {m['stale_commands']} stale")
@@ -335,36 +316,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 
 def _interrupted(out: Path) -> int:
-    from auvhunt.studies.study import TABLE
-
-    table = out / TABLE
-    n = max(0, len(table.read_text(encoding="utf-8").splitlines()) - 1) if table.exists() else 0
+    table, n = api.finished_runs(out)
     print(f"auvhunt: interrupted; {n} finished run(s) in {table}; the same command with "
           "--resume completes the study", file=sys.stderr)
     return 130
 
 
-def _axes(specs: list[str]) -> dict[str, list[Any]]:
-    """``--vary KEY=V1,V2`` axes, each value read as TOML (bare words are strings)."""
-    from auvhunt.studies.sweep import split_values
-
-    if not specs:
-        raise BadInput("--vary: give at least one KEY=V1,V2,...")
-    axes: dict[str, list[Any]] = {}
-    for spec in specs:
-        key, sep, rest = spec.partition("=")
-        key = key.strip()
-        values = split_values(rest) if sep else []
-        if not key or not sep or not all(values):
-            raise BadInput(f"--vary {spec!r}: expected KEY=V1,V2,... (no empty value)")
-        if key in axes:
-            raise BadInput(f"--vary: {key!r} given twice")
-        axes[key] = [parse_override(f"{key}={v}")[1] for v in values]
-    return axes
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
-    axes = _axes(args.vary)
+    axes = api.parse_axes(args.vary)
     controllers = _controllers(args.controllers) if args.controllers else None
     kw = _study_args(args)
     sc = _load(args)  # the base scenario; every point is checked before any runs
@@ -405,96 +364,30 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_keys(args: argparse.Namespace) -> int:
-    from auvhunt.scenarios.schema import keys_markdown
-
-    table = keys_markdown()
     if not args.write:
-        print(table)
+        print(api.keys_markdown())
         return EXIT_OK
-    path = Path(args.write)
-    if not path.is_file():
-        raise BadInput(f"{path}: file not found")
-    text = path.read_text(encoding="utf-8")
-    head = text.split("| key | unit | default | meaning |")[0]
-    path.write_text(head + table + "\n", encoding="utf-8")
-    print(f"wrote {path}")
+    print(f"wrote {api.write_keys(args.write)}")
     return EXIT_OK
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from auvhunt.engine.record import Record
-
-    path = Path(args.record)
-    if not path.is_file():
-        raise BadInput(f"{path}: file not found")
-    try:
-        Record.read(path)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
-    from auvhunt.fleet.scene import export_mcap
-
-    out = Path(args.mcap)
-    if out.suffix != ".mcap":
-        raise BadInput(f"--mcap {out}: give a .mcap file")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    ticks = export_mcap(path, out)
-    print(f"wrote {out}: {ticks} ticks on /scene and /metrics (open it in Foxglove; "
+    ticks = api.export(args.record, args.mcap)
+    print(f"wrote {args.mcap}: {ticks} ticks on /scene and /metrics (open it in Foxglove; "
           "layout: docs/foxglove-layout.json)")
     return EXIT_OK
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from auvhunt.engine.record import Record
-    from auvhunt.studies.plots import detail_figure, trajectory_figure
-
     path = Path(args.record)
     if path.is_dir():  # a study's folder: its figure, from its table
-        from auvhunt.studies.study import StudyError
-        from auvhunt.studies.sweep import caption, draw, draw_heatmap, folder_points
-
-        try:
-            points, done, total = folder_points(path)
-        except StudyError as exc:
-            raise BadInput(str(exc)) from None
-        out = Path(args.out) if args.out else path
-        out.mkdir(parents=True, exist_ok=True)
-        partial = f" (partial: {done} of {total} runs)" if done < total else ""
-        draw(points, out / "sweep.png", partial, caption(path))
-        wrote = [out / "sweep.png"]
-        if len(points[0]["values"]) == 2:
-            draw_heatmap(points, out / "sweep_heatmap.png", partial)
-            wrote.append(out / "sweep_heatmap.png")
-        print(f"wrote {', '.join(map(str, wrote))} ({len(points)} points{partial})")
-        return EXIT_OK
-    if not path.is_file():
-        raise BadInput(f"{path}: file not found")
-    try:
-        rec = Record.read(path)
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
-    if args.animate:
-        from auvhunt.studies.plots import animation
-
-        target = Path(args.animate)
-        if target.suffix not in (".gif", ".mp4"):
-            raise BadInput(f"--animate {target}: give a .gif or .mp4 file")
-        if target.suffix == ".mp4":
-            import shutil
-            if shutil.which("ffmpeg") is None:
-                raise BadInput(f"--animate {target}: an MP4 needs ffmpeg on the PATH; "
-                               "a .gif needs nothing more")
-        h = rec.header
-        frames = animation(rec, target, f"{h.get('name')}: {h.get('controller')}, "
-                           f"seed {h.get('seed')}")
-        print(f"wrote {target} ({frames} frames, one per tick)")
-        return EXIT_OK
-    out = Path(args.out) if args.out else path.parent
-    out.mkdir(parents=True, exist_ok=True)
-    h = rec.header
-    title = f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}"
-    trajectory_figure(rec, out / "trajectory.png", title)
-    detail_figure(rec, out / "detail.png", title)
-    print(f"wrote {out}/trajectory.png, {out}/detail.png")
+        wrote, what = api.plot_study(path, args.out)
+        print(f"wrote {', '.join(map(str, wrote))} ({what})")
+    elif args.animate:
+        frames = api.animate(path, args.animate)
+        print(f"wrote {args.animate} ({frames} frames, one per tick)")
+    else:
+        print(f"wrote {', '.join(map(str, api.plot_record(path, args.out)))}")
     return EXIT_OK
 
 

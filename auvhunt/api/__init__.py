@@ -1,0 +1,47 @@
+"""The public Python API; the ``auvhunt`` command line is a thin layer over it.
+
+::
+
+    import auvhunt as ah
+    sc = ah.load("scenarios/paper_static.toml", {"fleet.count": 12})
+    sc2 = sc.replace({"channel.loss_probability": 0.3})
+    ep = ah.run(sc2, seed=3)                      # .metrics, .record
+    mc = ah.monte_carlo(sc2, runs=100, controllers=["hap-iapf", "apf"], progress=False)
+    sw = ah.sweep(sc, vary={"channel.loss_probability": [0, 0.3]}, runs=50)
+    fl = ah.launch(sc2, seed=3, out="out/fleet")  # the real multi-process fleet
+
+Bad scenario values raise ``ScenarioError`` and bad arguments
+``ArgumentError``, both ``ValueError`` with a one-line message. Nothing is
+written to disk unless a call is given ``out`` (``launch`` always needs a
+folder: its nodes write their record and logs there).
+"""
+
+from auvhunt.api.base import ArgumentError, FleetError
+from auvhunt.api.episodes import Episode, load, run, summary_line
+from auvhunt.api.files import (
+    animate,
+    export,
+    keys_markdown,
+    plot_record,
+    plot_study,
+    read_record,
+    write_keys,
+)
+from auvhunt.api.fleet import Fleet, certs, launch
+from auvhunt.api.studies import (
+    MonteCarlo,
+    Sweep,
+    finished_runs,
+    monte_carlo,
+    parse_axes,
+    parse_seeds,
+    reproduce,
+    sweep,
+)
+from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
+
+__all__ = ["CONTROLLERS", "ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo",
+           "Scenario", "ScenarioError", "Sweep", "animate", "certs", "export",
+           "finished_runs", "keys_markdown", "launch", "load", "monte_carlo", "parse_axes",
+           "parse_override", "parse_seeds", "plot_record", "plot_study", "read_record",
+           "reproduce", "run", "summary_line", "sweep", "write_keys"]

@@ -1,0 +1,74 @@
+"""What every part of the API shares: its errors and its argument checks."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from auvhunt.scenarios.schema import CONTROLLERS, Scenario
+
+
+class ArgumentError(ValueError):
+    """A bad argument to an API call or a command (not a scenario value)."""
+
+
+class FleetError(RuntimeError):
+    """A launched fleet did not run to the end; the message says which node
+    failed and why, and where the record so far and the logs are."""
+
+
+def with_seed(sc: Scenario, seed: int | None, controller: str | None) -> Scenario:
+    changes: dict[str, Any] = {}
+    if seed is not None:
+        changes["run.seed"] = seed
+    if controller is not None:
+        changes["fleet.controller"] = controller
+    return sc.replace(changes) if changes else sc
+
+
+def write_json(path: Path, obj: Any) -> None:
+    path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+
+
+def check_controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
+    if isinstance(controllers, str):
+        raise ArgumentError(f"controllers {controllers!r}: expected a list of names")
+    names = list(controllers)
+    if not names:
+        raise ArgumentError("controllers: empty list")
+    for c in names:
+        if c not in CONTROLLERS:
+            raise ArgumentError(f"controllers: unknown controller {c!r} "
+                                f"(choose from {', '.join(CONTROLLERS)})")
+    if len(set(names)) < len(names):
+        raise ArgumentError(f"controllers: {', '.join(names)} names one twice")
+    return names
+
+
+def check_cluster(cluster: str | None, chunk: int) -> None:
+    if cluster is not None and not (isinstance(cluster, str) and "://" in cluster):
+        raise ArgumentError(f"cluster {cluster!r}: expected a scheduler address such as "
+                            "tcp://HOST:8786")
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise ArgumentError(f"chunk: must be an integer of at least 1, got {chunk!r}")
+
+
+def check_counts(runs: int, jobs: int) -> None:
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ArgumentError(f"runs: must be an integer of at least 1, got {runs!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise ArgumentError(f"jobs: must be an integer of at least 0 (0: one per core), "
+                            f"got {jobs!r}")
+
+
+def study_seeds(sc: Scenario, runs: int, seeds: Sequence[int] | None) -> list[int]:
+    if seeds is None:
+        return list(range(sc.run.seed, sc.run.seed + runs))
+    seeds = list(seeds)
+    if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in seeds):
+        raise ArgumentError(f"seeds: expected integers of at least 0, got {seeds!r}")
+    if len(set(seeds)) < len(seeds):
+        raise ArgumentError("seeds: a seed is given twice")
+    return seeds

@@ -1,0 +1,69 @@
+"""One in-process episode: load a scenario, run it, save what it made."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from auvhunt.api.base import with_seed, write_json
+from auvhunt.engine.record import Record
+from auvhunt.scenarios.schema import Overrides, Scenario
+from auvhunt.scenarios.schema import load as _load
+
+
+def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
+    """Read and validate a scenario file, with overrides as a dict of dotted
+    keys and typed values (``{"fleet.count": 12}``)."""
+    return _load(path, overrides)
+
+
+@dataclass
+class Episode:
+    """One in-process episode: its scenario, record and metrics."""
+
+    scenario: Scenario
+    record: Record
+    metrics: dict[str, Any]
+
+    def save(self, out: str | Path) -> list[Path]:
+        """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
+        into ``out``; return their paths."""
+        from auvhunt.studies.metrics import outcome_text
+        from auvhunt.studies.plots import trajectory_figure
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        sc = self.scenario
+        paths = [out / "metrics.json", out / "record.msgpack", out / "trajectory.png"]
+        self.record.write(paths[1])
+        write_json(paths[0], self.metrics)
+        trajectory_figure(self.record, paths[2],
+                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}\n"
+                          f"{outcome_text(self.metrics)}")
+        return paths
+
+
+def run(sc: Scenario, seed: int | None = None, controller: str | None = None) -> Episode:
+    """One episode in this process (the lockstep clock, whatever ``run.clock``
+    says), with ``run.seed`` and ``fleet.controller`` replaced when given."""
+    from auvhunt.engine import run_episode
+    from auvhunt.studies.metrics import run_metrics
+
+    sc = with_seed(sc, seed, controller)
+    result = run_episode(sc)
+    return Episode(sc, result.record, run_metrics(sc, result))
+
+
+def summary_line(m: dict[str, Any]) -> str:
+    """One episode's metrics in one line, as the command line prints them."""
+    from auvhunt.studies.metrics import outcome_text
+
+    form = m["formation"] or {}
+    mo = m["min_obstacle_distance_m"]
+    return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {outcome_text(m)}; "
+            f"path {m['path_length_m']:.1f} m; deflections {m['heading_deflections']:.2f}; "
+            f"min obstacle distance {'-' if mo is None else f'{mo:.2f} m'}; "
+            f"ring radius {form.get('radius_mean_m', float('nan')):.2f} "
+            f"+- {form.get('radius_std_m', float('nan')):.2f} m, "
+            f"max gap {form.get('max_gap_deg', float('nan')):.0f} deg")

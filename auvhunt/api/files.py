@@ -1,0 +1,113 @@
+"""What the API makes from files already written: figures of a record or a
+study folder, an MCAP replay, the table of scenario keys."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from auvhunt.api.base import ArgumentError
+from auvhunt.engine.record import Record
+
+
+def read_record(path: str | Path) -> Record:
+    """A run record (``record.msgpack``); ArgumentError if it is missing or
+    is not one."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArgumentError(f"{path}: file not found")
+    try:
+        return Record.read(path)
+    except ValueError as exc:
+        raise ArgumentError(str(exc)) from None
+
+
+def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[Path], str]:
+    """A study's figures from its table (``sweep.png``, and
+    ``sweep_heatmap.png`` for two axes), an unfinished study too, into
+    ``out`` (default: the folder); the paths and a line saying what they show."""
+    from auvhunt.studies.study import StudyError
+    from auvhunt.studies.sweep import caption, draw, draw_heatmap, folder_points
+
+    folder = Path(folder)
+    try:
+        points, done, total = folder_points(folder)
+    except StudyError as exc:
+        raise ArgumentError(str(exc)) from None
+    where = Path(out) if out else folder
+    where.mkdir(parents=True, exist_ok=True)
+    partial = f" (partial: {done} of {total} runs)" if done < total else ""
+    draw(points, where / "sweep.png", partial, caption(folder))
+    wrote = [where / "sweep.png"]
+    if len(points[0]["values"]) == 2:
+        draw_heatmap(points, where / "sweep_heatmap.png", partial)
+        wrote.append(where / "sweep_heatmap.png")
+    return wrote, f"{len(points)} points{partial}"
+
+
+def _title(rec: Record) -> str:
+    h = rec.header
+    return f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}"
+
+
+def plot_record(path: str | Path, out: str | Path | None = None) -> list[Path]:
+    """``trajectory.png`` and ``detail.png`` of a run record, into ``out``
+    (default: the record's folder)."""
+    from auvhunt.studies.plots import detail_figure, trajectory_figure
+
+    rec = read_record(path)
+    where = Path(out) if out else Path(path).parent
+    where.mkdir(parents=True, exist_ok=True)
+    trajectory_figure(rec, where / "trajectory.png", _title(rec))
+    detail_figure(rec, where / "detail.png", _title(rec))
+    return [where / "trajectory.png", where / "detail.png"]
+
+
+def animate(path: str | Path, target: str | Path) -> int:
+    """A replay of a run record as a .gif (or an .mp4, with ffmpeg on the
+    PATH), one frame per tick; returns the frame count."""
+    import shutil
+
+    from auvhunt.studies.plots import animation
+
+    target = Path(target)
+    if target.suffix not in (".gif", ".mp4"):
+        raise ArgumentError(f"--animate {target}: give a .gif or .mp4 file")
+    if target.suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise ArgumentError(f"--animate {target}: an MP4 needs ffmpeg on the PATH; "
+                            "a .gif needs nothing more")
+    rec = read_record(path)
+    return animation(rec, target, _title(rec))
+
+
+def export(path: str | Path, mcap: str | Path) -> int:
+    """A run record as an MCAP file for Foxglove (/scene and /metrics);
+    returns the tick count."""
+    from auvhunt.fleet.scene import export_mcap
+
+    read_record(path)
+    out = Path(mcap)
+    if out.suffix != ".mcap":
+        raise ArgumentError(f"--mcap {out}: give a .mcap file")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return export_mcap(Path(path), out)
+
+
+def keys_markdown() -> str:
+    """Every scenario key, its unit, default and meaning, as a markdown table."""
+    from auvhunt.scenarios.schema import keys_markdown as table
+
+    return table()
+
+
+KEYS_HEAD = "| key | unit | default | meaning |"
+
+
+def write_keys(path: str | Path) -> Path:
+    """Replace the key table at the end of the markdown file ``path`` (from its
+    header row on) with the current one; the text before it stays."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArgumentError(f"{path}: file not found")
+    head = path.read_text(encoding="utf-8").split(KEYS_HEAD)[0]
+    path.write_text(head + keys_markdown() + "\n", encoding="utf-8")
+    return path

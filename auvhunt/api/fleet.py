@@ -1,0 +1,122 @@
+"""The distributed fleet: launch it (or this machine's part), make its certificates."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
+from auvhunt.engine.record import Record
+from auvhunt.scenarios.schema import Scenario
+
+
+@dataclass
+class Fleet:
+    """A launched fleet, or this machine's part of one: its nodes (name ->
+    pid) and run id; with the recorder here also its record and metrics."""
+
+    scenario: Scenario
+    out: Path
+    run_id: str
+    nodes: dict[str, int]
+    record: Record | None
+    metrics: dict[str, Any] | None
+
+
+def _failures(errors: Mapping[str, str]) -> str:
+    """The last line of each failed node's log, nodes with the same reason
+    named together: 'agent 4, agent 5: no world node ...'."""
+    by_reason: dict[str, list[str]] = {}
+    for name, log in errors.items():
+        if log:
+            line = log.splitlines()[-1]
+            by_reason.setdefault(line.partition(": error: ")[2] or line, []).append(name)
+    return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
+
+
+def certs(sc: Scenario, folder: str | Path, days: float = 365.0) -> list[str]:
+    """Make a fleet CA and a certificate and key per node of ``sc``'s fleet in
+    ``folder``, for secure mode (``launch(..., secure=folder)``); returns the
+    node names (the certificates' common names)."""
+    from auvhunt.fleet.secure import make_certs
+
+    return make_certs(Path(folder), sc.fleet.count, days)
+
+
+def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
+           nodes: str | None = None, run_id: str | None = None,
+           listen: Sequence[str] = (), connect: Sequence[str] = (),
+           zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
+           secure: str | Path | None = None, viewer_port: int | None = None) -> Fleet:
+    """Run one episode as a fleet of OS processes over Zenoh (lockstep or
+    real time, as ``run.clock`` says) and wait for its end; no process is
+    left behind, whatever happens.
+
+    ``out`` (default ``out/NAME/launch-seedN``) gets the record, the node
+    logs, ``nodes.json``, ``scenario.toml`` (what the nodes loaded),
+    ``metrics.json`` and ``trajectory.png``. For a fleet spread over
+    machines, ``nodes`` names this machine's part ("world,channel,recorder,
+    agents:0-3"), with the shared ``run_id`` and ``listen`` (the part with the
+    world) or ``connect`` (the others). Raises FleetError if the fleet did not
+    run to the end, ArgumentError for a bad part. ``secure`` (a folder of
+    ``certs``) runs every node in secure mode: mutual TLS and access rules.
+    ``viewer_port`` adds a viewer node: the run live in Foxglove at
+    ws://127.0.0.1:PORT.
+    """
+    from auvhunt.fleet.launcher import LaunchError, all_nodes_of, parse_nodes
+    from auvhunt.fleet.launcher import launch as start_fleet
+    from auvhunt.studies.metrics import fleet_metrics
+
+    sc = with_seed(sc, seed, None)
+    folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
+    part = None
+    if nodes is not None or listen or connect:
+        try:
+            part = parse_nodes(nodes or "world,channel,recorder,agents", sc.fleet.count)
+        except ValueError as exc:
+            raise ArgumentError(str(exc)) from None
+        if not run_id:
+            raise ArgumentError("run_id: a fleet spread over machines needs one run id, "
+                                "the same on every machine")
+    zargs = list(zenoh_args)
+    if secure is not None:
+        from auvhunt.fleet.secure import SecureError, check_identity, identity
+
+        try:
+            names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
+            names += ["launcher"] * bool(sc.faults) + ["viewer"] * (viewer_port is not None)
+            for name in names:
+                check_identity(Path(secure), name)
+        except SecureError as exc:
+            raise ArgumentError(str(exc)) from None
+        zargs += ["--secure", str(Path(secure).resolve())]
+    try:
+        res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
+                          listen=list(listen), connect=list(connect),
+                          zenoh_args=zargs, viewer_port=viewer_port)
+    except LaunchError as exc:
+        raise FleetError(f"{exc}; every node stopped; record so far in "
+                         f"{folder}/record.msgpack, node logs in {folder}/logs") from None
+    if res["world_rc"] not in (0, None) or res["errors"]:
+        detail = _failures(res["errors"]) or f"world exited with {res['world_rc']}"
+        kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res["nodes"]
+                else "")
+        raise FleetError(f"the fleet did not run to the end: {detail}; {kept}node logs in "
+                         f"{folder}/logs")
+    if "recorder" not in res["nodes"]:  # the metrics are made where the record is
+        return Fleet(sc, folder, res["run_id"], res["nodes"], None, None)
+    from auvhunt.studies.metrics import outcome_text
+    from auvhunt.studies.plots import trajectory_figure
+
+    rec = Record.read(res["record"])
+    m = fleet_metrics(sc, rec, res["nodes"], res["faults"])
+    write_json(folder / "metrics.json", m)
+    trajectory_figure(rec, folder / "trajectory.png",
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)\n"
+                      f"{outcome_text(m)}")
+    if res["fault_errors"]:
+        raise FleetError(f"a scripted fault could not be carried out: "
+                         f"{'; '.join(res['fault_errors'])}; metrics in {folder}/metrics.json")
+    return Fleet(sc, folder, res["run_id"], res["nodes"], rec, m)
