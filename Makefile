@@ -36,7 +36,7 @@ lint-imports: $(STAMP)
 	cd $(LAYERS) && PYTHONPATH=. $(CURDIR)/$(BIN)/lint-imports --no-cache $(CURDIR)/pyproject.toml
 
 lint: lint-imports
-	$(BIN)/ruff check auvhunt scenarios messages world agents channel engine fleet studies tests benchmarks examples
+	$(BIN)/ruff check auvhunt scenarios messages world agents channel engine fleet studies tests benchmarks research examples
 	cd $(LAYERS) && MYPYPATH=. $(CURDIR)/$(BIN)/mypy --config-file $(CURDIR)/pyproject.toml -p auvhunt
 
 bench: $(STAMP)

@@ -1,7 +1,7 @@
 """Benchmark: wall time of the 100-run HAP-IAPF Monte Carlo on the static scenario.
 
 Prints figures only (no pass/fail): the per-episode time in one process, and
-the wall time of `run_many` with 1 and 2 worker processes, with their ratio.
+the wall time of `auvhunt.monte_carlo` with 1 and 2 worker processes, with their ratio.
 Usage: python benchmarks/montecarlo.py [--runs N] [--scenario FILE] [--repeat K]
 """
 
@@ -15,9 +15,9 @@ import statistics
 import time
 from pathlib import Path
 
+import auvhunt as ah
 from auvhunt.engine import run_episode
 from auvhunt.scenarios import Scenario, load
-from auvhunt.studies.montecarlo import run_timed
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,9 +53,9 @@ def main() -> None:
               f"ratio {per / per_static:.2f}")
     walls = {}
     for jobs in (1, 2):
-        res, walls[jobs] = run_timed(sc, [args.controller], args.runs, jobs=jobs,
-                                     progress=False)
-        done = sum(m["completed"] for m in res[args.controller])
+        mc = ah.monte_carlo(sc, args.runs, [args.controller], jobs=jobs, progress=False)
+        walls[jobs] = mc.summary["wall_time_s"]
+        done = sum(m["completed"] for m in mc.results[args.controller])
         print(f"{args.runs}-run {args.controller} Monte Carlo, {jobs} process(es): "
               f"{walls[jobs]:.2f} s wall ({done}/{args.runs} completed)")
     print(f"speed-up 2 vs 1 process: {walls[1] / walls[2]:.2f}x")
@@ -65,7 +65,8 @@ def main() -> None:
         # minimum; the median is the cautious one.)
         more = [walls[2]]
         for _ in range(args.repeat - 1):
-            more.append(run_timed(sc, [args.controller], args.runs, jobs=2, progress=False)[1])
+            more.append(ah.monte_carlo(sc, args.runs, [args.controller], jobs=2,
+                                       progress=False).summary["wall_time_s"])
         print(f"2 processes, {len(more)} repeats: " + " ".join(f"{w:.2f}" for w in more)
               + f" s; min {min(more):.2f}, median {statistics.median(more):.2f} s")
     if args.runs == 100:

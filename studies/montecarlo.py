@@ -10,13 +10,11 @@ import multiprocessing
 import os
 import signal
 import sys
-import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.scenarios.schema import Scenario
@@ -147,52 +145,6 @@ def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0,
     chunk = max(1, len(tasks) // (jobs * 32))
     with ctx.Pool(jobs, initializer=_worker_init, initargs=(os.getpid(),)) as pool:
         yield from pool.imap_unordered(_worker_task, enumerate(tasks), chunksize=chunk)
-
-
-def paired(base: Scenario, variants: Mapping[str, tuple[str, Sequence[str]]],
-           seeds: Sequence[int], jobs: int = 0) -> dict[str, list[dict[str, Any]]]:
-    """Every variant's metrics on the same seeds, seed by seed (one pool for
-    all of them): the runs of a paired comparison. A variant is a controller
-    and the overrides it adds to ``base``."""
-    scenarios = [dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=c))
-                 for c, extra in variants.values() for sc in [base.replace(list(extra))]]
-    tasks = [(sc, seed) for sc in scenarios for seed in seeds]
-    names = list(variants)
-    out: dict[str, list[Any]] = {name: [None] * len(seeds) for name in names}
-    for i, m in episodes(tasks, jobs):
-        out[names[i // len(seeds)]][i % len(seeds)] = m
-    return out
-
-
-def run_many(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
-             progress: bool = True) -> dict[str, list[dict[str, Any]]]:
-    """Episodes for seeds run.seed .. run.seed + runs - 1, for each controller.
-
-    ``jobs`` processes (0: one per core). Results come back in seed order,
-    whatever order the workers finish in.
-    """
-    tasks = [(dataclasses.replace(sc, fleet=dataclasses.replace(sc.fleet, controller=c)),
-              sc.run.seed + i) for c in controllers for i in range(runs)]
-    results: list[dict[str, Any]] = [{} for _ in tasks]
-    with tqdm(total=len(tasks), disable=not progress, unit="run", desc="montecarlo") as bar:
-        for i, m in episodes(tasks, jobs):
-            results[i] = m
-            bar.update()
-    out: dict[str, list[dict[str, Any]]] = {c: [] for c in controllers}
-    for m in results:
-        out[m["controller"]].append(m)
-    return out
-
-
-def run_timed(sc: Scenario, controllers: Sequence[str], runs: int, jobs: int = 0,
-              progress: bool = True) -> tuple[dict[str, list[dict[str, Any]]], float]:
-    """``run_many`` and its wall time in seconds, for planning bigger studies.
-    The clock starts after the estimator's import (filterpy brings scipy, a
-    slow import once per process), as benchmarks/montecarlo.py counts."""
-    estimator_class(sc.fleet.estimator)
-    t0 = time.perf_counter()
-    results = run_many(sc, controllers, runs, jobs, progress)
-    return results, time.perf_counter() - t0
 
 
 def stats(values: Iterable[float]) -> dict[str, Any]:

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
+import auvhunt as ah
 from auvhunt.scenarios.schema import CONTROLLERS, load
-from auvhunt.studies.montecarlo import run_many, summarise
+from auvhunt.studies.montecarlo import summarise
 from tests.conftest import DYNAMIC, STATIC
 
 RUNS = 100
@@ -25,7 +26,7 @@ def _apart(a: dict, b: dict) -> bool:
 def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
                            window_apart: bool) -> None:
     sc = load(path)
-    res = run_many(sc, CONTROLLERS, RUNS, jobs=0, progress=False)
+    res = ah.monte_carlo(sc, RUNS, CONTROLLERS, progress=False).results
     s = {c: summarise(r, sc.run.steps) for c, r in res.items()}
     h, apf = s["hap-iapf"], s["apf"]
     assert h["success_rate"] >= 0.95
@@ -55,7 +56,7 @@ def test_loss_robustness_issue_3() -> None:
     """Issue 3's item 4: success >= 0.9 at 30 % fixed loss with Kalman tracks
     (0.93 with the gains that reproduce Table 4; docs/robustness.md)."""
     sc = load(STATIC, ["channel.loss_probability=0.3", "fleet.estimator=kalman"])
-    h = summarise(run_many(sc, ["hap-iapf"], RUNS, jobs=0, progress=False)["hap-iapf"],
+    h = summarise(ah.monte_carlo(sc, RUNS, ["hap-iapf"], progress=False).results["hap-iapf"],
                   sc.run.steps)
     assert h["success_rate"] >= 0.9
     assert h["channel"]["delivery_ratio"] < 0.4  # the loss is there (0.34)

@@ -282,11 +282,11 @@ def test_small_fleets_hunt_with_a_ring_they_can_hold() -> None:
     """Five AUVs on the paper's static world (L = R_T = 10 m): the paper's
     ring cannot be held and no run of seeds 0-9 completes; with the ring
     margin nearly all do."""
-    from auvhunt.studies.montecarlo import run_many
+    import auvhunt as ah
 
     def success(margin: float) -> float:
         sc = load(STATIC, {"fleet.count": 5, "controller.hap-iapf.ring_margin": margin})
-        runs = run_many(sc, ["hap-iapf"], 10, jobs=2, progress=False)["hap-iapf"]
+        runs = ah.monte_carlo(sc, 10, ["hap-iapf"], jobs=2, progress=False).results["hap-iapf"]
         return sum(m["completed"] for m in runs) / len(runs)
     assert success(0.0) == 0.0
     assert success(0.1) >= 0.9

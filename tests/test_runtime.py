@@ -17,7 +17,6 @@ import auvhunt as ah
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.metrics import path_lengths
-from auvhunt.studies.montecarlo import run_many
 from tests.conftest import DYNAMIC, ROOT, STATIC
 
 
@@ -42,7 +41,7 @@ def test_monte_carlo_workers_give_the_one_process_results() -> None:
     sc = load(ROOT / "scenarios" / "acoustic_static.toml", ["run.steps=30"])
 
     def runs(jobs: int) -> list[dict]:
-        out = run_many(sc, ["hap-iapf"], 4, jobs=jobs, progress=False)["hap-iapf"]
+        out = ah.monte_carlo(sc, 4, ["hap-iapf"], jobs=jobs, progress=False).results["hap-iapf"]
         return [{k: v for k, v in m.items() if k != "compute_time_s"} for m in out]
 
     one = runs(1)
@@ -248,7 +247,7 @@ def test_a_scripted_kill_loses_the_agent_at_its_tick_in_process() -> None:
 
 
 def test_paired_runs_every_variant_on_the_same_seeds() -> None:
-    from auvhunt.studies.montecarlo import paired
+    from auvhunt.studies.paired import paired
 
     base = load(STATIC, {"run.steps": 8})
     res = paired(base, {"plain": ("hap-iapf", []),

@@ -12,7 +12,7 @@ shortest static window path, and the sets that meet every item; with
 re-checks the widest margins on many seeds. The shipped gains come from
 that last table (docs/paper-notes.md, open point 4, says which row and why).
 
-Usage: python benchmarks/window_path.py [--sets 60] [--runs 40] [--verify 5]
+Usage: python research/window_path.py [--sets 60] [--runs 40] [--verify 5]
            [--verify-runs 100] [--seed 1] [--refine 0] [--refine-runs 60]
            [--refine-sigma 0.15] [--refine-seed 11] [--final 6] [--final-runs 300]
 The shipped gains' study: --sets 400 --seed 7 --refine 150 (about 15 min).
@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
+import auvhunt as ah
 from auvhunt.scenarios.schema import load
-from auvhunt.studies.montecarlo import run_many, summarise
+from auvhunt.studies.montecarlo import summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {"static": (ROOT / "scenarios" / "paper_static.toml", (54, 74)),
@@ -83,7 +84,7 @@ def evaluate(gains: dict[str, float], runs: int,
     row: dict[str, Any] = {"gains": gains}
     for case, (path, band) in CASES.items():
         sc = load(path, overrides(gains))
-        h = summarise(run_many(sc, ["hap-iapf"], runs, progress=False)["hap-iapf"],
+        h = summarise(ah.monte_carlo(sc, runs, ["hap-iapf"], progress=False).results["hap-iapf"],
                       sc.run.steps)
         items = margins(h, apf[case], band)
         row[case] = {"path": h["path_length_m"]["mean"], "success": h["success_rate"],
@@ -98,7 +99,7 @@ def apf_reference(runs: int) -> dict[str, dict[str, Any]]:
     ref = {}
     for case, (path, _) in CASES.items():
         sc = load(path)
-        ref[case] = summarise(run_many(sc, ["apf"], runs, progress=False)["apf"],
+        ref[case] = summarise(ah.monte_carlo(sc, runs, ["apf"], progress=False).results["apf"],
                               sc.run.steps)
     return ref
 

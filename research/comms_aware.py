@@ -12,7 +12,7 @@ capture (failures counted as the run length), mean age of the target fix,
 the share of connected ticks and the share of runs that end with a
 straggler. Prints markdown tables (docs/robustness.md).
 
-Usage: python benchmarks/comms_aware.py [--seeds 0-99] [--sections loss,acoustic,sizes]
+Usage: python research/comms_aware.py [--seeds 0-99] [--sections loss,acoustic,sizes]
        [--variants plain,all,...] [--cases TEXT]
 """
 
@@ -23,7 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from auvhunt.scenarios.schema import COMMS_AWARE, ScenarioError, load
-from auvhunt.studies.montecarlo import paired, paired_difference95, stats, wilson95
+from auvhunt.studies.montecarlo import paired_difference95, stats, wilson95
+from auvhunt.studies.paired import folder_name, paired
 from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,10 +75,12 @@ DEFAULT_VARIANTS = {"loss": list(VARIANTS), "acoustic": list(VARIANTS),
                     "sizes": ["plain", "ring", "all"]}
 
 
-def measure(path: Path, overrides: list[str], variants: list[str],
-            seeds: list[int]) -> dict[str, list[dict[str, Any]]]:
-    """Every variant's metrics, seed by seed (one pool for the whole case)."""
-    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds)
+def measure(path: Path, overrides: list[str], variants: list[str], seeds: list[int],
+            out: Path | None = None, resume: bool = False) -> dict[str, list[dict[str, Any]]]:
+    """Every variant's metrics, seed by seed; with ``out`` each variant's runs
+    are a study in ``out/VARIANT`` (resumable)."""
+    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds,
+                  out=out, resume=resume)
 
 
 HEAD = ("| variant | success [Wilson 95%] | safe success | minus plain [95%] | time to capture "
@@ -132,6 +135,9 @@ def main() -> None:
     ap.add_argument("--figure", default="", metavar="OUT.png",
                     help="also draw every case's success (Wilson 95 %% bars) and time "
                     "to capture per variant")
+    ap.add_argument("--out", type=Path, help="keep every case's runs as studies in "
+                    "OUT/CASE/VARIANT (runs.csv, study.json)")
+    ap.add_argument("--resume", action="store_true", help="complete the studies in --out")
     args = ap.parse_args()
     try:
         seeds = parse_seeds(args.seeds)
@@ -151,7 +157,11 @@ def main() -> None:
             if args.cases not in label:
                 continue
             variants = chosen or DEFAULT_VARIANTS[section]
-            res = measure(path, overrides + args.set, variants, seeds)
+            try:
+                res = measure(path, overrides + args.set, variants, seeds,
+                              args.out and args.out / folder_name(label), args.resume)
+            except StudyError as exc:
+                ap.error(str(exc))
             steps = load(path, overrides).run.steps
             print(f"### {label}\n\n{table(res, steps)}\n", flush=True)
             drawn.append((label, res, steps))

@@ -18,7 +18,7 @@ asked of the shipped comms-aware variant hold: safe success at least 0.95
 (0.90 at 60 % loss), never below plain HAP-IAPF, 99 % of runs without a hull
 contact.
 
-Usage: python benchmarks/safe_capture.py [--seeds 1000-1199] [--cases TEXT]
+Usage: python research/safe_capture.py [--seeds 1000-1199] [--cases TEXT]
        [--variants plain,ca,ca+layer,apf,oapf] [--check]
 """
 
@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from auvhunt.scenarios.schema import ScenarioError, load
-from auvhunt.studies.montecarlo import paired, paired_difference95, stats, wilson95
+from auvhunt.studies.montecarlo import paired_difference95, stats, wilson95
+from auvhunt.studies.paired import folder_name, paired
 from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,10 +60,12 @@ CASES: list[tuple[str, Path, list[str], float | None]] = [
 ]
 
 
-def measure(path: Path, overrides: list[str], variants: list[str],
-            seeds: list[int]) -> dict[str, list[dict[str, Any]]]:
-    """Every variant's metrics, seed by seed (one pool for the whole case)."""
-    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds)
+def measure(path: Path, overrides: list[str], variants: list[str], seeds: list[int],
+            out: Path | None = None, resume: bool = False) -> dict[str, list[dict[str, Any]]]:
+    """Every variant's metrics, seed by seed; with ``out`` each variant's runs
+    are a study in ``out/VARIANT`` (resumable)."""
+    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds,
+                  out=out, resume=resume)
 
 
 HEAD = ("| variant | success [Wilson 95%] | safe success [Wilson 95%] "
@@ -122,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", default="", help="only cases whose name contains this")
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--check", action="store_true")
+    ap.add_argument("--out", type=Path, help="keep every case's runs as studies in "
+                    "OUT/CASE/VARIANT (runs.csv, study.json)")
+    ap.add_argument("--resume", action="store_true", help="complete the studies in --out")
     args = ap.parse_args(argv)
     try:
         seeds = parse_seeds(args.seeds)
@@ -139,8 +145,9 @@ def main(argv: list[str] | None = None) -> int:
             continue
         try:
             steps = load(path, overrides).run.steps
-            res = measure(path, overrides, variants, seeds)
-        except ScenarioError as exc:
+            res = measure(path, overrides, variants, seeds,
+                          args.out and args.out / folder_name(name), args.resume)
+        except (ScenarioError, StudyError) as exc:
             print(f"safe_capture.py: {exc}", file=sys.stderr)
             return 2
         print(f"### {name} (seeds {args.seeds})\n\n{table(res, steps)}\n")

@@ -4,7 +4,7 @@ HAP-IAPF on the paper's static scenario: fixed loss 0, 0.1, 0.3, 0.5 with each
 estimator; the acoustic study case (modem, TDMA) and MAC variants; latency
 against update period on an otherwise ideal channel.
 Prints markdown tables.
-Usage: python benchmarks/robustness.py [--runs N] [--sections loss,acoustic,latency]
+Usage: python research/robustness.py [--runs N] [--sections loss,acoustic,latency]
 """
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import auvhunt as ah
 from auvhunt.scenarios.schema import load
-from auvhunt.studies.montecarlo import run_many, summarise
+from auvhunt.studies.montecarlo import summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"
@@ -23,7 +24,7 @@ ESTIMATORS = ("kalman", "dead-reckoning", "last")
 
 def row(label: str, path: Path, overrides: list[str], runs: int) -> str:
     sc = load(path, overrides)
-    res = run_many(sc, ["hap-iapf"], runs, progress=False)["hap-iapf"]
+    res = ah.monte_carlo(sc, runs, ["hap-iapf"], progress=False).results["hap-iapf"]
     s = summarise(res, sc.run.steps)
     cs = s["completion_step"]
     ch = s["channel"]

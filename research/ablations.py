@@ -3,7 +3,7 @@
 Each row: one change to a paper scenario (``--set`` overrides), N seeds of
 HAP-IAPF; prints a markdown table of success rate, median completion step,
 minimum obstacle distance, ring regularity and heading deflections.
-Usage: python benchmarks/ablations.py [--runs N]
+Usage: python research/ablations.py [--runs N]
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+import auvhunt as ah
 from auvhunt.scenarios.schema import load
-from auvhunt.studies.montecarlo import run_many
 
 ROOT = Path(__file__).resolve().parents[1]
 S, D = ROOT / "scenarios" / "paper_static.toml", ROOT / "scenarios" / "paper_dynamic.toml"
@@ -72,7 +72,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     for label, path, overrides in ROWS:
         sc = load(path, overrides)
-        res = run_many(sc, ["hap-iapf"], args.runs, progress=False)["hap-iapf"]
+        res = ah.monte_carlo(sc, args.runs, ["hap-iapf"], progress=False).results["hap-iapf"]
         done = [m for m in res if m["completed"]]
         obs = [m["min_obstacle_distance_m"] for m in res if m["min_obstacle_distance_m"]]
         med = f"{np.median([m['completion_step'] for m in done]):.0f}" if done else "-"

@@ -1,0 +1,56 @@
+"""The research studies (research/*.py) at small N, as a user runs them:
+each prints its tables with a row per case and exits 0."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.process  # each script is its own process, with a worker pool
+
+CASES = {
+    "robustness": (["--runs", "2", "--sections", "latency"], "| every tick, extra delay 0 s |"),
+    "ablations": (["--runs", "1"], "| no obstacles |"),
+    "window_path": (["--sets", "1", "--runs", "1", "--verify", "0", "--final", "0"],
+                    "random sets meet every item on 1 seeds"),
+    "comms_aware": (["--seeds", "0-1", "--sections", "sizes", "--cases",
+                     "static world, 4 AUVs"], "| all |"),
+    "safe_capture": (["--seeds", "0-1", "--cases", "open, loss 0.3", "--variants",
+                      "plain,ca+layer", "--check"], "Acceptance: safe success"),
+}
+
+
+def research(name: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "research" / f"{name}.py"), *args],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_a_research_study_runs_at_small_n(name: str) -> None:
+    args, words = CASES[name]
+    r = research(name, *args)
+    assert r.returncode == 0, r.stderr
+    assert words in r.stdout, r.stdout
+    assert "|---" in r.stdout and "nan" not in r.stdout
+
+
+def test_a_paired_study_keeps_its_runs_and_resumes(tmp_path: Path) -> None:
+    args = ["--seeds", "0-1", "--cases", "open, loss 0.3", "--variants", "plain,ca+layer",
+            "--out", str(tmp_path)]
+    first = research("safe_capture", *args)
+    assert first.returncode == 0, first.stderr
+    folder = tmp_path / "open_loss_0.3"
+    assert sorted(p.name for p in folder.iterdir()) == ["ca+layer", "plain"]
+    assert (folder / "plain" / "study.json").exists()
+    again = research("safe_capture", *args)
+    assert again.returncode == 2 and "already holds a study" in again.stderr
+    table = folder / "plain" / "runs.csv"
+    table.write_text("".join(table.read_text().splitlines(keepends=True)[:-1]))
+    resumed = research("safe_capture", *args, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert resumed.stdout == first.stdout
