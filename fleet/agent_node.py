@@ -10,10 +10,73 @@ from __future__ import annotations
 import time
 
 from auvhunt.agents.brain import Brain
-from auvhunt.fleet.bus import AHEAD, NodeOptions, decode_map, open_bus
+from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus
+from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.intake import AHEAD, TickBuffer
+from auvhunt.fleet.machine import Step
 from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, stream
+
+
+class AgentMachine:
+    """Agent ``index``'s ticks: its observation and inbox of each tick in,
+    its command and packets out, strictly in tick order.
+
+    ``ahead`` counts from the last tick stepped (the buffers' from the next):
+    a message more than AHEAD ticks past the last one stepped is dropped.
+    """
+
+    def __init__(self, index: int, brain: Brain, counts: Counters,
+                 ahead: int = AHEAD) -> None:
+        self.index = index
+        self.brain = brain
+        self.counts = counts
+        self.observations: TickBuffer[Observation] = TickBuffer(counts, "observation",
+                                                                ahead - 1)
+        self.inboxes: TickBuffer[Inbox] = TickBuffer(counts, "inbox", ahead - 1)
+        self.done = -1  # the last tick this brain has stepped
+
+    def on_message(self, tag: str, payload: bytes) -> Step:
+        """One sample: ``ctl``, ``obs`` (its observation) or ``inbox``."""
+        try:
+            if tag == "ctl":
+                msg = decode_map(payload, ("type",))
+                if msg["type"] == "start":
+                    return Step(ready=True)
+                return Step(end=msg if msg["type"] in ("end", "abort") else None)
+            if tag == "obs":
+                obs = Observation.from_wire(payload)
+                if obs.agent != self.index:
+                    raise MessageError("observation for another agent")
+                self.observations.offer(obs.tick, obs)
+            else:
+                box = Inbox.from_wire(payload)
+                if box.agent != self.index:
+                    raise MessageError("inbox for another agent")
+                self.inboxes.offer(box.tick, box)
+        except MessageError:
+            self.counts.drop()
+            return Step()
+        return self._advance()
+
+    def _advance(self) -> Step:
+        # Strictly in order: every tick has an observation and an inbox,
+        # so the next one is done + 1. A later tick that is complete first
+        # (a peer's inbox for it) waits: skipping this one would leave the
+        # channel waiting for its packets for good.
+        step = Step()
+        while self.done + 1 in self.observations and self.done + 1 in self.inboxes:
+            tick = self.done + 1
+            obs, box = self.observations.take(tick)[0], self.inboxes.take(tick)[0]
+            self.done = tick
+            t0 = time.perf_counter()
+            cmd, out = self.brain.step(obs, box.packets)
+            dt = time.perf_counter() - t0  # travels with the command: compute_time_s
+            step.puts.append((f"cmd/{self.index}", Command(
+                self.index, tick, cmd.accel_mps2, dt, cmd.belief).to_wire()))
+            step.puts.append((f"tx/{self.index}", Outbox(self.index, tick, out).to_wire()))
+        return step
 
 
 def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
@@ -26,56 +89,15 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
         mine = [k(f"cmd/{index}"), k(f"tx/{index}")]
         bus.declare(*mine, k(f"ready/agent/{index}"), k(f"stats/agent/{index}"))
         bus.announce()
-        brain = Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index))
-        observations: dict[int, Observation] = {}
-        inboxes: dict[int, Inbox] = {}
-        done = -1  # the last tick this brain has stepped
+        machine = AgentMachine(index, Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index)),
+                               bus.counts)
         while True:
-            tag, key, payload, _ = bus.get()
-            try:
-                if tag == "ctl":
-                    msg = decode_map(payload, ("type",))
-                    if msg["type"] == "start":
-                        bus.ready(mine)
-                    elif msg["type"] in ("end", "abort"):
-                        bus.publish_stats()
-                        time.sleep(0.1)
-                        return bus.aborted(msg) if msg["type"] == "abort" else 0
-                    continue
-                if tag == "obs":
-                    obs = Observation.from_wire(payload)
-                    if obs.agent != index:
-                        raise MessageError("observation for another agent")
-                    if obs.tick > done + AHEAD:
-                        raise MessageError("observation too far ahead")
-                    if obs.tick <= done or obs.tick in observations:
-                        bus.duplicates += 1  # the first of a tick counts
-                        continue
-                    observations[obs.tick] = obs
-                else:
-                    box = Inbox.from_wire(payload)
-                    if box.agent != index:
-                        raise MessageError("inbox for another agent")
-                    if box.tick > done + AHEAD:
-                        raise MessageError("inbox too far ahead")
-                    if box.tick <= done or box.tick in inboxes:
-                        bus.duplicates += 1
-                        continue
-                    inboxes[box.tick] = box
-            except MessageError:
-                bus.dropped += 1
-                continue
-            # Strictly in order: every tick has an observation and an inbox,
-            # so the next one is done + 1. A later tick that is complete first
-            # (a peer's inbox for it) waits: skipping this one would leave the
-            # channel waiting for its packets for good.
-            while done + 1 in observations and done + 1 in inboxes:
-                tick = done + 1
-                obs, box = observations.pop(tick), inboxes.pop(tick)
-                done = tick
-                t0 = time.perf_counter()
-                cmd, out = brain.step(obs, box.packets)
-                dt = time.perf_counter() - t0  # travels with the command: compute_time_s
-                bus.put(k(f"cmd/{index}"), Command(index, tick, cmd.accel_mps2, dt,
-                                                   cmd.belief).to_wire())
-                bus.put(k(f"tx/{index}"), Outbox(index, tick, out).to_wire())
+            tag, _key, payload, _ = bus.get()
+            step = machine.on_message(tag, payload)
+            if step.ready:
+                bus.ready(mine)
+            bus.publish(step.puts)
+            if step.end is not None:
+                bus.publish_stats()
+                time.sleep(0.1)
+                return bus.aborted(step.end) if step.end["type"] == "abort" else 0

@@ -15,13 +15,11 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import hmac
-import ipaddress
 import json
 import math
 import os
 import queue
 import re
-import socket
 import sys
 import time
 from collections.abc import Iterator
@@ -32,19 +30,26 @@ from typing import Any
 import msgpack
 import zenoh
 
+from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.endpoints import (
+    default_listen,
+    exposed,
+    host_towards,
+    parse_endpoint,
+    probe,
+)
+from auvhunt.fleet.intake import AHEAD
+from auvhunt.fleet.names import ROLES, NodeName, key_index, parse_alive
 from auvhunt.messages import MessageError
 
-ROLES = ("world", "channel", "recorder", "agent", "launcher")
+__all__ = ["AHEAD", "ROLES", "Bus", "NodeError", "NodeOptions", "OptionError", "check_endpoint",
+           "check_options", "decode_map", "default_listen", "exposed", "key_index",
+           "open_bus", "parse_alive", "probe", "say"]
+
 STALL_TIMEOUT_S = 60.0
 # How long a node waits for the world's 'end' once the world's liveliness
 # token has vanished before it.
 WORLD_GONE_GRACE_S = 2.0
-
-# How far ahead of its last tick a node keeps what comes, so that a peer's
-# messages for far-off ticks cannot pile up without bound; generous, since
-# under the real-time clock a stalled agent catches up through every tick it
-# missed (a minute at 100 ticks/s).
-AHEAD = 10_000
 
 
 # A secret of the run shared by its nodes out of band (the launcher passes its
@@ -62,8 +67,8 @@ def say(role: str, index: int, level: str, msg: str) -> None:
     """One line on the node's stderr (its log), stamped with UTC wall time."""
     stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
     ms = int(time.time() * 1000) % 1000
-    print(f"{stamp}.{ms:03d}Z auvhunt node {role} {index}: {level}: {msg}", file=sys.stderr,
-          flush=True)
+    print(f"{stamp}.{ms:03d}Z auvhunt node {NodeName(role, index).tag}: {level}: {msg}",
+          file=sys.stderr, flush=True)
 
 
 class NodeError(RuntimeError):
@@ -87,36 +92,6 @@ class NodeOptions:
     fleet_count: int = 0  # agents of the fleet, for secure mode's access rules
 
 
-def _on_loopback(endpoint: str) -> bool:
-    """Whether a Zenoh endpoint (``tcp/HOST:PORT``, maybe ``?...`` or ``#...``
-    after it) names this machine's loopback."""
-    addr = endpoint.partition("/")[2].split("?")[0].split("#")[0]
-    host = addr.rpartition(":")[0].strip("[]")
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def default_listen(connect: list[str], secure: bool = False) -> list[str]:
-    """Where a node listens when not told: loopback for a fleet on one
-    machine; every interface once it connects to another machine, since peers
-    talk to each other directly (the world does not forward between them), so
-    the nodes on other hosts must be able to reach this one. TLS in secure
-    mode."""
-    proto = "tls" if secure else "tcp"
-    if all(_on_loopback(e) for e in connect):
-        return [f"{proto}/127.0.0.1:0"]
-    return [f"{proto}/0.0.0.0:0"]
-
-
-def exposed(endpoints: list[str]) -> list[str]:
-    """The endpoints that listen beyond this machine's loopback."""
-    return [e for e in endpoints if not _on_loopback(e)]
-
-
 class OptionError(ValueError):
     """A node option (endpoint, Zenoh setting) that cannot be used; the message
     names the option and its value."""
@@ -137,13 +112,13 @@ def _zenoh_message(exc: Exception) -> str:
 
 def check_endpoint(flag: str, endpoint: str) -> None:
     """``proto/host:port`` for the IP protocols (port 0: any), as Zenoh wants it."""
-    proto, _, rest = endpoint.partition("/")
-    addr = rest.split("?")[0].split("#")[0]
+    e = parse_endpoint(endpoint)
+    proto, addr = e.proto, e.address
     if not proto or not addr:
         raise OptionError(f"{flag} {endpoint!r}: expected PROTOCOL/ADDRESS, "
                           "e.g. tcp/192.0.2.1:7447")
     if proto in ("tcp", "udp", "tls", "quic", "ws"):
-        host, _, port = addr.rpartition(":")
+        host, port = e.host, e.port
         if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
             raise OptionError(f"{flag} {endpoint!r}: expected {proto}/HOST:PORT "
                               "(port 0-65535)")
@@ -212,7 +187,7 @@ class Keys:
         return "/".join([self.base, *map(str, parts)])
 
     def alive(self, role: str, index: int = 0) -> str:
-        return self(f"alive/{role}/{index}")
+        return self(f"alive/{NodeName(role, index).key}")
 
 
 class Bus:
@@ -227,9 +202,8 @@ class Bus:
         self.q: queue.Queue[tuple[str, str, bytes, bool]] = queue.Queue()
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
-        self.dropped = 0   # malformed payloads counted and dropped
-        self.duplicates = 0  # valid payloads for a key and tick already served
-        self.foreign_ctl = 0  # 'end' or 'abort' the world did not send
+        self.name = NodeName(role, index)
+        self.counts = Counters()  # what it refused, reported at the end
         self._token: Any = None
         self._ended = False  # the world has said 'end' or 'abort' (and left)
         self._ending: tuple[tuple[str, str, bytes, bool], float] | None = None
@@ -282,6 +256,11 @@ class Bus:
         # when a queue is full, and ask for reliable delivery.
         self.put_publisher(key).put(payload)
 
+    def publish(self, puts: list[tuple[str, bytes]]) -> None:
+        """Publish each (key under the run's base, payload), in order."""
+        for key, payload in puts:
+            self.put(self.keys(key), payload)
+
     def put_ctl(self, msg: dict[str, Any]) -> None:
         """The world's 'ctl', signed when the run has a key."""
         payload = msgpack.packb(msg)
@@ -314,7 +293,7 @@ class Bus:
         """Answer the world's start call, once this node's own publishers reach
         their subscribers (a first message on an unmatched publisher is lost).
         The world repeats the call, so a 'not yet' costs one round."""
-        key = self.keys(f"ready/{self.role}/{self.index}")
+        key = self.keys(f"ready/{self.name.key}")
         if self.matched([*must_reach, key]):
             self.put(key, msgpack.packb({"digest": self.opts.scenario_digest,
                                          "values": self.opts.scenario_values}))
@@ -365,7 +344,7 @@ class Bus:
                                     ) from None
                 if not self._world_seen:
                     raise NodeError(self._no_world()) from None
-                raise NodeError(f"{self.role} {self.index}: nothing heard for "
+                raise NodeError(f"{self.name.tag}: nothing heard for "
                                 f"{wait:g} s") from None
             if item[0] == "world_here":
                 self._world_seen = True
@@ -424,12 +403,11 @@ class Bus:
         self._count_foreign()
 
     def _count_foreign(self) -> None:
-        self.foreign_ctl += 1
-        if self.foreign_ctl in (1, 10, 100, 1000):
+        if self.counts.foreign():
             why = ("not signed with the run key" if self.run_key
                    else "its node is still there")
             say(self.role, self.index, "warning", f"ignored a 'ctl' that the world did not "
-                f"send ({why}; {self.foreign_ctl} so far)")
+                f"send ({why}; {self.counts.foreign_ctl} so far)")
 
     def poll(self, timeout_s: float) -> tuple[str, str, bytes, bool] | None:
         """The next sample within ``timeout_s``, None if none came; no world
@@ -454,29 +432,14 @@ class Bus:
 
     def publish_stats(self, events: list[dict[str, Any]] | None = None) -> None:
         """This node's counts at the end (and its telemetry events: the channel)."""
-        self.put(self.keys(f"stats/{self.role}/{self.index}"),
+        self.put(self.keys(f"stats/{self.name.key}"),
                  msgpack.packb({"role": self.role, "index": self.index,
-                                "dropped": self.dropped, "duplicates": self.duplicates,
-                                "foreign_ctl": self.foreign_ctl, "host": self.host(),
+                                **self.counts.as_dict(), "host": self.host(),
                                 "events": events or []}))
 
     def host(self) -> str:
-        """This node's host as the others see it: its address on the way to
-        the world (the world: where it listens), so that the nodes of one
-        machine of a fleet over several share it."""
-        ends = self.opts.connect or self.opts.listen
-        addr = ends[0].partition("/")[2].split("?")[0].split("#")[0] if ends else ""
-        hostname, _, port = addr.rpartition(":")
-        hostname = hostname.strip("[]")
-        if not hostname or hostname in ("0.0.0.0", "::"):
-            return socket.gethostname()
-        try:
-            with socket.socket(socket.AF_INET6 if ":" in hostname else socket.AF_INET,
-                               socket.SOCK_DGRAM) as s:
-                s.connect((hostname, int(port or 9)))  # picks a route, sends nothing
-                return str(s.getsockname()[0])
-        except (OSError, ValueError):
-            return socket.gethostname()
+        """This node's host as the others see it (``endpoints.host_towards``)."""
+        return host_towards(self.opts.connect or self.opts.listen)
 
 
 def _final(payload: bytes) -> bool:
@@ -486,25 +449,6 @@ def _final(payload: bytes) -> bool:
         return decode_map(payload, ("type",))["type"] in ("end", "abort")
     except MessageError:
         return False
-
-
-def parse_alive(key: str) -> tuple[str, int] | None:
-    """(role, index) of a liveliness key, None if it is not one of ours."""
-    parts = key.split("/")
-    try:
-        i = parts.index("alive")
-        role, index = parts[i + 1], int(parts[i + 2])
-    except (ValueError, IndexError):
-        return None
-    return (role, index) if role in ROLES else None
-
-
-def key_index(key: str) -> int | None:
-    """The trailing integer of a per-agent key (``.../cmd/3`` -> 3)."""
-    try:
-        return int(key.rsplit("/", 1)[1])
-    except (ValueError, IndexError):
-        return None
 
 
 def decode_map(payload: bytes, required: tuple[str, ...]) -> dict[str, Any]:
@@ -547,18 +491,6 @@ def _open_failure(text: str) -> str:
     return f"cannot open the Zenoh session: {_zenoh_message(Exception(text))}"
 
 
-def probe(endpoint: str, timeout_s: float = 1.0) -> str:
-    """What is at a tcp/tls endpoint: 'nothing' (refused or unreachable) or
-    'something' (a listener accepted a connection)."""
-    addr = endpoint.partition("/")[2].split("?")[0].split("#")[0]
-    host, _, port = addr.rpartition(":")
-    try:
-        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
-            return "something"
-    except (OSError, ValueError):
-        return "nothing"
-
-
 @contextlib.contextmanager
 def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     """A node's Zenoh session and its Bus, for a ``with`` block.
@@ -570,7 +502,7 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     """
     os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_NODE)  # read at first use
     try:
-        session = zenoh.open(zenoh_config(opts, f"agent-{index}" if role == "agent" else role))
+        session = zenoh.open(zenoh_config(opts, NodeName(role, index).identity))
     except zenoh.ZError as exc:
         raise NodeError(_open_failure(str(exc))) from None
     try:

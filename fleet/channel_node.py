@@ -17,17 +17,187 @@ packets then miss their tick, and the other agents' inboxes do not wait.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import msgpack
 import numpy as np
 
 from auvhunt.channel import make_channel
-from auvhunt.fleet.bus import AHEAD, NodeOptions, decode_map, key_index, open_bus, parse_alive, say
+from auvhunt.channel.base import Channel
+from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus, say
+from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.intake import AHEAD, TickBuffer
+from auvhunt.fleet.machine import Step
+from auvhunt.fleet.names import key_index, parse_alive
 from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import MessageError, Outbox, inbox_wire
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
+
+
+class ChannelMachine:
+    """The channel's ticks, fed the samples of ``truth``, ``tx/*``, ``ctl``
+    and liveliness; ``clock`` is the wall clock of its telemetry and of the
+    real-time clock's deadlines (``time.monotonic``)."""
+
+    def __init__(self, sc: Scenario, channel: Channel, counts: Counters,
+                 clock: Callable[[], float] = time.monotonic, ahead: int = AHEAD) -> None:
+        self.n, self.dt = sc.fleet.count, sc.run.dt_s
+        self.channel = channel
+        self.counts = counts
+        self.clock = clock
+        # Under the real-time clock a tick is closed when its time is up (a
+        # period after its truth came), with the packets in by then: a host
+        # whose packets are late must not hold back the others' inboxes.
+        self.period = (sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime"
+                       else None)
+        self.lost: set[int] = set()
+        self.late_in: dict[int, set[int]] = {}  # tick -> agents late in it (real-time clock)
+        self.truths: TickBuffer[dict[str, Any]] = TickBuffer(counts, "truth", ahead)
+        # an outbox for a tick already closed is a late agent's: no duplicate
+        self.outboxes: TickBuffer[Outbox] = TickBuffer(counts, "outbox", ahead,
+                                                       count_old=False)
+        self.heard: dict[int, float] = {}  # tick -> when its truth came (clock)
+        self.outbox_ms: dict[int, dict[str, float]] = {}  # tick -> agent -> ms after that
+        self.tel = Telemetry(realtime=False)  # how long each tick waited for packets
+        self.tick = 0  # the tick being collected
+        self.fates: list[Any] = []  # settled up to the tick's start, reported with it
+        self.started = False
+        self.end_tick: int | None = None  # set by 'end': report every tick before it, then go
+
+    @property
+    def finished(self) -> bool:
+        """Every tick before the world's final one is reported."""
+        return self.end_tick is not None and self.tick >= self.end_tick
+
+    def deadline(self) -> float | None:
+        """When the current tick's time is up (the real-time clock, once its
+        truth came; on ``clock``), None while it may wait."""
+        due = self.heard.get(self.tick) if self.period is not None and self.started else None
+        return None if due is None or self.period is None else due + self.period
+
+    def on_message(self, tag: str, key: str, payload: bytes, deleted: bool) -> Step:
+        """One sample (``alive``, ``ctl``, ``truth`` or ``tx``); then every tick
+        that is complete is closed."""
+        step = Step()
+        if tag == "alive":
+            who = parse_alive(key)
+            if deleted and who and who.kind == "agent":
+                self.lost.add(who.index)
+        elif tag == "ctl":
+            step.end = self._on_ctl(payload, step)
+            if step.end is not None:
+                return step
+        elif tag == "truth":
+            self._on_truth(payload)
+        elif tag == "tx":
+            self._on_outbox(key, payload)
+        self._advance(step, closing=False)
+        return step
+
+    def on_deadline(self) -> Step:
+        """The real-time clock: the tick's time is up, close it with what came."""
+        step = Step()
+        self._advance(step, closing=True)
+        return step
+
+    def _on_ctl(self, payload: bytes, step: Step) -> dict[str, Any] | None:
+        """The world's 'abort' (returned: the node ends), or 'start' or 'end'."""
+        try:
+            msg = decode_map(payload, ("type",))
+            kind = msg["type"]
+            if kind == "start":
+                step.ready = True
+            elif kind == "abort":
+                return msg
+            elif kind == "end":
+                # 'end' may overtake the last outboxes (another key):
+                # finish the ticks the world completed first.
+                self.end_tick = int(msg["final_tick"])
+                self.late_in[self.end_tick - 1] = {int(i) for i in msg.get("late_before", [])}
+        except (MessageError, KeyError, TypeError, ValueError):
+            self.counts.drop()
+        return None
+
+    def _on_truth(self, payload: bytes) -> None:
+        n = self.n
+        try:
+            tr = decode_map(payload, ("tick", "t", "pos", "active"))
+            tr["pos"] = np.asarray(tr["pos"], dtype=float).reshape(n, 2)
+            tr["active"] = np.asarray(tr["active"], dtype=bool).reshape(n)
+            tick = int(tr["tick"])
+            if self.truths.offer(tick, tr):
+                self.heard[tick] = self.clock()
+                # the world's list of agents late in the tick before
+                self.late_in[tick - 1] = {int(i) for i in tr.get("late_before", [])}
+        except (MessageError, TypeError, ValueError):
+            self.counts.drop()
+
+    def _on_outbox(self, key: str, payload: bytes) -> None:
+        i = key_index(key)
+        try:
+            out = Outbox.from_wire(payload)
+            if i is None or out.agent != i or not 0 <= i < self.n or any(
+                    p.sender != i for p in out.packets):
+                raise MessageError("sender does not match its key")
+            if self.outboxes.offer(out.tick, out, slot=i) and out.tick in self.heard:
+                self.outbox_ms.setdefault(out.tick, {})[str(i)] = round(
+                    (self.clock() - self.heard[out.tick]) * 1000.0, 3)
+        except MessageError:
+            self.counts.drop()
+
+    def _hand_out(self, k_next: int, step: Step) -> list[Any]:
+        """deliver(t_k) and the inboxes of tick k: they depend only on what
+        was transmitted before, so they go out before the world asks."""
+        inboxes, settled = self.channel.deliver(k_next * self.dt)
+        for i in range(self.n):
+            if i not in self.lost:
+                step.puts.append((f"inbox/{i}", inbox_wire(i, k_next, inboxes[i])))
+        return settled
+
+    def _advance(self, step: Step, closing: bool) -> None:
+        """Close ticks as far as the buffers allow (the first one even without
+        every packet when ``closing``)."""
+        if not self.started and 0 in self.truths:
+            # the world has started: tick 0's inboxes
+            self.fates, self.started = self._hand_out(0, step), True
+        while self.started and self.tick in self.truths:
+            tick = self.tick
+            tr = self.truths[tick]
+            have = self.outboxes.held(tick)
+            need = [i for i in range(self.n) if tr["active"][i] and i not in self.lost]
+            if tick in self.late_in:  # real-time clock: late agents send nothing
+                need = [i for i in need if i not in self.late_in[tick]]
+            if any(i not in have for i in need) and not closing:
+                break
+            closing = False
+            packets = [p for i in sorted(have) if i in need for p in have[i].packets]
+            self._close(tick, tr, packets, step)
+            self.tick += 1
+            self.fates = self._hand_out(self.tick, step)
+
+    def _close(self, tick: int, tr: dict[str, Any], packets: list[Any], step: Step) -> None:
+        """Transmit tick ``tick``'s packets and report it (``chan``, ``tel/channel``)."""
+        self.channel.transmit(float(tr["t"]), packets, tr["pos"], tr["active"])
+        sent, dropped = self.channel.take_sent()
+        step.puts.append(("chan", msgpack.packb({
+            "tick": tick, "fates": [list(f) for f in self.fates],
+            "sent": [list(x) for x in sent],
+            "mac_dropped": [list(x) for x in dropped]})))
+        waits = self.outbox_ms.pop(tick, {})
+        seen = len(self.tel.events)
+        self.tel.observe(tick, self.clock() - self.heard.get(tick, self.clock()),
+                         {int(a): t for a, t in waits.items()}, [])
+        for e in self.tel.events[seen:]:
+            step.events.append(f"stall at ticks {e['tick']}-{e['until_tick']}: "
+                               f"{e['wall_s']:.2f} s waiting for the packets of "
+                               f"{', '.join(e['waited_for']) or 'no agent'}")
+        step.puts.append(("tel/channel", msgpack.packb({"tick": tick, "outbox_ms": waits})))
+        self.truths.take(tick)
+        self.heard.pop(tick, None)
+        self.outboxes.take(tick)
+        self.late_in.pop(tick, None)
 
 
 def main(sc: Scenario, opts: NodeOptions) -> int:
@@ -42,131 +212,19 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         mine = [k(f"inbox/{i}") for i in range(n)] + [k("chan")]
         bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"), k("tel/channel"))
         bus.announce()
-        channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
-        dt = sc.run.dt_s
-        lost: set[int] = set()
-        late_in: dict[int, set[int]] = {}  # tick -> agents late in it (real-time clock)
-        truths: dict[int, dict[str, Any]] = {}
-        heard: dict[int, float] = {}  # tick -> when its truth came (monotonic)
-        tel = Telemetry(realtime=False)  # how long each tick waited for packets
-        # Under the real-time clock a tick is closed when its time is up (a
-        # period after its truth came), with the packets in by then: a host
-        # whose packets are late must not hold back the others' inboxes.
-        period = (sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime"
-                  else None)
-        outbox_ms: dict[int, dict[str, float]] = {}  # tick -> agent -> ms after that
-        outboxes: dict[int, dict[int, Outbox]] = {}
-        tick = 0
-        fates: list = []
-
-        def hand_out(k_next: int) -> list:
-            """deliver(t_k) and the inboxes of tick k: they depend only on what
-            was transmitted before, so they go out before the world asks."""
-            inboxes, settled = channel.deliver(k_next * dt)
-            for i in range(n):
-                if i not in lost:
-                    bus.put(k(f"inbox/{i}"), inbox_wire(i, k_next, inboxes[i]))
-            return settled
-
-        started = False
-        end_tick: int | None = None  # set by 'end': report every tick before it, then go
-        while True:
-            if end_tick is not None and tick >= end_tick:
-                bus.publish_stats(tel.summary()["events"])
-                return 0
-            due = heard.get(tick) if period is not None and started else None
-            item = bus.get() if due is None else bus.get_before(due + period)
-            # the real-time clock: tick's time is up, close it with what came
-            closing = item is None
-            tag, key, payload, deleted = item or ("deadline", "", b"", False)
-            if tag == "alive":
-                who = parse_alive(key)
-                if deleted and who and who[0] == "agent":
-                    lost.add(who[1])
-            elif tag == "ctl":
-                try:
-                    msg = decode_map(payload, ("type",))
-                    kind = msg["type"]
-                    if kind == "start":
-                        bus.ready(mine)
-                    elif kind == "abort":
-                        bus.publish_stats()
-                        return bus.aborted(msg)
-                    elif kind == "end":
-                        # 'end' may overtake the last outboxes (another key):
-                        # finish the ticks the world completed first.
-                        end_tick = int(msg["final_tick"])
-                        late_in[end_tick - 1] = {int(i) for i in msg.get("late_before", [])}
-                except (MessageError, KeyError, TypeError, ValueError):
-                    bus.dropped += 1
-            elif tag == "truth":
-                try:
-                    tr = decode_map(payload, ("tick", "t", "pos", "active"))
-                    tr["pos"] = np.asarray(tr["pos"], dtype=float).reshape(n, 2)
-                    tr["active"] = np.asarray(tr["active"], dtype=bool).reshape(n)
-                    if int(tr["tick"]) > tick + AHEAD:
-                        raise MessageError("truth too far ahead")
-                    if int(tr["tick"]) < tick or int(tr["tick"]) in truths:
-                        bus.duplicates += 1  # the first of a tick counts
-                        continue
-                    truths[int(tr["tick"])] = tr
-                    heard[int(tr["tick"])] = time.monotonic()
-                    # the world's list of agents late in the tick before
-                    late_in[int(tr["tick"]) - 1] = {int(i) for i in tr.get("late_before", [])}
-                except (MessageError, TypeError, ValueError):
-                    bus.dropped += 1
-            elif tag == "tx":
-                i = key_index(key)
-                try:
-                    out = Outbox.from_wire(payload)
-                    if i is None or out.agent != i or not 0 <= i < n or any(
-                            p.sender != i for p in out.packets):
-                        raise MessageError("sender does not match its key")
-                    if out.tick > tick + AHEAD:
-                        raise MessageError("outbox too far ahead")
-                    if out.tick >= tick:  # older: a late agent's, its tick is closed
-                        have = outboxes.setdefault(out.tick, {})
-                        if i in have:
-                            bus.duplicates += 1
-                        else:
-                            have[i] = out
-                            if out.tick in heard:
-                                outbox_ms.setdefault(out.tick, {})[str(i)] = round(
-                                    (time.monotonic() - heard[out.tick]) * 1000.0, 3)
-                except MessageError:
-                    bus.dropped += 1
-            if not started and 0 in truths:
-                # the world has started: tick 0's inboxes
-                fates, started = hand_out(0), True
-            # advance as far as the buffers allow
-            while started and tick in truths:
-                tr = truths[tick]
-                have = outboxes.get(tick, {})
-                need = [i for i in range(n) if tr["active"][i] and i not in lost]
-                if tick in late_in:  # real-time clock: late agents send nothing
-                    need = [i for i in need if i not in late_in[tick]]
-                if any(i not in have for i in need) and not closing:
-                    break
-                closing = False
-                packets = [p for i in sorted(have) if i in need for p in have[i].packets]
-                channel.transmit(float(tr["t"]), packets, tr["pos"], tr["active"])
-                sent, dropped = channel.take_sent()
-                bus.put(k("chan"), msgpack.packb({
-                    "tick": tick, "fates": [list(f) for f in fates],
-                    "sent": [list(x) for x in sent],
-                    "mac_dropped": [list(x) for x in dropped]}))
-                waits = outbox_ms.pop(tick, {})
-                seen = len(tel.events)
-                tel.observe(tick, time.monotonic() - heard.get(tick, time.monotonic()),
-                            {int(a): t for a, t in waits.items()}, [])
-                for e in tel.events[seen:]:
-                    say("channel", 0, "event", f"stall at ticks {e['tick']}-{e['until_tick']}: "
-                        f"{e['wall_s']:.2f} s waiting for the packets of "
-                        f"{', '.join(e['waited_for']) or 'no agent'}")
-                bus.put(k("tel/channel"), msgpack.packb({"tick": tick, "outbox_ms": waits}))
-                del truths[tick]
-                heard.pop(tick, None)
-                outboxes.pop(tick, None)
-                late_in.pop(tick, None)
-                tick += 1
-                fates = hand_out(tick)
+        machine = ChannelMachine(sc, make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL)),
+                                 bus.counts)
+        while not machine.finished:
+            due = machine.deadline()
+            item = bus.get() if due is None else bus.get_before(due)
+            step = machine.on_deadline() if item is None else machine.on_message(*item)
+            if step.ready:
+                bus.ready(mine)
+            bus.publish(step.puts)
+            for line in step.events:
+                say("channel", 0, "event", line)
+            if step.end is not None:  # the world's 'abort'
+                bus.publish_stats()
+                return bus.aborted(step.end)
+        bus.publish_stats(machine.tel.summary()["events"])
+        return 0

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from auvhunt.fleet.endpoints import parse_endpoint
+from auvhunt.fleet.names import NodeName
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 
@@ -35,8 +37,12 @@ class Node:
     proc: subprocess.Popen
 
     @property
+    def node(self) -> NodeName:
+        return NodeName(self.role, self.index)
+
+    @property
     def name(self) -> str:
-        return f"{self.role} {self.index}" if self.role == "agent" else self.role
+        return self.node.label
 
 
 ZENOH_RUNTIME_SMALL = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
@@ -126,10 +132,9 @@ def all_nodes_of(count: int) -> list[tuple[str, int]]:
 
 def _local(endpoint: str) -> str:
     """The world's listening endpoint as a node on its own machine reaches it."""
-    proto, _, addr = endpoint.partition("/")
-    host, _, port = addr.split("?")[0].split("#")[0].rpartition(":")
-    host = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}.get(host, host)
-    return f"{proto}/{host}:{port}"
+    e = parse_endpoint(endpoint)
+    host = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}.get(e.host, e.host)
+    return f"{e.proto}/{host}:{e.port}"
 
 
 def _interface_addresses() -> list[str]:
@@ -152,12 +157,11 @@ def _interface_addresses() -> list[str]:
 def _expand(endpoint: str) -> list[str]:
     """The endpoints a world listening on ``endpoint`` can be reached at: its
     own address, or every interface's for 0.0.0.0."""
-    proto, _, addr = endpoint.partition("/")
-    host, _, port = addr.split("?")[0].split("#")[0].rpartition(":")
-    if host != "0.0.0.0":
+    e = parse_endpoint(endpoint)
+    if e.host != "0.0.0.0":
         return [endpoint]
     try:
-        return [f"{proto}/{a}:{port}" for a in _interface_addresses()] or [endpoint]
+        return [f"{e.proto}/{a}:{e.port}" for a in _interface_addresses()] or [endpoint]
     except (OSError, ImportError):
         return [endpoint]
 
@@ -231,8 +235,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         specs = [*specs, ("viewer", 0)]
     try:
         for role, i in specs:
-            name = f"{role} {i}" if role == "agent" else role
-            if name in skip:
+            if NodeName(role, i).label in skip:
                 continue
             cmd = node_command(role, i, scenario_path, run_id,
                                [] if role == "world" else hub,
@@ -243,7 +246,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
                 cmd += ["--port", str(viewer_port)]
             logs = out / "logs"
             logs.mkdir(exist_ok=True)
-            log = open(logs / f"{role}{i if role == 'agent' else ''}.log", "wb")
+            log = open(logs / NodeName(role, i).log_file, "wb")
             proc = subprocess.Popen(cmd, env=env, start_new_session=True,
                                     stdout=subprocess.DEVNULL, stderr=log)
             log.close()
@@ -341,9 +344,8 @@ def _wait(proc: subprocess.Popen, timeout_s: float) -> None:
 
 
 def _stderr(out: Path, node: Node) -> str:
-    name = f"{node.role}{node.index if node.role == 'agent' else ''}.log"
     try:
-        return (out / "logs" / name).read_text(errors="replace").strip()
+        return (out / "logs" / node.node.log_file).read_text(errors="replace").strip()
     except OSError:
         return ""
 

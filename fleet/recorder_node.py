@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,117 +25,125 @@ from auvhunt.engine.record import (
     valid_events,
     valid_world_entry,
 )
-from auvhunt.fleet.bus import AHEAD, Bus, NodeOptions, decode_map, open_bus
+from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
+from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.intake import AHEAD, TickBuffer
+from auvhunt.fleet.machine import Step
+from auvhunt.fleet.names import NodeName
 from auvhunt.messages import MessageError
 from auvhunt.scenarios.schema import Scenario
-
-
-def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
-    """Record run ``opts.run_id`` into ``out_path`` until the world ends it."""
-    n, m = sc.fleet.count, len(sc.obstacles)
-    with open_bus(opts, "recorder") as bus:
-        k = bus.keys
-        bus.subscribe(k("rec"), "rec")
-        bus.subscribe(k("chan"), "chan")
-        bus.subscribe(k("ctl"), "ctl")
-        bus.subscribe(k("stats/**"), "stats")
-        bus.subscribe(k("tel/*"), "tel")
-        bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
-        bus.announce()
-        world: dict[int, dict[str, Any]] = {}
-        chan: dict[int, dict[str, Any]] = {}
-        stats: dict[str, dict[str, Any]] = {}
-        end: dict[str, Any] | None = None
-        next_tick = 0
-        wrote_final = False
-        packer = msgpack.Packer()
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        tel_path = out_path.with_name("telemetry.jsonl")
-        with open(out_path, "wb") as fh, open(tel_path, "w", encoding="utf-8") as tel:
-            fh.write(packer.pack({"format": FORMAT, **record_header(sc)}))
-            fh.flush()
-            while True:
-                tag, key, payload, _ = bus.get()
-                try:
-                    if tag == "rec":
-                        entry = decode_map(payload, ("tick", "pos", "final"))
-                        if not valid_world_entry(entry, n, m):
-                            raise MessageError("malformed tick entry")
-                        if entry["tick"] > next_tick + AHEAD:
-                            raise MessageError("tick entry too far ahead")
-                        if entry["tick"] < next_tick or entry["tick"] in world:
-                            bus.duplicates += 1  # the first of a tick counts
-                            continue
-                        world[entry["tick"]] = entry
-                    elif tag == "chan":
-                        rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
-                        if not valid_channel_report(rep, n):
-                            raise MessageError("malformed channel report")
-                        if rep["tick"] > next_tick + AHEAD:
-                            raise MessageError("channel report too far ahead")
-                        if rep["tick"] < next_tick or rep["tick"] in chan:
-                            bus.duplicates += 1
-                            continue
-                        chan[rep["tick"]] = rep
-                    elif tag == "stats":
-                        _take_stats(payload, stats)
-                    elif tag == "tel":
-                        line = decode_map(payload, ("tick",))
-                        line["from"] = key.rsplit("/", 1)[1]
-                        tel.write(json.dumps(line, allow_nan=False) + "\n")
-                        tel.flush()
-                    elif tag == "ctl":
-                        msg = decode_map(payload, ("type",))
-                        if msg["type"] == "start":
-                            bus.ready([])
-                        elif msg["type"] in ("end", "abort"):
-                            end = msg
-                except (MessageError, TypeError, ValueError):  # json: NaN or bytes too
-                    bus.dropped += 1
-                    continue
-                # write every tick whose parts are all in, in order
-                while next_tick in world and (world[next_tick]["final"] or next_tick in chan):
-                    entry = world.pop(next_tick)
-                    final = entry.pop("final")
-                    part = chan.pop(next_tick, None)
-                    if part is not None:
-                        for f in ("fates", "sent", "mac_dropped"):
-                            entry[f] = part[f]
-                    fh.write(packer.pack(entry))
-                    fh.flush()
-                    next_tick += 1
-                    if final:
-                        wrote_final = True
-                        break
-                # 'end' travels on another key than the entries and may overtake
-                # them: finish only once the final entry is written.
-                if end is not None and (end["type"] == "abort" or wrote_final):
-                    _collect_stats(bus, stats, sc.fleet.count + 2)
-                    stats[f"recorder/{bus.index}"] = {"dropped": bus.dropped,
-                                                      "duplicates": bus.duplicates,
-                                                      "foreign_ctl": bus.foreign_ctl,
-                                                      "host": bus.host()}
-                    fh.write(packer.pack({"footer": {**end, **_by_count(stats)}}))
-                    fh.flush()
-                    return bus.aborted(end) if end["type"] == "abort" else 0
-
 
 COUNTS = ("dropped", "duplicates", "foreign_ctl")
 
 
-def _take_stats(payload: bytes, stats: dict[str, dict[str, Any]]) -> None:
-    """One node's counts (``Bus.publish_stats``), checked."""
-    st = decode_map(payload, ("role", "index", *COUNTS))
-    values = [st[c] for c in COUNTS]
-    if not (isinstance(st["role"], str) and isinstance(st["index"], int) and all(
-            isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)):
-        raise MessageError("malformed stats")
-    events = st.get("events", [])
-    if not valid_events(events):
-        raise MessageError("malformed stats events")
-    stats[f"{st['role']}/{st['index']}"] = {**dict(zip(COUNTS, values, strict=True)),
-                                            "host": str(st.get("host", "")),
-                                            "events": events}
+@dataclass
+class RecorderStep(Step):
+    """A ``Step`` with what to write: record objects (ticks, in order) and
+    lines of ``telemetry.jsonl``."""
+
+    entries: list[dict[str, Any]] = field(default_factory=list)
+    telemetry: list[str] = field(default_factory=list)
+
+
+class RecorderMachine:
+    """The record of one run, fed the samples of ``rec``, ``chan``, ``ctl``,
+    ``stats/**`` and ``tel/*``."""
+
+    def __init__(self, sc: Scenario, counts: Counters, ahead: int = AHEAD) -> None:
+        self.sc = sc
+        self.n, self.m = sc.fleet.count, len(sc.obstacles)
+        self.counts = counts
+        self.world: TickBuffer[dict[str, Any]] = TickBuffer(counts, "tick entry", ahead)
+        self.chan: TickBuffer[dict[str, Any]] = TickBuffer(counts, "channel report", ahead)
+        self.stats: dict[str, dict[str, Any]] = {}  # node key -> its counts
+        self.end: dict[str, Any] | None = None  # the world's 'end' or 'abort'
+        self.next_tick = 0
+        self.wrote_final = False
+
+    def header(self) -> dict[str, Any]:
+        return {"format": FORMAT, **record_header(self.sc)}
+
+    @property
+    def finished(self) -> bool:
+        """The world has ended the run and, unless it aborted, its final
+        entry is written ('end' travels on another key than the entries and
+        may overtake them)."""
+        return self.end is not None and (self.end["type"] == "abort" or self.wrote_final)
+
+    def on_message(self, tag: str, key: str, payload: bytes) -> RecorderStep:
+        """One sample; then every tick whose parts are all in, in order."""
+        step = RecorderStep()
+        try:
+            if tag == "rec":
+                entry = decode_map(payload, ("tick", "pos", "final"))
+                if not valid_world_entry(entry, self.n, self.m):
+                    raise MessageError("malformed tick entry")
+                self.world.offer(entry["tick"], entry)
+            elif tag == "chan":
+                rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
+                if not valid_channel_report(rep, self.n):
+                    raise MessageError("malformed channel report")
+                self.chan.offer(rep["tick"], rep)
+            elif tag == "stats":
+                self._take_stats(payload)
+            elif tag == "tel":
+                line = decode_map(payload, ("tick",))
+                line["from"] = key.rsplit("/", 1)[1]
+                step.telemetry.append(json.dumps(line, allow_nan=False) + "\n")
+            elif tag == "ctl":
+                msg = decode_map(payload, ("type",))
+                if msg["type"] == "start":
+                    step.ready = True
+                elif msg["type"] in ("end", "abort"):
+                    self.end = msg
+        except (MessageError, TypeError, ValueError):  # json: NaN or bytes too
+            self.counts.drop()
+            return step
+        self._write(step)
+        return step
+
+    def _write(self, step: RecorderStep) -> None:
+        while self.next_tick in self.world and (
+                self.world[self.next_tick]["final"] or self.next_tick in self.chan):
+            entry = self.world.take(self.next_tick)[0]
+            final = entry.pop("final")
+            part = self.chan.take(self.next_tick).get(0)
+            if part is not None:
+                for f in ("fates", "sent", "mac_dropped"):
+                    entry[f] = part[f]
+            step.entries.append(entry)
+            self.next_tick += 1
+            if final:
+                self.wrote_final = True
+                break
+
+    def on_stats(self, payload: bytes) -> None:
+        """One node's counts, after the end; a malformed one is counted."""
+        try:
+            self._take_stats(payload)
+        except (MessageError, TypeError, ValueError):
+            self.counts.drop()
+
+    def _take_stats(self, payload: bytes) -> None:
+        """One node's counts (``Bus.publish_stats``), checked."""
+        st = decode_map(payload, ("role", "index", *COUNTS))
+        values = [st[c] for c in COUNTS]
+        if not (isinstance(st["role"], str) and isinstance(st["index"], int) and all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)):
+            raise MessageError("malformed stats")
+        events = st.get("events", [])
+        if not valid_events(events):
+            raise MessageError("malformed stats events")
+        self.stats[NodeName(st["role"], st["index"]).key] = {
+            **dict(zip(COUNTS, values, strict=True)), "host": str(st.get("host", "")),
+            "events": events}
+
+    def footer(self, own: NodeName, host: str) -> dict[str, Any]:
+        """The record's last object: the world's 'end' (or 'abort') and, by
+        count, every node's counts (this one's too, with ``host``)."""
+        assert self.end is not None
+        self.stats[own.key] = {**self.counts.as_dict(), "host": host}
+        return {"footer": {**self.end, **_by_count(self.stats)}}
 
 
 def _by_count(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -147,17 +156,47 @@ def _by_count(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _collect_stats(bus: Bus, stats: dict[str, dict[str, Any]], expected: int,
+def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
+    """Record run ``opts.run_id`` into ``out_path`` until the world ends it."""
+    with open_bus(opts, "recorder") as bus:
+        k = bus.keys
+        for key in ("rec", "chan", "ctl", "stats/**", "tel/*"):
+            bus.subscribe(k(key), key.split("/")[0])
+        bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
+        bus.announce()
+        machine = RecorderMachine(sc, bus.counts)
+        packer = msgpack.Packer()
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        tel_path = out_path.with_name("telemetry.jsonl")
+        with open(out_path, "wb") as fh, open(tel_path, "w", encoding="utf-8") as tel:
+            fh.write(packer.pack(machine.header()))
+            fh.flush()
+            while not machine.finished:
+                tag, key, payload, _ = bus.get()
+                step = machine.on_message(tag, key, payload)
+                if step.ready:
+                    bus.ready([])
+                for line in step.telemetry:
+                    tel.write(line)
+                    tel.flush()
+                for entry in step.entries:
+                    fh.write(packer.pack(entry))
+                    fh.flush()
+            _collect_stats(bus, machine, sc.fleet.count + 2)
+            fh.write(packer.pack(machine.footer(bus.name, bus.host())))
+            fh.flush()
+            end = machine.end
+            assert end is not None
+            return bus.aborted(end) if end["type"] == "abort" else 0
+
+
+def _collect_stats(bus: Bus, machine: RecorderMachine, expected: int,
                    grace_s: float = 3.0) -> None:
     """Wait (bounded) for the other nodes' counts."""
     deadline = time.monotonic() + grace_s
-    while len(stats) < expected and time.monotonic() < deadline:
+    while len(machine.stats) < expected and time.monotonic() < deadline:
         item = bus.poll(max(0.01, deadline - time.monotonic()))
         if item is None:
             return
-        if item[0] != "stats":
-            continue
-        try:
-            _take_stats(item[2], stats)
-        except (MessageError, TypeError, ValueError):
-            bus.dropped += 1
+        if item[0] == "stats":
+            machine.on_stats(item[2])

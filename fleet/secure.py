@@ -28,6 +28,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from auvhunt.fleet.names import NodeName
+
 ROLE_NAMES = ("world", "channel", "recorder")
 EXTRA_NAMES = ("viewer", "launcher")
 
@@ -39,11 +41,12 @@ class SecureError(ValueError):
 
 def identity(role: str, index: int = 0) -> str:
     """The common name of a node: 'world', 'agent-3', 'viewer'."""
-    return f"agent-{index}" if role == "agent" else role
+    return NodeName(role, index).identity
 
 
 def fleet_names(count: int) -> list[str]:
-    return [*ROLE_NAMES, *(f"agent-{i}" for i in range(count)), *EXTRA_NAMES]
+    return [*ROLE_NAMES, *(NodeName("agent", i).identity for i in range(count)),
+            *EXTRA_NAMES]
 
 
 def make_certs(folder: Path, count: int, days: float = 365.0,
@@ -173,7 +176,7 @@ def permissions(count: int) -> dict[str, dict[str, list[str]]]:
         "launcher": {"put": ["ready/launcher/0"], "sub": ["truth", "ctl"],
                      "token": ["alive/launcher/0"], "watch": ["alive/world/0"]},
     }
-    table.update({f"agent-{i}": agent(i) for i in range(count)})
+    table.update({NodeName("agent", i).identity: agent(i) for i in range(count)})
     return table
 
 

@@ -20,13 +20,11 @@ import time
 from collections import deque
 from typing import Any
 
+from auvhunt.fleet.names import NodeName
+
 STALL_FACTOR = 10.0
 STALL_MIN_S = 0.1
 HISTORY = 50  # ticks whose median is "normal"
-
-
-def node_name(role: str, index: int) -> str:
-    return f"agent {index}" if role == "agent" else role
 
 
 class Telemetry:
@@ -79,8 +77,9 @@ class Telemetry:
                                "waited_for": []}
             st = self._stall
             st["until_tick"], st["wall_s"] = tick, st["wall_s"] + dur_s
-            st["waited_for"] = sorted({*st["waited_for"], *(f"agent {a}" for a in waited)},
-                                      key=_order)
+            st["waited_for"] = sorted({*st["waited_for"],
+                                       *(NodeName("agent", a).label for a in waited)},
+                                      key=NodeName.parse)
         else:
             self._close()
             self._durations.append(dur_s)
@@ -95,7 +94,7 @@ class Telemetry:
 
     def liveliness(self, role: str, index: int, lost: bool, tick: int) -> dict[str, Any]:
         e = {"tick": tick, "event": "liveliness_lost" if lost else "liveliness_back",
-             "node": node_name(role, index)}
+             "node": NodeName(role, index).label}
         self.events.append(e)
         return e
 
@@ -115,8 +114,3 @@ class Telemetry:
                                        for a, v in sorted(self.arrivals_ms.items())},
                 "tick_ms": stats(self.tick_ms),
                 "events": sorted(self.events, key=lambda e: e["tick"])}
-
-
-def _order(name: str) -> tuple[str, int]:
-    role, _, i = name.partition(" ")
-    return role, int(i) if i.isdigit() else 0

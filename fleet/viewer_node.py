@@ -71,7 +71,7 @@ def main(sc: Scenario, opts: NodeOptions, host: str, port: int) -> int:
                             raise MessageError("malformed channel report")
                         chan[rep["tick"]] = rep
                 except (MessageError, TypeError, ValueError):
-                    bus.dropped += 1
+                    bus.counts.drop()
                     continue
                 for tick in sorted(t for t in world if world[t]["final"] or t in chan):
                     entry = world.pop(tick)

@@ -29,11 +29,10 @@ from auvhunt.fleet.bus import (
     NodeError,
     NodeOptions,
     decode_map,
-    key_index,
     open_bus,
-    parse_alive,
     say,
 )
+from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import Command, MessageError, Observation
 from auvhunt.scenarios.schema import Scenario
@@ -131,15 +130,16 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             continue
         if tag == "alive":
             who = parse_alive(key)
-            if who is not None and who[0] not in ("world", "launcher"):
+            if who is not None and who.kind not in ("world", "launcher"):
                 say("world", 0, "event", _event_line(
-                    intake.tel.liveliness(*who, lost=deleted, tick=tick)))
-            if deleted and who and who[0] == "agent" and 0 <= who[1] < n and active[who[1]]:
-                events.append(ticks.lose(who[1], tick))
-            elif deleted and who and who[0] in ("channel", "recorder"):
+                    intake.tel.liveliness(who.kind, who.index, lost=deleted, tick=tick)))
+            if (deleted and who and who.kind == "agent" and 0 <= who.index < n
+                    and active[who.index]):
+                events.append(ticks.lose(who.index, tick))
+            elif deleted and who and who.kind in ("channel", "recorder"):
                 # The fleet cannot go on without its medium or its record:
                 # stop every node now, not at a stall timeout.
-                reason = f"the {who[0]} node vanished at tick {tick}"
+                reason = f"the {who.kind} node vanished at tick {tick}"
                 bus.put_ctl({"type": "abort", "reason": reason})
                 raise NodeError(reason)
             continue
@@ -147,10 +147,10 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         try:
             cmd = Command.from_wire(payload, n)
         except MessageError:
-            bus.dropped += 1
+            bus.counts.drop()
             continue
         if idx != cmd.agent or cmd.tick > tick:
-            bus.dropped += 1
+            bus.counts.drop()
             continue
         if cmd.tick <= intake.taken[idx]:
             intake.duplicates[idx] += 1
@@ -183,11 +183,12 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
     scenario differs from the world's stops the start at once, named. A start
     timeout names the nodes still missing.
     """
-    want = {("channel", 0), ("recorder", 0)} | {("agent", i) for i in range(n)}
+    want = {NodeName("channel"), NodeName("recorder")} | {NodeName("agent", i)
+                                                         for i in range(n)}
     if tap:  # scripted faults: the launcher's session that carries them out
-        want.add(("launcher", 0))
-    seen: set[tuple[str, int]] = set()
-    ready: set[tuple[str, int]] = set()
+        want.add(NodeName("launcher"))
+    seen: set[NodeName] = set()
+    ready: set[NodeName] = set()
     deadline = time.monotonic() + bus.opts.start_timeout_s
     next_call = 0.0
     while not (want <= ready and bus.matched(mine)):
@@ -203,7 +204,8 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         if item is None:
             continue
         tag, key, payload, deleted = item
-        who = parse_alive(key) if tag == "alive" else _parse_ready(key) if tag == "ready" else None
+        who = (parse_alive(key) if tag == "alive" else
+               NodeName.from_key(key, "ready") if tag == "ready" else None)
         if who is None:
             continue
         if tag == "alive":
@@ -212,13 +214,12 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         try:
             answer = decode_map(payload, ("digest", "values"))
         except MessageError:
-            bus.dropped += 1
+            bus.counts.drop()
             continue
         if answer["digest"] != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.
-            name = f"{who[0]} {who[1]}" if who[0] == "agent" else who[0]
-            reason = (f"{name} runs another scenario than the world: "
+            reason = (f"{who.label} runs another scenario than the world: "
                       f"{_differences(bus.opts.scenario_values, answer['values'])}")
             bus.put_ctl({"type": "abort", "reason": reason})
             raise NodeError(reason)
@@ -245,13 +246,12 @@ def _differences(mine: dict, theirs: object, most: int = 4) -> str:
     return f"{shown}{more} (its scenario file, --set or --seed differ)"
 
 
-def _start_failure(want: set[tuple[str, int]], seen: set[tuple[str, int]],
-                   ready: set[tuple[str, int]]) -> str:
+def _start_failure(want: set[NodeName], seen: set[NodeName], ready: set[NodeName]) -> str:
     """Why the fleet did not start: nodes never seen, or seen but unable to
     reach the nodes they publish to (on several hosts: a node listening on an
     address the others cannot reach)."""
-    def names(nodes: set[tuple[str, int]]) -> str:
-        return ", ".join(f"{r} {i}" if r == "agent" else r for r, i in sorted(nodes))
+    def names(nodes: set[NodeName]) -> str:
+        return ", ".join(n.label for n in sorted(nodes))
     if want - seen:
         return f"missing {names(want - seen)}"
     if want - ready:
@@ -259,12 +259,3 @@ def _start_failure(want: set[tuple[str, int]], seen: set[tuple[str, int]],
                 "to (across hosts every node must listen on an address the other hosts "
                 "can reach; see docs/distributed.md)")
     return "the world's publications reach no subscriber"
-
-
-def _parse_ready(key: str) -> tuple[str, int] | None:
-    parts = key.split("/")
-    try:
-        i = parts.index("ready")
-        return parts[i + 1], int(parts[i + 2])
-    except (ValueError, IndexError):
-        return None

@@ -1,0 +1,97 @@
+"""Zenoh endpoints (``tcp/HOST:PORT``, maybe ``?...`` or ``#...`` after it)
+and what a node finds out from them: whether they stay on this machine,
+where to listen, what answers at one, and this node's host as the world sees
+it. No Zenoh here: the launcher uses it before any session exists.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """An endpoint's protocol and address (``HOST:PORT``, without what
+    follows ``?`` or ``#``); the host as written (``[::1]`` keeps its brackets)."""
+
+    proto: str
+    address: str
+
+    @property
+    def host(self) -> str:
+        return self.address.rpartition(":")[0]
+
+    @property
+    def port(self) -> str:
+        return self.address.rpartition(":")[2]
+
+    @property
+    def bare_host(self) -> str:
+        """The host without IPv6 brackets."""
+        return self.host.strip("[]")
+
+
+def parse_endpoint(endpoint: str) -> Endpoint:
+    """``proto/address?query#config`` -> Endpoint(proto, address); never fails
+    (an empty part stays empty: ``check_endpoint`` judges)."""
+    proto, _, rest = endpoint.partition("/")
+    return Endpoint(proto, rest.split("?")[0].split("#")[0])
+
+
+def on_loopback(endpoint: str) -> bool:
+    """Whether a Zenoh endpoint names this machine's loopback."""
+    host = parse_endpoint(endpoint).bare_host
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def default_listen(connect: list[str], secure: bool = False) -> list[str]:
+    """Where a node listens when not told: loopback for a fleet on one
+    machine; every interface once it connects to another machine, since peers
+    talk to each other directly (the world does not forward between them), so
+    the nodes on other hosts must be able to reach this one. TLS in secure
+    mode."""
+    proto = "tls" if secure else "tcp"
+    if all(on_loopback(e) for e in connect):
+        return [f"{proto}/127.0.0.1:0"]
+    return [f"{proto}/0.0.0.0:0"]
+
+
+def exposed(endpoints: list[str]) -> list[str]:
+    """The endpoints that listen beyond this machine's loopback."""
+    return [e for e in endpoints if not on_loopback(e)]
+
+
+def probe(endpoint: str, timeout_s: float = 1.0) -> str:
+    """What is at a tcp/tls endpoint: 'nothing' (refused or unreachable) or
+    'something' (a listener accepted a connection)."""
+    e = parse_endpoint(endpoint)
+    try:
+        with socket.create_connection((e.bare_host, int(e.port)), timeout=timeout_s):
+            return "something"
+    except (OSError, ValueError):
+        return "nothing"
+
+
+def host_towards(ends: list[str]) -> str:
+    """This node's host as the others see it: its address on the way to the
+    first of ``ends`` (where it connects, or else listens), so that the nodes
+    of one machine of a fleet over several share it; the host name if that
+    says nothing (no endpoint, or every interface)."""
+    e = parse_endpoint(ends[0]) if ends else Endpoint("", "")
+    hostname = e.bare_host
+    if not hostname or hostname in ("0.0.0.0", "::"):
+        return socket.gethostname()
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in hostname else socket.AF_INET,
+                           socket.SOCK_DGRAM) as s:
+            s.connect((hostname, int(e.port or 9)))  # picks a route, sends nothing
+            return str(s.getsockname()[0])
+    except (OSError, ValueError):
+        return socket.gethostname()

@@ -1,0 +1,31 @@
+"""What a node's state machine hands back to its Zenoh loop.
+
+A node (agent, channel, recorder) is a class fed the samples its bus
+delivers, one at a time, that returns a ``Step``: what to publish, what to
+log, whether to answer the world's start call and whether the world has
+ended the run. Its ``main`` only moves samples in and steps out, so the
+logic runs without a network (tests/test_fleet_machines.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass
+class Step:
+    """The outcome of one sample.
+
+    Attributes:
+        puts: (key under the run's base, payload) to publish, in order.
+        events: lines for the node's log (level 'event').
+        ready: answer the world's start call (``Bus.ready``).
+        end: the world's 'end' or 'abort' as decoded, when this sample was it
+            and it ends the node.
+    """
+
+    puts: list[tuple[str, bytes]] = field(default_factory=list)
+    events: list[str] = field(default_factory=list)
+    ready: bool = False
+    end: dict[str, Any] | None = None

@@ -1,0 +1,85 @@
+"""Node names, one type for all their spellings.
+
+A node is a role (``world``, ``channel``, ``recorder``, ``agent``,
+``launcher``, ``viewer``) and an index (the agent's id; 0 for the others).
+It is spelt "agent 3" or "world" for people (logs, errors, ``--nodes``,
+``nodes.json``, faults), "agent-3" as a certificate's common name, "agent3.log"
+as its log file, ``agent/3`` in its keys (``alive/``, ``ready/``, ``stats/``)
+and "agent 3" or "world 0" at the head of its log lines.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ROLES = ("world", "channel", "recorder", "agent", "launcher")
+
+
+@dataclass(frozen=True, order=True)
+class NodeName:
+    """One node of a fleet; ordered as (kind, index)."""
+
+    kind: str
+    index: int = 0
+
+    @classmethod
+    def parse(cls, label: str) -> NodeName:
+        """The node a ``label`` names ("agent 3", "world"); ValueError otherwise."""
+        kind, _, index = label.partition(" ")
+        if not kind or (index and not index.isdigit()):
+            raise ValueError(f"not a node name: {label!r}")
+        return cls(kind, int(index) if index else 0)
+
+    @classmethod
+    def from_key(cls, key: str, after: str, roles: tuple[str, ...] | None = None
+                 ) -> NodeName | None:
+        """The node of a key ``.../AFTER/<kind>/<index>`` (``alive``,
+        ``ready``), None if it is not one (or its kind is not in ``roles``)."""
+        parts = key.split("/")
+        try:
+            i = parts.index(after)
+            kind, index = parts[i + 1], int(parts[i + 2])
+        except (ValueError, IndexError):
+            return None
+        return cls(kind, index) if roles is None or kind in roles else None
+
+    @property
+    def label(self) -> str:
+        """For people: "agent 3", "world"."""
+        return f"{self.kind} {self.index}" if self.kind == "agent" else self.kind
+
+    @property
+    def identity(self) -> str:
+        """The common name of its certificate: "agent-3", "world"."""
+        return f"agent-{self.index}" if self.kind == "agent" else self.kind
+
+    @property
+    def log_file(self) -> str:
+        """Its log's file name: "agent3.log", "world.log"."""
+        return f"{self.kind}{self.index if self.kind == 'agent' else ''}.log"
+
+    @property
+    def key(self) -> str:
+        """Its part of a key: "agent/3", "world/0"."""
+        return f"{self.kind}/{self.index}"
+
+    @property
+    def tag(self) -> str:
+        """The head of its log lines: "agent 3", "world 0"."""
+        return f"{self.kind} {self.index}"
+
+    def __str__(self) -> str:
+        return self.label
+
+
+def parse_alive(key: str) -> NodeName | None:
+    """The node of a liveliness key, None if it is not one of ours."""
+    return NodeName.from_key(key, "alive", ROLES)
+
+
+def key_index(key: str) -> int | None:
+    """The trailing integer of a per-agent key (``.../cmd/3`` -> 3)."""
+    try:
+        return int(key.rsplit("/", 1)[1])
+    except (ValueError, IndexError):
+        return None

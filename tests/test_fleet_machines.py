@@ -1,0 +1,419 @@
+"""The fleet's node logic without a network: node names, endpoints, the tick
+buffer, and the agent's, channel's and recorder's state machines fed samples
+as their buses would deliver them (no process, no Zenoh session)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import msgpack
+import numpy as np
+import pytest
+
+from auvhunt.channel import make_channel
+from auvhunt.fleet.agent_node import AgentMachine
+from auvhunt.fleet.channel_node import ChannelMachine
+from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.endpoints import parse_endpoint
+from auvhunt.fleet.intake import AHEAD, TickBuffer
+from auvhunt.fleet.names import NodeName, key_index, parse_alive
+from auvhunt.fleet.recorder_node import RecorderMachine
+from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox, Packet
+from auvhunt.scenarios.schema import Scenario, load
+from tests.conftest import STATIC
+
+BASE = "auvhunt/r1"
+
+
+# -- node names ---------------------------------------------------------------
+
+def test_a_node_name_has_one_spelling_per_use() -> None:
+    a, w = NodeName("agent", 3), NodeName("world")
+    assert (a.label, a.identity, a.log_file, a.key, a.tag) == (
+        "agent 3", "agent-3", "agent3.log", "agent/3", "agent 3")
+    assert (w.label, w.identity, w.log_file, w.key, w.tag) == (
+        "world", "world", "world.log", "world/0", "world 0")
+    assert str(a) == "agent 3" and NodeName.parse("agent 3") == a
+    assert NodeName.parse("recorder") == NodeName("recorder", 0)
+    with pytest.raises(ValueError):
+        NodeName.parse("agent x")
+    # ordered as (kind, index): agent 2 before agent 10, channel before world
+    assert sorted([NodeName("world"), NodeName("agent", 10), NodeName("agent", 2),
+                   NodeName("channel")]) == [NodeName("agent", 2), NodeName("agent", 10),
+                                             NodeName("channel"), NodeName("world")]
+
+
+def test_node_names_from_keys() -> None:
+    assert parse_alive(f"{BASE}/alive/agent/4") == NodeName("agent", 4)
+    assert parse_alive(f"{BASE}/alive/intruder/0") is None  # not a role of ours
+    assert parse_alive(f"{BASE}/alive/agent/x") is None
+    assert NodeName.from_key(f"{BASE}/ready/channel/0", "ready") == NodeName("channel")
+    assert NodeName.from_key(f"{BASE}/ready/channel", "ready") is None
+    assert key_index(f"{BASE}/cmd/7") == 7 and key_index(f"{BASE}/cmd/x") is None
+
+
+# -- endpoints ----------------------------------------------------------------
+
+@pytest.mark.parametrize(("text", "proto", "host", "port", "bare"), [
+    ("tcp/10.0.0.1:7447", "tcp", "10.0.0.1", "7447", "10.0.0.1"),
+    ("tls/[::1]:7447?prio=1#iface=eth0", "tls", "[::1]", "7447", "::1"),
+    ("tcp/host.example:0#x", "tcp", "host.example", "0", "host.example"),
+    ("tcp/HOST", "tcp", "", "HOST", ""),
+    ("nothing", "nothing", "", "", ""),
+])
+def test_the_endpoint_parser(text: str, proto: str, host: str, port: str, bare: str) -> None:
+    e = parse_endpoint(text)
+    assert (e.proto, e.host, e.port, e.bare_host) == (proto, host, port, bare)
+    assert "?" not in e.address and "#" not in e.address
+
+
+# -- the tick buffer ----------------------------------------------------------
+
+def test_the_tick_buffer_keeps_the_first_of_a_tick() -> None:
+    counts = Counters()
+    buf: TickBuffer[str] = TickBuffer(counts, "truth", ahead=2)
+    assert buf.offer(0, "a") and not buf.offer(0, "b")  # a duplicate: counted, ignored
+    assert counts.duplicates == 1 and buf[0] == "a"
+    assert buf.offer(2, "c")  # two ticks ahead: waits for its tick
+    with pytest.raises(MessageError, match="truth too far ahead"):
+        buf.offer(3, "d")  # beyond next + ahead: the caller drops it
+    assert buf.take(0) == {0: "a"} and 0 not in buf and buf.next == 1
+    assert not buf.offer(0, "late") and counts.duplicates == 2  # old: a duplicate
+    assert buf.offer(3, "d")  # the window moved on
+    assert buf.take(1) == {} and buf.next == 2 and buf[2] == "c"
+
+
+def test_the_tick_buffer_by_slot_and_without_counting_old_ones() -> None:
+    counts = Counters()
+    buf: TickBuffer[str] = TickBuffer(counts, "outbox", count_old=False)
+    assert buf.offer(0, "x0", slot=0) and buf.offer(0, "x1", slot=1)
+    assert not buf.offer(0, "again", slot=1) and counts.duplicates == 1
+    assert buf.held(0) == {0: "x0", 1: "x1"}
+    buf.take(0)
+    assert not buf.offer(0, "late", slot=2) and counts.duplicates == 1
+    assert counts.as_dict() == {"dropped": 0, "duplicates": 1, "foreign_ctl": 0}
+
+
+# -- helpers ------------------------------------------------------------------
+
+def _scenario(*overrides: str) -> Scenario:
+    return load(STATIC, ["fleet.count=4", *overrides])
+
+
+def _truth(sc: Scenario, tick: int, late_before: list[int] | None = None) -> bytes:
+    n = sc.fleet.count
+    return msgpack.packb({"tick": tick, "t": tick * sc.run.dt_s,
+                          "pos": [float(v) for i in range(n) for v in (10.0 * i, 0.0)],
+                          "active": [True] * n, "late_before": late_before or []})
+
+
+def _packet(sender: int, seq: int) -> Packet:
+    return Packet(sender, seq, 0, (1000 * sender, 0), (0, 0), (0, 0), (0, 0), -1, 0)
+
+
+def _tx(agent: int, tick: int) -> tuple[str, str, bytes, bool]:
+    return ("tx", f"{BASE}/tx/{agent}",
+            Outbox(agent, tick, [_packet(agent, tick)]).to_wire(), False)
+
+
+def _ctl(**msg: Any) -> tuple[str, str, bytes, bool]:
+    return ("ctl", f"{BASE}/ctl", msgpack.packb(msg), False)
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _channel(sc: Scenario, **kw: Any) -> tuple[ChannelMachine, Counters, Clock]:
+    counts, clock = Counters(), Clock()
+    machine = ChannelMachine(sc, make_channel(sc, np.random.default_rng(0)), counts,
+                             clock=clock, **kw)
+    return machine, counts, clock
+
+
+def _senders(ch: ChannelMachine) -> list[list[int]]:
+    """The senders of the packets handed to the channel model, per transmit
+    call, from now on."""
+    calls: list[list[int]] = []
+    transmit = ch.channel.transmit
+
+    def spy(t_s: float, packets: list[Packet], *args: Any) -> None:
+        calls.append(sorted(p.sender for p in packets))
+        transmit(t_s, packets, *args)
+    ch.channel.transmit = spy  # type: ignore[method-assign]
+    return calls
+
+
+def _keys(puts: list[tuple[str, bytes]]) -> list[str]:
+    return [k for k, _ in puts]
+
+
+def _chan(puts: list[tuple[str, bytes]]) -> dict[str, Any]:
+    (rep,) = [msgpack.unpackb(p) for k, p in puts if k == "chan"]
+    return rep
+
+
+# -- the channel --------------------------------------------------------------
+
+def test_the_channel_closes_a_tick_once_every_agent_sent() -> None:
+    sc = _scenario()
+    ch, counts, _ = _channel(sc)
+    senders = _senders(ch)
+    step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    assert _keys(step.puts) == [f"inbox/{i}" for i in range(4)]  # tick 0's, empty
+    for i in range(3):
+        assert ch.on_message(*_tx(i, 0)).puts == []
+    step = ch.on_message(*_tx(3, 0))
+    assert _keys(step.puts) == ["chan", "tel/channel", *(f"inbox/{i}" for i in range(4))]
+    rep = _chan(step.puts)
+    assert rep["tick"] == 0 and senders == [[0, 1, 2, 3]]
+    assert ch.tick == 1 and counts.as_dict() == {"dropped": 0, "duplicates": 0,
+                                                 "foreign_ctl": 0}
+    assert ch.deadline() is None  # lockstep: no deadline
+
+
+def test_the_channel_counts_a_duplicate_and_drops_a_forgery() -> None:
+    sc = _scenario()
+    ch, counts, _ = _channel(sc)
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    assert ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False).puts == []
+    ch.on_message(*_tx(1, 0))
+    ch.on_message(*_tx(1, 0))
+    assert counts.duplicates == 2 and counts.dropped == 0
+    # agent 2's key, agent 1's outbox: dropped, and agent 2 is still missing
+    ch.on_message("tx", f"{BASE}/tx/2", Outbox(1, 0, []).to_wire(), False)
+    ch.on_message("truth", f"{BASE}/truth", b"\xc1", False)  # not msgpack
+    assert counts.dropped == 2 and ch.tick == 0
+
+
+def test_the_channel_keeps_a_message_two_ticks_ahead_for_its_tick() -> None:
+    sc = _scenario()
+    ch, counts, _ = _channel(sc)
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    for item in (_tx(0, 2), ("truth", f"{BASE}/truth", _truth(sc, 2), False)):
+        assert ch.on_message(*item).puts == []  # early: waits
+    for tick in (0, 1):
+        if tick:
+            ch.on_message("truth", f"{BASE}/truth", _truth(sc, tick), False)
+        for i in range(4):
+            ch.on_message(*_tx(i, tick))
+    assert ch.tick == 2
+    for i in (1, 2):
+        ch.on_message(*_tx(i, 2))
+    step = ch.on_message(*_tx(3, 2))  # agent 0's early outbox counted for tick 2
+    assert _chan(step.puts)["tick"] == 2 and ch.tick == 3
+    assert counts.as_dict()["duplicates"] == 0 and counts.dropped == 0
+    # with a window of one tick, two ahead is too far: dropped
+    ch2, counts2, _ = _channel(sc, ahead=1)
+    ch2.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    ch2.on_message(*_tx(0, 2))
+    ch2.on_message("truth", f"{BASE}/truth", _truth(sc, 2), False)
+    assert counts2.dropped == 2 and 2 not in ch2.truths
+
+
+def test_the_channel_closes_without_an_agent_the_world_found_late() -> None:
+    sc = _scenario()
+    ch, counts, _ = _channel(sc)
+    senders = _senders(ch)
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    for i in range(3):
+        ch.on_message(*_tx(i, 0))
+    assert ch.tick == 0  # agent 3 missing: lockstep waits
+    # the world's next truth says agent 3 was late in tick 0
+    step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1, late_before=[3]), False)
+    assert _chan(step.puts)["tick"] == 0 and ch.tick == 1
+    assert senders == [[0, 1, 2]]
+    # its outbox of the closed tick comes later: ignored, not a duplicate
+    ch.on_message(*_tx(3, 0))
+    assert counts.as_dict() == {"dropped": 0, "duplicates": 0, "foreign_ctl": 0}
+
+
+def test_under_the_realtime_clock_a_late_agent_misses_its_tick() -> None:
+    sc = _scenario("run.clock=realtime", "run.realtime_factor=10")
+    ch, counts, clock = _channel(sc)
+    senders = _senders(ch)
+    assert ch.deadline() is None  # not started
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    assert ch.deadline() == pytest.approx(100.0 + sc.run.dt_s / 10)
+    for i in (0, 1, 2):
+        clock.now += 0.01
+        ch.on_message(*_tx(i, 0))
+    clock.now = ch.deadline() or 0.0
+    step = ch.on_deadline()
+    rep = _chan(step.puts)
+    assert rep["tick"] == 0 and senders == [[0, 1, 2]]
+    tel = msgpack.unpackb(dict(step.puts)["tel/channel"])
+    assert tel == {"tick": 0, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
+    assert ch.tick == 1 and ch.deadline() is None  # tick 1's truth is not in yet
+    ch.on_message(*_tx(3, 0))
+    assert counts.duplicates == 0
+
+
+def test_the_channel_finishes_the_ticks_before_the_end_then_stops() -> None:
+    sc = _scenario()
+    ch, _, _ = _channel(sc)
+    assert ch.on_message(*_ctl(type="start")).ready
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    # the 'end' overtook tick 0's last outboxes: not finished yet
+    step = ch.on_message(*_ctl(type="end", final_tick=1, late_before=[]))
+    assert step.end is None and not ch.finished
+    for i in range(4):
+        ch.on_message(*_tx(i, 0))
+    assert ch.finished
+    ch2, _, _ = _channel(sc)
+    assert ch2.on_message(*_ctl(type="abort", reason="x")).end == {"type": "abort",
+                                                                    "reason": "x"}
+
+
+def test_a_lost_agent_gets_no_inbox_and_is_not_waited_for() -> None:
+    sc = _scenario()
+    ch, _, _ = _channel(sc)
+    ch.on_message("alive", f"{BASE}/alive/agent/2", b"", True)
+    step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    assert _keys(step.puts) == ["inbox/0", "inbox/1", "inbox/3"]
+    for i in (0, 1, 3):
+        ch.on_message(*_tx(i, 0))
+    assert ch.tick == 1
+
+
+# -- the agent ----------------------------------------------------------------
+
+class FakeBrain:
+    def __init__(self) -> None:
+        self.steps: list[tuple[int, int]] = []
+
+    def step(self, obs: Observation, packets: list[Packet]) -> tuple[Any, list[Packet]]:
+        self.steps.append((obs.tick, len(packets)))
+        return SimpleNamespace(accel_mps2=(0.5, -0.5), belief=[[], []]), [
+            _packet(obs.agent, obs.tick)]
+
+
+def _obs(agent: int, tick: int) -> bytes:
+    z = np.zeros((0, 2))
+    return Observation(agent, tick, float(tick), np.zeros(2), np.zeros(2), z, z,
+                       None).to_wire()
+
+
+def _inbox(agent: int, tick: int, packets: int = 0) -> bytes:
+    return Inbox(agent, tick, [_packet(9, s) for s in range(packets)]).to_wire()
+
+
+def test_the_agent_steps_each_tick_once_in_order() -> None:
+    counts, brain = Counters(), FakeBrain()
+    agent = AgentMachine(1, brain, counts)  # type: ignore[arg-type]
+    assert agent.on_message("obs", _obs(1, 0)).puts == []
+    step = agent.on_message("inbox", _inbox(1, 0, packets=2))
+    assert _keys(step.puts) == ["cmd/1", "tx/1"]
+    cmd = Command.from_wire(step.puts[0][1])
+    assert (cmd.agent, cmd.tick, cmd.accel_mps2) == (1, 0, (0.5, -0.5))
+    assert Outbox.from_wire(step.puts[1][1]).tick == 0
+    # tick 2 complete first (two ahead): waits for tick 1
+    agent.on_message("obs", _obs(1, 2))
+    assert agent.on_message("inbox", _inbox(1, 2)).puts == []
+    agent.on_message("inbox", _inbox(1, 1))
+    step = agent.on_message("obs", _obs(1, 1))
+    assert [Command.from_wire(p).tick for k, p in step.puts if k == "cmd/1"] == [1, 2]
+    assert brain.steps == [(0, 2), (1, 0), (2, 0)]
+    # a duplicate of a tick stepped, and one of a tick waiting
+    agent.on_message("obs", _obs(1, 1))
+    agent.on_message("obs", _obs(1, 3))
+    agent.on_message("obs", _obs(1, 3))
+    assert counts.duplicates == 2 and counts.dropped == 0
+
+
+def test_the_agent_drops_what_is_not_its_own_or_too_far_ahead() -> None:
+    counts = Counters()
+    agent = AgentMachine(1, FakeBrain(), counts)  # type: ignore[arg-type]
+    agent.on_message("obs", _obs(2, 0))  # another agent's
+    agent.on_message("inbox", b"\x01")  # malformed
+    agent.on_message("obs", _obs(1, AHEAD))  # AHEAD past the last stepped (-1): too far
+    assert counts.dropped == 3
+    assert agent.on_message("obs", _obs(1, AHEAD - 1)).puts == [] and counts.dropped == 3
+
+
+def test_the_agent_answers_start_and_ends_on_end_or_abort() -> None:
+    agent = AgentMachine(0, FakeBrain(), Counters())  # type: ignore[arg-type]
+    assert agent.on_message("ctl", _ctl(type="start")[2]).ready
+    assert agent.on_message("ctl", _ctl(type="end", final_tick=3)[2]).end == {
+        "type": "end", "final_tick": 3}
+    assert agent.on_message("ctl", _ctl(type="abort", reason="r")[2]).end is not None
+    assert agent.on_message("ctl", _ctl(type="other")[2]).end is None
+
+
+# -- the recorder -------------------------------------------------------------
+
+def _entry(sc: Scenario, tick: int, final: bool = False) -> bytes:
+    n, m = sc.fleet.count, len(sc.obstacles)
+    e = {"tick": tick, "t": float(tick), "pos": [0.0] * (2 * n), "vel": [0.0] * (2 * n),
+         "target": [0.0, 0.0], "target_vel": [0.0, 0.0], "obstacles": [0.0] * (2 * m),
+         "accel": None if final else [0.0] * (2 * n), "beliefs": [[[], []]] * n,
+         "active": [True] * n, "events": [], "fates": [], "sent": [], "mac_dropped": [],
+         "final": final}
+    return msgpack.packb(e)
+
+
+def _report(tick: int) -> bytes:
+    return msgpack.packb({"tick": tick, "fates": [[0, tick, 1, 0, 0.0, 0.1]],
+                          "sent": [[0, tick, 0.0, 0.1, 40]], "mac_dropped": []})
+
+
+def _stats(role: str, index: int, dropped: int = 0) -> bytes:
+    return msgpack.packb({"role": role, "index": index, "dropped": dropped,
+                          "duplicates": 0, "foreign_ctl": 0, "host": "h"})
+
+
+def test_the_recorder_writes_each_tick_once_both_parts_are_in() -> None:
+    sc = _scenario()
+    counts = Counters()
+    rec = RecorderMachine(sc, counts)
+    assert rec.on_message("rec", "rec", _entry(sc, 0)).entries == []
+    step = rec.on_message("chan", "chan", _report(0))
+    (entry,) = step.entries
+    assert entry["tick"] == 0 and entry["fates"] == [[0, 0, 1, 0, 0.0, 0.1]]
+    assert "final" not in entry
+    # two ahead waits; a duplicate is counted
+    rec.on_message("rec", "rec", _entry(sc, 2, final=True))
+    rec.on_message("rec", "rec", _entry(sc, 2, final=True))
+    rec.on_message("chan", "chan", _report(0))  # of a tick written: a duplicate too
+    assert counts.duplicates == 2
+    rec.on_message("chan", "chan", _report(1))
+    step = rec.on_message("rec", "rec", _entry(sc, 1))
+    assert [e["tick"] for e in step.entries] == [1, 2]  # the final needs no report
+    assert rec.wrote_final and not rec.finished  # no 'end' yet
+    rec.on_message("rec", "rec", b"\x92\x01")  # not a map: dropped
+    assert counts.dropped == 1
+
+
+def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
+    sc = _scenario()
+    counts = Counters()
+    rec = RecorderMachine(sc, counts)
+    rec.on_message("ctl", "ctl", _ctl(type="end", final_tick=0)[2])
+    assert not rec.finished  # the 'end' overtook the final entry
+    rec.on_message("stats", "stats/agent/1", _stats("agent", 1, dropped=2))
+    rec.on_stats(msgpack.packb({"role": "agent"}))  # malformed: counted
+    step = rec.on_message("rec", "rec", _entry(sc, 0, final=True))
+    assert [e["tick"] for e in step.entries] == [0] and rec.finished
+    rec.on_stats(_stats("world", 0))
+    foot = rec.footer(NodeName("recorder"), "here")["footer"]
+    assert foot["type"] == "end" and foot["final_tick"] == 0
+    assert foot["dropped"] == {"agent/1": 2, "recorder/0": 1, "world/0": 0}
+    assert foot["host"] == {"agent/1": "h", "recorder/0": "here", "world/0": "h"}
+    rec2 = RecorderMachine(sc, Counters())
+    rec2.on_message("ctl", "ctl", _ctl(type="abort", reason="r")[2])
+    assert rec2.finished  # an abort ends at once
+
+
+def test_the_recorders_telemetry_lines() -> None:
+    rec = RecorderMachine(_scenario(), Counters())
+    step = rec.on_message("tel", f"{BASE}/tel/world", msgpack.packb({"tick": 3}))
+    assert step.telemetry == ['{"tick": 3, "from": "world"}\n']
+    rec.on_message("tel", f"{BASE}/tel/world", msgpack.packb({"tick": 3, "x": float("nan")}))
+    assert rec.counts.dropped == 1
+    assert rec.on_message("ctl", "ctl", _ctl(type="start")[2]).ready
+
