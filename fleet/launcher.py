@@ -25,7 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from auvhunt.fleet.endpoints import parse_endpoint
+from auvhunt.fleet.endpoints import default_listen, parse_endpoint
+from auvhunt.fleet.keys import RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName
 from auvhunt.scenarios.schema import Scenario, to_dict
 
@@ -192,39 +193,14 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     ``sc`` from ``out/scenario.toml``, written first.
     """
     out.mkdir(parents=True, exist_ok=True)
-    scenario_path = out / "scenario.toml"
-    write_scenario(sc, scenario_path)
+    write_scenario(sc, out / "scenario.toml")
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)
     whole = specs == all_nodes_of(sc.fleet.count) and not listen and not connect
     run_id = run_id or f"{sc.run.name}-{sc.run.seed}-{uuid.uuid4().hex[:8]}"
     has_world = ("world", 0) in specs
-    secure = "--secure" in (zenoh_args or [])
-    if has_world:
-        world_listen = listen or [f"{'tls' if secure else 'tcp'}/127.0.0.1:{free_port()}"]
-        hub = connect or [_local(e) for e in world_listen]
-        outward = world_listen
-    else:
-        if not connect:
-            raise ValueError("a part of the fleet without the world needs --connect "
-                             "(the world's endpoint)")
-        world_listen, hub, outward = [], connect, connect
-    # imports Zenoh: only when launching
-    from auvhunt.fleet.bus import RUN_KEY_ENV, default_listen
-
-    others_listen = default_listen(outward, secure)
+    meet = _meeting(has_world, listen, connect, "--secure" in (zenoh_args or []))
     record = out / "record.msgpack"
-    nodes: list[Node] = []
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
-    # otherwise spend the time switching between their thread pools
-    # (docs/benchmarks.md). A user's setting wins.
-    # A fleet across machines keeps the nodes' own default (auvhunt/fleet/bus.py:
-    # more receive workers, so a vanished host costs one linger, not one each).
-    if whole:
-        env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
-        # the run's key, which signs the world's 'ctl' (fleet/bus.py); the
-        # parts of a fleet over machines share the user's, if any
-        env.setdefault(RUN_KEY_ENV, secrets.token_hex(16))
+    env = _node_env(whole)
     stopping: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: Any) -> None:
@@ -233,29 +209,23 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     if viewer_port is not None:
         specs = [*specs, ("viewer", 0)]
+    nodes: list[Node] = []
     try:
         for role, i in specs:
-            if NodeName(role, i).label in skip:
-                continue
-            cmd = node_command(role, i, scenario_path, run_id,
-                               [] if role == "world" else hub,
-                               world_listen if role == "world" else others_listen,
-                               record if role == "recorder" else None, start_timeout_s,
-                               zenoh_args)
-            if role == "viewer":
-                cmd += ["--port", str(viewer_port)]
-            logs = out / "logs"
-            logs.mkdir(exist_ok=True)
-            log = open(logs / NodeName(role, i).log_file, "wb")
-            proc = subprocess.Popen(cmd, env=env, start_new_session=True,
-                                    stdout=subprocess.DEVNULL, stderr=log)
-            log.close()
-            nodes.append(Node(role, i, proc))
-        info = {"run_id": run_id, "endpoint": hub[0],
-                "world_listens": [x for e in world_listen for x in _expand(e)],
+            if NodeName(role, i).label not in skip:
+                cmd = node_command(role, i, out / "scenario.toml", run_id,
+                                   [] if role == "world" else meet.hub,
+                                   meet.world_listen if role == "world" else meet.others_listen,
+                                   record if role == "recorder" else None, start_timeout_s,
+                                   zenoh_args)
+                if role == "viewer":
+                    cmd += ["--port", str(viewer_port)]
+                nodes.append(_start(NodeName(role, i), cmd, out, env))
+        info = {"run_id": run_id, "endpoint": meet.hub[0],
+                "world_listens": [x for e in meet.world_listen for x in _expand(e)],
                 "nodes": {n.name: n.proc.pid for n in nodes}}
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
-        with _faults(sc, info, has_world, run_id, hub, zenoh_args) as faults:
+        with _faults(sc, info, has_world, run_id, meet.hub, zenoh_args) as faults:
             res = _run(sc, out, nodes, info, has_world, start_timeout_s, stopping, record,
                        run_id)
         if faults.events or faults.errors:  # also where no record is made
@@ -266,6 +236,58 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         _stop_all(nodes)
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@dataclass(frozen=True)
+class Meeting:
+    """Where this launcher's nodes meet: the world's listening endpoints (none
+    when it runs elsewhere), the endpoints the others connect to (``hub``) and
+    where the others listen."""
+
+    world_listen: list[str]
+    hub: list[str]
+    others_listen: list[str]
+
+
+def _meeting(has_world: bool, listen: list[str] | None, connect: list[str] | None,
+             secure: bool) -> Meeting:
+    if has_world:
+        world_listen = listen or [f"{'tls' if secure else 'tcp'}/127.0.0.1:{free_port()}"]
+        hub = connect or [_local(e) for e in world_listen]
+        outward = world_listen
+    else:
+        if not connect:
+            raise ValueError("a part of the fleet without the world needs --connect "
+                             "(the world's endpoint)")
+        world_listen, hub, outward = [], connect, connect
+    return Meeting(world_listen, hub, default_listen(outward, secure))
+
+
+def _node_env(whole: bool) -> dict[str, str]:
+    """The environment of the nodes this launcher starts."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
+    # otherwise spend the time switching between their thread pools
+    # (docs/benchmarks.md). A user's setting wins.
+    # A fleet across machines keeps the nodes' own default (auvhunt/fleet/bus.py:
+    # more receive workers, so a vanished host costs one linger, not one each).
+    if whole:
+        env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
+        # the run's key, which signs the world's 'ctl' (fleet/keys.py); the
+        # parts of a fleet over machines share the user's, if any
+        env.setdefault(RUN_KEY_ENV, secrets.token_hex(16))
+    return env
+
+
+def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str]) -> Node:
+    """One node's process, its stderr in ``out/logs``."""
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    log = open(logs / name.log_file, "wb")
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=log)
+    log.close()
+    return Node(name.kind, name.index, proc)
 
 
 def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,

@@ -2,7 +2,7 @@
 
 A node is a role (``world``, ``channel``, ``recorder``, ``agent``,
 ``launcher``, ``viewer``) and an index (the agent's id; 0 for the others).
-It is spelt "agent 3" or "world" for people (logs, errors, ``--nodes``,
+It is spelt "agent 3" or "world" for people (logs, errors, `skip`,
 ``nodes.json``, faults), "agent-3" as a certificate's common name, "agent3.log"
 as its log file, ``agent/3`` in its keys (``alive/``, ``ready/``, ``stats/``)
 and "agent 3" or "world 0" at the head of its log lines.

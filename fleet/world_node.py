@@ -91,7 +91,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             "late_before": ticks.late, "telemetry": tel.summary(),
             "first_tick_wall": first_tick_wall, "end_wall": time.time()})
         # Then withdraw the token, the sign that the 'end' was the world's
-        # (Bus._next), a moment later: liveliness travels apart from data and
+        # (fleet/watch.py), a moment later: liveliness travels apart from data and
         # must not overtake the 'end'.
         time.sleep(0.05)
         bus.withdraw()

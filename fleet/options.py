@@ -1,0 +1,122 @@
+"""How a node joins Zenoh: its options, layered as file, then flags, then
+``--cfg`` pairs, checked before any session opens, and the Zenoh config
+they make.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from auvhunt.fleet.endpoints import default_listen, parse_endpoint
+
+STALL_TIMEOUT_S = 60.0
+
+
+@dataclass
+class NodeOptions:
+    """How a node joins Zenoh: layered as file, then flags, then --cfg pairs."""
+
+    run_id: str
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    zenoh_config: str | None = None
+    cfg: list[str] = field(default_factory=list)
+    start_timeout_s: float = 20.0
+    stall_timeout_s: float = STALL_TIMEOUT_S
+    scenario_digest: str = ""  # of the scenario this node runs (``scenario_digest``)
+    scenario_values: dict[str, Any] = field(default_factory=dict)  # its to_dict
+    secure: str | None = None  # secure mode: the certificate folder (auvhunt.fleet.secure)
+    fleet_count: int = 0  # agents of the fleet, for secure mode's access rules
+
+
+class OptionError(ValueError):
+    """A node option (endpoint, Zenoh setting) that cannot be used; the message
+    names the option and its value."""
+
+
+def zenoh_message(exc: Exception) -> str:
+    """Zenoh's error text in one line: a JSON5 parse error as what the parser
+    expected, anything else without the Rust source location it appends."""
+    text = str(exc)
+    parse = re.search(r"= (expected [^\\\"]*)", text)
+    if parse:
+        return f"not JSON5 ({parse.group(1).strip()})"
+    inner = re.search(r'(?:msg: |Str\()"([^"]*)"', text)  # Json5Err(Message { msg: "..."
+    if inner:
+        return inner.group(1)
+    return text.split(" at /")[0].splitlines()[0]
+
+
+def check_endpoint(flag: str, endpoint: str) -> None:
+    """``proto/host:port`` for the IP protocols (port 0: any), as Zenoh wants it."""
+    e = parse_endpoint(endpoint)
+    proto, addr = e.proto, e.address
+    if not proto or not addr:
+        raise OptionError(f"{flag} {endpoint!r}: expected PROTOCOL/ADDRESS, "
+                          "e.g. tcp/192.0.2.1:7447")
+    if proto in ("tcp", "udp", "tls", "quic", "ws"):
+        host, port = e.host, e.port
+        if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise OptionError(f"{flag} {endpoint!r}: expected {proto}/HOST:PORT "
+                              "(port 0-65535)")
+
+
+def check_options(opts: NodeOptions) -> None:
+    """Everything in ``opts`` that a session would refuse, named before any
+    session opens (OptionError)."""
+    for flag, endpoints in (("--connect", opts.connect), ("--listen", opts.listen)):
+        for e in endpoints:
+            check_endpoint(flag, e)
+            if opts.secure and not e.startswith("tls/"):
+                raise OptionError(f"{flag} {e!r}: secure mode speaks TLS only; give "
+                                  f"tls/{e.partition('/')[2] or 'HOST:PORT'}")
+    if opts.zenoh_config:
+        try:
+            zenoh.Config.from_file(opts.zenoh_config)
+        except zenoh.ZError as exc:
+            raise OptionError(f"--zenoh-config {opts.zenoh_config}: "
+                              f"{zenoh_message(exc)}") from None
+    for item in opts.cfg:
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            raise OptionError(f"--cfg {item!r}: expected KEY:VALUE (VALUE in JSON5)")
+        try:
+            zenoh.Config().insert_json5(key, value)
+        except zenoh.ZError as exc:
+            raise OptionError(f"--cfg {item!r}: {zenoh_message(exc)}") from None
+
+
+def zenoh_config(opts: NodeOptions, identity: str = "") -> zenoh.Config:
+    """Peer mode with multicast scouting off, listening per ``default_listen``
+    unless told otherwise; in secure mode, mTLS with ``identity``'s
+    certificate and the fleet's access rules (auvhunt.fleet.secure)."""
+    conf = zenoh.Config.from_file(opts.zenoh_config) if opts.zenoh_config else zenoh.Config()
+    if not opts.zenoh_config:
+        conf.insert_json5("mode", json.dumps("peer"))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints",
+                          json.dumps(opts.listen or default_listen(opts.connect,
+                                                                   bool(opts.secure))))
+        # A client (--cfg mode:"client", behind a router) gives up at once by
+        # default when its router is not up yet: let it wait as long as the
+        # start timeout, like the rest of the start (peers retry anyway).
+        conf.insert_json5("connect/timeout_ms", json.dumps(
+            {"router": -1, "peer": -1, "client": int(opts.start_timeout_s * 1000)}))
+    elif opts.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(opts.listen))
+    if opts.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(opts.connect))
+    if opts.secure:
+        from auvhunt.fleet.secure import insert_secure
+
+        insert_secure(conf, Path(opts.secure), identity, opts.run_id, opts.fleet_count)
+    for item in opts.cfg:
+        key, _, value = item.partition(":")
+        conf.insert_json5(key, value)
+    return conf
