@@ -23,24 +23,14 @@ from typing import TYPE_CHECKING, Any
 
 from auvhunt.scenarios.schema import Scenario, ScenarioError
 
-if TYPE_CHECKING:
-    from auvhunt.api import (
-        ArgumentError,
-        Episode,
-        Fleet,
-        FleetError,
-        MonteCarlo,
-        Sweep,
-        launch,
-        load,
-        monte_carlo,
-        run,
-        sweep,
-    )
+if TYPE_CHECKING:  # the names __getattr__ gives, for type checkers
+    from auvhunt.api import *  # noqa: F403
 
-__all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo", "Scenario",
-           "ScenarioError", "Sweep", "__version__", "certs", "launch", "load", "monte_carlo",
-           "reproduce", "run", "sweep"]
+__all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo", "OpenWarning",
+           "Scenario", "ScenarioError", "Sweep", "__version__", "animate", "certs", "export",
+           "keys_markdown", "launch", "load", "monte_carlo", "node", "parse_axes",
+           "parse_override", "parse_seeds", "plot_record", "plot_study", "read_record",
+           "reproduce", "run", "summary_line", "sweep", "write_keys"]
 _API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}
 
 

@@ -75,14 +75,6 @@ DEFAULT_VARIANTS = {"loss": list(VARIANTS), "acoustic": list(VARIANTS),
                     "sizes": ["plain", "ring", "all"]}
 
 
-def measure(path: Path, overrides: list[str], variants: list[str], seeds: list[int],
-            out: Path | None = None, resume: bool = False) -> dict[str, list[dict[str, Any]]]:
-    """Every variant's metrics, seed by seed; with ``out`` each variant's runs
-    are a study in ``out/VARIANT`` (resumable)."""
-    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds,
-                  out=out, resume=resume)
-
-
 HEAD = ("| variant | success [Wilson 95%] | safe success | minus plain [95%] | time to capture "
         "| target fix age s | connected share | runs ending with a straggler | "
         "success per block of 100 seeds |\n|---|---|---|---|---|---|---|---|---|")
@@ -158,8 +150,9 @@ def main() -> None:
                 continue
             variants = chosen or DEFAULT_VARIANTS[section]
             try:
-                res = measure(path, overrides + args.set, variants, seeds,
-                              args.out and args.out / folder_name(label), args.resume)
+                res = paired(load(path, overrides + args.set),
+                             {v: VARIANTS[v] for v in variants}, seeds,
+                             out=args.out and args.out / folder_name(label), resume=args.resume)
             except StudyError as exc:
                 ap.error(str(exc))
             steps = load(path, overrides).run.steps

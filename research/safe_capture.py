@@ -60,14 +60,6 @@ CASES: list[tuple[str, Path, list[str], float | None]] = [
 ]
 
 
-def measure(path: Path, overrides: list[str], variants: list[str], seeds: list[int],
-            out: Path | None = None, resume: bool = False) -> dict[str, list[dict[str, Any]]]:
-    """Every variant's metrics, seed by seed; with ``out`` each variant's runs
-    are a study in ``out/VARIANT`` (resumable)."""
-    return paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds,
-                  out=out, resume=resume)
-
-
 HEAD = ("| variant | success [Wilson 95%] | safe success [Wilson 95%] "
         "| safe minus plain [95%] | hull contacts per run | runs without a hull contact "
         "| time to capture | failed runs: target never sensed |\n"
@@ -145,8 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             continue
         try:
             steps = load(path, overrides).run.steps
-            res = measure(path, overrides, variants, seeds,
-                          args.out and args.out / folder_name(name), args.resume)
+            res = paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds,
+                         out=args.out and args.out / folder_name(name), resume=args.resume)
         except (ScenarioError, StudyError) as exc:
             print(f"safe_capture.py: {exc}", file=sys.stderr)
             return 2

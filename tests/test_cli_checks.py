@@ -143,3 +143,19 @@ def test_launch_in_parts_names_what_is_missing() -> None:
     for args, words in cases.items():
         r = cli_run(*base, *args)
         assert r.returncode == 2 and words in r.stderr, (args, r.stderr)
+
+
+def test_plain_zenoh_beyond_loopback_warns_in_one_line(capsys: pytest.CaptureFixture) -> None:
+    import auvhunt as ah
+    from auvhunt.api.nodes import warn_if_open
+
+    with pytest.warns(ah.OpenWarning, match="listening on tcp/0.0.0.0:7447 without --secure"):
+        warn_if_open(["tcp/0.0.0.0:7447"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_if_open(["tcp/127.0.0.1:7447"])  # loopback only: nothing to say
+        warn_if_open([], ["tcp/127.0.0.1:7447"], node=True)
+    with pytest.warns(ah.OpenWarning, match="0.0.0.0"):  # a node's default, off loopback
+        warn_if_open([], ["tcp/192.0.2.1:7447"], node=True)
+    cli._note(ah.OpenWarning("listening on X"), ah.OpenWarning)
+    assert capsys.readouterr().err == "auvhunt: warning: listening on X\n"

@@ -50,7 +50,21 @@ def test_one_top_level_package(installed: Path) -> None:
 def test_the_layer_contracts_hold(installed: Path) -> None:
     r = lint_imports(installed)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "3 kept, 0 broken" in r.stdout
+    assert "4 kept, 0 broken" in r.stdout
+
+
+def test_the_command_line_reaching_past_the_api_breaks_its_contract(installed: Path,
+                                                                    tmp_path: Path) -> None:
+    import shutil
+
+    site = tmp_path / "site"
+    shutil.copytree(installed / "auvhunt", site / "auvhunt")
+    cli = site / "auvhunt" / "cli.py"
+    cli.write_text(cli.read_text() + "\nimport auvhunt.studies.sweep  # past the API\n")
+    r = lint_imports(site)
+    assert r.returncode == 1, r.stdout
+    assert "The command line is a thin layer: it imports the API only BROKEN" in r.stdout
+    assert "auvhunt.cli -> auvhunt.studies.sweep" in r.stdout
 
 
 def test_an_upward_import_breaks_the_layers(installed: Path, tmp_path: Path) -> None:

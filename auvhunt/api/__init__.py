@@ -28,6 +28,7 @@ from auvhunt.api.files import (
     write_keys,
 )
 from auvhunt.api.fleet import Fleet, certs, launch
+from auvhunt.api.nodes import OpenWarning, check_part, node, zenoh_args
 from auvhunt.api.studies import (
     MonteCarlo,
     Sweep,
@@ -41,7 +42,7 @@ from auvhunt.api.studies import (
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
 __all__ = ["CONTROLLERS", "ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo",
-           "Scenario", "ScenarioError", "Sweep", "animate", "certs", "export",
-           "finished_runs", "keys_markdown", "launch", "load", "monte_carlo", "parse_axes",
-           "parse_override", "parse_seeds", "plot_record", "plot_study", "read_record",
-           "reproduce", "run", "summary_line", "sweep", "write_keys"]
+           "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs", "check_part",
+           "export", "finished_runs", "keys_markdown", "launch", "load", "monte_carlo", "node",
+           "parse_axes", "parse_override", "parse_seeds", "plot_record", "plot_study",
+           "read_record", "reproduce", "run", "summary_line", "sweep", "write_keys", "zenoh_args"]

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
+from auvhunt.api.nodes import check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Scenario
 
@@ -36,13 +37,23 @@ def _failures(errors: Mapping[str, str]) -> str:
     return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
 
 
-def certs(sc: Scenario, folder: str | Path, days: float = 365.0) -> list[str]:
+def certs(sc: Scenario, folder: str | Path, days: float = 365.0,
+          force: bool = False) -> list[str]:
     """Make a fleet CA and a certificate and key per node of ``sc``'s fleet in
     ``folder``, for secure mode (``launch(..., secure=folder)``); returns the
-    node names (the certificates' common names)."""
+    node names (the certificates' common names). A folder that holds a CA
+    already is refused unless ``force``: certificates made now would not be
+    trusted by nodes that hold the old one."""
     from auvhunt.fleet.secure import make_certs
 
-    return make_certs(Path(folder), sc.fleet.count, days)
+    folder = Path(folder)
+    if (folder / "ca.pem").exists() and not force:
+        raise ArgumentError(f"{folder}: holds a fleet CA already (ca.pem); certificates made "
+                            "now would not be trusted by nodes that hold the old one. Give "
+                            "--force to make a new CA and new certificates for every node")
+    if not days > 0:
+        raise ArgumentError(f"--days: must be above 0, got {days:g}")
+    return make_certs(folder, sc.fleet.count, days)
 
 
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
@@ -65,21 +76,15 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     ``viewer_port`` adds a viewer node: the run live in Foxglove at
     ws://127.0.0.1:PORT.
     """
-    from auvhunt.fleet.launcher import LaunchError, all_nodes_of, parse_nodes
+    from auvhunt.fleet.launcher import LaunchError, all_nodes_of
     from auvhunt.fleet.launcher import launch as start_fleet
     from auvhunt.studies.metrics import fleet_metrics
 
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
-    part = None
-    if nodes is not None or listen or connect:
-        try:
-            part = parse_nodes(nodes or "world,channel,recorder,agents", sc.fleet.count)
-        except ValueError as exc:
-            raise ArgumentError(str(exc)) from None
-        if not run_id:
-            raise ArgumentError("run_id: a fleet spread over machines needs one run id, "
-                                "the same on every machine")
+    part = check_part(sc, nodes, run_id, listen, connect)
+    if secure is None:
+        warn_if_open(listen)
     zargs = list(zenoh_args)
     if secure is not None:
         from auvhunt.fleet.secure import SecureError, check_identity, identity

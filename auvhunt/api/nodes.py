@@ -1,0 +1,129 @@
+"""Joining Zenoh: the checks of a fleet's part and of a node's options, made
+before any session opens, and one node run to its end."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from auvhunt.api.base import ArgumentError
+from auvhunt.scenarios.schema import Scenario
+
+PART_DEFAULT = "world,channel,recorder,agents"
+
+
+def zenoh_args(connect: Sequence[str] = (), listen: Sequence[str] = (),
+               config_file: str | Path | None = None, cfg: Sequence[str] = (),
+               secure: str | Path | None = None) -> list[str]:
+    """A launch's Zenoh options, checked as a node would check them (an
+    endpoint Zenoh would refuse, a config file that does not parse, a bad
+    KEY:VALUE pair), as the node command line takes them."""
+    from auvhunt.fleet.options import NodeOptions, OptionError, check_options
+
+    try:
+        check_options(NodeOptions("check", list(connect), list(listen),
+                                  None if config_file is None else str(config_file),
+                                  list(cfg), secure=None if secure is None else str(secure)))
+    except OptionError as exc:
+        raise ArgumentError(str(exc)) from None
+    extra = ["--zenoh-config", str(Path(config_file).resolve())] if config_file else []
+    return extra + [a for item in cfg for a in ("--cfg", item)]
+
+
+class OpenWarning(UserWarning):
+    """A plain (not secure) node or launch listens beyond this machine's
+    loopback: anyone who reaches it can read the run and put commands."""
+
+
+def warn_if_open(listen: Sequence[str], connect: Sequence[str] = (),
+                 node: bool = False) -> None:
+    """Warn (OpenWarning) when plain Zenoh would listen beyond loopback; a
+    node told nowhere to listen uses the default for its ``connect``."""
+    import warnings
+
+    from auvhunt.fleet.endpoints import default_listen, exposed
+
+    where = list(listen) or (default_listen(list(connect)) if node else [])
+    if exposed(where):
+        warnings.warn(OpenWarning(
+            f"listening on {', '.join(where)} without --secure: any host that reaches it "
+            "can read the run and put commands (docs/distributed.md, secure mode)"),
+            stacklevel=3)
+
+
+def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
+               listen: Sequence[str], connect: Sequence[str]) -> list[tuple[str, int]] | None:
+    """This machine's part of a fleet spread over machines (None: the whole
+    fleet here), with what such a part needs: one run id on every machine,
+    the world's endpoint for a part without it, a fixed port to listen on
+    for the part with it."""
+    from auvhunt.fleet.launcher import parse_nodes
+    from auvhunt.fleet.options import OptionError, check_endpoint
+
+    if nodes is None and not listen and not connect:
+        return None
+    try:
+        part = parse_nodes(nodes or PART_DEFAULT, sc.fleet.count)
+        for flag, endpoints in (("--listen", listen), ("--connect", connect)):
+            for e in endpoints:
+                check_endpoint(flag, e)
+    except (ValueError, OptionError) as exc:
+        raise ArgumentError(str(exc)) from None
+    world = ("world", 0) in part
+    if not run_id:
+        raise ArgumentError("--run-id: a fleet spread over machines needs one run id, the "
+                            "same on every machine (e.g. --run-id trial-7)")
+    if not world and not connect:
+        raise ArgumentError(f"--connect: --nodes {nodes!r} has no world; give the "
+                            f"world's endpoint (e.g. --connect tcp/HOST:7447)")
+    if any(_port(e) == "0" for e in listen):
+        raise ArgumentError(f"--listen {listen[0]!r}: give a fixed port; the other "
+                            f"machines connect to it")
+    if world and not listen:
+        raise ArgumentError(f"--listen: --nodes {nodes!r} runs the world; give where it "
+                            f"listens for the other machines (e.g. --listen tcp/0.0.0.0:7447)")
+    if world and connect:
+        raise ArgumentError("--connect: this part runs the world, which others connect to; "
+                            "give it --listen instead")
+    return part
+
+
+def _port(endpoint: str) -> str:
+    from auvhunt.fleet.endpoints import parse_endpoint
+
+    return parse_endpoint(endpoint).port
+
+
+def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
+         connect: Sequence[str] = (), listen: Sequence[str] = (),
+         config_file: str | Path | None = None, cfg: Sequence[str] = (),
+         start_timeout_s: float = 20.0, secure: str | Path | None = None,
+         record: str | Path | None = None,
+         viewer_at: tuple[str, int] = ("127.0.0.1", 8765)) -> int:
+    """Run one node of run ``run_id`` (``role`` world, channel, recorder,
+    agent with its ``index``, or viewer) in this process to its end; its exit
+    code (0, or 1 with a one-line reason on stderr). Every option is checked
+    before the session opens (ArgumentError)."""
+    from auvhunt.fleet.nodes import run_node
+    from auvhunt.fleet.options import NodeOptions, OptionError, check_options
+    from auvhunt.fleet.secure import SecureError, check_identity, identity
+    from auvhunt.scenarios.schema import digest, to_dict
+
+    folder = None if secure is None else str(Path(secure).resolve())
+    opts = NodeOptions(run_id, list(connect), list(listen),
+                       None if config_file is None else str(config_file), list(cfg),
+                       start_timeout_s, scenario_digest=digest(sc), scenario_values=to_dict(sc),
+                       secure=folder, fleet_count=sc.fleet.count)
+    try:
+        check_options(opts)
+        if folder is not None:
+            check_identity(Path(folder), identity(role, index or 0))
+    except (OptionError, SecureError) as exc:
+        raise ArgumentError(str(exc)) from None
+    if folder is None:
+        warn_if_open(listen, connect, node=True)
+    if role == "agent" and (index is None or not 0 <= index < sc.fleet.count):
+        raise ArgumentError(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
+                            f"got {index}")
+    return run_node(role, sc, opts, index if role == "agent" and index is not None else 0,
+                    None if record is None else Path(record), viewer_at)

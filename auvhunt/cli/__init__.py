@@ -1,0 +1,289 @@
+"""The ``auvhunt`` command line, a thin layer over ``auvhunt.api`` (its arguments:
+``parser.py``).
+
+Exit codes: 0 ok, 1 failure, 2 bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from auvhunt import api
+from auvhunt.api import (
+    CONTROLLERS,
+    ArgumentError,
+    FleetError,
+    Scenario,
+    ScenarioError,
+    parse_override,
+)
+from auvhunt.cli.parser import EXIT_BAD_INPUT, build_parser
+
+EXIT_OK, EXIT_FAIL = 0, 1
+
+
+class BadInput(ArgumentError):
+    """A command-line argument that is wrong (not a scenario key)."""
+
+
+def _study_args(args: argparse.Namespace) -> dict[str, Any]:
+    """What montecarlo and sweep share: seeds, the fixed overrides, the folder."""
+    if args.resume and args.force:
+        raise BadInput("--resume and --force: give one")
+    runs = _positive("--runs", args.runs)
+    seeds = api.parse_seeds(args.seeds) if args.seeds else None
+    fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
+    return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
+            "resume": args.resume, "force": args.force, "progress": args.progress,
+            "cluster": args.cluster, "chunk": _positive("--chunk", args.chunk),
+            "command": " ".join(["auvhunt", *sys.argv[1:]])}
+
+
+def _ran(made: int, total: int, wall_s: float | None = None) -> str:
+    took = f" in {wall_s:.2f} s" if wall_s is not None else ""
+    return (f"ran {made} run(s){took}" + (f"; {total - made} were in the table already"
+                                          if total > made else ""))
+
+
+def _load(args: argparse.Namespace) -> Scenario:
+    return api.load(args.scenario, args.overrides)
+
+
+def _controllers(text: str) -> list[str]:
+    """``--controllers a,b``: the names (the API checks them)."""
+    names = [c.strip() for c in text.split(",")]
+    if any(not c for c in names):
+        raise BadInput(f"--controllers {text!r}: an empty name (a stray comma?)")
+    return names
+
+
+def _positive(name: str, value: int) -> int:
+    if value < 1:
+        raise BadInput(f"{name}: must be at least 1, got {value}")
+    return value
+
+
+def _jobs(value: int) -> int:
+    if value < 0:
+        raise BadInput(f"--jobs: must be at least 0 (0: one per core), got {value}")
+    return value
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    sc = _load(args)
+    _lockstep_note(sc)
+    ep = api.run(sc, seed=args.seed, controller=args.controller)
+    sc = ep.scenario
+    out = Path(args.out or f"out/{sc.run.name}/{sc.fleet.controller}-seed{sc.run.seed}")
+    paths = ep.save(out)
+    print(api.summary_line(ep.metrics))
+    print(f"wrote {', '.join(map(str, paths))}")
+    return EXIT_OK
+
+
+def _lockstep_note(sc: Scenario) -> None:
+    """The in-process runtime has no wall clock: say so when asked for one."""
+    if sc.run.clock == "realtime":
+        print("auvhunt: note: run.clock = \"realtime\" applies to `auvhunt launch`; "
+              "this in-process run is lockstep", file=sys.stderr)
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    sc = _load(args)
+    api.check_part(sc, args.nodes, args.run_id, args.listen, args.connect)
+    zargs = api.zenoh_args(args.connect, args.listen, args.zenoh_config, args.cfg, args.secure)
+    seed = sc.run.seed if args.seed is None else args.seed
+    out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
+    whole = args.nodes is None and not args.listen and not args.connect
+    try:
+        fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
+                        listen=args.listen, connect=args.connect, zenoh_args=zargs,
+                        start_timeout_s=args.start_timeout, secure=args.secure,
+                        viewer_port=args.viewer)
+    except KeyboardInterrupt:
+        print(f"auvhunt: interrupted; every node stopped; record so far in "
+              f"{out}/record.msgpack", file=sys.stderr)
+        return 130
+    except FleetError as exc:
+        print(f"auvhunt: error: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    sc = fl.scenario
+    if not whole:
+        print(f"ran {', '.join(fl.nodes)} of run {fl.run_id} here, to the end")
+    if fl.metrics is None:
+        return EXIT_OK  # the metrics are made where the record is
+    m = fl.metrics
+    if whole:
+        print(f"launched {len(fl.nodes)} processes (world, channel, recorder, "
+              f"{sc.fleet.count} agents), run {fl.run_id}")
+    print(api.summary_line(m))
+    if sc.run.clock == "realtime":
+        print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
+              f"command(s), {m['stale_commands']} stale")
+    print(f"wrote {out}/metrics.json, {out}/record.msgpack, {out}/trajectory.png")
+    return EXIT_OK
+
+
+def cmd_certs(args: argparse.Namespace) -> int:
+    sc = _load(args)
+    folder = Path(args.dir)
+    names = api.certs(sc, folder, days=args.days, force=args.force)
+    print(f"wrote {folder}/ca.pem (and ca.key: keep it offline) and a certificate and "
+          f"key for each of {len(names)} nodes: {', '.join(names)}, valid "
+          f"{args.days:g} days")
+    print(f"copy ca.pem and each node's NAME.pem and NAME.key to its machine; then "
+          f"auvhunt launch {sc.source} --secure {folder}")
+    return EXIT_OK
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    extra = [f"run.seed={args.seed}"] if args.seed is not None else []
+    sc = api.load(args.scenario, [*args.overrides, *extra])
+    return api.node(args.role, sc, args.run_id, args.id, args.connect, args.listen,
+                    args.zenoh_config, args.cfg, args.start_timeout, args.secure,
+                    args.record, (args.host, args.port))
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    kw = _study_args(args)
+    if args.controllers:
+        controllers: list[str] | None = _controllers(args.controllers)
+    elif "fleet.controller" in kw["fixed"]:
+        controllers = None  # --set fleet.controller=X: that one
+    else:
+        controllers = list(CONTROLLERS)
+    sc = _load(args)
+    if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
+        _lockstep_note(sc)
+    out = Path(args.out or f"out/{sc.run.name}/montecarlo")
+    try:
+        mc = api.monte_carlo(sc, controllers=controllers, out=out, **kw)
+    except KeyboardInterrupt:
+        return _interrupted(out)
+    print(mc.markdown())
+    where = (f"the cluster at {args.cluster}" if args.cluster
+             else f"{mc.summary['jobs']} process(es)")
+    print(f"{_ran(mc.made, len(mc.rows), mc.summary['wall_time_s'])} on {where}")
+    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/summary.json, {out}/summary.md, "
+          f"{out}/summary.png")
+    return EXIT_OK
+
+
+def _interrupted(out: Path) -> int:
+    table, n = api.finished_runs(out)
+    print(f"auvhunt: interrupted; {n} finished run(s) in {table}; the same command with "
+          "--resume completes the study", file=sys.stderr)
+    return 130
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    axes = api.parse_axes(args.vary)
+    controllers = _controllers(args.controllers) if args.controllers else None
+    kw = _study_args(args)
+    sc = _load(args)  # the base scenario; every point is checked before any runs
+    if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
+        _lockstep_note(sc)
+    out = Path(args.out or f"out/{sc.run.name}/sweep")
+    try:
+        sw = api.sweep(sc, axes, controllers=controllers, out=out, **kw)
+    except KeyboardInterrupt:
+        return _interrupted(out)
+    print((out / "sweep.md").read_text(encoding="utf-8"))
+    print(_ran(sw.made, len(sw.rows)))
+    names = ["runs.csv", "study.json", "sweep.json", "sweep.md", "sweep.png",
+             "sweep_heatmap.png"]
+    print("wrote " + ", ".join(f"{out}/{n}" for n in names if (out / n).exists())
+          + f" ({len(sw.points)} points)")
+    return EXIT_OK
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    if args.resume and args.force:
+        raise BadInput("--resume and --force: give one")
+    index = api.reproduce(args.out or "out/reproduce", _positive("--runs", args.runs),
+                          _jobs(args.jobs), args.progress, args.resume, args.force,
+                          " ".join(["auvhunt", *sys.argv[1:]]))
+    print(f"wrote {index}")
+    return EXIT_OK
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    sc = _load(args)
+    g = sc.world.generate
+    drawn = (f" + {g.obstacles + g.moving_obstacles} drawn per seed"
+             if g.obstacles + g.moving_obstacles else "")
+    print(f"{sc.source}: ok ({sc.fleet.count} AUVs, {len(sc.obstacles)} obstacles{drawn}, "
+          f"controller {sc.fleet.controller}, channel {sc.channel.model})")
+    return EXIT_OK
+
+
+def cmd_keys(args: argparse.Namespace) -> int:
+    if not args.write:
+        print(api.keys_markdown())
+        return EXIT_OK
+    print(f"wrote {api.write_keys(args.write)}")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    ticks = api.export(args.record, args.mcap)
+    print(f"wrote {args.mcap}: {ticks} ticks on /scene and /metrics (open it in Foxglove; "
+          "layout: docs/foxglove-layout.json)")
+    return EXIT_OK
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    path = Path(args.record)
+    if path.is_dir():  # a study's folder: its figure, from its table
+        wrote, what = api.plot_study(path, args.out)
+        print(f"wrote {', '.join(map(str, wrote))} ({what})")
+    elif args.animate:
+        frames = api.animate(path, args.animate)
+        print(f"wrote {args.animate} ({frames} frames, one per tick)")
+    else:
+        print(f"wrote {', '.join(map(str, api.plot_record(path, args.out)))}")
+    return EXIT_OK
+
+
+def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
+    """Warnings as one line each: a study's notes, anything else by its kind."""
+    kind = {"StudyNote": "note", "OpenWarning": "warning"}.get(category.__name__,
+                                                               category.__name__)
+    print(f"auvhunt: {kind}: {message}", file=sys.stderr)
+
+
+COMMANDS = {"run": cmd_run, "launch": cmd_launch, "certs": cmd_certs, "node": cmd_node,
+            "montecarlo": cmd_montecarlo, "sweep": cmd_sweep, "reproduce": cmd_reproduce,
+            "validate": cmd_validate, "keys": cmd_keys, "plot": cmd_plot, "export": cmd_export}
+
+
+def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    warnings.showwarning = _note  # type: ignore[assignment]
+    args = build_parser().parse_args(argv)
+    try:
+        return int(COMMANDS[args.command](args))
+    except (ScenarioError, ArgumentError) as exc:
+        print(f"auvhunt: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("auvhunt: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # The reader of our output went away (`auvhunt run ... | head -1`):
+        # the work is done; say nothing more and do not fail on exit's flush.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
+    except ConnectionError as exc:  # (after BrokenPipeError, one of them) a Dask
+        print(f"auvhunt: error: {exc}", file=sys.stderr)  # scheduler out of reach
+        return EXIT_FAIL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""The ``auvhunt`` command line's arguments: one parser, a subcommand per use."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, NoReturn
+
+from auvhunt.api import CONTROLLERS
+
+EXIT_BAD_INPUT = 2
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, where it has one worth showing."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if (action.default is None or isinstance(action.default, bool)
+                or action.default == [] or action.help is None):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:  # argparse exits 2 already; keep one line
+        self.exit(EXIT_BAD_INPUT, f"auvhunt: error: {message}\n")
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a scenario value by dotted key "
+                   "(repeatable), e.g. --set fleet.count=12")
+
+
+def _progress_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar")
+
+
+def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str | None, out: str,
+                      default_controllers: str) -> None:
+    p.add_argument("--runs", type=int, default=100, help="seeds per controller (and point): "
+                   "run.seed to run.seed + runs - 1")
+    p.add_argument("--seeds", help="the seeds instead, e.g. 100-199 or 1,5,9 (what a seed "
+                   "changes: docs/studies.md)")
+    p.add_argument("--controllers", default=controllers,
+                   help="comma-separated controllers, each run on the same seeds (the "
+                   f"fleet.controller axis); default: {default_controllers}")
+    p.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--out", help=f"output folder (default {out})")
+    p.add_argument("--resume", action="store_true", help="complete the study in --out: "
+                   "run only what its runs.csv lacks")
+    p.add_argument("--force", action="store_true", help="start the study in --out again, "
+                   "deleting its runs")
+    p.add_argument("--cluster", metavar="ADDRESS", help="run on this dask.distributed "
+                   "scheduler, e.g. tcp://HOST:8786, instead of local processes "
+                   "(docs/studies.md)")
+    p.add_argument("--chunk", type=int, default=1, help="with --cluster: runs per work "
+                   "unit")
+    _progress_arg(p)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="auvhunt", description="Cooperative hunting by AUV swarms "
+                "(HAP-IAPF, APF, OAPF) under weak underwater communication.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _episode_commands(sub)
+    _node_commands(sub)
+    _study_commands(sub)
+    _file_commands(sub)
+    return p
+
+
+def _episode_commands(sub: Any) -> None:
+    r = sub.add_parser("run", help="run one episode in this process")
+    _scenario_args(r)
+    r.add_argument("--controller", choices=CONTROLLERS)
+    r.add_argument("--seed", type=int)
+    r.add_argument("--out", help="output folder (default out/NAME/CONTROLLER-seedN)")
+
+    la = sub.add_parser("launch", help="run one episode as a fleet of processes over Zenoh")
+    _scenario_args(la)
+    la.add_argument("--seed", type=int)
+    la.add_argument("--out", help="output folder (default out/NAME/launch-seedN)")
+    la.add_argument("--start-timeout", type=float, default=20.0,
+                    help="seconds the world waits for every node, and each node for "
+                    "the world (default 20)")
+    la.add_argument("--nodes", help="start only these nodes, for a fleet spread over "
+                    "machines: e.g. world,channel,recorder,agents:0-3 on one, agents:4-7 "
+                    "on another (default: every node)")
+    la.add_argument("--run-id", help="the run id every machine of the fleet shares "
+                    "(needed with --nodes, --listen or --connect)")
+    for flag, metavar, what in (
+            ("--listen", "ENDPOINT", "the part with the world: where it listens, e.g. "
+             "tcp/0.0.0.0:7447"),
+            ("--connect", "ENDPOINT", "a part without the world: the world's endpoint, "
+             "e.g. tcp/HOST:7447"),
+            ("--cfg", "KEY:VALUE", "one Zenoh config key for every node started, e.g. "
+             "'mode:\"client\"'")):
+        la.add_argument(flag, action="append", default=[], metavar=metavar, help=what)
+    la.add_argument("--zenoh-config", help="Zenoh JSON5 config file for every node "
+                    "started (replaces the default)")
+    la.add_argument("--secure", metavar="DIR", help="secure mode: mutual TLS with the "
+                    "certificates of DIR (auvhunt certs) and access rules that let each "
+                    "node put and read only its own keys")
+    la.add_argument("--viewer", nargs="?", type=int, const=8765, metavar="PORT",
+                    help="also start a viewer node: the fleet live in Foxglove at "
+                    "ws://127.0.0.1:PORT (default 8765)")
+
+
+def _node_commands(sub: Any) -> None:
+    ce = sub.add_parser("certs", help="make a fleet CA and a certificate per node, for "
+                        "--secure")
+    ce.add_argument("dir", help="folder to write them to")
+    ce.add_argument("--scenario", required=True, help="scenario TOML file (its "
+                    "fleet.count says how many agents)")
+    ce.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="KEY=VALUE", help="override a scenario value by dotted key")
+    ce.add_argument("--days", type=float, default=365.0, help="validity (default 365)")
+    ce.add_argument("--force", action="store_true", help="replace a CA already there")
+
+    nd = sub.add_parser("node", help="run one node alone (for fleets started by hand or "
+                        "across machines)")
+    nd.add_argument("role", choices=("world", "channel", "recorder", "agent", "viewer"))
+    nd.add_argument("--id", type=int, help="agent id")
+    nd.add_argument("--scenario", required=True)
+    nd.add_argument("--run-id", required=True, help="namespaces every key of the run")
+    nd.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="KEY=VALUE")
+    nd.add_argument("--seed", type=int)
+    nd.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                    help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447")
+    nd.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    nd.add_argument("--zenoh-config", help="Zenoh JSON5 config file (replaces the "
+                    "loopback default)")
+    nd.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
+                    help="one Zenoh config key, JSON5 value")
+    nd.add_argument("--record", help="recorder: where to write the record")
+    nd.add_argument("--secure", metavar="DIR", help="secure mode: this node's certificate "
+                    "and the fleet CA from DIR (auvhunt certs)")
+    nd.add_argument("--host", default="127.0.0.1", help="viewer: the address its "
+                    "Foxglove WebSocket server binds (default 127.0.0.1)")
+    nd.add_argument("--port", type=int, default=8765, help="viewer: its port (default 8765)")
+    nd.add_argument("--start-timeout", type=float, default=20.0)
+
+
+def _study_commands(sub: Any) -> None:
+    m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
+    _scenario_args(m)
+    _monte_carlo_args(m, None, "out/NAME/montecarlo",
+                      "hap-iapf,apf,oapf, or the one of --set fleet.controller")
+
+    sw = sub.add_parser("sweep", help="a Monte Carlo at every point of a grid of "
+                        "scenario values (robustness studies)")
+    _scenario_args(sw)
+    sw.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="an axis of the grid (repeatable; the grid is every "
+                    "combination), e.g. --vary channel.loss_probability=0,0.1,0.3")
+    _monte_carlo_args(sw, None, "out/NAME/sweep", "the scenario's own")
+
+    rp = sub.add_parser("reproduce", help="the paper's figures and tables")
+    rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")
+    rp.add_argument("--jobs", type=int, default=0)
+    rp.add_argument("--out", help="output folder (default out/reproduce)")
+    rp.add_argument("--resume", action="store_true", help="complete the Monte Carlo studies "
+                    "in --out (OUT/paper_static, OUT/paper_dynamic): run only what they lack")
+    rp.add_argument("--force", action="store_true", help="start them again, deleting their "
+                    "runs")
+    _progress_arg(rp)
+
+
+def _file_commands(sub: Any) -> None:
+    v = sub.add_parser("validate", help="check a scenario file")
+    _scenario_args(v)
+
+    k = sub.add_parser("keys", help="print every scenario key as a markdown table")
+    k.add_argument("--write", metavar="FILE", help="replace the key table at the end of "
+                   "FILE (docs/scenarios.md) instead of printing it")
+
+    pl = sub.add_parser("plot", help="draw the figures of a run record, or of a sweep")
+    pl.add_argument("record", help="record.msgpack of a run, or the folder of a study "
+                    "(montecarlo or sweep; an unfinished one too)")
+    pl.add_argument("--out", help="output folder (default: beside the record)")
+    pl.add_argument("--animate", metavar="FILE", help="a replay of a record instead, one "
+                    "frame per tick: FILE.gif (or .mp4, with ffmpeg)")
+
+    ex = sub.add_parser("export", help="turn a run record into an MCAP file for Foxglove")
+    ex.add_argument("record", help="record.msgpack of a run (in-process or launched)")
+    ex.add_argument("--mcap", required=True, metavar="FILE", help="the MCAP file to write")
