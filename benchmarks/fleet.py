@@ -78,7 +78,7 @@ def realtime(steps: int, factors: list[float]) -> None:
             print(f"| {f:g} | failed: {rec} |")
             continue
         foot = rec.footer or {}
-        late = sum(e["event"] == "command_late" for t in rec.ticks for e in t["events"])
+        late = sum(e["event"] == "command_late" for t in rec.ticks for e in t.events)
         period = sc.run.dt_s / f
         kept = (len(rec.ticks) - 2) / (foot["end_wall"] - foot["first_tick_wall"])
         print(f"| {f:g} | {1000 * period:.1f} | {1 / period:.0f} | {kept:.0f} | {late} "

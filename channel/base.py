@@ -70,6 +70,13 @@ class Transmission:
         return self.start_s + self.airtime_s
 
 
+class MacDrop(NamedTuple):
+    """A packet the MAC dropped before it went on the air (a full queue)."""
+
+    sender: int
+    seq: int
+
+
 class TxRecord(NamedTuple):
     """A packet put on the air (for the record and the 'sent' count)."""
 
@@ -101,7 +108,7 @@ class Channel:
         self._arrivals: list[tuple[float, int, int, int, Packet]] = []
         self._fates: list[Fate] = []
         self.sent: list[TxRecord] = []      # since the last deliver()
-        self.mac_dropped: list[tuple[int, int]] = []
+        self.mac_dropped: list[MacDrop] = []
 
     # -- model hooks --------------------------------------------------------
     def airtime(self, size_bytes: int) -> float:
@@ -139,7 +146,7 @@ class Channel:
                 go = self.rng.random() < self.cfg.aloha_probability
                 offset = self.rng.random() * self.dt_s
                 if not go:
-                    self.mac_dropped.append((p.sender, p.seq))
+                    self.mac_dropped.append(MacDrop(p.sender, p.seq))
                     continue
                 start = t_s + offset
             else:  # tdma: the next own slot; a fresher packet replaces a queued one
@@ -149,7 +156,7 @@ class Channel:
                     # Not on the air yet: the fresher packet takes its place
                     # (the fate of most packets here: a sender makes one a
                     # tick, and its slot comes once a frame).
-                    self.mac_dropped.append((old.packet.sender, old.packet.seq))
+                    self.mac_dropped.append(MacDrop(old.packet.sender, old.packet.seq))
                     old.packet, old.start_s = p, start
                     old.tx_pos_m, old.rx_pos_m = snapshot[p.sender], snapshot
                     old.receivers = [r for r in receivers_all if r != p.sender]
@@ -226,7 +233,7 @@ class Channel:
         self._fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, arrival))
         heapq.heappush(self._arrivals, (arrival, p.sender, p.seq, r, p))
 
-    def take_sent(self) -> tuple[list[TxRecord], list[tuple[int, int]]]:
+    def take_sent(self) -> tuple[list[TxRecord], list[MacDrop]]:
         """Packets put on the air and packets the MAC dropped, since the last call."""
         sent, dropped = self.sent, self.mac_dropped
         self.sent, self.mac_dropped = [], []

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from auvhunt.agents.brain import Brain
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.channel import make_channel
-from auvhunt.engine.record import Record, record_header
+from auvhunt.engine.record import Record, TickEntry, record_header
 from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
 from auvhunt.messages import Observation, Packet
 from auvhunt.scenarios.generate import realise
@@ -96,7 +95,7 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
         sent, dropped = channel.take_sent()
         return Exchanged(commands, compute_s, [], fates, sent, dropped)
 
-    def emit(entry: dict[str, Any], final: bool) -> None:
+    def emit(entry: TickEntry, final: bool) -> None:
         rec.ticks.append(entry)
 
     ticks = Ticks(sc, world, Lockstep(), scripted_kills=True)

@@ -7,6 +7,7 @@ runtimes write the same objects; equivalence tests compare them.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -14,7 +15,7 @@ from typing import Any, BinaryIO
 import msgpack
 import numpy as np
 
-from auvhunt.channel.base import OUTCOMES
+from auvhunt.channel.base import OUTCOMES, Fate, MacDrop, TxRecord
 from auvhunt.messages import valid_belief
 from auvhunt.scenarios.schema import Scenario, to_dict
 
@@ -42,37 +43,71 @@ def _flat(a: np.ndarray) -> list[float]:
     return np.asarray(a, dtype=float).ravel().tolist()  # type: ignore[no-any-return]
 
 
+Belief = list[Any]  # one AUV's [[[neighbour id, x, y], ...], [] or [target x, y]] (m)
+Event = dict[str, Any]  # {"tick": k, "event": name, ...what the event says}
+
+
+@dataclass
+class TickEntry:
+    """One tick of the record: truth, commands, channel activity and beliefs.
+
+    Positions and velocities are flat, 2n floats x0, y0, x1, ... (m, m/s);
+    ``accel`` the commands of the tick (None in the final state's entry);
+    ``fates`` the receptions settled at this tick, ``sent`` the packets that
+    went on the air, ``mac_dropped`` those the MAC dropped; ``beliefs`` per
+    AUV what its controller used; ``events`` what happened (contacts, lost
+    agents, stalls), each with its tick.
+    """
+
+    tick: int
+    t: float  # s
+    pos: list[float]
+    vel: list[float]
+    target: list[float]
+    target_vel: list[float]
+    obstacles: list[float]
+    accel: list[float] | None
+    fates: list[Fate]
+    sent: list[TxRecord]
+    mac_dropped: list[MacDrop]
+    beliefs: list[Belief]
+    active: list[bool]
+    events: list[Event]
+
+    def to_wire(self) -> dict[str, Any]:
+        """As msgpack takes it, keys in ``TICK_KEYS`` order (the rows pack as arrays)."""
+        return {key: getattr(self, key) for key in TICK_KEYS}
+
+    @classmethod
+    def from_wire(cls, d: dict[str, Any]) -> TickEntry:
+        """From a decoded record object (its rows as lists)."""
+        return cls(d["tick"], d["t"], d["pos"], d["vel"], d["target"], d["target_vel"],
+                   d["obstacles"], d["accel"], [Fate(*f) for f in d["fates"]],
+                   [TxRecord(*x) for x in d["sent"]], [MacDrop(*x) for x in d["mac_dropped"]],
+                   d["beliefs"], d["active"], d["events"])
+
+
 def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
                target_m: np.ndarray, target_vel_mps: np.ndarray, obstacles_m: np.ndarray,
-               accel_mps2: np.ndarray | None, fates: list[Any], active: np.ndarray,
-               events: list[Any] | None = None, sent: list[Any] | None = None,
-               mac_dropped: list[Any] | None = None,
-               beliefs: list[Any] | None = None) -> dict[str, Any]:
-    """One tick of truth, commands, channel activity and beliefs, as msgpack types.
-
-    ``fates`` [sender, seq, receiver, outcome code, created s, arrival s or None]
-    are those settled at this tick; ``sent`` [sender, seq, start s, airtime s,
-    bytes] the packets that went on the air; ``beliefs`` per AUV [[neighbour
-    id, x, y]..., [target x, y]] what its controller used.
-    """
-    return {
-        "tick": tick, "t": float(t_s), "pos": _flat(pos_m), "vel": _flat(vel_mps),
-        "target": _flat(target_m), "target_vel": _flat(target_vel_mps),
-        "obstacles": _flat(obstacles_m),
-        "accel": None if accel_mps2 is None else _flat(accel_mps2),
-        "fates": [list(f) for f in fates],
-        "sent": [list(x) for x in sent or []],
-        "mac_dropped": [list(x) for x in mac_dropped or []],
-        "beliefs": beliefs or [],
-        "active": [bool(a) for a in active],
-        "events": list(events or []),
-    }
+               accel_mps2: np.ndarray | None, fates: Sequence[Fate], active: np.ndarray,
+               events: list[Event] | None = None, sent: Sequence[TxRecord] = (),
+               mac_dropped: Sequence[MacDrop] = (),
+               beliefs: list[Belief] | None = None) -> TickEntry:
+    """One tick's entry from the world's state arrays and the channel's rows."""
+    return TickEntry(tick, float(t_s), _flat(pos_m), _flat(vel_mps), _flat(target_m),
+                     _flat(target_vel_mps), _flat(obstacles_m),
+                     None if accel_mps2 is None else _flat(accel_mps2), list(fates), list(sent),
+                     list(mac_dropped), beliefs or [], [bool(a) for a in active],
+                     list(events or []))
 
 
 @dataclass
 class Record:
+    """A run: its header (the scenario and what identifies the run), its
+    ticks, and for a launched fleet the footer (how the run ended)."""
+
     header: dict[str, Any]
-    ticks: list[dict[str, Any]] = field(default_factory=list)
+    ticks: list[TickEntry] = field(default_factory=list)
     footer: dict[str, Any] | None = None  # how the run ended (distributed runs)
 
     def write(self, path: str | Path) -> None:
@@ -83,7 +118,11 @@ class Record:
         packer = msgpack.Packer()
         fh.write(packer.pack({"format": FORMAT, **self.header}))
         for t in self.ticks:
-            fh.write(packer.pack(t))
+            fh.write(packer.pack(t.to_wire()))
+
+    def ticks_bytes(self) -> bytes:
+        """The ticks as the file holds them (msgpack), for comparing two runs bit for bit."""
+        return b"".join(msgpack.packb(t.to_wire()) for t in self.ticks)
 
     @classmethod
     def read(cls, path: str | Path) -> Record:
@@ -101,14 +140,14 @@ class Record:
             raise ValueError(f"{path}: not an auvhunt record")
         header = dict(objs[0])
         header.pop("format")
-        ticks = [o for o in objs[1:] if isinstance(o, dict) and "tick" in o]
+        ticks = [TickEntry.from_wire(o) for o in objs[1:] if isinstance(o, dict) and "tick" in o]
         footer = next((o["footer"] for o in objs[1:] if isinstance(o, dict)
                        and "footer" in o), None)
         return cls(header, ticks, footer)
 
     # Arrays over the run: index 0..K are the states at t_0..t_K.
     def array(self, key: str, width: int = 2) -> np.ndarray:
-        rows = [t[key] for t in self.ticks]
+        rows = [getattr(t, key) for t in self.ticks]
         return np.array(rows, dtype=float).reshape(len(rows), -1, width)
 
     @property
@@ -121,7 +160,7 @@ class Record:
 
     @property
     def targets(self) -> np.ndarray:
-        return np.array([t["target"] for t in self.ticks], dtype=float)
+        return np.array([t.target for t in self.ticks], dtype=float)
 
     @property
     def obstacles(self) -> np.ndarray:

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from auvhunt.engine.record import tick_entry
+from auvhunt.engine.record import TickEntry, tick_entry
 from auvhunt.messages import Command, Observation
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.world.task import is_complete
@@ -139,7 +139,7 @@ class Ticks:
     def completion_step(self) -> int | None:
         return self.stopper.completion_step
 
-    def run(self, exchange: Exchange, emit: Callable[[dict[str, Any], bool], None]) -> None:
+    def run(self, exchange: Exchange, emit: Callable[[TickEntry, bool], None]) -> None:
         """Tick until the stopper says so; ``emit(entry, final)`` gets every
         record entry, the final state's last."""
         world, active = self.world, self.active

@@ -159,8 +159,9 @@ def export_mcap(record_path: Path, out: Path) -> int:
         scene = SceneUpdateChannel(SCENE_TOPIC, context=ctx)
         metrics = foxglove.Channel(METRICS_TOPIC, schema=METRICS_SCHEMA,
                                    message_encoding="json", context=ctx)
-        for entry in rec.ticks:
-            t_ns = int(round(float(entry["t"]) * 1e9))
+        for tick in rec.ticks:
+            entry = tick.to_wire()  # the form the live viewer gets too
+            t_ns = int(round(float(tick.t) * 1e9))
             scene.log(builder.update(entry), log_time=t_ns)
             metrics.log(tick_metrics(entry, builder.n), log_time=t_ns)
     return len(rec.ticks)

@@ -23,6 +23,7 @@ import time
 
 import msgpack
 
+from auvhunt.engine.record import TickEntry
 from auvhunt.engine.tick import Exchanged, Ticks, clock_of
 from auvhunt.fleet.bus import (
     Bus,
@@ -78,8 +79,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 say("world", 0, "event", _event_line(e))
             return got
 
-        def emit(entry: dict, final: bool) -> None:
-            bus.put(k("rec"), msgpack.packb({**entry, "final": final}))
+        def emit(entry: TickEntry, final: bool) -> None:
+            bus.put(k("rec"), msgpack.packb({**entry.to_wire(), "final": final}))
 
         ticks.run(exchange, emit)
         bus.publish_stats()

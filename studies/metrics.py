@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from auvhunt.channel.base import OUTCOMES
+from auvhunt.channel.base import DELIVERED, OUTCOMES
 from auvhunt.engine import EngineRun, run_episode
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Scenario
@@ -60,12 +60,12 @@ def channel_metrics(rec: Record) -> dict[str, Any]:
     counts = dict.fromkeys(OUTCOMES, 0)
     latency = []
     for t in rec.ticks:
-        for f in t["fates"]:
-            counts[OUTCOMES[f[3]]] += 1
-            if f[3] == 0:  # delivered
-                latency.append(f[5] - f[4])
-    return {"sent": sum(len(t["sent"]) for t in rec.ticks),
-            "mac_dropped": sum(len(t["mac_dropped"]) for t in rec.ticks),
+        for f in t.fates:
+            counts[OUTCOMES[f.outcome]] += 1
+            if f.outcome == DELIVERED and f.arrival_s is not None:
+                latency.append(f.arrival_s - f.created_s)
+    return {"sent": sum(len(t.sent) for t in rec.ticks),
+            "mac_dropped": sum(len(t.mac_dropped) for t in rec.ticks),
             **counts,
             "latency_s": {"mean": float(np.mean(latency)) if latency else None,
                           "max": float(np.max(latency)) if latency else None}}
@@ -87,7 +87,7 @@ def estimation_metrics(rec: Record, first_detection: int = 0) -> dict[str, Any]:
     own: list[list[float]] = []    # believed target [x, y]
     own_ticks: list[int] = []
     for k, t in enumerate(rec.ticks):
-        for neighbours, target in t["beliefs"]:
+        for neighbours, target in t.beliefs:
             rows.extend(neighbours)
             row_ticks.append(k)
             row_counts.append(len(neighbours))
@@ -119,8 +119,8 @@ def estimation_metrics(rec: Record, first_detection: int = 0) -> dict[str, Any]:
 def deliveries(rec: Record) -> np.ndarray:
     """(m, 5) every delivered (packet, receiver): tick of arrival, sender,
     receiver, creation time s, arrival time s; in tick order."""
-    rows = [(k, f[0], f[2], f[4], f[5]) for k, t in enumerate(rec.ticks)
-            for f in t["fates"] if f[3] == 0]
+    rows = [(k, f.sender, f.receiver, f.created_s, f.arrival_s) for k, t in enumerate(rec.ticks)
+            for f in t.fates if f.outcome == DELIVERED]
     return np.array(rows, dtype=float).reshape(-1, 5)
 
 
@@ -135,7 +135,7 @@ def target_fix_ages(rec: Record, sense_m: float,
     packet; an AUV keeps the freshest it has (as agents/estimation.py does).
     """
     d = deliveries(rec) if delivered is None else delivered
-    times = np.array([t["t"] for t in rec.ticks])
+    times = np.array([t.t for t in rec.ticks])
     dt = float(rec.header["dt_s"])
     sees = np.linalg.norm(rec.positions - rec.targets[:, None, :], axis=2) <= sense_m
     held = np.full(sees.shape, np.nan)  # time of the fix held, per tick and AUV
@@ -159,8 +159,8 @@ def algebraic_connectivity(rec: Record, memory_s: float,
     linked while a packet of one reached the other within the last
     ``memory_s`` (the neighbour timeout). 0 means the fleet is split."""
     d = deliveries(rec) if delivered is None else delivered
-    times = np.array([t["t"] for t in rec.ticks])
-    n = len(rec.ticks[0]["active"])
+    times = np.array([t.t for t in rec.ticks])
+    n = len(rec.ticks[0].active)
     last = np.full((n, n), -np.inf)  # last delivery time between each pair
     adj = np.zeros((len(times), n, n))
     bounds = np.searchsorted(d[:, 0], np.arange(len(times) + 1))
@@ -194,10 +194,10 @@ def weak_comm_metrics(sc: Scenario, rec: Record) -> dict[str, Any]:
     ages = target_fix_ages(rec, sc.world.target_range_m or sc.fleet.sensing_range_m, d)
     seen = ages[~np.isnan(ages)]
     memory = sc.fleet.neighbour_timeout_s
-    times = np.array([t["t"] for t in rec.ticks])
+    times = np.array([t.t for t in rec.ticks])
     # once the graph's memory has filled (before it, links are still forming)
     lam = algebraic_connectivity(rec, memory, d)[times >= min(memory, times[-1])]
-    live = np.array(rec.ticks[-1]["active"], dtype=bool)
+    live = np.array(rec.ticks[-1].active, dtype=bool)
     return {
         "target_aoi_s": {"mean": float(seen.mean()) if seen.size else None,
                          "max": float(seen.max()) if seen.size else None,
@@ -215,11 +215,11 @@ def safety_metrics(rec: Record) -> dict[str, Any]:
     many a hull on an obstacle (``obstacle_contacts``)."""
     out: dict[str, Any] = {}
     for kind, name in (("collision", "collisions"), ("safety_breach", "breaches")):
-        ticks = [e["tick"] for t in rec.ticks for e in t["events"] if e["event"] == kind]
+        ticks = [e["tick"] for t in rec.ticks for e in t.events if e["event"] == kind]
         out[name] = len(ticks)
         out[f"first_{kind}_tick"] = min(ticks) if ticks else None
     hulls = sum(e["event"] == "collision" and "other_agent" in e
-                for t in rec.ticks for e in t["events"])
+                for t in rec.ticks for e in t.events)
     out["hull_contacts"] = hulls
     out["obstacle_contacts"] = out["collisions"] - hulls
     return out
@@ -228,7 +228,7 @@ def safety_metrics(rec: Record) -> dict[str, Any]:
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
                     compute_time_s: float) -> dict[str, Any]:
     pos, vel = rec.positions, rec.velocities
-    active = np.array([t["active"] for t in rec.ticks], dtype=bool)
+    active = np.array([t.active for t in rec.ticks], dtype=bool)
     live = active[-1]
     min_obs = None
     if rec.obstacles.shape[1]:  # the record's: a generated world has its own
@@ -267,7 +267,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "channel": channel_metrics(rec),
         "estimation": estimation_metrics(rec, first_seen),
         **weak_comm_metrics(sc, rec),
-        "events": [e for t in rec.ticks for e in t["events"]],
+        "events": [e for t in rec.ticks for e in t.events],
     }
 
 

@@ -16,6 +16,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from auvhunt.channel.base import DELIVERED
 from auvhunt.engine.record import Record
 from auvhunt.studies.metrics import obstacle_distances
 from auvhunt.studies.montecarlo import value_text
@@ -80,7 +81,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     """Start, obstacle passage, centre-to-target distance, obstacle distances
     (cf. Figs. 5, 7, 9, 11)."""
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
-    t = np.array([k["t"] for k in rec.ticks])
+    t = np.array([k.t for k in rec.ticks])
     fig = Figure(figsize=(11, 9))
     axes = fig.subplots(2, 2)
     a, b, c, d = axes.ravel()
@@ -335,12 +336,12 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
             bodies[j].center = rings[j].center = tuple(obs[k, j])
         xs: list[float] = []
         ys: list[float] = []
-        for f in rec.ticks[k]["fates"]:
-            if f[3] == 0 and f[0] < n and f[2] < n:
-                xs += [pos[k, f[0], 0], pos[k, f[2], 0], np.nan]
-                ys += [pos[k, f[0], 1], pos[k, f[2], 1], np.nan]
+        for f in rec.ticks[k].fates:
+            if f.outcome == DELIVERED and f.sender < n and f.receiver < n:
+                xs += [pos[k, f.sender, 0], pos[k, f.receiver, 0], np.nan]
+                ys += [pos[k, f.sender, 1], pos[k, f.receiver, 1], np.nan]
         links.set_data(xs, ys)
-        label.set_text(f"{title}  t = {rec.ticks[k]['t']:.0f} s".strip())
+        label.set_text(f"{title}  t = {rec.ticks[k].t:.0f} s".strip())
         return [*trails, dots, target, *bodies, *rings, links, label]
 
     frames = len(rec.ticks)

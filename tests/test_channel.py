@@ -240,7 +240,6 @@ def test_presets_fill_unset_keys_only() -> None:
 
 
 def test_ideal_fast_path_matches_general_path(monkeypatch) -> None:
-    import msgpack
 
     import auvhunt as ah
     for path in ("paper_static", "paper_dynamic"):
@@ -249,14 +248,13 @@ def test_ideal_fast_path_matches_general_path(monkeypatch) -> None:
         monkeypatch.setattr(IdealChannel, "fast_path", False)
         slow = ah.run(sc).record
         monkeypatch.setattr(IdealChannel, "fast_path", True)
-        assert msgpack.packb(fast.ticks) == msgpack.packb(slow.ticks), path
+        assert fast.ticks_bytes() == slow.ticks_bytes(), path
 
 
 def test_pruning_changes_no_fate(monkeypatch) -> None:
     """Forgetting old transmissions is exact: with pruning off, every fate of
     a collision-rich run (ALOHA, no range limit, so delays up to seconds) is
     the same."""
-    import msgpack
 
     import auvhunt as ah
     from auvhunt.channel.base import Channel
@@ -266,6 +264,6 @@ def test_pruning_changes_no_fate(monkeypatch) -> None:
     pruned = ah.run(sc).record
     monkeypatch.setattr(Channel, "_prune", lambda self, t_s: None)
     kept = ah.run(sc).record
-    fates = [f for t in kept.ticks for f in t["fates"]]
+    fates = [f for t in kept.ticks for f in t.fates]
     assert sum(f[3] == LOST_COLLISION for f in fates) > 10
-    assert msgpack.packb(pruned.ticks) == msgpack.packb(kept.ticks)
+    assert pruned.ticks_bytes() == kept.ticks_bytes()

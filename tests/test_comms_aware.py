@@ -153,7 +153,7 @@ def test_the_straggler_of_seed_0_at_half_loss_rejoins_and_the_fleet_captures() -
     back = ah.run(lossy(0, rejoin_silence_s=5))
     assert back.metrics["completed"] and back.metrics["stragglers"] == 0
     every = ah.run(lossy(0, comms_aware=True))
-    sizes = [s[4] for t in every.record.ticks for s in t["sent"]]
+    sizes = [s.size_bytes for t in every.record.ticks for s in t.sent]
     assert sizes and max(sizes) <= 64
 
 

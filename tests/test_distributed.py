@@ -87,7 +87,7 @@ def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
         assert rc == 0, se
         dist = Record.read(out / "record.msgpack")
         local = ah.run(load(scenario, [f"run.seed={seed}"])).record
-        assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks), (scenario.name, seed)
+        assert dist.ticks_bytes() == local.ticks_bytes(), (scenario.name, seed)
         m = json.loads((out / "metrics.json").read_text())
         ml = ah.run(load(scenario, [f"run.seed={seed}"])).metrics
         for key in ("completion_step", "steps", "min_obstacle_distance_m", "path_length_m",
@@ -105,7 +105,7 @@ def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path:
     assert rc == 0, se
     dist = Record.read(out / "record.msgpack")
     local = ah.run(load(STATIC, over)).record
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    assert dist.ticks_bytes() == local.ticks_bytes()
     assert json.loads((out / "metrics.json").read_text())["completed"]
 
 
@@ -127,7 +127,7 @@ def test_launch_equals_run_bit_for_bit_on_a_drawn_world_with_the_safety_layer(
     assert dist.header["scenario"]["obstacles"] == local.record.header["scenario"]["obstacles"]
     assert dist.header["world_drawn"] == local.record.header["world_drawn"]
     assert len(dist.header["scenario"]["obstacles"]) == 10
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
+    assert dist.ticks_bytes() == local.record.ticks_bytes()
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed_safely"] == local.metrics["completed_safely"]
     assert m["safety"] == local.metrics["safety"]
@@ -155,7 +155,7 @@ def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> 
     assert not (b / "record.msgpack").exists()  # the record is where the recorder ran
     dist = Record.read(a / "record.msgpack")
     local = ah.run(load(STATIC, ["run.seed=1"]))
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
+    assert dist.ticks_bytes() == local.record.ticks_bytes()
     m = json.loads((a / "metrics.json").read_text())
     assert m["completion_step"] == local.metrics["completion_step"] is not None
     assert re.search(r"completed (safely )?at step", soa)
@@ -250,7 +250,7 @@ def test_realtime_clock_keeps_pace_and_equals_lockstep_when_nobody_is_late(
     assert rc == 0, se
     rec = Record.read(out / "record.msgpack")
     local = ah.run(load(STATIC, ["run.seed=1", "run.steps=40"])).record
-    assert msgpack.packb(rec.ticks) == msgpack.packb(local.ticks)
+    assert rec.ticks_bytes() == local.ticks_bytes()
     # tick k starts at t0 + k x 100 ms: 41 entries, the last tick starts 3.9 s in
     wall = rec.footer["end_wall"] - rec.footer["first_tick_wall"]
     assert wall >= (len(rec.ticks) - 2) * 0.1 - 0.01, wall
@@ -284,13 +284,13 @@ def test_realtime_clock_holds_a_stalled_agents_command(tmp_path: Path) -> None:
     and dropped) and drives its AUV again."""
     out = tmp_path / "rt"
     rec = run_with_agent_3_stalled(out, REALTIME)
-    events = [e for t in rec.ticks for e in t["events"]  # held commands may touch
+    events = [e for t in rec.ticks for e in t.events  # held commands may touch
               if e["event"] not in ("collision", "safety_breach")]
     late = [e["tick"] for e in events if e["event"] == "command_late"]
     assert {e["agent"] for e in events} == {3} and {e["event"] for e in events} == {
         "command_late"}  # nobody lost, nobody else late
     assert len(late) >= 5 and late == list(range(late[0], late[-1] + 1))  # one stretch
-    accel3 = [tuple(t["accel"][6:8]) for t in rec.ticks if t["accel"] is not None]
+    accel3 = [tuple(t.accel[6:8]) for t in rec.ticks if t.accel is not None]
     assert len({accel3[k] for k in range(late[0] - 1, late[-1] + 1)}) == 1  # held
     assert late[-1] + 5 < len(accel3) and accel3[late[-1] + 1] != accel3[late[-1]]  # back
     m = json.loads((out / "metrics.json").read_text())
@@ -302,17 +302,17 @@ def test_vehicle_watchdog_brakes_a_stalled_agents_auv(tmp_path: Path) -> None:
     last command while it is 1 or 2 s old, then brakes (-v / dt, within
     a_max) until its agent is back, and slows down meanwhile."""
     rec = run_with_agent_3_stalled(tmp_path / "rt", (*REALTIME, "fleet.command_timeout_s=3"))
-    late = [e["tick"] for t in rec.ticks for e in t["events"] if e["agent"] == 3]
+    late = [e["tick"] for t in rec.ticks for e in t.events if e["agent"] == 3]
     assert len(late) >= 8 and late == list(range(late[0], late[-1] + 1))
-    ticks = {t["tick"]: t for t in rec.ticks}
-    last = ticks[late[0] - 1]["accel"][6:8]
+    ticks = {t.tick: t for t in rec.ticks}
+    last = ticks[late[0] - 1].accel[6:8]
     for k in late:
-        accel, vel = ticks[k]["accel"][6:8], ticks[k]["vel"][6:8]
+        accel, vel = ticks[k].accel[6:8], ticks[k].vel[6:8]
         if k - late[0] + 1 < 3:  # its command is 1 or 2 s old: held
             assert accel == last, k
         else:  # 3 s or more: the watchdog brakes
             assert accel == pytest.approx([-vel[0], -vel[1]]), k  # dt = 1 s
-    speed = [float(np.hypot(*ticks[k]["vel"][6:8])) for k in (late[0] + 2, late[-1] + 1)]
+    speed = [float(np.hypot(*ticks[k].vel[6:8])) for k in (late[0] + 2, late[-1] + 1)]
     assert speed[1] < speed[0] - 1.0, speed
 
 
@@ -325,7 +325,7 @@ def test_launch_equals_run_with_fading_and_shadowing(tmp_path: Path) -> None:
     assert rc == 0, se
     dist = Record.read(tmp_path / "record.msgpack")
     local = ah.run(load(ACOUSTIC, ["run.seed=2", *fades]))
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
+    assert dist.ticks_bytes() == local.record.ticks_bytes()
     plain = ah.run(load(ACOUSTIC, ["run.seed=2", fades[0]]))
     assert local.metrics["channel"]["lost_snr"] > plain.metrics["channel"]["lost_snr"] + 50
 
@@ -359,7 +359,7 @@ def test_sigkill_one_agent_at_tick_30(tmp_path: Path) -> None:
     lost = [e for e in m["events"] if e["event"] == "agent_lost"]
     assert [e["agent"] for e in lost] == [3] and lost[0]["tick"] >= 30
     rec = Record.read(out / "record.msgpack")
-    assert not rec.ticks[-1]["active"][3] and rec.ticks[-1]["tick"] > lost[0]["tick"]
+    assert not rec.ticks[-1].active[3] and rec.ticks[-1].tick > lost[0]["tick"]
     assert not any(alive(p) for p in nodes.values())
 
 

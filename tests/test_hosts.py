@@ -23,7 +23,6 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import msgpack
 import pytest
 
 import auvhunt as ah
@@ -214,7 +213,7 @@ def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan:
     dist = Record.read(fleet.record)
     local = ah.run(load(scenario, [f"run.seed={seed}"])).record
     assert len(dist.ticks) == len(local.ticks) > 50
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    assert dist.ticks_bytes() == local.ticks_bytes()
     assert dist.footer is not None and dist.footer["completion_step"] is not None
     # The hosts talked over the switch: the world's host alone heard every
     # agent's command each tick.
@@ -260,7 +259,7 @@ def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     assert "ran agent 4, agent 5, agent 6, agent 7 of run parts-3 here" in res[2][1]
     dist = Record.read(tmp_path / "host1" / "record.msgpack")
     local = ah.run(load(STATIC, [f"run.seed={seed}"]))
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
+    assert dist.ticks_bytes() == local.record.ticks_bytes()
     assert re.search(r"completed (safely )?at step", res[1][1])
     assert (tmp_path / "host1" / "metrics.json").exists()
     assert lan.rx_bytes(0) > 100_000 and lan.rx_bytes(2) > 100_000  # across the switch
@@ -292,7 +291,7 @@ def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
     assert [r[0] for r in res] == [0, 0, 0], [r[2][-300:] for r in res]
     dist = Record.read(tmp_path / "routed" / "host1" / "record.msgpack")
     local = ah.run(load(STATIC, [f"run.seed={seed}"]))
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.record.ticks)
+    assert dist.ticks_bytes() == local.record.ticks_bytes()
 
 
 @pytest.mark.timing
@@ -313,11 +312,11 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
         took = time.monotonic() - cut
         assert took < 30, took
     rec = Record.read(fleet.record)
-    lost = [e for t in rec.ticks for e in t["events"] if e["event"] == "agent_lost"]
+    lost = [e for t in rec.ticks for e in t.events if e["event"] == "agent_lost"]
     assert sorted(e["agent"] for e in lost) == [4, 5, 6, 7]
     assert all(e["tick"] >= 30 for e in lost)
-    assert rec.ticks[-1]["active"] == [True] * 4 + [False] * 4
-    assert rec.ticks[-1]["tick"] > max(e["tick"] for e in lost)
+    assert rec.ticks[-1].active == [True] * 4 + [False] * 4
+    assert rec.ticks[-1].tick > max(e["tick"] for e in lost)
     assert rec.footer is not None
 
 
@@ -358,8 +357,8 @@ def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: P
     dist = Record.read(fleet.record)
     assert during < len(dist.ticks)
     local = ah.run(load(STATIC, [f"run.seed={seed}", *LONG_RUN])).record
-    assert not [e for t in dist.ticks for e in t["events"]]  # nobody was lost
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    assert not [e for t in dist.ticks for e in t.events]  # nobody was lost
+    assert dist.ticks_bytes() == local.ticks_bytes()
 
 
 @pytest.mark.timing
@@ -378,7 +377,7 @@ def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
         fleet.wait(list(fleet.procs), timeout_s=180)
     rec = Record.read(fleet.record)
     # AUVs holding stale commands may touch (safety events); nobody is lost
-    events = [e for t in rec.ticks for e in t["events"]
+    events = [e for t in rec.ticks for e in t.events
               if e["event"] not in ("collision", "safety_breach")]
     assert {e["event"] for e in events} == {"command_late"}, events[:5]
     late = {i: sorted(e["tick"] for e in events if e["agent"] == i) for i in range(8)}
@@ -386,7 +385,7 @@ def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
     for i in range(4, 8):
         ticks = late[i]
         assert len(ticks) >= 5 and ticks == list(range(ticks[0], ticks[-1] + 1)), (i, ticks)
-        accel = [tuple(t["accel"][2 * i:2 * i + 2]) for t in rec.ticks if t["accel"]]
+        accel = [tuple(t.accel[2 * i:2 * i + 2]) for t in rec.ticks if t.accel]
         assert len({accel[k] for k in range(ticks[0] - 1, ticks[-1] + 1)}) == 1  # held
         assert accel[ticks[-1] + 1] != accel[ticks[-1]]  # back in control
 
@@ -448,8 +447,8 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
     assert (out / "telemetry.jsonl").stat().st_size > 0
     if clock == "lockstep":
         local = ah.run(load(scenario, [f"run.seed={seed}", *run])).record
-        assert msgpack.packb(rec.ticks) == msgpack.packb(local.ticks)
+        assert rec.ticks_bytes() == local.ticks_bytes()
     else:
-        late = {e["agent"] for t in rec.ticks for e in t["events"]
+        late = {e["agent"] for t in rec.ticks for e in t.events
                 if e["event"] == "command_late"}
         assert late == {4, 5, 6, 7}, late

@@ -44,8 +44,8 @@ def test_export_writes_one_scene_message_per_tick(record: Path, tmp_path: Path) 
     assert schemas["/scene"] == "foxglove.SceneUpdate"
     assert len(times["/scene"]) == len(times["/metrics"]) == len(ticks)
     # log time is the simulated time of each tick, in ns
-    assert times["/scene"] == [round(t["t"] * 1e9) for t in ticks]
-    assert last_metrics["tick"] == ticks[-1]["tick"] and last_metrics["live_auvs"] == 8
+    assert times["/scene"] == [round(t.t * 1e9) for t in ticks]
+    assert last_metrics["tick"] == ticks[-1].tick and last_metrics["live_auvs"] == 8
 
 
 def test_a_scene_holds_every_auv_the_target_the_obstacles_and_beliefs(record: Path) -> None:
@@ -54,7 +54,7 @@ def test_a_scene_holds_every_auv_the_target_the_obstacles_and_beliefs(record: Pa
 
     rec = Record.read(record)
     builder = SceneBuilder(rec.header)
-    update = builder.update(rec.ticks[10])
+    update = builder.update(rec.ticks[10].to_wire())
     ids = sorted(builder.ids)
     assert ids == sorted([*(f"auv/{i}" for i in range(8)), "target", "obstacle/0",
                           "obstacle/1", "links", *(f"belief/{i}" for i in range(8))])

@@ -233,15 +233,15 @@ def test_a_scripted_kill_loses_the_agent_at_its_tick_in_process() -> None:
     sc = load(STATIC, {"faults": [{"kind": "kill", "node": "agent 3", "at_tick": 30}],
                        "run.steps": 60, "run.settle_steps": 60})
     run = ah.run(sc)
-    lost = [e for t in run.record.ticks for e in t["events"] if e["event"] == "agent_lost"]
+    lost = [e for t in run.record.ticks for e in t.events if e["event"] == "agent_lost"]
     assert lost == [{"tick": 30, "event": "agent_lost", "agent": 3, "cause": "scripted"}]
     assert run.metrics["live_auvs"] == 7
     ticks = run.record.ticks
-    assert ticks[29]["active"][3] and not ticks[30]["active"][3]
+    assert ticks[29].active[3] and not ticks[30].active[3]
     # from tick 30 on nobody hears AUV 3, and its acceleration is its last command
-    assert not any(f[0] == 3 for t in ticks[31:] for f in t["fates"])
-    assert all(t["accel"][6:8] == ticks[29]["accel"][6:8] for t in ticks[30:-1])
-    assert all(t["beliefs"][3] == [[], []] for t in ticks[30:-1])
+    assert not any(f.sender == 3 for t in ticks[31:] for f in t.fates)
+    assert all(t.accel[6:8] == ticks[29].accel[6:8] for t in ticks[30:-1])
+    assert all(t.beliefs[3] == [[], []] for t in ticks[30:-1])
     plain = ah.run(load(STATIC, {"run.steps": 60, "run.settle_steps": 60})).record.ticks
     assert ticks[:30] == plain[:30]
 

@@ -21,7 +21,6 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-import msgpack
 import pytest
 
 import auvhunt as ah
@@ -112,7 +111,7 @@ def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
         assert sum(foot[count].values()) == 0, (count, foot[count])
     assert sum(foot["duplicate_commands"]) == 0
     local = ah.run(load(STATIC, [f"run.seed={seed}", *RUN])).record
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    assert dist.ticks_bytes() == local.ticks_bytes()
 
 
 @pytest.mark.timing
@@ -201,7 +200,7 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
     assert nodes["endpoint"].startswith("tls/127.0.0.1:")
     dist = Record.read(out / "record.msgpack")
     local = ah.run(load(STATIC)).record
-    assert msgpack.packb(dist.ticks) == msgpack.packb(local.ticks)
+    assert dist.ticks_bytes() == local.ticks_bytes()
     bad = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure",
                           str(tmp_path / "none"), "--out", str(tmp_path / "o2")], cwd=ROOT,
                          capture_output=True, text=True, timeout=60)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import auvhunt as ah
-from auvhunt.engine import Record
+from auvhunt.engine.record import Record, TickEntry
 from auvhunt.studies.metrics import algebraic_connectivity, stragglers, target_fix_ages
 from tests.conftest import STATIC
 
@@ -15,9 +15,11 @@ def record(pos: list[list[list[float]]], target: list[list[float]],
            fates: list[list[list]]) -> Record:
     """A record of len(pos) ticks, dt = 1 s, with these positions, target and fates."""
     n = len(pos[0])
-    ticks = [{"tick": k, "t": float(k), "pos": np.ravel(p).tolist(), "target": tg,
-              "fates": f, "active": [True] * n}
-             for k, (p, tg, f) in enumerate(zip(pos, target, fates, strict=True))]
+    ticks = [TickEntry.from_wire({
+        "tick": k, "t": float(k), "pos": np.ravel(p).tolist(), "vel": [0.0] * 2 * n,
+        "target": tg, "target_vel": [0.0, 0.0], "obstacles": [], "accel": None, "fates": f,
+        "sent": [], "mac_dropped": [], "beliefs": [], "active": [True] * n, "events": []})
+        for k, (p, tg, f) in enumerate(zip(pos, target, fates, strict=True))]
     return Record({"dt_s": 1.0, "count": n}, ticks)
 
 

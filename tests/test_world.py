@@ -121,12 +121,12 @@ def test_ring_geometry_and_completion(static: Scenario) -> None:
 def _drive(sc: Scenario, velocity_mps: dict[int, tuple[float, float]]):
     """Run ``sc``'s world with every AUV held at a fixed velocity (the command
     that reaches it in one step); the record entries."""
-    from auvhunt.engine.record import Record, record_header
+    from auvhunt.engine.record import Record, TickEntry, record_header
     from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
     from auvhunt.messages import Command
 
     ticks = Ticks(sc, World(sc, np.random.default_rng(0)), Lockstep())
-    entries: list[dict] = []
+    entries: list[TickEntry] = []
 
     def exchange(t, s, _obs):
         return Exchanged({i: Command(i, s.tick, tuple(
@@ -154,7 +154,7 @@ def test_safety_events_on_a_hand_made_crossing(static: Scenario) -> None:
     sc = from_dict(raw)
     rec = _drive(sc, {0: (0.75, 0.0), 1: (0.75, 0.0), 2: (-0.75, 0.0)})
     got = [(e["tick"], e["event"], e["agent"], e.get("obstacle", e.get("other_agent")),
-            round(e["distance_m"], 6)) for t in rec.ticks for e in t["events"]]
+            round(e["distance_m"], 6)) for t in rec.ticks for e in t.events]
     assert got == [(10, "safety_breach", 0, 0, 2.7), (11, "collision", 0, 0, 1.95),
                    (13, "collision", 1, 2, 0.9)]
     assert safety_metrics(rec) == {"collisions": 2, "first_collision_tick": 11,
