@@ -20,31 +20,29 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from auvhunt.messages import Packet
+from auvhunt.messages.reports import (  # the wire's rows and codes, re-exported for models
+    DELIVERED,
+    LOST_COLLISION,
+    LOST_HALF_DUPLEX,
+    LOST_IMPAIRMENT,
+    LOST_RANGE,
+    LOST_SNR,
+    OUTCOMES,
+    Fate,
+    MacDrop,
+    TxRecord,
+)
+
+__all__ = ["DELIVERED", "LOST_COLLISION", "LOST_HALF_DUPLEX", "LOST_IMPAIRMENT", "LOST_RANGE",
+           "LOST_SNR", "OUTCOMES", "Channel", "Fate", "MacDrop", "Transmission", "TxRecord"]
 
 if TYPE_CHECKING:
     from auvhunt.scenarios.schema import ChannelConfig
-
-# Outcome codes, as recorded; OUTCOMES[code] is the name used in metrics.
-DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)
-OUTCOMES = ("delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
-            "lost_impairment")
-
-
-class Fate(NamedTuple):
-    """What became of one packet at one receiver."""
-
-    sender: int
-    seq: int
-    receiver: int
-    outcome: int             # DELIVERED, LOST_RANGE, ... (OUTCOMES gives the name)
-    created_s: float         # when the sender made the packet (its state time)
-    arrival_s: float | None  # when it reached the inbox, None if lost
-
 
 @dataclass(eq=False)  # identity: one object per transmission
 class Transmission:
@@ -70,16 +68,6 @@ class Transmission:
         return self.start_s + self.airtime_s
 
 
-class TxRecord(NamedTuple):
-    """A packet put on the air (for the record and the 'sent' count)."""
-
-    sender: int
-    seq: int
-    start_s: float
-    airtime_s: float
-    size_bytes: int
-
-
 class Channel:
     """Base class of every channel model."""
 
@@ -101,7 +89,7 @@ class Channel:
         self._arrivals: list[tuple[float, int, int, int, Packet]] = []
         self._fates: list[Fate] = []
         self.sent: list[TxRecord] = []      # since the last deliver()
-        self.mac_dropped: list[tuple[int, int]] = []
+        self.mac_dropped: list[MacDrop] = []
 
     # -- model hooks --------------------------------------------------------
     def airtime(self, size_bytes: int) -> float:
@@ -139,7 +127,7 @@ class Channel:
                 go = self.rng.random() < self.cfg.aloha_probability
                 offset = self.rng.random() * self.dt_s
                 if not go:
-                    self.mac_dropped.append((p.sender, p.seq))
+                    self.mac_dropped.append(MacDrop(p.sender, p.seq))
                     continue
                 start = t_s + offset
             else:  # tdma: the next own slot; a fresher packet replaces a queued one
@@ -149,7 +137,7 @@ class Channel:
                     # Not on the air yet: the fresher packet takes its place
                     # (the fate of most packets here: a sender makes one a
                     # tick, and its slot comes once a frame).
-                    self.mac_dropped.append((old.packet.sender, old.packet.seq))
+                    self.mac_dropped.append(MacDrop(old.packet.sender, old.packet.seq))
                     old.packet, old.start_s = p, start
                     old.tx_pos_m, old.rx_pos_m = snapshot[p.sender], snapshot
                     old.receivers = [r for r in receivers_all if r != p.sender]
@@ -226,7 +214,7 @@ class Channel:
         self._fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, arrival))
         heapq.heappush(self._arrivals, (arrival, p.sender, p.seq, r, p))
 
-    def take_sent(self) -> tuple[list[TxRecord], list[tuple[int, int]]]:
+    def take_sent(self) -> tuple[list[TxRecord], list[MacDrop]]:
         """Packets put on the air and packets the MAC dropped, since the last call."""
         sent, dropped = self.sent, self.mac_dropped
         self.sent, self.mac_dropped = [], []

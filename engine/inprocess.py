@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -18,7 +17,7 @@ from auvhunt.agents.estimation import estimator_class
 from auvhunt.channel import make_channel
 from auvhunt.engine.record import Record, record_header
 from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
-from auvhunt.messages import Observation, Packet
+from auvhunt.messages import Observation, Packet, TickEntry
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, ROLE_CHANNEL, ROLE_WORLD, stream
@@ -96,8 +95,8 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
         sent, dropped = channel.take_sent()
         return Exchanged(commands, compute_s, [], fates, sent, dropped)
 
-    def emit(entry: dict[str, Any], final: bool) -> None:
-        rec.ticks.append(entry)
+    def emit(entry: TickEntry) -> None:
+        rec.ticks.append(entry.record())
 
     ticks = Ticks(sc, world, Lockstep(), scripted_kills=True)
     ticks.run(exchange, emit)

@@ -6,7 +6,6 @@ runtimes write the same objects; equivalence tests compare them.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -14,15 +13,10 @@ from typing import Any, BinaryIO
 import msgpack
 import numpy as np
 
-from auvhunt.channel.base import OUTCOMES
-from auvhunt.messages import valid_belief
+from auvhunt.messages import Fate, MacDrop, TickEntry, TxRecord
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 FORMAT = "auvhunt-record/1"
-
-
-TICK_KEYS = ("tick", "t", "pos", "vel", "target", "target_vel", "obstacles", "accel", "fates",
-             "sent", "mac_dropped", "beliefs", "active", "events")
 
 
 def record_header(sc: Scenario) -> dict[str, Any]:
@@ -44,29 +38,23 @@ def _flat(a: np.ndarray) -> list[float]:
 
 def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
                target_m: np.ndarray, target_vel_mps: np.ndarray, obstacles_m: np.ndarray,
-               accel_mps2: np.ndarray | None, fates: list[Any], active: np.ndarray,
-               events: list[Any] | None = None, sent: list[Any] | None = None,
-               mac_dropped: list[Any] | None = None,
-               beliefs: list[Any] | None = None) -> dict[str, Any]:
-    """One tick of truth, commands, channel activity and beliefs, as msgpack types.
+               accel_mps2: np.ndarray | None, fates: list[Fate], active: np.ndarray,
+               events: list[Any] | None = None, sent: list[TxRecord] | None = None,
+               mac_dropped: list[MacDrop] | None = None,
+               beliefs: list[Any] | None = None, final: bool = False) -> TickEntry:
+    """One tick of truth, commands, channel activity and beliefs
+    (``TickEntry.record()`` is the record's object), as msgpack types.
 
-    ``fates`` [sender, seq, receiver, outcome code, created s, arrival s or None]
-    are those settled at this tick; ``sent`` [sender, seq, start s, airtime s,
-    bytes] the packets that went on the air; ``beliefs`` per AUV [[neighbour
-    id, x, y]..., [target x, y]] what its controller used.
+    ``fates`` are those settled at this tick, ``sent`` the packets that went
+    on the air, ``mac_dropped`` those the MAC dropped; ``beliefs`` per AUV
+    [[neighbour id, x, y]..., [target x, y]] what its controller used.
     """
-    return {
-        "tick": tick, "t": float(t_s), "pos": _flat(pos_m), "vel": _flat(vel_mps),
-        "target": _flat(target_m), "target_vel": _flat(target_vel_mps),
-        "obstacles": _flat(obstacles_m),
-        "accel": None if accel_mps2 is None else _flat(accel_mps2),
-        "fates": [list(f) for f in fates],
-        "sent": [list(x) for x in sent or []],
-        "mac_dropped": [list(x) for x in mac_dropped or []],
-        "beliefs": beliefs or [],
-        "active": [bool(a) for a in active],
-        "events": list(events or []),
-    }
+    return TickEntry(
+        tick, float(t_s), _flat(pos_m), _flat(vel_mps), _flat(target_m),
+        _flat(target_vel_mps), _flat(obstacles_m),
+        None if accel_mps2 is None else _flat(accel_mps2), list(fates), list(sent or []),
+        list(mac_dropped or []), beliefs or [], [bool(a) for a in active],
+        list(events or []), final)
 
 
 @dataclass
@@ -126,59 +114,3 @@ class Record:
     @property
     def obstacles(self) -> np.ndarray:
         return self.array("obstacles")
-
-
-def _floats(v: Any, n: int | None = None) -> bool:
-    return (isinstance(v, list) and (n is None or len(v) == n)
-            and all(isinstance(x, float) and math.isfinite(x) for x in v))
-
-
-def _int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
-
-
-def _num(v: Any) -> bool:
-    return isinstance(v, float) and math.isfinite(v)
-
-
-def valid_events(events: Any) -> bool:
-    """A list of events, each a map with a ``tick`` and an ``event`` name."""
-    return isinstance(events, list) and all(
-        isinstance(e, dict) and _int(e.get("tick")) and isinstance(e.get("event"), str)
-        for e in events)
-
-
-def valid_world_entry(e: Any, n: int, m: int) -> bool:
-    """Whether a decoded 'rec' message is a well-formed tick entry of this run,
-    down to every field the metrics read."""
-    if not isinstance(e, dict) or set(e) != {*TICK_KEYS, "final"}:
-        return False
-    return (_int(e["tick"]) and _num(e["t"])
-            and _floats(e["pos"], 2 * n) and _floats(e["vel"], 2 * n)
-            and _floats(e["target"], 2) and _floats(e["target_vel"], 2)
-            and _floats(e["obstacles"], 2 * m)
-            and (e["accel"] is None or _floats(e["accel"], 2 * n))
-            and isinstance(e["active"], list) and len(e["active"]) == n
-            and all(isinstance(a, bool) for a in e["active"])
-            and isinstance(e["final"], bool) and valid_events(e["events"])
-            and isinstance(e["beliefs"], list) and len(e["beliefs"]) in (0, n)
-            and all(valid_belief(b, n) for b in e["beliefs"])
-            and e["fates"] == [] and e["sent"] == [] and e["mac_dropped"] == [])
-
-
-def valid_channel_report(r: Any, n: int) -> bool:
-    """Whether a decoded 'chan' message is a well-formed channel report:
-    fates [sender, seq, receiver, outcome, created s, arrival s or None],
-    sent [sender, seq, start s, airtime s, bytes], MAC drops [sender, seq]."""
-    if not isinstance(r, dict) or set(r) != {"tick", "fates", "sent", "mac_dropped"}:
-        return False
-
-    def rows(v: Any, width: int) -> bool:
-        return isinstance(v, list) and all(isinstance(x, list) and len(x) == width
-                                           and _int(x[0]) and x[0] < n and _int(x[1])
-                                           for x in v)
-    return (_int(r["tick"]) and rows(r["fates"], 6) and rows(r["sent"], 5)
-            and rows(r["mac_dropped"], 2)
-            and all(_int(f[2]) and f[2] < n and _int(f[3]) and f[3] < len(OUTCOMES)
-                    and _num(f[4]) and (f[5] is None or _num(f[5])) for f in r["fates"])
-            and all(_num(x[2]) and _num(x[3]) and _int(x[4]) for x in r["sent"]))

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from auvhunt.engine.record import tick_entry
-from auvhunt.messages import Command, Observation
+from auvhunt.messages import Command, Fate, MacDrop, Observation, TickEntry, TxRecord
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.world.task import is_complete
 from auvhunt.world.world import SafetyWatch, World, WorldState
@@ -96,9 +96,9 @@ class Exchanged:
     commands: dict[int, Command]
     compute_s: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)
-    fates: list[Any] = field(default_factory=list)
-    sent: list[Any] = field(default_factory=list)
-    mac_dropped: list[Any] = field(default_factory=list)
+    fates: list[Fate] = field(default_factory=list)
+    sent: list[TxRecord] = field(default_factory=list)
+    mac_dropped: list[MacDrop] = field(default_factory=list)
 
 
 # One tick's exchange with the agents: (the ticks, the state at t_k, each
@@ -139,9 +139,9 @@ class Ticks:
     def completion_step(self) -> int | None:
         return self.stopper.completion_step
 
-    def run(self, exchange: Exchange, emit: Callable[[dict[str, Any], bool], None]) -> None:
-        """Tick until the stopper says so; ``emit(entry, final)`` gets every
-        record entry, the final state's last."""
+    def run(self, exchange: Exchange, emit: Callable[[TickEntry], None]) -> None:
+        """Tick until the stopper says so; ``emit(entry)`` gets every record
+        entry, the final state's last (``final``)."""
         world, active = self.world, self.active
         self.clock.start()
         while True:
@@ -158,14 +158,13 @@ class Ticks:
             accel, beliefs = self._resolve(s, got)
             emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
                             s.obstacles_m, accel, got.fates, active, events=got.events,
-                            sent=got.sent, mac_dropped=got.mac_dropped, beliefs=beliefs),
-                 False)
+                            sent=got.sent, mac_dropped=got.mac_dropped, beliefs=beliefs))
             world.step(accel)
         s = world.state
         contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
         self.events += contacts
         emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
-                        s.obstacles_m, None, [], active, events=contacts), True)
+                        s.obstacles_m, None, [], active, events=contacts, final=True))
 
     def lose(self, agent: int, tick: int, why: str = "") -> dict[str, Any]:
         """Mark ``agent`` lost (its process vanished; ``why`` "scripted": a

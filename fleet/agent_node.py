@@ -10,11 +10,21 @@ from __future__ import annotations
 import time
 
 from auvhunt.agents.brain import Brain
-from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus
+from auvhunt.fleet.bus import NodeOptions, open_bus
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
-from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox
+from auvhunt.messages import (
+    Abort,
+    Command,
+    Inbox,
+    MessageError,
+    Observation,
+    Outbox,
+    Sizes,
+    Start,
+    control_from_wire,
+)
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, stream
 
@@ -28,8 +38,9 @@ class AgentMachine:
     """
 
     def __init__(self, index: int, brain: Brain, counts: Counters,
-                 ahead: int = AHEAD) -> None:
+                 ahead: int = AHEAD, n: int | None = None) -> None:
         self.index = index
+        self.sizes = Sizes(n)  # of the fleet, for the world's 'end'
         self.brain = brain
         self.counts = counts
         self.observations: TickBuffer[Observation] = TickBuffer(counts, "observation",
@@ -41,10 +52,10 @@ class AgentMachine:
         """One sample: ``ctl``, ``obs`` (its observation) or ``inbox``."""
         try:
             if tag == "ctl":
-                msg = decode_map(payload, ("type",))
-                if msg["type"] == "start":
+                msg = control_from_wire(payload, self.sizes)
+                if isinstance(msg, Start):
                     return Step(ready=True)
-                return Step(end=msg if msg["type"] in ("end", "abort") else None)
+                return Step(end=msg)  # the end of the run
             if tag == "obs":
                 obs = Observation.from_wire(payload)
                 if obs.agent != self.index:
@@ -90,7 +101,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
         bus.declare(*mine, k(f"ready/agent/{index}"), k(f"stats/agent/{index}"))
         bus.announce()
         machine = AgentMachine(index, Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index)),
-                               bus.counts)
+                               bus.counts, n=sc.fleet.count)
         while True:
             tag, _key, payload, _ = bus.get()
             step = machine.on_message(tag, payload)
@@ -100,4 +111,4 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
             if step.end is not None:
                 bus.publish_stats()
                 time.sleep(0.1)
-                return bus.aborted(step.end) if step.end["type"] == "abort" else 0
+                return bus.aborted(step.end) if isinstance(step.end, Abort) else 0

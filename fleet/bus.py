@@ -21,13 +21,12 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-import msgpack
 import zenoh
 
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.endpoints import default_listen, exposed, host_towards, parse_endpoint, probe
 from auvhunt.fleet.intake import AHEAD
-from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, decode_map, signed
+from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, signed
 from auvhunt.fleet.log import NodeError, say
 from auvhunt.fleet.names import ROLES, NodeName, key_index, parse_alive
 from auvhunt.fleet.options import (
@@ -40,10 +39,11 @@ from auvhunt.fleet.options import (
     zenoh_message,
 )
 from auvhunt.fleet.watch import WORLD_GONE_GRACE_S, Sample, WorldWatch
+from auvhunt.messages import Abort, Control, Ready, Stats
 
 __all__ = ["AHEAD", "RUN_KEY_ENV", "ROLES", "STALL_TIMEOUT_S", "WORLD_GONE_GRACE_S", "Bus",
            "NodeError", "NodeOptions", "OptionError", "check_endpoint", "check_options",
-           "decode_map", "default_listen", "exposed", "key_index", "open_bus",
+           "default_listen", "exposed", "key_index", "open_bus",
            "parse_alive", "parse_endpoint", "probe", "say"]
 
 
@@ -114,9 +114,9 @@ class Bus:
         for key, payload in puts:
             self.put(self.keys(key), payload)
 
-    def put_ctl(self, msg: dict[str, Any]) -> None:
-        """The world's 'ctl', signed when the run has a key."""
-        payload = msgpack.packb(msg)
+    def put_ctl(self, msg: Control) -> None:
+        """The world's 'ctl', signed when the run has a key (its bytes)."""
+        payload = msg.to_wire()
         pub = self.put_publisher(self.keys("ctl"))
         if self.run_key:
             pub.put(payload, attachment=ctl_mac(self.run_key, payload))
@@ -148,8 +148,7 @@ class Bus:
         The world repeats the call, so a 'not yet' costs one round."""
         key = self.keys(f"ready/{self.name.key}")
         if self.matched([*must_reach, key]):
-            self.put(key, msgpack.packb({"digest": self.opts.scenario_digest,
-                                         "values": self.opts.scenario_values}))
+            self.put(key, Ready(self.opts.scenario_digest, self.opts.scenario_values).to_wire())
 
     def get(self, timeout_s: float | None = None) -> Sample:
         """The next sample. A world that vanishes before its 'end' or 'abort'
@@ -222,19 +221,19 @@ class Bus:
             self._token.undeclare()
             self._token = None
 
-    def aborted(self, msg: dict[str, Any]) -> int:
+    def aborted(self, msg: Abort) -> int:
         """The world's 'abort': say why on stderr; exit code 1, so that a
         machine running only part of the fleet reports the failure too."""
         say(self.role, self.index, "error",
-            f"the world aborted the run: {msg.get('reason', 'no reason given')}")
+            f"the world aborted the run: {msg.reason or 'no reason given'}")
         return 1
 
     def publish_stats(self, events: list[dict[str, Any]] | None = None) -> None:
         """This node's counts at the end (and its telemetry events: the channel)."""
-        self.put(self.keys(f"stats/{self.name.key}"),
-                 msgpack.packb({"role": self.role, "index": self.index,
-                                **self.counts.as_dict(), "host": self.host(),
-                                "events": events or []}))
+        c = self.counts
+        self.put(self.keys(f"stats/{self.name.key}"), Stats(
+            self.role, self.index, c.dropped, c.duplicates, c.foreign_ctl, self.host(),
+            events or []).to_wire())
 
     def host(self) -> str:
         """This node's host as the others see it (``endpoints.host_towards``)."""

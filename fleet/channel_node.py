@@ -18,20 +18,30 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
-
-import msgpack
-import numpy as np
 
 from auvhunt.channel import make_channel
 from auvhunt.channel.base import Channel
-from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus, say
+from auvhunt.fleet.bus import NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
 from auvhunt.fleet.names import key_index, parse_alive
 from auvhunt.fleet.telemetry import Telemetry
-from auvhunt.messages import MessageError, Outbox, inbox_wire
+from auvhunt.messages import (
+    Abort,
+    ChannelReport,
+    ChannelTelemetry,
+    End,
+    Fate,
+    MessageError,
+    Outbox,
+    Packet,
+    Sizes,
+    Start,
+    Truth,
+    control_from_wire,
+    inbox_wire,
+)
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
 
@@ -54,7 +64,7 @@ class ChannelMachine:
                        else None)
         self.lost: set[int] = set()
         self.late_in: dict[int, set[int]] = {}  # tick -> agents late in it (real-time clock)
-        self.truths: TickBuffer[dict[str, Any]] = TickBuffer(counts, "truth", ahead)
+        self.truths: TickBuffer[Truth] = TickBuffer(counts, "truth", ahead)
         # an outbox for a tick already closed is a late agent's: no duplicate
         self.outboxes: TickBuffer[Outbox] = TickBuffer(counts, "outbox", ahead,
                                                        count_old=False)
@@ -62,7 +72,7 @@ class ChannelMachine:
         self.outbox_ms: dict[int, dict[str, float]] = {}  # tick -> agent -> ms after that
         self.tel = Telemetry(realtime=False)  # how long each tick waited for packets
         self.tick = 0  # the tick being collected
-        self.fates: list[Any] = []  # settled up to the tick's start, reported with it
+        self.fates: list[Fate] = []  # settled up to the tick's start, reported with it
         self.started = False
         self.end_tick: int | None = None  # set by 'end': report every tick before it, then go
 
@@ -102,36 +112,32 @@ class ChannelMachine:
         self._advance(step, closing=True)
         return step
 
-    def _on_ctl(self, payload: bytes, step: Step) -> dict[str, Any] | None:
+    def _on_ctl(self, payload: bytes, step: Step) -> Abort | None:
         """The world's 'abort' (returned: the node ends), or 'start' or 'end'."""
         try:
-            msg = decode_map(payload, ("type",))
-            kind = msg["type"]
-            if kind == "start":
-                step.ready = True
-            elif kind == "abort":
-                return msg
-            elif kind == "end":
-                # 'end' may overtake the last outboxes (another key):
-                # finish the ticks the world completed first.
-                self.end_tick = int(msg["final_tick"])
-                self.late_in[self.end_tick - 1] = {int(i) for i in msg.get("late_before", [])}
-        except (MessageError, KeyError, TypeError, ValueError):
+            msg = control_from_wire(payload, Sizes(self.n))
+        except MessageError:
             self.counts.drop()
+            return None
+        if isinstance(msg, Start):
+            step.ready = True
+        elif isinstance(msg, Abort):
+            return msg
+        elif isinstance(msg, End):
+            # 'end' may overtake the last outboxes (another key):
+            # finish the ticks the world completed first.
+            self.end_tick = msg.final_tick
+            self.late_in[self.end_tick - 1] = set(msg.late_before)
         return None
 
     def _on_truth(self, payload: bytes) -> None:
-        n = self.n
         try:
-            tr = decode_map(payload, ("tick", "t", "pos", "active"))
-            tr["pos"] = np.asarray(tr["pos"], dtype=float).reshape(n, 2)
-            tr["active"] = np.asarray(tr["active"], dtype=bool).reshape(n)
-            tick = int(tr["tick"])
-            if self.truths.offer(tick, tr):
-                self.heard[tick] = self.clock()
+            tr = Truth.from_wire(payload, Sizes(self.n))
+            if self.truths.offer(tr.tick, tr):
+                self.heard[tr.tick] = self.clock()
                 # the world's list of agents late in the tick before
-                self.late_in[tick - 1] = {int(i) for i in tr.get("late_before", [])}
-        except (MessageError, TypeError, ValueError):
+                self.late_in[tr.tick - 1] = set(tr.late_before)
+        except MessageError:
             self.counts.drop()
 
     def _on_outbox(self, key: str, payload: bytes) -> None:
@@ -147,7 +153,7 @@ class ChannelMachine:
         except MessageError:
             self.counts.drop()
 
-    def _hand_out(self, k_next: int, step: Step) -> list[Any]:
+    def _hand_out(self, k_next: int, step: Step) -> list[Fate]:
         """deliver(t_k) and the inboxes of tick k: they depend only on what
         was transmitted before, so they go out before the world asks."""
         inboxes, settled = self.channel.deliver(k_next * self.dt)
@@ -166,7 +172,7 @@ class ChannelMachine:
             tick = self.tick
             tr = self.truths[tick]
             have = self.outboxes.held(tick)
-            need = [i for i in range(self.n) if tr["active"][i] and i not in self.lost]
+            need = [i for i in range(self.n) if tr.active[i] and i not in self.lost]
             if tick in self.late_in:  # real-time clock: late agents send nothing
                 need = [i for i in need if i not in self.late_in[tick]]
             if any(i not in have for i in need) and not closing:
@@ -177,14 +183,11 @@ class ChannelMachine:
             self.tick += 1
             self.fates = self._hand_out(self.tick, step)
 
-    def _close(self, tick: int, tr: dict[str, Any], packets: list[Any], step: Step) -> None:
+    def _close(self, tick: int, tr: Truth, packets: list[Packet], step: Step) -> None:
         """Transmit tick ``tick``'s packets and report it (``chan``, ``tel/channel``)."""
-        self.channel.transmit(float(tr["t"]), packets, tr["pos"], tr["active"])
+        self.channel.transmit(tr.t, packets, tr.pos_m, tr.active_mask)
         sent, dropped = self.channel.take_sent()
-        step.puts.append(("chan", msgpack.packb({
-            "tick": tick, "fates": [list(f) for f in self.fates],
-            "sent": [list(x) for x in sent],
-            "mac_dropped": [list(x) for x in dropped]})))
+        step.puts.append(("chan", ChannelReport(tick, self.fates, sent, dropped).to_wire()))
         waits = self.outbox_ms.pop(tick, {})
         seen = len(self.tel.events)
         self.tel.observe(tick, self.clock() - self.heard.get(tick, self.clock()),
@@ -193,7 +196,7 @@ class ChannelMachine:
             step.events.append(f"stall at ticks {e['tick']}-{e['until_tick']}: "
                                f"{e['wall_s']:.2f} s waiting for the packets of "
                                f"{', '.join(e['waited_for']) or 'no agent'}")
-        step.puts.append(("tel/channel", msgpack.packb({"tick": tick, "outbox_ms": waits})))
+        step.puts.append(("tel/channel", ChannelTelemetry(tick, waits).to_wire()))
         self.truths.take(tick)
         self.heard.pop(tick, None)
         self.outboxes.take(tick)
@@ -223,7 +226,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             bus.publish(step.puts)
             for line in step.events:
                 say("channel", 0, "event", line)
-            if step.end is not None:  # the world's 'abort'
+            if isinstance(step.end, Abort):  # the world's 'abort'
                 bus.publish_stats()
                 return bus.aborted(step.end)
         bus.publish_stats(machine.tel.summary()["events"])

@@ -25,8 +25,8 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
-from auvhunt.messages import MessageError
+from auvhunt.fleet.bus import Bus, NodeOptions, open_bus
+from auvhunt.messages import MessageError, Start, Truth, control_from_wire
 from auvhunt.scenarios.schema import FaultConfig, Scenario
 
 
@@ -109,8 +109,8 @@ class FaultRunner:
                 return
             if tag == "truth":
                 try:
-                    self.tick = max(self.tick, int(decode_map(payload, ("tick",))["tick"]))
-                except (MessageError, TypeError, ValueError):
+                    self.tick = max(self.tick, Truth.from_wire(payload).tick)
+                except MessageError:
                     pass
             else:
                 self._later_items.append((tag, payload))
@@ -127,13 +127,11 @@ class FaultRunner:
                 else:
                     tag, _key, payload, _ = bus.q.get(timeout=0.01)
                 if tag == "truth":
-                    self.tick = max(self.tick, int(decode_map(payload, ("tick",))["tick"]))
-                elif tag in ("ctl", "ctl_signed") and decode_map(
-                        payload, ("type",))["type"] == "start":
+                    self.tick = max(self.tick, Truth.from_wire(payload).tick)
+                elif tag in ("ctl", "ctl_signed") and isinstance(
+                        control_from_wire(payload), Start):
                     bus.ready([])
-            except queue.Empty:
-                pass
-            except (MessageError, TypeError, ValueError):
+            except (queue.Empty, MessageError):
                 pass
             while self.pending and self.pending[0].at_tick <= self.tick:
                 self._begin(self.pending.pop(0))

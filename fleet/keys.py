@@ -3,19 +3,16 @@
 Key expressions, all under ``auvhunt/<run>/``: ``obs/<i>``, ``inbox/<i>``,
 ``cmd/<i>``, ``tx/<i>`` (per agent), ``truth`` and ``rec`` (world), ``chan``
 (channel), ``ctl`` (control: start, end, abort), ``stats/<role>/<i>`` (each
-node's counts) and liveliness tokens ``alive/<role>/<i>``.
+node's counts) and liveliness tokens ``alive/<role>/<i>``; their payloads are
+the classes of ``auvhunt.messages``.
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
-from typing import Any
-
-import msgpack
 
 from auvhunt.fleet.names import NodeName
-from auvhunt.messages import MessageError
 
 # A secret of the run shared by its nodes out of band (the launcher passes its
 # own to the nodes it starts; nodes started by hand take it from here): the
@@ -46,23 +43,3 @@ class Keys:
 
     def alive(self, role: str, index: int = 0) -> str:
         return self(f"alive/{NodeName(role, index).key}")
-
-
-def decode_map(payload: bytes, required: tuple[str, ...]) -> dict[str, Any]:
-    """A msgpack map with the given keys, or MessageError."""
-    try:
-        obj = msgpack.unpackb(payload, raw=False)
-    except Exception as exc:
-        raise MessageError(f"not msgpack: {exc}") from None
-    if not isinstance(obj, dict) or any(k not in obj for k in required):
-        raise MessageError(f"expected a map with {', '.join(required)}")
-    return obj
-
-
-def is_final(payload: bytes) -> bool:
-    """Whether a 'ctl' payload is an 'end' or an 'abort' (a malformed one is
-    the node's own decoding to count)."""
-    try:
-        return decode_map(payload, ("type",))["type"] in ("end", "abort")
-    except MessageError:
-        return False

@@ -10,7 +10,8 @@ logic runs without a network (tests/test_fleet_machines.py).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+
+from auvhunt.messages import Abort, End
 
 
 @dataclass
@@ -21,11 +22,11 @@ class Step:
         puts: (key under the run's base, payload) to publish, in order.
         events: lines for the node's log (level 'event').
         ready: answer the world's start call (``Bus.ready``).
-        end: the world's 'end' or 'abort' as decoded, when this sample was it
-            and it ends the node.
+        end: the world's 'end' or 'abort', when this sample was it and it
+            ends the node.
     """
 
     puts: list[tuple[str, bytes]] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
     ready: bool = False
-    end: dict[str, Any] | None = None
+    end: End | Abort | None = None

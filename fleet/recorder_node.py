@@ -10,6 +10,7 @@ channel's per-tick telemetry (``tel/*``, wall-clock arrival times) go to
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -18,22 +19,30 @@ from typing import Any
 
 import msgpack
 
-from auvhunt.engine.record import (
-    FORMAT,
-    record_header,
-    valid_channel_report,
-    valid_events,
-    valid_world_entry,
-)
-from auvhunt.fleet.bus import Bus, NodeOptions, decode_map, open_bus
+from auvhunt.engine.record import FORMAT, record_header
+from auvhunt.fleet.bus import Bus, NodeOptions, open_bus
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
 from auvhunt.fleet.names import NodeName
-from auvhunt.messages import MessageError
+from auvhunt.messages import (
+    Abort,
+    ChannelReport,
+    ChannelTelemetry,
+    End,
+    MessageError,
+    Sizes,
+    Start,
+    Stats,
+    TickEntry,
+    WorldTelemetry,
+    control_from_wire,
+)
 from auvhunt.scenarios.schema import Scenario
 
 COUNTS = ("dropped", "duplicates", "foreign_ctl")
+TELEMETRY: dict[str, type[WorldTelemetry | ChannelTelemetry]] = {  # tel/<from>
+    "world": WorldTelemetry, "channel": ChannelTelemetry}
 
 
 @dataclass
@@ -51,12 +60,12 @@ class RecorderMachine:
 
     def __init__(self, sc: Scenario, counts: Counters, ahead: int = AHEAD) -> None:
         self.sc = sc
-        self.n, self.m = sc.fleet.count, len(sc.obstacles)
+        self.sizes = Sizes(sc.fleet.count, len(sc.obstacles))
         self.counts = counts
-        self.world: TickBuffer[dict[str, Any]] = TickBuffer(counts, "tick entry", ahead)
-        self.chan: TickBuffer[dict[str, Any]] = TickBuffer(counts, "channel report", ahead)
-        self.stats: dict[str, dict[str, Any]] = {}  # node key -> its counts
-        self.end: dict[str, Any] | None = None  # the world's 'end' or 'abort'
+        self.world: TickBuffer[TickEntry] = TickBuffer(counts, "tick entry", ahead)
+        self.chan: TickBuffer[ChannelReport] = TickBuffer(counts, "channel report", ahead)
+        self.stats: dict[str, Stats] = {}  # node key -> its counts
+        self.end: End | Abort | None = None  # the world's 'end' or 'abort'
         self.next_tick = 0
         self.wrote_final = False
 
@@ -68,35 +77,34 @@ class RecorderMachine:
         """The world has ended the run and, unless it aborted, its final
         entry is written ('end' travels on another key than the entries and
         may overtake them)."""
-        return self.end is not None and (self.end["type"] == "abort" or self.wrote_final)
+        return self.end is not None and (isinstance(self.end, Abort) or self.wrote_final)
 
     def on_message(self, tag: str, key: str, payload: bytes) -> RecorderStep:
         """One sample; then every tick whose parts are all in, in order."""
         step = RecorderStep()
         try:
             if tag == "rec":
-                entry = decode_map(payload, ("tick", "pos", "final"))
-                if not valid_world_entry(entry, self.n, self.m):
-                    raise MessageError("malformed tick entry")
-                self.world.offer(entry["tick"], entry)
+                entry = TickEntry.from_wire(payload, self.sizes)
+                self.world.offer(entry.tick, entry)
             elif tag == "chan":
-                rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
-                if not valid_channel_report(rep, self.n):
-                    raise MessageError("malformed channel report")
-                self.chan.offer(rep["tick"], rep)
+                rep = ChannelReport.from_wire(payload, self.sizes)
+                self.chan.offer(rep.tick, rep)
             elif tag == "stats":
                 self._take_stats(payload)
             elif tag == "tel":
-                line = decode_map(payload, ("tick",))
-                line["from"] = key.rsplit("/", 1)[1]
+                origin = key.rsplit("/", 1)[1]
+                kind = TELEMETRY.get(origin)
+                if kind is None:
+                    raise MessageError(f"telemetry from {origin!r}")
+                line = {**kind.from_wire(payload, self.sizes).to_map(), "from": origin}
                 step.telemetry.append(json.dumps(line, allow_nan=False) + "\n")
             elif tag == "ctl":
-                msg = decode_map(payload, ("type",))
-                if msg["type"] == "start":
+                msg = control_from_wire(payload, self.sizes)
+                if isinstance(msg, Start):
                     step.ready = True
-                elif msg["type"] in ("end", "abort"):
+                else:
                     self.end = msg
-        except (MessageError, TypeError, ValueError):  # json: NaN or bytes too
+        except (MessageError, ValueError):  # json: NaN too
             self.counts.drop()
             return step
         self._write(step)
@@ -104,16 +112,15 @@ class RecorderMachine:
 
     def _write(self, step: RecorderStep) -> None:
         while self.next_tick in self.world and (
-                self.world[self.next_tick]["final"] or self.next_tick in self.chan):
+                self.world[self.next_tick].final or self.next_tick in self.chan):
             entry = self.world.take(self.next_tick)[0]
-            final = entry.pop("final")
             part = self.chan.take(self.next_tick).get(0)
             if part is not None:
-                for f in ("fates", "sent", "mac_dropped"):
-                    entry[f] = part[f]
-            step.entries.append(entry)
+                entry = dataclasses.replace(entry, fates=part.fates, sent=part.sent,
+                                            mac_dropped=part.mac_dropped)
+            step.entries.append(entry.record())
             self.next_tick += 1
-            if final:
+            if entry.final:
                 self.wrote_final = True
                 break
 
@@ -121,38 +128,32 @@ class RecorderMachine:
         """One node's counts, after the end; a malformed one is counted."""
         try:
             self._take_stats(payload)
-        except (MessageError, TypeError, ValueError):
+        except MessageError:
             self.counts.drop()
 
     def _take_stats(self, payload: bytes) -> None:
         """One node's counts (``Bus.publish_stats``), checked."""
-        st = decode_map(payload, ("role", "index", *COUNTS))
-        values = [st[c] for c in COUNTS]
-        if not (isinstance(st["role"], str) and isinstance(st["index"], int) and all(
-                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values)):
-            raise MessageError("malformed stats")
-        events = st.get("events", [])
-        if not valid_events(events):
-            raise MessageError("malformed stats events")
-        self.stats[NodeName(st["role"], st["index"]).key] = {
-            **dict(zip(COUNTS, values, strict=True)), "host": str(st.get("host", "")),
-            "events": events}
+        st = Stats.from_wire(payload)
+        self.stats[NodeName(st.role, st.index).key] = st
 
     def footer(self, own: NodeName, host: str) -> dict[str, Any]:
         """The record's last object: the world's 'end' (or 'abort') and, by
         count, every node's counts (this one's too, with ``host``)."""
         assert self.end is not None
-        self.stats[own.key] = {**self.counts.as_dict(), "host": host}
-        return {"footer": {**self.end, **_by_count(self.stats)}}
+        c = self.counts
+        self.stats[own.key] = Stats(own.kind, own.index, c.dropped, c.duplicates,
+                                    c.foreign_ctl, host, [])
+        return {"footer": {**self.end.to_map(), **_by_count(self.stats)}}
 
 
-def _by_count(stats: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+def _by_count(stats: dict[str, Stats]) -> dict[str, dict[str, Any]]:
     """{node: {count: n}} as the footer keeps it: {count: {node: n}}, and
     each node's host."""
-    out = {c: {node: v.get(c, 0) for node, v in sorted(stats.items())}
-           for c in (*COUNTS, "host")}
-    out["node_events"] = {node: v["events"] for node, v in sorted(stats.items())
-                          if v.get("events")}
+    nodes = sorted(stats.items())
+    out: dict[str, dict[str, Any]] = {
+        c: {node: v.counts()[c] for node, v in nodes} for c in COUNTS}
+    out["host"] = {node: v.host for node, v in nodes}
+    out["node_events"] = {node: v.events for node, v in nodes if v.events}
     return out
 
 
@@ -187,7 +188,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
             fh.flush()
             end = machine.end
             assert end is not None
-            return bus.aborted(end) if end["type"] == "abort" else 0
+            return bus.aborted(end) if isinstance(end, Abort) else 0
 
 
 def _collect_stats(bus: Bus, machine: RecorderMachine, expected: int,

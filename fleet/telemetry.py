@@ -21,6 +21,7 @@ from collections import deque
 from typing import Any
 
 from auvhunt.fleet.names import NodeName
+from auvhunt.messages import WorldTelemetry
 
 STALL_FACTOR = 10.0
 STALL_MIN_S = 0.1
@@ -48,14 +49,14 @@ class Telemetry:
     def arrived(self, agent: int) -> None:
         self._arrivals[agent] = (time.perf_counter() - self._t0) * 1000.0
 
-    def end(self, tick: int, active: list[bool], late: list[int]) -> dict[str, Any]:
+    def end(self, tick: int, active: list[bool], late: list[int]) -> WorldTelemetry:
         """The tick's exchange is over; its telemetry line. A stall that
         begins or ends here becomes an event."""
         dur_s = time.perf_counter() - self._t0
         self.observe(tick, dur_s, self._arrivals, late)
-        return {"tick": tick, "tick_ms": round(dur_s * 1000.0, 3),
-                "arrival_ms": {str(a): round(t, 3) for a, t in sorted(self._arrivals.items())},
-                "late": late, "active": active}
+        return WorldTelemetry(
+            tick, round(dur_s * 1000.0, 3),
+            {str(a): round(t, 3) for a, t in sorted(self._arrivals.items())}, late, active)
 
     def observe(self, tick: int, dur_s: float, arrivals: dict[int, float],
                 late: list[int]) -> None:

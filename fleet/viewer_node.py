@@ -11,11 +11,11 @@ moment after the world's 'end'.
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from typing import Any
 
-from auvhunt.engine.record import record_header, valid_channel_report, valid_world_entry
-from auvhunt.fleet.bus import NodeOptions, decode_map, open_bus, say
+from auvhunt.engine.record import record_header
+from auvhunt.fleet.bus import NodeOptions, open_bus, say
 from auvhunt.fleet.scene import (
     METRICS_SCHEMA,
     METRICS_TOPIC,
@@ -23,7 +23,14 @@ from auvhunt.fleet.scene import (
     SceneBuilder,
     tick_metrics,
 )
-from auvhunt.messages import MessageError
+from auvhunt.messages import (
+    ChannelReport,
+    MessageError,
+    Sizes,
+    Start,
+    TickEntry,
+    control_from_wire,
+)
 from auvhunt.scenarios.schema import Scenario
 
 LINGER_S = 1.0  # after the end, so a client gets the last tick
@@ -34,7 +41,7 @@ def main(sc: Scenario, opts: NodeOptions, host: str, port: int) -> int:
     import foxglove
     from foxglove.channels import SceneUpdateChannel
 
-    n, m = sc.fleet.count, len(sc.obstacles)
+    n, sizes = sc.fleet.count, Sizes(sc.fleet.count, len(sc.obstacles))
     builder = SceneBuilder(record_header(sc))
     ctx = foxglove.Context()
     server = foxglove.start_server(name=f"auvhunt {opts.run_id}", host=host, port=port,
@@ -50,35 +57,32 @@ def main(sc: Scenario, opts: NodeOptions, host: str, port: int) -> int:
             bus.subscribe(k("chan"), "chan")
             bus.subscribe(k("ctl"), "ctl")
             bus.announce(token=False)
-            world: dict[int, dict[str, Any]] = {}
-            chan: dict[int, dict[str, Any]] = {}
+            world: dict[int, TickEntry] = {}
+            chan: dict[int, ChannelReport] = {}
             while True:
                 tag, _key, payload, _ = bus.get()
                 try:
                     if tag == "ctl":
-                        if decode_map(payload, ("type",))["type"] in ("end", "abort"):
-                            time.sleep(LINGER_S)
+                        if not isinstance(control_from_wire(payload, sizes), Start):
+                            time.sleep(LINGER_S)  # the world's 'end' or 'abort'
                             return 0
                         continue
                     if tag == "rec":
-                        entry = decode_map(payload, ("tick", "pos", "final"))
-                        if not valid_world_entry(entry, n, m):
-                            raise MessageError("malformed tick entry")
-                        world[entry["tick"]] = entry
+                        entry = TickEntry.from_wire(payload, sizes)
+                        world[entry.tick] = entry
                     elif tag == "chan":
-                        rep = decode_map(payload, ("tick", "fates", "sent", "mac_dropped"))
-                        if not valid_channel_report(rep, n):
-                            raise MessageError("malformed channel report")
-                        chan[rep["tick"]] = rep
-                except (MessageError, TypeError, ValueError):
+                        rep = ChannelReport.from_wire(payload, sizes)
+                        chan[rep.tick] = rep
+                except MessageError:
                     bus.counts.drop()
                     continue
-                for tick in sorted(t for t in world if world[t]["final"] or t in chan):
+                for tick in sorted(t for t in world if world[t].final or t in chan):
                     entry = world.pop(tick)
                     part = chan.pop(tick, None)
                     if part is not None:
-                        entry["fates"] = part["fates"]
-                    scene.log(builder.update(entry))
-                    metrics.log(tick_metrics(entry, n))
+                        entry = dataclasses.replace(entry, fates=part.fates)
+                    shown = entry.record()
+                    scene.log(builder.update(shown))
+                    metrics.log(tick_metrics(shown, n))
     finally:
         server.stop()

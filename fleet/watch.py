@@ -18,8 +18,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from auvhunt.fleet.keys import is_final
 from auvhunt.fleet.log import NodeError
+from auvhunt.messages import is_final
 
 # How long a node waits for the world's 'end' once the world's liveliness
 # token has vanished before it.

@@ -21,20 +21,27 @@ from __future__ import annotations
 
 import time
 
-import msgpack
-
 from auvhunt.engine.tick import Exchanged, Ticks, clock_of
 from auvhunt.fleet.bus import (
     Bus,
     NodeError,
     NodeOptions,
-    decode_map,
     open_bus,
     say,
 )
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.telemetry import Telemetry
-from auvhunt.messages import Command, MessageError, Observation
+from auvhunt.messages import (
+    Abort,
+    Command,
+    End,
+    MessageError,
+    Observation,
+    Ready,
+    Start,
+    TickEntry,
+    Truth,
+)
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_WORLD, stream
 from auvhunt.world.world import World, WorldState
@@ -62,9 +69,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
 
         def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
             tel.start()
-            bus.put(k("truth"), msgpack.packb({
-                "tick": s.tick, "t": s.t_s, "pos": s.pos_m.ravel().tolist(),
-                "active": ticks.active.tolist(), "late_before": ticks.late}))
+            bus.put(k("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
+                                      ticks.active.tolist(), ticks.late).to_wire())
             for i, obs in enumerate(observations):
                 if ticks.active[i]:
                     bus.put(k(f"obs/{i}"), obs.to_wire())
@@ -73,23 +79,19 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             seen = len(tel.events)
             line = tel.end(s.tick, active, [i for i in range(n)
                                             if active[i] and i not in got.commands])
-            bus.put(k("tel/world"), msgpack.packb(line))
+            bus.put(k("tel/world"), line.to_wire())
             for e in tel.events[seen:]:
                 say("world", 0, "event", _event_line(e))
             return got
 
-        def emit(entry: dict, final: bool) -> None:
-            bus.put(k("rec"), msgpack.packb({**entry, "final": final}))
+        def emit(entry: TickEntry) -> None:
+            bus.put(k("rec"), entry.to_wire())
 
         ticks.run(exchange, emit)
         bus.publish_stats()
-        bus.put_ctl({
-            "type": "end", "final_tick": ticks.world.state.tick,
-            "completion_step": ticks.completion_step,
-            "compute_time_s": ticks.compute_s, "events": ticks.events,
-            "stale_commands": intake.stale, "duplicate_commands": intake.duplicates,
-            "late_before": ticks.late, "telemetry": tel.summary(),
-            "first_tick_wall": first_tick_wall, "end_wall": time.time()})
+        bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
+                        ticks.events, intake.stale, intake.duplicates, ticks.late,
+                        tel.summary(), first_tick_wall, time.time()))
         # Then withdraw the token, the sign that the 'end' was the world's
         # (fleet/watch.py), a moment later: liveliness travels apart from data and
         # must not overtake the 'end'.
@@ -140,7 +142,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
                 # The fleet cannot go on without its medium or its record:
                 # stop every node now, not at a stall timeout.
                 reason = f"the {who.kind} node vanished at tick {tick}"
-                bus.put_ctl({"type": "abort", "reason": reason})
+                bus.put_ctl(Abort(reason))
                 raise NodeError(reason)
             continue
         idx = key_index(key)
@@ -195,10 +197,10 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         now = time.monotonic()
         if now > deadline:
             reason = _start_failure(want, seen, ready)
-            bus.put_ctl({"type": "abort", "reason": reason})
+            bus.put_ctl(Abort(reason))
             raise NodeError(f"start timeout ({bus.opts.start_timeout_s:g} s): {reason}")
         if want <= seen and now >= next_call:
-            bus.put_ctl({"type": "start"})
+            bus.put_ctl(Start())
             next_call = now + 0.2
         item = bus.poll(0.1)
         if item is None:
@@ -212,16 +214,16 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
             (seen.discard if deleted else seen.add)(who)
             continue
         try:
-            answer = decode_map(payload, ("digest", "values"))
+            answer = Ready.from_wire(payload)
         except MessageError:
             bus.counts.drop()
             continue
-        if answer["digest"] != bus.opts.scenario_digest:
+        if answer.digest != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.
             reason = (f"{who.label} runs another scenario than the world: "
-                      f"{_differences(bus.opts.scenario_values, answer['values'])}")
-            bus.put_ctl({"type": "abort", "reason": reason})
+                      f"{_differences(bus.opts.scenario_values, answer.values)}")
+            bus.put_ctl(Abort(reason))
             raise NodeError(reason)
         ready.add(who)
 

@@ -1,6 +1,33 @@
-"""The wire messages: every message that crosses a boundary between world,
-channel and brains (``auvhunt.messages.wire``), each with its msgpack form."""
+"""The wire messages: every message that crosses a boundary between the
+world, the channel, the brains and the fleet's nodes, each with its msgpack
+form: ``wire`` (observations, commands, packets), ``reports`` (truth, the
+record's tick entry, the channel's report), ``control`` (``ctl``, ``ready``,
+``stats``, telemetry); ``payload_markdown`` is their table in
+docs/distributed.md."""
 
+from auvhunt.messages.control import (
+    Abort,
+    ChannelTelemetry,
+    Control,
+    End,
+    Ready,
+    Start,
+    Stats,
+    WorldTelemetry,
+    control_from_wire,
+    is_final,
+)
+from auvhunt.messages.maps import Sizes, valid_events
+from auvhunt.messages.reports import (
+    OUTCOMES,
+    ChannelReport,
+    Fate,
+    MacDrop,
+    TickEntry,
+    Truth,
+    TxRecord,
+)
+from auvhunt.messages.table import payload_markdown
 from auvhunt.messages.wire import (
     NO_TARGET,
     Command,
@@ -19,6 +46,9 @@ from auvhunt.messages.wire import (
     valid_belief,
 )
 
-__all__ = ["NO_TARGET", "Command", "Contacts", "Inbox", "MessageError", "Observation", "Outbox",
-           "Packet", "PacketBatch", "TargetFix", "inbox_wire", "m_to_cm", "make_packet", "s_to_ms",
-           "valid_belief"]
+__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "ChannelReport", "ChannelTelemetry", "Command",
+           "Contacts", "Control", "End", "Fate", "Inbox", "MacDrop", "MessageError",
+           "Observation", "Outbox", "Packet", "PacketBatch", "Ready", "Sizes", "Start", "Stats",
+           "TargetFix", "TickEntry", "Truth", "TxRecord", "WorldTelemetry", "control_from_wire",
+           "inbox_wire", "is_final", "m_to_cm", "make_packet", "payload_markdown", "s_to_ms",
+           "valid_belief", "valid_events"]

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import msgpack
 import numpy as np
@@ -175,6 +175,13 @@ class Observation:
     target: TargetFix | None
     contacts: Contacts | None = None
 
+    KEY: ClassVar[str] = "obs/<i>"
+    FIELDS: ClassVar[str] = (
+        "agent, tick, t (s), own position [x, y] (m), own velocity (m/s), obstacles in "
+        "range (2k floats, m), their velocities (2k floats, m/s), target fix or nil: [x, y, "
+        "vx, vy, time of the fix (s), sigma (m)], contacts or nil (5 floats a body: x, y "
+        "(m), vx, vy (m/s), radius (m))")
+
     def to_wire(self) -> bytes:
         tgt = None if self.target is None else [
             *map(float, self.target.pos_m), *map(float, self.target.vel_mps),
@@ -241,6 +248,10 @@ class Command:
     accel_mps2: tuple[float, float]
     compute_s: float = 0.0
     belief: Any = field(default_factory=lambda: [[], []])  # none: no neighbour, no target
+
+    KEY: ClassVar[str] = "cmd/<i>"
+    FIELDS: ClassVar[str] = ("agent, tick, ax, ay (m/s^2), compute time (s), belief "
+                             "[[[neighbour id, x, y], ...], [] or [target x, y]] (m)")
 
     def to_wire(self) -> bytes:
         return msgpack.packb([self.agent, self.tick, *self.accel_mps2, self.compute_s,
@@ -314,6 +325,12 @@ class PacketBatch:
     tick: int
     packets: list[Packet]
 
+    KEY: ClassVar[str]
+    FIELDS: ClassVar[str] = (
+        "agent, tick, [packet bytes, ...]; a packet is an array of 13 integers: sender, "
+        "seq, sent (ms), x, y (cm), vx, vy (cm/s), target x, y (cm), target vx, vy (cm/s), "
+        "time of the target fix (ms, -1: none), its sigma (cm)")
+
     def to_wire(self) -> bytes:
         return _packets_wire(self.agent, self.tick, self.packets)
 
@@ -326,12 +343,14 @@ class Inbox(PacketBatch):
     """What the channel delivered to ``agent`` for ``tick`` (maybe nothing)."""
 
     __slots__ = ()
+    KEY = "inbox/<i>"
 
 
 class Outbox(PacketBatch):
     """What ``agent`` hands to the channel at ``tick``."""
 
     __slots__ = ()
+    KEY = "tx/<i>"
 
 
 def inbox_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:

@@ -19,7 +19,21 @@ from auvhunt.fleet.endpoints import parse_endpoint
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.recorder_node import RecorderMachine
-from auvhunt.messages import Command, Inbox, MessageError, Observation, Outbox, Packet
+from auvhunt.messages import (
+    Abort,
+    Command,
+    Control,
+    End,
+    Inbox,
+    MessageError,
+    Observation,
+    Outbox,
+    Packet,
+    Start,
+    Stats,
+    TickEntry,
+    Truth,
+)
 from auvhunt.scenarios.schema import Scenario, load
 from tests.conftest import STATIC
 
@@ -103,9 +117,8 @@ def _scenario(*overrides: str) -> Scenario:
 
 def _truth(sc: Scenario, tick: int, late_before: list[int] | None = None) -> bytes:
     n = sc.fleet.count
-    return msgpack.packb({"tick": tick, "t": tick * sc.run.dt_s,
-                          "pos": [float(v) for i in range(n) for v in (10.0 * i, 0.0)],
-                          "active": [True] * n, "late_before": late_before or []})
+    return Truth(tick, tick * sc.run.dt_s, [float(v) for i in range(n) for v in (10.0 * i, 0.0)],
+                 [True] * n, late_before or []).to_wire()
 
 
 def _packet(sender: int, seq: int) -> Packet:
@@ -117,8 +130,12 @@ def _tx(agent: int, tick: int) -> tuple[str, str, bytes, bool]:
             Outbox(agent, tick, [_packet(agent, tick)]).to_wire(), False)
 
 
-def _ctl(**msg: Any) -> tuple[str, str, bytes, bool]:
-    return ("ctl", f"{BASE}/ctl", msgpack.packb(msg), False)
+def _ctl(msg: Control) -> tuple[str, str, bytes, bool]:
+    return ("ctl", f"{BASE}/ctl", msg.to_wire(), False)
+
+
+def _end(final_tick: int, n: int = 4) -> End:
+    return End(final_tick, None, 0.0, [], 0, [0] * n, [], {}, 1.0, 2.0)
 
 
 class Clock:
@@ -257,17 +274,16 @@ def test_under_the_realtime_clock_a_late_agent_misses_its_tick() -> None:
 def test_the_channel_finishes_the_ticks_before_the_end_then_stops() -> None:
     sc = _scenario()
     ch, _, _ = _channel(sc)
-    assert ch.on_message(*_ctl(type="start")).ready
+    assert ch.on_message(*_ctl(Start())).ready
     ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
     # the 'end' overtook tick 0's last outboxes: not finished yet
-    step = ch.on_message(*_ctl(type="end", final_tick=1, late_before=[]))
+    step = ch.on_message(*_ctl(_end(1)))
     assert step.end is None and not ch.finished
     for i in range(4):
         ch.on_message(*_tx(i, 0))
     assert ch.finished
     ch2, _, _ = _channel(sc)
-    assert ch2.on_message(*_ctl(type="abort", reason="x")).end == {"type": "abort",
-                                                                    "reason": "x"}
+    assert ch2.on_message(*_ctl(Abort("x"))).end == Abort("x")
 
 
 def test_a_lost_agent_gets_no_inbox_and_is_not_waited_for() -> None:
@@ -338,23 +354,20 @@ def test_the_agent_drops_what_is_not_its_own_or_too_far_ahead() -> None:
 
 def test_the_agent_answers_start_and_ends_on_end_or_abort() -> None:
     agent = AgentMachine(0, FakeBrain(), Counters())  # type: ignore[arg-type]
-    assert agent.on_message("ctl", _ctl(type="start")[2]).ready
-    assert agent.on_message("ctl", _ctl(type="end", final_tick=3)[2]).end == {
-        "type": "end", "final_tick": 3}
-    assert agent.on_message("ctl", _ctl(type="abort", reason="r")[2]).end is not None
-    assert agent.on_message("ctl", _ctl(type="other")[2]).end is None
+    assert agent.on_message("ctl", _ctl(Start())[2]).ready
+    assert agent.on_message("ctl", _ctl(_end(3))[2]).end == _end(3)
+    assert agent.on_message("ctl", _ctl(Abort("r"))[2]).end == Abort("r")
+    other = msgpack.packb({"type": "other"})
+    assert agent.on_message("ctl", other).end is None and agent.counts.dropped == 1
 
 
 # -- the recorder -------------------------------------------------------------
 
 def _entry(sc: Scenario, tick: int, final: bool = False) -> bytes:
     n, m = sc.fleet.count, len(sc.obstacles)
-    e = {"tick": tick, "t": float(tick), "pos": [0.0] * (2 * n), "vel": [0.0] * (2 * n),
-         "target": [0.0, 0.0], "target_vel": [0.0, 0.0], "obstacles": [0.0] * (2 * m),
-         "accel": None if final else [0.0] * (2 * n), "beliefs": [[[], []]] * n,
-         "active": [True] * n, "events": [], "fates": [], "sent": [], "mac_dropped": [],
-         "final": final}
-    return msgpack.packb(e)
+    return TickEntry(tick, float(tick), [0.0] * (2 * n), [0.0] * (2 * n), [0.0, 0.0],
+                     [0.0, 0.0], [0.0] * (2 * m), None if final else [0.0] * (2 * n), [], [],
+                     [], [[[], []]] * n, [True] * n, [], final).to_wire()
 
 
 def _report(tick: int) -> bytes:
@@ -363,8 +376,7 @@ def _report(tick: int) -> bytes:
 
 
 def _stats(role: str, index: int, dropped: int = 0) -> bytes:
-    return msgpack.packb({"role": role, "index": index, "dropped": dropped,
-                          "duplicates": 0, "foreign_ctl": 0, "host": "h"})
+    return Stats(role, index, dropped, 0, 0, "h", []).to_wire()
 
 
 def test_the_recorder_writes_each_tick_once_both_parts_are_in() -> None:
@@ -393,7 +405,7 @@ def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
     sc = _scenario()
     counts = Counters()
     rec = RecorderMachine(sc, counts)
-    rec.on_message("ctl", "ctl", _ctl(type="end", final_tick=0)[2])
+    rec.on_message("ctl", "ctl", _ctl(_end(0))[2])
     assert not rec.finished  # the 'end' overtook the final entry
     rec.on_message("stats", "stats/agent/1", _stats("agent", 1, dropped=2))
     rec.on_stats(msgpack.packb({"role": "agent"}))  # malformed: counted
@@ -405,15 +417,18 @@ def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
     assert foot["dropped"] == {"agent/1": 2, "recorder/0": 1, "world/0": 0}
     assert foot["host"] == {"agent/1": "h", "recorder/0": "here", "world/0": "h"}
     rec2 = RecorderMachine(sc, Counters())
-    rec2.on_message("ctl", "ctl", _ctl(type="abort", reason="r")[2])
+    rec2.on_message("ctl", "ctl", _ctl(Abort("r"))[2])
     assert rec2.finished  # an abort ends at once
 
 
 def test_the_recorders_telemetry_lines() -> None:
     rec = RecorderMachine(_scenario(), Counters())
-    step = rec.on_message("tel", f"{BASE}/tel/world", msgpack.packb({"tick": 3}))
-    assert step.telemetry == ['{"tick": 3, "from": "world"}\n']
-    rec.on_message("tel", f"{BASE}/tel/world", msgpack.packb({"tick": 3, "x": float("nan")}))
-    assert rec.counts.dropped == 1
-    assert rec.on_message("ctl", "ctl", _ctl(type="start")[2]).ready
+    step = rec.on_message("tel", f"{BASE}/tel/channel", msgpack.packb(
+        {"tick": 3, "outbox_ms": {"1": 2.5}}))
+    assert step.telemetry == ['{"tick": 3, "outbox_ms": {"1": 2.5}, "from": "channel"}\n']
+    rec.on_message("tel", f"{BASE}/tel/channel", msgpack.packb(
+        {"tick": 3, "outbox_ms": {"1": float("nan")}}))
+    rec.on_message("tel", f"{BASE}/tel/elsewhere", msgpack.packb({"tick": 3}))
+    assert rec.counts.dropped == 2
+    assert rec.on_message("ctl", "ctl", _ctl(Start())[2]).ready
 

@@ -131,7 +131,7 @@ def _drive(sc: Scenario, velocity_mps: dict[int, tuple[float, float]]):
     def exchange(t, s, _obs):
         return Exchanged({i: Command(i, s.tick, tuple(
             (np.asarray(v) - s.vel_mps[i]) / sc.run.dt_s)) for i, v in velocity_mps.items()})
-    ticks.run(exchange, lambda e, _final: entries.append(e))
+    ticks.run(exchange, lambda e: entries.append(e.record()))
     return Record(record_header(sc), entries)
 
 

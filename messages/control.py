@@ -1,0 +1,172 @@
+"""The fleet's control messages: the world's ``ctl`` (``Start``, ``End``,
+``Abort``; signed by the fleet, fleet/keys.py), each node's answer
+``Ready`` and its counts ``Stats``, and the wall-clock telemetry of the
+world and the channel (``tel/world``, ``tel/channel``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Self
+
+from auvhunt.messages.maps import (
+    ANY,
+    MessageError,
+    Sizes,
+    WireMap,
+    agent_ids,
+    bools_n,
+    event_list,
+    mapping,
+    ms_by_agent,
+    nat,
+    number,
+    optional,
+    sized,
+    text,
+    unpack,
+    wire,
+)
+
+
+class ControlMessage(WireMap):
+    """A ``ctl`` message: a map whose first key ``type`` says which."""
+
+    KEY = "ctl"
+    TYPE: ClassVar[str]
+
+    def to_map(self) -> dict[str, Any]:
+        return {"type": self.TYPE, **super().to_map()}
+
+    @classmethod
+    def from_map(cls, obj: Any, sizes: Sizes = ANY) -> Self:
+        if not isinstance(obj, dict) or obj.get("type") != cls.TYPE:
+            raise MessageError(f"ctl: expected a map of type {cls.TYPE!r}")
+        return super().from_map({k: v for k, v in obj.items() if k != "type"}, sizes)
+
+
+@dataclass(frozen=True, slots=True)
+class Start(ControlMessage):
+    """The world's start call, repeated until every node answers ``Ready``."""
+
+    TYPE = "start"
+
+
+@dataclass(frozen=True, slots=True)
+class End(ControlMessage):
+    """The world's end of the run; the recorder keeps it in the footer."""
+
+    TYPE = "end"
+
+    final_tick: int = wire("the final entry's tick", nat)
+    completion_step: int | None = wire("nil: not completed", optional(nat))
+    compute_time_s: float = wire("in the brains, over the run", number)
+    events: list[dict[str, Any]] = wire("the record's, over the run", event_list)
+    stale_commands: int = wire("real-time clock: came after their tick", nat)
+    duplicate_commands: list[int] = wire("per agent", sized(nat, lambda s: s.n))
+    late_before: list[int] = wire("agents late in the final tick", agent_ids)
+    telemetry: dict[str, Any] = wire("the world's summary: `command_arrival_ms`, "
+                                     "`tick_ms`, `events`", mapping)
+    first_tick_wall: float = wire("Unix time, s", number)
+    end_wall: float = wire("Unix time, s", number)
+
+
+@dataclass(frozen=True, slots=True)
+class Abort(ControlMessage):
+    """The world stops the run; every node says why and exits 1."""
+
+    TYPE = "abort"
+
+    reason: str = wire("", text)
+
+
+CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort)
+Control = Start | End | Abort
+
+
+def control_from_wire(data: bytes, sizes: Sizes = ANY) -> Control:
+    """The ``ctl`` message in ``data``; MessageError names what is wrong."""
+    obj = unpack(data, "ctl")
+    kind = control_kind(obj)
+    for c in (Start, End, Abort):
+        if c.TYPE == kind:
+            return c.from_map(obj, sizes)
+    raise MessageError(f"ctl: unknown type {kind!r} (expected one of "
+                       f"{', '.join(c.TYPE for c in CONTROLS)})")
+
+
+def control_kind(obj: Any) -> str | None:
+    """The ``type`` of a decoded ``ctl`` map, None if it has none."""
+    kind = obj.get("type") if isinstance(obj, dict) else None
+    return kind if isinstance(kind, str) else None
+
+
+def is_final(payload: bytes) -> bool:
+    """Whether a ``ctl`` payload says 'end' or 'abort' (only its type is read:
+    the node's own decoding counts a malformed one)."""
+    try:
+        return control_kind(unpack(payload, "ctl")) in (End.TYPE, Abort.TYPE)
+    except MessageError:
+        return False
+
+
+def control_docs() -> str:
+    """The ``ctl`` row's fields for the payload table."""
+    parts = [f"`{c.TYPE}`" + (f" (with {c.field_docs()})" if c.field_docs() else "")
+             for c in CONTROLS]
+    return ("`type`: " + ", ".join(parts[:-1]) + f" or {parts[-1]}; signed with the run "
+            "key (below) as the sample's attachment")
+
+
+@dataclass(frozen=True, slots=True)
+class Ready(WireMap):
+    """A node's answer to the world's start call."""
+
+    KEY = "ready/<role>/<i>"
+
+    digest: str = wire("of the node's scenario", text)
+    values: dict[str, Any] = wire("the scenario, to name what differs", mapping)
+
+
+@dataclass(frozen=True, slots=True)
+class Stats(WireMap):
+    """A node's counts of what it refused, at the end (the record's footer)."""
+
+    KEY = "stats/<role>/<i>"
+
+    role: str = wire("", text)
+    index: int = wire("", nat)
+    dropped: int = wire("malformed or too far ahead", nat)
+    duplicates: int = wire("a second message of a key and tick", nat)
+    foreign_ctl: int = wire("a 'ctl' the world did not send", nat)
+    host: str = wire("the address it reached the world from", text)
+    events: list[dict[str, Any]] = wire("its telemetry events: the channel's stalls",
+                                        event_list)
+
+    def counts(self) -> dict[str, int]:
+        return {"dropped": self.dropped, "duplicates": self.duplicates,
+                "foreign_ctl": self.foreign_ctl}
+
+
+@dataclass(frozen=True, slots=True)
+class WorldTelemetry(WireMap):
+    """The world's wall-clock view of one tick (``telemetry.jsonl``)."""
+
+    KEY = "tel/world"
+
+    tick: int = wire("", nat)
+    tick_ms: float = wire("the exchange's wall time", number)
+    arrival_ms: dict[str, float] = wire("{agent: ms after the tick's start when its "
+                                        "command came}", ms_by_agent)
+    late: list[int] = wire("agents not in by the deadline", agent_ids)
+    active: list[bool] = wire("n booleans", bools_n)
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelTelemetry(WireMap):
+    """How long the channel waited for one tick's packets (``telemetry.jsonl``)."""
+
+    KEY = "tel/channel"
+
+    tick: int = wire("", nat)
+    outbox_ms: dict[str, float] = wire("{agent: ms after the tick's `truth` reached the "
+                                       "channel when its packets came}", ms_by_agent)

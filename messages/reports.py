@@ -1,0 +1,171 @@
+"""What the world and the channel report each tick: the truth (``truth``),
+the record's tick entry (``rec``, and the in-process record's objects) and
+the channel's report (``chan``: packet fates, transmissions, MAC drops),
+whose rows are read by name (``Fate``, ``TxRecord``, ``MacDrop``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from auvhunt.messages.maps import (
+    ANY,
+    Check,
+    MessageError,
+    Sizes,
+    WireMap,
+    agent_id,
+    agent_ids,
+    beliefs,
+    boolean,
+    bools_n,
+    event_list,
+    floats_2n,
+    nat,
+    nothing,
+    number,
+    optional,
+    sized,
+    wire,
+)
+
+# Outcome codes of a packet at a receiver, as recorded; OUTCOMES[code] is the
+# name used in metrics.
+DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)
+OUTCOMES = ("delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
+            "lost_impairment")
+
+
+class Fate(NamedTuple):
+    """What became of one packet at one receiver."""
+
+    sender: int
+    seq: int
+    receiver: int
+    outcome: int             # DELIVERED, LOST_RANGE, ... (OUTCOMES gives the name)
+    created_s: float         # when the sender made the packet (its state time)
+    arrival_s: float | None  # when it reached the inbox, None if lost
+
+
+class TxRecord(NamedTuple):
+    """A packet put on the air (for the record and the 'sent' count)."""
+
+    sender: int
+    seq: int
+    start_s: float
+    airtime_s: float
+    size_bytes: int
+
+
+class MacDrop(NamedTuple):
+    """A packet the MAC dropped before it went on the air."""
+
+    sender: int
+    seq: int
+
+
+def outcome(v: Any, _: Sizes = ANY) -> int:
+    if not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v < len(OUTCOMES)):
+        raise MessageError(f"expected an outcome code below {len(OUTCOMES)}, got {v!r}")
+    return v
+
+
+def rows(kind: type[Any], *checks: Check) -> Check:
+    """A list of rows, each a list of len(checks) values, kept as ``kind``."""
+    def one(r: Any, s: Sizes) -> Any:
+        if not isinstance(r, list) or len(r) != len(checks):
+            raise MessageError(f"a {kind.__name__} row is not a list of {len(checks)}")
+        return kind(*(c(x, s) for c, x in zip(checks, r, strict=True)))
+    return sized(one)
+
+
+def listed(rows_: list[Any]) -> list[list[Any]]:
+    return [list(r) for r in rows_]
+
+
+FATES = rows(Fate, agent_id, nat, agent_id, outcome, number, optional(number))
+SENT = rows(TxRecord, agent_id, nat, number, number, nat)
+MAC_DROPPED = rows(MacDrop, agent_id, nat)
+
+FATES_DOC = ("[sender, seq, receiver, outcome (0 delivered, then `OUTCOMES` of "
+             "messages/reports.py), made (s), arrived (s) or nil]")
+SENT_DOC = "[sender, seq, start (s), airtime (s), bytes]"
+MAC_DOC = "[sender, seq]"
+
+
+@dataclass(slots=True)
+class Truth(WireMap):
+    """The world's truth at the start of a tick, for the channel."""
+
+    KEY = "truth"
+
+    tick: int = wire("", nat)
+    t: float = wire("s", number)
+    pos: list[float] = wire("2n floats: x0, y0, x1, ...; m", floats_2n)
+    active: list[bool] = wire("n booleans", bools_n)
+    late_before: list[int] = wire("agents late in the tick before", agent_ids)
+
+    @property
+    def pos_m(self) -> np.ndarray:
+        """(n, 2) positions."""
+        return np.asarray(self.pos, dtype=float).reshape(-1, 2)
+
+    @property
+    def active_mask(self) -> np.ndarray:
+        return np.asarray(self.active, dtype=bool)
+
+
+@dataclass(slots=True)
+class ChannelReport(WireMap):
+    """What the channel did in one tick: the fates it settled by the tick's
+    start, the packets it put on the air and those its MAC dropped."""
+
+    KEY = "chan"
+
+    tick: int = wire("", nat)
+    fates: list[Fate] = wire(FATES_DOC, FATES, listed)
+    sent: list[TxRecord] = wire(SENT_DOC, SENT, listed)
+    mac_dropped: list[MacDrop] = wire(MAC_DOC, MAC_DROPPED, listed)
+
+
+def _obstacles(s: Sizes) -> int | None:
+    return None if s.m is None else 2 * s.m
+
+
+@dataclass(slots=True)
+class TickEntry(WireMap):
+    """One tick of the record: truth, commands, channel activity, beliefs
+    and events. On ``rec`` the world sends it with ``final`` and without the
+    channel's part (the recorder merges the tick's ``chan``); ``record()`` is
+    the object the record keeps."""
+
+    KEY = "rec"
+
+    tick: int = wire("", nat)
+    t: float = wire("s", number)
+    pos: list[float] = wire("2n, m", floats_2n)
+    vel: list[float] = wire("2n, m/s", floats_2n)
+    target: list[float] = wire("2, m", sized(number, lambda s: 2))
+    target_vel: list[float] = wire("2, m/s", sized(number, lambda s: 2))
+    obstacles: list[float] = wire("2m, m", sized(number, _obstacles))
+    accel: list[float] | None = wire("2n commands, m/s^2; nil on the final entry",
+                                     optional(floats_2n))
+    fates: list[Fate] = wire("[] here; in the record, as on `chan`", nothing, listed)
+    sent: list[TxRecord] = wire("[] here; in the record, as on `chan`", nothing, listed)
+    mac_dropped: list[MacDrop] = wire("[] here; in the record, as on `chan`", nothing,
+                                      listed)
+    beliefs: list[Any] = wire("n, as on `cmd`; [] on the final entry", beliefs)
+    active: list[bool] = wire("n booleans", bools_n)
+    events: list[dict[str, Any]] = wire(
+        "maps with `tick` and `event`: `agent_lost`, `command_late`, `collision`, "
+        "`safety_breach`", event_list)
+    final: bool = wire("the episode's last entry; not in the record", boolean)
+
+    def record(self) -> dict[str, Any]:
+        """The record's object of this tick (the map without ``final``)."""
+        out = self.to_map()
+        del out["final"]
+        return out
+
