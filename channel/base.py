@@ -20,31 +20,29 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from auvhunt.messages import Packet
+from auvhunt.messages.reports import (  # the wire's rows and codes, re-exported for models
+    DELIVERED,
+    LOST_COLLISION,
+    LOST_HALF_DUPLEX,
+    LOST_IMPAIRMENT,
+    LOST_RANGE,
+    LOST_SNR,
+    OUTCOMES,
+    Fate,
+    MacDrop,
+    TxRecord,
+)
+
+__all__ = ["DELIVERED", "LOST_COLLISION", "LOST_HALF_DUPLEX", "LOST_IMPAIRMENT", "LOST_RANGE",
+           "LOST_SNR", "OUTCOMES", "Channel", "Fate", "MacDrop", "Transmission", "TxRecord"]
 
 if TYPE_CHECKING:
     from auvhunt.scenarios.schema import ChannelConfig
-
-# Outcome codes, as recorded; OUTCOMES[code] is the name used in metrics.
-DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)
-OUTCOMES = ("delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
-            "lost_impairment")
-
-
-class Fate(NamedTuple):
-    """What became of one packet at one receiver."""
-
-    sender: int
-    seq: int
-    receiver: int
-    outcome: int             # DELIVERED, LOST_RANGE, ... (OUTCOMES gives the name)
-    created_s: float         # when the sender made the packet (its state time)
-    arrival_s: float | None  # when it reached the inbox, None if lost
-
 
 @dataclass(eq=False)  # identity: one object per transmission
 class Transmission:
@@ -68,23 +66,6 @@ class Transmission:
     @property
     def end_s(self) -> float:
         return self.start_s + self.airtime_s
-
-
-class MacDrop(NamedTuple):
-    """A packet the MAC dropped before it went on the air (a full queue)."""
-
-    sender: int
-    seq: int
-
-
-class TxRecord(NamedTuple):
-    """A packet put on the air (for the record and the 'sent' count)."""
-
-    sender: int
-    seq: int
-    start_s: float
-    airtime_s: float
-    size_bytes: int
 
 
 class Channel:

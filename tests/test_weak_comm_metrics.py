@@ -15,7 +15,7 @@ def record(pos: list[list[list[float]]], target: list[list[float]],
            fates: list[list[list]]) -> Record:
     """A record of len(pos) ticks, dt = 1 s, with these positions, target and fates."""
     n = len(pos[0])
-    ticks = [TickEntry.from_wire({
+    ticks = [TickEntry.from_record({
         "tick": k, "t": float(k), "pos": np.ravel(p).tolist(), "vel": [0.0] * 2 * n,
         "target": tg, "target_vel": [0.0, 0.0], "obstacles": [], "accel": None, "fates": f,
         "sent": [], "mac_dropped": [], "beliefs": [], "active": [True] * n, "events": []})
