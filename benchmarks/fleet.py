@@ -30,9 +30,9 @@ def launched(sc: Scenario) -> Record | str:
     """The record of one `auvhunt launch` of the fleet, or why it failed."""
     with tempfile.TemporaryDirectory() as d:
         res = launch(sc, Path(d), start_timeout_s=60.0)
-        if res["world_rc"] != 0:
-            return str(res["errors"])
-        return Record.read(res["record"])
+        if res.world_rc != 0:
+            return str(res.errors)
+        return Record.read(res.record)
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ import sys
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -175,13 +175,25 @@ def write_scenario(sc: Scenario, path: Path) -> None:
     path.write_text(tomli_w.dumps(to_dict(sc)), encoding="utf-8")
 
 
+@dataclass
+class Launched:
+    """What became of the nodes one launcher started."""
+
+    record: Path                # where the recorder writes (if it ran here)
+    nodes: dict[str, int]       # node label -> pid
+    world_rc: int | None        # the world's exit code; None: it ran elsewhere
+    errors: dict[str, str]      # node label -> its log, for each that failed
+    run_id: str
+    faults: list[dict[str, Any]] = field(default_factory=list)  # the faults carried out
+    fault_errors: list[str] = field(default_factory=list)       # and those that could not be
+
+
 def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[str, ...] = (),
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
            zenoh_args: list[str] | None = None, viewer_port: int | None = None
-           ) -> dict[str, Any]:
-    """Run the fleet, or this machine's part of it; return {'record': path,
-    'nodes': {...}, 'world_rc': int or None, 'errors': {...}, 'run_id': str}.
+           ) -> Launched:
+    """Run the fleet, or this machine's part of it; what became of its nodes.
 
     The whole fleet (the default) meets on a free loopback port. A part
     (``nodes_to_start``, for a fleet spread over machines) needs the run id
@@ -231,7 +243,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         if faults.events or faults.errors:  # also where no record is made
             (out / "faults.json").write_text(json.dumps(
                 {"faults": faults.events, "errors": faults.errors}, indent=2) + "\n")
-        return {**res, "faults": faults.events, "fault_errors": faults.errors}
+        res.faults, res.fault_errors = faults.events, faults.errors
+        return res
     finally:
         _stop_all(nodes)
         for s, h in old.items():
@@ -318,7 +331,7 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
 
 def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_world: bool,
          start_timeout_s: float, stopping: dict[str, int | None], record: Path,
-         run_id: str) -> dict[str, Any]:
+         run_id: str) -> Launched:
     """Wait for the nodes of this launcher to finish; what became of them."""
     world = next((n for n in nodes if n.role == "world"), None)
     # generous: lockstep runs at hundreds of ticks per second; the
@@ -328,8 +341,7 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_w
     if world is None and not has_world:  # the world runs elsewhere: wait for ours
         _watch(lambda: all(n.proc.poll() is not None for n in nodes), stopping, budget_s)
         errors = {n.name: _stderr(out, n) for n in nodes if n.proc.returncode != 0}
-        return {"record": record, "nodes": info["nodes"], "world_rc": None,
-                "errors": errors, "run_id": run_id}
+        return Launched(record, info["nodes"], None, errors, run_id)
     _watch(lambda: world is None or world.proc.poll() is not None, stopping, budget_s)
     world_rc = world.proc.returncode if world is not None else 1
     if world_rc == 0:  # the others finish on the world's 'end'
@@ -342,8 +354,7 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_w
         _stop_all(nodes)
     errors = {n.name: _stderr(out, n) for n in nodes
               if n.proc.returncode is not None and n.proc.returncode > 0}
-    return {"record": record, "nodes": info["nodes"], "world_rc": world_rc,
-            "errors": errors, "run_id": run_id}
+    return Launched(record, info["nodes"], world_rc, errors, run_id)
 
 
 def _watch(done: Callable[[], bool], stopping: dict[str, int | None],

@@ -202,8 +202,8 @@ def test_a_failed_launch_raises_and_leaves_no_process(tmp_path: Path) -> None:
     from auvhunt.fleet.launcher import launch
 
     res = launch(ah.load(STATIC), tmp_path, start_timeout_s=2.0, skip=("channel",))
-    assert res["world_rc"] == 1 and "missing channel" in res["errors"]["world"]
-    assert not any(_alive(pid) for pid in res["nodes"].values())
+    assert res.world_rc == 1 and "missing channel" in res.errors["world"]
+    assert not any(_alive(pid) for pid in res.nodes.values())
     with pytest.raises(ah.ArgumentError, match="run-id"):
         ah.launch(ah.load(STATIC), out=tmp_path / "part", nodes="agents:0-3")
 

@@ -385,10 +385,10 @@ def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
     t0 = time.monotonic()
     res = launch(sc, tmp_path, start_timeout_s=3.0, skip=("agent 5",))
     took = time.monotonic() - t0
-    assert res["world_rc"] == 1
-    assert "missing agent 5" in res["errors"]["world"]
+    assert res.world_rc == 1
+    assert "missing agent 5" in res.errors["world"]
     assert took < 3.0 + 12.0
-    assert not any(alive(p) for p in res["nodes"].values())
+    assert not any(alive(p) for p in res.nodes.values())
 
 
 def test_free_port_is_below_the_ephemeral_range() -> None:
@@ -413,10 +413,10 @@ def test_world_that_cannot_listen_stops_the_fleet_at_once(tmp_path: Path, monkey
         t0 = time.monotonic()
         res = launcher.launch(load(STATIC), tmp_path, start_timeout_s=20.0)
         took = time.monotonic() - t0
-    assert res["world_rc"] != 0
-    assert "Address already in use" in res["errors"]["world"]
+    assert res.world_rc != 0
+    assert "Address already in use" in res.errors["world"]
     assert took < 15.0  # not the agents' 20 s start timeout, nor the per-node waits
-    assert not any(alive(p) for p in res["nodes"].values())
+    assert not any(alive(p) for p in res.nodes.values())
 
 
 @pytest.mark.timing

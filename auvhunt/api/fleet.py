@@ -104,24 +104,24 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None
-    if res["world_rc"] not in (0, None) or res["errors"]:
-        detail = _failures(res["errors"]) or f"world exited with {res['world_rc']}"
-        kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res["nodes"]
+    if res.world_rc not in (0, None) or res.errors:
+        detail = _failures(res.errors) or f"world exited with {res.world_rc}"
+        kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes
                 else "")
         raise FleetError(f"the fleet did not run to the end: {detail}; {kept}node logs in "
                          f"{folder}/logs")
-    if "recorder" not in res["nodes"]:  # the metrics are made where the record is
-        return Fleet(sc, folder, res["run_id"], res["nodes"], None, None)
+    if "recorder" not in res.nodes:  # the metrics are made where the record is
+        return Fleet(sc, folder, res.run_id, res.nodes, None, None)
     from auvhunt.studies.metrics import outcome_text
     from auvhunt.studies.plots import trajectory_figure
 
-    rec = Record.read(res["record"])
-    m = fleet_metrics(sc, rec, res["nodes"], res["faults"])
+    rec = Record.read(res.record)
+    m = fleet_metrics(sc, rec, res.nodes, res.faults)
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
                       f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)\n"
                       f"{outcome_text(m)}")
-    if res["fault_errors"]:
+    if res.fault_errors:
         raise FleetError(f"a scripted fault could not be carried out: "
-                         f"{'; '.join(res['fault_errors'])}; metrics in {folder}/metrics.json")
-    return Fleet(sc, folder, res["run_id"], res["nodes"], rec, m)
+                         f"{'; '.join(res.fault_errors)}; metrics in {folder}/metrics.json")
+    return Fleet(sc, folder, res.run_id, res.nodes, rec, m)
