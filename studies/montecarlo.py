@@ -19,7 +19,7 @@ import numpy as np
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.metrics import episode
-from auvhunt.studies.paper import TABLE4
+from auvhunt.studies.paper import TABLE4, is_paper_world
 
 PR_SET_PDEATHSIG = 1  # prctl(2)
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
@@ -283,7 +283,8 @@ def seed_text(seeds: Sequence[int]) -> str:
 
 
 def summary(sc: Scenario, results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
-    return summary_of(sc.run.name, sc.source, sc.run.steps, results)
+    return {**summary_of(sc.run.name, sc.source, sc.run.steps, results),
+            "paper_world": is_paper_world(sc)}
 
 
 def summary_of(name: str, source: str, steps: int,
@@ -340,7 +341,9 @@ def rate_text(s: dict[str, Any], name: str) -> str:
 def summary_markdown(summ: dict[str, Any]) -> str:
     """A table shaped like the paper's Table 4, the paper's values beside ours."""
     name = summ["scenario"]
-    paper = TABLE4.get(name, {})
+    # Table 4's values only beside runs of the paper's own world (an older
+    # summary.json, without the key, was always shown with them)
+    paper = TABLE4.get(name, {}) if summ.get("paper_world", True) else {}
     lines = [
         f"# Monte Carlo summary: {name}",
         "",
@@ -348,7 +351,9 @@ def summary_markdown(summ: dict[str, Any]) -> str:
         "Ours = mean "
         "over the "
         "runs (completion: completed runs; path and deflections: all runs); "
-        "paper = Table 4 (MATLAB, i7-8700, 100 runs).",
+        + ("paper = Table 4 (MATLAB, i7-8700, 100 runs)." if paper else
+           "the paper columns are empty: Table 4 is of the paper's two worlds as published, "
+           "and this scenario is not one of them."),
         "",
         "| algorithm | runs | success [Wilson 95%] | safe success [Wilson 95%] "
         "| hull contacts per run | completion step ours (median) [95% CI] "

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from importlib import resources
+from pathlib import Path
 from typing import Any
+
+from auvhunt.scenarios.schema import Scenario, digest, load
 
 # Table 4: calculation time for 100 runs (s), path length (m), heading
 # deflections (times), completion time (steps); minimum obstacle distance
@@ -33,3 +37,18 @@ TABLE23 = {
     "paper_dynamic": {"hap-iapf": [111.8, 98.2, 119.6, 107.0, 107.2, 117.7, 118.8, 113.6],
                       "apf": [115.4, 121.0, 121.5, 113.6, 120.0, 122.2, 123.0, 110.4]},
 }
+
+
+def scenario_path(name: str) -> Path:
+    """A bundled scenario file by name."""
+    return Path(str(resources.files("auvhunt.scenarios") / f"{name}.toml"))
+
+
+def is_paper_world(sc: Scenario) -> bool:
+    """Whether ``sc`` is one of the paper's worlds as its bundled file has it
+    (any controller, any seed): only then do Table 4's values stand beside ours."""
+    if sc.run.name not in TABLE4:
+        return False
+    paper = load(scenario_path(sc.run.name), {"fleet.controller": sc.fleet.controller,
+                                              "run.seed": sc.run.seed})
+    return digest(paper) == digest(sc)

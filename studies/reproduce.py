@@ -3,24 +3,19 @@
 from __future__ import annotations
 
 import json
-from importlib import resources
 from pathlib import Path
 
 from auvhunt.engine import run_episode
 from auvhunt.scenarios.schema import CONTROLLERS, load
+from auvhunt.studies.folder import check_folder
 from auvhunt.studies.metrics import path_lengths, run_metrics
 from auvhunt.studies.montecarlo import summary, summary_markdown
-from auvhunt.studies.paper import TABLE23
+from auvhunt.studies.paper import TABLE23, scenario_path
 from auvhunt.studies.plots import detail_figure, trajectory_figure
-from auvhunt.studies.study import Study, check_folder, grouped, make_study, run_study
+from auvhunt.studies.study import Study, grouped, make_study, run_study
 
 CASES = ("paper_static", "paper_dynamic")
 FIGURE_SEED = 0
-
-
-def scenario_path(name: str) -> Path:
-    """A bundled scenario file by name."""
-    return Path(str(resources.files("auvhunt.scenarios") / f"{name}.toml"))
 
 
 def _table23(name: str, per_auv: dict[str, list[float]], window: list[int]) -> list[str]:

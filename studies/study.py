@@ -11,14 +11,9 @@ its digest, fixed overrides, axes, seeds, version, git commit, times).
 
 from __future__ import annotations
 
-import csv
-import datetime
 import itertools
 import json
 import os
-import subprocess
-import sys
-import tomllib
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,9 +22,12 @@ from typing import Any
 
 from tqdm import tqdm
 
-from auvhunt.scenarios.schema import Scenario, digest
+from auvhunt.scenarios.schema import Scenario, digest, to_dict
+from auvhunt.studies.folder import FolderLock, finish, prepare
 from auvhunt.studies.metrics import flat_metrics, nested_metrics
 from auvhunt.studies.montecarlo import episodes, value_text
+from auvhunt.studies.table import SEED, TABLE, StudyError, Table, read_table
+from auvhunt.world.task import MIN_HUNTERS
 
 CONTROLLER = "fleet.controller"
 # Keys an in-process study run would ignore: an axis or an override on them
@@ -39,18 +37,11 @@ IGNORED = {
     "run.clock": "in-process runs are lockstep; the clock applies to `auvhunt launch`",
     "run.realtime_factor": "in-process runs are lockstep; the clock applies to `auvhunt launch`",
 }
-TABLE, PROVENANCE = "runs.csv", "study.json"
-SEED = "seed"
 
 
 class StudyNote(UserWarning):
     """Something about a study worth saying that is not an error (a one-value
     axis); the command line prints it as a note."""
-
-
-class StudyError(ValueError):
-    """A study that cannot be run as asked (an ignored key, a duplicate value,
-    a folder that holds another study); the message names what and where."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -106,6 +97,17 @@ def grid(axes: Sequence[tuple[str, Sequence[Any]]]) -> list[dict[str, Any]]:
             for combo in itertools.product(*(values for _, values in axes))]
 
 
+def _as_run(base: Scenario, key: str, value: Any) -> Any:
+    """``value`` of ``key`` as a run would see it (its type from the schema:
+    0 and 0.0 of a float key are one value); ScenarioError if it is not one."""
+    node: Any = to_dict(base.replace({key: value}))
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return value_text(value)
+        node = node[part]
+    return node
+
+
 def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
                controllers: Sequence[str] | None, seeds: Sequence[int],
                fixed: Mapping[str, Any] | None = None) -> Study:
@@ -119,10 +121,11 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
         if key in IGNORED:
             raise StudyError(f"--vary {key}: a study run ignores it ({IGNORED[key]})")
         values = list(values)
-        texts = [value_text(v) for v in values]
         if not values:
             raise StudyError(f"--vary {key}: no value")
-        dup = next((t for i, t in enumerate(texts) if t in texts[:i]), None)
+        typed = [_as_run(base, key, v) for v in values]  # 0 and 0.0 are one value
+        dup = next((value_text(values[i]) for i, t in enumerate(typed) if t in typed[:i]),
+                   None)
         if dup is not None:
             raise StudyError(f"--vary {key}: the value {dup} is given twice")
         axes.append((key, values))
@@ -144,6 +147,12 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
         raise StudyError("--seeds: no seed")
     study = Study(base, axes, list(seeds), fixed)
     study.points = [(cell, base.replace(cell)) for cell in grid(axes)]
+    few = next(((cell, sc) for cell, sc in study.points if sc.fleet.count < MIN_HUNTERS), None)
+    if few is not None:
+        where = ", ".join(f"{k}={value_text(v)}" for k, v in few[0].items())
+        raise StudyError(f"{where}: {few[1].fleet.count} AUVs (fleet.count) can never "
+                         f"complete the hunt, which needs {MIN_HUNTERS} round the target "
+                         "(world/task.py); every run of that point would fail")
     for key, values in axes:
         if len(values) == 1 and key in vary:
             warnings.warn(StudyNote(f"--vary {key} has one value "
@@ -152,210 +161,59 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
     return study
 
 
-# -- the table -------------------------------------------------------------------
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, dict)):
-        return json.dumps(v)
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
-def _typed(text: str) -> Any:
-    """A metric cell back to its value (the inverse of ``_cell``)."""
-    if text == "":
-        return None
-    if text in ("true", "false"):
-        return text == "true"
-    if text[0] in "[{":
-        return json.loads(text)
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return text
-
-
-def _axis_value(text: str) -> Any:
-    """An axis cell back to its value, read as TOML (bare words are strings)."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def read_table(path: Path, keys: Sequence[str]) -> list[dict[str, Any]]:
-    """The rows of a runs.csv; axis columns ``keys`` typed as TOML values, the
-    rest as the metrics were. A last line cut mid-write is left out."""
-    rows = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
-        for raw in reader:
-            if None in raw.values() or None in raw:  # a truncated last line
-                continue
-            rows.append({k: _axis_value(v) if k in keys else _typed(v) for k, v in raw.items()})
-    return rows
-
-
-class Table:
-    """runs.csv: one row per finished run, appended and flushed at once."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.columns: list[str] | None = None
-        if path.exists() and path.stat().st_size:
-            with open(path, newline="", encoding="utf-8") as fh:
-                self.columns = next(csv.reader(fh), None)
-            self._drop_cut_line()
-        self._fh = open(path, "a", newline="", encoding="utf-8")
-        self._writer = csv.writer(self._fh)
-
-    def _drop_cut_line(self) -> None:
-        """A run cut while writing its row leaves a line without its newline."""
-        data = self.path.read_bytes()
-        if data and not data.endswith(b"\n"):
-            self.path.write_bytes(data[:data.rfind(b"\n") + 1])
-
-    def append(self, row: Mapping[str, Any]) -> None:
-        if self.columns is None:
-            self.columns = list(row)
-            self._writer.writerow(self.columns)
-        if list(row) != self.columns:
-            raise StudyError(f"{self.path}: a row with other columns than the table's")
-        self._writer.writerow([_cell(row[c]) for c in self.columns])
-        self._fh.flush()
-
-    def close(self) -> None:
-        self._fh.close()
-
-
 # -- running -------------------------------------------------------------------------
-def _git_commit() -> str | None:
-    """The commit of the source tree this package runs from, with '+changes'
-    when the tree differs from it; None outside a git tree."""
-    here = str(Path(__file__).resolve().parent)
-    try:
-        head = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True,
-                              text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain",
-                                "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if head.returncode != 0 or not head.stdout.strip():
-        return None
-    return head.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
-
-
-def _now() -> str:
-    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("auvhunt")
-    except PackageNotFoundError:
-        return "unknown"
-
-
-def provenance(study: Study, command: str | None) -> dict[str, Any]:
-    return {"command": command if command is not None else " ".join(sys.argv),
-            "scenario": {"source": study.base.source, "name": study.base.run.name},
-            **study.spec(), "fixed_overrides": {k: value_text(v) for k, v in
-                                                study.fixed.items()},
-            "runs_total": len(study.points) * len(study.seeds),
-            "run_steps": study.base.run.steps,
-            "version": _version(), "git_commit": _git_commit(),
-            "started": _now(), "finished": None, "runs_done": None}
-
-
-def check_folder(study: Study, out: Path, resume: bool, force: bool) -> None:
-    """Whether ``study`` may run into ``out``, reading only: a folder that
-    holds a study is refused unless ``force``, or ``resume`` of the same study."""
-    table, prov = out / TABLE, out / PROVENANCE
-    if force or not (table.exists() or prov.exists()):
-        return
-    if not resume:
-        n = len(read_table(table, study.keys)) if table.exists() else 0
-        raise StudyError(f"{out}: already holds a study ({n} runs in {TABLE}); give "
-                         "--resume to complete it or --force to start it again")
-    old = json.loads(prov.read_text(encoding="utf-8")) if prov.exists() else {}
-    for key, value in study.spec().items():
-        if old.get(key) != value:
-            raise StudyError(f"--resume: {out} holds another study ({key}: "
-                             f"{old.get(key)!r} there, {value!r} here)")
-
-
-def _prepare(study: Study, out: Path, resume: bool, force: bool) -> set[tuple[str, ...]]:
-    """Check the folder (and empty it under ``force``); the keys of the runs
-    already done."""
-    check_folder(study, out, resume, force)
-    table, prov = out / TABLE, out / PROVENANCE
-    if force:
-        for p in (table, prov):
-            p.unlink(missing_ok=True)
-    if not table.exists():
-        return set()
-    return {study.row_key(r, r[SEED]) for r in read_table(table, study.keys)}
-
-
 def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | None = None,
               resume: bool = False, force: bool = False, command: str | None = None,
               on_row: Callable[[dict[str, Any]], None] | None = None,
               cluster: str | None = None, chunk: int = 1) -> list[dict[str, Any]]:
     """Run every (point, seed) of ``study`` not yet in ``out/runs.csv`` and
     return all its rows (point by point, seeds in order). Without ``out``
-    nothing is written. With it, a folder that holds a study is refused
-    unless ``resume`` (which must be the same study) or ``force``. The runs
-    go to ``jobs`` local processes, or to the Dask scheduler at ``cluster``
-    (``chunk`` runs per work unit); rows stream into the table either way."""
-    done: set[tuple[str, ...]] = set()
-    table = None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        done = _prepare(study, out, resume, force)
-        prov = provenance(study, command)
-        if resume and (out / PROVENANCE).exists():
-            prov["started"] = json.loads((out / PROVENANCE).read_text())["started"]
-        (out / PROVENANCE).write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")
+    nothing is written. With it, one writer at a time (``FolderLock``), and a
+    folder that holds a study is refused unless ``resume`` (the same study,
+    with the same seeds or more) or ``force`` (every output cleared). The
+    runs go to ``jobs`` local processes, or to the Dask scheduler at
+    ``cluster`` (``chunk`` runs per work unit); rows stream into the table
+    either way."""
+    if out is None:
+        return _run_rows(study, set(), None, jobs, progress, on_row, cluster, chunk)
+    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out):
+        done = prepare(study, out, resume, force, command, jobs, cluster)
         table = Table(out / TABLE)
+        try:
+            _run_rows(study, done, table, jobs, progress, on_row, cluster, chunk)
+        finally:
+            table.close()
+        rows = _in_task_order(study, read_table(out / TABLE, study.keys))
+        if len(rows) == len(study.tasks()):  # complete: the table in grid order, replaced whole
+            _rewrite(out / TABLE, rows)
+        write_parquet(rows, out / "runs.parquet")
+        finish(out, len(rows))
+    return rows
+
+
+def _run_rows(study: Study, done: set[tuple[str, ...]], table: Table | None, jobs: int,
+              progress: bool, on_row: Callable[[dict[str, Any]], None] | None,
+              cluster: str | None, chunk: int) -> list[dict[str, Any]]:
+    """Run the tasks not ``done``, each row into ``table`` as it comes; the
+    rows made, in task order."""
     tasks = study.tasks()
     todo = [i for i, (cell, _, seed) in enumerate(tasks)
             if study.row_key(cell, seed) not in done]
     fresh: dict[int, dict[str, Any]] = {}
-    try:
-        with tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
-                  unit="run", desc="study", smoothing=0.1) as bar:
-            work = [(tasks[i][1], tasks[i][2]) for i in todo]
-            for j, metrics in episodes(work, jobs, cluster, chunk):
-                cell, _, seed = tasks[todo[j]]
-                row = {**cell, SEED: seed, **flat_metrics(metrics)}
-                if table is not None:
-                    table.append(row)
-                if on_row is not None:
-                    on_row(row)
-                fresh[todo[j]] = row
-                bar.update()
-    finally:
-        if table is not None:
-            table.close()
-    rows = [fresh[i] for i in sorted(fresh)]
-    if out is not None:
-        rows = _in_task_order(study, read_table(out / TABLE, study.keys))
-        if len(rows) == len(tasks):  # complete: the table in grid order, replaced whole
-            _rewrite(out / TABLE, rows)
-        write_parquet(rows, out / "runs.parquet")
-        prov = json.loads((out / PROVENANCE).read_text(encoding="utf-8"))
-        prov.update(finished=_now(), runs_done=len(rows))
-        (out / PROVENANCE).write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")
-    return rows
+    with tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
+              unit="run", desc="study", smoothing=0.1) as bar:
+        work = [(tasks[i][1], tasks[i][2]) for i in todo]
+        for j, metrics in episodes(work, jobs, cluster, chunk):
+            cell, _, seed = tasks[todo[j]]
+            row = {**cell, SEED: seed, **flat_metrics(metrics)}
+            if table is not None:
+                table.append(row)
+            if on_row is not None:
+                on_row(row)
+            fresh[todo[j]] = row
+            bar.update()
+    return [fresh[i] for i in sorted(fresh)]
 
 
 def write_parquet(rows: list[dict[str, Any]], path: Path) -> bool:

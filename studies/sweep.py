@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from auvhunt.studies.folder import PROVENANCE
 from auvhunt.studies.montecarlo import (
     fmt,
     rate_text,
@@ -22,17 +23,8 @@ from auvhunt.studies.montecarlo import (
     summary_of,
     value_text,
 )
-from auvhunt.studies.study import (
-    CONTROLLER,
-    PROVENANCE,
-    TABLE,
-    Study,
-    StudyError,
-    group_rows,
-    grouped,
-    point_keys,
-    read_table,
-)
+from auvhunt.studies.study import CONTROLLER, Study, group_rows, grouped, point_keys
+from auvhunt.studies.table import TABLE, StudyError, read_table
 
 
 def split_values(text: str) -> list[str]:

@@ -162,7 +162,7 @@ def test_reproduce_is_a_resumable_study_per_case(tmp_path: Path) -> None:
     with pytest.raises(ah.ArgumentError, match="paper_static: already holds a study"):
         ah.reproduce(out, runs=2, jobs=1, progress=False)
     with pytest.raises(ah.ArgumentError, match="holds another study"):
-        ah.reproduce(out, runs=3, jobs=1, progress=False, resume=True)
+        ah.reproduce(out, runs=1, jobs=1, progress=False, resume=True)  # fewer seeds
     assert (out / "paper_dynamic" / "runs.csv").read_bytes() == before
     # cut short: the last two runs of one case lost; resume makes just those
     table = out / "paper_dynamic" / "runs.csv"

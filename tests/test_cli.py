@@ -174,6 +174,37 @@ def _table(out: Path) -> list[dict[str, str]]:
 
 
 @pytest.mark.timing
+def test_a_second_writer_into_a_running_study_exits_2_and_changes_nothing(
+        tmp_path: Path) -> None:
+    """`auvhunt sweep A --out cc & auvhunt sweep A --out cc --resume`: the
+    second is refused with the first's PID; the first's table is whole."""
+    args = ["sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.3", "--runs", "30",
+            "--jobs", "1", "--no-progress", "--out", str(tmp_path / "cc")]
+    first = subprocess.Popen([sys.executable, "-m", "auvhunt", *args], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lock = tmp_path / "cc" / "study.lock"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and first.poll() is None:
+            if lock.exists() and lock.read_text().strip():
+                break
+            time.sleep(0.02)
+        assert first.poll() is None, "the first sweep ended before the second began"
+        second = auvhunt(*args, "--resume", timeout=120)
+        out, err = first.communicate(timeout=300)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.communicate()
+    assert second.returncode == 2 and f"another run (pid {first.pid})" in second.stderr
+    assert len(second.stderr.strip().splitlines()) == 1
+    assert first.returncode == 0, err
+    table = _table(tmp_path / "cc")
+    assert len(table) == 60 and len({(r["channel.loss_probability"], r["seed"])
+                                     for r in table}) == 60
+
+
+@pytest.mark.timing
 def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Path) -> None:
     args = ["sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.3",
             "--vary", "fleet.estimator=kalman,last", "--runs", "12", "--jobs", "2",

@@ -123,7 +123,7 @@ def test_help_everywhere() -> None:
     # the defaults are shown
     r = cli_run("montecarlo", "--help")
     flat = " ".join(r.stdout.split())
-    assert "(default: 100)" in flat and "(default: 0)" in flat
+    assert "(default: 100; not with --seeds)" in flat and "(default: 0)" in flat
     assert "or the one of --set fleet.controller" in flat
     assert "(default: 20.0)" in " ".join(cli_run("launch", "--help").stdout.split())
 

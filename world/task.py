@@ -44,6 +44,9 @@ def formation(hunters_m: np.ndarray, target_m: np.ndarray) -> Formation:
         max_gap_deg=max_angular_gap_deg(hunters_m, target_m))
 
 
+MIN_HUNTERS = 3  # fewer cannot hold the target inside their hull
+
+
 def is_complete(hunters_m: np.ndarray, target_m: np.ndarray, task: TaskConfig) -> bool:
     """Paper's test (formation centre within 1 m) and a real encirclement.
 
@@ -51,7 +54,7 @@ def is_complete(hunters_m: np.ndarray, target_m: np.ndarray, task: TaskConfig) -
     target inside the hunters' convex hull.
     """
     n = len(hunters_m)
-    if n < 3:
+    if n < MIN_HUNTERS:
         return False
     # Most ticks are far from done: a float pre-check (a third of the numpy
     # test's cost, every tick) settles those; the numpy test decides near the edge.

@@ -17,7 +17,7 @@ folder: its nodes write their record and logs there).
 """
 
 from auvhunt.api.base import ArgumentError, FleetError
-from auvhunt.api.episodes import Episode, load, run, summary_line
+from auvhunt.api.episodes import Episode, check_run_out, load, run, summary_line
 from auvhunt.api.files import (
     animate,
     export,
@@ -43,6 +43,7 @@ from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse
 
 __all__ = ["CONTROLLERS", "ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo",
            "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs", "check_part",
-           "export", "finished_runs", "keys_markdown", "launch", "load", "monte_carlo", "node",
-           "parse_axes", "parse_override", "parse_seeds", "plot_record", "plot_study",
-           "read_record", "reproduce", "run", "summary_line", "sweep", "write_keys", "zenoh_args"]
+           "check_run_out", "export", "finished_runs", "keys_markdown", "launch", "load",
+           "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds", "plot_record",
+           "plot_study", "read_record", "reproduce", "run", "summary_line", "sweep", "write_keys",
+           "zenoh_args"]

@@ -63,9 +63,18 @@ def check_counts(runs: int, jobs: int) -> None:
                             f"got {jobs!r}")
 
 
-def study_seeds(sc: Scenario, runs: int, seeds: Sequence[int] | None) -> list[int]:
+def study_seeds(sc: Scenario, runs: int, seeds: Sequence[int] | str | None) -> list[int]:
+    """A study's seeds: ``seeds`` (a list, or text such as '0-99' or '1,5,9'),
+    or run.seed .. run.seed + runs - 1."""
     if seeds is None:
         return list(range(sc.run.seed, sc.run.seed + runs))
+    if isinstance(seeds, str):
+        from auvhunt.studies.study import StudyError, parse_seeds
+
+        try:
+            return parse_seeds(seeds)
+        except StudyError as exc:
+            raise ArgumentError(str(exc)) from None
     seeds = list(seeds)
     if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in seeds):
         raise ArgumentError(f"seeds: expected integers of at least 0, got {seeds!r}")

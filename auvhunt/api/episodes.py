@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from auvhunt.api.base import with_seed, write_json
+from auvhunt.api.base import ArgumentError, with_seed, write_json
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Overrides, Scenario
 from auvhunt.scenarios.schema import load as _load
@@ -26,12 +26,14 @@ class Episode:
     record: Record
     metrics: dict[str, Any]
 
-    def save(self, out: str | Path) -> list[Path]:
+    def save(self, out: str | Path, force: bool = False) -> list[Path]:
         """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
-        into ``out``; return their paths."""
+        into ``out``; return their paths. A folder that holds another run
+        (another scenario, controller or seed) is refused unless ``force``."""
         from auvhunt.studies.metrics import outcome_text
         from auvhunt.studies.plots import trajectory_figure
 
+        check_run_out(out, self.scenario, force)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         sc = self.scenario
@@ -42,6 +44,25 @@ class Episode:
                           f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}\n"
                           f"{outcome_text(self.metrics)}")
         return paths
+
+
+def check_run_out(out: str | Path, sc: Scenario, force: bool = False) -> None:
+    """Whether one episode of ``sc`` may be written into ``out``: not over
+    another run's files (ArgumentError naming it), unless ``force``; the same
+    run written again is fine."""
+    import json
+
+    path = Path(out) / "metrics.json"
+    if force or not path.is_file():
+        return
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+        held = (m["scenario"], m["controller"], m["seed"])
+    except (ValueError, KeyError, TypeError):
+        held = ("?", "?", "?")
+    if held != (sc.run.name, sc.fleet.controller, sc.run.seed):
+        raise ArgumentError(f"{out}: holds another run ({held[0]}, {held[1]}, seed {held[2]}); "
+                            "give another --out, or --force to replace it")
 
 
 def run(sc: Scenario, seed: int | None = None, controller: str | None = None) -> Episode:

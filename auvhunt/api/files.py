@@ -22,10 +22,14 @@ def read_record(path: str | Path) -> Record:
 
 
 def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[Path], str]:
-    """A study's figures from its table (``sweep.png``, and
-    ``sweep_heatmap.png`` for two axes), an unfinished study too, into
-    ``out`` (default: the folder); the paths and a line saying what they show."""
-    from auvhunt.studies.study import StudyError
+    """A study's figures from its table, an unfinished study too, into
+    ``out`` (default: the folder): a Monte Carlo's ``summary.png``, a sweep's
+    ``sweep.png`` (and ``sweep_heatmap.png`` for two axes); the paths and a
+    line saying what they show."""
+    import json
+
+    from auvhunt.studies.folder import PROVENANCE
+    from auvhunt.studies.study import CONTROLLER, StudyError
     from auvhunt.studies.sweep import caption, draw, draw_heatmap, folder_points
 
     folder = Path(folder)
@@ -33,11 +37,13 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
         points, done, total = folder_points(folder)
     except StudyError as exc:
         raise ArgumentError(str(exc)) from None
+    axes = list(json.loads((folder / PROVENANCE).read_text(encoding="utf-8"))["axes"])
     where = Path(out) if out else folder
     where.mkdir(parents=True, exist_ok=True)
     partial = f" (partial: {done} of {total} runs)" if done < total else ""
-    draw(points, where / "sweep.png", partial, caption(folder))
-    wrote = [where / "sweep.png"]
+    figure = where / ("summary.png" if axes == [CONTROLLER] else "sweep.png")
+    draw(points, figure, partial, caption(folder))
+    wrote = [figure]
     if len(points[0]["values"]) == 2:
         draw_heatmap(points, where / "sweep_heatmap.png", partial)
         wrote.append(where / "sweep_heatmap.png")

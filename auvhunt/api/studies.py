@@ -221,7 +221,7 @@ def parse_axes(specs: Sequence[str]) -> dict[str, list[Any]]:
 
 def finished_runs(out: str | Path) -> tuple[Path, int]:
     """The table of the study in ``out`` and how many runs it holds."""
-    from auvhunt.studies.study import TABLE
+    from auvhunt.studies.table import TABLE
 
     table = Path(out) / TABLE
     if not table.exists():

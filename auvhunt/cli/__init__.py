@@ -34,8 +34,11 @@ def _study_args(args: argparse.Namespace) -> dict[str, Any]:
     """What montecarlo and sweep share: seeds, the fixed overrides, the folder."""
     if args.resume and args.force:
         raise BadInput("--resume and --force: give one")
-    runs = _positive("--runs", args.runs)
-    seeds = api.parse_seeds(args.seeds) if args.seeds else None
+    if args.seeds is not None and args.runs is not None:
+        raise BadInput(f"--runs {args.runs} and --seeds {args.seeds!r}: give one (the "
+                       "seeds say how many runs)")
+    runs = _positive("--runs", 100 if args.runs is None else args.runs)
+    seeds = None if args.seeds is None else api.parse_seeds(args.seeds)
     fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
     return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
             "resume": args.resume, "force": args.force, "progress": args.progress,
@@ -76,10 +79,13 @@ def _jobs(value: int) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     sc = _load(args)
     _lockstep_note(sc)
+    seed = sc.run.seed if args.seed is None else args.seed
+    controller = args.controller or sc.fleet.controller
+    out = Path(args.out or f"out/{sc.run.name}/{controller}-seed{seed}")
+    api.check_run_out(out, sc.replace({"run.seed": seed, "fleet.controller": controller}),
+                      args.force)  # before the run: nothing held is lost
     ep = api.run(sc, seed=args.seed, controller=args.controller)
-    sc = ep.scenario
-    out = Path(args.out or f"out/{sc.run.name}/{sc.fleet.controller}-seed{sc.run.seed}")
-    paths = ep.save(out)
+    paths = ep.save(out, force=args.force)
     print(api.summary_line(ep.metrics))
     print(f"wrote {', '.join(map(str, paths))}")
     return EXIT_OK

@@ -43,8 +43,8 @@ def _progress_arg(p: argparse.ArgumentParser) -> None:
 
 def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str | None, out: str,
                       default_controllers: str) -> None:
-    p.add_argument("--runs", type=int, default=100, help="seeds per controller (and point): "
-                   "run.seed to run.seed + runs - 1")
+    p.add_argument("--runs", type=int, help="seeds per controller (and point): "
+                   "run.seed to run.seed + runs - 1 (default: 100; not with --seeds)")
     p.add_argument("--seeds", help="the seeds instead, e.g. 100-199 or 1,5,9 (what a seed "
                    "changes: docs/studies.md)")
     p.add_argument("--controllers", default=controllers,
@@ -81,6 +81,7 @@ def _episode_commands(sub: Any) -> None:
     r.add_argument("--controller", choices=CONTROLLERS)
     r.add_argument("--seed", type=int)
     r.add_argument("--out", help="output folder (default out/NAME/CONTROLLER-seedN)")
+    r.add_argument("--force", action="store_true", help="replace another run's files in --out")
 
     la = sub.add_parser("launch", help="run one episode as a fleet of processes over Zenoh")
     _scenario_args(la)

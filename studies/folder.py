@@ -1,0 +1,195 @@
+"""A study's folder: who may write into it, what it already holds, and
+``study.json``, how the study was made (every command that wrote into it,
+the scenario as resolved, the versions, the host, the workers)."""
+
+from __future__ import annotations
+
+import datetime
+import fcntl
+import json
+import os
+import platform
+import socket
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any
+
+from auvhunt.scenarios.schema import to_dict
+from auvhunt.studies.montecarlo import value_text
+from auvhunt.studies.table import SEED, TABLE, StudyError, read_table
+
+if TYPE_CHECKING:
+    from auvhunt.studies.study import Study
+
+PROVENANCE, LOCK = "study.json", "study.lock"
+# Everything a study writes into its folder, which --force clears.
+OUTPUTS = (TABLE, PROVENANCE, "runs.parquet", "summary.json", "summary.md", "summary.png",
+           "sweep.json", "sweep.md", "sweep.png", "sweep_heatmap.png")
+VERSIONED = ("auvhunt", "numpy", "filterpy", "msgpack", "eclipse-zenoh", "dask", "distributed")
+
+
+class FolderLock:
+    """One writer per study folder: an exclusive ``flock`` on ``study.lock``,
+    which holds the writer's PID. The kernel lets go of it when the writer's
+    process ends, however it ends, so a lock left by a dead run is simply
+    taken; a live one is refused with its holder's PID."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out / LOCK
+        self._fh: Any = None
+
+    def __enter__(self) -> FolderLock:
+        fh = open(self.path, "a+", encoding="utf-8")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            fh.close()
+            raise StudyError(f"{self.path.parent}: another run (pid {holder}) is writing this "
+                             "study; wait for it to end, or give another --out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        self._fh = fh
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.path.unlink(missing_ok=True)
+        fcntl.flock(self._fh, fcntl.LOCK_UN)
+        self._fh.close()
+
+
+def _git_commit() -> str | None:
+    """The commit of the source tree this package runs from, with '+changes'
+    when the tree differs from it; None outside a git tree."""
+    here = str(Path(__file__).resolve().parent)
+    try:
+        head = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if head.returncode != 0 or not head.stdout.strip():
+        return None
+    return head.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
+
+
+def now() -> str:
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+
+
+def versions() -> dict[str, str]:
+    """Python's and each package's version that a run's numbers depend on
+    (those installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def provenance(study: Study, command: str | None, jobs: int = 0,
+               cluster: str | None = None) -> dict[str, Any]:
+    """A fresh study.json: the study's spec with what made it."""
+    ran = {"command": command if command is not None else " ".join(sys.argv),
+           "started": now(), "jobs": jobs, "cluster": cluster}
+    installed = versions()
+    return {"command": ran["command"],
+            "scenario": {"source": study.base.source, "name": study.base.run.name,
+                         "values": to_dict(study.base)},
+            **study.spec(),
+            "axis_values": {k: vs for k, vs in study.axes},
+            "fixed_overrides": {k: value_text(v) for k, v in study.fixed.items()},
+            "runs_total": len(study.points) * len(study.seeds),
+            "run_steps": study.base.run.steps,
+            "version": installed.get("auvhunt", "unknown"),
+            "versions": installed, "host": socket.gethostname(),
+            "git_commit": _git_commit(), "history": [ran],
+            "started": ran["started"], "finished": None, "runs_done": None}
+
+
+def _same(key: str, old: Any, new: Any) -> bool:
+    """Two specs' values of ``key``, the older possibly from an earlier
+    version (axis values as text): equal once typed alike. More seeds than
+    the folder's extend it."""
+    if key == "seeds":
+        return isinstance(old, list) and set(old) <= set(new)
+    if key == "axes" and isinstance(old, dict):
+        return ({k: [value_text(v) for v in vs] for k, vs in old.items()}
+                == {k: [value_text(v) for v in vs] for k, vs in new.items()})
+    return bool(old == new)
+
+
+def check_folder(study: Study, out: Path, resume: bool, force: bool) -> None:
+    """Whether ``study`` may run into ``out``, reading only: a folder that
+    holds a study is refused unless ``force``, or ``resume`` of the same
+    study (with the same seeds or more); a table that holds a run twice, or
+    runs the study does not have, is refused whatever is asked but ``force``."""
+    table, prov = out / TABLE, out / PROVENANCE
+    if force or not (table.exists() or prov.exists()):
+        return
+    rows = read_table(table, study.keys) if table.exists() else []
+    if not resume:
+        raise StudyError(f"{out}: already holds a study ({len(rows)} runs in {TABLE}); give "
+                         "--resume to complete it or --force to start it again")
+    old = json.loads(prov.read_text(encoding="utf-8")) if prov.exists() else {}
+    for key, value in study.spec().items():
+        if not _same(key, old.get(key), value):
+            raise StudyError(f"--resume: {out} holds another study ({key}: "
+                             f"{old.get(key)!r} there, {value!r} here)")
+    keys = Counter(study.row_key(r, r[SEED]) for r in rows)
+    twice = [k for k, n in keys.items() if n > 1]
+    if twice:
+        raise StudyError(f"--resume: {table} holds {len(twice)} run(s) twice (e.g. "
+                         f"{', '.join(twice[0])}): two runs wrote into it at once; start "
+                         "the study again with --force")
+    known = {study.row_key(c, s) for c, _, s in study.tasks()}
+    extra = [k for k in keys if k not in known]
+    if extra:
+        raise StudyError(f"--resume: {table} holds {len(extra)} run(s) that are not points "
+                         f"of this study (e.g. {', '.join(extra[0])})")
+
+
+def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | None,
+            jobs: int, cluster: str | None) -> set[tuple[str, ...]]:
+    """Check the folder (and, under ``force``, clear every output of a study
+    in it), write its study.json (a resumed study keeps its history and adds
+    this command); the keys of the runs already done."""
+    check_folder(study, out, resume, force)
+    if force:
+        for name in OUTPUTS:
+            (out / name).unlink(missing_ok=True)
+    fresh = provenance(study, command, jobs, cluster)
+    path = out / PROVENANCE
+    if resume and path.exists():
+        old = json.loads(path.read_text(encoding="utf-8"))
+        fresh["started"] = old.get("started", fresh["started"])
+        before = old.get("history") or [{"command": old.get("command"),
+                                          "started": old.get("started")}]
+        fresh["history"] = before + fresh["history"]
+    path.write_text(json.dumps(fresh, indent=2) + "\n", encoding="utf-8")
+    table = out / TABLE
+    if not table.exists():
+        return set()
+    return {study.row_key(r, r[SEED]) for r in read_table(table, study.keys)}
+
+
+def finish(out: Path, runs_done: int) -> None:
+    """Stamp study.json with the end of this command and the runs done."""
+    path = out / PROVENANCE
+    prov = json.loads(path.read_text(encoding="utf-8"))
+    prov.update(finished=now(), runs_done=runs_done)
+    prov["history"][-1]["finished"] = prov["finished"]
+    path.write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")

@@ -1,0 +1,149 @@
+"""A study's folder as a researcher uses it: one writer at a time, a resume
+that refuses a table it cannot trust, more seeds that extend a study, a
+--force that leaves nothing of the old study, study.json's history, axis
+values compared as a run sees them. In this process (the fast tier)."""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import json
+from pathlib import Path
+
+import pytest
+
+import auvhunt as ah
+from auvhunt.studies import folder
+from auvhunt.studies.study import StudyError, make_study, run_study
+from tests.conftest import STATIC
+
+
+@pytest.fixture(autouse=True)
+def _no_git(monkeypatch: pytest.MonkeyPatch) -> None:
+    """study.json asks git for the commit, a process; not here."""
+    monkeypatch.setattr(folder, "_git_commit", lambda: "test")
+
+
+def small(seeds: list[int]):
+    sc = ah.load(STATIC, {"run.steps": 6, "run.settle_steps": 0})
+    return make_study(sc, {"channel.loss_probability": [0.0, 0.5]}, None, seeds)
+
+
+def rows(out: Path) -> list[dict[str, str]]:
+    with open(out / "runs.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_second_writer_is_refused_with_the_holders_pid(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    run_study(small([0]), jobs=1, progress=False, out=out)
+    before = (out / "runs.csv").read_bytes()
+    with open(out / folder.LOCK, "w") as held:  # another run holds the folder
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held.write("4242\n")
+        held.flush()
+        with pytest.raises(StudyError, match=r"another run \(pid 4242\) is writing"):
+            run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
+    assert (out / "runs.csv").read_bytes() == before
+    # the holder is gone (its lock with it; the file stays): the folder is free
+    assert (out / folder.LOCK).exists()
+    run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
+    assert len(rows(out)) == 4 and not (out / folder.LOCK).exists()
+
+
+def test_resume_refuses_a_table_with_a_run_twice_or_a_run_of_another_grid(
+        tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    run_study(small([0, 1]), jobs=1, progress=False, out=out)
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    (out / "runs.csv").write_text("".join(lines + lines[1:2]))  # two writers' leftovers
+    with pytest.raises(StudyError, match=r"holds 1 run\(s\) twice .* --force"):
+        run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
+    stray = lines[1].replace("0.0,hap-iapf,0,", "0.0,hap-iapf,7,", 1)  # seed 7: not its
+    (out / "runs.csv").write_text("".join(lines + [stray]))
+    with pytest.raises(StudyError, match=r"1 run\(s\) that are not points of this study"):
+        run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
+
+
+def test_more_seeds_extend_a_study_and_the_history_keeps_every_command(
+        tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    run_study(small([0, 1]), jobs=1, progress=False, out=out, command="first")
+    made: list[dict] = []
+    got = run_study(small([0, 1, 2, 3]), jobs=1, progress=False, out=out, resume=True,
+                    command="second", on_row=made.append)
+    assert len(made) == 4 and len(got) == 8  # only seeds 2, 3 of both points ran
+    assert [r["seed"] for r in rows(out)] == ["0", "1", "2", "3"] * 2
+    prov = json.loads((out / "study.json").read_text())
+    assert [h["command"] for h in prov["history"]] == ["first", "second"]
+    assert prov["seeds"] == [0, 1, 2, 3] and prov["runs_done"] == prov["runs_total"] == 8
+    assert prov["axis_values"]["channel.loss_probability"] == [0.0, 0.5]  # typed
+    assert set(prov["versions"]) >= {"python", "numpy", "msgpack"} and prov["host"]
+    assert prov["scenario"]["values"]["fleet"]["count"] == 8
+    with pytest.raises(StudyError, match="holds another study"):  # fewer seeds: another one
+        run_study(small([0]), jobs=1, progress=False, out=out, resume=True)
+
+
+def test_force_leaves_nothing_of_the_old_study(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    ah.sweep(ah.load(STATIC, {"run.steps": 6}), {"channel.loss_probability": [0.0, 0.5],
+                                                 "fleet.estimator": ["last", "kalman"]},
+             runs=1, jobs=1, progress=False, out=out)
+    assert (out / "sweep_heatmap.png").exists() and (out / "sweep.md").exists()
+    ah.monte_carlo(ah.load(STATIC, {"run.steps": 6}), runs=1, controllers=["apf"], jobs=1,
+                   progress=False, out=out, force=True)
+    left = sorted(p.name for p in out.iterdir())
+    assert left == ["runs.csv", "runs.parquet", "study.json", "summary.json", "summary.md",
+                    "summary.png"]
+
+
+def test_axis_values_are_compared_as_a_run_sees_them() -> None:
+    sc = ah.load(STATIC)
+    with pytest.raises(StudyError, match="the value 0.0 is given twice"):
+        make_study(sc, {"channel.loss_probability": [0, 0.0]}, None, [0])
+    with pytest.raises(StudyError, match="given twice"):
+        make_study(sc, {"channel.loss_probability": [0.1, 0.1]}, None, [0])
+    with pytest.raises(StudyError, match="fleet.count=2, .*2 AUVs .* can never complete"):
+        make_study(sc, {"fleet.count": [2, 8]}, None, [0])
+    make_study(sc, {"target.start_m": [[100.0, 110.0], [100, 111]]}, None, [0])
+
+
+def test_the_api_reads_seeds_as_the_command_line_does() -> None:
+    sc = ah.load(STATIC, {"run.steps": 4})
+    mc = ah.monte_carlo(sc, controllers=["apf"], seeds="3-4", jobs=1, progress=False)
+    assert [r["seed"] for r in mc.rows] == [3, 4]
+    with pytest.raises(ah.ArgumentError, match="is not a seed"):
+        ah.monte_carlo(sc, seeds="0-x", jobs=1, progress=False)
+
+
+def test_a_monte_carlo_folder_is_drawn_as_its_summary(tmp_path: Path) -> None:
+    out = tmp_path / "mc"
+    ah.monte_carlo(ah.load(STATIC, {"run.steps": 4}), runs=1, controllers=["apf"], jobs=1,
+                   progress=False, out=out)
+    (out / "summary.png").unlink()
+    wrote, _ = ah.plot_study(out)
+    assert wrote == [out / "summary.png"] and not (out / "sweep.png").exists()
+
+
+def test_the_papers_values_stand_only_beside_the_papers_world() -> None:
+    paper = ah.monte_carlo(ah.load(STATIC, {"run.seed": 5}), runs=1, controllers=["apf"],
+                           jobs=1, progress=False)
+    lossy = ah.monte_carlo(ah.load(STATIC, {"channel.loss_probability": 0.3}), runs=1,
+                           controllers=["apf"], jobs=1, progress=False)
+    assert paper.summary["paper_world"] and not lossy.summary["paper_world"]
+    assert "paper = Table 4" in paper.markdown()
+    assert "the paper columns are empty" in lossy.markdown()
+    assert "| 112.2 |" not in lossy.markdown() and "| 112.2 |" in paper.markdown()  # its s
+
+
+def test_a_run_is_not_written_over_another_seeds_run(tmp_path: Path) -> None:
+    sc = ah.load(STATIC, {"run.steps": 4})
+    ah.run(sc, seed=1).save(tmp_path)
+    before = (tmp_path / "metrics.json").read_bytes()
+    with pytest.raises(ah.ArgumentError, match=r"holds another run \(paper_static, hap-iapf, "
+                                               r"seed 1\)"):
+        ah.run(sc, seed=2).save(tmp_path)
+    assert (tmp_path / "metrics.json").read_bytes() == before
+    ah.run(sc, seed=1).save(tmp_path)  # the same run again
+    ah.run(sc, seed=2).save(tmp_path, force=True)
+    assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 2
