@@ -17,7 +17,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
-from auvhunt.scenarios.schema import to_dict
+from auvhunt.scenarios.schema import Scenario, load, to_dict
 from auvhunt.studies.montecarlo import value_text
 from auvhunt.studies.table import SEED, TABLE, StudyError, read_table
 
@@ -100,14 +100,37 @@ def versions() -> dict[str, str]:
     return out
 
 
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def overrides_of(sc: Scenario) -> dict[str, str]:
+    """What ``sc`` changes from the file it was loaded from (``load(path,
+    overrides)`` or ``replace``), as dotted keys and values; {} when it has
+    no file to compare with."""
+    try:
+        base = load(sc.source)
+    except (OSError, ValueError):
+        return {}
+    mine, theirs = _flat(to_dict(sc)), _flat(to_dict(base))
+    return {k: value_text(v) for k, v in mine.items() if theirs.get(k) != v}
+
+
 def provenance(study: Study, command: str | None, jobs: int = 0,
                cluster: str | None = None) -> dict[str, Any]:
     """A fresh study.json: the study's spec with what made it."""
-    ran = {"command": command if command is not None else " ".join(sys.argv),
+    ran = {"command": command if command is not None else " ".join(["python", *sys.argv]),
            "started": now(), "jobs": jobs, "cluster": cluster}
     installed = versions()
     return {"command": ran["command"],
             "scenario": {"source": study.base.source, "name": study.base.run.name,
+                         "overrides": overrides_of(study.base),
                          "values": to_dict(study.base)},
             **study.spec(),
             "axis_values": {k: vs for k, vs in study.axes},

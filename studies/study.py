@@ -108,6 +108,28 @@ def _as_run(base: Scenario, key: str, value: Any) -> Any:
     return node
 
 
+def _note_same_runs(study: Study) -> None:
+    """Say so when two points are the same runs: a key of one controller's
+    table (``controller.hap-iapf.*``) varied beside another controller, which
+    never reads it. They run (the grid stays whole), but their rows, lines
+    and summaries are copies, not evidence."""
+    seen: dict[str, dict[str, Any]] = {}
+    for cell, sc in study.points:
+        d = to_dict(sc)
+        d["controller"] = {sc.fleet.controller: d["controller"].get(sc.fleet.controller)}
+        same = seen.setdefault(json.dumps(d, sort_keys=True, default=str), cell)
+        if same is not cell:
+            warnings.warn(StudyNote(
+                f"{sc.fleet.controller}: the points {_cell_text(same)} and "
+                f"{_cell_text(cell)} are the same runs ({sc.fleet.controller} reads no "
+                "key that differs between them); their rows repeat each other"),
+                stacklevel=3)
+
+
+def _cell_text(cell: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={value_text(v)}" for k, v in cell.items() if k != CONTROLLER)
+
+
 def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
                controllers: Sequence[str] | None, seeds: Sequence[int],
                fixed: Mapping[str, Any] | None = None) -> Study:
@@ -153,6 +175,7 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
         raise StudyError(f"{where}: {few[1].fleet.count} AUVs (fleet.count) can never "
                          f"complete the hunt, which needs {MIN_HUNTERS} round the target "
                          "(world/task.py); every run of that point would fail")
+    _note_same_runs(study)
     for key, values in axes:
         if len(values) == 1 and key in vary:
             warnings.warn(StudyNote(f"--vary {key} has one value "
@@ -219,7 +242,9 @@ def _run_rows(study: Study, done: set[tuple[str, ...]], table: Table | None, job
 def write_parquet(rows: list[dict[str, Any]], path: Path) -> bool:
     """runs.parquet beside runs.csv, the same rows with typed columns, when
     pyarrow is installed (``pip install 'auvhunt[parquet]'``); lists (the
-    events) as JSON text. Whether it was written."""
+    events) as JSON text. A column empty in every run still gets the type it
+    has where it holds values (a tick: int64, else float64), so two studies'
+    files have one schema. Whether it was written."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -228,7 +253,12 @@ def write_parquet(rows: list[dict[str, Any]], path: Path) -> bool:
     cols = list(rows[0]) if rows else []
     data = {c: [json.dumps(r[c]) if isinstance(r[c], (list, dict)) else r[c] for r in rows]
             for c in cols}
-    pq.write_table(pa.table(data), path)
+    table = pa.table(data)
+    for i, f in enumerate(table.schema):
+        if pa.types.is_null(f.type):
+            kind = pa.int64() if f.name.endswith("_tick") else pa.float64()
+            table = table.set_column(i, f.name, table.column(i).cast(kind))
+    pq.write_table(table, path)
     return True
 
 

@@ -57,7 +57,8 @@ def caption(out: Path) -> str:
         prov = json.loads((out / PROVENANCE).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return ""
-    fixed = ", ".join(f"{k}={v}" for k, v in prov.get("fixed_overrides", {}).items())
+    changed = {**prov["scenario"].get("overrides", {}), **prov.get("fixed_overrides", {})}
+    fixed = ", ".join(f"{k}={v}" for k, v in changed.items() if k != "run.seed")
     commit = (prov.get("git_commit") or "")[:12]
     return (f"{prov['scenario']['source']}; seeds {seed_text(prov['seeds'])}"
             + (f"; --set {fixed}" if fixed else "")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import fcntl
+import warnings
 import json
 from pathlib import Path
 
@@ -147,3 +148,39 @@ def test_a_run_is_not_written_over_another_seeds_run(tmp_path: Path) -> None:
     ah.run(sc, seed=1).save(tmp_path)  # the same run again
     ah.run(sc, seed=2).save(tmp_path, force=True)
     assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 2
+
+
+def test_a_study_of_a_changed_scenario_says_what_changed(tmp_path: Path) -> None:
+    from auvhunt.studies.sweep import caption
+
+    sc = ah.load(STATIC, {"fleet.count": 5, "run.steps": 4})
+    ah.sweep(sc, {"channel.loss_probability": [0.0, 0.5]}, runs=1, jobs=1, progress=False,
+             out=tmp_path)
+    prov = json.loads((tmp_path / "study.json").read_text())
+    assert prov["scenario"]["overrides"] == {"fleet.count": "5", "run.steps": "4"}
+    assert prov["command"].startswith("python ")
+    assert "fleet.count=5" in caption(tmp_path)
+
+
+def test_a_column_empty_in_every_run_keeps_its_type_in_parquet(tmp_path: Path) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    short = {"run.steps": 3, "run.settle_steps": 0}
+    ah.monte_carlo(ah.load(STATIC, short), runs=1, controllers=["apf"], jobs=1,
+                   progress=False, out=tmp_path / "a")
+    schema = pq.read_table(tmp_path / "a" / "runs.parquet").schema
+    assert str(schema.field("safety.first_safety_breach_tick").type) == "int64"
+    assert str(schema.field("completion_step").type) in ("int64", "double")
+    assert not [f.name for f in schema if str(f.type) == "null"]
+
+
+def test_points_that_are_the_same_runs_are_named() -> None:
+    from auvhunt.studies.study import StudyNote
+
+    sc = ah.load(STATIC)
+    with pytest.warns(StudyNote, match=r"apf: the points controller.hap-iapf.comms_aware=false "
+                                       r"and controller.hap-iapf.comms_aware=true are the same"):
+        make_study(sc, {"controller.hap-iapf.comms_aware": [False, True]},
+                   ["hap-iapf", "apf"], [0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        make_study(sc, {"channel.loss_probability": [0.0, 0.3]}, ["hap-iapf", "apf"], [0])
