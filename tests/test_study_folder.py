@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import csv
 import fcntl
-import warnings
 import json
+import warnings
 from pathlib import Path
 
 import pytest
