@@ -27,7 +27,8 @@ if TYPE_CHECKING:
 PROVENANCE, LOCK = "study.json", "study.lock"
 # Everything a study writes into its folder, which --force clears.
 OUTPUTS = (TABLE, PROVENANCE, "runs.parquet", "summary.json", "summary.md", "summary.png",
-           "sweep.json", "sweep.md", "sweep.png", "sweep_heatmap.png")
+           "sweep.json", "sweep.md", "sweep.png", "sweep_heatmap.png", "compare.json",
+           "compare.md", "compare.png")
 VERSIONED = ("auvhunt", "numpy", "filterpy", "msgpack", "eclipse-zenoh", "dask", "distributed")
 
 

@@ -227,3 +227,21 @@ def finished_runs(out: str | Path) -> tuple[Path, int]:
     if not table.exists():
         return table, 0
     return table, max(0, len(table.read_text(encoding="utf-8").splitlines()) - 1)
+
+
+def compare(folder: str | Path, axis: str, base: Any) -> tuple[list[Any], list[Path]]:
+    """The paired comparison of a study folder's points along ``axis``
+    against its value ``base``, run by run on the same seeds (studies/compare.py):
+    per point and value, success and safe success minus the base with their
+    95 % intervals (Newcombe, paired) and McNemar's exact p, and time to
+    capture minus the base. Writes compare.json, compare.md and compare.png
+    into the folder; returns the rows and the paths."""
+    from auvhunt.studies.compare import compare as rows_of
+    from auvhunt.studies.compare import write_comparison
+    from auvhunt.studies.study import StudyError
+
+    try:
+        paths = write_comparison(Path(folder), axis, str(base))
+        return rows_of(Path(folder), axis, str(base)), paths
+    except StudyError as exc:
+        raise ArgumentError(str(exc)) from None

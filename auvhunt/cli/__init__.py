@@ -217,6 +217,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    rows, paths = api.compare(args.study, args.axis, args.base)
+    print(paths[1].read_text(encoding="utf-8"))
+    print(f"wrote {', '.join(map(str, paths))} ({len(rows)} comparisons)")
+    return EXIT_OK
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     sc = _load(args)
     g = sc.world.generate
@@ -263,7 +270,8 @@ def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -
 
 
 COMMANDS = {"run": cmd_run, "launch": cmd_launch, "certs": cmd_certs, "node": cmd_node,
-            "montecarlo": cmd_montecarlo, "sweep": cmd_sweep, "reproduce": cmd_reproduce,
+            "montecarlo": cmd_montecarlo, "sweep": cmd_sweep, "compare": cmd_compare,
+            "reproduce": cmd_reproduce,
             "validate": cmd_validate, "keys": cmd_keys, "plot": cmd_plot, "export": cmd_export}
 
 

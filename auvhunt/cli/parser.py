@@ -163,6 +163,14 @@ def _study_commands(sub: Any) -> None:
                     "combination), e.g. --vary channel.loss_probability=0,0.1,0.3")
     _monte_carlo_args(sw, None, "out/NAME/sweep", "the scenario's own")
 
+    cp = sub.add_parser("compare", help="a study's points against a base value of one axis, "
+                        "run by run on the same seeds (paired)")
+    cp.add_argument("study", help="the folder of a montecarlo or sweep")
+    cp.add_argument("--axis", required=True, metavar="KEY", help="the axis to compare along, "
+                    "e.g. controller.hap-iapf.comms_aware or fleet.controller")
+    cp.add_argument("--base", required=True, metavar="VALUE", help="the value the others "
+                    "are compared with, as --vary writes it, e.g. false or hap-iapf")
+
     rp = sub.add_parser("reproduce", help="the paper's figures and tables")
     rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")
     rp.add_argument("--jobs", type=int, default=0)
