@@ -18,6 +18,7 @@ from auvhunt.fleet.names import NodeName
 # own to the nodes it starts; nodes started by hand take it from here): the
 # world signs every 'ctl' with it, and the others drop a 'ctl' it did not sign.
 RUN_KEY_ENV = "AUVHUNT_RUN_KEY"
+LAUNCHER_PID_ENV = "AUVHUNT_LAUNCHER_PID"  # a node started by a launcher ends with it
 
 
 def ctl_mac(key: bytes, payload: bytes) -> bytes:

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from auvhunt.fleet.endpoints import default_listen, parse_endpoint
-from auvhunt.fleet.keys import RUN_KEY_ENV
+from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName
 from auvhunt.scenarios.schema import Scenario, to_dict
 
@@ -218,7 +218,9 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     def on_signal(signum: int, _frame: Any) -> None:
         stopping["signal"] = signum
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # Ctrl-C, a kill, and the hang-up of the terminal (an ssh session that
+    # drops) all stop every node; the nodes also die with this process.
+    old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
     if viewer_port is not None:
         specs = [*specs, ("viewer", 0)]
     nodes: list[Node] = []
@@ -276,9 +278,12 @@ def _meeting(has_world: bool, listen: list[str] | None, connect: list[str] | Non
     return Meeting(world_listen, hub, default_listen(outward, secure))
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
 def _node_env(whole: bool) -> dict[str, str]:
     """The environment of the nodes this launcher starts."""
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", LAUNCHER_PID_ENV: str(os.getpid())}
     # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
     # otherwise spend the time switching between their thread pools
     # (docs/benchmarks.md). A user's setting wins.

@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
 from pathlib import Path
 
+from auvhunt.engine.process import die_with
 from auvhunt.fleet.bus import NodeError, NodeOptions, say
+from auvhunt.fleet.keys import LAUNCHER_PID_ENV
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario, ScenarioError
 
@@ -25,6 +29,9 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
     """Run one node to its end; exit code 0, or 1 with a one-line reason on
     stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on."""
     opts = node_options(sc, opts)
+    launcher = os.environ.get(LAUNCHER_PID_ENV)
+    if launcher and launcher.isdigit():  # started by `auvhunt launch`: end with it
+        die_with(int(launcher), signal.SIGTERM)
     try:
         sc = realise(sc)  # every node draws the seed's world alike
         if role == "world":

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import gc
 import math
 import multiprocessing
 import os
-import signal
-import sys
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -17,11 +14,11 @@ from typing import Any
 import numpy as np
 
 from auvhunt.agents.estimation import estimator_class
+from auvhunt.engine.process import die_with
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.metrics import episode
 from auvhunt.studies.paper import TABLE4, is_paper_world
 
-PR_SET_PDEATHSIG = 1  # prctl(2)
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
@@ -30,25 +27,12 @@ def _task(args: tuple[Scenario, int]) -> dict[str, Any]:
     return episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=seed)))
 
 
-def _die_with(parent_pid: int) -> None:
-    """Have the kernel kill this worker when the process that made it ends.
-
-    An interrupt (Ctrl-C on a sweep) can reach the parent while the pool's
-    worker-handler thread is replacing workers; the replacements then wait
-    forever on the task queue, orphaned, holding the parent's stdout open
-    (seen in the interrupted-sweep test, about 1 run in 8). Linux only; the
-    parent may have gone before the request took effect, hence the check.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != parent_pid:
-        os._exit(1)
-
-
 def _worker_init(parent_pid: int) -> None:
-    _die_with(parent_pid)
+    # An interrupt (Ctrl-C on a sweep) can reach the parent while the pool's
+    # worker-handler thread is replacing workers; the replacements then wait
+    # for ever on the task queue, orphaned, holding the parent's stdout open
+    # (seen in the interrupted-sweep test, about 1 run in 8).
+    die_with(parent_pid)
     # Everything the worker inherited (the imported model, numpy, ...) is
     # moved out of the collector's sight, so a collection does not walk it
     # (nor touch, and so copy, the pages shared with the parent). An episode

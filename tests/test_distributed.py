@@ -432,6 +432,28 @@ def test_ctrl_c_stops_every_node_and_keeps_the_record(tmp_path: Path) -> None:
     assert rc == 130 and "record so far" in se
     assert not any(alive(p) for p in nodes.values())
     assert ticks_written(out) >= 10
+    m = json.loads((out / "metrics.json").read_text())  # the metrics so far, marked
+    assert m["partial"] is True and m["steps"] >= 9 and "metrics so far (partial)" in se
+
+
+@pytest.mark.timing
+@pytest.mark.parametrize("how", ["hangup", "launcher killed"])
+def test_a_dropped_session_or_a_killed_launcher_leaves_no_node(tmp_path: Path,
+                                                              how: str) -> None:
+    """An ssh session that drops sends the launcher SIGHUP: it stops every
+    node and writes the metrics so far (partial), as Ctrl-C does. Killed
+    outright (SIGKILL: no handler runs), it still takes its nodes with it:
+    each dies with the process that started it."""
+    out = tmp_path / "run"
+    proc = start(STATIC, out, *set_args(LONG_RUN))
+    nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
+    wait_for(lambda: ticks_written(out) >= 10, 90, "tick 10")
+    proc.send_signal(signal.SIGHUP if how == "hangup" else signal.SIGKILL)
+    rc, _, _ = finish(proc, out, timeout_s=10)
+    wait_for(lambda: not any(alive(p) for p in nodes.values()), 5, "every node gone")
+    if how == "hangup":
+        assert rc == 130
+        assert json.loads((out / "metrics.json").read_text())["partial"] is True
 
 
 def _garbage() -> st.SearchStrategy[bytes]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +36,24 @@ def _failures(errors: Mapping[str, str]) -> str:
             line = log.splitlines()[-1]
             by_reason.setdefault(line.partition(": error: ")[2] or line, []).append(name)
     return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
+
+
+def _partial_metrics(sc: Scenario, folder: Path) -> None:
+    """The metrics of a run cut short, from the record so far, marked
+    ``partial`` (nothing when no tick was recorded here)."""
+    from auvhunt.studies.metrics import fleet_metrics
+
+    try:
+        rec = Record.read(folder / "record.msgpack")
+    except (OSError, ValueError):
+        return
+    if not rec.ticks:
+        return
+    nodes = json.loads((folder / "nodes.json").read_text())["nodes"] if (
+        folder / "nodes.json").exists() else {}
+    m = fleet_metrics(sc, rec, nodes)
+    m["partial"] = True  # cut short: the run did not reach its end
+    write_json(folder / "metrics.json", m)
 
 
 def certs(sc: Scenario, folder: str | Path, days: float = 365.0,
@@ -97,6 +116,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         except SecureError as exc:
             raise ArgumentError(str(exc)) from None
         zargs += ["--secure", str(Path(secure).resolve())]
+    (folder / "metrics.json").unlink(missing_ok=True)  # this run's, or none
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
@@ -104,6 +124,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None
+    except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: every node is stopped
+        _partial_metrics(sc, folder)
+        raise
     if res.world_rc not in (0, None) or res.errors:
         detail = _failures(res.errors) or f"world exited with {res.world_rc}"
         kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes

@@ -111,8 +111,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
                         start_timeout_s=args.start_timeout, secure=args.secure,
                         viewer_port=args.viewer)
     except KeyboardInterrupt:
+        kept = (f", metrics so far (partial) in {out}/metrics.json"
+                if (out / "metrics.json").exists() else "")
         print(f"auvhunt: interrupted; every node stopped; record so far in "
-              f"{out}/record.msgpack", file=sys.stderr)
+              f"{out}/record.msgpack{kept}", file=sys.stderr)
         return 130
     except FleetError as exc:
         print(f"auvhunt: error: {exc}", file=sys.stderr)
