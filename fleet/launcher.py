@@ -334,15 +334,20 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
         opts, has_world and bool(sc.faults))
 
 
+def run_budget_s(sc: Scenario, start_timeout_s: float) -> float:
+    """How long a launch waits for its run before it gives up (s): generous,
+    as lockstep runs at hundreds of ticks per second, and the real-time
+    clock takes dt / factor per tick by design."""
+    paced = sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime" else 0.0
+    return start_timeout_s + 60.0 + (2.0 + paced) * sc.run.steps
+
+
 def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_world: bool,
          start_timeout_s: float, stopping: dict[str, int | None], record: Path,
          run_id: str) -> Launched:
     """Wait for the nodes of this launcher to finish; what became of them."""
     world = next((n for n in nodes if n.role == "world"), None)
-    # generous: lockstep runs at hundreds of ticks per second; the
-    # real-time clock takes dt / factor per tick by design
-    paced = sc.run.dt_s / sc.run.realtime_factor if sc.run.clock == "realtime" else 0.0
-    budget_s = start_timeout_s + 60.0 + (2.0 + paced) * sc.run.steps
+    budget_s = run_budget_s(sc, start_timeout_s)
     if world is None and not has_world:  # the world runs elsewhere: wait for ours
         _watch(lambda: all(n.proc.poll() is not None for n in nodes), stopping, budget_s)
         errors = {n.name: _stderr(out, n) for n in nodes if n.proc.returncode != 0}

@@ -112,10 +112,12 @@ def make_certs(folder: Path, count: int, days: float = 365.0,
     return chosen
 
 
-def check_identity(folder: Path, cn: str) -> None:
+def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
     """That ``folder`` holds a certificate for ``cn``, signed by its CA and valid
-    now; SecureError naming the file otherwise (said before any session
-    opens, rather than a start timeout)."""
+    from now until ``valid_for_s`` from now (a run's length: a certificate
+    that expires mid-run drops every link); SecureError naming the file
+    otherwise (said before any session opens, rather than a start timeout).
+    Validity is judged by this machine's clock, which the errors name."""
     from cryptography import x509
     from cryptography.exceptions import InvalidSignature
 
@@ -137,13 +139,21 @@ def check_identity(folder: Path, cn: str) -> None:
         raise SecureError(f"--secure {folder}: {cn}.pem is not signed by this folder's "
                           "ca.pem (unknown CA)") from None
     now = dt.datetime.now(dt.UTC)
+    clock = f"(this machine's clock says {now:%Y-%m-%d %H:%M:%S} UTC; check it if that is wrong)"
+    end = now + dt.timedelta(seconds=valid_for_s)
     for what, c, f in (("certificate", cert, f"{cn}.pem"), ("CA certificate", ca, "ca.pem")):
         if now > c.not_valid_after_utc:
             raise SecureError(f"--secure {folder}: {f}: the {what} expired on "
-                              f"{c.not_valid_after_utc:%Y-%m-%d %H:%M} UTC")
+                              f"{c.not_valid_after_utc:%Y-%m-%d %H:%M:%S} UTC {clock}")
         if now < c.not_valid_before_utc:
             raise SecureError(f"--secure {folder}: {f}: the {what} is valid only from "
-                              f"{c.not_valid_before_utc:%Y-%m-%d %H:%M} UTC")
+                              f"{c.not_valid_before_utc:%Y-%m-%d %H:%M:%S} UTC {clock}")
+        if end > c.not_valid_after_utc:
+            raise SecureError(f"--secure {folder}: {f}: the {what} expires at "
+                              f"{c.not_valid_after_utc:%Y-%m-%d %H:%M:%S} UTC, before the run "
+                              f"can end ({valid_for_s:.0f} s from now, the launch's budget); "
+                              f"make new ones with auvhunt certs {folder} --force "
+                              f"{clock}")
     got = [a.value for a in cert.subject.get_attributes_for_oid(
         x509.oid.NameOID.COMMON_NAME)]
     if got != [cn]:

@@ -160,6 +160,27 @@ def test_a_nodes_own_certificate_is_checked_before_any_session(tmp_path: Path) -
         check_identity(good, "agent-0")
 
 
+def test_certificates_that_would_expire_during_the_run_are_refused_before_it(
+        tmp_path: Path) -> None:
+    """A certificate that expires mid-run drops every link at that tick: the
+    launch refuses it first, in one line naming the file, the expiry and the
+    clock it was judged by; nothing starts."""
+    import auvhunt as ah
+    from auvhunt.fleet.secure import SecureError, check_identity
+
+    short = tmp_path / "short"
+    make_certs(short, 8, days=600 / 86400)  # ten minutes
+    check_identity(short, "agent-3", valid_for_s=300)
+    with pytest.raises(SecureError, match=r"agent-3.pem: the certificate expires at .* UTC, "
+                                          r"before the run can end \(3600 s from now"):
+        check_identity(short, "agent-3", valid_for_s=3600)
+    sc = ah.load(STATIC, {"run.steps": 400})  # a launch budget of 20 + 60 + 2 x 400 s
+    with pytest.raises(ah.ArgumentError, match=r"expires at .* before the run can end .*"
+                                               r"this machine's clock says") as err:
+        ah.launch(sc, out=tmp_path / "run", secure=short)
+    assert "\n" not in str(err.value) and not (tmp_path / "run").exists()
+
+
 def test_the_access_rules_give_each_node_its_own_keys_only() -> None:
     from auvhunt.fleet.secure import access_control
 

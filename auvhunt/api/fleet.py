@@ -95,7 +95,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     ``viewer_port`` adds a viewer node: the run live in Foxglove at
     ws://127.0.0.1:PORT.
     """
-    from auvhunt.fleet.launcher import LaunchError, all_nodes_of
+    from auvhunt.fleet.launcher import LaunchError, all_nodes_of, run_budget_s
     from auvhunt.fleet.launcher import launch as start_fleet
     from auvhunt.studies.metrics import fleet_metrics
 
@@ -111,8 +111,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         try:
             names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
             names += ["launcher"] * bool(sc.faults) + ["viewer"] * (viewer_port is not None)
-            for name in names:
-                check_identity(Path(secure), name)
+            for name in names:  # valid until the run can have ended
+                check_identity(Path(secure), name, run_budget_s(sc, start_timeout_s))
         except SecureError as exc:
             raise ArgumentError(str(exc)) from None
         zargs += ["--secure", str(Path(secure).resolve())]
