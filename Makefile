@@ -31,7 +31,7 @@ test-fast: $(STAMP)
 # The layer contracts of pyproject.toml, checked on the package as pip installs
 # it (auvhunt/ with every folder mapped into it), away from the source tree.
 lint-imports: $(STAMP)
-	rm -rf $(LAYERS)
+	rm -rf $(LAYERS) build  # build/: setuptools would copy modules since removed
 	$(BIN)/pip install --quiet --no-deps --no-build-isolation --target $(LAYERS) .
 	cd $(LAYERS) && PYTHONPATH=. $(CURDIR)/$(BIN)/lint-imports --no-cache $(CURDIR)/pyproject.toml
 

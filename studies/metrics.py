@@ -320,11 +320,34 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
     m["duplicates"] = foot.get("duplicates", {})
     m["foreign_ctl"] = int(sum(foot.get("foreign_ctl", {}).values()))
     m["network"] = network_metrics(foot)
+    m["security"] = security_metrics(m)
     # what the launcher did to its nodes and links (the scenario's faults),
     # among the world's events by tick
     m["faults"] = list(faults or [])
     m["events"] = sorted(m["events"] + m["faults"], key=lambda e: e["tick"])
     return m
+
+
+def security_metrics(m: dict[str, Any]) -> dict[str, Any]:
+    """What the nodes refused that the fleet's own nodes never send: a second
+    command of a tick, a second message of a key and tick, a payload that is
+    not a message, a control message not signed by the world. Each is the
+    trace of another process putting on the fleet's keys (or of a node run
+    twice); ``events`` is their sum, 0 in a clean run."""
+    out = {"duplicate_commands": int(m["duplicate_commands"]),
+           "duplicate_messages": int(sum(m["duplicates"].values())),
+           "malformed": int(sum(m["malformed_dropped"].values())),
+           "foreign_ctl": int(m["foreign_ctl"])}
+    return {**out, "events": sum(out.values())}
+
+
+def security_text(s: dict[str, Any]) -> str:
+    """The security block in one line, for the end of a launch."""
+    return (f"{s['events']} integrity event(s): {s['duplicate_commands']} second command(s) "
+            f"of a tick, {s['duplicate_messages']} repeated message(s), {s['malformed']} "
+            f"malformed payload(s), {s['foreign_ctl']} control message(s) not from the "
+            "world; another process may be putting on the fleet's keys (docs/distributed.md, "
+            "secure mode)")
 
 
 def network_metrics(foot: dict[str, Any]) -> dict[str, Any]:

@@ -159,3 +159,26 @@ def test_plain_zenoh_beyond_loopback_warns_in_one_line(capsys: pytest.CaptureFix
         warn_if_open([], ["tcp/192.0.2.1:7447"], node=True)
     cli._note(ah.OpenWarning("listening on X"), ah.OpenWarning)
     assert capsys.readouterr().err == "auvhunt: warning: listening on X\n"
+
+
+def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPatch,
+                                                  tmp_path: Path) -> None:
+    """--strict: the launch's own exit code says that the nodes refused what
+    the fleet's own nodes never send (the security block of its metrics)."""
+    import auvhunt as ah
+    from auvhunt import api
+    from auvhunt.studies.metrics import security_metrics
+
+    sc = ah.load(STATIC, {"run.steps": 4})
+    m = ah.run(sc).metrics
+    clean = {"duplicate_commands": 0, "duplicates": {"world/0": 0}, "foreign_ctl": 0,
+             "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0}
+    for forged, code in ((0, 0), (3, 3)):
+        metrics = {**m, **clean, "foreign_ctl": forged}
+        metrics["security"] = security_metrics(metrics)
+        assert metrics["security"]["events"] == forged
+        fleet = api.Fleet(sc, tmp_path, "r", {"world": 1}, None, metrics)
+        monkeypatch.setattr(api, "launch", lambda *_a, _f=fleet, **_k: _f)
+        r = cli_run("launch", str(STATIC), "--out", str(tmp_path), "--strict")
+        assert r.returncode == code, r.stderr
+        assert cli_run("launch", str(STATIC), "--out", str(tmp_path)).returncode == 0

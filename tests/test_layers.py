@@ -59,7 +59,7 @@ def test_the_command_line_reaching_past_the_api_breaks_its_contract(installed: P
 
     site = tmp_path / "site"
     shutil.copytree(installed / "auvhunt", site / "auvhunt")
-    cli = site / "auvhunt" / "cli.py"
+    cli = site / "auvhunt" / "cli" / "__init__.py"
     cli.write_text(cli.read_text() + "\nimport auvhunt.studies.sweep  # past the API\n")
     r = lint_imports(site)
     assert r.returncode == 1, r.stdout

@@ -131,6 +131,11 @@ def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
     assert sum(foot["foreign_ctl"].values()) >= 10   # the aborts, refused
     assert sum(foot["duplicate_commands"]) + sum(foot["dropped"].values()) > 0
     assert sum(foot["duplicates"].values()) > 0       # truth, inboxes
+    from auvhunt.studies.metrics import fleet_metrics
+
+    security = fleet_metrics(load(STATIC, [f"run.seed={seed}", *RUN]),
+                             Record.read(fleet.record), {})["security"]
+    assert security["events"] > 0 and security["foreign_ctl"] >= 10
     m = ah.run(load(STATIC, [f"run.seed={seed}", *RUN])).metrics
     assert m["completed"]
 

@@ -38,6 +38,11 @@ def _failures(errors: Mapping[str, str]) -> str:
     return "; ".join(f"{', '.join(names)}: {reason}" for reason, names in by_reason.items())
 
 
+class IntegrityWarning(UserWarning):
+    """A launched run's nodes refused messages that the fleet's own nodes
+    never send (``metrics["security"]``): someone else may be on its keys."""
+
+
 def _partial_metrics(sc: Scenario, folder: Path) -> None:
     """The metrics of a run cut short, from the record so far, marked
     ``partial`` (nothing when no tick was recorded here)."""
@@ -144,6 +149,12 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     trajectory_figure(rec, folder / "trajectory.png",
                       f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)\n"
                       f"{outcome_text(m)}")
+    if m["security"]["events"]:
+        import warnings
+
+        from auvhunt.studies.metrics import security_text
+
+        warnings.warn(IntegrityWarning(security_text(m["security"])), stacklevel=2)
     if res.fault_errors:
         raise FleetError(f"a scripted fault could not be carried out: "
                          f"{'; '.join(res.fault_errors)}; metrics in {folder}/metrics.json")

@@ -1,7 +1,8 @@
 """The ``auvhunt`` command line, a thin layer over ``auvhunt.api`` (its arguments:
 ``parser.py``).
 
-Exit codes: 0 ok, 1 failure, 2 bad input, 130 interrupted.
+Exit codes: 0 ok, 1 failure, 2 bad input, 3 integrity events under ``launch
+--strict``, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from auvhunt.api import (
 )
 from auvhunt.cli.parser import EXIT_BAD_INPUT, build_parser
 
-EXIT_OK, EXIT_FAIL = 0, 1
+EXIT_OK, EXIT_FAIL, EXIT_INTEGRITY = 0, 1, 3
 
 
 class BadInput(ArgumentError):
@@ -133,6 +134,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
               f"command(s), {m['stale_commands']} stale")
     print(f"wrote {out}/metrics.json, {out}/record.msgpack, {out}/trajectory.png")
+    if args.strict and m["security"]["events"]:
+        return EXIT_INTEGRITY
     return EXIT_OK
 
 
@@ -266,8 +269,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
     """Warnings as one line each: a study's notes, anything else by its kind."""
-    kind = {"StudyNote": "note", "OpenWarning": "warning"}.get(category.__name__,
-                                                               category.__name__)
+    kind = {"StudyNote": "note", "OpenWarning": "warning",
+            "IntegrityWarning": "warning"}.get(category.__name__, category.__name__)
     print(f"auvhunt: {kind}: {message}", file=sys.stderr)
 
 

@@ -108,6 +108,8 @@ def _episode_commands(sub: Any) -> None:
     la.add_argument("--secure", metavar="DIR", help="secure mode: mutual TLS with the "
                     "certificates of DIR (auvhunt certs) and access rules that let each "
                     "node put and read only its own keys")
+    la.add_argument("--strict", action="store_true", help="exit 3 when the nodes refused "
+                    "anything the fleet's own nodes never send (metrics.json: security)")
     la.add_argument("--viewer", nargs="?", type=int, const=8765, metavar="PORT",
                     help="also start a viewer node: the fleet live in Foxglove at "
                     "ws://127.0.0.1:PORT (default 8765)")
