@@ -5,7 +5,10 @@ safety breach); the world observes; ``exchange`` hands the observations to the
 agents and brings back their commands (in-process: it steps the channel and
 the brains; in the world node: it publishes over Zenoh and waits); the
 commands that did not come in are resolved (hold the last one, or brake); the
-tick's record entry is emitted; the world integrates to t_{k+1}.
+tick's record entry is emitted; the world integrates to t_{k+1}. ``Ticks.run``
+drives the ticks with an exchange; ``Ticks.start`` and ``Ticks.step`` are the
+same tick for a caller that drives it one step at a time (the PettingZoo
+environment, ``auvhunt/pettingzoo.py``), and ``run`` is written with them.
 
 The clocks differ only in how they wait, as SimPy's real-time environment
 differs from the simulated one only in ``step()``: ``Lockstep`` never waits
@@ -101,6 +104,10 @@ class Exchanged:
     mac_dropped: list[MacDrop] = field(default_factory=list)
 
 
+def _nowhere(entry: TickEntry) -> None:
+    raise RuntimeError("Ticks.step before Ticks.start")
+
+
 # One tick's exchange with the agents: (the ticks, the state at t_k, each
 # agent's observation) -> what came back.
 Exchange = Callable[["Ticks", WorldState, list[Observation]], Exchanged]
@@ -124,6 +131,8 @@ class Ticks:
         self.late: list[int] = []
         self.events: list[dict[str, Any]] = []
         self.compute_s = 0.0
+        self.contacts: list[dict[str, Any]] = []  # events that begin at the current tick
+        self._emit: Callable[[TickEntry], None] = _nowhere
         self._last_cmd = np.zeros((n, 2))
         self._fresh = [0] * n  # tick of each agent's latest command
         self.safety = SafetyWatch(sc, world.obstacle_radius_m)
@@ -142,29 +151,61 @@ class Ticks:
     def run(self, exchange: Exchange, emit: Callable[[TickEntry], None]) -> None:
         """Tick until the stopper says so; ``emit(entry)`` gets every record
         entry, the final state's last (``final``)."""
-        world, active = self.world, self.active
+        observations = self.start(emit)
+        while observations is not None:
+            observations = self.step(exchange(self, self.world.state, observations))
+
+    def start(self, emit: Callable[[TickEntry], None]) -> list[Observation] | None:
+        """Start the clock and tick 0, for a caller that drives the ticks
+        itself: ``step`` each tick with what its exchange brought back.
+
+        Args:
+            emit: gets every record entry, the final state's last (``final``).
+
+        Returns:
+            Each agent's observation of tick 0 (``world.state``), or None when
+            the episode ends at once (its final entry emitted).
+        """
+        self._emit = emit
         self.clock.start()
-        while True:
-            s = world.state
-            hunters = s.pos_m if self._everyone else s.pos_m[active]
-            if self.stopper.check(s.tick, hunters, s.target_m):
-                break
-            self.clock.wait_for(s.tick)
-            contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
-            contacts += [self.lose(i, s.tick, "scripted") for i in self._kills.get(s.tick, [])
-                         if active[i]]
-            got = exchange(self, s, world.observe_all())
-            got.events[:0] = contacts
-            accel, beliefs = self._resolve(s, got)
-            emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
-                            s.obstacles_m, accel, got.fates, active, events=got.events,
-                            sent=got.sent, mac_dropped=got.mac_dropped, beliefs=beliefs))
-            world.step(accel)
+        return self._begin()
+
+    def step(self, got: Exchanged) -> list[Observation] | None:
+        """End the tick begun: resolve the commands of ``got``, emit the
+        tick's entry, integrate, and begin the next tick.
+
+        Returns:
+            The observations of the next tick, or None when the stopper ends
+            the episode there (its final entry emitted).
+        """
+        s = self.world.state
+        got.events[:0] = self.contacts
+        accel, beliefs = self._resolve(s, got)
+        self._emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
+                              s.obstacles_m, accel, got.fates, self.active, events=got.events,
+                              sent=got.sent, mac_dropped=got.mac_dropped, beliefs=beliefs))
+        self.world.step(accel)
+        return self._begin()
+
+    def _begin(self) -> list[Observation] | None:
+        """Tick ``world.state.tick``: its contacts (``contacts``: the safety
+        watch's events that begin there, and the scripted kills) and its
+        observations; or, when the stopper ends the episode, the final entry."""
+        world, active = self.world, self.active
         s = world.state
-        contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
-        self.events += contacts
-        emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m, s.target_vel_mps,
-                        s.obstacles_m, None, [], active, events=contacts, final=True))
+        hunters = s.pos_m if self._everyone else s.pos_m[active]
+        if self.stopper.check(s.tick, hunters, s.target_m):
+            self.contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
+            self.events += self.contacts
+            self._emit(tick_entry(s.tick, s.t_s, s.pos_m, s.vel_mps, s.target_m,
+                                  s.target_vel_mps, s.obstacles_m, None, [], active,
+                                  events=self.contacts, final=True))
+            return None
+        self.clock.wait_for(s.tick)
+        self.contacts = self.safety.check(s.tick, s.pos_m, s.obstacles_m)
+        self.contacts += [self.lose(i, s.tick, "scripted") for i in self._kills.get(s.tick, [])
+                          if active[i]]
+        return world.observe_all()
 
     def lose(self, agent: int, tick: int, why: str = "") -> dict[str, Any]:
         """Mark ``agent`` lost (its process vanished; ``why`` "scripted": a
