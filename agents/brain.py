@@ -92,16 +92,35 @@ def literal_command(fx: float, fy: float, a_max: float) -> tuple[float, float]:
     return fx * k, fy * k
 
 
-class Brain:
-    """One AUV's decision code. Never sees ground truth."""
+class Reporter:
+    """What one AUV knows and tells, without deciding: its estimator (fed by
+    the caller) and its position report, one packet a tick. A ``Brain`` is
+    one; the PettingZoo environment keeps one per AUV, whose commands come
+    from outside."""
 
-    def __init__(self, agent_id: int, sc: Scenario, rng: np.random.Generator) -> None:
+    def __init__(self, agent_id: int, sc: Scenario) -> None:
         self.agent_id = agent_id
         self.sc = sc
         self.estimator = estimator_class(sc.fleet.estimator)(agent_id, sc)
-        self.controller = make_controller(sc, rng)
         self.seq = 0
         self.own_fix: TargetFix | None = None  # the latest own sighting
+
+    def report(self, obs: Observation) -> Packet:
+        """This tick's state report, after the estimator took ``obs`` in."""
+        if obs.target is not None:
+            self.own_fix = obs.target
+        fix = self.estimator.target_fix if self.sc.fleet.relay_target_fix else self.own_fix
+        packet = make_packet(self.agent_id, self.seq, obs.t_s, obs.pos_m, obs.vel_mps, fix)
+        self.seq += 1
+        return packet
+
+
+class Brain(Reporter):
+    """One AUV's decision code. Never sees ground truth."""
+
+    def __init__(self, agent_id: int, sc: Scenario, rng: np.random.Generator) -> None:
+        super().__init__(agent_id, sc)
+        self.controller = make_controller(sc, rng)
         hap = sc.controller.hap_iapf
         self.rejoin = (Rejoin(agent_id, hap.rejoin_silence_s, hap.rejoin_horizon_s,
                               0.5 * sc.fleet.sensing_range_m)
@@ -167,9 +186,4 @@ class Brain:
         else:
             accel = velocity_command(vx, vy, wx, wy, f.max_speed_mps, f.max_accel_mps2,
                                      dt, brake)
-        if obs.target is not None:
-            self.own_fix = obs.target
-        packet = make_packet(self.agent_id, self.seq, obs.t_s, obs.pos_m, obs.vel_mps,
-                             est.target_fix if f.relay_target_fix else self.own_fix)
-        self.seq += 1
-        return Command(self.agent_id, obs.tick, accel, 0.0, belief_row), [packet]
+        return Command(self.agent_id, obs.tick, accel, 0.0, belief_row), [self.report(obs)]

@@ -182,6 +182,13 @@ class Observation:
         "vx, vy, time of the fix (s), sigma (m)], contacts or nil (5 floats a body: x, y "
         "(m), vx, vy (m/s), radius (m))")
 
+    def __eq__(self, other: object) -> bool:
+        # Field by field would compare numpy arrays, whose == is not a bool:
+        # two observations are equal when they say the same on the wire.
+        if not isinstance(other, Observation):
+            return NotImplemented
+        return self.to_wire() == other.to_wire()
+
     def to_wire(self) -> bytes:
         tgt = None if self.target is None else [
             *map(float, self.target.pos_m), *map(float, self.target.vel_mps),
