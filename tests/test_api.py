@@ -222,7 +222,8 @@ def test_the_example_script_runs(tmp_path: Path) -> None:
 def test_importing_auvhunt_starts_nothing_and_leaves_matplotlib_alone() -> None:
     code = ("import sys, matplotlib; before = matplotlib.rcParams._get('backend'); "
             "import auvhunt, auvhunt.studies.plots; "
-            "print(sorted(m for m in ('zenoh', 'filterpy', 'matplotlib.pyplot') "
+            "print(sorted(m for m in ('zenoh', 'filterpy', 'matplotlib.pyplot', 'pettingzoo', "
+            "'gymnasium') "
             "if m in sys.modules), matplotlib.rcParams._get('backend') == before)")
     env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
