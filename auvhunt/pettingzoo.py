@@ -198,6 +198,7 @@ class HuntEnv(ParallelEnv):
         self.episode: Scenario | None = None  # the scenario of the episode (its seed, world)
         self._next_seed = sc.run.seed
         self._ticks: Ticks | None = None
+        self._fates: list[Fate] = []  # settled at the tick begun
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
@@ -305,8 +306,7 @@ class HuntEnv(ParallelEnv):
                 commands[i] = Command(i, s.tick, accel_of(a, actions[a]), 0.0, self._beliefs[i])
         self._channel.transmit(s.t_s, packets, s.pos_m, ticks.active)
         sent, dropped = self._channel.take_sent()
-        fates: list[Fate] = self._fates
-        return Exchanged(commands, 0.0, [], fates, sent, dropped)
+        return Exchanged(commands, 0.0, [], self._fates, sent, dropped)
 
     def _rewards(self, agents: list[str], completed_now: bool,
                  events: list[dict[str, Any]]) -> dict[str, float]:
