@@ -28,6 +28,7 @@ from typing import Any
 from auvhunt.fleet.endpoints import default_listen, parse_endpoint
 from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName
+from auvhunt.fleet.runs import register
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 
@@ -224,6 +225,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     if viewer_port is not None:
         specs = [*specs, ("viewer", 0)]
     nodes: list[Node] = []
+    note: Path | None = None  # this launch in the host's list (auvhunt status)
     try:
         for role, i in specs:
             if NodeName(role, i).label not in skip:
@@ -239,6 +241,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
                 "world_listens": [x for e in meet.world_listen for x in _expand(e)],
                 "nodes": {n.name: n.proc.pid for n in nodes}}
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
+        note = register(run_id, out, sc.source, {n.name: n.proc.pid for n in nodes})
         with _faults(sc, info, has_world, run_id, meet.hub, zenoh_args) as faults:
             res = _run(sc, out, nodes, info, has_world, start_timeout_s, stopping, record,
                        run_id)
@@ -249,6 +252,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         return res
     finally:
         _stop_all(nodes)
+        if note is not None:
+            note.unlink(missing_ok=True)
         for s, h in old.items():
             signal.signal(s, h)
 

@@ -116,7 +116,8 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
 
 
 def test_help_everywhere() -> None:
-    for cmd in ("run", "launch", "node", "montecarlo", "sweep", "reproduce", "validate",
+    for cmd in ("run", "launch", "node", "status", "stop", "compare", "montecarlo", "sweep",
+                "reproduce", "validate",
                 "plot", "keys"):
         r = cli_run(cmd, "--help")
         assert r.returncode == 0 and "usage" in r.stdout

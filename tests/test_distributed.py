@@ -704,3 +704,39 @@ def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
     assert last is not None and last["live_auvs"] == 8 and last["formation_error_m"] >= 0
     assert rc == 0, se
     assert not any(alive(p) for p in nodes_of(out).values())
+
+
+@pytest.mark.timing
+def test_status_lists_a_running_launch_and_stop_ends_it(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """`auvhunt status` lists the launches on this host with their live
+    nodes; `auvhunt stop RUN_ID` ends one as Ctrl-C would (no node left,
+    the metrics so far written); a run id nobody runs is one line, exit 2."""
+    monkeypatch.setenv("AUVHUNT_RUNS_DIR", str(tmp_path / "runs"))
+    out = tmp_path / "run"
+    proc = start(STATIC, out, *set_args(LONG_RUN))
+    try:
+        nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
+        wait_for(lambda: ticks_written(out) >= 5, 90, "tick 5")
+        run_id = json.loads((out / "nodes.json").read_text())["run_id"]
+        listed = subprocess.run([sys.executable, "-m", "auvhunt", "status", "--json"],
+                                capture_output=True, text=True, timeout=60, cwd=ROOT)
+        (run,) = json.loads(listed.stdout)
+        assert run["run_id"] == run_id and run["launcher_pid"] == proc.pid
+        assert run["nodes_alive"] == len(nodes) == 11
+        stopped = subprocess.run([sys.executable, "-m", "auvhunt", "stop", run_id],
+                                 capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert stopped.returncode == 0 and f"stopped {run_id}" in stopped.stdout
+        assert proc.wait(timeout=10) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+    assert not any(alive(p) for p in nodes.values())
+    assert json.loads((out / "metrics.json").read_text())["partial"] is True
+    again = subprocess.run([sys.executable, "-m", "auvhunt", "stop", run_id],
+                           capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert again.returncode == 2 and "no launch of that run id" in again.stderr
+    listed = subprocess.run([sys.executable, "-m", "auvhunt", "status"], capture_output=True,
+                            text=True, timeout=60, cwd=ROOT)
+    assert listed.stdout.strip() == "no launch running on this host"

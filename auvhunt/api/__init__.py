@@ -27,7 +27,7 @@ from auvhunt.api.files import (
     read_record,
     write_keys,
 )
-from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch
+from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch, status, stop
 from auvhunt.api.nodes import OpenWarning, check_part, node, zenoh_args
 from auvhunt.api.studies import (
     MonteCarlo,
@@ -47,4 +47,4 @@ __all__ = ["ArgumentError", "CONTROLLERS", "Episode", "Fleet", "FleetError", "In
            "check_part", "check_run_out", "compare", "export", "finished_runs", "keys_markdown",
            "launch", "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",
            "plot_record", "plot_study", "read_record", "reproduce", "run", "summary_line", "sweep",
-           "write_keys", "zenoh_args"]
+           "write_keys", "zenoh_args", "status", "stop"]

@@ -159,3 +159,27 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         raise FleetError(f"a scripted fault could not be carried out: "
                          f"{'; '.join(res.fault_errors)}; metrics in {folder}/metrics.json")
     return Fleet(sc, folder, res.run_id, res.nodes, rec, m)
+
+
+def status() -> list[dict[str, Any]]:
+    """The launches running on this host: per run its id, output folder,
+    scenario, launcher PID, start time (s since the epoch), nodes (name ->
+    pid) and how many of them are alive."""
+    from auvhunt.fleet.runs import live_runs
+
+    return live_runs()
+
+
+def stop(run_id: str, timeout_s: float = 15.0) -> dict[str, Any]:
+    """End the launch ``run_id`` on this host as Ctrl-C would: every node
+    stopped, the record and the metrics so far (partial) kept in its folder.
+    ArgumentError when no launch here has that id."""
+    from auvhunt.fleet.runs import live_runs
+    from auvhunt.fleet.runs import stop as stop_run
+
+    run = stop_run(run_id, timeout_s)
+    if run is None:
+        known = ", ".join(r["run_id"] for r in live_runs()) or "none"
+        raise ArgumentError(f"{run_id}: no launch of that run id on this host (running: "
+                            f"{known}; auvhunt status lists them)")
+    return run

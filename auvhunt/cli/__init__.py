@@ -139,6 +139,34 @@ def cmd_launch(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_status(args: argparse.Namespace) -> int:
+    import json
+    import time
+
+    runs = api.status()
+    if args.json:
+        print(json.dumps(runs, indent=2))
+        return EXIT_OK
+    if not runs:
+        print("no launch running on this host")
+    for r in runs:
+        print(f"{r['run_id']}: {r['nodes_alive']} of {len(r['nodes'])} nodes alive, launcher "
+              f"pid {r['launcher_pid']}, up {time.time() - r['started']:.0f} s, "
+              f"{r['scenario']} -> {r['out']}")
+    return EXIT_OK
+
+
+def cmd_stop(args: argparse.Namespace) -> int:
+    run = api.stop(args.run_id)
+    if not run["stopped"]:
+        print(f"auvhunt: error: {args.run_id}: the launcher (pid {run['launcher_pid']}) is "
+              "still running", file=sys.stderr)
+        return EXIT_FAIL
+    print(f"stopped {args.run_id}: every node stopped; record and metrics so far in "
+          f"{run['out']}")
+    return EXIT_OK
+
+
 def cmd_certs(args: argparse.Namespace) -> int:
     sc = _load(args)
     folder = Path(args.dir)
@@ -275,6 +303,7 @@ def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -
 
 
 COMMANDS = {"run": cmd_run, "launch": cmd_launch, "certs": cmd_certs, "node": cmd_node,
+            "status": cmd_status, "stop": cmd_stop,
             "montecarlo": cmd_montecarlo, "sweep": cmd_sweep, "compare": cmd_compare,
             "reproduce": cmd_reproduce,
             "validate": cmd_validate, "keys": cmd_keys, "plot": cmd_plot, "export": cmd_export}

@@ -126,6 +126,12 @@ def _node_commands(sub: Any) -> None:
     ce.add_argument("--days", type=float, default=365.0, help="validity (default 365)")
     ce.add_argument("--force", action="store_true", help="replace a CA already there")
 
+    st = sub.add_parser("status", help="the launches running on this host and their nodes")
+    st.add_argument("--json", action="store_true", help="as JSON")
+    sp = sub.add_parser("stop", help="end a launch running on this host, as Ctrl-C would "
+                        "(the record and the metrics so far are kept)")
+    sp.add_argument("run_id", help="its run id (auvhunt status lists them)")
+
     nd = sub.add_parser("node", help="run one node alone (for fleets started by hand or "
                         "across machines)")
     nd.add_argument("role", choices=("world", "channel", "recorder", "agent", "viewer"))
