@@ -41,6 +41,13 @@ def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
     return p
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _font_cache() -> None:
+    """matplotlib builds its font cache on a fresh home with ``fc-list``, a
+    process: before any test's guard, not inside the first test that draws."""
+    import matplotlib.font_manager  # noqa: F401
+
+
 @pytest.fixture(autouse=True)
 def _processes_need_the_marker(request: pytest.FixtureRequest,
                                monkeypatch: pytest.MonkeyPatch) -> None:
