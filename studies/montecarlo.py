@@ -227,6 +227,8 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
                                  "target_rmse_before_detection_m",
                                  "target_rmse_after_detection_m")},
         "target_aoi_s": stats(m.get("target_aoi_s", {}).get("mean") for m in results),
+        "target_no_fix_share": stats(m.get("target_aoi_s", {}).get("no_fix_share")
+                                     for m in results),
         "connectivity": stats(m.get("connectivity", {}).get("mean") for m in results),
         "connected_share": stats(m.get("connectivity", {}).get("connected_share")
                                  for m in results),

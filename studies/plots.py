@@ -28,14 +28,24 @@ def _obstacle_radii(rec: Record) -> list[float]:
     return [float(o["radius_m"]) for o in rec.header["scenario"]["obstacles"]]
 
 
+def auv_colours(n: int) -> list[tuple[float, float, float, float]]:
+    """One colour per AUV, none repeated: tab10 up to 10, tab20 up to 20,
+    beyond that evenly along turbo."""
+    if n <= 10:
+        return [_CMAP(i) for i in range(n)]
+    if n <= 20:
+        return [matplotlib.colormaps["tab20"](i) for i in range(n)]
+    return [matplotlib.colormaps["turbo"](v) for v in np.linspace(0.05, 0.95, n)]
+
+
 def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
     radii = _obstacle_radii(rec)
     safety = rec.header["scenario"]["world"]["safety_distance_m"]
-    cmap = _CMAP
+    colours = auv_colours(pos.shape[1])
     for i in range(pos.shape[1]):
-        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=cmap(i % 10), label=f"AUV {i}")
-        ax.plot(*pos[0, i], "o", ms=3, color=cmap(i % 10))
+        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=colours[i], label=f"AUV {i}")
+        ax.plot(*pos[0, i], "o", ms=3, color=colours[i])
     ax.plot(tgt[:, 0], tgt[:, 1], "r--", lw=1.2, label="target")
     ax.plot(*tgt[-1], "r*", ms=12)
     for j, r in enumerate(radii):
@@ -135,6 +145,28 @@ def _number(text: str) -> float | None:
         return None
 
 
+def _ci(s: dict, *path: str) -> list[float]:
+    """A summary's 95 % interval at ``path`` (NaNs when there is none)."""
+    node: object = s
+    for key in path:
+        node = node.get(key) if isinstance(node, dict) else None
+    ci = node.get("ci95") if isinstance(node, dict) else None
+    return [float(v) for v in ci] if ci else [float("nan")] * 2
+
+
+def short_label(key: str, value: object) -> str:
+    """'fleet.estimator=kalman' as a legend says it: 'estimator kalman', with
+    the key's unit from the schema ('loss_probability 0.3')."""
+    from auvhunt.scenarios.schema import describe
+
+    unit = next((u for k, u, _, _ in describe() if k == key), "-")
+    name = key.rsplit(".", 1)[-1]
+    return f"{name} {value_text(value)}" + ("" if unit in ("-", "") else f" {unit}")
+
+
+MARKERS = ("o", "^", "s", "D", "v", "P", "X", "*")
+
+
 def _mean(s: dict, *path: str) -> float:
     """A summary's mean at ``path`` (NaN when there is none)."""
     node: object = s
@@ -152,9 +184,10 @@ PANELS = (("success", "(a) success (solid) and safe success (dashed)",
           ("capture", "(b) time to capture", "steps, failures = run length (95 % CI)"),
           ("hulls", "(c) hull contacts", "hull-on-hull contacts per run (95 % CI)"),
           ("delivered", "(d) packets delivered", "share of (packet, receiver) pairs"),
-          ("neighbour", "(e) neighbour error", "neighbour RMSE (m)"),
-          ("aoi", "(f) age of the target fix", "target AoI (s)"),
-          ("connected", "(g) communication graph", "share of ticks connected"))
+          ("neighbour", "(e) neighbour error", "neighbour RMSE (m, 95 % CI)"),
+          ("aoi", "(f) age of the target fix (dotted, right: share with none)",
+           "target AoI (s, 95 % CI)"),
+          ("connected", "(g) communication graph", "share of ticks connected (95 % CI)"))
 
 
 def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str, list[dict]]]:
@@ -170,7 +203,7 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
         x = value_text(row["values"][keys[0]])
         if x not in xs:
             xs.append(x)
-        rest = [f"{k}={value_text(row['values'][k])}" for k in keys[1:]]
+        rest = [short_label(k, row["values"][k]) for k in keys[1:]]
         steps = row["summary"].get("run_steps")
         for c, s in row["summary"]["controllers"].items():
             label = ", ".join([*rest, *([c] if many or not rest else [])])
@@ -188,7 +221,12 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
                 "capture": cap["mean"], "capture_ci95": ci,
                 "delivered": _mean(s, "channel", "delivery_ratio"),
                 "neighbour": _mean(s, "estimation", "neighbour_rmse_m"),
-                "aoi": _mean(s, "target_aoi_s"), "connected": _mean(s, "connected_share")})
+                "neighbour_ci95": _ci(s, "estimation", "neighbour_rmse_m"),
+                "aoi": _mean(s, "target_aoi_s"), "aoi_ci95": _ci(s, "target_aoi_s"),
+                "no_fix": _mean(s, "target_no_fix_share"),
+                "connected": _mean(s, "connected_share"),
+                "connected_ci95": _ci(s, "connected_share"),
+                "second": value_text(row["values"][keys[1]]) if len(keys) > 1 else ""})
     nums = [_number(x) for x in xs]
     if all(n is not None for n in nums):
         xs = sorted(xs, key=lambda x: float(x))
@@ -222,19 +260,28 @@ def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str
     # text axes: the lines side by side around each tick instead of on top
     shared = max(sum(any(p["x"] == x for p in pts) for pts in lines.values()) for x in xs)
     spread = 0.0 if numeric or shared < 2 else 0.5 / len(lines)
+    # a marker per value of the second axis, so that equal series stay apart
+    seconds = list(dict.fromkeys(pts[0]["second"] for pts in lines.values()))
+    no_fix = axes[[k for k, _, _ in PANELS].index("aoi")].twinx()
+    no_fix.set_ylim(-0.03, 1.03)
+    no_fix.set_ylabel("share of AUV-ticks with no fix")
     for j, (label, pts) in enumerate(lines.items()):
         shift = (j - (len(lines) - 1) / 2) * spread
         x = np.array([where[p["x"]] + shift for p in pts], dtype=float)
+        mark = MARKERS[seconds.index(pts[0]["second"]) % len(MARKERS)]
         for ax, (key, _, _) in zip(axes, PANELS, strict=True):
             y = np.array([p[key] for p in pts], dtype=float)
-            style = {"marker": "o", "ms": 4, "ls": "-" if numeric else "none", "lw": 1.2,
-                     "label": label}
+            style = {"marker": mark, "ms": 5, "ls": "-" if numeric else "none", "lw": 1.2,
+                     "label": label, "mfc": "none" if j % 2 else None}
             if f"{key}_ci95" in pts[0]:
                 ci = np.array([p[f"{key}_ci95"] for p in pts], dtype=float)
                 err = np.clip([y - ci[:, 0], ci[:, 1] - y], 0.0, None)  # rounding: -1e-16
                 drawn = ax.errorbar(x, y, yerr=err, capsize=3, **style)
             else:
                 ax.plot(x, y, **style)
+            if key == "aoi":
+                no_fix.plot(x, [p["no_fix"] for p in pts], marker="x", ms=4, lw=0.8,
+                            ls=":" if numeric else "none", color=drawn[0].get_color())
             if key == "success":
                 ys = np.array([p["safe"] for p in pts], dtype=float)
                 ci = np.array([p["safe_ci95"] for p in pts], dtype=float)

@@ -184,3 +184,20 @@ def test_points_that_are_the_same_runs_are_named() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         make_study(sc, {"channel.loss_probability": [0.0, 0.3]}, ["hap-iapf", "apf"], [0])
+
+
+def test_figures_label_lines_plainly_and_never_reuse_an_auvs_colour() -> None:
+    from auvhunt.studies.plots import auv_colours, short_label, sweep_series
+
+    assert short_label("channel.loss_probability", 0.3) == "loss_probability 0.3"
+    assert short_label("channel.range_m", 10.0) == "range_m 10.0 m"
+    for n in (8, 12, 40):
+        assert len(set(auv_colours(n))) == n
+    sw = ah.sweep(ah.load(STATIC, {"run.steps": 4}),
+                  {"channel.loss_probability": [0.0, 0.5], "fleet.estimator": ["last", "kalman"]},
+                  runs=1, jobs=1, progress=False)
+    _, lines = sweep_series(sw.points, sw.keys)
+    assert list(lines) == ["estimator last", "estimator kalman"]
+    point = next(iter(lines.values()))[0]
+    assert point["second"] == "last" and len(point["aoi_ci95"]) == 2
+    assert 0.0 <= point["no_fix"] <= 1.0  # the share of AUV-ticks that hold no fix
