@@ -201,3 +201,11 @@ def test_figures_label_lines_plainly_and_never_reuse_an_auvs_colour() -> None:
     point = next(iter(lines.values()))[0]
     assert point["second"] == "last" and len(point["aoi_ci95"]) == 2
     assert 0.0 <= point["no_fix"] <= 1.0  # the share of AUV-ticks that hold no fix
+
+
+def test_a_figures_title_names_what_the_scenario_changes() -> None:
+    from auvhunt.api.episodes import changes_text
+
+    assert changes_text(ah.load(STATIC, {"fleet.count": 12, "run.seed": 3})) == (
+        "; --set fleet.count=12")
+    assert changes_text(ah.load(STATIC)) == ""

@@ -41,9 +41,19 @@ class Episode:
         self.record.write(paths[1])
         write_json(paths[0], self.metrics)
         trajectory_figure(self.record, paths[2],
-                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}\n"
-                          f"{outcome_text(self.metrics)}")
+                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}"
+                          f"{changes_text(sc)}\n{outcome_text(self.metrics)}")
         return paths
+
+
+def changes_text(sc: Scenario) -> str:
+    """'; --set fleet.count=5, ...': what ``sc`` changes from its file, for a
+    figure's title ('' when nothing; the seed and controller are named apart)."""
+    from auvhunt.studies.folder import overrides_of
+
+    shown = {k: v for k, v in overrides_of(sc).items()
+             if k not in ("run.seed", "fleet.controller")}
+    return ("; --set " + ", ".join(f"{k}={v}" for k, v in shown.items())) if shown else ""
 
 
 def check_run_out(out: str | Path, sc: Scenario, force: bool = False) -> None:

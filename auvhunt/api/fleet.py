@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
+from auvhunt.api.episodes import changes_text
 from auvhunt.api.nodes import check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Scenario
@@ -147,8 +148,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     m = fleet_metrics(sc, rec, res.nodes, res.faults)
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
-                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)\n"
-                      f"{outcome_text(m)}")
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)"
+                      f"{changes_text(sc)}\n{outcome_text(m)}")
     if m["security"]["events"]:
         import warnings
 
