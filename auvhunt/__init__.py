@@ -26,11 +26,12 @@ from auvhunt.scenarios.schema import Scenario, ScenarioError
 if TYPE_CHECKING:  # the names __getattr__ gives, for type checkers
     from auvhunt.api import *  # noqa: F403
 
-__all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "MonteCarlo", "OpenWarning",
-           "Scenario", "ScenarioError", "Sweep", "animate", "certs", "compare", "export",
-           "keys_markdown", "launch", "load", "monte_carlo", "node", "parse_axes",
-           "parse_override", "parse_seeds", "plot_record", "plot_study", "read_record",
-           "reproduce", "run", "summary_line", "sweep", "write_keys", "__version__"]
+__all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "IntegrityWarning", "MonteCarlo",
+           "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",
+           "check_run_out", "compare", "export", "keys_markdown", "launch", "load", "monte_carlo",
+           "node", "parse_axes", "parse_override", "parse_seeds", "plot_record", "plot_study",
+           "read_record", "reproduce", "run", "status", "stop", "summary_line", "sweep",
+           "write_keys", "__version__"]
 _API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}
 
 

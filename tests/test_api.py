@@ -230,3 +230,12 @@ def test_importing_auvhunt_starts_nothing_and_leaves_matplotlib_alone() -> None:
                        timeout=60, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["[]", "True"]
+
+
+def test_every_call_the_api_doc_names_is_there() -> None:
+    """Each `ah.NAME` in docs/api.md (and each name of auvhunt.__all__)
+    resolves on `import auvhunt as ah`."""
+    doc = (ROOT / "docs" / "api.md").read_text()
+    named = set(re.findall(r"`ah\.(\w+)", doc)) | set(ah.__all__)
+    missing = sorted(n for n in named if not hasattr(ah, n))
+    assert not missing, missing
