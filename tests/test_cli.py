@@ -100,7 +100,7 @@ def test_a_controller_axis_runs_each_controller(tmp_path: Path) -> None:
         ("hap-iapf", "hap-iapf"), ("hap-iapf", "hap-iapf"), ("apf", "apf"), ("apf", "apf")]
     paths = {x["controller"]: x["path_length_m"] for x in rows if x["seed"] == "0"}
     assert paths["hap-iapf"] != paths["apf"]  # different runs, not the same one twice
-    one = auvhunt("sweep", str(STATIC), "--vary", "fleet.estimator=last", "--runs", "1",
+    one = auvhunt("sweep", str(STATIC), "--vary", "estimator last", "--runs", "1",
                   "--set", "run.steps=20", "--out", str(tmp_path / "one"), "--no-progress")
     assert one.returncode == 0 and "note: --vary fleet.estimator has one value" in one.stderr
     # --set fleet.controller counts when nothing varies it
@@ -129,10 +129,10 @@ def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None
             point("0.5", "last", {"hap-iapf": ctl(0.0, 100)})]
     xs, lines = sweep_series(rows, ["channel.loss_probability", "fleet.estimator"])
     assert xs == ["0", "0.5"]
-    assert list(lines) == ["fleet.estimator=kalman", "fleet.estimator=last"]
-    assert [(p["x"], p["success"], p["capture"]) for p in lines["fleet.estimator=last"]] == [
+    assert list(lines) == ["estimator kalman", "estimator last"]
+    assert [(p["x"], p["success"], p["capture"]) for p in lines["estimator last"]] == [
         ("0", 0.2, 95), ("0.5", 0.0, 100)]
-    assert lines["fleet.estimator=kalman"][1]["success_ci95"] == [0.3, 0.8]
+    assert lines["estimator kalman"][1]["success_ci95"] == [0.3, 0.8]
     # two controllers on one axis: a line per controller
     two = [{"values": {"fleet.estimator": e},
             "summary": {"controllers": {"hap-iapf": ctl(0.9, 70), "apf": ctl(0.1, 98)}}}
@@ -144,7 +144,7 @@ def test_sweep_figure_draws_a_line_per_other_value_over_the_first_axis() -> None
            ((0.5, 0.2), (0, 0.9), (0.25, 0.6))]
     xs, lines = sweep_series(zig, ["channel.loss_probability", "fleet.estimator"])
     assert xs == ["0", "0.25", "0.5"]
-    assert [p["success"] for p in lines["fleet.estimator=kalman"]] == [0.9, 0.6, 0.2]
+    assert [p["success"] for p in lines["estimator kalman"]] == [0.9, 0.6, 0.2]
 
 
 def test_sweep_values_with_commas_inside_brackets() -> None:
