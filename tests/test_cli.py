@@ -100,7 +100,7 @@ def test_a_controller_axis_runs_each_controller(tmp_path: Path) -> None:
         ("hap-iapf", "hap-iapf"), ("hap-iapf", "hap-iapf"), ("apf", "apf"), ("apf", "apf")]
     paths = {x["controller"]: x["path_length_m"] for x in rows if x["seed"] == "0"}
     assert paths["hap-iapf"] != paths["apf"]  # different runs, not the same one twice
-    one = auvhunt("sweep", str(STATIC), "--vary", "estimator last", "--runs", "1",
+    one = auvhunt("sweep", str(STATIC), "--vary", "fleet.estimator=last", "--runs", "1",
                   "--set", "run.steps=20", "--out", str(tmp_path / "one"), "--no-progress")
     assert one.returncode == 0 and "note: --vary fleet.estimator has one value" in one.stderr
     # --set fleet.controller counts when nothing varies it
