@@ -144,8 +144,9 @@ def compare_figure(axis: str, base: str, rows: list[Paired], path: Path) -> None
     fig.savefig(path, dpi=110)
 
 
-def write_comparison(folder: Path, axis: str, base: str) -> list[Path]:
-    """compare.json, compare.md and compare.png of the study in ``folder``."""
+def write_comparison(folder: Path, axis: str, base: str) -> tuple[list[Paired], list[Path]]:
+    """compare.json, compare.md and compare.png of the study in ``folder``;
+    the rows and the paths."""
     from auvhunt.studies.sweep import caption
 
     rows = compare(folder, axis, base)
@@ -157,4 +158,4 @@ def write_comparison(folder: Path, axis: str, base: str) -> list[Path]:
                         encoding="utf-8")
     paths[1].write_text(compare_markdown(axis, base, rows, caption(folder)), encoding="utf-8")
     compare_figure(axis, base, rows, paths[2])
-    return paths
+    return rows, paths

@@ -156,14 +156,16 @@ def _same(key: str, old: Any, new: Any) -> bool:
     return bool(old == new)
 
 
-def check_folder(study: Study, out: Path, resume: bool, force: bool) -> None:
+def check_folder(study: Study, out: Path, resume: bool, force: bool
+                 ) -> list[dict[str, Any]]:
     """Whether ``study`` may run into ``out``, reading only: a folder that
     holds a study is refused unless ``force``, or ``resume`` of the same
     study (with the same seeds or more); a table that holds a run twice, or
-    runs the study does not have, is refused whatever is asked but ``force``."""
+    runs the study does not have, is refused whatever is asked but ``force``.
+    The rows already in the table (none under ``force``)."""
     table, prov = out / TABLE, out / PROVENANCE
     if force or not (table.exists() or prov.exists()):
-        return
+        return []
     rows = read_table(table, study.keys) if table.exists() else []
     if not resume:
         raise StudyError(f"{out}: already holds a study ({len(rows)} runs in {TABLE}); give "
@@ -184,6 +186,7 @@ def check_folder(study: Study, out: Path, resume: bool, force: bool) -> None:
     if extra:
         raise StudyError(f"--resume: {table} holds {len(extra)} run(s) that are not points "
                          f"of this study (e.g. {', '.join(extra[0])})")
+    return rows
 
 
 def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | None,
@@ -191,7 +194,7 @@ def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | N
     """Check the folder (and, under ``force``, clear every output of a study
     in it), write its study.json (a resumed study keeps its history and adds
     this command); the keys of the runs already done."""
-    check_folder(study, out, resume, force)
+    rows = check_folder(study, out, resume, force)
     if force:
         for name in OUTPUTS:
             (out / name).unlink(missing_ok=True)
@@ -204,10 +207,7 @@ def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | N
                                           "started": old.get("started")}]
         fresh["history"] = before + fresh["history"]
     path.write_text(json.dumps(fresh, indent=2) + "\n", encoding="utf-8")
-    table = out / TABLE
-    if not table.exists():
-        return set()
-    return {study.row_key(r, r[SEED]) for r in read_table(table, study.keys)}
+    return {study.row_key(r, r[SEED]) for r in rows}
 
 
 def finish(out: Path, runs_done: int) -> None:

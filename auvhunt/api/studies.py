@@ -236,12 +236,10 @@ def compare(folder: str | Path, axis: str, base: Any) -> tuple[list[Any], list[P
     95 % intervals (Newcombe, paired) and McNemar's exact p, and time to
     capture minus the base. Writes compare.json, compare.md and compare.png
     into the folder; returns the rows and the paths."""
-    from auvhunt.studies.compare import compare as rows_of
     from auvhunt.studies.compare import write_comparison
     from auvhunt.studies.study import StudyError
 
     try:
-        paths = write_comparison(Path(folder), axis, str(base))
-        return rows_of(Path(folder), axis, str(base)), paths
+        return write_comparison(Path(folder), axis, str(base))
     except StudyError as exc:
         raise ArgumentError(str(exc)) from None
