@@ -28,7 +28,7 @@ from auvhunt.api.files import (
     write_keys,
 )
 from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch, status, stop
-from auvhunt.api.nodes import OpenWarning, check_part, node, zenoh_args
+from auvhunt.api.nodes import OpenWarning, node, zenoh_args
 from auvhunt.api.studies import (
     MonteCarlo,
     Sweep,
@@ -44,7 +44,7 @@ from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse
 
 __all__ = ["ArgumentError", "CONTROLLERS", "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",
-           "check_part", "check_run_out", "compare", "export", "finished_runs", "keys_markdown",
-           "launch", "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",
+           "check_run_out", "compare", "export", "finished_runs", "keys_markdown", "launch",
+           "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",
            "plot_record", "plot_study", "read_record", "reproduce", "run", "summary_line", "sweep",
            "write_keys", "zenoh_args", "status", "stop"]

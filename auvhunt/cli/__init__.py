@@ -101,7 +101,6 @@ def _lockstep_note(sc: Scenario) -> None:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     sc = _load(args)
-    api.check_part(sc, args.nodes, args.run_id, args.listen, args.connect)
     zargs = api.zenoh_args(args.connect, args.listen, args.zenoh_config, args.cfg, args.secure)
     seed = sc.run.seed if args.seed is None else args.seed
     out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
