@@ -157,9 +157,7 @@ def _ci(s: dict, *path: str) -> list[float]:
 def short_label(key: str, value: object) -> str:
     """'fleet.estimator=kalman' as a legend says it: 'estimator kalman', with
     the key's unit from the schema ('loss_probability 0.3')."""
-    from auvhunt.scenarios.schema import describe
-
-    unit = next((u for k, u, _, _ in describe() if k == key), "-")
+    unit = key_unit(key)
     name = key.rsplit(".", 1)[-1]
     return f"{name} {value_text(value)}" + ("" if unit in ("-", "") else f" {unit}")
 
@@ -235,11 +233,16 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
     return xs, lines
 
 
-def axis_label(key: str) -> str:
-    """A scenario key with its unit from the schema: 'channel.range_m (m)'."""
+def key_unit(key: str) -> str:
+    """A scenario key's unit from the schema ('-' when it has none)."""
     from auvhunt.scenarios.schema import describe
 
-    unit = next((u for k, u, _, _ in describe() if k == key), "-")
+    return next((u for k, u, _, _ in describe() if k == key), "-")
+
+
+def axis_label(key: str) -> str:
+    """A scenario key with its unit from the schema: 'channel.range_m (m)'."""
+    unit = key_unit(key)
     return key if unit in ("-", "") else f"{key} ({unit})"
 
 
