@@ -57,6 +57,7 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
     fleet here), with what such a part needs: one run id on every machine,
     the world's endpoint for a part without it, a fixed port to listen on
     for the part with it."""
+    from auvhunt.fleet.endpoints import parse_endpoint
     from auvhunt.fleet.launcher import parse_nodes
     from auvhunt.fleet.options import OptionError, check_endpoint
 
@@ -76,7 +77,7 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
     if not world and not connect:
         raise ArgumentError(f"--connect: --nodes {nodes!r} has no world; give the "
                             f"world's endpoint (e.g. --connect tcp/HOST:7447)")
-    if any(_port(e) == "0" for e in listen):
+    if any(parse_endpoint(e).port == "0" for e in listen):
         raise ArgumentError(f"--listen {listen[0]!r}: give a fixed port; the other "
                             f"machines connect to it")
     if world and not listen:
@@ -86,12 +87,6 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
         raise ArgumentError("--connect: this part runs the world, which others connect to; "
                             "give it --listen instead")
     return part
-
-
-def _port(endpoint: str) -> str:
-    from auvhunt.fleet.endpoints import parse_endpoint
-
-    return parse_endpoint(endpoint).port
 
 
 def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
