@@ -9,11 +9,13 @@ estimated neighbours and target.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol, cast
 
 import numpy as np
 
+from auvhunt.scenarios.registry import REGISTRY
 from auvhunt.scenarios.schema import ApfConfig, HapIapfConfig, OapfConfig, Scenario
 
 _EPS = 1e-9
@@ -326,11 +328,32 @@ class Oapf:
         return fx, fy
 
 
-Controller = HapIapf | Apf | Oapf
-CONTROLLER_CLASSES: dict[str, type[Controller]] = {"hap-iapf": HapIapf, "apf": Apf,
-                                                   "oapf": Oapf}
+class Controller(Protocol):
+    """A hunting method, built in or a plugin (docs/plugins.md).
+
+    One is built per AUV as ``cls(sc, rng)``: ``sc`` the scenario (the
+    method's own keys are ``sc.controller.table(NAME)``), ``rng`` the AUV's
+    own generator, the only randomness it may use (a run is then the same
+    for a seed in-process, in a pool and in a launched fleet).
+    """
+
+    def force(self, b: Belief) -> tuple[float, float]:
+        """One tick's decision.
+
+        Args:
+            b: what this AUV believes now (never ground truth).
+
+        Returns:
+            The desired velocity (vx, vy) in m/s. The brain caps it at V_max;
+            the safety layer and the command map (``fleet.command_map``) turn
+            it into an acceleration within a_max.
+        """
+        ...
 
 
 def make_controller(sc: Scenario, rng: np.random.Generator,
                     name: str | None = None) -> Controller:
-    return CONTROLLER_CLASSES[name or sc.fleet.controller](sc, rng)
+    """The controller ``name`` (default: the scenario's) of one AUV."""
+    cls = cast(Callable[[Scenario, np.random.Generator], Controller],
+               REGISTRY.get("controller", name or sc.fleet.controller).load())
+    return cls(sc, rng)

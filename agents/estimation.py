@@ -9,9 +9,13 @@ by its ``fleet.estimator`` name.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Protocol, cast
+
 import numpy as np
 
 from auvhunt.messages import Observation, Packet, TargetFix
+from auvhunt.scenarios.registry import REGISTRY
 from auvhunt.scenarios.schema import Scenario
 
 
@@ -80,12 +84,35 @@ class DeadReckoning(LastValue):
     extrapolate = True
 
 
-def estimator_class(name: str) -> type[LastValue]:
-    """The estimator class of a ``fleet.estimator`` name."""
-    if name == "kalman":
-        # Imported only when a run asks for it: filterpy imports scipy.stats,
-        # a slow start for every process (world, channel, each AUV of a
-        # launched fleet) that imports it (docs/benchmarks.md).
-        from auvhunt.agents.kalman import Kalman
-        return Kalman
-    return {"last": LastValue, "dead-reckoning": DeadReckoning}[name]
+class Estimator(Protocol):
+    """What one AUV believes about its neighbours and the target, built in or
+    a plugin (docs/plugins.md); one is built per AUV as ``cls(agent_id, sc)``
+    (its own keys are ``sc.estimation.table(NAME)``)."""
+
+    # The freshest target fix it holds (own sensing or relayed); None: none yet.
+    target_fix: TargetFix | None
+
+    def update(self, obs: Observation, inbox: list[Packet]) -> None:
+        """Take in one tick.
+
+        Args:
+            obs: this AUV's own observation of the tick.
+            inbox: the neighbours' packets the channel delivered this tick.
+        """
+        ...
+
+    def neighbours(self, t_s: float) -> list[list[float]]:
+        """Returns: [id, x, y] (m) of each believed neighbour at ``t_s``, in id order."""
+        ...
+
+    def target(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Returns: the believed target position (m) and velocity (m/s) at ``t_s``."""
+        ...
+
+
+def estimator_class(name: str) -> Callable[[int, Scenario], Estimator]:
+    """The estimator class of a ``fleet.estimator`` name. The Kalman tracks
+    are imported only when a run asks for them: filterpy imports scipy.stats,
+    a slow start for every process (world, channel, each AUV of a launched
+    fleet) that imports it (docs/benchmarks.md)."""
+    return cast(Callable[[int, Scenario], Estimator], REGISTRY.get("estimator", name).load())

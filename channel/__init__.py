@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 if TYPE_CHECKING:
     import numpy as np
@@ -12,10 +12,9 @@ if TYPE_CHECKING:
 
 
 def make_channel(sc: Scenario, rng: np.random.Generator) -> Channel:
-    """The scenario's channel model (imported here: channel.physics stays light)."""
-    from auvhunt.channel.acoustic import AcousticChannel
-    from auvhunt.channel.ideal import IdealChannel
+    """The scenario's channel model, built in or a plugin (a subclass of
+    ``Channel``; imported here, so channel.physics stays light)."""
+    from auvhunt.scenarios.registry import REGISTRY
 
-    models: dict[str, type[Channel]] = {"ideal": IdealChannel, "acoustic": AcousticChannel}
-    return models[sc.channel.model](sc.fleet.count, sc.channel, sc.comm_range_m, rng,
-                                    sc.run.dt_s)
+    cls = cast("type[Channel]", REGISTRY.get("channel", sc.channel.model).load())
+    return cls(sc.fleet.count, sc.channel, sc.comm_range_m, rng, sc.run.dt_s)

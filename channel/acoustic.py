@@ -74,7 +74,7 @@ class AcousticChannel(Channel):
         ber = physics.bit_error_rate(self.cfg.modulation, sinr_db + self.ebn0_offset_db)
         return physics.packet_error_rate(ber, n_bytes)
 
-    def _receptions(self, tx: Transmission) -> None:
+    def receptions(self, tx: Transmission) -> None:
         sx, sy = tx.tx_pos_m.tolist()
         for r, (x, y) in zip(tx.receivers, tx.rx_pos_m[tx.receivers].tolist(), strict=True):
             d = math.hypot(x - sx, y - sy)
@@ -84,7 +84,7 @@ class AcousticChannel(Channel):
             tx.windows[r] = (a, a + tx.airtime_s)
             tx.levels_db[r] = self.level_db(d) + (self.fade_db() if self.fades else 0.0)
 
-    def _decide(self, tx: Transmission, r: int) -> int:
+    def decide(self, tx: Transmission, r: int) -> int:
         others = self.interferers(tx, r)
         if others is None:
             return LOST_HALF_DUPLEX

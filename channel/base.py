@@ -2,8 +2,8 @@
 
 Shared by every model: the MAC (when each packet goes on the air), the
 impairments (fixed loss, extra delay, jitter), the pending receptions and the
-inboxes. A model decides the physics of one reception (``_receptions`` and
-``_decide``).
+inboxes. A model decides the physics of one reception (``receptions`` and
+``decide``).
 
 Timing in the lockstep clock: ``transmit(t_k, ...)`` takes the outboxes of tick
 k; a packet starts at or after t_k. ``deliver(t_k)`` first settles the fate of
@@ -96,11 +96,11 @@ class Channel:
         """Time on the air of a packet of ``size_bytes``."""
         return 0.0
 
-    def _receptions(self, tx: Transmission) -> None:
+    def receptions(self, tx: Transmission) -> None:
         """Fill tx.windows (and levels) for each receiver; out of range: none."""
         raise NotImplementedError
 
-    def _decide(self, tx: Transmission, r: int) -> int:
+    def decide(self, tx: Transmission, r: int) -> int:
         """The physical outcome of reception of ``tx`` at ``r`` (model)."""
         return DELIVERED
 
@@ -168,7 +168,7 @@ class Channel:
             tx.airtime_s = self.airtime(tx.size_bytes)
             self.sent.append(TxRecord(tx.packet.sender, tx.packet.seq, tx.start_s,
                                       tx.airtime_s, tx.size_bytes))
-            self._receptions(tx)
+            self.receptions(tx)
             tx.last_end_s = max([w[1] for w in tx.windows.values()] + [tx.end_s])
             created = tx.packet.sent_s
             for r in tx.receivers:
@@ -201,7 +201,7 @@ class Channel:
         """Decide one reception's fate (physics, then impairments); schedule
         its arrival if it survives."""
         cfg, p = self.cfg, tx.packet
-        outcome = self._decide(tx, r)
+        outcome = self.decide(tx, r)
         if outcome == DELIVERED and cfg.loss_probability > 0:
             if self.rng.random() < cfg.loss_probability:
                 outcome = LOST_IMPAIRMENT

@@ -27,7 +27,7 @@ class IdealChannel(Channel):
         self._handed: tuple[float, list[Packet], np.ndarray, np.ndarray] | None = None
         self._next_inboxes: list[list[Packet]] = [[] for _ in range(self.n)]
 
-    def _receptions(self, tx: Transmission) -> None:
+    def receptions(self, tx: Transmission) -> None:
         sx, sy = tx.tx_pos_m.tolist()
         r2 = self.range_m ** 2
         for r, (x, y) in zip(tx.receivers, tx.rx_pos_m[tx.receivers].tolist(), strict=True):

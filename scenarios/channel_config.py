@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from auvhunt.scenarios.fields import spec
+from auvhunt.scenarios.fields import PluginTables, plugin_tables, spec
 
 # Carrier frequencies where the absorption and noise formulas of
 # auvhunt.channel.physics are used (Thorp; Wenz-type noise), kHz.
@@ -35,10 +35,11 @@ CHANNEL_PRESETS: dict[str, dict[str, Any]] = {
 
 
 @dataclass(frozen=True)
-class ChannelConfig:
-    model: str = spec("ideal", "Channel model: 'ideal' (paper assumption 3) or "
-                      "'acoustic' (delay, airtime, link budget, collisions).",
-                      choices=("ideal", "acoustic"))
+class ChannelConfig(PluginTables):
+    plugin_kind = "channel"
+    model: str = spec("ideal", "Channel model: 'ideal' (paper assumption 3), "
+                      "'acoustic' (delay, airtime, link budget, collisions), or a "
+                      "plugin's name (docs/plugins.md).", plugin="channel")
     preset: str = spec("", "Modem preset giving defaults for the modem keys "
                        "(explicit keys win): " + ", ".join(CHANNEL_PRESETS) + ".",
                        choices=("", *CHANNEL_PRESETS))
@@ -85,6 +86,7 @@ class ChannelConfig:
                                 lo=-2.0, hi=30.0)
     salinity_ppt: float = spec(35.0, "Salinity (Mackenzie).", "ppt", lo=25.0, hi=40.0)
     depth_m: float = spec(20.0, "Depth (Mackenzie).", "m", lo=0.0, hi=8000.0)
+    plugins: dict[str, object] = plugin_tables()
 
 
 def frame_airtime_s(ch: ChannelConfig) -> float:

@@ -13,6 +13,7 @@ from auvhunt.scenarios.channel_config import F_MAX_KHZ, F_MIN_KHZ, frame_airtime
 from auvhunt.scenarios.config import _META, _PY_NAMES, _TOML_NAMES, FaultConfig, Scenario
 from auvhunt.scenarios.fields import _fail
 from auvhunt.scenarios.layout import start_positions
+from auvhunt.scenarios.registry import REGISTRY, PluginError
 
 
 def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
@@ -32,6 +33,8 @@ def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> An
     elif typ is str:
         if not isinstance(value, str):
             raise _fail(source, key, f"expected a string, got {value!r}")
+        if meta.get("plugin"):
+            _check_plugin(source, key, meta["plugin"], value)
         choices = meta.get("choices")
         if choices and value not in choices:
             near = difflib.get_close_matches(value, choices, n=1)
@@ -45,6 +48,14 @@ def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> An
     if hi is not None and value > hi:
         raise _fail(source, key, f"must be at most {hi:g}, got {value!r}")
     return value
+
+
+def _check_plugin(source: str, key: str, kind: str, name: str) -> None:
+    """A built-in or registered name whose class imports."""
+    try:
+        REGISTRY.get(kind, name).load()
+    except PluginError as exc:
+        raise _fail(source, key, str(exc)) from None
 
 
 def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
@@ -66,9 +77,14 @@ def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in _META}
     hints = _type_hints(cls)
     kwargs: dict[str, Any] = {}
+    tables: dict[str, object] = {}
     for raw_key, value in table.items():
         name = _PY_NAMES.get(raw_key, raw_key)
         key = f"{prefix}.{raw_key}" if prefix else raw_key
+        if name not in fields and isinstance(value, dict) and (
+                (plugin := _plugin_table(source, key, cls, raw_key)) is not None):
+            tables[raw_key] = _build(source, key, value, plugin)
+            continue
         if name not in fields or raw_key in _TOML_NAMES:
             valid = [_TOML_NAMES.get(n, n) for n in fields]
             near = difflib.get_close_matches(raw_key, valid, n=1, cutoff=0.5)
@@ -76,7 +92,24 @@ def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
             raise _fail(source, key, f"unknown key{hint}")
         kwargs[name] = _check_value(source, key, value, hints[name],
                                     dict(fields[name].metadata))
+    if tables:
+        kwargs["plugins"] = tables
     return cls(**kwargs)
+
+
+def _plugin_table(source: str, key: str, cls: Any, name: str) -> type | None:
+    """The config dataclass of the plugin whose table ``[SECTION.name]`` is,
+    when ``cls`` is a section that holds plugin tables and ``name`` a plugin."""
+    kind = getattr(cls, "plugin_kind", None)
+    plugin = REGISTRY.find(kind, name) if kind else None
+    if plugin is None or plugin.builtin:
+        return None
+    if plugin.error is not None:
+        raise _fail(source, key, plugin.error)
+    if plugin.config is None:
+        raise _fail(source, key, f"the {kind} {name!r} has no keys (its plugin "
+                    "declares no config dataclass)")
+    return plugin.config
 
 
 _HINTS: dict[Any, dict[str, Any]] = {}

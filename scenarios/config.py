@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from auvhunt.scenarios.channel_config import ChannelConfig
-from auvhunt.scenarios.controller_config import CONTROLLERS, ControllerConfig
-from auvhunt.scenarios.fields import spec
+from auvhunt.scenarios.controller_config import ControllerConfig
+from auvhunt.scenarios.fields import PluginTables, plugin_tables, spec
 
 
 @dataclass(frozen=True)
@@ -40,11 +40,13 @@ class RunConfig:
 @dataclass(frozen=True)
 class FleetConfig:
     count: int = spec(8, "Number of hunter AUVs n.", lo=1, hi=256)
-    controller: str = spec("hap-iapf", "Controller of every AUV.", choices=CONTROLLERS)
+    controller: str = spec("hap-iapf", "Controller of every AUV: 'hap-iapf', 'apf', "
+                           "'oapf', or a plugin's name (docs/plugins.md).",
+                           plugin="controller")
     estimator: str = spec("dead-reckoning", "Neighbour and target estimator: 'last' "
                           "(last report as is), 'dead-reckoning' (moved on at its "
-                          "reported velocity), 'kalman' (filterpy tracks).",
-                          choices=("last", "dead-reckoning", "kalman"))
+                          "reported velocity), 'kalman' (filterpy tracks), or a "
+                          "plugin's name (docs/plugins.md).", plugin="estimator")
     start_center_m: list[float] = spec([0.0, 0.0], "Centre of the start grid.", "m")
     start_spacing_m: float = spec(4.0, "Spacing of the start grid (4 columns).", "m",
                                   lo=0.0, strict_lo=True)
@@ -209,7 +211,8 @@ class WorldConfig:
 
 
 @dataclass(frozen=True)
-class EstimationConfig:
+class EstimationConfig(PluginTables):
+    plugin_kind = "estimator"
     neighbour_accel_std_mps2: float = spec(0.75, "Kalman process noise of neighbour "
                                            "tracks (white acceleration).", "m/s^2",
                                            lo=0.0, strict_lo=True)
@@ -218,6 +221,7 @@ class EstimationConfig:
     prior_position_std_m: float = spec(10.0, "Standard deviation of the a-priori "
                                        "target position (the track's start).", "m",
                                        lo=0.0, strict_lo=True)
+    plugins: dict[str, object] = plugin_tables()
 
 
 @dataclass(frozen=True)
@@ -304,7 +308,7 @@ class Scenario:
 
 
 # Fields of Scenario that are not scenario keys.
-_META = ("source", "raw", "drawn")
+_META = ("source", "raw", "drawn", "plugins")
 # TOML spelling of sections whose Python name differs.
 _TOML_NAMES = {"hap_iapf": "hap-iapf"}
 _PY_NAMES = {v: k for k, v in _TOML_NAMES.items()}

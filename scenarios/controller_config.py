@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from auvhunt.scenarios.fields import spec
+from auvhunt.scenarios.fields import PluginTables, plugin_tables, spec
 
+# The paper's methods (plugins add to what fleet.controller may name:
+# scenarios/registry.py).
 CONTROLLERS = ("hap-iapf", "apf", "oapf")
 
 
@@ -116,7 +118,9 @@ class OapfConfig:
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(PluginTables):
+    plugin_kind = "controller"
     hap_iapf: HapIapfConfig = field(default_factory=HapIapfConfig)
     apf: ApfConfig = field(default_factory=ApfConfig)
     oapf: OapfConfig = field(default_factory=OapfConfig)
+    plugins: dict[str, object] = plugin_tables()

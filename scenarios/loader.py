@@ -13,8 +13,9 @@ from typing import Any
 from auvhunt.scenarios.channel_config import CHANNEL_PRESETS, frame_airtime_s
 from auvhunt.scenarios.checks import _build, _validate
 from auvhunt.scenarios.config import Scenario
-from auvhunt.scenarios.fields import ScenarioError, _fail
+from auvhunt.scenarios.fields import PluginTables, ScenarioError, _fail
 from auvhunt.scenarios.overrides import Overrides, _apply, _changes
+from auvhunt.scenarios.registry import REGISTRY
 from auvhunt.scenarios.serialise import _deepcopy
 
 
@@ -28,9 +29,25 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
     _apply_preset(data, source)
     _apply_comms_aware(data)
     sc = _build(source, "", data, Scenario)
-    sc = dataclasses.replace(sc, source=source, raw=raw)
+    sc = dataclasses.replace(sc, source=source, raw=raw, **_chosen_tables(sc))
     _validate(sc)
     return _resolve_slot(sc)
+
+
+def _chosen_tables(sc: Scenario) -> dict[str, object]:
+    """The sections whose chosen plugin has keys but no table in the scenario,
+    with that plugin's defaults filled in: the resolved scenario (its digest,
+    to_dict) then holds every value a run uses."""
+    out: dict[str, object] = {}
+    for section, chosen in (("controller", sc.fleet.controller),
+                            ("estimation", sc.fleet.estimator),
+                            ("channel", sc.channel.model)):
+        tables: PluginTables = getattr(sc, section)
+        plugin = REGISTRY.get(tables.plugin_kind, chosen)
+        if not plugin.builtin and plugin.config is not None and chosen not in tables.plugins:
+            out[section] = dataclasses.replace(
+                tables, plugins={**tables.plugins, chosen: plugin.config()})  # type: ignore[type-var]
+    return out
 
 
 # The communication-aware extensions' settings (controller.hap-iapf.comms_aware),

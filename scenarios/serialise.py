@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from auvhunt.scenarios.config import _META, _TOML_NAMES, Scenario
+from auvhunt.scenarios.fields import PluginTables
 
 
 def digest(sc: Scenario) -> str:
@@ -24,8 +25,11 @@ def to_dict(sc: Scenario) -> dict:
     """The scenario as a TOML-shaped dict (round-trips through from_dict)."""
     def conv(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj):
-            return {_TOML_NAMES.get(f.name, f.name): conv(getattr(obj, f.name))
-                    for f in dataclasses.fields(obj) if f.name not in _META}
+            out = {_TOML_NAMES.get(f.name, f.name): conv(getattr(obj, f.name))
+                   for f in dataclasses.fields(obj) if f.name not in _META}
+            if isinstance(obj, PluginTables):  # [controller.NAME] and the like
+                out.update((name, conv(cfg)) for name, cfg in obj.plugins.items())
+            return out
         if isinstance(obj, list):
             return [conv(v) for v in obj]
         return obj

@@ -146,13 +146,10 @@ def test_tracks_from_one_template_are_independent() -> None:
     assert a.position_at(5.0)[0] == pytest.approx(5.0, abs=0.05)
 
 
-def test_every_schema_estimator_resolves() -> None:
-    import dataclasses
+def test_every_built_in_estimator_resolves() -> None:
+    from auvhunt.scenarios.registry import REGISTRY
 
-    from auvhunt.scenarios.schema import FleetConfig
-
-    field = next(f for f in dataclasses.fields(FleetConfig) if f.name == "estimator")
-    for name in field.metadata["choices"]:
+    for name in REGISTRY.names("estimator", builtin_only=True):
         est = estimator_class(name)(0, load(STATIC, [f"fleet.estimator={name}"]))
         assert est.neighbours(0.0) == [] and isinstance(est, LastValue)
     assert estimator_class("kalman") is Kalman
