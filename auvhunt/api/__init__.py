@@ -29,6 +29,15 @@ from auvhunt.api.files import (
 )
 from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch, status, stop
 from auvhunt.api.nodes import OpenWarning, node, zenoh_args
+from auvhunt.api.plugins import (
+    CheckReport,
+    plugins,
+    register_channel,
+    register_controller,
+    register_estimator,
+    unregister,
+)
+from auvhunt.api.plugins import check as check_plugin
 from auvhunt.api.studies import (
     MonteCarlo,
     Sweep,
@@ -42,7 +51,9 @@ from auvhunt.api.studies import (
 )
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
-__all__ = ["ArgumentError", "CONTROLLERS", "Episode", "Fleet", "FleetError", "IntegrityWarning",
+__all__ = ["ArgumentError", "CONTROLLERS", "CheckReport", "check_plugin", "plugins",
+           "register_channel", "register_controller", "register_estimator", "unregister",
+           "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",
            "check_run_out", "compare", "export", "finished_runs", "keys_markdown", "launch",
            "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",

@@ -7,7 +7,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from auvhunt.scenarios.schema import CONTROLLERS, Scenario
+from auvhunt.scenarios.registry import REGISTRY, unknown_text
+from auvhunt.scenarios.schema import Scenario
 
 
 class ArgumentError(ValueError):
@@ -39,9 +40,9 @@ def check_controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
     if not names:
         raise ArgumentError("controllers: empty list")
     for c in names:
-        if c not in CONTROLLERS:
-            raise ArgumentError(f"controllers: unknown controller {c!r} "
-                                f"(choose from {', '.join(CONTROLLERS)})")
+        if REGISTRY.find("controller", c) is None:
+            choices = REGISTRY.names("controller")
+            raise ArgumentError(f"controllers: {unknown_text('controller', c, choices)}")
     if len(set(names)) < len(names):
         raise ArgumentError(f"controllers: {', '.join(names)} names one twice")
     return names

@@ -98,11 +98,12 @@ def export(path: str | Path, mcap: str | Path) -> int:
     return export_mcap(Path(path), out)
 
 
-def keys_markdown() -> str:
-    """Every scenario key, its unit, default and meaning, as a markdown table."""
+def keys_markdown(plugins: bool = True) -> str:
+    """Every scenario key, its unit, default and meaning, as a markdown table;
+    ``plugins``: with the keys of the installed and registered plugins."""
     from auvhunt.scenarios.schema import keys_markdown as table
 
-    return table()
+    return table(plugins)
 
 
 KEYS_HEAD = "| key | unit | default | meaning |"
@@ -115,5 +116,5 @@ def write_keys(path: str | Path) -> Path:
     if not path.is_file():
         raise ArgumentError(f"{path}: file not found")
     head = path.read_text(encoding="utf-8").split(KEYS_HEAD)[0]
-    path.write_text(head + keys_markdown() + "\n", encoding="utf-8")
+    path.write_text(head + keys_markdown(plugins=False) + "\n", encoding="utf-8")
     return path

@@ -8,6 +8,7 @@ Exit codes: 0 ok, 1 failure, 2 bad input, 3 integrity events under ``launch
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -294,6 +295,25 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    report = api.check_plugin(args.kind, args.name, args.scenario, launch=not args.no_launch)
+    print(report.text())
+    return EXIT_OK if report.ok else EXIT_FAIL
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    found = api.plugins(args.kind)
+    if not found:
+        print("no plugins installed or registered (entry point groups auvhunt.controllers, "
+              "auvhunt.estimators, auvhunt.channels)")
+    for p in found:
+        keys = len(dataclasses.fields(p.config)) if p.config is not None else 0
+        where = f"{p.package} {p.version}" if p.package else "registered in this process"
+        state = f"; cannot load: {p.error}" if p.error else ""
+        print(f"{p.kind} {p.name}: {where}, {keys} keys{state}")
+    return EXIT_OK
+
+
 def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
     """Warnings as one line each: a study's notes, anything else by its kind."""
     kind = {"StudyNote": "note", "OpenWarning": "warning",
@@ -305,7 +325,8 @@ COMMANDS = {"run": cmd_run, "launch": cmd_launch, "certs": cmd_certs, "node": cm
             "status": cmd_status, "stop": cmd_stop,
             "montecarlo": cmd_montecarlo, "sweep": cmd_sweep, "compare": cmd_compare,
             "reproduce": cmd_reproduce,
-            "validate": cmd_validate, "keys": cmd_keys, "plot": cmd_plot, "export": cmd_export}
+            "validate": cmd_validate, "keys": cmd_keys, "plot": cmd_plot, "export": cmd_export,
+            "check": cmd_check, "plugins": cmd_plugins}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from typing import Any, NoReturn
 
-from auvhunt.api import CONTROLLERS
-
 EXIT_BAD_INPUT = 2
 
 
@@ -72,13 +70,28 @@ def build_parser() -> argparse.ArgumentParser:
     _node_commands(sub)
     _study_commands(sub)
     _file_commands(sub)
+    _plugin_commands(sub)
     return p
+
+
+def _plugin_commands(sub: Any) -> None:
+    ck = sub.add_parser("check", help="the conformance check of a controller, estimator or "
+                        "channel model (a plugin or a built-in): exit 0 if it passes, 1 if not")
+    ck.add_argument("kind", choices=("controller", "estimator", "channel"))
+    ck.add_argument("name")
+    ck.add_argument("--scenario", help="the world to check it on (default "
+                    "scenarios/paper_static.toml)")
+    ck.add_argument("--no-launch", action="store_true",
+                    help="skip the launched fleet (a plugin registered by a script only)")
+    pl = sub.add_parser("plugins", help="the installed plugins: kind, name, package, keys")
+    pl.add_argument("--kind", choices=("controller", "estimator", "channel"))
 
 
 def _episode_commands(sub: Any) -> None:
     r = sub.add_parser("run", help="run one episode in this process")
     _scenario_args(r)
-    r.add_argument("--controller", choices=CONTROLLERS)
+    r.add_argument("--controller", help="hap-iapf, apf, oapf or a plugin's name "
+                   "(default: the scenario's fleet.controller)")
     r.add_argument("--seed", type=int)
     r.add_argument("--out", help="output folder (default out/NAME/CONTROLLER-seedN)")
     r.add_argument("--force", action="store_true", help="replace another run's files in --out")
