@@ -92,6 +92,11 @@ def literal_command(fx: float, fy: float, a_max: float) -> tuple[float, float]:
     return fx * k, fy * k
 
 
+class ControllerError(ValueError):
+    """A controller's output the brain cannot use (not finite); the message
+    names the controller, the AUV and the tick."""
+
+
 class Reporter:
     """What one AUV knows and tells, without deciding: its estimator (fed by
     the caller) and its position report, one packet a tick. A ``Brain`` is
@@ -167,6 +172,10 @@ class Brain(Reporter):
         # and [target x, y].
         belief_row = [rows, target_m.tolist()]
         vx, vy = self.controller.force(belief)
+        if not (math.isfinite(vx) and math.isfinite(vy)):
+            raise ControllerError(f"controller {self.sc.fleet.controller!r}: AUV "
+                                  f"{self.agent_id} at tick {obs.tick}: force() gave "
+                                  f"({vx}, {vy}), not a finite velocity")
         f, dt = self.sc.fleet, self.sc.run.dt_s
         n = math.hypot(vx, vy)
         if n > f.max_speed_mps:

@@ -29,6 +29,7 @@ from auvhunt.fleet.endpoints import default_listen, parse_endpoint
 from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName
 from auvhunt.fleet.runs import register
+from auvhunt.scenarios.registry import PACKAGES_ENV, packages_text
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 
@@ -289,6 +290,8 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 def _node_env(whole: bool) -> dict[str, str]:
     """The environment of the nodes this launcher starts."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1", LAUNCHER_PID_ENV: str(os.getpid())}
+    if plugins := packages_text():  # a node without one names the package to install
+        env[PACKAGES_ENV] = plugins
     # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
     # otherwise spend the time switching between their thread pools
     # (docs/benchmarks.md). A user's setting wins.

@@ -185,8 +185,28 @@ def _entry_points() -> dict[str, dict[str, Plugin]]:
     return found
 
 
+# Set by a launcher for its nodes: the package of each installed plugin
+# ("controller:pursuit=auvhunt-pursuit 0.1.0,..."), so that a node on a host
+# without it names what to install.
+PACKAGES_ENV = "AUVHUNT_PLUGIN_PACKAGES"
+
+
+def packages_text(registry: Registry | None = None) -> str:
+    """The value of PACKAGES_ENV for this process's installed plugins."""
+    reg = registry or REGISTRY
+    return ",".join(f"{p.kind}:{p.name}={p.package} {p.version}" for kind in KINDS
+                    for p in reg.installed()[kind].values())
+
+
 def unknown_text(kind: str, name: str, choices: tuple[str, ...]) -> str:
     """Why ``name`` is not a choice, with the nearest one and where plugins come from."""
+    import os
+
+    given = dict(item.split("=", 1) for item in os.environ.get(PACKAGES_ENV, "").split(",")
+                 if "=" in item)
+    if f"{kind}:{name}" in given:
+        return (f"{name!r} is the {kind} of the package {given[f'{kind}:{name}']} on the "
+                "launching host, which is not installed on this one")
     near = difflib.get_close_matches(name, choices, n=1)
     hint = f" (did you mean {near[0]!r}?)" if near else ""
     return (f"{name!r} is not one of {', '.join(choices)}{hint}; a plugin {kind} is "

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import csv
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -14,9 +12,9 @@ import pytest
 
 from auvhunt.fleet.launcher import free_port
 from tests.conftest import ROOT, STATIC
+from tests.dask_cluster import Cluster
 
 pytestmark = pytest.mark.process
-DASK = Path(sys.executable).with_name("dask")
 STUDY = ["sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.3", "--runs", "40",
          "--no-progress"]
 
@@ -39,47 +37,6 @@ def alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except FileNotFoundError:
         return False
-
-
-class Cluster:
-    """A scheduler and two one-thread workers on loopback, each in a process
-    group of its own, all ended (SIGKILL) on exit."""
-
-    def __init__(self, tmp: Path) -> None:
-        port = free_port()
-        self.address = f"tcp://127.0.0.1:{port}"
-        self.procs: list[subprocess.Popen] = []
-        self._start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                     "--no-dashboard"], tmp / "scheduler.log")
-        self.workers = [self._start([str(DASK), "worker", self.address, "--nworkers", "1",
-                                     "--nthreads", "1", "--host", "127.0.0.1",
-                                     "--no-dashboard"], tmp / f"worker{i}.log")
-                        for i in range(2)]
-        from distributed import Client
-
-        with Client(self.address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=60)
-
-    def _start(self, cmd: list[str], log: Path) -> subprocess.Popen:
-        with open(log, "wb") as fh:
-            p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT,
-                                 start_new_session=True)
-        self.procs.append(p)
-        return p
-
-    def kill(self, p: subprocess.Popen) -> None:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        p.wait(timeout=10)
-
-    def __enter__(self) -> Cluster:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for p in self.procs:
-            self.kill(p)
 
 
 def auvhunt(*args: str) -> subprocess.CompletedProcess:

@@ -31,7 +31,7 @@ from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch, status, st
 from auvhunt.api.nodes import OpenWarning, node, zenoh_args
 from auvhunt.api.plugins import (
     CheckReport,
-    plugins,
+    list_plugins,
     register_channel,
     register_controller,
     register_estimator,
@@ -51,7 +51,7 @@ from auvhunt.api.studies import (
 )
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
-__all__ = ["ArgumentError", "CONTROLLERS", "CheckReport", "check_plugin", "plugins",
+__all__ = ["ArgumentError", "CONTROLLERS", "CheckReport", "check_plugin", "list_plugins",
            "register_channel", "register_controller", "register_estimator", "unregister",
            "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",

@@ -42,7 +42,8 @@ def check_controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
     for c in names:
         if REGISTRY.find("controller", c) is None:
             choices = REGISTRY.names("controller")
-            raise ArgumentError(f"controllers: {unknown_text('controller', c, choices)}")
+            why = unknown_text("controller", c, choices)
+            raise ArgumentError(f"controllers: unknown controller {why}")
     if len(set(names)) < len(names):
         raise ArgumentError(f"controllers: {', '.join(names)} names one twice")
     return names

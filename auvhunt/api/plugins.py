@@ -65,7 +65,7 @@ def unregister(kind: str, name: str) -> None:
     REGISTRY.unregister(kind, name)
 
 
-def plugins(kind: str | None = None) -> list[Plugin]:
+def list_plugins(kind: str | None = None) -> list[Plugin]:
     """The plugins registered in this process and installed (not the built-ins)."""
     return [p for k in ([_kind(kind)] if kind else KINDS) for p in REGISTRY.plugins(k)]
 
@@ -124,11 +124,18 @@ def check(kind: str, name: str, scenario: str | Path | Scenario | None = None,
     items = [CheckItem("loads", True, where), _keys_documented(kind, plugin)]
     try:
         sc = _scenario(kind, name, scenario)
-        eps = [_episode(sc, s) for s in seeds]
     except ScenarioError as exc:
-        return CheckReport(kind, name, [*items, CheckItem("runs", False, str(exc))])
+        return CheckReport(kind, name, [*items, CheckItem("scenario", False, str(exc))])
+    from auvhunt.agents.brain import ControllerError
+
+    try:
+        eps = [_episode(sc, s) for s in seeds]
     except Exception as exc:  # the plugin's own code ran: report it, do not crash
-        return CheckReport(kind, name, [*items, CheckItem("runs", False, _raised(exc))])
+        why = str(exc) if isinstance(exc, ControllerError) else _raised(exc)
+        later = [DETERMINISTIC, POOL] + [LAUNCHED] * launch
+        return CheckReport(kind, name, [*items, CheckItem(BOUNDED, False, why),
+                                        *(CheckItem(i, False, "not checked: the in-process "
+                                                    "runs did not finish") for i in later)])
     steps: list[tuple[str, Callable[[], CheckItem]]] = [
         (BOUNDED, lambda: _bounded(sc, eps)),
         (DETERMINISTIC, lambda: _deterministic(sc, eps[0])),

@@ -302,7 +302,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_plugins(args: argparse.Namespace) -> int:
-    found = api.plugins(args.kind)
+    found = api.list_plugins(args.kind)
     if not found:
         print("no plugins installed or registered (entry point groups auvhunt.controllers, "
               "auvhunt.estimators, auvhunt.channels)")

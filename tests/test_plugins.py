@@ -1,0 +1,236 @@
+"""Plugins: a researcher's own controller, estimator and channel model beside
+the built-in ones, their tables, and the conformance check."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import auvhunt as ah
+from auvhunt.agents.estimation import DeadReckoning
+from auvhunt.channel.base import LOST_IMPAIRMENT, Channel, Transmission
+from auvhunt.cli import main
+from auvhunt.plugins import Belief, Scenario, spec
+from auvhunt.scenarios.schema import ScenarioError, digest, from_dict, load, to_dict
+from tests.conftest import STATIC
+
+
+@dataclass(frozen=True)
+class WanderConfig:
+    gain: float = spec(0.4, "Gain on the offset to the believed target.", "1/s", lo=0.0)
+    offsets_m: list[float] = spec([0.0, 0.0], "A fixed offset of the aim point.", "m")
+
+
+class Wander:
+    """Head for the believed target at a gain: the smallest real controller."""
+
+    config = WanderConfig
+
+    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+        self.cfg = sc.controller.table("wander")
+
+    def force(self, b: Belief) -> tuple[float, float]:
+        dx, dy = (b.target_m - b.pos_m).tolist()
+        ox, oy = self.cfg.offsets_m
+        return self.cfg.gain * (dx + ox), self.cfg.gain * (dy + oy)
+
+
+class NanController:
+    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+        pass
+
+    def force(self, b: Belief) -> tuple[float, float]:
+        return math.nan, 0.0
+
+
+class Unseeded:
+    """Draws from numpy's global generator, not the one it is given."""
+
+    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+        pass
+
+    def force(self, b: Belief) -> tuple[float, float]:
+        return float(np.random.normal()), float(np.random.normal())
+
+
+@dataclass(frozen=True)
+class SlowTrustConfig:
+    horizon_s: float = spec(2.0, "Reports older than this are dropped.", "s", lo=0.0)
+
+
+class SlowTrust(DeadReckoning):
+    """Dead reckoning that forgets neighbours sooner."""
+
+    config = SlowTrustConfig
+
+    def __init__(self, agent_id: int, sc: Scenario) -> None:
+        super().__init__(agent_id, sc)
+        self.timeout_s = sc.estimation.table("slow-trust").horizon_s
+
+
+class Deaf(Channel):
+    """Every reception in range, every one lost."""
+
+    def receptions(self, tx: Transmission) -> None:
+        for r in tx.receivers:
+            tx.windows[r] = (tx.start_s, tx.start_s)
+
+    def decide(self, tx: Transmission, r: int) -> int:
+        return LOST_IMPAIRMENT
+
+
+@pytest.fixture
+def plugins() -> Iterator[None]:
+    ah.register_controller("wander", Wander)
+    ah.register_controller("nan", NanController)
+    ah.register_controller("unseeded", Unseeded)
+    ah.register_estimator("slow-trust", SlowTrust)
+    ah.register_channel("deaf", Deaf)
+    yield
+    for kind, name in (("controller", "wander"), ("controller", "nan"),
+                       ("controller", "unseeded"), ("estimator", "slow-trust"),
+                       ("channel", "deaf")):
+        ah.unregister(kind, name)
+
+
+def test_a_plugins_table_is_checked_by_its_config_dataclass(plugins: None) -> None:
+    sc = load(STATIC, {"fleet.controller": "wander", "controller.wander.gain": 0.8})
+    assert sc.controller.table("wander") == WanderConfig(gain=0.8)
+    with pytest.raises(ScenarioError, match=r"paper_static.toml: controller.wander.gian: "
+                       r"unknown key \(did you mean 'gain'\?\)"):
+        load(STATIC, {"controller.wander.gian": 1.0})
+    with pytest.raises(ScenarioError, match="controller.wander.gain: must be at least 0"):
+        load(STATIC, {"controller.wander.gain": -1.0})
+    with pytest.raises(ScenarioError, match=r"controller.wander.offsets_m\[1\]: expected a "
+                       "number"):
+        load(STATIC, ["controller.wander.offsets_m=[1, 'x']"])
+    # a TOML file's table, round trip, and a digest that sees the value
+    assert from_dict(to_dict(sc)) == sc
+    assert digest(sc) != digest(sc.replace({"controller.wander.gain": 0.9}))
+
+
+def test_the_chosen_plugins_defaults_are_part_of_the_resolved_scenario(plugins: None) -> None:
+    sc = load(STATIC, {"fleet.controller": "wander"})
+    assert to_dict(sc)["controller"]["wander"] == {"gain": 0.4, "offsets_m": [0.0, 0.0]}
+    # a plugin nobody chose adds nothing: the built-in worlds keep their digest
+    assert "wander" not in to_dict(load(STATIC))["controller"]
+
+
+def test_registering_plugins_changes_no_built_in_scenario() -> None:
+    before = {n: digest(load(STATIC.with_name(f"{n}.toml")))
+              for n in ("paper_static", "paper_dynamic", "acoustic_static")}
+    ah.register_controller("wander", Wander)
+    try:
+        after = {n: digest(load(STATIC.with_name(f"{n}.toml"))) for n in before}
+    finally:
+        ah.unregister("controller", "wander")
+    assert after == before
+
+
+def test_an_unknown_name_names_the_choices_and_where_plugins_come_from() -> None:
+    with pytest.raises(ScenarioError) as err:
+        load(STATIC, {"fleet.controller": "hap-iapff"})
+    text = str(err.value)
+    assert "fleet.controller: 'hap-iapff' is not one of hap-iapf, apf, oapf" in text
+    assert "did you mean 'hap-iapf'?" in text and "auvhunt.controllers" in text
+    with pytest.raises(ScenarioError, match="channel.model: 'deaf' is not one of ideal, "
+                       "acoustic"):
+        load(STATIC, {"channel.model": "deaf"})
+    with pytest.raises(ScenarioError, match="controller.wander: unknown key"):
+        load(STATIC, {"controller.wander.gain": 1.0})  # not registered here
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (("wander", Wander), "built in"), (("hap-iapf", Wander), "is built in"),
+    (("a.b", Wander), "without dots"), (("x", 3), "expected a class"),
+])
+def test_register_refuses_what_it_cannot_serve(args: tuple, message: str) -> None:
+    name, cls = args
+    if name == "wander":  # a config that is no dataclass
+        with pytest.raises(ah.ArgumentError, match="must be a dataclass type"):
+            ah.register_controller(name, cls, config=dict)
+        return
+    with pytest.raises(ah.ArgumentError, match=message):
+        ah.register_controller(name, cls)
+
+
+def test_keys_lists_a_plugins_keys_and_the_docs_table_keeps_the_built_in_ones(
+        plugins: None) -> None:
+    from auvhunt.scenarios.schema import keys_markdown
+
+    listed = ah.keys_markdown()
+    assert "| `controller.wander.gain` | 1/s | `0.4` | (registered controller 'wander') " \
+           "Gain on the offset to the believed target. |" in listed
+    assert "`estimation.slow-trust.horizon_s`" in listed
+    assert "wander" not in keys_markdown()  # docs/scenarios.md: the built-in keys
+    assert [p.name for p in ah.list_plugins("controller")] == ["wander", "nan", "unseeded"]
+
+
+def test_a_registered_controller_runs_and_its_keys_are_a_study_axis(plugins: None) -> None:
+    sc = load(STATIC, {"fleet.controller": "wander"})
+    ep = ah.run(sc, seed=0)
+    assert ep.metrics["controller"] == "wander" and ep.metrics["steps"] > 0
+    faster = ah.run(sc.replace({"controller.wander.gain": 1.5}), seed=0)
+    assert faster.record.ticks_bytes() != ep.record.ticks_bytes()  # the key is read
+    sw = ah.sweep(sc, vary={"controller.wander.gain": [0.4, 1.5]}, runs=2, jobs=1,
+                  controllers=["wander"], progress=False)
+    by_gain = {r["controller.wander.gain"]: r for r in sw.rows if r["seed"] == 0}
+    assert set(by_gain) == {0.4, 1.5}  # typed values, not strings
+    assert by_gain[0.4]["path_length_m"] == pytest.approx(ep.metrics["path_length_m"])
+    assert by_gain[1.5]["path_length_m"] == pytest.approx(faster.metrics["path_length_m"])
+
+
+def test_a_plugin_estimator_and_channel_take_their_place(plugins: None) -> None:
+    ep = ah.run(load(STATIC, {"fleet.estimator": "slow-trust",
+                              "estimation.slow-trust.horizon_s": 0.5}), seed=0)
+    plain = ah.run(load(STATIC), seed=0)
+    assert ep.record.ticks_bytes() != plain.record.ticks_bytes()
+    deaf = ah.run(load(STATIC, {"channel.model": "deaf"}), seed=0).metrics["channel"]
+    assert deaf["sent"] > 0 and deaf["delivered"] == 0
+    assert deaf["lost_impairment"] == deaf["sent"] * 7  # every packet at every other AUV
+
+
+def test_a_controller_that_gives_nan_stops_the_run_naming_it(plugins: None) -> None:
+    with pytest.raises(ValueError, match=r"controller 'nan': AUV 0 at tick 0: force\(\) "
+                       r"gave \(nan, 0.0\), not a finite velocity"):
+        ah.run(load(STATIC, {"fleet.controller": "nan"}), seed=0)
+
+
+def test_the_cli_names_an_unknown_controller(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", str(STATIC), "--controller", "pursuitt"]) == 2
+    err = capsys.readouterr().err
+    assert "fleet.controller: 'pursuitt' is not one of hap-iapf, apf, oapf" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.process
+def test_the_check_fails_a_broken_plugin_with_one_line_per_item(plugins: None) -> None:
+    nan = ah.check_plugin("controller", "nan", launch=False)
+    assert not nan.ok
+    lines = nan.text().splitlines()
+    assert lines[0] == "controller 'nan': fails"
+    assert lines[3].startswith("FAIL output finite and within V_max and a_max: controller "
+                               "'nan': AUV 0 at tick 0")
+    assert len(lines) == 1 + 5 and all(line.startswith("FAIL") for line in lines[4:])
+    unseeded = ah.check_plugin("controller", "unseeded")
+    failed = {i.name: i.reason for i in unseeded.items if not i.ok}
+    assert "two runs of seed 0 differ" in failed["deterministic for a seed"]
+    assert "registered in this process only" in \
+        failed["a launched fleet's record equals the in-process one"]
+    good = ah.check_plugin("controller", "wander", launch=False)
+    assert good.ok, good.text()
+
+
+def test_a_node_without_a_launchers_plugin_names_the_package(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from auvhunt.scenarios.registry import PACKAGES_ENV
+
+    monkeypatch.setenv(PACKAGES_ENV, "controller:pursuit=auvhunt-pursuit 0.1.0")
+    with pytest.raises(ScenarioError, match="fleet.controller: 'pursuit' is the controller "
+                       "of the package auvhunt-pursuit 0.1.0 on the launching host, which "
+                       "is not installed on this one"):
+        load(STATIC, {"fleet.controller": "pursuit"})
