@@ -89,8 +89,10 @@ def now() -> str:
 
 def versions() -> dict[str, str]:
     """Python's and each package's version that a run's numbers depend on
-    (those installed)."""
+    (those installed), with every installed plugin package's."""
     from importlib.metadata import PackageNotFoundError, version
+
+    from auvhunt.scenarios.registry import KINDS, REGISTRY
 
     out = {"python": platform.python_version()}
     for name in VERSIONED:
@@ -98,6 +100,10 @@ def versions() -> dict[str, str]:
             out[name] = version(name)
         except PackageNotFoundError:
             pass
+    for kind in KINDS:
+        for p in REGISTRY.installed()[kind].values():
+            if p.package and p.version:
+                out[p.package] = p.version
     return out
 
 
