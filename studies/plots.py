@@ -8,6 +8,7 @@ AUVs are labelled by their ids, 0 to n - 1, as in logs and metrics.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import matplotlib
@@ -235,15 +236,39 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
 
 def key_unit(key: str) -> str:
     """A scenario key's unit from the schema ('-' when it has none)."""
+    return _described(key)[0]
+
+
+def _described(key: str) -> tuple[str, str]:
+    """A key's (unit, meaning) from the schema, plugins' keys too; ('-', '')
+    for a key it does not know."""
     from auvhunt.scenarios.schema import describe
 
-    return next((u for k, u, _, _ in describe() if k == key), "-")
+    return next(((u, doc) for k, u, _, doc in describe(plugins=True) if k == key), ("-", ""))
+
+
+def key_meaning(key: str, width: int = 56) -> str:
+    """The first phrase of a key's meaning in the schema, for a figure:
+    'Number of hunter AUVs n', 'A delivered packet is then lost with this
+    probability' (a lead-in such as 'Impairment:' skipped); '' if none."""
+    doc = re.sub(r"^\([^)]*\) ", "", _described(key)[1])  # a plugin's origin
+    head, colon, rest = doc.partition(": ")
+    if colon and len(head) <= 16 and not rest.startswith("'"):
+        doc = rest
+    phrase = re.split(r"[:;] |(?<!eq)\. | \((?!\d)|\.$", doc, maxsplit=1)[0].strip()
+    if len(phrase) > width:
+        phrase = phrase[:width].rsplit(" ", 1)[0] + " ..."
+    return phrase[:1].upper() + phrase[1:]
 
 
 def axis_label(key: str) -> str:
-    """A scenario key with its unit from the schema: 'channel.range_m (m)'."""
+    """A scenario key as an axis says it: its meaning from the schema, the
+    unit, and the key a user types ('Hard range limit (m)' over
+    'channel.range_m')."""
     unit = key_unit(key)
-    return key if unit in ("-", "") else f"{key} ({unit})"
+    meaning = key_meaning(key)
+    head = meaning + ("" if unit in ("-", "") else f" ({unit})")
+    return f"{head}\n{key}" if meaning else (key if unit in ("-", "") else f"{key} ({unit})")
 
 
 def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str = "") -> None:

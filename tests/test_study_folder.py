@@ -209,3 +209,15 @@ def test_a_figures_title_names_what_the_scenario_changes() -> None:
     assert changes_text(ah.load(STATIC, {"fleet.count": 12, "run.seed": 3})) == (
         "; --set fleet.count=12")
     assert changes_text(ah.load(STATIC)) == ""
+
+
+def test_figure_axes_are_labelled_from_the_schemas_meaning_texts() -> None:
+    from auvhunt.studies.plots import axis_label
+
+    assert axis_label("channel.range_m") == "Hard range limit (m)\nchannel.range_m"
+    assert axis_label("channel.loss_probability") == \
+        "A delivered packet is then lost with this probability\nchannel.loss_probability"
+    assert axis_label("fleet.count") == "Number of hunter AUVs n\nfleet.count"
+    assert axis_label("world.disturbance_mps2").startswith(
+        "Bound of the random disturbance f_i(t) of eq. (1)")
+    assert axis_label("no.such_key") == "no.such_key"
