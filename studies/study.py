@@ -108,22 +108,29 @@ def _as_run(base: Scenario, key: str, value: Any) -> Any:
     return node
 
 
+def runs_key(sc: Scenario) -> str:
+    """What one point's runs depend on: its scenario without the tables of
+    the controllers it does not run (two points with one key run the same
+    episodes, seed by seed)."""
+    d = to_dict(sc)
+    d["controller"] = {sc.fleet.controller: d["controller"].get(sc.fleet.controller)}
+    return json.dumps(d, sort_keys=True, default=str)
+
+
 def _note_same_runs(study: Study) -> None:
     """Say so when two points are the same runs: a key of one controller's
     table (``controller.hap-iapf.*``) varied beside another controller, which
-    never reads it. They run (the grid stays whole), but their rows, lines
-    and summaries are copies, not evidence."""
+    never reads it. The grid stays whole, but each such run is made once and
+    its row written for every point it stands for: copies, not evidence."""
     seen: dict[str, dict[str, Any]] = {}
     for cell, sc in study.points:
-        d = to_dict(sc)
-        d["controller"] = {sc.fleet.controller: d["controller"].get(sc.fleet.controller)}
-        same = seen.setdefault(json.dumps(d, sort_keys=True, default=str), cell)
+        same = seen.setdefault(runs_key(sc), cell)
         if same is not cell:
             warnings.warn(StudyNote(
                 f"{sc.fleet.controller}: the points {_cell_text(same)} and "
                 f"{_cell_text(cell)} are the same runs ({sc.fleet.controller} reads no "
-                "key that differs between them); their rows repeat each other"),
-                stacklevel=3)
+                "key that differs between them): each seed is run once, and its row "
+                "written for both"), stacklevel=3)
 
 
 def _cell_text(cell: Mapping[str, Any]) -> str:
@@ -223,19 +230,29 @@ def _run_rows(study: Study, done: set[tuple[str, ...]], table: Table | None, job
     tasks = study.tasks()
     todo = [i for i, (cell, _, seed) in enumerate(tasks)
             if study.row_key(cell, seed) not in done]
+    # tasks that are the same runs (_note_same_runs): the first is run, the
+    # others get its metrics under their own axis values
+    first: dict[tuple[str, int], int] = {}
+    twins: dict[int, list[int]] = {}
+    for i in todo:
+        j = first.setdefault((runs_key(tasks[i][1]), tasks[i][2]), i)
+        twins.setdefault(j, []).append(i)
+    run = list(twins)
     fresh: dict[int, dict[str, Any]] = {}
     with tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
               unit="run", desc="study", smoothing=0.1) as bar:
-        work = [(tasks[i][1], tasks[i][2]) for i in todo]
+        work = [(tasks[i][1], tasks[i][2]) for i in run]
         for j, metrics in episodes(work, jobs, cluster, chunk):
-            cell, _, seed = tasks[todo[j]]
-            row = {**cell, SEED: seed, **flat_metrics(metrics)}
-            if table is not None:
-                table.append(row)
-            if on_row is not None:
-                on_row(row)
-            fresh[todo[j]] = row
-            bar.update()
+            flat = flat_metrics(metrics)
+            for i in twins[run[j]]:
+                cell, _, seed = tasks[i]
+                row = {**cell, SEED: seed, **flat}
+                if table is not None:
+                    table.append(row)
+                if on_row is not None:
+                    on_row(row)
+                fresh[i] = row
+                bar.update()
     return [fresh[i] for i in sorted(fresh)]
 
 

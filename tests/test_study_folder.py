@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 import auvhunt as ah
+import auvhunt.studies.study as study_module
 from auvhunt.studies import folder
 from auvhunt.studies.study import StudyError, make_study, run_study
 from tests.conftest import STATIC
@@ -184,6 +185,32 @@ def test_points_that_are_the_same_runs_are_named() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         make_study(sc, {"channel.loss_probability": [0.0, 0.3]}, ["hap-iapf", "apf"], [0])
+
+
+def test_the_same_runs_are_made_once_and_written_for_every_point(tmp_path: Path) -> None:
+    from auvhunt.studies.study import StudyNote
+
+    made: list[tuple[str, int]] = []
+    real = study_module.episodes
+
+    def counting(work, *args, **kw):  # type: ignore[no-untyped-def]
+        made.extend((sc.fleet.controller, seed) for sc, seed in work)
+        return real(work, *args, **kw)
+
+    with pytest.warns(StudyNote), pytest.MonkeyPatch.context() as mp:
+        mp.setattr(study_module, "episodes", counting)
+        sw = ah.sweep(ah.load(STATIC), vary={"controller.hap-iapf.comms_aware": [False, True]},
+                      controllers=["hap-iapf", "apf"], seeds=[0, 1], jobs=1, progress=False,
+                      out=tmp_path / "s")
+    # hap-iapf: 2 points x 2 seeds; apf: its 2 points are one, run once per seed
+    assert sorted(made) == [("apf", 0), ("apf", 1)] + [("hap-iapf", 0)] * 2 + \
+        [("hap-iapf", 1)] * 2
+    apf = [r for r in sw.rows if r["controller"] == "apf"]
+    assert len(apf) == 4 and len(sw.rows) == 8
+    for seed in (0, 1):
+        pair = [r for r in apf if r["seed"] == seed]
+        assert {r["controller.hap-iapf.comms_aware"] for r in pair} == {False, True}
+        assert pair[0]["path_length_m"] == pair[1]["path_length_m"]
 
 
 def test_figures_label_lines_plainly_and_never_reuse_an_auvs_colour() -> None:
