@@ -167,7 +167,8 @@ def test_keys_lists_a_plugins_keys_and_the_docs_table_keeps_the_built_in_ones(
            "Gain on the offset to the believed target. |" in listed
     assert "`estimation.slow-trust.horizon_s`" in listed
     assert "wander" not in keys_markdown()  # docs/scenarios.md: the built-in keys
-    assert [p.name for p in ah.list_plugins("controller")] == ["wander", "nan", "unseeded"]
+    registered = [p.name for p in ah.list_plugins("controller") if p.package is None]
+    assert registered == ["wander", "nan", "unseeded"]  # installed packages may add more
 
 
 def test_a_registered_controller_runs_and_its_keys_are_a_study_axis(plugins: None) -> None:
@@ -229,8 +230,8 @@ def test_a_node_without_a_launchers_plugin_names_the_package(
         monkeypatch: pytest.MonkeyPatch) -> None:
     from auvhunt.scenarios.registry import PACKAGES_ENV
 
-    monkeypatch.setenv(PACKAGES_ENV, "controller:pursuit=auvhunt-pursuit 0.1.0")
-    with pytest.raises(ScenarioError, match="fleet.controller: 'pursuit' is the controller "
-                       "of the package auvhunt-pursuit 0.1.0 on the launching host, which "
+    monkeypatch.setenv(PACKAGES_ENV, "controller:stalker=auvhunt-stalker 0.2.0")
+    with pytest.raises(ScenarioError, match="fleet.controller: 'stalker' is the controller "
+                       "of the package auvhunt-stalker 0.2.0 on the launching host, which "
                        "is not installed on this one"):
-        load(STATIC, {"fleet.controller": "pursuit"})
+        load(STATIC, {"fleet.controller": "stalker"})
