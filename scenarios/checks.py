@@ -51,9 +51,12 @@ def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> An
 
 
 def _check_plugin(source: str, key: str, kind: str, name: str) -> None:
-    """A built-in or registered name whose class imports."""
+    """A built-in name, or a plugin's whose class imports (a built-in is
+    imported when a run first needs it: filterpy only for Kalman tracks)."""
     try:
-        REGISTRY.get(kind, name).load()
+        plugin = REGISTRY.get(kind, name)
+        if not plugin.builtin:
+            plugin.load()
     except PluginError as exc:
         raise _fail(source, key, str(exc)) from None
 
