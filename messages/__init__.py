@@ -11,8 +11,10 @@ from auvhunt.messages.control import (
     Control,
     End,
     Ready,
+    Spread,
     Start,
     Stats,
+    TelemetrySummary,
     WorldTelemetry,
     control_from_wire,
     is_final,
@@ -23,13 +25,16 @@ from auvhunt.messages.reports import (
     ChannelReport,
     Fate,
     MacDrop,
+    Outcome,
     TickEntry,
     Truth,
     TxRecord,
 )
 from auvhunt.messages.table import payload_markdown
+from auvhunt.messages.values import Event, Json, JsonMap, Row, Scalar, Value
 from auvhunt.messages.wire import (
     NO_TARGET,
+    BeliefRow,
     Command,
     Contacts,
     Inbox,
@@ -46,9 +51,10 @@ from auvhunt.messages.wire import (
     valid_belief,
 )
 
-__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "ChannelReport", "ChannelTelemetry", "Command",
-           "Contacts", "Control", "End", "Fate", "Inbox", "MacDrop", "MessageError",
-           "Observation", "Outbox", "Packet", "PacketBatch", "Ready", "Sizes", "Start", "Stats",
-           "TargetFix", "TickEntry", "Truth", "TxRecord", "WorldTelemetry", "control_from_wire",
-           "inbox_wire", "is_final", "m_to_cm", "make_packet", "payload_markdown", "s_to_ms",
-           "valid_belief", "valid_events"]
+__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "BeliefRow", "ChannelReport", "ChannelTelemetry",
+           "Command", "Contacts", "Control", "End", "Event", "Fate", "Inbox", "Json", "JsonMap",
+           "MacDrop", "MessageError", "Observation", "Outbox", "Outcome", "Packet", "PacketBatch",
+           "Ready", "Row", "Scalar", "Sizes", "Spread", "Start", "Stats", "TargetFix",
+           "TelemetrySummary", "TickEntry", "Truth", "TxRecord", "Value", "WorldTelemetry",
+           "control_from_wire", "inbox_wire", "is_final", "m_to_cm", "make_packet",
+           "payload_markdown", "s_to_ms", "valid_belief", "valid_events"]

@@ -6,7 +6,7 @@ world and the channel (``tel/world``, ``tel/channel``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, Self, TypedDict
 
 from auvhunt.messages.maps import (
     ANY,
@@ -26,6 +26,26 @@ from auvhunt.messages.maps import (
     unpack,
     wire,
 )
+from auvhunt.messages.values import Event, JsonMap
+
+
+class Spread(TypedDict):
+    """Wall times of one kind (ms): mean, 95th percentile, max; None when none came."""
+
+    mean: float | None
+    p95: float | None
+    max: float | None
+
+
+class TelemetrySummary(TypedDict, total=False):
+    """The world's telemetry over a run (fleet/telemetry.py), in its ``end``:
+    when each agent's commands reached it (by agent id), the ticks' wall
+    time, and its events (stalls, liveliness). ``End`` checks only that it
+    is a map: a reader takes each key with a default."""
+
+    command_arrival_ms: dict[str, Spread]
+    tick_ms: Spread
+    events: list[Event]
 
 
 class ControlMessage(WireMap):
@@ -60,11 +80,11 @@ class End(ControlMessage):
     final_tick: int = wire("the final entry's tick", nat)
     completion_step: int | None = wire("nil: not completed", optional(nat))
     compute_time_s: float = wire("in the brains, over the run", number)
-    events: list[dict[str, Any]] = wire("the record's, over the run", event_list)
+    events: list[Event] = wire("the record's, over the run", event_list)
     stale_commands: int = wire("real-time clock: came after their tick", nat)
     duplicate_commands: list[int] = wire("per agent", sized(nat, lambda s: s.n))
     late_before: list[int] = wire("agents late in the final tick", agent_ids)
-    telemetry: dict[str, Any] = wire("the world's summary: `command_arrival_ms`, "
+    telemetry: TelemetrySummary = wire("the world's summary: `command_arrival_ms`, "
                                      "`tick_ms`, `events`", mapping)
     first_tick_wall: float = wire("Unix time, s", number)
     end_wall: float = wire("Unix time, s", number)
@@ -124,7 +144,7 @@ class Ready(WireMap):
     KEY = "ready/<role>/<i>"
 
     digest: str = wire("of the node's scenario", text)
-    values: dict[str, Any] = wire("the scenario, to name what differs", mapping)
+    values: JsonMap = wire("the scenario, to name what differs", mapping)
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,7 +159,7 @@ class Stats(WireMap):
     duplicates: int = wire("a second message of a key and tick", nat)
     foreign_ctl: int = wire("a 'ctl' the world did not send", nat)
     host: str = wire("the address it reached the world from", text)
-    events: list[dict[str, Any]] = wire("its telemetry events: the channel's stalls",
+    events: list[Event] = wire("its telemetry events: the channel's stalls",
                                         event_list)
 
     def counts(self) -> dict[str, int]:

@@ -18,6 +18,7 @@ from typing import Any, ClassVar, Self
 
 import msgpack
 
+from auvhunt.messages.values import Event
 from auvhunt.messages.wire import MessageError, valid_belief
 
 
@@ -189,7 +190,7 @@ def valid_events(events: Any) -> bool:
         and isinstance(e.get("event"), str) for e in events)
 
 
-def event_list(v: Any, _: Sizes = ANY) -> list[dict[str, Any]]:
+def event_list(v: Any, _: Sizes = ANY) -> list[Event]:
     if not valid_events(v):
         raise MessageError("expected events: maps with a tick and an event name")
     return v  # type: ignore[no-any-return]

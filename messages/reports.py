@@ -6,7 +6,7 @@ whose rows are read by name (``Fate``, ``TxRecord``, ``MacDrop``)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -30,12 +30,15 @@ from auvhunt.messages.maps import (
     sized,
     wire,
 )
+from auvhunt.messages.values import Event, JsonMap
 
 # Outcome codes of a packet at a receiver, as recorded; OUTCOMES[code] is the
 # name used in metrics.
 DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)
-OUTCOMES = ("delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
-            "lost_impairment")
+Outcome = Literal["delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
+                  "lost_impairment"]
+OUTCOMES: tuple[Outcome, ...] = ("delivered", "lost_range", "lost_snr", "lost_collision",
+                                 "lost_half_duplex", "lost_impairment")
 
 
 class Fate(NamedTuple):
@@ -158,13 +161,13 @@ class TickEntry(WireMap):
                                       listed)
     beliefs: list[Any] = wire("n, as on `cmd`; [] on the final entry", beliefs)
     active: list[bool] = wire("n booleans", bools_n)
-    events: list[dict[str, Any]] = wire(
+    events: list[Event] = wire(
         "maps with `tick` and `event`: `agent_lost`, `command_late`, `collision`, "
         "`safety_breach`", event_list)
     final: bool = wire("the episode's last entry; not in the record", boolean,
                        compare=False)
 
-    def record(self) -> dict[str, Any]:
+    def record(self) -> JsonMap:
         """The record's object of this tick (the map without ``final``)."""
         out = self.to_map()
         del out["final"]

@@ -254,7 +254,7 @@ class Command:
     tick: int
     accel_mps2: tuple[float, float]
     compute_s: float = 0.0
-    belief: Any = field(default_factory=lambda: [[], []])  # none: no neighbour, no target
+    belief: BeliefRow = field(default_factory=lambda: [[], []])  # none: no neighbour, no target
 
     KEY: ClassVar[str] = "cmd/<i>"
     FIELDS: ClassVar[str] = ("agent, tick, ax, ay (m/s^2), compute time (s), belief "
@@ -282,6 +282,11 @@ class Command:
         if not valid_belief(belief, n_agents):
             raise MessageError("command: malformed belief")
         return cls(agent, tick, (ax, ay), compute_s, belief)
+
+
+# What a controller used, as the record keeps it: [[[neighbour id, x, y], ...],
+# [] or [target x, y]] (``valid_belief``).
+BeliefRow = list[list[list[float]] | list[float]]
 
 
 def _id(v: Any, n: int | None) -> bool:

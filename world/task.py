@@ -4,10 +4,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 
 from auvhunt.scenarios.schema import TaskConfig
+
+
+class FormationValues(TypedDict):
+    """A ``Formation`` as an episode's metrics hold it."""
+
+    centroid_error_m: float
+    radius_mean_m: float
+    radius_std_m: float
+    max_gap_deg: float
 
 
 @dataclass(frozen=True)
@@ -17,7 +27,7 @@ class Formation:
     radius_std_m: float
     max_gap_deg: float
 
-    def as_dict(self) -> dict[str, float]:
+    def as_dict(self) -> FormationValues:
         return {"centroid_error_m": self.centroid_error_m, "radius_mean_m": self.radius_mean_m,
                 "radius_std_m": self.radius_std_m, "max_gap_deg": self.max_gap_deg}
 

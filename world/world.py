@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvhunt.messages import Contacts, Observation, TargetFix
+from auvhunt.messages import Contacts, Event, Observation, TargetFix
 from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.schema import FleetConfig, Scenario, TargetConfig
 
@@ -274,7 +274,7 @@ class SafetyWatch:
         self._open: set[tuple[str, int, int]] = set()  # contacts going on
 
     def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
-              ) -> list[dict[str, object]]:
+              ) -> list[Event]:
         """The events that begin at ``tick`` (state positions). Plain floats
         with squared distances: every tick pays for it, and a fleet of a few
         tens is faster so than with numpy."""
@@ -300,13 +300,17 @@ class SafetyWatch:
                     now["auv", i, k] = math.sqrt(d2)
         if not now and not self._open:
             return []
-        events: list[dict[str, object]] = []
+        events: list[Event] = []
         for (kind, i, j), dist in sorted(now.items()):
             if (kind, i, j) in self._open:
                 continue
-            events.append({
-                "tick": tick, "event": "safety_breach" if kind == "safety" else "collision",
-                "agent": i, "other_agent" if kind == "auv" else "obstacle": j,
-                "distance_m": dist})
+            e: Event = {"tick": tick, "event": "safety_breach" if kind == "safety" else "collision",
+                        "agent": i}
+            if kind == "auv":
+                e["other_agent"] = j
+            else:
+                e["obstacle"] = j
+            e["distance_m"] = dist
+            events.append(e)
         self._open = set(now)
         return events
