@@ -6,30 +6,131 @@ runtimes write the same objects; equivalence tests compare them.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import BinaryIO, Required, TypedDict
 
 import msgpack
 import numpy as np
 
-from auvhunt.messages import Fate, MacDrop, TickEntry, TxRecord
+from auvhunt.messages import (
+    Abort,
+    BeliefRow,
+    End,
+    Event,
+    Fate,
+    JsonMap,
+    MacDrop,
+    Stats,
+    TelemetrySummary,
+    TickEntry,
+    TxRecord,
+)
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 FORMAT = "auvhunt-record/1"
 
 
-def record_header(sc: Scenario) -> dict[str, Any]:
-    """The record's first object (with ``format``): the whole scenario and
-    what identifies the run; for a drawn world (scenarios/generate.py), the
-    concrete world is the scenario's, and ``world_drawn`` says how it was
-    drawn (the generator's table, how many obstacles it drew)."""
-    head = {"scenario": to_dict(sc), "name": sc.run.name, "seed": sc.run.seed,
-            "controller": sc.fleet.controller, "count": sc.fleet.count,
-            "dt_s": sc.run.dt_s}
+class RecordHeader(TypedDict, total=False):
+    """The record's first object (without ``format``): the whole scenario
+    (its values, as ``to_dict`` gives them) and what identifies the run; for
+    a drawn world (scenarios/generate.py) the concrete world is the
+    scenario's, and ``world_drawn`` says how it was drawn (the generator's
+    table, how many obstacles it drew)."""
+
+    scenario: Required[JsonMap]
+    name: Required[str]
+    seed: Required[int]
+    controller: Required[str]
+    count: Required[int]
+    dt_s: Required[float]
+    world_drawn: JsonMap
+
+
+class NodeCounts(TypedDict):
+    """Every node's counts at the end of a launched run (``messages.Stats``),
+    by count (node key -> n), each node's host and the events nodes other
+    than the world reported (the channel's stalls)."""
+
+    dropped: dict[str, int]
+    duplicates: dict[str, int]
+    foreign_ctl: dict[str, int]
+    host: dict[str, str]
+    node_events: dict[str, list[Event]]
+
+
+class Footer(NodeCounts, total=False):
+    """A launched run's last object (under ``footer``): the world's ``end``
+    map (``messages.End``; an ``abort`` has ``reason`` instead), then
+    ``NodeCounts``."""
+
+    type: Required[str]  # "end" or "abort"
+    final_tick: int
+    completion_step: int | None
+    compute_time_s: float
+    events: list[Event]
+    stale_commands: int
+    duplicate_commands: list[int]
+    late_before: list[int]
+    telemetry: TelemetrySummary
+    first_tick_wall: float
+    end_wall: float
+    reason: str
+
+
+def footer_of(end: End | Abort, stats: Mapping[str, Stats]) -> Footer:
+    """The footer of a run the world ended with ``end``, from every node's
+    ``stats`` (node key -> its counts); the end's keys first, in its order."""
+    nodes = sorted(stats.items())
+    counts: NodeCounts = {
+        "dropped": {node: v.dropped for node, v in nodes},
+        "duplicates": {node: v.duplicates for node, v in nodes},
+        "foreign_ctl": {node: v.foreign_ctl for node, v in nodes},
+        "host": {node: v.host for node, v in nodes},
+        "node_events": {node: v.events for node, v in nodes if v.events}}
+    if isinstance(end, Abort):
+        return {"type": end.TYPE, "reason": end.reason, **counts}
+    return {"type": end.TYPE, "final_tick": end.final_tick,
+            "completion_step": end.completion_step, "compute_time_s": end.compute_time_s,
+            "events": end.events, "stale_commands": end.stale_commands,
+            "duplicate_commands": end.duplicate_commands, "late_before": end.late_before,
+            "telemetry": end.telemetry, "first_tick_wall": end.first_tick_wall,
+            "end_wall": end.end_wall, **counts}
+
+
+def record_header(sc: Scenario) -> RecordHeader:
+    """The record's first object (with ``format``, ``RecordHeader``)."""
+    head: RecordHeader = {"scenario": to_dict(sc), "name": sc.run.name, "seed": sc.run.seed,
+                          "controller": sc.fleet.controller, "count": sc.fleet.count,
+                          "dt_s": sc.run.dt_s}
     if sc.drawn:
         head["world_drawn"] = sc.drawn
     return head
+
+
+def pack_header(packer: msgpack.Packer, header: RecordHeader) -> bytes:
+    """The record's first object as the file holds it (``format`` first)."""
+    return packer.pack({"format": FORMAT, **header})
+
+
+def scenario_number(header: RecordHeader, table: str, key: str,
+                    default: float | None = None) -> float:
+    """The number ``table.key`` of the scenario a record was made of
+    (``default`` when the record's scenario has none)."""
+    part = header["scenario"].get(table)
+    value = part.get(key, default) if isinstance(part, dict) else default
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"the record's scenario has no number {table}.{key}")
+    return float(value)
+
+
+def obstacle_radii_m(header: RecordHeader) -> list[float]:
+    """The radius of each obstacle of the scenario a record was made of."""
+    obstacles = header["scenario"].get("obstacles")
+    radii = [o.get("radius_m") for o in obstacles if isinstance(o, dict)] if isinstance(
+        obstacles, list) else []
+    return [float(r) for r in radii if isinstance(r, (int, float))]
 
 
 def _flat(a: np.ndarray) -> list[float]:
@@ -39,9 +140,9 @@ def _flat(a: np.ndarray) -> list[float]:
 def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
                target_m: np.ndarray, target_vel_mps: np.ndarray, obstacles_m: np.ndarray,
                accel_mps2: np.ndarray | None, fates: list[Fate], active: np.ndarray,
-               events: list[Any] | None = None, sent: list[TxRecord] | None = None,
+               events: list[Event] | None = None, sent: list[TxRecord] | None = None,
                mac_dropped: list[MacDrop] | None = None,
-               beliefs: list[Any] | None = None, final: bool = False) -> TickEntry:
+               beliefs: list[BeliefRow] | None = None, final: bool = False) -> TickEntry:
     """One tick of truth, commands, channel activity and beliefs
     (``TickEntry.record()`` is the record's object), as msgpack types.
 
@@ -57,14 +158,18 @@ def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
         list(events or []), final)
 
 
+def _is_header(obj: object) -> bool:
+    return isinstance(obj, dict) and obj.get("format") == FORMAT
+
+
 @dataclass
 class Record:
     """A run: its header (the scenario and what identifies the run), its
     ticks, and for a launched fleet the footer (how the run ended)."""
 
-    header: dict[str, Any]
+    header: RecordHeader
     ticks: list[TickEntry] = field(default_factory=list)
-    footer: dict[str, Any] | None = None  # how the run ended (distributed runs)
+    footer: Footer | None = None  # how the run ended (distributed runs)
 
     def write(self, path: str | Path) -> None:
         with open(path, "wb") as fh:
@@ -72,7 +177,7 @@ class Record:
 
     def write_to(self, fh: BinaryIO) -> None:
         packer = msgpack.Packer()
-        fh.write(packer.pack({"format": FORMAT, **self.header}))
+        fh.write(pack_header(packer, self.header))
         for t in self.ticks:
             fh.write(packer.pack(t.record()))
 
@@ -92,10 +197,10 @@ class Record:
             except (msgpack.exceptions.ExtraData, msgpack.exceptions.FormatError,
                     msgpack.exceptions.StackError, ValueError):
                 pass
-        if not objs or not isinstance(objs[0], dict) or objs[0].get("format") != FORMAT:
+        if not objs or not _is_header(objs[0]):
             raise ValueError(f"{path}: not an auvhunt record")
-        header = dict(objs[0])
-        header.pop("format")
+        header = objs[0]  # the file's own, as the ticks are (unchecked)
+        del header["format"]
         ticks = [TickEntry.from_record(o) for o in objs[1:] if isinstance(o, dict) and "tick" in o]
         footer = next((o["footer"] for o in objs[1:] if isinstance(o, dict)
                        and "footer" in o), None)

@@ -21,12 +21,20 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from auvhunt.engine.record import tick_entry
-from auvhunt.messages import Command, Fate, MacDrop, Observation, TickEntry, TxRecord
+from auvhunt.messages import (
+    BeliefRow,
+    Command,
+    Event,
+    Fate,
+    MacDrop,
+    Observation,
+    TickEntry,
+    TxRecord,
+)
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.world.task import is_complete
 from auvhunt.world.world import SafetyWatch, World, WorldState
@@ -98,7 +106,7 @@ class Exchanged:
 
     commands: dict[int, Command]
     compute_s: float = 0.0
-    events: list[dict[str, Any]] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
     fates: list[Fate] = field(default_factory=list)
     sent: list[TxRecord] = field(default_factory=list)
     mac_dropped: list[MacDrop] = field(default_factory=list)
@@ -129,9 +137,9 @@ class Ticks:
         self.active = np.ones(n, dtype=bool)
         self._everyone = True  # no agent lost yet
         self.late: list[int] = []
-        self.events: list[dict[str, Any]] = []
+        self.events: list[Event] = []
         self.compute_s = 0.0
-        self.contacts: list[dict[str, Any]] = []  # events that begin at the current tick
+        self.contacts: list[Event] = []  # events that begin at the current tick
         self._emit: Callable[[TickEntry], None] = _nowhere
         self._last_cmd = np.zeros((n, 2))
         self._fresh = [0] * n  # tick of each agent's latest command
@@ -207,15 +215,17 @@ class Ticks:
                           if active[i]]
         return world.observe_all()
 
-    def lose(self, agent: int, tick: int, why: str = "") -> dict[str, Any]:
+    def lose(self, agent: int, tick: int, why: str = "") -> Event:
         """Mark ``agent`` lost (its process vanished; ``why`` "scripted": a
         scenario fault in-process); the event to record."""
         self.active[agent] = False
         self._everyone = False
-        event = {"tick": tick, "event": "agent_lost", "agent": agent}
-        return {**event, "cause": why} if why else event
+        event: Event = {"tick": tick, "event": "agent_lost", "agent": agent}
+        if why:
+            event["cause"] = why
+        return event
 
-    def _resolve(self, s: WorldState, got: Exchanged) -> tuple[np.ndarray, list[Any]]:
+    def _resolve(self, s: WorldState, got: Exchanged) -> tuple[np.ndarray, list[BeliefRow]]:
         """Every AUV's acceleration of this tick: its command, or, without
         one, its last (lost: 'hold'; late: held) or a brake (lost: 'stop';
         late: once the vehicle watchdog ``fleet.command_timeout_s`` runs out)."""
@@ -236,7 +246,7 @@ class Ticks:
                        for i in self.late]
         self.events += got.events
         accel = self._last_cmd.copy()
-        beliefs: list[Any] = []
+        beliefs: list[BeliefRow] = []
         timeout = sc.fleet.command_timeout_s
         for i in range(n):
             cmd = cmds.get(i)

@@ -19,7 +19,6 @@ import queue
 import re
 import time
 from collections.abc import Iterator
-from typing import Any
 
 import zenoh
 
@@ -39,7 +38,7 @@ from auvhunt.fleet.options import (
     zenoh_message,
 )
 from auvhunt.fleet.watch import WORLD_GONE_GRACE_S, Sample, WorldWatch
-from auvhunt.messages import Abort, Control, Ready, Stats
+from auvhunt.messages import Abort, Control, Event, Ready, Stats
 
 __all__ = ["AHEAD", "RUN_KEY_ENV", "ROLES", "STALL_TIMEOUT_S", "WORLD_GONE_GRACE_S", "Bus",
            "NodeError", "NodeOptions", "OptionError", "check_endpoint", "check_options",
@@ -57,11 +56,11 @@ class Bus:
         self.keys = Keys(opts.run_id)
         self.role, self.index = role, index
         self.q: queue.Queue[Sample] = queue.Queue()
-        self._subs: list[Any] = []
-        self._pubs: dict[str, Any] = {}
+        self._subs: list[zenoh.Subscriber[None]] = []
+        self._pubs: dict[str, zenoh.Publisher] = {}
         self.name = NodeName(role, index)
         self.counts = Counters()  # what it refused, reported at the end
-        self._token: Any = None
+        self._token: zenoh.LivelinessToken | None = None
         self.run_key = os.environ.get(RUN_KEY_ENV, "").encode()
         self.watch = WorldWatch(role == "world", self._count_foreign)
 
@@ -128,7 +127,7 @@ class Bus:
         for key in keys:
             self.put_publisher(key)
 
-    def put_publisher(self, key: str) -> Any:
+    def put_publisher(self, key: str) -> zenoh.Publisher:
         pub = self._pubs.get(key)
         if pub is None:
             # express: send at once rather than batch; the lockstep tick is
@@ -140,7 +139,9 @@ class Bus:
 
     def matched(self, keys: list[str]) -> bool:
         """Whether every one of these publishers reaches a subscriber."""
-        return all(self.put_publisher(k).matching_status.matching for k in keys)
+        # zenoh's stubs say matching_status is a bool; it is a MatchingStatus
+        return all(self.put_publisher(k).matching_status.matching  # type: ignore[attr-defined]
+                   for k in keys)
 
     def ready(self, must_reach: list[str]) -> None:
         """Answer the world's start call, once this node's own publishers reach
@@ -228,7 +229,7 @@ class Bus:
             f"the world aborted the run: {msg.reason or 'no reason given'}")
         return 1
 
-    def publish_stats(self, events: list[dict[str, Any]] | None = None) -> None:
+    def publish_stats(self, events: list[Event] | None = None) -> None:
         """This node's counts at the end (and its telemetry events: the channel)."""
         c = self.counts
         self.put(self.keys(f"stats/{self.name.key}"), Stats(

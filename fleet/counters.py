@@ -3,8 +3,6 @@ the end and kept in the record's footer."""
 
 from __future__ import annotations
 
-from typing import Any
-
 # warn on these counts of foreign 'ctl', not on every one
 FOREIGN_WARNINGS = (1, 10, 100, 1000)
 
@@ -45,6 +43,6 @@ class Counters:
         self._foreign_ctl += 1
         return self._foreign_ctl in FOREIGN_WARNINGS
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, int]:
         return {"dropped": self._dropped, "duplicates": self._duplicates,
                 "foreign_ctl": self._foreign_ctl}

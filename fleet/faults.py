@@ -23,10 +23,9 @@ import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
-from typing import Any
 
 from auvhunt.fleet.bus import Bus, NodeOptions, open_bus
-from auvhunt.messages import MessageError, Start, Truth, control_from_wire
+from auvhunt.messages import Event, MessageError, Start, Truth, control_from_wire
 from auvhunt.scenarios.schema import FaultConfig, Scenario
 
 
@@ -44,21 +43,21 @@ class FaultRunner:
         self.pending = [f for f in sorted(sc.faults, key=lambda f: f.at_tick)
                         if (f.kind == "cut" and cuts) or f.node in pids]
         self.pids = pids
-        self.events: list[dict[str, Any]] = []
+        self.events: list[Event] = []
         self.errors: list[str] = []
         self.tick = -1
-        self._undo: list[tuple[float, Callable[[], None], dict[str, Any]]] = []
+        self._undo: list[tuple[float, Callable[[], None], FaultConfig]] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._t0 = time.monotonic()
         self._bus: Bus | None = None
         self._later_items: list[tuple[str, bytes]] = []  # not truth, seen catching up
 
-    def _event(self, what: str, f: FaultConfig) -> dict[str, Any]:
-        e: dict[str, Any] = {"tick": max(self.tick, 0), "event": what, "kind": f.kind,
-                             "at_tick": f.at_tick, "wall_s": time.monotonic() - self._t0}
+    def _event(self, what: str, f: FaultConfig) -> Event:
+        e: Event = {"tick": max(self.tick, 0), "event": what, "kind": f.kind,
+                    "at_tick": f.at_tick, "wall_s": time.monotonic() - self._t0}
         if f.kind == "cut":
-            e.update(netns=f.netns, device=f.device, duration_s=f.duration_s)
+            e["netns"], e["device"], e["duration_s"] = f.netns, f.device, f.duration_s
         else:
             e["node"] = f.node
             if f.kind == "pause":
@@ -85,18 +84,18 @@ class FaultRunner:
         self.events.append(self._event("fault", f))
 
     def _later(self, f: FaultConfig, undo: Callable[[], None]) -> None:
-        self._undo.append((time.monotonic() + f.duration_s, undo, {"fault": f}))
+        self._undo.append((time.monotonic() + f.duration_s, undo, f))
 
     def _finish(self, due_only: bool) -> None:
         now = time.monotonic()
         keep = []
-        for due, undo, ctx in self._undo:
+        for due, undo, f in self._undo:
             if due_only and now < due:
-                keep.append((due, undo, ctx))
+                keep.append((due, undo, f))
                 continue
             with contextlib.suppress(OSError, subprocess.SubprocessError):
                 undo()
-            self.events.append(self._event("fault_end", ctx["fault"]))
+            self.events.append(self._event("fault_end", f))
         self._undo = keep
 
     def _catch_up(self) -> None:

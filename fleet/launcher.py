@@ -21,22 +21,28 @@ import sys
 import time
 import uuid
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import TYPE_CHECKING
 
 from auvhunt.fleet.endpoints import default_listen, parse_endpoint
 from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName
 from auvhunt.fleet.runs import register
+from auvhunt.messages import Event
 from auvhunt.scenarios.schema import Scenario, to_dict
+
+if TYPE_CHECKING:
+    from auvhunt.fleet.faults import FaultRunner
 
 
 @dataclass
 class Node:
     role: str
     index: int
-    proc: subprocess.Popen
+    proc: subprocess.Popen[bytes]
 
     @property
     def node(self) -> NodeName:
@@ -185,7 +191,7 @@ class Launched:
     world_rc: int | None        # the world's exit code; None: it ran elsewhere
     errors: dict[str, str]      # node label -> its log, for each that failed
     run_id: str
-    faults: list[dict[str, Any]] = field(default_factory=list)  # the faults carried out
+    faults: list[Event] = field(default_factory=list)  # the faults carried out
     fault_errors: list[str] = field(default_factory=list)       # and those that could not be
 
 
@@ -216,7 +222,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     env = _node_env(whole)
     stopping: dict[str, int | None] = {"signal": None}
 
-    def on_signal(signum: int, _frame: Any) -> None:
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
         stopping["signal"] = signum
 
     # Ctrl-C, a kill, and the hang-up of the terminal (an ssh session that
@@ -237,13 +243,14 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
                 if role == "viewer":
                     cmd += ["--port", str(viewer_port)]
                 nodes.append(_start(NodeName(role, i), cmd, out, env))
+        pids = {n.name: n.proc.pid for n in nodes}
         info = {"run_id": run_id, "endpoint": meet.hub[0],
                 "world_listens": [x for e in meet.world_listen for x in _expand(e)],
-                "nodes": {n.name: n.proc.pid for n in nodes}}
+                "nodes": pids}
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
-        note = register(run_id, out, sc.source, {n.name: n.proc.pid for n in nodes})
-        with _faults(sc, info, has_world, run_id, meet.hub, zenoh_args) as faults:
-            res = _run(sc, out, nodes, info, has_world, start_timeout_s, stopping, record,
+        note = register(run_id, out, sc.source, pids)
+        with _faults(sc, pids, has_world, run_id, meet.hub, zenoh_args) as faults:
+            res = _run(sc, out, nodes, pids, has_world, start_timeout_s, stopping, record,
                        run_id)
         if faults.events or faults.errors:  # also where no record is made
             (out / "faults.json").write_text(json.dumps(
@@ -313,8 +320,9 @@ def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str]) -> No
     return Node(name.kind, name.index, proc)
 
 
-def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
-            hub: list[str], zenoh_args: list[str] | None) -> Any:
+def _faults(sc: Scenario, pids: dict[str, int], has_world: bool, run_id: str,
+            hub: list[str], zenoh_args: list[str] | None
+            ) -> AbstractContextManager[FaultRunner]:
     """The scenario's faults that fall to this launcher, running (a no-op
     without any)."""
     from auvhunt.fleet.bus import NodeOptions
@@ -335,7 +343,7 @@ def _faults(sc: Scenario, info: dict[str, Any], has_world: bool, run_id: str,
             opts.zenoh_config = value
     # with the world here and faults in the scenario, the world waits for
     # the launcher's Zenoh session (even if no fault falls to this machine)
-    return FaultRunner(sc, info["nodes"], cuts=has_world).running(
+    return FaultRunner(sc, pids, cuts=has_world).running(
         opts, has_world and bool(sc.faults))
 
 
@@ -347,7 +355,7 @@ def run_budget_s(sc: Scenario, start_timeout_s: float) -> float:
     return start_timeout_s + 60.0 + (2.0 + paced) * sc.run.steps
 
 
-def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_world: bool,
+def _run(sc: Scenario, out: Path, nodes: list[Node], pids: dict[str, int], has_world: bool,
          start_timeout_s: float, stopping: dict[str, int | None], record: Path,
          run_id: str) -> Launched:
     """Wait for the nodes of this launcher to finish; what became of them."""
@@ -356,7 +364,7 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_w
     if world is None and not has_world:  # the world runs elsewhere: wait for ours
         _watch(lambda: all(n.proc.poll() is not None for n in nodes), stopping, budget_s)
         errors = {n.name: _stderr(out, n) for n in nodes if n.proc.returncode != 0}
-        return Launched(record, info["nodes"], None, errors, run_id)
+        return Launched(record, pids, None, errors, run_id)
     _watch(lambda: world is None or world.proc.poll() is not None, stopping, budget_s)
     world_rc = world.proc.returncode if world is not None else 1
     if world_rc == 0:  # the others finish on the world's 'end'
@@ -369,7 +377,7 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], info: dict[str, Any], has_w
         _stop_all(nodes)
     errors = {n.name: _stderr(out, n) for n in nodes
               if n.proc.returncode is not None and n.proc.returncode > 0}
-    return Launched(record, info["nodes"], world_rc, errors, run_id)
+    return Launched(record, pids, world_rc, errors, run_id)
 
 
 def _watch(done: Callable[[], bool], stopping: dict[str, int | None],
@@ -384,7 +392,7 @@ def _watch(done: Callable[[], bool], stopping: dict[str, int | None],
         time.sleep(0.05)
 
 
-def _wait(proc: subprocess.Popen, timeout_s: float) -> None:
+def _wait(proc: subprocess.Popen[bytes], timeout_s: float) -> None:
     try:
         proc.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:

@@ -9,11 +9,11 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import zenoh
 
 from auvhunt.fleet.endpoints import default_listen, parse_endpoint
+from auvhunt.messages import JsonMap
 
 STALL_TIMEOUT_S = 60.0
 
@@ -30,7 +30,7 @@ class NodeOptions:
     start_timeout_s: float = 20.0
     stall_timeout_s: float = STALL_TIMEOUT_S
     scenario_digest: str = ""  # of the scenario this node runs (``scenario_digest``)
-    scenario_values: dict[str, Any] = field(default_factory=dict)  # its to_dict
+    scenario_values: JsonMap = field(default_factory=dict)  # its to_dict
     secure: str | None = None  # secure mode: the certificate folder (auvhunt.fleet.secure)
     fleet_count: int = 0  # agents of the fleet, for secure mode's access rules
 

@@ -15,11 +15,10 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import msgpack
 
-from auvhunt.engine.record import FORMAT, record_header
+from auvhunt.engine.record import Footer, footer_of, pack_header, record_header
 from auvhunt.fleet.bus import Bus, NodeOptions, open_bus
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
@@ -30,6 +29,7 @@ from auvhunt.messages import (
     ChannelReport,
     ChannelTelemetry,
     End,
+    JsonMap,
     MessageError,
     Sizes,
     Start,
@@ -40,7 +40,6 @@ from auvhunt.messages import (
 )
 from auvhunt.scenarios.schema import Scenario
 
-COUNTS = ("dropped", "duplicates", "foreign_ctl")
 TELEMETRY: dict[str, type[WorldTelemetry | ChannelTelemetry]] = {  # tel/<from>
     "world": WorldTelemetry, "channel": ChannelTelemetry}
 
@@ -50,7 +49,7 @@ class RecorderStep(Step):
     """A ``Step`` with what to write: record objects (ticks, in order) and
     lines of ``telemetry.jsonl``."""
 
-    entries: list[dict[str, Any]] = field(default_factory=list)
+    entries: list[JsonMap] = field(default_factory=list)
     telemetry: list[str] = field(default_factory=list)
 
 
@@ -69,8 +68,9 @@ class RecorderMachine:
         self.next_tick = 0
         self.wrote_final = False
 
-    def header(self) -> dict[str, Any]:
-        return {"format": FORMAT, **record_header(self.sc)}
+    def header(self, packer: msgpack.Packer) -> bytes:
+        """The record's first object, packed."""
+        return pack_header(packer, record_header(self.sc))
 
     @property
     def finished(self) -> bool:
@@ -136,25 +136,16 @@ class RecorderMachine:
         st = Stats.from_wire(payload)
         self.stats[NodeName(st.role, st.index).key] = st
 
-    def footer(self, own: NodeName, host: str) -> dict[str, Any]:
-        """The record's last object: the world's 'end' (or 'abort') and, by
-        count, every node's counts (this one's too, with ``host``)."""
+    def footer(self, own: NodeName, host: str) -> dict[str, Footer]:
+        """The record's last object (``engine.record.Footer``): the world's
+        'end' (or 'abort') and, by count, every node's counts (this one's
+        too, with ``host``)."""
         assert self.end is not None
         c = self.counts
         self.stats[own.key] = Stats(own.kind, own.index, c.dropped, c.duplicates,
                                     c.foreign_ctl, host, [])
-        return {"footer": {**self.end.to_map(), **_by_count(self.stats)}}
+        return {"footer": footer_of(self.end, self.stats)}
 
-
-def _by_count(stats: dict[str, Stats]) -> dict[str, dict[str, Any]]:
-    """{node: {count: n}} as the footer keeps it: {count: {node: n}}, and
-    each node's host."""
-    nodes = sorted(stats.items())
-    out: dict[str, dict[str, Any]] = {
-        c: {node: v.counts()[c] for node, v in nodes} for c in COUNTS}
-    out["host"] = {node: v.host for node, v in nodes}
-    out["node_events"] = {node: v.events for node, v in nodes if v.events}
-    return out
 
 
 def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
@@ -170,7 +161,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
         out_path.parent.mkdir(parents=True, exist_ok=True)
         tel_path = out_path.with_name("telemetry.jsonl")
         with open(out_path, "wb") as fh, open(tel_path, "w", encoding="utf-8") as tel:
-            fh.write(packer.pack(machine.header()))
+            fh.write(machine.header(packer))
             fh.flush()
             while not machine.finished:
                 tag, key, payload, _ = bus.get()

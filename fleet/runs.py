@@ -9,9 +9,23 @@ import signal
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import NotRequired, TypedDict
 
 RUNS_DIR_ENV = "AUVHUNT_RUNS_DIR"  # where the files go (default: per user, under the run dir)
+
+
+class LiveRun(TypedDict):
+    """A launch noted on this host (its file), with what ``live_runs`` and
+    ``stop`` add."""
+
+    run_id: str
+    launcher_pid: int
+    out: str           # its output folder
+    scenario: str      # the scenario file
+    started: float     # s since the epoch
+    nodes: dict[str, int]  # node label -> pid
+    nodes_alive: NotRequired[int]
+    stopped: NotRequired[bool]
 
 
 def runs_dir() -> Path:
@@ -36,20 +50,20 @@ def register(run_id: str, out: Path, scenario: str, nodes: dict[str, int]) -> Pa
     folder = runs_dir()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{run_id}.json"
-    path.write_text(json.dumps({"run_id": run_id, "launcher_pid": os.getpid(),
-                                "out": str(out.resolve()), "scenario": scenario,
-                                "started": time.time(), "nodes": nodes}) + "\n")
+    run: LiveRun = {"run_id": run_id, "launcher_pid": os.getpid(), "out": str(out.resolve()),
+                    "scenario": scenario, "started": time.time(), "nodes": nodes}
+    path.write_text(json.dumps(run) + "\n")
     return path
 
 
-def live_runs() -> list[dict[str, Any]]:
+def live_runs() -> list[LiveRun]:
     """Every launch noted here whose launcher still runs, with how many of
     its nodes do (``nodes_alive``); the files of ended ones are removed."""
     out = []
     folder = runs_dir()
     for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
         try:
-            run = json.loads(path.read_text())
+            run: LiveRun = json.loads(path.read_text())
         except (OSError, ValueError):
             continue
         if not alive(int(run["launcher_pid"])):
@@ -60,7 +74,7 @@ def live_runs() -> list[dict[str, Any]]:
     return out
 
 
-def stop(run_id: str, timeout_s: float = 15.0) -> dict[str, Any] | None:
+def stop(run_id: str, timeout_s: float = 15.0) -> LiveRun | None:
     """End the launch ``run_id`` as Ctrl-C would (SIGTERM to its launcher:
     it stops every node and keeps the record and the metrics so far); wait
     up to ``timeout_s`` for it. The run, or None when no live launch has

@@ -21,9 +21,26 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from auvhunt.channel.base import DELIVERED
+from auvhunt.engine.record import RecordHeader, obstacle_radii_m, scenario_number
+from auvhunt.messages import JsonMap, TickEntry
+
+if TYPE_CHECKING:
+    from foxglove.layouts import PlotPanel
+    from foxglove.messages import (
+        Color,
+        CylinderPrimitive,
+        LinePrimitive,
+        Pose,
+        SceneEntity,
+        SceneUpdate,
+        SpherePrimitive,
+        TextPrimitive,
+    )
 
 SCENE_TOPIC, METRICS_TOPIC = "/scene", "/metrics"
 METRICS_SCHEMA = {
@@ -41,16 +58,16 @@ FRAME = "world"
 RING_POINTS = 48
 
 
-def tick_metrics(entry: dict[str, Any], n: int) -> dict[str, Any]:
+def tick_metrics(entry: TickEntry, n: int) -> JsonMap:
     """The ``/metrics`` message of a tick entry."""
-    pos = np.asarray(entry["pos"], dtype=float).reshape(n, 2)
-    live = np.asarray(entry["active"], dtype=bool)
-    target = np.asarray(entry["target"], dtype=float)
+    pos = np.asarray(entry.pos, dtype=float).reshape(n, 2)
+    live = np.asarray(entry.active, dtype=bool)
+    target = np.asarray(entry.target, dtype=float)
     hunters = pos[live] if live.any() else pos
     radii = np.linalg.norm(hunters - target, axis=1)
-    fates = entry.get("fates", [])
-    delivered = sum(1 for f in fates if f[3] == 0)
-    return {"tick": entry["tick"], "t_s": entry["t"],
+    fates = entry.fates
+    delivered = sum(1 for f in fates if f.outcome == DELIVERED)
+    return {"tick": entry.tick, "t_s": entry.t,
             "formation_error_m": float(np.linalg.norm(hunters.mean(axis=0) - target)),
             "ring_radius_std_m": float(radii.std()),
             "delivered_share": delivered / len(fates) if fates else None,
@@ -60,15 +77,14 @@ def tick_metrics(entry: dict[str, Any], n: int) -> dict[str, Any]:
 class SceneBuilder:
     """Turns tick entries of one run into ``SceneUpdate`` messages."""
 
-    def __init__(self, header: dict[str, Any]) -> None:
-        sc = header["scenario"]
-        self.n = int(header["count"])
-        self.body_m = float(sc["fleet"].get("body_radius_m", 0.5))
-        self.safety_m = float(sc["world"]["safety_distance_m"])
-        self.radii = [float(o["radius_m"]) for o in sc["obstacles"]]
+    def __init__(self, header: RecordHeader) -> None:
+        self.n = header["count"]
+        self.body_m = scenario_number(header, "fleet", "body_radius_m", 0.5)
+        self.safety_m = scenario_number(header, "world", "safety_distance_m")
+        self.radii = obstacle_radii_m(header)
         self.ids: list[str] = []  # the entity ids of the latest update
 
-    def update(self, entry: dict[str, Any]) -> Any:
+    def update(self, entry: TickEntry) -> SceneUpdate:
         from foxglove.messages import (
             Color,
             CylinderPrimitive,
@@ -85,21 +101,25 @@ class SceneBuilder:
         )
 
         n = self.n
-        stamp = Timestamp.from_epoch_secs(float(entry["t"]))
-        pos = np.asarray(entry["pos"], dtype=float).reshape(n, 2)
-        active = entry["active"]
+        stamp = Timestamp.from_epoch_secs(float(entry.t))
+        pos = np.asarray(entry.pos, dtype=float).reshape(n, 2)
+        active = entry.active
 
-        def pose(x: float, y: float, z: float = 0.0) -> Any:
+        def pose(x: float, y: float, z: float = 0.0) -> Pose:
             return Pose(position=Vector3(x=x, y=y, z=z))
 
-        def sphere(x: float, y: float, d: float, color: Any) -> Any:
+        def sphere(x: float, y: float, d: float, color: Color) -> SpherePrimitive:
             return SpherePrimitive(pose=pose(x, y), size=Vector3(x=d, y=d, z=d), color=color)
 
         ids: list[str] = []  # the entities of this update, in order
 
-        def entity(eid: str, **kw: Any) -> Any:
+        def entity(eid: str, spheres: list[SpherePrimitive] | None = None,
+                   texts: list[TextPrimitive] | None = None,
+                   cylinders: list[CylinderPrimitive] | None = None,
+                   lines: list[LinePrimitive] | None = None) -> SceneEntity:
             ids.append(eid)
-            return SceneEntity(timestamp=stamp, frame_id=FRAME, id=eid, **kw)
+            return SceneEntity(timestamp=stamp, frame_id=FRAME, id=eid, spheres=spheres,
+                               texts=texts, cylinders=cylinders, lines=lines)
 
         blue, grey = Color(r=0.2, g=0.45, b=0.9, a=1.0), Color(r=0.5, g=0.5, b=0.5, a=1.0)
         ents = []
@@ -110,10 +130,10 @@ class SceneBuilder:
                 texts=[TextPrimitive(pose=pose(x, y, 1.0), billboard=True, font_size=14.0,
                                      scale_invariant=True, text=str(i),
                                      color=Color(r=1, g=1, b=1, a=1))]))
-        tx, ty = entry["target"]
+        tx, ty = entry.target
         ents.append(entity("target", spheres=[sphere(tx, ty, 1.5, Color(r=0.9, g=0.15,
                                                                          b=0.1, a=1.0))]))
-        obstacles = np.asarray(entry["obstacles"], dtype=float).reshape(-1, 2)
+        obstacles = np.asarray(entry.obstacles, dtype=float).reshape(-1, 2)
         for j, (ox, oy) in enumerate(obstacles.tolist()):
             r = self.radii[j] if j < len(self.radii) else 0.0
             ring = [Point3(x=ox + self.safety_m * math.cos(a), y=oy + self.safety_m * math.sin(a))
@@ -125,14 +145,14 @@ class SceneBuilder:
                                      scale_invariant=True, points=ring,
                                      color=Color(r=1.0, g=0.6, b=0.0, a=1.0))]))
         links = []
-        for f in entry.get("fates", []):
-            if f[3] == 0 and f[0] < n and f[2] < n:
-                (ax, ay), (bx, by) = pos[f[0]].tolist(), pos[f[2]].tolist()
+        for f in entry.fates:
+            if f.outcome == DELIVERED and f.sender < n and f.receiver < n:
+                (ax, ay), (bx, by) = pos[f.sender].tolist(), pos[f.receiver].tolist()
                 links += [Point3(x=ax, y=ay), Point3(x=bx, y=by)]
         ents.append(entity("links", lines=[LinePrimitive(
             type=LinePrimitiveLineType.LineList, thickness=1.0, scale_invariant=True,
             points=links, color=Color(r=0.3, g=0.9, b=0.4, a=0.6))] if links else []))
-        for i, belief in enumerate(entry.get("beliefs", [])):
+        for i, belief in enumerate(entry.beliefs):
             neighbours, target = belief
             dots = [sphere(x, y, 0.6, Color(r=0.6, g=0.8, b=1.0, a=0.5))
                     for _, x, y in neighbours]
@@ -160,10 +180,9 @@ def export_mcap(record_path: Path, out: Path) -> int:
         metrics = foxglove.Channel(METRICS_TOPIC, schema=METRICS_SCHEMA,
                                    message_encoding="json", context=ctx)
         for tick in rec.ticks:
-            entry = tick.record()  # the form the live viewer gets too
             t_ns = int(round(float(tick.t) * 1e9))
-            scene.log(builder.update(entry), log_time=t_ns)
-            metrics.log(tick_metrics(entry, builder.n), log_time=t_ns)
+            scene.log(builder.update(tick), log_time=t_ns)
+            metrics.log(tick_metrics(tick, builder.n), log_time=t_ns)
     return len(rec.ticks)
 
 
@@ -172,7 +191,7 @@ def layout() -> str:
     the formation error and the delivered share (docs/foxglove-layout.json)."""
     import foxglove.layouts as fl
 
-    def plot(path: str, label: str) -> Any:
+    def plot(path: str, label: str) -> PlotPanel:
         return fl.PlotPanel(config=fl.PlotConfig(
             paths=[fl.PlotSeries(value=f"{METRICS_TOPIC}.{path}", label=label)],
             x_axis_val="timestamp"))

@@ -26,9 +26,12 @@ import datetime as dt
 import ipaddress
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, TypedDict
 
 from auvhunt.fleet.names import NodeName
+
+if TYPE_CHECKING:
+    import zenoh
 
 ROLE_NAMES = ("world", "channel", "recorder")
 EXTRA_NAMES = ("viewer", "launcher")
@@ -190,13 +193,45 @@ def permissions(count: int) -> dict[str, dict[str, list[str]]]:
     return table
 
 
-def access_control(run_id: str, count: int) -> dict[str, Any]:
+class Rule(TypedDict):
+    """One rule of Zenoh's access control: what flows of which messages on
+    which keys it allows."""
+
+    id: str
+    permission: str
+    flows: list[str]
+    messages: list[str]
+    key_exprs: list[str]
+
+
+class Subject(TypedDict):
+    id: str
+    cert_common_names: list[str]
+
+
+class Policy(TypedDict):
+    id: str
+    subjects: list[str]
+    rules: list[str]  # rule ids
+
+
+class AccessControl(TypedDict):
+    """Zenoh's ``access_control`` configuration block."""
+
+    enabled: bool
+    default_permission: str
+    rules: list[Rule]
+    subjects: list[Subject]
+    policies: list[Policy]
+
+
+def access_control(run_id: str, count: int) -> AccessControl:
     """The ``access_control`` block every node of run ``run_id`` carries."""
     base = f"auvhunt/{run_id}"
     perms = permissions(count)
-    rules: list[dict[str, Any]] = []
-    subjects: list[dict[str, Any]] = []
-    policies: list[dict[str, Any]] = []
+    rules: list[Rule] = []
+    subjects: list[Subject] = []
+    policies: list[Policy] = []
 
     def rule(rid: str, flows: list[str], messages: list[str], keys: list[str]) -> str | None:
         if not keys:
@@ -226,7 +261,7 @@ def access_control(run_id: str, count: int) -> dict[str, Any]:
             "subjects": subjects, "policies": policies}
 
 
-def tls_settings(folder: Path, cn: str) -> dict[str, Any]:
+def tls_settings(folder: Path, cn: str) -> dict[str, str | bool]:
     """``transport/link/tls`` for node ``cn``: its key pair on both ends of a
     link, the fleet CA, client certificates required."""
     key, cert = str((folder / f"{cn}.key").resolve()), str((folder / f"{cn}.pem").resolve())
@@ -237,7 +272,7 @@ def tls_settings(folder: Path, cn: str) -> dict[str, Any]:
             "close_link_on_expiration": True}
 
 
-def insert_secure(conf: Any, folder: Path, cn: str, run_id: str, count: int) -> None:
+def insert_secure(conf: zenoh.Config, folder: Path, cn: str, run_id: str, count: int) -> None:
     """Put secure mode into a ``zenoh.Config``."""
     conf.insert_json5("transport/link/tls", json.dumps(tls_settings(folder, cn)))
     conf.insert_json5("access_control", json.dumps(access_control(run_id, count)))

@@ -18,10 +18,9 @@ from __future__ import annotations
 import statistics
 import time
 from collections import deque
-from typing import Any
 
 from auvhunt.fleet.names import NodeName
-from auvhunt.messages import WorldTelemetry
+from auvhunt.messages import Event, Spread, TelemetrySummary, WorldTelemetry
 
 STALL_FACTOR = 10.0
 STALL_MIN_S = 0.1
@@ -33,11 +32,11 @@ class Telemetry:
 
     def __init__(self, realtime: bool) -> None:
         self.realtime = realtime
-        self.events: list[dict[str, Any]] = []
+        self.events: list[Event] = []
         self._durations: deque[float] = deque(maxlen=HISTORY)
         self._t0 = 0.0
         self._arrivals: dict[int, float] = {}
-        self._stall: dict[str, Any] | None = None  # the stall going on
+        self._stall: Event | None = None  # the stall going on
         self.arrivals_ms: dict[int, list[float]] = {}
         self.tick_ms: list[float] = []
 
@@ -93,18 +92,18 @@ class Telemetry:
             self.events.append(self._stall)
             self._stall = None
 
-    def liveliness(self, role: str, index: int, lost: bool, tick: int) -> dict[str, Any]:
-        e = {"tick": tick, "event": "liveliness_lost" if lost else "liveliness_back",
+    def liveliness(self, role: str, index: int, lost: bool, tick: int) -> Event:
+        e: Event = {"tick": tick, "event": "liveliness_lost" if lost else "liveliness_back",
              "node": NodeName(role, index).label}
         self.events.append(e)
         return e
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> TelemetrySummary:
         """Per agent: when its commands reached the world (ms after the tick's
         start: mean, 95th percentile, max); the ticks' wall time; the events."""
         self._close()
 
-        def stats(v: list[float]) -> dict[str, float | None]:
+        def stats(v: list[float]) -> Spread:
             if not v:
                 return {"mean": None, "p95": None, "max": None}
             s = sorted(v)

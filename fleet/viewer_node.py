@@ -81,8 +81,7 @@ def main(sc: Scenario, opts: NodeOptions, host: str, port: int) -> int:
                     part = chan.pop(tick, None)
                     if part is not None:
                         entry = dataclasses.replace(entry, fates=part.fates)
-                    shown = entry.record()
-                    scene.log(builder.update(shown))
-                    metrics.log(tick_metrics(shown, n))
+                    scene.log(builder.update(entry))
+                    metrics.log(tick_metrics(entry, n))
     finally:
         server.stop()

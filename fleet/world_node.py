@@ -35,6 +35,8 @@ from auvhunt.messages import (
     Abort,
     Command,
     End,
+    Event,
+    JsonMap,
     MessageError,
     Observation,
     Ready,
@@ -122,7 +124,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
     lost; a vanished channel or recorder stops the run."""
     n, active = len(ticks.active), ticks.active
     got: dict[int, Command] = {}
-    events: list[dict] = []
+    events: list[Event] = []
     while any(active[i] and i not in got for i in range(n)):
         item = bus.get() if deadline is None else bus.get_before(deadline)
         if item is None:  # the tick is over: who is not in is late
@@ -165,7 +167,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
     return Exchanged(got, sum(c.compute_s for c in got.values()), events)
 
 
-def _event_line(e: dict) -> str:
+def _event_line(e: Event) -> str:
     """A telemetry event as one log line."""
     if e["event"] == "stall":
         waited = ", ".join(e["waited_for"]) or "no agent (the world itself, or the channel)"
@@ -228,7 +230,7 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         ready.add(who)
 
 
-def _differences(mine: dict, theirs: object, most: int = 4) -> str:
+def _differences(mine: JsonMap, theirs: object, most: int = 4) -> str:
     """The keys whose values differ between the world's scenario and a node's,
     as 'key: here VALUE, there VALUE' (at most ``most`` of them)."""
     def flat(d: object, prefix: str = "") -> dict[str, object]:

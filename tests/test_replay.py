@@ -54,7 +54,7 @@ def test_a_scene_holds_every_auv_the_target_the_obstacles_and_beliefs(record: Pa
 
     rec = Record.read(record)
     builder = SceneBuilder(rec.header)
-    update = builder.update(rec.ticks[10].record())
+    update = builder.update(rec.ticks[10])
     ids = sorted(builder.ids)
     assert ids == sorted([*(f"auv/{i}" for i in range(8)), "target", "obstacle/0",
                           "obstacle/1", "links", *(f"belief/{i}" for i in range(8))])
