@@ -16,11 +16,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
+from auvhunt.messages import Row
 from auvhunt.studies.folder import PROVENANCE
 from auvhunt.studies.montecarlo import paired_difference95, stats, value_text
-from auvhunt.studies.table import SEED, TABLE, StudyError, read_table
+from auvhunt.studies.results import Stats
+from auvhunt.studies.table import TABLE, StudyError, read_table, seed_of
 
 
 def mcnemar_exact_p(x: Sequence[bool], y: Sequence[bool]) -> float:
@@ -38,18 +39,19 @@ def mcnemar_exact_p(x: Sequence[bool], y: Sequence[bool]) -> float:
 class Paired:
     """One value of the axis against the base at one point."""
 
-    point: dict[str, Any]   # the other axes' values
-    value: Any              # the axis value compared with the base
+    point: dict[str, str]   # the other axes' values
+    value: str              # the axis value compared with the base
     pairs: int              # seeds run at both
     success_diff: list[float]       # difference, low, high
     success_mcnemar_p: float
     safe_success_diff: list[float]
     safe_success_mcnemar_p: float
-    time_to_capture_diff: dict[str, Any]  # mean, median, ci95 of value minus base (steps)
+    time_to_capture_diff: Stats  # of value minus base (steps)
 
 
-def _time(row: dict[str, Any], steps: int) -> float:
-    return float(row["completion_step"]) if row["completed"] else float(steps)
+def _time(row: Row, steps: int) -> float:
+    step = row["completion_step"]
+    return float(step) if row["completed"] and isinstance(step, (int, float)) else float(steps)
 
 
 def compare(folder: Path, axis: str, base: str) -> list[Paired]:
@@ -69,10 +71,10 @@ def compare(folder: Path, axis: str, base: str) -> list[Paired]:
                          f"{', '.join(map(value_text, values))})")
     steps = int(prov["run_steps"])
     others = [k for k in keys if k != axis]
-    groups: dict[tuple[str, ...], dict[str, dict[int, dict[str, Any]]]] = {}
+    groups: dict[tuple[str, ...], dict[str, dict[int, Row]]] = {}
     for row in read_table(table, keys):
         point = tuple(value_text(row[k]) for k in others)
-        groups.setdefault(point, {}).setdefault(value_text(row[axis]), {})[row[SEED]] = row
+        groups.setdefault(point, {}).setdefault(value_text(row[axis]), {})[seed_of(row)] = row
     out = []
     for point, by_value in groups.items():
         ref = by_value.get(value_text(base), {})
@@ -111,9 +113,8 @@ def compare_markdown(axis: str, base: str, rows: list[Paired], made: str = "") -
              "| McNemar p | time to capture minus base [95%] |",
              "|---" * (len(rows[0].point) + 7 if rows else 7) + "|"]
     for r in rows:
-        t = r.time_to_capture_diff
-        time = "-" if t["mean"] is None else (f"{t['mean']:+.1f} [{t['ci95'][0]:+.1f}, "
-                                              f"{t['ci95'][1]:+.1f}]")
+        t, ci = r.time_to_capture_diff, r.time_to_capture_diff["ci95"]
+        time = "-" if ci is None else f"{t['mean']:+.1f} [{ci[0]:+.1f}, {ci[1]:+.1f}]"
         lines.append("| " + " | ".join([*map(str, r.point.values()), str(r.value)])
                      + f" | {r.pairs} | {_diff(r.success_diff)} | {r.success_mcnemar_p:.3g} "
                      f"| {_diff(r.safe_success_diff)} | {r.safe_success_mcnemar_p:.3g} "

@@ -15,8 +15,9 @@ import sys
 from collections import Counter
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, NotRequired, TypedDict
 
+from auvhunt.messages import JsonMap, Row, Value
 from auvhunt.scenarios.schema import Scenario, load, to_dict
 from auvhunt.studies.montecarlo import value_text
 from auvhunt.studies.table import SEED, TABLE, StudyError, read_table
@@ -32,6 +33,51 @@ OUTPUTS = (TABLE, PROVENANCE, "runs.parquet", "summary.json", "summary.md", "sum
 VERSIONED = ("auvhunt", "numpy", "filterpy", "msgpack", "eclipse-zenoh", "dask", "distributed")
 
 
+class StudySpec(TypedDict):
+    """What makes two studies the same study (checked on resume): the base
+    scenario's digest, the axes' values as text, the seeds."""
+
+    scenario_digest: str
+    axes: dict[str, list[str]]
+    seeds: list[int]
+
+
+class Ran(TypedDict):
+    """One command that wrote into a study's folder."""
+
+    command: str
+    started: str
+    jobs: int
+    cluster: str | None
+    finished: NotRequired[str]
+
+
+class ScenarioMade(TypedDict):
+    source: str
+    name: str
+    overrides: dict[str, str]  # what it changes from its file
+    values: JsonMap            # every value, as resolved
+
+
+class Provenance(StudySpec):
+    """``study.json``: the study's spec and what made it (times in UTC, ISO 8601)."""
+
+    command: str
+    scenario: ScenarioMade
+    axis_values: dict[str, list[Value]]
+    fixed_overrides: dict[str, str]
+    runs_total: int
+    run_steps: int
+    version: str
+    versions: dict[str, str]
+    host: str
+    git_commit: str | None
+    history: list[Ran]
+    started: str
+    finished: str | None
+    runs_done: int | None
+
+
 class FolderLock:
     """One writer per study folder: an exclusive ``flock`` on ``study.lock``,
     which holds the writer's PID. The kernel lets go of it when the writer's
@@ -40,7 +86,7 @@ class FolderLock:
 
     def __init__(self, out: Path) -> None:
         self.path = out / LOCK
-        self._fh: Any = None
+        self._fh: IO[str] | None = None
 
     def __enter__(self) -> FolderLock:
         fh = open(self.path, "a+", encoding="utf-8")
@@ -62,8 +108,9 @@ class FolderLock:
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.path.unlink(missing_ok=True)
-        fcntl.flock(self._fh, fcntl.LOCK_UN)
-        self._fh.close()
+        if self._fh is not None:
+            fcntl.flock(self._fh, fcntl.LOCK_UN)
+            self._fh.close()
 
 
 def _git_commit() -> str | None:
@@ -101,8 +148,8 @@ def versions() -> dict[str, str]:
     return out
 
 
-def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
+def _flat(d: JsonMap, prefix: str = "") -> JsonMap:
+    out: JsonMap = {}
     for k, v in d.items():
         if isinstance(v, dict):
             out.update(_flat(v, f"{prefix}{k}."))
@@ -124,9 +171,9 @@ def overrides_of(sc: Scenario) -> dict[str, str]:
 
 
 def provenance(study: Study, command: str | None, jobs: int = 0,
-               cluster: str | None = None) -> dict[str, Any]:
+               cluster: str | None = None) -> Provenance:
     """A fresh study.json: the study's spec with what made it."""
-    ran = {"command": command if command is not None else " ".join(["python", *sys.argv]),
+    ran: Ran = {"command": command if command is not None else " ".join(["python", *sys.argv]),
            "started": now(), "jobs": jobs, "cluster": cluster}
     installed = versions()
     return {"command": ran["command"],
@@ -144,20 +191,24 @@ def provenance(study: Study, command: str | None, jobs: int = 0,
             "started": ran["started"], "finished": None, "runs_done": None}
 
 
-def _same(key: str, old: Any, new: Any) -> bool:
+def _as_text(axes: JsonMap) -> dict[str, list[str]]:
+    return {k: [value_text(v) for v in vs] if isinstance(vs, list) else [value_text(vs)]
+            for k, vs in axes.items()}
+
+
+def _same(key: str, old: object, new: object) -> bool:
     """Two specs' values of ``key``, the older possibly from an earlier
     version (axis values as text): equal once typed alike. More seeds than
     the folder's extend it."""
     if key == "seeds":
-        return isinstance(old, list) and set(old) <= set(new)
-    if key == "axes" and isinstance(old, dict):
-        return ({k: [value_text(v) for v in vs] for k, vs in old.items()}
-                == {k: [value_text(v) for v in vs] for k, vs in new.items()})
+        return isinstance(old, list) and isinstance(new, list) and set(old) <= set(new)
+    if key == "axes" and isinstance(old, dict) and isinstance(new, dict):
+        return _as_text(old) == _as_text(new)
     return bool(old == new)
 
 
 def check_folder(study: Study, out: Path, resume: bool, force: bool
-                 ) -> list[dict[str, Any]]:
+                 ) -> list[Row]:
     """Whether ``study`` may run into ``out``, reading only: a folder that
     holds a study is refused unless ``force``, or ``resume`` of the same
     study (with the same seeds or more); a table that holds a run twice, or

@@ -7,22 +7,30 @@ import gc
 import math
 import multiprocessing
 import os
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.engine.process import die_with
+from auvhunt.messages import OUTCOMES, Json, Scalar
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.metrics import episode
 from auvhunt.studies.paper import TABLE4, is_paper_world
+from auvhunt.studies.results import (
+    ChannelSummary,
+    ControllerSummary,
+    EpisodeMetrics,
+    Stats,
+    Summary,
+    no_packets,
+)
 
 Z95 = 1.959963984540054  # two-sided 95 % normal quantile
 
 
-def _task(args: tuple[Scenario, int]) -> dict[str, Any]:
+def _task(args: tuple[Scenario, int]) -> EpisodeMetrics:
     sc, seed = args
     return episode(dataclasses.replace(sc, run=dataclasses.replace(sc.run, seed=seed)))
 
@@ -43,7 +51,7 @@ def _worker_init(parent_pid: int) -> None:
     gc.disable()
 
 
-def _worker_task(item: tuple[int, tuple[Scenario, int]]) -> tuple[int, dict[str, Any]]:
+def _worker_task(item: tuple[int, tuple[Scenario, int]]) -> tuple[int, EpisodeMetrics]:
     index, args = item
     try:
         return index, _task(args)
@@ -61,7 +69,7 @@ class ClusterError(ConnectionError):
 
 
 def _dask_chunk(chunk: list[tuple[int, tuple[Scenario, int]]]
-                ) -> list[tuple[int, dict[str, Any]]]:
+                ) -> list[tuple[int, EpisodeMetrics]]:
     """A Dask worker's unit: a few (index, (scenario, seed)) runs, with the
     automatic collector off during them as in the local workers."""
     was = gc.isenabled()
@@ -78,7 +86,7 @@ def _dask_chunk(chunk: list[tuple[int, tuple[Scenario, int]]]
 
 
 def _on_dask(tasks: Sequence[tuple[Scenario, int]], cluster: str, chunk: int
-             ) -> Iterator[tuple[int, dict[str, Any]]]:
+             ) -> Iterator[tuple[int, EpisodeMetrics]]:
     """The tasks on the ``dask.distributed`` scheduler at ``cluster``, in
     chunks of ``chunk`` runs; results as chunks finish. A chunk whose worker
     dies is run again elsewhere (Dask's own rescheduling, and ``retries``)."""
@@ -105,7 +113,7 @@ def _on_dask(tasks: Sequence[tuple[Scenario, int]], cluster: str, chunk: int
 
 def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0,
              cluster: str | None = None, chunk: int = 1
-             ) -> Iterator[tuple[int, dict[str, Any]]]:
+             ) -> Iterator[tuple[int, EpisodeMetrics]]:
     """Run one in-process episode per (scenario, seed) task, on ``jobs``
     processes (0: one per core), or on the Dask scheduler at ``cluster``
     (``chunk`` runs per work unit); yield (task index, metrics) as each
@@ -131,7 +139,7 @@ def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0,
         yield from pool.imap_unordered(_worker_task, enumerate(tasks), chunksize=chunk)
 
 
-def stats(values: Iterable[float]) -> dict[str, Any]:
+def stats(values: Iterable[float | None]) -> Stats:
     """mean, median and a normal 95 % interval of the mean (None when empty)."""
     v = np.asarray([x for x in values if x is not None], dtype=float)
     if len(v) == 0:
@@ -183,7 +191,7 @@ def paired_difference95(x: Sequence[bool], y: Sequence[bool]) -> tuple[float, fl
     return diff, max(lo, -1.0), min(hi, 1.0)
 
 
-def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
+def summarise(results: Sequence[EpisodeMetrics], steps: int) -> ControllerSummary:
     """Aggregate the metrics of one controller's runs."""
     done = [m for m in results if m["completed"]]
     # a table written before completed_safely existed cannot say: None, not 0
@@ -195,7 +203,8 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
     obs = [m["min_obstacle_distance_m"] for m in results
            if m["min_obstacle_distance_m"] is not None]
     ct = [m["compute_time_s"] for m in results]
-    forms = [m["formation"] for m in done if m["formation"]]
+    forms = [f for m in done if (f := m["formation"])]
+    est = [m["estimation"] for m in results]
     return {
         "runs": len(results),
         "success_rate": len(done) / len(results) if results else 0.0,
@@ -222,10 +231,13 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
         },
         "live_auvs_min": min((m["live_auvs"] for m in results), default=None),
         "channel": _channel_summary(results),
-        "estimation": {k: stats(m["estimation"].get(k) for m in results)
-                       for k in ("neighbour_rmse_m", "target_rmse_m",
-                                 "target_rmse_before_detection_m",
-                                 "target_rmse_after_detection_m")},
+        "estimation": {
+            "neighbour_rmse_m": stats(e.get("neighbour_rmse_m") for e in est),
+            "target_rmse_m": stats(e.get("target_rmse_m") for e in est),
+            "target_rmse_before_detection_m": stats(e.get("target_rmse_before_detection_m")
+                                                    for e in est),
+            "target_rmse_after_detection_m": stats(e.get("target_rmse_after_detection_m")
+                                                   for e in est)},
         "target_aoi_s": stats(m.get("target_aoi_s", {}).get("mean") for m in results),
         "target_no_fix_share": stats(m.get("target_aoi_s", {}).get("no_fix_share")
                                      for m in results),
@@ -240,21 +252,20 @@ def summarise(results: list[dict[str, Any]], steps: int) -> dict[str, Any]:
     }
 
 
-def _channel_summary(results: list[dict[str, Any]]) -> dict[str, Any]:
+def _channel_summary(results: Sequence[EpisodeMetrics]) -> ChannelSummary:
     """Channel counts summed over the runs; latency mean of the runs' means, max of maxes."""
-    if not results:
-        return {}
-    keys = [k for k in results[0]["channel"] if k != "latency_s"]
-    out: dict[str, Any] = {k: int(sum(m["channel"][k] for m in results)) for k in keys}
-    means = [m["channel"]["latency_s"]["mean"] for m in results
-             if m["channel"]["latency_s"]["mean"] is not None]
-    maxes = [m["channel"]["latency_s"]["max"] for m in results
-             if m["channel"]["latency_s"]["max"] is not None]
-    out["latency_s"] = {"mean": float(np.mean(means)) if means else None,
-                        "max": float(max(maxes)) if maxes else None}
-    pairs = sum(out[k] for k in keys if k == "delivered" or k.startswith("lost_"))
-    out["delivery_ratio"] = out["delivered"] / pairs if pairs else None
-    return out
+    out = no_packets()
+    out["sent"] = int(sum(m["channel"]["sent"] for m in results))
+    out["mac_dropped"] = int(sum(m["channel"]["mac_dropped"] for m in results))
+    for k in OUTCOMES:
+        out[k] = int(sum(m["channel"][k] for m in results))
+    latency = [m["channel"]["latency_s"] for m in results]
+    means = [x for a in latency if (x := a["mean"]) is not None]
+    maxes = [x for a in latency if (x := a["max"]) is not None]
+    pairs = sum(out[k] for k in OUTCOMES)  # every (packet, receiver) pair settled
+    return {**out, "latency_s": {"mean": float(np.mean(means)) if means else None,
+                                 "max": float(max(maxes)) if maxes else None},
+            "delivery_ratio": out["delivered"] / pairs if pairs else None}
 
 
 def seed_text(seeds: Sequence[int]) -> str:
@@ -268,13 +279,13 @@ def seed_text(seeds: Sequence[int]) -> str:
     return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in spans)
 
 
-def summary(sc: Scenario, results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+def summary(sc: Scenario, results: Mapping[str, Sequence[EpisodeMetrics]]) -> Summary:
     return {**summary_of(sc.run.name, sc.source, sc.run.steps, results),
             "paper_world": is_paper_world(sc)}
 
 
 def summary_of(name: str, source: str, steps: int,
-               results: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+               results: Mapping[str, Sequence[EpisodeMetrics]]) -> Summary:
     """What summary.json holds: per controller the aggregates of its runs
     (``steps``: the run length a failed run counts as)."""
     seeds = sorted({m["seed"] for r in results.values() for m in r})
@@ -283,7 +294,7 @@ def summary_of(name: str, source: str, steps: int,
             "controllers": {c: summarise(r, steps) for c, r in results.items()}}
 
 
-def fmt(x: Any, nd: int = 1) -> str:
+def fmt(x: Scalar, nd: int = 1) -> str:
     """A table cell: '-' for None, floats to ``nd`` decimals."""
     if x is None:
         return "-"
@@ -292,13 +303,13 @@ def fmt(x: Any, nd: int = 1) -> str:
     return str(x)
 
 
-def value_text(v: Any) -> str:
+def value_text(v: Json) -> str:
     """An axis value as tables and figures show it (TOML spelling)."""
     if isinstance(v, str):
         return v
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
+    if isinstance(v, list):
         return "[" + ", ".join(value_text(x) for x in v) + "]"
     return repr(v)
 
@@ -315,16 +326,17 @@ def _shown(path: str) -> str:
     return path
 
 
-def rate_text(s: dict[str, Any], name: str) -> str:
-    """'0.95 [0.91, 0.97]': a summary's rate ``name`` with its Wilson interval
-    ('-' when the table could not say)."""
+def rate_text(s: ControllerSummary, name: str) -> str:
+    """'0.95 [0.91, 0.97]': a summary's rate ``name`` (``success``,
+    ``safe_success``, ``hull_contact_free``) with its Wilson interval ('-'
+    when the table could not say)."""
     rate, ci = s.get(f"{name}_rate"), s.get(f"{name}_ci95")
-    if rate is None or ci is None:
+    if not isinstance(rate, (int, float)) or not isinstance(ci, list):
         return "-"
     return f"{rate:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]"
 
 
-def summary_markdown(summ: dict[str, Any]) -> str:
+def summary_markdown(summ: Summary) -> str:
     """A table shaped like the paper's Table 4, the paper's values beside ours."""
     name = summ["scenario"]
     # Table 4's values only beside runs of the paper's own world (an older
@@ -354,7 +366,7 @@ def summary_markdown(summ: dict[str, Any]) -> str:
         cs = s["completion_step"]
         ci = cs["ci95"]
         cstr = (f"{fmt(cs['mean'])} ({fmt(cs['median'], 0)}) [{fmt(ci[0])}, {fmt(ci[1])}]"
-                if cs["mean"] is not None else "-")
+                if ci is not None else "-")
         lines.append(
             f"| {c} | {s['runs']} | {rate_text(s, 'success')} | {rate_text(s, 'safe_success')} "
             f"| {fmt(s['hull_contacts']['mean'], 2)} | {cstr} | {fmt(p.get('steps'))} "

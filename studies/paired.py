@@ -5,9 +5,9 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 from auvhunt.scenarios.schema import Scenario
+from auvhunt.studies.results import EpisodeMetrics
 from auvhunt.studies.study import grouped, make_study, run_study
 
 
@@ -20,7 +20,7 @@ def folder_name(variant: str) -> str:
 def paired(base: Scenario, variants: Mapping[str, tuple[str, Sequence[str]]],
            seeds: Sequence[int], jobs: int = 0, out: Path | None = None,
            resume: bool = False, progress: bool = False
-           ) -> dict[str, list[dict[str, Any]]]:
+           ) -> dict[str, list[EpisodeMetrics]]:
     """Every variant's metrics on the same seeds, in seed order: the runs of a
     paired comparison. A variant is a controller and the overrides it adds to
     ``base``; each is a study (``run_study``), in ``out/VARIANT`` when ``out``
@@ -30,7 +30,7 @@ def paired(base: Scenario, variants: Mapping[str, tuple[str, Sequence[str]]],
         raise ValueError(f"variants {list(variants)}: two share a folder name")
     studies = [make_study(base.replace(list(extra)), {}, [controller], list(seeds))
                for controller, extra in variants.values()]
-    res: dict[str, list[dict[str, Any]]] = {}
+    res: dict[str, list[EpisodeMetrics]] = {}
     for (name, (controller, _)), folder, study in zip(variants.items(), names, studies,
                                                       strict=True):
         rows = run_study(study, jobs, progress, None if out is None else out / folder, resume)

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 from auvhunt.scenarios.schema import Scenario, digest, load
 
 # Table 4: calculation time for 100 runs (s), path length (m), heading
 # deflections (times), completion time (steps); minimum obstacle distance
 # from the text of sections 4.1-4.2 (m, single runs).
-TABLE4: dict[str, dict[str, dict[str, Any]]] = {
+TABLE4: dict[str, dict[str, dict[str, float | None]]] = {
     "paper_static": {
         "hap-iapf": {"time_s": 119.78, "path_m": 57.4, "deflections": 4.12, "steps": 64,
                      "min_obstacle_m": 3.24},

@@ -8,6 +8,7 @@ AUVs are labelled by their ids, 0 to n - 1, as in logs and metrics.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -17,15 +18,17 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from auvhunt.channel.base import DELIVERED
-from auvhunt.engine.record import Record
+from auvhunt.engine.record import Record, obstacle_radii_m, scenario_number
+from auvhunt.messages import Value
 from auvhunt.studies.metrics import obstacle_distances
 from auvhunt.studies.montecarlo import value_text
+from auvhunt.studies.results import ControllerSummary, SweepPoint
 
 _CMAP = matplotlib.colormaps["tab10"]
 
 
-def _obstacle_radii(rec: Record) -> list[float]:
-    return [float(o["radius_m"]) for o in rec.header["scenario"]["obstacles"]]
+def _safety_m(rec: Record) -> float:
+    return scenario_number(rec.header, "world", "safety_distance_m")
 
 
 def auv_colours(n: int) -> list[tuple[float, float, float, float]]:
@@ -40,8 +43,8 @@ def auv_colours(n: int) -> list[tuple[float, float, float, float]]:
 
 def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
-    radii = _obstacle_radii(rec)
-    safety = rec.header["scenario"]["world"]["safety_distance_m"]
+    radii = obstacle_radii_m(rec.header)
+    safety = _safety_m(rec)
     colours = auv_colours(pos.shape[1])
     for i in range(pos.shape[1]):
         ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=colours[i], label=f"AUV {i}")
@@ -69,7 +72,8 @@ def world_text(rec: Record) -> str:
     drawn = rec.header.get("world_drawn")
     if not drawn:
         return ""
-    moving = drawn["generate"].get("moving_obstacles", 0)
+    table = drawn.get("generate")
+    moving = table.get("moving_obstacles", 0) if isinstance(table, dict) else 0
     return (f"world drawn for seed {rec.header['seed']}: {drawn['obstacles_drawn']} obstacles"
             + (f", {moving} of them moving" if moving else ""))
 
@@ -125,7 +129,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
             for i in range(pos.shape[1]):
                 d.plot(t, dist[:, i, j], styles[j % 4], color=cmap(i % 10), lw=0.8,
                        label=f"AUV {i}" if j == 0 else None)
-        safety = rec.header["scenario"]["world"]["safety_distance_m"]
+        safety = _safety_m(rec)
         d.axhline(safety, color="r", lw=1, label=f"safety {safety:g} m")
         d.set_ylim(0, 40)
         d.legend(fontsize=6, ncol=2)
@@ -145,7 +149,7 @@ def _number(text: str) -> float | None:
         return None
 
 
-def _ci(s: dict, *path: str) -> list[float]:
+def _ci(s: ControllerSummary, *path: str) -> list[float]:
     """A summary's 95 % interval at ``path`` (NaNs when there is none)."""
     node: object = s
     for key in path:
@@ -154,7 +158,7 @@ def _ci(s: dict, *path: str) -> list[float]:
     return [float(v) for v in ci] if ci else [float("nan")] * 2
 
 
-def short_label(key: str, value: object) -> str:
+def short_label(key: str, value: Value) -> str:
     """'fleet.estimator=kalman' as a legend says it: 'estimator kalman', with
     the key's unit from the schema ('loss_probability 0.3')."""
     unit = key_unit(key)
@@ -165,7 +169,7 @@ def short_label(key: str, value: object) -> str:
 MARKERS = ("o", "^", "s", "D", "v", "P", "X", "*")
 
 
-def _mean(s: dict, *path: str) -> float:
+def _mean(s: ControllerSummary, *path: str) -> float:
     """A summary's mean at ``path`` (NaN when there is none)."""
     node: object = s
     for key in path:
@@ -188,7 +192,8 @@ PANELS = (("success", "(a) success (solid) and safe success (dashed)",
           ("connected", "(g) communication graph", "share of ticks connected (95 % CI)"))
 
 
-def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str, list[dict]]]:
+def sweep_series(rows: Sequence[SweepPoint], keys: list[str]
+                 ) -> tuple[list[str], dict[str, list[dict]]]:
     """A sweep's points as lines over its first axis: the first axis's values
     (sorted when they are all numbers, in grid order otherwise), and per line
     (the other axes' values and the controller) one entry per value with its
@@ -206,8 +211,9 @@ def sweep_series(rows: list[dict], keys: list[str]) -> tuple[list[str], dict[str
         for c, s in row["summary"]["controllers"].items():
             label = ", ".join([*rest, *([c] if many or not rest else [])])
             cap = s["completion_step_censored"]
-            ci = cap["ci95"] if steps is None else [max(0.0, cap["ci95"][0]),
-                                                     min(float(steps), cap["ci95"][1])]
+            ci = cap["ci95"] or [float("nan")] * 2
+            if steps is not None:
+                ci = [max(0.0, ci[0]), min(float(steps), ci[1])]
             hulls = s.get("hull_contacts") or {}
             safe = s.get("safe_success_rate")
             lines.setdefault(label, []).append({
@@ -246,7 +252,8 @@ def axis_label(key: str) -> str:
     return key if unit in ("-", "") else f"{key} ({unit})"
 
 
-def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str = "") -> None:
+def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
+                 title: str = "") -> None:
     """Success and safe success (Wilson 95 %), time to capture (failures
     counted as the run length, 95 % interval of the mean), hull contacts per
     run and what explains them (delivered share, neighbour error, age of the
@@ -310,7 +317,7 @@ def sweep_figure(rows: list[dict], keys: list[str], path: str | Path, title: str
     fig.savefig(path, dpi=100)
 
 
-def heatmap_figure(rows: list[dict], keys: list[str], path: str | Path,
+def heatmap_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
                    title: str = "") -> None:
     """Success rate over a two-axis grid, one panel per controller."""
     xs = list(dict.fromkeys(value_text(r["values"][keys[0]]) for r in rows))
@@ -352,8 +359,8 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
-    radii = _obstacle_radii(rec)
-    safety = rec.header["scenario"]["world"]["safety_distance_m"]
+    radii = obstacle_radii_m(rec.header)
+    safety = _safety_m(rec)
     n = pos.shape[1]
     fig = Figure(figsize=(6, 6))
     ax = fig.subplots()

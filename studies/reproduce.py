@@ -80,10 +80,11 @@ def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True,
             (out / f"{stem}_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
             per_auv[c] = [float(v) for v in path_lengths(run.record.positions,
                                                          sc.metrics.path_window)]
-            m = metrics
+            m, form = metrics, metrics["formation"]
+            gap = "-" if form is None else f"{form['max_gap_deg']:.0f}"
             readme += [f"- {c}: completed at step {m['completion_step']}, min obstacle "
                        f"distance {m['min_obstacle_distance_m']:.2f} m, final ring gap "
-                       f"{m['formation']['max_gap_deg']:.0f} deg. "
+                       f"{gap} deg. "
                        f"![{stem}]({stem}_trajectory.png) ![{stem} detail]({stem}_detail.png)"]
         readme += [""] + _table23(name, {c: per_auv[c] for c in ("hap-iapf", "apf")},
                                   base.metrics.path_window) + [""]

@@ -18,14 +18,15 @@ import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from tqdm import tqdm
 
+from auvhunt.messages import Json, Row, Value
 from auvhunt.scenarios.schema import Scenario, digest, to_dict
-from auvhunt.studies.folder import FolderLock, finish, prepare
+from auvhunt.studies.folder import FolderLock, StudySpec, finish, prepare
 from auvhunt.studies.metrics import flat_metrics, nested_metrics
 from auvhunt.studies.montecarlo import episodes, value_text
+from auvhunt.studies.results import EpisodeMetrics
 from auvhunt.studies.table import SEED, TABLE, StudyError, Table, read_table
 from auvhunt.world.task import MIN_HUNTERS
 
@@ -63,44 +64,47 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+Point = dict[str, Value]  # a point of a study's grid: axis -> its value there
+
+
 @dataclass
 class Study:
     """The grid and the seeds of one study, all points validated."""
 
     base: Scenario
-    axes: list[tuple[str, list[Any]]]  # first slowest; fleet.controller among them
+    axes: list[tuple[str, list[Value]]]  # first slowest; fleet.controller among them
     seeds: list[int]
-    fixed: dict[str, Any] = field(default_factory=dict)  # overrides behind ``base``
-    points: list[tuple[dict[str, Any], Scenario]] = field(default_factory=list)
+    fixed: dict[str, Value] = field(default_factory=dict)  # overrides behind ``base``
+    points: list[tuple[Point, Scenario]] = field(default_factory=list)
 
     @property
     def keys(self) -> list[str]:
         return [k for k, _ in self.axes]
 
-    def tasks(self) -> list[tuple[dict[str, Any], Scenario, int]]:
+    def tasks(self) -> list[tuple[Point, Scenario, int]]:
         """Every (point values, point scenario, seed), point by point, seeds in order."""
         return [(cell, sc, seed) for cell, sc in self.points for seed in self.seeds]
 
-    def row_key(self, cell: Mapping[str, Any], seed: Any) -> tuple[str, ...]:
+    def row_key(self, cell: Mapping[str, Value], seed: Value) -> tuple[str, ...]:
         return (*(value_text(cell[k]) for k in self.keys), str(seed))
 
-    def spec(self) -> dict[str, Any]:
+    def spec(self) -> StudySpec:
         """What makes two studies the same study (checked on resume)."""
         return {"scenario_digest": digest(self.base),
                 "axes": {k: [value_text(v) for v in vs] for k, vs in self.axes},
                 "seeds": self.seeds}
 
 
-def grid(axes: Sequence[tuple[str, Sequence[Any]]]) -> list[dict[str, Any]]:
+def grid(axes: Sequence[tuple[str, Sequence[Value]]]) -> list[Point]:
     """Every combination of the axes' values, as override dicts, first axis slowest."""
     return [dict(zip((key for key, _ in axes), combo, strict=True))
             for combo in itertools.product(*(values for _, values in axes))]
 
 
-def _as_run(base: Scenario, key: str, value: Any) -> Any:
+def _as_run(base: Scenario, key: str, value: Value) -> Json:
     """``value`` of ``key`` as a run would see it (its type from the schema:
     0 and 0.0 of a float key are one value); ScenarioError if it is not one."""
-    node: Any = to_dict(base.replace({key: value}))
+    node: Json = to_dict(base.replace({key: value}))
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
             return value_text(value)
@@ -113,7 +117,7 @@ def _note_same_runs(study: Study) -> None:
     table (``controller.hap-iapf.*``) varied beside another controller, which
     never reads it. They run (the grid stays whole), but their rows, lines
     and summaries are copies, not evidence."""
-    seen: dict[str, dict[str, Any]] = {}
+    seen: dict[str, Point] = {}
     for cell, sc in study.points:
         d = to_dict(sc)
         d["controller"] = {sc.fleet.controller: d["controller"].get(sc.fleet.controller)}
@@ -126,19 +130,19 @@ def _note_same_runs(study: Study) -> None:
                 stacklevel=3)
 
 
-def _cell_text(cell: Mapping[str, Any]) -> str:
+def _cell_text(cell: Mapping[str, Value]) -> str:
     return ", ".join(f"{k}={value_text(v)}" for k, v in cell.items() if k != CONTROLLER)
 
 
-def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
+def make_study(base: Scenario, vary: Mapping[str, Sequence[Value]],
                controllers: Sequence[str] | None, seeds: Sequence[int],
-               fixed: Mapping[str, Any] | None = None) -> Study:
+               fixed: Mapping[str, Value] | None = None) -> Study:
     """A study of ``base`` over ``vary`` (dotted key -> values) and
     ``controllers`` (sugar for the ``fleet.controller`` axis), checked whole
     before anything runs: an ignored key, a repeated value, a bad value at any
     point is a StudyError or ScenarioError that names it."""
     fixed = dict(fixed or {})
-    axes: list[tuple[str, list[Any]]] = []
+    axes: list[tuple[str, list[Value]]] = []
     for key, values in vary.items():
         if key in IGNORED:
             raise StudyError(f"--vary {key}: a study run ignores it ({IGNORED[key]})")
@@ -187,8 +191,8 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Any]],
 # -- running -------------------------------------------------------------------------
 def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | None = None,
               resume: bool = False, force: bool = False, command: str | None = None,
-              on_row: Callable[[dict[str, Any]], None] | None = None,
-              cluster: str | None = None, chunk: int = 1) -> list[dict[str, Any]]:
+              on_row: Callable[[Row], None] | None = None,
+              cluster: str | None = None, chunk: int = 1) -> list[Row]:
     """Run every (point, seed) of ``study`` not yet in ``out/runs.csv`` and
     return all its rows (point by point, seeds in order). Without ``out``
     nothing is written. With it, one writer at a time (``FolderLock``), and a
@@ -216,20 +220,20 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
 
 
 def _run_rows(study: Study, done: set[tuple[str, ...]], table: Table | None, jobs: int,
-              progress: bool, on_row: Callable[[dict[str, Any]], None] | None,
-              cluster: str | None, chunk: int) -> list[dict[str, Any]]:
+              progress: bool, on_row: Callable[[Row], None] | None,
+              cluster: str | None, chunk: int) -> list[Row]:
     """Run the tasks not ``done``, each row into ``table`` as it comes; the
     rows made, in task order."""
     tasks = study.tasks()
     todo = [i for i, (cell, _, seed) in enumerate(tasks)
             if study.row_key(cell, seed) not in done]
-    fresh: dict[int, dict[str, Any]] = {}
+    fresh: dict[int, Row] = {}
     with tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
               unit="run", desc="study", smoothing=0.1) as bar:
         work = [(tasks[i][1], tasks[i][2]) for i in todo]
         for j, metrics in episodes(work, jobs, cluster, chunk):
             cell, _, seed = tasks[todo[j]]
-            row = {**cell, SEED: seed, **flat_metrics(metrics)}
+            row: Row = {**cell, SEED: seed, **flat_metrics(metrics)}
             if table is not None:
                 table.append(row)
             if on_row is not None:
@@ -239,7 +243,7 @@ def _run_rows(study: Study, done: set[tuple[str, ...]], table: Table | None, job
     return [fresh[i] for i in sorted(fresh)]
 
 
-def write_parquet(rows: list[dict[str, Any]], path: Path) -> bool:
+def write_parquet(rows: list[Row], path: Path) -> bool:
     """runs.parquet beside runs.csv, the same rows with typed columns, when
     pyarrow is installed (``pip install 'auvhunt[parquet]'``); lists (the
     events) as JSON text. A column empty in every run still gets the type it
@@ -262,7 +266,7 @@ def write_parquet(rows: list[dict[str, Any]], path: Path) -> bool:
     return True
 
 
-def _rewrite(path: Path, rows: list[dict[str, Any]]) -> None:
+def _rewrite(path: Path, rows: list[Row]) -> None:
     tmp = path.with_suffix(".csv.part")
     tmp.unlink(missing_ok=True)
     table = Table(tmp)
@@ -274,7 +278,7 @@ def _rewrite(path: Path, rows: list[dict[str, Any]]) -> None:
     os.replace(tmp, path)
 
 
-def _in_task_order(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _in_task_order(study: Study, rows: list[Row]) -> list[Row]:
     order = {study.row_key(c, s): i for i, (c, _, s) in enumerate(study.tasks())}
     return sorted((r for r in rows if study.row_key(r, r[SEED]) in order),
                   key=lambda r: order[study.row_key(r, r[SEED])])
@@ -287,25 +291,27 @@ def point_keys(study: Study) -> list[str]:
     return [k for k in study.keys if k != CONTROLLER] or [CONTROLLER]
 
 
-def group_rows(rows: Sequence[Mapping[str, Any]], axis_keys: Sequence[str],
-               by: Sequence[str]) -> dict[tuple[str, ...], tuple[dict[str, Any], dict]]:
+Runs = dict[str, list[EpisodeMetrics]]  # controller -> the metrics of each of its runs
+
+
+def group_rows(rows: Sequence[Row], axis_keys: Sequence[str],
+               by: Sequence[str]) -> dict[tuple[str, ...], tuple[Point, Runs]]:
     """Table rows per value of the axes ``by``: key -> (those values,
-    controller -> the nested metrics of each run, in row order); the metric
-    columns are those that are neither an axis of ``axis_keys`` nor the seed."""
+    controller -> the nested metrics of each run, in row order, its seed
+    last); the metric columns are those that are neither an axis of
+    ``axis_keys`` nor the seed."""
     metric_cols = [c for c in (rows[0] if rows else {}) if c not in axis_keys and c != SEED]
-    groups: dict[tuple[str, ...], tuple[dict[str, Any], dict]] = {}
+    groups: dict[tuple[str, ...], tuple[Point, Runs]] = {}
     for row in rows:
         values = {k: row[k] for k in by}
         entry = groups.setdefault(tuple(value_text(v) for v in values.values()), (values, {}))
-        m = nested_metrics(dict(row), metric_cols)
-        m["seed"] = row[SEED]
+        m = nested_metrics(row, [*metric_cols, SEED])
         entry[1].setdefault(value_text(row[CONTROLLER]), []).append(m)
     return groups
 
 
-def grouped(study: Study, rows: Sequence[Mapping[str, Any]],
-            keys: Sequence[str] | None = None
-            ) -> list[tuple[dict[str, Any], Scenario, dict[str, list[dict[str, Any]]]]]:
+def grouped(study: Study, rows: Sequence[Row], keys: Sequence[str] | None = None
+            ) -> list[tuple[Point, Scenario, Runs]]:
     """The rows per point of ``keys`` (default ``point_keys``), in grid order:
     (those axis values, the point's scenario, controller -> nested metrics of
     each run in seed order). Points with no row yet are left out."""

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
+from auvhunt.messages import Row
 from auvhunt.studies.folder import PROVENANCE
 from auvhunt.studies.montecarlo import (
     fmt,
@@ -23,7 +23,8 @@ from auvhunt.studies.montecarlo import (
     summary_of,
     value_text,
 )
-from auvhunt.studies.study import CONTROLLER, Study, group_rows, grouped, point_keys
+from auvhunt.studies.results import Stats, SweepPoint
+from auvhunt.studies.study import CONTROLLER, Point, Study, group_rows, grouped, point_keys
 from auvhunt.studies.table import TABLE, StudyError, read_table
 
 
@@ -65,7 +66,13 @@ def caption(out: Path) -> str:
             + f"; auvhunt {prov.get('version')}" + (f" ({commit})" if commit else ""))
 
 
-def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]],
+def _interval(s: Stats) -> str:
+    """'61.2 [58.0, 64.4]': a mean with its 95 % interval."""
+    ci = s["ci95"]
+    return "-" if ci is None else f"{s['mean']:.1f} [{ci[0]:.1f}, {ci[1]:.1f}]"
+
+
+def sweep_markdown(name: str, keys: list[str], rows: list[SweepPoint],
                    made: str = "") -> str:
     lines = [f"# Sweep: {name}", "", *([f"Made from {made}.", ""] if made else []),
              "Per point and controller: success rate and safe success rate (captured "
@@ -89,7 +96,7 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]],
                 + f" | {c} | {s['runs']} | {rate_text(s, 'success')} "
                 f"| {rate_text(s, 'safe_success')} | {fmt(s['hull_contacts']['mean'], 2)} "
                 f"| {'-' if med is None else f'{med:.0f}'} "
-                f"| {cc['mean']:.1f} [{cc['ci95'][0]:.1f}, {cc['ci95'][1]:.1f}] "
+                f"| {_interval(cc)} "
                 f"| {fmt(s['estimation']['neighbour_rmse_m']['mean'], 2)} "
                 f"| {fmt(s['estimation']['target_rmse_m']['mean'], 2)} "
                 f"| {fmt(ch.get('delivery_ratio'), 2)} | {fmt(ch['latency_s']['mean'], 2)} "
@@ -97,7 +104,7 @@ def sweep_markdown(name: str, keys: list[str], rows: list[dict[str, Any]],
     return "\n".join(lines) + "\n"
 
 
-def draw(rows: list[dict[str, Any]], path: Path, partial: str = "", made: str = "") -> None:
+def draw(rows: list[SweepPoint], path: Path, partial: str = "", made: str = "") -> None:
     """sweep.png of these points (matplotlib is imported only here);
     ``partial`` marks an unfinished study in the title, ``made`` says how it
     was made below it."""
@@ -111,7 +118,15 @@ def draw(rows: list[dict[str, Any]], path: Path, partial: str = "", made: str = 
                  + (f"\n{made}" if made else ""))
 
 
-def folder_points(out: Path) -> tuple[list[dict[str, Any]], int, int]:
+def _run_steps(values: Point, known: int | None, rows: list[Row]) -> int:
+    """The run length of a point: its own axis, the study's, or its longest run."""
+    steps = values.get("run.steps", known or None)
+    if isinstance(steps, (int, float)) and not isinstance(steps, bool):
+        return int(steps)
+    return max(int(s) for r in rows if isinstance(s := r["steps"], (int, float)))
+
+
+def folder_points(out: Path) -> tuple[list[SweepPoint], int, int]:
     """The points of the study in folder ``out`` (study.json and runs.csv; an
     unfinished one too), with the runs done and the runs it has in all."""
     prov_path, table = out / PROVENANCE, out / TABLE
@@ -124,22 +139,21 @@ def folder_points(out: Path) -> tuple[list[dict[str, Any]], int, int]:
     if not rows:
         raise StudyError(f"{table}: no finished run")
     groups = group_rows(rows, keys, shown)
-    points = [{"values": values, "summary": summary_of(
+    points: list[SweepPoint] = [{"values": values, "summary": summary_of(
         prov["scenario"]["name"], prov["scenario"]["source"],
-        int(values.get("run.steps", prov.get("run_steps") or max(r["steps"] for r in rows))),
-        results)}
+        _run_steps(values, prov.get("run_steps"), rows), results)}
         for values, results in groups.values()]
     return points, len(rows), int(prov["runs_total"])
 
 
-def points_of(study: Study, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def points_of(study: Study, rows: list[Row]) -> list[SweepPoint]:
     """Per point of the study (``point_keys``): its ``values`` and the
     ``summary`` of its runs, as sweep.json holds them."""
     return [{"values": values, "summary": summary(sc, results)}
             for values, sc, results in grouped(study, rows)]
 
 
-def write_outputs(study: Study, points: list[dict[str, Any]], out: Path) -> list[Path]:
+def write_outputs(study: Study, points: list[SweepPoint], out: Path) -> list[Path]:
     """sweep.json, sweep.md and sweep.png of a study's points, and
     sweep_heatmap.png for a grid of two axes."""
     keys = point_keys(study)
@@ -155,7 +169,7 @@ def write_outputs(study: Study, points: list[dict[str, Any]], out: Path) -> list
     return paths
 
 
-def draw_heatmap(rows: list[dict[str, Any]], path: Path, partial: str = "") -> None:
+def draw_heatmap(rows: list[SweepPoint], path: Path, partial: str = "") -> None:
     from auvhunt.studies.plots import heatmap_figure
 
     heatmap_figure(rows, list(rows[0]["values"]), path,

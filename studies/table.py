@@ -8,7 +8,8 @@ import json
 import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+
+from auvhunt.messages import Row, Value
 
 TABLE = "runs.csv"
 SEED = "seed"
@@ -19,7 +20,7 @@ class StudyError(ValueError):
     a folder that holds another study); the message names what and where."""
 
 
-def _cell(v: Any) -> str:
+def _cell(v: Value) -> str:
     if v is None:
         return ""
     if isinstance(v, bool):
@@ -31,7 +32,7 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
-def _typed(text: str) -> Any:
+def _typed(text: str) -> Value:
     """A metric cell back to its value (the inverse of ``_cell``)."""
     if text == "":
         return None
@@ -47,7 +48,7 @@ def _typed(text: str) -> Any:
     return text
 
 
-def _axis_value(text: str) -> Any:
+def _axis_value(text: str) -> Value:
     """An axis cell back to its value, read as TOML (bare words are strings)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
@@ -55,7 +56,15 @@ def _axis_value(text: str) -> Any:
         return text
 
 
-def read_table(path: Path, keys: Sequence[str]) -> list[dict[str, Any]]:
+def seed_of(row: Row) -> int:
+    """A row's seed (its ``seed`` column), StudyError if it holds none."""
+    seed = row[SEED]
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise StudyError(f"a row of {TABLE} whose seed is not an integer: {seed!r}")
+    return seed
+
+
+def read_table(path: Path, keys: Sequence[str]) -> list[Row]:
     """The rows of a runs.csv; axis columns ``keys`` typed as TOML values, the
     rest as the metrics were. A last line cut mid-write is left out."""
     rows = []
@@ -87,7 +96,7 @@ class Table:
         if data and not data.endswith(b"\n"):
             self.path.write_bytes(data[:data.rfind(b"\n") + 1])
 
-    def append(self, row: Mapping[str, Any]) -> None:
+    def append(self, row: Mapping[str, Value]) -> None:
         if self.columns is None:
             self.columns = list(row)
             self._writer.writerow(self.columns)
