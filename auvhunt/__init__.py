@@ -19,7 +19,7 @@ package loads only the scenario schema: the API and everything under it
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from auvhunt.scenarios.schema import Scenario, ScenarioError
 
@@ -35,7 +35,7 @@ __all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "IntegrityWarning"
 _API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     # The API and the version are looked up on first use: a node or a Monte
     # Carlo worker that imports auvhunt.engine does not carry them in its heap
     # (the cyclic collector walks every object it holds).

@@ -30,17 +30,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 from gymnasium import spaces
+from numpy.typing import ArrayLike
 from pettingzoo import ParallelEnv
 
 from auvhunt.agents.brain import Reporter
 from auvhunt.channel import make_channel
 from auvhunt.engine.record import Record, record_header
 from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
-from auvhunt.messages import Command, Fate, Observation, Packet
+from auvhunt.messages import Command, Event, Fate, Observation, Packet
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario, load
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, ROLE_WORLD, stream
@@ -50,6 +51,13 @@ OWN, TARGET_SENSED, TARGET_BELIEVED = slice(0, 4), slice(4, 9), slice(9, 14)
 OBSTACLE_WIDTH, NEIGHBOUR_WIDTH = 5, 3  # floats a slot: mask, x, y[, vx, vy]
 CONTACTS = ("collision", "safety_breach")
 
+
+
+class AgentInfo(TypedDict):
+    """An agent's ``infos`` entry: what a ``Brain`` would be fed this tick."""
+
+    observation: Observation
+    inbox: list[Packet]
 
 @dataclass(frozen=True)
 class Rewards:
@@ -211,8 +219,8 @@ class HuntEnv(ParallelEnv):
         """The tick the completion test first held (None: not yet, or never)."""
         return None if self._ticks is None else self._ticks.completion_step
 
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+    def reset(self, seed: int | None = None, options: dict[str, object] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, AgentInfo]]:
         """Start an episode: seed ``seed``, or the one after the last.
 
         Returns:
@@ -237,7 +245,7 @@ class HuntEnv(ParallelEnv):
         return self._sense(observations, self.agents, deliver=True)
 
     def _sense(self, observations: list[Observation], agents: list[str], deliver: bool
-               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+               ) -> tuple[dict[str, np.ndarray], dict[str, AgentInfo]]:
         """Begin a tick for ``agents``: the channel's deliveries (``deliver``;
         else none) into each estimator, and what each agent then knows."""
         n = self.scenario.fleet.count
@@ -246,7 +254,8 @@ class HuntEnv(ParallelEnv):
         else:
             inboxes, self._fates = [[] for _ in range(n)], []
         self._observations, self._beliefs = observations, {}
-        obs, infos = {}, {}
+        obs: dict[str, np.ndarray] = {}
+        infos: dict[str, AgentInfo] = {}
         for a in agents:
             i = int(a[4:])
             o, est = observations[i], self._reporters[i].estimator
@@ -261,9 +270,9 @@ class HuntEnv(ParallelEnv):
             infos[a] = {"observation": o, "inbox": inboxes[i]}
         return obs, infos
 
-    def step(self, actions: dict[str, Any]) -> tuple[
+    def step(self, actions: dict[str, ArrayLike]) -> tuple[
             dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
-            dict[str, dict[str, Any]]]:
+            dict[str, AgentInfo]]:
         """One tick: ``actions`` (agent -> acceleration) become the commands.
 
         Returns:
@@ -292,7 +301,7 @@ class HuntEnv(ParallelEnv):
         self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
         return obs, rewards, terminations, truncations, infos
 
-    def _exchange(self, actions: dict[str, Any]) -> Exchanged:
+    def _exchange(self, actions: dict[str, ArrayLike]) -> Exchanged:
         """The tick's exchange: the actions as commands, and every live AUV's
         report through the channel."""
         s, ticks = self._world.state, self._ticks
@@ -309,7 +318,7 @@ class HuntEnv(ParallelEnv):
         return Exchanged(commands, 0.0, [], self._fates, sent, dropped)
 
     def _rewards(self, agents: list[str], completed_now: bool,
-                 events: list[dict[str, Any]]) -> dict[str, float]:
+                 events: list[Event]) -> dict[str, float]:
         s, r = self._world.state, self.rewards
         radius = self.scenario.task.hunt_radius_m
         error = np.abs(np.linalg.norm(s.pos_m - s.target_m, axis=1) - radius)
@@ -332,7 +341,7 @@ class HuntEnv(ParallelEnv):
         self.agents = []
 
 
-def accel_of(agent: str, action: Any) -> tuple[float, float]:
+def accel_of(agent: str, action: ArrayLike) -> tuple[float, float]:
     """An action as a command's acceleration (m/s^2): two finite numbers."""
     a = np.asarray(action, dtype=float)
     if a.shape != (2,) or not np.all(np.isfinite(a)):

@@ -40,11 +40,12 @@ from auvhunt.api.studies import (
     reproduce,
     sweep,
 )
+from auvhunt.messages import Value
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
 __all__ = ["ArgumentError", "CONTROLLERS", "Episode", "Fleet", "FleetError", "IntegrityWarning",
-           "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",
-           "check_run_out", "compare", "export", "finished_runs", "keys_markdown", "launch",
-           "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",
+           "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "Value", "animate",
+           "certs", "check_run_out", "compare", "export", "finished_runs", "keys_markdown",
+           "launch", "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",
            "plot_record", "plot_study", "read_record", "reproduce", "run", "summary_line", "sweep",
            "write_keys", "zenoh_args", "status", "stop"]

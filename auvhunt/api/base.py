@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario
 
@@ -20,7 +19,7 @@ class FleetError(RuntimeError):
 
 
 def with_seed(sc: Scenario, seed: int | None, controller: str | None) -> Scenario:
-    changes: dict[str, Any] = {}
+    changes: dict[str, int | str] = {}
     if seed is not None:
         changes["run.seed"] = seed
     if controller is not None:
@@ -28,7 +27,8 @@ def with_seed(sc: Scenario, seed: int | None, controller: str | None) -> Scenari
     return sc.replace(changes) if changes else sc
 
 
-def write_json(path: Path, obj: Any) -> None:
+def write_json(path: Path, obj: object) -> None:
+    """``obj`` (a JSON value: a dict, list, number, string) as indented JSON."""
     path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
 
 

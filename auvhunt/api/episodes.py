@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, with_seed, write_json
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Overrides, Scenario
 from auvhunt.scenarios.schema import load as _load
+
+if TYPE_CHECKING:
+    from auvhunt.studies.results import EpisodeMetrics
 
 
 def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
@@ -20,11 +23,12 @@ def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
 
 @dataclass
 class Episode:
-    """One in-process episode: its scenario, record and metrics."""
+    """One in-process episode: its scenario, record and metrics (a dict, as
+    metrics.json holds them; its keys: ``studies.results.EpisodeMetrics``)."""
 
     scenario: Scenario
     record: Record
-    metrics: dict[str, Any]
+    metrics: EpisodeMetrics
 
     def save(self, out: str | Path, force: bool = False) -> list[Path]:
         """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
@@ -86,15 +90,15 @@ def run(sc: Scenario, seed: int | None = None, controller: str | None = None) ->
     return Episode(sc, result.record, run_metrics(sc, result))
 
 
-def summary_line(m: dict[str, Any]) -> str:
+def summary_line(m: EpisodeMetrics) -> str:
     """One episode's metrics in one line, as the command line prints them."""
     from auvhunt.studies.metrics import outcome_text
 
-    form = m["formation"] or {}
-    mo = m["min_obstacle_distance_m"]
+    form, mo = m["formation"], m["min_obstacle_distance_m"]
+    nan = float("nan")
+    radius, spread, gap = (nan, nan, nan) if form is None else (
+        form["radius_mean_m"], form["radius_std_m"], form["max_gap_deg"])
     return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {outcome_text(m)}; "
             f"path {m['path_length_m']:.1f} m; deflections {m['heading_deflections']:.2f}; "
             f"min obstacle distance {'-' if mo is None else f'{mo:.2f} m'}; "
-            f"ring radius {form.get('radius_mean_m', float('nan')):.2f} "
-            f"+- {form.get('radius_std_m', float('nan')):.2f} m, "
-            f"max gap {form.get('max_gap_deg', float('nan')):.0f} deg")
+            f"ring radius {radius:.2f} +- {spread:.2f} m, max gap {gap:.0f} deg")

@@ -6,7 +6,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
 from auvhunt.api.episodes import changes_text
@@ -14,18 +14,23 @@ from auvhunt.api.nodes import check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Scenario
 
+if TYPE_CHECKING:
+    from auvhunt.fleet.runs import LiveRun
+    from auvhunt.studies.results import FleetMetrics
+
 
 @dataclass
 class Fleet:
     """A launched fleet, or this machine's part of one: its nodes (name ->
-    pid) and run id; with the recorder here also its record and metrics."""
+    pid) and run id; with the recorder here also its record and metrics (a
+    dict, as metrics.json holds them: ``studies.results.FleetMetrics``)."""
 
     scenario: Scenario
     out: Path
     run_id: str
     nodes: dict[str, int]
     record: Record | None
-    metrics: dict[str, Any] | None
+    metrics: FleetMetrics | None
 
 
 def _failures(errors: Mapping[str, str]) -> str:
@@ -162,7 +167,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     return Fleet(sc, folder, res.run_id, res.nodes, rec, m)
 
 
-def status() -> list[dict[str, Any]]:
+def status() -> list[LiveRun]:
     """The launches running on this host: per run its id, output folder,
     scenario, launcher PID, start time (s since the epoch), nodes (name ->
     pid) and how many of them are alive."""
@@ -171,7 +176,7 @@ def status() -> list[dict[str, Any]]:
     return live_runs()
 
 
-def stop(run_id: str, timeout_s: float = 15.0) -> dict[str, Any]:
+def stop(run_id: str, timeout_s: float = 15.0) -> LiveRun:
     """End the launch ``run_id`` on this host as Ctrl-C would: every node
     stopped, the record and the metrics so far (partial) kept in its folder.
     ArgumentError when no launch here has that id."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from auvhunt.api.base import (
     ArgumentError,
@@ -15,12 +15,18 @@ from auvhunt.api.base import (
     study_seeds,
     write_json,
 )
+from auvhunt.messages import Row, Value
 from auvhunt.scenarios.schema import Scenario
 
+if TYPE_CHECKING:
+    from auvhunt.studies.compare import Paired
+    from auvhunt.studies.results import EpisodeMetrics, Summary, SweepPoint
+    from auvhunt.studies.study import Study
 
-def _study(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int,
+
+def _study(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int,
            controllers: Sequence[str] | None, jobs: int, seeds: Sequence[int] | None,
-           fixed: Mapping[str, Any] | None) -> Any:
+           fixed: Mapping[str, Value] | None) -> Study:
     from auvhunt.studies.study import StudyError, make_study
 
     check_counts(runs, jobs)
@@ -34,9 +40,9 @@ def _study(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int,
         raise ArgumentError(str(exc)) from None
 
 
-def _run(study: Any, jobs: int, progress: bool, out: str | Path | None, resume: bool,
+def _run(study: Study, jobs: int, progress: bool, out: str | Path | None, resume: bool,
          force: bool, command: str | None, cluster: str | None = None,
-         chunk: int = 1) -> tuple[list[dict[str, Any]], float, int]:
+         chunk: int = 1) -> tuple[list[Row], float, int]:
     """The study's rows, the wall time of this call (after the imports that
     a run needs, as benchmarks/montecarlo.py counts) and the runs it made."""
     import time
@@ -50,7 +56,7 @@ def _run(study: Any, jobs: int, progress: bool, out: str | Path | None, resume: 
         estimator_class(name)
     made = [0]
 
-    def count(_row: dict[str, Any]) -> None:
+    def count(_row: Row) -> None:
         made[0] += 1
 
     t0 = time.perf_counter()
@@ -69,9 +75,9 @@ class MonteCarlo:
     each run, in seed order) and ``summary`` (what summary.json holds)."""
 
     scenario: Scenario
-    rows: list[dict[str, Any]]
-    results: dict[str, list[dict[str, Any]]]
-    summary: dict[str, Any]
+    rows: list[Row]
+    results: dict[str, list[EpisodeMetrics]]
+    summary: Summary
     made: int = 0  # runs this call ran (the rest were in the table already)
 
     def markdown(self) -> str:
@@ -92,7 +98,7 @@ class MonteCarlo:
 def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None = None,
                 jobs: int = 0, progress: bool = True, seeds: Sequence[int] | None = None,
                 out: str | Path | None = None, resume: bool = False, force: bool = False,
-                fixed: Mapping[str, Any] | None = None, command: str | None = None,
+                fixed: Mapping[str, Value] | None = None, command: str | None = None,
                 cluster: str | None = None, chunk: int = 1) -> MonteCarlo:
     """In-process episodes of every controller on the same seeds: ``seeds``,
     or ``run.seed`` to ``run.seed + runs - 1``; on ``jobs`` processes (0: one
@@ -130,15 +136,15 @@ class Sweep:
 
     scenario: Scenario
     keys: list[str]
-    points: list[dict[str, Any]]
-    rows: list[dict[str, Any]]
+    points: list[SweepPoint]
+    rows: list[Row]
     made: int = 0  # runs this call ran (the rest were in the table already)
 
 
-def sweep(sc: Scenario, vary: Mapping[str, Sequence[Any]], runs: int = 100,
+def sweep(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int = 100,
           controllers: Sequence[str] | None = None, jobs: int = 0, progress: bool = True,
           out: str | Path | None = None, seeds: Sequence[int] | None = None,
-          resume: bool = False, force: bool = False, fixed: Mapping[str, Any] | None = None,
+          resume: bool = False, force: bool = False, fixed: Mapping[str, Value] | None = None,
           command: str | None = None, cluster: str | None = None, chunk: int = 1) -> Sweep:
     """A Monte Carlo at every combination of the ``vary`` values (dotted keys,
     typed values, the first key slowest; ``fleet.controller`` is a key like
@@ -198,7 +204,7 @@ def parse_seeds(text: str) -> list[int]:
         raise ArgumentError(str(exc)) from None
 
 
-def parse_axes(specs: Sequence[str]) -> dict[str, list[Any]]:
+def parse_axes(specs: Sequence[str]) -> dict[str, list[Value]]:
     """Grid axes as a user writes them, ``KEY=V1,V2,...`` each (commas inside
     [...] or quotes stay), every value read as TOML (a bare word is a string)."""
     from auvhunt.scenarios.schema import parse_override
@@ -206,7 +212,7 @@ def parse_axes(specs: Sequence[str]) -> dict[str, list[Any]]:
 
     if not specs:
         raise ArgumentError("--vary: give at least one KEY=V1,V2,...")
-    axes: dict[str, list[Any]] = {}
+    axes: dict[str, list[Value]] = {}
     for spec in specs:
         key, sep, rest = spec.partition("=")
         key = key.strip()
@@ -229,7 +235,7 @@ def finished_runs(out: str | Path) -> tuple[Path, int]:
     return table, max(0, len(table.read_text(encoding="utf-8").splitlines()) - 1)
 
 
-def compare(folder: str | Path, axis: str, base: Any) -> tuple[list[Any], list[Path]]:
+def compare(folder: str | Path, axis: str, base: Value) -> tuple[list[Paired], list[Path]]:
     """The paired comparison of a study folder's points along ``axis``
     against its value ``base``, run by run on the same seeds (studies/compare.py):
     per point and value, success and safe success minus the base with their

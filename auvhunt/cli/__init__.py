@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TextIO, TypedDict
 
 from auvhunt import api
 from auvhunt.api import (
@@ -31,7 +31,23 @@ class BadInput(ArgumentError):
     """A command-line argument that is wrong (not a scenario key)."""
 
 
-def _study_args(args: argparse.Namespace) -> dict[str, Any]:
+class StudyArgs(TypedDict):
+    """The arguments montecarlo and sweep share, as ``api.monte_carlo`` and
+    ``api.sweep`` take them."""
+
+    runs: int
+    seeds: list[int] | None
+    jobs: int
+    fixed: dict[str, api.Value]
+    resume: bool
+    force: bool
+    progress: bool
+    cluster: str | None
+    chunk: int
+    command: str
+
+
+def _study_args(args: argparse.Namespace) -> StudyArgs:
     """What montecarlo and sweep share: seeds, the fixed overrides, the folder."""
     if args.resume and args.force:
         raise BadInput("--resume and --force: give one")
@@ -294,7 +310,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _note(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
+def _note(message: Warning | str, category: type[Warning], filename: str = "",
+          lineno: int = 0, file: TextIO | None = None, line: str | None = None) -> None:
     """Warnings as one line each: a study's notes, anything else by its kind."""
     kind = {"StudyNote": "note", "OpenWarning": "warning",
             "IntegrityWarning": "warning"}.get(category.__name__, category.__name__)
@@ -311,7 +328,7 @@ COMMANDS = {"run": cmd_run, "launch": cmd_launch, "certs": cmd_certs, "node": cm
 def main(argv: list[str] | None = None) -> int:
     import warnings
 
-    warnings.showwarning = _note  # type: ignore[assignment]
+    warnings.showwarning = _note
     args = build_parser().parse_args(argv)
     try:
         return int(COMMANDS[args.command](args))

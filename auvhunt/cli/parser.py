@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any, NoReturn
+from typing import NoReturn
 
 from auvhunt.api import CONTROLLERS
 
@@ -21,9 +21,8 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
 
 class _Parser(argparse.ArgumentParser):
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("formatter_class", _Help)
-        super().__init__(*args, **kwargs)
+    def _get_formatter(self) -> argparse.HelpFormatter:  # every parser's help: _Help
+        return _Help(prog=self.prog)
 
     def error(self, message: str) -> NoReturn:  # argparse exits 2 already; keep one line
         self.exit(EXIT_BAD_INPUT, f"auvhunt: error: {message}\n")
@@ -64,6 +63,9 @@ def _monte_carlo_args(p: argparse.ArgumentParser, controllers: str | None, out: 
     _progress_arg(p)
 
 
+Commands = argparse._SubParsersAction  # what add_subparsers returns, to add commands to
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="auvhunt", description="Cooperative hunting by AUV swarms "
                 "(HAP-IAPF, APF, OAPF) under weak underwater communication.")
@@ -75,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _episode_commands(sub: Any) -> None:
+def _episode_commands(sub: Commands[_Parser]) -> None:
     r = sub.add_parser("run", help="run one episode in this process")
     _scenario_args(r)
     r.add_argument("--controller", choices=CONTROLLERS)
@@ -115,7 +117,7 @@ def _episode_commands(sub: Any) -> None:
                     "ws://127.0.0.1:PORT (default 8765)")
 
 
-def _node_commands(sub: Any) -> None:
+def _node_commands(sub: Commands[_Parser]) -> None:
     ce = sub.add_parser("certs", help="make a fleet CA and a certificate per node, for "
                         "--secure")
     ce.add_argument("dir", help="folder to write them to")
@@ -157,7 +159,7 @@ def _node_commands(sub: Any) -> None:
     nd.add_argument("--start-timeout", type=float, default=20.0)
 
 
-def _study_commands(sub: Any) -> None:
+def _study_commands(sub: Commands[_Parser]) -> None:
     m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
     _scenario_args(m)
     _monte_carlo_args(m, None, "out/NAME/montecarlo",
@@ -190,7 +192,7 @@ def _study_commands(sub: Any) -> None:
     _progress_arg(rp)
 
 
-def _file_commands(sub: Any) -> None:
+def _file_commands(sub: Commands[_Parser]) -> None:
     v = sub.add_parser("validate", help="check a scenario file")
     _scenario_args(v)
 
