@@ -4,8 +4,8 @@ Append-only, so a run cut short still leaves a readable prefix. Both
 runtimes write the same objects; equivalence tests compare them.
 """
 
-from __future__ import annotations
-
+# Annotations evaluated at class creation (no __future__ import): a TypedDict
+# then knows its Required and NotRequired keys at run time too.
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,10 +60,9 @@ class NodeCounts(TypedDict):
     node_events: dict[str, list[Event]]
 
 
-class Footer(NodeCounts, total=False):
-    """A launched run's last object (under ``footer``): the world's ``end``
-    map (``messages.End``; an ``abort`` has ``reason`` instead), then
-    ``NodeCounts``."""
+class EndMap(TypedDict, total=False):
+    """The world's ``end`` as a map (``messages.End``; an ``abort`` has
+    ``reason`` instead)."""
 
     type: Required[str]  # "end" or "abort"
     final_tick: int
@@ -77,6 +76,11 @@ class Footer(NodeCounts, total=False):
     first_tick_wall: float
     end_wall: float
     reason: str
+
+
+class Footer(EndMap, NodeCounts):
+    """A launched run's last object (under ``footer``): the world's end, then
+    every node's counts."""
 
 
 def footer_of(end: End | Abort, stats: Mapping[str, Stats]) -> Footer:
@@ -186,7 +190,7 @@ class Record:
         return b"".join(msgpack.packb(t.record()) for t in self.ticks)
 
     @classmethod
-    def read(cls, path: str | Path) -> Record:
+    def read(cls, path: str | Path) -> "Record":
         """Read a record; a truncated last object is ignored."""
         with open(path, "rb") as fh:
             unpacker = msgpack.Unpacker(fh, raw=False)

@@ -10,8 +10,8 @@ record's events (and of the fleet's telemetry): a map with its ``tick`` and
 its ``event`` name, then the fields of its kind.
 """
 
-from __future__ import annotations
-
+# Annotations evaluated at class creation (no __future__ import): a TypedDict
+# then knows its Required and NotRequired keys at run time too.
 from typing import Required, TypeAlias, TypedDict
 
 Scalar: TypeAlias = bool | int | float | str | None

@@ -8,8 +8,8 @@ as, and the API hands it out as that dict (``ep.metrics["channel"]
 of ``runs.csv`` is these metrics flattened (``metrics.flat_metrics``).
 """
 
-from __future__ import annotations
-
+# Annotations evaluated at class creation (no __future__ import): a TypedDict
+# then knows its Required and NotRequired keys at run time too.
 from typing import NotRequired, TypedDict
 
 from auvhunt.messages import Event, Spread, Value
