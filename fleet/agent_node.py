@@ -94,9 +94,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
     """Run agent ``index`` of run ``opts.run_id`` until the world ends it."""
     with open_bus(opts, "agent", index) as bus:
         k = bus.keys
-        bus.subscribe(k(f"obs/{index}"), "obs")
-        bus.subscribe(k(f"inbox/{index}"), "inbox")
-        bus.subscribe(k("ctl"), "ctl")
+        bus.listen(f"obs/{index}", f"inbox/{index}", "ctl")
         mine = [k(f"cmd/{index}"), k(f"tx/{index}")]
         bus.declare(*mine, k(f"ready/agent/{index}"), k(f"stats/agent/{index}"))
         bus.announce()

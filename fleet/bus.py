@@ -78,6 +78,14 @@ class Bus:
                         sample.kind == zenoh.SampleKind.DELETE))
         self._subs.append(self.s.declare_subscriber(key, cb))
 
+    def listen(self, *keys: str, liveliness: bool = False) -> None:
+        """Subscribe to each of this run's ``keys`` ("truth", "tx/*"), tagged by
+        its first part; with ``liveliness`` also watch every node's token."""
+        for key in keys:
+            self.subscribe(self.keys(key), key.split("/")[0])
+        if liveliness:
+            self.watch_liveliness()
+
     def watch_liveliness(self) -> None:
         """Liveliness of every node of the run, with the ones already there."""
         def cb(sample: zenoh.Sample) -> None:

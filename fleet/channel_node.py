@@ -208,10 +208,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
     n = sc.fleet.count
     with open_bus(opts, "channel") as bus:
         k = bus.keys
-        bus.subscribe(k("truth"), "truth")
-        bus.subscribe(k("tx/*"), "tx")
-        bus.subscribe(k("ctl"), "ctl")
-        bus.watch_liveliness()
+        bus.listen("truth", "tx/*", "ctl", liveliness=True)
         mine = [k(f"inbox/{i}") for i in range(n)] + [k("chan")]
         bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"), k("tel/channel"))
         bus.announce()

@@ -145,8 +145,7 @@ class FaultRunner:
             yield self
             return
         with open_bus(opts, "launcher") as bus:
-            bus.subscribe(bus.keys("truth"), "truth")
-            bus.subscribe(bus.keys("ctl"), "ctl")
+            bus.listen("truth", "ctl")
             bus.declare(bus.keys("ready/launcher/0"))
             bus.announce()
             self._thread = threading.Thread(target=self.run, args=(bus,), daemon=True,

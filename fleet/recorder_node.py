@@ -152,8 +152,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
     """Record run ``opts.run_id`` into ``out_path`` until the world ends it."""
     with open_bus(opts, "recorder") as bus:
         k = bus.keys
-        for key in ("rec", "chan", "ctl", "stats/**", "tel/*"):
-            bus.subscribe(k(key), key.split("/")[0])
+        bus.listen("rec", "chan", "ctl", "stats/**", "tel/*")
         bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
         bus.announce()
         machine = RecorderMachine(sc, bus.counts)

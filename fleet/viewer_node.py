@@ -52,10 +52,7 @@ def main(sc: Scenario, opts: NodeOptions, host: str, port: int) -> int:
                                context=ctx)
     try:
         with open_bus(opts, "viewer") as bus:
-            k = bus.keys
-            bus.subscribe(k("rec"), "rec")
-            bus.subscribe(k("chan"), "chan")
-            bus.subscribe(k("ctl"), "ctl")
+            bus.listen("rec", "chan", "ctl")
             bus.announce(token=False)
             world: dict[int, TickEntry] = {}
             chan: dict[int, ChannelReport] = {}

@@ -54,9 +54,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
     n = sc.fleet.count
     with open_bus(opts, "world") as bus:
         k = bus.keys
-        bus.subscribe(k("cmd/*"), "cmd")
-        bus.subscribe(k("ready/**"), "ready")
-        bus.watch_liveliness()
+        bus.listen("cmd/*", "ready/**", liveliness=True)
         mine = [k(f"obs/{i}") for i in range(n)] + [k("truth"), k("rec"), k("ctl")]
         bus.declare(*mine, k("stats/world/0"))
         bus.announce()
