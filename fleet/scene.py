@@ -14,13 +14,13 @@ channels (``docs/distributed.md`` lists them):
   of the tick's settled receptions that were delivered, the live AUVs.
 
 Built on the Foxglove SDK (``foxglove-sdk``: its WebSocket server for the
-live view, its MCAP writer for replay); imported only when used.
+live view, its MCAP writer for replay, ``recording.py``); imported only when
+used.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -162,28 +162,6 @@ class SceneBuilder:
             ents.append(entity(f"belief/{i}", spheres=dots))
         self.ids = ids
         return SceneUpdate(entities=ents)
-
-
-def export_mcap(record_path: Path, out: Path) -> int:
-    """Write a record's ticks as an MCAP file (the ``/scene`` and ``/metrics``
-    channels, log time = simulated time); returns the ticks written."""
-    import foxglove
-    from foxglove.channels import SceneUpdateChannel
-
-    from auvhunt.engine.record import Record
-
-    rec = Record.read(record_path)
-    builder = SceneBuilder(rec.header)
-    ctx = foxglove.Context()
-    with foxglove.open_mcap(out, allow_overwrite=True, context=ctx):
-        scene = SceneUpdateChannel(SCENE_TOPIC, context=ctx)
-        metrics = foxglove.Channel(METRICS_TOPIC, schema=METRICS_SCHEMA,
-                                   message_encoding="json", context=ctx)
-        for tick in rec.ticks:
-            t_ns = int(round(float(tick.t) * 1e9))
-            scene.log(builder.update(tick), log_time=t_ns)
-            metrics.log(tick_metrics(tick, builder.n), log_time=t_ns)
-    return len(rec.ticks)
 
 
 def layout() -> str:

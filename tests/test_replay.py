@@ -40,7 +40,8 @@ def test_export_writes_one_scene_message_per_tick(record: Path, tmp_path: Path) 
             times.setdefault(channel.topic, []).append(message.log_time)
             if channel.topic == "/metrics":
                 last_metrics = json.loads(message.data)
-    assert sorted(topics.values()) == ["/metrics", "/scene"]
+    # /events and /telemetry only when the run has some (a launched run's telemetry)
+    assert sorted(topics.values()) == ["/commands", "/metrics", "/packets", "/scene"]
     assert schemas["/scene"] == "foxglove.SceneUpdate"
     assert len(times["/scene"]) == len(times["/metrics"]) == len(ticks)
     # log time is the simulated time of each tick, in ns
@@ -86,3 +87,74 @@ def test_the_shipped_layout_is_the_one_for_these_channels() -> None:
 
     shipped = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
     assert shipped == json.loads(layout())
+
+
+def read_mcap(path: Path) -> tuple[dict[str, str], dict[str, list[tuple[int, object]]]]:
+    """An MCAP file's metadata and its messages by topic (log time, the
+    message: JSON decoded, protobuf (foxglove.Log) decoded by its schema)."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        meta = {k: v for m in reader.iter_metadata() if m.name == "auvhunt"
+                for k, v in m.metadata.items()}
+        topics: dict[str, list[tuple[int, object]]] = {}
+        for _schema, channel, message, *decoded in reader.iter_decoded_messages(
+                topics=["/events"]):
+            topics.setdefault(channel.topic, []).append((message.log_time, decoded[0]))
+        fh.seek(0)
+        for _schema, channel, message in make_reader(fh).iter_messages():
+            if channel.topic != "/events":
+                data = (json.loads(message.data) if channel.message_encoding == "json"
+                        else message.data)
+                topics.setdefault(channel.topic, []).append((message.log_time, data))
+    return meta, topics
+
+
+def test_export_keeps_the_runs_metadata_events_commands_and_packets(tmp_path: Path) -> None:
+    from auvhunt.engine.record import Record
+    from auvhunt.scenarios.schema import digest
+
+    sc = load(ROOT / "scenarios" / "deploy_faults.toml")
+    ah.run(sc).save(tmp_path)
+    rec = Record.read(tmp_path / "record.msgpack")
+    assert ah.export(tmp_path / "record.msgpack", tmp_path / "run.mcap") == len(rec.ticks)
+    meta, topics = read_mcap(tmp_path / "run.mcap")
+    assert meta["scenario"] == "deploy_faults" and meta["seed"] == "0"
+    assert meta["scenario_digest"] == digest(sc) and meta["runtime"] == "in-process"
+    assert meta["log_time"] == "simulated time" and meta["auvhunt_version"]
+    assert json.loads(meta["scenario_values"])["fleet"]["count"] == 8
+    events = [e for t in rec.ticks for e in t.events]
+    assert {e["event"] for e in events} >= {"agent_lost", "collision"}
+    logs = [log for _, log in topics["/events"]]
+    assert [log.name for log in logs] == [e["event"] for e in events]
+    assert logs[0].message.startswith(f"tick {events[0]['tick']}: {events[0]['event']}")
+    commands = [d for _, d in topics["/commands"]]
+    assert [c["accel_mps2"] for c in commands] == [t.accel for t in rec.ticks]
+    fates = [d["fates"] for _, d in topics["/packets"]]
+    assert [len(f) for f in fates] == [len(t.fates) for t in rec.ticks]
+    assert "telemetry" not in meta and "/telemetry" not in topics  # none in-process
+
+
+@pytest.mark.process
+def test_export_of_a_launched_run_is_on_its_wall_clock(tmp_path: Path) -> None:
+    from auvhunt.engine.record import Record
+
+    sc = load(ROOT / "scenarios" / "deploy_faults.toml", {"run.clock": "lockstep"})
+    fleet = ah.launch(sc, out=tmp_path / "fleet")
+    record = tmp_path / "fleet" / "record.msgpack"
+    ah.export(record, tmp_path / "run.mcap")
+    meta, topics = read_mcap(tmp_path / "run.mcap")
+    assert meta["run_id"] == fleet.run_id and meta["runtime"] == "distributed"
+    assert meta["log_time"] == "wall clock"
+    foot = Record.read(record).footer
+    assert foot is not None
+    span = (round(foot["first_tick_wall"] * 1e9), round(foot["end_wall"] * 1e9))
+    times = [t for msgs in topics.values() for t, _ in msgs]
+    assert span[0] <= min(times) <= max(times) <= span[1]
+    names = [log.name for _, log in topics["/events"]]
+    assert "fault" in names and "agent_lost" in names  # the launcher's and the world's
+    lines = (tmp_path / "fleet" / "telemetry.jsonl").read_text().splitlines()
+    assert len(topics["/telemetry"]) == len(lines)
+

@@ -86,9 +86,10 @@ def animate(path: str | Path, target: str | Path) -> int:
 
 
 def export(path: str | Path, mcap: str | Path) -> int:
-    """A run record as an MCAP file for Foxglove (/scene and /metrics);
+    """A run record as an MCAP file for Foxglove (the scene, metrics, events,
+    commands, packets, telemetry and the run's metadata; fleet/recording.py);
     returns the tick count."""
-    from auvhunt.fleet.scene import export_mcap
+    from auvhunt.fleet.recording import export_mcap
 
     read_record(path)
     out = Path(mcap)

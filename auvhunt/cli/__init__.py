@@ -293,7 +293,8 @@ def cmd_keys(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     ticks = api.export(args.record, args.mcap)
-    print(f"wrote {args.mcap}: {ticks} ticks on /scene and /metrics (open it in Foxglove; "
+    print(f"wrote {args.mcap}: {ticks} ticks on /scene, /metrics, /commands and /packets, "
+          "the run's events and telemetry, its metadata (open it in Foxglove; "
           "layout: docs/foxglove-layout.json)")
     return EXIT_OK
 
