@@ -114,6 +114,9 @@ def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
     every agent) -> [(role, index), ...] in launch order. ValueError names the
     part that is wrong."""
     chosen: set[tuple[str, int]] = set()
+    if not text.strip():
+        raise ValueError("--nodes: empty; give the nodes of this machine, such as "
+                         "world,channel,recorder,agents:0-3 (leave --nodes out for all)")
     for part in (p.strip() for p in text.split(",")):
         role, _, ids = part.partition(":")
         if role in ("world", "channel", "recorder") and not ids:
@@ -127,6 +130,9 @@ def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
             first, last = int(lo), int(hi or lo)
         except ValueError:
             raise ValueError(f"--nodes: {part!r}: agent ids are integers") from None
+        if first > last:
+            raise ValueError(f"--nodes: {part!r}: the first agent id is above the last "
+                             f"(give agents:{last}-{first})")
         if not 0 <= first <= last < count:
             raise ValueError(f"--nodes: {part!r}: agent ids go from 0 to {count - 1} "
                              f"(fleet.count = {count})")

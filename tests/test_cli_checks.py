@@ -52,6 +52,20 @@ def test_sweep_checks_every_point_before_running(tmp_path: Path) -> None:
     assert not out.exists()
 
 
+def cut_record(tmp_path: Path) -> Path:
+    """A record cut before its first tick (a launch stopped during start-up):
+    the header alone."""
+    import msgpack
+
+    from auvhunt.engine.record import pack_header, record_header
+    from auvhunt.scenarios.schema import load
+
+    path = tmp_path / "cut" / "record.msgpack"
+    path.parent.mkdir(exist_ok=True)
+    path.write_bytes(pack_header(msgpack.Packer(), record_header(load(STATIC))))
+    return path
+
+
 def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
     cases = [
         ("montecarlo", str(STATIC), "--runs", "3", "--controllers", "hap-iapf,bogus"),
@@ -78,6 +92,12 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("launch", str(STATIC), "--nodes", "agents:4-9", "--run-id", "x", "--connect",
          "tcp/127.0.0.1:7447"),
         ("launch", str(STATIC), "--nodes", "wrold", "--run-id", "x"),
+        ("launch", str(STATIC), "--nodes", "agents:7-4", "--run-id", "x", "--connect",
+         "tcp/127.0.0.1:7447"),
+        ("launch", str(STATIC), "--nodes", ""),
+        ("plot", str(cut_record(tmp_path))),
+        ("export", str(cut_record(tmp_path)), "--mcap", str(tmp_path / "cut.mcap")),
+        ("run", str(STATIC), "--controller", "hap-iapff"),
         ("montecarlo", str(STATIC), "--runs", "2", "--jobs", "-1"),
         ("sweep", str(STATIC), "--vary", "fleet.estimator=last", "--jobs", "-1"),
         ("reproduce", "--runs", "2", "--jobs", "-1"),
@@ -91,6 +111,12 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
         if args[0] == "plot" and args[1] == str(tmp_path):
             assert "not a study folder" in r.stderr
+        if args[:3] == ("launch", str(STATIC), "--nodes"):
+            assert ("first agent id is above the last (give agents:4-7)" in r.stderr
+                    or "--nodes: empty" in r.stderr or "--nodes: 'agents:4-9'" in r.stderr
+                    or "'wrold' is not a node" in r.stderr), r.stderr
+        if "cut" in " ".join(args):
+            assert "the record holds no tick" in r.stderr
         if "--jobs" in args:
             assert "--jobs: must be at least 0" in r.stderr
         if "hap-iapf," in args:

@@ -93,6 +93,12 @@ def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
         for key in ("completion_step", "steps", "min_obstacle_distance_m", "path_length_m",
                     "heading_deflections", "formation", "channel", "estimation"):
             assert m[key] == ml[key], key
+    # a clean run's logs say when each node joined and left it
+    logs = sorted((out / "logs").glob("*.log"))
+    assert len(logs) == 11
+    for log in logs:
+        text = log.read_text()
+        assert "info: joined run " in text and "info: leaving run " in text, log.name
 
 
 def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path: Path) -> None:

@@ -21,6 +21,15 @@ def read_record(path: str | Path) -> Record:
         raise ArgumentError(str(exc)) from None
 
 
+def _drawable(path: str | Path) -> Record:
+    """A record with a tick at least, to draw or export; ArgumentError if not."""
+    rec = read_record(path)
+    if not rec.ticks:
+        raise ArgumentError(f"{path}: the record holds no tick (the run was cut before "
+                            "its first tick): nothing to draw")
+    return rec
+
+
 def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[Path], str]:
     """A study's figures from its table, an unfinished study too, into
     ``out`` (default: the folder): a Monte Carlo's ``summary.png``, a sweep's
@@ -60,7 +69,7 @@ def plot_record(path: str | Path, out: str | Path | None = None) -> list[Path]:
     (default: the record's folder)."""
     from auvhunt.studies.plots import detail_figure, trajectory_figure
 
-    rec = read_record(path)
+    rec = _drawable(path)
     where = Path(out) if out else Path(path).parent
     where.mkdir(parents=True, exist_ok=True)
     trajectory_figure(rec, where / "trajectory.png", _title(rec))
@@ -81,7 +90,7 @@ def animate(path: str | Path, target: str | Path) -> int:
     if target.suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise ArgumentError(f"--animate {target}: an MP4 needs ffmpeg on the PATH; "
                             "a .gif needs nothing more")
-    rec = read_record(path)
+    rec = _drawable(path)
     return animation(rec, target, _title(rec))
 
 
@@ -91,7 +100,7 @@ def export(path: str | Path, mcap: str | Path) -> int:
     returns the tick count."""
     from auvhunt.fleet.recording import export_mcap
 
-    read_record(path)
+    _drawable(path)
     out = Path(mcap)
     if out.suffix != ".mcap":
         raise ArgumentError(f"--mcap {out}: give a .mcap file")

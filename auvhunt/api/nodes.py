@@ -64,7 +64,7 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
     if nodes is None and not listen and not connect:
         return None
     try:
-        part = parse_nodes(nodes or PART_DEFAULT, sc.fleet.count)
+        part = parse_nodes(PART_DEFAULT if nodes is None else nodes, sc.fleet.count)
         for flag, endpoints in (("--listen", listen), ("--connect", connect)):
             for e in endpoints:
                 check_endpoint(flag, e)
