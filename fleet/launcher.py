@@ -221,12 +221,13 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)
-    whole = specs == all_nodes_of(sc.fleet.count) and not listen and not connect
+    local = specs == all_nodes_of(sc.fleet.count) and not connect  # every node here
+    whole = local and not listen  # ... and on loopback only
     run_id = run_id or f"{sc.run.name}-{sc.run.seed}-{uuid.uuid4().hex[:8]}"
     has_world = ("world", 0) in specs
     meet = _meeting(has_world, listen, connect, "--secure" in (zenoh_args or []))
     record = out / "record.msgpack"
-    env = _node_env(whole)
+    env = _node_env(whole, local)
     stopping: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
@@ -300,8 +301,10 @@ def _meeting(has_world: bool, listen: list[str] | None, connect: list[str] | Non
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-def _node_env(whole: bool) -> dict[str, str]:
-    """The environment of the nodes this launcher starts."""
+def _node_env(whole: bool, local: bool) -> dict[str, str]:
+    """The environment of the nodes this launcher starts: ``local`` when it
+    starts every node of the run, ``whole`` when they also meet on loopback
+    only."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1", LAUNCHER_PID_ENV: str(os.getpid())}
     if plugins := packages_text():  # a node without one names the package to install
         env[PACKAGES_ENV] = plugins
@@ -312,6 +315,7 @@ def _node_env(whole: bool) -> dict[str, str]:
     # more receive workers, so a vanished host costs one linger, not one each).
     if whole:
         env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)
+    if local:
         # the run's key, which signs the world's 'ctl' (fleet/keys.py); the
         # parts of a fleet over machines share the user's, if any
         env.setdefault(RUN_KEY_ENV, secrets.token_hex(16))
@@ -372,7 +376,7 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], pids: dict[str, int], has_w
     budget_s = run_budget_s(sc, start_timeout_s)
     if world is None and not has_world:  # the world runs elsewhere: wait for ours
         _watch(lambda: all(n.proc.poll() is not None for n in nodes), stopping, budget_s)
-        errors = {n.name: _stderr(out, n) for n in nodes if n.proc.returncode != 0}
+        errors = {n.name: _why(out, n) for n in nodes if n.proc.returncode != 0}
         return Launched(record, pids, None, errors, run_id)
     _watch(lambda: world is None or world.proc.poll() is not None, stopping, budget_s)
     world_rc = world.proc.returncode if world is not None else 1
@@ -384,8 +388,12 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], pids: dict[str, int], has_w
             _wait(n.proc, 5.0)
     else:  # the world failed: nobody will tick, stop them now
         _stop_all(nodes)
-    errors = {n.name: _stderr(out, n) for n in nodes
-              if n.proc.returncode is not None and n.proc.returncode > 0}
+    # the nodes that failed on their own; a node killed by a signal is a cause
+    # only when it is the world (the others may be a scripted fault's, or
+    # stopped here after the world failed)
+    errors = {n.name: _why(out, n) for n in nodes
+              if n.proc.returncode is not None
+              and (n.proc.returncode > 0 or (n is world and n.proc.returncode < 0))}
     return Launched(record, pids, world_rc, errors, run_id)
 
 
@@ -408,11 +416,22 @@ def _wait(proc: subprocess.Popen[bytes], timeout_s: float) -> None:
         pass
 
 
-def _stderr(out: Path, node: Node) -> str:
+def _why(out: Path, node: Node) -> str:
+    """Why a node ended badly, in one line: the signal that killed it, or the
+    last warning or error of its log (not the info lines around it)."""
+    rc = node.proc.returncode
+    if rc is not None and rc < 0:
+        try:
+            name = signal.Signals(-rc).name
+        except ValueError:
+            name = "an unknown signal"
+        return f"killed by signal {-rc} ({name})"
     try:
-        return (out / "logs" / node.node.log_file).read_text(errors="replace").strip()
+        lines = (out / "logs" / node.node.log_file).read_text(errors="replace").splitlines()
     except OSError:
         return ""
+    said = [line for line in lines if line.strip() and ": info: " not in line]
+    return said[-1].strip() if said else (lines[-1].strip() if lines else "")
 
 
 def _stop_all(nodes: list[Node], grace_s: float = 3.0) -> None:

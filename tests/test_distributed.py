@@ -746,3 +746,34 @@ def test_status_lists_a_running_launch_and_stop_ends_it(tmp_path: Path,
     listed = subprocess.run([sys.executable, "-m", "auvhunt", "status"], capture_output=True,
                             text=True, timeout=60, cwd=ROOT)
     assert listed.stdout.strip() == "no launch running on this host"
+
+
+@pytest.mark.timing
+def test_a_world_killed_from_outside_is_named_with_its_signal(tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    proc = start(STATIC, out, "--set", "run.clock=realtime", "--set", "run.realtime_factor=5")
+    try:
+        wait_for(lambda: ticks_written(out) >= 3, 60, "three ticks")
+        os.kill(nodes_of(out)["world"], signal.SIGKILL)
+    finally:
+        rc, so, se = finish(proc, out, timeout_s=60)
+    assert rc == 1
+    assert "world: killed by signal 9 (SIGKILL)" in se, se
+    assert not any(alive(p) for p in nodes_of(out).values())
+
+
+def test_a_whole_fleet_that_also_listens_needs_no_run_id(tmp_path: Path) -> None:
+    """``--listen`` without ``--nodes``: every node here, the world also
+    listening there (for a viewer elsewhere); the run keeps its own run id
+    and its signed 'ctl', and equals the in-process run."""
+    from auvhunt.fleet.launcher import free_port
+
+    out = tmp_path / "listening"
+    rc, so, se = finish(start(STATIC, out, "--listen", f"tcp/127.0.0.1:{free_port()}"), out)
+    assert rc == 0, se
+    info = json.loads((out / "nodes.json").read_text())
+    assert info["run_id"].startswith("paper_static-0-")
+    dist = Record.read(out / "record.msgpack")
+    assert dist.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["foreign_ctl"] == 0  # no node refused the world's (signed) 'ctl'

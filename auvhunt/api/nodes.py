@@ -54,14 +54,25 @@ def warn_if_open(listen: Sequence[str], connect: Sequence[str] = (),
 def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
                listen: Sequence[str], connect: Sequence[str]) -> list[tuple[str, int]] | None:
     """This machine's part of a fleet spread over machines (None: the whole
-    fleet here), with what such a part needs: one run id on every machine,
+    fleet here, with ``listen`` or not), with what such a part needs: one run
+    id on every machine,
     the world's endpoint for a part without it, a fixed port to listen on
     for the part with it."""
     from auvhunt.fleet.endpoints import parse_endpoint
     from auvhunt.fleet.launcher import parse_nodes
     from auvhunt.fleet.options import OptionError, check_endpoint
 
-    if nodes is None and not listen and not connect:
+    if nodes is None and not connect:
+        # every node here: a --listen is where the world also listens (for a
+        # viewer elsewhere); the run keeps its own run id and signed 'ctl'
+        try:
+            for e in listen:
+                check_endpoint("--listen", e)
+        except OptionError as exc:
+            raise ArgumentError(str(exc)) from None
+        if any(parse_endpoint(e).port == "0" for e in listen):
+            raise ArgumentError(f"--listen {listen[0]!r}: give a fixed port; the other "
+                                f"machines connect to it")
         return None
     try:
         part = parse_nodes(PART_DEFAULT if nodes is None else nodes, sc.fleet.count)
