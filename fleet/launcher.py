@@ -205,7 +205,7 @@ class Launched:
 def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[str, ...] = (),
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
-           zenoh_args: list[str] | None = None, viewer_port: int | None = None
+           zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None
            ) -> Launched:
     """Run the fleet, or this machine's part of it; what became of its nodes.
 
@@ -236,7 +236,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     # Ctrl-C, a kill, and the hang-up of the terminal (an ssh session that
     # drops) all stop every node; the nodes also die with this process.
     old = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
-    if viewer_port is not None:
+    if viewer is not None:
         specs = [*specs, ("viewer", 0)]
     nodes: list[Node] = []
     note: Path | None = None  # this launch in the host's list (auvhunt status)
@@ -248,8 +248,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
                                    meet.world_listen if role == "world" else meet.others_listen,
                                    record if role == "recorder" else None, start_timeout_s,
                                    zenoh_args)
-                if role == "viewer":
-                    cmd += ["--port", str(viewer_port)]
+                if role == "viewer" and viewer is not None:
+                    cmd += ["--host", viewer[0], "--port", str(viewer[1])]
                 nodes.append(_start(NodeName(role, i), cmd, out, env))
         pids = {n.name: n.proc.pid for n in nodes}
         info = {"run_id": run_id, "endpoint": meet.hub[0],

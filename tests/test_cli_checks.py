@@ -95,6 +95,8 @@ def test_bad_arguments_exit_2_one_line(tmp_path: Path) -> None:
         ("launch", str(STATIC), "--nodes", "agents:7-4", "--run-id", "x", "--connect",
          "tcp/127.0.0.1:7447"),
         ("launch", str(STATIC), "--nodes", ""),
+        ("launch", str(STATIC), "--viewer", "host:port"),
+        ("launch", str(STATIC), "--viewer", "70000"),
         ("plot", str(cut_record(tmp_path))),
         ("export", str(cut_record(tmp_path)), "--mcap", str(tmp_path / "cut.mcap")),
         ("run", str(STATIC), "--controller", "hap-iapff"),

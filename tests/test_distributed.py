@@ -669,7 +669,7 @@ def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
 
     port = free_port()
     out = tmp_path / "live"
-    proc = start(STATIC, out, "--viewer", str(port), *set_args(
+    proc = start(STATIC, out, "--viewer", f"127.0.0.1:{port}", *set_args(
         ["run.clock=realtime", "run.realtime_factor=10", "run.steps=60",
          "run.settle_steps=60"]))
     frames: dict[int, int] = {}

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
 from auvhunt.api.episodes import changes_text
-from auvhunt.api.nodes import check_part, warn_if_open
+from auvhunt.api.nodes import OpenWarning, check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import Scenario
 
@@ -31,6 +31,30 @@ class Fleet:
     nodes: dict[str, int]
     record: Record | None
     metrics: FleetMetrics | None
+
+
+def viewer_at(viewer: int | str | None) -> tuple[str, int] | None:
+    """``--viewer``: a port or "HOST:PORT" -> (host, port); ArgumentError
+    naming it if it is neither. A host beyond loopback is warned about: the
+    viewer's WebSocket has no access control."""
+    if viewer is None:
+        return None
+    host, _, port = str(viewer).rpartition(":")
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        number = int(port)
+    except ValueError:
+        number = -1
+    if not 0 < number < 65536 or not host:
+        raise ArgumentError(f"--viewer {viewer!r}: expected a port or HOST:PORT "
+                            "(e.g. 8765 or 0.0.0.0:8765)")
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        import warnings
+
+        warnings.warn(OpenWarning(f"the viewer serves ws://{host}:{number} without access "
+                                  "control: any host that reaches it watches the run"),
+                      stacklevel=3)
+    return host, number
 
 
 def _failures(errors: Mapping[str, str]) -> str:
@@ -90,7 +114,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
-           secure: str | Path | None = None, viewer_port: int | None = None) -> Fleet:
+           secure: str | Path | None = None, viewer: int | str | None = None) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -103,8 +127,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     world) or ``connect`` (the others). Raises FleetError if the fleet did not
     run to the end, ArgumentError for a bad part. ``secure`` (a folder of
     ``certs``) runs every node in secure mode: mutual TLS and access rules.
-    ``viewer_port`` adds a viewer node: the run live in Foxglove at
-    ws://127.0.0.1:PORT.
+    ``viewer`` (a port, or "HOST:PORT") adds a viewer node: the run live in
+    Foxglove at ws://HOST:PORT (host 127.0.0.1 unless given).
     """
     from auvhunt.fleet.launcher import LaunchError, all_nodes_of, run_budget_s
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -121,7 +145,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
 
         try:
             names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
-            names += ["launcher"] * bool(sc.faults) + ["viewer"] * (viewer_port is not None)
+            names += ["launcher"] * bool(sc.faults) + ["viewer"] * (viewer is not None)
             for name in names:  # valid until the run can have ended
                 check_identity(Path(secure), name, run_budget_s(sc, start_timeout_s))
         except SecureError as exc:
@@ -131,7 +155,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
-                          zenoh_args=zargs, viewer_port=viewer_port)
+                          zenoh_args=zargs, viewer=viewer_at(viewer))
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None

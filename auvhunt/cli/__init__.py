@@ -126,7 +126,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
-                        viewer_port=args.viewer)
+                        viewer=args.viewer)
     except KeyboardInterrupt:
         kept = (f", metrics so far (partial) in {out}/metrics.json"
                 if (out / "metrics.json").exists() else "")
