@@ -18,7 +18,6 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from auvhunt.channel.base import DELIVERED
 from auvhunt.engine.record import Record, obstacle_radii_m, scenario_number
 from auvhunt.messages import Value
 from auvhunt.studies.metrics import obstacle_distances
@@ -374,60 +373,3 @@ def heatmap_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path
     fig.colorbar(im, ax=list(axes), shrink=0.85)
     fig.suptitle(title)
     fig.savefig(path, dpi=100)
-
-
-def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> int:
-    """A replay of the run, one frame per tick (GIF by Pillow, MP4 by ffmpeg,
-    from the file's suffix): AUVs with their trails, the target, obstacles
-    with their safety rings, the tick's delivered packets as links. Returns
-    the frame count."""
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
-
-    pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
-    radii = obstacle_radii_m(rec.header)
-    safety = _safety_m(rec)
-    n = pos.shape[1]
-    fig = Figure(figsize=(6, 6))
-    ax = fig.subplots()
-    every = np.concatenate([pos.reshape(-1, 2), tgt, obs.reshape(-1, 2)])
-    lo, hi = every.min(axis=0) - 10, every.max(axis=0) + 10
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal")
-    ax.grid(alpha=0.3)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    trails = [ax.plot([], [], lw=0.8, color=_CMAP(i % 10))[0] for i in range(n)]
-    dots = ax.scatter(pos[0, :, 0], pos[0, :, 1], s=18, c=[_CMAP(i % 10) for i in range(n)],
-                      zorder=3)
-    target = ax.plot(*tgt[0], "r*", ms=12)[0]
-    bodies = [Circle(obs[0, j], r, color="0.3", alpha=0.6) for j, r in enumerate(radii)]
-    rings = [Circle(obs[0, j], safety, fill=False, ls="--", color="0.5", lw=0.6)
-             for j in range(len(radii))]
-    for patch in (*bodies, *rings):
-        ax.add_patch(patch)
-    links = ax.plot([], [], color="tab:green", lw=0.5, alpha=0.6)[0]
-    label = ax.set_title(title)
-
-    def frame(k: int) -> list:
-        for i, line in enumerate(trails):
-            line.set_data(pos[: k + 1, i, 0], pos[: k + 1, i, 1])
-        dots.set_offsets(pos[k])
-        target.set_data([tgt[k, 0]], [tgt[k, 1]])
-        for j in range(len(radii)):
-            bodies[j].center = rings[j].center = tuple(obs[k, j])
-        xs: list[float] = []
-        ys: list[float] = []
-        for f in rec.ticks[k].fates:
-            if f.outcome == DELIVERED and f.sender < n and f.receiver < n:
-                xs += [pos[k, f.sender, 0], pos[k, f.receiver, 0], np.nan]
-                ys += [pos[k, f.sender, 1], pos[k, f.receiver, 1], np.nan]
-        links.set_data(xs, ys)
-        label.set_text(f"{title}  t = {rec.ticks[k].t:.0f} s".strip())
-        return [*trails, dots, target, *bodies, *rings, links, label]
-
-    frames = len(rec.ticks)
-    anim = FuncAnimation(fig, frame, frames=frames, blit=False)
-    writer = FFMpegWriter(fps=fps) if str(path).endswith(".mp4") else PillowWriter(fps=fps)
-    anim.save(str(path), writer=writer, dpi=80)
-    return frames

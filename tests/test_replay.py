@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import auvhunt as ah
@@ -158,3 +159,26 @@ def test_export_of_a_launched_run_is_on_its_wall_clock(tmp_path: Path) -> None:
     lines = (tmp_path / "fleet" / "telemetry.jsonl").read_text().splitlines()
     assert len(topics["/telemetry"]) == len(lines)
 
+
+
+def test_the_animation_marks_lost_auvs_contacts_and_ids(tmp_path: Path) -> None:
+    from PIL import Image
+
+    from auvhunt.engine.record import Record
+
+    ah.run(load(ROOT / "scenarios" / "deploy_faults.toml")).save(tmp_path)
+    rec = Record.read(tmp_path / "record.msgpack")
+    assert not all(rec.ticks[-1].active)  # agent 3 is lost
+    assert any(e["event"] == "collision" for t in rec.ticks for e in t.events)
+    out = tmp_path / "run.gif"
+    assert ah.animate(tmp_path / "record.msgpack", out) == len(rec.ticks)
+
+    def red_pixels(k: int) -> int:
+        with Image.open(out) as im:
+            im.seek(k)
+            rgb = np.asarray(im.convert("RGB"), dtype=int)
+        return int(((rgb[:, :, 0] > 200) & (rgb[:, :, 1] < 60) & (rgb[:, :, 2] < 60)).sum())
+
+    # the first frame has the target's red star only; the last also the red
+    # ring of each contact
+    assert red_pixels(len(rec.ticks) - 1) > red_pixels(0) + 30

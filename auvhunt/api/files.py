@@ -82,7 +82,7 @@ def animate(path: str | Path, target: str | Path) -> int:
     PATH), one frame per tick; returns the frame count."""
     import shutil
 
-    from auvhunt.studies.plots import animation
+    from auvhunt.studies.animation import animation
 
     target = Path(target)
     if target.suffix not in (".gif", ".mp4"):
