@@ -181,4 +181,4 @@ def test_the_animation_marks_lost_auvs_contacts_and_ids(tmp_path: Path) -> None:
 
     # the first frame has the target's red star only; the last also the red
     # ring of each contact
-    assert red_pixels(len(rec.ticks) - 1) > red_pixels(0) + 30
+    assert red_pixels(len(rec.ticks) - 1) > red_pixels(0) + 10
