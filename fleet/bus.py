@@ -18,6 +18,7 @@ import os
 import queue
 import re
 import time
+import zlib
 from collections.abc import Iterator
 
 import zenoh
@@ -28,6 +29,7 @@ from auvhunt.fleet.intake import AHEAD
 from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, signed
 from auvhunt.fleet.log import NodeError, say
 from auvhunt.fleet.names import ROLES, NodeName, key_index, parse_alive
+from auvhunt.fleet.netfaults import NetFaults
 from auvhunt.fleet.options import (
     STALL_TIMEOUT_S,
     NodeOptions,
@@ -38,7 +40,9 @@ from auvhunt.fleet.options import (
     zenoh_message,
 )
 from auvhunt.fleet.watch import WORLD_GONE_GRACE_S, Sample, WorldWatch
-from auvhunt.messages import Abort, Control, Event, Ready, Stats
+from auvhunt.messages import Abort, Control, Event, MessageError, NetFault, Ready, Stats
+from auvhunt.messages.control import control_kind
+from auvhunt.messages.maps import unpack
 
 __all__ = ["AHEAD", "RUN_KEY_ENV", "ROLES", "STALL_TIMEOUT_S", "WORLD_GONE_GRACE_S", "Bus",
            "NodeError", "NodeOptions", "OptionError", "check_endpoint", "check_options",
@@ -63,6 +67,8 @@ class Bus:
         self._token: zenoh.LivelinessToken | None = None
         self.run_key = os.environ.get(RUN_KEY_ENV, "").encode()
         self.watch = WorldWatch(role == "world", self._count_foreign)
+        # scripted network faults in force here (fleet/netfaults.py)
+        self.net = NetFaults(self.name.label, zlib.crc32(opts.run_id.encode()))
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:
@@ -74,9 +80,29 @@ class Bus:
                     self._count_foreign()  # not signed with the run key: not the world's
                     return
                 tag = "ctl_signed"
-            self.q.put((tag, str(sample.key_expr), payload,
-                        sample.kind == zenoh.SampleKind.DELETE))
+            if tag in ("ctl", "ctl_signed") and self._net_fault(payload):
+                return  # for the bus, not the node
+            where = str(sample.key_expr)
+            hold = self.net.judge(where[len(self.keys.base) + 1:])
+            if hold is None:
+                return  # a scripted loss or partition
+            item = (tag, where, payload, sample.kind == zenoh.SampleKind.DELETE)
+            if hold:
+                self.net.hold(hold, lambda: self.q.put(item))
+            else:
+                self.q.put(item)
         self._subs.append(self.s.declare_subscriber(key, cb))
+
+    def _net_fault(self, payload: bytes) -> bool:
+        """Whether a ``ctl`` is the world's start of a network fault (then
+        taken into force here)."""
+        try:
+            if control_kind(unpack(payload, "ctl")) != NetFault.TYPE:
+                return False
+            self.net.start(NetFault.from_wire(payload))
+        except MessageError:
+            self.counts.drop()
+        return True
 
     def listen(self, *keys: str, liveliness: bool = False) -> None:
         """Subscribe to each of this run's ``keys`` ("truth", "tx/*"), tagged by
@@ -121,7 +147,7 @@ class Bus:
         for key, payload in puts:
             self.put(self.keys(key), payload)
 
-    def put_ctl(self, msg: Control) -> None:
+    def put_ctl(self, msg: Control | NetFault) -> None:
         """The world's 'ctl', signed when the run has a key (its bytes)."""
         payload = msg.to_wire()
         pub = self.put_publisher(self.keys("ctl"))
@@ -242,7 +268,7 @@ class Bus:
         c = self.counts
         self.put(self.keys(f"stats/{self.name.key}"), Stats(
             self.role, self.index, c.dropped, c.duplicates, c.foreign_ctl, self.host(),
-            events or []).to_wire())
+            [*(events or []), *self.net.events()]).to_wire())
 
     def host(self) -> str:
         """This node's host as the others see it (``endpoints.host_towards``)."""

@@ -41,7 +41,8 @@ class FaultRunner:
 
     def __init__(self, sc: Scenario, pids: dict[str, int], cuts: bool) -> None:
         self.pending = [f for f in sorted(sc.faults, key=lambda f: f.at_tick)
-                        if (f.kind == "cut" and cuts) or f.node in pids]
+                        if (f.kind == "cut" and cuts)
+                        or (f.kind in ("kill", "pause") and f.node in pids)]
         self.pids = pids
         self.events: list[Event] = []
         self.errors: list[str] = []

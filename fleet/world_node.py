@@ -30,6 +30,7 @@ from auvhunt.fleet.bus import (
     say,
 )
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
+from auvhunt.fleet.netfaults import event_of, scheduled
 from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import (
     Abort,
@@ -67,14 +68,23 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         # (the real-time clock paces the ticks by its own).
         first_tick_wall = time.time()
 
+        faults = scheduled(sc)  # network faults, by the tick they begin
+
         def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
             tel.start()
+            begun = faults.pop(s.tick, [])
+            for f in begun:  # before this tick's messages, so that they are judged
+                bus.put_ctl(f)
+                bus.net.start(f)
             bus.put(k("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
                                       ticks.active.tolist(), ticks.late).to_wire())
             for i, obs in enumerate(observations):
                 if ticks.active[i]:
                     bus.put(k(f"obs/{i}"), obs.to_wire())
             got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
+            for f in begun:
+                got.events.append(event_of(f))
+                tel.events.append(event_of(f))
             active = ticks.active.tolist()
             seen = len(tel.events)
             line = tel.end(s.tick, active, [i for i in range(n)

@@ -10,6 +10,7 @@ from auvhunt.messages.control import (
     ChannelTelemetry,
     Control,
     End,
+    NetFault,
     Ready,
     Spread,
     Start,
@@ -51,7 +52,8 @@ from auvhunt.messages.wire import (
     valid_belief,
 )
 
-__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "BeliefRow", "ChannelReport", "ChannelTelemetry",
+__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "NetFault", "BeliefRow", "ChannelReport",
+           "ChannelTelemetry",
            "Command", "Contacts", "Control", "End", "Event", "Fate", "Inbox", "Json", "JsonMap",
            "MacDrop", "MessageError", "Observation", "Outbox", "Outcome", "Packet", "PacketBatch",
            "Ready", "Row", "Scalar", "Sizes", "Spread", "Start", "Stats", "TargetFix",

@@ -99,7 +99,33 @@ class Abort(ControlMessage):
     reason: str = wire("", text)
 
 
-CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort)
+def node_labels(v: Any, _: Sizes = ANY) -> list[str]:
+    """A list of node labels ('agent 3', 'channel', ...)."""
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise MessageError(f"expected a list of node names, got {v!r}")
+    return list(v)
+
+
+@dataclass(frozen=True, slots=True)
+class NetFault(ControlMessage):
+    """The world's start of a scripted network fault (a scenario's 'delay',
+    'loss' or 'partition'); every node's bus applies it to what it receives,
+    for ``duration_s`` of its own wall clock (fleet/netfaults.py)."""
+
+    TYPE = "fault"
+
+    tick: int = wire("the tick it begins", nat)
+    kind: str = wire("`delay`, `loss` or `partition`", text)
+    nodes: list[str] = wire("delay, loss: the senders it touches; partition: one side",
+                            node_labels)
+    duration_s: float = wire("s, wall clock", number)
+    delay_ms: float = wire("delay: how long each message is held", number)
+    probability: float = wire("loss: the share of messages dropped", number)
+
+
+# Every 'ctl' type; a node's own code sees only Start, End and Abort (a node's
+# bus takes a NetFault before it, fleet/bus.py).
+CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, NetFault)
 Control = Start | End | Abort
 
 
@@ -111,7 +137,7 @@ def control_from_wire(data: bytes, sizes: Sizes = ANY) -> Control:
         if c.TYPE == kind:
             return c.from_map(obj, sizes)
     raise MessageError(f"ctl: unknown type {kind!r} (expected one of "
-                       f"{', '.join(c.TYPE for c in CONTROLS)})")
+                       f"{', '.join(c.TYPE for c in (Start, End, Abort))})")
 
 
 def control_kind(obj: Any) -> str | None:

@@ -44,4 +44,9 @@ class Event(TypedDict, total=False):
     at_tick: int                    # fault: the tick the scenario gives
     netns: str                      # fault (cut): the network namespace
     device: str                     # fault (cut): its link
-    duration_s: float               # fault (pause, cut)
+    duration_s: float               # fault (pause, cut), net_fault
+    nodes: list[str]                # net_fault (partition): the nodes of one side
+    delay_ms: float                 # net_fault (delay)
+    probability: float              # net_fault (loss)
+    dropped: int                    # net_fault_effect: messages a node dropped
+    delayed: int                    # net_fault_effect: messages a node held

@@ -227,20 +227,37 @@ def _check_generate(sc: Scenario) -> None:
                         "wider approach_width_m / area_margin_m)")
 
 
+def _check_node(src: str, key: str, node: str, count: int) -> None:
+    role, _, index = node.partition(" ")
+    if node not in ("channel", "recorder", "world") and not (
+            role == "agent" and index.isdigit() and int(index) < count):
+        raise _fail(src, key, f"{node!r} is not a node: give 'agent N' (N from 0 to "
+                    f"{count - 1}), 'channel', 'recorder' or 'world'")
+
+
 def _check_fault(src: str, key: str, fault: FaultConfig, count: int) -> None:
-    if fault.kind in ("kill", "pause"):
-        agent = fault.agent()
-        if fault.node not in ("channel", "recorder", "world") and (
-                agent is None or agent >= count):
-            raise _fail(src, f"{key}.node", f"{fault.node!r} is not a node: give "
-                        f"'agent N' (N from 0 to {count - 1}), 'channel', 'recorder' or "
-                        "'world'")
+    if fault.kind in ("kill", "pause", "delay", "loss"):
+        _check_node(src, f"{key}.node", fault.node, count)
     elif fault.node:
-        raise _fail(src, f"{key}.node", "a cut takes netns and device, not a node")
+        raise _fail(src, f"{key}.node", f"a {fault.kind} takes "
+                    f"{'netns and device' if fault.kind == 'cut' else 'nodes'}, not a node")
+    if fault.kind == "partition":
+        if not fault.nodes:
+            raise _fail(src, f"{key}.nodes", "a partition needs the nodes of one side")
+        for i, node in enumerate(fault.nodes):
+            _check_node(src, f"{key}.nodes[{i}]", node, count)
+    elif fault.nodes:
+        raise _fail(src, f"{key}.nodes", "only a partition takes nodes")
+    if fault.kind == "delay" and fault.delay_ms <= 0:
+        raise _fail(src, f"{key}.delay_ms", f"a delay needs delay_ms above 0, got "
+                    f"{fault.delay_ms:g}")
+    if fault.kind == "loss" and fault.probability <= 0:
+        raise _fail(src, f"{key}.probability", f"a loss needs a probability above 0, got "
+                    f"{fault.probability:g}")
     if fault.kind == "cut" and not fault.netns:
         raise _fail(src, f"{key}.netns", "a cut needs the network namespace whose "
                     "link goes down")
-    if fault.kind in ("pause", "cut") and fault.duration_s <= 0:
+    if fault.kind in ("pause", "cut", "delay", "loss", "partition") and fault.duration_s <= 0:
         raise _fail(src, f"{key}.duration_s", f"a {fault.kind} needs a duration above 0 s, "
                     f"got {fault.duration_s:g}")
     if fault.kind == "kill" and fault.duration_s:

@@ -242,7 +242,9 @@ class MetricsConfig:
                                   "[20, 40] is 21 moves).", "steps")
 
 
-FAULT_KINDS = ("kill", "pause", "cut")
+FAULT_KINDS = ("kill", "pause", "cut", "delay", "loss", "partition")
+# The kinds the fleet applies itself, in every node's bus (no netem, no root).
+NETWORK_FAULTS = ("delay", "loss", "partition")
 
 
 @dataclass(frozen=True)
@@ -250,11 +252,21 @@ class FaultConfig:
     kind: str = spec("kill", "What happens: 'kill' (the node's process is killed; "
                      "in-process, the agent is lost), 'pause' (the process is stopped "
                      "for duration_s, then continued), 'cut' (the link ``device`` of "
-                     "network namespace ``netns`` is down for duration_s). The "
-                     "launcher carries faults out; in-process only 'kill' of an agent "
-                     "has a meaning.", choices=FAULT_KINDS)
-    node: str = spec("", "kill, pause: the node, 'agent N', 'channel', 'recorder' or "
-                     "'world'.")
+                     "network namespace ``netns`` is down for duration_s), and, applied "
+                     "by the fleet itself with no netem or root, 'delay' (every message "
+                     "node sends is held delay_ms by its receivers), 'loss' (each is "
+                     "dropped with probability) and 'partition' (nodes and the rest "
+                     "hear nothing of each other), each for duration_s. The launcher "
+                     "carries out kills, pauses and cuts, the world starts the network "
+                     "faults; in-process only 'kill' of an agent has a meaning.",
+                     choices=FAULT_KINDS)
+    node: str = spec("", "kill, pause, delay, loss: the node, 'agent N', 'channel', "
+                     "'recorder' or 'world'.")
+    nodes: list[str] = spec([], "partition: the nodes on one side ('agent 4', ...); "
+                            "the others are on the other.")
+    delay_ms: float = spec(0.0, "delay: how long each message is held.", "ms", lo=0.0)
+    probability: float = spec(0.0, "loss: the share of messages dropped, drawn per "
+                              "message and receiver.", lo=0.0, hi=1.0)
     at_tick: int = spec(0, "The tick at which the fault begins (the launcher acts as "
                         "soon as the world reaches it).", "ticks", lo=0)
     duration_s: float = spec(0.0, "pause, cut: how long it lasts (wall clock).", "s",

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 import auvhunt as ah
 from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import load
-from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
+from tests.conftest import LONG_RUN, ROOT, STATIC, set_args, write
 
 ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
 pytestmark = pytest.mark.process
@@ -777,3 +777,58 @@ def test_a_whole_fleet_that_also_listens_needs_no_run_id(tmp_path: Path) -> None
     assert dist.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
     m = json.loads((out / "metrics.json").read_text())
     assert m["foreign_ctl"] == 0  # no node refused the world's (signed) 'ctl'
+
+
+@pytest.mark.timing
+def test_network_faults_the_fleet_applies_itself_change_the_run_as_scripted(
+        tmp_path: Path) -> None:
+    """'delay', 'loss' and 'partition' with no netem and no root (real-time
+    clock x10: a tick is 100 ms): agent 2's messages held 300 ms for 2 s from
+    tick 10, agent 4's all lost for 1 s from tick 35, agent 6 cut off for 1 s
+    from tick 50. Each makes only its agent late, in its window; the world
+    records each start, and each node what it dropped or held."""
+    scenario = write(tmp_path, STATIC.read_text() + """
+[[faults]]
+kind = "delay"
+node = "agent 2"
+delay_ms = 300.0
+at_tick = 10
+duration_s = 2.0
+
+[[faults]]
+kind = "loss"
+node = "agent 4"
+probability = 1.0
+at_tick = 35
+duration_s = 1.0
+
+[[faults]]
+kind = "partition"
+nodes = ["agent 6"]
+at_tick = 50
+duration_s = 1.0
+""")
+    out = tmp_path / "out"
+    rc, so, se = finish(start(scenario, out, *set_args(
+        ["run.clock=realtime", "run.realtime_factor=10", "run.steps=64",
+         "run.settle_steps=64"])), out)
+    assert rc == 0, se
+    m = json.loads((out / "metrics.json").read_text())
+    began = [(e["tick"], e["kind"], e["node"]) for e in m["events"] if e["event"] == "net_fault"]
+    assert began == [(10, "delay", "agent 2"), (35, "loss", "agent 4"),
+                     (50, "partition", "agent 6")]
+    late: dict[int, list[int]] = {}
+    for e in m["events"]:  # tick 0 aside: a first command may miss it (start-up)
+        if e["event"] == "command_late" and e["tick"] > 0:
+            late.setdefault(e["agent"], []).append(e["tick"])
+    assert set(late) == {2, 4, 6}, late
+    assert 10 <= min(late[2]) and max(late[2]) <= 10 + 25 and len(late[2]) >= 10
+    assert 35 <= min(late[4]) and max(late[4]) <= 35 + 14 and len(late[4]) >= 6
+    assert 50 <= min(late[6]) and max(late[6]) <= 50 + 14 and len(late[6]) >= 6
+    effects = {e["node"]: e for events in Record.read(out / "record.msgpack").footer[
+        "node_events"].values() for e in events if e["event"] == "net_fault_effect"}
+    assert effects["world"]["dropped"] >= 6 and effects["world"]["delayed"] >= 10
+    assert effects["agent 6"]["dropped"] >= 6  # the world's and the channel's, cut off
+    # and the world's telemetry has each start among its events
+    tel = Record.read(out / "record.msgpack").footer["telemetry"]["events"]
+    assert [e["tick"] for e in tel if e["event"] == "net_fault"] == [10, 35, 50]
