@@ -75,6 +75,8 @@ class EndMap(TypedDict, total=False):
     telemetry: TelemetrySummary
     first_tick_wall: float
     end_wall: float
+    impostor_commands: list[int]
+    duplicate_identities: list[str]
     reason: str
 
 
@@ -100,7 +102,8 @@ def footer_of(end: End | Abort, stats: Mapping[str, Stats]) -> Footer:
             "events": end.events, "stale_commands": end.stale_commands,
             "duplicate_commands": end.duplicate_commands, "late_before": end.late_before,
             "telemetry": end.telemetry, "first_tick_wall": end.first_tick_wall,
-            "end_wall": end.end_wall, **counts}
+            "end_wall": end.end_wall, "impostor_commands": end.impostor_commands,
+            "duplicate_identities": end.duplicate_identities, **counts}
 
 
 def record_header(sc: Scenario) -> RecordHeader:

@@ -17,12 +17,14 @@ import contextlib
 import os
 import queue
 import re
+import secrets
 import time
 import zlib
 from collections.abc import Iterator
 
 import zenoh
 
+from auvhunt.fleet.auth import CommandAuth
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.endpoints import default_listen, exposed, host_towards, parse_endpoint, probe
 from auvhunt.fleet.intake import AHEAD
@@ -69,6 +71,12 @@ class Bus:
         self.watch = WorldWatch(role == "world", self._count_foreign)
         # scripted network faults in force here (fleet/netfaults.py)
         self.net = NetFaults(self.name.label, zlib.crc32(opts.run_id.encode()))
+        # An agent signs each command with a key of its own, made now and
+        # told to the world in its 'ready' (which only the world may read in
+        # secure mode); the world pins the first key of each agent and drops
+        # a command that is not signed with it (CommandAuth).
+        self.cmd_key = secrets.token_bytes(16) if role == "agent" else b""
+        self.auth = CommandAuth(opts.secure is not None)
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:
@@ -83,6 +91,8 @@ class Bus:
             if tag in ("ctl", "ctl_signed") and self._net_fault(payload):
                 return  # for the bus, not the node
             where = str(sample.key_expr)
+            if tag == "cmd" and not self.auth.admits(where, payload, sample.attachment):
+                return  # not signed by the agent the world admitted
             hold = self.net.judge(where[len(self.keys.base) + 1:])
             if hold is None:
                 return  # a scripted loss or partition
@@ -140,7 +150,10 @@ class Bus:
     def put(self, key: str, payload: bytes) -> None:
         # Lockstep cannot lose a message: publishers block rather than drop
         # when a queue is full, and ask for reliable delivery.
-        self.put_publisher(key).put(payload)
+        if self.cmd_key and key.endswith(f"/cmd/{self.index}"):
+            self.put_publisher(key).put(payload, attachment=ctl_mac(self.cmd_key, payload))
+        else:
+            self.put_publisher(key).put(payload)
 
     def publish(self, puts: list[tuple[str, bytes]]) -> None:
         """Publish each (key under the run's base, payload), in order."""
@@ -183,7 +196,8 @@ class Bus:
         The world repeats the call, so a 'not yet' costs one round."""
         key = self.keys(f"ready/{self.name.key}")
         if self.matched([*must_reach, key]):
-            self.put(key, Ready(self.opts.scenario_digest, self.opts.scenario_values).to_wire())
+            self.put(key, Ready(self.opts.scenario_digest, self.opts.scenario_values,
+                                self.cmd_key.hex()).to_wire())
 
     def get(self, timeout_s: float | None = None) -> Sample:
         """The next sample. A world that vanishes before its 'end' or 'abort'

@@ -101,7 +101,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.publish_stats()
         bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
                         ticks.events, intake.stale, intake.duplicates, ticks.late,
-                        tel.summary(), first_tick_wall, time.time()))
+                        tel.summary(), first_tick_wall, time.time(),
+                        bus.auth.impostor_counts(n), bus.auth.duplicate_identities()))
         # Then withdraw the token, the sign that the 'end' was the world's
         # (fleet/watch.py), a moment later: liveliness travels apart from data and
         # must not overtake the 'end'.
@@ -138,7 +139,8 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         if item is None:  # the tick is over: who is not in is late
             break
         tag, key, payload, deleted = item
-        if tag == "ready":
+        if tag == "ready":  # after the start: a second session's answer, if its key differs
+            _pin(bus, NodeName.from_key(key, "ready"), payload)
             continue
         if tag == "alive":
             who = parse_alive(key)
@@ -173,6 +175,25 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             intake.taken[idx] = tick
             intake.tel.arrived(idx)
     return Exchanged(got, sum(c.compute_s for c in got.values()), events)
+
+
+def _pin(bus: Bus, who: NodeName | None, payload: bytes) -> None:
+    """Take a ``ready`` that came after the start: a node's second answer."""
+    try:
+        answer = Ready.from_wire(payload)
+    except MessageError:
+        bus.counts.drop()
+        return
+    if who is not None:
+        _pin_answer(bus, who, answer)
+
+
+def _pin_answer(bus: Bus, who: NodeName, answer: Ready) -> None:
+    """Pin an agent's command key; a second one is a second session under its
+    identity, said in the log (and named in the footer)."""
+    if not bus.auth.pin(who, answer.cmd_key):
+        say("world", 0, "warning", f"{who.label} answered with a second command key: a "
+            "second session under its identity; only the first one's commands count")
 
 
 def _event_line(e: Event) -> str:
@@ -228,6 +249,7 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         except MessageError:
             bus.counts.drop()
             continue
+        _pin_answer(bus, who, answer)
         if answer.digest != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.

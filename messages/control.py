@@ -64,6 +64,13 @@ class ControlMessage(WireMap):
         return super().from_map({k: v for k, v in obj.items() if k != "type"}, sizes)
 
 
+def node_labels(v: Any, _: Sizes = ANY) -> list[str]:
+    """A list of node labels ('agent 3', 'channel', ...)."""
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise MessageError(f"expected a list of node names, got {v!r}")
+    return list(v)
+
+
 @dataclass(frozen=True, slots=True)
 class Start(ControlMessage):
     """The world's start call, repeated until every node answers ``Ready``."""
@@ -88,6 +95,12 @@ class End(ControlMessage):
                                      "`tick_ms`, `events`", mapping)
     first_tick_wall: float = wire("Unix time, s", number)
     end_wall: float = wire("Unix time, s", number)
+    impostor_commands: list[int] = wire("per agent: commands not signed with the key "
+                                        "its `ready` pinned", sized(nat, lambda s: s.n))
+    duplicate_identities: list[str] = wire("nodes that answered with a second command "
+                                           "key, or (secure mode) whose commands "
+                                           "came unsigned: a second session of theirs",
+                                           node_labels)
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,13 +110,6 @@ class Abort(ControlMessage):
     TYPE = "abort"
 
     reason: str = wire("", text)
-
-
-def node_labels(v: Any, _: Sizes = ANY) -> list[str]:
-    """A list of node labels ('agent 3', 'channel', ...)."""
-    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-        raise MessageError(f"expected a list of node names, got {v!r}")
-    return list(v)
 
 
 @dataclass(frozen=True, slots=True)
@@ -171,6 +177,8 @@ class Ready(WireMap):
 
     digest: str = wire("of the node's scenario", text)
     values: JsonMap = wire("the scenario, to name what differs", mapping)
+    cmd_key: str = wire("an agent's key that signs each of its `cmd` (hex, made at "
+                        "start-up; '' for the other nodes)", text)
 
 
 @dataclass(frozen=True, slots=True)

@@ -225,7 +225,9 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
     refused: RefusedCounts = {
         "duplicate_commands": int(sum(foot.get("duplicate_commands", []))),
         "duplicates": foot.get("duplicates", {}), "malformed_dropped": foot.get("dropped", {}),
-        "foreign_ctl": int(sum(foot.get("foreign_ctl", {}).values()))}
+        "foreign_ctl": int(sum(foot.get("foreign_ctl", {}).values())),
+        "impostor_commands": int(sum(foot.get("impostor_commands", []))),
+        "duplicate_identities": list(foot.get("duplicate_identities", []))}
     out: FleetMetrics = {
         **m, "runtime": "distributed", "nodes": nodes,
         "malformed_dropped": refused["malformed_dropped"], "clock": sc.run.clock,
@@ -250,9 +252,12 @@ def security_metrics(m: RefusedCounts) -> SecurityMetrics:
     trace of another process putting on the fleet's keys (or of a node run
     twice); ``events`` is their sum, 0 in a clean run."""
     counts = (int(m["duplicate_commands"]), int(sum(m["duplicates"].values())),
-              int(sum(m["malformed_dropped"].values())), int(m["foreign_ctl"]))
+              int(sum(m["malformed_dropped"].values())), int(m["foreign_ctl"]),
+              int(m["impostor_commands"]))
+    twice = list(m["duplicate_identities"])
     return {"duplicate_commands": counts[0], "duplicate_messages": counts[1],
-            "malformed": counts[2], "foreign_ctl": counts[3], "events": sum(counts)}
+            "malformed": counts[2], "foreign_ctl": counts[3], "impostor_commands": counts[4],
+            "duplicate_identities": twice, "events": sum(counts) + len(twice)}
 
 
 def security_text(s: SecurityMetrics) -> str:
@@ -260,7 +265,10 @@ def security_text(s: SecurityMetrics) -> str:
     return (f"{s['events']} integrity event(s): {s['duplicate_commands']} second command(s) "
             f"of a tick, {s['duplicate_messages']} repeated message(s), {s['malformed']} "
             f"malformed payload(s), {s['foreign_ctl']} control message(s) not from the "
-            "world; another process may be putting on the fleet's keys (docs/distributed.md, "
+            f"world, {s['impostor_commands']} command(s) not signed by their agent"
+            + (f"; a second session of {', '.join(s['duplicate_identities'])}"
+               if s["duplicate_identities"] else "")
+            + "; another process may be putting on the fleet's keys (docs/distributed.md, "
             "secure mode)")
 
 

@@ -156,6 +156,8 @@ class RefusedCounts(TypedDict):
     duplicates: dict[str, int]      # a second message of a key and tick, by node
     malformed_dropped: dict[str, int]  # by node
     foreign_ctl: int                # a 'ctl' the world did not send
+    impostor_commands: int          # a command not signed by the admitted agent
+    duplicate_identities: list[str]  # nodes with a second session
 
 
 class SecurityMetrics(TypedDict):
@@ -166,6 +168,8 @@ class SecurityMetrics(TypedDict):
     duplicate_messages: int
     malformed: int
     foreign_ctl: int
+    impostor_commands: int
+    duplicate_identities: list[str]
     events: int
 
 

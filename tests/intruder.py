@@ -25,7 +25,7 @@ from auvhunt.fleet.secure import tls_settings
 from auvhunt.messages import Command, Inbox, Packet
 
 MARK = b"intruder"  # the attachment of every put: received counts only the fleet's
-READS = ("obs/2", "inbox/2", "ctl", "truth", "cmd/*", "rec")
+READS = ("obs/2", "obs/3", "inbox/2", "ctl", "truth", "cmd/*", "rec")
 
 
 def config(args: argparse.Namespace) -> zenoh.Config:
@@ -64,10 +64,10 @@ def main() -> int:
             if mark is not None and mark.to_bytes() == MARK:
                 return  # another intruder's (they reach each other unhindered)
             received[name] += 1
-            if name in ("obs/2", "truth"):
+            if name in ("obs/2", "obs/3", "truth"):  # agent-3's certificate reads obs/3
                 try:
                     raw = msgpack.unpackb(sample.payload.to_bytes())
-                    ticks[0] = max(ticks[0], raw[1] if name == "obs/2" else raw["tick"])
+                    ticks[0] = max(ticks[0], raw["tick"] if name == "truth" else raw[1])
                 except Exception:  # noqa: BLE001 - a hostile peer reads what it can
                     pass
         return cb

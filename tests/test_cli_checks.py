@@ -201,11 +201,12 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
     sc = ah.load(STATIC, {"run.steps": 4})
     m = ah.run(sc).metrics
     clean = {"duplicate_commands": 0, "duplicates": {"world/0": 0}, "foreign_ctl": 0,
-             "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0}
-    for forged, code in ((0, 0), (3, 3)):
-        metrics = {**m, **clean, "foreign_ctl": forged}
+             "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0,
+             "impostor_commands": 0, "duplicate_identities": []}
+    for forged, twice, code in ((0, [], 0), (3, [], 3), (0, ["agent 3"], 3)):
+        metrics = {**m, **clean, "foreign_ctl": forged, "duplicate_identities": twice}
         metrics["security"] = security_metrics(metrics)
-        assert metrics["security"]["events"] == forged
+        assert metrics["security"]["events"] == forged + len(twice)
         fleet = api.Fleet(sc, tmp_path, "r", {"world": 1}, None, metrics)
         monkeypatch.setattr(api, "launch", lambda *_a, _f=fleet, **_k: _f)
         r = cli_run("launch", str(STATIC), "--out", str(tmp_path), "--strict")

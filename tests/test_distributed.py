@@ -598,12 +598,14 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
     assert forged["cmd"] > 20 and forged["abort"] == forged["end"] == 1
     assert rc == 0, se
     m = json.loads((out / "metrics.json").read_text())
-    # Each forged command left after the real one of its tick, so the world
-    # refused nearly all of them; in plain mode one may still overtake the
-    # real one on the way (only secure mode stops that), and the last may
-    # come after the world's last tick.
-    assert forged["cmd"] - 4 <= m["duplicate_commands"] <= forged["cmd"]
-    assert m["completed"] and abs(m["completion_step"] - local["completion_step"]) <= 5
+    # Not one forged command is signed with the key agent 3 pinned at its
+    # start, so the world refused them all, whichever came first (the last
+    # may come after the world's last tick); plain mode names no identity
+    assert forged["cmd"] - 4 <= m["security"]["impostor_commands"] <= forged["cmd"]
+    assert m["duplicate_commands"] == 0 and m["security"]["duplicate_identities"] == []
+    assert m["completed"] and m["completion_step"] == local["completion_step"]
+    dist = Record.read(out / "record.msgpack")
+    assert dist.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
     assert sum(m["malformed_dropped"].values()) >= 10  # the tick entries without belief
     assert m["foreign_ctl"] == 2 * (len(info["nodes"]) - 1)  # every node but the world
     for log in (out / "logs").glob("*.log"):

@@ -135,7 +135,7 @@ def _ctl(msg: Control) -> tuple[str, str, bytes, bool]:
 
 
 def _end(final_tick: int, n: int = 4) -> End:
-    return End(final_tick, None, 0.0, [], 0, [0] * n, [], {}, 1.0, 2.0)
+    return End(final_tick, None, 0.0, [], 0, [0] * n, [], {}, 1.0, 2.0, [0] * n, [])
 
 
 class Clock:

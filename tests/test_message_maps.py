@@ -19,6 +19,7 @@ from auvhunt.messages import (
     Fate,
     MacDrop,
     MessageError,
+    NetFault,
     Ready,
     Sizes,
     Start,
@@ -52,16 +53,19 @@ SAMPLES: list[WireMap] = [
                   [TxRecord(0, 7, 0.4, 0.05, 40)], [MacDrop(1, 3)]),
     Start(),
     End(9, None, 0.25, [{"tick": 2, "event": "command_late", "agent": 0}], 1, [0, 2], [1],
-        {"tick_ms": {"mean": 1.0}}, 1.5e9, 1.5e9 + 3.0),
+        {"tick_ms": {"mean": 1.0}}, 1.5e9, 1.5e9 + 3.0, [0, 4], ["agent 1"]),
     Abort("the channel node vanished at tick 3"),
-    Ready("0123abcd", {"run": {"seed": 1}}),
+    Ready("0123abcd", {"run": {"seed": 1}}, "00112233445566778899aabbccddeeff"),
     Stats("agent", 1, 2, 0, 1, "10.0.0.2", []),
     WorldTelemetry(3, 12.5, {"0": 3.25, "1": 4.0}, [1], [True, True]),
     ChannelTelemetry(3, {"0": 1.5}),
+    NetFault(12, "partition", ["agent 1", "channel"], 1.5, 0.0, 0.0),
 ]
 
 
 def _decode(msg: WireMap, data: bytes) -> WireMap:
+    if isinstance(msg, NetFault):  # taken by a node's bus, not its own code
+        return NetFault.from_wire(data, SIZES)
     if msg.KEY == "ctl":
         return control_from_wire(data, SIZES)
     return type(msg).from_wire(data, SIZES)
@@ -131,6 +135,8 @@ MALFORMED = [
     (SAMPLES[8], _without(SAMPLES[8], "events"), "missing events"),
     (SAMPLES[9], _with(SAMPLES[9], arrival_ms={"x": 1.0}), "tel/world.arrival_ms"),
     (SAMPLES[10], _with(SAMPLES[10], outbox_ms={"0": "1"}), "tel/channel.outbox_ms"),
+    (SAMPLES[11], _with(SAMPLES[11], nodes="agent 1"), "ctl.nodes"),
+    (SAMPLES[5], _with(SAMPLES[5], duplicate_identities=[3]), "ctl.duplicate_identities"),
 ]
 
 

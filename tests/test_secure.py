@@ -129,7 +129,7 @@ def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
     foot = Record.read(fleet.record).footer
     assert foot is not None and foot["type"] == "end"
     assert sum(foot["foreign_ctl"].values()) >= 10   # the aborts, refused
-    assert sum(foot["duplicate_commands"]) + sum(foot["dropped"].values()) > 0
+    assert sum(foot["impostor_commands"]) > 0  # agent 3's forged commands, not signed
     assert sum(foot["duplicates"].values()) > 0       # truth, inboxes
     from auvhunt.studies.metrics import fleet_metrics
 
@@ -238,3 +238,47 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
                                 str(tmp_path / "o3")], cwd=ROOT, capture_output=True,
                                text=True, timeout=60)
     assert no_viewer.returncode == 2 and "no certificate viewer.pem" in no_viewer.stderr
+
+
+@pytest.mark.timing
+def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
+    """A second session with agent 3's own certificate and key (tests/
+    intruder.py as ``agent-3``, on loopback) puts well-formed commands for
+    AUV 3 at the current tick from before the start to after the end, and a
+    forged abort. The world believes only the commands signed with the key
+    agent 3 pinned at start-up: the record equals the in-process run,
+    ``security.duplicate_identities`` names agent 3, and ``--strict`` exits 3."""
+    from auvhunt.fleet.launcher import free_port
+
+    certs = tmp_path / "certs"
+    make_certs(certs, 8)
+    hub = f"tls/127.0.0.1:{free_port()}"
+    extra = ["--set", "run.clock=realtime", "--set", "run.realtime_factor=4",
+             "--set", "run.steps=40", "--set", "run.settle_steps=40"]
+    launch = subprocess.Popen(
+        [sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure", str(certs),
+         "--listen", hub, "--run-id", "stolen-3", "--strict", "--out", str(tmp_path / "out"),
+         *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    thief = subprocess.Popen(
+        [sys.executable, str(ROOT / "tests" / "intruder.py"), "--connect", hub, "--address",
+         "127.0.0.1", "--run-id", "stolen-3", "--identity", "agent-3", "--certs", str(certs),
+         "--seconds", "18"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, start_new_session=True, env={**os.environ, "PYTHONPATH": str(ROOT),
+                                                "RUST_LOG": "warn"})
+    try:
+        so, se = launch.communicate(timeout=120)
+        got = results({"thief": thief})["thief"]
+    finally:
+        for p in (launch, thief):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.communicate()
+    assert got["puts"] > 100 and got["last_tick"] >= 10, got  # it was there, and forged
+    assert launch.returncode == 3, se  # --strict: integrity events
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["security"]["duplicate_identities"] == ["agent 3"]
+    assert m["security"]["impostor_commands"] > 20
+    local = ah.run(load(STATIC, [s for s in extra if s != "--set"])).record
+    assert Record.read(tmp_path / "out" / "record.msgpack").ticks_bytes() == local.ticks_bytes()
+    assert "a second session of agent 3" in se
