@@ -253,8 +253,9 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     certs = tmp_path / "certs"
     make_certs(certs, 8)
     hub = f"tls/127.0.0.1:{free_port()}"
-    extra = ["--set", "run.clock=realtime", "--set", "run.realtime_factor=4",
-             "--set", "run.steps=40", "--set", "run.settle_steps=40"]
+    # lockstep: nobody is ever late, so the record must be the in-process one;
+    # the thief joins while the fleet's eleven processes start
+    extra = ["--set", "run.steps=100", "--set", "run.settle_steps=100"]
     launch = subprocess.Popen(
         [sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure", str(certs),
          "--listen", hub, "--run-id", "stolen-3", "--strict", "--out", str(tmp_path / "out"),
