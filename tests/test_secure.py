@@ -242,7 +242,7 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
 
 @pytest.mark.timing
 def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
-    """A second session with agent 3's own certificate and key (tests/
+    """A second peer with agent 3's own certificate and key (tests/
     intruder.py as ``agent-3``, on loopback) puts well-formed commands for
     AUV 3 at the current tick from before the start to after the end, and a
     forged abort. The world believes only the commands signed with the key
@@ -254,8 +254,9 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     make_certs(certs, 8)
     hub = f"tls/127.0.0.1:{free_port()}"
     # lockstep: nobody is ever late, so the record must be the in-process one;
-    # the thief joins while the fleet's eleven processes start
-    extra = ["--set", "run.steps=100", "--set", "run.settle_steps=100"]
+    # 400 ticks (a few seconds) so that the thief, whose connection may take
+    # a few retries, forges for most of the run
+    extra = ["--set", "run.steps=400", "--set", "run.settle_steps=400"]
     launch = subprocess.Popen(
         [sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure", str(certs),
          "--listen", hub, "--run-id", "stolen-3", "--strict", "--out", str(tmp_path / "out"),
@@ -282,4 +283,4 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     assert m["security"]["impostor_commands"] > 20
     local = ah.run(load(STATIC, [s for s in extra if s != "--set"])).record
     assert Record.read(tmp_path / "out" / "record.msgpack").ticks_bytes() == local.ticks_bytes()
-    assert "a second session of agent 3" in se
+    assert "a second peer of agent 3" in se
