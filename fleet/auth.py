@@ -1,7 +1,7 @@
 """Commands the world believes: each agent signs its ``cmd`` with a key of
 its own, made at start-up and told to the world in its ``ready``; the world
 pins the first key each agent gives and drops every command not signed with
-it. A second session that presents an agent's identity (its certificate in
+it. A second peer that presents an agent's identity (its certificate in
 secure mode, its key names in plain mode) cannot replace its commands, and
 is named: by a second key in a ``ready``, or, in secure mode, where only
 that agent's certificate may put its ``cmd``, by an unsigned command.

@@ -93,7 +93,7 @@ class Bus:
             where = str(sample.key_expr)
             if tag == "cmd" and not self.auth.admits(where, payload, sample.attachment):
                 return  # not signed by the agent the world admitted
-            hold = self.net.judge(where[len(self.keys.base) + 1:])
+            hold = self.net.judge(where[len(self.keys.base) + 1:]) if self.net.active else 0.0
             if hold is None:
                 return  # a scripted loss or partition
             item = (tag, where, payload, sample.kind == zenoh.SampleKind.DELETE)

@@ -83,3 +83,39 @@ def key_index(key: str) -> int | None:
         return int(key.rsplit("/", 1)[1])
     except (ValueError, IndexError):
         return None
+
+
+def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
+    """``--nodes``: 'world,channel,recorder,agents:0-3,agent:5' (or 'agents',
+    every agent) -> [(role, index), ...] in launch order. ValueError names the
+    part that is wrong."""
+    chosen: set[tuple[str, int]] = set()
+    if not text.strip():
+        raise ValueError("--nodes: empty; give the nodes of this machine, such as "
+                         "world,channel,recorder,agents:0-3 (leave --nodes out for all)")
+    for part in (p.strip() for p in text.split(",")):
+        role, _, ids = part.partition(":")
+        if role in ("world", "channel", "recorder") and not ids:
+            chosen.add((role, 0))
+            continue
+        if role not in ("agent", "agents") or (role == "agent" and not ids):
+            raise ValueError(f"--nodes: {part!r} is not a node; give world, channel, "
+                             f"recorder, agent:N or agents:A-B (or agents, every agent)")
+        lo, _, hi = ids.partition("-") if ids else ("0", "", str(count - 1))
+        try:
+            first, last = int(lo), int(hi or lo)
+        except ValueError:
+            raise ValueError(f"--nodes: {part!r}: agent ids are integers") from None
+        if first > last:
+            raise ValueError(f"--nodes: {part!r}: the first agent id is above the last "
+                             f"(give agents:{last}-{first})")
+        if not 0 <= first <= last < count:
+            raise ValueError(f"--nodes: {part!r}: agent ids go from 0 to {count - 1} "
+                             f"(fleet.count = {count})")
+        chosen |= {("agent", i) for i in range(first, last + 1)}
+    return [n for n in all_nodes_of(count) if n in chosen]
+
+
+def all_nodes_of(count: int) -> list[tuple[str, int]]:
+    return [("world", 0), ("channel", 0), ("recorder", 0)] + [
+        ("agent", i) for i in range(count)]

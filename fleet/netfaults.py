@@ -26,6 +26,7 @@ import numpy as np
 
 from auvhunt.fleet.names import NodeName
 from auvhunt.messages import Event, NetFault
+from auvhunt.scenarios.config import NETWORK_FAULTS
 from auvhunt.scenarios.schema import FaultConfig, Scenario
 
 # Keys and the node that puts them, by the key's first part.
@@ -55,7 +56,7 @@ def scheduled(sc: Scenario) -> dict[int, list[NetFault]]:
     """The scenario's network faults as the world sends them, by tick."""
     out: dict[int, list[NetFault]] = {}
     for f in sc.faults:
-        if f.kind in ("delay", "loss", "partition"):
+        if f.kind in NETWORK_FAULTS:
             out.setdefault(f.at_tick, []).append(announce(f))
     return out
 

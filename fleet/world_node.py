@@ -139,7 +139,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         if item is None:  # the tick is over: who is not in is late
             break
         tag, key, payload, deleted = item
-        if tag == "ready":  # after the start: a second session's answer, if its key differs
+        if tag == "ready":  # after the start: a second peer's answer, if its key differs
             _pin(bus, NodeName.from_key(key, "ready"), payload)
             continue
         if tag == "alive":
@@ -189,11 +189,11 @@ def _pin(bus: Bus, who: NodeName | None, payload: bytes) -> None:
 
 
 def _pin_answer(bus: Bus, who: NodeName, answer: Ready) -> None:
-    """Pin an agent's command key; a second one is a second session under its
+    """Pin an agent's command key; a second one is a second peer under its
     identity, said in the log (and named in the footer)."""
     if not bus.auth.pin(who, answer.cmd_key):
         say("world", 0, "warning", f"{who.label} answered with a second command key: a "
-            "second session under its identity; only the first one's commands count")
+            "second peer under its identity; only the first one's commands count")
 
 
 def _event_line(e: Event) -> str:

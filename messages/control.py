@@ -99,7 +99,7 @@ class End(ControlMessage):
                                         "its `ready` pinned", sized(nat, lambda s: s.n))
     duplicate_identities: list[str] = wire("nodes that answered with a second command "
                                            "key, or (secure mode) whose commands "
-                                           "came unsigned: a second session of theirs",
+                                           "came unsigned: a second peer of theirs",
                                            node_labels)
 
 

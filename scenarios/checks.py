@@ -257,7 +257,7 @@ def _check_fault(src: str, key: str, fault: FaultConfig, count: int) -> None:
     if fault.kind == "cut" and not fault.netns:
         raise _fail(src, f"{key}.netns", "a cut needs the network namespace whose "
                     "link goes down")
-    if fault.kind in ("pause", "cut", "delay", "loss", "partition") and fault.duration_s <= 0:
+    if fault.kind != "kill" and fault.duration_s <= 0:
         raise _fail(src, f"{key}.duration_s", f"a {fault.kind} needs a duration above 0 s, "
                     f"got {fault.duration_s:g}")
     if fault.kind == "kill" and fault.duration_s:

@@ -266,7 +266,7 @@ def security_text(s: SecurityMetrics) -> str:
             f"of a tick, {s['duplicate_messages']} repeated message(s), {s['malformed']} "
             f"malformed payload(s), {s['foreign_ctl']} control message(s) not from the "
             f"world, {s['impostor_commands']} command(s) not signed by their agent"
-            + (f"; a second session of {', '.join(s['duplicate_identities'])}"
+            + (f"; a second peer of {', '.join(s['duplicate_identities'])}"
                if s["duplicate_identities"] else "")
             + "; another process may be putting on the fleet's keys (docs/distributed.md, "
             "secure mode)")

@@ -157,7 +157,7 @@ class RefusedCounts(TypedDict):
     malformed_dropped: dict[str, int]  # by node
     foreign_ctl: int                # a 'ctl' the world did not send
     impostor_commands: int          # a command not signed by the admitted agent
-    duplicate_identities: list[str]  # nodes with a second session
+    duplicate_identities: list[str]  # nodes with a second peer
 
 
 class SecurityMetrics(TypedDict):

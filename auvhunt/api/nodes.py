@@ -59,7 +59,7 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
     the world's endpoint for a part without it, a fixed port to listen on
     for the part with it."""
     from auvhunt.fleet.endpoints import parse_endpoint
-    from auvhunt.fleet.launcher import parse_nodes
+    from auvhunt.fleet.names import parse_nodes
     from auvhunt.fleet.options import OptionError, check_endpoint
 
     if nodes is None and not connect:

@@ -20,13 +20,17 @@ import numpy as np
 
 from auvhunt.api.base import ArgumentError
 from auvhunt.api.episodes import Episode
-from auvhunt.scenarios.registry import KINDS, REGISTRY, SECTIONS, Plugin, PluginError
+from auvhunt.scenarios.registry import (
+    KINDS,
+    REGISTRY,
+    SECTIONS,
+    Plugin,
+    PluginError,
+    setting_key,
+)
 from auvhunt.scenarios.schema import Scenario, ScenarioError
 from auvhunt.scenarios.schema import load as _load
 
-# The scenario key that chooses each kind.
-_CHOICE = {"controller": "fleet.controller", "estimator": "fleet.estimator",
-           "channel": "channel.model"}
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper_static.toml"
 
 
@@ -167,7 +171,7 @@ def _raised(exc: BaseException) -> str:
 
 def _scenario(kind: str, name: str, scenario: str | Path | Scenario | None) -> Scenario:
     base = scenario if isinstance(scenario, Scenario) else _load(scenario or DEFAULT_SCENARIO)
-    changes: dict[str, object] = {_CHOICE[kind]: name}
+    changes: dict[str, object] = {setting_key(kind): name}
     if kind != "controller" and not REGISTRY.get("controller", base.fleet.controller).builtin:
         changes["fleet.controller"] = "hap-iapf"
     return base.replace(changes)
