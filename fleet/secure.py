@@ -18,6 +18,13 @@ Each session enforces the rules on what crosses its own links, so a peer
 holding agent 2's certificate can put ``cmd/2`` and ``tx/2`` and nothing
 else, whoever it talks to. A peer without a certificate of this CA does not
 get a link at all.
+
+``auvhunt certs DIR --revoke NAME`` (a stolen or lost certificate) signs a
+new key pair for NAME under a new common name (``agent-3.r2``) and records
+it in ``DIR/names.json``; the access rules bind each identity to its current
+common name only, so the old certificate still completes TLS but may do
+nothing. Copy the new ``NAME.pem``/``NAME.key`` to NAME's host and
+``names.json`` to every host.
 """
 
 from __future__ import annotations
@@ -32,6 +39,8 @@ from auvhunt.fleet.names import NodeName
 
 if TYPE_CHECKING:
     import zenoh
+    from cryptography import x509
+    from cryptography.hazmat.primitives.asymmetric import ec
 
 ROLE_NAMES = ("world", "channel", "recorder")
 EXTRA_NAMES = ("viewer", "launcher")
@@ -52,35 +61,91 @@ def fleet_names(count: int) -> list[str]:
             *EXTRA_NAMES]
 
 
-def make_certs(folder: Path, count: int, days: float = 365.0,
-               names: list[str] | None = None) -> list[str]:
-    """A fleet CA and a key pair per node in ``folder``; the names written.
-    ECDSA P-256 keys; each node's certificate serves both ends of a link
-    (server and client authentication)."""
+NAMES_FILE = "names.json"  # which common name each identity's certificate now has
+
+
+def common_names(folder: Path) -> dict[str, str]:
+    """Per node identity, the common name of its current certificate where a
+    revocation gave it a new one (``names.json``; empty when none was)."""
+    path = folder / NAMES_FILE
+    if not path.is_file():
+        return {}
+    try:
+        names = json.loads(path.read_text())["common_names"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise SecureError(f"--secure {folder}: {NAMES_FILE} is not what auvhunt certs "
+                          f"writes ({exc})") from None
+    return {str(k): str(v) for k, v in names.items()}
+
+
+def _fleet_name(cn: str) -> x509.Name:
+    from cryptography import x509
+    from cryptography.x509.oid import NameOID
+
+    return x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "auvhunt fleet"),
+                      x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+
+def _write_key(key: ec.EllipticCurvePrivateKey, path: Path) -> None:
+    from cryptography.hazmat.primitives import serialization
+
+    path.write_bytes(key.private_bytes(serialization.Encoding.PEM,
+                                       serialization.PrivateFormat.PKCS8,
+                                       serialization.NoEncryption()))
+    path.chmod(0o600)
+
+
+def _issue(folder: Path, stem: str, cn: str, ca: x509.Certificate,
+           ca_key: ec.EllipticCurvePrivateKey, days: float) -> None:
+    """``folder/stem.pem`` and ``.key``: a new key pair for common name ``cn``,
+    signed by the CA; it serves both ends of a link (server and client
+    authentication)."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
-    from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    now = dt.datetime.now(dt.UTC)
+    key = ec.generate_private_key(ec.SECP256R1())
+    cert = (x509.CertificateBuilder().subject_name(_fleet_name(cn)).issuer_name(ca.subject)
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - dt.timedelta(minutes=5))
+            .not_valid_after(min(now + dt.timedelta(days=days), ca.not_valid_after_utc))
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .add_extension(x509.KeyUsage(True, False, False, False, False, False, False,
+                                         False, False), critical=True)
+            .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
+                                                  ExtendedKeyUsageOID.CLIENT_AUTH]),
+                           critical=False)
+            # Peers connect by address; names are not checked on connect
+            # (verify_name_on_connect off), the CA and the common name are.
+            .add_extension(x509.SubjectAlternativeName([
+                x509.DNSName(cn), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
+                critical=False)
+            .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
+                ca_key.public_key()), critical=False)
+            .sign(ca_key, hashes.SHA256()))
+    (folder / f"{stem}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    _write_key(key, folder / f"{stem}.key")
+
+
+def make_certs(folder: Path, count: int, days: float = 365.0,
+               names: list[str] | None = None) -> list[str]:
+    """A fleet CA and a key pair per node in ``folder``; the names written.
+    ECDSA P-256 keys. A new CA forgets every revocation (``names.json``): the
+    old certificates are not signed by it."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
 
     folder.mkdir(parents=True, exist_ok=True)
     now = dt.datetime.now(dt.UTC)
-    start, end = now - dt.timedelta(minutes=5), now + dt.timedelta(days=days)
-
-    def name(cn: str) -> x509.Name:
-        return x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, "auvhunt fleet"),
-                          x509.NameAttribute(NameOID.COMMON_NAME, cn)])
-
-    def write_key(key: ec.EllipticCurvePrivateKey, path: Path) -> None:
-        path.write_bytes(key.private_bytes(serialization.Encoding.PEM,
-                                           serialization.PrivateFormat.PKCS8,
-                                           serialization.NoEncryption()))
-        path.chmod(0o600)
-
     ca_key = ec.generate_private_key(ec.SECP256R1())
-    ca = (x509.CertificateBuilder().subject_name(name("auvhunt fleet CA"))
-          .issuer_name(name("auvhunt fleet CA")).public_key(ca_key.public_key())
-          .serial_number(x509.random_serial_number()).not_valid_before(start)
-          .not_valid_after(end)
+    ca = (x509.CertificateBuilder().subject_name(_fleet_name("auvhunt fleet CA"))
+          .issuer_name(_fleet_name("auvhunt fleet CA")).public_key(ca_key.public_key())
+          .serial_number(x509.random_serial_number())
+          .not_valid_before(now - dt.timedelta(minutes=5))
+          .not_valid_after(now + dt.timedelta(days=days))
           .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
           .add_extension(x509.KeyUsage(False, False, False, False, False, True, True, False,
                                        False), critical=True)
@@ -88,31 +153,51 @@ def make_certs(folder: Path, count: int, days: float = 365.0,
                          critical=False)
           .sign(ca_key, hashes.SHA256()))
     (folder / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
-    write_key(ca_key, folder / "ca.key")
+    _write_key(ca_key, folder / "ca.key")
+    (folder / NAMES_FILE).unlink(missing_ok=True)
     chosen = names or fleet_names(count)
     for cn in chosen:
-        key = ec.generate_private_key(ec.SECP256R1())
-        cert = (x509.CertificateBuilder().subject_name(name(cn)).issuer_name(ca.subject)
-                .public_key(key.public_key()).serial_number(x509.random_serial_number())
-                .not_valid_before(start).not_valid_after(end)
-                .add_extension(x509.BasicConstraints(ca=False, path_length=None),
-                               critical=True)
-                .add_extension(x509.KeyUsage(True, False, False, False, False, False, False,
-                                             False, False), critical=True)
-                .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
-                                                      ExtendedKeyUsageOID.CLIENT_AUTH]),
-                               critical=False)
-                # Peers connect by address; names are not checked on connect
-                # (verify_name_on_connect off), the CA and the common name are.
-                .add_extension(x509.SubjectAlternativeName([
-                    x509.DNSName(cn), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
-                    critical=False)
-                .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
-                    ca_key.public_key()), critical=False)
-                .sign(ca_key, hashes.SHA256()))
-        (folder / f"{cn}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
-        write_key(key, folder / f"{cn}.key")
+        _issue(folder, cn, cn, ca, ca_key, days)
     return chosen
+
+
+def revoke(folder: Path, name: str, days: float = 365.0) -> str:
+    """Give node ``name`` a new certificate with a new common name
+    (``agent-3.r2``, ``.r3`` ...) in ``folder`` and record it in
+    ``names.json``; returns the new common name. The access rules bind every
+    permission to the current common name, so the old certificate still
+    passes TLS (the CA signed it) but may put, read and declare nothing:
+    useless to the fleet once every host has the new ``names.json``."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+
+    for f, what in (("ca.pem", "the fleet CA"), ("ca.key", "the CA's private key (the one "
+                                                          "auvhunt certs kept beside it)"),
+                    (f"{name}.pem", f"a certificate named {name}")):
+        if not (folder / f).is_file():
+            known = sorted(p.stem for p in folder.glob("*.pem") if p.stem != "ca")
+            hint = f" (the nodes here: {', '.join(known)})" if f.startswith(name) else ""
+            raise SecureError(f"--revoke {name}: {folder} holds no {f}, {what}{hint}")
+    ca = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
+    ca_key = serialization.load_pem_private_key((folder / "ca.key").read_bytes(), None)
+    if not isinstance(ca_key, ec.EllipticCurvePrivateKey):
+        raise SecureError(f"--revoke {name}: {folder}/ca.key is not an EC private key")
+    old = x509.load_pem_x509_certificate((folder / f"{name}.pem").read_bytes())
+    path = folder / NAMES_FILE
+    table = json.loads(path.read_text()) if path.is_file() else {
+        "common_names": {}, "revoked": []}
+    # the first certificate is generation 1; each revocation makes the next
+    generation = 2 + sum(r["identity"] == name for r in table["revoked"])
+    cn = f"{name}.r{generation}"
+    _issue(folder, name, cn, ca, ca_key, days)
+    old_cn = old.subject.get_attributes_for_oid(x509.oid.NameOID.COMMON_NAME)[0].value
+    table["revoked"].append({"identity": name, "common_name": str(old_cn),
+                             "serial": f"{old.serial_number:x}",
+                             "revoked_at": f"{dt.datetime.now(dt.UTC):%Y-%m-%dT%H:%M:%SZ}"})
+    table["common_names"][name] = cn
+    path.write_text(json.dumps(table, indent=1) + "\n")
+    return cn
 
 
 def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
@@ -157,9 +242,18 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
                               f"can end ({valid_for_s:.0f} s from now, the launch's budget); "
                               f"make new ones with auvhunt certs {folder} --force "
                               f"{clock}")
-    got = [a.value for a in cert.subject.get_attributes_for_oid(
+    got = [str(a.value) for a in cert.subject.get_attributes_for_oid(
         x509.oid.NameOID.COMMON_NAME)]
-    if got != [cn]:
+    expected = common_names(folder).get(cn, cn)
+    if got == [cn] and expected != cn:
+        raise SecureError(f"--secure {folder}: {cn}.pem is a revoked certificate of {cn} "
+                          f"(its current one has common name {expected}, made by auvhunt "
+                          f"certs --revoke); copy the current {cn}.pem and {cn}.key here")
+    if got != [expected] and len(got) == 1 and got[0].startswith(f"{cn}.r"):
+        raise SecureError(f"--secure {folder}: {cn}.pem has common name {got[0]}, which "
+                          f"this folder's {NAMES_FILE} does not give {cn}; copy {NAMES_FILE} "
+                          f"from the folder where auvhunt certs --revoke made it")
+    if got != [expected]:
         raise SecureError(f"--secure {folder}: {cn}.pem is the certificate of {got!r}, "
                           f"not of {cn}")
 
@@ -225,8 +319,11 @@ class AccessControl(TypedDict):
     policies: list[Policy]
 
 
-def access_control(run_id: str, count: int) -> AccessControl:
-    """The ``access_control`` block every node of run ``run_id`` carries."""
+def access_control(run_id: str, count: int,
+                   names: dict[str, str] | None = None) -> AccessControl:
+    """The ``access_control`` block every node of run ``run_id`` carries;
+    ``names`` gives the common name of an identity whose certificate was
+    revoked and reissued (``names.json``): the rules bind to it alone."""
     base = f"auvhunt/{run_id}"
     perms = permissions(count)
     rules: list[Rule] = []
@@ -254,7 +351,7 @@ def access_control(run_id: str, count: int) -> AccessControl:
                                             "declare_liveliness_subscriber",
                                             "liveliness_query"], ["**"]),
         ]
-        subjects.append({"id": cn, "cert_common_names": [cn]})
+        subjects.append({"id": cn, "cert_common_names": [(names or {}).get(cn, cn)]})
         policies.append({"id": f"policy {cn}", "subjects": [cn],
                          "rules": [r for r in mine if r is not None]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
@@ -275,4 +372,5 @@ def tls_settings(folder: Path, cn: str) -> dict[str, str | bool]:
 def insert_secure(conf: zenoh.Config, folder: Path, cn: str, run_id: str, count: int) -> None:
     """Put secure mode into a ``zenoh.Config``."""
     conf.insert_json5("transport/link/tls", json.dumps(tls_settings(folder, cn)))
-    conf.insert_json5("access_control", json.dumps(access_control(run_id, count)))
+    conf.insert_json5("access_control", json.dumps(access_control(run_id, count,
+                                                                  common_names(folder))))

@@ -240,31 +240,28 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
     assert no_viewer.returncode == 2 and "no certificate viewer.pem" in no_viewer.stderr
 
 
-@pytest.mark.timing
-def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
-    """A second peer with agent 3's own certificate and key (tests/
-    intruder.py as ``agent-3``, on loopback) puts well-formed commands for
-    AUV 3 at the current tick from before the start to after the end, and a
-    forged abort. The world believes only the commands signed with the key
-    agent 3 pinned at start-up: the record equals the in-process run,
-    ``security.duplicate_identities`` names agent 3, and ``--strict`` exits 3."""
+# lockstep: nobody is ever late, so the record must be the in-process one;
+# 400 ticks (a few seconds) so that the thief, whose connection may take a few
+# retries, forges for most of the run
+LONG = ["--set", "run.steps=400", "--set", "run.settle_steps=400"]
+
+
+def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str
+                        ) -> tuple[subprocess.CompletedProcess, dict]:
+    """A secure ``launch --strict`` on loopback from ``certs`` and, beside it,
+    tests/intruder.py as ``agent-3`` with the certificate and key in
+    ``stolen``; the launch's outcome and the thief's report."""
     from auvhunt.fleet.launcher import free_port
 
-    certs = tmp_path / "certs"
-    make_certs(certs, 8)
     hub = f"tls/127.0.0.1:{free_port()}"
-    # lockstep: nobody is ever late, so the record must be the in-process one;
-    # 400 ticks (a few seconds) so that the thief, whose connection may take
-    # a few retries, forges for most of the run
-    extra = ["--set", "run.steps=400", "--set", "run.settle_steps=400"]
     launch = subprocess.Popen(
         [sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure", str(certs),
-         "--listen", hub, "--run-id", "stolen-3", "--strict", "--out", str(tmp_path / "out"),
-         *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+         "--listen", hub, "--run-id", run_id, "--strict", "--out", str(tmp_path / "out"),
+         *LONG], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True)
     thief = subprocess.Popen(
         [sys.executable, str(ROOT / "tests" / "intruder.py"), "--connect", hub, "--address",
-         "127.0.0.1", "--run-id", "stolen-3", "--identity", "agent-3", "--certs", str(certs),
+         "127.0.0.1", "--run-id", run_id, "--identity", "agent-3", "--certs", str(stolen),
          "--seconds", "18"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, start_new_session=True, env={**os.environ, "PYTHONPATH": str(ROOT),
                                                 "RUST_LOG": "warn"})
@@ -276,11 +273,89 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.communicate()
+    return subprocess.CompletedProcess(launch.args, launch.returncode, so, se), got
+
+
+def in_process_record() -> Record:
+    return ah.run(load(STATIC, [s for s in LONG if s != "--set"])).record
+
+
+@pytest.mark.timing
+def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
+    """A second peer with agent 3's own certificate and key (tests/
+    intruder.py as ``agent-3``, on loopback) puts well-formed commands for
+    AUV 3 at the current tick from before the start to after the end, and a
+    forged abort. The world believes only the commands signed with the key
+    agent 3 pinned at start-up: the record equals the in-process run,
+    ``security.duplicate_identities`` names agent 3, and ``--strict`` exits 3."""
+    certs = tmp_path / "certs"
+    make_certs(certs, 8)
+    launch, got = launch_beside_thief(tmp_path, certs, certs, "stolen-3")
     assert got["puts"] > 100 and got["last_tick"] >= 10, got  # it was there, and forged
-    assert launch.returncode == 3, se  # --strict: integrity events
+    assert launch.returncode == 3, launch.stderr  # --strict: integrity events
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert m["security"]["duplicate_identities"] == ["agent 3"]
     assert m["security"]["impostor_commands"] > 20
-    local = ah.run(load(STATIC, [s for s in extra if s != "--set"])).record
-    assert Record.read(tmp_path / "out" / "record.msgpack").ticks_bytes() == local.ticks_bytes()
-    assert "a second peer of agent 3" in se
+    record = Record.read(tmp_path / "out" / "record.msgpack")
+    assert record.ticks_bytes() == in_process_record().ticks_bytes()
+    assert "a second peer of agent 3" in launch.stderr
+
+
+@pytest.mark.timing
+def test_a_revoked_certificate_can_do_nothing_in_the_fleet(tmp_path: Path) -> None:
+    """``auvhunt certs DIR --revoke agent-3`` after the theft: agent 3 runs on
+    its new certificate, while the thief, with the old one, completes TLS
+    but reads nothing and nothing it puts or declares reaches a node: no
+    integrity event at all (``--strict`` exits 0), the in-process record."""
+    certs, stolen = tmp_path / "certs", tmp_path / "stolen"
+    make_certs(certs, 8)
+    stolen.mkdir()
+    for f in ("ca.pem", "agent-3.pem", "agent-3.key"):
+        (stolen / f).write_bytes((certs / f).read_bytes())
+    r = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs), "--revoke",
+                        "agent-3"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "common name agent-3.r2" in r.stdout, r.stderr
+    launch, got = launch_beside_thief(tmp_path, certs, stolen, "revoked-3")
+    assert launch.returncode == 0, launch.stderr
+    assert got["peers"] >= 1 and got["puts"] > 100, got  # it had a link, and tried
+    assert sum(got["received"].values()) == 0 and got["last_tick"] == -1, got
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["security"]["events"] == 0 and m["security"]["duplicate_identities"] == [], m
+    record = Record.read(tmp_path / "out" / "record.msgpack")
+    assert record.ticks_bytes() == in_process_record().ticks_bytes()
+
+
+def test_a_revoked_certificate_is_refused_by_the_node_check(tmp_path: Path) -> None:
+    """The old certificate put back on agent 3's host, or the new one on a host
+    that lacks the new names.json: one line that says which, before any
+    session; a second revocation makes generation 3."""
+    from auvhunt.fleet.secure import SecureError, access_control, check_identity, revoke
+
+    certs = tmp_path / "certs"
+    make_certs(certs, 4)
+    old = (certs / "agent-3.pem").read_bytes(), (certs / "agent-3.key").read_bytes()
+    assert revoke(certs, "agent-3") == "agent-3.r2"
+    check_identity(certs, "agent-3")
+    subjects = {s["id"]: s["cert_common_names"] for s in access_control(
+        "R", 4, {"agent-3": "agent-3.r2"})["subjects"]}
+    assert subjects["agent-3"] == ["agent-3.r2"] and subjects["agent-2"] == ["agent-2"]
+    back = tmp_path / "back"
+    back.mkdir()
+    for f in ("ca.pem", "names.json"):
+        (back / f).write_bytes((certs / f).read_bytes())
+    (back / "agent-3.pem").write_bytes(old[0])
+    (back / "agent-3.key").write_bytes(old[1])
+    with pytest.raises(SecureError, match=r"agent-3.pem is a revoked certificate of agent-3 "
+                                          r"\(its current one has common name agent-3.r2"):
+        check_identity(back, "agent-3")
+    (certs / "names.json").rename(tmp_path / "names.json")
+    with pytest.raises(SecureError, match=r"common name agent-3.r2, which this folder's "
+                                          r"names.json does not give agent-3"):
+        check_identity(certs, "agent-3")
+    (tmp_path / "names.json").rename(certs / "names.json")
+    assert revoke(certs, "agent-3") == "agent-3.r3"
+    for args, says in ((["--revoke", "agent-9"], "holds no agent-9.pem"),
+                       ([], "--scenario is needed")):
+        r = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs), *args],
+                           cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and says in r.stderr and r.stderr.count("\n") == 1, r.stderr

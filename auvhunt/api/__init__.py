@@ -27,7 +27,7 @@ from auvhunt.api.files import (
     read_record,
     write_keys,
 )
-from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch, status, stop
+from auvhunt.api.fleet import Fleet, IntegrityWarning, certs, launch, revoke, status, stop
 from auvhunt.api.nodes import OpenWarning, node, zenoh_args
 from auvhunt.api.plugins import (
     CheckReport,
@@ -57,6 +57,7 @@ __all__ = ["ArgumentError", "CONTROLLERS", "CheckReport", "check_plugin", "list_
            "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "Value", "animate",
            "certs",
+           "revoke",
            "check_run_out", "compare", "export", "finished_runs", "keys_markdown", "launch",
            "load", "monte_carlo", "node", "parse_axes", "parse_override", "parse_seeds",
            "plot_record", "plot_study", "read_record", "reproduce", "run", "summary_line", "sweep",

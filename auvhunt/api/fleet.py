@@ -110,6 +110,23 @@ def certs(sc: Scenario, folder: str | Path, days: float = 365.0,
     return make_certs(folder, sc.fleet.count, days)
 
 
+def revoke(folder: str | Path, name: str, days: float = 365.0) -> str:
+    """Revoke node ``name``'s certificate in the ``certs`` folder ``folder``
+    (stolen, lost, or on a host no longer trusted): a new key pair under a
+    new common name, recorded in ``folder/names.json``; returns that name.
+    The old certificate can then put, read and declare nothing in any session
+    that carries the new ``names.json``. Needs ``ca.key``."""
+    from auvhunt.fleet.secure import SecureError
+    from auvhunt.fleet.secure import revoke as revoke_cert
+
+    if not days > 0:
+        raise ArgumentError(f"--days: must be above 0, got {days:g}")
+    try:
+        return revoke_cert(Path(folder), name, days)
+    except SecureError as exc:
+        raise ArgumentError(str(exc)) from None
+
+
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),

@@ -184,8 +184,18 @@ def cmd_stop(args: argparse.Namespace) -> int:
 
 
 def cmd_certs(args: argparse.Namespace) -> int:
-    sc = _load(args)
     folder = Path(args.dir)
+    if args.revoke:
+        cn = api.revoke(folder, args.revoke, days=args.days)
+        print(f"revoked {args.revoke}'s certificate: {folder}/{args.revoke}.pem and .key now "
+              f"hold a new one with common name {cn} ({folder}/names.json). Copy them to "
+              f"{args.revoke}'s host and names.json to every host; the old certificate "
+              "may do nothing in a session that has the new names.json")
+        return EXIT_OK
+    if not args.scenario:
+        raise BadInput("certs: --scenario is needed (its fleet.count says how many "
+                                "agent certificates to make), unless --revoke NAME")
+    sc = _load(args)
     names = api.certs(sc, folder, days=args.days, force=args.force)
     print(f"wrote {folder}/ca.pem (and ca.key: keep it offline) and a certificate and "
           f"key for each of {len(names)} nodes: {', '.join(names)}, valid "

@@ -134,12 +134,15 @@ def _node_commands(sub: Commands[_Parser]) -> None:
     ce = sub.add_parser("certs", help="make a fleet CA and a certificate per node, for "
                         "--secure")
     ce.add_argument("dir", help="folder to write them to")
-    ce.add_argument("--scenario", required=True, help="scenario TOML file (its "
-                    "fleet.count says how many agents)")
+    ce.add_argument("--scenario", help="scenario TOML file (its fleet.count says how "
+                    "many agents); needed except with --revoke")
     ce.add_argument("--set", dest="overrides", action="append", default=[],
                     metavar="KEY=VALUE", help="override a scenario value by dotted key")
     ce.add_argument("--days", type=float, default=365.0, help="validity (default 365)")
     ce.add_argument("--force", action="store_true", help="replace a CA already there")
+    ce.add_argument("--revoke", metavar="NAME", help="revoke node NAME's certificate "
+                    "(agent-3, world ...): a new one under a new common name, and "
+                    "names.json binding the access rules to it; copy both to the hosts")
 
     st = sub.add_parser("status", help="the launches running on this host and their nodes")
     st.add_argument("--json", action="store_true", help="as JSON")
