@@ -30,7 +30,7 @@ __all__ = ["ArgumentError", "Episode", "Fleet", "FleetError", "IntegrityWarning"
            "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",
            "check_run_out", "compare", "export", "keys_markdown", "launch", "load", "monte_carlo",
            "node", "parse_axes", "parse_override", "parse_seeds", "plot_record", "plot_study",
-           "read_record", "reproduce", "run", "status", "stop", "summary_line", "sweep",
+           "read_record", "reproduce", "revoke", "run", "status", "stop", "summary_line", "sweep",
            "write_keys", "CheckReport", "check_plugin", "list_plugins", "register_channel",
            "register_controller", "register_estimator", "unregister", "__version__"]
 _API = frozenset(__all__) - {"Scenario", "ScenarioError", "__version__"}

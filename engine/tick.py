@@ -225,6 +225,14 @@ class Ticks:
             event["cause"] = why
         return event
 
+    def regain(self, agent: int, tick: int) -> Event:
+        """Mark ``agent`` active again from ``tick`` (the distributed runtime
+        re-admitted its node); the event to record."""
+        self.active[agent] = True
+        self._everyone = bool(self.active.all())
+        self._fresh[agent] = tick
+        return {"tick": tick, "event": "agent_regained", "agent": agent}
+
     def _resolve(self, s: WorldState, got: Exchanged) -> tuple[np.ndarray, list[BeliefRow]]:
         """Every AUV's acceleration of this tick: its command, or, without
         one, its last (lost: 'hold'; late: held) or a brake (lost: 'stop';

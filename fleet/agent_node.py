@@ -3,6 +3,12 @@
 Per tick: wait for its ``obs/<i>`` and ``inbox/<i>`` of that tick, step the
 brain, publish the command (with the brain's compute time and what its
 controller believed) on ``cmd/<i>`` and its packets on ``tx/<i>``.
+
+An agent the world lost (its host cut off, its process restarted) and hears
+again gets the world's ``rejoin``: it answers ``ready`` and takes up the
+ticks again at the first observation that comes after a gap (the ticks it
+was out); what it held from before is dropped. Through a cut it waits for the world up to
+``WORLD_AWAY_S`` (fleet/watch.py) instead of ending.
 """
 
 from __future__ import annotations
@@ -10,7 +16,7 @@ from __future__ import annotations
 import time
 
 from auvhunt.agents.brain import Brain
-from auvhunt.fleet.bus import NodeOptions, open_bus
+from auvhunt.fleet.bus import NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
@@ -21,6 +27,7 @@ from auvhunt.messages import (
     MessageError,
     Observation,
     Outbox,
+    Rejoin,
     Sizes,
     Start,
     control_from_wire,
@@ -47,6 +54,7 @@ class AgentMachine:
                                                                 ahead - 1)
         self.inboxes: TickBuffer[Inbox] = TickBuffer(counts, "inbox", ahead - 1)
         self.done = -1  # the last tick this brain has stepped
+        self.rejoining = False  # called back: the next observation sets the tick
 
     def on_message(self, tag: str, payload: bytes) -> Step:
         """One sample: ``ctl``, ``obs`` (its observation) or ``inbox``."""
@@ -55,11 +63,22 @@ class AgentMachine:
                 msg = control_from_wire(payload, self.sizes)
                 if isinstance(msg, Start):
                     return Step(ready=True)
+                if isinstance(msg, Rejoin):
+                    if msg.agent != self.index:
+                        return Step()
+                    self.rejoining = True
+                    return Step(ready=True, events=[
+                        f"called back by the world (tick {msg.tick} or later)"])
                 return Step(end=msg)  # the end of the run
             if tag == "obs":
                 obs = Observation.from_wire(payload)
                 if obs.agent != self.index:
                     raise MessageError("observation for another agent")
+                if (self.rejoining and obs.tick > self.done + 1
+                        and self.done + 1 not in self.observations):
+                    # observations come in order: the ticks in between were
+                    # the world's while this agent was out, and will not come
+                    self._resume(obs.tick)
                 self.observations.offer(obs.tick, obs)
             else:
                 box = Inbox.from_wire(payload)
@@ -70,6 +89,14 @@ class AgentMachine:
             self.counts.drop()
             return Step()
         return self._advance()
+
+    def _resume(self, tick: int) -> None:
+        """Take up the ticks again at ``tick`` (the world made the AUV active
+        there): the ticks before it are gone."""
+        self.rejoining = False
+        self.done = tick - 1
+        self.observations.skip_to(tick)
+        self.inboxes.skip_to(tick)
 
     def _advance(self) -> Step:
         # Strictly in order: every tick has an observation and an inbox,
@@ -105,6 +132,8 @@ def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
             step = machine.on_message(tag, payload)
             if step.ready:
                 bus.ready(mine)
+            for line in step.events:
+                say("agent", index, "event", line)
             bus.publish(step.puts)
             if step.end is not None:
                 bus.publish_stats()

@@ -48,6 +48,12 @@ class CommandAuth:
                 return False
         return True
 
+    def release(self, agent: int) -> None:
+        """Forget an agent's key: it was lost (its token vanished), and a
+        restarted process answers the world's call back with a new one."""
+        with self._lock:
+            self.keys.pop(agent, None)
+
     def admits(self, where: str, payload: bytes, mark: object) -> bool:
         """Whether a ``cmd`` sample is signed by the agent the world pinned
         (a command before any pin, as on a node that is not the world, passes:

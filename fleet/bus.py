@@ -26,7 +26,14 @@ import zenoh
 
 from auvhunt.fleet.auth import CommandAuth
 from auvhunt.fleet.counters import Counters
-from auvhunt.fleet.endpoints import default_listen, exposed, host_towards, parse_endpoint, probe
+from auvhunt.fleet.endpoints import (
+    default_listen,
+    exposed,
+    host_towards,
+    parse_endpoint,
+    probe,
+    reach,
+)
 from auvhunt.fleet.intake import AHEAD
 from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, signed
 from auvhunt.fleet.log import NodeError, say
@@ -41,7 +48,7 @@ from auvhunt.fleet.options import (
     zenoh_config,
     zenoh_message,
 )
-from auvhunt.fleet.watch import WORLD_GONE_GRACE_S, Sample, WorldWatch
+from auvhunt.fleet.watch import WORLD_AWAY_S, WORLD_GONE_GRACE_S, Sample, WorldWatch
 from auvhunt.messages import Abort, Control, Event, MessageError, NetFault, Ready, Stats
 from auvhunt.messages.control import control_kind
 from auvhunt.messages.maps import unpack
@@ -68,7 +75,9 @@ class Bus:
         self.counts = Counters()  # what it refused, reported at the end
         self._token: zenoh.LivelinessToken | None = None
         self.run_key = os.environ.get(RUN_KEY_ENV, "").encode()
-        self.watch = WorldWatch(role == "world", self._count_foreign)
+        self.watch = WorldWatch(role == "world", self._count_foreign,
+                                away_s=WORLD_AWAY_S if role == "agent" else 0.0,
+                                may_return=self._world_may_return)
         # scripted network faults in force here (fleet/netfaults.py)
         self.net = NetFaults(self.name.label, zlib.crc32(opts.run_id.encode()))
         # An agent signs each command with a key of its own, made now and
@@ -249,6 +258,19 @@ class Bus:
         return (f"something listens at {', '.join(ends)}, but no world node of run "
                 f"{self.opts.run_id!r} appeared there {wait}: another --run-id{extra}?")
 
+    def _world_may_return(self) -> bool:
+        """Whether a world that vanished may come back: some endpoint this
+        node connects to is unreachable (a link cut) or still listening, not
+        refused by its host (the world's process is gone)."""
+        ends = [e for e in self.opts.connect if e.startswith(("tcp/", "tls/"))]
+        seen = {e: reach(e) for e in ends}
+        back = any(r != "refused" for r in seen.values())
+        if back:
+            say(self.role, self.index, "warning", "the world vanished and "
+                f"{', '.join(f'{e} is {r}' for e, r in seen.items())}: a link cut? "
+                f"waiting up to {WORLD_AWAY_S:g} s for the world to call this node back")
+        return back
+
     def _count_foreign(self) -> None:
         if self.counts.foreign():
             why = ("not signed with the run key" if self.run_key
@@ -292,15 +314,21 @@ class Bus:
 # Zenoh's runtime pools for a node started on its own (`auvhunt node`; the
 # launcher sets its own, see launcher.ZENOH_RUNTIME_SMALL). Zenoh gives its
 # TCP sockets a 10 s SO_LINGER, and a link whose host has vanished closes
-# with unsent data: the close holds its rx worker for those 10 s. Zenoh's
-# default of 2 rx workers (the launcher's 1) then drops the links of a lost
-# host one or two per linger, and the fleet waits a linger per link
-# (tests/test_hosts.py cuts a host of 4 agents). With 8, up to 8 links close at once;
-# one worker each elsewhere, as in the launcher. Lockstep speed is the same
-# (docs/benchmarks.md). A user's ZENOH_RUNTIME wins.
-ZENOH_RUNTIME_NODE = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
-                      "tx: (worker_threads: 1), rx: (worker_threads: 8), "
-                      "net: (worker_threads: 1))")
+# with unsent data: the close holds a rx worker for those 10 s, or until the
+# link returns. A peer-mode session has a link to every other node, and a
+# lost link was seen to hold two workers: with Zenoh's default of 2 the
+# fleet dropped a lost host's links one or two per linger; with 8, a healthy
+# agent's 8 workers were all held by the closes of its links to a cut-off
+# host's four agents, and it heard nothing until the link came back
+# (tests/test_hosts.py). Two workers per other node of the fleet, plus some,
+# keep one free whatever host is lost. One worker each elsewhere, as in the
+# launcher; idle workers cost nothing per tick (docs/benchmarks.md). A user's
+# ZENOH_RUNTIME wins.
+def zenoh_runtime_node(fleet_count: int) -> str:
+    rx = min(256, 2 * (fleet_count + 4) + 4)
+    return ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
+            f"tx: (worker_threads: 1), rx: (worker_threads: {rx}), "
+            "net: (worker_threads: 1))")
 
 
 _LISTEN_HINTS = {"99": "this machine has no such address",
@@ -327,7 +355,8 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     cannot close in time (a link to a vanished host) says so on stderr and
     leaves the node's own result as it is.
     """
-    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_NODE)  # read at first use
+    # read at the session's first use
+    os.environ.setdefault("ZENOH_RUNTIME", zenoh_runtime_node(opts.fleet_count))
     try:
         session = zenoh.open(zenoh_config(opts, NodeName(role, index).identity))
     except zenoh.ZError as exc:

@@ -4,7 +4,8 @@ Per tick k: collect the world's ``truth`` (positions, who is active) and every
 active agent's ``tx/<i>`` of tick k; schedule them; report tick k's fates and
 transmissions on ``chan``; then settle receptions up to t_{k+1} and hand out
 every live agent's ``inbox/<i>`` of tick k+1 (an empty one too, so the agent
-knows the tick is complete) at once: an inbox depends only on what was sent
+knows the tick is complete; a lost agent the world calls back gets them
+again) at once: an inbox depends only on what was sent
 before, so it is ready before the world asks, and the tick's critical path
 loses a hop. The channel object sees the same calls in the same order as
 in-process (deliver t_0, transmit t_0, deliver t_1, ...). Under the real-time
@@ -36,6 +37,7 @@ from auvhunt.messages import (
     MessageError,
     Outbox,
     Packet,
+    Rejoin,
     Sizes,
     Start,
     Truth,
@@ -121,6 +123,12 @@ class ChannelMachine:
             return None
         if isinstance(msg, Start):
             step.ready = True
+        elif isinstance(msg, Rejoin):
+            # a lost agent called back: its inboxes again, from that tick (an
+            # empty one for a tick handed out already: it was out then)
+            self.lost.discard(msg.agent)
+            step.puts += [(f"inbox/{msg.agent}", inbox_wire(msg.agent, t, []))
+                          for t in range(msg.tick, self.tick + 1)]
         elif isinstance(msg, Abort):
             return msg
         elif isinstance(msg, End):

@@ -79,6 +79,20 @@ def probe(endpoint: str, timeout_s: float = 1.0) -> str:
         return "nothing"
 
 
+def reach(endpoint: str, timeout_s: float = 1.0) -> str:
+    """Whether a tcp/tls endpoint's host can be reached: 'listening' (a
+    listener accepted), 'refused' (the host answered: nothing listens) or
+    'unreachable' (no route, or no answer within ``timeout_s``: a link down)."""
+    e = parse_endpoint(endpoint)
+    try:
+        with socket.create_connection((e.bare_host, int(e.port)), timeout=timeout_s):
+            return "listening"
+    except ConnectionRefusedError:
+        return "refused"
+    except (OSError, ValueError):
+        return "unreachable"
+
+
 def host_towards(ends: list[str]) -> str:
     """This node's host as the others see it: its address on the way to the
     first of ``ends`` (where it connects, or else listens), so that the nodes

@@ -67,6 +67,13 @@ class TickBuffer(Generic[T]):
         """The message of ``tick`` (slot 0); KeyError if none."""
         return self._held[tick][0]
 
+    def skip_to(self, tick: int) -> None:
+        """Forget every tick before ``tick``, uncounted (an agent taking up the
+        ticks again after a rejoin: what it held from before is no one's fault)."""
+        self.next = max(self.next, tick)
+        for t in [t for t in self._held if t < tick]:
+            del self._held[t]
+
     def take(self, tick: int) -> dict[int, T]:
         """Everything of ``tick`` (by slot, maybe nothing), and the ticks up
         to it are over: what comes for them later is old."""

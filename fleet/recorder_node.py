@@ -31,6 +31,7 @@ from auvhunt.messages import (
     End,
     JsonMap,
     MessageError,
+    Rejoin,
     Sizes,
     Start,
     Stats,
@@ -102,7 +103,7 @@ class RecorderMachine:
                 msg = control_from_wire(payload, self.sizes)
                 if isinstance(msg, Start):
                     step.ready = True
-                else:
+                elif not isinstance(msg, Rejoin):  # a call back is for an agent
                     self.end = msg
         except (MessageError, ValueError):  # json: NaN too
             self.counts.drop()

@@ -9,6 +9,11 @@ or 'abort' is taken as the world's once its token goes within the grace
 (Zenoh in plain mode does not say who published a sample); one signed with
 the run key is the world's at once.
 
+An agent whose world vanished while the world's host cannot be reached (a
+link cut: no route, no answer; not a closed port, which means the world
+process is gone) waits for it up to ``WORLD_AWAY_S`` instead: the world
+calls it back when the link returns (fleet/rejoin.py).
+
 The watch is a state machine fed the bus's samples and the time; it never
 waits itself (``Bus._next`` does).
 """
@@ -24,6 +29,9 @@ from auvhunt.messages import is_final
 # How long a node waits for the world's 'end' once the world's liveliness
 # token has vanished before it.
 WORLD_GONE_GRACE_S = 2.0
+# How long an agent waits for a world whose host it cannot reach (a link cut)
+# to come back: longer than a Zenoh lease (10 s) plus a cut of 15 s.
+WORLD_AWAY_S = 60.0
 VANISHED = "the world node vanished before the end of the run"
 
 Sample = tuple[str, str, bytes, bool]  # tag, key, payload, deleted
@@ -40,10 +48,16 @@ class WorldWatch:
     """
 
     def __init__(self, is_world: bool, on_foreign: Callable[[], None],
-                 grace_s: float = WORLD_GONE_GRACE_S) -> None:
+                 grace_s: float = WORLD_GONE_GRACE_S, away_s: float = 0.0,
+                 may_return: Callable[[], bool] = lambda: False) -> None:
         self.is_world = is_world
         self.on_foreign = on_foreign
         self.grace_s = grace_s
+        # an agent: how long to wait beyond the grace for a world that may
+        # come back (``may_return()``, asked once the grace is over)
+        self.away_s = away_s
+        self.may_return = may_return
+        self.away = False  # waiting beyond the grace
         self.seen = is_world  # the world's token, once
         self.expect_by = math.inf  # when a node gives up waiting for the world
         self.gone_at: float | None = None  # its token vanished (before 'end'?)
@@ -69,10 +83,22 @@ class WorldWatch:
                 due = min(due, self.ending[1] + self.grace_s)
         gone_at = None if self.ended else self.gone_at
         if gone_at is not None:
-            due = min(due, gone_at + self.grace_s)
-            if now >= due:
-                raise NodeError(VANISHED)
+            due = min(due, self._give_up_at(now))
         return due
+
+    def _give_up_at(self, now: float) -> float:
+        """When a vanished world is given up (NodeError once that has come):
+        after the grace, or, for an agent that may see it again, after
+        ``away_s``."""
+        assert self.gone_at is not None
+        end = self.gone_at + (self.away_s if self.away else self.grace_s)
+        if now >= end and not self.away and self.away_s > self.grace_s and self.may_return():
+            self.away = True
+            return self._give_up_at(now)
+        if now >= end:
+            raise NodeError(VANISHED + (f" (waited {self.away_s:g} s for it to come back)"
+                                        if self.away else ""))
+        return end
 
     def on_silence(self, now: float, until: float | None, no_world: Callable[[], str],
                    stalled: str) -> bool:
@@ -82,12 +108,11 @@ class WorldWatch:
         (``stalled``)."""
         if until is not None and now >= until:
             return True
-        if self.ending is not None or (
-                not self.ended and self.gone_at is not None
-                and now < self.gone_at + self.grace_s):
+        if self.ending is not None:
             return False  # wait_until decides
         if not self.ended and self.gone_at is not None:
-            raise NodeError(VANISHED)
+            self._give_up_at(now)  # raises once it is time
+            return False
         if not self.seen:
             raise NodeError(no_world())
         raise NodeError(stalled)
@@ -98,6 +123,8 @@ class WorldWatch:
         tag = item[0]
         if tag == "world_here":
             self.seen = True
+            if self.gone_at is not None and not self.ended:
+                self.gone_at, self.away = None, False  # back (a link that returned)
             return None
         if tag == "ctl_signed":  # the world's for sure: no need to wait
             item = ("ctl", *item[1:])

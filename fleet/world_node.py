@@ -5,7 +5,8 @@ agent's ``obs/<i>``; wait for every active agent's ``cmd/<i>`` of tick k; publis
 the tick's record entry on ``rec``; integrate to t_{k+1}. An agent whose
 liveliness token vanishes is marked lost: its AUV keeps its last command
 ('hold') or brakes ('stop'), as ``fleet.on_agent_loss`` says, and the event goes
-into the record. A vanished channel or recorder stops the run: every node is
+into the record. An agent heard again is called back and re-admitted
+(fleet/rejoin.py). A vanished channel or recorder stops the run: every node is
 told to abort, and the record so far stays readable.
 
 Under the real-time clock (``run.clock = "realtime"``) tick k starts at
@@ -31,6 +32,7 @@ from auvhunt.fleet.bus import (
 )
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.netfaults import event_of, scheduled
+from auvhunt.fleet.rejoin import Rejoins
 from auvhunt.fleet.telemetry import Telemetry
 from auvhunt.messages import (
     Abort,
@@ -72,6 +74,11 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
 
         def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
             tel.start()
+            regained = [ticks.regain(i, s.tick) for i in intake.rejoins.due(s.tick)]
+            for e in regained:
+                say("world", 0, "event", f"agent {e['agent']} re-admitted at tick {s.tick}")
+            for call in intake.rejoins.calls(s.tick, time.monotonic()):
+                bus.put_ctl(call)
             begun = faults.pop(s.tick, [])
             for f in begun:  # before this tick's messages, so that they are judged
                 bus.put_ctl(f)
@@ -82,6 +89,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 if ticks.active[i]:
                     bus.put(k(f"obs/{i}"), obs.to_wire())
             got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
+            got.events[:0] = regained
+            tel.events += regained
             for f in begun:
                 got.events.append(event_of(f))
                 tel.events.append(event_of(f))
@@ -124,6 +133,7 @@ class Intake:
         self.taken = [-1] * n
         self.stale = 0
         self.duplicates = [0] * n
+        self.rejoins = Rejoins()
 
 
 def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
@@ -139,17 +149,16 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         if item is None:  # the tick is over: who is not in is late
             break
         tag, key, payload, deleted = item
-        if tag == "ready":  # after the start: a second peer's answer, if its key differs
-            _pin(bus, NodeName.from_key(key, "ready"), payload)
+        if tag == "ready":  # after the start: a rejoin's answer, or a second peer's
+            _take_ready(bus, NodeName.from_key(key, "ready"), payload, intake, tick)
             continue
         if tag == "alive":
             who = parse_alive(key)
             if who is not None and who.kind not in ("world", "launcher"):
                 say("world", 0, "event", _event_line(
                     intake.tel.liveliness(who.kind, who.index, lost=deleted, tick=tick)))
-            if (deleted and who and who.kind == "agent" and 0 <= who.index < n
-                    and active[who.index]):
-                events.append(ticks.lose(who.index, tick))
+            if who and who.kind == "agent" and 0 <= who.index < n:
+                _agent_alive(bus, ticks, who.index, deleted, tick, intake, events)
             elif deleted and who and who.kind in ("channel", "recorder"):
                 # The fleet cannot go on without its medium or its record:
                 # stop every node now, not at a stall timeout.
@@ -166,6 +175,9 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         if idx != cmd.agent or cmd.tick > tick:
             bus.counts.drop()
             continue
+        if not active[idx]:  # lost, or called back but not active yet
+            intake.stale += 1
+            continue
         if cmd.tick <= intake.taken[idx]:
             intake.duplicates[idx] += 1
         elif cmd.tick < tick:
@@ -177,15 +189,43 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
     return Exchanged(got, sum(c.compute_s for c in got.values()), events)
 
 
-def _pin(bus: Bus, who: NodeName | None, payload: bytes) -> None:
-    """Take a ``ready`` that came after the start: a node's second answer."""
+def _agent_alive(bus: Bus, ticks: Ticks, agent: int, deleted: bool, tick: int,
+                 intake: Intake, events: list[Event]) -> None:
+    """An agent's token vanished (it is lost; its command key forgotten, since
+    a restarted process makes a new one) or came back (it is called back)."""
+    if deleted:
+        if ticks.active[agent]:
+            events.append(ticks.lose(agent, tick))
+        intake.rejoins.on_lost(agent)
+        bus.auth.release(agent)
+    elif not ticks.active[agent]:
+        intake.rejoins.on_back(agent)
+
+
+def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
+                tick: int) -> None:
+    """A ``ready`` that came after the start: a called-back agent's answer
+    (its scenario checked, its new key pinned, its AUV due), or a node's
+    second answer."""
     try:
         answer = Ready.from_wire(payload)
     except MessageError:
         bus.counts.drop()
         return
-    if who is not None:
+    if who is None:
+        return
+    if who.kind == "agent" and who.index in intake.rejoins.calling:
+        if answer.digest != bus.opts.scenario_digest:
+            say("world", 0, "warning", f"{who.label} answered the call back with another "
+                f"scenario: {_differences(bus.opts.scenario_values, answer.values)}; "
+                "not re-admitted")
+            return
         _pin_answer(bus, who, answer)
+        if intake.rejoins.answered(who.index, tick):
+            say("world", 0, "event", f"{who.label} answered the call back at tick {tick}: "
+                f"active again from tick {intake.rejoins.admit[who.index]}")
+        return
+    _pin_answer(bus, who, answer)
 
 
 def _pin_answer(bus: Bus, who: NodeName, answer: Ready) -> None:

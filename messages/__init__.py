@@ -12,6 +12,7 @@ from auvhunt.messages.control import (
     End,
     NetFault,
     Ready,
+    Rejoin,
     Spread,
     Start,
     Stats,
@@ -52,7 +53,7 @@ from auvhunt.messages.wire import (
     valid_belief,
 )
 
-__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "NetFault", "BeliefRow", "ChannelReport",
+__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "NetFault", "Rejoin", "BeliefRow", "ChannelReport",
            "ChannelTelemetry",
            "Command", "Contacts", "Control", "End", "Event", "Fate", "Inbox", "Json", "JsonMap",
            "MacDrop", "MessageError", "Observation", "Outbox", "Outcome", "Packet", "PacketBatch",

@@ -113,6 +113,19 @@ class Abort(ControlMessage):
 
 
 @dataclass(frozen=True, slots=True)
+class Rejoin(ControlMessage):
+    """The world's call to an agent it had lost and hears again (a restarted
+    process, a host whose link came back): answer ``Ready`` and take up the
+    ticks again from the first observation that comes; the channel hands out
+    the agent's inboxes again from ``tick``."""
+
+    TYPE = "rejoin"
+
+    agent: int = wire("the agent called back", nat)
+    tick: int = wire("the earliest tick it may be active again", nat)
+
+
+@dataclass(frozen=True, slots=True)
 class NetFault(ControlMessage):
     """The world's start of a scripted network fault (a scenario's 'delay',
     'loss' or 'partition'); every node's bus applies it to what it receives,
@@ -129,21 +142,22 @@ class NetFault(ControlMessage):
     probability: float = wire("loss: the share of messages dropped", number)
 
 
-# Every 'ctl' type; a node's own code sees only Start, End and Abort (a node's
-# bus takes a NetFault before it, fleet/bus.py).
-CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, NetFault)
-Control = Start | End | Abort
+# Every 'ctl' type; a node's own code sees only Start, End, Abort and Rejoin
+# (a node's bus takes a NetFault before it, fleet/bus.py).
+CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, Rejoin, NetFault)
+Control = Start | End | Abort | Rejoin
+NODE_CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, Rejoin)
 
 
 def control_from_wire(data: bytes, sizes: Sizes = ANY) -> Control:
     """The ``ctl`` message in ``data``; MessageError names what is wrong."""
     obj = unpack(data, "ctl")
     kind = control_kind(obj)
-    for c in (Start, End, Abort):
+    for c in NODE_CONTROLS:
         if c.TYPE == kind:
-            return c.from_map(obj, sizes)
+            return c.from_map(obj, sizes)  # type: ignore[return-value]
     raise MessageError(f"ctl: unknown type {kind!r} (expected one of "
-                       f"{', '.join(c.TYPE for c in (Start, End, Abort))})")
+                       f"{', '.join(c.TYPE for c in NODE_CONTROLS)})")
 
 
 def control_kind(obj: Any) -> str | None:

@@ -235,6 +235,8 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
         # that came after it (always 0 in lockstep)
         "late_commands": sum(e["event"] == "command_late" for e in m["events"]),
         "stale_commands": int(foot.get("stale_commands", 0)),
+        "auvs_lost": sum(e["event"] == "agent_lost" for e in m["events"]),
+        "auvs_regained": sum(e["event"] == "agent_regained" for e in m["events"]),
         "duplicate_commands": refused["duplicate_commands"],
         "duplicates": refused["duplicates"], "foreign_ctl": refused["foreign_ctl"],
         "network": network_metrics(foot), "security": security_metrics(refused),

@@ -183,6 +183,8 @@ class FleetMetrics(EpisodeMetrics):
     clock: str
     late_commands: int
     stale_commands: int
+    auvs_lost: int                  # agents lost (their node vanished), once each time
+    auvs_regained: int              # of them, re-admitted (fleet/rejoin.py)
     duplicate_commands: int
     duplicates: dict[str, int]
     foreign_ctl: int

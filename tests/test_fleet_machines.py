@@ -29,6 +29,7 @@ from auvhunt.messages import (
     Observation,
     Outbox,
     Packet,
+    Rejoin,
     Start,
     Stats,
     TickEntry,
@@ -297,6 +298,48 @@ def test_a_lost_agent_gets_no_inbox_and_is_not_waited_for() -> None:
     assert ch.tick == 1
 
 
+def test_a_called_back_agent_gets_its_inboxes_again_from_the_tick_named() -> None:
+    sc = _scenario()
+    ch, _, _ = _channel(sc)
+    ch.on_message("alive", f"{BASE}/alive/agent/2", b"", True)
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
+    for i in (0, 1, 3):
+        ch.on_message(*_tx(i, 0))
+    assert ch.tick == 1
+    # called back for tick 1, whose inboxes went out already: an empty one now
+    step = ch.on_message(*_ctl(Rejoin(2, 1)))
+    assert _keys(step.puts) == ["inbox/2"]
+    assert Inbox.from_wire(step.puts[0][1]) == Inbox(2, 1, [])
+    step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1), False)
+    for i in (0, 1, 2, 3):  # active again in tick 1's truth: its packets are waited for
+        step = ch.on_message(*_tx(i, 1))
+    assert "inbox/2" in _keys(step.puts) and ch.tick == 2
+
+
+def test_the_world_calls_a_lost_agent_back_and_admits_it_after_its_answer() -> None:
+    from auvhunt.fleet.rejoin import CALL_EVERY_S, LEAD_TICKS, Rejoins
+
+    r = Rejoins()
+    r.on_back(3)  # never lost: nothing to do
+    assert r.calls(5, 0.0) == []
+    r.on_lost(3)
+    r.on_back(3)
+    assert r.calls(10, 100.0) == [Rejoin(3, 10 + LEAD_TICKS)]
+    assert r.calls(11, 100.0 + CALL_EVERY_S / 2) == []  # not again so soon
+    assert r.calls(12, 100.0 + CALL_EVERY_S) == [Rejoin(3, 12 + LEAD_TICKS)]
+    assert not r.answered(2, 12)  # not called
+    assert r.answered(3, 12) and r.admit == {3: 12 + LEAD_TICKS}
+    assert r.due(13) == [] and r.due(14) == [3] and r.lost == set()
+    # an answer long after the tick named: active from the next tick
+    r.on_lost(1)
+    r.on_back(1)
+    r.calls(20, 200.0)
+    assert r.answered(1, 40) and r.admit == {1: 41}
+    # lost again before it was due: called again only once it is back
+    r.on_lost(1)
+    assert r.admit == {} and r.calls(50, 300.0) == []
+
+
 # -- the agent ----------------------------------------------------------------
 
 class FakeBrain:
@@ -350,6 +393,35 @@ def test_the_agent_drops_what_is_not_its_own_or_too_far_ahead() -> None:
     agent.on_message("obs", _obs(1, AHEAD))  # AHEAD past the last stepped (-1): too far
     assert counts.dropped == 3
     assert agent.on_message("obs", _obs(1, AHEAD - 1)).puts == [] and counts.dropped == 3
+
+
+def test_a_called_back_agent_takes_up_the_ticks_at_the_first_after_its_gap() -> None:
+    """Agent 1 stepped ticks 0-1, was lost, and is called back: it answers,
+    drops what it held, and steps tick 40, the first observation after the
+    gap (tick 2's inbox, the channel's before the loss, is dropped
+    uncounted). A restarted agent (nothing stepped) does the same."""
+    counts, brain = Counters(), FakeBrain()
+    agent = AgentMachine(1, brain, counts)  # type: ignore[arg-type]
+    for t in (0, 1):
+        agent.on_message("obs", _obs(1, t))
+        agent.on_message("inbox", _inbox(1, t))
+    agent.on_message("inbox", _inbox(1, 2))
+    # without a call back a gap is waited out (observations come in order)
+    assert agent.on_message("obs", _obs(1, 39)).puts == [] and agent.done == 1
+    step = agent.on_message("ctl", _ctl(Rejoin(1, 38))[2])
+    assert step.ready and step.events and agent.on_message("ctl", _ctl(Rejoin(2, 38))[2]
+                                                         ).events == []
+    agent.on_message("inbox", _inbox(1, 40))
+    step = agent.on_message("obs", _obs(1, 40))
+    assert [Command.from_wire(p).tick for k, p in step.puts if k == "cmd/1"] == [40]
+    step = agent.on_message("inbox", _inbox(1, 41))
+    assert agent.on_message("obs", _obs(1, 41)).puts and agent.done == 41
+    assert brain.steps == [(0, 0), (1, 0), (40, 0), (41, 0)]
+    assert counts.dropped == counts.duplicates == 0
+    fresh = AgentMachine(2, FakeBrain(), Counters())  # type: ignore[arg-type]
+    assert fresh.on_message("ctl", _ctl(Rejoin(2, 70))[2]).ready
+    fresh.on_message("inbox", _inbox(2, 72))
+    assert fresh.on_message("obs", _obs(2, 72)).puts and fresh.done == 72
 
 
 def test_the_agent_answers_start_and_ends_on_end_or_abort() -> None:

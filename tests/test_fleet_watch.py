@@ -70,6 +70,32 @@ def test_a_world_that_vanishes_before_its_end_ends_the_node() -> None:
     assert got is not None and w2.ended
 
 
+def test_an_agent_waits_for_a_world_it_cannot_reach_and_goes_on_when_it_returns() -> None:
+    """A link cut: the world's host is unreachable once the grace is over, so
+    the agent waits up to ``away_s``; the world's token back, it goes on;
+    a world whose port is refused (its process gone) ends it at the grace."""
+    asked: list[int] = []
+
+    def unreachable() -> bool:
+        asked.append(1)
+        return True
+    w = WorldWatch(False, lambda: None, away_s=30.0, may_return=unreachable)
+    w.on_sample(("world_here", "", b"", False), 0.0)
+    w.on_sample(("world_gone", "", b"", True), 5.0)
+    assert w.wait_until(6.0, 100.0, None) == 5.0 + WORLD_GONE_GRACE_S and not asked
+    assert w.wait_until(5.0 + WORLD_GONE_GRACE_S, 100.0, None) == 35.0 and asked == [1]
+    assert not w.on_silence(20.0, None, str, "stalled")  # waiting on
+    w.on_sample(("world_here", "", b"", False), 21.0)  # the link is back
+    assert w.wait_until(22.0, 100.0, None) == 100.0 and w.gone_at is None
+    w.on_sample(("world_gone", "", b"", True), 50.0)
+    with pytest.raises(NodeError, match=r"waited 30 s for it to come back"):
+        w.wait_until(80.0, 200.0, None)
+    gone = WorldWatch(False, lambda: None, away_s=30.0, may_return=lambda: False)
+    gone.on_sample(("world_gone", "", b"", True), 5.0)
+    with pytest.raises(NodeError, match=r"vanished before the end of the run$"):
+        gone.on_silence(5.0 + WORLD_GONE_GRACE_S, None, str, "stalled")
+
+
 def test_a_signed_end_is_the_worlds_at_once() -> None:
     w, foreign = _watch()
     got = w.on_sample(_end_sample(tag="ctl_signed"), 1.0)

@@ -300,7 +300,7 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     lost together when their Zenoh lease (10 s) runs out, the rest of the
     fleet goes on to the end, and the record says who was lost and when.
     With the launcher's one rx worker per node instead of the node default
-    (fleet/bus.py, ZENOH_RUNTIME_NODE), the four links close one by one,
+    (fleet/bus.py, zenoh_runtime_node), the four links close one by one,
     10 s each, and the healthy agents give up waiting (60 s stall)."""
     seed = 0
     with Fleet(lan, tmp_path, seed, LONG_RUN) as fleet:
@@ -460,3 +460,104 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
         late = {e["agent"] for t in rec.ticks for e in t.events
                 if e["event"] == "command_late"}
         assert late == {4, 5, 6, 7}, late
+
+
+REJOIN_RUN = ("run.clock=realtime", "run.realtime_factor=10", "run.steps=400",
+              "run.settle_steps=400")  # 40 s of 100 ms ticks
+
+
+def rejoin_facts(out: Path) -> tuple[dict, list[dict], dict[int, list[int]]]:
+    """metrics.json, the record's loss and re-admission events, and the
+    ticks each agent was late in."""
+    m = json.loads((out / "metrics.json").read_text())
+    rec = Record.read(out / "record.msgpack")
+    events = [e for t in rec.ticks for e in t.events
+              if e["event"] in ("agent_lost", "agent_regained")]
+    late: dict[int, list[int]] = {i: [] for i in range(8)}
+    for t in rec.ticks:
+        for e in t.events:
+            if e["event"] == "command_late":
+                late[e["agent"]].append(e["tick"])
+    return m, events, late
+
+
+@pytest.mark.timing
+def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
+        lan: Lan, tmp_path: Path) -> None:
+    """Host 2 (agents 4-7) loses its link for 15 s under the real-time clock
+    (a scripted cut, carried out by host 0's launcher): its agents are late,
+    then lost when the Zenoh lease runs out; they wait for the world instead
+    of ending, and once the link is back the world calls them back: active
+    again (``agent_regained``), driving their AUVs to the end, exit 0 on
+    every host. Agents 0-3 (host 1) are never late, and ``by_host`` charges
+    every stall to host 2 alone."""
+    text = (ROOT / "scenarios" / "paper_static.toml").read_text()
+    text += (f'\n[[faults]]\nkind = "cut"\nnetns = "{lan.hosts[2]}"\ndevice = "eth0"\n'
+             f"at_tick = 30\nduration_s = 15.0\n")
+    scenario = tmp_path / "cut15.toml"
+    scenario.write_text(text)
+    hub = f"tcp/{lan.addr[0]}:{PORT}"
+    common = ["--seed", "0", "--run-id", "cut-15", "--start-timeout", "30",
+              *set_args(REJOIN_RUN)]
+    parts = [(0, "world,channel,recorder", ["--listen", hub]),
+             (1, "agents:0-3", ["--connect", hub]), (2, "agents:4-7", ["--connect", hub])]
+    res = launch_parts(lan, tmp_path, parts, common, scenario=scenario)
+    assert [r[0] for r in res] == [0, 0, 0], [r[2][-600:] for r in res]
+    m, events, late = rejoin_facts(tmp_path / "host0")
+    lost = {e["agent"]: e["tick"] for e in events if e["event"] == "agent_lost"}
+    back = {e["agent"]: e["tick"] for e in events if e["event"] == "agent_regained"}
+    assert sorted(lost) == sorted(back) == [4, 5, 6, 7], events
+    assert all(lost[i] < back[i] < 390 for i in lost), events
+    assert all(not late[i] for i in range(4)), {i: late[i][:5] for i in range(4)}
+    hosts = m["network"]["by_host"]
+    assert hosts[lan.addr[2]]["stalls"] >= 1, hosts
+    assert hosts[lan.addr[1]]["stalls"] == 0 and hosts[lan.addr[0]]["stalls"] == 0, hosts
+    assert m["auvs_regained"] == 4, m.get("auvs_regained")
+    log = (tmp_path / "host2" / "logs" / "agent4.log").read_text()
+    assert "called back by the world" in log, log[-800:]
+    world = (tmp_path / "host0" / "logs" / "world.log").read_text()
+    assert re.search(r"agent 4 re-admitted at tick \d+", world), world[-800:]
+
+
+@pytest.mark.timing
+def test_a_host_killed_and_restarted_with_the_same_run_id_is_re_admitted(
+        lan: Lan, tmp_path: Path) -> None:
+    """Host 2's launcher (agents 4-7) is killed at about tick 40 and started
+    again with the same run id: its AUVs are lost, then active again, and
+    the restarted part ends with exit 0."""
+    hub = f"tcp/{lan.addr[0]}:{PORT}"
+    common = ["--seed", "0", "--run-id", "restart-1", "--start-timeout", "30",
+              *set_args(REJOIN_RUN)]
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+
+    def part(host: int, nodes: str, extra: list[str], out: str) -> subprocess.Popen:
+        return subprocess.Popen(
+            ["ip", "netns", "exec", lan.hosts[host], sys.executable, "-m", "auvhunt", "launch",
+             str(STATIC), "--nodes", nodes, *extra, *common, "--out", str(tmp_path / out)],
+            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            start_new_session=True)
+    procs = [part(0, "world,channel,recorder,agents:0-3", ["--listen", hub], "host0"),
+             part(2, "agents:4-7", ["--connect", hub], "host2")]
+    try:
+        record = tmp_path / "host0" / "record.msgpack"
+        deadline = time.monotonic() + 90
+        while not (record.exists() and len(Record.read(record).ticks) >= 40):
+            assert time.monotonic() < deadline and procs[0].poll() is None
+            time.sleep(0.2)
+        os.killpg(procs[1].pid, signal.SIGKILL)
+        procs[1].communicate()
+        time.sleep(2.0)
+        procs.append(part(2, "agents:4-7", ["--connect", hub], "host2-again"))
+        outs = [procs[0].communicate(timeout=120), procs[2].communicate(timeout=60)]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.communicate()
+    assert procs[0].returncode == 0 and procs[2].returncode == 0, [o[1][-600:] for o in outs]
+    m, events, late = rejoin_facts(tmp_path / "host0")
+    lost = {e["agent"]: e["tick"] for e in events if e["event"] == "agent_lost"}
+    back = {e["agent"]: e["tick"] for e in events if e["event"] == "agent_regained"}
+    assert sorted(lost) == sorted(back) == [4, 5, 6, 7], events
+    assert all(40 <= lost[i] < back[i] for i in lost), events
+    assert m["auvs_regained"] == 4
