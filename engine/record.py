@@ -77,6 +77,7 @@ class EndMap(TypedDict, total=False):
     end_wall: float
     impostor_commands: list[int]
     duplicate_identities: list[str]
+    hosts: dict[str, str]
     reason: str
 
 
@@ -93,7 +94,9 @@ def footer_of(end: End | Abort, stats: Mapping[str, Stats]) -> Footer:
         "dropped": {node: v.dropped for node, v in nodes},
         "duplicates": {node: v.duplicates for node, v in nodes},
         "foreign_ctl": {node: v.foreign_ctl for node, v in nodes},
-        "host": {node: v.host for node, v in nodes},
+        # a node lost for good sent no counts: its host from its 'ready'
+        "host": dict(sorted({**({} if isinstance(end, Abort) else end.hosts),
+                             **{node: v.host for node, v in nodes}}.items())),
         "node_events": {node: v.events for node, v in nodes if v.events}}
     if isinstance(end, Abort):
         return {"type": end.TYPE, "reason": end.reason, **counts}
@@ -103,7 +106,7 @@ def footer_of(end: End | Abort, stats: Mapping[str, Stats]) -> Footer:
             "duplicate_commands": end.duplicate_commands, "late_before": end.late_before,
             "telemetry": end.telemetry, "first_tick_wall": end.first_tick_wall,
             "end_wall": end.end_wall, "impostor_commands": end.impostor_commands,
-            "duplicate_identities": end.duplicate_identities, **counts}
+            "duplicate_identities": end.duplicate_identities, "hosts": end.hosts, **counts}
 
 
 def record_header(sc: Scenario) -> RecordHeader:

@@ -206,7 +206,7 @@ class Bus:
         key = self.keys(f"ready/{self.name.key}")
         if self.matched([*must_reach, key]):
             self.put(key, Ready(self.opts.scenario_digest, self.opts.scenario_values,
-                                self.cmd_key.hex()).to_wire())
+                                self.cmd_key.hex(), self.host()).to_wire())
 
     def get(self, timeout_s: float | None = None) -> Sample:
         """The next sample. A world that vanishes before its 'end' or 'abort'

@@ -67,8 +67,10 @@ class Telemetry:
         if slow or (self.realtime and late):
             # The real-time clock waits for nobody past the deadline: the late
             # ones are the ones it waited for. Lockstep waits for all: those
-            # whose messages came well after a normal tick's time.
-            cutoff_ms = 1000.0 * (normal or 0.0) * 2
+            # whose messages came in the second half of this slow tick (one
+            # that came a few normal ticks in, while the tick took seconds,
+            # was not what it waited for).
+            cutoff_ms = max(1000.0 * (normal or 0.0) * 2, 500.0 * dur_s)
             waited = sorted(set(late) if self.realtime else
                             {*late, *(a for a, t in arrivals.items() if t > cutoff_ms)})
             if self._stall is None:

@@ -61,10 +61,12 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         mine = [k(f"obs/{i}") for i in range(n)] + [k("truth"), k("rec"), k("ctl")]
         bus.declare(*mine, k("stats/world/0"))
         bus.announce()
-        _wait_for_fleet(bus, n, mine, tap=bool(sc.faults))
+        hosts: dict[str, str] = {}
+        _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts)
         ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
         tel = Telemetry(sc.run.clock == "realtime")
         intake = Intake(n, tel)
+        intake.hosts = hosts
         bus.declare(k("tel/world"))
         # Wall-clock stamps for benchmarks only: nothing is decided on them
         # (the real-time clock paces the ticks by its own).
@@ -111,7 +113,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
                         ticks.events, intake.stale, intake.duplicates, ticks.late,
                         tel.summary(), first_tick_wall, time.time(),
-                        bus.auth.impostor_counts(n), bus.auth.duplicate_identities()))
+                        bus.auth.impostor_counts(n), bus.auth.duplicate_identities(),
+                        {**intake.hosts, "world/0": bus.host()}))
         # Then withdraw the token, the sign that the 'end' was the world's
         # (fleet/watch.py), a moment later: liveliness travels apart from data and
         # must not overtake the 'end'.
@@ -134,6 +137,7 @@ class Intake:
         self.stale = 0
         self.duplicates = [0] * n
         self.rejoins = Rejoins()
+        self.hosts: dict[str, str] = {}  # node key -> host, from its 'ready'
 
 
 def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
@@ -220,17 +224,21 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
                 f"scenario: {_differences(bus.opts.scenario_values, answer.values)}; "
                 "not re-admitted")
             return
-        _pin_answer(bus, who, answer)
+        _pin_answer(bus, who, answer, intake.hosts)
         if intake.rejoins.answered(who.index, tick):
             say("world", 0, "event", f"{who.label} answered the call back at tick {tick}: "
                 f"active again from tick {intake.rejoins.admit[who.index]}")
         return
-    _pin_answer(bus, who, answer)
+    _pin_answer(bus, who, answer, intake.hosts)
 
 
-def _pin_answer(bus: Bus, who: NodeName, answer: Ready) -> None:
-    """Pin an agent's command key; a second one is a second peer under its
-    identity, said in the log (and named in the footer)."""
+def _pin_answer(bus: Bus, who: NodeName, answer: Ready,
+                hosts: dict[str, str] | None = None) -> None:
+    """Pin an agent's command key (and note the node's host); a second key is
+    a second peer under its identity, said in the log (and named in the
+    footer)."""
+    if hosts is not None and answer.host:
+        hosts.setdefault(who.key, answer.host)
     if not bus.auth.pin(who, answer.cmd_key):
         say("world", 0, "warning", f"{who.label} answered with a second command key: a "
             "second peer under its identity; only the first one's commands count")
@@ -246,7 +254,8 @@ def _event_line(e: Event) -> str:
     return f"{e['event'].replace('_', ' ')} at tick {e['tick']}: {e['node']}"
 
 
-def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> None:
+def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
+                    hosts: dict[str, str] | None = None) -> None:
     """Start only when every node is there and hears the world.
 
     Liveliness says a node exists; the start handshake (the world repeats
@@ -289,7 +298,7 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False) -> Non
         except MessageError:
             bus.counts.drop()
             continue
-        _pin_answer(bus, who, answer)
+        _pin_answer(bus, who, answer, hosts)
         if answer.digest != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.

@@ -101,6 +101,8 @@ class End(ControlMessage):
                                            "key, or (secure mode) whose commands "
                                            "came unsigned: a second peer of theirs",
                                            node_labels)
+    hosts: dict[str, str] = wire("node key -> its host, from its `ready` (a node lost "
+                                 "for good sends no counts at the end)", mapping)
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,6 +195,8 @@ class Ready(WireMap):
     values: JsonMap = wire("the scenario, to name what differs", mapping)
     cmd_key: str = wire("an agent's key that signs each of its `cmd` (hex, made at "
                         "start-up; '' for the other nodes)", text)
+    host: str = wire("the node's host as the world sees it (its address towards the "
+                     "world)", text)
 
 
 @dataclass(frozen=True, slots=True)

@@ -136,7 +136,7 @@ def _ctl(msg: Control) -> tuple[str, str, bytes, bool]:
 
 
 def _end(final_tick: int, n: int = 4) -> End:
-    return End(final_tick, None, 0.0, [], 0, [0] * n, [], {}, 1.0, 2.0, [0] * n, [])
+    return End(final_tick, None, 0.0, [], 0, [0] * n, [], {}, 1.0, 2.0, [0] * n, [], {})
 
 
 class Clock:
@@ -504,3 +504,19 @@ def test_the_recorders_telemetry_lines() -> None:
     assert rec.counts.dropped == 2
     assert rec.on_message("ctl", "ctl", _ctl(Start())[2]).ready
 
+
+
+def test_a_lockstep_stall_names_only_the_agents_that_came_in_its_second_half() -> None:
+    """Ticks of 1 ms, then one of 4 s in which agents 0-3 came within 20 ms
+    (a few normal ticks: the world's own hiccup, not theirs) and agents 4-7
+    at 3.9 s: the stall names agents 4-7 only."""
+    from auvhunt.fleet.telemetry import Telemetry
+
+    tel = Telemetry(realtime=False)
+    for t in range(10):
+        tel.observe(t, 0.001, {a: 0.5 for a in range(8)}, [])
+    tel.observe(10, 4.0, {**{a: 20.0 for a in range(4)}, **{a: 3900.0 for a in range(4, 8)}},
+                [])
+    tel.observe(11, 0.001, {a: 0.5 for a in range(8)}, [])
+    (stall,) = tel.summary()["events"]
+    assert stall["waited_for"] == ["agent 4", "agent 5", "agent 6", "agent 7"], stall

@@ -109,7 +109,7 @@ def test_a_footer_and_a_launched_runs_metrics_are_of_their_types() -> None:
     end = End(20, None, 0.1, [], 0, [0] * sc.fleet.count, [],
               {"command_arrival_ms": {"1": {"mean": 1.0, "p95": 2.0, "max": 3.0}},
                "tick_ms": {"mean": 1.0, "p95": 1.5, "max": 2.0}, "events": [stall]},
-              1.0, 2.0, [0] * sc.fleet.count, [])
+              1.0, 2.0, [0] * sc.fleet.count, [], {"agent/2": "10.0.0.3"})
     stats = {"world/0": Stats("world", 0, 0, 1, 0, "10.0.0.1", []),
              "agent/1": Stats("agent", 1, 2, 0, 0, "10.0.0.2", []),
              "channel/0": Stats("channel", 0, 0, 0, 0, "10.0.0.1", [stall])}
@@ -121,4 +121,7 @@ def test_a_footer_and_a_launched_runs_metrics_are_of_their_types() -> None:
     m = fleet_metrics(sc, ep.record, {"world": 1}, [])
     assert problems(m, FleetMetrics) == []
     assert m["network"]["by_host"]["10.0.0.2"]["arrival_max_ms"] == 3.0
+    # agent 2 sent no counts (lost for good): its host from its 'ready'
+    assert foot["host"]["agent/2"] == "10.0.0.3"
+    assert m["network"]["by_host"]["10.0.0.3"]["nodes"] == ["agent 2"]
     assert m["security"]["events"] == 3  # a duplicate and two malformed payloads
