@@ -433,12 +433,11 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
     assert cut[0]["at_tick"] == 30 <= cut[0]["tick"]
     hosts = m["network"]["by_host"]
     # Under load Zenoh may drop host 2's sessions during the cut: its AUVs are
-    # then lost for good (a host whose link returns is not re-admitted yet),
-    # and the ticks after may be charged to host 1's agents (the accounting
-    # per host does not yet tell a cascade from its cause). What must hold
-    # either way: only host 2's AUVs are lost.
+    # then lost and re-admitted once the link is back. Either way only host
+    # 2's AUVs are lost, and each of them comes back.
     lost = {e["agent"] for e in m["events"] if e["event"] == "agent_lost"}
-    assert lost <= {4, 5, 6, 7}, lost
+    regained = {e["agent"] for e in m["events"] if e["event"] == "agent_regained"}
+    assert lost <= {4, 5, 6, 7} and regained == lost, (lost, regained)
     if not lost:
         assert waited and waited <= {4, 5, 6, 7}, stalls
         assert hosts[lan.addr[2]]["stalls"] >= 1 and hosts[lan.addr[1]]["stalls"] == 0, hosts
