@@ -665,6 +665,7 @@ def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
     protocol (FOXGLOVE_PROTOCOLS) sees the /scene and /metrics
     channels advertised, subscribes, and receives scene messages while the
     fleet runs (real-time clock x10, 60 ticks: 6 s)."""
+    from websockets.exceptions import ConnectionClosedOK
     from websockets.sync.client import connect
 
     from auvhunt.fleet.launcher import free_port
@@ -706,6 +707,10 @@ def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
                     frames[sub] = frames.get(sub, 0) + 1
                     if sub == 2:
                         last = json.loads(data[13:])
+            # the fleet's end closes the server with a close frame
+            with pytest.raises(ConnectionClosedOK):
+                while time.monotonic() < end + 30:
+                    ws.recv(timeout=10)
     finally:
         rc, so, se = finish(proc, out)
     assert frames.get(1, 0) >= 10 and frames.get(2, 0) >= 5, frames
