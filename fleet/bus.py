@@ -21,6 +21,7 @@ import secrets
 import time
 import zlib
 from collections.abc import Iterator
+from pathlib import Path
 
 import zenoh
 
@@ -77,7 +78,7 @@ class Bus:
         self.run_key = os.environ.get(RUN_KEY_ENV, "").encode()
         self.watch = WorldWatch(role == "world", self._count_foreign,
                                 away_s=WORLD_AWAY_S if role == "agent" else 0.0,
-                                may_return=self._world_may_return)
+                                may_return=self._world_may_return, why=self.expiry_note)
         # scripted network faults in force here (fleet/netfaults.py)
         self.net = NetFaults(self.name.label, zlib.crc32(opts.run_id.encode()))
         # An agent signs each command with a key of its own, made now and
@@ -257,6 +258,15 @@ class Bus:
                  "and still valid?)" if self.opts.secure else "")
         return (f"something listens at {', '.join(ends)}, but no world node of run "
                 f"{self.opts.run_id!r} appeared there {wait}: another --run-id{extra}?")
+
+    def expiry_note(self) -> str:
+        """Secure mode: a clause naming a certificate of the folder that has
+        expired (its links closed), '' if none has."""
+        if not self.opts.secure:
+            return ""
+        from auvhunt.fleet.secure import expiry_note
+
+        return expiry_note(Path(self.opts.secure))
 
     def _world_may_return(self) -> bool:
         """Whether a world that vanished may come back: some endpoint this

@@ -49,7 +49,8 @@ class WorldWatch:
 
     def __init__(self, is_world: bool, on_foreign: Callable[[], None],
                  grace_s: float = WORLD_GONE_GRACE_S, away_s: float = 0.0,
-                 may_return: Callable[[], bool] = lambda: False) -> None:
+                 may_return: Callable[[], bool] = lambda: False,
+                 why: Callable[[], str] = lambda: "") -> None:
         self.is_world = is_world
         self.on_foreign = on_foreign
         self.grace_s = grace_s
@@ -58,6 +59,7 @@ class WorldWatch:
         self.away_s = away_s
         self.may_return = may_return
         self.away = False  # waiting beyond the grace
+        self.why = why  # a known cause, added to the error (an expired certificate)
         self.seen = is_world  # the world's token, once
         self.expect_by = math.inf  # when a node gives up waiting for the world
         self.gone_at: float | None = None  # its token vanished (before 'end'?)
@@ -97,7 +99,7 @@ class WorldWatch:
             return self._give_up_at(now)
         if now >= end:
             raise NodeError(VANISHED + (f" (waited {self.away_s:g} s for it to come back)"
-                                        if self.away else ""))
+                                        if self.away else "") + self.why())
         return end
 
     def on_silence(self, now: float, until: float | None, no_world: Callable[[], str],

@@ -166,7 +166,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             elif deleted and who and who.kind in ("channel", "recorder"):
                 # The fleet cannot go on without its medium or its record:
                 # stop every node now, not at a stall timeout.
-                reason = f"the {who.kind} node vanished at tick {tick}"
+                reason = f"the {who.kind} node vanished at tick {tick}{bus.expiry_note()}"
                 bus.put_ctl(Abort(reason))
                 raise NodeError(reason)
             continue
@@ -200,6 +200,8 @@ def _agent_alive(bus: Bus, ticks: Ticks, agent: int, deleted: bool, tick: int,
     if deleted:
         if ticks.active[agent]:
             events.append(ticks.lose(agent, tick))
+            if note := bus.expiry_note():
+                say("world", 0, "warning", f"agent {agent} lost at tick {tick}{note}")
         intake.rejoins.on_lost(agent)
         bus.auth.release(agent)
     elif not ticks.active[agent]:

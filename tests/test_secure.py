@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -359,3 +360,30 @@ def test_a_revoked_certificate_is_refused_by_the_node_check(tmp_path: Path) -> N
         r = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs), *args],
                            cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and says in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.fixture
+def lan3() -> Iterator[Lan]:
+    yield from make_lan(3)
+
+
+@pytest.mark.timing
+def test_a_certificate_that_expires_mid_run_is_named_as_the_cause(lan3: Lan,
+                                                                 tmp_path: Path) -> None:
+    """Certificates valid for 40 s, nodes started by hand on three hosts (a
+    node checks only that its certificate is valid now; a launch would refuse
+    them): when they expire every link closes, and the world's error names
+    the expiry and the clock instead of a bare 'the channel node vanished'."""
+    certs = tmp_path / "certs"
+    make_certs(certs, 8, days=40 / 86400)
+    fleet = Fleet(lan3, tmp_path, 0, ("run.clock=realtime", "run.realtime_factor=10",
+                                      "run.steps=900", "run.settle_steps=900"), secure=certs)
+    with fleet:
+        world = fleet.procs["world"]
+        rc = world.wait(timeout=120)
+    log = (tmp_path / "world.log").read_text(errors="replace")
+    assert rc == 1, log[-800:]
+    assert re.search(r"node vanished at tick \d+; \S+\.pem in \S+ expired at .* UTC \(this "
+                     r"machine's clock says .*\), and an expired certificate closes its links",
+                     log), log[-1200:]
+    assert Record.read(fleet.record).ticks  # the record so far stays readable
