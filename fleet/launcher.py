@@ -36,6 +36,8 @@ from auvhunt.scenarios.registry import PACKAGES_ENV, packages_text
 from auvhunt.scenarios.schema import Scenario, to_dict
 
 if TYPE_CHECKING:
+    from auvhunt.fleet.bus import NodeOptions
+    from auvhunt.fleet.bustap import BusTap
     from auvhunt.fleet.faults import FaultRunner
 
 
@@ -164,13 +166,14 @@ class Launched:
     run_id: str
     faults: list[Event] = field(default_factory=list)  # the faults carried out
     fault_errors: list[str] = field(default_factory=list)       # and those that could not be
+    bus: BusTap | None = None  # the raw bus recording (--record-bus), closed
 
 
 def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[str, ...] = (),
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
-           zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None
-           ) -> Launched:
+           zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None,
+           record_bus: Path | None = None) -> Launched:
     """Run the fleet, or this machine's part of it; what became of its nodes.
 
     The whole fleet (the default) meets on a free loopback port. A part
@@ -180,7 +183,9 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     interface once the fleet spans machines. ``zenoh_args`` (``--cfg``,
     ``--zenoh-config``, ``--secure DIR``) go to every node started. ``skip`` names nodes not to
     start ("agent 3", "channel"), for tests of a missing node. The nodes load
-    ``sc`` from ``out/scenario.toml``, written first.
+    ``sc`` from ``out/scenario.toml``, written first. ``record_bus``: an MCAP
+    file of every sample of the run that reaches this host (fleet/bustap.py),
+    recording from before the first node starts.
     """
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
@@ -192,6 +197,10 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     meet = _meeting(has_world, listen, connect, "--secure" in (zenoh_args or []))
     record = out / "record.msgpack"
     env = _node_env(whole, local)
+    if record_bus is not None and has_world:  # the world waits for the bus tap
+        from auvhunt.fleet.bustap import WAIT_ENV
+
+        env[WAIT_ENV] = "1"
     stopping: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
@@ -204,7 +213,10 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         specs = [*specs, ("viewer", 0)]
     nodes: list[Node] = []
     note: Path | None = None  # this launch in the host's list (auvhunt status)
+    tap = _bus_tap(record_bus, sc, run_id, meet.hub, zenoh_args)
     try:
+        if tap is not None:
+            tap.__enter__()
         for role, i in specs:
             if NodeName(role, i).label not in skip:
                 cmd = node_command(role, i, out / "scenario.toml", run_id,
@@ -227,10 +239,12 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         if faults.events or faults.errors:  # also where no record is made
             (out / "faults.json").write_text(json.dumps(
                 {"faults": faults.events, "errors": faults.errors}, indent=2) + "\n")
-        res.faults, res.fault_errors = faults.events, faults.errors
+        res.faults, res.fault_errors, res.bus = faults.events, faults.errors, tap
         return res
     finally:
         _stop_all(nodes)
+        if tap is not None:
+            tap.__exit__(None, None, None)
         if note is not None:
             note.unlink(missing_ok=True)
         for s, h in old.items():
@@ -297,18 +311,15 @@ def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str]) -> No
     return Node(name.kind, name.index, proc)
 
 
-def _faults(sc: Scenario, pids: dict[str, int], has_world: bool, run_id: str,
-            hub: list[str], zenoh_args: list[str] | None
-            ) -> AbstractContextManager[FaultRunner]:
-    """The scenario's faults that fall to this launcher, running (a no-op
-    without any)."""
+def _launcher_opts(sc: Scenario, run_id: str, hub: list[str],
+                   zenoh_args: list[str] | None) -> NodeOptions:
+    """How the launcher's own sessions (faults, the bus recording) join: as
+    the ``launcher`` identity, connecting where this launcher's nodes do."""
     from auvhunt.fleet.bus import NodeOptions
-    from auvhunt.fleet.faults import FaultRunner
+    from auvhunt.scenarios.schema import digest
 
     args = list(zenoh_args or [])
     secure = dict(zip(args[::2], args[1::2], strict=True)).get("--secure")
-    from auvhunt.scenarios.schema import digest
-
     opts = NodeOptions(run_id, connect=hub,
                        listen=[f"{'tls' if secure else 'tcp'}/127.0.0.1:0"],
                        secure=secure, fleet_count=sc.fleet.count,
@@ -318,10 +329,33 @@ def _faults(sc: Scenario, pids: dict[str, int], has_world: bool, run_id: str,
             opts.cfg.append(value)
         elif flag == "--zenoh-config":
             opts.zenoh_config = value
+    return opts
+
+
+def _faults(sc: Scenario, pids: dict[str, int], has_world: bool, run_id: str,
+            hub: list[str], zenoh_args: list[str] | None
+            ) -> AbstractContextManager[FaultRunner]:
+    """The scenario's faults that fall to this launcher, running (a no-op
+    without any)."""
+    from auvhunt.fleet.faults import FaultRunner
+
     # with the world here and faults in the scenario, the world waits for
     # the launcher's Zenoh session (even if no fault falls to this machine)
     return FaultRunner(sc, pids, cuts=has_world).running(
-        opts, has_world and bool(sc.faults))
+        _launcher_opts(sc, run_id, hub, zenoh_args), has_world and bool(sc.faults))
+
+
+def _bus_tap(path: Path | None, sc: Scenario, run_id: str, hub: list[str],
+             zenoh_args: list[str] | None) -> BusTap | None:
+    if path is None:
+        return None
+    from auvhunt.fleet.bustap import BusTap
+    from auvhunt.fleet.recording import auvhunt_version
+    from auvhunt.scenarios.schema import digest
+
+    return BusTap(path, _launcher_opts(sc, run_id, hub, zenoh_args), {
+        "run_id": run_id, "scenario": sc.run.name, "digest": digest(sc),
+        "seed": str(sc.run.seed), "version": auvhunt_version()})
 
 
 def run_budget_s(sc: Scenario, start_timeout_s: float) -> float:

@@ -63,15 +63,20 @@ def log_times_ns(rec: Record, telemetry: list[JsonMap]) -> tuple[list[int], str]
         "wall clock"
 
 
-def metadata(rec: Record, record_path: Path, clock: str) -> dict[str, str]:
-    """What identifies the run: scenario, its digest, seed, controller, run
-    id, the version that wrote the file, the log time's clock."""
+def auvhunt_version() -> str:
+    """The installed auvhunt's version ('unknown' for a tree never installed)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        ours = version("auvhunt")
-    except PackageNotFoundError:  # a tree that was never installed
-        ours = "unknown"
+        return version("auvhunt")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def metadata(rec: Record, record_path: Path, clock: str) -> dict[str, str]:
+    """What identifies the run: scenario, its digest, seed, controller, run
+    id, the version that wrote the file, the log time's clock."""
+    ours = auvhunt_version()
     head = rec.header
     digest = hashlib.sha256(msgpack.packb(head["scenario"])).hexdigest()[:16]
     out = {"scenario": head["name"], "scenario_digest": digest, "seed": str(head["seed"]),

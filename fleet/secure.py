@@ -43,6 +43,10 @@ if TYPE_CHECKING:
     from cryptography.hazmat.primitives.asymmetric import ec
 
 ROLE_NAMES = ("world", "channel", "recorder")
+# Every data key of a run but ready/** (the agents' command keys): what the
+# launcher may read, to carry out faults and to record the raw bus.
+BUS_KEYS = ("truth", "ctl", "obs/*", "inbox/*", "cmd/*", "tx/*", "rec", "chan", "stats/**",
+            "tel/*")
 EXTRA_NAMES = ("viewer", "launcher")
 
 
@@ -300,8 +304,11 @@ def permissions(count: int) -> dict[str, dict[str, list[str]]]:
         # reads what an operator watches; puts nothing, has no token
         "viewer": {"put": [], "sub": ["truth", "rec", "chan", "ctl", "obs/*", "cmd/*"],
                    "token": [], "watch": ["alive/**"]},
-        "launcher": {"put": ["ready/launcher/0"], "sub": ["truth", "ctl"],
-                     "token": ["alive/launcher/0"], "watch": ["alive/world/0"]},
+        # carries out faults (truth, ctl) and records the raw bus (--record-bus)
+        "launcher": {"put": ["ready/launcher/0", "ready/launcher/1"],
+                     "sub": list(BUS_KEYS),
+                     "token": ["alive/launcher/0", "alive/launcher/1"],
+                     "watch": ["alive/world/0"]},
     }
     table.update({NodeName("agent", i).identity: agent(i) for i in range(count)})
     return table

@@ -20,6 +20,7 @@ every agent keeps up, and the record is then the lockstep one.
 
 from __future__ import annotations
 
+import os
 import time
 
 from auvhunt.engine.tick import Exchanged, Ticks, clock_of
@@ -30,6 +31,7 @@ from auvhunt.fleet.bus import (
     open_bus,
     say,
 )
+from auvhunt.fleet.bustap import TAP, WAIT_ENV
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.netfaults import event_of, scheduled
 from auvhunt.fleet.rejoin import Rejoins
@@ -271,6 +273,8 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
                                                          for i in range(n)}
     if tap:  # scripted faults: the launcher's session that carries them out
         want.add(NodeName("launcher"))
+    if os.environ.get(WAIT_ENV):  # the launcher records the bus from tick 0
+        want.add(TAP)
     seen: set[NodeName] = set()
     ready: set[NodeName] = set()
     deadline = time.monotonic() + bus.opts.start_timeout_s

@@ -839,3 +839,54 @@ duration_s = 1.0
     # and the world's telemetry has each start among its events
     tel = Record.read(out / "record.msgpack").footer["telemetry"]["events"]
     assert [e["tick"] for e in tel if e["event"] == "net_fault"] == [10, 35, 50]
+
+
+@pytest.mark.parametrize("mode", ["plain", "secure"])
+def test_record_bus_keeps_every_message_of_the_run_raw(tmp_path: Path, mode: str) -> None:
+    """``launch --record-bus FILE``: read back with the ``mcap`` package, the
+    file has the run's metadata, one ``/bus/truth`` per tick from tick 0,
+    every agent's commands (msgpack that decodes as a Command), the
+    observations, inboxes, outboxes and record entries, no ``ready`` (the
+    command keys), and log times within the run; the record is still the
+    in-process one. In secure mode it reads as the launcher."""
+    from mcap.reader import make_reader
+
+    from auvhunt.messages import Command
+
+    out, mcap_path = tmp_path / "run", tmp_path / "bus.mcap"
+    extra = []
+    if mode == "secure":
+        from auvhunt.fleet.secure import make_certs
+
+        make_certs(tmp_path / "certs", 8)
+        extra = ["--secure", str(tmp_path / "certs")]
+    proc = start(STATIC, out, "--record-bus", str(mcap_path), *extra)
+    rc, so, se = finish(proc, out)
+    assert rc == 0, se
+    assert re.search(r"recorded the bus to \S+bus.mcap: \d+ messages on \d+ keys, from tick 0",
+                     so), so
+    rec = Record.read(out / "record.msgpack")
+    assert rec.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
+    with open(mcap_path, "rb") as fh:
+        reader = make_reader(fh)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}["auvhunt bus"]
+        counts: dict[str, int] = {}
+        times = []
+        cmd3 = None
+        for _schema, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            times.append(message.log_time / 1e9)
+            if channel.topic == "/bus/cmd/3" and cmd3 is None:
+                cmd3 = Command.from_wire(message.data)
+    assert meta["run_id"] == json.loads((out / "nodes.json").read_text())["run_id"]
+    assert meta["scenario"] == "paper_static" and meta["seed"] == "0"
+    n_ticks = len(rec.ticks) - 1  # the final entry is a state, not an exchange
+    assert counts["/bus/truth"] == n_ticks and counts["/bus/rec"] == len(rec.ticks), counts
+    for i in range(8):
+        assert counts[f"/bus/cmd/{i}"] == n_ticks and counts[f"/bus/obs/{i}"] == n_ticks
+        assert counts[f"/bus/tx/{i}"] == n_ticks and counts[f"/bus/inbox/{i}"] >= n_ticks
+    assert not [t for t in counts if t.startswith("/bus/ready")], counts
+    assert cmd3 is not None and (cmd3.agent, cmd3.tick) == (3, 0)
+    foot = rec.footer
+    assert foot is not None
+    assert foot["first_tick_wall"] - 30 <= min(times) and max(times) <= foot["end_wall"] + 30

@@ -12,6 +12,7 @@ from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
 from auvhunt.api.episodes import changes_text
 from auvhunt.api.nodes import OpenWarning, check_part, warn_if_open
 from auvhunt.engine.record import Record
+from auvhunt.messages.values import JsonMap
 from auvhunt.scenarios.schema import Scenario
 
 if TYPE_CHECKING:
@@ -31,6 +32,7 @@ class Fleet:
     nodes: dict[str, int]
     record: Record | None
     metrics: FleetMetrics | None
+    bus: JsonMap | None = None  # --record-bus: file, messages, topics, first_truth_tick
 
 
 def viewer_at(viewer: int | str | None) -> tuple[str, int] | None:
@@ -131,7 +133,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
-           secure: str | Path | None = None, viewer: int | str | None = None) -> Fleet:
+           secure: str | Path | None = None, viewer: int | str | None = None,
+           record_bus: str | Path | None = None) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -145,7 +148,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     run to the end, ArgumentError for a bad part. ``secure`` (a folder of
     ``certs``) runs every node in secure mode: mutual TLS and access rules.
     ``viewer`` (a port, or "HOST:PORT") adds a viewer node: the run live in
-    Foxglove at ws://HOST:PORT (host 127.0.0.1 unless given).
+    Foxglove at ws://HOST:PORT (host 127.0.0.1 unless given). ``record_bus``
+    (an .mcap path) records every sample of the run that reaches this host,
+    raw (fleet/bustap.py); ``Fleet.bus`` then sums it up.
     """
     from auvhunt.fleet.launcher import LaunchError, all_nodes_of, run_budget_s
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -162,7 +167,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
 
         try:
             names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
-            names += ["launcher"] * bool(sc.faults) + ["viewer"] * (viewer is not None)
+            names += (["launcher"] * (bool(sc.faults) or record_bus is not None)
+                      + ["viewer"] * (viewer is not None))
             for name in names:  # valid until the run can have ended
                 check_identity(Path(secure), name, run_budget_s(sc, start_timeout_s))
         except SecureError as exc:
@@ -172,7 +178,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
-                          zenoh_args=zargs, viewer=viewer_at(viewer))
+                          zenoh_args=zargs, viewer=viewer_at(viewer),
+                          record_bus=None if record_bus is None else Path(record_bus))
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None
@@ -185,8 +192,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                 else "")
         raise FleetError(f"the fleet did not run to the end: {detail}; {kept}node logs in "
                          f"{folder}/logs")
+    bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
-        return Fleet(sc, folder, res.run_id, res.nodes, None, None)
+        return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
     from auvhunt.studies.metrics import outcome_text
     from auvhunt.studies.plots import trajectory_figure
 
@@ -205,7 +213,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     if res.fault_errors:
         raise FleetError(f"a scripted fault could not be carried out: "
                          f"{'; '.join(res.fault_errors)}; metrics in {folder}/metrics.json")
-    return Fleet(sc, folder, res.run_id, res.nodes, rec, m)
+    return Fleet(sc, folder, res.run_id, res.nodes, rec, m, bus)
 
 
 def status() -> list[LiveRun]:

@@ -126,7 +126,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
-                        viewer=args.viewer)
+                        viewer=args.viewer, record_bus=args.record_bus)
     except KeyboardInterrupt:
         kept = (f", metrics so far (partial) in {out}/metrics.json"
                 if (out / "metrics.json").exists() else "")
@@ -139,6 +139,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
     sc = fl.scenario
     if not whole:
         print(f"ran {', '.join(fl.nodes)} of run {fl.run_id} here, to the end")
+    if fl.bus is not None:
+        b = fl.bus
+        print(f"recorded the bus to {b['file']}: {b['messages']} messages on {b['topics']} "
+              f"keys, from tick {b['first_truth_tick']}")
     if fl.metrics is None:
         return EXIT_OK  # the metrics are made where the record is
     m = fl.metrics
