@@ -367,6 +367,11 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     """
     # read at the session's first use
     os.environ.setdefault("ZENOH_RUNTIME", zenoh_runtime_node(opts.fleet_count))
+    # Zenoh's own log, to this node's stderr (its log file), only when RUST_LOG
+    # asks for it: what Zenoh refused (TLS handshakes, puts the access rules
+    # deny) is reported there and nowhere else (docs/distributed.md)
+    if os.environ.get("RUST_LOG"):
+        zenoh.try_init_log_from_env()
     try:
         session = zenoh.open(zenoh_config(opts, NodeName(role, index).identity))
     except zenoh.ZError as exc:

@@ -301,12 +301,12 @@ def _node_env(whole: bool, local: bool) -> dict[str, str]:
 
 
 def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str]) -> Node:
-    """One node's process, its stderr in ``out/logs``."""
+    """One node's process, its stderr and stdout (where Zenoh's own log goes,
+    with RUST_LOG) in ``out/logs``."""
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     log = open(logs / name.log_file, "wb")
-    proc = subprocess.Popen(cmd, env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=log)
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=log, stderr=log)
     log.close()
     return Node(name.kind, name.index, proc)
 

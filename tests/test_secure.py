@@ -247,7 +247,8 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
 LONG = ["--set", "run.steps=400", "--set", "run.settle_steps=400"]
 
 
-def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str
+def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str,
+                        env: dict[str, str] | None = None
                         ) -> tuple[subprocess.CompletedProcess, dict]:
     """A secure ``launch --strict`` on loopback from ``certs`` and, beside it,
     tests/intruder.py as ``agent-3`` with the certificate and key in
@@ -259,7 +260,7 @@ def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str
         [sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure", str(certs),
          "--listen", hub, "--run-id", run_id, "--strict", "--out", str(tmp_path / "out"),
          *LONG], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
+        start_new_session=True, env={**os.environ, **(env or {})})
     thief = subprocess.Popen(
         [sys.executable, str(ROOT / "tests" / "intruder.py"), "--connect", hub, "--address",
          "127.0.0.1", "--run-id", run_id, "--identity", "agent-3", "--certs", str(stolen),
@@ -291,7 +292,11 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     ``security.duplicate_identities`` names agent 3, and ``--strict`` exits 3."""
     certs = tmp_path / "certs"
     make_certs(certs, 8)
-    launch, got = launch_beside_thief(tmp_path, certs, certs, "stolen-3")
+    # with RUST_LOG, Zenoh's own log of what its access rules denied reaches
+    # the node logs: the thief's forged 'truth', refused by the channel
+    acl = "zenoh::net::routing::interceptor::access_control=trace"
+    launch, got = launch_beside_thief(tmp_path, certs, certs, "stolen-3",
+                                      {"RUST_LOG": f"error,{acl}"})
     assert got["puts"] > 100 and got["last_tick"] >= 10, got  # it was there, and forged
     assert launch.returncode == 3, launch.stderr  # --strict: integrity events
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
@@ -300,6 +305,9 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     record = Record.read(tmp_path / "out" / "record.msgpack")
     assert record.ticks_bytes() == in_process_record().ticks_bytes()
     assert "a second peer of agent 3" in launch.stderr
+    log = (tmp_path / "out" / "logs" / "channel.log").read_text(errors="replace")
+    assert re.search(r"CertCommonName\(agent-3\).* is unauthorized to Put \(ingress\) on "
+                     r"auvhunt/stolen-3/truth", log), log[-1500:]
 
 
 @pytest.mark.timing
