@@ -8,8 +8,10 @@ command keys, secrets) is left out, and so is liveliness, which carries no
 data. In secure mode it reads as the launcher, whose access rules let it read
 the run's data keys (``secure.BUS_KEYS``). On the world's host the world waits for it as for any
 node (it answers the start call as ``launcher 1``, told by ``WAIT_ENV``), so
-the file begins at tick 0; elsewhere it records from the moment its session
-joins. ``first_truth_tick`` in its summary says where it began.
+the file begins at tick 0: the tap answers only once it has a link to every
+node of the fleet (a peer forwards nothing for another, so a node publishes
+to the tap only over a link of their own). Elsewhere it records from the
+moment its session joins. ``first_truth_tick`` in its summary says where it began.
 
 Zenoh's callback only queues; a thread writes the file (foxglove SDK) and
 answers the world's start call.
@@ -29,6 +31,7 @@ from auvhunt.fleet.names import NodeName
 from auvhunt.fleet.options import NodeOptions, zenoh_config
 from auvhunt.fleet.secure import BUS_KEYS
 from auvhunt.messages import JsonMap, Ready, Start
+from auvhunt.scenarios.schema import Scenario
 
 # Set in the world's environment by a launcher that records the bus: the world
 # then waits for the tap's answer (fleet/world_node.py) before its first tick.
@@ -42,8 +45,13 @@ class BusTap:
     """A Zenoh session that writes every sample of run ``opts.run_id`` to
     ``path``, for a ``with`` block; ``counts`` per topic afterwards."""
 
-    def __init__(self, path: Path, opts: NodeOptions, metadata: dict[str, str]) -> None:
+    def __init__(self, path: Path, opts: NodeOptions, metadata: dict[str, str],
+                 peers: int = 0) -> None:
         self.path, self.opts, self.metadata = path, opts, metadata
+        # the nodes of the fleet: the tap answers the world's start call only
+        # once it has a link to each (their publishers then know its
+        # subscriptions: peers forward nothing for one another)
+        self.peers = peers
         self.base = f"auvhunt/{opts.run_id}/"
         self.q: queue.Queue[Sample | None] = queue.Queue()
         self.counts: dict[str, int] = {}
@@ -92,7 +100,8 @@ class BusTap:
         channels: dict[str, foxglove.Channel] = {}
         while (item := self.q.get()) is not None:
             key, payload, at_ns = item
-            if key == "ctl" and payload == START and self.first_truth_tick is None:
+            if (key == "ctl" and payload == START and self.first_truth_tick is None
+                    and len(list(self.session.info.peers_zid())) >= self.peers):
                 # the world's start call: answer it (it waits for this tap)
                 self.ready.put(Ready(self.opts.scenario_digest, self.opts.scenario_values,
                                      "", "").to_wire())
@@ -110,3 +119,16 @@ class BusTap:
                     self.first_truth_tick = int(msgpack.unpackb(payload)["tick"])
                 except (ValueError, KeyError, TypeError, msgpack.UnpackException):
                     pass  # another peer's; the file has it as it came
+
+
+def tap_for(path: Path, sc: Scenario, opts: NodeOptions) -> BusTap:
+    """The tap of a launch of ``sc`` (the launcher's ``opts``): the run's
+    metadata, and a link to every node of the fleet before it answers."""
+    from auvhunt.fleet.names import all_nodes_of
+    from auvhunt.fleet.recording import auvhunt_version
+    from auvhunt.scenarios.schema import digest
+
+    return BusTap(path, opts, {"run_id": opts.run_id, "scenario": sc.run.name,
+                               "digest": digest(sc), "seed": str(sc.run.seed),
+                               "version": auvhunt_version()},
+                  peers=len(all_nodes_of(sc.fleet.count)))

@@ -27,6 +27,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from auvhunt.fleet.bustap import WAIT_ENV, tap_for
 from auvhunt.fleet.endpoints import default_listen, parse_endpoint
 from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName, all_nodes_of
@@ -198,8 +199,6 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     record = out / "record.msgpack"
     env = _node_env(whole, local)
     if record_bus is not None and has_world:  # the world waits for the bus tap
-        from auvhunt.fleet.bustap import WAIT_ENV
-
         env[WAIT_ENV] = "1"
     stopping: dict[str, int | None] = {"signal": None}
 
@@ -213,7 +212,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         specs = [*specs, ("viewer", 0)]
     nodes: list[Node] = []
     note: Path | None = None  # this launch in the host's list (auvhunt status)
-    tap = _bus_tap(record_bus, sc, run_id, meet.hub, zenoh_args)
+    tap = None if record_bus is None else tap_for(
+        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args))
     try:
         if tap is not None:
             tap.__enter__()
@@ -343,19 +343,6 @@ def _faults(sc: Scenario, pids: dict[str, int], has_world: bool, run_id: str,
     # the launcher's Zenoh session (even if no fault falls to this machine)
     return FaultRunner(sc, pids, cuts=has_world).running(
         _launcher_opts(sc, run_id, hub, zenoh_args), has_world and bool(sc.faults))
-
-
-def _bus_tap(path: Path | None, sc: Scenario, run_id: str, hub: list[str],
-             zenoh_args: list[str] | None) -> BusTap | None:
-    if path is None:
-        return None
-    from auvhunt.fleet.bustap import BusTap
-    from auvhunt.fleet.recording import auvhunt_version
-    from auvhunt.scenarios.schema import digest
-
-    return BusTap(path, _launcher_opts(sc, run_id, hub, zenoh_args), {
-        "run_id": run_id, "scenario": sc.run.name, "digest": digest(sc),
-        "seed": str(sc.run.seed), "version": auvhunt_version()})
 
 
 def run_budget_s(sc: Scenario, start_timeout_s: float) -> float:

@@ -199,6 +199,10 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     from auvhunt.studies.plots import trajectory_figure
 
     rec = Record.read(res.record)
+    if not rec.ticks:  # every node ended well, yet nothing reached the record
+        raise FleetError(f"the recorder wrote no tick of the run to {res.record}: it heard "
+                         f"nothing from the world after the start; node logs in "
+                         f"{folder}/logs")
     m = fleet_metrics(sc, rec, res.nodes, res.faults)
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
