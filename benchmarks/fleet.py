@@ -3,12 +3,14 @@
 For 8, 16 and 32 AUVs: lockstep ticks per second of `auvhunt launch` (from
 the world's first tick to its last), the time from starting the processes to
 the first tick, and in-process ticks per second, with their ratio.
-With ``--realtime 10,50,100``: instead, the real-time clock at each of these
-factors (8 AUVs, 1 s ticks): the tick it asks for, the pace it kept and the
-commands that came late, i.e. how far the fleet can be sped up on this machine
-before agents fall behind.
+With ``--rx 1,8,28``: instead, lockstep ticks per second of 8 AUVs with
+that many Zenoh rx workers per node, in alternating rounds (the ratio to
+the first is the figure). With ``--realtime 10,50,100``: instead, the
+real-time clock at each of these factors (8 AUVs, 1 s ticks): the tick it
+asks for, the pace it kept and the commands that came late, i.e. how far
+the fleet can be sped up on this machine before agents fall behind.
 Usage: python benchmarks/fleet.py [--steps N] [--counts 8,16,32]
-       [--realtime F1,F2,...]
+       [--realtime F1,F2,...] [--rx K1,K2,... [--rounds R]]
 """
 
 from __future__ import annotations
@@ -40,7 +42,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=60)
     ap.add_argument("--counts", default="8,16,32")
     ap.add_argument("--realtime", help="real-time clock factors to try, e.g. 10,50,100")
+    ap.add_argument("--rx", help="Zenoh rx workers per node to compare, e.g. 1,8,28")
+    ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
+    if args.rx:
+        rx_workers(args.steps, [int(k) for k in args.rx.split(",")], args.rounds)
+        return
     if args.realtime:
         realtime(args.steps, [float(f) for f in args.realtime.split(",")])
         return
@@ -63,6 +70,31 @@ def main() -> None:
         first = foot["first_tick_wall"] - wall0
         print(f"| {n} | {n + 3} | {first:.2f} | {dist_tps:.0f} | {local_tps:.0f} "
               f"| {local_tps / dist_tps:.2f} |", flush=True)
+
+
+def rx_workers(steps: int, counts: list[int], rounds: int) -> None:
+    """Lockstep ticks/s of 8 AUVs per rx pool size, rounds alternating."""
+    import os
+
+    sc = load(SCENARIO, [f"run.steps={steps}", f"run.settle_steps={steps}"])
+    got: dict[int, list[float]] = {k: [] for k in counts}
+    for _ in range(rounds):
+        for k in counts:
+            os.environ["ZENOH_RUNTIME"] = (
+                "(app: (worker_threads: 1), acc: (worker_threads: 1), tx: (worker_threads: 1), "
+                f"rx: (worker_threads: {k}), net: (worker_threads: 1))")
+            rec = launched(sc)
+            if isinstance(rec, str):
+                print(f"rx {k}: failed: {rec}")
+                continue
+            foot = rec.footer or {}
+            got[k].append((len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"]))
+    base = max(got[counts[0]])
+    print("| rx workers per node | lockstep ticks/s (best of rounds) | ratio to first |")
+    print("|---|---|---|")
+    for k in counts:
+        best = max(got[k])
+        print(f"| {k} | {best:.0f} | {best / base:.2f} |")
 
 
 def realtime(steps: int, factors: list[float]) -> None:
