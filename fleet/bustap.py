@@ -80,15 +80,20 @@ class BusTap:
 
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
+        # closes what __enter__ opened, also when it failed half-way
         try:
-            self.token.undeclare()
-            for sub in self.subs:
+            if hasattr(self, "token"):
+                self.token.undeclare()
+            for sub in getattr(self, "subs", []):
                 sub.undeclare()
-            self.session.close()
+            if hasattr(self, "session"):
+                self.session.close()
         finally:
-            self.q.put(None)
-            self._thread.join(timeout=30)
-            self.writer.close()
+            if self._thread.is_alive():
+                self.q.put(None)
+                self._thread.join(timeout=30)
+            if hasattr(self, "writer"):
+                self.writer.close()
 
     def summary(self) -> JsonMap:
         return {"file": str(self.path), "messages": sum(self.counts.values()),

@@ -54,6 +54,11 @@ class Rejoins:
                 out.append(Rejoin(agent, tick + LEAD_TICKS))
         return out
 
+    def refuse(self, agent: int) -> None:
+        """Its answer runs another scenario: no more calls until it is lost
+        and back again (a node restarted once more)."""
+        self.calling.pop(agent, None)
+
     def answered(self, agent: int, tick: int) -> bool:
         """Its ``ready`` came in ``tick``: whether it was called (then it is
         active again from the later of the tick named and the next one)."""

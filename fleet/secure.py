@@ -165,41 +165,73 @@ def make_certs(folder: Path, count: int, days: float = 365.0,
     return chosen
 
 
+def _revocable(folder: Path, name: str) -> None:
+    """That ``name`` is a node's name of ``folder`` (not the CA, not a path)."""
+    known = sorted(p.stem for p in folder.glob("*.pem") if p.stem != "ca")
+    hint = f" (the nodes here: {', '.join(known)})"
+    if name == "ca":
+        raise SecureError(f"--revoke ca: the fleet CA cannot be revoked; make a new CA and "
+                          f"new certificates for every node with auvhunt certs {folder} "
+                          "--force")
+    if name not in known:
+        raise SecureError(f"--revoke {name}: {folder} holds no {name}.pem, a certificate "
+                          f"named {name}{hint}")
+
+
+def _fleet_ca(folder: Path, name: str) -> tuple[x509.Certificate, ec.EllipticCurvePrivateKey]:
+    """The CA certificate and its key in ``folder``, checked to belong together."""
+    from cryptography import x509
+    from cryptography.hazmat.primitives import serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+
+    for f, what in (("ca.pem", "the fleet CA"),
+                    ("ca.key", "the CA's private key (the one auvhunt certs kept beside it)")):
+        if not (folder / f).is_file():
+            raise SecureError(f"--revoke {name}: {folder} holds no {f}, {what}")
+    try:
+        ca = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
+        ca_key = serialization.load_pem_private_key((folder / "ca.key").read_bytes(), None)
+    except (ValueError, TypeError) as exc:
+        raise SecureError(f"--revoke {name}: {folder}/ca.pem or ca.key cannot be read "
+                          f"({exc})") from None
+    if not isinstance(ca_key, ec.EllipticCurvePrivateKey):
+        raise SecureError(f"--revoke {name}: {folder}/ca.key is not an EC private key")
+    if ca_key.public_key() != ca.public_key():
+        raise SecureError(f"--revoke {name}: {folder}/ca.key is not the key of "
+                          f"{folder}/ca.pem (another fleet's?); nothing was changed")
+    return ca, ca_key
+
+
 def revoke(folder: Path, name: str, days: float = 365.0) -> str:
     """Give node ``name`` a new certificate with a new common name
     (``agent-3.r2``, ``.r3`` ...) in ``folder`` and record it in
     ``names.json``; returns the new common name. The access rules bind every
     permission to the current common name, so the old certificate still
     passes TLS (the CA signed it) but may put, read and declare nothing:
-    useless to the fleet once every host has the new ``names.json``."""
+    useless to the fleet once every host has the new ``names.json``. Every
+    check comes before anything is written."""
     from cryptography import x509
-    from cryptography.hazmat.primitives import serialization
-    from cryptography.hazmat.primitives.asymmetric import ec
 
-    for f, what in (("ca.pem", "the fleet CA"), ("ca.key", "the CA's private key (the one "
-                                                          "auvhunt certs kept beside it)"),
-                    (f"{name}.pem", f"a certificate named {name}")):
-        if not (folder / f).is_file():
-            known = sorted(p.stem for p in folder.glob("*.pem") if p.stem != "ca")
-            hint = f" (the nodes here: {', '.join(known)})" if f.startswith(name) else ""
-            raise SecureError(f"--revoke {name}: {folder} holds no {f}, {what}{hint}")
-    ca = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
-    ca_key = serialization.load_pem_private_key((folder / "ca.key").read_bytes(), None)
-    if not isinstance(ca_key, ec.EllipticCurvePrivateKey):
-        raise SecureError(f"--revoke {name}: {folder}/ca.key is not an EC private key")
-    old = x509.load_pem_x509_certificate((folder / f"{name}.pem").read_bytes())
+    _revocable(folder, name)
+    ca, ca_key = _fleet_ca(folder, name)
+    try:
+        old = x509.load_pem_x509_certificate((folder / f"{name}.pem").read_bytes())
+    except ValueError as exc:
+        raise SecureError(f"--revoke {name}: {folder}/{name}.pem is not a PEM certificate "
+                          f"({exc})") from None
     path = folder / NAMES_FILE
+    common_names(folder)  # a names.json that is not ours: SecureError
     table = json.loads(path.read_text()) if path.is_file() else {
         "common_names": {}, "revoked": []}
     # the first certificate is generation 1; each revocation makes the next
-    generation = 2 + sum(r["identity"] == name for r in table["revoked"])
+    generation = 2 + sum(r.get("identity") == name for r in table.get("revoked", []))
     cn = f"{name}.r{generation}"
     _issue(folder, name, cn, ca, ca_key, days)
     old_cn = old.subject.get_attributes_for_oid(x509.oid.NameOID.COMMON_NAME)[0].value
-    table["revoked"].append({"identity": name, "common_name": str(old_cn),
-                             "serial": f"{old.serial_number:x}",
-                             "revoked_at": f"{dt.datetime.now(dt.UTC):%Y-%m-%dT%H:%M:%SZ}"})
-    table["common_names"][name] = cn
+    table.setdefault("revoked", []).append({
+        "identity": name, "common_name": str(old_cn), "serial": f"{old.serial_number:x}",
+        "revoked_at": f"{dt.datetime.now(dt.UTC):%Y-%m-%dT%H:%M:%SZ}"})
+    table.setdefault("common_names", {})[name] = cn
     path.write_text(json.dumps(table, indent=1) + "\n")
     return cn
 

@@ -226,7 +226,8 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
         if answer.digest != bus.opts.scenario_digest:
             say("world", 0, "warning", f"{who.label} answered the call back with another "
                 f"scenario: {_differences(bus.opts.scenario_values, answer.values)}; "
-                "not re-admitted")
+                "not re-admitted (start it again with the launch's scenario)")
+            intake.rejoins.refuse(who.index)
             return
         _pin_answer(bus, who, answer, intake.hosts)
         if intake.rejoins.answered(who.index, tick):

@@ -212,3 +212,35 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
         r = cli_run("launch", str(STATIC), "--out", str(tmp_path), "--strict")
         assert r.returncode == code, r.stderr
         assert cli_run("launch", str(STATIC), "--out", str(tmp_path)).returncode == 0
+
+
+def test_revoke_and_record_bus_refuse_what_they_cannot_use(tmp_path: Path) -> None:
+    """One line, exit 2, nothing changed: revoking the CA, a name with a path,
+    with another fleet's ca.key, with a names.json that is not ours; a bus
+    recording to a folder."""
+    from auvhunt.fleet.secure import make_certs
+
+    certs, other = tmp_path / "certs", tmp_path / "other"
+    make_certs(certs, 4)
+    make_certs(other, 4)
+    before = {p.name: p.read_bytes() for p in certs.iterdir()}
+    theirs = {p.name: p.read_bytes() for p in other.iterdir()}
+    for args, says in ((["--revoke", "ca"], "the fleet CA cannot be revoked"),
+                       (["--revoke", "../other/agent-1"], "holds no ../other/agent-1.pem"),
+                       (["--revoke", ""], "--scenario is needed")):
+        r = cli_run("certs", str(certs), *args)
+        assert r.returncode == 2 and says in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    (certs / "ca.key").write_bytes((other / "ca.key").read_bytes())
+    r = cli_run("certs", str(certs), "--revoke", "agent-3")
+    assert r.returncode == 2 and "is not the key of" in r.stderr, r.stderr
+    (certs / "ca.key").write_bytes(before["ca.key"])
+    (certs / "names.json").write_text("{bad")
+    r = cli_run("certs", str(certs), "--revoke", "agent-3")
+    assert r.returncode == 2 and "names.json is not what auvhunt certs writes" in r.stderr
+    (certs / "names.json").unlink()
+    assert {p.name: p.read_bytes() for p in certs.iterdir()} == before  # nothing changed
+    assert {p.name: p.read_bytes() for p in other.iterdir()} == theirs
+    (tmp_path / "adir").mkdir()
+    r = cli_run("launch", str(STATIC), "--record-bus", str(tmp_path / "adir"),
+                "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and "needs a file name" in r.stderr and "Traceback" not in r.stderr

@@ -338,6 +338,11 @@ def test_the_world_calls_a_lost_agent_back_and_admits_it_after_its_answer() -> N
     # lost again before it was due: called again only once it is back
     r.on_lost(1)
     assert r.admit == {} and r.calls(50, 300.0) == []
+    # an answer with another scenario: refused, and not called again
+    r.on_back(1)
+    r.calls(60, 400.0)
+    r.refuse(1)
+    assert r.calls(61, 500.0) == [] and not r.answered(1, 62)
 
 
 # -- the agent ----------------------------------------------------------------

@@ -174,6 +174,12 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         except SecureError as exc:
             raise ArgumentError(str(exc)) from None
         zargs += ["--secure", str(Path(secure).resolve())]
+    if record_bus is not None:  # a file (made, with its folder, like --out's)
+        bus_path = Path(record_bus)
+        if not str(record_bus).strip() or bus_path.is_dir() or str(record_bus).endswith("/"):
+            raise ArgumentError(f"--record-bus {str(record_bus)!r}: needs a file name (an "
+                                ".mcap file to write), not a folder")
+        bus_path.parent.mkdir(parents=True, exist_ok=True)
     (folder / "metrics.json").unlink(missing_ok=True)  # this run's, or none
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
