@@ -244,6 +244,7 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
     Validity is judged by this machine's clock, which the errors name."""
     from cryptography import x509
     from cryptography.exceptions import InvalidSignature
+    from cryptography.hazmat.primitives import serialization
 
     paths = {"CA certificate": folder / "ca.pem", "certificate": folder / f"{cn}.pem",
              "private key": folder / f"{cn}.key"}
@@ -292,6 +293,14 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
     if got != [expected]:
         raise SecureError(f"--secure {folder}: {cn}.pem is the certificate of {got!r}, "
                           f"not of {cn}")
+    try:
+        key = serialization.load_pem_private_key(paths["private key"].read_bytes(), None)
+    except (ValueError, TypeError) as exc:
+        raise SecureError(f"--secure {folder}: {cn}.key is not a PEM private key "
+                          f"({exc})") from None
+    if key.public_key() != cert.public_key():
+        raise SecureError(f"--secure {folder}: {cn}.key is not the key of {cn}.pem (copy "
+                          f"the two that auvhunt certs made together)")
 
 
 def expiry_note(folder: Path) -> str:

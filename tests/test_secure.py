@@ -161,6 +161,9 @@ def test_a_nodes_own_certificate_is_checked_before_any_session(tmp_path: Path) -
         check_identity(tmp_path / "mixed", "agent-1")
     with pytest.raises(SecureError, match=r"agent-2.pem: the certificate expired on "):
         check_identity(old, "agent-2")
+    (good / "agent-2.key").write_bytes((good / "agent-1.key").read_bytes())
+    with pytest.raises(SecureError, match=r"agent-2.key is not the key of agent-2.pem"):
+        check_identity(good, "agent-2")
     (good / "agent-0.pem").write_bytes((good / "agent-1.pem").read_bytes())
     with pytest.raises(SecureError, match=r"agent-0.pem is the certificate of \['agent-1'\]"):
         check_identity(good, "agent-0")
