@@ -391,6 +391,16 @@ def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
 
 
 
+def cut_scenario(lan: Lan, folder: Path, duration_s: float) -> Path:
+    """paper_static with a scripted cut of host 2's link at tick 30."""
+    text = (ROOT / "scenarios" / "paper_static.toml").read_text()
+    text += (f'\n[[faults]]\nkind = "cut"\nnetns = "{lan.hosts[2]}"\ndevice = "eth0"\n'
+             f"at_tick = 30\nduration_s = {duration_s}\n")
+    scenario = folder / "cut.toml"
+    scenario.write_text(text)
+    return scenario
+
+
 @pytest.mark.timing
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
 def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
@@ -404,11 +414,7 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
     run = [*LONG_RUN] if clock == "lockstep" else [
         "run.clock=realtime", "run.realtime_factor=10", "run.steps=100",
         "run.settle_steps=100"]
-    text = (ROOT / "scenarios" / "paper_static.toml").read_text()
-    text += (f'\n[[faults]]\nkind = "cut"\nnetns = "{lan.hosts[2]}"\ndevice = "eth0"\n'
-             f"at_tick = 30\nduration_s = 2.0\n")
-    scenario = tmp_path / "cut.toml"
-    scenario.write_text(text)
+    scenario = cut_scenario(lan, tmp_path, 2.0)
     hub = f"tcp/{lan.addr[0]}:{PORT}"
     common = ["--seed", str(seed), "--run-id", f"cut-{clock}", "--start-timeout", "30",
               *set_args(run)]
@@ -491,11 +497,7 @@ def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
     every host. Agents 0-3 (host 1) are not late through the cut and the
     loss (one late tick while the links come back is tolerated, see below),
     and ``by_host`` charges every stall to host 2 alone."""
-    text = (ROOT / "scenarios" / "paper_static.toml").read_text()
-    text += (f'\n[[faults]]\nkind = "cut"\nnetns = "{lan.hosts[2]}"\ndevice = "eth0"\n'
-             f"at_tick = 30\nduration_s = 15.0\n")
-    scenario = tmp_path / "cut15.toml"
-    scenario.write_text(text)
+    scenario = cut_scenario(lan, tmp_path, 15.0)
     hub = f"tcp/{lan.addr[0]}:{PORT}"
     common = ["--seed", "0", "--run-id", "cut-15", "--start-timeout", "30",
               *set_args(REJOIN_RUN)]

@@ -12,7 +12,7 @@ from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
 from auvhunt.api.episodes import changes_text
 from auvhunt.api.nodes import OpenWarning, check_part, warn_if_open
 from auvhunt.engine.record import Record
-from auvhunt.messages.values import JsonMap
+from auvhunt.messages.values import Event, JsonMap
 from auvhunt.scenarios.schema import Scenario
 
 if TYPE_CHECKING:
@@ -129,6 +129,50 @@ def revoke(folder: str | Path, name: str, days: float = 365.0) -> str:
         raise ArgumentError(str(exc)) from None
 
 
+def _secure_args(sc: Scenario, secure: Path, part: list[tuple[str, int]] | None,
+                 extra: list[str], start_timeout_s: float) -> list[str]:
+    """``--secure DIR`` for the nodes, once every certificate this launch
+    needs (its nodes', and ``extra`` names) is valid until the run can end."""
+    from auvhunt.fleet.launcher import all_nodes_of, run_budget_s
+    from auvhunt.fleet.secure import SecureError, check_identity, identity
+
+    try:
+        names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
+        for name in [*names, *extra]:
+            check_identity(secure, name, run_budget_s(sc, start_timeout_s))
+    except SecureError as exc:
+        raise ArgumentError(str(exc)) from None
+    return ["--secure", str(secure.resolve())]
+
+
+def _check_bus_path(record_bus: str | Path) -> None:
+    """``--record-bus``: a file (made, with its folder, like --out's)."""
+    if not str(record_bus).strip() or Path(record_bus).is_dir() or str(record_bus).endswith("/"):
+        raise ArgumentError(f"--record-bus {str(record_bus)!r}: needs a file name (an .mcap "
+                            "file to write), not a folder")
+    Path(record_bus).parent.mkdir(parents=True, exist_ok=True)
+
+
+def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
+                        faults: list[Event], folder: Path) -> tuple[Record, FleetMetrics]:
+    """The launched run's record, and its metrics.json and trajectory.png
+    written in ``folder``; FleetError when the record holds no tick."""
+    from auvhunt.studies.metrics import fleet_metrics, outcome_text
+    from auvhunt.studies.plots import trajectory_figure
+
+    rec = Record.read(record)
+    if not rec.ticks:  # every node ended well, yet nothing reached the record
+        raise FleetError(f"the recorder wrote no tick of the run to {record}: it heard "
+                         f"nothing from the world after the start; node logs in "
+                         f"{folder}/logs")
+    m = fleet_metrics(sc, rec, nodes, faults)
+    write_json(folder / "metrics.json", m)
+    trajectory_figure(rec, folder / "trajectory.png",
+                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)"
+                      f"{changes_text(sc)}\n{outcome_text(m)}")
+    return rec, m
+
+
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
@@ -152,9 +196,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     (an .mcap path) records every sample of the run that reaches this host,
     raw (fleet/bustap.py); ``Fleet.bus`` then sums it up.
     """
-    from auvhunt.fleet.launcher import LaunchError, all_nodes_of, run_budget_s
+    from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
-    from auvhunt.studies.metrics import fleet_metrics
 
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
@@ -163,23 +206,11 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         warn_if_open(listen)
     zargs = list(zenoh_args)
     if secure is not None:
-        from auvhunt.fleet.secure import SecureError, check_identity, identity
-
-        try:
-            names = [identity(role, i) for role, i in part or all_nodes_of(sc.fleet.count)]
-            names += (["launcher"] * (bool(sc.faults) or record_bus is not None)
-                      + ["viewer"] * (viewer is not None))
-            for name in names:  # valid until the run can have ended
-                check_identity(Path(secure), name, run_budget_s(sc, start_timeout_s))
-        except SecureError as exc:
-            raise ArgumentError(str(exc)) from None
-        zargs += ["--secure", str(Path(secure).resolve())]
-    if record_bus is not None:  # a file (made, with its folder, like --out's)
-        bus_path = Path(record_bus)
-        if not str(record_bus).strip() or bus_path.is_dir() or str(record_bus).endswith("/"):
-            raise ArgumentError(f"--record-bus {str(record_bus)!r}: needs a file name (an "
-                                ".mcap file to write), not a folder")
-        bus_path.parent.mkdir(parents=True, exist_ok=True)
+        extra = ["launcher"] * (bool(sc.faults) or record_bus is not None) + [
+            "viewer"] * (viewer is not None)
+        zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
+    if record_bus is not None:
+        _check_bus_path(record_bus)
     (folder / "metrics.json").unlink(missing_ok=True)  # this run's, or none
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
@@ -201,19 +232,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
-    from auvhunt.studies.metrics import outcome_text
-    from auvhunt.studies.plots import trajectory_figure
-
-    rec = Record.read(res.record)
-    if not rec.ticks:  # every node ended well, yet nothing reached the record
-        raise FleetError(f"the recorder wrote no tick of the run to {res.record}: it heard "
-                         f"nothing from the world after the start; node logs in "
-                         f"{folder}/logs")
-    m = fleet_metrics(sc, rec, res.nodes, res.faults)
-    write_json(folder / "metrics.json", m)
-    trajectory_figure(rec, folder / "trajectory.png",
-                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)"
-                      f"{changes_text(sc)}\n{outcome_text(m)}")
+    rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder)
     if m["security"]["events"]:
         import warnings
 
