@@ -41,7 +41,7 @@ from auvhunt.agents.brain import Reporter
 from auvhunt.channel import make_channel
 from auvhunt.engine.record import Record, record_header
 from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
-from auvhunt.messages import Command, Event, Fate, Observation, Packet
+from auvhunt.messages import Command, Event, Fates, Observation, Packet
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario, load
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, ROLE_WORLD, stream
@@ -206,7 +206,7 @@ class HuntEnv(ParallelEnv):
         self.episode: Scenario | None = None  # the scenario of the episode (its seed, world)
         self._next_seed = sc.run.seed
         self._ticks: Ticks | None = None
-        self._fates: list[Fate] = []  # settled at the tick begun
+        self._fates = Fates()  # settled at the tick begun
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[agent]
@@ -252,7 +252,7 @@ class HuntEnv(ParallelEnv):
         if deliver:
             inboxes, self._fates = self._channel.deliver(self._world.state.t_s)
         else:
-            inboxes, self._fates = [[] for _ in range(n)], []
+            inboxes, self._fates = [[] for _ in range(n)], Fates()
         self._observations, self._beliefs = observations, {}
         obs: dict[str, np.ndarray] = {}
         infos: dict[str, AgentInfo] = {}

@@ -4,8 +4,11 @@ For paper_static, paper_dynamic and acoustic_static, seeds 0-2, it writes
 one in-process record (`auvhunt run`) and one launched record (`auvhunt
 launch`, 11 processes over Zenoh) and prints a sha256 prefix of each: of the
 whole file in-process, of the header and the ticks when launched (its footer
-holds wall-clock stamps). It drives the command line, so the same script
-measures any commit: ``--auvhunt OTHER_TREE/.venv/bin/auvhunt``.
+holds wall-clock stamps), and of what a reader sees (``view``: the header
+and every tick as this tree's ``Record.read`` gives them, each fate a row of
+its own), which compares records across a change of the file's form. It
+drives the command line, so the same script measures any commit:
+``--auvhunt OTHER_TREE/.venv/bin/auvhunt``.
 
 Usage: python benchmarks/records.py [--auvhunt PATH] [--out DIR]
 """
@@ -22,6 +25,8 @@ from pathlib import Path
 
 import msgpack
 
+from auvhunt.engine.record import Record
+
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("paper_static", "paper_dynamic", "acoustic_static")
 
@@ -34,6 +39,14 @@ def digests(path: Path) -> tuple[str, str]:
     return hashlib.sha256(data).hexdigest()[:16], hashlib.sha256(body).hexdigest()[:16]
 
 
+def view_digest(path: Path) -> str:
+    """What a reader sees: header and ticks as read, each fate expanded."""
+    rec = Record.read(path)
+    objs = [rec.header, *({**t.record(), "fates": [list(f) for f in t.fates]}
+                          for t in rec.ticks)]
+    return hashlib.sha256(b"".join(msgpack.packb(o) for o in objs)).hexdigest()[:16]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--auvhunt", default=str(Path(sys.executable).with_name("auvhunt")),
@@ -43,8 +56,9 @@ def main() -> None:
     tree = Path(args.auvhunt).resolve().parents[2]  # TREE/.venv/bin/auvhunt
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out or tmp)
-        print("| scenario | seed | in-process (file) | launched (header + ticks) | equal |")
-        print("|---|---|---|---|---|")
+        print("| scenario | seed | in-process (file) | launched (header + ticks) | equal "
+              "| view |")
+        print("|---|---|---|---|---|---|")
         for name in CASES:
             for seed in (0, 1, 2):
                 rows = []
@@ -53,10 +67,12 @@ def main() -> None:
                     subprocess.run([args.auvhunt, cmd, f"scenarios/{name}.toml", "--seed",
                                     str(seed), "--out", str(where)], cwd=tree, check=True,
                                    capture_output=True, timeout=600)
-                    rows.append(digests(where / "record.msgpack"))
-                (local, local_body), (_, fleet_body) = rows
+                    rows.append((*digests(where / "record.msgpack"),
+                                 view_digest(where / "record.msgpack")))
+                (local, local_body, view), (_, fleet_body, fleet_view) = rows
+                same = local_body == fleet_body and view == fleet_view
                 print(f"| {name} | {seed} | {local} | {fleet_body} | "
-                      f"{'yes' if local_body == fleet_body else 'NO'} |", flush=True)
+                      f"{'yes' if same else 'NO'} | {view} |", flush=True)
 
 
 if __name__ == "__main__":

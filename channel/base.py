@@ -34,12 +34,14 @@ from auvhunt.messages.reports import (  # the wire's rows and codes, re-exported
     LOST_SNR,
     OUTCOMES,
     Fate,
+    Fates,
     MacDrop,
     TxRecord,
 )
 
 __all__ = ["DELIVERED", "LOST_COLLISION", "LOST_HALF_DUPLEX", "LOST_IMPAIRMENT", "LOST_RANGE",
-           "LOST_SNR", "OUTCOMES", "Channel", "Fate", "MacDrop", "Transmission", "TxRecord"]
+           "LOST_SNR", "OUTCOMES", "Channel", "Fate", "Fates", "MacDrop", "Transmission",
+           "TxRecord"]
 
 if TYPE_CHECKING:
     from auvhunt.scenarios.schema import ChannelConfig
@@ -87,7 +89,7 @@ class Channel:
         self._air: list[Transmission] = []            # started, still able to interfere
         self._unsettled: list[tuple[float, int, int, int, Transmission]] = []
         self._arrivals: list[tuple[float, int, int, int, Packet]] = []
-        self._fates: list[Fate] = []
+        self._fates = Fates()
         self.sent: list[TxRecord] = []      # since the last deliver()
         self.mac_dropped: list[MacDrop] = []
 
@@ -180,10 +182,9 @@ class Channel:
                         heapq.heappush(self._unsettled, (end, tx.packet.sender,
                                                          tx.packet.seq, r, tx))
                 else:
-                    self._fates.append(Fate(tx.packet.sender, tx.packet.seq, r, LOST_RANGE,
-                                            created, None))
+                    self._fates.add_run(tx.packet.sender, tx.packet.seq, r, r, created)
 
-    def deliver(self, t_s: float) -> tuple[list[list[Packet]], list[Fate]]:
+    def deliver(self, t_s: float) -> tuple[list[list[Packet]], Fates]:
         """Inboxes for the tick at ``t_s`` and the fates settled since the last call."""
         self._launch(t_s)
         while self._unsettled and self._unsettled[0][0] <= t_s + 1e-9:
@@ -194,7 +195,7 @@ class Channel:
             _, _, _, r, packet = heapq.heappop(self._arrivals)
             inboxes[r].append(packet)
         self._prune(t_s)
-        fates, self._fates = self._fates, []
+        fates, self._fates = self._fates, Fates()
         return inboxes, fates
 
     def _settle(self, tx: Transmission, r: int, end: float) -> None:

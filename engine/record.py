@@ -20,6 +20,7 @@ from auvhunt.messages import (
     End,
     Event,
     Fate,
+    Fates,
     JsonMap,
     MacDrop,
     Stats,
@@ -29,7 +30,9 @@ from auvhunt.messages import (
 )
 from auvhunt.scenarios.schema import Scenario, to_dict
 
-FORMAT = "auvhunt-record/1"
+FORMAT = "auvhunt-record/2"
+# /1 kept every lost_range fate as a row of its own; its files read the same
+READS = (FORMAT, "auvhunt-record/1")
 
 
 class RecordHeader(TypedDict, total=False):
@@ -149,7 +152,7 @@ def _flat(a: np.ndarray) -> list[float]:
 
 def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
                target_m: np.ndarray, target_vel_mps: np.ndarray, obstacles_m: np.ndarray,
-               accel_mps2: np.ndarray | None, fates: list[Fate], active: np.ndarray,
+               accel_mps2: np.ndarray | None, fates: list[Fate] | Fates, active: np.ndarray,
                events: list[Event] | None = None, sent: list[TxRecord] | None = None,
                mac_dropped: list[MacDrop] | None = None,
                beliefs: list[BeliefRow] | None = None, final: bool = False) -> TickEntry:
@@ -163,13 +166,13 @@ def tick_entry(tick: int, t_s: float, pos_m: np.ndarray, vel_mps: np.ndarray,
     return TickEntry(
         tick, float(t_s), _flat(pos_m), _flat(vel_mps), _flat(target_m),
         _flat(target_vel_mps), _flat(obstacles_m),
-        None if accel_mps2 is None else _flat(accel_mps2), list(fates), list(sent or []),
+        None if accel_mps2 is None else _flat(accel_mps2), Fates.of(fates), list(sent or []),
         list(mac_dropped or []), beliefs or [], [bool(a) for a in active],
         list(events or []), final)
 
 
 def _is_header(obj: object) -> bool:
-    return isinstance(obj, dict) and obj.get("format") == FORMAT
+    return isinstance(obj, dict) and obj.get("format") in READS
 
 
 @dataclass

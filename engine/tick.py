@@ -30,6 +30,7 @@ from auvhunt.messages import (
     Command,
     Event,
     Fate,
+    Fates,
     MacDrop,
     Observation,
     TickEntry,
@@ -107,7 +108,7 @@ class Exchanged:
     commands: dict[int, Command]
     compute_s: float = 0.0
     events: list[Event] = field(default_factory=list)
-    fates: list[Fate] = field(default_factory=list)
+    fates: Fates | list[Fate] = field(default_factory=Fates)
     sent: list[TxRecord] = field(default_factory=list)
     mac_dropped: list[MacDrop] = field(default_factory=list)
 

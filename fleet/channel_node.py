@@ -33,7 +33,7 @@ from auvhunt.messages import (
     ChannelReport,
     ChannelTelemetry,
     End,
-    Fate,
+    Fates,
     MessageError,
     Outbox,
     Packet,
@@ -74,7 +74,7 @@ class ChannelMachine:
         self.outbox_ms: dict[int, dict[str, float]] = {}  # tick -> agent -> ms after that
         self.tel = Telemetry(realtime=False)  # how long each tick waited for packets
         self.tick = 0  # the tick being collected
-        self.fates: list[Fate] = []  # settled up to the tick's start, reported with it
+        self.fates = Fates()  # settled up to the tick's start, reported with it
         self.started = False
         self.end_tick: int | None = None  # set by 'end': report every tick before it, then go
 
@@ -161,7 +161,7 @@ class ChannelMachine:
         except MessageError:
             self.counts.drop()
 
-    def _hand_out(self, k_next: int, step: Step) -> list[Fate]:
+    def _hand_out(self, k_next: int, step: Step) -> Fates:
         """deliver(t_k) and the inboxes of tick k: they depend only on what
         was transmitted before, so they go out before the world asks."""
         inboxes, settled = self.channel.deliver(k_next * self.dt)

@@ -66,7 +66,7 @@ def tick_metrics(entry: TickEntry, n: int) -> JsonMap:
     hunters = pos[live] if live.any() else pos
     radii = np.linalg.norm(hunters - target, axis=1)
     fates = entry.fates
-    delivered = sum(1 for f in fates if f.outcome == DELIVERED)
+    delivered = sum(1 for f in fates.in_reach() if f.outcome == DELIVERED)
     return {"tick": entry.tick, "t_s": entry.t,
             "formation_error_m": float(np.linalg.norm(hunters.mean(axis=0) - target)),
             "ring_radius_std_m": float(radii.std()),
@@ -145,7 +145,7 @@ class SceneBuilder:
                                      scale_invariant=True, points=ring,
                                      color=Color(r=1.0, g=0.6, b=0.0, a=1.0))]))
         links = []
-        for f in entry.fates:
+        for f in entry.fates.in_reach():
             if f.outcome == DELIVERED and f.sender < n and f.receiver < n:
                 (ax, ay), (bx, by) = pos[f.sender].tolist(), pos[f.receiver].tolist()
                 links += [Point3(x=ax, y=ay), Point3(x=bx, y=by)]

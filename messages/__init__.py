@@ -26,8 +26,10 @@ from auvhunt.messages.reports import (
     OUTCOMES,
     ChannelReport,
     Fate,
+    Fates,
     MacDrop,
     Outcome,
+    RangeLoss,
     TickEntry,
     Truth,
     TxRecord,
@@ -55,9 +57,10 @@ from auvhunt.messages.wire import (
 
 __all__ = ["NO_TARGET", "OUTCOMES", "Abort", "NetFault", "Rejoin", "BeliefRow", "ChannelReport",
            "ChannelTelemetry",
-           "Command", "Contacts", "Control", "End", "Event", "Fate", "Inbox", "Json", "JsonMap",
+           "Command", "Contacts", "Control", "End", "Event", "Fate", "Fates", "Inbox", "Json",
+           "JsonMap",
            "MacDrop", "MessageError", "Observation", "Outbox", "Outcome", "Packet", "PacketBatch",
-           "Ready", "Row", "Scalar", "Sizes", "Spread", "Start", "Stats", "TargetFix",
+           "RangeLoss", "Ready", "Row", "Scalar", "Sizes", "Spread", "Start", "Stats", "TargetFix",
            "TelemetrySummary", "TickEntry", "Truth", "TxRecord", "Value", "WorldTelemetry",
            "control_from_wire", "inbox_wire", "is_final", "m_to_cm", "make_packet",
            "payload_markdown", "s_to_ms", "valid_belief", "valid_events"]

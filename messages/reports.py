@@ -10,6 +10,17 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
+from auvhunt.messages.fates import (
+    DELIVERED,
+    LOST_COLLISION,
+    LOST_HALF_DUPLEX,
+    LOST_IMPAIRMENT,
+    LOST_RANGE,
+    LOST_SNR,
+    Fate,
+    Fates,
+    RangeLoss,
+)
 from auvhunt.messages.maps import (
     ANY,
     Check,
@@ -32,24 +43,14 @@ from auvhunt.messages.maps import (
 )
 from auvhunt.messages.values import Event, JsonMap
 
-# Outcome codes of a packet at a receiver, as recorded; OUTCOMES[code] is the
-# name used in metrics.
-DELIVERED, LOST_RANGE, LOST_SNR, LOST_COLLISION, LOST_HALF_DUPLEX, LOST_IMPAIRMENT = range(6)
+__all__ = ["DELIVERED", "LOST_COLLISION", "LOST_HALF_DUPLEX", "LOST_IMPAIRMENT", "LOST_RANGE",
+           "LOST_SNR", "OUTCOMES", "ChannelReport", "Fate", "Fates", "MacDrop", "Outcome",
+           "RangeLoss", "TickEntry", "Truth", "TxRecord"]
+
 Outcome = Literal["delivered", "lost_range", "lost_snr", "lost_collision", "lost_half_duplex",
                   "lost_impairment"]
 OUTCOMES: tuple[Outcome, ...] = ("delivered", "lost_range", "lost_snr", "lost_collision",
                                  "lost_half_duplex", "lost_impairment")
-
-
-class Fate(NamedTuple):
-    """What became of one packet at one receiver."""
-
-    sender: int
-    seq: int
-    receiver: int
-    outcome: int             # DELIVERED, LOST_RANGE, ... (OUTCOMES gives the name)
-    created_s: float         # when the sender made the packet (its state time)
-    arrival_s: float | None  # when it reached the inbox, None if lost
 
 
 class TxRecord(NamedTuple):
@@ -88,12 +89,34 @@ def listed(rows_: list[Any]) -> list[list[Any]]:
     return [list(r) for r in rows_]
 
 
-FATES = rows(Fate, agent_id, nat, agent_id, outcome, number, optional(number))
+_FATE = rows(Fate, agent_id, nat, agent_id, outcome, number, optional(number))
+_RUN = rows(RangeLoss, agent_id, nat, agent_id, agent_id, number)
+
+
+def _fates(v: Any, s: Sizes) -> Fates:
+    """Fate rows (6 values) and runs of range losses (5 values)."""
+    if not isinstance(v, list):
+        raise MessageError("expected a list of fate rows")
+    out = Fates()
+    for r in v:
+        if isinstance(r, list) and len(r) == 5:
+            run = _RUN([r], s)[0]
+            if not run.first <= run.last or run.sender in (run.first, run.last):
+                raise MessageError(f"a range-loss run {r!r} ends at its sender or is empty")
+            out.add_run(*run)
+        else:
+            out.append(_FATE([r], s)[0])
+    return out
+
+
+def _fate_rows(f: Fates | list[Fate]) -> list[list[Any]]:
+    return Fates.of(f).to_rows()
 SENT = rows(TxRecord, agent_id, nat, number, number, nat)
 MAC_DROPPED = rows(MacDrop, agent_id, nat)
 
 FATES_DOC = ("[sender, seq, receiver, outcome (0 delivered, then `OUTCOMES` of "
-             "messages/reports.py), made (s), arrived (s) or nil]")
+             "messages/reports.py), made (s), arrived (s) or nil]; a run of lost_range at "
+             "receivers first..last but the sender: [sender, seq, first, last, made]")
 SENT_DOC = "[sender, seq, start (s), airtime (s), bytes]"
 MAC_DOC = "[sender, seq]"
 
@@ -128,9 +151,14 @@ class ChannelReport(WireMap):
     KEY = "chan"
 
     tick: int = wire("", nat)
-    fates: list[Fate] = wire(FATES_DOC, FATES, listed)
+    fates: Fates = wire(FATES_DOC, _fates, _fate_rows)
     sent: list[TxRecord] = wire(SENT_DOC, SENT, listed)
     mac_dropped: list[MacDrop] = wire(MAC_DOC, MAC_DROPPED, listed)
+
+
+def _no_fates(v: Any, s: Sizes) -> Fates:
+    nothing(v, s)
+    return Fates()
 
 
 def _obstacles(s: Sizes) -> int | None:
@@ -155,7 +183,7 @@ class TickEntry(WireMap):
     obstacles: list[float] = wire("2m, m", sized(number, _obstacles))
     accel: list[float] | None = wire("2n commands, m/s^2; nil on the final entry",
                                      optional(floats_2n))
-    fates: list[Fate] = wire("[] here; in the record, as on `chan`", nothing, listed)
+    fates: Fates = wire("[] here; in the record, as on `chan`", _no_fates, _fate_rows)
     sent: list[TxRecord] = wire("[] here; in the record, as on `chan`", nothing, listed)
     mac_dropped: list[MacDrop] = wire("[] here; in the record, as on `chan`", nothing,
                                       listed)
@@ -178,7 +206,12 @@ class TickEntry(WireMap):
         """A tick as a record file holds it (written by ``record()``; read
         back as the file's own, unchecked), its rows read by name."""
         return cls(d["tick"], d["t"], d["pos"], d["vel"], d["target"], d["target_vel"],
-                   d["obstacles"], d["accel"], [Fate(*f) for f in d["fates"]],
+                   d["obstacles"], d["accel"], _read_fates(d["fates"]),
                    [TxRecord(*x) for x in d["sent"]], [MacDrop(*x) for x in d["mac_dropped"]],
                    d["beliefs"], d["active"], d["events"], False)
 
+
+
+def _read_fates(rows_: list[list[Any]]) -> Fates:
+    """A record's fate rows, as the file holds them (unchecked)."""
+    return Fates(RangeLoss(*r) if len(r) == 5 else Fate(*r) for r in rows_)

@@ -76,7 +76,7 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
             bodies[j].center = rings[j].center = tuple(obs[k, j])
         xs: list[float] = []
         ys: list[float] = []
-        for f in rec.ticks[k].fates:
+        for f in rec.ticks[k].fates.in_reach():
             if f.outcome == DELIVERED and f.sender < n and f.receiver < n:
                 xs += [pos[k, f.sender, 0], pos[k, f.receiver, 0], np.nan]
                 ys += [pos[k, f.sender, 1], pos[k, f.receiver, 1], np.nan]

@@ -63,7 +63,7 @@ def deliveries(rec: Record) -> np.ndarray:
     """(m, 5) every delivered (packet, receiver): tick of arrival, sender,
     receiver, creation time s, arrival time s; in tick order."""
     rows = [(k, f.sender, f.receiver, f.created_s, f.arrival_s) for k, t in enumerate(rec.ticks)
-            for f in t.fates if f.outcome == DELIVERED]
+            for f in t.fates.in_reach() if f.outcome == DELIVERED]
     return np.array(rows, dtype=float).reshape(-1, 5)
 
 

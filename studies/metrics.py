@@ -49,7 +49,8 @@ def channel_metrics(rec: Record) -> ChannelMetrics:
     counts["mac_dropped"] = sum(len(t.mac_dropped) for t in rec.ticks)
     latency = []
     for t in rec.ticks:
-        for f in t.fates:
+        counts["lost_range"] += t.fates.lost_range()  # runs, not expanded
+        for f in t.fates.in_reach():
             counts[OUTCOMES[f.outcome]] += 1
             if f.outcome == DELIVERED and f.arrival_s is not None:
                 latency.append(f.arrival_s - f.created_s)

@@ -161,7 +161,7 @@ def test_no_collision_when_apart_in_time() -> None:
     ch.transmit(1.0, [_packet(1, t=1.0)], pos)
     _, fates = ch.deliver(3.0)
     _, fates0 = ch.deliver(3.0)
-    assert {f.outcome for f in fates + fates0} == {DELIVERED}
+    assert {f.outcome for f in [*fates, *fates0]} == {DELIVERED}
 
 
 def test_half_duplex_loss() -> None:
