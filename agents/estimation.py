@@ -14,7 +14,7 @@ from typing import Protocol, cast
 
 import numpy as np
 
-from auvhunt.messages import Observation, Packet, TargetFix
+from auvhunt.messages import NO_TARGET, Observation, Packet, TargetFix
 from auvhunt.scenarios.registry import REGISTRY
 from auvhunt.scenarios.schema import Scenario
 
@@ -41,25 +41,24 @@ class LastValue:
         self.target_fix: TargetFix | None = None
 
     def update(self, obs: Observation, inbox: list[Packet]) -> None:
-        for p in inbox:
-            if p.sender == self.agent_id:
+        me, heard, state, fix = self.agent_id, self._heard, self._state, self.target_fix
+        for p in inbox:  # every AUV takes in its neighbours' packets every tick: plain code
+            sender, sent_ms = p.sender, p.sent_ms
+            if sender == me:
                 continue
-            old = self._heard.get(p.sender)
-            if old is None or p.sent_ms > old.sent_ms:
-                self._heard[p.sender] = p
-                self._state[p.sender] = (p.pos_cm[0] / 100.0, p.pos_cm[1] / 100.0,
-                                         p.vel_cmps[0] / 100.0, p.vel_cmps[1] / 100.0,
-                                         p.sent_ms / 1000.0)
-            if p.has_target and (self.target_fix is None
-                                 or p.target_ms / 1000.0 > self.target_fix.t_s):
-                self.target_fix = fix_of(p)
-        if obs.target is not None:
-            self.target_fix = obs.target
+            old = heard.get(sender)
+            if old is None or sent_ms > old.sent_ms:
+                heard[sender] = p
+                (x, y), (vx, vy) = p.pos_cm, p.vel_cmps
+                state[sender] = (x / 100.0, y / 100.0, vx / 100.0, vy / 100.0, sent_ms / 1000.0)
+            if p.target_ms != NO_TARGET and (fix is None or p.target_ms / 1000.0 > fix.t_s):
+                fix = fix_of(p)
+        self.target_fix = fix if obs.target is None else obs.target
         # Forget neighbours not heard for timeout_s.
         horizon_ms = (obs.t_s - self.timeout_s) * 1000.0
-        for j in [j for j, p in self._heard.items() if p.sent_ms < horizon_ms]:
-            del self._heard[j]
-            del self._state[j]
+        for j in [j for j, p in heard.items() if p.sent_ms < horizon_ms]:
+            del heard[j]
+            del state[j]
 
     def neighbours(self, t_s: float) -> list[list[float]]:
         """[id, x, y] of each believed neighbour at ``t_s``, in id order."""

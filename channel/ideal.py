@@ -11,12 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from auvhunt.channel.base import DELIVERED, Channel, Fate, Fates, Transmission, TxRecord
-from auvhunt.messages import Packet, RangeLoss
+from auvhunt.messages import Packet
 
 
 class IdealChannel(Channel):
     settle_at_launch = True  # zero airtime: nothing can overlap
     fast_path = True         # class switch, so a test can compare both paths
+    NUMPY_FROM = 12          # fleets this large find fates for all packets at once
 
     def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
         super().__init__(*args, **kwargs)
@@ -53,20 +54,41 @@ class IdealChannel(Channel):
             self._handed = None
             for p in packets:
                 self.sent.append(TxRecord(p.sender, p.seq, sent_at, 0.0, p.size_bytes))
-            if packets:
+            if packets and self.n >= self.NUMPY_FROM:
                 fates = self._fates_of(packets, sent_at, pos, active, inboxes)
+            elif packets:
+                fates = self._fates_looped(packets, sent_at, pos, active, inboxes)
         return inboxes, fates
+
+    def _fates_looped(self, packets: list[Packet], sent_at: float, pos: np.ndarray,
+                      active: np.ndarray, inboxes: list[list[Packet]]) -> Fates:
+        """``_fates_of`` pair by pair: faster for a small fleet."""
+        d = pos[:, None, :] - pos[None, :, :]
+        near = ((d * d).sum(axis=2) <= self.range_m ** 2).tolist()
+        live = [r for r in range(self.n) if active[r]]
+        fates = Fates()
+        for p in packets:
+            row = near[p.sender]
+            for r in live:
+                if r == p.sender:
+                    continue
+                if row[r]:
+                    fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, sent_at))
+                    inboxes[r].append(p)
+                else:
+                    fates.add_run(p.sender, p.seq, r, r, p.sent_s)
+        return fates
 
     def _fates_of(self, packets: list[Packet], sent_at: float, pos: np.ndarray,
                   active: np.ndarray, inboxes: list[list[Packet]]) -> Fates:
         """Every packet's fate at every live AUV, in (packet, receiver)
         order: delivered within range (into ``inboxes``), lost_range beyond,
         found for all packets at once (numpy) and stored as runs."""
-        d = pos[:, None, :] - pos[None, :, :]
-        near = (d * d).sum(axis=2) <= self.range_m ** 2
-        senders = np.array([p.sender for p in packets])
+        senders = np.array([p.sender for p in packets], dtype=np.int64)
+        x, y = pos[:, 0], pos[:, 1]
+        dx, dy = x[senders, None] - x[None, :], y[senders, None] - y[None, :]
+        heard = (dx * dx + dy * dy <= self.range_m ** 2) & active[None, :]
         rows = np.arange(len(packets))
-        heard = near[senders] & active[None, :]
         heard[rows, senders] = False
         # lost_range runs over consecutive ids; the sender is skipped inside one
         lost = np.zeros((len(packets), self.n + 2), dtype=bool)
@@ -78,22 +100,25 @@ class IdealChannel(Channel):
         last = last - (last == senders[run_i])
         keep = first <= last
         run_i, first, last = run_i[keep], first[keep], last[keep]
+        # arrival at sent_at <= t_s: in this very inbox, in packet order
+        by_receiver = np.empty(len(packets), dtype=object)
+        by_receiver[:] = packets
+        got_r, got_i = np.nonzero(heard.T)
+        ends = np.cumsum(np.bincount(got_r, minlength=self.n)).tolist()
+        arrived = by_receiver[got_i].tolist()
+        for r, (a, b) in enumerate(zip([0, *ends[:-1]], ends, strict=True)):
+            inboxes[r].extend(arrived[a:b])
         got_i, got_r = np.nonzero(heard)
-        for i, r in zip(got_i.tolist(), got_r.tolist(), strict=True):
-            inboxes[r].append(packets[i])  # arrival at sent_at <= t_s: in this inbox
+        seqs = np.array([p.seq for p in packets], dtype=np.int64)
+        made = np.array([p.sent_s for p in packets], dtype=float)
+        ids = np.concatenate([
+            np.stack([senders[got_i], seqs[got_i], got_r, np.full(len(got_i), DELIVERED),
+                      np.zeros(len(got_i), dtype=np.int64)], axis=1),
+            np.stack([senders[run_i], seqs[run_i], first, last,
+                      np.ones(len(run_i), dtype=np.int64)], axis=1)]).astype(np.int64)
+        times = np.concatenate([np.stack([made[got_i], np.full(len(got_i), sent_at)], axis=1),
+                                np.stack([made[run_i], np.full(len(run_i), np.nan)], axis=1)])
         # (packet, receiver) order: delivered fates and runs by their first id
-        key = np.concatenate([got_i * (self.n + 1) + got_r, run_i * (self.n + 1) + first])
-        out: list[Fate | RangeLoss] = []
-        n_got = len(got_i)
-        runs = list(zip(run_i.tolist(), first.tolist(), last.tolist(), strict=True))
-        got = list(zip(got_i.tolist(), got_r.tolist(), strict=True))
-        for k in np.argsort(key, kind="stable").tolist():
-            if k < n_got:
-                i, r = got[k]
-                p = packets[i]
-                out.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, sent_at))
-            else:
-                i, a, b = runs[k - n_got]
-                p = packets[i]
-                out.append(RangeLoss(p.sender, p.seq, a, b, p.sent_s))
-        return Fates.built(out)
+        order = np.argsort(np.concatenate([got_i * (self.n + 1) + got_r,
+                                           run_i * (self.n + 1) + first]), kind="stable")
+        return Fates.from_arrays(ids[order], times[order])

@@ -15,8 +15,11 @@ the same fates in the same order have equal ``Fates`` and equal bytes.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator
 from typing import NamedTuple
+
+import numpy as np
 
 # Outcome codes of a packet at a receiver, as recorded; OUTCOMES[code] is the
 # name used in metrics.
@@ -62,12 +65,20 @@ def _follows(run: RangeLoss, sender: int, seq: int, receiver: int, created_s: fl
 
 class Fates:
     """One tick's fates (see the module's docstring); a sequence of ``Fate``
-    to read, ``rows`` to store."""
+    to read, ``rows`` or ``to_rows()`` to store.
 
-    __slots__ = ("_len", "rows")
+    Two forms of the same rows: a list of ``Fate`` and ``RangeLoss`` (built
+    fate by fate, as the general channel settles them) or two arrays (built at
+    once by a channel that finds every fate with numpy, ``from_arrays``); each
+    is made from the other when first asked for.
+    """
+
+    __slots__ = ("_ids", "_len", "_rows", "_times")
 
     def __init__(self, rows: Iterable[Fate | RangeLoss] = ()) -> None:
-        self.rows: list[Fate | RangeLoss] = []
+        self._rows: list[Fate | RangeLoss] | None = []
+        self._ids: np.ndarray | None = None
+        self._times: np.ndarray | None = None
         self._len = 0
         for row in rows:
             if isinstance(row, RangeLoss):
@@ -76,12 +87,17 @@ class Fates:
                 self.append(row)
 
     @classmethod
-    def built(cls, rows: list[Fate | RangeLoss]) -> Fates:
-        """Rows already in the canonical form (every run maximal), taken as
-        they are: for a channel that finds the runs itself."""
+    def from_arrays(cls, ids: np.ndarray, times: np.ndarray) -> Fates:
+        """Rows in canonical form (every run maximal) as arrays: ``ids``
+        (m, 5) int64 of [sender, seq, receiver, outcome, 0] per fate and
+        [sender, seq, first, last, 1] per run; ``times`` (m, 2) float64 of
+        [made, arrived] (s; NaN: not arrived)."""
         out = cls()
-        out.rows = rows
-        out._len = sum(r.size if isinstance(r, RangeLoss) else 1 for r in rows)
+        out._rows, out._ids, out._times = None, ids, times
+        run = ids[:, 4] == 1
+        sizes = ids[run, 3] - ids[run, 2] + 1
+        inside = (ids[run, 2] < ids[run, 0]) & (ids[run, 0] < ids[run, 3])
+        out._len = int(np.count_nonzero(~run) + sizes.sum() - np.count_nonzero(inside))
         return out
 
     @classmethod
@@ -90,17 +106,47 @@ class Fates:
         may give a plain list)."""
         return fates if isinstance(fates, Fates) else cls(fates)
 
+    @property
+    def rows(self) -> list[Fate | RangeLoss]:
+        """The rows in order: a ``Fate`` each, a ``RangeLoss`` per run."""
+        if self._rows is None:
+            assert self._ids is not None and self._times is not None
+            rows: list[Fate | RangeLoss] = []
+            for (s, q, a, b, run), (made, got) in zip(self._ids.tolist(), self._times.tolist(),
+                                                      strict=True):
+                rows.append(RangeLoss(s, q, a, b, made) if run else
+                            Fate(s, q, a, b, made, None if got != got else got))
+            self._rows = rows
+        return self._rows
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rows as ``from_arrays`` takes them."""
+        if self._ids is None or self._times is None:
+            rows = self.rows
+            self._ids = np.array([[r[0], r[1], r[2], r[3], isinstance(r, RangeLoss)]
+                                  for r in rows], dtype=np.int64).reshape(-1, 5)
+            self._times = np.array(
+                [[r.created_s, math.nan] if isinstance(r, RangeLoss) else
+                 [r.created_s, math.nan if r.arrival_s is None else r.arrival_s]
+                 for r in rows], dtype=float).reshape(-1, 2)
+        return self._ids, self._times
+
+    def _editable(self) -> list[Fate | RangeLoss]:
+        rows = self.rows
+        self._ids = self._times = None
+        return rows
+
     def append(self, f: Fate) -> None:
         if f.outcome == LOST_RANGE:
             self.add_run(f.sender, f.seq, f.receiver, f.receiver, f.created_s)
             return
-        self.rows.append(f)
+        self._editable().append(f)
         self._len += 1
 
     def add_run(self, sender: int, seq: int, first: int, last: int, created_s: float) -> None:
         """``lost_range`` at receivers ``first``..``last`` (``sender`` skipped;
         neither end is the sender)."""
-        rows = self.rows
+        rows = self._editable()
         run = rows[-1] if rows else None
         if isinstance(run, RangeLoss) and _follows(run, sender, seq, first, created_s):
             longer = run._replace(last=last)
@@ -130,6 +176,10 @@ class Fates:
 
     def __eq__(self, other: object) -> bool:
         if isinstance(other, Fates):
+            if self._rows is None and other._rows is None:
+                a, b = self.arrays(), other.arrays()
+                return bool(np.array_equal(a[0], b[0])
+                            and np.array_equal(a[1], b[1], equal_nan=True))
             return self.rows == other.rows
         if isinstance(other, list):
             return list(self) == other
@@ -149,7 +199,9 @@ class Fates:
 
     def lost_range(self) -> int:
         """How many fates are ``lost_range``."""
-        return sum(row.size for row in self.rows if isinstance(row, RangeLoss))
+        if self._rows is None:
+            return self._len - int(np.count_nonzero(self.arrays()[0][:, 4] == 0))
+        return sum(row.size for row in self._rows if isinstance(row, RangeLoss))
 
     def to_rows(self) -> list[list[int | float | None]]:
         """The record's and the wire's form: [sender, seq, receiver, outcome,

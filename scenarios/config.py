@@ -39,7 +39,7 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class FleetConfig:
-    count: int = spec(8, "Number of hunter AUVs n.", lo=1, hi=256)
+    count: int = spec(8, "Number of hunter AUVs n.", lo=1, hi=1024)
     controller: str = spec("hap-iapf", "Controller of every AUV: 'hap-iapf', 'apf', "
                            "'oapf', or a plugin's name (docs/plugins.md).",
                            plugin="controller")

@@ -48,8 +48,12 @@ def test_rows_and_runs_give_back_every_fate_in_order(fates: list[Fate]) -> None:
     assert list(f) == fates and len(f) == len(fates)
     assert f.lost_range() == sum(x.outcome == LOST_RANGE for x in fates)
     assert list(f.in_reach()) == [x for x in fates if x.outcome != LOST_RANGE]
-    # canonical: the runs taken as they are, or rebuilt fate by fate, are equal
-    assert Fates.built(list(f.rows)) == f == Fates(f.rows)
+    # canonical: the runs rebuilt fate by fate, or as arrays, are equal
+    assert Fates(f.rows) == f
+    cols = Fates.from_arrays(*f.arrays())
+    assert cols == Fates.from_arrays(*Fates(f.rows).arrays())
+    assert list(cols) == fates and len(cols) == len(fates) and cols.rows == f.rows
+    assert cols.lost_range() == f.lost_range()
     assert all(r.sender not in (r.first, r.last) for r in f.rows if isinstance(r, RangeLoss))
     # through the wire, as the channel node reports them
     back = ChannelReport.from_wire(ChannelReport(3, f, [], []).to_wire(), Sizes(n=N))
@@ -134,3 +138,24 @@ def test_a_record_of_the_format_before_reads_as_the_same_view(tmp_path: Path) ->
     assert new.stat().st_size < 0.8 * old.stat().st_size
     head = next(iter(msgpack.Unpacker(io.BytesIO(new.read_bytes()), raw=False)))
     assert head["format"] == "auvhunt-record/2"
+
+
+def test_the_pairwise_loop_of_a_small_fleet_gives_the_same_fates(monkeypatch) -> None:
+    """Below ``NUMPY_FROM`` AUVs the channel loops pair by pair; both ways agree."""
+    from auvhunt.messages import make_packet
+    from auvhunt.scenarios.schema import ChannelConfig
+    rng = np.random.default_rng(8)
+    for n in (3, 8, 20):
+        pos = rng.uniform(0, 25, (n, 2))
+        active = rng.random(n) > 0.2
+        packets = [make_packet(i, 1, 0.0, pos[i], np.zeros(2), None)
+                   for i in range(n) if active[i]]
+        got = []
+        for numpy_from in (10**9, 0):
+            monkeypatch.setattr(IdealChannel, "NUMPY_FROM", numpy_from)
+            ch = IdealChannel(n, ChannelConfig(), 10.0, rng, 1.0)
+            ch.transmit(0.0, packets, pos, active)
+            got.append(ch.deliver(1.0))
+        (in_a, fa), (in_b, fb) = got
+        assert fa == fb and fa.rows == fb.rows and in_a == in_b
+        assert list(fa) == _reference_fates(packets, 0.0, pos, active, 10.0)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from auvhunt.scenarios.schema import Scenario, from_dict
 from auvhunt.world.task import formation, is_complete, max_angular_gap_deg
-from auvhunt.world.world import World, integrate, target_velocity
+from auvhunt.world.world import SafetyWatch, World, integrate, target_velocity
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 
@@ -171,3 +171,24 @@ def test_no_contact_on_the_paper_presets(static: Scenario, dynamic: Scenario) ->
                                "breaches": 0, "first_safety_breach_tick": None,
                                "hull_contacts": 0, "obstacle_contacts": 0}
         assert m["completed_safely"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 60), st.integers(0, 5), st.integers(0, 2**32 - 1))
+def test_the_safety_watch_finds_the_same_contacts_looped_and_with_numpy(n: int, m: int,
+                                                                        seed: int) -> None:
+    """Both ways of checking every pair give the same contacts and distances,
+    bit for bit, in a crowd where hulls and obstacles touch."""
+    from pathlib import Path
+
+    from auvhunt.scenarios import load
+    sc = load(Path(__file__).resolve().parents[1] / "scenarios" / "paper_static.toml")
+    rng = np.random.default_rng(seed)
+    radii = rng.uniform(0.5, 3.0, m)
+    watch = SafetyWatch(sc, radii)
+    pos = rng.uniform(0, 12, (n, 2))
+    pos[1] = pos[0] + 0.3  # one hull contact at least
+    obstacles = rng.uniform(0, 12, (m, 2))
+    looped = watch._near_looped(pos, obstacles)
+    assert looped == watch._near_numpy(pos, obstacles)
+    assert ("auv", 0, 1) in looped

@@ -273,11 +273,12 @@ class SafetyWatch:
         self.safety_m = sc.world.safety_distance_m
         self._open: set[tuple[str, int, int]] = set()  # contacts going on
 
-    def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
-              ) -> list[Event]:
-        """The events that begin at ``tick`` (state positions). Plain floats
-        with squared distances: every tick pays for it, and a fleet of a few
-        tens is faster so than with numpy."""
+    NUMPY_FROM = 24  # fleets this large check all pairs at once (numpy), smaller ones loop
+
+    def _near_looped(self, pos_m: np.ndarray, obstacles_m: np.ndarray
+                     ) -> dict[tuple[str, int, int], float]:
+        """Every contact now, with its distance: plain floats with squared
+        distances, pair by pair (faster than numpy for a few tens)."""
         now: dict[tuple[str, int, int], float] = {}
         pos = pos_m.tolist()
         safety2 = self.safety_m * self.safety_m
@@ -298,6 +299,39 @@ class SafetyWatch:
                 d2 = (x - u) * (x - u) + (y - v) * (y - v)
                 if d2 < hull2:
                     now["auv", i, k] = math.sqrt(d2)
+        return now
+
+    def _near_numpy(self, pos_m: np.ndarray, obstacles_m: np.ndarray
+                    ) -> dict[tuple[str, int, int], float]:
+        """``_near_looped`` for all pairs at once, the same float operations
+        in the same order (so the same distances, bit for bit)."""
+        now: dict[tuple[str, int, int], float] = {}
+        x, y = pos_m[:, 0], pos_m[:, 1]
+        if len(obstacles_m):
+            dx = x[:, None] - obstacles_m[None, :, 0]
+            dy = y[:, None] - obstacles_m[None, :, 1]
+            d2 = dx * dx + dy * dy
+            hit = np.asarray(self._hit)
+            reach2 = np.maximum(hit * hit, self.safety_m * self.safety_m)
+            for i, j in zip(*np.nonzero(d2 < reach2[None, :]), strict=True):
+                d = math.sqrt(float(d2[i, j]))
+                if d < self._hit[j]:
+                    now["obstacle", int(i), int(j)] = d
+                if d < self.safety_m:
+                    now["safety", int(i), int(j)] = d
+        dx = x[:, None] - x[None, :]
+        dy = y[:, None] - y[None, :]
+        d2 = dx * dx + dy * dy
+        close = d2 < self.hull_m * self.hull_m
+        for i, k in zip(*np.nonzero(np.triu(close, 1)), strict=True):
+            now["auv", int(i), int(k)] = math.sqrt(float(d2[i, k]))
+        return now
+
+    def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
+              ) -> list[Event]:
+        """The events that begin at ``tick`` (state positions)."""
+        now = (self._near_numpy(pos_m, obstacles_m) if len(pos_m) >= self.NUMPY_FROM
+               else self._near_looped(pos_m, obstacles_m))
         if not now and not self._open:
             return []
         events: list[Event] = []
