@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Iterator
-from typing import NamedTuple
+from typing import NamedTuple, TypedDict
 
 import numpy as np
 
@@ -204,6 +204,48 @@ class Fates:
         return sum(row.size for row in self._rows if isinstance(row, RangeLoss))
 
     def to_rows(self) -> list[list[int | float | None]]:
-        """The record's and the wire's form: [sender, seq, receiver, outcome,
-        made, arrived] per fate, [sender, seq, first, last, made] per run."""
+        """The rows as lists: [sender, seq, receiver, outcome, made, arrived]
+        per fate, [sender, seq, first, last, made] per run."""
         return [list(row) for row in self.rows]
+
+    def to_wire(self) -> FatesMap:
+        """The record's and the wire's form: ``times``, every time (s) the
+        rows hold, in order of first use, and ``rows`` as ``to_rows`` with
+        each time given by its index in ``times`` (a tick's packets share a
+        few times, and a fleet of hundreds has thousands of rows)."""
+        index: dict[float, int] = {}
+        rows: list[list[int | None]] = []
+        for r in self.rows:
+            made = index.setdefault(r[-1] if isinstance(r, RangeLoss) else r.created_s, len(index))
+            if isinstance(r, RangeLoss):
+                rows.append([r.sender, r.seq, r.first, r.last, made])
+            else:
+                rows.append([r.sender, r.seq, r.receiver, r.outcome, made,
+                             None if r.arrival_s is None else
+                             index.setdefault(r.arrival_s, len(index))])
+        return {"times": list(index), "rows": rows}
+
+    @classmethod
+    def from_wire(cls, obj: object) -> Fates:
+        """``to_wire``'s form back (unchecked values; ``messages.reports``
+        checks them on the wire), or a list of 6-value rows (record format 1)."""
+        if isinstance(obj, list):
+            return cls(Fate(*r) for r in obj)
+        if not (isinstance(obj, dict) and set(obj) == {"times", "rows"}):
+            raise ValueError("expected a map of times and rows")
+        times = obj["times"]
+        out = cls()
+        for r in obj["rows"]:
+            if len(r) == 5:
+                out.add_run(r[0], r[1], r[2], r[3], times[r[4]])
+            else:
+                out.append(Fate(r[0], r[1], r[2], r[3], times[r[4]],
+                                None if r[5] is None else times[r[5]]))
+        return out
+
+
+class FatesMap(TypedDict):
+    """``Fates.to_wire()``: the times, and rows that index them."""
+
+    times: list[float]
+    rows: list[list[int | None]]

@@ -19,6 +19,7 @@ from auvhunt.messages.fates import (
     LOST_SNR,
     Fate,
     Fates,
+    FatesMap,
     RangeLoss,
 )
 from auvhunt.messages.maps import (
@@ -89,34 +90,42 @@ def listed(rows_: list[Any]) -> list[list[Any]]:
     return [list(r) for r in rows_]
 
 
-_FATE = rows(Fate, agent_id, nat, agent_id, outcome, number, optional(number))
-_RUN = rows(RangeLoss, agent_id, nat, agent_id, agent_id, number)
-
-
 def _fates(v: Any, s: Sizes) -> Fates:
-    """Fate rows (6 values) and runs of range losses (5 values)."""
-    if not isinstance(v, list):
-        raise MessageError("expected a list of fate rows")
+    """``Fates.to_wire()``'s map: fate rows (6 values) and runs of range
+    losses (5 values), their times by index."""
+    if not (isinstance(v, dict) and set(v) == {"times", "rows"}
+            and isinstance(v["times"], list) and isinstance(v["rows"], list)):
+        raise MessageError("expected a map of times and rows")
+    times = [number(t) for t in v["times"]]
+
+    def at(i: Any, _: Sizes = ANY) -> float:
+        if not (isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(times)):
+            raise MessageError(f"expected an index of times, got {i!r}")
+        return times[i]
+
+    fate = rows(Fate, agent_id, nat, agent_id, outcome, at, optional(at))
+    run = rows(RangeLoss, agent_id, nat, agent_id, agent_id, at)
     out = Fates()
-    for r in v:
+    for r in v["rows"]:
         if isinstance(r, list) and len(r) == 5:
-            run = _RUN([r], s)[0]
-            if not run.first <= run.last or run.sender in (run.first, run.last):
+            x = run([r], s)[0]
+            if not x.first <= x.last or x.sender in (x.first, x.last):
                 raise MessageError(f"a range-loss run {r!r} ends at its sender or is empty")
-            out.add_run(*run)
+            out.add_run(*x)
         else:
-            out.append(_FATE([r], s)[0])
+            out.append(fate([r], s)[0])
     return out
 
 
-def _fate_rows(f: Fates | list[Fate]) -> list[list[Any]]:
-    return Fates.of(f).to_rows()
+def _fate_rows(f: Fates | list[Fate]) -> FatesMap:
+    return Fates.of(f).to_wire()
 SENT = rows(TxRecord, agent_id, nat, number, number, nat)
 MAC_DROPPED = rows(MacDrop, agent_id, nat)
 
-FATES_DOC = ("[sender, seq, receiver, outcome (0 delivered, then `OUTCOMES` of "
-             "messages/reports.py), made (s), arrived (s) or nil]; a run of lost_range at "
-             "receivers first..last but the sender: [sender, seq, first, last, made]")
+FATES_DOC = ("map: `times` (s, each once) and `rows`: [sender, seq, receiver, outcome (0 "
+             "delivered, then `OUTCOMES` of messages/reports.py), made, arrived or nil] "
+             "per fate, [sender, seq, first, last, made] per run of lost_range at "
+             "receivers first..last but the sender; made and arrived index `times`")
 SENT_DOC = "[sender, seq, start (s), airtime (s), bytes]"
 MAC_DOC = "[sender, seq]"
 
@@ -157,7 +166,8 @@ class ChannelReport(WireMap):
 
 
 def _no_fates(v: Any, s: Sizes) -> Fates:
-    nothing(v, s)
+    if v != {"times": [], "rows": []}:
+        raise MessageError("expected no fates (empty times and rows)")
     return Fates()
 
 
@@ -183,7 +193,8 @@ class TickEntry(WireMap):
     obstacles: list[float] = wire("2m, m", sized(number, _obstacles))
     accel: list[float] | None = wire("2n commands, m/s^2; nil on the final entry",
                                      optional(floats_2n))
-    fates: Fates = wire("[] here; in the record, as on `chan`", _no_fates, _fate_rows)
+    fates: Fates = wire("empty here; in the record, as on `chan`", _no_fates,
+                        _fate_rows)
     sent: list[TxRecord] = wire("[] here; in the record, as on `chan`", nothing, listed)
     mac_dropped: list[MacDrop] = wire("[] here; in the record, as on `chan`", nothing,
                                       listed)
@@ -212,6 +223,6 @@ class TickEntry(WireMap):
 
 
 
-def _read_fates(rows_: list[list[Any]]) -> Fates:
-    """A record's fate rows, as the file holds them (unchecked)."""
-    return Fates(RangeLoss(*r) if len(r) == 5 else Fate(*r) for r in rows_)
+def _read_fates(obj: Any) -> Fates:
+    """A record's fates, as the file holds them (unchecked)."""
+    return Fates.from_wire(obj)

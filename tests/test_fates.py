@@ -159,3 +159,18 @@ def test_the_pairwise_loop_of_a_small_fleet_gives_the_same_fates(monkeypatch) ->
         (in_a, fa), (in_b, fb) = got
         assert fa == fb and fa.rows == fb.rows and in_a == in_b
         assert list(fa) == _reference_fates(packets, 0.0, pos, active, 10.0)
+
+
+def test_a_malformed_fates_map_on_the_wire_is_named() -> None:
+    import pytest
+
+    from auvhunt.messages import MessageError
+    good = ChannelReport(1, Fates([Fate(0, 1, 2, DELIVERED, 0.5, 0.75)]), [], []).to_map()
+    assert good["fates"] == {"times": [0.5, 0.75], "rows": [[0, 1, 2, 0, 0, 1]]}
+    for fates, says in (({"times": [0.5], "rows": [[0, 1, 2, 0, 0, 3]]}, "index of times"),
+                        ({"rows": []}, "map of times and rows"),
+                        ({"times": [0.5], "rows": [[0, 1, 0, 3, 0]]}, "ends at its sender"),
+                        ({"times": ["x"], "rows": []}, "finite float")):
+        with pytest.raises(MessageError, match=says) as err:
+            ChannelReport.from_map({**good, "fates": fates}, Sizes(n=N))
+        assert "chan.fates" in str(err.value)

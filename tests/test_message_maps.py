@@ -89,7 +89,8 @@ def test_the_wire_bytes_are_the_maps_of_before() -> None:
     assert Abort("r").to_wire() == msgpack.packb({"type": "abort", "reason": "r"})
     report = SAMPLES[3]
     assert report.to_wire() == msgpack.packb({
-        "tick": 3, "fates": [[0, 7, 1, 0, 0.4, 0.45], [1, 2, 0, 2, 0.4, None]],
+        "tick": 3, "fates": {"times": [0.4, 0.45], "rows": [[0, 7, 1, 0, 0, 1],
+                                                            [1, 2, 0, 2, 0, None]]},
         "sent": [[0, 7, 0.4, 0.05, 40]], "mac_dropped": [[1, 3]]})
     e = _entry()
     assert list(e.record()) == ["tick", "t", "pos", "vel", "target", "target_vel",
