@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from auvhunt.channel.base import DELIVERED, Channel, Fate, Fates, Transmission, TxRecord
-from auvhunt.messages import Packet
+from auvhunt.messages import Packet, RangeLoss
 
 
 class IdealChannel(Channel):
@@ -66,18 +66,28 @@ class IdealChannel(Channel):
         d = pos[:, None, :] - pos[None, :, :]
         near = ((d * d).sum(axis=2) <= self.range_m ** 2).tolist()
         live = [r for r in range(self.n) if active[r]]
-        fates = Fates()
+        rows: list[Fate | RangeLoss] = []
         for p in packets:
-            row = near[p.sender]
+            row, s, made = near[p.sender], p.sender, p.sent_s
+            first = last = -2  # the open run of lost_range, none yet
             for r in live:
-                if r == p.sender:
+                if r == s:
                     continue
                 if row[r]:
-                    fates.append(Fate(p.sender, p.seq, r, DELIVERED, p.sent_s, sent_at))
+                    if first >= 0:
+                        rows.append(RangeLoss(s, p.seq, first, last, made))
+                        first = -2
+                    rows.append(Fate(s, p.seq, r, DELIVERED, made, sent_at))
                     inboxes[r].append(p)
+                elif first >= 0 and (r == last + 1 or (last + 1 == s and r == s + 1)):
+                    last = r
                 else:
-                    fates.add_run(p.sender, p.seq, r, r, p.sent_s)
-        return fates
+                    if first >= 0:
+                        rows.append(RangeLoss(s, p.seq, first, last, made))
+                    first = last = r
+            if first >= 0:
+                rows.append(RangeLoss(s, p.seq, first, last, made))
+        return Fates.canonical(rows)
 
     def _fates_of(self, packets: list[Packet], sent_at: float, pos: np.ndarray,
                   active: np.ndarray, inboxes: list[list[Packet]]) -> Fates:

@@ -87,6 +87,15 @@ class Fates:
                 self.append(row)
 
     @classmethod
+    def canonical(cls, rows: list[Fate | RangeLoss]) -> Fates:
+        """Rows already in canonical form (every run maximal), taken as
+        they are: for a channel that finds the runs itself."""
+        out = cls()
+        out._rows = rows
+        out._len = sum(r.size if isinstance(r, RangeLoss) else 1 for r in rows)
+        return out
+
+    @classmethod
     def from_arrays(cls, ids: np.ndarray, times: np.ndarray) -> Fates:
         """Rows in canonical form (every run maximal) as arrays: ``ids``
         (m, 5) int64 of [sender, seq, receiver, outcome, 0] per fate and

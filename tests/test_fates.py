@@ -158,6 +158,7 @@ def test_the_pairwise_loop_of_a_small_fleet_gives_the_same_fates(monkeypatch) ->
             got.append(ch.deliver(1.0))
         (in_a, fa), (in_b, fb) = got
         assert fa == fb and fa.rows == fb.rows and in_a == in_b
+        assert Fates(list(fa)).rows == fa.rows and len(Fates(list(fa))) == len(fa)
         assert list(fa) == _reference_fates(packets, 0.0, pos, active, 10.0)
 
 
