@@ -448,7 +448,8 @@ def _entry(sc: Scenario, tick: int, final: bool = False) -> bytes:
 
 
 def _report(tick: int) -> bytes:
-    return msgpack.packb({"tick": tick, "fates": [[0, tick, 1, 0, 0.0, 0.1]],
+    return msgpack.packb({"tick": tick,
+                          "fates": {"times": [0.0, 0.1], "rows": [[0, tick, 1, 0, 0, 1]]},
                           "sent": [[0, tick, 0.0, 0.1, 40]], "mac_dropped": []})
 
 
@@ -463,7 +464,8 @@ def test_the_recorder_writes_each_tick_once_both_parts_are_in() -> None:
     assert rec.on_message("rec", "rec", _entry(sc, 0)).entries == []
     step = rec.on_message("chan", "chan", _report(0))
     (entry,) = step.entries
-    assert entry["tick"] == 0 and entry["fates"] == [[0, 0, 1, 0, 0.0, 0.1]]
+    assert entry["tick"] == 0 and entry["fates"] == {"times": [0.0, 0.1],
+                                                     "rows": [[0, 0, 1, 0, 0, 1]]}
     assert "final" not in entry
     # two ahead waits; a duplicate is counted
     rec.on_message("rec", "rec", _entry(sc, 2, final=True))
