@@ -9,6 +9,7 @@ fleet's; with ``--record`` also the size of the in-process record of
 ``--record`` ticks at the largest n.
 
 Usage: python benchmarks/scale.py [--sizes 8,32,64,128,256,1024] [--ticks 30]
+       [--repeat 2] [--plot FILE.png] [--record TICKS]
 """
 
 from __future__ import annotations
@@ -38,11 +39,31 @@ def episode_s(sc: Scenario) -> float:
     return time.perf_counter() - t0
 
 
+def plot(path: str, sizes: list[int], us: list[float]) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 3.5))
+    ax.plot(sizes, us, "o-", label="in-process")
+    ax.axhline(1.5 * us[0], color="grey", ls="--", lw=1, label=f"1.5 x the {sizes[0]}-AUV cost")
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(sizes, [str(n) for n in sizes])
+    ax.set_xlabel("AUVs")
+    ax.set_ylabel("us per AUV-tick")
+    ax.set_ylim(bottom=0)
+    ax.set_title("paper_static, 30 ticks, best of the repeats")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"figure: {path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="8,32,64,128,256,1024")
     ap.add_argument("--ticks", type=int, default=30)
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--plot", help="also draw us per AUV-tick against n into this PNG")
     ap.add_argument("--record", type=int, default=0,
                     help="also write a record of this many ticks at the largest size")
     args = ap.parse_args()
@@ -62,6 +83,8 @@ def main() -> None:
     for n in sizes:
         per = best[n] / args.ticks
         print(f"| {n} | {per * 1e3:.1f} | {per / n * 1e6:.0f} | {per / n / base:.2f} |")
+    if args.plot:
+        plot(args.plot, sizes, [best[n] / args.ticks / n * 1e6 for n in sizes])
     if args.record:
         import auvhunt as ah
         n = sizes[-1]

@@ -25,9 +25,11 @@ KEY_BYTES = 16
 class CommandAuth:
     """The world's pinned command keys, and what they refused."""
 
-    def __init__(self, secure: bool) -> None:
+    def __init__(self, secure: bool, pins: bool = False) -> None:
         self.secure = secure
+        self.pins = pins  # the world's: it pins the keys, and believes no one else
         self.keys: dict[int, bytes] = {}
+        self.pinned_once: set[int] = set()
         self.impostors: dict[int, int] = {}
         self.second: set[str] = set()  # labels of nodes with a second identity
         self._lock = threading.Lock()
@@ -43,6 +45,7 @@ class CommandAuth:
             key = b""
         with self._lock:
             first = self.keys.setdefault(who.index, key)
+            self.pinned_once.add(who.index)
             if first != key or len(key) != KEY_BYTES:
                 self.second.add(who.label)
                 return False
@@ -55,15 +58,18 @@ class CommandAuth:
             self.keys.pop(agent, None)
 
     def admits(self, where: str, payload: bytes, mark: object) -> bool:
-        """Whether a ``cmd`` sample is signed by the agent the world pinned
-        (a command before any pin, as on a node that is not the world, passes:
-        the world's intake refuses it for its own reasons)."""
-        if not self.keys:
-            return True
+        """Whether a ``cmd`` sample is signed by the agent the world pinned.
+        The world refuses a command of an agent that has not given its key
+        yet (a peer that forges one before the agent's ``ready`` comes); on
+        other nodes, and for an agent lost since (its key released: the
+        world's intake counts what an inactive agent sends as stale), it
+        passes."""
         idx = key_index(where)
-        key = self.keys.get(idx) if idx is not None else None
-        if idx is None or key is None:
+        if idx is None:
             return True
+        key = self.keys.get(idx)
+        if key is None:
+            return not (self.pins and idx not in self.pinned_once)
         raw = mark.to_bytes() if hasattr(mark, "to_bytes") else None
         if signed(key, payload, raw):
             return True

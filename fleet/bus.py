@@ -86,7 +86,7 @@ class Bus:
         # secure mode); the world pins the first key of each agent and drops
         # a command that is not signed with it (CommandAuth).
         self.cmd_key = secrets.token_bytes(16) if role == "agent" else b""
-        self.auth = CommandAuth(opts.secure is not None)
+        self.auth = CommandAuth(opts.secure is not None, pins=role == "world")
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:

@@ -527,3 +527,28 @@ def test_a_lockstep_stall_names_only_the_agents_that_came_in_its_second_half() -
     tel.observe(11, 0.001, {a: 0.5 for a in range(8)}, [])
     (stall,) = tel.summary()["events"]
     assert stall["waited_for"] == ["agent 4", "agent 5", "agent 6", "agent 7"], stall
+
+
+def test_the_world_believes_no_command_of_an_agent_before_its_key() -> None:
+    """A peer that puts agent 3's command before agent 3's 'ready' reached
+    the world (a stolen certificate, a race at the start) is refused there;
+    once the key is pinned only its signature counts; other nodes pin
+    nothing and pass every command on to their own checks."""
+    from auvhunt.fleet.auth import CommandAuth
+    from auvhunt.fleet.keys import ctl_mac
+    key = bytes(range(16))
+    cmd = Command(3, 0, (9.0, 9.0), 0.0, [[], []]).to_wire()
+    world = CommandAuth(secure=True, pins=True)
+    assert not world.admits("auvhunt/r/cmd/3", cmd, None)
+    assert world.pin(NodeName("agent", 0), key.hex())
+    assert not world.admits("auvhunt/r/cmd/3", cmd, None)  # agent 3 still without a key
+    assert world.pin(NodeName("agent", 3), key.hex())
+    def mark(raw: bytes) -> SimpleNamespace:  # a sample's attachment
+        return SimpleNamespace(to_bytes=lambda: raw)
+    assert not world.admits("auvhunt/r/cmd/3", cmd, mark(b"intruder"))
+    assert world.admits("auvhunt/r/cmd/3", cmd, mark(ctl_mac(key, cmd)))
+    assert world.impostor_counts(4) == [0, 0, 0, 1]
+    world.release(3)  # lost: what it still sends is the intake's to count as stale
+    assert world.admits("auvhunt/r/cmd/3", cmd, None)
+    other = CommandAuth(secure=True)
+    assert other.admits("auvhunt/r/cmd/3", cmd, None)
