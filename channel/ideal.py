@@ -12,6 +12,7 @@ import numpy as np
 
 from auvhunt.channel.base import DELIVERED, Channel, Fate, Fates, Transmission, TxRecord
 from auvhunt.messages import Packet, RangeLoss
+from auvhunt.messages.fates import next_in_run
 
 
 class IdealChannel(Channel):
@@ -79,7 +80,7 @@ class IdealChannel(Channel):
                         first = -2
                     rows.append(Fate(s, p.seq, r, DELIVERED, made, sent_at))
                     inboxes[r].append(p)
-                elif first >= 0 and (r == last + 1 or (last + 1 == s and r == s + 1)):
+                elif first >= 0 and next_in_run(last, s, r):
                     last = r
                 else:
                     if first >= 0:

@@ -57,15 +57,21 @@ class RangeLoss(NamedTuple):
                 yield Fate(self.sender, self.seq, r, LOST_RANGE, self.created_s, None)
 
 
+def next_in_run(last: int, sender: int, receiver: int) -> bool:
+    """Whether ``receiver`` is the id after ``last`` in a run of ``sender``'s
+    packet (the sender skipped)."""
+    return receiver == last + 1 or (last + 1 == sender and receiver == sender + 1)
+
+
 def _follows(run: RangeLoss, sender: int, seq: int, receiver: int, created_s: float) -> bool:
-    """Whether ``receiver`` is the next id after ``run`` (the sender skipped)."""
+    """Whether ``receiver`` extends ``run`` (the same packet, the next id)."""
     return (run.sender == sender and run.seq == seq and run.created_s == created_s
-            and (receiver == run.last + 1 or (run.last + 1 == sender and receiver == sender + 1)))
+            and next_in_run(run.last, sender, receiver))
 
 
 class Fates:
     """One tick's fates (see the module's docstring); a sequence of ``Fate``
-    to read, ``rows`` or ``to_rows()`` to store.
+    to read, ``rows`` or ``to_wire()`` to store.
 
     Two forms of the same rows: a list of ``Fate`` and ``RangeLoss`` (built
     fate by fate, as the general channel settles them) or two arrays (built at
@@ -166,10 +172,6 @@ class Fates:
             rows.append(new)
             self._len += new.size
 
-    def extend(self, fates: Iterable[Fate]) -> None:
-        for f in fates:
-            self.append(f)
-
     def __iter__(self) -> Iterator[Fate]:
         for row in self.rows:
             if isinstance(row, RangeLoss):
@@ -212,20 +214,16 @@ class Fates:
             return self._len - int(np.count_nonzero(self.arrays()[0][:, 4] == 0))
         return sum(row.size for row in self._rows if isinstance(row, RangeLoss))
 
-    def to_rows(self) -> list[list[int | float | None]]:
-        """The rows as lists: [sender, seq, receiver, outcome, made, arrived]
-        per fate, [sender, seq, first, last, made] per run."""
-        return [list(row) for row in self.rows]
-
     def to_wire(self) -> FatesMap:
         """The record's and the wire's form: ``times``, every time (s) the
-        rows hold, in order of first use, and ``rows`` as ``to_rows`` with
-        each time given by its index in ``times`` (a tick's packets share a
+        rows hold, in order of first use, and ``rows``: [sender, seq,
+        receiver, outcome, made, arrived] per fate, [sender, seq, first, last,
+        made] per run, each time given by its index in ``times`` (a tick's packets share a
         few times, and a fleet of hundreds has thousands of rows)."""
         index: dict[float, int] = {}
         rows: list[list[int | None]] = []
         for r in self.rows:
-            made = index.setdefault(r[-1] if isinstance(r, RangeLoss) else r.created_s, len(index))
+            made = index.setdefault(r.created_s, len(index))
             if isinstance(r, RangeLoss):
                 rows.append([r.sender, r.seq, r.first, r.last, made])
             else:

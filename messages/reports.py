@@ -217,12 +217,6 @@ class TickEntry(WireMap):
         """A tick as a record file holds it (written by ``record()``; read
         back as the file's own, unchecked), its rows read by name."""
         return cls(d["tick"], d["t"], d["pos"], d["vel"], d["target"], d["target_vel"],
-                   d["obstacles"], d["accel"], _read_fates(d["fates"]),
+                   d["obstacles"], d["accel"], Fates.from_wire(d["fates"]),
                    [TxRecord(*x) for x in d["sent"]], [MacDrop(*x) for x in d["mac_dropped"]],
                    d["beliefs"], d["active"], d["events"], False)
-
-
-
-def _read_fates(obj: Any) -> Fates:
-    """A record's fates, as the file holds them (unchecked)."""
-    return Fates.from_wire(obj)
