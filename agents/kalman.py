@@ -5,7 +5,6 @@ predicted to now. docs/robustness.md has the measurements behind the choices.
 
 from __future__ import annotations
 
-import copy
 import functools
 
 import numpy as np
@@ -58,6 +57,35 @@ def _inv2(s: np.ndarray) -> np.ndarray:
     return _mat2(d / det, -b / det, -c / det, a / det)
 
 
+@functools.lru_cache(maxsize=1 << 14)
+def _covariance_step(p: bytes, dt: float | None, var: float, r: bytes,
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The gain and the new covariance of one step of a track from covariance
+    ``p`` (predict over ``dt`` unless it is None, then update with measurement
+    noise ``r``; float64 bytes of 2 x 2 matrices), both read-only.
+
+    A Kalman filter's covariance and gain never depend on the measurements
+    (the Riccati recursion): they follow from the previous covariance, the
+    step and the noises alone. filterpy's KalmanFilter takes each distinct
+    step once, on a zero state; the tracks repeat the same steps (the same
+    first covariance, TDMA frames, fixes a tick apart), so more than nine in
+    ten steps are found here (docs/benchmarks.md, section 4).
+    """
+    kf = KalmanFilter(dim_x=2, dim_z=2)
+    kf.x = np.zeros((2, 2))
+    kf.P = np.frombuffer(p).reshape(2, 2).copy()
+    kf.inv = _inv2
+    if dt is not None:
+        kf.F, kf.Q = _transition_and_noise(dt, var)
+        kf.predict()
+    kf.R = np.frombuffer(r).reshape(2, 2).copy()
+    kf.update(kf.x, H=_H)
+    k, cov = kf.K, kf.P
+    k.setflags(write=False)
+    cov.setflags(write=False)
+    return k, cov
+
+
 class Track:
     """A constant-velocity filterpy Kalman track of a point in the plane.
 
@@ -67,24 +95,22 @@ class Track:
     that is the same per axis), so one 2 x 2 covariance P serves both: this
     is exactly the 4-state filter [x, vx, y, vy] with its block-diagonal
     covariance, at a lower cost (``test_track_equals_four_state_filter``).
+
+    The covariance and gain of a step come from filterpy
+    (``_covariance_step``); the state takes the step with the same numpy
+    operations as filterpy's ``predict`` and ``update``, so a track equals a
+    KalmanFilter fed the same reports to the last bit
+    (``test_track_equals_filterpy_bit_for_bit``).
     """
 
     def __init__(self, pos: tuple[float, float], vel: tuple[float, float],
-                 p0_diag: tuple[float, float], t_s: float, accel_std: float,
-                 template: KalmanFilter | None = None) -> None:
-        # A shallow copy of a fresh filter is one: filterpy's predict and
-        # update assign new arrays, never write into old ones
-        # (test_tracks_from_one_template_are_independent), and building a
-        # KalmanFilter costs several copies.
-        kf = copy.copy(template) if template is not None else KalmanFilter(dim_x=2, dim_z=2)
-        kf.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
-        kf.P = np.diag(p0_diag).astype(float)  # per axis: position, velocity
-        kf.inv = _inv2
-        self.kf = kf
+                 p0_diag: tuple[float, float], t_s: float, accel_std: float) -> None:
+        self.x = np.array([[pos[0], pos[1]], [vel[0], vel[1]]], dtype=float)
+        self.P = np.diag(p0_diag).astype(float)  # per axis: position, velocity
         self.t_s = t_s
         self.last_update_s = t_s
         self.var = accel_std ** 2  # spectral density, m^2/s^3 (per 1 s)
-        # x, y, vx, vy at t_s as floats, kept in step with kf.x
+        # x, y, vx, vy at t_s as floats, kept in step with x
         self.state = (float(pos[0]), float(pos[1]), float(vel[0]), float(vel[1]))
 
     def update(self, z: np.ndarray, r: np.ndarray, t_s: float) -> bool:
@@ -94,19 +120,18 @@ class Track:
         back."""
         if t_s < self.t_s - 1e-9:
             return False
-        kf = self.kf
+        x = self.x
         dt = t_s - self.t_s
+        step = None
         if dt > 0:
-            # Matrices are set as attributes, not passed: filterpy then skips
-            # its scalar checks, a fifth of the call.
-            kf.F, kf.Q = _transition_and_noise(round(dt, 9), self.var)
-            kf.predict()
+            step = round(dt, 9)
+            x = np.dot(_transition_and_noise(step, self.var)[0], x)  # KalmanFilter.predict
             self.t_s = t_s
-        kf.R = r
-        kf.update(z, H=_H)
+        k, self.P = _covariance_step(self.P.tobytes(), step, self.var, r.tobytes())
+        self.x = x = x + np.dot(k, z - np.dot(_H, x))  # KalmanFilter.update
         self.last_update_s = t_s
-        (x, y), (vx, vy) = kf.x.tolist()
-        self.state = (x, y, vx, vy)
+        (px, py), (vx, vy) = x.tolist()
+        self.state = (px, py, vx, vy)
         return True
 
     def position_at(self, t_s: float) -> tuple[float, float]:
@@ -144,7 +169,6 @@ class Kalman(LastValue):
         self._fix_rs: dict[float, np.ndarray] = {}
         self.v_sigma = max(w.target_velocity_std_mps, 0.05)
         self.tracks: dict[int, Track] = {}
-        self._template = KalmanFilter(dim_x=2, dim_z=2)
         self.refused = 0
         vmax = sc.fleet.max_speed_mps
         px, py = self.prior_m.tolist()
@@ -168,8 +192,7 @@ class Kalman(LastValue):
             tr = self.tracks.get(p.sender)
             if tr is None:
                 self.tracks[p.sender] = Track((x / 100.0, y / 100.0), (vx / 100.0, vy / 100.0),
-                                              self.r_nav_diag, p.sent_s, self.nb_std,
-                                              template=self._template)
+                                              self.r_nav_diag, p.sent_s, self.nb_std)
             elif not tr.update(_mat2(x / 100.0, y / 100.0, vx / 100.0, vy / 100.0),
                                 self.r_nav, p.sent_s):
                 self.refused += 1

@@ -2,7 +2,11 @@
 
 Prints figures only (no pass/fail): the per-episode time in one process, and
 the wall time of `auvhunt.monte_carlo` with 1 and 2 worker processes, with their ratio.
+With another scenario than paper_static, ``--against-static`` also times the
+paper_static Monte Carlo, alternating with it in the same run, and prints the
+ratio of their medians.
 Usage: python benchmarks/montecarlo.py [--runs N] [--scenario FILE] [--repeat K]
+                                       [--against-static]
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ def main() -> None:
     ap.add_argument("--controller", default="hap-iapf")
     ap.add_argument("--repeat", type=int, default=3,
                     help="repeats of the 2-process Monte Carlo (spread of this machine)")
+    ap.add_argument("--against-static", action="store_true",
+                    help="alternate with the paper_static Monte Carlo and print the ratio")
     args = ap.parse_args()
     sc = load(args.scenario)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -69,9 +75,26 @@ def main() -> None:
                                        progress=False).summary["wall_time_s"])
         print(f"2 processes, {len(more)} repeats: " + " ".join(f"{w:.2f}" for w in more)
               + f" s; min {min(more):.2f}, median {statistics.median(more):.2f} s")
+    if args.against_static and sc.run.name != static.run.name:
+        against(sc, static, args)
     if args.runs == 100:
         print(f"paper (MATLAB, i7-8700, 100 runs): 119.78 s; ours / paper = "
               f"{walls[2] / 119.78:.4f}")
+
+
+def against(sc: Scenario, static: Scenario, args: argparse.Namespace) -> None:
+    """The 2-process Monte Carlo of ``sc`` and of paper_static, alternating
+    (the machine's drift hits both alike), and the ratio of the medians."""
+    walls: dict[str, list[float]] = {"this": [], "static": []}
+    for _ in range(max(args.repeat, 1)):
+        for key, s in (("static", static), ("this", sc)):
+            mc = ah.monte_carlo(s, args.runs, [args.controller], jobs=2, progress=False)
+            walls[key].append(mc.summary["wall_time_s"])
+    for key, name in (("this", sc.run.name), ("static", static.run.name)):
+        print(f"{name}, {args.runs} runs, 2 processes: "
+              + " ".join(f"{w:.2f}" for w in walls[key]) + " s")
+    ratio = statistics.median(walls["this"]) / statistics.median(walls["static"])
+    print(f"{sc.run.name} / {static.run.name} Monte Carlo (medians): {ratio:.2f}x")
 
 
 if __name__ == "__main__":

@@ -126,24 +126,51 @@ def test_track_equals_four_state_filter() -> None:
         ref.update(np.array([pos[0], vel[0], pos[1], vel[1]]), R=np.diag(r_diag * 2))
         assert np.allclose(track.position_at(t), ref.x[[0, 2]], atol=1e-9)
         assert np.allclose(track.velocity, ref.x[[1, 3]], atol=1e-9)
-        assert np.allclose(track.kf.P, ref.P[:2, :2], atol=1e-9)
+        assert np.allclose(track.P, ref.P[:2, :2], atol=1e-9)
         assert np.allclose(ref.P[:2, 2:], 0.0) and np.allclose(ref.P[2:, 2:], ref.P[:2, :2])
 
 
-def test_tracks_from_one_template_are_independent() -> None:
+def test_track_equals_filterpy_bit_for_bit() -> None:
+    """A track steps its state with filterpy's operations and takes the
+    covariance and gain of each step from filterpy: it equals a filterpy
+    KalmanFilter fed the same reports to the last bit, over repeated steps
+    (found in the memo), a zero step, refused old reports, a long gap and two
+    tracks sharing the memo."""
     from filterpy.kalman import KalmanFilter
 
-    from auvhunt.agents.kalman import Track
+    from auvhunt.agents.kalman import _H, Track, _covariance_step, _inv2, _transition_and_noise
 
-    template = KalmanFilter(dim_x=2, dim_z=2)
-    a = Track((0.0, 0.0), (1.0, 0.0), (1e-4, 1e-4), 0.0, 0.3, template=template)
-    b = Track((5.0, 5.0), (0.0, 1.0), (1e-4, 1e-4), 0.0, 0.3, template=template)
-    b_x, b_p = b.kf.x.copy(), b.kf.P.copy()
-    for k in range(1, 6):
-        assert a.update(np.array([[k * 1.0, 0.2], [1.0, 0.1]]), np.diag([1e-4, 1e-4]), float(k))
-    assert np.array_equal(b.kf.x, b_x) and np.array_equal(b.kf.P, b_p)
-    assert np.array_equal(template.x, np.zeros((2, 1))) and np.array_equal(template.P, np.eye(2))
-    assert a.position_at(5.0)[0] == pytest.approx(5.0, abs=0.05)
+    rng = np.random.default_rng(3)
+    r_a, r_b = np.diag([1e-4, 4e-4]), np.diag([0.25, 0.01])
+    tracks = [Track((1.0, -2.0), (0.5, 0.2), (1e-4, 4e-4), 0.0, 0.3),
+              Track((5.0, 5.0), (0.0, 1.0), (1e-4, 4e-4), 0.0, 0.3)]
+    refs = []
+    for tr in tracks:
+        ref = KalmanFilter(dim_x=2, dim_z=2)
+        ref.x, ref.P, ref.inv = tr.x.copy(), tr.P.copy(), _inv2
+        ref.t = 0.0
+        refs.append(ref)
+    hits = _covariance_step.cache_info().hits
+    t = 0.0
+    for n in range(120):
+        t += float(rng.choice([0.0, 0.8, 0.8, 6.4, 0.3, 19.2]))
+        for tr, ref in zip(tracks, refs, strict=True):
+            z = np.array([rng.normal(size=2) * 5, rng.normal(size=2)])
+            r = r_a if n % 3 else r_b
+            when = t - 1.0 if n % 17 == 5 else t  # now and then a report older than the track
+            fused = tr.update(z, r, when)
+            assert fused == (when >= ref.t - 1e-9)
+            if not fused:
+                continue
+            if when - ref.t > 0:
+                ref.F, ref.Q = _transition_and_noise(round(when - ref.t, 9), tr.var)
+                ref.predict()
+                ref.t = when
+            ref.R = r
+            ref.update(z, H=_H)
+            assert tr.x.tobytes() == ref.x.tobytes() and tr.P.tobytes() == ref.P.tobytes()
+    assert _covariance_step.cache_info().hits - hits > 100  # the memo served most steps
+    assert tr.P.flags.writeable is False  # a shared covariance cannot be written into
 
 
 def test_every_built_in_estimator_resolves() -> None:
