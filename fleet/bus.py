@@ -18,6 +18,7 @@ import os
 import queue
 import re
 import secrets
+import sys
 import time
 import zlib
 from collections.abc import Iterator
@@ -371,6 +372,8 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     # asks for it: what Zenoh refused (TLS handshakes, puts the access rules
     # deny) is reported there and nowhere else (docs/distributed.md)
     if os.environ.get("RUST_LOG"):
+        if not sys.stdout.isatty():  # a log file: no colour codes in it
+            os.environ.setdefault("NO_COLOR", "1")
         zenoh.try_init_log_from_env()
     try:
         session = zenoh.open(zenoh_config(opts, NodeName(role, index).identity))

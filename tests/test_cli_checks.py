@@ -202,7 +202,8 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
     m = ah.run(sc).metrics
     clean = {"duplicate_commands": 0, "duplicates": {"world/0": 0}, "foreign_ctl": 0,
              "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0,
-             "impostor_commands": 0, "duplicate_identities": []}
+             "impostor_commands": 0, "duplicate_identities": [], "auvs_lost": 0,
+             "auvs_regained": 0}
     for forged, twice, code in ((0, [], 0), (3, [], 3), (0, ["agent 3"], 3)):
         metrics = {**m, **clean, "foreign_ctl": forged, "duplicate_identities": twice}
         metrics["security"] = security_metrics(metrics)
@@ -244,3 +245,25 @@ def test_revoke_and_record_bus_refuse_what_they_cannot_use(tmp_path: Path) -> No
     r = cli_run("launch", str(STATIC), "--record-bus", str(tmp_path / "adir"),
                 "--out", str(tmp_path / "run"))
     assert r.returncode == 2 and "needs a file name" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_launch_keeps_another_runs_files_and_a_bus_recording_unless_forced(
+        tmp_path: Path) -> None:
+    """``launch --out`` of a folder that holds another run, and ``--record-bus``
+    of a file already there: one line, exit 2, before any node starts, and
+    the files are as they were."""
+    import json
+
+    held = tmp_path / "held"
+    held.mkdir()
+    metrics = {"scenario": "paper_static", "controller": "hap-iapf", "seed": 7}
+    (held / "metrics.json").write_text(json.dumps(metrics))
+    r = cli_run("launch", str(STATIC), "--out", str(held))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "holds another run (paper_static, hap-iapf, seed 7)" in r.stderr
+    assert "--force" in r.stderr and json.loads((held / "metrics.json").read_text()) == metrics
+    bus = tmp_path / "bus.mcap"
+    bus.write_bytes(b"an earlier recording")
+    r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"), "--record-bus", str(bus))
+    assert r.returncode == 2 and "the file is already there" in r.stderr, r.stderr
+    assert bus.read_bytes() == b"an earlier recording" and not (tmp_path / "run").exists()

@@ -520,6 +520,8 @@ def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
     assert hosts[lan.addr[2]]["stalls"] >= 1, hosts
     assert hosts[lan.addr[1]]["stalls"] == 0 and hosts[lan.addr[0]]["stalls"] == 0, hosts
     assert m["auvs_regained"] == 4, m.get("auvs_regained")
+    assert ("AUVs lost during the run: 4, re-admitted: 4; active at the end: 8 of 8"
+            in res[0][1]), res[0][1]
     log = (tmp_path / "host2" / "logs" / "agent4.log").read_text()
     assert "called back by the world" in log, log[-800:]
     world = (tmp_path / "host0" / "logs" / "world.log").read_text()

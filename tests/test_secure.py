@@ -311,6 +311,7 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     log = (tmp_path / "out" / "logs" / "channel.log").read_text(errors="replace")
     assert re.search(r"CertCommonName\(agent-3\).* is unauthorized to Put \(ingress\) on "
                      r"auvhunt/stolen-3/truth", log), log[-1500:]
+    assert "\x1b[" not in log  # a log file gets no colour codes
 
 
 @pytest.mark.timing

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
-from auvhunt.api.episodes import changes_text
+from auvhunt.api.episodes import changes_text, check_run_out
 from auvhunt.api.nodes import OpenWarning, check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.messages.values import Event, JsonMap
@@ -145,11 +145,15 @@ def _secure_args(sc: Scenario, secure: Path, part: list[tuple[str, int]] | None,
     return ["--secure", str(secure.resolve())]
 
 
-def _check_bus_path(record_bus: str | Path) -> None:
-    """``--record-bus``: a file (made, with its folder, like --out's)."""
+def _check_bus_path(record_bus: str | Path, force: bool) -> None:
+    """``--record-bus``: a file (made, with its folder, like --out's), and not
+    one already there unless ``force``."""
     if not str(record_bus).strip() or Path(record_bus).is_dir() or str(record_bus).endswith("/"):
         raise ArgumentError(f"--record-bus {str(record_bus)!r}: needs a file name (an .mcap "
                             "file to write), not a folder")
+    if Path(record_bus).exists() and not force:
+        raise ArgumentError(f"--record-bus {record_bus}: the file is already there; give "
+                            "another name, or --force to replace it")
     Path(record_bus).parent.mkdir(parents=True, exist_ok=True)
 
 
@@ -178,7 +182,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
            secure: str | Path | None = None, viewer: int | str | None = None,
-           record_bus: str | Path | None = None) -> Fleet:
+           record_bus: str | Path | None = None, force: bool = False) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -194,7 +198,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     ``viewer`` (a port, or "HOST:PORT") adds a viewer node: the run live in
     Foxglove at ws://HOST:PORT (host 127.0.0.1 unless given). ``record_bus``
     (an .mcap path) records every sample of the run that reaches this host,
-    raw (fleet/bustap.py); ``Fleet.bus`` then sums it up.
+    raw (fleet/bustap.py); ``Fleet.bus`` then sums it up. An ``out`` that
+    holds another run, or a ``record_bus`` file already there, is refused
+    (ArgumentError) unless ``force``.
     """
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -202,6 +208,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
+    check_run_out(folder, sc, force)  # before the run: nothing held is lost
     if secure is None:
         warn_if_open(listen)
     zargs = list(zenoh_args)
@@ -210,7 +217,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
             "viewer"] * (viewer is not None)
         zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
     if record_bus is not None:
-        _check_bus_path(record_bus)
+        _check_bus_path(record_bus, force)
     (folder / "metrics.json").unlink(missing_ok=True)  # this run's, or none
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,

@@ -126,10 +126,12 @@ def cmd_launch(args: argparse.Namespace) -> int:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
-                        viewer=args.viewer, record_bus=args.record_bus)
+                        viewer=args.viewer, record_bus=args.record_bus, force=args.force)
     except KeyboardInterrupt:
         kept = (f", metrics so far (partial) in {out}/metrics.json"
                 if (out / "metrics.json").exists() else "")
+        if args.record_bus and Path(args.record_bus).is_file():
+            kept += f", the bus so far in {args.record_bus}"
         print(f"auvhunt: interrupted; every node stopped; record so far in "
               f"{out}/record.msgpack{kept}", file=sys.stderr)
         return 130
@@ -150,6 +152,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         print(f"launched {len(fl.nodes)} processes (world, channel, recorder, "
               f"{sc.fleet.count} agents), run {fl.run_id}")
     print(api.summary_line(m))
+    if m["auvs_lost"]:
+        print(f"AUVs lost during the run: {m['auvs_lost']}, re-admitted: "
+              f"{m['auvs_regained']}; active at the end: {m['live_auvs']} of "
+              f"{sc.fleet.count}")
     if sc.run.clock == "realtime":
         print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
               f"command(s), {m['stale_commands']} stale")

@@ -127,6 +127,8 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
                     "anything the fleet's own nodes never send (metrics.json: security)")
     la.add_argument("--record-bus", metavar="FILE.mcap", help="also record every message "
                     "of the run that reaches this host, raw (msgpack), to an MCAP file")
+    la.add_argument("--force", action="store_true", help="replace another run's files in "
+                    "--out, and a --record-bus file already there")
     la.add_argument("--viewer", nargs="?", const="8765", metavar="[HOST:]PORT",
                     help="also start a viewer node: the fleet live in Foxglove at "
                     "ws://HOST:PORT (default 127.0.0.1:8765)")
