@@ -86,6 +86,10 @@ def _covariance_step(p: bytes, dt: float | None, var: float, r: bytes,
     return k, cov
 
 
+def _first(pair: tuple[float, object]) -> float:
+    return pair[0]
+
+
 class Track:
     """A constant-velocity filterpy Kalman track of a point in the plane.
 
@@ -176,15 +180,17 @@ class Kalman(LastValue):
                                   (est.prior_position_std_m ** 2, vmax ** 2), 0.0, self.tg_std)
         self._fused_fix_s = -np.inf
 
-    def _fix_r(self, fix: TargetFix) -> np.ndarray:
-        r = self._fix_rs.get(fix.sigma_m)
+    def _fix_r(self, sigma_m: float) -> np.ndarray:
+        r = self._fix_rs.get(sigma_m)
         if r is None:
-            sp = max(fix.sigma_m, 0.01)
-            r = self._fix_rs[fix.sigma_m] = np.diag([sp * sp, self.v_sigma ** 2])
+            sp = max(sigma_m, 0.01)
+            r = self._fix_rs[sigma_m] = np.diag([sp * sp, self.v_sigma ** 2])
         return r
 
     def update(self, obs: Observation, inbox: list[Packet]) -> None:
-        fixes: list[TargetFix] = []
+        # target fixes by their time: a neighbour's packet (made a TargetFix
+        # only if fused) or this AUV's own detection
+        fixes: list[tuple[float, Packet | TargetFix]] = []
         for p in inbox:
             if p.sender == self.agent_id:
                 continue
@@ -197,16 +203,24 @@ class Kalman(LastValue):
                                 self.r_nav, p.sent_s):
                 self.refused += 1
             if p.has_target and p.target_ms / 1000.0 > self._fused_fix_s:
-                fixes.append(fix_of(p))
+                fixes.append((p.target_ms / 1000.0, p))
         if obs.target is not None:
-            fixes.append(obs.target)
-        for fix in sorted(fixes, key=lambda f: f.t_s):
-            if fix.t_s <= self._fused_fix_s:
+            fixes.append((obs.target.t_s, obs.target))
+        if len(fixes) > 1:
+            fixes.sort(key=_first)  # stable: equal times keep their order
+        for t_s, src in fixes:
+            if t_s <= self._fused_fix_s:
                 continue  # already fused (the same fix relayed again) or older
-            z = np.array([fix.pos_m, fix.vel_mps])
-            if self.target_track.update(z, self._fix_r(fix), fix.t_s):
-                self._fused_fix_s = fix.t_s
-                self.target_fix = fix
+            if isinstance(src, TargetFix):
+                z = _mat2(*src.pos_m.tolist(), *src.vel_mps.tolist())
+                sigma_m = src.sigma_m
+            else:  # as fix_of(src) has them
+                (cx, cy), (cvx, cvy) = src.target_cm, src.target_vel_cmps
+                z = _mat2(cx / 100.0, cy / 100.0, cvx / 100.0, cvy / 100.0)
+                sigma_m = src.target_sigma_cm / 100.0
+            if self.target_track.update(z, self._fix_r(sigma_m), t_s):
+                self._fused_fix_s = t_s
+                self.target_fix = src if isinstance(src, TargetFix) else fix_of(src)
         for j in [j for j, tr in self.tracks.items()
                   if obs.t_s - tr.last_update_s > self.timeout_s]:
             del self.tracks[j]
