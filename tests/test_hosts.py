@@ -535,8 +535,9 @@ def test_a_host_killed_and_restarted_with_the_same_run_id_is_re_admitted(
     again with the same run id: its AUVs are lost, then active again, and
     the restarted part ends with exit 0."""
     hub = f"tcp/{lan.addr[0]}:{PORT}"
+    # 30 s of 100 ms ticks: the part is back by about tick 100
     common = ["--seed", "0", "--run-id", "restart-1", "--start-timeout", "30",
-              *set_args(REJOIN_RUN)]
+              *set_args(REJOIN_RUN[:2] + ("run.steps=300", "run.settle_steps=300"))]
     env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
 
     def part(host: int, nodes: str, extra: list[str], out: str) -> subprocess.Popen:

@@ -382,12 +382,12 @@ def lan3() -> Iterator[Lan]:
 @pytest.mark.timing
 def test_a_certificate_that_expires_mid_run_is_named_as_the_cause(lan3: Lan,
                                                                  tmp_path: Path) -> None:
-    """Certificates valid for 40 s, nodes started by hand on three hosts (a
+    """Certificates valid for 25 s, nodes started by hand on three hosts (a
     node checks only that its certificate is valid now; a launch would refuse
     them): when they expire every link closes, and the world's error names
     the expiry and the clock instead of a bare 'the channel node vanished'."""
     certs = tmp_path / "certs"
-    make_certs(certs, 8, days=40 / 86400)
+    make_certs(certs, 8, days=25 / 86400)
     fleet = Fleet(lan3, tmp_path, 0, ("run.clock=realtime", "run.realtime_factor=10",
                                       "run.steps=900", "run.settle_steps=900"), secure=certs)
     with fleet:
