@@ -20,6 +20,7 @@ from auvhunt.fleet.bus import NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
+from auvhunt.fleet.names import key_index
 from auvhunt.messages import (
     Abort,
     Command,
@@ -117,25 +118,44 @@ class AgentMachine:
         return step
 
 
-def main(sc: Scenario, opts: NodeOptions, index: int) -> int:
-    """Run agent ``index`` of run ``opts.run_id`` until the world ends it."""
+def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -> int:
+    """Run agent ``index`` of run ``opts.run_id`` until the world ends it; with
+    ``last``, the agents ``index`` .. ``last`` in this one process
+    (``launch --agents-per-process``), over one Zenoh session: each its own
+    brain, keys, command key and liveliness token, as if in its own process."""
+    ids = list(range(index, index + 1 if last is None else last + 1))
     with open_bus(opts, "agent", index) as bus:
         k = bus.keys
-        bus.listen(f"obs/{index}", f"inbox/{index}", "ctl")
-        mine = [k(f"cmd/{index}"), k(f"tx/{index}")]
-        bus.declare(*mine, k(f"ready/agent/{index}"), k(f"stats/agent/{index}"))
+        bus.host_agents(ids)
+        mine: dict[int, list[str]] = {}
+        machines: dict[int, AgentMachine] = {}
+        for i in ids:
+            bus.listen(f"obs/{i}", f"inbox/{i}")
+            mine[i] = [k(f"cmd/{i}"), k(f"tx/{i}")]
+            bus.declare(*mine[i], k(f"ready/agent/{i}"), k(f"stats/agent/{i}"))
+            machines[i] = AgentMachine(i, Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)),
+                                       bus.counts, n=sc.fleet.count)
+        bus.listen("ctl")
         bus.announce()
-        machine = AgentMachine(index, Brain(index, sc, stream(sc.run.seed, ROLE_AGENT, index)),
-                               bus.counts, n=sc.fleet.count)
+        ended: dict[int, object] = {}
         while True:
-            tag, _key, payload, _ = bus.get()
-            step = machine.on_message(tag, payload)
-            if step.ready:
-                bus.ready(mine)
-            for line in step.events:
-                say("agent", index, "event", line)
-            bus.publish(step.puts)
-            if step.end is not None:
+            tag, key, payload, _ = bus.get()
+            if tag == "ctl":
+                targets = list(machines.items())
+            else:
+                to = key_index(key)
+                targets = [(to, machines[to])] if to is not None and to in machines else []
+            for i, machine in targets:
+                step = machine.on_message(tag, payload)
+                if step.ready:
+                    bus.ready(mine[i], agent=i)
+                for line in step.events:
+                    say("agent", i, "event", line)
+                bus.publish(step.puts)
+                if step.end is not None:
+                    ended[i] = step.end
+            if len(ended) == len(machines):
                 bus.publish_stats()
                 time.sleep(0.1)
-                return bus.aborted(step.end) if isinstance(step.end, Abort) else 0
+                end = ended[index]
+                return bus.aborted(end) if isinstance(end, Abort) else 0

@@ -88,6 +88,19 @@ class Bus:
         # a command that is not signed with it (CommandAuth).
         self.cmd_key = secrets.token_bytes(16) if role == "agent" else b""
         self.auth = CommandAuth(opts.secure is not None, pins=role == "world")
+        # the agents this process hosts (one, or several with
+        # --agents-per-process): index -> its command key, and the full cmd
+        # key of each -> the key that signs it
+        self.agents: dict[int, bytes] = {index: self.cmd_key} if role == "agent" else {}
+        self._signs = {self.keys(f"cmd/{i}"): key for i, key in self.agents.items()}
+        self._tokens: list[zenoh.LivelinessToken] = []
+
+    def host_agents(self, indices: list[int]) -> None:
+        """Host these agents in this process (the first is this node's own):
+        a command key, a liveliness token and a 'ready' each."""
+        self.agents = {i: self.cmd_key if i == self.index else secrets.token_bytes(16)
+                       for i in indices}
+        self._signs = {self.keys(f"cmd/{i}"): key for i, key in self.agents.items()}
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:
@@ -157,12 +170,15 @@ class Bus:
         if token:
             self._token = self.s.liveliness().declare_token(
                 self.keys.alive(self.role, self.index))
+            self._tokens = [self.s.liveliness().declare_token(self.keys.alive("agent", i))
+                            for i in self.agents if i != self.index]
 
     def put(self, key: str, payload: bytes) -> None:
         # Lockstep cannot lose a message: publishers block rather than drop
         # when a queue is full, and ask for reliable delivery.
-        if self.cmd_key and key.endswith(f"/cmd/{self.index}"):
-            self.put_publisher(key).put(payload, attachment=ctl_mac(self.cmd_key, payload))
+        sign = self._signs.get(key)
+        if sign:
+            self.put_publisher(key).put(payload, attachment=ctl_mac(sign, payload))
         else:
             self.put_publisher(key).put(payload)
 
@@ -201,14 +217,17 @@ class Bus:
         return all(self.put_publisher(k).matching_status.matching  # type: ignore[attr-defined]
                    for k in keys)
 
-    def ready(self, must_reach: list[str]) -> None:
+    def ready(self, must_reach: list[str], agent: int | None = None) -> None:
         """Answer the world's start call, once this node's own publishers reach
         their subscribers (a first message on an unmatched publisher is lost).
-        The world repeats the call, so a 'not yet' costs one round."""
-        key = self.keys(f"ready/{self.name.key}")
+        The world repeats the call, so a 'not yet' costs one round. ``agent``:
+        the answer of that one of the agents this process hosts."""
+        name = self.name if agent is None else NodeName("agent", agent)
+        key = self.keys(f"ready/{name.key}")
+        cmd_key = self.agents.get(name.index, b"") if name.kind == "agent" else b""
         if self.matched([*must_reach, key]):
             self.put(key, Ready(self.opts.scenario_digest, self.opts.scenario_values,
-                                self.cmd_key.hex(), self.host()).to_wire())
+                                cmd_key.hex(), self.host()).to_wire())
 
     def get(self, timeout_s: float | None = None) -> Sample:
         """The next sample. A world that vanishes before its 'end' or 'abort'
@@ -311,11 +330,16 @@ class Bus:
         return 1
 
     def publish_stats(self, events: list[Event] | None = None) -> None:
-        """This node's counts at the end (and its telemetry events: the channel)."""
+        """This node's counts at the end (and its telemetry events: the channel);
+        the other agents this process hosts report none of their own."""
         c = self.counts
         self.put(self.keys(f"stats/{self.name.key}"), Stats(
             self.role, self.index, c.dropped, c.duplicates, c.foreign_ctl, self.host(),
             [*(events or []), *self.net.events()]).to_wire())
+        for i in self.agents:
+            if i != self.index:
+                self.put(self.keys(f"stats/agent/{i}"),
+                         Stats("agent", i, 0, 0, 0, self.host(), []).to_wire())
 
     def host(self) -> str:
         """This node's host as the others see it (``endpoints.host_towards``)."""

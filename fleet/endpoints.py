@@ -7,8 +7,10 @@ it. No Zenoh here: the launcher uses it before any session exists.
 from __future__ import annotations
 
 import ipaddress
+import random
 import socket
 from dataclasses import dataclass
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -109,3 +111,34 @@ def host_towards(ends: list[str]) -> str:
             return str(s.getsockname()[0])
     except (OSError, ValueError):
         return socket.gethostname()
+
+
+def ephemeral_low() -> int:
+    """Lowest port the kernel hands out on its own (outgoing connections, port 0)."""
+    try:
+        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 32768
+
+
+def free_port(rng: random.Random | None = None, attempts: int = 64) -> int:
+    """A loopback port that is free now, below the kernel's ephemeral range.
+
+    The world binds it a moment later, in its own process. A port the kernel
+    itself picked (bind to 0) can meanwhile become the local end of another
+    session's outgoing connection ("Address already in use", seen once in
+    the test suite); ports below the ephemeral range are never handed out so.
+    """
+    rng = rng or random.Random()
+    low = max(ephemeral_low(), 10001)
+    for _ in range(attempts):
+        port = rng.randrange(10000, low)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import secrets
 import signal
 import socket
@@ -28,9 +27,9 @@ from types import FrameType
 from typing import TYPE_CHECKING
 
 from auvhunt.fleet.bustap import WAIT_ENV, tap_for
-from auvhunt.fleet.endpoints import default_listen, parse_endpoint
+from auvhunt.fleet.endpoints import default_listen, free_port, parse_endpoint
 from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
-from auvhunt.fleet.names import NodeName, all_nodes_of
+from auvhunt.fleet.names import NodeName, agent_groups, all_nodes_of
 from auvhunt.fleet.runs import register
 from auvhunt.messages import Event
 from auvhunt.scenarios.registry import PACKAGES_ENV, packages_text
@@ -47,6 +46,7 @@ class Node:
     role: str
     index: int
     proc: subprocess.Popen[bytes]
+    last: int | None = None  # a process of the agents index .. last
 
     @property
     def node(self) -> NodeName:
@@ -54,7 +54,14 @@ class Node:
 
     @property
     def name(self) -> str:
-        return self.node.label
+        return self.node.label if self.last is None else f"agents {self.index}-{self.last}"
+
+    @property
+    def labels(self) -> list[str]:
+        """The nodes this process runs ("agent 0" .. "agent 3" for a group)."""
+        if self.last is None:
+            return [self.node.label]
+        return [NodeName("agent", i).label for i in range(self.index, self.last + 1)]
 
 
 ZENOH_RUNTIME_SMALL = ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
@@ -66,41 +73,12 @@ class LaunchError(RuntimeError):
     """The fleet did not run to the end (a node failed or was missing)."""
 
 
-def ephemeral_low() -> int:
-    """Lowest port the kernel hands out on its own (outgoing connections, port 0)."""
-    try:
-        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        return 32768
-
-
-def free_port(rng: random.Random | None = None, attempts: int = 64) -> int:
-    """A loopback port that is free now, below the kernel's ephemeral range.
-
-    The world binds it a moment later, in its own process. A port the kernel
-    itself picked (bind to 0) can meanwhile become the local end of another
-    session's outgoing connection ("Address already in use", seen once in
-    the test suite); ports below the ephemeral range are never handed out so.
-    """
-    rng = rng or random.Random()
-    low = max(ephemeral_low(), 10001)
-    for _ in range(attempts):
-        port = rng.randrange(10000, low)
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return port
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def node_command(role: str, index: int, scenario_path: Path, run_id: str,
                  connect: list[str], listen: list[str], record: Path | None,
-                 start_timeout_s: float, zenoh_args: list[str] | None = None) -> list[str]:
-    cmd = [sys.executable, "-m", "auvhunt", "node", role, "--id", str(index),
+                 start_timeout_s: float, zenoh_args: list[str] | None = None,
+                 last: int | None = None) -> list[str]:
+    ids = str(index) if last is None else f"{index}-{last}"
+    cmd = [sys.executable, "-m", "auvhunt", "node", role, "--id", ids,
            "--scenario", str(scenario_path), "--run-id", run_id,
            "--start-timeout", str(start_timeout_s), *(zenoh_args or [])]
     for e in connect:
@@ -174,7 +152,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
            zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None,
-           record_bus: Path | None = None) -> Launched:
+           record_bus: Path | None = None, agents_per_process: int = 1) -> Launched:
     """Run the fleet, or this machine's part of it; what became of its nodes.
 
     The whole fleet (the default) meets on a free loopback port. A part
@@ -186,7 +164,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     start ("agent 3", "channel"), for tests of a missing node. The nodes load
     ``sc`` from ``out/scenario.toml``, written first. ``record_bus``: an MCAP
     file of every sample of the run that reaches this host (fleet/bustap.py),
-    recording from before the first node starts.
+    recording from before the first node starts. ``agents_per_process``: up
+    to that many agents (consecutive ids) share one process and session.
     """
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
@@ -217,17 +196,17 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     try:
         if tap is not None:
             tap.__enter__()
-        for role, i in specs:
+        for role, i, last in agent_groups(specs, agents_per_process):
             if NodeName(role, i).label not in skip:
                 cmd = node_command(role, i, out / "scenario.toml", run_id,
                                    [] if role == "world" else meet.hub,
                                    meet.world_listen if role == "world" else meet.others_listen,
                                    record if role == "recorder" else None, start_timeout_s,
-                                   zenoh_args)
+                                   zenoh_args, last)
                 if role == "viewer" and viewer is not None:
                     cmd += ["--host", viewer[0], "--port", str(viewer[1])]
-                nodes.append(_start(NodeName(role, i), cmd, out, env))
-        pids = {n.name: n.proc.pid for n in nodes}
+                nodes.append(_start(NodeName(role, i), cmd, out, env, last))
+        pids = {label: n.proc.pid for n in nodes for label in n.labels}
         info = {"run_id": run_id, "endpoint": meet.hub[0],
                 "world_listens": [x for e in meet.world_listen for x in _expand(e)],
                 "nodes": pids}
@@ -300,7 +279,8 @@ def _node_env(whole: bool, local: bool) -> dict[str, str]:
     return env
 
 
-def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str]) -> Node:
+def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str],
+           last: int | None = None) -> Node:
     """One node's process, its stderr and stdout (where Zenoh's own log goes,
     with RUST_LOG) in ``out/logs``."""
     logs = out / "logs"
@@ -308,7 +288,7 @@ def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str]) -> No
     log = open(logs / name.log_file, "wb")
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=log, stderr=log)
     log.close()
-    return Node(name.kind, name.index, proc)
+    return Node(name.kind, name.index, proc, last)
 
 
 def _launcher_opts(sc: Scenario, run_id: str, hub: list[str],

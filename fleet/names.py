@@ -119,3 +119,29 @@ def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
 def all_nodes_of(count: int) -> list[tuple[str, int]]:
     return [("world", 0), ("channel", 0), ("recorder", 0)] + [
         ("agent", i) for i in range(count)]
+
+
+def agent_groups(specs: list[tuple[str, int]], per_process: int
+                 ) -> list[tuple[str, int, int | None]]:
+    """The processes of a launch: (role, index, last) per process, ``last``
+    set for a process that hosts the agents index .. last
+    (``--agents-per-process``): runs of consecutive agent ids, ``per_process``
+    at most in each; every other node alone."""
+    out: list[tuple[str, int, int | None]] = []
+    run: list[int] = []
+
+    def close() -> None:
+        if run:
+            out.append(("agent", run[0], run[-1] if per_process > 1 else None))
+            run.clear()
+
+    for role, i in specs:
+        if role != "agent":
+            close()
+            out.append((role, i, None))
+            continue
+        if run and (i != run[-1] + 1 or len(run) == per_process):
+            close()
+        run.append(i)
+    close()
+    return out

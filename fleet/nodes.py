@@ -5,11 +5,13 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
+from collections.abc import Callable
 from pathlib import Path
 
 from auvhunt.engine.process import die_with
 from auvhunt.fleet.bus import NodeError, NodeOptions, say
-from auvhunt.fleet.keys import LAUNCHER_PID_ENV
+from auvhunt.fleet.keys import LAUNCHER_PID_ENV, PROFILE_ENV
+from auvhunt.fleet.names import NodeName
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario, ScenarioError
 
@@ -24,14 +26,24 @@ def node_options(sc: Scenario, opts: NodeOptions) -> NodeOptions:
 
 
 def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
-             record: Path | None = None, viewer_at: tuple[str, int] = ("127.0.0.1", 8765)
-             ) -> int:
+             record: Path | None = None, viewer_at: tuple[str, int] = ("127.0.0.1", 8765),
+             last: int | None = None) -> int:
     """Run one node to its end; exit code 0, or 1 with a one-line reason on
-    stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on."""
+    stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on. An agent
+    node with ``last`` hosts the agents ``index`` .. ``last``."""
     opts = node_options(sc, opts)
     launcher = os.environ.get(LAUNCHER_PID_ENV)
     if launcher and launcher.isdigit():  # started by `auvhunt launch`: end with it
         die_with(int(launcher), signal.SIGTERM)
+    folder = os.environ.get(PROFILE_ENV)
+    if folder:
+        return _profiled(Path(folder), NodeName(role, index),
+                         lambda: _run_role(role, sc, opts, index, record, viewer_at, last))
+    return _run_role(role, sc, opts, index, record, viewer_at, last)
+
+
+def _run_role(role: str, sc: Scenario, opts: NodeOptions, index: int, record: Path | None,
+              viewer_at: tuple[str, int], last: int | None) -> int:
     try:
         sc = realise(sc)  # every node draws the seed's world alike
         if role == "world":
@@ -48,7 +60,34 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
             from auvhunt.fleet import viewer_node
             return viewer_node.main(sc, opts, *viewer_at)
         from auvhunt.fleet import agent_node
-        return agent_node.main(sc, opts, index)
+        return agent_node.main(sc, opts, index, last)
     except (NodeError, ScenarioError) as exc:
         say(role, index, "error", str(exc))
         return 1
+
+
+def _profiled(folder: Path, name: NodeName, run: Callable[[], int]) -> int:
+    """``run`` under cProfile (``AUVHUNT_PROFILE=DIR``, benchmarks/fleet.py
+    --profile): its profile in DIR/NAME.prof, and in DIR/NAME.json the
+    process's CPU seconds (user, system: every thread, Zenoh's too) and wall
+    seconds from the start of the role to its end."""
+    import cProfile
+    import json
+    import resource
+    import time
+
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = name.log_file.removesuffix(".log")
+    prof = cProfile.Profile()
+    t0 = time.monotonic()
+    prof.enable()
+    try:
+        return run()
+    finally:
+        prof.disable()
+        use = resource.getrusage(resource.RUSAGE_SELF)
+        prof.dump_stats(folder / f"{stem}.prof")
+        (folder / f"{stem}.json").write_text(json.dumps({
+            "node": name.label, "user_s": use.ru_utime, "system_s": use.ru_stime,
+            "wall_s": time.monotonic() - t0, "voluntary_switches": use.ru_nvcsw,
+            "involuntary_switches": use.ru_nivcsw}))

@@ -101,6 +101,29 @@ def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
         assert "info: joined run " in text and "info: leaving run " in text, log.name
 
 
+def test_agents_sharing_processes_equal_the_in_process_run(tmp_path: Path) -> None:
+    """``--agents-per-process 3`` on the acoustic scenario (Kalman tracks, 8
+    AUVs): 3 agent processes (0-2, 3-5, 6-7) beside the world, channel and
+    recorder, each agent with its own keys, command key and token over its
+    process's one session; the record is the in-process one, every agent is
+    named with its process's pid in nodes.json, and a bad count is one line."""
+    out = tmp_path / "grouped"
+    rc, so, se = finish(start(ACOUSTIC, out, "--agents-per-process", "3"), out)
+    assert rc == 0, se
+    assert Record.read(out / "record.msgpack").ticks_bytes() == ah.run(
+        load(ACOUSTIC)).record.ticks_bytes()
+    pids = nodes_of(out)
+    assert len(pids) == 11 and len(set(pids.values())) == 6, pids
+    assert pids["agent 0"] == pids["agent 2"] != pids["agent 3"] == pids["agent 5"]
+    assert sorted(p.name for p in (out / "logs").glob("agent*.log")) == [
+        "agent0.log", "agent3.log", "agent6.log"]
+    assert "launched 6 processes (world, channel, recorder, 8 agents in 3)" in so, so
+    bad = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(ACOUSTIC),
+                          "--agents-per-process", "0", "--out", str(tmp_path / "bad")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert bad.returncode == 2 and "--agents-per-process 0: give 1 or more" in bad.stderr
+
+
 def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path: Path) -> None:
     """Seed 0 at 50 % loss: AUV 0 goes silent, rejoins, and the ring spacing
     and margin act on every AUV; the fleet's record is the in-process one."""
@@ -400,7 +423,7 @@ def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
 def test_free_port_is_below_the_ephemeral_range() -> None:
     import socket
 
-    from auvhunt.fleet.launcher import ephemeral_low, free_port
+    from auvhunt.fleet.endpoints import ephemeral_low, free_port
     for _ in range(20):
         port = free_port()
         assert 10000 <= port < ephemeral_low()

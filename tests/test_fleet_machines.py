@@ -4,6 +4,7 @@ as their buses would deliver them (no process, no Zenoh session)."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -552,3 +553,37 @@ def test_the_world_believes_no_command_of_an_agent_before_its_key() -> None:
     assert world.admits("auvhunt/r/cmd/3", cmd, None)
     other = CommandAuth(secure=True)
     assert other.admits("auvhunt/r/cmd/3", cmd, None)
+
+
+def test_a_profiled_node_leaves_its_profile_and_cpu_seconds(tmp_path: Path) -> None:
+    """``AUVHUNT_PROFILE=DIR`` (benchmarks/fleet_profile.py): the node's role
+    runs under cProfile and leaves DIR/agent3.prof, readable by pstats, and
+    DIR/agent3.json with its CPU and wall seconds; its exit code is kept."""
+    import json
+    import pstats
+
+    from auvhunt.fleet.nodes import _profiled
+
+    def role() -> int:
+        return sum(i * i for i in range(200_000)) % 7 + 2
+
+    rc = _profiled(tmp_path / "p", NodeName("agent", 3), role)
+    assert rc == sum(i * i for i in range(200_000)) % 7 + 2
+    row = json.loads((tmp_path / "p" / "agent3.json").read_text())
+    assert row["node"] == "agent 3" and row["user_s"] > 0 and row["wall_s"] > 0
+    names = {f[2] for f in pstats.Stats(str(tmp_path / "p" / "agent3.prof")).stats}
+    assert "role" in names
+
+
+def test_agents_are_grouped_into_processes_by_runs_of_consecutive_ids() -> None:
+    """``--agents-per-process K``: up to K consecutive agents per process,
+    every other node alone; a part with a gap in its ids splits there."""
+    from auvhunt.fleet.names import agent_groups, all_nodes_of
+
+    head = [("world", 0, None), ("channel", 0, None), ("recorder", 0, None)]
+    assert agent_groups(all_nodes_of(10), 4) == head + [
+        ("agent", 0, 3), ("agent", 4, 7), ("agent", 8, 9)]
+    assert agent_groups(all_nodes_of(3), 1) == head + [("agent", i, None) for i in range(3)]
+    part = [("agent", 2), ("agent", 3), ("agent", 5), ("agent", 6), ("agent", 7)]
+    assert agent_groups(part, 2) == [("agent", 2, 3), ("agent", 5, 6), ("agent", 7, 7)]
+    assert agent_groups([*part, ("viewer", 0)], 8)[-1] == ("viewer", 0, None)

@@ -145,6 +145,25 @@ def _secure_args(sc: Scenario, secure: Path, part: list[tuple[str, int]] | None,
     return ["--secure", str(secure.resolve())]
 
 
+def _check_grouping(sc: Scenario, per_process: int, secure: str | Path | None) -> None:
+    """``--agents-per-process``: a count of 1 or more; above 1, plain mode
+    (each agent's certificate is its own) and no scripted fault on an agent
+    (it would hit every agent of its process)."""
+    what = f"--agents-per-process {per_process}"
+    if per_process < 1:
+        raise ArgumentError(f"{what}: give 1 or more")
+    if per_process == 1:
+        return
+    if secure is not None:
+        raise ArgumentError(f"{what}: in secure mode each agent runs in a process of its "
+                            "own (its own certificate); leave it out with --secure")
+    hit = [f"faults[{i}] ({f.kind} of {f.node})" for i, f in enumerate(sc.faults)
+           if f.node.startswith("agent")]
+    if hit:
+        raise ArgumentError(f"{what}: {', '.join(hit)} would hit every agent of its "
+                            "process; leave it out for scenarios with faults on agents")
+
+
 def _check_bus_path(record_bus: str | Path, force: bool) -> None:
     """``--record-bus``: a file (made, with its folder, like --out's), and not
     one already there unless ``force``."""
@@ -182,7 +201,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
            secure: str | Path | None = None, viewer: int | str | None = None,
-           record_bus: str | Path | None = None, force: bool = False) -> Fleet:
+           record_bus: str | Path | None = None, force: bool = False,
+           agents_per_process: int = 1) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -200,7 +220,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     (an .mcap path) records every sample of the run that reaches this host,
     raw (fleet/bustap.py); ``Fleet.bus`` then sums it up. An ``out`` that
     holds another run, or a ``record_bus`` file already there, is refused
-    (ArgumentError) unless ``force``.
+    (ArgumentError) unless ``force``. ``agents_per_process`` K > 1 runs up
+    to K agents (consecutive ids) in one process over one session, for
+    large fleets on few cores (plain mode, no scripted fault on an agent).
     """
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -209,6 +231,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
     check_run_out(folder, sc, force)  # before the run: nothing held is lost
+    _check_grouping(sc, agents_per_process, secure)
     if secure is None:
         warn_if_open(listen)
     zargs = list(zenoh_args)
@@ -223,7 +246,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
                           zenoh_args=zargs, viewer=viewer_at(viewer),
-                          record_bus=None if record_bus is None else Path(record_bus))
+                          record_bus=None if record_bus is None else Path(record_bus),
+                          agents_per_process=agents_per_process)
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None

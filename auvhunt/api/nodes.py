@@ -105,10 +105,12 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
          config_file: str | Path | None = None, cfg: Sequence[str] = (),
          start_timeout_s: float = 20.0, secure: str | Path | None = None,
          record: str | Path | None = None,
-         viewer_at: tuple[str, int] = ("127.0.0.1", 8765)) -> int:
+         viewer_at: tuple[str, int] = ("127.0.0.1", 8765), last: int | None = None) -> int:
     """Run one node of run ``run_id`` (``role`` world, channel, recorder,
     agent with its ``index``, or viewer) in this process to its end; its exit
-    code (0, or 1 with a one-line reason on stderr). Every option is checked
+    code (0, or 1 with a one-line reason on stderr). An agent node with
+    ``last`` hosts the agents ``index`` .. ``last`` (plain mode only: in
+    secure mode each agent has its own certificate). Every option is checked
     before the session opens (ArgumentError)."""
     from auvhunt.fleet.nodes import run_node
     from auvhunt.fleet.options import NodeOptions, OptionError, check_options
@@ -131,5 +133,12 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
     if role == "agent" and (index is None or not 0 <= index < sc.fleet.count):
         raise ArgumentError(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
                             f"got {index}")
+    if last is not None:
+        if role != "agent" or index is None or not index <= last < sc.fleet.count:
+            raise ArgumentError(f"--id {index}-{last}: several agents in one node are agent "
+                                f"ids A-B with A <= B <= {sc.fleet.count - 1}")
+        if folder is not None and last > index:
+            raise ArgumentError(f"--id {index}-{last}: in secure mode each agent runs in a "
+                                "process of its own (its own certificate)")
     return run_node(role, sc, opts, index if role == "agent" and index is not None else 0,
-                    None if record is None else Path(record), viewer_at)
+                    None if record is None else Path(record), viewer_at, last)

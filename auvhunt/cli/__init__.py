@@ -126,7 +126,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
-                        viewer=args.viewer, record_bus=args.record_bus, force=args.force)
+                        viewer=args.viewer, record_bus=args.record_bus, force=args.force,
+                        agents_per_process=args.agents_per_process)
     except KeyboardInterrupt:
         kept = (f", metrics so far (partial) in {out}/metrics.json"
                 if (out / "metrics.json").exists() else "")
@@ -149,8 +150,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
         return EXIT_OK  # the metrics are made where the record is
     m = fl.metrics
     if whole:
-        print(f"launched {len(fl.nodes)} processes (world, channel, recorder, "
-              f"{sc.fleet.count} agents), run {fl.run_id}")
+        procs = len(set(fl.nodes.values()))
+        agents = (f"{sc.fleet.count} agents" if procs == len(fl.nodes)
+                  else f"{sc.fleet.count} agents in {procs - 3}")
+        print(f"launched {procs} processes (world, channel, recorder, {agents}), "
+              f"run {fl.run_id}")
     print(api.summary_line(m))
     if m["auvs_lost"]:
         print(f"AUVs lost during the run: {m['auvs_lost']}, re-admitted: "
@@ -218,9 +222,10 @@ def cmd_certs(args: argparse.Namespace) -> int:
 def cmd_node(args: argparse.Namespace) -> int:
     extra = [f"run.seed={args.seed}"] if args.seed is not None else []
     sc = api.load(args.scenario, [*args.overrides, *extra])
-    return api.node(args.role, sc, args.run_id, args.id, args.connect, args.listen,
+    first, last = args.id if args.id is not None else (None, None)
+    return api.node(args.role, sc, args.run_id, first, args.connect, args.listen,
                     args.zenoh_config, args.cfg, args.start_timeout, args.secure,
-                    args.record, (args.host, args.port))
+                    args.record, (args.host, args.port), last)
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:

@@ -26,6 +26,15 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"auvhunt: error: {message}\n")
 
 
+def agent_ids(text: str) -> tuple[int, int | None]:
+    """``node --id``: 'I' (one agent) or 'A-B' (the agents A to B in one process)."""
+    first, dash, last = text.partition("-")
+    try:
+        return int(first), (int(last) if dash else None)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give an agent id, or A-B") from None
+
+
 def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--set", dest="overrides", action="append", default=[],
@@ -127,6 +136,9 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
                     "anything the fleet's own nodes never send (metrics.json: security)")
     la.add_argument("--record-bus", metavar="FILE.mcap", help="also record every message "
                     "of the run that reaches this host, raw (msgpack), to an MCAP file")
+    la.add_argument("--agents-per-process", type=int, default=1, metavar="K",
+                    help="run up to K agents in one process (one Zenoh session), for "
+                    "large fleets on few cores (default 1: a process per AUV)")
     la.add_argument("--force", action="store_true", help="replace another run's files in "
                     "--out, and a --record-bus file already there")
     la.add_argument("--viewer", nargs="?", const="8765", metavar="[HOST:]PORT",
@@ -157,7 +169,8 @@ def _node_commands(sub: Commands[_Parser]) -> None:
     nd = sub.add_parser("node", help="run one node alone (for fleets started by hand or "
                         "across machines)")
     nd.add_argument("role", choices=("world", "channel", "recorder", "agent", "viewer"))
-    nd.add_argument("--id", type=int, help="agent id")
+    nd.add_argument("--id", type=agent_ids, help="agent id, or A-B: the agents A to B "
+                    "in this one process")
     nd.add_argument("--scenario", required=True)
     nd.add_argument("--run-id", required=True, help="namespaces every key of the run")
     nd.add_argument("--set", dest="overrides", action="append", default=[],
