@@ -2,14 +2,15 @@
 
 For 8, 16 and 32 AUVs: lockstep ticks per second of `auvhunt launch` (from
 the world's first tick to its last), the time from starting the processes to
-the first tick, and in-process ticks per second, with their ratio.
+the first tick, and in-process ticks per second, with their ratio; with
+``--agents-per-process 1,4`` each count is launched once per K, back to back.
 With ``--rx 1,8,28``: instead, lockstep ticks per second of 8 AUVs with
 that many Zenoh rx workers per node, in alternating rounds (the ratio to
 the first is the figure). With ``--realtime 10,50,100``: instead, the
 real-time clock at each of these factors (8 AUVs, 1 s ticks): the tick it
 asks for, the pace it kept and the commands that came late, i.e. how far
 the fleet can be sped up on this machine before agents fall behind.
-Usage: python benchmarks/fleet.py [--steps N] [--counts 8,16,32]
+Usage: python benchmarks/fleet.py [--steps N] [--counts 8,16,32] [--agents-per-process 1,4]
        [--realtime F1,F2,...] [--rx K1,K2,... [--rounds R]]
 """
 
@@ -28,10 +29,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"
 
 
-def launched(sc: Scenario) -> Record | str:
+def launched(sc: Scenario, per_process: int = 1) -> Record | str:
     """The record of one `auvhunt launch` of the fleet, or why it failed."""
     with tempfile.TemporaryDirectory() as d:
-        res = launch(sc, Path(d), start_timeout_s=60.0)
+        res = launch(sc, Path(d), start_timeout_s=60.0, agents_per_process=per_process)
         if res.world_rc != 0:
             return str(res.errors)
         return Record.read(res.record)
@@ -44,6 +45,8 @@ def main() -> None:
     ap.add_argument("--realtime", help="real-time clock factors to try, e.g. 10,50,100")
     ap.add_argument("--rx", help="Zenoh rx workers per node to compare, e.g. 1,8,28")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--agents-per-process", default="1",
+                    help="agents per process to compare, e.g. 1,4 (launch --agents-per-process)")
     args = ap.parse_args()
     if args.rx:
         rx_workers(args.steps, [int(k) for k in args.rx.split(",")], args.rounds)
@@ -51,25 +54,26 @@ def main() -> None:
     if args.realtime:
         realtime(args.steps, [float(f) for f in args.realtime.split(",")])
         return
-    print("| AUVs | processes | launch to first tick s | distributed ticks/s "
-          "| in-process ticks/s | in-process / distributed |")
-    print("|---|---|---|---|---|---|")
+    print("| AUVs | agents per process | processes | launch to first tick s "
+          "| distributed ticks/s | in-process ticks/s | in-process / distributed |")
+    print("|---|---|---|---|---|---|---|")
     for n in (int(c) for c in args.counts.split(",")):
         overrides = [f"fleet.count={n}", f"run.steps={args.steps}"]
         sc = load(SCENARIO, overrides)
         t0 = time.perf_counter()
         ep = run_episode(sc)
         local_tps = (len(ep.record.ticks) - 1) / (time.perf_counter() - t0)
-        wall0 = time.time()
-        rec = launched(sc)
-        if isinstance(rec, str):
-            print(f"| {n} | failed: {rec} |")
-            continue
-        foot = rec.footer or {}
-        dist_tps = (len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"])
-        first = foot["first_tick_wall"] - wall0
-        print(f"| {n} | {n + 3} | {first:.2f} | {dist_tps:.0f} | {local_tps:.0f} "
-              f"| {local_tps / dist_tps:.2f} |", flush=True)
+        for k in (int(x) for x in args.agents_per_process.split(",")):
+            wall0 = time.time()
+            rec = launched(sc, k)
+            if isinstance(rec, str):
+                print(f"| {n} | {k} | failed: {rec} |")
+                continue
+            foot = rec.footer or {}
+            dist_tps = (len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"])
+            first = foot["first_tick_wall"] - wall0
+            print(f"| {n} | {k} | {3 + -(-n // k)} | {first:.2f} | {dist_tps:.0f} "
+                  f"| {local_tps:.0f} | {local_tps / dist_tps:.2f} |", flush=True)
 
 
 def rx_workers(steps: int, counts: list[int], rounds: int) -> None:
