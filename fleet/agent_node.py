@@ -24,10 +24,12 @@ from auvhunt.fleet.names import key_index
 from auvhunt.messages import (
     Abort,
     Command,
+    End,
     Inbox,
     MessageError,
     Observation,
     Outbox,
+    Refuse,
     Rejoin,
     Sizes,
     Start,
@@ -70,6 +72,10 @@ class AgentMachine:
                     self.rejoining = True
                     return Step(ready=True, events=[
                         f"called back by the world (tick {msg.tick} or later)"])
+                if isinstance(msg, Refuse):
+                    if msg.agent != self.index:
+                        return Step()
+                    return Step(end=msg)
                 return Step(end=msg)  # the end of the run
             if tag == "obs":
                 obs = Observation.from_wire(payload)
@@ -137,7 +143,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
                                        bus.counts, n=sc.fleet.count)
         bus.listen("ctl")
         bus.announce()
-        ended: dict[int, object] = {}
+        ended: dict[int, End | Abort | Refuse] = {}
         while True:
             tag, key, payload, _ = bus.get()
             if tag == "ctl":
@@ -158,4 +164,8 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
                 bus.publish_stats()
                 time.sleep(0.1)
                 end = ended[index]
+                if isinstance(end, Refuse):
+                    say("agent", index, "error", f"the world did not take this agent back: "
+                        f"{end.reason}")
+                    return 1
                 return bus.aborted(end) if isinstance(end, Abort) else 0

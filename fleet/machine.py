@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from auvhunt.messages import Abort, End
+from auvhunt.messages import Abort, End, Refuse
 
 
 @dataclass
@@ -23,10 +23,10 @@ class Step:
         events: lines for the node's log (level 'event').
         ready: answer the world's start call (``Bus.ready``).
         end: the world's 'end' or 'abort', when this sample was it and it
-            ends the node.
+            ends the node (for an agent also the world's 'refuse' of it).
     """
 
     puts: list[tuple[str, bytes]] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
     ready: bool = False
-    end: End | Abort | None = None
+    end: End | Abort | Refuse | None = None

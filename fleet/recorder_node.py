@@ -31,6 +31,7 @@ from auvhunt.messages import (
     End,
     JsonMap,
     MessageError,
+    Refuse,
     Rejoin,
     Sizes,
     Start,
@@ -103,7 +104,7 @@ class RecorderMachine:
                 msg = control_from_wire(payload, self.sizes)
                 if isinstance(msg, Start):
                     step.ready = True
-                elif not isinstance(msg, Rejoin):  # a call back is for an agent
+                elif not isinstance(msg, Rejoin | Refuse):  # for an agent
                     self.end = msg
         except (MessageError, ValueError):  # json: NaN too
             self.counts.drop()

@@ -26,6 +26,7 @@ from auvhunt.fleet.scene import (
 from auvhunt.messages import (
     ChannelReport,
     MessageError,
+    Refuse,
     Rejoin,
     Sizes,
     Start,
@@ -61,7 +62,8 @@ def main(sc: Scenario, opts: NodeOptions, host: str, port: int) -> int:
                 tag, _key, payload, _ = bus.get()
                 try:
                     if tag == "ctl":
-                        if not isinstance(control_from_wire(payload, sizes), Start | Rejoin):
+                        if not isinstance(control_from_wire(payload, sizes),
+                                          Start | Rejoin | Refuse):
                             time.sleep(LINGER_S)  # the world's 'end' or 'abort'
                             return 0
                         continue

@@ -45,6 +45,7 @@ from auvhunt.messages import (
     MessageError,
     Observation,
     Ready,
+    Refuse,
     Start,
     TickEntry,
     Truth,
@@ -224,10 +225,13 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
         return
     if who.kind == "agent" and who.index in intake.rejoins.calling:
         if answer.digest != bus.opts.scenario_digest:
+            differs = _differences(bus.opts.scenario_values, answer.values)
             say("world", 0, "warning", f"{who.label} answered the call back with another "
-                f"scenario: {_differences(bus.opts.scenario_values, answer.values)}; "
-                "not re-admitted (start it again with the launch's scenario)")
+                f"scenario: {differs}; not re-admitted (start it again with the launch's "
+                "scenario)")
             intake.rejoins.refuse(who.index)
+            bus.put_ctl(Refuse(who.index, f"it runs another scenario than the world: "
+                               f"{differs}; start it again with the launch's scenario"))
             return
         _pin_answer(bus, who, answer, intake.hosts)
         if intake.rejoins.answered(who.index, tick):

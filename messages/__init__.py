@@ -12,6 +12,7 @@ from auvhunt.messages.control import (
     End,
     NetFault,
     Ready,
+    Refuse,
     Rejoin,
     Spread,
     Start,
@@ -55,8 +56,8 @@ from auvhunt.messages.wire import (
     valid_belief,
 )
 
-__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "NetFault", "Rejoin", "BeliefRow", "ChannelReport",
-           "ChannelTelemetry",
+__all__ = ["NO_TARGET", "OUTCOMES", "Abort", "NetFault", "Refuse", "Rejoin", "BeliefRow",
+           "ChannelReport", "ChannelTelemetry",
            "Command", "Contacts", "Control", "End", "Event", "Fate", "Fates", "Inbox", "Json",
            "JsonMap",
            "MacDrop", "MessageError", "Observation", "Outbox", "Outcome", "Packet", "PacketBatch",

@@ -128,6 +128,18 @@ class Rejoin(ControlMessage):
 
 
 @dataclass(frozen=True, slots=True)
+class Refuse(ControlMessage):
+    """The world's answer to an agent it called back but will not take again
+    (its ``ready`` runs another scenario): that agent ends, saying why, and
+    exits 1; every other node lets it pass."""
+
+    TYPE = "refuse"
+
+    agent: int = wire("the agent refused", nat)
+    reason: str = wire("why, for its log", text)
+
+
+@dataclass(frozen=True, slots=True)
 class NetFault(ControlMessage):
     """The world's start of a scripted network fault (a scenario's 'delay',
     'loss' or 'partition'); every node's bus applies it to what it receives,
@@ -144,11 +156,11 @@ class NetFault(ControlMessage):
     probability: float = wire("loss: the share of messages dropped", number)
 
 
-# Every 'ctl' type; a node's own code sees only Start, End, Abort and Rejoin
-# (a node's bus takes a NetFault before it, fleet/bus.py).
-CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, Rejoin, NetFault)
-Control = Start | End | Abort | Rejoin
-NODE_CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, Rejoin)
+# Every 'ctl' type; a node's own code sees only Start, End, Abort, Rejoin and
+# Refuse (a node's bus takes a NetFault before it, fleet/bus.py).
+CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, Rejoin, Refuse, NetFault)
+Control = Start | End | Abort | Rejoin | Refuse
+NODE_CONTROLS: tuple[type[ControlMessage], ...] = (Start, End, Abort, Rejoin, Refuse)
 
 
 def control_from_wire(data: bytes, sizes: Sizes = ANY) -> Control:

@@ -162,6 +162,47 @@ def test_launch_equals_run_bit_for_bit_on_a_drawn_world_with_the_safety_layer(
     assert m["safety"] == local.metrics["safety"]
 
 
+@pytest.mark.timing
+def test_an_agent_restarted_with_another_scenario_is_told_and_ends(tmp_path: Path) -> None:
+    """Agent 7 runs apart (``--nodes agent:7``), is killed at about tick 20
+    and started again with another seed. The world calls it back, sees the
+    other scenario in its answer and refuses it: the restarted agent ends at
+    once, exit 1, naming the difference; the rest of the fleet runs to the
+    end without it."""
+    from auvhunt.fleet.launcher import free_port
+
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    common = ("--run-id", "refuse-1", *set_args((*REALTIME, "run.steps=150",
+                                                 "run.settle_steps=150")))
+    pa = start(STATIC, a, "--seed", "1", "--nodes", "world,channel,recorder,agents:0-6",
+               "--listen", hub, *common)
+    pb = start(STATIC, b, "--seed", "1", "--nodes", "agent:7", "--connect", hub, *common)
+    pc = None
+    try:
+        wait_for(lambda: ticks_written(a) >= 20, 60, "tick 20")
+        os.kill(nodes_of(b)["agent 7"], signal.SIGKILL)
+        finish(pb, b, timeout_s=30)
+        started = time.monotonic()
+        pc = start(STATIC, c, "--seed", "2", "--nodes", "agent:7", "--connect", hub, *common)
+        rc, so, se = finish(pc, c, timeout_s=60)
+        assert time.monotonic() - started < 10  # told, not left to wait
+        ra, soa, sea = finish(pa, a)
+    finally:
+        for p in (pa, pb, pc):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.communicate()
+    assert rc == 1, se
+    assert ("the world did not take this agent back: it runs another scenario than the "
+            "world: run.seed") in se, se
+    assert ra == 0, sea
+    world = (a / "logs" / "world.log").read_text()
+    assert "agent 7 answered the call back with another scenario" in world, world[-800:]
+    m = json.loads((a / "metrics.json").read_text())
+    assert m["auvs_lost"] == 1 and m["auvs_regained"] == 0 and m["live_auvs"] == 7
+
+
 def test_a_fleet_launched_in_parts_equals_the_in_process_run(tmp_path: Path) -> None:
     """Two `auvhunt launch --nodes` commands, as on two machines (here both on
     loopback): one starts the world, channel, recorder and agents 0-3, the

@@ -30,6 +30,7 @@ from auvhunt.messages import (
     Observation,
     Outbox,
     Packet,
+    Refuse,
     Rejoin,
     Start,
     Stats,
@@ -399,6 +400,25 @@ def test_the_agent_drops_what_is_not_its_own_or_too_far_ahead() -> None:
     agent.on_message("obs", _obs(1, AHEAD))  # AHEAD past the last stepped (-1): too far
     assert counts.dropped == 3
     assert agent.on_message("obs", _obs(1, AHEAD - 1)).puts == [] and counts.dropped == 3
+
+
+def test_an_agent_the_world_will_not_take_back_ends_and_the_others_go_on() -> None:
+    """The world's 'refuse' of agent 1 (it came back with another scenario)
+    ends agent 1 with the world's reason; agent 2 lets it pass, and so do
+    the recorder and the channel (it is no end of the run)."""
+    refuse = _ctl(Refuse(1, "it runs another scenario than the world: run.seed"))[2]
+    one = AgentMachine(1, FakeBrain(), Counters())  # type: ignore[arg-type]
+    step = one.on_message("ctl", refuse)
+    assert step.end == Refuse(1, "it runs another scenario than the world: run.seed")
+    two = AgentMachine(2, FakeBrain(), Counters())  # type: ignore[arg-type]
+    assert two.on_message("ctl", refuse).end is None
+    sc = _scenario()
+    rec = RecorderMachine(sc, Counters())
+    rec.on_message("ctl", "ctl", refuse)
+    assert rec.end is None
+    ch, counts, _ = _channel(sc)
+    assert ch.on_message(*_ctl(Refuse(1, "another scenario"))).end is None
+    assert counts.dropped == 0
 
 
 def test_a_called_back_agent_takes_up_the_ticks_at_the_first_after_its_gap() -> None:
