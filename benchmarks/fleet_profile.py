@@ -99,6 +99,10 @@ def report(short: dict[str, list[dict[str, float]]], long: dict[str, list[dict[s
     print("|---|---|---|---|---|")
     total = 0.0
     for kind, rows in long.items():
+        if len(short.get(kind, [])) != len(rows):  # a node left no profile (killed)
+            print(f"| {kind} | {len(rows)} | left out: {len(short.get(kind, []))} profiles "
+                  f"in the shorter launch |")
+            continue
         more = cpu(rows) - cpu(short[kind])
         total += more
         (v1, i1), (v0, i0) = switches(rows), switches(short[kind])

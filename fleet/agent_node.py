@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 
 from auvhunt.agents.brain import Brain
-from auvhunt.fleet.bus import NodeOptions, open_bus, say
+from auvhunt.fleet.bus import Bus, NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
@@ -163,9 +163,15 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
             if len(ended) == len(machines):
                 bus.publish_stats()
                 time.sleep(0.1)
-                end = ended[index]
-                if isinstance(end, Refuse):
-                    say("agent", index, "error", f"the world did not take this agent back: "
-                        f"{end.reason}")
-                    return 1
-                return bus.aborted(end) if isinstance(end, Abort) else 0
+                return _exit_code(bus, ended)
+
+
+def _exit_code(bus: Bus, ended: dict[int, End | Abort | Refuse]) -> int:
+    """0 when the world ended the run; 1, each reason said, when it aborted
+    the run or refused any agent of this process."""
+    for i, end in sorted(ended.items()):
+        if isinstance(end, Refuse):
+            say("agent", i, "error", f"the world did not take this agent back: {end.reason}")
+    if any(isinstance(end, Abort) for end in ended.values()):
+        return bus.aborted(next(e for e in ended.values() if isinstance(e, Abort)))
+    return 1 if any(isinstance(end, Refuse) for end in ended.values()) else 0

@@ -67,9 +67,10 @@ def _run_role(role: str, sc: Scenario, opts: NodeOptions, index: int, record: Pa
 
 
 def _profiled(folder: Path, name: NodeName, run: Callable[[], int]) -> int:
-    """``run`` under cProfile (``AUVHUNT_PROFILE=DIR``, benchmarks/fleet.py
-    --profile): its profile in DIR/NAME.prof, and in DIR/NAME.json the
-    process's CPU seconds (user, system: every thread, Zenoh's too) and wall
+    """``run`` under cProfile (``AUVHUNT_PROFILE=DIR``,
+    benchmarks/fleet_profile.py): its profile in DIR/NAME.prof, and in
+    DIR/NAME.json the process's CPU seconds since the process started (user,
+    system: every thread, Zenoh's too; imports included) and the wall
     seconds from the start of the role to its end."""
     import cProfile
     import json

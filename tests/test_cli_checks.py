@@ -267,3 +267,30 @@ def test_launch_keeps_another_runs_files_and_a_bus_recording_unless_forced(
     r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"), "--record-bus", str(bus))
     assert r.returncode == 2 and "the file is already there" in r.stderr, r.stderr
     assert bus.read_bytes() == b"an earlier recording" and not (tmp_path / "run").exists()
+
+
+def test_agents_per_process_refuses_what_it_cannot_keep_apart(tmp_path: Path) -> None:
+    """``--agents-per-process`` above 1: one line, exit 2, before any node
+    starts, for a count below 1, secure mode, and a scripted fault that names
+    an agent: its kill, or its messages in a partition (the fault would hit
+    every agent of its process). A fault on the channel alone is fine."""
+    import auvhunt as ah
+    from auvhunt.api.base import ArgumentError
+
+    base = STATIC.read_text()
+    faults = {"partition": '[[faults]]\nkind = "partition"\nnodes = ["agent 5"]\n'
+                           'at_tick = 5\nduration_s = 1.0\n',
+              "kill": '[[faults]]\nkind = "kill"\nnode = "agent 2"\nat_tick = 5\n'}
+    for name, text in faults.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(base + "\n" + text)
+        r = cli_run("launch", str(path), "--agents-per-process", "4",
+                    "--out", str(tmp_path / name))
+        assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+        assert "faults[0]" in r.stderr and "would hit every agent of its process" in r.stderr
+        assert not (tmp_path / name / "nodes.json").exists()
+    r = cli_run("launch", str(STATIC), "--agents-per-process", "2", "--secure",
+                str(tmp_path / "certs"), "--out", str(tmp_path / "s"))
+    assert r.returncode == 2 and "in secure mode each agent runs in a process" in r.stderr
+    with pytest.raises(ArgumentError, match="give 1 or more"):
+        ah.launch(ah.load(STATIC), out=tmp_path / "z", agents_per_process=0)

@@ -607,3 +607,18 @@ def test_agents_are_grouped_into_processes_by_runs_of_consecutive_ids() -> None:
     part = [("agent", 2), ("agent", 3), ("agent", 5), ("agent", 6), ("agent", 7)]
     assert agent_groups(part, 2) == [("agent", 2, 3), ("agent", 5, 6), ("agent", 7, 7)]
     assert agent_groups([*part, ("viewer", 0)], 8)[-1] == ("viewer", 0, None)
+
+
+def test_a_process_of_agents_exits_1_when_any_of_them_was_refused_or_aborted() -> None:
+    """The exit code of a process of several agents: 0 only when the world
+    ended the run for all; 1 when it refused any (each reason said)."""
+    from auvhunt.fleet.agent_node import _exit_code
+
+    class Quiet:
+        def aborted(self, msg: Abort) -> int:
+            return 1
+
+    bus = Quiet()
+    assert _exit_code(bus, {0: _end(3), 1: _end(3)}) == 0  # type: ignore[arg-type]
+    assert _exit_code(bus, {0: _end(3), 1: Refuse(1, "another scenario")}) == 1  # type: ignore[arg-type]
+    assert _exit_code(bus, {0: Abort("stop"), 1: _end(3)}) == 1  # type: ignore[arg-type]

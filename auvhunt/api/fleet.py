@@ -157,8 +157,8 @@ def _check_grouping(sc: Scenario, per_process: int, secure: str | Path | None) -
     if secure is not None:
         raise ArgumentError(f"{what}: in secure mode each agent runs in a process of its "
                             "own (its own certificate); leave it out with --secure")
-    hit = [f"faults[{i}] ({f.kind} of {f.node})" for i, f in enumerate(sc.faults)
-           if f.node.startswith("agent")]
+    hit = [f"faults[{i}] ({f.kind} of {', '.join(names)})" for i, f in enumerate(sc.faults)
+           if (names := [n for n in (f.node, *f.nodes) if n.startswith("agent")])]
     if hit:
         raise ArgumentError(f"{what}: {', '.join(hit)} would hit every agent of its "
                             "process; leave it out for scenarios with faults on agents")

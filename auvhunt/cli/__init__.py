@@ -151,8 +151,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
     m = fl.metrics
     if whole:
         procs = len(set(fl.nodes.values()))
-        agents = (f"{sc.fleet.count} agents" if procs == len(fl.nodes)
-                  else f"{sc.fleet.count} agents in {procs - 3}")
+        grouped = len({pid for name, pid in fl.nodes.items() if name.startswith("agent")})
+        agents = (f"{sc.fleet.count} agents" if grouped == sc.fleet.count
+                  else f"{sc.fleet.count} agents in {grouped}")
         print(f"launched {procs} processes (world, channel, recorder, {agents}), "
               f"run {fl.run_id}")
     print(api.summary_line(m))
