@@ -75,7 +75,12 @@ class Realtime(Lockstep):
     """Ticks paced by the wall clock: tick k starts at t0 + k period and its
     commands are due when the next tick starts. A world behind its own
     schedule still gives the agents half a period, so a hiccup of its own
-    does not make the whole fleet late."""
+    does not make the whole fleet late.
+
+    Tick 0 waits for every agent, as in lockstep: the fleet has only just
+    started, and the first message on each route takes longer than the
+    ones after it. A tick 0 that took longer than a period moves the
+    schedule of the ticks after it back by as much."""
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
@@ -85,9 +90,13 @@ class Realtime(Lockstep):
         self.t0 = time.monotonic()
 
     def wait_for(self, tick: int) -> None:
+        if tick == 1:  # tick 1 starts a period after tick 0, or now if that is past
+            self.t0 = max(self.t0, time.monotonic() - self.period_s)
         time.sleep(max(0.0, self.t0 + tick * self.period_s - time.monotonic()))
 
     def deadline(self, tick: int) -> float | None:
+        if tick == 0:
+            return None
         return max(self.t0 + (tick + 1) * self.period_s, time.monotonic() + self.period_s / 2)
 
 

@@ -85,8 +85,10 @@ class ChannelMachine:
 
     def deadline(self) -> float | None:
         """When the current tick's time is up (the real-time clock, once its
-        truth came; on ``clock``), None while it may wait."""
-        due = self.heard.get(self.tick) if self.period is not None and self.started else None
+        truth came; on ``clock``), None while it may wait: always at tick 0,
+        which waits for every agent (engine/tick.py: Realtime)."""
+        due = (self.heard.get(self.tick) if self.period is not None and self.started
+               and self.tick > 0 else None)
         return None if due is None or self.period is None else due + self.period
 
     def on_message(self, tag: str, key: str, payload: bytes, deleted: bool) -> Step:

@@ -254,23 +254,31 @@ def test_the_channel_closes_without_an_agent_the_world_found_late() -> None:
 
 
 def test_under_the_realtime_clock_a_late_agent_misses_its_tick() -> None:
+    """Tick 0 waits for every agent (the fleet has just started); from tick
+    1 on, a tick closes a period after its truth came, without the late."""
     sc = _scenario("run.clock=realtime", "run.realtime_factor=10")
     ch, counts, clock = _channel(sc)
     senders = _senders(ch)
     assert ch.deadline() is None  # not started
     ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
-    assert ch.deadline() == pytest.approx(100.0 + sc.run.dt_s / 10)
+    assert ch.deadline() is None  # tick 0: no deadline
+    for i in range(4):
+        ch.on_message(*_tx(i, 0))
+    assert ch.tick == 1 and senders == [[0, 1, 2, 3]]
+    clock.now += 1.0
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1), False)
+    assert ch.deadline() == pytest.approx(101.0 + sc.run.dt_s / 10)
     for i in (0, 1, 2):
         clock.now += 0.01
-        ch.on_message(*_tx(i, 0))
+        ch.on_message(*_tx(i, 1))
     clock.now = ch.deadline() or 0.0
     step = ch.on_deadline()
     rep = _chan(step.puts)
-    assert rep["tick"] == 0 and senders == [[0, 1, 2]]
+    assert rep["tick"] == 1 and senders == [[0, 1, 2, 3], [0, 1, 2]]
     tel = msgpack.unpackb(dict(step.puts)["tel/channel"])
-    assert tel == {"tick": 0, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
-    assert ch.tick == 1 and ch.deadline() is None  # tick 1's truth is not in yet
-    ch.on_message(*_tx(3, 0))
+    assert tel == {"tick": 1, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
+    assert ch.tick == 2 and ch.deadline() is None  # tick 2's truth is not in yet
+    ch.on_message(*_tx(3, 1))
     assert counts.duplicates == 0
 
 
