@@ -72,11 +72,9 @@ class AgentMachine:
                     self.rejoining = True
                     return Step(ready=True, events=[
                         f"called back by the world (tick {msg.tick} or later)"])
-                if isinstance(msg, Refuse):
-                    if msg.agent != self.index:
-                        return Step()
-                    return Step(end=msg)
-                return Step(end=msg)  # the end of the run
+                if isinstance(msg, Refuse) and msg.agent != self.index:
+                    return Step()  # another agent refused
+                return Step(end=msg)  # the end of the run, or this agent refused
             if tag == "obs":
                 obs = Observation.from_wire(payload)
                 if obs.agent != self.index:

@@ -91,9 +91,11 @@ class Bus:
         # the agents this process hosts (one, or several with
         # --agents-per-process): index -> its command key, and the full cmd
         # key of each -> the key that signs it
-        self.agents: dict[int, bytes] = {index: self.cmd_key} if role == "agent" else {}
-        self._signs = {self.keys(f"cmd/{i}"): key for i, key in self.agents.items()}
+        self.agents: dict[int, bytes] = {}
+        self._signs: dict[str, bytes] = {}
         self._tokens: list[zenoh.LivelinessToken] = []
+        if role == "agent":
+            self.host_agents([index])
 
     def host_agents(self, indices: list[int]) -> None:
         """Host these agents in this process (the first is this node's own):
