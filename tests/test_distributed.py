@@ -402,7 +402,9 @@ def test_launch_equals_run_with_fading_and_shadowing(tmp_path: Path) -> None:
 
 def test_one_process_per_node_and_none_left(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    proc = start(STATIC, out, "--set", "run.steps=40")
+    # the real-time clock keeps the fleet up for 4 s: a lockstep run of 40
+    # ticks can end between the first tick written and the look at the pids
+    proc = start(STATIC, out, "--set", "run.steps=40", *set_args(REALTIME))
     nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
     assert set(nodes) == {"world", "channel", "recorder"} | {f"agent {i}" for i in range(8)}
     pids = list(nodes.values())
