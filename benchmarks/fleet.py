@@ -40,7 +40,7 @@ def launched(sc: Scenario, per_process: int = 1) -> Record | str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--counts", default="8,16,32")
     ap.add_argument("--realtime", help="real-time clock factors to try, e.g. 10,50,100")
     ap.add_argument("--rx", help="Zenoh rx workers per node to compare, e.g. 1,8,28")
@@ -58,11 +58,12 @@ def main() -> None:
           "| distributed ticks/s | in-process ticks/s | in-process / distributed |")
     print("|---|---|---|---|---|---|---|")
     for n in (int(c) for c in args.counts.split(",")):
-        overrides = [f"fleet.count={n}", f"run.steps={args.steps}"]
+        # the whole length (no early end at the capture), so that the
+        # distributed rate is taken over many ticks
+        overrides = [f"fleet.count={n}", f"run.steps={args.steps}",
+                     f"run.settle_steps={args.steps}"]
         sc = load(SCENARIO, overrides)
-        t0 = time.perf_counter()
-        ep = run_episode(sc)
-        local_tps = (len(ep.record.ticks) - 1) / (time.perf_counter() - t0)
+        local_tps = in_process_tps(sc)
         for k in (int(x) for x in args.agents_per_process.split(",")):
             wall0 = time.time()
             rec = launched(sc, k)
@@ -74,6 +75,18 @@ def main() -> None:
             first = foot["first_tick_wall"] - wall0
             print(f"| {n} | {k} | {3 + -(-n // k)} | {first:.2f} | {dist_tps:.0f} "
                   f"| {local_tps:.0f} | {local_tps / dist_tps:.2f} |", flush=True)
+
+
+def in_process_tps(sc: Scenario, rounds: int = 3) -> float:
+    """In-process ticks per second of ``sc``: the best of ``rounds`` episodes
+    after a warm-up one."""
+    run_episode(sc)
+    best = 0.0
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        ep = run_episode(sc)
+        best = max(best, (len(ep.record.ticks) - 1) / (time.perf_counter() - t0))
+    return best
 
 
 def rx_workers(steps: int, counts: list[int], rounds: int) -> None:

@@ -2,7 +2,10 @@
 
 Per tick: wait for its ``obs/<i>`` and ``inbox/<i>`` of that tick, step the
 brain, publish the command (with the brain's compute time and what its
-controller believed) on ``cmd/<i>`` and its packets on ``tx/<i>``.
+controller believed) on ``cmd/<i>`` and its packets on ``tx/<i>``. A process
+of several agents (``--agents-per-process``) gets and sends these as one
+batch per kind for all its agents (messages/batch.py), answering a batch
+once every part of it is stepped.
 
 An agent the world lost (its host cut off, its process restarted) and hears
 again gets the world's ``rejoin``: it answers ``ready`` and takes up the
@@ -139,9 +142,12 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
             bus.declare(*mine[i], k(f"ready/agent/{i}"), k(f"stats/agent/{i}"))
             machines[i] = AgentMachine(i, Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)),
                                        bus.counts, n=sc.fleet.count)
+        for first, last in bus.group:  # their messages as one batch (messages/batch.py)
+            bus.listen(f"obs/{first}-{last}", f"inbox/{first}-{last}")
         bus.listen("ctl")
         bus.announce()
         ended: dict[int, End | Abort | Refuse] = {}
+        held: list[tuple[str, bytes]] = []  # the answers to the parts of one batch
         while True:
             tag, key, payload, _ = bus.get()
             if tag == "ctl":
@@ -155,9 +161,12 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
                     bus.ready(mine[i], agent=i)
                 for line in step.events:
                     say("agent", i, "event", line)
-                bus.publish(step.puts)
+                held += step.puts
                 if step.end is not None:
                     ended[i] = step.end
+            if not bus.more():  # the batch is through: its agents' answers as one
+                bus.publish(held)
+                held = []
             if len(ended) == len(machines):
                 bus.publish_stats()
                 time.sleep(0.1)

@@ -21,12 +21,14 @@ import secrets
 import sys
 import time
 import zlib
+from collections import deque
 from collections.abc import Iterator
 from pathlib import Path
 
 import zenoh
 
 from auvhunt.fleet.auth import CommandAuth
+from auvhunt.fleet.batching import Group, gathered, split
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.endpoints import (
     default_listen,
@@ -39,7 +41,7 @@ from auvhunt.fleet.endpoints import (
 from auvhunt.fleet.intake import AHEAD
 from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, signed
 from auvhunt.fleet.log import NodeError, say
-from auvhunt.fleet.names import ROLES, NodeName, key_index, parse_alive
+from auvhunt.fleet.names import ROLES, NodeName, key_index, key_range, parse_alive
 from auvhunt.fleet.netfaults import NetFaults
 from auvhunt.fleet.options import (
     STALL_TIMEOUT_S,
@@ -71,6 +73,7 @@ class Bus:
         self.keys = Keys(opts.run_id)
         self.role, self.index = role, index
         self.q: queue.Queue[Sample] = queue.Queue()
+        self._parts: deque[Sample] = deque()  # the rest of a batch taken from q
         self._subs: list[zenoh.Subscriber[None]] = []
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.name = NodeName(role, index)
@@ -93,6 +96,7 @@ class Bus:
         # key of each -> the key that signs it
         self.agents: dict[int, bytes] = {}
         self._signs: dict[str, bytes] = {}
+        self.group: list[Group] = []  # [(first, last)] when it hosts several agents
         self._tokens: list[zenoh.LivelinessToken] = []
         if role == "agent":
             self.host_agents([index])
@@ -103,6 +107,7 @@ class Bus:
         self.agents = {i: self.cmd_key if i == self.index else secrets.token_bytes(16)
                        for i in indices}
         self._signs = {self.keys(f"cmd/{i}"): key for i, key in self.agents.items()}
+        self.group = [(min(indices), max(indices))] if len(indices) > 1 else []
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:
@@ -117,8 +122,9 @@ class Bus:
             if tag in ("ctl", "ctl_signed") and self._net_fault(payload):
                 return  # for the bus, not the node
             where = str(sample.key_expr)
-            if tag == "cmd" and not self.auth.admits(where, payload, sample.attachment):
-                return  # not signed by the agent the world admitted
+            if (tag == "cmd" and key_range(where) is None
+                    and not self.auth.admits(where, payload, sample.attachment)):
+                return  # not signed by the agent the world admitted (a batch: its parts)
             hold = self.net.judge(where[len(self.keys.base) + 1:]) if self.net.active else 0.0
             if hold is None:
                 return  # a scripted loss or partition
@@ -184,10 +190,21 @@ class Bus:
         else:
             self.put_publisher(key).put(payload)
 
-    def publish(self, puts: list[tuple[str, bytes]]) -> None:
-        """Publish each (key under the run's base, payload), in order."""
-        for key, payload in puts:
+    def publish(self, puts: list[tuple[str, bytes]], groups: list[Group] | None = None) -> None:
+        """Publish each (key under the run's base, payload), in order, the
+        messages of the agents of each of ``groups`` (processes hosting
+        several; default: this one's own) as one batch per kind
+        (fleet/batching.py)."""
+        def sign(key: str, payload: bytes) -> bytes | None:
+            mine = self._signs.get(self.keys(key))
+            return None if mine is None else ctl_mac(mine, payload)
+        for key, payload in gathered(puts, self.group if groups is None else groups, sign):
             self.put(self.keys(key), payload)
+
+    def more(self) -> bool:
+        """Whether the next sample is the next part of the batch the last one
+        came in (a node may hold its answers until the batch is through)."""
+        return bool(self._parts)
 
     def put_ctl(self, msg: Control | NetFault) -> None:
         """The world's 'ctl', signed when the run has a key (its bytes)."""
@@ -229,7 +246,8 @@ class Bus:
         cmd_key = self.agents.get(name.index, b"") if name.kind == "agent" else b""
         if self.matched([*must_reach, key]):
             self.put(key, Ready(self.opts.scenario_digest, self.opts.scenario_values,
-                                cmd_key.hex(), self.host()).to_wire())
+                                cmd_key.hex(), self.host(),
+                                list(self.group[0]) if self.group else []).to_wire())
 
     def get(self, timeout_s: float | None = None) -> Sample:
         """The next sample. A world that vanishes before its 'end' or 'abort'
@@ -254,7 +272,11 @@ class Bus:
                 return None
             due = self.watch.wait_until(now, deadline, until)
             try:
-                item = self.q.get(timeout=max(0.0, due - time.monotonic()))
+                item = (self._parts.popleft() if self._parts else
+                        self.q.get(timeout=max(0.0, due - time.monotonic())))
+                if key_range(item[1]) is not None:  # a batch: its parts one by one
+                    self._parts.extend(split(item, self.counts, self.auth.admits))
+                    continue
             except queue.Empty:
                 if self.watch.on_silence(time.monotonic(), until, self._no_world,
                                          f"{self.name.tag}: nothing heard for {wait:g} s"):

@@ -109,7 +109,7 @@ class BusTap:
                     and len(list(self.session.info.peers_zid())) >= self.peers):
                 # the world's start call: answer it (it waits for this tap)
                 self.ready.put(Ready(self.opts.scenario_digest, self.opts.scenario_values,
-                                     "", "").to_wire())
+                                     "", "", []).to_wire())
             topic = f"/bus/{key}"
             ch = channels.get(topic)
             if ch is None:

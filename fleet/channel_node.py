@@ -77,6 +77,9 @@ class ChannelMachine:
         self.fates = Fates()  # settled up to the tick's start, reported with it
         self.started = False
         self.end_tick: int | None = None  # set by 'end': report every tick before it, then go
+        # the processes hosting several agents, as the latest closed tick's
+        # truth lists them: their inboxes go as one batch (Bus.publish)
+        self.groups: list[tuple[int, int]] = []
 
     @property
     def finished(self) -> bool:
@@ -129,6 +132,9 @@ class ChannelMachine:
             # a lost agent called back: its inboxes again, from that tick (an
             # empty one for a tick handed out already: it was out then)
             self.lost.discard(msg.agent)
+            # its process may have been started anew, alone: its own keys
+            # until the world's truth lists it again
+            self.groups = [g for g in self.groups if not g[0] <= msg.agent <= g[1]]
             step.puts += [(f"inbox/{msg.agent}", inbox_wire(msg.agent, t, []))
                           for t in range(msg.tick, self.tick + 1)]
         elif isinstance(msg, Abort):
@@ -177,6 +183,7 @@ class ChannelMachine:
         every packet when ``closing``)."""
         if not self.started and 0 in self.truths:
             # the world has started: tick 0's inboxes
+            self.groups = [(a, b) for a, b in self.truths[0].groups]
             self.fates, self.started = self._hand_out(0, step), True
         while self.started and self.tick in self.truths:
             tick = self.tick
@@ -190,6 +197,7 @@ class ChannelMachine:
             closing = False
             packets = [p for i in sorted(have) if i in need for p in have[i].packets]
             self._close(tick, tr, packets, step)
+            self.groups = [(a, b) for a, b in tr.groups]
             self.tick += 1
             self.fates = self._hand_out(self.tick, step)
 
@@ -230,7 +238,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             step = machine.on_deadline() if item is None else machine.on_message(*item)
             if step.ready:
                 bus.ready(mine)
-            bus.publish(step.puts)
+            bus.publish(step.puts, machine.groups)
             for line in step.events:
                 say("channel", 0, "event", line)
             if isinstance(step.end, Abort):  # the world's 'abort'

@@ -85,6 +85,15 @@ def key_index(key: str) -> int | None:
         return None
 
 
+def key_range(key: str) -> tuple[int, int] | None:
+    """The agents of a batch key (``.../obs/0-7`` -> (0, 7); messages/batch.py),
+    None for any other key."""
+    first, dash, last = key.rsplit("/", 1)[-1].partition("-")
+    if not (dash and first.isdigit() and last.isdigit()) or int(first) >= int(last):
+        return None
+    return int(first), int(last)
+
+
 def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
     """``--nodes``: 'world,channel,recorder,agents:0-3,agent:5' (or 'agents',
     every agent) -> [(role, index), ...] in launch order. ValueError names the

@@ -65,11 +65,12 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.declare(*mine, k("stats/world/0"))
         bus.announce()
         hosts: dict[str, str] = {}
-        _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts)
+        groups: dict[int, tuple[int, int]] = {}
+        _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts, groups=groups)
         ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
         tel = Telemetry(sc.run.clock == "realtime")
         intake = Intake(n, tel)
-        intake.hosts = hosts
+        intake.hosts, intake.groups = hosts, groups
         bus.declare(k("tel/world"))
         # Wall-clock stamps for benchmarks only: nothing is decided on them
         # (the real-time clock paces the ticks by its own).
@@ -88,11 +89,12 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             for f in begun:  # before this tick's messages, so that they are judged
                 bus.put_ctl(f)
                 bus.net.start(f)
+            batches = intake.batches(n)
             bus.put(k("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
-                                      ticks.active.tolist(), ticks.late).to_wire())
-            for i, obs in enumerate(observations):
-                if ticks.active[i]:
-                    bus.put(k(f"obs/{i}"), obs.to_wire())
+                                      ticks.active.tolist(), ticks.late,
+                                      [list(g) for g in batches]).to_wire())
+            bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
+                         if ticks.active[i]], batches)
             got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
             got.events[:0] = regained
             tel.events += regained
@@ -141,6 +143,15 @@ class Intake:
         self.duplicates = [0] * n
         self.rejoins = Rejoins()
         self.hosts: dict[str, str] = {}  # node key -> host, from its 'ready'
+        self.groups: dict[int, tuple[int, int]] = {}  # agent -> its process's agents
+
+    def batches(self, n: int) -> list[tuple[int, int]]:
+        """The processes whose agents get their messages as one batch: those
+        that host several agents (``--agents-per-process``), each listed when
+        the latest 'ready' of every agent first .. last came from it."""
+        spans = sorted(set(self.groups.values()))
+        return [g for g in spans if all(self.groups.get(i) == g
+                                        for i in range(g[0], g[1] + 1)) and g[1] < n]
 
 
 def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
@@ -206,6 +217,7 @@ def _agent_alive(bus: Bus, ticks: Ticks, agent: int, deleted: bool, tick: int,
             if note := bus.expiry_note():
                 say("world", 0, "warning", f"agent {agent} lost at tick {tick}{note}")
         intake.rejoins.on_lost(agent)
+        intake.groups.pop(agent, None)  # a restarted process says its own in its 'ready'
         bus.auth.release(agent)
     elif not ticks.active[agent]:
         intake.rejoins.on_back(agent)
@@ -233,24 +245,32 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
             bus.put_ctl(Refuse(who.index, f"it runs another scenario than the world: "
                                f"{differs}; start it again with the launch's scenario"))
             return
-        _pin_answer(bus, who, answer, intake.hosts)
+        _pin_answer(bus, who, answer, intake.hosts, intake.groups)
         if intake.rejoins.answered(who.index, tick):
             say("world", 0, "event", f"{who.label} answered the call back at tick {tick}: "
                 f"active again from tick {intake.rejoins.admit[who.index]}")
         return
-    _pin_answer(bus, who, answer, intake.hosts)
+    _pin_answer(bus, who, answer, intake.hosts, intake.groups)
 
 
 def _pin_answer(bus: Bus, who: NodeName, answer: Ready,
-                hosts: dict[str, str] | None = None) -> None:
-    """Pin an agent's command key (and note the node's host); a second key is
-    a second peer under its identity, said in the log (and named in the
-    footer)."""
+                hosts: dict[str, str] | None = None,
+                groups: dict[int, tuple[int, int]] | None = None) -> None:
+    """Pin an agent's command key (and note the node's host and the agents
+    its process hosts); a second key is a second peer under its identity,
+    said in the log (and named in the footer)."""
     if hosts is not None and answer.host:
         hosts.setdefault(who.key, answer.host)
     if not bus.auth.pin(who, answer.cmd_key):
         say("world", 0, "warning", f"{who.label} answered with a second command key: a "
             "second peer under its identity; only the first one's commands count")
+        return
+    if groups is not None and who.kind == "agent":
+        span = answer.group
+        if span and span[0] <= who.index <= span[1]:
+            groups[who.index] = (span[0], span[1])
+        else:
+            groups.pop(who.index, None)
 
 
 def _event_line(e: Event) -> str:
@@ -264,7 +284,8 @@ def _event_line(e: Event) -> str:
 
 
 def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
-                    hosts: dict[str, str] | None = None) -> None:
+                    hosts: dict[str, str] | None = None,
+                    groups: dict[int, tuple[int, int]] | None = None) -> None:
     """Start only when every node is there and hears the world.
 
     Liveliness says a node exists; the start handshake (the world repeats
@@ -309,7 +330,7 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
         except MessageError:
             bus.counts.drop()
             continue
-        _pin_answer(bus, who, answer, hosts)
+        _pin_answer(bus, who, answer, hosts, groups)
         if answer.digest != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.

@@ -20,6 +20,7 @@ from auvhunt.messages.maps import (
     ms_by_agent,
     nat,
     number,
+    one_range,
     optional,
     sized,
     text,
@@ -209,6 +210,8 @@ class Ready(WireMap):
                         "start-up; '' for the other nodes)", text)
     host: str = wire("the node's host as the world sees it (its address towards the "
                      "world)", text)
+    group: list[int] = wire("[first, last]: the agents its process hosts "
+                            "(`--agents-per-process`); [] for a process of one", one_range)
 
 
 @dataclass(frozen=True, slots=True)

@@ -166,6 +166,24 @@ bools_n = sized(boolean, lambda s: s.n)
 agent_ids = sized(agent_id)
 
 
+def agent_range(v: Any, s: Sizes) -> list[int]:
+    """[first, last]: the agents first .. last (first < last) of one process."""
+    if not (isinstance(v, list) and len(v) == 2):
+        raise MessageError(f"expected [first, last] agent ids, got {v!r}")
+    first, last = agent_id(v[0], s), agent_id(v[1], s)
+    if first >= last:
+        raise MessageError(f"expected first < last, got {v!r}")
+    return [first, last]
+
+
+def one_range(v: Any, s: Sizes) -> list[int]:
+    """[] (a process of one agent) or [first, last] (``agent_range``)."""
+    return [] if v == [] else agent_range(v, s)
+
+
+agent_ranges = sized(agent_range)
+
+
 def mapping(v: Any, _: Sizes = ANY) -> dict[str, Any]:
     """A map with string keys (kept as it is)."""
     if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):

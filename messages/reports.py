@@ -30,6 +30,7 @@ from auvhunt.messages.maps import (
     WireMap,
     agent_id,
     agent_ids,
+    agent_ranges,
     beliefs,
     boolean,
     bools_n,
@@ -141,6 +142,9 @@ class Truth(WireMap):
     pos: list[float] = wire("2n floats: x0, y0, x1, ...; m", floats_2n)
     active: list[bool] = wire("n booleans", bools_n)
     late_before: list[int] = wire("agents late in the tick before", agent_ids)
+    groups: list[list[int]] = wire("[[first, last], ...]: the processes that host "
+                                   "several agents (`--agents-per-process`), whose "
+                                   "`obs` and `inbox` travel as one batch", agent_ranges)
 
     @property
     def pos_m(self) -> np.ndarray:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from auvhunt.messages import batch
 from auvhunt.messages.control import (
     ChannelTelemetry,
     Ready,
@@ -32,6 +33,7 @@ def payload_markdown() -> str:
         _row([Observation.KEY], "array", Observation.FIELDS),
         _row([Inbox.KEY, Outbox.KEY], "array", Inbox.FIELDS),
         _row([Command.KEY], "array", Command.FIELDS),
+        _row(list(batch.KEYS), "array", batch.FIELDS),
         _map(TickEntry),
         _map(ChannelReport),
         _row(["ctl"], "map", control_docs()),

@@ -118,10 +118,11 @@ def _scenario(*overrides: str) -> Scenario:
     return load(STATIC, ["fleet.count=4", *overrides])
 
 
-def _truth(sc: Scenario, tick: int, late_before: list[int] | None = None) -> bytes:
+def _truth(sc: Scenario, tick: int, late_before: list[int] | None = None,
+           groups: list[list[int]] | None = None) -> bytes:
     n = sc.fleet.count
     return Truth(tick, tick * sc.run.dt_s, [float(v) for i in range(n) for v in (10.0 * i, 0.0)],
-                 [True] * n, late_before or []).to_wire()
+                 [True] * n, late_before or [], groups or []).to_wire()
 
 
 def _packet(sender: int, seq: int) -> Packet:
@@ -630,3 +631,78 @@ def test_a_process_of_agents_exits_1_when_any_of_them_was_refused_or_aborted() -
     assert _exit_code(bus, {0: _end(3), 1: _end(3)}) == 0  # type: ignore[arg-type]
     assert _exit_code(bus, {0: _end(3), 1: Refuse(1, "another scenario")}) == 1  # type: ignore[arg-type]
     assert _exit_code(bus, {0: Abort("stop"), 1: _end(3)}) == 1  # type: ignore[arg-type]
+
+
+# -- batches: the agents of one process (--agents-per-process) ---------------
+
+def test_a_processes_messages_go_as_one_batch_and_come_back_as_its_agents_samples() -> None:
+    from auvhunt.fleet.batching import gathered, split
+    puts = [(f"{kind}/{i}", bytes([i, j])) for i in range(4)
+            for j, kind in enumerate(("cmd", "tx"))] + [("chan", b"c")]
+    signs = {"cmd/0": b"s0", "cmd/1": b"s1"}
+    out = gathered(puts, [(0, 1)], lambda key, _: signs.get(key))
+    assert _keys(out) == ["cmd/0-1", "tx/0-1", "cmd/2", "tx/2", "cmd/3", "tx/3", "chan"]
+    marks: list[tuple[str, bytes, bytes | None]] = []
+
+    def admits(key: str, payload: bytes, mark: bytes | None) -> bool:
+        marks.append((key, payload, mark))
+        return True
+
+    back = split(("cmd", f"{BASE}/{out[0][0]}", out[0][1], False), Counters(), admits)
+    assert back == [("cmd", f"{BASE}/cmd/0", bytes([0, 0]), False),
+                    ("cmd", f"{BASE}/cmd/1", bytes([1, 0]), False)]
+    assert [m[2] for m in marks] == [b"s0", b"s1"]  # each part signed as alone
+    assert gathered(puts, [], lambda k, p: None) == puts  # no group: as they were
+
+
+def test_a_batch_part_of_another_agent_or_not_signed_by_its_agent_is_refused() -> None:
+    from auvhunt.fleet.auth import CommandAuth
+    from auvhunt.fleet.batching import split
+    from auvhunt.fleet.keys import ctl_mac
+    from auvhunt.messages.batch import batch_wire
+    counts = Counters()
+    stray = batch_wire([(0, b"a", None), (5, b"b", None)])
+    assert split(("tx", f"{BASE}/tx/0-1", stray, False), counts, lambda *a: True) == []
+    assert counts.dropped == 1
+    assert split(("tx", f"{BASE}/tx/0-1", b"\xc1", False), counts, lambda *a: True) == []
+    assert counts.dropped == 2
+    auth = CommandAuth(secure=False, pins=True)
+    keys = {i: bytes([i]) * 16 for i in (0, 1)}
+    for i, key in keys.items():
+        assert auth.pin(NodeName("agent", i), key.hex())
+    forged = batch_wire([(0, b"go", ctl_mac(keys[0], b"go")),
+                         (1, b"go", ctl_mac(keys[0], b"go"))])  # agent 1's under 0's key
+    got = split(("cmd", f"{BASE}/cmd/0-1", forged, False), counts, auth.admits)
+    assert [key_index(g[1]) for g in got] == [0]
+    assert auth.impostor_counts(2) == [0, 1]
+
+
+def test_the_channel_batches_the_inboxes_of_the_processes_the_truth_lists() -> None:
+    # tick k+1's inboxes go out as tick k closes, batched as tick k's truth says
+    sc = _scenario()
+    ch, _, _ = _channel(sc)
+    step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0, groups=[[0, 1]]), False)
+    assert ch.groups == [(0, 1)] and _keys(step.puts) == [f"inbox/{i}" for i in range(4)]
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1, groups=[[0, 1], [2, 3]]), False)
+    for i in range(4):
+        ch.on_message(*_tx(i, 0))
+    assert ch.tick == 1 and ch.groups == [(0, 1)]
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 2), False)
+    for i in range(4):
+        ch.on_message(*_tx(i, 1))
+    assert ch.tick == 2 and ch.groups == [(0, 1), (2, 3)]
+    ch.on_message(*_ctl(Rejoin(3, 2)))  # maybe started anew alone: its own keys
+    assert ch.groups == [(0, 1)]
+    for i in range(4):
+        ch.on_message(*_tx(i, 2))
+    assert ch.tick == 3 and ch.groups == []  # tick 2's truth lists none
+
+
+def test_the_world_lists_a_process_once_every_agent_of_it_answered_from_it() -> None:
+    from auvhunt.fleet.telemetry import Telemetry
+    from auvhunt.fleet.world_node import Intake
+    intake = Intake(4, Telemetry(False))
+    intake.groups = {0: (0, 1), 1: (0, 1), 2: (2, 3)}
+    assert intake.batches(4) == [(0, 1)]
+    intake.groups[3] = (2, 3)
+    assert intake.batches(4) == [(0, 1), (2, 3)]

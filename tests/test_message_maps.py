@@ -46,7 +46,7 @@ def _entry(final: bool = False) -> TickEntry:
 
 
 SAMPLES: list[WireMap] = [
-    Truth(3, 0.6, [1.0, 2.0, 3.0, 4.0], [True, False], [1]),
+    Truth(3, 0.6, [1.0, 2.0, 3.0, 4.0], [True, False], [1], []),
     _entry(),
     _entry(final=True),
     ChannelReport(3, [Fate(0, 7, 1, 0, 0.4, 0.45), Fate(1, 2, 0, 2, 0.4, None)],
@@ -56,7 +56,8 @@ SAMPLES: list[WireMap] = [
         {"tick_ms": {"mean": 1.0}}, 1.5e9, 1.5e9 + 3.0, [0, 4], ["agent 1"],
         {"agent/1": "10.0.0.2"}),
     Abort("the channel node vanished at tick 3"),
-    Ready("0123abcd", {"run": {"seed": 1}}, "00112233445566778899aabbccddeeff", "10.0.0.2"),
+    Ready("0123abcd", {"run": {"seed": 1}}, "00112233445566778899aabbccddeeff", "10.0.0.2",
+          [0, 1]),
     Stats("agent", 1, 2, 0, 1, "10.0.0.2", []),
     WorldTelemetry(3, 12.5, {"0": 3.25, "1": 4.0}, [1], [True, True]),
     ChannelTelemetry(3, {"0": 1.5}),
@@ -84,7 +85,8 @@ def test_the_wire_bytes_are_the_maps_of_before() -> None:
     """The keys, their order and the values the nodes wrote as dict literals."""
     truth = SAMPLES[0]
     assert truth.to_wire() == msgpack.packb({"tick": 3, "t": 0.6, "pos": [1.0, 2.0, 3.0, 4.0],
-                                             "active": [True, False], "late_before": [1]})
+                                             "active": [True, False], "late_before": [1],
+                                             "groups": []})
     assert Start().to_wire() == msgpack.packb({"type": "start"})
     assert Abort("r").to_wire() == msgpack.packb({"type": "abort", "reason": "r"})
     report = SAMPLES[3]
@@ -117,6 +119,8 @@ MALFORMED = [
     (SAMPLES[0], _with(SAMPLES[0], pos=[1.0, 2.0]), "truth.pos"),
     (SAMPLES[0], _with(SAMPLES[0], t=float("nan")), "truth.t"),
     (SAMPLES[0], _with(SAMPLES[0], late_before=[2]), "truth.late_before"),
+    (SAMPLES[0], _with(SAMPLES[0], groups=[[1, 0]]), "truth.groups"),
+    (SAMPLES[0], _with(SAMPLES[0], groups=[[0, 2]]), "truth.groups"),
     (SAMPLES[1], _with(SAMPLES[1], beliefs=[None, None]), "rec.beliefs"),
     (SAMPLES[1], _with(SAMPLES[1], fates=[[0, 1, 1, 0, 0.0, None]]), "rec.fates"),
     (SAMPLES[1], _with(SAMPLES[1], obstacles=[]), "rec.obstacles"),
@@ -132,6 +136,7 @@ MALFORMED = [
     (SAMPLES[5], _with(SAMPLES[5], duplicate_commands=[0]), "ctl.duplicate_commands"),
     (SAMPLES[6], _with(SAMPLES[6], reason=3), "ctl.reason"),
     (SAMPLES[7], _with(SAMPLES[7], values=[1]), "ready/<role>/<i>.values"),
+    (SAMPLES[7], _with(SAMPLES[7], group=[3]), "ready/<role>/<i>.group"),
     (SAMPLES[8], _with(SAMPLES[8], dropped=-1), "stats/<role>/<i>.dropped"),
     (SAMPLES[8], _with(SAMPLES[8], dropped=True), "stats/<role>/<i>.dropped"),
     (SAMPLES[8], _without(SAMPLES[8], "events"), "missing events"),

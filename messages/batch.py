@@ -1,0 +1,52 @@
+"""Several agents' messages as one sample: with ``launch --agents-per-process``
+the agents ``a`` .. ``b`` of one process get their observations and inboxes,
+and send their commands and packets, as one message each per tick on
+``obs/<a>-<b>``, ``inbox/<a>-<b>``, ``cmd/<a>-<b>`` and ``tx/<a>-<b>``
+instead of one per agent: a distributed tick is a chain of small messages,
+and each costs its sender and its receiver about the same whatever it holds
+(docs/benchmarks.md, section 5).
+
+Each part is one agent's message exactly as it travels on the agent's own
+key, with the signature its sample's attachment would carry there (``cmd``;
+nil for the others): the receiving bus splits a batch back into the samples
+of the agents' own keys (fleet/bus.py), so the nodes see what they would
+see from one process per agent."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgpack
+
+from auvhunt.messages.maps import Sizes, agent_id, unpack
+from auvhunt.messages.wire import MessageError
+
+KEYS = ("obs/<a>-<b>", "inbox/<a>-<b>", "cmd/<a>-<b>", "tx/<a>-<b>")
+FIELDS = ("[[agent, its message as on `<kind>/<agent>` (bytes), its signature as "
+          "there (bytes; `cmd` only) or nil], ...], the agents a .. b of one process "
+          "(`--agents-per-process`); the world's `truth` lists these processes")
+
+Part = tuple[int, bytes, bytes | None]
+
+
+def batch_wire(parts: list[Part]) -> bytes:
+    """The parts as one payload, in order."""
+    return msgpack.packb([[agent, payload, sign] for agent, payload, sign in parts])
+
+
+def batch_parts(data: bytes, first: int, last: int) -> list[Part]:
+    """The parts of a batch put on ``<kind>/<first>-<last>``; MessageError for
+    a malformed one or a part of an agent outside ``first`` .. ``last``."""
+    raw: Any = unpack(data, "batch")
+    if not isinstance(raw, list):
+        raise MessageError("batch: expected an array of parts")
+    parts: list[Part] = []
+    for part in raw:
+        if not (isinstance(part, list) and len(part) == 3 and isinstance(part[1], bytes)
+                and (part[2] is None or isinstance(part[2], bytes))):
+            raise MessageError("batch: a part is not [agent, bytes, bytes or nil]")
+        agent = agent_id(part[0], Sizes())
+        if not first <= agent <= last:
+            raise MessageError(f"batch: agent {agent} is not in {first}-{last}")
+        parts.append((agent, part[1], part[2]))
+    return parts
