@@ -35,6 +35,11 @@ class NodeOptions:
     fleet_count: int = 0  # agents of the fleet, for secure mode's access rules
 
 
+# How often a node tries an endpoint it could not reach: 50 ms at first,
+# doubling up to 1 s (Zenoh's defaults: 1 s, up to 4 s).
+CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}
+
+
 class OptionError(ValueError):
     """A node option (endpoint, Zenoh setting) that cannot be used; the message
     names the option and its value."""
@@ -108,6 +113,10 @@ def zenoh_config(opts: NodeOptions, identity: str = "") -> zenoh.Config:
         # start timeout, like the rest of the start (peers retry anyway).
         conf.insert_json5("connect/timeout_ms", json.dumps(
             {"router": -1, "peer": -1, "client": int(opts.start_timeout_s * 1000)}))
+        # Nodes start together, and one that tries the world's endpoint before
+        # the world listens tries again after Zenoh's first retry period (1 s
+        # by default): that second came to half the start of a local fleet.
+        conf.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     elif opts.listen:
         conf.insert_json5("listen/endpoints", json.dumps(opts.listen))
     if opts.connect:
