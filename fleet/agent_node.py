@@ -134,6 +134,10 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
     with open_bus(opts, "agent", index) as bus:
         k = bus.keys
         bus.host_agents(ids)
+        # their messages as one batch (messages/batch.py); first, so that a
+        # node that sees the agents' own keys matched knows these too
+        for a, b in bus.group:
+            bus.listen(f"obs/{a}-{b}", f"inbox/{a}-{b}")
         mine: dict[int, list[str]] = {}
         machines: dict[int, AgentMachine] = {}
         for i in ids:
@@ -142,8 +146,6 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
             bus.declare(*mine[i], k(f"ready/agent/{i}"), k(f"stats/agent/{i}"))
             machines[i] = AgentMachine(i, Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)),
                                        bus.counts, n=sc.fleet.count)
-        for first, last in bus.group:  # their messages as one batch (messages/batch.py)
-            bus.listen(f"obs/{first}-{last}", f"inbox/{first}-{last}")
         bus.listen("ctl")
         bus.announce()
         ended: dict[int, End | Abort | Refuse] = {}
