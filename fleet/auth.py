@@ -70,8 +70,8 @@ class CommandAuth:
         key = self.keys.get(idx)
         if key is None:
             return not (self.pins and idx not in self.pinned_once)
-        raw = (mark if isinstance(mark, bytes) or mark is None else
-               mark.to_bytes() if hasattr(mark, "to_bytes") else None)
+        raw = (mark if isinstance(mark, bytes)  # a batch part's (fleet/batching.py)
+               else mark.to_bytes() if hasattr(mark, "to_bytes") else None)
         if signed(key, payload, raw):
             return True
         with self._lock:

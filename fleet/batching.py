@@ -19,9 +19,7 @@ from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.names import key_range
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import MessageError
-from auvhunt.messages.batch import Part, batch_parts, batch_wire
-
-KINDS = ("obs", "inbox", "cmd", "tx")
+from auvhunt.messages.batch import KINDS, Part, batch_parts, batch_wire
 
 Group = tuple[int, int]
 

@@ -22,6 +22,7 @@ from collections.abc import Callable
 
 from auvhunt.channel import make_channel
 from auvhunt.channel.base import Channel
+from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
@@ -79,7 +80,7 @@ class ChannelMachine:
         self.end_tick: int | None = None  # set by 'end': report every tick before it, then go
         # the processes hosting several agents, as the latest closed tick's
         # truth lists them: their inboxes go as one batch (Bus.publish)
-        self.groups: list[tuple[int, int]] = []
+        self.groups: list[Group] = []
 
     @property
     def finished(self) -> bool:
@@ -183,7 +184,7 @@ class ChannelMachine:
         every packet when ``closing``)."""
         if not self.started and 0 in self.truths:
             # the world has started: tick 0's inboxes
-            self.groups = [(a, b) for a, b in self.truths[0].groups]
+            self.groups = self.truths[0].spans
             self.fates, self.started = self._hand_out(0, step), True
         while self.started and self.tick in self.truths:
             tick = self.tick
@@ -197,7 +198,7 @@ class ChannelMachine:
             closing = False
             packets = [p for i in sorted(have) if i in need for p in have[i].packets]
             self._close(tick, tr, packets, step)
-            self.groups = [(a, b) for a, b in tr.groups]
+            self.groups = tr.spans
             self.tick += 1
             self.fates = self._hand_out(self.tick, step)
 

@@ -24,6 +24,7 @@ import os
 import time
 
 from auvhunt.engine.tick import Exchanged, Ticks, clock_of
+from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import (
     Bus,
     NodeError,
@@ -65,7 +66,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.declare(*mine, k("stats/world/0"))
         bus.announce()
         hosts: dict[str, str] = {}
-        groups: dict[int, tuple[int, int]] = {}
+        groups: dict[int, Group] = {}
         _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts, groups=groups)
         ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
         tel = Telemetry(sc.run.clock == "realtime")
@@ -143,9 +144,9 @@ class Intake:
         self.duplicates = [0] * n
         self.rejoins = Rejoins()
         self.hosts: dict[str, str] = {}  # node key -> host, from its 'ready'
-        self.groups: dict[int, tuple[int, int]] = {}  # agent -> its process's agents
+        self.groups: dict[int, Group] = {}  # agent -> its process's agents
 
-    def batches(self, n: int) -> list[tuple[int, int]]:
+    def batches(self, n: int) -> list[Group]:
         """The processes whose agents get their messages as one batch: those
         that host several agents (``--agents-per-process``), each listed when
         the latest 'ready' of every agent first .. last came from it."""
@@ -255,7 +256,7 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
 
 def _pin_answer(bus: Bus, who: NodeName, answer: Ready,
                 hosts: dict[str, str] | None = None,
-                groups: dict[int, tuple[int, int]] | None = None) -> None:
+                groups: dict[int, Group] | None = None) -> None:
     """Pin an agent's command key (and note the node's host and the agents
     its process hosts); a second key is a second peer under its identity,
     said in the log (and named in the footer)."""
@@ -285,7 +286,7 @@ def _event_line(e: Event) -> str:
 
 def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
                     hosts: dict[str, str] | None = None,
-                    groups: dict[int, tuple[int, int]] | None = None) -> None:
+                    groups: dict[int, Group] | None = None) -> None:
     """Start only when every node is there and hears the world.
 
     Liveliness says a node exists; the start handshake (the world repeats

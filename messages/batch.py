@@ -3,7 +3,7 @@ the agents ``a`` .. ``b`` of one process get their observations and inboxes,
 and send their commands and packets, as one message each per tick on
 ``obs/<a>-<b>``, ``inbox/<a>-<b>``, ``cmd/<a>-<b>`` and ``tx/<a>-<b>``
 instead of one per agent: a distributed tick is a chain of small messages,
-and each costs its sender and its receiver about the same whatever it holds
+and most of a message's cost is the message itself, not what it holds
 (docs/benchmarks.md, section 5).
 
 Each part is one agent's message exactly as it travels on the agent's own
@@ -21,7 +21,8 @@ import msgpack
 from auvhunt.messages.maps import Sizes, agent_id, unpack
 from auvhunt.messages.wire import MessageError
 
-KEYS = ("obs/<a>-<b>", "inbox/<a>-<b>", "cmd/<a>-<b>", "tx/<a>-<b>")
+KINDS = ("obs", "inbox", "cmd", "tx")  # the per-agent keys that travel in batches
+KEYS = tuple(f"{kind}/<a>-<b>" for kind in KINDS)
 FIELDS = ("[[agent, its message as on `<kind>/<agent>` (bytes), its signature as "
           "there (bytes; `cmd` only) or nil], ...], the agents a .. b of one process "
           "(`--agents-per-process`); the world's `truth` lists these processes")

@@ -147,6 +147,11 @@ class Truth(WireMap):
                                    "`obs` and `inbox` travel as one batch", agent_ranges)
 
     @property
+    def spans(self) -> list[tuple[int, int]]:
+        """``groups`` as (first, last) pairs."""
+        return [(a, b) for a, b in self.groups]
+
+    @property
     def pos_m(self) -> np.ndarray:
         """(n, 2) positions."""
         return np.asarray(self.pos, dtype=float).reshape(-1, 2)
