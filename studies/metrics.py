@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from itertools import chain
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -40,6 +40,9 @@ from auvhunt.studies.results import (
     no_packets,
 )
 from auvhunt.world.task import formation
+
+if TYPE_CHECKING:
+    from auvhunt.fleet.zenoh_log import ZenohRefusals
 
 
 def channel_metrics(rec: Record) -> ChannelMetrics:
@@ -213,12 +216,14 @@ NO_FOOTER: Footer = {"type": "none", "dropped": {}, "duplicates": {}, "foreign_c
 
 
 def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
-                  faults: list[Event] | None = None) -> FleetMetrics:
+                  faults: list[Event] | None = None,
+                  zenoh: ZenohRefusals | None = None) -> FleetMetrics:
     """The metrics of a launched fleet's record (its footer says how it ended),
     with what only a distributed run has: its nodes, the payloads they
-    dropped as malformed, the clock, late and stale commands, and what the
+    dropped as malformed, the clock, late and stale commands, what the
     nodes refused as repeats (a second command of a tick, a second message
-    of a key and tick) or as not the world's (an 'end' or 'abort')."""
+    of a key and tick) or as not the world's (an 'end' or 'abort'), and
+    what Zenoh refused (``zenoh``, from the node logs: fleet/zenoh_log.py)."""
     foot = rec.footer or NO_FOOTER
     m = episode_metrics(sc, rec, foot.get("completion_step"),
                         float(foot.get("compute_time_s", 0.0)))
@@ -228,7 +233,10 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
         "duplicates": foot.get("duplicates", {}), "malformed_dropped": foot.get("dropped", {}),
         "foreign_ctl": int(sum(foot.get("foreign_ctl", {}).values())),
         "impostor_commands": int(sum(foot.get("impostor_commands", []))),
-        "duplicate_identities": list(foot.get("duplicate_identities", []))}
+        "duplicate_identities": list(foot.get("duplicate_identities", [])),
+        "refused_sessions": zenoh["refused_sessions"] if zenoh else 0,
+        "denied_by_access_rules": zenoh["denied"] if zenoh else 0,
+        "zenoh_refusal": zenoh["first"] if zenoh else ""}
     out: FleetMetrics = {
         **m, "runtime": "distributed", "nodes": nodes,
         "malformed_dropped": refused["malformed_dropped"], "clock": sc.run.clock,
@@ -251,16 +259,20 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
 def security_metrics(m: RefusedCounts) -> SecurityMetrics:
     """What the nodes refused that the fleet's own nodes never send: a second
     command of a tick, a second message of a key and tick, a payload that is
-    not a message, a control message not signed by the world. Each is the
-    trace of another process putting on the fleet's keys (or of a node run
+    not a message, a control message not signed by the world; and what Zenoh
+    refused (a TLS handshake, a message its access rules deny). Each is the
+    trace of another process on the fleet's network or keys (or of a node run
     twice); ``events`` is their sum, 0 in a clean run."""
     counts = (int(m["duplicate_commands"]), int(sum(m["duplicates"].values())),
               int(sum(m["malformed_dropped"].values())), int(m["foreign_ctl"]),
-              int(m["impostor_commands"]))
+              int(m["impostor_commands"]), int(m["refused_sessions"]),
+              int(m["denied_by_access_rules"]))
     twice = list(m["duplicate_identities"])
     return {"duplicate_commands": counts[0], "duplicate_messages": counts[1],
             "malformed": counts[2], "foreign_ctl": counts[3], "impostor_commands": counts[4],
-            "duplicate_identities": twice, "events": sum(counts) + len(twice)}
+            "duplicate_identities": twice, "refused_sessions": counts[5],
+            "denied_by_access_rules": counts[6], "zenoh_refusal": m["zenoh_refusal"],
+            "events": sum(counts) + len(twice)}
 
 
 def security_text(s: SecurityMetrics) -> str:
@@ -271,7 +283,10 @@ def security_text(s: SecurityMetrics) -> str:
             f"world, {s['impostor_commands']} command(s) not signed by their agent"
             + (f"; a second peer of {', '.join(s['duplicate_identities'])}"
                if s["duplicate_identities"] else "")
-            + "; another process may be putting on the fleet's keys (docs/distributed.md, "
+            + (f"; Zenoh refused {s['refused_sessions']} TLS session(s) and denied "
+               f"{s['denied_by_access_rules']} message(s) (first: {s['zenoh_refusal']})"
+               if s["zenoh_refusal"] else "")
+            + "; another process may be on the fleet's network or keys (docs/distributed.md, "
             "secure mode)")
 
 

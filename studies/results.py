@@ -158,6 +158,9 @@ class RefusedCounts(TypedDict):
     foreign_ctl: int                # a 'ctl' the world did not send
     impostor_commands: int          # a command not signed by the admitted agent
     duplicate_identities: list[str]  # nodes with a second peer
+    refused_sessions: int           # TLS handshakes Zenoh refused (this host's node logs)
+    denied_by_access_rules: int     # messages Zenoh's access rules denied (RUST_LOG trace)
+    zenoh_refusal: str              # the first of either, as Zenoh logged it ('' if none)
 
 
 class SecurityMetrics(TypedDict):
@@ -170,6 +173,9 @@ class SecurityMetrics(TypedDict):
     foreign_ctl: int
     impostor_commands: int
     duplicate_identities: list[str]
+    refused_sessions: int
+    denied_by_access_rules: int
+    zenoh_refusal: str
     events: int
 
 

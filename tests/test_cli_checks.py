@@ -203,16 +203,49 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
     clean = {"duplicate_commands": 0, "duplicates": {"world/0": 0}, "foreign_ctl": 0,
              "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0,
              "impostor_commands": 0, "duplicate_identities": [], "auvs_lost": 0,
-             "auvs_regained": 0}
-    for forged, twice, code in ((0, [], 0), (3, [], 3), (0, ["agent 3"], 3)):
-        metrics = {**m, **clean, "foreign_ctl": forged, "duplicate_identities": twice}
+             "auvs_regained": 0, "refused_sessions": 0, "denied_by_access_rules": 0,
+             "zenoh_refusal": ""}
+    for forged, twice, refused, code in ((0, [], 0, 0), (3, [], 0, 3), (0, ["agent 3"], 0, 3),
+                                         (0, [], 2, 3)):
+        metrics = {**m, **clean, "foreign_ctl": forged, "duplicate_identities": twice,
+                   "refused_sessions": refused}
         metrics["security"] = security_metrics(metrics)
-        assert metrics["security"]["events"] == forged + len(twice)
+        assert metrics["security"]["events"] == forged + len(twice) + refused
         fleet = api.Fleet(sc, tmp_path, "r", {"world": 1}, None, metrics)
         monkeypatch.setattr(api, "launch", lambda *_a, _f=fleet, **_k: _f)
         r = cli_run("launch", str(STATIC), "--out", str(tmp_path), "--strict")
         assert r.returncode == code, r.stderr
         assert cli_run("launch", str(STATIC), "--out", str(tmp_path)).returncode == 0
+
+
+def test_what_zenoh_refused_is_counted_from_the_node_logs(tmp_path: Path) -> None:
+    """Refused TLS handshakes (Zenoh's TLS listener, warn) and messages the
+    access rules denied (trace) are counted from the node logs, with the first
+    named; Zenoh's other warnings, its 'authorized' decisions and the nodes'
+    own lines are not."""
+    from auvhunt.fleet.zenoh_log import refusals
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    stamp = "2026-12-23T22:28:57.598662Z"
+    (logs / "world.log").write_text(
+        f"{stamp}Z auvhunt node world 0: info: joined run r as Zenoh session 5\n"
+        f"{stamp}  WARN acc-0 ThreadId(05) zenoh_link_tls::unicast: received fatal alert: "
+        "DecryptError. Hint: increase the system open file limit.\n"
+        f"{stamp}  WARN net-0 ThreadId(03) zenoh_link_tls::utils: Skipping name verification "
+        "of TLS server\n"
+        f"{stamp}  ERROR acc-0 ThreadId(05) zenoh_link_tls::unicast: peer sent no "
+        "certificates. Hint: increase the system open file limit.\n")
+    (logs / "channel.log").write_text(
+        f"{stamp} TRACE rx-1 zenoh::net::routing::interceptor::access_control: "
+        "CertCommonName(agent-1) is authorized to Put (ingress) on auvhunt/r/tx/1\n"
+        f"{stamp} TRACE rx-1 zenoh::net::routing::interceptor::access_control: "
+        "CertCommonName(agent-3) is unauthorized to Put (ingress) on auvhunt/r/truth\n")
+    got = refusals(logs)
+    assert got == {"refused_sessions": 2, "denied": 1,
+                   "first": "channel: CertCommonName(agent-3) is unauthorized to Put (ingress) "
+                            "on auvhunt/r/truth"}, got
+    assert refusals(tmp_path / "none") == {"refused_sessions": 0, "denied": 0, "first": ""}
 
 
 def test_revoke_and_record_bus_refuse_what_they_cannot_use(tmp_path: Path) -> None:

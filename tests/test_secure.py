@@ -253,7 +253,8 @@ LONG = ["--set", "run.steps=400", "--set", "run.settle_steps=400"]
 def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str,
                         env: dict[str, str] | None = None
                         ) -> tuple[subprocess.CompletedProcess, dict]:
-    """A secure ``launch --strict`` on loopback from ``certs`` and, beside it,
+    """A secure ``launch --strict`` on loopback from ``certs`` (the
+    environment's RUST_LOG replaced by ``env``'s, if any) and, beside it,
     tests/intruder.py as ``agent-3`` with the certificate and key in
     ``stolen``; the launch's outcome and the thief's report."""
     from auvhunt.fleet.launcher import free_port
@@ -263,7 +264,8 @@ def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str,
         [sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure", str(certs),
          "--listen", hub, "--run-id", run_id, "--strict", "--out", str(tmp_path / "out"),
          *LONG], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, env={**os.environ, **(env or {})})
+        start_new_session=True,
+        env={**{k: v for k, v in os.environ.items() if k != "RUST_LOG"}, **(env or {})})
     thief = subprocess.Popen(
         [sys.executable, str(ROOT / "tests" / "intruder.py"), "--connect", hub, "--address",
          "127.0.0.1", "--run-id", run_id, "--identity", "agent-3", "--certs", str(stolen),
@@ -314,6 +316,29 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     assert re.search(r"CertCommonName\(agent-3\).* is unauthorized to Put \(ingress\) on "
                      r"auvhunt/stolen-3/truth", log), log[-1500:]
     assert "\x1b[" not in log  # a log file gets no colour codes
+    assert m["security"]["denied_by_access_rules"] >= 1, m["security"]
+
+
+@pytest.mark.timing
+def test_a_refused_tls_session_is_counted_and_makes_strict_exit_3(tmp_path: Path) -> None:
+    """An outsider with a certificate of another CA (tests/intruder.py as
+    ``agent-3``) tries to join a secure launch: Zenoh refuses its TLS
+    handshakes, and without any RUST_LOG the world's log has them, the
+    metrics count them in ``security.refused_sessions``, the end of the
+    launch warns of them and ``--strict`` exits 3; the record is the
+    in-process one."""
+    certs, stranger = tmp_path / "certs", tmp_path / "stranger"
+    make_certs(certs, 8)
+    make_certs(stranger, 8)
+    launch, got = launch_beside_thief(tmp_path, certs, stranger, "refused-1")
+    assert got["peers"] == 0 and sum(got["received"].values()) == 0, got
+    assert launch.returncode == 3, launch.stderr
+    sec = json.loads((tmp_path / "out" / "metrics.json").read_text())["security"]
+    assert sec["refused_sessions"] >= 1 and sec["events"] == sec["refused_sessions"], sec
+    assert sec["zenoh_refusal"].startswith("world: "), sec
+    assert "Zenoh refused" in launch.stderr and "TLS session(s)" in launch.stderr, launch.stderr
+    record = Record.read(tmp_path / "out" / "record.msgpack")
+    assert record.ticks_bytes() == in_process_record().ticks_bytes()
 
 
 @pytest.mark.timing

@@ -78,6 +78,7 @@ class IntegrityWarning(UserWarning):
 def _partial_metrics(sc: Scenario, folder: Path) -> None:
     """The metrics of a run cut short, from the record so far, marked
     ``partial`` (nothing when no tick was recorded here)."""
+    from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics
 
     try:
@@ -88,7 +89,7 @@ def _partial_metrics(sc: Scenario, folder: Path) -> None:
         return
     nodes = json.loads((folder / "nodes.json").read_text())["nodes"] if (
         folder / "nodes.json").exists() else {}
-    m = fleet_metrics(sc, rec, nodes)
+    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs"))
     m["partial"] = True  # cut short: the run did not reach its end
     write_json(folder / "metrics.json", m)
 
@@ -180,6 +181,7 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
                         faults: list[Event], folder: Path) -> tuple[Record, FleetMetrics]:
     """The launched run's record, and its metrics.json and trajectory.png
     written in ``folder``; FleetError when the record holds no tick."""
+    from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics, outcome_text
     from auvhunt.studies.plots import trajectory_figure
 
@@ -188,7 +190,7 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
         raise FleetError(f"the recorder wrote no tick of the run to {record}: it heard "
                          f"nothing from the world after the start; node logs in "
                          f"{folder}/logs")
-    m = fleet_metrics(sc, rec, nodes, faults)
+    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs"))
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
                       f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)"
