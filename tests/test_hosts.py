@@ -469,6 +469,13 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
 
 REJOIN_RUN = ("run.clock=realtime", "run.realtime_factor=10", "run.steps=400",
               "run.settle_steps=400")  # 40 s of 100 ms ticks
+# 40 s of 200 ms ticks: when host 2's links come back, the handshakes of its
+# five sessions with every other node take the two cores that all three
+# hosts share for 20-66 ms (measured, tick 186 at factor 10); with 100 ms
+# ticks that once made a healthy agent late, an artefact of one machine
+# playing three. 200 ms ticks leave room for it.
+LINK_RUN = ("run.clock=realtime", "run.realtime_factor=5", "run.steps=200",
+            "run.settle_steps=200")
 
 
 def rejoin_facts(out: Path) -> tuple[dict, list[dict], dict[int, list[int]]]:
@@ -494,13 +501,13 @@ def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
     then lost when the Zenoh lease runs out; they wait for the world instead
     of ending, and once the link is back the world calls them back: active
     again (``agent_regained``), driving their AUVs to the end, exit 0 on
-    every host. Agents 0-3 (host 1) are not late through the cut and the
-    loss (one late tick while the links come back is tolerated, see below),
-    and ``by_host`` charges every stall to host 2 alone."""
+    every host. Agents 0-3 (host 1) are never late, through the cut, the
+    loss and the links' return (200 ms ticks: see LINK_RUN), and ``by_host``
+    charges every stall to host 2 alone."""
     scenario = cut_scenario(lan, tmp_path, 15.0)
     hub = f"tcp/{lan.addr[0]}:{PORT}"
     common = ["--seed", "0", "--run-id", "cut-15", "--start-timeout", "30",
-              *set_args(REJOIN_RUN)]
+              *set_args(LINK_RUN)]
     parts = [(0, "world,channel,recorder", ["--listen", hub]),
              (1, "agents:0-3", ["--connect", hub]), (2, "agents:4-7", ["--connect", hub])]
     res = launch_parts(lan, tmp_path, parts, common, scenario=scenario)
@@ -509,13 +516,9 @@ def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
     lost = {e["agent"]: e["tick"] for e in events if e["event"] == "agent_lost"}
     back = {e["agent"]: e["tick"] for e in events if e["event"] == "agent_regained"}
     assert sorted(lost) == sorted(back) == [4, 5, 6, 7], events
-    assert all(lost[i] < back[i] < 390 for i in lost), events
-    # agents 0-3 are never late through the cut and the loss; while host 2's
-    # links come back a healthy agent was seen late for one tick (1 run in
-    # about 12, under a full suite's load): at most one, and not before then
-    back_tick = next(e["tick"] for e in m["events"] if e["event"] == "fault_end")
-    assert all(t >= back_tick for i in range(4) for t in late[i]), late
-    assert all(len(late[i]) <= 1 for i in range(4)), {i: late[i][:5] for i in range(4)}
+    assert all(lost[i] < back[i] < 190 for i in lost), events
+    assert all(late[i] == [] for i in range(4)), {i: late[i][:5] for i in range(4)}
+    assert all(len(late[i]) > 10 for i in range(4, 8)), late  # host 2 was
     hosts = m["network"]["by_host"]
     assert hosts[lan.addr[2]]["stalls"] >= 1, hosts
     assert hosts[lan.addr[1]]["stalls"] == 0 and hosts[lan.addr[0]]["stalls"] == 0, hosts
