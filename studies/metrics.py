@@ -233,6 +233,8 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
         "duplicates": foot.get("duplicates", {}), "malformed_dropped": foot.get("dropped", {}),
         "foreign_ctl": int(sum(foot.get("foreign_ctl", {}).values())),
         "impostor_commands": int(sum(foot.get("impostor_commands", []))),
+        "impostors_by_agent": {f"agent {i}": int(c) for i, c in
+                               enumerate(foot.get("impostor_commands", [])) if c},
         "duplicate_identities": list(foot.get("duplicate_identities", [])),
         "refused_sessions": zenoh["refused_sessions"] if zenoh else 0,
         "denied_by_access_rules": zenoh["denied"] if zenoh else 0,
@@ -270,6 +272,7 @@ def security_metrics(m: RefusedCounts) -> SecurityMetrics:
     twice = list(m["duplicate_identities"])
     return {"duplicate_commands": counts[0], "duplicate_messages": counts[1],
             "malformed": counts[2], "foreign_ctl": counts[3], "impostor_commands": counts[4],
+            "impostors_by_agent": dict(m["impostors_by_agent"]),
             "duplicate_identities": twice, "refused_sessions": counts[5],
             "denied_by_access_rules": counts[6], "zenoh_refusal": m["zenoh_refusal"],
             "events": sum(counts) + len(twice)}
@@ -281,6 +284,8 @@ def security_text(s: SecurityMetrics) -> str:
             f"of a tick, {s['duplicate_messages']} repeated message(s), {s['malformed']} "
             f"malformed payload(s), {s['foreign_ctl']} control message(s) not from the "
             f"world, {s['impostor_commands']} command(s) not signed by their agent"
+            + (f" ({', '.join(f'{a}: {c}' for a, c in s['impostors_by_agent'].items())})"
+               if s["impostors_by_agent"] else "")
             + (f"; a second peer of {', '.join(s['duplicate_identities'])}"
                if s["duplicate_identities"] else "")
             + (f"; Zenoh refused {s['refused_sessions']} TLS session(s) and denied "

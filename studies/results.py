@@ -157,6 +157,7 @@ class RefusedCounts(TypedDict):
     malformed_dropped: dict[str, int]  # by node
     foreign_ctl: int                # a 'ctl' the world did not send
     impostor_commands: int          # a command not signed by the admitted agent
+    impostors_by_agent: dict[str, int]  # of them, by the agent they claimed to be
     duplicate_identities: list[str]  # nodes with a second peer
     refused_sessions: int           # TLS handshakes Zenoh refused (this host's node logs)
     denied_by_access_rules: int     # messages Zenoh's access rules denied (RUST_LOG trace)
@@ -172,6 +173,7 @@ class SecurityMetrics(TypedDict):
     malformed: int
     foreign_ctl: int
     impostor_commands: int
+    impostors_by_agent: dict[str, int]  # "agent 3" -> its forged commands (none: absent)
     duplicate_identities: list[str]
     refused_sessions: int
     denied_by_access_rules: int

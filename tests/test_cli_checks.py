@@ -204,6 +204,7 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
              "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0,
              "impostor_commands": 0, "duplicate_identities": [], "auvs_lost": 0,
              "auvs_regained": 0, "refused_sessions": 0, "denied_by_access_rules": 0,
+             "impostors_by_agent": {},
              "zenoh_refusal": ""}
     for forged, twice, refused, code in ((0, [], 0, 0), (3, [], 0, 3), (0, ["agent 3"], 0, 3),
                                          (0, [], 2, 3)):

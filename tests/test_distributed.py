@@ -668,6 +668,9 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
     # start, so the world refused them all, whichever came first (the last
     # may come after the world's last tick); plain mode names no identity
     assert forged["cmd"] - 4 <= m["security"]["impostor_commands"] <= forged["cmd"]
+    # counted by the agent they claimed to be, and warned of at the end
+    assert m["security"]["impostors_by_agent"] == {"agent 3": m["security"]["impostor_commands"]}
+    assert f"not signed by their agent (agent 3: {m['security']['impostor_commands']})" in se, se
     assert m["duplicate_commands"] == 0 and m["security"]["duplicate_identities"] == []
     assert m["completed"] and m["completion_step"] == local["completion_step"]
     dist = Record.read(out / "record.msgpack")

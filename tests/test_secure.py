@@ -19,6 +19,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -251,12 +252,14 @@ LONG = ["--set", "run.steps=400", "--set", "run.settle_steps=400"]
 
 
 def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str,
-                        env: dict[str, str] | None = None
+                        env: dict[str, str] | None = None, after_world: bool = False
                         ) -> tuple[subprocess.CompletedProcess, dict]:
     """A secure ``launch --strict`` on loopback from ``certs`` (the
     environment's RUST_LOG replaced by ``env``'s, if any) and, beside it,
     tests/intruder.py as ``agent-3`` with the certificate and key in
-    ``stolen``; the launch's outcome and the thief's report."""
+    ``stolen``, started once the world's session is open when ``after_world``
+    (Zenoh tries a TLS handshake that fails once: before the world listens it
+    would meet a closed port); the launch's outcome and the thief's report."""
     from auvhunt.fleet.launcher import free_port
 
     hub = f"tls/127.0.0.1:{free_port()}"
@@ -266,6 +269,11 @@ def launch_beside_thief(tmp_path: Path, certs: Path, stolen: Path, run_id: str,
          *LONG], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
         env={**{k: v for k, v in os.environ.items() if k != "RUST_LOG"}, **(env or {})})
+    world_log = tmp_path / "out" / "logs" / "world.log"
+    deadline = time.monotonic() + 60
+    while after_world and not (world_log.exists() and "joined run" in world_log.read_text()):
+        assert time.monotonic() < deadline and launch.poll() is None, "no world session"
+        time.sleep(0.05)
     thief = subprocess.Popen(
         [sys.executable, str(ROOT / "tests" / "intruder.py"), "--connect", hub, "--address",
          "127.0.0.1", "--run-id", run_id, "--identity", "agent-3", "--certs", str(stolen),
@@ -330,7 +338,8 @@ def test_a_refused_tls_session_is_counted_and_makes_strict_exit_3(tmp_path: Path
     certs, stranger = tmp_path / "certs", tmp_path / "stranger"
     make_certs(certs, 8)
     make_certs(stranger, 8)
-    launch, got = launch_beside_thief(tmp_path, certs, stranger, "refused-1")
+    launch, got = launch_beside_thief(tmp_path, certs, stranger, "refused-1",
+                                      after_world=True)
     assert got["peers"] == 0 and sum(got["received"].values()) == 0, got
     assert launch.returncode == 3, launch.stderr
     sec = json.loads((tmp_path / "out" / "metrics.json").read_text())["security"]
