@@ -22,6 +22,8 @@ CASES = {
                      "static world, 4 AUVs"], "| all |"),
     "safe_capture": (["--seeds", "0-1", "--cases", "open, loss 0.3", "--variants",
                       "plain,ca+layer", "--check"], "Acceptance: safe success"),
+    # seed 3 of worlds_open: the nearest AUV passes 12.5 m from the target
+    "near_misses": (["--family", "open", "--seeds", "3"], "1 failed of 1; 1 near misses"),
 }
 
 
