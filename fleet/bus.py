@@ -18,7 +18,6 @@ import os
 import queue
 import re
 import secrets
-import sys
 import time
 import zlib
 from collections import deque
@@ -53,7 +52,7 @@ from auvhunt.fleet.options import (
     zenoh_message,
 )
 from auvhunt.fleet.watch import WORLD_AWAY_S, WORLD_GONE_GRACE_S, Sample, WorldWatch
-from auvhunt.fleet.zenoh_log import SECURE_DEFAULT
+from auvhunt.fleet.zenoh_log import init_zenoh_log
 from auvhunt.messages import Abort, Control, Event, MessageError, NetFault, Ready, Stats
 from auvhunt.messages.control import control_kind
 from auvhunt.messages.maps import unpack
@@ -418,14 +417,9 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     # read at the session's first use
     os.environ.setdefault("ZENOH_RUNTIME", zenoh_runtime_node(opts.fleet_count))
     # Zenoh's own log, to this node's stderr (its log file), when RUST_LOG
-    # asks for it, and in secure mode the TLS handshakes it refused: what
+    # asks for it, and in a secure node the TLS handshakes it refused: what
     # Zenoh refused is reported there and nowhere else (fleet/zenoh_log.py)
-    if opts.secure and not os.environ.get("RUST_LOG"):
-        os.environ["RUST_LOG"] = SECURE_DEFAULT
-    if os.environ.get("RUST_LOG"):
-        if not sys.stdout.isatty():  # a log file: no colour codes in it
-            os.environ.setdefault("NO_COLOR", "1")
-        zenoh.try_init_log_from_env()
+    init_zenoh_log(bool(opts.secure) and role != "launcher")
     try:
         session = zenoh.open(zenoh_config(opts, NodeName(role, index).identity))
     except zenoh.ZError as exc:

@@ -395,8 +395,10 @@ def _why(out: Path, node: Node) -> str:
         lines = (out / "logs" / node.node.log_file).read_text(errors="replace").splitlines()
     except OSError:
         return ""
+    # its own lines first: a secure node's log also holds Zenoh's
     said = [line for line in lines if line.strip() and ": info: " not in line]
-    return said[-1].strip() if said else (lines[-1].strip() if lines else "")
+    own = [line for line in said if " auvhunt node " in line]
+    return (own or said)[-1].strip() if said else (lines[-1].strip() if lines else "")
 
 
 def _stop_all(nodes: list[Node], grace_s: float = 3.0) -> None:

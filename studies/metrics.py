@@ -223,7 +223,8 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
     dropped as malformed, the clock, late and stale commands, what the
     nodes refused as repeats (a second command of a tick, a second message
     of a key and tick) or as not the world's (an 'end' or 'abort'), and
-    what Zenoh refused (``zenoh``, from the node logs: fleet/zenoh_log.py)."""
+    the TLS sessions Zenoh refused (``zenoh``, from the node logs:
+    fleet/zenoh_log.py)."""
     foot = rec.footer or NO_FOOTER
     m = episode_metrics(sc, rec, foot.get("completion_step"),
                         float(foot.get("compute_time_s", 0.0)))
@@ -237,7 +238,6 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
                                enumerate(foot.get("impostor_commands", [])) if c},
         "duplicate_identities": list(foot.get("duplicate_identities", [])),
         "refused_sessions": zenoh["refused_sessions"] if zenoh else 0,
-        "denied_by_access_rules": zenoh["denied"] if zenoh else 0,
         "zenoh_refusal": zenoh["first"] if zenoh else ""}
     out: FleetMetrics = {
         **m, "runtime": "distributed", "nodes": nodes,
@@ -261,20 +261,19 @@ def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
 def security_metrics(m: RefusedCounts) -> SecurityMetrics:
     """What the nodes refused that the fleet's own nodes never send: a second
     command of a tick, a second message of a key and tick, a payload that is
-    not a message, a control message not signed by the world; and what Zenoh
-    refused (a TLS handshake, a message its access rules deny). Each is the
+    not a message, a control message not signed by the world; and the TLS
+    sessions Zenoh refused. Each is the
     trace of another process on the fleet's network or keys (or of a node run
     twice); ``events`` is their sum, 0 in a clean run."""
     counts = (int(m["duplicate_commands"]), int(sum(m["duplicates"].values())),
               int(sum(m["malformed_dropped"].values())), int(m["foreign_ctl"]),
-              int(m["impostor_commands"]), int(m["refused_sessions"]),
-              int(m["denied_by_access_rules"]))
+              int(m["impostor_commands"]), int(m["refused_sessions"]))
     twice = list(m["duplicate_identities"])
     return {"duplicate_commands": counts[0], "duplicate_messages": counts[1],
             "malformed": counts[2], "foreign_ctl": counts[3], "impostor_commands": counts[4],
             "impostors_by_agent": dict(m["impostors_by_agent"]),
             "duplicate_identities": twice, "refused_sessions": counts[5],
-            "denied_by_access_rules": counts[6], "zenoh_refusal": m["zenoh_refusal"],
+            "zenoh_refusal": m["zenoh_refusal"],
             "events": sum(counts) + len(twice)}
 
 
@@ -288,9 +287,8 @@ def security_text(s: SecurityMetrics) -> str:
                if s["impostors_by_agent"] else "")
             + (f"; a second peer of {', '.join(s['duplicate_identities'])}"
                if s["duplicate_identities"] else "")
-            + (f"; Zenoh refused {s['refused_sessions']} TLS session(s) and denied "
-               f"{s['denied_by_access_rules']} message(s) (first: {s['zenoh_refusal']})"
-               if s["zenoh_refusal"] else "")
+            + (f"; Zenoh refused {s['refused_sessions']} TLS session(s) (earliest: "
+               f"{s['zenoh_refusal']})" if s["refused_sessions"] else "")
             + "; another process may be on the fleet's network or keys (docs/distributed.md, "
             "secure mode)")
 

@@ -160,8 +160,7 @@ class RefusedCounts(TypedDict):
     impostors_by_agent: dict[str, int]  # of them, by the agent they claimed to be
     duplicate_identities: list[str]  # nodes with a second peer
     refused_sessions: int           # TLS handshakes Zenoh refused (this host's node logs)
-    denied_by_access_rules: int     # messages Zenoh's access rules denied (RUST_LOG trace)
-    zenoh_refusal: str              # the first of either, as Zenoh logged it ('' if none)
+    zenoh_refusal: str              # the earliest, as Zenoh logged it ('' if none)
 
 
 class SecurityMetrics(TypedDict):
@@ -176,7 +175,6 @@ class SecurityMetrics(TypedDict):
     impostors_by_agent: dict[str, int]  # "agent 3" -> its forged commands (none: absent)
     duplicate_identities: list[str]
     refused_sessions: int
-    denied_by_access_rules: int
     zenoh_refusal: str
     events: int
 

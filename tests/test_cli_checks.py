@@ -196,14 +196,14 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
     the fleet's own nodes never send (the security block of its metrics)."""
     import auvhunt as ah
     from auvhunt import api
-    from auvhunt.studies.metrics import security_metrics
+    from auvhunt.studies.metrics import security_metrics, security_text
 
     sc = ah.load(STATIC, {"run.steps": 4})
     m = ah.run(sc).metrics
     clean = {"duplicate_commands": 0, "duplicates": {"world/0": 0}, "foreign_ctl": 0,
              "malformed_dropped": {"agent/1": 0}, "late_commands": 0, "stale_commands": 0,
              "impostor_commands": 0, "duplicate_identities": [], "auvs_lost": 0,
-             "auvs_regained": 0, "refused_sessions": 0, "denied_by_access_rules": 0,
+             "auvs_regained": 0, "refused_sessions": 0,
              "impostors_by_agent": {},
              "zenoh_refusal": ""}
     for forged, twice, refused, code in ((0, [], 0, 0), (3, [], 0, 3), (0, ["agent 3"], 0, 3),
@@ -212,6 +212,8 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
                    "refused_sessions": refused}
         metrics["security"] = security_metrics(metrics)
         assert metrics["security"]["events"] == forged + len(twice) + refused
+        assert ("Zenoh refused 2 TLS session(s)" in security_text(metrics["security"])) == (
+            refused == 2)
         fleet = api.Fleet(sc, tmp_path, "r", {"world": 1}, None, metrics)
         monkeypatch.setattr(api, "launch", lambda *_a, _f=fleet, **_k: _f)
         r = cli_run("launch", str(STATIC), "--out", str(tmp_path), "--strict")
@@ -220,33 +222,51 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
 
 
 def test_what_zenoh_refused_is_counted_from_the_node_logs(tmp_path: Path) -> None:
-    """Refused TLS handshakes (Zenoh's TLS listener, warn) and messages the
-    access rules denied (trace) are counted from the node logs, with the first
-    named; Zenoh's other warnings, its 'authorized' decisions and the nodes'
-    own lines are not."""
-    from auvhunt.fleet.zenoh_log import refusals
+    """Refused TLS handshakes (Zenoh's TLS listener, warn: an alert, a
+    certificate error) are counted from the node logs, the earliest named;
+    connections closed before their handshake (a TCP probe), timeouts,
+    Zenoh's other warnings, its access decisions (which it logs per subject,
+    in clean runs too), the nodes' own lines and logs older than the run are
+    not. A secure node's RUST_LOG keeps the user's and adds the TLS errors."""
+    import os
+
+    from auvhunt.fleet.zenoh_log import SECURE_DEFAULT, node_log_filter, refusals
 
     logs = tmp_path / "logs"
     logs.mkdir()
-    stamp = "2026-12-23T22:28:57.598662Z"
+    tls, acl = "zenoh_link_tls::unicast:", "zenoh::net::routing::interceptor::access_control:"
+    hint = ". Hint: increase the system open file limit."
     (logs / "world.log").write_text(
-        f"{stamp}Z auvhunt node world 0: info: joined run r as Zenoh session 5\n"
-        f"{stamp}  WARN acc-0 ThreadId(05) zenoh_link_tls::unicast: received fatal alert: "
-        "DecryptError. Hint: increase the system open file limit.\n"
-        f"{stamp}  WARN net-0 ThreadId(03) zenoh_link_tls::utils: Skipping name verification "
-        "of TLS server\n"
-        f"{stamp}  ERROR acc-0 ThreadId(05) zenoh_link_tls::unicast: peer sent no "
-        "certificates. Hint: increase the system open file limit.\n")
+        "2026-12-23T22:28:50.001Z auvhunt node world 0: info: joined run r as Zenoh session 5\n"
+        "2026-12-23T22:28:50.002Z auvhunt node world 0: warning: agent 3 is unauthorized to "
+        "Put (ingress) on its key, they say\n"
+        f"2026-12-23T22:28:57.598662Z  WARN acc-0 ThreadId(05) {tls} received fatal alert: "
+        f"DecryptError{hint}\n"
+        f"2026-12-23T22:28:58.000001Z  WARN acc-0 ThreadId(05) {tls} tls handshake eof{hint}\n"
+        f"2026-12-23T22:28:58.100001Z  WARN acc-0 ThreadId(05) {tls} Timeout during TLS "
+        f"handshake{hint}\n"
+        "2026-12-23T22:28:58.200001Z  WARN net-0 ThreadId(03) zenoh_link_tls::utils: Skipping "
+        "name verification of TLS server\n"
+        f"2026-12-23T22:28:59.000001Z ERROR acc-0 ThreadId(05) {tls} peer sent no "
+        f"certificates{hint}\n")
     (logs / "channel.log").write_text(
-        f"{stamp} TRACE rx-1 zenoh::net::routing::interceptor::access_control: "
-        "CertCommonName(agent-1) is authorized to Put (ingress) on auvhunt/r/tx/1\n"
-        f"{stamp} TRACE rx-1 zenoh::net::routing::interceptor::access_control: "
-        "CertCommonName(agent-3) is unauthorized to Put (ingress) on auvhunt/r/truth\n")
-    got = refusals(logs)
-    assert got == {"refused_sessions": 2, "denied": 1,
-                   "first": "channel: CertCommonName(agent-3) is unauthorized to Put (ingress) "
-                            "on auvhunt/r/truth"}, got
-    assert refusals(tmp_path / "none") == {"refused_sessions": 0, "denied": 0, "first": ""}
+        f"2026-12-23T22:29:01.000001Z TRACE rx-1 ThreadId(07) {acl} CertCommonName(agent-1) "
+        "is authorized to Put (ingress) on auvhunt/r/tx/1\n"
+        f"2026-12-23T22:29:02.000001Z TRACE rx-1 ThreadId(07) {acl} CertCommonName(agent-3) "
+        "is unauthorized to Put (ingress) on auvhunt/r/truth\n")
+    old = logs / "viewer.log"  # an earlier run's, in the same folder
+    old.write_text(f"2026-12-22T10:00:00.000001Z  WARN acc-0 ThreadId(05) {tls} received "
+                   f"fatal alert: BadCertificate{hint}\n")
+    os.utime(old, (1000.0, 1000.0))
+    got = refusals(logs, since=2000.0)
+    assert got == {"refused_sessions": 2,
+                   "first": "world: received fatal alert: DecryptError"}, got
+    assert refusals(logs)["refused_sessions"] == 3  # the old log too, when not told
+    assert refusals(tmp_path / "none") == {"refused_sessions": 0, "first": ""}
+    assert node_log_filter(None) == node_log_filter("") == SECURE_DEFAULT
+    assert node_log_filter(f"error,{acl[:-1]}=trace") == (
+        f"error,{acl[:-1]}=trace,zenoh_link_tls::unicast=warn")
+    assert node_log_filter("debug,zenoh_link_tls=error") == "debug,zenoh_link_tls=error"
 
 
 def test_revoke_and_record_bus_refuse_what_they_cannot_use(tmp_path: Path) -> None:

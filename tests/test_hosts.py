@@ -470,8 +470,9 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
 REJOIN_RUN = ("run.clock=realtime", "run.realtime_factor=10", "run.steps=400",
               "run.settle_steps=400")  # 40 s of 100 ms ticks
 # 40 s of 200 ms ticks: when host 2's links come back, the handshakes of its
-# five sessions with every other node take the two cores that all three
-# hosts share for 20-66 ms (measured, tick 186 at factor 10); with 100 ms
+# four sessions with every other node take the two cores that all three
+# hosts share: healthy commands came 17-72 ms after the tick's start (tick
+# 186 at factor 10, docs/distributed.md); with 100 ms
 # ticks that once made a healthy agent late, an artefact of one machine
 # playing three. 200 ms ticks leave room for it.
 LINK_RUN = ("run.clock=realtime", "run.realtime_factor=5", "run.steps=200",

@@ -223,10 +223,18 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
                            text=True, timeout=60)
     assert again.returncode == 2 and "holds a fleet CA already" in again.stderr
     out = tmp_path / "out"
+    # the access decisions logged too (trace), as for a diagnosis: Zenoh logs
+    # an 'unauthorized' line per subject it checks, in a clean run too, and
+    # none is an integrity event: --strict exits 0
+    acl = "zenoh::net::routing::interceptor::access_control=trace"
     r = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure",
-                        str(certs), "--out", str(out)], cwd=ROOT, capture_output=True,
-                       text=True, timeout=180)
+                        str(certs), "--out", str(out), "--strict"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=180,
+                       env={**os.environ, "RUST_LOG": f"error,{acl}"})
     assert r.returncode == 0, r.stderr
+    sec = json.loads((out / "metrics.json").read_text())["security"]
+    assert sec["events"] == 0 and sec["zenoh_refusal"] == "", sec
+    assert "is unauthorized to" in (out / "logs" / "world.log").read_text(errors="replace")
     nodes = json.loads((out / "nodes.json").read_text())
     assert nodes["endpoint"].startswith("tls/127.0.0.1:")
     dist = Record.read(out / "record.msgpack")
@@ -324,7 +332,6 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     assert re.search(r"CertCommonName\(agent-3\).* is unauthorized to Put \(ingress\) on "
                      r"auvhunt/stolen-3/truth", log), log[-1500:]
     assert "\x1b[" not in log  # a log file gets no colour codes
-    assert m["security"]["denied_by_access_rules"] >= 1, m["security"]
 
 
 @pytest.mark.timing

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,12 +73,14 @@ def _failures(errors: Mapping[str, str]) -> str:
 
 class IntegrityWarning(UserWarning):
     """A launched run's nodes refused messages that the fleet's own nodes
-    never send (``metrics["security"]``): someone else may be on its keys."""
+    never send, or Zenoh refused a TLS session (``metrics["security"]``):
+    someone else may be on its network or keys."""
 
 
-def _partial_metrics(sc: Scenario, folder: Path) -> None:
+def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
     """The metrics of a run cut short, from the record so far, marked
-    ``partial`` (nothing when no tick was recorded here)."""
+    ``partial`` (nothing when no tick was recorded here); the node logs
+    written since ``since`` (Unix time) are this run's."""
     from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics
 
@@ -89,7 +92,7 @@ def _partial_metrics(sc: Scenario, folder: Path) -> None:
         return
     nodes = json.loads((folder / "nodes.json").read_text())["nodes"] if (
         folder / "nodes.json").exists() else {}
-    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs"))
+    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs", since))
     m["partial"] = True  # cut short: the run did not reach its end
     write_json(folder / "metrics.json", m)
 
@@ -178,9 +181,11 @@ def _check_bus_path(record_bus: str | Path, force: bool) -> None:
 
 
 def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
-                        faults: list[Event], folder: Path) -> tuple[Record, FleetMetrics]:
+                        faults: list[Event], folder: Path, since: float
+                        ) -> tuple[Record, FleetMetrics]:
     """The launched run's record, and its metrics.json and trajectory.png
-    written in ``folder``; FleetError when the record holds no tick."""
+    written in ``folder`` (the node logs written since ``since`` are this
+    run's); FleetError when the record holds no tick."""
     from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics, outcome_text
     from auvhunt.studies.plots import trajectory_figure
@@ -190,7 +195,7 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
         raise FleetError(f"the recorder wrote no tick of the run to {record}: it heard "
                          f"nothing from the world after the start; node logs in "
                          f"{folder}/logs")
-    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs"))
+    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs", since))
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png",
                       f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)"
@@ -244,6 +249,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     if record_bus is not None:
         _check_bus_path(record_bus, force)
     (folder / "metrics.json").unlink(missing_ok=True)  # this run's, or none
+    started = time.time() - 1.0  # node logs touched since then are this run's
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
@@ -254,7 +260,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: every node is stopped
-        _partial_metrics(sc, folder)
+        _partial_metrics(sc, folder, started)
         raise
     if res.world_rc not in (0, None) or res.errors:
         detail = _failures(res.errors) or f"world exited with {res.world_rc}"
@@ -265,7 +271,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
-    rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder)
+    rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder, started)
     if m["security"]["events"]:
         import warnings
 

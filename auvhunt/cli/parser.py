@@ -133,7 +133,8 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
                     "certificates of DIR (auvhunt certs) and access rules that let each "
                     "node put and read only its own keys")
     la.add_argument("--strict", action="store_true", help="exit 3 when the nodes refused "
-                    "anything the fleet's own nodes never send (metrics.json: security)")
+                    "anything the fleet's own nodes never send, or Zenoh refused a TLS "
+                    "session (metrics.json: security)")
     la.add_argument("--record-bus", metavar="FILE.mcap", help="also record every message "
                     "of the run that reaches this host, raw (msgpack), to an MCAP file")
     la.add_argument("--agents-per-process", type=int, default=1, metavar="K",
