@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 
-from auvhunt.agents.comms_aware import Rejoin, Search
+from auvhunt.agents.comms_aware import Rejoin, Search, Sweep
 from auvhunt.agents.controllers import Belief, make_controller, ring_radius
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.agents.safety import Barrier, safe_closing_speed
 from auvhunt.messages import Command, Observation, Packet, TargetFix, make_packet
+from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.schema import Scenario
 
 
@@ -135,6 +136,11 @@ class Brain(Reporter):
                               hap.rejoin_silence_s or 5.0)
                        if hap.search_speed_mps > 0 and sc.fleet.controller == "hap-iapf"
                        else None)
+        self.sweep = (Sweep(agent_id, start_positions(sc.fleet, None).tolist(),
+                            (float(sc.target.start_m[0]), float(sc.target.start_m[1])),
+                            hap.sweep_spacing_m, hap.sweep_speed_mps, hap.sweep_beyond_m)
+                      if hap.sweep_spacing_m > 0 and sc.fleet.controller == "hap-iapf"
+                      else None)
         self.ring_m = ring_radius(sc, hap.ring_margin)
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
@@ -160,6 +166,10 @@ class Brain(Reporter):
             fix = est.target_fix
             rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s,
                                          (float(obs.pos_m[0]), float(obs.pos_m[1])))
+        if self.sweep is not None and rejoin_m is None:  # a lane's point, like a rejoin's
+            rejoin_m = self.sweep.point(obs.t_s, est.target_fix is not None,
+                                        [(float(obs.pos_m[0]), float(obs.pos_m[1])),
+                                         *neighbours])
         search_m = 0.0
         if self.search is not None and rejoin_m is None:
             fix = est.target_fix

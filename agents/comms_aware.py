@@ -120,3 +120,65 @@ class Search:
                 return 0.0
             self.since_s = t_s
         return min(self.speed_mps * (t_s - self.since_s), self.max_m)
+
+
+class Sweep:
+    """A line-abreast sweep while no target fix has come (``controller.hap-iapf.sweep_spacing_m``).
+
+    The paper's AUVs all steer for the target's a-priori start (its
+    assumption 2), so they bunch on one line, and a target that has cruised
+    off that line by more than L passes the fleet unseen: it senses the
+    hunters at r_T = 2 L and turns away before any of them senses it (the
+    near misses of docs/robustness.md). Until the AUV holds a fix, its own
+    or relayed, it keeps a lane instead: lanes run parallel to the line
+    from the start grid's centre to the a-priori point, ``spacing_m``
+    apart, in the order in which the nominal start grid lies across that
+    line, ties by id. Each AUV steers for the point ``LEAD_M`` ahead of the
+    line on its lane. The line is, for each AUV, where the slowest of itself
+    and the neighbours it believes in is along the sweep, but never behind
+    ``speed_mps`` x t from the grid's centre: an AUV ahead of the others
+    waits for them, one that an obstacle held back catches up (the schedule
+    is below the top speed), so the line stays abreast and within hearing,
+    and a fix one AUV senses is relayed along it; no AUV waits for ever. The
+    sweep ends once the line is ``beyond_m`` past the a-priori point: the
+    target was not on the way, and the ring round the point (and the
+    ``Search`` that widens it) takes over. The lanes come from the
+    scenario alone and the line from what the AUV believes, so every
+    runtime computes the same.
+    """
+
+    LEAD_M = 4.0
+
+    def __init__(self, agent_id: int, starts_m: list[list[float]],
+                 prior_m: tuple[float, float], spacing_m: float, speed_mps: float,
+                 beyond_m: float) -> None:
+        n = len(starts_m)
+        cx = sum(p[0] for p in starts_m) / n
+        cy = sum(p[1] for p in starts_m) / n
+        dx, dy = prior_m[0] - cx, prior_m[1] - cy
+        d = math.hypot(dx, dy)
+        self.ux, self.uy = (dx / d, dy / d) if d > 0 else (1.0, 0.0)
+        across = [((p[0] - cx) * -self.uy + (p[1] - cy) * self.ux, j)
+                  for j, p in enumerate(starts_m)]
+        rank = sorted(across).index(across[agent_id])
+        off = (rank - (n - 1) / 2) * spacing_m
+        # the lane: through (ox, oy), along u
+        self.ox, self.oy = cx - off * self.uy, cy + off * self.ux
+        self.speed_mps = speed_mps
+        self.end_m = d + beyond_m  # along u, from the grid's centre
+        self.done = False  # a fix came, or the line passed its end: for good
+
+    def along(self, x: float, y: float) -> float:
+        """How far (x, y) is along the sweep from the grid's centre (m)."""
+        return (x - self.ox) * self.ux + (y - self.oy) * self.uy
+
+    def point(self, t_s: float, has_fix: bool,
+              members_m: list[tuple[float, float]]) -> tuple[float, float] | None:
+        """Where the AUV steers at ``t_s`` (None: hunt as usual); ``members_m``:
+        its own position and its believed neighbours'."""
+        line = max(self.speed_mps * t_s, min(self.along(x, y) for x, y in members_m))
+        if self.done or has_fix or line >= self.end_m:
+            self.done = True
+            return None
+        ahead = line + self.LEAD_M
+        return self.ox + ahead * self.ux, self.oy + ahead * self.uy

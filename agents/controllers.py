@@ -36,7 +36,8 @@ class Belief:
     target_vel_mps: np.ndarray
     neighbours_m: list[tuple[float, float]]  # estimates of the other AUVs
     obstacles_m: np.ndarray   # (m, 2), sensed obstacle centres
-    # Where a straggler rejoins (agents/comms_aware.py); None: hunt as usual.
+    # A point to steer for instead of ringing the target (agents/comms_aware.py):
+    # where a straggler rejoins, or a sweeping AUV's lane point; None: hunt as usual.
     rejoin_m: tuple[float, float] | None = None
     # How much wider the ring is while the AUV searches for a target it
     # cannot see (agents/comms_aware.py: Search); 0: the hunting ring.

@@ -19,7 +19,10 @@ asked of the shipped comms-aware variant hold: safe success at least 0.95
 contact.
 
 Usage: python research/safe_capture.py [--seeds 1000-1199] [--cases TEXT]
-       [--variants plain,ca,ca+layer,apf,oapf] [--check]
+       [--variants plain,ca,ca+layer,apf,oapf] [--check] [--set KEY=VALUE ...]
+
+``--set`` adds an override to the two comms-aware variants, to try a
+setting of the method (on seeds below 1000) against the paper's.
 """
 
 from __future__ import annotations
@@ -120,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="keep every case's runs as studies in "
                     "OUT/CASE/VARIANT (runs.csv, study.json)")
     ap.add_argument("--resume", action="store_true", help="complete the studies in --out")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an override for the comms-aware variants (ca, ca+layer)")
     args = ap.parse_args(argv)
     try:
         seeds = parse_seeds(args.seeds)
@@ -132,12 +137,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"safe_capture.py: --variants: {', '.join(unknown) or 'none'}: not one of "
               f"{', '.join(VARIANTS)}", file=sys.stderr)
         return 2
+    chosen = {v: (VARIANTS[v][0], [*VARIANTS[v][1], *(args.set if v.startswith("ca") else [])])
+              for v in variants}
     for name, path, overrides, bound in CASES:
         if args.cases not in name:
             continue
         try:
             steps = load(path, overrides).run.steps
-            res = paired(load(path, overrides), {v: VARIANTS[v] for v in variants}, seeds,
+            res = paired(load(path, overrides), chosen, seeds,
                          out=args.out and args.out / folder_name(name), resume=args.resume)
         except (ScenarioError, StudyError) as exc:
             print(f"safe_capture.py: {exc}", file=sys.stderr)

@@ -89,6 +89,20 @@ class HapIapfConfig:
                                    "comes (agents/comms_aware.py: Search).", "m/s", lo=0.0)
     search_max_m: float = spec(20.0, "How much the search may widen the ring.", "m",
                                lo=0.0)
+    sweep_spacing_m: float = spec(0.0, "Line-abreast sweep (ours; 0: off): until an AUV "
+                                  "holds a target fix, it keeps a lane parallel to the "
+                                  "line from the start grid's centre to the a-priori "
+                                  "target point, lanes this far apart (keep it below the "
+                                  "range the AUVs hear each other at), instead of "
+                                  "steering for the point itself (agents/comms_aware.py: "
+                                  "Sweep).", "m", lo=0.0)
+    sweep_speed_mps: float = spec(2.4, "How fast the sweep's line advances at least "
+                                  "(faster when every AUV a sweeping AUV believes in is "
+                                  "ahead); below fleet.max_speed_mps, so that an AUV an "
+                                  "obstacle held back can catch up.", "m/s", lo=0.0,
+                                  strict_lo=True)
+    sweep_beyond_m: float = spec(30.0, "How far past the a-priori point a sweeping AUV "
+                                 "goes before it rings the point.", "m", lo=0.0)
     rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
                                    "neighbours' reports on at their reported "
                                    "velocities, at most.", "s", lo=0.0)

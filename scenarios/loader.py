@@ -57,7 +57,8 @@ def _chosen_tables(sc: Scenario) -> dict[str, object]:
 # three families) and checked on other seeds (1000-1199 for the search) and on
 # the dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
-                               "rejoin_silence_s": 5.0, "search_speed_mps": 0.25}
+                               "rejoin_silence_s": 5.0, "search_speed_mps": 0.25,
+                               "sweep_spacing_m": 4.0}
 
 
 # ... and the fleet keys it sets when left out, for a HAP-IAPF fleet only (the

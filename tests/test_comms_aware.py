@@ -188,3 +188,71 @@ def test_a_searching_auv_spirals_round_the_point() -> None:
     plain = c.force(Belief(0.0, np.array([19.0, 0.0]), np.zeros(2), np.zeros(2),
                            np.zeros(2), [], np.zeros((0, 2))))
     assert plain[1] == pytest.approx(0.0) and plain[0] < 0  # the hunting ring pulls in
+
+
+def test_the_sweep_lanes_against_hand_values() -> None:
+    """The paper's 4 x 2 grid round the origin (4 m), the a-priori point at
+    (100, 0): the line runs along +x; the first row (y = -2) takes the four
+    lanes below it, in id order, the second the four above. At 5 m apart,
+    AUV 0's lane is y = -17.5 and AUV 7's y = +17.5. Each steers for the
+    point 4 m ahead of the line: at 2 m/s the line is at least 20 m on at
+    t = 10 s, or where the slowest of the AUV and its believed neighbours
+    is when that is farther; the sweep ends, for good, with a fix or once
+    the line is 30 m past the point."""
+    from auvhunt.agents.comms_aware import Sweep
+
+    grid = [[x, y] for y in (-2.0, 2.0) for x in (-6.0, -2.0, 2.0, 6.0)]
+    lanes = [Sweep(j, grid, (100.0, 0.0), 5.0, 2.0, 30.0) for j in range(8)]
+    assert [s.point(10.0, False, [(5.0, 0.0)]) for s in lanes] == [
+        pytest.approx((24.0, -17.5 + 5.0 * j)) for j in range(8)]
+    s0 = lanes[0]
+    # ahead of the schedule: it waits for its slowest neighbour ...
+    assert s0.point(10.0, False, [(40.0, -17.0), (30.0, -12.0), (35.0, 0.0)]) == (
+        pytest.approx((34.0, -17.5)))
+    # ... and, hearing nobody, goes on from where it is
+    assert s0.point(10.0, False, [(40.0, -17.0)]) == pytest.approx((44.0, -17.5))
+    assert s0.point(64.9, False, [(0.0, 0.0)]) == pytest.approx((133.8, -17.5))
+    assert s0.point(65.0, False, [(0.0, 0.0)]) is None  # the line 30 m past the point
+    assert s0.point(1.0, False, [(0.0, 0.0)]) is None   # and for good
+    s7 = lanes[7]
+    assert s7.point(10.0, True, [(0.0, 0.0)]) is None    # a fix: hunt
+    assert s7.point(11.0, False, [(0.0, 0.0)]) is None   # for good
+    # turned: the point at (0, 100) puts the line along +y, the lanes across x
+    # (ranked by -x: AUV 3, at x = 6 in the first row, takes the first lane)
+    turned = Sweep(3, grid, (0.0, 100.0), 5.0, 2.0, 30.0)
+    assert turned.point(10.0, False, [(17.5, 20.0)]) == pytest.approx((17.5, 24.0))
+
+
+def test_a_sweeping_auv_steers_down_its_lane_until_a_fix_comes() -> None:
+    """With the sweep on, AUV 0 of the paper's static world (no fix yet)
+    pulls towards its lane, not the a-priori point; a relayed fix makes it
+    steer for the target at once."""
+    sc = load(STATIC, {"controller.hap-iapf.sweep_spacing_m": 5.0})
+    b = Brain(0, sc, np.random.default_rng(0))
+    assert b.sweep is not None
+    lane = b.sweep.point(0.0, False, [(0.0, 0.0)])
+    b.sweep.done = False
+    cmd, _ = b.step(obs(0, 0, (0.0, 0.0)), [])
+    assert lane is not None and cmd.belief[1] == [100.0, 110.0]  # the record keeps the belief
+    ax, ay = cmd.accel_mps2
+    lx, ly = lane
+    assert ax * lx + ay * ly > 0.99 * math.hypot(ax, ay) * math.hypot(lx, ly)
+    # Across the line to (100, 110), the grid's AUV 0 (-6, -2) is seventh of
+    # eight (3.1 m to the left; AUVs 3, 7, 2, 6, 1, 5 lie to its right), so
+    # its lane is (6 - 3.5) x 5 = 12.5 m to the left of the line.
+    ux, uy = 100 / math.hypot(100, 110), 110 / math.hypot(100, 110)
+    assert -lx * uy + ly * ux == pytest.approx(12.5)
+    assert lx * ux + ly * uy == pytest.approx(4.0)  # 4 m ahead of the line at t = 0
+    fix = TargetFix(np.array([0.0, -30.0]), np.zeros(2), 1.0, 0.1)
+    heard = make_packet(1, 0, 1.0, np.array([0.0, -5.0]), np.zeros(2), fix)
+    cmd, _ = b.step(obs(0, 1, (0.0, 0.0)), [heard])
+    assert b.sweep.done and cmd.belief[1] == pytest.approx([0.0, -30.0])
+    assert cmd.accel_mps2[1] < 0  # towards the target, away from the lane ahead
+
+
+def test_comms_aware_sweeps_and_the_paper_method_does_not() -> None:
+    """comms_aware puts the sweep on (4 m lanes); the paper presets keep it off."""
+    assert load(STATIC).controller.hap_iapf.sweep_spacing_m == 0.0
+    on = load(STATIC, {"controller.hap-iapf.comms_aware": True})
+    assert on.controller.hap_iapf.sweep_spacing_m == 4.0
+    assert Brain(0, load(STATIC), np.random.default_rng(0)).sweep is None

@@ -22,8 +22,10 @@ CASES = {
                      "static world, 4 AUVs"], "| all |"),
     "safe_capture": (["--seeds", "0-1", "--cases", "open, loss 0.3", "--variants",
                       "plain,ca+layer", "--check"], "Acceptance: safe success"),
-    # seed 3 of worlds_open: the nearest AUV passes 12.5 m from the target
-    "near_misses": (["--family", "open", "--seeds", "3"], "1 failed of 1; 1 near misses"),
+    # seed 3 of worlds_open without the sweep: the nearest AUV passes 12.5 m
+    # from the target (with it, the run captures)
+    "near_misses": (["--family", "open", "--seeds", "3", "--set",
+                     "controller.hap-iapf.sweep_spacing_m=0"], "1 failed of 1; 1 near misses"),
 }
 
 
