@@ -54,8 +54,9 @@ def _chosen_tables(sc: Scenario) -> dict[str, object]:
 # chosen on seeds 0-99 (the rejoin on the paper's static world at 50 % loss with
 # Kalman tracks, the ring spacing on acoustic_static, the search speed, 0.25
 # against 0.5 m/s, on the paper worlds at 60 % loss, acoustic_static and the
-# three families) and checked on other seeds (1000-1199 for the search) and on
-# the dynamic world (docs/robustness.md).
+# three families; the sweep's 4 m lanes, against 3 and 5 m, on the same cases
+# at every loss) and checked on other seeds (1000-1199 for the search and the
+# sweep) and on the dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
                                "rejoin_silence_s": 5.0, "search_speed_mps": 0.25,
                                "sweep_spacing_m": 4.0}
