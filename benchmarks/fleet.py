@@ -38,6 +38,17 @@ def launched(sc: Scenario, per_process: int = 1) -> Record | str:
         return Record.read(res.record)
 
 
+def lockstep_tps(rec: Record) -> float:
+    """A launched record's ticks per second, from the world's first tick to its end."""
+    foot = rec.footer or {}
+    return (len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"])
+
+
+def processes(n: int, per_process: int) -> int:
+    """A fleet's processes: world, channel, recorder and the agents' ceil(n / K)."""
+    return 3 + -(-n // per_process)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300)
@@ -70,10 +81,9 @@ def main() -> None:
             if isinstance(rec, str):
                 print(f"| {n} | {k} | failed: {rec} |")
                 continue
-            foot = rec.footer or {}
-            dist_tps = (len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"])
-            first = foot["first_tick_wall"] - wall0
-            print(f"| {n} | {k} | {3 + -(-n // k)} | {first:.2f} | {dist_tps:.0f} "
+            dist_tps = lockstep_tps(rec)
+            first = (rec.footer or {})["first_tick_wall"] - wall0
+            print(f"| {n} | {k} | {processes(n, k)} | {first:.2f} | {dist_tps:.0f} "
                   f"| {local_tps:.0f} | {local_tps / dist_tps:.2f} |", flush=True)
 
 
@@ -104,8 +114,7 @@ def rx_workers(steps: int, counts: list[int], rounds: int) -> None:
             if isinstance(rec, str):
                 print(f"rx {k}: failed: {rec}")
                 continue
-            foot = rec.footer or {}
-            got[k].append((len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"]))
+            got[k].append(lockstep_tps(rec))
     base = max(got[counts[0]])
     print("| rx workers per node | lockstep ticks/s (best of rounds) | ratio to first |")
     print("|---|---|---|")

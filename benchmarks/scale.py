@@ -90,7 +90,7 @@ class Spread:
 def distributed(sizes: list[int], ticks: int, per_process: int, repeat: int) -> Spread:
     """Launch each size once (lockstep, the whole length) and time the same
     ticks in-process; print both per AUV-tick and their ratio."""
-    from fleet import in_process_tps, launched  # benchmarks/fleet.py
+    from fleet import in_process_tps, launched, lockstep_tps, processes  # benchmarks/fleet.py
 
     out = Spread(ticks, per_process)
     print(f"\ndistributed, {ticks} ticks, {per_process} agents per process:")
@@ -105,10 +105,8 @@ def distributed(sizes: list[int], ticks: int, per_process: int, repeat: int) -> 
         if isinstance(rec, str):
             print(f"| {n} | failed: {rec} |")
             continue
-        foot = rec.footer or {}
-        tps = (len(rec.ticks) - 1) / (foot["end_wall"] - foot["first_tick_wall"])
-        out.launched[n], out.local[n] = 1e6 / tps / n, local
-        print(f"| {n} | {3 + -(-n // per_process)} | {out.launched[n]:.0f} | {local:.0f} "
+        out.launched[n], out.local[n] = 1e6 / lockstep_tps(rec) / n, local
+        print(f"| {n} | {processes(n, per_process)} | {out.launched[n]:.0f} | {local:.0f} "
               f"| {out.launched[n] / local:.2f} |", flush=True)
     return out
 
