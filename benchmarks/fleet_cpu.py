@@ -1,0 +1,105 @@
+"""Benchmark: the CPU each node of a launched fleet spends per tick, without a profiler.
+
+Launches paper_static with ``fleet.count = N`` (lockstep, a long run with no
+early end) as a user would (``auvhunt launch``), and reads every node's CPU
+time (user and system, all its threads: Zenoh's Rust runtime too) from
+/proc at two instants of the run, and the world's tick at each from
+``telemetry.jsonl``. Prints CPU ms per tick per kind of node, the wall time
+per tick, how many of the cores the nodes kept busy, and the in-process
+episode's time per tick of the same scenario in the same run (Linux only).
+Usage: python benchmarks/fleet_cpu.py [--count N] [--agents-per-process K] [--window S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from auvhunt.scenarios import load
+from fleet import in_process_tps  # benchmarks/fleet.py
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "paper_static.toml"
+TICKS = 20_000  # longer than any window: the run is stopped when measured
+HZ = os.sysconf("SC_CLK_TCK")
+
+
+def node_cpu(launcher: int) -> dict[int, tuple[str, float]]:
+    """pid -> (kind of node, CPU s so far) for every node the launcher started."""
+    out: dict[int, tuple[str, float]] = {}
+    for pid in Path(f"/proc/{launcher}/task/{launcher}/children").read_text().split():
+        try:
+            args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+            stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except FileNotFoundError:
+            continue
+        if b"node" in args:
+            kind = args[args.index(b"node") + 1].decode()
+            out[int(pid)] = (kind, (int(stat[11]) + int(stat[12])) / HZ)
+    return out
+
+
+def world_tick(telemetry: Path) -> int:
+    """The world's latest tick in ``telemetry.jsonl`` (-1: none yet)."""
+    if not telemetry.exists():
+        return -1
+    lines = [ln for ln in telemetry.read_text().splitlines() if '"from": "world"' in ln]
+    return json.loads(lines[-1])["tick"] if lines else -1
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=8)
+    ap.add_argument("--agents-per-process", type=int, default=8)
+    ap.add_argument("--window", type=float, default=3.0, help="seconds measured")
+    args = ap.parse_args()
+    sets = [f"fleet.count={args.count}", f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out", d,
+               "--agents-per-process", str(args.agents_per_process)]
+        for s in sets:
+            cmd += ["--set", s]
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            tel = Path(d) / "telemetry.jsonl"
+            deadline = time.monotonic() + 60
+            while world_tick(tel) < 200 and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.2)
+            if world_tick(tel) < 200:
+                raise SystemExit(f"the launch did not get going: {proc.stderr.read()[-500:]!r}"
+                                 if proc.poll() is not None else "no tick 200 within 60 s")
+            k0, c0, t0 = world_tick(tel), node_cpu(proc.pid), time.monotonic()
+            time.sleep(args.window)
+            k1, c1, t1 = world_tick(tel), node_cpu(proc.pid), time.monotonic()
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+    ticks = k1 - k0
+    per_kind: dict[str, float] = {}
+    for pid, (kind, cpu) in c1.items():
+        if pid in c0:
+            per_kind[kind] = per_kind.get(kind, 0.0) + cpu - c0[pid][1]
+    local_ms = 1000.0 / in_process_tps(load(SCENARIO, sets[:1] + ["run.steps=300",
+                                                                   "run.settle_steps=300"]))
+    print(f"{args.count} AUVs, {args.agents_per_process} agents per process, "
+          f"{ticks} ticks in {t1 - t0:.2f} s\n")
+    print("| node | processes | CPU ms per tick |\n|---|---|---|")
+    for kind in sorted(per_kind):
+        n = sum(1 for p, (k, _) in c1.items() if k == kind and p in c0)
+        print(f"| {kind} | {n} | {1000 * per_kind[kind] / ticks:.2f} |")
+    total = sum(per_kind.values())
+    wall_ms = 1000 * (t1 - t0) / ticks
+    print(f"\nall nodes: {1000 * total / ticks:.2f} CPU ms per tick, {total / (t1 - t0):.2f} "
+          f"cores busy; {wall_ms:.2f} ms per tick against {local_ms:.2f} in-process "
+          f"(ratio {wall_ms / local_ms:.2f})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
