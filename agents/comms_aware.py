@@ -4,8 +4,10 @@ The paper's method assumes every AUV keeps hearing its neighbours. When links
 are weak an AUV can fall out of range of the whole fleet before the target
 fix reaches it, and then rings the a-priori target point for ever
 (docs/paper-notes.md, "Limits"). ``Rejoin`` is the memory that notices this
-and says where to go instead. It reads only what the AUV received, so every
-runtime computes the same thing.
+and says where to go instead; ``Search`` widens the ring round a stale point;
+``Sweep`` keeps the fleet abreast until the target is found, so that a target
+off the line to its a-priori point is not missed. Each reads only what the AUV
+received and the scenario, so every runtime computes the same thing.
 """
 
 from __future__ import annotations
@@ -166,7 +168,9 @@ class Sweep:
         self.ox, self.oy = cx - off * self.uy, cy + off * self.ux
         self.speed_mps = speed_mps
         self.end_m = d + beyond_m  # along u, from the grid's centre
-        self.done = False  # a fix came, or the line passed its end: for good
+        # a fix came, or the line passed its end: for good; a prior on the
+        # grid's centre gives no line to sweep
+        self.done = d < 1e-9
 
     def along(self, x: float, y: float) -> float:
         """How far (x, y) is along the sweep from the grid's centre (m)."""

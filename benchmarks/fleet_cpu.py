@@ -13,7 +13,6 @@ Usage: python benchmarks/fleet_cpu.py [--count N] [--agents-per-process K] [--wi
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -21,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from auvhunt.fleet.recording import read_telemetry
 from auvhunt.scenarios import load
 from fleet import in_process_tps  # benchmarks/fleet.py
 
@@ -45,12 +45,11 @@ def node_cpu(launcher: int) -> dict[int, tuple[str, float]]:
     return out
 
 
-def world_tick(telemetry: Path) -> int:
-    """The world's latest tick in ``telemetry.jsonl`` (-1: none yet)."""
-    if not telemetry.exists():
-        return -1
-    lines = [ln for ln in telemetry.read_text().splitlines() if '"from": "world"' in ln]
-    return json.loads(lines[-1])["tick"] if lines else -1
+def world_tick(out: Path) -> int:
+    """The world's latest tick in the run's ``telemetry.jsonl`` (-1: none yet)."""
+    ticks = [ln["tick"] for ln in read_telemetry(out / "record.msgpack")
+             if ln.get("from") == "world"]
+    return ticks[-1] if ticks else -1
 
 
 def main() -> int:
@@ -61,26 +60,33 @@ def main() -> int:
     args = ap.parse_args()
     sets = [f"fleet.count={args.count}", f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]
     with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out", d,
+        out = Path(d) / "run"
+        cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out", str(out),
                "--agents-per-process", str(args.agents_per_process)]
         for s in sets:
             cmd += ["--set", s]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        with open(Path(d) / "launch.log", "wb") as log:
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         try:
-            tel = Path(d) / "telemetry.jsonl"
             deadline = time.monotonic() + 60
-            while world_tick(tel) < 200 and time.monotonic() < deadline and proc.poll() is None:
+            while world_tick(out) < 200 and time.monotonic() < deadline and proc.poll() is None:
                 time.sleep(0.2)
-            if world_tick(tel) < 200:
-                raise SystemExit(f"the launch did not get going: {proc.stderr.read()[-500:]!r}"
-                                 if proc.poll() is not None else "no tick 200 within 60 s")
-            k0, c0, t0 = world_tick(tel), node_cpu(proc.pid), time.monotonic()
+            if world_tick(out) < 200:
+                why = (Path(d) / "launch.log").read_text(errors="replace")[-500:]
+                raise SystemExit(f"the launch did not get going: {why}")
+            k0, c0, t0 = world_tick(out), node_cpu(proc.pid), time.monotonic()
             time.sleep(args.window)
-            k1, c1, t1 = world_tick(tel), node_cpu(proc.pid), time.monotonic()
+            k1, c1, t1 = world_tick(out), node_cpu(proc.pid), time.monotonic()
         finally:
-            proc.terminate()
-            proc.wait(timeout=30)
+            proc.terminate()  # the launcher stops its nodes; they die with it anyway
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=30)
     ticks = k1 - k0
+    if ticks <= 0:
+        raise SystemExit(f"no tick in the {args.window:g} s measured: the fleet stalled")
     per_kind: dict[str, float] = {}
     for pid, (kind, cpu) in c1.items():
         if pid in c0:

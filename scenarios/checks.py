@@ -140,6 +140,12 @@ def _validate(sc: Scenario) -> None:
         raise _fail(src, "fleet.min_speed_mps",
                     f"V_min {f.min_speed_mps:g} exceeds fleet.max_speed_mps {f.max_speed_mps:g}")
     _vec(src, "target.cruise_velocity_mps", t.cruise_velocity_mps)
+    hap = sc.controller.hap_iapf
+    if hap.sweep_spacing_m > 0 and hap.sweep_speed_mps >= f.max_speed_mps:
+        raise _fail(src, "controller.hap-iapf.sweep_speed_mps",
+                    f"{hap.sweep_speed_mps:g} m/s: the sweep's line must advance slower than "
+                    f"fleet.max_speed_mps {f.max_speed_mps:g}, so that a held-back AUV "
+                    "can catch up")
     if f.start_positions_m:
         if len(f.start_positions_m) != f.count:
             raise _fail(src, "fleet.start_positions_m",

@@ -231,7 +231,6 @@ def test_a_sweeping_auv_steers_down_its_lane_until_a_fix_comes() -> None:
     b = Brain(0, sc, np.random.default_rng(0))
     assert b.sweep is not None
     lane = b.sweep.point(0.0, False, [(0.0, 0.0)])
-    b.sweep.done = False
     cmd, _ = b.step(obs(0, 0, (0.0, 0.0)), [])
     assert lane is not None and cmd.belief[1] == [100.0, 110.0]  # the record keeps the belief
     ax, ay = cmd.accel_mps2
@@ -248,6 +247,30 @@ def test_a_sweeping_auv_steers_down_its_lane_until_a_fix_comes() -> None:
     cmd, _ = b.step(obs(0, 1, (0.0, 0.0)), [heard])
     assert b.sweep.done and cmd.belief[1] == pytest.approx([0.0, -30.0])
     assert cmd.accel_mps2[1] < 0  # towards the target, away from the lane ahead
+
+
+def test_a_sweeping_auv_waits_for_the_slowest_neighbour_it_believes_in() -> None:
+    """At t = 1 s (schedule 2.4 m) AUV 0 is already 30 m along the line; it
+    hears AUV 1 only 10 m along, so its line is there and its lane point 4 m
+    ahead of that, behind itself: it brakes. Alone, it would go on."""
+    sc = load(STATIC, {"controller.hap-iapf.sweep_spacing_m": 4.0})
+    ux, uy = 100 / math.hypot(100, 110), 110 / math.hypot(100, 110)
+    for heard, ahead in (([packet(1, 1.0, (10 * ux, 10 * uy), (0.0, 0.0))], False),
+                         ([], True)):
+        b = Brain(0, sc, np.random.default_rng(0))
+        assert b.sweep is not None
+        me = (b.sweep.ox + 30 * ux, b.sweep.oy + 30 * uy)  # on its lane, at rest
+        o = Observation(0, 1, 1.0, np.array(me), np.zeros(2), NO_OBSTACLES, NO_OBSTACLES, None)
+        cmd, _ = b.step(o, heard)
+        ax, ay = cmd.accel_mps2
+        assert (ax * ux + ay * uy > 0) is ahead
+
+
+def test_no_sweep_when_the_a_priori_point_is_the_grids_centre() -> None:
+    from auvhunt.agents.comms_aware import Sweep
+
+    assert Sweep(0, [[0.0, 0.0], [4.0, 0.0]], (2.0, 0.0), 4.0, 2.0, 30.0).point(
+        0.0, False, [(0.0, 0.0)]) is None
 
 
 def test_comms_aware_sweeps_and_the_paper_method_does_not() -> None:

@@ -109,6 +109,7 @@ def test_round_trip_through_dict() -> None:
     "[target]\nstart_m = [1.0]\n",
     "[metrics]\npath_window = [40, 20]\n",
     "[world.generate]\nobstacles = -2\n",                      # a negative count
+    "[controller.hap-iapf]\nsweep_spacing_m = 4.0\nsweep_speed_mps = 3.0\n",  # >= V_max
     "[world.generate]\nobstacles = 150\nradius_m = [2.0, 6.0]\n",  # cannot fit
     "[world.generate]\nobstacles = 3\nclearance_m = 1.0\n",   # on the start grid
     "[world.generate]\nobstacles = 3\nradius_m = [3.0, 1.0]\n",
