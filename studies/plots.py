@@ -9,6 +9,7 @@ AUVs are labelled by their ids, 0 to n - 1, as in logs and metrics.
 from __future__ import annotations
 
 import re
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -84,7 +85,12 @@ def trajectory_figure(rec: Record, path: str | Path, title: str = "") -> None:
     fig = Figure(figsize=(6.5, 6.5))
     ax = fig.subplots()
     world = world_text(rec)
-    draw_trajectories(ax, rec, title + (f"\n{world}" if world else ""))
+    # a long list of overrides wraps instead of running off the figure
+    text = "\n".join(textwrap.fill(line, 72, break_on_hyphens=False)
+                     for line in title.split("\n"))
+    draw_trajectories(ax, rec, text + (f"\n{world}" if world else ""))
+    if text.count("\n") > 2:
+        ax.title.set_fontsize(8)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
