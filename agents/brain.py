@@ -160,16 +160,15 @@ class Brain(Reporter):
         target_m, target_vel = est.target(obs.t_s)
         rows = est.neighbours(obs.t_s)
         neighbours = [(x, y) for _, x, y in rows]
+        own = (float(obs.pos_m[0]), float(obs.pos_m[1]))
         rejoin_m = None
         if self.rejoin is not None:
             self.rejoin.update(obs.t_s, inbox)
             fix = est.target_fix
-            rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s,
-                                         (float(obs.pos_m[0]), float(obs.pos_m[1])))
-        if self.sweep is not None and rejoin_m is None:  # a lane's point, like a rejoin's
-            rejoin_m = self.sweep.point(obs.t_s, est.target_fix is not None,
-                                        [(float(obs.pos_m[0]), float(obs.pos_m[1])),
-                                         *neighbours])
+            rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s, own)
+        sweep = self.sweep
+        if sweep is not None and not sweep.done and rejoin_m is None:  # a lane's point
+            rejoin_m = sweep.point(obs.t_s, est.target_fix is not None, [own, *neighbours])
         search_m = 0.0
         if self.search is not None and rejoin_m is None:
             fix = est.target_fix

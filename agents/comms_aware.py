@@ -180,8 +180,11 @@ class Sweep:
               members_m: list[tuple[float, float]]) -> tuple[float, float] | None:
         """Where the AUV steers at ``t_s`` (None: hunt as usual); ``members_m``:
         its own position and its believed neighbours'."""
+        if self.done or has_fix:
+            self.done = True
+            return None
         line = max(self.speed_mps * t_s, min(self.along(x, y) for x, y in members_m))
-        if self.done or has_fix or line >= self.end_m:
+        if line >= self.end_m:
             self.done = True
             return None
         ahead = line + self.LEAD_M
