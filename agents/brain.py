@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from auvhunt.agents.comms_aware import Rejoin, Search, Sweep
+from auvhunt.agents.comms_aware import Rejoin, Relay, Search, Sweep
 from auvhunt.agents.controllers import Belief, make_controller, ring_radius
 from auvhunt.agents.estimation import estimator_class
 from auvhunt.agents.safety import Barrier, safe_closing_speed
@@ -138,9 +138,12 @@ class Brain(Reporter):
                        else None)
         self.sweep = (Sweep(agent_id, start_positions(sc.fleet, None).tolist(),
                             (float(sc.target.start_m[0]), float(sc.target.start_m[1])),
-                            hap.sweep_spacing_m, hap.sweep_speed_mps, hap.sweep_beyond_m)
+                            hap.sweep_spacing_m, hap.sweep_speed_mps, hap.sweep_beyond_m,
+                            (hap.rejoin_silence_s or 5.0) if hap.sweep_regroup else None)
                       if hap.sweep_spacing_m > 0 and sc.fleet.controller == "hap-iapf"
                       else None)
+        self.relay = (Relay(agent_id, hap.sweep_relay_s)
+                      if self.sweep is not None and hap.sweep_relay_s > 0 else None)
         self.ring_m = ring_radius(sc, hap.ring_margin)
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
@@ -161,17 +164,24 @@ class Brain(Reporter):
         rows = est.neighbours(obs.t_s)
         neighbours = [(x, y) for _, x, y in rows]
         own = (float(obs.pos_m[0]), float(obs.pos_m[1]))
+        fix = est.target_fix
         rejoin_m = None
         if self.rejoin is not None:
             self.rejoin.update(obs.t_s, inbox)
-            fix = est.target_fix
             rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s, own)
+        relay = self.relay
+        if relay is not None and relay.update(obs.t_s, inbox, fix is not None):
+            if rejoin_m is None and relay.holds(obs.t_s, obs.target is not None, own, rows):
+                rejoin_m = self.sweep.lane(obs.t_s, [own, *neighbours])  # type: ignore[union-attr]
         sweep = self.sweep
-        if sweep is not None and not sweep.done and rejoin_m is None:  # a lane's point
-            rejoin_m = sweep.point(obs.t_s, est.target_fix is not None, [own, *neighbours])
+        if sweep is not None and not sweep.done:
+            sweep.heard(obs.t_s, inbox)
+            centre = sweep.regrouping(obs.t_s, fix is not None)
+            if rejoin_m is None or centre:  # a lane's point, or the centre's
+                lane = sweep.point(obs.t_s, fix is not None, [own, *neighbours], centre)
+                rejoin_m = lane if lane is not None else rejoin_m
         search_m = 0.0
         if self.search is not None and rejoin_m is None:
-            fix = est.target_fix
             dist = math.dist(obs.pos_m.tolist(), target_m.tolist())
             search_m = self.search.widen(obs.t_s, dist, self.ring_m,
                                          None if fix is None else fix.t_s)

@@ -13,8 +13,9 @@ received and the scenario, so every runtime computes the same thing.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
-from auvhunt.messages import Packet
+from auvhunt.messages import NO_TARGET, Packet
 
 
 class Rejoin:
@@ -147,13 +148,19 @@ class Sweep:
     ``Search`` that widens it) takes over. The lanes come from the
     scenario alone and the line from what the AUV believes, so every
     runtime computes the same.
+
+    With ``regroup_s`` (``sweep_regroup``), an AUV without a fix that has
+    heard nobody for that long steers for the point ahead of the line's
+    centre instead of its lane's: at the end of the line its one link is
+    the first to break, and the ring its lost neighbours close round a
+    target one of them found lies nearer the middle than the end.
     """
 
     LEAD_M = 4.0
 
     def __init__(self, agent_id: int, starts_m: list[list[float]],
                  prior_m: tuple[float, float], spacing_m: float, speed_mps: float,
-                 beyond_m: float) -> None:
+                 beyond_m: float, regroup_s: float | None = None) -> None:
         n = len(starts_m)
         cx = sum(p[0] for p in starts_m) / n
         cy = sum(p[1] for p in starts_m) / n
@@ -166,7 +173,11 @@ class Sweep:
         off = (rank - (n - 1) / 2) * spacing_m
         # the lane: through (ox, oy), along u
         self.ox, self.oy = cx - off * self.uy, cy + off * self.ux
+        self.cx, self.cy = cx, cy
         self.speed_mps = speed_mps
+        self.agent_id = agent_id
+        self.regroup_s = regroup_s
+        self.last_heard_s = 0.0  # the fleet starts together, within range
         self.end_m = d + beyond_m  # along u, from the grid's centre
         # a fix came, or the line passed its end: for good; a prior on the
         # grid's centre gives no line to sweep
@@ -176,16 +187,94 @@ class Sweep:
         """How far (x, y) is along the sweep from the grid's centre (m)."""
         return (x - self.ox) * self.ux + (y - self.oy) * self.uy
 
-    def point(self, t_s: float, has_fix: bool,
-              members_m: list[tuple[float, float]]) -> tuple[float, float] | None:
+    def heard(self, t_s: float, inbox: list[Packet]) -> None:
+        """Notes whether anyone was heard at ``t_s`` (for the regroup)."""
+        if self.regroup_s is not None and any(p.sender != self.agent_id for p in inbox):
+            self.last_heard_s = t_s
+
+    def regrouping(self, t_s: float, has_fix: bool) -> bool:
+        """Whether the AUV, at ``t_s``, keeps the line's centre: the regroup
+        is on, the sweep is not over, no fix, and nobody heard for ``regroup_s``."""
+        return (self.regroup_s is not None and not self.done and not has_fix
+                and t_s - self.last_heard_s >= self.regroup_s - 1e-9)
+
+    def point(self, t_s: float, has_fix: bool, members_m: list[tuple[float, float]],
+              centre: bool = False) -> tuple[float, float] | None:
         """Where the AUV steers at ``t_s`` (None: hunt as usual); ``members_m``:
-        its own position and its believed neighbours'."""
+        its own position and its believed neighbours'; ``centre``: ahead of
+        the line's centre instead of the AUV's lane."""
         if self.done or has_fix:
             self.done = True
             return None
+        return self.lane(t_s, members_m, centre)
+
+    def lane(self, t_s: float, members_m: list[tuple[float, float]],
+             centre: bool = False) -> tuple[float, float] | None:
+        """The point ahead of the line on the lane (or the centre), fix or
+        not (the relay hold keeps it); None, and the sweep over, once the
+        line is past its end."""
         line = max(self.speed_mps * t_s, min(self.along(x, y) for x, y in members_m))
         if line >= self.end_m:
             self.done = True
             return None
         ahead = line + self.LEAD_M
-        return self.ox + ahead * self.ux, self.oy + ahead * self.uy
+        x0, y0 = (self.cx, self.cy) if centre else (self.ox, self.oy)
+        return x0 + ahead * self.ux, y0 + ahead * self.uy
+
+
+class Relay:
+    """The relay hold (``controller.hap-iapf.sweep_relay_s``).
+
+    At 60 % loss a fix crosses each gap of the sweep's line with a chance of
+    0.4 a tick, and an AUV that has just been given it turns for the target
+    at once: its neighbour further along the line, still without one, falls
+    out of hearing within a few ticks and sweeps on alone. The packets say
+    who holds a fix (their target fields), so an AUV whose fix came relayed
+    keeps its lane, for at most ``hold_s`` after the fix came, while a
+    neighbour whose latest packet, sent within ``RECENT_S``, carried no fix
+    is nearer to it than to any other neighbour it believes in: that
+    neighbour's best link stays until the fix crosses it. An AUV that
+    senses the target itself never holds: the target would slip away.
+    """
+
+    RECENT_S = 3.0
+
+    def __init__(self, agent_id: int, hold_s: float) -> None:
+        self.agent_id = agent_id
+        self.hold_s = hold_s
+        self.fix_since_s: float | None = None  # when the AUV's first fix came
+        # per neighbour, its latest packet: sent (s), had a fix, x, y (m)
+        self._peers: dict[int, tuple[float, bool, float, float]] = {}
+
+    def update(self, t_s: float, inbox: list[Packet], has_fix: bool) -> bool:
+        """Takes the tick's packets; False once the hold is over for good."""
+        since = self.fix_since_s
+        if since is not None and t_s - since >= self.hold_s - 1e-9:
+            return False
+        for p in inbox:
+            if p.sender == self.agent_id:
+                continue
+            sent_s = p.sent_ms / 1000.0
+            old = self._peers.get(p.sender)
+            if old is None or sent_s >= old[0]:
+                self._peers[p.sender] = (sent_s, p.target_ms != NO_TARGET,
+                                         p.pos_cm[0] / 100.0, p.pos_cm[1] / 100.0)
+        if has_fix and since is None:
+            self.fix_since_s = t_s
+        return True
+
+    def holds(self, t_s: float, senses_target: bool, own_m: tuple[float, float],
+              neighbours: Sequence[Sequence[float]]) -> bool:
+        """Whether the AUV at ``own_m`` keeps its lane at ``t_s``;
+        ``neighbours``: the believed ones, (id, x, y)."""
+        since = self.fix_since_s
+        if since is None or senses_target or t_s - since >= self.hold_s - 1e-9:
+            return False
+        for j, (sent_s, fixed, x, y) in self._peers.items():
+            if fixed or t_s - sent_s > self.RECENT_S + 1e-9:
+                continue
+            mine = math.hypot(own_m[0] - x, own_m[1] - y)
+            if all(mine <= math.hypot(qx - x, qy - y) + 1e-9
+                   for k, qx, qy in neighbours if k != j):
+                return True
+        return False

@@ -103,6 +103,20 @@ class HapIapfConfig:
                                   strict_lo=True)
     sweep_beyond_m: float = spec(30.0, "How far past the a-priori point a sweeping AUV "
                                  "goes before it rings the point.", "m", lo=0.0)
+    sweep_regroup: bool = spec(False, "Regroup (ours): a sweeping AUV without a fix "
+                               "that has heard nobody for rejoin_silence_s (or 5 s) "
+                               "keeps the line's centre instead of its lane: the "
+                               "neighbours it lost have most likely turned for a target "
+                               "one of them found, and the ring they close is nearer the "
+                               "line's middle than its end (agents/comms_aware.py: Sweep).")
+    sweep_relay_s: float = spec(0.0, "Relay hold (ours; 0: off): an AUV of the sweep "
+                                "whose fix came relayed (it does not sense the target "
+                                "itself) keeps its lane, for at most this long after the "
+                                "fix came, while a neighbour whose latest packet, sent "
+                                "within the last 3 s, carried no fix is nearer to it than "
+                                "to any other neighbour it believes in, so that neighbour "
+                                "hears the fix before it is left behind "
+                                "(agents/comms_aware.py: Relay).", "s", lo=0.0)
     rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
                                    "neighbours' reports on at their reported "
                                    "velocities, at most.", "s", lo=0.0)

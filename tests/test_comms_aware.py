@@ -274,8 +274,91 @@ def test_no_sweep_when_the_a_priori_point_is_the_grids_centre() -> None:
 
 
 def test_comms_aware_sweeps_and_the_paper_method_does_not() -> None:
-    """comms_aware puts the sweep on (4 m lanes); the paper presets keep it off."""
-    assert load(STATIC).controller.hap_iapf.sweep_spacing_m == 0.0
-    on = load(STATIC, {"controller.hap-iapf.comms_aware": True})
-    assert on.controller.hap_iapf.sweep_spacing_m == 4.0
-    assert Brain(0, load(STATIC), np.random.default_rng(0)).sweep is None
+    """comms_aware puts the sweep on (4 m lanes, the regroup, a 4 s relay
+    hold); the paper presets keep them off."""
+    off = load(STATIC).controller.hap_iapf
+    assert (off.sweep_spacing_m, off.sweep_regroup, off.sweep_relay_s) == (0.0, False, 0.0)
+    on = load(STATIC, {"controller.hap-iapf.comms_aware": True}).controller.hap_iapf
+    assert (on.sweep_spacing_m, on.sweep_regroup, on.sweep_relay_s) == (4.0, True, 4.0)
+    b = Brain(0, load(STATIC), np.random.default_rng(0))
+    assert b.sweep is None and b.relay is None
+    # the hold keeps a lane: without the sweep there is none to keep
+    alone = load(STATIC, {"controller.hap-iapf.sweep_relay_s": 4.0})
+    assert Brain(0, alone, np.random.default_rng(0)).relay is None
+
+
+def test_the_regroup_keeps_the_lines_centre_after_the_silence() -> None:
+    """The grid and lanes of the hand-value test, the regroup after 5 s:
+    heard at t = 2 s, AUV 0 keeps its lane (y = -17.5) at t = 6 s and
+    steers for the point ahead of the line's centre (y = 0) from t = 7 s;
+    with a fix, or with the regroup off, it never does."""
+    from auvhunt.agents.comms_aware import Sweep
+
+    grid = [[x, y] for y in (-2.0, 2.0) for x in (-6.0, -2.0, 2.0, 6.0)]
+    s = Sweep(0, grid, (100.0, 0.0), 5.0, 2.0, 30.0, regroup_s=5.0)
+    s.heard(2.0, [packet(1, 2.0, (5.0, -12.5), (2.0, 0.0))])
+    s.heard(3.0, [packet(0, 3.0, (6.0, -17.5), (2.0, 0.0))])  # its own: not a neighbour
+    assert not s.regrouping(6.0, False)
+    assert s.point(6.0, False, [(0.0, -17.5)], s.regrouping(6.0, False)) == (
+        pytest.approx((16.0, -17.5)))
+    assert s.regrouping(7.0, False) and not s.regrouping(7.0, True)
+    assert s.point(7.0, False, [(0.0, -17.5)], True) == pytest.approx((18.0, 0.0))
+    off = Sweep(0, grid, (100.0, 0.0), 5.0, 2.0, 30.0)
+    off.heard(2.0, [packet(1, 2.0, (5.0, -12.5), (2.0, 0.0))])
+    assert not off.regrouping(60.0, False)
+
+
+def fix_packet(sender: int, t_s: float, pos: tuple[float, float], fixed: bool) -> Packet:
+    fix = TargetFix(np.array([0.0, -30.0]), np.zeros(2), t_s, 0.1) if fixed else None
+    return make_packet(sender, int(t_s), t_s, np.array(pos, float), np.zeros(2), fix)
+
+
+def test_the_relay_hold_by_hand() -> None:
+    """AUV 0 at (5, 0) heard AUV 1 at (10, 0) without a fix (sent at t = 1 s)
+    and got its own fix, relayed, at t = 2 s. It holds while it is AUV 1's
+    nearest believed neighbour (AUV 2 at (20, 0) is 10 m from AUV 1; at
+    (12, 0), 2 m, AUV 2 is the nearer and AUV 0 goes), while that packet is
+    at most 3 s old, for at most 4 s after its fix came, and never when it
+    senses the target itself; a packet of AUV 1 with a fix ends it."""
+    from auvhunt.agents.comms_aware import Relay
+
+    r = Relay(0, 4.0)
+    rows = [(1, 10.0, 0.0), (2, 20.0, 0.0)]
+    assert r.update(1.0, [fix_packet(1, 1.0, (10.0, 0.0), False)], False)
+    assert not r.holds(1.0, False, (5.0, 0.0), rows)  # no fix of its own yet
+    r.update(2.0, [], True)
+    assert r.fix_since_s == 2.0
+    assert r.holds(2.0, False, (5.0, 0.0), rows)
+    assert not r.holds(2.0, False, (5.0, 0.0), [(1, 10.0, 0.0), (2, 12.0, 0.0)])
+    assert not r.holds(2.0, True, (5.0, 0.0), rows)  # it senses the target: hunt
+    assert r.holds(4.0, False, (5.0, 0.0), rows)
+    assert not r.holds(4.5, False, (5.0, 0.0), rows)  # sent 3.5 s ago
+    r.update(5.0, [fix_packet(1, 5.0, (10.0, 0.0), False)], True)
+    assert r.holds(5.0, False, (5.0, 0.0), rows)
+    assert not r.update(6.0, [], True) and not r.holds(6.0, False, (5.0, 0.0), rows)
+    fresh = Relay(0, 4.0)
+    fresh.update(1.0, [fix_packet(1, 1.0, (10.0, 0.0), False)], True)
+    fresh.update(2.0, [fix_packet(1, 2.0, (10.0, 0.0), True)], True)  # it has one now
+    assert not fresh.holds(2.0, False, (5.0, 0.0), rows)
+    old = Relay(0, 4.0)  # packets out of order: the newest sent one counts
+    old.update(1.0, [fix_packet(1, 2.0, (10.0, 0.0), True)], True)
+    old.update(2.0, [fix_packet(1, 1.0, (10.0, 0.0), False)], True)
+    assert not old.holds(2.0, False, (5.0, 0.0), rows)
+
+
+def test_a_relayed_fix_holds_the_lane_for_a_neighbour_without_one() -> None:
+    """AUV 0 of the paper's static world sweeps (4 m lanes); at t = 0 s it
+    hears AUV 4, 3 m away, without a fix, at t = 1 s AUV 1 relays a fix of
+    the target at (0, -30). With the hold on, AUV 0 keeps pulling along its
+    lane, towards the a-priori side; without it, it turns for the target."""
+    ux, uy = 100 / math.hypot(100, 110), 110 / math.hypot(100, 110)
+    for hold_s, along_lane in ((4.0, True), (0.0, False)):
+        sc = load(STATIC, {"controller.hap-iapf.sweep_spacing_m": 4.0,
+                           "controller.hap-iapf.sweep_relay_s": hold_s})
+        b = Brain(0, sc, np.random.default_rng(0))
+        b.step(obs(0, 0, (0.0, 0.0)), [fix_packet(4, 0.0, (-3.0, 0.0), False)])
+        cmd, _ = b.step(obs(0, 1, (0.0, 0.0)), [fix_packet(1, 1.0, (0.0, -5.0), True)])
+        assert cmd.belief[1] == pytest.approx([0.0, -30.0])  # it believes the fix either way
+        ax, ay = cmd.accel_mps2
+        assert (ax * ux + ay * uy > 0) is along_lane
+        assert (ay < 0) is not along_lane
