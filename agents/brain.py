@@ -144,6 +144,9 @@ class Brain(Reporter):
                       else None)
         self.relay = (Relay(agent_id, hap.sweep_relay_s)
                       if self.sweep is not None and hap.sweep_relay_s > 0 else None)
+        # a fix is moved on along its velocity for at most this long (0: for ever)
+        self.fix_horizon_s = (hap.fix_horizon_s if sc.fleet.controller == "hap-iapf"
+                              else 0.0)
         self.ring_m = ring_radius(sc, hap.ring_margin)
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
@@ -160,11 +163,15 @@ class Brain(Reporter):
     def step(self, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
         est = self.estimator
         est.update(obs, inbox)
-        target_m, target_vel = est.target(obs.t_s)
+        fix = est.target_fix
+        horizon = self.fix_horizon_s
+        if horizon > 0 and fix is not None and obs.t_s - fix.t_s > horizon:
+            target_m, target_vel = est.target(fix.t_s + horizon)  # no further than that
+        else:
+            target_m, target_vel = est.target(obs.t_s)
         rows = est.neighbours(obs.t_s)
         neighbours = [(x, y) for _, x, y in rows]
         own = (float(obs.pos_m[0]), float(obs.pos_m[1]))
-        fix = est.target_fix
         rejoin_m = None
         if self.rejoin is not None:
             self.rejoin.update(obs.t_s, inbox)

@@ -6,8 +6,10 @@ fix reaches it, and then rings the a-priori target point for ever
 (docs/paper-notes.md, "Limits"). ``Rejoin`` is the memory that notices this
 and says where to go instead; ``Search`` widens the ring round a stale point;
 ``Sweep`` keeps the fleet abreast until the target is found, so that a target
-off the line to its a-priori point is not missed. Each reads only what the AUV
-received and the scenario, so every runtime computes the same thing.
+off the line to its a-priori point is not missed; ``Relay`` keeps a lane of it
+a little longer, until a neighbour without the fix has heard it. Each reads
+only what the AUV received and the scenario, so every runtime computes the
+same thing.
 """
 
 from __future__ import annotations

@@ -117,6 +117,12 @@ class HapIapfConfig:
                                 "to any other neighbour it believes in, so that neighbour "
                                 "hears the fix before it is left behind "
                                 "(agents/comms_aware.py: Relay).", "s", lo=0.0)
+    fix_horizon_s: float = spec(0.0, "Fix horizon (ours; 0: off, the paper's "
+                                "prediction): a target fix, sensed or relayed, is moved "
+                                "on at its velocity for at most this long after it was "
+                                "taken; an older one is believed where that put it (a "
+                                "target that turned or stopped is not where the old "
+                                "velocity runs on to).", "s", lo=0.0)
     rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
                                    "neighbours' reports on at their reported "
                                    "velocities, at most.", "s", lo=0.0)

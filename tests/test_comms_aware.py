@@ -362,3 +362,30 @@ def test_a_relayed_fix_holds_the_lane_for_a_neighbour_without_one() -> None:
         ax, ay = cmd.accel_mps2
         assert (ax * ux + ay * uy > 0) is along_lane
         assert (ay < 0) is not along_lane
+
+
+@pytest.mark.parametrize("estimator", ["dead-reckoning", "kalman"])
+def test_an_old_fix_is_moved_on_no_further_than_the_horizon(estimator: str) -> None:
+    """A fix of the target at (60, 50) moving at (-0.3, -0.5) m/s, sensed at
+    t = 0 s: 20 s later, with no newer fix, a 10 s horizon believes it where
+    the fix put it at t = 10 s (dead reckoning: (57, 45), not (54, 40)); a
+    fix younger than the horizon is moved on to now as before."""
+    fix = TargetFix(np.array([60.0, 50.0]), np.array([-0.3, -0.5]), 0.0, 0.1)
+
+    def belief(horizon_s: float, t: int) -> list[float]:
+        sc = load(STATIC, {"fleet.estimator": estimator,
+                           "controller.hap-iapf.fix_horizon_s": horizon_s})
+        b = Brain(0, sc, np.random.default_rng(0))
+        b.step(obs(0, 0, (0.0, 0.0), fix), [])
+        cmd, _ = b.step(obs(0, t, (0.0, 0.0)), [])
+        return cmd.belief[1]
+
+    assert belief(10.0, 20) == pytest.approx(belief(0.0, 10))
+    assert belief(10.0, 8) == pytest.approx(belief(0.0, 8))
+    assert belief(10.0, 20) != pytest.approx(belief(0.0, 20))
+    if estimator == "dead-reckoning":
+        assert belief(10.0, 20) == pytest.approx([57.0, 45.0])
+        assert belief(0.0, 20) == pytest.approx([54.0, 40.0])
+    assert load(STATIC).controller.hap_iapf.fix_horizon_s == 0.0  # the paper's prediction
+    on = load(STATIC, {"controller.hap-iapf.comms_aware": True})
+    assert on.controller.hap_iapf.fix_horizon_s == 10.0
