@@ -132,18 +132,19 @@ class Brain(Reporter):
                               0.5 * sc.fleet.sensing_range_m)
                        if hap.rejoin_silence_s > 0 and sc.fleet.controller == "hap-iapf"
                        else None)
-        self.search = (Search(hap.search_speed_mps, hap.search_max_m,
-                              hap.rejoin_silence_s or 5.0)
+        quiet_s = hap.rejoin_silence_s or 5.0  # the silence the search and regroup count
+        self.search = (Search(hap.search_speed_mps, hap.search_max_m, quiet_s)
                        if hap.search_speed_mps > 0 and sc.fleet.controller == "hap-iapf"
                        else None)
         self.sweep = (Sweep(agent_id, start_positions(sc.fleet, None).tolist(),
                             (float(sc.target.start_m[0]), float(sc.target.start_m[1])),
                             hap.sweep_spacing_m, hap.sweep_speed_mps, hap.sweep_beyond_m,
-                            (hap.rejoin_silence_s or 5.0) if hap.sweep_regroup else None)
+                            quiet_s if hap.sweep_regroup else None)
                       if hap.sweep_spacing_m > 0 and sc.fleet.controller == "hap-iapf"
                       else None)
-        self.relay = (Relay(agent_id, hap.sweep_relay_s)
-                      if self.sweep is not None and hap.sweep_relay_s > 0 else None)
+        # no lanes (the a-priori point on the grid's centre): none to hold
+        self.relay = (Relay(agent_id, hap.sweep_relay_s) if self.sweep is not None
+                      and not self.sweep.done and hap.sweep_relay_s > 0 else None)
         # a fix is moved on along its velocity for at most this long (0: for ever)
         self.fix_horizon_s = (hap.fix_horizon_s if sc.fleet.controller == "hap-iapf"
                               else 0.0)
@@ -176,11 +177,11 @@ class Brain(Reporter):
         if self.rejoin is not None:
             self.rejoin.update(obs.t_s, inbox)
             rejoin_m = self.rejoin.point(obs.t_s, None if fix is None else fix.t_s, own)
-        relay = self.relay
-        if relay is not None and relay.update(obs.t_s, inbox, fix is not None):
+        sweep, relay = self.sweep, self.relay
+        if sweep is not None and relay is not None and relay.update(obs.t_s, inbox,
+                                                                    fix is not None):
             if rejoin_m is None and relay.holds(obs.t_s, obs.target is not None, own, rows):
-                rejoin_m = self.sweep.lane(obs.t_s, [own, *neighbours])  # type: ignore[union-attr]
-        sweep = self.sweep
+                rejoin_m = sweep.lane(obs.t_s, [own, *neighbours])
         if sweep is not None and not sweep.done:
             sweep.heard(obs.t_s, inbox)
             centre = sweep.regrouping(obs.t_s, fix is not None)

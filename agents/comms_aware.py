@@ -20,6 +20,26 @@ from collections.abc import Sequence
 from auvhunt.messages import NO_TARGET, Packet
 
 
+class Hearing:
+    """When the AUV last heard a neighbour, and whether it has been silent
+    for ``silence_s`` or longer since."""
+
+    def __init__(self, agent_id: int, silence_s: float) -> None:
+        self.agent_id = agent_id
+        self.silence_s = silence_s
+        self.last_heard_s = 0.0  # the fleet starts together, within range
+
+    def heard(self, t_s: float, inbox: list[Packet]) -> bool:
+        """Takes the tick's packets; whether any came from a neighbour."""
+        if any(p.sender != self.agent_id for p in inbox):
+            self.last_heard_s = t_s
+            return True
+        return False
+
+    def silent(self, t_s: float) -> bool:
+        return t_s - self.last_heard_s >= self.silence_s - 1e-9
+
+
 class Rejoin:
     """Straggler rejoin (``controller.hap-iapf.rejoin_silence_s``).
 
@@ -43,17 +63,17 @@ class Rejoin:
         self.silence_s = silence_s
         self.horizon_s = horizon_s
         self.reached_m = reached_m
-        self.last_heard_s = 0.0  # the fleet starts together, within range
+        self.hearing = Hearing(agent_id, silence_s)
         self.spent = False  # reached the point and still heard nobody
         # per neighbour: x, y (m), vx, vy (m/s), sent (s)
         self._last: dict[int, tuple[float, float, float, float, float]] = {}
 
     def update(self, t_s: float, inbox: list[Packet]) -> None:
+        if self.hearing.heard(t_s, inbox):
+            self.spent = False
         for p in inbox:
             if p.sender == self.agent_id:
                 continue
-            self.last_heard_s = t_s
-            self.spent = False
             old = self._last.get(p.sender)
             sent_s = p.sent_ms / 1000.0
             if old is None or sent_s > old[4]:
@@ -62,7 +82,7 @@ class Rejoin:
 
     def silent(self, t_s: float) -> bool:
         """Whether the AUV has heard nobody for ``silence_s`` or longer."""
-        return t_s - self.last_heard_s >= self.silence_s - 1e-9
+        return self.hearing.silent(t_s)
 
     def point(self, t_s: float, fix_s: float | None,
               pos_m: tuple[float, float]) -> tuple[float, float] | None:
@@ -153,9 +173,10 @@ class Sweep:
 
     With ``regroup_s`` (``sweep_regroup``), an AUV without a fix that has
     heard nobody for that long steers for the point ahead of the line's
-    centre instead of its lane's: at the end of the line its one link is
-    the first to break, and the ring its lost neighbours close round a
-    target one of them found lies nearer the middle than the end.
+    centre instead of its lane's (or of the rejoin point the same silence
+    gives): at the end of the line its one link is the first to break, and
+    the ring its lost neighbours close round a target one of them found
+    lies nearer the middle than the end.
     """
 
     LEAD_M = 4.0
@@ -177,9 +198,7 @@ class Sweep:
         self.ox, self.oy = cx - off * self.uy, cy + off * self.ux
         self.cx, self.cy = cx, cy
         self.speed_mps = speed_mps
-        self.agent_id = agent_id
-        self.regroup_s = regroup_s
-        self.last_heard_s = 0.0  # the fleet starts together, within range
+        self.hearing = None if regroup_s is None else Hearing(agent_id, regroup_s)
         self.end_m = d + beyond_m  # along u, from the grid's centre
         # a fix came, or the line passed its end: for good; a prior on the
         # grid's centre gives no line to sweep
@@ -191,14 +210,14 @@ class Sweep:
 
     def heard(self, t_s: float, inbox: list[Packet]) -> None:
         """Notes whether anyone was heard at ``t_s`` (for the regroup)."""
-        if self.regroup_s is not None and any(p.sender != self.agent_id for p in inbox):
-            self.last_heard_s = t_s
+        if self.hearing is not None:
+            self.hearing.heard(t_s, inbox)
 
     def regrouping(self, t_s: float, has_fix: bool) -> bool:
         """Whether the AUV, at ``t_s``, keeps the line's centre: the regroup
         is on, the sweep is not over, no fix, and nobody heard for ``regroup_s``."""
-        return (self.regroup_s is not None and not self.done and not has_fix
-                and t_s - self.last_heard_s >= self.regroup_s - 1e-9)
+        h = self.hearing
+        return h is not None and not self.done and not has_fix and h.silent(t_s)
 
     def point(self, t_s: float, has_fix: bool, members_m: list[tuple[float, float]],
               centre: bool = False) -> tuple[float, float] | None:
@@ -235,8 +254,10 @@ class Relay:
     keeps its lane, for at most ``hold_s`` after the fix came, while a
     neighbour whose latest packet, sent within ``RECENT_S``, carried no fix
     is nearer to it than to any other neighbour it believes in: that
-    neighbour's best link stays until the fix crosses it. An AUV that
-    senses the target itself never holds: the target would slip away.
+    neighbour's best link stays until the fix crosses it. The hold is
+    decided afresh each tick of that window, the sweep over or not; an AUV
+    that senses the target at that tick never holds: it would let the
+    target slip away.
     """
 
     RECENT_S = 3.0
@@ -258,7 +279,7 @@ class Relay:
                 continue
             sent_s = p.sent_ms / 1000.0
             old = self._peers.get(p.sender)
-            if old is None or sent_s >= old[0]:
+            if old is None or sent_s > old[0]:
                 self._peers[p.sender] = (sent_s, p.target_ms != NO_TARGET,
                                          p.pos_cm[0] / 100.0, p.pos_cm[1] / 100.0)
         if has_fix and since is None:

@@ -389,3 +389,38 @@ def test_an_old_fix_is_moved_on_no_further_than_the_horizon(estimator: str) -> N
     assert load(STATIC).controller.hap_iapf.fix_horizon_s == 0.0  # the paper's prediction
     on = load(STATIC, {"controller.hap-iapf.comms_aware": True})
     assert on.controller.hap_iapf.fix_horizon_s == 10.0
+
+
+def test_the_regroup_takes_over_from_the_rejoin_while_the_line_sweeps() -> None:
+    """AUV 0 of the paper's static world on its lane, 20 m along the line to
+    (100, 110); it heard AUV 1 at t = 1 s, 10 m along and 12 m to the right,
+    then nothing. At t = 7 s it has been silent for 6 s: the rejoin alone
+    steers it back towards where AUV 1 was heard (behind it along the
+    line); with the regroup it steers for the point ahead of the line's
+    centre (ahead, and to the right, towards the centre)."""
+    ux, uy = 100 / math.hypot(100, 110), 110 / math.hypot(100, 110)
+    vx, vy = -uy, ux  # to the left of the line
+    for regroup, ahead in ((True, True), (False, False)):
+        sc = load(STATIC, {"controller.hap-iapf.sweep_spacing_m": 4.0,
+                           "controller.hap-iapf.rejoin_silence_s": 5.0,
+                           "controller.hap-iapf.sweep_regroup": regroup})
+        b = Brain(0, sc, np.random.default_rng(0))
+        assert b.sweep is not None
+        lane = b.sweep.ox * vx + b.sweep.oy * vy  # AUV 0's lane, left of the line
+        me = (lane * vx + 20 * ux, lane * vy + 20 * uy)
+        heard = packet(1, 1.0, ((lane - 12) * vx + 10 * ux, (lane - 12) * vy + 10 * uy),
+                       (0.0, 0.0))
+        b.step(obs(0, 1, me), [heard])
+        cmd, _ = b.step(obs(0, 7, me), [])
+        ax, ay = cmd.accel_mps2
+        assert (ax * ux + ay * uy > 0) is ahead
+        assert ax * vx + ay * vy < 0  # to the right either way: the centre, or AUV 1
+
+
+def test_no_relay_hold_without_a_line_to_hold() -> None:
+    """With the a-priori point on the start grid's centre there are no lanes,
+    so there is none to hold either."""
+    centre = {"controller.hap-iapf.sweep_spacing_m": 4.0,
+              "controller.hap-iapf.sweep_relay_s": 4.0, "target.start_m": [0.0, 0.0]}
+    b = Brain(0, load(STATIC, centre), np.random.default_rng(0))
+    assert b.sweep is not None and b.sweep.done and b.relay is None
