@@ -148,6 +148,7 @@ class Brain(Reporter):
         # a fix is moved on along its velocity for at most this long (0: for ever)
         self.fix_horizon_s = (hap.fix_horizon_s if sc.fleet.controller == "hap-iapf"
                               else 0.0)
+        self.ring_sonar = hap.ring_spacing_sonar and sc.fleet.controller == "hap-iapf"
         self.ring_m = ring_radius(sc, hap.ring_margin)
         # The gap to an obstacle is sensed from two noisy positions (own and
         # obstacle); keep clear of the safety distance by their error too.
@@ -160,6 +161,16 @@ class Brain(Reporter):
                                f.safety_noise_sigmas * w.obstacle_position_std_m,
                                f.max_accel_mps2, sc.run.dt_s,
                                f.max_speed_mps) if f.safety_barrier else None
+
+    def sonar_hulls(self, obs: Observation) -> list[tuple[float, float]] | None:
+        """The bodies of a hull's size the sonar senses, for the ring
+        spacing (``ring_spacing_sonar``); None: it reads the believed
+        neighbours (the option off, or no hull in sonar range)."""
+        if not self.ring_sonar or obs.contacts is None:
+            return None
+        rb = self.sc.fleet.body_radius_m + 1e-9  # a larger body is an obstacle
+        hulls = [(c[0], c[1]) for c in obs.contacts.rows if c[4] <= rb]
+        return hulls or None
 
     def step(self, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:
         est = self.estimator
@@ -194,7 +205,8 @@ class Brain(Reporter):
             search_m = self.search.widen(obs.t_s, dist, self.ring_m,
                                          None if fix is None else fix.t_s)
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
-                        neighbours, obs.obstacles_m, rejoin_m, search_m)
+                        neighbours, obs.obstacles_m, rejoin_m, search_m,
+                        self.sonar_hulls(obs))
         # What the controller used, for the record: [[neighbour id, x, y], ...]
         # and [target x, y].
         belief_row = [rows, target_m.tolist()]

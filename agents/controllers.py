@@ -42,6 +42,9 @@ class Belief:
     # How much wider the ring is while the AUV searches for a target it
     # cannot see (agents/comms_aware.py: Search); 0: the hunting ring.
     search_m: float = 0.0
+    # Where the ring spacing reads its ring neighbours from instead of
+    # neighbours_m (the hulls the AUV's own sonar senses); None: neighbours_m.
+    ring_peers_m: list[tuple[float, float]] | None = None
 
 
 def _offsets(pos: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -226,8 +229,9 @@ class HapIapf:
         if cfg.target_feedforward:
             vx, vy = b.target_vel_mps.tolist()
             fx, fy = fx + 0.5 * k_a * vx, fy + 0.5 * k_a * vy
-        if cfg.ring_spacing_gain > 0 and b.rejoin_m is None and b.neighbours_m:
-            vt = ring_spacing(px - tx, py - ty, [(qx - tx, qy - ty) for qx, qy in b.neighbours_m],
+        peers = b.neighbours_m if b.ring_peers_m is None else b.ring_peers_m
+        if cfg.ring_spacing_gain > 0 and b.rejoin_m is None and peers:
+            vt = ring_spacing(px - tx, py - ty, [(qx - tx, qy - ty) for qx, qy in peers],
                               ring_m, cfg.ring_spacing_gain, cfg.neighbour_force_max)
             if vt:
                 fx, fy = fx - vt * (py - ty) / d_t, fy + vt * (px - tx) / d_t

@@ -69,6 +69,12 @@ class HapIapfConfig:
                                     "the angular gaps to its ring neighbours even out; a "
                                     "bearing drifts less than a position between stale "
                                     "reports.", "1/s", lo=0.0)
+    ring_spacing_sonar: bool = spec(False, "Ring spacing by sonar (ours): the ring "
+                                    "spacing reads the bearings of the hull-sized bodies "
+                                    "the AUV's own sonar senses (world.contact_range_m; "
+                                    "they are sensed only with fleet.safety_barrier) "
+                                    "instead of its believed neighbours, whenever it "
+                                    "senses one: fresh each tick, with no packet.")
     connectivity_gain: float = spec(0.0, "Connectivity keeping (ours; 0: off): a link "
                                     "to a believed neighbour that no other neighbour "
                                     "could relay for pulls the two together, from 0 at "

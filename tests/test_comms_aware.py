@@ -10,7 +10,7 @@ import pytest
 import auvhunt as ah
 from auvhunt.agents.brain import Brain
 from auvhunt.agents.comms_aware import Rejoin
-from auvhunt.agents.controllers import keep_critical_links, ring_spacing
+from auvhunt.agents.controllers import Belief, keep_critical_links, ring_spacing
 from auvhunt.messages import Observation, Packet, TargetFix, make_packet
 from auvhunt.scenarios.schema import Scenario, load
 from tests.conftest import STATIC
@@ -424,3 +424,40 @@ def test_no_relay_hold_without_a_line_to_hold() -> None:
               "controller.hap-iapf.sweep_relay_s": 4.0, "target.start_m": [0.0, 0.0]}
     b = Brain(0, load(STATIC, centre), np.random.default_rng(0))
     assert b.sweep is not None and b.sweep.done and b.relay is None
+
+
+def test_ring_spacing_by_sonar_reads_the_hulls_the_sonar_senses() -> None:
+    """With ring_spacing_sonar, the ring spacing takes its ring neighbours
+    from the sonar's hull-sized contacts (an obstacle's larger radius is
+    left out), not from the believed neighbours; with no hull in range, or
+    the option off, from the believed ones. The term it adds is the hand
+    value of ring_spacing along the ring's tangent."""
+    from auvhunt.agents.controllers import HapIapf
+    from auvhunt.messages import Contacts
+
+    keys = {"controller.hap-iapf.ring_spacing_gain": 0.1, "fleet.safety_barrier": True}
+    sc = load(STATIC, {**keys, "controller.hap-iapf.ring_spacing_sonar": True})
+    rb = sc.fleet.body_radius_m
+    b = Brain(0, sc, np.random.default_rng(0))
+    o = Observation(0, 5, 5.0, np.array([110.0, 110.0]), np.zeros(2), NO_OBSTACLES,
+                    NO_OBSTACLES, None,
+                    Contacts([(100.0, 120.0, 0.0, 0.0, rb), (105.0, 104.0, 0.0, 0.0, 2.0)]))
+    assert b.sonar_hulls(o) == [(100.0, 120.0)]
+    assert b.sonar_hulls(Observation(0, 5, 5.0, np.array([110.0, 110.0]), np.zeros(2),
+                                     NO_OBSTACLES, NO_OBSTACLES, None, Contacts([]))) is None
+    assert Brain(0, load(STATIC, keys), np.random.default_rng(0)).sonar_hulls(o) is None
+    # the target at (100, 110), the AUV 1 m outside its ring at bearing 0
+    # (pulled in, so no local-minimum step aside), one hull at +90 deg
+    ctl = HapIapf(sc, np.random.default_rng(0))
+    ring = ctl.R_T
+
+    def force(peers: list[tuple[float, float]] | None) -> tuple[float, float]:
+        return ctl.force(Belief(5.0, np.array([101.0 + ring, 110.0]), np.zeros(2),
+                                np.array([100.0, 110.0]), np.zeros(2), [], NO_OBSTACLES,
+                                ring_peers_m=peers))
+
+    (fx, fy), (gx, gy) = force([(100.0, 110.0 + ring)]), force(None)
+    vt = ring_spacing(ring + 1.0, 0.0, [(0.0, ring)], ring, 0.1,
+                      sc.controller.hap_iapf.neighbour_force_max)
+    assert vt < 0.0  # the gap behind (270 deg) is the wider: clockwise
+    assert (fx - gx, fy - gy) == pytest.approx((0.0, vt))  # along the tangent, -y here
