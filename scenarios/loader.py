@@ -56,15 +56,13 @@ def _chosen_tables(sc: Scenario) -> dict[str, object]:
 # against 0.5 m/s, on the paper worlds at 60 % loss, acoustic_static and the
 # three families; the sweep's 4 m lanes, against 3 and 5 m, on the same cases
 # at every loss; the relay hold, 4 against 3, 5, 6 and 8 s, the regroup and the
-# fix horizon, 10 against 5 s, and the ring spacing by sonar on the 60 %-loss
-# cases and acoustic_static, seeds 0-99 and 100-299)
+# fix horizon, 10 against 5 s, on the 60 %-loss cases, seeds 0-99 and 100-299)
 # and checked on other seeds (1000-1199 for the search, the sweep, the hold, the
 # regroup and the horizon) and on the dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
                                "rejoin_silence_s": 5.0, "search_speed_mps": 0.25,
                                "sweep_spacing_m": 4.0, "sweep_regroup": True,
-                               "sweep_relay_s": 4.0, "fix_horizon_s": 10.0,
-                               "ring_spacing_sonar": True}
+                               "sweep_relay_s": 4.0, "fix_horizon_s": 10.0}
 
 
 # ... and the fleet keys it sets when left out, for a HAP-IAPF fleet only (the

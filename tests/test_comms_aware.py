@@ -389,8 +389,6 @@ def test_an_old_fix_is_moved_on_no_further_than_the_horizon(estimator: str) -> N
     assert load(STATIC).controller.hap_iapf.fix_horizon_s == 0.0  # the paper's prediction
     on = load(STATIC, {"controller.hap-iapf.comms_aware": True})
     assert on.controller.hap_iapf.fix_horizon_s == 10.0
-    assert on.controller.hap_iapf.ring_spacing_sonar
-    assert not load(STATIC).controller.hap_iapf.ring_spacing_sonar
 
 
 def test_the_regroup_takes_over_from_the_rejoin_while_the_line_sweeps() -> None:
