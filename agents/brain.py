@@ -129,7 +129,7 @@ class Brain(Reporter):
         self.controller = make_controller(sc, rng)
         hap = sc.controller.hap_iapf
         self.rejoin = (Rejoin(agent_id, hap.rejoin_silence_s, hap.rejoin_horizon_s,
-                              0.5 * sc.fleet.sensing_range_m)
+                              0.5 * sc.fleet.sensing_range_m, hap.rejoin_keeps_fix)
                        if hap.rejoin_silence_s > 0 and sc.fleet.controller == "hap-iapf"
                        else None)
         quiet_s = hap.rejoin_silence_s or 5.0  # the silence the search and regroup count

@@ -55,14 +55,21 @@ class Rejoin:
     and still hearing nobody (within ``reached_m`` of it), the AUV gives the
     rejoin up until it hears someone again: the prediction has run out, and
     the believed target is the better guess than a standstill there.
+
+    With ``keeps_fix`` (``rejoin_keeps_fix``), a fix taken no more than
+    ``silence_s`` before the newest report heard gives no rejoin point
+    either: the neighbours heard last knew the target too and turned for it,
+    so the fleet is round the believed target, not where their velocities
+    at that time run on to.
     """
 
     def __init__(self, agent_id: int, silence_s: float, horizon_s: float,
-                 reached_m: float) -> None:
+                 reached_m: float, keeps_fix: bool = False) -> None:
         self.agent_id = agent_id
         self.silence_s = silence_s
         self.horizon_s = horizon_s
         self.reached_m = reached_m
+        self.keeps_fix = keeps_fix
         self.hearing = Hearing(agent_id, silence_s)
         self.spent = False  # reached the point and still heard nobody
         # per neighbour: x, y (m), vx, vy (m/s), sent (s)
@@ -94,6 +101,8 @@ class Rejoin:
         if fix_s is not None and t_s - fix_s < self.silence_s - 1e-9:
             return None
         newest = max(r[4] for r in self._last.values())
+        if self.keeps_fix and fix_s is not None and fix_s >= newest - self.silence_s - 1e-9:
+            return None  # the fleet heard last went for that target
         sx = sy = 0.0
         k = 0
         for x, y, vx, vy, sent in self._last.values():

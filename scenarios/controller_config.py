@@ -131,6 +131,13 @@ class HapIapfConfig:
                                 "taken; an older one is believed where that put it (a "
                                 "target that turned or stopped is not where the old "
                                 "velocity runs on to).", "s", lo=0.0)
+    rejoin_keeps_fix: bool = spec(False, "Fix before rejoin (ours): a silent AUV "
+                                  "whose target fix was taken no more than "
+                                  "rejoin_silence_s before the newest report it heard "
+                                  "keeps to that fix instead of the rejoin point: the "
+                                  "neighbours it heard last knew the target as well and "
+                                  "went for it, not on along their old velocities "
+                                  "(agents/comms_aware.py: Rejoin).")
     rejoin_horizon_s: float = spec(20.0, "How far ahead a rejoining AUV moves its last "
                                    "neighbours' reports on at their reported "
                                    "velocities, at most.", "s", lo=0.0)

@@ -62,7 +62,8 @@ def _chosen_tables(sc: Scenario) -> dict[str, object]:
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,
                                "rejoin_silence_s": 5.0, "search_speed_mps": 0.25,
                                "sweep_spacing_m": 4.0, "sweep_regroup": True,
-                               "sweep_relay_s": 4.0, "fix_horizon_s": 10.0}
+                               "sweep_relay_s": 4.0, "fix_horizon_s": 10.0,
+                               "ring_spacing_sonar": True, "rejoin_keeps_fix": True}
 
 
 # ... and the fleet keys it sets when left out, for a HAP-IAPF fleet only (the

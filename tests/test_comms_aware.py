@@ -82,6 +82,26 @@ def test_a_silent_auv_rejoins_only_after_the_silence() -> None:
     assert lone.point(9.0, None, far) == pytest.approx((0.0, 0.0))
 
 
+def test_a_fix_as_new_as_the_last_reports_keeps_the_auv_off_the_rejoin() -> None:
+    """``rejoin_keeps_fix``: heard last at t = 3 s, silent since. At t = 10 s
+    a fix taken at 3 s, or up to 5 s before (the silence), says the fleet
+    heard last knew the target: no rejoin point; an older one, or none, still
+    gives the predicted centre. Without the option the fix's age alone counts."""
+    keep = Rejoin(agent_id=0, silence_s=5.0, horizon_s=20.0, reached_m=5.0, keeps_fix=True)
+    plain = Rejoin(agent_id=0, silence_s=5.0, horizon_s=20.0, reached_m=5.0)
+    far = (-50.0, 0.0)
+    for t in range(4):
+        for rj in (keep, plain):
+            rj.update(float(t), [packet(1, t, (10.0 + t, 0.0), (1.0, 0.0))])
+    centre = (20.0, 0.0)  # (13, 0) moved on 7 s at 1 m/s
+    assert keep.point(10.0, 3.0, far) is None
+    assert keep.point(10.0, -2.0, far) is None        # 5 s before the newest report
+    assert keep.point(10.0, -2.5, far) == pytest.approx(centre)
+    assert keep.point(10.0, None, far) == pytest.approx(centre)
+    assert plain.point(10.0, 3.0, far) == pytest.approx(centre)  # 7 s old: not trusted
+    assert keep.point(7.0, None, far) is None         # not yet silent for 5 s
+
+
 def test_a_rejoin_point_reached_in_silence_is_given_up_until_someone_is_heard() -> None:
     """At the predicted centre and still alone, the prediction has run out: no
     more rejoin point (the AUV hunts its believed target) until a packet
@@ -389,6 +409,22 @@ def test_an_old_fix_is_moved_on_no_further_than_the_horizon(estimator: str) -> N
     assert load(STATIC).controller.hap_iapf.fix_horizon_s == 0.0  # the paper's prediction
     on = load(STATIC, {"controller.hap-iapf.comms_aware": True})
     assert on.controller.hap_iapf.fix_horizon_s == 10.0
+
+
+def test_comms_aware_spaces_the_ring_by_sonar_and_keeps_a_fix_over_the_rejoin() -> None:
+    """Both are off in the paper presets and on under comms_aware; seed 0 of
+    the paper's static world at 50 % loss is the case the fix rule is for:
+    AUV 4, silent from t = 66 s with a fix of t = 63 s relayed by AUV 0,
+    would chase AUV 0's last (north-east, sweeping) velocity 20 s on, some
+    60 m from the target, and the run would end uncaptured."""
+    off = load(STATIC).controller.hap_iapf
+    assert (off.ring_spacing_sonar, off.rejoin_keeps_fix) == (False, False)
+    on = load(STATIC, {"controller.hap-iapf.comms_aware": True}).controller.hap_iapf
+    assert (on.ring_spacing_sonar, on.rejoin_keeps_fix) == (True, True)
+    assert Brain(0, lossy(0, comms_aware=True), np.random.default_rng(0)).rejoin.keeps_fix
+    assert ah.run(lossy(0, comms_aware=True)).metrics["completed"]
+    ghost = ah.run(lossy(0, comms_aware=True, rejoin_keeps_fix=False))
+    assert not ghost.metrics["completed"]
 
 
 def test_the_regroup_takes_over_from_the_rejoin_while_the_line_sweeps() -> None:
