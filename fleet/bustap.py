@@ -126,14 +126,16 @@ class BusTap:
                     pass  # another peer's; the file has it as it came
 
 
-def tap_for(path: Path, sc: Scenario, opts: NodeOptions) -> BusTap:
+def tap_for(path: Path, sc: Scenario, opts: NodeOptions, agents_per_process: int = 1
+            ) -> BusTap:
     """The tap of a launch of ``sc`` (the launcher's ``opts``): the run's
-    metadata, and a link to every node of the fleet before it answers."""
-    from auvhunt.fleet.names import all_nodes_of
+    metadata, and a link to every process of the fleet before it answers
+    (agents sharing processes, ``agents_per_process``, share a link)."""
+    from auvhunt.fleet.names import agent_groups, all_nodes_of
     from auvhunt.fleet.recording import auvhunt_version
     from auvhunt.scenarios.schema import digest
 
     return BusTap(path, opts, {"run_id": opts.run_id, "scenario": sc.run.name,
                                "digest": digest(sc), "seed": str(sc.run.seed),
                                "version": auvhunt_version()},
-                  peers=len(all_nodes_of(sc.fleet.count)))
+                  peers=len(agent_groups(all_nodes_of(sc.fleet.count), agents_per_process)))

@@ -192,7 +192,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     nodes: list[Node] = []
     note: Path | None = None  # this launch in the host's list (auvhunt status)
     tap = None if record_bus is None else tap_for(
-        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args))
+        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args), agents_per_process)
     try:
         if tap is not None:
             tap.__enter__()
