@@ -9,8 +9,9 @@ data. In secure mode it reads as the launcher, whose access rules let it read
 the run's data keys (``secure.BUS_KEYS``). On the world's host the world waits for it as for any
 node (it answers the start call as ``launcher 1``, told by ``WAIT_ENV``), so
 the file begins at tick 0: the tap answers only once it has a link to every
-node of the fleet (a peer forwards nothing for another, so a node publishes
-to the tap only over a link of their own). Elsewhere it records from the
+process of the fleet (a peer forwards nothing for another, so a node publishes
+to the tap only over a link of their own; agents sharing a process share its
+link). Elsewhere it records from the
 moment its session joins. ``first_truth_tick`` in its summary says where it began.
 
 Zenoh's callback only queues; a thread writes the file (foxglove SDK) and
