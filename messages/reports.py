@@ -93,29 +93,49 @@ def listed(rows_: list[Any]) -> list[list[Any]]:
 
 def _fates(v: Any, s: Sizes) -> Fates:
     """``Fates.to_wire()``'s map: fate rows (6 values) and runs of range
-    losses (5 values), their times by index."""
-    if not (isinstance(v, dict) and set(v) == {"times", "rows"}
-            and isinstance(v["times"], list) and isinstance(v["rows"], list)):
+    losses (5 values), their times by index. Checked field by field inline:
+    the recorder reads one every tick, and the generic row checks cost it
+    several microseconds a row."""
+    if not (isinstance(v, dict) and len(v) == 2 and isinstance(v.get("times"), list)
+            and isinstance(v.get("rows"), list)):
         raise MessageError("expected a map of times and rows")
     times = [number(t) for t in v["times"]]
-
-    def at(i: Any, _: Sizes = ANY) -> float:
-        if not (isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(times)):
-            raise MessageError(f"expected an index of times, got {i!r}")
-        return times[i]
-
-    fate = rows(Fate, agent_id, nat, agent_id, outcome, at, optional(at))
-    run = rows(RangeLoss, agent_id, nat, agent_id, agent_id, at)
+    nt = len(times)
+    n = s.n if s.n is not None else 1 << 62
     out = Fates()
     for r in v["rows"]:
-        if isinstance(r, list) and len(r) == 5:
-            x = run([r], s)[0]
-            if not x.first <= x.last or x.sender in (x.first, x.last):
-                raise MessageError(f"a range-loss run {r!r} ends at its sender or is empty")
-            out.add_run(*x)
+        if type(r) is not list or len(r) not in (5, 6):
+            raise MessageError(f"a fate row {r!r} is not a list of 6 (a fate) or 5 (a run)")
+        if len(r) == 6:
+            sender, seq, receiver, code, made, got = r
+            _ids_ok(r, (sender, receiver), seq, n)
+            if type(code) is not int or not 0 <= code < len(OUTCOMES):
+                raise MessageError(f"expected an outcome code below {len(OUTCOMES)}, "
+                                   f"got {code!r}")
+            if type(made) is not int or not 0 <= made < nt or not (
+                    got is None or (type(got) is int and 0 <= got < nt)):
+                raise MessageError(f"expected an index of times, got {r[4:]!r}")
+            out.append(Fate(sender, seq, receiver, code, times[made],
+                            None if got is None else times[got]))
         else:
-            out.append(fate([r], s)[0])
+            sender, seq, first, last, made = r
+            _ids_ok(r, (sender, first, last), seq, n)
+            if type(made) is not int or not 0 <= made < nt:
+                raise MessageError(f"expected an index of times, got {made!r}")
+            if not first <= last or sender in (first, last):
+                raise MessageError(f"a range-loss run {r!r} ends at its sender or is empty")
+            out.add_run(sender, seq, first, last, times[made])
     return out
+
+
+def _ids_ok(row: list[Any], agents: tuple[Any, ...], seq: Any, n: int) -> None:
+    """A fate row's agent ids (below ``n``) and sequence number (``type is
+    int``: a boolean is not one)."""
+    for a in agents:
+        if type(a) is not int or not 0 <= a < n:
+            raise MessageError(f"expected an agent id, got {a!r} in {row!r}")
+    if type(seq) is not int or seq < 0:
+        raise MessageError(f"expected a non-negative integer, got {seq!r} in {row!r}")
 
 
 def _fate_rows(f: Fates | list[Fate]) -> FatesMap:

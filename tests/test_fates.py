@@ -171,7 +171,16 @@ def test_a_malformed_fates_map_on_the_wire_is_named() -> None:
     for fates, says in (({"times": [0.5], "rows": [[0, 1, 2, 0, 0, 3]]}, "index of times"),
                         ({"rows": []}, "map of times and rows"),
                         ({"times": [0.5], "rows": [[0, 1, 0, 3, 0]]}, "ends at its sender"),
-                        ({"times": ["x"], "rows": []}, "finite float")):
+                        ({"times": ["x"], "rows": []}, "finite float"),
+                        ({"times": [0.5], "rows": [[True, 1, 2, 0, 0, None]]}, "agent id"),
+                        ({"times": [0.5], "rows": [[0, 1, N, 0, 0, None]]}, "agent id"),
+                        ({"times": [0.5], "rows": [[0, -1, 2, 0, 0, None]]}, "non-negative"),
+                        ({"times": [0.5], "rows": [[0, 1, 2, 6, 0, None]]}, "outcome code"),
+                        ({"times": [0.5], "rows": [[0, 1, 2, 0, 1.0, None]]}, "index of times"),
+                        ({"times": [0.5], "rows": [[0, 1, 2, 0]]}, "not a list of 6"),
+                        ({"times": [0.5], "rows": [[0, 1, 3, 2, 0]]}, "ends at its sender"),
+                        ({"times": [0.5], "rows": ["row"]}, "not a list of 6"),
+                        ({"times": [0.5], "rows": [], "x": 1}, "map of times and rows")):
         with pytest.raises(MessageError, match=says) as err:
             ChannelReport.from_map({**good, "fates": fates}, Sizes(n=N))
         assert "chan.fates" in str(err.value)

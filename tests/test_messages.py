@@ -78,6 +78,24 @@ def test_observation_with_contacts_round_trips_and_rejects_bad_ones() -> None:
             Observation.from_wire(msgpack.packb([*good[:8], bad]))
 
 
+def test_an_observation_with_a_value_that_is_not_a_finite_number_is_refused() -> None:
+    """The position, velocity, obstacles and target fix are each checked:
+    NaN, either infinity, a string, a nested list or nil are refused by
+    field name; ints are taken as floats."""
+    obs = Observation(1, 5, 5.0, np.zeros(2), np.zeros(2), np.array([[80.0, 70.0]]),
+                      np.zeros((1, 2)), TargetFix(np.array([1.0, 2.0]), np.zeros(2), 4.0, 0.1))
+    good = msgpack.unpackb(obs.to_wire())
+    for field, name in ((3, "pos"), (4, "vel"), (5, "obstacles"), (7, "target")):
+        for bad in (float("nan"), float("inf"), -float("inf"), "x", [1.0], None):
+            wire = list(good)
+            wire[field] = [bad, *good[field][1:]]
+            with pytest.raises(MessageError, match=f"observation.{name}"):
+                Observation.from_wire(msgpack.packb(wire))
+    ints = list(good)
+    ints[3] = [1, 2]
+    assert Observation.from_wire(msgpack.packb(ints)).pos_m.tolist() == [1.0, 2.0]
+
+
 def test_inbox_outbox_and_command_with_belief_round_trip() -> None:
     from auvhunt.messages import Inbox, Outbox
     p = make_packet(1, 2, 3.0, np.array([1.0, 2.0]), np.zeros(2), None)
