@@ -203,10 +203,10 @@ class ChannelMachine:
             self.fates = self._hand_out(self.tick, step)
 
     def _close(self, tick: int, tr: Truth, packets: list[Packet], step: Step) -> None:
-        """Transmit tick ``tick``'s packets and report it (``chan``, ``tel/channel``)."""
+        """Transmit tick ``tick``'s packets and report it (``chan``, with its
+        telemetry)."""
         self.channel.transmit(tr.t, packets, tr.pos_m, tr.active_mask)
         sent, dropped = self.channel.take_sent()
-        step.puts.append(("chan", ChannelReport(tick, self.fates, sent, dropped).to_wire()))
         waits = self.outbox_ms.pop(tick, {})
         seen = len(self.tel.events)
         self.tel.observe(tick, self.clock() - self.heard.get(tick, self.clock()),
@@ -215,7 +215,8 @@ class ChannelMachine:
             step.events.append(f"stall at ticks {e['tick']}-{e['until_tick']}: "
                                f"{e['wall_s']:.2f} s waiting for the packets of "
                                f"{', '.join(e['waited_for']) or 'no agent'}")
-        step.puts.append(("tel/channel", ChannelTelemetry(tick, waits).to_wire()))
+        step.puts.append(("chan", ChannelReport(tick, self.fates, sent, dropped,
+                                                ChannelTelemetry(tick, waits)).to_wire()))
         self.truths.take(tick)
         self.heard.pop(tick, None)
         self.outboxes.take(tick)
@@ -229,7 +230,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         k = bus.keys
         bus.listen("truth", "tx/*", "ctl", liveliness=True)
         mine = [k(f"inbox/{i}") for i in range(n)] + [k("chan")]
-        bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"), k("tel/channel"))
+        bus.declare(*mine, k("ready/channel/0"), k("stats/channel/0"))
         bus.announce()
         machine = ChannelMachine(sc, make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL)),
                                  bus.counts)

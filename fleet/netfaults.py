@@ -47,8 +47,6 @@ def sender_of(key: str) -> str | None:
         return NodeName("agent", int(parts[1])).label
     if head in ("ready", "stats") and len(parts) > 2 and parts[2].isdigit():
         return NodeName(parts[1], int(parts[2])).label
-    if head == "tel" and len(parts) > 1:
-        return parts[1]
     return None
 
 

@@ -4,8 +4,9 @@ The world's tick entries (``rec``) are merged with the channel's fates and
 transmissions (``chan``), one object per tick, in order, flushed as it goes
 (a run cut short leaves a readable prefix); the world's ``end`` (or
 ``abort``) and every node's counts close it as a footer. The world's and the
-channel's per-tick telemetry (``tel/*``, wall-clock arrival times) go to
-``telemetry.jsonl`` beside the record, one JSON object per line.
+channel's per-tick telemetry (wall-clock arrival times, carried in ``rec``
+and ``chan``) go to ``telemetry.jsonl`` beside the record, one JSON object
+per line.
 """
 
 from __future__ import annotations
@@ -42,9 +43,6 @@ from auvhunt.messages import (
 )
 from auvhunt.scenarios.schema import Scenario
 
-TELEMETRY: dict[str, type[WorldTelemetry | ChannelTelemetry]] = {  # tel/<from>
-    "world": WorldTelemetry, "channel": ChannelTelemetry}
-
 
 @dataclass
 class RecorderStep(Step):
@@ -56,8 +54,8 @@ class RecorderStep(Step):
 
 
 class RecorderMachine:
-    """The record of one run, fed the samples of ``rec``, ``chan``, ``ctl``,
-    ``stats/**`` and ``tel/*``."""
+    """The record of one run, fed the samples of ``rec``, ``chan``, ``ctl``
+    and ``stats/**``."""
 
     def __init__(self, sc: Scenario, counts: Counters, ahead: int = AHEAD) -> None:
         self.sc = sc
@@ -87,19 +85,14 @@ class RecorderMachine:
         try:
             if tag == "rec":
                 entry = TickEntry.from_wire(payload, self.sizes)
-                self.world.offer(entry.tick, entry)
+                if self.world.offer(entry.tick, entry):
+                    _telemetry(step, entry.telemetry, "world")
             elif tag == "chan":
                 rep = ChannelReport.from_wire(payload, self.sizes)
-                self.chan.offer(rep.tick, rep)
+                if self.chan.offer(rep.tick, rep):
+                    _telemetry(step, rep.telemetry, "channel")
             elif tag == "stats":
                 self._take_stats(payload)
-            elif tag == "tel":
-                origin = key.rsplit("/", 1)[1]
-                kind = TELEMETRY.get(origin)
-                if kind is None:
-                    raise MessageError(f"telemetry from {origin!r}")
-                line = {**kind.from_wire(payload, self.sizes).to_map(), "from": origin}
-                step.telemetry.append(json.dumps(line, allow_nan=False) + "\n")
             elif tag == "ctl":
                 msg = control_from_wire(payload, self.sizes)
                 if isinstance(msg, Start):
@@ -150,11 +143,19 @@ class RecorderMachine:
 
 
 
+def _telemetry(step: RecorderStep, tel: WorldTelemetry | ChannelTelemetry | None,
+               origin: str) -> None:
+    """A line of ``telemetry.jsonl``, from the node ``origin``."""
+    if tel is not None:
+        line = {**tel.to_map(), "from": origin}
+        step.telemetry.append(json.dumps(line, allow_nan=False) + "\n")
+
+
 def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
     """Record run ``opts.run_id`` into ``out_path`` until the world ends it."""
     with open_bus(opts, "recorder") as bus:
         k = bus.keys
-        bus.listen("rec", "chan", "ctl", "stats/**", "tel/*")
+        bus.listen("rec", "chan", "ctl", "stats/**")
         bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
         bus.announce()
         machine = RecorderMachine(sc, bus.counts)

@@ -45,8 +45,7 @@ if TYPE_CHECKING:
 ROLE_NAMES = ("world", "channel", "recorder")
 # Every data key of a run but ready/** (the agents' command keys): what the
 # launcher may read, to carry out faults and to record the raw bus.
-BUS_KEYS = ("truth", "ctl", "obs/*", "inbox/*", "cmd/*", "tx/*", "rec", "chan", "stats/**",
-            "tel/*")
+BUS_KEYS = ("truth", "ctl", "obs/*", "inbox/*", "cmd/*", "tx/*", "rec", "chan", "stats/**")
 EXTRA_NAMES = ("viewer", "launcher")
 
 
@@ -332,15 +331,14 @@ def permissions(count: int) -> dict[str, dict[str, list[str]]]:
                 "sub": [f"obs/{i}", f"inbox/{i}", "ctl"],
                 "token": [f"alive/agent/{i}"], "watch": ["alive/world/0"]}
     table = {
-        "world": {"put": ["truth", "obs/*", "rec", "ctl", "stats/world/0", "tel/world"],
+        "world": {"put": ["truth", "obs/*", "rec", "ctl", "stats/world/0"],
                   "sub": ["cmd/*", "ready/**"], "token": ["alive/world/0"],
                   "watch": ["alive/**"]},
-        "channel": {"put": ["inbox/*", "chan", "ready/channel/0", "stats/channel/0",
-                            "tel/channel"],
+        "channel": {"put": ["inbox/*", "chan", "ready/channel/0", "stats/channel/0"],
                     "sub": ["truth", "tx/*", "ctl"], "token": ["alive/channel/0"],
                     "watch": ["alive/**", "alive/world/0"]},
         "recorder": {"put": ["ready/recorder/0", "stats/recorder/0"],
-                     "sub": ["rec", "chan", "ctl", "stats/**", "tel/*"],
+                     "sub": ["rec", "chan", "ctl", "stats/**"],
                      "token": ["alive/recorder/0"], "watch": ["alive/world/0"]},
         # reads what an operator watches; puts nothing, has no token
         "viewer": {"put": [], "sub": ["truth", "rec", "chan", "ctl", "obs/*", "cmd/*"],

@@ -50,6 +50,7 @@ from auvhunt.messages import (
     Start,
     TickEntry,
     Truth,
+    WorldTelemetry,
 )
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_WORLD, stream
@@ -72,12 +73,12 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         tel = Telemetry(sc.run.clock == "realtime")
         intake = Intake(n, tel)
         intake.hosts, intake.groups = hosts, groups
-        bus.declare(k("tel/world"))
         # Wall-clock stamps for benchmarks only: nothing is decided on them
         # (the real-time clock paces the ticks by its own).
         first_tick_wall = time.time()
 
         faults = scheduled(sc)  # network faults, by the tick they begin
+        lines: dict[int, WorldTelemetry] = {}  # tick -> its telemetry, sent with its entry
 
         def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
             tel.start()
@@ -104,14 +105,14 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 tel.events.append(event_of(f))
             active = ticks.active.tolist()
             seen = len(tel.events)
-            line = tel.end(s.tick, active, [i for i in range(n)
-                                            if active[i] and i not in got.commands])
-            bus.put(k("tel/world"), line.to_wire())
+            lines[s.tick] = tel.end(s.tick, active, [i for i in range(n)
+                                                     if active[i] and i not in got.commands])
             for e in tel.events[seen:]:
                 say("world", 0, "event", _event_line(e))
             return got
 
         def emit(entry: TickEntry) -> None:
+            entry.telemetry = lines.pop(entry.tick, None)
             bus.put(k("rec"), entry.to_wire())
 
         ticks.run(exchange, emit)

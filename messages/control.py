@@ -1,7 +1,7 @@
 """The fleet's control messages: the world's ``ctl`` (``Start``, ``End``,
 ``Abort``; signed by the fleet, fleet/keys.py), each node's answer
 ``Ready`` and its counts ``Stats``, and the wall-clock telemetry of the
-world and the channel (``tel/world``, ``tel/channel``)."""
+world and the channel (carried in ``rec`` and ``chan``)."""
 
 from __future__ import annotations
 
@@ -236,9 +236,10 @@ class Stats(WireMap):
 
 @dataclass(frozen=True, slots=True)
 class WorldTelemetry(WireMap):
-    """The world's wall-clock view of one tick (``telemetry.jsonl``)."""
+    """The world's wall-clock view of one tick (``telemetry.jsonl``); it
+    travels inside the tick's ``rec`` entry, not as a message of its own."""
 
-    KEY = "tel/world"
+    KEY = "rec.telemetry"
 
     tick: int = wire("", nat)
     tick_ms: float = wire("the exchange's wall time", number)
@@ -250,9 +251,10 @@ class WorldTelemetry(WireMap):
 
 @dataclass(frozen=True, slots=True)
 class ChannelTelemetry(WireMap):
-    """How long the channel waited for one tick's packets (``telemetry.jsonl``)."""
+    """How long the channel waited for one tick's packets (``telemetry.jsonl``);
+    it travels inside the tick's ``chan`` report."""
 
-    KEY = "tel/channel"
+    KEY = "chan.telemetry"
 
     tick: int = wire("", nat)
     outbox_ms: dict[str, float] = wire("{agent: ms after the tick's `truth` reached the "

@@ -37,12 +37,13 @@ Check = Callable[[Any, Sizes], Any]  # the value as the class keeps it, or Messa
 
 
 def wire(doc: str, check: Check, encode: Callable[[Any], Any] | None = None,
-         compare: bool = True) -> Any:
+         compare: bool = True, default: Any = dataclasses.MISSING) -> Any:
     """A field of a map message: ``doc`` for the payload table, ``check`` for
     ``from_wire``, ``encode`` (if the class keeps it otherwise) for ``to_wire``;
-    ``compare=False`` for what says how it travelled, not what it holds."""
+    ``compare=False`` for what says how it travelled, not what it holds;
+    ``default`` for a field the class may be made without (it still travels)."""
     return dataclasses.field(metadata={"doc": doc, "check": check, "encode": encode},
-                             compare=compare)
+                             compare=compare, default=default)
 
 
 def unpack(data: bytes, what: str) -> Any:
@@ -139,6 +140,25 @@ def boolean(v: Any, _: Sizes = ANY) -> bool:
     if not isinstance(v, bool):
         raise MessageError(f"expected a boolean, got {v!r}")
     return v
+
+
+def nested(cls: type[WireMap]) -> Check:
+    """None, or a map that ``cls`` takes (its errors named within the field)."""
+    def check(v: Any, s: Sizes) -> Any:
+        if v is None:
+            return None
+        try:
+            return cls.from_map(v, s)
+        except MessageError as exc:
+            msg = str(exc)
+            for own in (f"{cls.KEY}.", f"{cls.KEY}: "):
+                msg = msg.removeprefix(own)
+            raise MessageError(msg) from None
+    return check
+
+
+def to_map_or_none(v: WireMap | None) -> dict[str, Any] | None:
+    return None if v is None else v.to_map()
 
 
 def optional(check: Check) -> Check:

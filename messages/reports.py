@@ -10,6 +10,7 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
+from auvhunt.messages.control import ChannelTelemetry, WorldTelemetry
 from auvhunt.messages.fates import (
     DELIVERED,
     LOST_COLLISION,
@@ -37,10 +38,12 @@ from auvhunt.messages.maps import (
     event_list,
     floats_2n,
     nat,
+    nested,
     nothing,
     number,
     optional,
     sized,
+    to_map_or_none,
     wire,
 )
 from auvhunt.messages.values import Event, JsonMap
@@ -192,6 +195,10 @@ class ChannelReport(WireMap):
     fates: Fates = wire(FATES_DOC, _fates, _fate_rows)
     sent: list[TxRecord] = wire(SENT_DOC, SENT, listed)
     mac_dropped: list[MacDrop] = wire(MAC_DOC, MAC_DROPPED, listed)
+    telemetry: ChannelTelemetry | None = wire(
+        "the channel's wall-clock telemetry of the tick (`chan.telemetry`, below), for "
+        "`telemetry.jsonl`; not in the record", nested(ChannelTelemetry), to_map_or_none,
+        compare=False, default=None)
 
 
 def _no_fates(v: Any, s: Sizes) -> Fates:
@@ -234,11 +241,16 @@ class TickEntry(WireMap):
         "`safety_breach`", event_list)
     final: bool = wire("the episode's last entry; not in the record", boolean,
                        compare=False)
+    telemetry: WorldTelemetry | None = wire(
+        "the world's wall-clock telemetry of the tick (`rec.telemetry`, below), for "
+        "`telemetry.jsonl`; nil on the final entry; not in the record",
+        nested(WorldTelemetry), to_map_or_none, compare=False, default=None)
 
     def record(self) -> JsonMap:
-        """The record's object of this tick (the map without ``final``)."""
+        """The record's object of this tick (the map without ``final`` and
+        ``telemetry``)."""
         out = self.to_map()
-        del out["final"]
+        del out["final"], out["telemetry"]
         return out
 
     @classmethod

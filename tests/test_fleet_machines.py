@@ -4,6 +4,7 @@ as their buses would deliver them (no process, no Zenoh session)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -190,7 +191,7 @@ def test_the_channel_closes_a_tick_once_every_agent_sent() -> None:
     for i in range(3):
         assert ch.on_message(*_tx(i, 0)).puts == []
     step = ch.on_message(*_tx(3, 0))
-    assert _keys(step.puts) == ["chan", "tel/channel", *(f"inbox/{i}" for i in range(4))]
+    assert _keys(step.puts) == ["chan", *(f"inbox/{i}" for i in range(4))]
     rep = _chan(step.puts)
     assert rep["tick"] == 0 and senders == [[0, 1, 2, 3]]
     assert ch.tick == 1 and counts.as_dict() == {"dropped": 0, "duplicates": 0,
@@ -276,8 +277,7 @@ def test_under_the_realtime_clock_a_late_agent_misses_its_tick() -> None:
     step = ch.on_deadline()
     rep = _chan(step.puts)
     assert rep["tick"] == 1 and senders == [[0, 1, 2, 3], [0, 1, 2]]
-    tel = msgpack.unpackb(dict(step.puts)["tel/channel"])
-    assert tel == {"tick": 1, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
+    assert rep["telemetry"] == {"tick": 1, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
     assert ch.tick == 2 and ch.deadline() is None  # tick 2's truth is not in yet
     ch.on_message(*_tx(3, 1))
     assert counts.duplicates == 0
@@ -480,7 +480,8 @@ def _entry(sc: Scenario, tick: int, final: bool = False) -> bytes:
 def _report(tick: int) -> bytes:
     return msgpack.packb({"tick": tick,
                           "fates": {"times": [0.0, 0.1], "rows": [[0, tick, 1, 0, 0, 1]]},
-                          "sent": [[0, tick, 0.0, 0.1, 40]], "mac_dropped": []})
+                          "sent": [[0, tick, 0.0, 0.1, 40]], "mac_dropped": [],
+                          "telemetry": None})
 
 
 def _stats(role: str, index: int, dropped: int = 0) -> bytes:
@@ -531,14 +532,28 @@ def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
 
 
 def test_the_recorders_telemetry_lines() -> None:
-    rec = RecorderMachine(_scenario(), Counters())
-    step = rec.on_message("tel", f"{BASE}/tel/channel", msgpack.packb(
-        {"tick": 3, "outbox_ms": {"1": 2.5}}))
-    assert step.telemetry == ['{"tick": 3, "outbox_ms": {"1": 2.5}, "from": "channel"}\n']
-    rec.on_message("tel", f"{BASE}/tel/channel", msgpack.packb(
-        {"tick": 3, "outbox_ms": {"1": float("nan")}}))
-    rec.on_message("tel", f"{BASE}/tel/elsewhere", msgpack.packb({"tick": 3}))
-    assert rec.counts.dropped == 2
+    """The world's and the channel's telemetry ride in their tick's ``rec``
+    and ``chan``: one line each for ``telemetry.jsonl``, none for a second
+    copy of the tick or for the final entry (nil); a malformed one drops
+    its message, named."""
+    sc = _scenario()
+    rec = RecorderMachine(sc, Counters())
+    chan = msgpack.unpackb(_report(0))
+    step = rec.on_message("chan", f"{BASE}/chan", msgpack.packb(
+        {**chan, "telemetry": {"tick": 0, "outbox_ms": {"1": 2.5}}}))
+    assert step.telemetry == ['{"tick": 0, "outbox_ms": {"1": 2.5}, "from": "channel"}\n']
+    entry = msgpack.unpackb(_entry(sc, 0))
+    line = {"tick": 0, "tick_ms": 1.5, "arrival_ms": {"0": 1.0}, "late": [], "active":
+            [True] * sc.fleet.count}
+    step = rec.on_message("rec", f"{BASE}/rec", msgpack.packb({**entry, "telemetry": line}))
+    assert [json.loads(t) for t in step.telemetry] == [{**line, "from": "world"}]
+    assert len(step.entries) == 1 and "telemetry" not in step.entries[0]
+    again = rec.on_message("rec", f"{BASE}/rec", msgpack.packb({**entry, "telemetry": line}))
+    assert again.telemetry == [] and rec.counts.duplicates == 1
+    bad = rec.on_message("chan", f"{BASE}/chan", msgpack.packb(
+        {**msgpack.unpackb(_report(1)), "telemetry": {"tick": 1, "outbox_ms": {"1": "x"}}}))
+    assert bad.telemetry == [] and rec.counts.dropped == 1
+    assert rec.on_message("rec", f"{BASE}/rec", _entry(sc, 1, final=True)).telemetry == []
     assert rec.on_message("ctl", "ctl", _ctl(Start())[2]).ready
 
 

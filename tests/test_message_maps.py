@@ -1,4 +1,4 @@
-"""The map messages (truth, rec, chan, ctl, ready, stats, tel/*): msgpack round
+"""The map messages (truth, rec, chan, ctl, ready, stats, telemetry): msgpack round
 trips, today's wire bytes, malformed payloads named, and the payload table of
 docs/distributed.md made from the classes."""
 
@@ -82,7 +82,9 @@ def test_every_map_message_round_trips_through_msgpack(msg: WireMap) -> None:
 
 
 def test_the_wire_bytes_are_the_maps_of_before() -> None:
-    """The keys, their order and the values the nodes wrote as dict literals."""
+    """The keys, their order and the values the nodes wrote as dict literals;
+    ``rec`` and ``chan`` have carried the nodes' telemetry since it stopped
+    travelling on ``tel/*``; the record's objects are as they were."""
     truth = SAMPLES[0]
     assert truth.to_wire() == msgpack.packb({"tick": 3, "t": 0.6, "pos": [1.0, 2.0, 3.0, 4.0],
                                              "active": [True, False], "late_before": [1],
@@ -93,12 +95,12 @@ def test_the_wire_bytes_are_the_maps_of_before() -> None:
     assert report.to_wire() == msgpack.packb({
         "tick": 3, "fates": {"times": [0.4, 0.45], "rows": [[0, 7, 1, 0, 0, 1],
                                                             [1, 2, 0, 2, 0, None]]},
-        "sent": [[0, 7, 0.4, 0.05, 40]], "mac_dropped": [[1, 3]]})
+        "sent": [[0, 7, 0.4, 0.05, 40]], "mac_dropped": [[1, 3]], "telemetry": None})
     e = _entry()
     assert list(e.record()) == ["tick", "t", "pos", "vel", "target", "target_vel",
                                 "obstacles", "accel", "fates", "sent", "mac_dropped",
                                 "beliefs", "active", "events"]
-    assert e.to_wire() == msgpack.packb({**e.record(), "final": False})
+    assert e.to_wire() == msgpack.packb({**e.record(), "final": False, "telemetry": None})
 
 
 def _with(msg: WireMap, **change: Any) -> bytes:
@@ -140,8 +142,11 @@ MALFORMED = [
     (SAMPLES[8], _with(SAMPLES[8], dropped=-1), "stats/<role>/<i>.dropped"),
     (SAMPLES[8], _with(SAMPLES[8], dropped=True), "stats/<role>/<i>.dropped"),
     (SAMPLES[8], _without(SAMPLES[8], "events"), "missing events"),
-    (SAMPLES[9], _with(SAMPLES[9], arrival_ms={"x": 1.0}), "tel/world.arrival_ms"),
-    (SAMPLES[10], _with(SAMPLES[10], outbox_ms={"0": "1"}), "tel/channel.outbox_ms"),
+    (SAMPLES[9], _with(SAMPLES[9], arrival_ms={"x": 1.0}), "rec.telemetry.arrival_ms"),
+    (SAMPLES[10], _with(SAMPLES[10], outbox_ms={"0": "1"}), "chan.telemetry.outbox_ms"),
+    (SAMPLES[1], _with(SAMPLES[1], telemetry={"tick": 1}), r"rec.telemetry: missing tick_ms"),
+    (SAMPLES[3], _with(SAMPLES[3], telemetry={"tick": 0, "outbox_ms": {"0": "1"}}),
+     r"chan.telemetry: outbox_ms"),
     (SAMPLES[11], _with(SAMPLES[11], nodes="agent 1"), "ctl.nodes"),
     (SAMPLES[5], _with(SAMPLES[5], duplicate_identities=[3]), "ctl.duplicate_identities"),
 ]
