@@ -40,11 +40,11 @@ class MessageError(ValueError):
     """A payload that does not decode to a valid message."""
 
 
-def _ints(values: object, n: int, what: str) -> tuple[int, ...]:
-    if not isinstance(values, (list, tuple)) or len(values) != n:
+def _ints(values: Any, n: int, what: str) -> tuple[int, ...]:
+    if type(values) not in (list, tuple) or len(values) != n:
         raise MessageError(f"{what}: expected {n} fields")
     for v in values:
-        if isinstance(v, bool) or not isinstance(v, int):
+        if type(v) is not int:  # a bool is not one (nor is any subclass)
             raise MessageError(f"{what}: expected integers, got {v!r}")
     return tuple(values)
 

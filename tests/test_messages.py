@@ -34,7 +34,10 @@ def test_default_state_packet_fits_64_bytes() -> None:
 
 @pytest.mark.parametrize("payload", [b"", b"\xc1", msgpack.packb([1, 2, 3]),
                                      msgpack.packb([1.5] * 13), msgpack.packb({"a": 1}),
-                                     msgpack.packb([-1] + [0] * 12)])
+                                     msgpack.packb([-1] + [0] * 12),
+                                     msgpack.packb([True] + [0] * 12),
+                                     msgpack.packb([0] * 12 + [None]),
+                                     msgpack.packb([0] * 14)])
 def test_packet_rejects_malformed(payload: bytes) -> None:
     with pytest.raises(MessageError):
         Packet.from_wire(payload)
