@@ -1,0 +1,131 @@
+"""Benchmark: the Python work of the fleet's messages per tick, node by node.
+
+Launches paper_static (``fleet.count = N``, K agents per process) with
+``--record-bus``, so that every payload of the run is at hand as it
+travelled, then times, per tick, what each node decodes and encodes: the
+recorder ``rec`` and ``chan``; the channel ``truth``, the agents' ``tx``
+batches and its own ``chan``; the world the ``cmd`` batches, the ``obs``
+batches and ``rec``; an agent process its ``obs`` and ``inbox`` batches
+(best of 5 passes over the run's messages, microseconds per tick). It is the
+part of a distributed tick that is Python and not Zenoh, for comparing two
+versions of the decoders back to back.
+Usage: python benchmarks/decode.py [--count N] [--agents-per-process K] [--steps S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from auvhunt.messages import (
+    ChannelReport,
+    Command,
+    Inbox,
+    Observation,
+    Outbox,
+    Sizes,
+    TickEntry,
+    Truth,
+)
+from auvhunt.messages.batch import batch_parts, batch_wire
+from auvhunt.scenarios import load
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "paper_static.toml"
+
+
+def bus_messages(count: int, per_process: int, steps: int) -> dict[str, list[bytes]]:
+    """Every payload of one launch, by kind ('rec', 'obs', ...)."""
+    from mcap.reader import make_reader
+
+    with tempfile.TemporaryDirectory() as d:
+        bus = Path(d) / "bus.mcap"
+        cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out",
+               str(Path(d) / "run"), "--record-bus", str(bus), "--agents-per-process",
+               str(per_process)]
+        for s in (f"fleet.count={count}", f"run.steps={steps}", f"run.settle_steps={steps}"):
+            cmd += ["--set", s]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        if done.returncode != 0:
+            raise SystemExit(f"the launch failed: {done.stderr[-500:]}")
+        out: dict[str, list[bytes]] = collections.defaultdict(list)
+        with open(bus, "rb") as fh:
+            for _schema, channel, message in make_reader(fh).iter_messages():
+                kind = channel.topic.removeprefix("/bus/").split("/")[0]
+                out[kind].append(message.data)
+    return out
+
+
+def per_tick_us(fn: Callable[[Any], object], items: list[Any], ticks: int) -> float:
+    """Microseconds per tick of ``fn`` over every item, best of 5 passes."""
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for x in items:
+            fn(x)
+        best = min(best, time.perf_counter() - t0)
+    return 1e6 * best / ticks
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=8)
+    ap.add_argument("--agents-per-process", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=100)
+    args = ap.parse_args()
+    n, k = args.count, args.agents_per_process
+    sizes = Sizes(n, len(load(SCENARIO).obstacles))
+    msgs = bus_messages(n, k, args.steps)
+    ticks = len(msgs["truth"])
+
+    def parts(data: bytes) -> list[Any]:
+        return batch_parts(data, 0, n - 1)
+
+    grouped = k > 1
+    obs = msgs["obs"]
+    obs_objs = [[Observation.from_wire(p[1]) for p in parts(d)] for d in obs] if grouped \
+        else [[Observation.from_wire(d)] for d in obs]
+    chans = [ChannelReport.from_wire(d, sizes) for d in msgs["chan"]]
+    recs = [TickEntry.from_wire(d, sizes) for d in msgs["rec"]]
+
+    def inner(data: bytes) -> list[bytes]:
+        return [p[1] for p in parts(data)] if grouped else [data]
+
+    rows = {
+        "recorder": [("rec decode", lambda d: TickEntry.from_wire(d, sizes), msgs["rec"]),
+                     ("chan decode", lambda d: ChannelReport.from_wire(d, sizes),
+                      msgs["chan"])],
+        "channel": [("truth decode", lambda d: Truth.from_wire(d, sizes), msgs["truth"]),
+                    ("tx decode", lambda d: [Outbox.from_wire(x) for x in inner(d)],
+                     msgs["tx"]),
+                    ("chan encode", lambda r: r.to_wire(), chans)],
+        "world": [("cmd decode", lambda d: [Command.from_wire(x, n) for x in inner(d)],
+                   msgs["cmd"]),
+                  ("obs encode", lambda os: batch_wire([(i, o.to_wire(), None)
+                                                        for i, o in enumerate(os)]), obs_objs),
+                  ("rec encode", lambda r: r.to_wire(), recs)],
+        "agents": [("obs decode", lambda d: [Observation.from_wire(x) for x in inner(d)], obs),
+                   ("inbox decode", lambda d: [Inbox.from_wire(x) for x in inner(d)],
+                    msgs["inbox"])],
+    }
+    print(f"{n} AUVs, {k} agents per process, {ticks} ticks\n")
+    print("| node | message work | us per tick |\n|---|---|---|")
+    for node, work in rows.items():
+        total = 0.0
+        for name, fn, items in work:
+            us = per_tick_us(fn, items, ticks)
+            total += us
+            print(f"| {node} | {name} | {us:.1f} |")
+        print(f"| {node} | all | {total:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
