@@ -9,7 +9,7 @@ import numpy as np
 from auvhunt.agents.comms_aware import Rejoin, Relay, Search, Sweep
 from auvhunt.agents.controllers import Belief, make_controller, ring_radius
 from auvhunt.agents.estimation import estimator_class
-from auvhunt.agents.safety import Barrier, safe_closing_speed
+from auvhunt.agents.safety import Barrier, is_hull, safe_closing_speed
 from auvhunt.messages import Command, Observation, Packet, TargetFix, make_packet
 from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.schema import Scenario
@@ -168,8 +168,8 @@ class Brain(Reporter):
         neighbours (the option off, or no hull in sonar range)."""
         if not self.ring_sonar or obs.contacts is None:
             return None
-        rb = self.sc.fleet.body_radius_m + 1e-9  # a larger body is an obstacle
-        hulls = [(c[0], c[1]) for c in obs.contacts.rows if c[4] <= rb]
+        rb = self.sc.fleet.body_radius_m
+        hulls = [(c[0], c[1]) for c in obs.contacts.rows if is_hull(c[4], rb)]
         return hulls or None
 
     def step(self, obs: Observation, inbox: list[Packet]) -> tuple[Command, list[Packet]]:

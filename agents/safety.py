@@ -55,6 +55,12 @@ from auvhunt.messages import Contacts
 _TOL = 1e-9
 
 
+def is_hull(radius_m: float, body_radius_m: float) -> bool:
+    """Whether a sensed body of ``radius_m`` is taken for a peer's hull (the
+    sonar sees size, not identity: a larger body is an obstacle)."""
+    return radius_m <= body_radius_m + _TOL
+
+
 def safe_closing_speed(gap_m: float, a_max: float, dt_s: float) -> float:
     """Largest closing speed v with v dt + v^2 / (2 a_max) <= gap: one step at v,
     then braking at a_max, ends short of the gap."""
@@ -92,7 +98,7 @@ class Barrier:
             if d < _TOL:
                 continue
             nx, ny = dx / d, dy / d
-            peer = r <= rb + _TOL
+            peer = is_hull(r, rb)
             keep = (rb + r if peer or rb + r > safety else safety) + margin + noise
             mine = nx * vx + ny * vy
             theirs = nx * wx + ny * wy
