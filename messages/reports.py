@@ -196,9 +196,9 @@ class ChannelReport(WireMap):
     sent: list[TxRecord] = wire(SENT_DOC, SENT, listed)
     mac_dropped: list[MacDrop] = wire(MAC_DOC, MAC_DROPPED, listed)
     telemetry: ChannelTelemetry | None = wire(
-        "the channel's wall-clock telemetry of the tick (`chan.telemetry`, below), for "
-        "`telemetry.jsonl`; not in the record", nested(ChannelTelemetry), to_map_or_none,
-        compare=False, default=None)
+        "the channel's wall-clock telemetry of the tick (map, below), for "
+        "`telemetry.jsonl`; nil when there is none; not in the record",
+        nested(ChannelTelemetry), to_map_or_none, compare=False, default=None)
 
 
 def _no_fates(v: Any, s: Sizes) -> Fates:
@@ -242,7 +242,7 @@ class TickEntry(WireMap):
     final: bool = wire("the episode's last entry; not in the record", boolean,
                        compare=False)
     telemetry: WorldTelemetry | None = wire(
-        "the world's wall-clock telemetry of the tick (`rec.telemetry`, below), for "
+        "the world's wall-clock telemetry of the tick (map, below), for "
         "`telemetry.jsonl`; nil on the final entry; not in the record",
         nested(WorldTelemetry), to_map_or_none, compare=False, default=None)
 

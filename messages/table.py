@@ -26,6 +26,12 @@ def _map(cls: type[WireMap]) -> str:
     return _row([cls.KEY], "map", cls.field_docs())
 
 
+def _field(cls: type[WireMap], holder: str) -> str:
+    """A map that travels as a field of another message, not on a key."""
+    return (f"| `telemetry` of `{holder}` (a field, not a key) | map or nil | "
+            f"{cls.field_docs()} |\n")
+
+
 def payload_markdown() -> str:
     """Every wire key's row, in the order of a tick: key, msgpack type, fields."""
     return HEAD + "".join([
@@ -39,6 +45,6 @@ def payload_markdown() -> str:
         _row(["ctl"], "map", control_docs()),
         _map(Ready),
         _map(Stats),
-        _map(WorldTelemetry),
-        _map(ChannelTelemetry),
+        _field(WorldTelemetry, "rec"),
+        _field(ChannelTelemetry, "chan"),
     ])

@@ -55,9 +55,10 @@ def _chosen_tables(sc: Scenario) -> dict[str, object]:
 # Kalman tracks, the ring spacing on acoustic_static, the search speed, 0.25
 # against 0.5 m/s, on the paper worlds at 60 % loss, acoustic_static and the
 # three families; the sweep's 4 m lanes, against 3 and 5 m, on the same cases
-# at every loss; the relay hold, 4 against 3, 5, 6 and 8 s, the regroup, the
-# fix horizon, 10 against 5 s, the ring spacing by sonar and the fix before the
-# rejoin on the 60 %-loss cases and acoustic_static, seeds 0-99 and 100-299)
+# at every loss; the relay hold, 4 against 3, 5, 6 and 8 s, the regroup and the
+# fix horizon, 10 against 5 s, on the 60 %-loss cases, seeds 0-99 and 100-299;
+# the ring spacing by sonar and the fix before the rejoin on every case, seeds
+# 0-99, and on the 60 %-loss cases and acoustic_static, seeds 100-299)
 # and checked on other seeds (1000-1199 for the search, the sweep and its
 # mends) and on the dynamic world (docs/robustness.md).
 COMMS_AWARE: dict[str, Any] = {"ring_margin": 0.1, "ring_spacing_gain": 0.1,

@@ -125,8 +125,9 @@ def test_agents_sharing_processes_equal_the_in_process_run(tmp_path: Path) -> No
 
 
 def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path: Path) -> None:
-    """Seed 0 at 50 % loss: AUV 0 goes silent, rejoins, and the ring spacing
-    and margin act on every AUV; the fleet's record is the in-process one."""
+    """Seed 0 at 50 % loss: AUV 1 goes silent and rejoins, AUV 4 keeps a
+    relayed fix over the rejoin, and the ring spacing (by sonar) and margin
+    act on every AUV; the fleet's record is the in-process one."""
     over = ["channel.loss_probability=0.5", "fleet.estimator=kalman",
             "controller.hap-iapf.comms_aware=true"]
     out = tmp_path / "fleet"
