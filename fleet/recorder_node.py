@@ -79,7 +79,7 @@ class RecorderMachine:
         may overtake them)."""
         return self.end is not None and (isinstance(self.end, Abort) or self.wrote_final)
 
-    def on_message(self, tag: str, key: str, payload: bytes) -> RecorderStep:
+    def on_message(self, tag: str, payload: bytes) -> RecorderStep:
         """One sample; then every tick whose parts are all in, in order."""
         step = RecorderStep()
         try:
@@ -166,8 +166,8 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
             fh.write(machine.header(packer))
             fh.flush()
             while not machine.finished:
-                tag, key, payload, _ = bus.get()
-                step = machine.on_message(tag, key, payload)
+                tag, _, payload, _ = bus.get()
+                step = machine.on_message(tag, payload)
                 if step.ready:
                     bus.ready([])
                 for line in step.telemetry:

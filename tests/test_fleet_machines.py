@@ -423,7 +423,7 @@ def test_an_agent_the_world_will_not_take_back_ends_and_the_others_go_on() -> No
     assert two.on_message("ctl", refuse).end is None
     sc = _scenario()
     rec = RecorderMachine(sc, Counters())
-    rec.on_message("ctl", "ctl", refuse)
+    rec.on_message("ctl", refuse)
     assert rec.end is None
     ch, counts, _ = _channel(sc)
     assert ch.on_message(*_ctl(Refuse(1, "another scenario"))).end is None
@@ -492,22 +492,22 @@ def test_the_recorder_writes_each_tick_once_both_parts_are_in() -> None:
     sc = _scenario()
     counts = Counters()
     rec = RecorderMachine(sc, counts)
-    assert rec.on_message("rec", "rec", _entry(sc, 0)).entries == []
-    step = rec.on_message("chan", "chan", _report(0))
+    assert rec.on_message("rec", _entry(sc, 0)).entries == []
+    step = rec.on_message("chan", _report(0))
     (entry,) = step.entries
     assert entry["tick"] == 0 and entry["fates"] == {"times": [0.0, 0.1],
                                                      "rows": [[0, 0, 1, 0, 0, 1]]}
     assert "final" not in entry
     # two ahead waits; a duplicate is counted
-    rec.on_message("rec", "rec", _entry(sc, 2, final=True))
-    rec.on_message("rec", "rec", _entry(sc, 2, final=True))
-    rec.on_message("chan", "chan", _report(0))  # of a tick written: a duplicate too
+    rec.on_message("rec", _entry(sc, 2, final=True))
+    rec.on_message("rec", _entry(sc, 2, final=True))
+    rec.on_message("chan", _report(0))  # of a tick written: a duplicate too
     assert counts.duplicates == 2
-    rec.on_message("chan", "chan", _report(1))
-    step = rec.on_message("rec", "rec", _entry(sc, 1))
+    rec.on_message("chan", _report(1))
+    step = rec.on_message("rec", _entry(sc, 1))
     assert [e["tick"] for e in step.entries] == [1, 2]  # the final needs no report
     assert rec.wrote_final and not rec.finished  # no 'end' yet
-    rec.on_message("rec", "rec", b"\x92\x01")  # not a map: dropped
+    rec.on_message("rec", b"\x92\x01")  # not a map: dropped
     assert counts.dropped == 1
 
 
@@ -515,11 +515,11 @@ def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
     sc = _scenario()
     counts = Counters()
     rec = RecorderMachine(sc, counts)
-    rec.on_message("ctl", "ctl", _ctl(_end(0))[2])
+    rec.on_message("ctl", _ctl(_end(0))[2])
     assert not rec.finished  # the 'end' overtook the final entry
-    rec.on_message("stats", "stats/agent/1", _stats("agent", 1, dropped=2))
+    rec.on_message("stats", _stats("agent", 1, dropped=2))
     rec.on_stats(msgpack.packb({"role": "agent"}))  # malformed: counted
-    step = rec.on_message("rec", "rec", _entry(sc, 0, final=True))
+    step = rec.on_message("rec", _entry(sc, 0, final=True))
     assert [e["tick"] for e in step.entries] == [0] and rec.finished
     rec.on_stats(_stats("world", 0))
     foot = rec.footer(NodeName("recorder"), "here")["footer"]
@@ -527,7 +527,7 @@ def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
     assert foot["dropped"] == {"agent/1": 2, "recorder/0": 1, "world/0": 0}
     assert foot["host"] == {"agent/1": "h", "recorder/0": "here", "world/0": "h"}
     rec2 = RecorderMachine(sc, Counters())
-    rec2.on_message("ctl", "ctl", _ctl(Abort("r"))[2])
+    rec2.on_message("ctl", _ctl(Abort("r"))[2])
     assert rec2.finished  # an abort ends at once
 
 
@@ -539,22 +539,22 @@ def test_the_recorders_telemetry_lines() -> None:
     sc = _scenario()
     rec = RecorderMachine(sc, Counters())
     chan = msgpack.unpackb(_report(0))
-    step = rec.on_message("chan", f"{BASE}/chan", msgpack.packb(
+    step = rec.on_message("chan", msgpack.packb(
         {**chan, "telemetry": {"tick": 0, "outbox_ms": {"1": 2.5}}}))
     assert step.telemetry == ['{"tick": 0, "outbox_ms": {"1": 2.5}, "from": "channel"}\n']
     entry = msgpack.unpackb(_entry(sc, 0))
     line = {"tick": 0, "tick_ms": 1.5, "arrival_ms": {"0": 1.0}, "late": [], "active":
             [True] * sc.fleet.count}
-    step = rec.on_message("rec", f"{BASE}/rec", msgpack.packb({**entry, "telemetry": line}))
+    step = rec.on_message("rec", msgpack.packb({**entry, "telemetry": line}))
     assert [json.loads(t) for t in step.telemetry] == [{**line, "from": "world"}]
     assert len(step.entries) == 1 and "telemetry" not in step.entries[0]
-    again = rec.on_message("rec", f"{BASE}/rec", msgpack.packb({**entry, "telemetry": line}))
+    again = rec.on_message("rec", msgpack.packb({**entry, "telemetry": line}))
     assert again.telemetry == [] and rec.counts.duplicates == 1
-    bad = rec.on_message("chan", f"{BASE}/chan", msgpack.packb(
+    bad = rec.on_message("chan", msgpack.packb(
         {**msgpack.unpackb(_report(1)), "telemetry": {"tick": 1, "outbox_ms": {"1": "x"}}}))
     assert bad.telemetry == [] and rec.counts.dropped == 1
-    assert rec.on_message("rec", f"{BASE}/rec", _entry(sc, 1, final=True)).telemetry == []
-    assert rec.on_message("ctl", "ctl", _ctl(Start())[2]).ready
+    assert rec.on_message("rec", _entry(sc, 1, final=True)).telemetry == []
+    assert rec.on_message("ctl", _ctl(Start())[2]).ready
 
 
 
