@@ -72,7 +72,9 @@ class Bus:
         self.opts = opts
         self.keys = Keys(opts.run_id)
         self.role, self.index = role, index
-        self.q: queue.Queue[Sample] = queue.Queue()
+        # a SimpleQueue: a callback's put and the node's wait for the next
+        # sample are C calls, not a Python lock and condition per sample
+        self.q: queue.SimpleQueue[Sample] = queue.SimpleQueue()
         self._parts: deque[Sample] = deque()  # the rest of a batch taken from q
         self._subs: list[zenoh.Subscriber[None]] = []
         self._pubs: dict[str, zenoh.Publisher] = {}

@@ -54,7 +54,7 @@ class BusTap:
         # subscriptions: peers forward nothing for one another)
         self.peers = peers
         self.base = f"auvhunt/{opts.run_id}/"
-        self.q: queue.Queue[Sample | None] = queue.Queue()
+        self.q: queue.SimpleQueue[Sample | None] = queue.SimpleQueue()
         self.counts: dict[str, int] = {}
         self.first_truth_tick: int | None = None
         self._thread = threading.Thread(target=self._write, daemon=True, name="bus-tap")

@@ -1,14 +1,14 @@
 """The channel node: the emulated acoustic medium between agent processes.
 
 Per tick k: collect the world's ``truth`` (positions, who is active) and every
-active agent's ``tx/<i>`` of tick k; schedule them; report tick k's fates and
-transmissions on ``chan``; then settle receptions up to t_{k+1} and hand out
-every live agent's ``inbox/<i>`` of tick k+1 (an empty one too, so the agent
-knows the tick is complete; a lost agent the world calls back gets them
-again) at once: an inbox depends only on what was sent
-before, so it is ready before the world asks, and the tick's critical path
-loses a hop. The channel object sees the same calls in the same order as
-in-process (deliver t_0, transmit t_0, deliver t_1, ...). Under the real-time
+active agent's ``tx/<i>`` of tick k; schedule them; settle receptions up to
+t_{k+1} and hand out every live agent's ``inbox/<i>`` of tick k+1 (an empty one
+too, so the agent knows the tick is complete; a lost agent the world calls
+back gets them again) at once, then report tick k's fates and transmissions
+on ``chan``: an inbox depends only on what was sent before, so it is ready
+before the world asks, and the tick's critical path loses a hop. The channel
+object sees the same calls in the same order as in-process (deliver t_0,
+transmit t_0, deliver t_1, ...). Under the real-time
 clock a tick closes without the outboxes of the agents the world found late
 in it (its next ``truth``, or its ``end``, lists them), or when its time is
 up (a period after its ``truth`` came), whichever is first: a late host's
@@ -197,14 +197,18 @@ class ChannelMachine:
                 break
             closing = False
             packets = [p for i in sorted(have) if i in need for p in have[i].packets]
-            self._close(tick, tr, packets, step)
+            report = self._close(tick, tr, packets, step)
             self.groups = tr.spans
             self.tick += 1
             self.fates = self._hand_out(self.tick, step)
+            # after the inboxes: they are on the agents' way to their next
+            # tick, the report only on the recorder's
+            step.puts.append(("chan", report.to_wire()))
 
-    def _close(self, tick: int, tr: Truth, packets: list[Packet], step: Step) -> None:
-        """Transmit tick ``tick``'s packets and report it (``chan``, with its
-        telemetry)."""
+    def _close(self, tick: int, tr: Truth, packets: list[Packet],
+               step: Step) -> ChannelReport:
+        """Transmit tick ``tick``'s packets; its report (for ``chan``, with
+        its telemetry)."""
         self.channel.transmit(tr.t, packets, tr.pos_m, tr.active_mask)
         sent, dropped = self.channel.take_sent()
         waits = self.outbox_ms.pop(tick, {})
@@ -215,12 +219,11 @@ class ChannelMachine:
             step.events.append(f"stall at ticks {e['tick']}-{e['until_tick']}: "
                                f"{e['wall_s']:.2f} s waiting for the packets of "
                                f"{', '.join(e['waited_for']) or 'no agent'}")
-        step.puts.append(("chan", ChannelReport(tick, self.fates, sent, dropped,
-                                                ChannelTelemetry(tick, waits)).to_wire()))
         self.truths.take(tick)
         self.heard.pop(tick, None)
         self.outboxes.take(tick)
         self.late_in.pop(tick, None)
+        return ChannelReport(tick, self.fates, sent, dropped, ChannelTelemetry(tick, waits))
 
 
 def main(sc: Scenario, opts: NodeOptions) -> int:

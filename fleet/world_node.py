@@ -1,8 +1,9 @@
 """The world node: the truth, the sensing, and the lockstep clock of the fleet.
 
-Per tick k: publish ``truth`` (time, positions, who is active) and each active
-agent's ``obs/<i>``; wait for every active agent's ``cmd/<i>`` of tick k; publish
-the tick's record entry on ``rec``; integrate to t_{k+1}. An agent whose
+Per tick k: publish each active agent's ``obs/<i>``, then ``truth`` (time,
+positions, who is active) and the record entry of tick k-1 on ``rec``; wait
+for every active agent's ``cmd/<i>`` of tick k; integrate to t_{k+1}. (Under
+the real-time clock each entry leaves as soon as its tick is over.) An agent whose
 liveliness token vanishes is marked lost: its AUV keeps its last command
 ('hold') or brakes ('stop'), as ``fleet.on_agent_loss`` says, and the event goes
 into the record. An agent heard again is called back and re-admitted
@@ -92,11 +93,14 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 bus.put_ctl(f)
                 bus.net.start(f)
             batches = intake.batches(n)
+            # The agents' observations first: they are the tick's critical
+            # path (the channel needs the truth only with the agents' packets).
+            bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
+                         if ticks.active[i]], batches)
             bus.put(k("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
                                       ticks.active.tolist(), ticks.late,
                                       [list(g) for g in batches]).to_wire())
-            bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
-                         if ticks.active[i]], batches)
+            send_entries()  # the tick before's, while the agents think
             got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
             got.events[:0] = regained
             tel.events += regained
@@ -111,11 +115,28 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 say("world", 0, "event", _event_line(e))
             return got
 
+        # Lockstep: a tick's entry leaves once the next tick's observations
+        # are out, so that encoding it is not on the way from the agents'
+        # commands to their next observations (the entries are copies: what
+        # integrating changes next is not in them). The real-time clock sends
+        # each at once, a period sooner.
+        entries: list[TickEntry] = []
+        hold = sc.run.clock != "realtime"
+
+        def send_entries() -> None:
+            while entries:
+                bus.put(k("rec"), entries.pop(0).to_wire())
+
         def emit(entry: TickEntry) -> None:
             entry.telemetry = lines.pop(entry.tick, None)
-            bus.put(k("rec"), entry.to_wire())
+            entries.append(entry)
+            if not hold or entry.final:
+                send_entries()
 
-        ticks.run(exchange, emit)
+        try:
+            ticks.run(exchange, emit)
+        finally:
+            send_entries()  # what the world recorded goes out however it ends
         bus.publish_stats()
         bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
                         ticks.events, intake.stale, intake.duplicates, ticks.late,

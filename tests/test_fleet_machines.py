@@ -191,7 +191,8 @@ def test_the_channel_closes_a_tick_once_every_agent_sent() -> None:
     for i in range(3):
         assert ch.on_message(*_tx(i, 0)).puts == []
     step = ch.on_message(*_tx(3, 0))
-    assert _keys(step.puts) == ["chan", *(f"inbox/{i}" for i in range(4))]
+    # the next tick's inboxes first (the agents wait for them), then the report
+    assert _keys(step.puts) == [*(f"inbox/{i}" for i in range(4)), "chan"]
     rep = _chan(step.puts)
     assert rep["tick"] == 0 and senders == [[0, 1, 2, 3]]
     assert ch.tick == 1 and counts.as_dict() == {"dropped": 0, "duplicates": 0,
