@@ -4,11 +4,14 @@ Launches paper_static (``fleet.count = N``, K agents per process) with
 ``--record-bus``, so that every payload of the run is at hand as it
 travelled, then times, per tick, what each node decodes and encodes: the
 recorder ``rec`` and ``chan``; the channel ``truth``, the agents' ``tx``
-batches and its own ``chan``; the world the ``cmd`` batches, the ``obs``
+batches, its ``inbox`` batches and its own ``chan``; the world the ``cmd`` batches, the ``obs``
 batches and ``rec``; an agent process its ``obs`` and ``inbox`` batches
 (best of 5 passes over the run's messages, microseconds per tick). It is the
 part of a distributed tick that is Python and not Zenoh, for comparing two
-versions of the decoders back to back.
+versions of the decoders back to back. The packets packed and decoded
+lately (messages/wire.py) are forgotten before each tick's message, as a
+node's memory of them does not outlive the tick they are sent in; each
+figure is also taken with those memos holding nothing, alternating.
 Usage: python benchmarks/decode.py [--count N] [--agents-per-process K] [--steps S]
 """
 
@@ -33,6 +36,8 @@ from auvhunt.messages import (
     Sizes,
     TickEntry,
     Truth,
+    inbox_wire,
+    wire,
 )
 from auvhunt.messages.batch import batch_parts, batch_wire
 from auvhunt.scenarios import load
@@ -63,14 +68,27 @@ def bus_messages(count: int, per_process: int, steps: int) -> dict[str, list[byt
     return out
 
 
-def per_tick_us(fn: Callable[[Any], object], items: list[Any], ticks: int) -> float:
-    """Microseconds per tick of ``fn`` over every item, best of 5 passes."""
+def per_tick_us(fn: Callable[[Any], object], items: list[Any], ticks: int,
+                memo: bool = True) -> float:
+    """Microseconds per tick of ``fn`` over every item, best of 5 passes;
+    without ``memo``, the packets' memos hold nothing."""
+    memos = [m for m in (getattr(wire, "_WIRES", None), getattr(wire, "_PACKETS", None))
+             if m is not None]  # (none before the packets' memos)
+    size = getattr(wire, "MEMO_SIZE", 0)
     best = float("inf")
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for x in items:
-            fn(x)
-        best = min(best, time.perf_counter() - t0)
+    try:
+        if not memo and memos:
+            wire.MEMO_SIZE = 0  # type: ignore[attr-defined]  # each entry cleared by the next
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for x in items:
+                for m in memos:
+                    m.clear()
+                fn(x)
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        if memos:
+            wire.MEMO_SIZE = size  # type: ignore[attr-defined]
     return 1e6 * best / ticks
 
 
@@ -98,6 +116,15 @@ def main() -> int:
     def inner(data: bytes) -> list[bytes]:
         return [p[1] for p in parts(data)] if grouped else [data]
 
+    # each tick's inboxes as the channel holds them: one packet object for
+    # all its receivers (a sender's packet, by its bytes)
+    by_bytes: dict[bytes, Any] = {}
+    delivered = []
+    for d in msgs["inbox"]:
+        boxes = [Inbox.from_wire(x) for x in inner(d)]
+        delivered.append([(b.agent, b.tick, [by_bytes.setdefault(q.to_wire(), q)
+                                             for q in b.packets]) for b in boxes])
+
     rows = {
         "recorder": [("rec decode", lambda d: TickEntry.from_wire(d, sizes), msgs["rec"]),
                      ("chan decode", lambda d: ChannelReport.from_wire(d, sizes),
@@ -105,6 +132,9 @@ def main() -> int:
         "channel": [("truth decode", lambda d: Truth.from_wire(d, sizes), msgs["truth"]),
                     ("tx decode", lambda d: [Outbox.from_wire(x) for x in inner(d)],
                      msgs["tx"]),
+                    ("inbox encode", lambda bs: [inbox_wire(a, t, ps) for a, t, ps in bs] if not
+                     grouped else batch_wire([(a, inbox_wire(a, t, ps), None)
+                                              for a, t, ps in bs]), delivered),
                     ("chan encode", lambda r: r.to_wire(), chans)],
         "world": [("cmd decode", lambda d: [Command.from_wire(x, n) for x in inner(d)],
                    msgs["cmd"]),
@@ -116,14 +146,19 @@ def main() -> int:
                     msgs["inbox"])],
     }
     print(f"{n} AUVs, {k} agents per process, {ticks} ticks\n")
-    print("| node | message work | us per tick |\n|---|---|---|")
+    print("| node | message work | us per tick | without the packets' memos | ratio |\n"
+          "|---|---|---|---|---|")
     for node, work in rows.items():
-        total = 0.0
+        total = [0.0, 0.0]
         for name, fn, items in work:
-            us = per_tick_us(fn, items, ticks)
-            total += us
-            print(f"| {node} | {name} | {us:.1f} |")
-        print(f"| {node} | all | {total:.1f} |")
+            # alternating, so that the machine's swings fall on both
+            off = per_tick_us(fn, items, ticks, memo=False)
+            on = per_tick_us(fn, items, ticks)
+            off = min(off, per_tick_us(fn, items, ticks, memo=False))
+            on = min(on, per_tick_us(fn, items, ticks))
+            total = [total[0] + on, total[1] + off]
+            print(f"| {node} | {name} | {on:.1f} | {off:.1f} | {on / off:.2f} |")
+        print(f"| {node} | all | {total[0]:.1f} | {total[1]:.1f} | {total[0] / total[1]:.2f} |")
     return 0
 
 

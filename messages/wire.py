@@ -10,7 +10,8 @@ packet object reaches every receiver and one target fix every AUV that sees
 the target. The per-tick ones (packet, fix, observation, command) are not
 ``frozen`` all the same: a frozen dataclass costs several times as much to
 build, and these are built every tick (docs/benchmarks.md). The
-distributed runtime decodes a copy per process, so its equivalence tests
+distributed runtime decodes one copy per process (the same bytes give the
+same packet: Packet.from_wire), so its equivalence tests
 (tests/test_distributed.py) would show any change made to a shared one.
 """
 
@@ -70,12 +71,36 @@ class Packet:
     target_sigma_cm: int
 
     def to_wire(self) -> bytes:
-        return msgpack.packb([self.sender, self.seq, self.sent_ms, *self.pos_cm,
-                              *self.vel_cmps, *self.target_cm, *self.target_vel_cmps,
-                              self.target_ms, self.target_sigma_cm])
+        # A packet goes to every receiver in reach, and into each one's inbox
+        # as its own bytes: they are packed once per packet (the entry keeps
+        # the packet, so its id is not another's while it is there).
+        known = _WIRES.get(id(self))
+        if known is not None and known[0] is self:
+            return known[1]
+        data: bytes = msgpack.packb([self.sender, self.seq, self.sent_ms, *self.pos_cm,
+                                     *self.vel_cmps, *self.target_cm, *self.target_vel_cmps,
+                                     self.target_ms, self.target_sigma_cm])
+        if len(_WIRES) >= MEMO_SIZE:
+            _WIRES.clear()
+        _WIRES[id(self)] = (self, data)
+        return data
 
     @classmethod
     def from_wire(cls, data: bytes) -> Packet:
+        """The packet of these bytes; the same bytes again (one sender's packet
+        in the inboxes of several agents of a process) give the same packet."""
+        known = _PACKETS.get(data) if type(data) is bytes else None
+        if known is not None:
+            return known
+        packet = cls._decode(data)
+        if type(data) is bytes:
+            if len(_PACKETS) >= MEMO_SIZE:
+                _PACKETS.clear()
+            _PACKETS[data] = packet
+        return packet
+
+    @classmethod
+    def _decode(cls, data: bytes) -> Packet:
         try:
             raw = msgpack.unpackb(data)
         except Exception as exc:  # msgpack raises several unrelated types
@@ -114,6 +139,13 @@ def make_packet(sender: int, seq: int, t_s: float, pos_m: np.ndarray, vel_mps: n
         tms, sigma = s_to_ms(target.t_s), m_to_cm(target.sigma_m)
     return Packet(sender, seq, s_to_ms(t_s), (round(px * c), round(py * c)),
                   (round(vx * c), round(vy * c)), tc, tv, tms, sigma)
+
+
+# The packets packed and decoded lately, each way (Packet.to_wire,
+# Packet.from_wire); emptied when full.
+MEMO_SIZE = 4096
+_WIRES: dict[int, tuple[Packet, bytes]] = {}
+_PACKETS: dict[bytes, Packet] = {}
 
 
 @dataclass(slots=True)
