@@ -134,3 +134,29 @@ def test_a_command_without_belief_says_it_believes_nothing() -> None:
     cmd = Command(3, 12, (0.25, -1.5))
     assert cmd.belief == [[], []]
     assert Command.from_wire(cmd.to_wire(), n_agents=8) == cmd
+
+
+def test_a_packet_is_packed_and_decoded_once_with_the_same_result() -> None:
+    from auvhunt.messages import wire
+
+    def packed(p: Packet) -> bytes:  # what to_wire packed before its memo
+        return msgpack.packb([p.sender, p.seq, p.sent_ms, *p.pos_cm, *p.vel_cmps,
+                              *p.target_cm, *p.target_vel_cmps, p.target_ms,
+                              p.target_sigma_cm])
+    # more packets than the memos hold: they are emptied and filled again
+    packets = [Packet(i % 50, i, 10 * i, (i, -i), (1, 2), (3, 4), (5, 6), -1, 0)
+               for i in range(wire.MEMO_SIZE + 500)]
+    for p in packets:
+        assert p.to_wire() == packed(p) and p.to_wire() is p.to_wire()
+        got = Packet.from_wire(packed(p))
+        assert got == p and Packet.from_wire(packed(p)) is got
+    assert len(wire._WIRES) <= wire.MEMO_SIZE and len(wire._PACKETS) <= wire.MEMO_SIZE
+    # two packets alike but for one field: each has its own bytes
+    a = Packet(1, 2, 3, (4, 5), (6, 7), (8, 9), (1, 2), 3, 4)
+    b = Packet(1, 2, 3, (4, 5), (6, 7), (8, 9), (1, 2), 3, 5)
+    assert a.to_wire() != b.to_wire() and Packet.from_wire(b.to_wire()) == b
+    # bytes refused are not kept: refused again
+    bad = msgpack.packb([1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, True])
+    for _ in range(2):
+        with pytest.raises(MessageError):
+            Packet.from_wire(bad)
