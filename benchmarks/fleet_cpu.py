@@ -6,7 +6,8 @@ time (user and system, all its threads: Zenoh's Rust runtime too) from
 /proc at two instants of the run, and the world's tick at each from
 ``telemetry.jsonl``. Prints CPU ms per tick per kind of node, the wall time
 per tick, how many of the cores the nodes kept busy, and the in-process
-episode's time per tick of the same scenario in the same run (Linux only).
+episode's time per tick of the same scenario in the same run, the faster of
+one taken before the launch and one after (Linux only).
 Usage: python benchmarks/fleet_cpu.py [--count N] [--agents-per-process K] [--window S]
 """
 
@@ -59,6 +60,10 @@ def main() -> int:
     ap.add_argument("--window", type=float, default=3.0, help="seconds measured")
     args = ap.parse_args()
     sets = [f"fleet.count={args.count}", f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]
+    # in-process before and after the launch, the faster taken (the machine
+    # swings; the slower would flatter the distributed runtime)
+    local = load(SCENARIO, sets[:1] + ["run.steps=300", "run.settle_steps=300"])
+    before_tps = in_process_tps(local)
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run"
         cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out", str(out),
@@ -91,8 +96,7 @@ def main() -> int:
     for pid, (kind, cpu) in c1.items():
         if pid in c0:
             per_kind[kind] = per_kind.get(kind, 0.0) + cpu - c0[pid][1]
-    local_ms = 1000.0 / in_process_tps(load(SCENARIO, sets[:1] + ["run.steps=300",
-                                                                   "run.settle_steps=300"]))
+    local_ms = 1000.0 / max(before_tps, in_process_tps(local))
     print(f"{args.count} AUVs, {args.agents_per_process} agents per process, "
           f"{ticks} ticks in {t1 - t0:.2f} s\n")
     print("| node | processes | CPU ms per tick |\n|---|---|---|")

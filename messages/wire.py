@@ -342,12 +342,18 @@ def valid_belief(b: Any, n_agents: int | None = None) -> bool:
     if not (isinstance(b, list) and len(b) == 2 and isinstance(b[0], list)
             and isinstance(b[1], list)):
         return False
+    # written out row by row: the world checks every AUV's belief every tick
+    finite, n = math.isfinite, n_agents
     for row in b[0]:
-        if not (isinstance(row, list) and len(row) == 3 and _id(row[0], n_agents)
-                and all(isinstance(v, float) and math.isfinite(v) for v in row[1:])):
+        if not (isinstance(row, list) and len(row) == 3):
             return False
-    return len(b[1]) in (0, 2) and all(isinstance(v, float) and math.isfinite(v)
-                                       for v in b[1])
+        i, x, y = row
+        if (not isinstance(i, int) or isinstance(i, bool) or i < 0
+                or (n is not None and i >= n)):
+            return False
+        if not (isinstance(x, float) and isinstance(y, float) and finite(x) and finite(y)):
+            return False
+    return len(b[1]) in (0, 2) and all(isinstance(v, float) and finite(v) for v in b[1])
 
 
 def _packets_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:
