@@ -8,10 +8,10 @@ batches, its ``inbox`` batches and its own ``chan``; the world the ``cmd`` batch
 batches and ``rec``; an agent process its ``obs`` and ``inbox`` batches
 (best of 5 passes over the run's messages, microseconds per tick). It is the
 part of a distributed tick that is Python and not Zenoh, for comparing two
-versions of the decoders back to back. The packets packed and decoded
-lately (messages/wire.py) are forgotten before each tick's message, as a
-node's memory of them does not outlive the tick they are sent in; each
-figure is also taken with those memos holding nothing, alternating.
+versions of the decoders back to back. A tick's inboxes are packed and
+decoded as the nodes do (each packet once for all its receivers, and in a
+process of agents each packet's bytes decoded once: ``--packed-once no``
+packs and decodes every copy, as before 74d3f64).
 Usage: python benchmarks/decode.py [--count N] [--agents-per-process K] [--steps S]
 """
 
@@ -37,7 +37,6 @@ from auvhunt.messages import (
     TickEntry,
     Truth,
     inbox_wire,
-    wire,
 )
 from auvhunt.messages.batch import batch_parts, batch_wire
 from auvhunt.scenarios import load
@@ -68,27 +67,14 @@ def bus_messages(count: int, per_process: int, steps: int) -> dict[str, list[byt
     return out
 
 
-def per_tick_us(fn: Callable[[Any], object], items: list[Any], ticks: int,
-                memo: bool = True) -> float:
-    """Microseconds per tick of ``fn`` over every item, best of 5 passes;
-    without ``memo``, the packets' memos hold nothing."""
-    memos = [m for m in (getattr(wire, "_WIRES", None), getattr(wire, "_PACKETS", None))
-             if m is not None]  # (none before the packets' memos)
-    size = getattr(wire, "MEMO_SIZE", 0)
+def per_tick_us(fn: Callable[[Any], object], items: list[Any], ticks: int) -> float:
+    """Microseconds per tick of ``fn`` over every item, best of 5 passes."""
     best = float("inf")
-    try:
-        if not memo and memos:
-            wire.MEMO_SIZE = 0  # type: ignore[attr-defined]  # each entry cleared by the next
-        for _ in range(5):
-            t0 = time.perf_counter()
-            for x in items:
-                for m in memos:
-                    m.clear()
-                fn(x)
-            best = min(best, time.perf_counter() - t0)
-    finally:
-        if memos:
-            wire.MEMO_SIZE = size  # type: ignore[attr-defined]
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for x in items:
+            fn(x)
+        best = min(best, time.perf_counter() - t0)
     return 1e6 * best / ticks
 
 
@@ -97,6 +83,8 @@ def main() -> int:
     ap.add_argument("--count", type=int, default=8)
     ap.add_argument("--agents-per-process", type=int, default=8)
     ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--packed-once", choices=("yes", "no"), default="yes",
+                    help="a tick's packets packed and decoded once for all their inboxes")
     args = ap.parse_args()
     n, k = args.count, args.agents_per_process
     sizes = Sizes(n, len(load(SCENARIO).obstacles))
@@ -124,6 +112,16 @@ def main() -> int:
         boxes = [Inbox.from_wire(x) for x in inner(d)]
         delivered.append([(b.agent, b.tick, [by_bytes.setdefault(q.to_wire(), q)
                                              for q in b.packets]) for b in boxes])
+    once = args.packed_once == "yes"
+
+    def inboxes_wire(boxes: list[tuple[int, int, list[Any]]]) -> object:
+        packed: dict[int, bytes] | None = {} if once else None
+        wires = [(a, inbox_wire(a, t, ps, packed), None) for a, t, ps in boxes]
+        return batch_wire(wires) if grouped else wires
+
+    def inboxes_of(data: bytes) -> object:
+        known: dict[bytes, Any] | None = {} if once else None
+        return [Inbox.from_wire(x, known) for x in inner(data)]
 
     rows = {
         "recorder": [("rec decode", lambda d: TickEntry.from_wire(d, sizes), msgs["rec"]),
@@ -132,9 +130,7 @@ def main() -> int:
         "channel": [("truth decode", lambda d: Truth.from_wire(d, sizes), msgs["truth"]),
                     ("tx decode", lambda d: [Outbox.from_wire(x) for x in inner(d)],
                      msgs["tx"]),
-                    ("inbox encode", lambda bs: [inbox_wire(a, t, ps) for a, t, ps in bs] if not
-                     grouped else batch_wire([(a, inbox_wire(a, t, ps), None)
-                                              for a, t, ps in bs]), delivered),
+                    ("inbox encode", inboxes_wire, delivered),
                     ("chan encode", lambda r: r.to_wire(), chans)],
         "world": [("cmd decode", lambda d: [Command.from_wire(x, n) for x in inner(d)],
                    msgs["cmd"]),
@@ -142,23 +138,17 @@ def main() -> int:
                                                         for i, o in enumerate(os)]), obs_objs),
                   ("rec encode", lambda r: r.to_wire(), recs)],
         "agents": [("obs decode", lambda d: [Observation.from_wire(x) for x in inner(d)], obs),
-                   ("inbox decode", lambda d: [Inbox.from_wire(x) for x in inner(d)],
-                    msgs["inbox"])],
+                   ("inbox decode", inboxes_of, msgs["inbox"])],
     }
     print(f"{n} AUVs, {k} agents per process, {ticks} ticks\n")
-    print("| node | message work | us per tick | without the packets' memos | ratio |\n"
-          "|---|---|---|---|---|")
+    print("| node | message work | us per tick |\n|---|---|---|")
     for node, work in rows.items():
-        total = [0.0, 0.0]
+        total = 0.0
         for name, fn, items in work:
-            # alternating, so that the machine's swings fall on both
-            off = per_tick_us(fn, items, ticks, memo=False)
-            on = per_tick_us(fn, items, ticks)
-            off = min(off, per_tick_us(fn, items, ticks, memo=False))
-            on = min(on, per_tick_us(fn, items, ticks))
-            total = [total[0] + on, total[1] + off]
-            print(f"| {node} | {name} | {on:.1f} | {off:.1f} | {on / off:.2f} |")
-        print(f"| {node} | all | {total[0]:.1f} | {total[1]:.1f} | {total[0] / total[1]:.2f} |")
+            us = per_tick_us(fn, items, ticks)
+            total += us
+            print(f"| {node} | {name} | {us:.1f} |")
+        print(f"| {node} | all | {total:.1f} |")
     return 0
 
 

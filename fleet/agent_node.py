@@ -32,6 +32,7 @@ from auvhunt.messages import (
     MessageError,
     Observation,
     Outbox,
+    Packet,
     Refuse,
     Rejoin,
     Sizes,
@@ -40,6 +41,8 @@ from auvhunt.messages import (
 )
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_AGENT, stream
+
+PACKETS_KEPT = 4096  # packets decoded lately that a process keeps at most
 
 
 class AgentMachine:
@@ -51,8 +54,12 @@ class AgentMachine:
     """
 
     def __init__(self, index: int, brain: Brain, counts: Counters,
-                 ahead: int = AHEAD, n: int | None = None) -> None:
+                 ahead: int = AHEAD, n: int | None = None,
+                 packets: dict[bytes, Packet] | None = None) -> None:
         self.index = index
+        # the packets decoded lately, shared by the agents of a process: one
+        # sender's packet is in the inbox of each of them (emptied when full)
+        self.packets: dict[bytes, Packet] = {} if packets is None else packets
         self.sizes = Sizes(n)  # of the fleet, for the world's 'end'
         self.brain = brain
         self.counts = counts
@@ -89,7 +96,9 @@ class AgentMachine:
                     self._resume(obs.tick)
                 self.observations.offer(obs.tick, obs)
             else:
-                box = Inbox.from_wire(payload)
+                if len(self.packets) > PACKETS_KEPT:
+                    self.packets.clear()
+                box = Inbox.from_wire(payload, self.packets)
                 if box.agent != self.index:
                     raise MessageError("inbox for another agent")
                 self.inboxes.offer(box.tick, box)
@@ -140,12 +149,13 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
             bus.listen(f"obs/{a}-{b}", f"inbox/{a}-{b}")
         mine: dict[int, list[str]] = {}
         machines: dict[int, AgentMachine] = {}
+        packets: dict[bytes, Packet] = {}
         for i in ids:
             bus.listen(f"obs/{i}", f"inbox/{i}")
             mine[i] = [k(f"cmd/{i}"), k(f"tx/{i}")]
             bus.declare(*mine[i], k(f"ready/agent/{i}"), k(f"stats/agent/{i}"))
             machines[i] = AgentMachine(i, Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)),
-                                       bus.counts, n=sc.fleet.count)
+                                       bus.counts, n=sc.fleet.count, packets=packets)
         bus.listen("ctl")
         bus.announce()
         ended: dict[int, End | Abort | Refuse] = {}

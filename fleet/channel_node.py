@@ -174,9 +174,10 @@ class ChannelMachine:
         """deliver(t_k) and the inboxes of tick k: they depend only on what
         was transmitted before, so they go out before the world asks."""
         inboxes, settled = self.channel.deliver(k_next * self.dt)
+        packed: dict[int, bytes] = {}  # a packet's bytes, for all its receivers
         for i in range(self.n):
             if i not in self.lost:
-                step.puts.append((f"inbox/{i}", inbox_wire(i, k_next, inboxes[i])))
+                step.puts.append((f"inbox/{i}", inbox_wire(i, k_next, inboxes[i], packed)))
         return settled
 
     def _advance(self, step: Step, closing: bool) -> None:

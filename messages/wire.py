@@ -10,8 +10,8 @@ packet object reaches every receiver and one target fix every AUV that sees
 the target. The per-tick ones (packet, fix, observation, command) are not
 ``frozen`` all the same: a frozen dataclass costs several times as much to
 build, and these are built every tick (docs/benchmarks.md). The
-distributed runtime decodes one copy per process (the same bytes give the
-same packet: Packet.from_wire), so its equivalence tests
+distributed runtime decodes one copy per process (an agent process: the
+same bytes, the same packet), so its equivalence tests
 (tests/test_distributed.py) would show any change made to a shared one.
 """
 
@@ -71,32 +71,20 @@ class Packet:
     target_sigma_cm: int
 
     def to_wire(self) -> bytes:
-        # A packet goes to every receiver in reach, and into each one's inbox
-        # as its own bytes: they are packed once per packet (the entry keeps
-        # the packet, so its id is not another's while it is there).
-        known = _WIRES.get(id(self))
-        if known is not None and known[0] is self:
-            return known[1]
-        data: bytes = msgpack.packb([self.sender, self.seq, self.sent_ms, *self.pos_cm,
-                                     *self.vel_cmps, *self.target_cm, *self.target_vel_cmps,
-                                     self.target_ms, self.target_sigma_cm])
-        if len(_WIRES) >= MEMO_SIZE:
-            _WIRES.clear()
-        _WIRES[id(self)] = (self, data)
-        return data
+        return msgpack.packb([self.sender, self.seq, self.sent_ms, *self.pos_cm,
+                              *self.vel_cmps, *self.target_cm, *self.target_vel_cmps,
+                              self.target_ms, self.target_sigma_cm])
 
     @classmethod
-    def from_wire(cls, data: bytes) -> Packet:
-        """The packet of these bytes; the same bytes again (one sender's packet
-        in the inboxes of several agents of a process) give the same packet."""
-        known = _PACKETS.get(data) if type(data) is bytes else None
-        if known is not None:
-            return known
-        packet = cls._decode(data)
-        if type(data) is bytes:
-            if len(_PACKETS) >= MEMO_SIZE:
-                _PACKETS.clear()
-            _PACKETS[data] = packet
+    def from_wire(cls, data: bytes, known: dict[bytes, Packet] | None = None) -> Packet:
+        """The packet of these bytes; with ``known`` (bytes -> packet, filled
+        here), the same bytes again give the same packet: one sender's packet
+        in the inboxes of several agents of a process is decoded once."""
+        if known is None:
+            return cls._decode(data)
+        packet = known.get(data)
+        if packet is None:
+            packet = known[data] = cls._decode(data)
         return packet
 
     @classmethod
@@ -139,13 +127,6 @@ def make_packet(sender: int, seq: int, t_s: float, pos_m: np.ndarray, vel_mps: n
         tms, sigma = s_to_ms(target.t_s), m_to_cm(target.sigma_m)
     return Packet(sender, seq, s_to_ms(t_s), (round(px * c), round(py * c)),
                   (round(vx * c), round(vy * c)), tc, tv, tms, sigma)
-
-
-# The packets packed and decoded lately, each way (Packet.to_wire,
-# Packet.from_wire); emptied when full.
-MEMO_SIZE = 4096
-_WIRES: dict[int, tuple[Packet, bytes]] = {}
-_PACKETS: dict[bytes, Packet] = {}
 
 
 @dataclass(slots=True)
@@ -356,11 +337,21 @@ def valid_belief(b: Any, n_agents: int | None = None) -> bool:
     return len(b[1]) in (0, 2) and all(isinstance(v, float) and finite(v) for v in b[1])
 
 
-def _packets_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:
-    return msgpack.packb([agent, tick, [p.to_wire() for p in packets]])
+def _packets_wire(agent: int, tick: int, packets: list[Packet],
+                  packed: dict[int, bytes] | None = None) -> bytes:
+    if packed is None:
+        return msgpack.packb([agent, tick, [p.to_wire() for p in packets]])
+    wires = []
+    for p in packets:
+        w = packed.get(id(p))
+        if w is None:
+            w = packed[id(p)] = p.to_wire()
+        wires.append(w)
+    return msgpack.packb([agent, tick, wires])
 
 
-def _packets_from_wire(data: bytes, what: str) -> tuple[int, int, list[Packet]]:
+def _packets_from_wire(data: bytes, what: str, known: dict[bytes, Packet] | None = None
+                       ) -> tuple[int, int, list[Packet]]:
     try:
         agent, tick, raw = msgpack.unpackb(data)
     except Exception as exc:
@@ -372,7 +363,7 @@ def _packets_from_wire(data: bytes, what: str) -> tuple[int, int, list[Packet]]:
     for r in raw:
         if not isinstance(r, bytes):
             raise MessageError(f"{what}: a packet is not bytes")
-        packets.append(Packet.from_wire(r))
+        packets.append(Packet.from_wire(r, known))
     return agent, tick, packets
 
 
@@ -394,8 +385,9 @@ class PacketBatch:
         return _packets_wire(self.agent, self.tick, self.packets)
 
     @classmethod
-    def from_wire(cls, data: bytes) -> Any:
-        return cls(*_packets_from_wire(data, cls.__name__.lower()))
+    def from_wire(cls, data: bytes, known: dict[bytes, Packet] | None = None) -> Any:
+        """Decoded and checked; ``known`` as for ``Packet.from_wire``."""
+        return cls(*_packets_from_wire(data, cls.__name__.lower(), known))
 
 
 class Inbox(PacketBatch):
@@ -412,5 +404,9 @@ class Outbox(PacketBatch):
     KEY = "tx/<i>"
 
 
-def inbox_wire(agent: int, tick: int, packets: list[Packet]) -> bytes:
-    return Inbox(agent, tick, packets).to_wire()
+def inbox_wire(agent: int, tick: int, packets: list[Packet],
+               packed: dict[int, bytes] | None = None) -> bytes:
+    """An inbox's message; ``packed`` (id of a packet -> its bytes, filled
+    here) packs a packet once for all the inboxes it goes into: the caller
+    keeps it no longer than the packets (an id is another's after that)."""
+    return _packets_wire(agent, tick, packets, packed)

@@ -136,27 +136,25 @@ def test_a_command_without_belief_says_it_believes_nothing() -> None:
     assert Command.from_wire(cmd.to_wire(), n_agents=8) == cmd
 
 
-def test_a_packet_is_packed_and_decoded_once_with_the_same_result() -> None:
-    from auvhunt.messages import wire
+def test_a_packet_is_packed_and_decoded_once_for_all_its_inboxes() -> None:
+    from auvhunt.messages import Inbox, inbox_wire
 
-    def packed(p: Packet) -> bytes:  # what to_wire packed before its memo
-        return msgpack.packb([p.sender, p.seq, p.sent_ms, *p.pos_cm, *p.vel_cmps,
-                              *p.target_cm, *p.target_vel_cmps, p.target_ms,
-                              p.target_sigma_cm])
-    # more packets than the memos hold: they are emptied and filled again
-    packets = [Packet(i % 50, i, 10 * i, (i, -i), (1, 2), (3, 4), (5, 6), -1, 0)
-               for i in range(wire.MEMO_SIZE + 500)]
-    for p in packets:
-        assert p.to_wire() == packed(p) and p.to_wire() is p.to_wire()
-        got = Packet.from_wire(packed(p))
-        assert got == p and Packet.from_wire(packed(p)) is got
-    assert len(wire._WIRES) <= wire.MEMO_SIZE and len(wire._PACKETS) <= wire.MEMO_SIZE
-    # two packets alike but for one field: each has its own bytes
-    a = Packet(1, 2, 3, (4, 5), (6, 7), (8, 9), (1, 2), 3, 4)
-    b = Packet(1, 2, 3, (4, 5), (6, 7), (8, 9), (1, 2), 3, 5)
-    assert a.to_wire() != b.to_wire() and Packet.from_wire(b.to_wire()) == b
+    senders = [Packet(i, 7, 10 * i, (i, -i), (1, 2), (3, 4), (5, 6), -1, 0) for i in range(6)]
+    boxes = {a: [p for p in senders if p.sender != a] for a in range(6)}
+    packed: dict[int, bytes] = {}
+    wires = {a: inbox_wire(a, 7, ps, packed) for a, ps in boxes.items()}
+    # the same bytes as each inbox packed on its own, each packet packed once
+    assert wires == {a: inbox_wire(a, 7, ps) for a, ps in boxes.items()}
+    assert packed == {id(p): p.to_wire() for p in senders}
+    known: dict[bytes, Packet] = {}
+    got = {a: Inbox.from_wire(w, known) for a, w in wires.items()}
+    assert all(got[a].packets == boxes[a] for a in got)
+    assert len(known) == len(senders)  # one packet per sender, shared by its receivers
+    first = {p.sender: p for p in got[0].packets}
+    assert all(p is first[p.sender] for p in got[5].packets if p.sender in first)
     # bytes refused are not kept: refused again
     bad = msgpack.packb([1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, True])
     for _ in range(2):
         with pytest.raises(MessageError):
-            Packet.from_wire(bad)
+            Packet.from_wire(bad, known)
+    assert bad not in known
