@@ -1,9 +1,10 @@
 """The world node: the truth, the sensing, and the lockstep clock of the fleet.
 
-Per tick k: publish each active agent's ``obs/<i>``, then ``truth`` (time,
-positions, who is active) and the record entry of tick k-1 on ``rec``; wait
-for every active agent's ``cmd/<i>`` of tick k; integrate to t_{k+1}. (Under
-the real-time clock each entry leaves as soon as its tick is over.) An agent whose
+Per tick k: publish ``truth`` (time, positions, who is active), each active
+agent's ``obs/<i>`` and the record entry of tick k-1 on ``rec``; wait for every
+active agent's ``cmd/<i>`` of tick k; integrate to t_{k+1}. (The last
+regular entry leaves with the final one; under the real-time clock each
+entry leaves as soon as its tick is over.) An agent whose
 liveliness token vanishes is marked lost: its AUV keeps its last command
 ('hold') or brakes ('stop'), as ``fleet.on_agent_loss`` says, and the event goes
 into the record. An agent heard again is called back and re-admitted
@@ -21,6 +22,7 @@ every agent keeps up, and the record is then the lockstep one.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 
@@ -89,17 +91,19 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             for call in intake.rejoins.calls(s.tick, time.monotonic()):
                 bus.put_ctl(call)
             begun = faults.pop(s.tick, [])
+            if begun:
+                send_entries()  # the tick before's is not this tick's fault's
             for f in begun:  # before this tick's messages, so that they are judged
                 bus.put_ctl(f)
                 bus.net.start(f)
             batches = intake.batches(n)
-            # The agents' observations first: they are the tick's critical
-            # path (the channel needs the truth only with the agents' packets).
-            bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
-                         if ticks.active[i]], batches)
+            # the truth first (a fast agent's packets must not come to the
+            # channel before it), then the observations
             bus.put(k("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
                                       ticks.active.tolist(), ticks.late,
                                       [list(g) for g in batches]).to_wire())
+            bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
+                         if ticks.active[i]], batches)
             send_entries()  # the tick before's, while the agents think
             got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
             got.events[:0] = regained
@@ -125,7 +129,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
 
         def send_entries() -> None:
             while entries:
-                bus.put(k("rec"), entries.pop(0).to_wire())
+                bus.put(k("rec"), entries[0].to_wire())
+                entries.pop(0)
 
         def emit(entry: TickEntry) -> None:
             entry.telemetry = lines.pop(entry.tick, None)
@@ -135,8 +140,12 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
 
         try:
             ticks.run(exchange, emit)
-        finally:
-            send_entries()  # what the world recorded goes out however it ends
+        except BaseException:
+            # what the world recorded goes out however it ends, but a bus
+            # that fails here must not hide why the run did
+            with contextlib.suppress(Exception):
+                send_entries()
+            raise
         bus.publish_stats()
         bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
                         ticks.events, intake.stale, intake.duplicates, ticks.late,

@@ -80,7 +80,7 @@ class Packet:
         """The packet of these bytes; with ``known`` (bytes -> packet, filled
         here), the same bytes again give the same packet: one sender's packet
         in the inboxes of several agents of a process is decoded once."""
-        if known is None:
+        if known is None or type(data) is not bytes:
             return cls._decode(data)
         packet = known.get(data)
         if packet is None:
