@@ -92,7 +92,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 bus.put_ctl(call)
             begun = faults.pop(s.tick, [])
             if begun:
-                send_entries()  # the tick before's is not this tick's fault's
+                send_entries()  # the tick before's entry, before these faults apply
             for f in begun:  # before this tick's messages, so that they are judged
                 bus.put_ctl(f)
                 bus.net.start(f)
