@@ -81,6 +81,7 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         first_tick_wall = time.time()
 
         faults = scheduled(sc)  # network faults, by the tick they begin
+        entries = Entries(bus, hold=sc.run.clock != "realtime")
         lines: dict[int, WorldTelemetry] = {}  # tick -> its telemetry, sent with its entry
 
         def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
@@ -92,19 +93,12 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 bus.put_ctl(call)
             begun = faults.pop(s.tick, [])
             if begun:
-                send_entries()  # the tick before's entry, before these faults apply
+                entries.send()  # the tick before's entry, before these faults apply
             for f in begun:  # before this tick's messages, so that they are judged
                 bus.put_ctl(f)
                 bus.net.start(f)
-            batches = intake.batches(n)
-            # the truth first (a fast agent's packets must not come to the
-            # channel before it), then the observations
-            bus.put(k("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
-                                      ticks.active.tolist(), ticks.late,
-                                      [list(g) for g in batches]).to_wire())
-            bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
-                         if ticks.active[i]], batches)
-            send_entries()  # the tick before's, while the agents think
+            _put_tick(bus, ticks, s, observations, intake.batches(n))
+            entries.send()  # the tick before's, while the agents think
             got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
             got.events[:0] = regained
             tel.events += regained
@@ -119,32 +113,14 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
                 say("world", 0, "event", _event_line(e))
             return got
 
-        # Lockstep: a tick's entry leaves once the next tick's observations
-        # are out, so that encoding it is not on the way from the agents'
-        # commands to their next observations (the entries are copies: what
-        # integrating changes next is not in them). The real-time clock sends
-        # each at once, a period sooner.
-        entries: list[TickEntry] = []
-        hold = sc.run.clock != "realtime"
-
-        def send_entries() -> None:
-            while entries:
-                bus.put(k("rec"), entries[0].to_wire())
-                entries.pop(0)
-
         def emit(entry: TickEntry) -> None:
             entry.telemetry = lines.pop(entry.tick, None)
-            entries.append(entry)
-            if not hold or entry.final:
-                send_entries()
+            entries.add(entry)
 
         try:
             ticks.run(exchange, emit)
         except BaseException:
-            # what the world recorded goes out however it ends, but a bus
-            # that fails here must not hide why the run did
-            with contextlib.suppress(Exception):
-                send_entries()
+            entries.send_quietly()  # what the world recorded, however it ends
             raise
         bus.publish_stats()
         bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
@@ -159,6 +135,36 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         bus.withdraw()
         time.sleep(0.2)  # let the last messages leave before the session closes
         return 0
+
+
+class Entries:
+    """The record entries on their way to ``rec``. In lockstep (``hold``) a
+    tick's entry leaves once the next tick's observations are out, so that
+    encoding it is not on the way from the agents' commands to their next
+    observations (an entry is a copy: what integrating changes next is not
+    in it); the final one takes the last with it. The real-time clock sends
+    each at once, a period sooner."""
+
+    def __init__(self, bus: Bus, hold: bool) -> None:
+        self.bus, self.hold = bus, hold
+        self.held: list[TickEntry] = []
+
+    def add(self, entry: TickEntry) -> None:
+        self.held.append(entry)
+        if not self.hold or entry.final:
+            self.send()
+
+    def send(self) -> None:
+        """Every entry held, in order."""
+        while self.held:
+            self.bus.put(self.bus.keys("rec"), self.held[0].to_wire())
+            self.held.pop(0)
+
+    def send_quietly(self) -> None:
+        """``send`` on the way out of a failed run: a bus that fails too
+        must not hide why the run did."""
+        with contextlib.suppress(Exception):
+            self.send()
 
 
 class Intake:
@@ -184,6 +190,18 @@ class Intake:
         spans = sorted(set(self.groups.values()))
         return [g for g in spans if all(self.groups.get(i) == g
                                         for i in range(g[0], g[1] + 1)) and g[1] < n]
+
+
+def _put_tick(bus: Bus, ticks: Ticks, s: WorldState, observations: list[Observation],
+              batches: list[Group]) -> None:
+    """The tick's truth, then each active agent's observation (one batch
+    for each of ``batches``): the truth first, so that no agent's packets
+    reach the channel before it."""
+    bus.put(bus.keys("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
+                                     ticks.active.tolist(), ticks.late,
+                                     [list(g) for g in batches]).to_wire())
+    bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
+                 if ticks.active[i]], batches)
 
 
 def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
