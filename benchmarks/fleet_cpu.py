@@ -9,6 +9,7 @@ per tick, how many of the cores the nodes kept busy, and the in-process
 episode's time per tick of the same scenario in the same run, the faster of
 one taken before the launch and one after (Linux only).
 Usage: python benchmarks/fleet_cpu.py [--count N] [--agents-per-process K] [--window S]
+       [--hub yes|no|both] (both: a run with and one without, back to back)
 """
 
 from __future__ import annotations
@@ -58,7 +59,16 @@ def main() -> int:
     ap.add_argument("--count", type=int, default=8)
     ap.add_argument("--agents-per-process", type=int, default=8)
     ap.add_argument("--window", type=float, default=3.0, help="seconds measured")
+    ap.add_argument("--hub", choices=("yes", "no", "both"), default="no",
+                    help="the channel and the recorder in the world's process (--hub)")
     args = ap.parse_args()
+    for hub in {"yes": [True], "no": [False], "both": [False, True]}[args.hub]:
+        measure(args, hub)
+    return 0
+
+
+def measure(args: argparse.Namespace, hub: bool) -> None:
+    """One launch, measured; its table printed."""
     sets = [f"fleet.count={args.count}", f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]
     # in-process before and after the launch, the faster taken (the machine
     # swings; the slower would flatter the distributed runtime)
@@ -67,7 +77,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run"
         cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out", str(out),
-               "--agents-per-process", str(args.agents_per_process)]
+               "--agents-per-process", str(args.agents_per_process)] + ["--hub"] * hub
         for s in sets:
             cmd += ["--set", s]
         with open(Path(d) / "launch.log", "wb") as log:
@@ -97,8 +107,8 @@ def main() -> int:
         if pid in c0:
             per_kind[kind] = per_kind.get(kind, 0.0) + cpu - c0[pid][1]
     local_ms = 1000.0 / max(before_tps, in_process_tps(local))
-    print(f"{args.count} AUVs, {args.agents_per_process} agents per process, "
-          f"{ticks} ticks in {t1 - t0:.2f} s\n")
+    print(f"{args.count} AUVs, {args.agents_per_process} agents per process"
+          f"{', hub' if hub else ''}, {ticks} ticks in {t1 - t0:.2f} s\n")
     print("| node | processes | CPU ms per tick |\n|---|---|---|")
     for kind in sorted(per_kind):
         n = sum(1 for p, (k, _) in c1.items() if k == kind and p in c0)
@@ -107,8 +117,7 @@ def main() -> int:
     wall_ms = 1000 * (t1 - t0) / ticks
     print(f"\nall nodes: {1000 * total / ticks:.2f} CPU ms per tick, {total / (t1 - t0):.2f} "
           f"cores busy; {wall_ms:.2f} ms per tick against {local_ms:.2f} in-process "
-          f"(ratio {wall_ms / local_ms:.2f})")
-    return 0
+          f"(ratio {wall_ms / local_ms:.2f})\n")
 
 
 if __name__ == "__main__":

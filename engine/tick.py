@@ -85,6 +85,9 @@ class Realtime(Lockstep):
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
         self.t0 = time.monotonic()
+        # how the world waits until a time.monotonic() instant: a node with
+        # other work meanwhile (fleet/hub.py) serves its bus instead
+        self.pause: Callable[[float], None] = _sleep_until
 
     def start(self) -> None:
         self.t0 = time.monotonic()
@@ -92,12 +95,16 @@ class Realtime(Lockstep):
     def wait_for(self, tick: int) -> None:
         if tick == 1:  # tick 1 starts a period after tick 0, or now if that is past
             self.t0 = max(self.t0, time.monotonic() - self.period_s)
-        time.sleep(max(0.0, self.t0 + tick * self.period_s - time.monotonic()))
+        self.pause(self.t0 + tick * self.period_s)
 
     def deadline(self, tick: int) -> float | None:
         if tick == 0:
             return None
         return max(self.t0 + (tick + 1) * self.period_s, time.monotonic() + self.period_s / 2)
+
+
+def _sleep_until(at: float) -> None:
+    time.sleep(max(0.0, at - time.monotonic()))
 
 
 def clock_of(sc: Scenario) -> Lockstep:

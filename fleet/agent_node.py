@@ -128,9 +128,12 @@ class AgentMachine:
             t0 = time.perf_counter()
             cmd, out = self.brain.step(obs, box.packets)
             dt = time.perf_counter() - t0  # travels with the command: compute_time_s
+            # the packets first: the next tick's inboxes wait for them, and
+            # a world that hosts the channel (fleet/hub.py) then hands them
+            # out before it integrates the commands
+            step.puts.append((f"tx/{self.index}", Outbox(self.index, tick, out).to_wire()))
             step.puts.append((f"cmd/{self.index}", Command(
                 self.index, tick, cmd.accel_mps2, dt, cmd.belief).to_wire()))
-            step.puts.append((f"tx/{self.index}", Outbox(self.index, tick, out).to_wire()))
         return step
 
 

@@ -408,8 +408,10 @@ def _open_failure(text: str) -> str:
 
 
 @contextlib.contextmanager
-def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
-    """A node's Zenoh session and its Bus, for a ``with`` block.
+def open_bus(opts: NodeOptions, role: str, index: int = 0,
+             make: type[Bus] = Bus) -> Iterator[Bus]:
+    """A node's Zenoh session and its Bus (``make``: a subclass), for a
+    ``with`` block.
 
     Opened here, after the process started (a forked session is dead), and
     closed on the way out. A session that cannot open is a NodeError; one that
@@ -429,7 +431,7 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0) -> Iterator[Bus]:
     # a line at each end, so that a clean run's logs say when each node was in it
     say(role, index, "info", f"joined run {opts.run_id} as Zenoh session {session.info.zid()}")
     try:
-        yield Bus(session, opts, role, index)
+        yield make(session, opts, role, index)
     finally:
         say(role, index, "info", f"leaving run {opts.run_id}")
         try:

@@ -127,11 +127,12 @@ class BusTap:
                     pass  # another peer's; the file has it as it came
 
 
-def tap_for(path: Path, sc: Scenario, opts: NodeOptions, agents_per_process: int = 1
-            ) -> BusTap:
+def tap_for(path: Path, sc: Scenario, opts: NodeOptions, agents_per_process: int = 1,
+            hub: bool = False) -> BusTap:
     """The tap of a launch of ``sc`` (the launcher's ``opts``): the run's
     metadata, and a link to every process of the fleet before it answers
-    (agents sharing processes, ``agents_per_process``, share a link)."""
+    (agents sharing processes, ``agents_per_process``, share a link; with
+    the ``hub``, the world's process hosts the channel and the recorder)."""
     from auvhunt.fleet.names import agent_groups, all_nodes_of
     from auvhunt.fleet.recording import auvhunt_version
     from auvhunt.scenarios.schema import digest
@@ -139,4 +140,5 @@ def tap_for(path: Path, sc: Scenario, opts: NodeOptions, agents_per_process: int
     return BusTap(path, opts, {"run_id": opts.run_id, "scenario": sc.run.name,
                                "digest": digest(sc), "seed": str(sc.run.seed),
                                "version": auvhunt_version()},
-                  peers=len(agent_groups(all_nodes_of(sc.fleet.count), agents_per_process)))
+                  peers=len(agent_groups(all_nodes_of(sc.fleet.count), agents_per_process))
+                  - 2 * hub)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from auvhunt.channel import make_channel
 from auvhunt.channel.base import Channel
@@ -33,6 +34,7 @@ from auvhunt.messages import (
     Abort,
     ChannelReport,
     ChannelTelemetry,
+    Control,
     End,
     Fates,
     MessageError,
@@ -47,6 +49,13 @@ from auvhunt.messages import (
 )
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
+
+
+@dataclass
+class ChannelStep(Step):
+    """A ``Step`` with the reports of the ticks it closed (for ``chan``)."""
+
+    reports: list[ChannelReport] = field(default_factory=list)
 
 
 class ChannelMachine:
@@ -95,38 +104,41 @@ class ChannelMachine:
                and self.tick > 0 else None)
         return None if due is None or self.period is None else due + self.period
 
-    def on_message(self, tag: str, key: str, payload: bytes, deleted: bool) -> Step:
+    def on_message(self, tag: str, key: str, payload: bytes, deleted: bool) -> ChannelStep:
         """One sample (``alive``, ``ctl``, ``truth`` or ``tx``); then every tick
         that is complete is closed."""
-        step = Step()
+        step = ChannelStep()
         if tag == "alive":
             who = parse_alive(key)
             if deleted and who and who.kind == "agent":
                 self.lost.add(who.index)
         elif tag == "ctl":
-            step.end = self._on_ctl(payload, step)
-            if step.end is not None:
+            try:
+                msg = control_from_wire(payload, Sizes(self.n))
+            except MessageError:
+                self.counts.drop()
                 return step
+            return self.on_control(msg)
         elif tag == "truth":
-            self._on_truth(payload)
+            try:
+                return self.on_truth(Truth.from_wire(payload, Sizes(self.n)))
+            except MessageError:
+                self.counts.drop()
         elif tag == "tx":
             self._on_outbox(key, payload)
         self._advance(step, closing=False)
         return step
 
-    def on_deadline(self) -> Step:
+    def on_deadline(self) -> ChannelStep:
         """The real-time clock: the tick's time is up, close it with what came."""
-        step = Step()
+        step = ChannelStep()
         self._advance(step, closing=True)
         return step
 
-    def _on_ctl(self, payload: bytes, step: Step) -> Abort | None:
-        """The world's 'abort' (returned: the node ends), or 'start' or 'end'."""
-        try:
-            msg = control_from_wire(payload, Sizes(self.n))
-        except MessageError:
-            self.counts.drop()
-            return None
+    def on_control(self, msg: Control) -> ChannelStep:
+        """The world's 'ctl', decoded: 'abort' (``step.end``: the node ends),
+        'start', 'rejoin' or 'end'; then every tick that is complete is closed."""
+        step = ChannelStep()
         if isinstance(msg, Start):
             step.ready = True
         elif isinstance(msg, Rejoin):
@@ -139,23 +151,26 @@ class ChannelMachine:
             step.puts += [(f"inbox/{msg.agent}", inbox_wire(msg.agent, t, []))
                           for t in range(msg.tick, self.tick + 1)]
         elif isinstance(msg, Abort):
-            return msg
+            step.end = msg
+            return step
         elif isinstance(msg, End):
             # 'end' may overtake the last outboxes (another key):
             # finish the ticks the world completed first.
             self.end_tick = msg.final_tick
             self.late_in[self.end_tick - 1] = set(msg.late_before)
-        return None
+        self._advance(step, closing=False)
+        return step
 
-    def _on_truth(self, payload: bytes) -> None:
-        try:
-            tr = Truth.from_wire(payload, Sizes(self.n))
-            if self.truths.offer(tr.tick, tr):
-                self.heard[tr.tick] = self.clock()
-                # the world's list of agents late in the tick before
-                self.late_in[tr.tick - 1] = set(tr.late_before)
-        except MessageError:
-            self.counts.drop()
+    def on_truth(self, tr: Truth) -> ChannelStep:
+        """The world's truth of a tick, decoded; then every tick that is
+        complete is closed."""
+        step = ChannelStep()
+        if self.truths.offer(tr.tick, tr):
+            self.heard[tr.tick] = self.clock()
+            # the world's list of agents late in the tick before
+            self.late_in[tr.tick - 1] = set(tr.late_before)
+        self._advance(step, closing=False)
+        return step
 
     def _on_outbox(self, key: str, payload: bytes) -> None:
         i = key_index(key)
@@ -170,7 +185,7 @@ class ChannelMachine:
         except MessageError:
             self.counts.drop()
 
-    def _hand_out(self, k_next: int, step: Step) -> Fates:
+    def _hand_out(self, k_next: int, step: ChannelStep) -> Fates:
         """deliver(t_k) and the inboxes of tick k: they depend only on what
         was transmitted before, so they go out before the world asks."""
         inboxes, settled = self.channel.deliver(k_next * self.dt)
@@ -180,7 +195,7 @@ class ChannelMachine:
                 step.puts.append((f"inbox/{i}", inbox_wire(i, k_next, inboxes[i], packed)))
         return settled
 
-    def _advance(self, step: Step, closing: bool) -> None:
+    def _advance(self, step: ChannelStep, closing: bool) -> None:
         """Close ticks as far as the buffers allow (the first one even without
         every packet when ``closing``)."""
         if not self.started and 0 in self.truths:
@@ -202,12 +217,12 @@ class ChannelMachine:
             self.groups = tr.spans
             self.tick += 1
             self.fates = self._hand_out(self.tick, step)
-            # after the inboxes: they are on the agents' way to their next
-            # tick, the report only on the recorder's
-            step.puts.append(("chan", report.to_wire()))
+            # published after the inboxes: they are on the agents' way to
+            # their next tick, the report only on the recorder's
+            step.reports.append(report)
 
     def _close(self, tick: int, tr: Truth, packets: list[Packet],
-               step: Step) -> ChannelReport:
+               step: ChannelStep) -> ChannelReport:
         """Transmit tick ``tick``'s packets; its report (for ``chan``, with
         its telemetry)."""
         self.channel.transmit(tr.t, packets, tr.pos_m, tr.active_mask)
@@ -244,7 +259,8 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
             step = machine.on_deadline() if item is None else machine.on_message(*item)
             if step.ready:
                 bus.ready(mine)
-            bus.publish(step.puts, machine.groups)
+            bus.publish([*step.puts, *(("chan", r.to_wire()) for r in step.reports)],
+                        machine.groups)
             for line in step.events:
                 say("channel", 0, "event", line)
             if isinstance(step.end, Abort):  # the world's 'abort'

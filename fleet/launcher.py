@@ -47,6 +47,7 @@ class Node:
     index: int
     proc: subprocess.Popen[bytes]
     last: int | None = None  # a process of the agents index .. last
+    hub: bool = False  # a world with the channel and the recorder (fleet/hub.py)
 
     @property
     def node(self) -> NodeName:
@@ -59,6 +60,8 @@ class Node:
     @property
     def labels(self) -> list[str]:
         """The nodes this process runs ("agent 0" .. "agent 3" for a group)."""
+        if self.hub:
+            return [self.node.label, "channel", "recorder"]
         if self.last is None:
             return [self.node.label]
         return [NodeName("agent", i).label for i in range(self.index, self.last + 1)]
@@ -76,7 +79,7 @@ class LaunchError(RuntimeError):
 def node_command(role: str, index: int, scenario_path: Path, run_id: str,
                  connect: list[str], listen: list[str], record: Path | None,
                  start_timeout_s: float, zenoh_args: list[str] | None = None,
-                 last: int | None = None) -> list[str]:
+                 last: int | None = None, hub: bool = False) -> list[str]:
     ids = str(index) if last is None else f"{index}-{last}"
     cmd = [sys.executable, "-m", "auvhunt", "node", role, "--id", ids,
            "--scenario", str(scenario_path), "--run-id", run_id,
@@ -87,6 +90,8 @@ def node_command(role: str, index: int, scenario_path: Path, run_id: str,
         cmd += ["--listen", e]
     if record is not None:
         cmd += ["--record", str(record)]
+    if hub:
+        cmd.append("--hub")
     return cmd
 
 
@@ -152,7 +157,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
            nodes_to_start: list[tuple[str, int]] | None = None, run_id: str | None = None,
            listen: list[str] | None = None, connect: list[str] | None = None,
            zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None,
-           record_bus: Path | None = None, agents_per_process: int = 1) -> Launched:
+           record_bus: Path | None = None, agents_per_process: int = 1,
+           hub: bool = False) -> Launched:
     """Run the fleet, or this machine's part of it; what became of its nodes.
 
     The whole fleet (the default) meets on a free loopback port. A part
@@ -174,6 +180,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     whole = local and not listen  # ... and on loopback only
     run_id = run_id or f"{sc.run.name}-{sc.run.seed}-{uuid.uuid4().hex[:8]}"
     has_world = ("world", 0) in specs
+    if hub:  # in the world's process
+        specs = [sp for sp in specs if sp[0] not in ("channel", "recorder")]
     meet = _meeting(has_world, listen, connect, "--secure" in (zenoh_args or []))
     record = out / "record.msgpack"
     env = _node_env(whole, local)
@@ -192,20 +200,22 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     nodes: list[Node] = []
     note: Path | None = None  # this launch in the host's list (auvhunt status)
     tap = None if record_bus is None else tap_for(
-        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args), agents_per_process)
+        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args), agents_per_process,
+        hub)
     try:
         if tap is not None:
             tap.__enter__()
         for role, i, last in agent_groups(specs, agents_per_process):
             if NodeName(role, i).label not in skip:
+                central = hub and role == "world"
                 cmd = node_command(role, i, out / "scenario.toml", run_id,
                                    [] if role == "world" else meet.hub,
                                    meet.world_listen if role == "world" else meet.others_listen,
-                                   record if role == "recorder" else None, start_timeout_s,
-                                   zenoh_args, last)
+                                   record if role == "recorder" or central else None,
+                                   start_timeout_s, zenoh_args, last, central)
                 if role == "viewer" and viewer is not None:
                     cmd += ["--host", viewer[0], "--port", str(viewer[1])]
-                nodes.append(_start(NodeName(role, i), cmd, out, env, last))
+                nodes.append(_start(NodeName(role, i), cmd, out, env, last, central))
         pids = {label: n.proc.pid for n in nodes for label in n.labels}
         info = {"run_id": run_id, "endpoint": meet.hub[0],
                 "world_listens": [x for e in meet.world_listen for x in _expand(e)],
@@ -280,7 +290,7 @@ def _node_env(whole: bool, local: bool) -> dict[str, str]:
 
 
 def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str],
-           last: int | None = None) -> Node:
+           last: int | None = None, hub: bool = False) -> Node:
     """One node's process, its stderr and stdout (where Zenoh's own log goes,
     with RUST_LOG) in ``out/logs``."""
     logs = out / "logs"
@@ -288,7 +298,7 @@ def _start(name: NodeName, cmd: list[str], out: Path, env: dict[str, str],
     log = open(logs / name.log_file, "wb")
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=log, stderr=log)
     log.close()
-    return Node(name.kind, name.index, proc, last)
+    return Node(name.kind, name.index, proc, last, hub)
 
 
 def _launcher_opts(sc: Scenario, run_id: str, hub: list[str],

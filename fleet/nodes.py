@@ -27,10 +27,11 @@ def node_options(sc: Scenario, opts: NodeOptions) -> NodeOptions:
 
 def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
              record: Path | None = None, viewer_at: tuple[str, int] = ("127.0.0.1", 8765),
-             last: int | None = None) -> int:
+             last: int | None = None, hub: bool = False) -> int:
     """Run one node to its end; exit code 0, or 1 with a one-line reason on
     stderr (``auvhunt node ROLE I: error: ...``) when it cannot go on. An agent
-    node with ``last`` hosts the agents ``index`` .. ``last``."""
+    node with ``last`` hosts the agents ``index`` .. ``last``; a world node
+    with ``hub`` also the channel and the recorder (fleet/hub.py)."""
     opts = node_options(sc, opts)
     launcher = os.environ.get(LAUNCHER_PID_ENV)
     if launcher and launcher.isdigit():  # started by `auvhunt launch`: end with it
@@ -38,23 +39,24 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
     folder = os.environ.get(PROFILE_ENV)
     if folder:
         return _profiled(Path(folder), NodeName(role, index),
-                         lambda: _run_role(role, sc, opts, index, record, viewer_at, last))
-    return _run_role(role, sc, opts, index, record, viewer_at, last)
+                         lambda: _run_role(role, sc, opts, index, record, viewer_at, last,
+                                           hub))
+    return _run_role(role, sc, opts, index, record, viewer_at, last, hub)
 
 
 def _run_role(role: str, sc: Scenario, opts: NodeOptions, index: int, record: Path | None,
-              viewer_at: tuple[str, int], last: int | None) -> int:
+              viewer_at: tuple[str, int], last: int | None, hub: bool) -> int:
     try:
         sc = realise(sc)  # every node draws the seed's world alike
+        path = record or Path(f"out/{sc.run.name}/{opts.run_id}/record.msgpack")
         if role == "world":
             from auvhunt.fleet import world_node
-            return world_node.main(sc, opts)
+            return world_node.main(sc, opts, path if hub else None)
         if role == "channel":
             from auvhunt.fleet import channel_node
             return channel_node.main(sc, opts)
         if role == "recorder":
             from auvhunt.fleet import recorder_node
-            path = record or Path(f"out/{sc.run.name}/{opts.run_id}/record.msgpack")
             return recorder_node.main(sc, opts, path)
         if role == "viewer":
             from auvhunt.fleet import viewer_node

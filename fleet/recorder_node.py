@@ -29,6 +29,7 @@ from auvhunt.messages import (
     Abort,
     ChannelReport,
     ChannelTelemetry,
+    Control,
     End,
     JsonMap,
     MessageError,
@@ -84,24 +85,40 @@ class RecorderMachine:
         step = RecorderStep()
         try:
             if tag == "rec":
-                entry = TickEntry.from_wire(payload, self.sizes)
-                if self.world.offer(entry.tick, entry):
-                    _telemetry(step, entry.telemetry, "world")
-            elif tag == "chan":
-                rep = ChannelReport.from_wire(payload, self.sizes)
-                if self.chan.offer(rep.tick, rep):
-                    _telemetry(step, rep.telemetry, "channel")
-            elif tag == "stats":
+                return self.on_entry(TickEntry.from_wire(payload, self.sizes))
+            if tag == "chan":
+                return self.on_report(ChannelReport.from_wire(payload, self.sizes))
+            if tag == "stats":
                 self._take_stats(payload)
             elif tag == "ctl":
-                msg = control_from_wire(payload, self.sizes)
-                if isinstance(msg, Start):
-                    step.ready = True
-                elif not isinstance(msg, Rejoin | Refuse):  # for an agent
-                    self.end = msg
+                return self.on_control(control_from_wire(payload, self.sizes))
         except (MessageError, ValueError):  # json: NaN too
             self.counts.drop()
-            return step
+        return step
+
+    def on_entry(self, entry: TickEntry) -> RecorderStep:
+        """The world's entry of a tick, decoded; then what can be written."""
+        step = RecorderStep()
+        if self.world.offer(entry.tick, entry):
+            _telemetry(step, entry.telemetry, "world")
+        self._write(step)
+        return step
+
+    def on_report(self, rep: ChannelReport) -> RecorderStep:
+        """The channel's report of a tick, decoded; then what can be written."""
+        step = RecorderStep()
+        if self.chan.offer(rep.tick, rep):
+            _telemetry(step, rep.telemetry, "channel")
+        self._write(step)
+        return step
+
+    def on_control(self, msg: Control) -> RecorderStep:
+        """The world's 'ctl', decoded: its start call, or its 'end' or 'abort'."""
+        step = RecorderStep()
+        if isinstance(msg, Start):
+            step.ready = True
+        elif not isinstance(msg, Rejoin | Refuse):  # for an agent
+            self.end = msg
         self._write(step)
         return step
 

@@ -25,8 +25,10 @@ from __future__ import annotations
 import contextlib
 import os
 import time
+from pathlib import Path
+from typing import cast
 
-from auvhunt.engine.tick import Exchanged, Ticks, clock_of
+from auvhunt.engine.tick import Exchanged, Realtime, Ticks, clock_of
 from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import (
     Bus,
@@ -36,6 +38,7 @@ from auvhunt.fleet.bus import (
     say,
 )
 from auvhunt.fleet.bustap import TAP, WAIT_ENV
+from auvhunt.fleet.hub import Hub, HubBus
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.netfaults import event_of, scheduled
 from auvhunt.fleet.rejoin import Rejoins
@@ -60,81 +63,102 @@ from auvhunt.scenarios.seeding import ROLE_WORLD, stream
 from auvhunt.world.world import World, WorldState
 
 
-def main(sc: Scenario, opts: NodeOptions) -> int:
-    """Run the world node of ``opts.run_id`` to the end of the episode."""
-    n = sc.fleet.count
-    with open_bus(opts, "world") as bus:
-        k = bus.keys
-        bus.listen("cmd/*", "ready/**", liveliness=True)
-        mine = [k(f"obs/{i}") for i in range(n)] + [k("truth"), k("rec"), k("ctl")]
-        bus.declare(*mine, k("stats/world/0"))
-        bus.announce()
-        hosts: dict[str, str] = {}
-        groups: dict[int, Group] = {}
-        _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts, groups=groups)
-        ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
-        tel = Telemetry(sc.run.clock == "realtime")
-        intake = Intake(n, tel)
-        intake.hosts, intake.groups = hosts, groups
-        # Wall-clock stamps for benchmarks only: nothing is decided on them
-        # (the real-time clock paces the ticks by its own).
-        first_tick_wall = time.time()
-
-        faults = scheduled(sc)  # network faults, by the tick they begin
-        entries = Entries(bus, hold=sc.run.clock != "realtime")
-        lines: dict[int, WorldTelemetry] = {}  # tick -> its telemetry, sent with its entry
-
-        def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
-            tel.start()
-            regained = [ticks.regain(i, s.tick) for i in intake.rejoins.due(s.tick)]
-            for e in regained:
-                say("world", 0, "event", f"agent {e['agent']} re-admitted at tick {s.tick}")
-            for call in intake.rejoins.calls(s.tick, time.monotonic()):
-                bus.put_ctl(call)
-            begun = faults.pop(s.tick, [])
-            if begun:
-                entries.send()  # the tick before's entry, before these faults apply
-            for f in begun:  # before this tick's messages, so that they are judged
-                bus.put_ctl(f)
-                bus.net.start(f)
-            _put_tick(bus, ticks, s, observations, intake.batches(n))
-            entries.send()  # the tick before's, while the agents think
-            got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
-            got.events[:0] = regained
-            tel.events += regained
-            for f in begun:
-                got.events.append(event_of(f))
-                tel.events.append(event_of(f))
-            active = ticks.active.tolist()
-            seen = len(tel.events)
-            lines[s.tick] = tel.end(s.tick, active, [i for i in range(n)
-                                                     if active[i] and i not in got.commands])
-            for e in tel.events[seen:]:
-                say("world", 0, "event", _event_line(e))
-            return got
-
-        def emit(entry: TickEntry) -> None:
-            entry.telemetry = lines.pop(entry.tick, None)
-            entries.add(entry)
-
+def main(sc: Scenario, opts: NodeOptions, hub_record: Path | None = None) -> int:
+    """Run the world node of ``opts.run_id`` to the end of the episode; with
+    ``hub_record``, the hub (fleet/hub.py): the channel and the recorder in
+    this process, the record written there."""
+    with open_bus(opts, "world", make=HubBus if hub_record else Bus) as bus:
+        if hub_record is None:
+            return _run(sc, bus, None)
+        hub = Hub(sc, cast(HubBus, bus), hub_record)
         try:
-            ticks.run(exchange, emit)
-        except BaseException:
-            entries.send_quietly()  # what the world recorded, however it ends
-            raise
-        bus.publish_stats()
-        bus.put_ctl(End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
-                        ticks.events, intake.stale, intake.duplicates, ticks.late,
-                        tel.summary(), first_tick_wall, time.time(),
-                        bus.auth.impostor_counts(n), bus.auth.duplicate_identities(),
-                        {**intake.hosts, "world/0": bus.host()}))
-        # Then withdraw the token, the sign that the 'end' was the world's
-        # (fleet/watch.py), a moment later: liveliness travels apart from data and
-        # must not overtake the 'end'.
-        time.sleep(0.05)
-        bus.withdraw()
-        time.sleep(0.2)  # let the last messages leave before the session closes
-        return 0
+            return _run(sc, bus, hub)
+        finally:
+            hub.close()  # after an abort, with its footer
+
+
+def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
+    """The world's part of the run on ``bus`` (and the hub's, if given)."""
+    n = sc.fleet.count
+    k = bus.keys
+    bus.listen("cmd/*", "ready/**", *(("tx/*", "stats/**") if hub else ()),
+               liveliness=True)
+    mine = [k(f"obs/{i}") for i in range(n)] + (
+        [k("truth"), k("rec"), k("ctl")] if hub is None else [*hub.inbox_keys(), k("ctl")])
+    bus.declare(*mine, k("stats/world/0"))
+    bus.announce()
+    hosts: dict[str, str] = {}
+    groups: dict[int, Group] = {}
+    _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts, groups=groups,
+                    hub=hub is not None)
+    ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
+    if hub is not None and isinstance(ticks.clock, Realtime):
+        ticks.clock.pause = cast(HubBus, bus).pause_until  # the channel works meanwhile
+    tel = Telemetry(sc.run.clock == "realtime")
+    intake = Intake(n, tel)
+    intake.hosts, intake.groups = hosts, groups
+    # Wall-clock stamps for benchmarks only: nothing is decided on them
+    # (the real-time clock paces the ticks by its own).
+    first_tick_wall = time.time()
+
+    faults = scheduled(sc)  # network faults, by the tick they begin
+    entries = Entries(bus, hold=sc.run.clock != "realtime", hub=hub)
+    lines: dict[int, WorldTelemetry] = {}  # tick -> its telemetry, sent with its entry
+
+    def exchange(ticks: Ticks, s: WorldState, observations: list[Observation]) -> Exchanged:
+        tel.start()
+        regained = [ticks.regain(i, s.tick) for i in intake.rejoins.due(s.tick)]
+        for e in regained:
+            say("world", 0, "event", f"agent {e['agent']} re-admitted at tick {s.tick}")
+        for call in intake.rejoins.calls(s.tick, time.monotonic()):
+            bus.put_ctl(call)
+        begun = faults.pop(s.tick, [])
+        if begun:
+            entries.send()  # the tick before's entry, before these faults apply
+        for f in begun:  # before this tick's messages, so that they are judged
+            bus.put_ctl(f)
+            bus.net.start(f)
+        _put_tick(bus, hub, ticks, s, observations, intake.batches(n))
+        entries.send()  # the tick before's, while the agents think
+        got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
+        got.events[:0] = regained
+        tel.events += regained
+        for f in begun:
+            got.events.append(event_of(f))
+            tel.events.append(event_of(f))
+        active = ticks.active.tolist()
+        seen = len(tel.events)
+        lines[s.tick] = tel.end(s.tick, active, [i for i in range(n)
+                                                 if active[i] and i not in got.commands])
+        for e in tel.events[seen:]:
+            say("world", 0, "event", _event_line(e))
+        return got
+
+    def emit(entry: TickEntry) -> None:
+        entry.telemetry = lines.pop(entry.tick, None)
+        entries.add(entry)
+
+    try:
+        ticks.run(exchange, emit)
+    except BaseException:
+        entries.send_quietly()  # what the world recorded, however it ends
+        raise
+    bus.publish_stats()
+    end = End(ticks.world.state.tick, ticks.completion_step, ticks.compute_s,
+              ticks.events, intake.stale, intake.duplicates, ticks.late,
+              tel.summary(), first_tick_wall, time.time(),
+              bus.auth.impostor_counts(n), bus.auth.duplicate_identities(),
+              {**intake.hosts, "world/0": bus.host()})
+    bus.put_ctl(end)
+    # Then withdraw the token, the sign that the 'end' was the world's
+    # (fleet/watch.py), a moment later: liveliness travels apart from data and
+    # must not overtake the 'end'.
+    time.sleep(0.05)
+    bus.withdraw()
+    if hub is not None:
+        hub.finish(end)  # the last ticks' records, the nodes' counts (they come now)
+    time.sleep(0.2)  # let the last messages leave before the session closes
+    return 0
 
 
 class Entries:
@@ -145,8 +169,8 @@ class Entries:
     in it); the final one takes the last with it. The real-time clock sends
     each at once, a period sooner."""
 
-    def __init__(self, bus: Bus, hold: bool) -> None:
-        self.bus, self.hold = bus, hold
+    def __init__(self, bus: Bus, hold: bool, hub: Hub | None = None) -> None:
+        self.bus, self.hold, self.hub = bus, hold, hub
         self.held: list[TickEntry] = []
 
     def add(self, entry: TickEntry) -> None:
@@ -157,7 +181,10 @@ class Entries:
     def send(self) -> None:
         """Every entry held, in order."""
         while self.held:
-            self.bus.put(self.bus.keys("rec"), self.held[0].to_wire())
+            if self.hub is None:
+                self.bus.put(self.bus.keys("rec"), self.held[0].to_wire())
+            else:
+                self.hub.entry(self.held[0])
             self.held.pop(0)
 
     def send_quietly(self) -> None:
@@ -192,14 +219,17 @@ class Intake:
                                         for i in range(g[0], g[1] + 1)) and g[1] < n]
 
 
-def _put_tick(bus: Bus, ticks: Ticks, s: WorldState, observations: list[Observation],
-              batches: list[Group]) -> None:
-    """The tick's truth, then each active agent's observation (one batch
-    for each of ``batches``): the truth first, so that no agent's packets
-    reach the channel before it."""
-    bus.put(bus.keys("truth"), Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(),
-                                     ticks.active.tolist(), ticks.late,
-                                     [list(g) for g in batches]).to_wire())
+def _put_tick(bus: Bus, hub: Hub | None, ticks: Ticks, s: WorldState,
+              observations: list[Observation], batches: list[Group]) -> None:
+    """The tick's truth (to the hub's channel, if it has one), then each
+    active agent's observation (one batch for each of ``batches``): the
+    truth first, so that no agent's packets reach the channel before it."""
+    tr = Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(), ticks.active.tolist(), ticks.late,
+               [list(g) for g in batches])
+    if hub is None:
+        bus.put(bus.keys("truth"), tr.to_wire())
+    else:
+        hub.truth(tr)
     bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
                  if ticks.active[i]], batches)
 
@@ -335,7 +365,7 @@ def _event_line(e: Event) -> str:
 
 def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
                     hosts: dict[str, str] | None = None,
-                    groups: dict[int, Group] | None = None) -> None:
+                    groups: dict[int, Group] | None = None, hub: bool = False) -> None:
     """Start only when every node is there and hears the world.
 
     Liveliness says a node exists; the start handshake (the world repeats
@@ -345,8 +375,9 @@ def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
     scenario differs from the world's stops the start at once, named. A start
     timeout names the nodes still missing.
     """
-    want = {NodeName("channel"), NodeName("recorder")} | {NodeName("agent", i)
-                                                         for i in range(n)}
+    want = {NodeName("agent", i) for i in range(n)}
+    if not hub:  # the hub's channel and recorder are in this process
+        want |= {NodeName("channel"), NodeName("recorder")}
     if tap:  # scripted faults: the launcher's session that carries them out
         want.add(NodeName("launcher"))
     if os.environ.get(WAIT_ENV):  # the launcher records the bus from tick 0

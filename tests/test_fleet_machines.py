@@ -15,7 +15,7 @@ import pytest
 
 from auvhunt.channel import make_channel
 from auvhunt.fleet.agent_node import AgentMachine
-from auvhunt.fleet.channel_node import ChannelMachine
+from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.endpoints import parse_endpoint
 from auvhunt.fleet.intake import AHEAD, TickBuffer
@@ -175,8 +175,9 @@ def _keys(puts: list[tuple[str, bytes]]) -> list[str]:
     return [k for k, _ in puts]
 
 
-def _chan(puts: list[tuple[str, bytes]]) -> dict[str, Any]:
-    (rep,) = [msgpack.unpackb(p) for k, p in puts if k == "chan"]
+def _chan(step: ChannelStep) -> dict[str, Any]:
+    """The one report of the tick a step closed, as ``chan`` carries it."""
+    (rep,) = [msgpack.unpackb(r.to_wire()) for r in step.reports]
     return rep
 
 
@@ -191,9 +192,10 @@ def test_the_channel_closes_a_tick_once_every_agent_sent() -> None:
     for i in range(3):
         assert ch.on_message(*_tx(i, 0)).puts == []
     step = ch.on_message(*_tx(3, 0))
-    # the next tick's inboxes first (the agents wait for them), then the report
-    assert _keys(step.puts) == [*(f"inbox/{i}" for i in range(4)), "chan"]
-    rep = _chan(step.puts)
+    # the next tick's inboxes (the agents wait for them), and the report
+    # (the node publishes it after them)
+    assert _keys(step.puts) == [f"inbox/{i}" for i in range(4)] and len(step.reports) == 1
+    rep = _chan(step)
     assert rep["tick"] == 0 and senders == [[0, 1, 2, 3]]
     assert ch.tick == 1 and counts.as_dict() == {"dropped": 0, "duplicates": 0,
                                                  "foreign_ctl": 0}
@@ -229,7 +231,7 @@ def test_the_channel_keeps_a_message_two_ticks_ahead_for_its_tick() -> None:
     for i in (1, 2):
         ch.on_message(*_tx(i, 2))
     step = ch.on_message(*_tx(3, 2))  # agent 0's early outbox counted for tick 2
-    assert _chan(step.puts)["tick"] == 2 and ch.tick == 3
+    assert _chan(step)["tick"] == 2 and ch.tick == 3
     assert counts.as_dict()["duplicates"] == 0 and counts.dropped == 0
     # with a window of one tick, two ahead is too far: dropped
     ch2, counts2, _ = _channel(sc, ahead=1)
@@ -249,7 +251,7 @@ def test_the_channel_closes_without_an_agent_the_world_found_late() -> None:
     assert ch.tick == 0  # agent 3 missing: lockstep waits
     # the world's next truth says agent 3 was late in tick 0
     step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1, late_before=[3]), False)
-    assert _chan(step.puts)["tick"] == 0 and ch.tick == 1
+    assert _chan(step)["tick"] == 0 and ch.tick == 1
     assert senders == [[0, 1, 2]]
     # its outbox of the closed tick comes later: ignored, not a duplicate
     ch.on_message(*_tx(3, 0))
@@ -276,7 +278,7 @@ def test_under_the_realtime_clock_a_late_agent_misses_its_tick() -> None:
         ch.on_message(*_tx(i, 1))
     clock.now = ch.deadline() or 0.0
     step = ch.on_deadline()
-    rep = _chan(step.puts)
+    rep = _chan(step)
     assert rep["tick"] == 1 and senders == [[0, 1, 2, 3], [0, 1, 2]]
     assert rep["telemetry"] == {"tick": 1, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
     assert ch.tick == 2 and ch.deadline() is None  # tick 2's truth is not in yet
@@ -384,10 +386,10 @@ def test_the_agent_steps_each_tick_once_in_order() -> None:
     agent = AgentMachine(1, brain, counts)  # type: ignore[arg-type]
     assert agent.on_message("obs", _obs(1, 0)).puts == []
     step = agent.on_message("inbox", _inbox(1, 0, packets=2))
-    assert _keys(step.puts) == ["cmd/1", "tx/1"]
-    cmd = Command.from_wire(step.puts[0][1])
+    assert _keys(step.puts) == ["tx/1", "cmd/1"]  # the packets first
+    cmd = Command.from_wire(step.puts[1][1])
     assert (cmd.agent, cmd.tick, cmd.accel_mps2) == (1, 0, (0.5, -0.5))
-    assert Outbox.from_wire(step.puts[1][1]).tick == 0
+    assert Outbox.from_wire(step.puts[0][1]).tick == 0
     # tick 2 complete first (two ahead): waits for tick 1
     agent.on_message("obs", _obs(1, 2))
     assert agent.on_message("inbox", _inbox(1, 2)).puts == []

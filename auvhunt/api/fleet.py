@@ -168,6 +168,28 @@ def _check_grouping(sc: Scenario, per_process: int, secure: str | Path | None) -
                             "process; leave it out for scenarios with faults on agents")
 
 
+def _check_hub(sc: Scenario, part: list[tuple[str, int]] | None,
+               secure: str | Path | None) -> None:
+    """``--hub``: plain mode (the channel's and the recorder's certificates
+    are their own), with the world in this machine's part, and no scripted
+    fault on the world, the channel or the recorder (it would hit all three)."""
+    if secure is not None:
+        raise ArgumentError("--hub: in secure mode the channel and the recorder run in "
+                            "processes of their own (their own certificates); leave it out "
+                            "with --secure")
+    if part is not None and ("world", 0) not in part:
+        raise ArgumentError("--hub: the channel and the recorder run in the world's process; "
+                            "give it to the part with the world (--nodes world,...), not to "
+                            "this one")
+    hit = [f"faults[{i}] ({f.kind} of {', '.join(names)})" for i, f in enumerate(sc.faults)
+           if (names := [n for n in (f.node, *f.nodes)
+                         if n in ("world", "channel", "recorder")])]
+    if hit:
+        raise ArgumentError(f"--hub: {', '.join(hit)} would hit the world, the channel and "
+                            "the recorder at once (one process); leave --hub out for this "
+                            "scenario")
+
+
 def _check_bus_path(record_bus: str | Path, force: bool) -> None:
     """``--record-bus``: a file (made, with its folder, like --out's), and not
     one already there unless ``force``."""
@@ -209,7 +231,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
            secure: str | Path | None = None, viewer: int | str | None = None,
            record_bus: str | Path | None = None, force: bool = False,
-           agents_per_process: int = 1) -> Fleet:
+           agents_per_process: int = 1, hub: bool = False) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -230,6 +252,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     (ArgumentError) unless ``force``. ``agents_per_process`` K > 1 runs up
     to K agents (consecutive ids) in one process over one session, for
     large fleets on few cores (plain mode, no scripted fault on an agent).
+    ``hub`` runs the channel and the recorder in the world's process
+    (fleet/hub.py): only the agents' messages cross Zenoh, and the lockstep
+    tick is shorter (plain mode, no scripted fault on those three nodes).
     """
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
@@ -239,6 +264,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     part = check_part(sc, nodes, run_id, listen, connect)
     check_run_out(folder, sc, force)  # before the run: nothing held is lost
     _check_grouping(sc, agents_per_process, secure)
+    if hub:
+        _check_hub(sc, part, secure)
     if secure is None:
         warn_if_open(listen)
     zargs = list(zenoh_args)
@@ -255,7 +282,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                           listen=list(listen), connect=list(connect),
                           zenoh_args=zargs, viewer=viewer_at(viewer),
                           record_bus=None if record_bus is None else Path(record_bus),
-                          agents_per_process=agents_per_process)
+                          agents_per_process=agents_per_process, hub=hub)
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None

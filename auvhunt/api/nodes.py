@@ -105,13 +105,16 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
          config_file: str | Path | None = None, cfg: Sequence[str] = (),
          start_timeout_s: float = 20.0, secure: str | Path | None = None,
          record: str | Path | None = None,
-         viewer_at: tuple[str, int] = ("127.0.0.1", 8765), last: int | None = None) -> int:
+         viewer_at: tuple[str, int] = ("127.0.0.1", 8765), last: int | None = None,
+         hub: bool = False) -> int:
     """Run one node of run ``run_id`` (``role`` world, channel, recorder,
     agent with its ``index``, or viewer) in this process to its end; its exit
     code (0, or 1 with a one-line reason on stderr). An agent node with
     ``last`` hosts the agents ``index`` .. ``last`` (plain mode only: in
-    secure mode each agent has its own certificate). Every option is checked
-    before the session opens (ArgumentError)."""
+    secure mode each agent has its own certificate). A world node with
+    ``hub`` also runs the channel and the recorder (writing ``record``;
+    plain mode only). Every option is checked before the session opens
+    (ArgumentError)."""
     from auvhunt.fleet.nodes import run_node
     from auvhunt.fleet.options import NodeOptions, OptionError, check_options
     from auvhunt.fleet.secure import SecureError, check_identity, identity
@@ -133,6 +136,12 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
     if role == "agent" and (index is None or not 0 <= index < sc.fleet.count):
         raise ArgumentError(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
                             f"got {index}")
+    if hub and role != "world":
+        raise ArgumentError(f"--hub: only the world node hosts the hub, not the {role}")
+    if hub and folder is not None:
+        raise ArgumentError("--hub: in secure mode the channel and the recorder run in "
+                            "processes of their own (their own certificates); leave it out "
+                            "with --secure")
     if last is not None:
         if role != "agent" or index is None or not index <= last < sc.fleet.count:
             raise ArgumentError(f"--id {index}-{last}: several agents in one node are agent "
@@ -141,4 +150,4 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
             raise ArgumentError(f"--id {index}-{last}: in secure mode each agent runs in a "
                                 "process of its own (its own certificate)")
     return run_node(role, sc, opts, index if role == "agent" and index is not None else 0,
-                    None if record is None else Path(record), viewer_at, last)
+                    None if record is None else Path(record), viewer_at, last, hub)

@@ -127,7 +127,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
                         viewer=args.viewer, record_bus=args.record_bus, force=args.force,
-                        agents_per_process=args.agents_per_process)
+                        agents_per_process=args.agents_per_process, hub=args.hub)
     except KeyboardInterrupt:
         kept = (f", metrics so far (partial) in {out}/metrics.json"
                 if (out / "metrics.json").exists() else "")
@@ -154,8 +154,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
         grouped = len({pid for name, pid in fl.nodes.items() if name.startswith("agent")})
         agents = (f"{sc.fleet.count} agents" if grouped == sc.fleet.count
                   else f"{sc.fleet.count} agents in {grouped}")
-        print(f"launched {procs} processes (world, channel, recorder, {agents}), "
-              f"run {fl.run_id}")
+        central = ("world with channel and recorder"
+                   if fl.nodes.get("channel") == fl.nodes.get("world") else
+                   "world, channel, recorder")
+        print(f"launched {procs} processes ({central}, {agents}), run {fl.run_id}")
     print(api.summary_line(m))
     if m["auvs_lost"]:
         print(f"AUVs lost during the run: {m['auvs_lost']}, re-admitted: "
@@ -226,7 +228,7 @@ def cmd_node(args: argparse.Namespace) -> int:
     first, last = args.id if args.id is not None else (None, None)
     return api.node(args.role, sc, args.run_id, first, args.connect, args.listen,
                     args.zenoh_config, args.cfg, args.start_timeout, args.secure,
-                    args.record, (args.host, args.port), last)
+                    args.record, (args.host, args.port), last, args.hub)
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:

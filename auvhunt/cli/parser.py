@@ -140,6 +140,9 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
     la.add_argument("--agents-per-process", type=int, default=1, metavar="K",
                     help="run up to K agents in one process (one Zenoh session), for "
                     "large fleets on few cores (default 1: a process per AUV)")
+    la.add_argument("--hub", action="store_true", help="run the channel and the recorder "
+                    "in the world's process: only the agents' messages cross Zenoh, for a "
+                    "faster lockstep tick (default: a process each)")
     la.add_argument("--force", action="store_true", help="replace another run's files in "
                     "--out, and a --record-bus file already there")
     la.add_argument("--viewer", nargs="?", const="8765", metavar="[HOST:]PORT",
@@ -184,7 +187,11 @@ def _node_commands(sub: Commands[_Parser]) -> None:
                     "loopback default)")
     nd.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
                     help="one Zenoh config key, JSON5 value")
-    nd.add_argument("--record", help="recorder: where to write the record")
+    nd.add_argument("--record", help="recorder (or world with --hub): where to write the "
+                    "record")
+    nd.add_argument("--hub", action="store_true", help="world: also run the channel and "
+                    "the recorder in this process (fleet/hub.py); start no channel or "
+                    "recorder node then")
     nd.add_argument("--secure", metavar="DIR", help="secure mode: this node's certificate "
                     "and the fleet CA from DIR (auvhunt certs)")
     nd.add_argument("--host", default="127.0.0.1", help="viewer: the address its "

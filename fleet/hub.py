@@ -1,0 +1,238 @@
+"""The hub: the channel and the recorder in the world's process.
+
+``auvhunt launch S --hub`` (``auvhunt node world --hub --record FILE``)
+runs the channel's and the recorder's machines (``ChannelMachine``,
+``RecorderMachine``) inside the world node, on its thread: what the world
+publishes for them (``truth``, the tick entries of ``rec``, ``ctl``)
+reaches them as the objects it made, in order, and the channel's reports
+(``chan``) go to the recorder the same way. Only the agents' messages cross
+Zenoh: per tick ``obs``, ``inbox``, ``cmd`` and ``tx``, against seven
+messages and two more processes without it. ``truth``, ``rec`` and
+``chan`` are still published for a subscriber of the run's own (a viewer,
+the bus recording, the launcher's fault session), and encoded only when one
+listens. The record is the one the three processes write.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections import deque
+from pathlib import Path
+from typing import IO
+
+import msgpack
+
+from auvhunt.channel import make_channel
+from auvhunt.fleet.bus import Bus, say
+from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
+from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.names import NodeName
+from auvhunt.fleet.recorder_node import RecorderMachine, RecorderStep
+from auvhunt.fleet.watch import Sample
+from auvhunt.messages import (
+    Abort,
+    ChannelReport,
+    Control,
+    End,
+    NetFault,
+    Stats,
+    TickEntry,
+    Truth,
+)
+from auvhunt.scenarios.schema import Scenario
+from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
+
+# the stats the hub waits for at the end: the agents' (its own it knows)
+STATS_GRACE_S = 3.0
+
+
+class HubBus(Bus):
+    """The world's bus when it hosts the hub: its 'ctl' reaches the hub's
+    machines too, and the agents' packets (``tx``), the agents' counts
+    (``stats``) and the channel's real-time deadlines are the hub's, not
+    the world's. Under the real-time clock the world serves the hub while
+    it waits for a tick's start (``pause_until``)."""
+
+    hub: Hub
+    kept: deque[Sample]  # the world's samples that came during a pause
+
+    def put_ctl(self, msg: Control | NetFault) -> None:
+        super().put_ctl(msg)
+        if not isinstance(msg, NetFault):
+            self.hub.control(msg)
+
+    def pause_until(self, at: float) -> None:
+        """Serve the hub until ``time.monotonic()`` reaches ``at``; the
+        world's samples wait for its next ``get``."""
+        while (item := self._serve(self.opts.stall_timeout_s, at)) is not None:
+            self.kept.append(item)
+
+    def _next(self, wait: float, until: float | None) -> Sample | None:
+        return self.kept.popleft() if self.kept else self._serve(wait, until)
+
+    def _serve(self, wait: float, until: float | None) -> Sample | None:
+        """The world's next sample, or None once ``until`` has come; the
+        hub's samples and deadlines are handled on the way."""
+        while True:
+            due = self.hub.channel.deadline()
+            if due is not None and time.monotonic() >= due:
+                if self.q.empty() and not self._parts:
+                    # the channel's tick is up, and every packet that came
+                    # before is in: it closes with them
+                    self.hub.channel_step(self.hub.channel.on_deadline())
+                    continue
+                due = None  # first the samples that came in time
+            channel_first = due is not None and (until is None or due < until)
+            item = super()._next(wait, due if channel_first else until)
+            if item is None:
+                if channel_first:
+                    continue
+                return None  # the world's own deadline
+            if not self.hub.sample(item):
+                return item
+
+
+class Hub:
+    """The channel's and the recorder's machines of the run, fed by the
+    world's node, and the record's files."""
+
+    def __init__(self, sc: Scenario, bus: HubBus, record: Path) -> None:
+        self.bus = bus
+        bus.hub, bus.kept = self, deque()
+        self.n = sc.fleet.count
+        self.channel = ChannelMachine(sc, make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL)),
+                                      Counters())
+        self.recorder = RecorderMachine(sc, Counters())
+        self.held: list[ChannelReport] = []  # the channel's reports, not yet recorded
+        self.footed = False  # the footer written
+        self.packer = msgpack.Packer()
+        record.parent.mkdir(parents=True, exist_ok=True)
+        self.fh: IO[bytes] = open(record, "wb")  # noqa: SIM115 (closed by close())
+        self.tel: IO[str] = open(record.with_name("telemetry.jsonl"), "w",  # noqa: SIM115
+                                 encoding="utf-8")
+        self.fh.write(self.recorder.header(self.packer))
+        self.fh.flush()
+
+    def inbox_keys(self) -> list[str]:
+        """The channel's publishers that must reach the agents before the start."""
+        return [self.bus.keys(f"inbox/{i}") for i in range(self.n)]
+
+    def truth(self, tr: Truth) -> None:
+        """The world's truth of a tick: to the channel, and on ``truth`` for
+        a subscriber of its own."""
+        self._also_out("truth", tr.to_wire)
+        self.channel_step(self.channel.on_truth(tr))
+
+    def entry(self, entry: TickEntry) -> None:
+        """A tick entry of the world: to the recorder, and on ``rec``; and
+        the channel's reports held till now."""
+        self._also_out("rec", entry.to_wire)
+        self.record(self.recorder.on_entry(entry))
+        self.reports()
+
+    def reports(self) -> None:
+        """The channel's reports, to the recorder and on ``chan``: held
+        from the close of their tick (on the way to the agents' next
+        observations) until the world's entry goes out (while they think)."""
+        while self.held:
+            report = self.held.pop(0)
+            self._also_out("chan", report.to_wire)
+            self.record(self.recorder.on_report(report))
+
+    def control(self, msg: Control) -> None:
+        """The world's 'ctl', to both machines."""
+        self.channel_step(self.channel.on_control(msg))
+        self.record(self.recorder.on_control(msg))
+
+    def sample(self, item: Sample) -> bool:
+        """A sample of the world's bus: whether it was the hub's alone (an
+        agent's packets or counts); the channel also hears every token."""
+        tag, key, payload, deleted = item
+        if tag == "tx":
+            self.channel_step(self.channel.on_message(tag, key, payload, deleted))
+            return True
+        if tag == "stats":
+            self.recorder.on_stats(payload)
+            return True
+        if tag == "alive":
+            self.channel_step(self.channel.on_message(tag, key, payload, deleted))
+        return False
+
+    def channel_step(self, step: ChannelStep) -> None:
+        """What the channel's machine handed back: its inboxes out over Zenoh,
+        its reports to the recorder (and on ``chan``), its events logged."""
+        self.bus.publish(step.puts, self.channel.groups)
+        self.held += step.reports
+        for line in step.events:
+            say("world", 0, "event", f"channel: {line}")
+
+    def record(self, step: RecorderStep) -> None:
+        """What the recorder's machine handed back, written and flushed (a
+        run cut short leaves a readable prefix)."""
+        for line in step.telemetry:
+            self.tel.write(line)
+        if step.telemetry:
+            self.tel.flush()
+        for entry in step.entries:
+            self.fh.write(self.packer.pack(entry))
+        if step.entries:
+            self.fh.flush()
+
+    def _also_out(self, kind: str, wire: object) -> None:
+        """Publish ``kind`` for the run's other subscribers, if any listens."""
+        pub = self.bus.put_publisher(self.bus.keys(kind))
+        if pub.matching_status.matching:  # type: ignore[attr-defined]
+            assert callable(wire)
+            pub.put(wire())
+
+    def finish(self, end: End | Abort) -> None:
+        """After the world's 'end': the channel's last ticks and the record's
+        last entries, then every node's counts and the footer."""
+        while not isinstance(end, Abort):
+            self.reports()
+            if self.channel.finished and self.recorder.finished:
+                break
+            self.bus.get()  # the agents' last packets (the hub's own samples)
+        self._footer()
+
+    def _footer(self) -> None:
+        """The record's footer: the world's 'end' or 'abort' and every node's
+        counts (the agents' as they come, for a few seconds)."""
+        rec, own = self.recorder, hub_stats(self.bus)
+        rec.stats[NodeName("world").key] = own
+        c = self.channel.counts
+        rec.stats[NodeName("channel").key] = Stats(
+            "channel", 0, c.dropped, c.duplicates, c.foreign_ctl, own.host,
+            self.channel.tel.summary()["events"])
+        deadline = time.monotonic() + STATS_GRACE_S
+        while len(rec.stats) < self.n + 2 and time.monotonic() < deadline:
+            item = self.bus.poll(max(0.01, deadline - time.monotonic()))
+            if item is not None and item[0] == "stats":
+                rec.on_stats(item[2])
+        self.fh.write(self.packer.pack(rec.footer(NodeName("recorder"), own.host)))
+        self.fh.flush()
+        self.footed = True
+
+    def close(self) -> None:
+        """The record's files closed; after the world's 'abort', with the
+        footer (a run cut short otherwise leaves its readable prefix)."""
+        if isinstance(self.recorder.end, Abort) and not self.footed:
+            with contextlib.suppress(Exception):
+                self.reports()
+                # the world's token goes first: the sign, to a node without
+                # the run key, that the 'abort' was the world's (fleet/watch.py)
+                time.sleep(0.05)
+                self.bus.withdraw()
+                self._footer()
+        for f in (self.fh, self.tel):
+            with contextlib.suppress(OSError):
+                f.close()
+
+
+def hub_stats(bus: Bus) -> Stats:
+    """The world's own counts, as its ``stats`` says them."""
+    c = bus.counts
+    return Stats("world", 0, c.dropped, c.duplicates, c.foreign_ctl, bus.host(),
+                 bus.net.events())
+

@@ -1,0 +1,154 @@
+"""The hub (``launch --hub``): the channel and the recorder in the world's
+process. The record is the in-process one; what the three nodes would say
+apart (their counts, the telemetry, the bus for a subscriber of its own) is
+still there; what the hub cannot do is refused by name."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import auvhunt as ah
+from auvhunt.engine.record import Record
+from auvhunt.fleet.recording import read_telemetry
+from auvhunt.scenarios.schema import load
+from tests.conftest import ROOT, STATIC, set_args, write
+from tests.test_distributed import ACOUSTIC, REALTIME, alive, finish, nodes_of, start
+
+pytestmark = pytest.mark.process
+
+
+def test_a_hub_fleet_equals_the_in_process_run(tmp_path: Path) -> None:
+    """The acoustic scenario (Kalman tracks), 8 agents in 3 processes beside
+    the world's: 4 processes; the record is the in-process one bit for bit,
+    its footer has every node's counts (the channel's and the recorder's
+    too), and telemetry.jsonl both the world's and the channel's lines."""
+    out = tmp_path / "hub"
+    rc, so, se = finish(start(ACOUSTIC, out, "--hub", "--agents-per-process", "3"), out)
+    assert rc == 0, se
+    rec = Record.read(out / "record.msgpack")
+    assert rec.ticks_bytes() == ah.run(load(ACOUSTIC)).record.ticks_bytes()
+    pids = nodes_of(out)
+    assert pids["world"] == pids["channel"] == pids["recorder"] != pids["agent 0"]
+    assert len(set(pids.values())) == 4, pids
+    assert "launched 4 processes (world with channel and recorder, 8 agents in 3)" in so, so
+    assert sorted(p.name for p in (out / "logs").glob("*.log")) == [
+        "agent0.log", "agent3.log", "agent6.log", "world.log"]
+    foot = rec.footer or {}
+    assert foot["type"] == "end" and foot["final_tick"] == len(rec.ticks) - 1
+    assert set(foot["dropped"]) == {"world/0", "channel/0", "recorder/0"} | {
+        f"agent/{i}" for i in range(8)}, foot["dropped"]
+    lines = read_telemetry(out / "record.msgpack")
+    origins = {ln["from"] for ln in lines}
+    assert origins == {"world", "channel"}, origins
+    assert sum(ln["from"] == "channel" for ln in lines) == len(rec.ticks) - 1
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completion_step"] == ah.run(load(ACOUSTIC)).metrics["completion_step"]
+
+
+@pytest.mark.timing
+def test_a_hub_in_parts_under_the_real_time_clock_equals_lockstep(tmp_path: Path) -> None:
+    """Two launches, as on two machines: the world with the hub and agents
+    0-3, then agents 4-7 apart; the real-time clock (100 ms ticks), nobody
+    late: the record is the lockstep, in-process one."""
+    from auvhunt.fleet.launcher import free_port
+
+    at = f"tcp/127.0.0.1:{free_port()}"
+    a, b = tmp_path / "a", tmp_path / "b"
+    common = ("--seed", "1", "--run-id", "hub-parts", *set_args((*REALTIME, "run.steps=40")))
+    pa = start(STATIC, a, "--hub", "--nodes", "world,agents:0-3", "--listen", at, *common)
+    pb = start(STATIC, b, "--nodes", "agents:4-7", "--connect", at, *common)
+    rb, _, seb = finish(pb, b)
+    ra, soa, sea = finish(pa, a)
+    assert (ra, rb) == (0, 0), (sea, seb)
+    assert set(nodes_of(a)) == {"world", "channel", "recorder"} | {
+        f"agent {i}" for i in range(4)}
+    rec = Record.read(a / "record.msgpack")
+    local = ah.run(load(STATIC, ["run.seed=1", "run.steps=40"])).record
+    assert rec.ticks_bytes() == local.ticks_bytes()
+    m = json.loads((a / "metrics.json").read_text())
+    assert (m["clock"], m["late_commands"], m["stale_commands"]) == ("realtime", 0, 0)
+
+
+def test_the_hub_still_publishes_truth_rec_and_chan_to_a_subscriber(tmp_path: Path) -> None:
+    """With the bus recorded (``--record-bus``, a subscriber of the run's
+    own), the hub puts ``truth``, ``rec`` and ``chan`` on Zenoh as the three
+    processes would: once a tick each, the same bytes the record holds."""
+    from mcap.reader import make_reader
+
+    out, mcap_path = tmp_path / "run", tmp_path / "bus.mcap"
+    rc, so, se = finish(start(STATIC, out, "--hub", "--record-bus", str(mcap_path),
+                              "--agents-per-process", "8"), out)
+    assert rc == 0, se
+    rec = Record.read(out / "record.msgpack")
+    assert rec.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
+    counts: dict[str, int] = {}
+    with open(mcap_path, "rb") as fh:
+        for _schema, channel, _message in make_reader(fh).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    n_ticks = len(rec.ticks) - 1
+    assert counts["/bus/truth"] == counts["/bus/chan"] == n_ticks, counts
+    assert counts["/bus/rec"] == n_ticks + 1, counts  # and the final entry
+    assert counts["/bus/obs/0-7"] == counts["/bus/tx/0-7"] == n_ticks, counts
+    assert "/bus/inbox/0-7" in counts, counts
+
+
+def test_a_hub_whose_start_is_aborted_keeps_a_record_that_says_why(tmp_path: Path) -> None:
+    """Agents 4-7 run another seed: the world aborts the start, naming one;
+    the hub's record is its header and a footer with the abort's reason
+    (as the recorder's own would be), and no process is left."""
+    from auvhunt.fleet.launcher import free_port
+
+    at = f"tcp/127.0.0.1:{free_port()}"
+    a, b = tmp_path / "a", tmp_path / "b"
+    pa = start(STATIC, a, "--hub", "--nodes", "world,agents:0-3", "--listen", at,
+               "--run-id", "hub-mixed", "--seed", "1")
+    pb = start(STATIC, b, "--nodes", "agents:4-7", "--connect", at, "--run-id", "hub-mixed",
+               "--seed", "2")
+    rb, _, seb = finish(pb, b, timeout_s=60)
+    ra, _, sea = finish(pa, a, timeout_s=60)
+    assert (ra, rb) == (1, 1), (sea, seb)
+    assert re.search(r"agent [4-7] runs another scenario than the world: run.seed", sea), sea
+    rec = Record.read(a / "record.msgpack")
+    assert not rec.ticks
+    foot = rec.footer or {}
+    assert foot.get("type") == "abort" and "runs another scenario" in foot["reason"], foot
+    assert not any(alive(p) for p in [*nodes_of(a).values(), *nodes_of(b).values()])
+
+
+@pytest.mark.parametrize(("extra", "said"), [
+    (["--secure", "certs"], "--hub: in secure mode the channel and the recorder run in "
+     "processes of their own"),
+    (["--nodes", "agents:4-7", "--connect", "tcp/127.0.0.1:7447", "--run-id", "r"],
+     "--hub: the channel and the recorder run in the world's process; give it to the "
+     "part with the world"),
+    (["FAULT"], "--hub: faults[0] (kill of channel) would hit the world, the channel "
+     "and the recorder at once"),
+], ids=["secure", "part-without-world", "fault-on-channel"])
+def test_what_the_hub_cannot_do_is_refused_by_name(extra: list[str], said: str,
+                                                   tmp_path: Path) -> None:
+    """Exit 2, one line naming the option and why, before any process."""
+    scenario = STATIC
+    if extra == ["FAULT"]:  # a scripted kill of the channel
+        scenario, extra = write(tmp_path, STATIC.read_text() + (
+            '\n[[faults]]\nkind = "kill"\nnode = "channel"\nat_tick = 5\n')), []
+    res = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(scenario), "--hub",
+                          "--out", str(tmp_path / "out"), *extra],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert said in res.stderr, res.stderr
+    assert not (tmp_path / "out" / "nodes.json").exists()
+
+
+def test_a_node_other_than_the_world_refuses_the_hub(tmp_path: Path) -> None:
+    path = write(tmp_path, STATIC.read_text())
+    res = subprocess.run([sys.executable, "-m", "auvhunt", "node", "channel", "--hub",
+                          "--scenario", str(path), "--run-id", "r"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert "--hub: only the world node hosts the hub, not the channel" in res.stderr
