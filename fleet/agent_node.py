@@ -24,6 +24,7 @@ from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
 from auvhunt.fleet.names import key_index
+from auvhunt.fleet.trace import mark
 from auvhunt.messages import (
     Abort,
     Command,
@@ -165,6 +166,8 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
         held: list[tuple[str, bytes]] = []  # the answers to the parts of one batch
         while True:
             tag, key, payload, _ = bus.get()
+            if tag in ("obs", "inbox"):
+                mark(f"{tag}_in")  # benchmarks/tick_trace.py
             if tag == "ctl":
                 targets = list(machines.items())
             else:
@@ -180,7 +183,10 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
                 if step.end is not None:
                     ended[i] = step.end
             if not bus.more():  # the batch is through: its agents' answers as one
-                bus.publish(held)
+                if held:
+                    mark("a_think_done")
+                    bus.publish(held)
+                    mark("a_out")
                 held = []
             if len(ended) == len(machines):
                 bus.publish_stats()

@@ -51,6 +51,7 @@ from auvhunt.fleet.options import (
     zenoh_config,
     zenoh_message,
 )
+from auvhunt.fleet.trace import mark as trace
 from auvhunt.fleet.watch import WORLD_AWAY_S, WORLD_GONE_GRACE_S, Sample, WorldWatch
 from auvhunt.fleet.zenoh_log import init_zenoh_log
 from auvhunt.messages import Abort, Control, Event, MessageError, NetFault, Ready, Stats
@@ -113,6 +114,7 @@ class Bus:
 
     def subscribe(self, key: str, tag: str) -> None:
         def cb(sample: zenoh.Sample, tag: str = tag) -> None:
+            trace("cb_" + tag)  # in Zenoh's callback thread
             payload = sample.payload.to_bytes()
             if tag == "ctl" and self.run_key:
                 mark = sample.attachment

@@ -30,6 +30,7 @@ from auvhunt.fleet.intake import AHEAD, TickBuffer
 from auvhunt.fleet.machine import Step
 from auvhunt.fleet.names import key_index, parse_alive
 from auvhunt.fleet.telemetry import Telemetry
+from auvhunt.fleet.trace import mark
 from auvhunt.messages import (
     Abort,
     ChannelReport,
@@ -256,11 +257,15 @@ def main(sc: Scenario, opts: NodeOptions) -> int:
         while not machine.finished:
             due = machine.deadline()
             item = bus.get() if due is None else bus.get_before(due)
+            if item is not None and item[0] == "tx":
+                mark("tx_in", machine.tick)  # benchmarks/tick_trace.py
             step = machine.on_deadline() if item is None else machine.on_message(*item)
             if step.ready:
                 bus.ready(mine)
-            bus.publish([*step.puts, *(("chan", r.to_wire()) for r in step.reports)],
-                        machine.groups)
+            bus.publish(step.puts, machine.groups)
+            if step.puts:
+                mark("inbox_out", machine.tick)
+            bus.publish([("chan", r.to_wire()) for r in step.reports])
             for line in step.events:
                 say("channel", 0, "event", line)
             if isinstance(step.end, Abort):  # the world's 'abort'

@@ -29,6 +29,7 @@ from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.names import NodeName
 from auvhunt.fleet.recorder_node import RecorderMachine, RecorderStep
+from auvhunt.fleet.trace import mark
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import (
     Abort,
@@ -150,6 +151,7 @@ class Hub:
         agent's packets or counts); the channel also hears every token."""
         tag, key, payload, deleted = item
         if tag == "tx":
+            mark("tx_in", self.channel.tick)  # benchmarks/tick_trace.py
             self.channel_step(self.channel.on_message(tag, key, payload, deleted))
             return True
         if tag == "stats":
@@ -163,6 +165,8 @@ class Hub:
         """What the channel's machine handed back: its inboxes out over Zenoh,
         its reports to the recorder (and on ``chan``), its events logged."""
         self.bus.publish(step.puts, self.channel.groups)
+        if step.puts:
+            mark("inbox_out", self.channel.tick)
         self.held += step.reports
         for line in step.events:
             say("world", 0, "event", f"channel: {line}")

@@ -43,6 +43,7 @@ from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.netfaults import event_of, scheduled
 from auvhunt.fleet.rejoin import Rejoins
 from auvhunt.fleet.telemetry import Telemetry
+from auvhunt.fleet.trace import mark
 from auvhunt.messages import (
     Abort,
     Command,
@@ -118,9 +119,13 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
         for f in begun:  # before this tick's messages, so that they are judged
             bus.put_ctl(f)
             bus.net.start(f)
+        mark("w_start", s.tick)  # benchmarks/tick_trace.py
         _put_tick(bus, hub, ticks, s, observations, intake.batches(n))
+        mark("obs_out", s.tick)
         entries.send()  # the tick before's, while the agents think
+        mark("rec_done", s.tick)
         got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
+        mark("cmd_last", s.tick)
         got.events[:0] = regained
         tel.events += regained
         for f in begun:
@@ -282,6 +287,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
             intake.stale += 1  # a late agent catching up: its tick is gone
         else:
             got[idx] = cmd
+            mark("cmd_in", tick)
             intake.taken[idx] = tick
             intake.tel.arrived(idx)
     return Exchanged(got, sum(c.compute_s for c in got.values()), events)
