@@ -123,9 +123,9 @@ def main() -> int:
              ms(lambda k: w[k]["rec_done"] - w[k]["obs_out"]))]
     for j, a in enumerate(agents):
         rows += [(f"agents {j}: observations out -> at its Zenoh callback",
-                  ms(lambda k, a=a: a[k]["cb_obs"] - w[k]["obs_out"])),
+                  ms(lambda k, a=a: a[k].get("cb_in", a[k].get("cb_obs", 0.0)) - w[k]["obs_out"])),
                  (f"agents {j}: callback -> its main thread",
-                  ms(lambda k, a=a: a[k]["obs_in"] - a[k]["cb_obs"])),
+                  ms(lambda k, a=a: a[k]["obs_in"] - a[k].get("cb_in", a[k].get("cb_obs", 0.0)))),
                  (f"agents {j}: observations in -> answers ready (decode, brains, encode)",
                   ms(lambda k, a=a: a[k]["a_think_done"] - a[k]["obs_in"])),
                  (f"agents {j}: answers ready -> put", ms(

@@ -150,7 +150,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
         # their messages as one batch (messages/batch.py); first, so that a
         # node that sees the agents' own keys matched knows these too
         for a, b in bus.group:
-            bus.listen(f"obs/{a}-{b}", f"inbox/{a}-{b}")
+            bus.listen(f"obs/{a}-{b}", f"inbox/{a}-{b}", f"in/{a}-{b}")
         mine: dict[int, list[str]] = {}
         machines: dict[int, AgentMachine] = {}
         packets: dict[bytes, Packet] = {}

@@ -100,6 +100,9 @@ class Bus:
         self.agents: dict[int, bytes] = {}
         self._signs: dict[str, bytes] = {}
         self.group: list[Group] = []  # [(first, last)] when it hosts several agents
+        # its tick came as one message (``in``, from a world with the hub):
+        # its answers go as one (``out``) too
+        self.mixed_in = False
         self._tokens: list[zenoh.LivelinessToken] = []
         if role == "agent":
             self.host_agents([index])
@@ -194,15 +197,20 @@ class Bus:
         else:
             self.put_publisher(key).put(payload)
 
-    def publish(self, puts: list[tuple[str, bytes]], groups: list[Group] | None = None) -> None:
+    def publish(self, puts: list[tuple[str, bytes]], groups: list[Group] | None = None,
+                mixed: str | None = None) -> None:
         """Publish each (key under the run's base, payload), in order, the
         messages of the agents of each of ``groups`` (processes hosting
-        several; default: this one's own) as one batch per kind
-        (fleet/batching.py)."""
+        several; default: this one's own) as one batch per kind, or with
+        ``mixed`` as one message per group (fleet/batching.py); this
+        process's own answer is one ``out`` when its tick came as one ``in``."""
+        if groups is None and self.mixed_in:
+            mixed = "out"
         def sign(key: str, payload: bytes) -> bytes | None:
             mine = self._signs.get(self.keys(key))
             return None if mine is None else ctl_mac(mine, payload)
-        for key, payload in gathered(puts, self.group if groups is None else groups, sign):
+        for key, payload in gathered(puts, self.group if groups is None else groups, sign,
+                                     mixed):
             self.put(self.keys(key), payload)
 
     def more(self) -> bool:
@@ -279,6 +287,7 @@ class Bus:
                 item = (self._parts.popleft() if self._parts else
                         self.q.get(timeout=max(0.0, due - time.monotonic())))
                 if key_range(item[1]) is not None:  # a batch: its parts one by one
+                    self.mixed_in = self.mixed_in or item[0] == "in"
                     self._parts.extend(split(item, self.counts, self.auth.admits))
                     continue
             except queue.Empty:

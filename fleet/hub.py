@@ -24,6 +24,7 @@ from typing import IO
 import msgpack
 
 from auvhunt.channel import make_channel
+from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import Bus, say
 from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
 from auvhunt.fleet.counters import Counters
@@ -66,11 +67,15 @@ class HubBus(Bus):
     def pause_until(self, at: float) -> None:
         """Serve the hub until ``time.monotonic()`` reaches ``at``; the
         world's samples wait for its next ``get``."""
-        while (item := self._serve(self.opts.stall_timeout_s, at)) is not None:
+        while (item := self.serve(at)) is not None:
             self.kept.append(item)
 
     def _next(self, wait: float, until: float | None) -> Sample | None:
         return self.kept.popleft() if self.kept else self._serve(wait, until)
+
+    def serve(self, until: float | None) -> Sample | None:
+        """``_serve`` with the node's stall timeout."""
+        return self._serve(self.opts.stall_timeout_s, until)
 
     def _serve(self, wait: float, until: float | None) -> Sample | None:
         """The world's next sample, or None once ``until`` has come; the
@@ -106,6 +111,7 @@ class Hub:
                                       Counters())
         self.recorder = RecorderMachine(sc, Counters())
         self.held: list[ChannelReport] = []  # the channel's reports, not yet recorded
+        self.inboxes: list[tuple[str, bytes]] = []  # the channel's, for the next 'in'
         self.footed = False  # the footer written
         self.packer = msgpack.Packer()
         record.parent.mkdir(parents=True, exist_ok=True)
@@ -161,12 +167,35 @@ class Hub:
             self.channel_step(self.channel.on_message(tag, key, payload, deleted))
         return False
 
+    def send_tick(self, tick: int, observations: list[tuple[str, bytes]],
+                  batches: list[Group]) -> None:
+        """The world's observations of ``tick``; in lockstep with the
+        channel's inboxes of that tick, one ``in`` message for each process
+        of ``batches`` (fleet/batching.py), once the channel has handed them
+        out (it is waiting for the agents' last packets, which are on their
+        way: their commands are in)."""
+        if self.channel.period is not None:  # real time: the inboxes went at once
+            self.bus.publish(observations, batches)
+            return
+        while self.channel.tick < tick:
+            item = self.bus.serve(None)
+            if item is not None:
+                self.bus.kept.append(item)  # the world's, for its next get
+        puts, self.inboxes = [*observations, *self.inboxes], []
+        self.bus.publish(puts, batches, mixed="in")
+        mark("inbox_out", tick)
+
     def channel_step(self, step: ChannelStep) -> None:
-        """What the channel's machine handed back: its inboxes out over Zenoh,
-        its reports to the recorder (and on ``chan``), its events logged."""
-        self.bus.publish(step.puts, self.channel.groups)
-        if step.puts:
-            mark("inbox_out", self.channel.tick)
+        """What the channel's machine handed back: its inboxes (in lockstep
+        held for the tick's ``in`` messages, ``send_tick``; under the real-time
+        clock out at once), its reports to the recorder (and on ``chan``),
+        its events logged."""
+        if self.channel.period is None:
+            self.inboxes += step.puts
+        else:
+            self.bus.publish(step.puts, self.channel.groups)
+            if step.puts:
+                mark("inbox_out", self.channel.tick)
         self.held += step.reports
         for line in step.events:
             say("world", 0, "event", f"channel: {line}")

@@ -45,7 +45,8 @@ if TYPE_CHECKING:
 ROLE_NAMES = ("world", "channel", "recorder")
 # Every data key of a run but ready/** (the agents' command keys): what the
 # launcher may read, to carry out faults and to record the raw bus.
-BUS_KEYS = ("truth", "ctl", "obs/*", "inbox/*", "cmd/*", "tx/*", "rec", "chan", "stats/**")
+BUS_KEYS = ("truth", "ctl", "obs/*", "inbox/*", "cmd/*", "tx/*", "in/*", "out/*", "rec", "chan",
+            "stats/**")
 EXTRA_NAMES = ("viewer", "launcher")
 
 

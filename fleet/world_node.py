@@ -82,7 +82,7 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
     """The world's part of the run on ``bus`` (and the hub's, if given)."""
     n = sc.fleet.count
     k = bus.keys
-    bus.listen("cmd/*", "ready/**", *(("tx/*", "stats/**") if hub else ()),
+    bus.listen("cmd/*", "ready/**", *(("tx/*", "out/*", "stats/**") if hub else ()),
                liveliness=True)
     mine = [k(f"obs/{i}") for i in range(n)] + (
         [k("truth"), k("rec"), k("ctl")] if hub is None else [*hub.inbox_keys(), k("ctl")])
@@ -231,12 +231,14 @@ def _put_tick(bus: Bus, hub: Hub | None, ticks: Ticks, s: WorldState,
     truth first, so that no agent's packets reach the channel before it."""
     tr = Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(), ticks.active.tolist(), ticks.late,
                [list(g) for g in batches])
+    puts = [(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
+            if ticks.active[i]]
     if hub is None:
         bus.put(bus.keys("truth"), tr.to_wire())
+        bus.publish(puts, batches)
     else:
         hub.truth(tr)
-    bus.publish([(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
-                 if ticks.active[i]], batches)
+        hub.send_tick(s.tick, puts, batches)
 
 
 def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,

@@ -40,6 +40,7 @@ def payload_markdown() -> str:
         _row([Inbox.KEY, Outbox.KEY], "array", Inbox.FIELDS),
         _row([Command.KEY], "array", Command.FIELDS),
         _row(list(batch.KEYS), "array", batch.FIELDS),
+        _row(list(batch.MIXED_KEYS), "array", batch.MIXED_FIELDS),
         _map(TickEntry),
         _map(ChannelReport),
         _row(["ctl"], "map", control_docs()),

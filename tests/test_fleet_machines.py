@@ -695,6 +695,42 @@ def test_a_batch_part_of_another_agent_or_not_signed_by_its_agent_is_refused() -
     assert auth.impostor_counts(2) == [0, 1]
 
 
+def test_a_processes_whole_tick_goes_as_one_message_and_comes_back_as_its_samples() -> None:
+    """``in`` and ``out`` (the hub, messages/batch.py): a group's messages of
+    every kind as one, a batch per kind; taken apart into the agents' own
+    samples, each tagged by its kind, a command's signature checked."""
+    from auvhunt.fleet.batching import gathered, split
+    puts = [(f"{kind}/{i}", bytes([i, j])) for i in range(3)
+            for j, kind in enumerate(("tx", "cmd"))]
+    out = gathered(puts, [(0, 1)], lambda key, _: b"s" if key.startswith("cmd") else None,
+                   mixed="out")
+    assert _keys(out) == ["out/0-1", "tx/2", "cmd/2"]
+    marks: list[str] = []
+
+    def admits(key: str, payload: bytes, mark: bytes | None) -> bool:
+        marks.append(key)
+        return mark == b"s"
+
+    back = split(("out", f"{BASE}/{out[0][0]}", out[0][1], False), Counters(), admits)
+    assert back == [("tx", f"{BASE}/tx/0", bytes([0, 0]), False),
+                    ("tx", f"{BASE}/tx/1", bytes([1, 0]), False),
+                    ("cmd", f"{BASE}/cmd/0", bytes([0, 1]), False),
+                    ("cmd", f"{BASE}/cmd/1", bytes([1, 1]), False)]
+    assert marks == [f"{BASE}/cmd/0", f"{BASE}/cmd/1"]
+
+
+def test_an_in_or_out_message_with_a_kind_it_does_not_carry_is_refused() -> None:
+    from auvhunt.fleet.batching import split
+    from auvhunt.messages.batch import mixed_wire
+    counts = Counters()
+    wrong = mixed_wire([("cmd", [(0, b"go", None)])])  # a command on the world's 'in'
+    assert split(("in", f"{BASE}/in/0-1", wrong, False), counts, lambda *a: True) == []
+    stray = mixed_wire([("obs", [(4, b"o", None)])])  # an agent outside 0-1
+    assert split(("in", f"{BASE}/in/0-1", stray, False), counts, lambda *a: True) == []
+    assert split(("out", f"{BASE}/out/0-1", b"\x93", False), counts, lambda *a: True) == []
+    assert counts.dropped == 3
+
+
 def test_the_channel_batches_the_inboxes_of_the_processes_the_truth_lists() -> None:
     # tick k+1's inboxes go out as tick k closes, batched as tick k's truth says
     sc = _scenario()

@@ -78,7 +78,8 @@ def test_a_hub_in_parts_under_the_real_time_clock_equals_lockstep(tmp_path: Path
 def test_the_hub_still_publishes_truth_rec_and_chan_to_a_subscriber(tmp_path: Path) -> None:
     """With the bus recorded (``--record-bus``, a subscriber of the run's
     own), the hub puts ``truth``, ``rec`` and ``chan`` on Zenoh as the three
-    processes would: once a tick each, the same bytes the record holds."""
+    processes would, once a tick each; the agents' process gets its tick as
+    one ``in`` message and answers with one ``out``."""
     from mcap.reader import make_reader
 
     out, mcap_path = tmp_path / "run", tmp_path / "bus.mcap"
@@ -94,8 +95,9 @@ def test_the_hub_still_publishes_truth_rec_and_chan_to_a_subscriber(tmp_path: Pa
     n_ticks = len(rec.ticks) - 1
     assert counts["/bus/truth"] == counts["/bus/chan"] == n_ticks, counts
     assert counts["/bus/rec"] == n_ticks + 1, counts  # and the final entry
-    assert counts["/bus/obs/0-7"] == counts["/bus/tx/0-7"] == n_ticks, counts
-    assert "/bus/inbox/0-7" in counts, counts
+    # the agents' whole tick as one message each way (messages/batch.py)
+    assert counts["/bus/in/0-7"] == counts["/bus/out/0-7"] == n_ticks, counts
+    assert not any(k.startswith(("/bus/obs/", "/bus/cmd/")) for k in counts), counts
 
 
 def test_a_hub_whose_start_is_aborted_keeps_a_record_that_says_why(tmp_path: Path) -> None:
