@@ -100,8 +100,10 @@ class Bus:
         self.agents: dict[int, bytes] = {}
         self._signs: dict[str, bytes] = {}
         self.group: list[Group] = []  # [(first, last)] when it hosts several agents
-        # its tick came as one message (``in``, from a world with the hub):
-        # its answers go as one (``out``) too
+        # the samples being taken came as one ``in`` message (a world with
+        # the hub): the answers they complete go as one ``out`` message too.
+        # Per message, so that a stray ``in`` that completes nothing changes
+        # nothing.
         self.mixed_in = False
         self._tokens: list[zenoh.LivelinessToken] = []
         if role == "agent":
@@ -203,7 +205,8 @@ class Bus:
         messages of the agents of each of ``groups`` (processes hosting
         several; default: this one's own) as one batch per kind, or with
         ``mixed`` as one message per group (fleet/batching.py); this
-        process's own answer is one ``out`` when its tick came as one ``in``."""
+        process's own answer is one ``out`` when the samples that completed
+        it came as one ``in``."""
         if groups is None and self.mixed_in:
             mixed = "out"
         def sign(key: str, payload: bytes) -> bytes | None:
@@ -284,12 +287,14 @@ class Bus:
                 return None
             due = self.watch.wait_until(now, deadline, until)
             try:
-                item = (self._parts.popleft() if self._parts else
-                        self.q.get(timeout=max(0.0, due - time.monotonic())))
-                if key_range(item[1]) is not None:  # a batch: its parts one by one
-                    self.mixed_in = self.mixed_in or item[0] == "in"
-                    self._parts.extend(split(item, self.counts, self.auth.admits))
-                    continue
+                if self._parts:
+                    item = self._parts.popleft()
+                else:
+                    item = self.q.get(timeout=max(0.0, due - time.monotonic()))
+                    self.mixed_in = item[0] == "in"
+                    if key_range(item[1]) is not None:  # a batch: its parts one by one
+                        self._parts.extend(split(item, self.counts, self.auth.admits))
+                        continue
             except queue.Empty:
                 if self.watch.on_silence(time.monotonic(), until, self._no_world,
                                          f"{self.name.tag}: nothing heard for {wait:g} s"):

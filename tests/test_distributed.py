@@ -568,19 +568,21 @@ def _outsider(out: Path):
     return conf, info
 
 
-def _launch_with_garbage(out: Path, payloads: list[bytes]):
-    """Launch the paper fleet and publish the payloads on every key from the
-    start until the run ends. Returns (rc, stderr, payloads sent, nodes.json)."""
+def _launch_with_garbage(out: Path, payloads: list[bytes], extra: tuple[str, ...] = (),
+                         keys: list[str] = KEYS):
+    """Launch the paper fleet (with the launch's ``extra`` arguments) and
+    publish the payloads on every one of ``keys`` from the start until the
+    run ends. Returns (rc, stderr, payloads sent, nodes.json)."""
     import zenoh
 
-    proc = start(STATIC, out)
+    proc = start(STATIC, out, *extra)
     try:
         conf, info = _outsider(out)
         base = f"auvhunt/{info['run_id']}/"
         # a well-formed command under another agent's key, and a NaN one
         spoofed = [("cmd/3", msgpack.packb([2, 5, 0.0, 0.0, 0.0, None])),
                    ("cmd/4", msgpack.packb([4, 5, math.nan, 0.0, 0.0, None]))]
-        stream = [(KEYS[n % len(KEYS)].format(i=n % 8), p) for n, p in enumerate(payloads)]
+        stream = [(keys[n % len(keys)].format(i=n % 8), p) for n, p in enumerate(payloads)]
         stream += spoofed
         sent = 0
         with zenoh.open(conf) as s:

@@ -12,13 +12,24 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import auvhunt as ah
 from auvhunt.engine.record import Record
 from auvhunt.fleet.recording import read_telemetry
 from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC, set_args, write
-from tests.test_distributed import ACOUSTIC, REALTIME, alive, finish, nodes_of, start
+from tests.test_distributed import (
+    ACOUSTIC,
+    REALTIME,
+    _garbage,
+    _launch_with_garbage,
+    alive,
+    finish,
+    nodes_of,
+    start,
+)
 
 pytestmark = pytest.mark.process
 
@@ -98,6 +109,44 @@ def test_the_hub_still_publishes_truth_rec_and_chan_to_a_subscriber(tmp_path: Pa
     # the agents' whole tick as one message each way (messages/batch.py)
     assert counts["/bus/in/0-7"] == counts["/bus/out/0-7"] == n_ticks, counts
     assert not any(k.startswith(("/bus/obs/", "/bus/cmd/")) for k in counts), counts
+
+
+@settings(max_examples=1, deadline=None, suppress_health_check=list(HealthCheck))
+@given(payloads=st.lists(_garbage(), min_size=120, max_size=120, unique=True))
+def test_garbage_on_the_hubs_keys_crashes_nothing(tmp_path_factory, payloads: list[bytes]
+                                                 ) -> None:
+    """A peer that is not the fleet's puts garbage on the keys the hub and
+    the agents' processes read (``out``, ``in``, ``tx``, ``cmd``): nothing
+    crashes, the run is the one without it, and what was refused is counted."""
+    local = ah.run(load(STATIC)).metrics
+    keys = ["out/0-3", "out/4-7", "in/0-3", "in/4-7", "tx/{i}", "cmd/{i}", "obs/{i}"]
+    for _attempt in range(2):
+        out = tmp_path_factory.mktemp("garbage")
+        rc, se, sent, info = _launch_with_garbage(
+            out, payloads, ("--hub", "--agents-per-process", "4"), keys)
+        assert rc == 0, se
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["completion_step"] == local["completion_step"]
+        assert not any(alive(p) for p in info["nodes"].values())
+        if sent > 0 and sum(m["malformed_dropped"].values()) > 0:
+            return
+    raise AssertionError(f"garbage never reached a node (sent {sent})")
+
+
+def test_a_stray_in_message_does_not_turn_a_fleet_without_the_hub(tmp_path: Path) -> None:
+    """A peer puts well-formed but empty ``in`` messages for the agents'
+    processes of a fleet without the hub: each process still answers its
+    ticks on ``tx`` and ``cmd`` (the form of what completed them), and the
+    run is the in-process one."""
+    from auvhunt.messages.batch import mixed_wire
+
+    rc, se, sent, info = _launch_with_garbage(
+        tmp_path / "run", [mixed_wire([]), mixed_wire([("obs", [])])],
+        ("--agents-per-process", "4"), ["in/0-3", "in/4-7"])
+    assert rc == 0, se
+    assert sent > 0
+    rec = Record.read(tmp_path / "run" / "record.msgpack")
+    assert rec.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
 
 
 def test_a_hub_whose_start_is_aborted_keeps_a_record_that_says_why(tmp_path: Path) -> None:
