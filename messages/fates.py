@@ -220,6 +220,8 @@ class Fates:
         receiver, outcome, made, arrived] per fate, [sender, seq, first, last,
         made] per run, each time given by its index in ``times`` (a tick's packets share a
         few times, and a fleet of hundreds has thousands of rows)."""
+        if self._ids is not None and self._times is not None:
+            return _wire_of_arrays(self._ids, self._times)
         index: dict[float, int] = {}
         rows: list[list[int | None]] = []
         for r in self.rows:
@@ -256,3 +258,29 @@ class FatesMap(TypedDict):
 
     times: list[float]
     rows: list[list[int | None]]
+
+
+def _wire_of_arrays(ids: np.ndarray, times: np.ndarray) -> FatesMap:
+    """``Fates.to_wire`` of the arrays of ``from_arrays``, with numpy: the
+    same ``times`` (each time once, in order of first use, row by row: made,
+    then arrived) and the same ``rows``."""
+    if len(ids) == 0:
+        return {"times": [], "rows": []}
+    run = ids[:, 4] == 1
+    flat = times.ravel()  # made0, arrived0, made1, ...
+    used = ~np.isnan(flat)
+    used[1::2] &= ~run  # a run has no arrival
+    vals = flat[used]
+    _, first, inverse = np.unique(vals, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")  # the distinct times by first use
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    index = np.full(flat.shape, -1, dtype=np.int64)
+    index[used] = rank[inverse.ravel()]
+    table = np.column_stack([ids[:, :4], index.reshape(-1, 2)]).tolist()
+    for r, is_run in zip(table, run.tolist(), strict=True):
+        if is_run:
+            del r[5]
+        elif r[5] < 0:
+            r[5] = None
+    return {"times": vals[first[order]].tolist(), "rows": table}

@@ -184,3 +184,26 @@ def test_a_malformed_fates_map_on_the_wire_is_named() -> None:
         with pytest.raises(MessageError, match=says) as err:
             ChannelReport.from_map({**good, "fates": fates}, Sizes(n=N))
         assert "chan.fates" in str(err.value)
+
+
+def test_the_wire_form_of_the_arrays_is_the_rows_wire_form() -> None:
+    """``to_wire`` of fates held as arrays (numpy, the ideal channel) gives
+    the same map as of the same rows one by one: each time once, in order
+    of first use, -0.0 kept as it came; a run's arrival left out."""
+    import math
+
+    rng = np.random.default_rng(7)
+    pool = np.array([0.0, -0.0, 1.0, 1.5, 2.25, 7.0, np.nan, 3.1])
+    for _ in range(500):
+        m = int(rng.integers(0, 40))
+        ids = np.zeros((m, 5), dtype=np.int64)
+        ids[:, :4] = rng.integers(0, 8, (m, 4))
+        ids[:, 4] = rng.integers(0, 2, m)
+        times = pool[rng.integers(0, len(pool), (m, 2))]
+        times[:, 0] = np.where(np.isnan(times[:, 0]), 0.5, times[:, 0])
+        arrays = Fates.from_arrays(ids, times)
+        rows = Fates.canonical(list(arrays.rows))  # the same rows, not as arrays
+        a, b = arrays.to_wire(), rows.to_wire()
+        assert a == b
+        assert [math.copysign(1.0, t) for t in a["times"]] == [
+            math.copysign(1.0, t) for t in b["times"]]
