@@ -55,6 +55,7 @@ from auvhunt.fleet.trace import mark as trace
 from auvhunt.fleet.watch import WORLD_AWAY_S, WORLD_GONE_GRACE_S, Sample, WorldWatch
 from auvhunt.fleet.zenoh_log import init_zenoh_log
 from auvhunt.messages import Abort, Control, Event, MessageError, NetFault, Ready, Stats
+from auvhunt.messages.batch import MIXED
 from auvhunt.messages.control import control_kind
 from auvhunt.messages.maps import unpack
 
@@ -294,6 +295,9 @@ class Bus:
                     self.mixed_in = item[0] == "in"
                     if key_range(item[1]) is not None:  # a batch: its parts one by one
                         self._parts.extend(split(item, self.counts, self.auth.admits))
+                        continue
+                    if item[0] in MIXED:  # 'in' or 'out' of no agents' range: not ours
+                        self.counts.drop()
                         continue
             except queue.Empty:
                 if self.watch.on_silence(time.monotonic(), until, self._no_world,

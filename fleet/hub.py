@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
@@ -28,8 +29,8 @@ from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import Bus, say
 from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
 from auvhunt.fleet.counters import Counters
-from auvhunt.fleet.names import NodeName
-from auvhunt.fleet.recorder_node import RecorderMachine, RecorderStep
+from auvhunt.fleet.names import NodeName, parse_alive
+from auvhunt.fleet.recorder_node import RecorderMachine, RecorderStep, collect_stats
 from auvhunt.fleet.trace import mark
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import (
@@ -37,6 +38,7 @@ from auvhunt.messages import (
     ChannelReport,
     Control,
     End,
+    MessageError,
     NetFault,
     Stats,
     TickEntry,
@@ -44,9 +46,6 @@ from auvhunt.messages import (
 )
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
-
-# the stats the hub waits for at the end: the agents' (its own it knows)
-STATS_GRACE_S = 3.0
 
 
 class HubBus(Bus):
@@ -67,19 +66,26 @@ class HubBus(Bus):
     def pause_until(self, at: float) -> None:
         """Serve the hub until ``time.monotonic()`` reaches ``at``; the
         world's samples wait for its next ``get``."""
-        while (item := self.serve(at)) is not None:
+        self.serve_until(lambda: False, at)
+
+    def serve_until(self, done: Callable[[], bool], at: float | None = None) -> None:
+        """Serve the hub until ``done()`` (asked after each of its samples)
+        or until ``at`` (``time.monotonic()``); the world's samples wait for
+        its next ``get``."""
+        while not done():
+            item = self._serve(self.opts.stall_timeout_s, at, done)
+            if item is None:
+                return
             self.kept.append(item)
 
     def _next(self, wait: float, until: float | None) -> Sample | None:
         return self.kept.popleft() if self.kept else self._serve(wait, until)
 
-    def serve(self, until: float | None) -> Sample | None:
-        """``_serve`` with the node's stall timeout."""
-        return self._serve(self.opts.stall_timeout_s, until)
-
-    def _serve(self, wait: float, until: float | None) -> Sample | None:
-        """The world's next sample, or None once ``until`` has come; the
-        hub's samples and deadlines are handled on the way."""
+    def _serve(self, wait: float, until: float | None,
+               done: Callable[[], bool] = lambda: False) -> Sample | None:
+        """The world's next sample, or None once ``until`` has come or
+        ``done()`` holds after a sample of the hub's own; the hub's samples
+        and deadlines are handled on the way."""
         while True:
             due = self.hub.channel.deadline()
             if due is not None and time.monotonic() >= due:
@@ -87,6 +93,8 @@ class HubBus(Bus):
                     # the channel's tick is up, and every packet that came
                     # before is in: it closes with them
                     self.hub.channel_step(self.hub.channel.on_deadline())
+                    if done():
+                        return None
                     continue
                 due = None  # first the samples that came in time
             channel_first = due is not None and (until is None or due < until)
@@ -97,6 +105,8 @@ class HubBus(Bus):
                 return None  # the world's own deadline
             if not self.hub.sample(item):
                 return item
+            if done():
+                return None
 
 
 class Hub:
@@ -129,13 +139,19 @@ class Hub:
         """The world's truth of a tick: to the channel, and on ``truth`` for
         a subscriber of its own."""
         self._also_out("truth", tr.to_wire)
-        self.channel_step(self.channel.on_truth(tr))
+        try:
+            self.channel_step(self.channel.on_truth(tr))
+        except MessageError:  # too far ahead of the channel's tick: counted
+            self.channel.counts.drop()
 
     def entry(self, entry: TickEntry) -> None:
         """A tick entry of the world: to the recorder, and on ``rec``; and
         the channel's reports held till now."""
         self._also_out("rec", entry.to_wire)
-        self.record(self.recorder.on_entry(entry))
+        try:
+            self.record(self.recorder.on_entry(entry))
+        except MessageError:  # too far ahead of the record: counted
+            self.recorder.counts.drop()
         self.reports()
 
     def reports(self) -> None:
@@ -145,7 +161,10 @@ class Hub:
         while self.held:
             report = self.held.pop(0)
             self._also_out("chan", report.to_wire)
-            self.record(self.recorder.on_report(report))
+            try:
+                self.record(self.recorder.on_report(report))
+            except MessageError:
+                self.recorder.counts.drop()
 
     def control(self, msg: Control) -> None:
         """The world's 'ctl', to both machines."""
@@ -164,6 +183,13 @@ class Hub:
             self.recorder.on_stats(payload)
             return True
         if tag == "alive":
+            who = parse_alive(key)
+            if who is not None and who.kind in ("channel", "recorder"):
+                if not deleted:  # the hub's own are in this process
+                    say("world", 0, "warning", f"a {who.label} node joined run "
+                        f"{self.bus.opts.run_id}, which runs its {who.kind} in the world's "
+                        "process (--hub); it is ignored")
+                return True
             self.channel_step(self.channel.on_message(tag, key, payload, deleted))
         return False
 
@@ -177,10 +203,7 @@ class Hub:
         if self.channel.period is not None:  # real time: the inboxes went at once
             self.bus.publish(observations, batches)
             return
-        while self.channel.tick < tick:
-            item = self.bus.serve(None)
-            if item is not None:
-                self.bus.kept.append(item)  # the world's, for its next get
+        self.bus.serve_until(lambda: self.channel.tick >= tick)
         puts, self.inboxes = [*observations, *self.inboxes], []
         self.bus.publish(puts, batches, mixed="in")
         mark("inbox_out", tick)
@@ -221,13 +244,16 @@ class Hub:
 
     def finish(self, end: End | Abort) -> None:
         """After the world's 'end': the channel's last ticks and the record's
-        last entries, then every node's counts and the footer."""
-        while not isinstance(end, Abort):
-            self.reports()
-            if self.channel.finished and self.recorder.finished:
-                break
-            self.bus.get()  # the agents' last packets (the hub's own samples)
+        last entries (the agents' last packets may still be on their way),
+        then every node's counts and the footer."""
+        if not isinstance(end, Abort):
+            self.bus.serve_until(self._all_recorded)
         self._footer()
+
+    def _all_recorded(self) -> bool:
+        """The channel's held reports recorded; whether every tick is."""
+        self.reports()
+        return self.channel.finished and self.recorder.finished
 
     def _footer(self) -> None:
         """The record's footer: the world's 'end' or 'abort' and every node's
@@ -238,11 +264,7 @@ class Hub:
         rec.stats[NodeName("channel").key] = Stats(
             "channel", 0, c.dropped, c.duplicates, c.foreign_ctl, own.host,
             self.channel.tel.summary()["events"])
-        deadline = time.monotonic() + STATS_GRACE_S
-        while len(rec.stats) < self.n + 2 and time.monotonic() < deadline:
-            item = self.bus.poll(max(0.01, deadline - time.monotonic()))
-            if item is not None and item[0] == "stats":
-                rec.on_stats(item[2])
+        collect_stats(self.bus, rec, self.n + 2)  # the agents', as they come
         self.fh.write(self.packer.pack(rec.footer(NodeName("recorder"), own.host)))
         self.fh.flush()
         self.footed = True

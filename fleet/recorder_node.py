@@ -193,7 +193,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
                 for entry in step.entries:
                     fh.write(packer.pack(entry))
                     fh.flush()
-            _collect_stats(bus, machine, sc.fleet.count + 2)
+            collect_stats(bus, machine, sc.fleet.count + 2)
             fh.write(packer.pack(machine.footer(bus.name, bus.host())))
             fh.flush()
             end = machine.end
@@ -201,7 +201,7 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
             return bus.aborted(end) if isinstance(end, Abort) else 0
 
 
-def _collect_stats(bus: Bus, machine: RecorderMachine, expected: int,
+def collect_stats(bus: Bus, machine: RecorderMachine, expected: int,
                    grace_s: float = 3.0) -> None:
     """Wait (bounded) for the other nodes' counts."""
     deadline = time.monotonic() + grace_s

@@ -272,6 +272,9 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
                 raise NodeError(reason)
             continue
         idx = key_index(key)
+        if tag != "cmd":  # no other key of the world's carries a command
+            bus.counts.drop()
+            continue
         try:
             cmd = Command.from_wire(payload, n)
         except MessageError:

@@ -133,6 +133,54 @@ def test_garbage_on_the_hubs_keys_crashes_nothing(tmp_path_factory, payloads: li
     raise AssertionError(f"garbage never reached a node (sent {sent})")
 
 
+def test_a_hub_fleet_with_an_agents_messages_held_equals_the_in_process_run(
+        tmp_path: Path) -> None:
+    """Lockstep, a process per agent, agent 2's messages held 30 ms for 2 s
+    (a scripted delay: its packets and its command on timers of their own,
+    so the command may come first). The world waits for the channel's
+    inboxes before it puts the next tick's observations; the run goes on and
+    is the in-process one (with the fault's start among its events)."""
+    scenario = write(tmp_path, STATIC.read_text() + """
+[[faults]]
+kind = "delay"
+node = "agent 2"
+delay_ms = 30.0
+at_tick = 5
+duration_s = 2.0
+""")
+    out = tmp_path / "out"
+    rc, so, se = finish(start(scenario, out, "--hub", *set_args(
+        ["run.steps=80", "run.settle_steps=80"])), out, timeout_s=90)
+    assert rc == 0, se
+    rec = Record.read(out / "record.msgpack")
+    local = ah.run(load(STATIC, ["run.steps=80", "run.settle_steps=80"])).record
+    # the same ticks; the record also has the fault's start among its events
+    assert len(rec.ticks) == len(local.ticks)
+    for a, b in zip(rec.ticks, local.ticks, strict=True):
+        ra, rb = a.record(), b.record()
+        assert [e for e in ra.pop("events") if e["event"] != "net_fault"] == rb.pop("events")
+        assert ra == rb, a.tick
+    assert [e["tick"] for t in rec.ticks for e in t.events if e["event"] == "net_fault"] == [5]
+    effects = [e for events in (rec.footer or {})["node_events"].values() for e in events
+               if e["event"] == "net_fault_effect"]
+    assert sum(e.get("delayed", 0) for e in effects) >= 10, effects
+
+
+def test_an_unsigned_command_on_an_out_key_of_no_range_is_not_taken(tmp_path: Path) -> None:
+    """A peer puts well-formed commands for AUV 3 on ``out/3`` (no agents'
+    range: not a message the fleet sends) to a hub fleet: they are dropped,
+    never taken for agent 3's, and the run is the in-process one."""
+    import msgpack
+
+    forged = msgpack.packb([3, 0, 1.0, 1.0, 0.0, [[], []]])
+    rc, se, sent, info = _launch_with_garbage(
+        tmp_path / "run", [forged], ("--hub",), ["out/3"])
+    assert rc == 0, se
+    assert sent > 0
+    rec = Record.read(tmp_path / "run" / "record.msgpack")
+    assert rec.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
+
+
 def test_a_stray_in_message_does_not_turn_a_fleet_without_the_hub(tmp_path: Path) -> None:
     """A peer puts well-formed but empty ``in`` messages for the agents'
     processes of a fleet without the hub: each process still answers its
