@@ -166,13 +166,14 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     every machine shares; the part with the world listens on ``listen``, a
     part without it connects to ``connect``, and its nodes listen on every
     interface once the fleet spans machines. ``zenoh_args`` (``--cfg``,
-    ``--zenoh-config``, ``--secure DIR``) go to every node started. ``skip`` names nodes not to
-    start ("agent 3", "channel"), for tests of a missing node. The nodes load
-    ``sc`` from ``out/scenario.toml``, written first. ``record_bus``: an MCAP
-    file of every sample of the run that reaches this host (fleet/bustap.py),
-    recording from before the first node starts. ``agents_per_process``: up
-    to that many agents (consecutive ids) share one process and session.
-    """
+    ``--zenoh-config``, ``--secure DIR``) go to every node started. ``skip``
+    names nodes not to start ("agent 3", "channel"), for tests of a missing
+    node. The nodes load ``sc`` from ``out/scenario.toml``, written first.
+    ``record_bus``: an MCAP file of every sample of the run that reaches this
+    host (fleet/bustap.py), from before the first node starts.
+    ``agents_per_process``: up to that many agents (consecutive ids) share
+    one process and session; ``hub``: the channel and the recorder run in
+    the world's process (fleet/hub.py)."""
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)
@@ -183,7 +184,6 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     if hub:  # in the world's process
         specs = [sp for sp in specs if sp[0] not in ("channel", "recorder")]
     meet = _meeting(has_world, listen, connect, "--secure" in (zenoh_args or []))
-    record = out / "record.msgpack"
     env = _node_env(whole, local)
     if record_bus is not None and has_world:  # the world waits for the bus tap
         env[WAIT_ENV] = "1"
@@ -200,22 +200,16 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     nodes: list[Node] = []
     note: Path | None = None  # this launch in the host's list (auvhunt status)
     tap = None if record_bus is None else tap_for(
-        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args), agents_per_process,
-        hub)
+        record_bus, sc, _launcher_opts(sc, run_id, meet.hub, zenoh_args), agents_per_process, hub)
     try:
         if tap is not None:
             tap.__enter__()
         for role, i, last in agent_groups(specs, agents_per_process):
             if NodeName(role, i).label not in skip:
-                central = hub and role == "world"
-                cmd = node_command(role, i, out / "scenario.toml", run_id,
-                                   [] if role == "world" else meet.hub,
-                                   meet.world_listen if role == "world" else meet.others_listen,
-                                   record if role == "recorder" or central else None,
-                                   start_timeout_s, zenoh_args, last, central)
-                if role == "viewer" and viewer is not None:
-                    cmd += ["--host", viewer[0], "--port", str(viewer[1])]
-                nodes.append(_start(NodeName(role, i), cmd, out, env, last, central))
+                cmd = _command(role, i, last, out, run_id, meet, start_timeout_s, zenoh_args,
+                               viewer, hub)
+                nodes.append(_start(NodeName(role, i), cmd, out, env, last,
+                                    hub and role == "world"))
         pids = {label: n.proc.pid for n in nodes for label in n.labels}
         info = {"run_id": run_id, "endpoint": meet.hub[0],
                 "world_listens": [x for e in meet.world_listen for x in _expand(e)],
@@ -223,8 +217,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
         note = register(run_id, out, sc.source, pids)
         with _faults(sc, pids, has_world, run_id, meet.hub, zenoh_args) as faults:
-            res = _run(sc, out, nodes, pids, has_world, start_timeout_s, stopping, record,
-                       run_id)
+            res = _run(sc, out, nodes, pids, has_world, start_timeout_s, stopping,
+                       out / "record.msgpack", run_id)
         if faults.events or faults.errors:  # also where no record is made
             (out / "faults.json").write_text(json.dumps(
                 {"faults": faults.events, "errors": faults.errors}, indent=2) + "\n")
@@ -238,6 +232,22 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             note.unlink(missing_ok=True)
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _command(role: str, i: int, last: int | None, out: Path, run_id: str, meet: Meeting,
+             start_timeout_s: float, zenoh_args: list[str] | None,
+             viewer: tuple[str, int] | None, hub: bool) -> list[str]:
+    """The command line of one node this launcher starts (a world with the
+    ``hub`` writes the record)."""
+    central = hub and role == "world"
+    cmd = node_command(role, i, out / "scenario.toml", run_id,
+                       [] if role == "world" else meet.hub,
+                       meet.world_listen if role == "world" else meet.others_listen,
+                       out / "record.msgpack" if role == "recorder" or central else None,
+                       start_timeout_s, zenoh_args, last, central)
+    if role == "viewer" and viewer is not None:
+        cmd += ["--host", viewer[0], "--port", str(viewer[1])]
+    return cmd
 
 
 @dataclass(frozen=True)
@@ -278,7 +288,7 @@ def _node_env(whole: bool, local: bool) -> dict[str, str]:
     # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine
     # otherwise spend the time switching between their thread pools
     # (docs/benchmarks.md). A user's setting wins.
-    # A fleet across machines keeps the nodes' own default (auvhunt/fleet/bus.py:
+    # A fleet across machines keeps the nodes' own default (auvhunt/fleet/options.py:
     # more receive workers, so a vanished host costs one linger, not one each).
     if whole:
         env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME_SMALL)

@@ -129,3 +129,38 @@ def zenoh_config(opts: NodeOptions, identity: str = "") -> zenoh.Config:
         key, _, value = item.partition(":")
         conf.insert_json5(key, value)
     return conf
+
+
+# Zenoh's runtime pools for a node started on its own (`auvhunt node`; the
+# launcher sets its own, see launcher.ZENOH_RUNTIME_SMALL). Zenoh gives its
+# TCP sockets a 10 s SO_LINGER, and a link whose host has vanished closes
+# with unsent data: the close holds a rx worker for those 10 s, or until the
+# link returns. A peer-mode session has a link to every other node, and a
+# lost link was seen to hold two workers: with Zenoh's default of 2 the
+# fleet dropped a lost host's links one or two per linger; with 8, a healthy
+# agent's 8 workers were all held by the closes of its links to a cut-off
+# host's four agents, and it heard nothing until the link came back
+# (tests/test_hosts.py). Two workers per other node of the fleet, plus some,
+# keep one free whatever host is lost. One worker each elsewhere, as in the
+# launcher; idle workers cost nothing per tick (docs/benchmarks.md). A user's
+# ZENOH_RUNTIME wins.
+def zenoh_runtime_node(fleet_count: int) -> str:
+    rx = min(256, 2 * (fleet_count + 4) + 4)
+    return ("(app: (worker_threads: 1), acc: (worker_threads: 1), "
+            f"tx: (worker_threads: 1), rx: (worker_threads: {rx}), "
+            "net: (worker_threads: 1))")
+
+
+_LISTEN_HINTS = {"99": "this machine has no such address",
+                 "98": "another process listens there already"}
+
+
+def open_failure(text: str) -> str:
+    """Why a session did not open, in one line: a listener that cannot bind
+    names its endpoint and the reason, without Zenoh's source locations."""
+    bind = re.search(r"bound to (\S+?): \[.*?: (.*?) \(os error (\d+)\)", text)
+    if bind:
+        endpoint, reason, errno = bind.groups()
+        hint = _LISTEN_HINTS.get(errno)
+        return (f"cannot listen on {endpoint}: {reason}" + (f" ({hint})" if hint else ""))
+    return f"cannot open the Zenoh session: {zenoh_message(Exception(text))}"

@@ -23,7 +23,6 @@ every agent keeps up, and the record is then the lockstep one.
 from __future__ import annotations
 
 import contextlib
-import os
 import time
 from pathlib import Path
 from typing import cast
@@ -37,7 +36,7 @@ from auvhunt.fleet.bus import (
     open_bus,
     say,
 )
-from auvhunt.fleet.bustap import TAP, WAIT_ENV
+from auvhunt.fleet.handshake import differences, pin_answer, wait_for_fleet
 from auvhunt.fleet.hub import Hub, HubBus
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.netfaults import event_of, scheduled
@@ -49,12 +48,10 @@ from auvhunt.messages import (
     Command,
     End,
     Event,
-    JsonMap,
     MessageError,
     Observation,
     Ready,
     Refuse,
-    Start,
     TickEntry,
     Truth,
     WorldTelemetry,
@@ -81,23 +78,12 @@ def main(sc: Scenario, opts: NodeOptions, hub_record: Path | None = None) -> int
 def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
     """The world's part of the run on ``bus`` (and the hub's, if given)."""
     n = sc.fleet.count
-    k = bus.keys
-    bus.listen("cmd/*", "ready/**", *(("tx/*", "out/*", "stats/**") if hub else ()),
-               liveliness=True)
-    mine = [k(f"obs/{i}") for i in range(n)] + (
-        [k("truth"), k("rec"), k("ctl")] if hub is None else [*hub.inbox_keys(), k("ctl")])
-    bus.declare(*mine, k("stats/world/0"))
-    bus.announce()
-    hosts: dict[str, str] = {}
-    groups: dict[int, Group] = {}
-    _wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=hosts, groups=groups,
-                    hub=hub is not None)
+    tel = Telemetry(sc.run.clock == "realtime")
+    intake = Intake(n, tel)
+    _join(sc, bus, hub, intake)
     ticks = Ticks(sc, World(sc, stream(sc.run.seed, ROLE_WORLD)), clock_of(sc))
     if hub is not None and isinstance(ticks.clock, Realtime):
         ticks.clock.pause = cast(HubBus, bus).pause_until  # the channel works meanwhile
-    tel = Telemetry(sc.run.clock == "realtime")
-    intake = Intake(n, tel)
-    intake.hosts, intake.groups = hosts, groups
     # Wall-clock stamps for benchmarks only: nothing is decided on them
     # (the real-time clock paces the ticks by its own).
     first_tick_wall = time.time()
@@ -164,6 +150,20 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
         hub.finish(end)  # the last ticks' records, the nodes' counts (they come now)
     time.sleep(0.2)  # let the last messages leave before the session closes
     return 0
+
+
+def _join(sc: Scenario, bus: Bus, hub: Hub | None, intake: Intake) -> None:
+    """Subscribe, declare, announce, and wait for the fleet (``wait_for_fleet``):
+    the hosts and the agents' processes it answered with go to ``intake``."""
+    k, n = bus.keys, sc.fleet.count
+    bus.listen("cmd/*", "ready/**", *(("tx/*", "out/*", "stats/**") if hub else ()),
+               liveliness=True)
+    mine = [k(f"obs/{i}") for i in range(n)] + (
+        [k("truth"), k("rec"), k("ctl")] if hub is None else [*hub.inbox_keys(), k("ctl")])
+    bus.declare(*mine, k("stats/world/0"))
+    bus.announce()
+    wait_for_fleet(bus, n, mine, tap=bool(sc.faults), hosts=intake.hosts,
+                   groups=intake.groups, hub=hub is not None)
 
 
 class Entries:
@@ -328,7 +328,7 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
         return
     if who.kind == "agent" and who.index in intake.rejoins.calling:
         if answer.digest != bus.opts.scenario_digest:
-            differs = _differences(bus.opts.scenario_values, answer.values)
+            differs = differences(bus.opts.scenario_values, answer.values)
             say("world", 0, "warning", f"{who.label} answered the call back with another "
                 f"scenario: {differs}; not re-admitted (start it again with the launch's "
                 "scenario)")
@@ -336,32 +336,12 @@ def _take_ready(bus: Bus, who: NodeName | None, payload: bytes, intake: Intake,
             bus.put_ctl(Refuse(who.index, f"it runs another scenario than the world: "
                                f"{differs}; start it again with the launch's scenario"))
             return
-        _pin_answer(bus, who, answer, intake.hosts, intake.groups)
+        pin_answer(bus, who, answer, intake.hosts, intake.groups)
         if intake.rejoins.answered(who.index, tick):
             say("world", 0, "event", f"{who.label} answered the call back at tick {tick}: "
                 f"active again from tick {intake.rejoins.admit[who.index]}")
         return
-    _pin_answer(bus, who, answer, intake.hosts, intake.groups)
-
-
-def _pin_answer(bus: Bus, who: NodeName, answer: Ready,
-                hosts: dict[str, str] | None = None,
-                groups: dict[int, Group] | None = None) -> None:
-    """Pin an agent's command key (and note the node's host and the agents
-    its process hosts); a second key is a second peer under its identity,
-    said in the log (and named in the footer)."""
-    if hosts is not None and answer.host:
-        hosts.setdefault(who.key, answer.host)
-    if not bus.auth.pin(who, answer.cmd_key):
-        say("world", 0, "warning", f"{who.label} answered with a second command key: a "
-            "second peer under its identity; only the first one's commands count")
-        return
-    if groups is not None and who.kind == "agent":
-        span = answer.group
-        if span and span[0] <= who.index <= span[1]:
-            groups[who.index] = (span[0], span[1])
-        else:
-            groups.pop(who.index, None)
+    pin_answer(bus, who, answer, intake.hosts, intake.groups)
 
 
 def _event_line(e: Event) -> str:
@@ -372,97 +352,3 @@ def _event_line(e: Event) -> str:
                 f"(a tick takes {1000 * (e['median_tick_s'] or 0):.1f} ms); waited for "
                 f"{waited}")
     return f"{e['event'].replace('_', ' ')} at tick {e['tick']}: {e['node']}"
-
-
-def _wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
-                    hosts: dict[str, str] | None = None,
-                    groups: dict[int, Group] | None = None, hub: bool = False) -> None:
-    """Start only when every node is there and hears the world.
-
-    Liveliness says a node exists; the start handshake (the world repeats
-    ``start`` until every node answers on ``ready/<role>/<i>``) says its
-    subscriptions reach the world's publications, so no first message is
-    lost. Each answer carries the node's scenario digest: a node whose
-    scenario differs from the world's stops the start at once, named. A start
-    timeout names the nodes still missing.
-    """
-    want = {NodeName("agent", i) for i in range(n)}
-    if not hub:  # the hub's channel and recorder are in this process
-        want |= {NodeName("channel"), NodeName("recorder")}
-    if tap:  # scripted faults: the launcher's session that carries them out
-        want.add(NodeName("launcher"))
-    if os.environ.get(WAIT_ENV):  # the launcher records the bus from tick 0
-        want.add(TAP)
-    seen: set[NodeName] = set()
-    ready: set[NodeName] = set()
-    deadline = time.monotonic() + bus.opts.start_timeout_s
-    next_call = 0.0
-    while not (want <= ready and bus.matched(mine)):
-        now = time.monotonic()
-        if now > deadline:
-            reason = _start_failure(want, seen, ready)
-            bus.put_ctl(Abort(reason))
-            raise NodeError(f"start timeout ({bus.opts.start_timeout_s:g} s): {reason}")
-        if want <= seen and now >= next_call:
-            bus.put_ctl(Start())
-            next_call = now + 0.2
-        item = bus.poll(0.1)
-        if item is None:
-            continue
-        tag, key, payload, deleted = item
-        who = (parse_alive(key) if tag == "alive" else
-               NodeName.from_key(key, "ready") if tag == "ready" else None)
-        if who is None:
-            continue
-        if tag == "alive":
-            (seen.discard if deleted else seen.add)(who)
-            continue
-        try:
-            answer = Ready.from_wire(payload)
-        except MessageError:
-            bus.counts.drop()
-            continue
-        _pin_answer(bus, who, answer, hosts, groups)
-        if answer.digest != bus.opts.scenario_digest:
-            # Across machines each node loads its own copy of the scenario:
-            # one that differs would run another episode without a word.
-            reason = (f"{who.label} runs another scenario than the world: "
-                      f"{_differences(bus.opts.scenario_values, answer.values)}")
-            bus.put_ctl(Abort(reason))
-            raise NodeError(reason)
-        ready.add(who)
-
-
-def _differences(mine: JsonMap, theirs: object, most: int = 4) -> str:
-    """The keys whose values differ between the world's scenario and a node's,
-    as 'key: here VALUE, there VALUE' (at most ``most`` of them)."""
-    def flat(d: object, prefix: str = "") -> dict[str, object]:
-        if not isinstance(d, dict):
-            return {prefix.rstrip("."): d}
-        out: dict[str, object] = {}
-        for k, v in d.items():
-            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else
-                       {f"{prefix}{k}": v})
-        return out
-    a, b = flat(mine), flat(theirs)
-    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-    if not keys:
-        return "(the same values, another digest: another version of auvhunt?)"
-    shown = "; ".join(f"{k}: here {a.get(k)!r}, there {b.get(k)!r}" for k in keys[:most])
-    more = f"; and {len(keys) - most} more" if len(keys) > most else ""
-    return f"{shown}{more} (its scenario file, --set or --seed differ)"
-
-
-def _start_failure(want: set[NodeName], seen: set[NodeName], ready: set[NodeName]) -> str:
-    """Why the fleet did not start: nodes never seen, or seen but unable to
-    reach the nodes they publish to (on several hosts: a node listening on an
-    address the others cannot reach)."""
-    def names(nodes: set[NodeName]) -> str:
-        return ", ".join(n.label for n in sorted(nodes))
-    if want - seen:
-        return f"missing {names(want - seen)}"
-    if want - ready:
-        return (f"{names(want - ready)} alive but not reaching the nodes they publish "
-                "to (across hosts every node must listen on an address the other hosts "
-                "can reach; see docs/distributed.md)")
-    return "the world's publications reach no subscriber"

@@ -300,7 +300,7 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     lost together when their Zenoh lease (10 s) runs out, the rest of the
     fleet goes on to the end, and the record says who was lost and when.
     With the launcher's one rx worker per node instead of the node default
-    (fleet/bus.py, zenoh_runtime_node), the four links close one by one,
+    (fleet/options.py, zenoh_runtime_node), the four links close one by one,
     10 s each, and the healthy agents give up waiting (60 s stall)."""
     seed = 0
     with Fleet(lan, tmp_path, seed, LONG_RUN) as fleet:

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
 from auvhunt.api.episodes import changes_text, check_run_out
-from auvhunt.api.nodes import OpenWarning, check_part, warn_if_open
+from auvhunt.api.nodes import OpenWarning, check_hub, check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.messages.values import Event, JsonMap
 from auvhunt.scenarios.schema import Scenario
@@ -168,26 +168,14 @@ def _check_grouping(sc: Scenario, per_process: int, secure: str | Path | None) -
                             "process; leave it out for scenarios with faults on agents")
 
 
-def _check_hub(sc: Scenario, part: list[tuple[str, int]] | None,
-               secure: str | Path | None) -> None:
-    """``--hub``: plain mode (the channel's and the recorder's certificates
-    are their own), with the world in this machine's part, and no scripted
-    fault on the world, the channel or the recorder (it would hit all three)."""
-    if secure is not None:
-        raise ArgumentError("--hub: in secure mode the channel and the recorder run in "
-                            "processes of their own (their own certificates); leave it out "
-                            "with --secure")
-    if part is not None and ("world", 0) not in part:
-        raise ArgumentError("--hub: the channel and the recorder run in the world's process; "
-                            "give it to the part with the world (--nodes world,...), not to "
-                            "this one")
-    hit = [f"faults[{i}] ({f.kind} of {', '.join(names)})" for i, f in enumerate(sc.faults)
-           if (names := [n for n in (f.node, *f.nodes)
-                         if n in ("world", "channel", "recorder")])]
-    if hit:
-        raise ArgumentError(f"--hub: {', '.join(hit)} would hit the world, the channel and "
-                            "the recorder at once (one process); leave --hub out for this "
-                            "scenario")
+def _warn_integrity(m: FleetMetrics) -> None:
+    """The IntegrityWarning of a run whose nodes refused what the fleet's
+    own never send (``metrics["security"]``)."""
+    import warnings
+
+    from auvhunt.studies.metrics import security_text
+
+    warnings.warn(IntegrityWarning(security_text(m["security"])), stacklevel=3)
 
 
 def _check_bus_path(record_bus: str | Path, force: bool) -> None:
@@ -264,8 +252,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     part = check_part(sc, nodes, run_id, listen, connect)
     check_run_out(folder, sc, force)  # before the run: nothing held is lost
     _check_grouping(sc, agents_per_process, secure)
-    if hub:
-        _check_hub(sc, part, secure)
+    check_hub(sc, part, secure, hub)
     if secure is None:
         warn_if_open(listen)
     zargs = list(zenoh_args)
@@ -300,11 +287,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
     rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder, started)
     if m["security"]["events"]:
-        import warnings
-
-        from auvhunt.studies.metrics import security_text
-
-        warnings.warn(IntegrityWarning(security_text(m["security"])), stacklevel=2)
+        _warn_integrity(m)
     if res.fault_errors:
         raise FleetError(f"a scripted fault could not be carried out: "
                          f"{'; '.join(res.fault_errors)}; metrics in {folder}/metrics.json")

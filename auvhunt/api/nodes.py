@@ -100,6 +100,31 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
     return part
 
 
+def check_hub(sc: Scenario, part: list[tuple[str, int]] | None,
+              secure: str | Path | None, hub: bool) -> None:
+    """``--hub``: plain mode (the channel's and the recorder's certificates
+    are their own), with the world in this machine's part, and no scripted
+    fault on the world, the channel or the recorder (it would hit all three);
+    nothing to check without it."""
+    if not hub:
+        return
+    if secure is not None:
+        raise ArgumentError("--hub: in secure mode the channel and the recorder run in "
+                            "processes of their own (their own certificates); leave it out "
+                            "with --secure")
+    if part is not None and ("world", 0) not in part:
+        raise ArgumentError("--hub: the channel and the recorder run in the world's process; "
+                            "give it to the part with the world (--nodes world,...), not to "
+                            "this one")
+    hit = [f"faults[{i}] ({f.kind} of {', '.join(names)})" for i, f in enumerate(sc.faults)
+           if (names := [n for n in (f.node, *f.nodes)
+                         if n in ("world", "channel", "recorder")])]
+    if hit:
+        raise ArgumentError(f"--hub: {', '.join(hit)} would hit the world, the channel and "
+                            "the recorder at once (one process); leave --hub out for this "
+                            "scenario")
+
+
 def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
          connect: Sequence[str] = (), listen: Sequence[str] = (),
          config_file: str | Path | None = None, cfg: Sequence[str] = (),
@@ -138,10 +163,7 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
                             f"got {index}")
     if hub and role != "world":
         raise ArgumentError(f"--hub: only the world node hosts the hub, not the {role}")
-    if hub and folder is not None:
-        raise ArgumentError("--hub: in secure mode the channel and the recorder run in "
-                            "processes of their own (their own certificates); leave it out "
-                            "with --secure")
+    check_hub(sc, None, folder, hub)
     if last is not None:
         if role != "agent" or index is None or not index <= last < sc.fleet.count:
             raise ArgumentError(f"--id {index}-{last}: several agents in one node are agent "
