@@ -378,14 +378,17 @@ class Bus:
     def publish_stats(self, events: list[Event] | None = None) -> None:
         """This node's counts at the end (and its telemetry events: the channel);
         the other agents this process hosts report none of their own."""
-        c = self.counts
-        self.put(self.keys(f"stats/{self.name.key}"), Stats(
-            self.role, self.index, c.dropped, c.duplicates, c.foreign_ctl, self.host(),
-            [*(events or []), *self.net.events()]).to_wire())
+        self.put(self.keys(f"stats/{self.name.key}"), self.stats(events).to_wire())
         for i in self.agents:
             if i != self.index:
                 self.put(self.keys(f"stats/agent/{i}"),
                          Stats("agent", i, 0, 0, 0, self.host(), []).to_wire())
+
+    def stats(self, events: list[Event] | None = None) -> Stats:
+        """This node's counts (and its telemetry events), as ``stats`` says them."""
+        c = self.counts
+        return Stats(self.role, self.index, c.dropped, c.duplicates, c.foreign_ctl,
+                     self.host(), [*(events or []), *self.net.events()])
 
     def host(self) -> str:
         """This node's host as the others see it (``endpoints.host_towards``)."""

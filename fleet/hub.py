@@ -6,8 +6,9 @@ runs the channel's and the recorder's machines (``ChannelMachine``,
 publishes for them (``truth``, the tick entries of ``rec``, ``ctl``)
 reaches them as the objects it made, in order, and the channel's reports
 (``chan``) go to the recorder the same way. Only the agents' messages cross
-Zenoh: per tick ``obs``, ``inbox``, ``cmd`` and ``tx``, against seven
-messages and two more processes without it. ``truth``, ``rec`` and
+Zenoh (in lockstep one ``in`` and one ``out`` message a tick for each
+process of several agents, messages/batch.py), against seven messages and
+two more processes without it. ``truth``, ``rec`` and
 ``chan`` are still published for a subscriber of the run's own (a viewer,
 the bus recording, the launcher's fault session), and encoded only when one
 listens. The record is the one the three processes write.
@@ -20,9 +21,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO
-
-import msgpack
+from typing import Any
 
 from auvhunt.channel import make_channel
 from auvhunt.fleet.batching import Group
@@ -30,7 +29,12 @@ from auvhunt.fleet.bus import Bus, say
 from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.names import NodeName, parse_alive
-from auvhunt.fleet.recorder_node import RecorderMachine, RecorderStep, collect_stats
+from auvhunt.fleet.recorder_node import (
+    RecorderMachine,
+    RecorderStep,
+    RecordFiles,
+    collect_stats,
+)
 from auvhunt.fleet.trace import mark
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import (
@@ -56,7 +60,10 @@ class HubBus(Bus):
     it waits for a tick's start (``pause_until``)."""
 
     hub: Hub
-    kept: deque[Sample]  # the world's samples that came during a pause
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.kept: deque[Sample] = deque()  # the world's samples that came meanwhile
 
     def put_ctl(self, msg: Control | NetFault) -> None:
         super().put_ctl(msg)
@@ -115,7 +122,7 @@ class Hub:
 
     def __init__(self, sc: Scenario, bus: HubBus, record: Path) -> None:
         self.bus = bus
-        bus.hub, bus.kept = self, deque()
+        bus.hub = self
         self.n = sc.fleet.count
         self.channel = ChannelMachine(sc, make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL)),
                                       Counters())
@@ -123,13 +130,7 @@ class Hub:
         self.held: list[ChannelReport] = []  # the channel's reports, not yet recorded
         self.inboxes: list[tuple[str, bytes]] = []  # the channel's, for the next 'in'
         self.footed = False  # the footer written
-        self.packer = msgpack.Packer()
-        record.parent.mkdir(parents=True, exist_ok=True)
-        self.fh: IO[bytes] = open(record, "wb")  # noqa: SIM115 (closed by close())
-        self.tel: IO[str] = open(record.with_name("telemetry.jsonl"), "w",  # noqa: SIM115
-                                 encoding="utf-8")
-        self.fh.write(self.recorder.header(self.packer))
-        self.fh.flush()
+        self.files = RecordFiles(record, self.recorder)
 
     def inbox_keys(self) -> list[str]:
         """The channel's publishers that must reach the agents before the start."""
@@ -224,22 +225,13 @@ class Hub:
             say("world", 0, "event", f"channel: {line}")
 
     def record(self, step: RecorderStep) -> None:
-        """What the recorder's machine handed back, written and flushed (a
-        run cut short leaves a readable prefix)."""
-        for line in step.telemetry:
-            self.tel.write(line)
-        if step.telemetry:
-            self.tel.flush()
-        for entry in step.entries:
-            self.fh.write(self.packer.pack(entry))
-        if step.entries:
-            self.fh.flush()
+        """What the recorder's machine handed back, written."""
+        self.files.write(step)
 
-    def _also_out(self, kind: str, wire: object) -> None:
+    def _also_out(self, kind: str, wire: Callable[[], bytes]) -> None:
         """Publish ``kind`` for the run's other subscribers, if any listens."""
         pub = self.bus.put_publisher(self.bus.keys(kind))
         if pub.matching_status.matching:  # type: ignore[attr-defined]
-            assert callable(wire)
             pub.put(wire())
 
     def finish(self, end: End | Abort) -> None:
@@ -258,15 +250,14 @@ class Hub:
     def _footer(self) -> None:
         """The record's footer: the world's 'end' or 'abort' and every node's
         counts (the agents' as they come, for a few seconds)."""
-        rec, own = self.recorder, hub_stats(self.bus)
+        rec, own = self.recorder, self.bus.stats()
         rec.stats[NodeName("world").key] = own
         c = self.channel.counts
         rec.stats[NodeName("channel").key] = Stats(
             "channel", 0, c.dropped, c.duplicates, c.foreign_ctl, own.host,
             self.channel.tel.summary()["events"])
         collect_stats(self.bus, rec, self.n + 2)  # the agents', as they come
-        self.fh.write(self.packer.pack(rec.footer(NodeName("recorder"), own.host)))
-        self.fh.flush()
+        self.files.footer(rec.footer(NodeName("recorder"), own.host))
         self.footed = True
 
     def close(self) -> None:
@@ -280,14 +271,5 @@ class Hub:
                 time.sleep(0.05)
                 self.bus.withdraw()
                 self._footer()
-        for f in (self.fh, self.tel):
-            with contextlib.suppress(OSError):
-                f.close()
-
-
-def hub_stats(bus: Bus) -> Stats:
-    """The world's own counts, as its ``stats`` says them."""
-    c = bus.counts
-    return Stats("world", 0, c.dropped, c.duplicates, c.foreign_ctl, bus.host(),
-                 bus.net.events())
+        self.files.close()
 

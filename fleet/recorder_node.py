@@ -11,11 +11,13 @@ per line.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO, Any
 
 import msgpack
 
@@ -98,17 +100,17 @@ class RecorderMachine:
 
     def on_entry(self, entry: TickEntry) -> RecorderStep:
         """The world's entry of a tick, decoded; then what can be written."""
-        step = RecorderStep()
-        if self.world.offer(entry.tick, entry):
-            _telemetry(step, entry.telemetry, "world")
-        self._write(step)
-        return step
+        return self._offer(self.world, entry, "world")
 
     def on_report(self, rep: ChannelReport) -> RecorderStep:
         """The channel's report of a tick, decoded; then what can be written."""
+        return self._offer(self.chan, rep, "channel")
+
+    def _offer(self, buffer: TickBuffer[Any], part: TickEntry | ChannelReport,
+               origin: str) -> RecorderStep:
         step = RecorderStep()
-        if self.chan.offer(rep.tick, rep):
-            _telemetry(step, rep.telemetry, "channel")
+        if buffer.offer(part.tick, part):
+            _telemetry(step, part.telemetry, origin)
         self._write(step)
         return step
 
@@ -168,6 +170,50 @@ def _telemetry(step: RecorderStep, tel: WorldTelemetry | ChannelTelemetry | None
         step.telemetry.append(json.dumps(line, allow_nan=False) + "\n")
 
 
+class RecordFiles:
+    """A run's record and its ``telemetry.jsonl``, written as the recorder's
+    machine hands them over, each object flushed as it goes (a run cut short
+    leaves a readable prefix); for a ``with`` block."""
+
+    def __init__(self, path: Path, machine: RecorderMachine) -> None:
+        self.packer = msgpack.Packer()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.fh: IO[bytes] = open(path, "wb")  # noqa: SIM115 (closed by close())
+        self.tel: IO[str] = open(path.with_name("telemetry.jsonl"), "w",  # noqa: SIM115
+                                 encoding="utf-8")
+        self.put(machine.header(self.packer))
+
+    def write(self, step: RecorderStep) -> None:
+        """A step's telemetry lines and record objects."""
+        for line in step.telemetry:
+            self.tel.write(line)
+        if step.telemetry:
+            self.tel.flush()
+        for entry in step.entries:
+            self.fh.write(self.packer.pack(entry))
+        if step.entries:
+            self.fh.flush()
+
+    def footer(self, footer: dict[str, Footer]) -> None:
+        """The record's last object."""
+        self.put(self.packer.pack(footer))
+
+    def put(self, packed: bytes) -> None:
+        self.fh.write(packed)
+        self.fh.flush()
+
+    def close(self) -> None:
+        for f in (self.fh, self.tel):
+            with contextlib.suppress(OSError):
+                f.close()
+
+    def __enter__(self) -> RecordFiles:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
 def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
     """Record run ``opts.run_id`` into ``out_path`` until the world ends it."""
     with open_bus(opts, "recorder") as bus:
@@ -176,26 +222,15 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
         bus.declare(k("ready/recorder/0"), k("stats/recorder/0"))
         bus.announce()
         machine = RecorderMachine(sc, bus.counts)
-        packer = msgpack.Packer()
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        tel_path = out_path.with_name("telemetry.jsonl")
-        with open(out_path, "wb") as fh, open(tel_path, "w", encoding="utf-8") as tel:
-            fh.write(machine.header(packer))
-            fh.flush()
+        with RecordFiles(out_path, machine) as files:
             while not machine.finished:
                 tag, _, payload, _ = bus.get()
                 step = machine.on_message(tag, payload)
                 if step.ready:
                     bus.ready([])
-                for line in step.telemetry:
-                    tel.write(line)
-                    tel.flush()
-                for entry in step.entries:
-                    fh.write(packer.pack(entry))
-                    fh.flush()
+                files.write(step)
             collect_stats(bus, machine, sc.fleet.count + 2)
-            fh.write(packer.pack(machine.footer(bus.name, bus.host())))
-            fh.flush()
+            files.footer(machine.footer(bus.name, bus.host()))
             end = machine.end
             assert end is not None
             return bus.aborted(end) if isinstance(end, Abort) else 0

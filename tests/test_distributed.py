@@ -964,12 +964,22 @@ def test_record_bus_keeps_every_message_of_the_run_raw(tmp_path: Path, mode: str
     assert foot["first_tick_wall"] - 30 <= min(times) and max(times) <= foot["end_wall"] + 30
 
 
+def bus_counts(mcap_path: Path) -> dict[str, int]:
+    """Messages per topic of a ``--record-bus`` file."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    with open(mcap_path, "rb") as fh:
+        for _schema, channel, _message in make_reader(fh).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
 def test_record_bus_with_agents_sharing_processes(tmp_path: Path) -> None:
     """With ``--agents-per-process 4`` the fleet is 5 processes, not 11: the
     tap answers the start call once it has a link to each of them (it used
     to wait for 11 links and the start timed out), and the file has the
     batches (``/bus/obs/0-3``, ``/bus/cmd/4-7``) from tick 0."""
-    from mcap.reader import make_reader
 
     out, mcap_path = tmp_path / "run", tmp_path / "bus.mcap"
     rc, so, se = finish(start(STATIC, out, "--record-bus", str(mcap_path),
@@ -979,10 +989,7 @@ def test_record_bus_with_agents_sharing_processes(tmp_path: Path) -> None:
                      so), so
     rec = Record.read(out / "record.msgpack")
     assert rec.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
-    counts: dict[str, int] = {}
-    with open(mcap_path, "rb") as fh:
-        for _schema, channel, _message in make_reader(fh).iter_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    counts = bus_counts(mcap_path)
     n_ticks = len(rec.ticks) - 1
     for part in ("obs/0-3", "obs/4-7", "cmd/0-3", "cmd/4-7", "tx/0-3", "tx/4-7"):
         assert counts[f"/bus/{part}"] == n_ticks, (part, counts)

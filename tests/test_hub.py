@@ -26,6 +26,7 @@ from tests.test_distributed import (
     _garbage,
     _launch_with_garbage,
     alive,
+    bus_counts,
     finish,
     nodes_of,
     start,
@@ -91,18 +92,13 @@ def test_the_hub_still_publishes_truth_rec_and_chan_to_a_subscriber(tmp_path: Pa
     own), the hub puts ``truth``, ``rec`` and ``chan`` on Zenoh as the three
     processes would, once a tick each; the agents' process gets its tick as
     one ``in`` message and answers with one ``out``."""
-    from mcap.reader import make_reader
-
     out, mcap_path = tmp_path / "run", tmp_path / "bus.mcap"
     rc, so, se = finish(start(STATIC, out, "--hub", "--record-bus", str(mcap_path),
                               "--agents-per-process", "8"), out)
     assert rc == 0, se
     rec = Record.read(out / "record.msgpack")
     assert rec.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
-    counts: dict[str, int] = {}
-    with open(mcap_path, "rb") as fh:
-        for _schema, channel, _message in make_reader(fh).iter_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    counts = bus_counts(mcap_path)
     n_ticks = len(rec.ticks) - 1
     assert counts["/bus/truth"] == counts["/bus/chan"] == n_ticks, counts
     assert counts["/bus/rec"] == n_ticks + 1, counts  # and the final entry
