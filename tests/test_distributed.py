@@ -626,9 +626,12 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
     the run ends normally with its metrics."""
     import zenoh
 
-    local = ah.run(load(STATIC)).metrics
+    # LONG_RUN: the paper's 80 ticks once ended before the outsider, who
+    # joins after the start, had seen 20 commands.
+    local_run = ah.run(load(STATIC, list(LONG_RUN)))
+    local = local_run.metrics
     out = tmp_path / "out"
-    proc = start(STATIC, out)
+    proc = start(STATIC, out, *set_args(LONG_RUN))
     forged = {"abort": 0, "end": 0, "cmd": 0}
     try:
         conf, info = _outsider(out)
@@ -677,7 +680,7 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
     assert m["duplicate_commands"] == 0 and m["security"]["duplicate_identities"] == []
     assert m["completed"] and m["completion_step"] == local["completion_step"]
     dist = Record.read(out / "record.msgpack")
-    assert dist.ticks_bytes() == ah.run(load(STATIC)).record.ticks_bytes()
+    assert dist.ticks_bytes() == local_run.record.ticks_bytes()
     assert sum(m["malformed_dropped"].values()) >= 10  # the tick entries without belief
     assert m["foreign_ctl"] == 2 * (len(info["nodes"]) - 1)  # every node but the world
     for log in (out / "logs").glob("*.log"):
