@@ -307,8 +307,8 @@ def in_process_record() -> Record:
 def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
     """A second peer with agent 3's own certificate and key (tests/
     intruder.py as ``agent-3``, on loopback) puts well-formed commands for
-    AUV 3 at the current tick from before the start to after the end, and a
-    forged abort. The world believes only the commands signed with the key
+    AUV 3 at the current tick from the world's first session (before the
+    start handshake is through) to after the end, and a forged abort. The world believes only the commands signed with the key
     agent 3 pinned at start-up: the record equals the in-process run,
     ``security.duplicate_identities`` names agent 3, and ``--strict`` exits 3."""
     certs = tmp_path / "certs"
@@ -317,7 +317,7 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     # the node logs: the thief's forged 'truth', refused by the channel
     acl = "zenoh::net::routing::interceptor::access_control=trace"
     launch, got = launch_beside_thief(tmp_path, certs, certs, "stolen-3",
-                                      {"RUST_LOG": f"error,{acl}"})
+                                      {"RUST_LOG": f"error,{acl}"}, after_world=True)
     assert got["puts"] > 100 and got["last_tick"] >= 10, got  # it was there, and forged
     assert launch.returncode == 3, launch.stderr  # --strict: integrity events
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
@@ -371,7 +371,9 @@ def test_a_revoked_certificate_can_do_nothing_in_the_fleet(tmp_path: Path) -> No
     r = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs), "--revoke",
                         "agent-3"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "common name agent-3.r2" in r.stdout, r.stderr
-    launch, got = launch_beside_thief(tmp_path, certs, stolen, "revoked-3")
+    # after_world: started with the launch, the thief once met a closed port
+    # and Zenoh's next try came after the run (``peers`` 0)
+    launch, got = launch_beside_thief(tmp_path, certs, stolen, "revoked-3", after_world=True)
     assert launch.returncode == 0, launch.stderr
     assert got["peers"] >= 1 and got["puts"] > 100, got  # it had a link, and tried
     assert sum(got["received"].values()) == 0 and got["last_tick"] == -1, got
