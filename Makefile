@@ -1,6 +1,7 @@
 # Two commands set everything up on a fresh machine:
 #   make run   - create .venv, install, launch the paper's static fleet (one process per AUV)
 #   make test  - create .venv, install with test tools, lint (ruff, mypy, layers), run the whole suite
+#                (the tests without the wall clock two at a time, then the timing ones alone)
 #   make test-fast - the tests that start no process (seconds), while you work
 
 PYTHON ?= python3
@@ -21,8 +22,12 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/auvhunt launch scenarios/paper_static.toml --out out/paper_static
 
+# Two runs: the tests that keep no clock two at a time (pytest-xdist; CPU
+# bound, the machine's two cores), then those that depend on the wall clock
+# (real-time fleets, link cuts, network namespaces) one by one, unloaded.
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not timing" -n 2
+	$(BIN)/python -m pytest -m timing
 
 # No process, no network, no clock: the loop to run while working.
 test-fast: $(STAMP)
