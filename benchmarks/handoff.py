@@ -12,11 +12,19 @@ one way for a subscriber's sample to reach the waiting (main) thread:
 - ``direct``: the callback runs on Zenoh's own receiving thread
   (``Callback(..., indirect=False)``), into a ``SimpleQueue``;
 - ``fifo``: no callback: the main thread blocks in the subscriber's
-  ``FifoChannel.recv()``.
+  ``FifoChannel.recv()``;
+- ``spin``: the main thread polls the channel (``try_recv()``) instead of
+  blocking.
 
-Prints, per hand-off, the round trip's wall time and the CPU each process
-spends per round trip (all its threads), best of the rounds, alternating.
-Usage: python benchmarks/handoff.py [--trips N] [--rounds R] [--modes queue,simple,direct,fifo]
+Two more rows vary the link and the publisher with the ``simple`` hand-off:
+``unix``, a Unix-socket link (``unixsock-stream``) instead of TCP on
+loopback; ``lazy``, publishers without ``express`` (Zenoh may batch).
+
+Prints, per hand-off, the round trip's wall time, the time the ping spends
+inside ``Publisher.put`` and the CPU each process spends per round trip
+(all its threads), best of the rounds, alternating.
+Usage: python benchmarks/handoff.py [--trips N] [--rounds R]
+       [--modes queue,simple,direct,fifo,spin,unix,lazy]
 """
 
 from __future__ import annotations
@@ -26,12 +34,13 @@ import json
 import os
 import queue
 import resource
+import shutil
 import subprocess
 import sys
 import time
 from collections.abc import Callable
 
-MODES = ("queue", "simple", "direct", "fifo")
+MODES = ("queue", "simple", "direct", "fifo", "spin", "unix", "lazy")
 PAYLOAD = b"x" * 600
 WARM = 200  # round trips before the measured ones
 # the launcher's pools (fleet/launcher.py: ZENOH_RUNTIME_SMALL)
@@ -56,11 +65,19 @@ def side(role: str, mode: str, endpoint: str, trips: int) -> None:
     session = zenoh.open(conf)
     mine, theirs = ("hb/ping", "hb/echo") if role == "ping" else ("hb/echo", "hb/ping")
     pub = session.declare_publisher(mine, congestion_control=zenoh.CongestionControl.BLOCK,
-                                    reliability=zenoh.Reliability.RELIABLE, express=True)
+                                    reliability=zenoh.Reliability.RELIABLE,
+                                    express=mode != "lazy")
     get: Callable[[], bytes]
-    if mode == "fifo":
+    if mode in ("fifo", "spin"):
         sub = session.declare_subscriber(theirs, zenoh.handlers.FifoChannel(64))
-        get = lambda: sub.recv().payload.to_bytes()  # noqa: E731
+
+        def get() -> bytes:
+            if mode == "fifo":
+                return sub.recv().payload.to_bytes()
+            while True:  # spin; bounded by the peer, which answers every put
+                got = sub.try_recv()
+                if got is not None:
+                    return got.payload.to_bytes()
     else:
         q: queue.Queue[bytes] | queue.SimpleQueue[bytes] = (
             queue.Queue() if mode == "queue" else queue.SimpleQueue())
@@ -80,13 +97,16 @@ def side(role: str, mode: str, endpoint: str, trips: int) -> None:
         for _ in range(WARM):
             pub.put(PAYLOAD)
             get()
-        c0, t0 = cpu_s(), time.perf_counter()
+        c0, t0, in_put = cpu_s(), time.perf_counter(), 0.0
         for _ in range(trips):
+            t = time.perf_counter()
             pub.put(PAYLOAD)
+            in_put += time.perf_counter() - t
             get()
         wall, cpu = time.perf_counter() - t0, cpu_s() - c0
         pub.put(b"stop")
-        print(json.dumps({"rtt_us": 1e6 * wall / trips, "cpu_us": 1e6 * cpu / trips}))
+        print(json.dumps({"rtt_us": 1e6 * wall / trips, "cpu_us": 1e6 * cpu / trips,
+                          "put_us": 1e6 * in_put / trips}))
     else:
         n, c0 = 0, 0.0
         while get() != b"stop":
@@ -100,9 +120,13 @@ def side(role: str, mode: str, endpoint: str, trips: int) -> None:
 
 def pair(mode: str, trips: int) -> dict[str, float]:
     """One ping-pong of ``trips`` round trips between two fresh processes."""
+    import tempfile
+
     from auvhunt.fleet.endpoints import free_port
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint, folder = f"tcp/127.0.0.1:{free_port()}", tempfile.mkdtemp(prefix="handoff-")
+    if mode == "unix":
+        endpoint = f"unixsock-stream/{folder}/link.sock"
     env = {**os.environ, "ZENOH_RUNTIME": RUNTIME}
     me = [sys.executable, __file__, "--side"]
     ping = subprocess.Popen([*me, "ping", mode, endpoint, str(trips)], env=env,
@@ -118,8 +142,10 @@ def pair(mode: str, trips: int) -> dict[str, float]:
             if p.poll() is None:
                 p.kill()
                 p.wait()
+        shutil.rmtree(folder, ignore_errors=True)
     a, b = json.loads(out_ping), json.loads(out_echo)
-    return {"rtt_us": a["rtt_us"], "ping_cpu_us": a["cpu_us"], "echo_cpu_us": b["cpu_us"]}
+    return {"rtt_us": a["rtt_us"], "put_us": a["put_us"], "ping_cpu_us": a["cpu_us"],
+            "echo_cpu_us": b["cpu_us"]}
 
 
 def main() -> int:
@@ -138,20 +164,22 @@ def main() -> int:
     for r in range(args.rounds):
         for mode in modes:
             got = pair(mode, args.trips)
-            print(f"round {r + 1}, {mode}: round trip {got['rtt_us']:.0f} us, CPU per round "
+            print(f"round {r + 1}, {mode}: round trip {got['rtt_us']:.0f} us (put "
+                  f"{got['put_us']:.0f}), CPU per round "
                   f"trip {got['ping_cpu_us']:.0f} us (ping) and {got['echo_cpu_us']:.0f} us "
                   "(echo)", flush=True)
             old = best.get(mode)
             best[mode] = got if old is None or got["rtt_us"] < old["rtt_us"] else old
     ref = best[modes[0]]
     print(f"\nbest of {args.rounds} rounds, {args.trips} round trips each:\n")
-    print(f"| hand-off | round trip us | CPU us per round trip (ping, echo) "
+    print(f"| hand-off | round trip us | in put us | CPU us per round trip (ping, echo) "
           f"| round trip / {modes[0]} | CPU / {modes[0]} |")
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     for mode in modes:
         b = best[mode]
         cpu, ref_cpu = b["ping_cpu_us"] + b["echo_cpu_us"], ref["ping_cpu_us"] + ref["echo_cpu_us"]
-        print(f"| {mode} | {b['rtt_us']:.0f} | {b['ping_cpu_us']:.0f}, {b['echo_cpu_us']:.0f} "
+        print(f"| {mode} | {b['rtt_us']:.0f} | {b['put_us']:.0f} | {b['ping_cpu_us']:.0f}, "
+              f"{b['echo_cpu_us']:.0f} "
               f"| {b['rtt_us'] / ref['rtt_us']:.2f} | {cpu / ref_cpu:.2f} |")
     return 0
 
