@@ -308,8 +308,9 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     """A second peer with agent 3's own certificate and key (tests/
     intruder.py as ``agent-3``, on loopback) puts well-formed commands for
     AUV 3 at the current tick from the world's first session (before the
-    start handshake is through) to after the end, and a forged abort. The world believes only the commands signed with the key
-    agent 3 pinned at start-up: the record equals the in-process run,
+    start handshake is through) to after the end, and a forged abort. The
+    world believes only the commands signed with the key agent 3 pinned at
+    start-up: the record equals the in-process run,
     ``security.duplicate_identities`` names agent 3, and ``--strict`` exits 3."""
     certs = tmp_path / "certs"
     make_certs(certs, 8)
