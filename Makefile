@@ -23,10 +23,11 @@ run: $(STAMP)
 	$(BIN)/auvhunt launch scenarios/paper_static.toml --out out/paper_static
 
 # Two runs: the tests that keep no clock two at a time (pytest-xdist; CPU
-# bound, the machine's two cores), then those that depend on the wall clock
+# bound, the machine's two cores; the modules that build in a source tree on
+# one worker, xdist_group), then those that depend on the wall clock
 # (real-time fleets, link cuts, network namespaces) one by one, unloaded.
 test: lint
-	$(BIN)/python -m pytest -m "not timing" -n 2
+	$(BIN)/python -m pytest -m "not timing" -n 2 --dist loadgroup
 	$(BIN)/python -m pytest -m timing
 
 # No process, no network, no clock: the loop to run while working.

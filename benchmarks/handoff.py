@@ -74,10 +74,12 @@ def side(role: str, mode: str, endpoint: str, trips: int) -> None:
         def get() -> bytes:
             if mode == "fifo":
                 return sub.recv().payload.to_bytes()
-            while True:  # spin; bounded by the peer, which answers every put
+            until = time.monotonic() + 30.0  # as the queues' wait
+            while time.monotonic() < until:  # spin
                 got = sub.try_recv()
                 if got is not None:
                     return got.payload.to_bytes()
+            raise SystemExit("spin: no answer within 30 s")
     else:
         q: queue.Queue[bytes] | queue.SimpleQueue[bytes] = (
             queue.Queue() if mode == "queue" else queue.SimpleQueue())
@@ -124,25 +126,30 @@ def pair(mode: str, trips: int) -> dict[str, float]:
 
     from auvhunt.fleet.endpoints import free_port
 
-    endpoint, folder = f"tcp/127.0.0.1:{free_port()}", tempfile.mkdtemp(prefix="handoff-")
+    endpoint, folder = f"tcp/127.0.0.1:{free_port()}", ""
     if mode == "unix":
+        folder = tempfile.mkdtemp(prefix="handoff-")
         endpoint = f"unixsock-stream/{folder}/link.sock"
     env = {**os.environ, "ZENOH_RUNTIME": RUNTIME}
     me = [sys.executable, __file__, "--side"]
-    ping = subprocess.Popen([*me, "ping", mode, endpoint, str(trips)], env=env,
-                            stdout=subprocess.PIPE, text=True)
-    time.sleep(0.3)
-    echo = subprocess.Popen([*me, "echo", mode, endpoint, str(trips)], env=env,
-                            stdout=subprocess.PIPE, text=True)
+    procs: list[subprocess.Popen[str]] = []
     try:
+        ping = subprocess.Popen([*me, "ping", mode, endpoint, str(trips)], env=env,
+                                stdout=subprocess.PIPE, text=True)
+        procs.append(ping)
+        time.sleep(0.3)
+        echo = subprocess.Popen([*me, "echo", mode, endpoint, str(trips)], env=env,
+                                stdout=subprocess.PIPE, text=True)
+        procs.append(echo)
         out_ping, _ = ping.communicate(timeout=120)
         out_echo, _ = echo.communicate(timeout=30)
     finally:
-        for p in (ping, echo):
+        for p in procs:
             if p.poll() is None:
                 p.kill()
                 p.wait()
-        shutil.rmtree(folder, ignore_errors=True)
+        if folder:
+            shutil.rmtree(folder, ignore_errors=True)
     a, b = json.loads(out_ping), json.loads(out_echo)
     return {"rtt_us": a["rtt_us"], "put_us": a["put_us"], "ping_cpu_us": a["cpu_us"],
             "echo_cpu_us": b["cpu_us"]}

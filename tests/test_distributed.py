@@ -368,6 +368,7 @@ def test_realtime_clock_holds_a_stalled_agents_command(tmp_path: Path) -> None:
     assert m["late_commands"] == len(late) and m["stale_commands"] >= 1
 
 
+@pytest.mark.timing  # the real-time clock
 def test_vehicle_watchdog_brakes_a_stalled_agents_auv(tmp_path: Path) -> None:
     """The same stall with `fleet.command_timeout_s = 3`: the AUV holds its
     last command while it is 1 or 2 s old, then brakes (-v / dt, within
@@ -690,6 +691,7 @@ def test_a_peer_repeating_the_fleets_keys_is_counted_and_crashes_nothing(
     assert not any(alive(p) for p in info["nodes"].values())
 
 
+@pytest.mark.timing  # the real-time clock
 def test_a_scenario_with_faults_is_one_launch_and_records_them(tmp_path: Path) -> None:
     """``scenarios/deploy_faults.toml`` (real-time clock x10): agent 3's process
     killed at tick 30, agent 5's paused for 2 s (20 ticks) at tick 40. One

@@ -10,7 +10,9 @@ import pytest
 
 from tests.conftest import ROOT
 
-pytestmark = pytest.mark.process  # pip and lint-imports run as processes
+# pip and lint-imports run as processes; on one xdist worker with
+# test_plugin_package.py: pip builds in the source tree (build/), one at a time
+pytestmark = [pytest.mark.process, pytest.mark.xdist_group("source_builds")]
 
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 

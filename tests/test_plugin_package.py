@@ -16,7 +16,8 @@ import pytest
 from tests.conftest import ROOT, STATIC
 from tests.dask_cluster import Cluster
 
-pytestmark = pytest.mark.process
+# on one xdist worker with test_layers.py: pip builds in a source tree (build/)
+pytestmark = [pytest.mark.process, pytest.mark.xdist_group("source_builds")]
 EXAMPLE = ROOT / "examples" / "pursuit"
 SWEEP = ["sweep", str(STATIC), "--controllers", "pursuit", "--vary",
          "controller.pursuit.gain=0.3,0.6", "--runs", "3", "--no-progress"]
