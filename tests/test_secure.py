@@ -307,7 +307,7 @@ def in_process_record() -> Record:
 def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
     """A second peer with agent 3's own certificate and key (tests/
     intruder.py as ``agent-3``, on loopback) puts well-formed commands for
-    AUV 3 at the current tick from the world's first session (before the
+    AUV 3 at the current tick from the moment the world listens (before the
     start handshake is through) to after the end, and a forged abort. The
     world believes only the commands signed with the key agent 3 pinned at
     start-up: the record equals the in-process run,
