@@ -1,8 +1,10 @@
 # Two commands set everything up on a fresh machine:
 #   make run   - create .venv, install, launch the paper's static fleet (one process per AUV)
-#   make test  - create .venv, install with test tools, lint (ruff, mypy, layers), run the whole suite
+#   make test  - create .venv, install with test tools, lint (ruff, mypy, layers), run the default suite
 #                (the tests without the wall clock two at a time, then the timing ones alone)
 #   make test-fast - the tests that start no process (seconds), while you work
+#   make test-deploy - the deployment tier: hosts as network namespaces, secure mode's attacks
+#                (root; CI runs it after make test; make test-all runs both)
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -11,7 +13,7 @@ STAMP   = $(VENV)/.installed
 
 LAYERS  = $(VENV)/layers
 
-.PHONY: run test test-fast lint lint-imports bench reproduce clean
+.PHONY: run test test-fast test-deploy test-all lint lint-imports bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,8 +29,17 @@ run: $(STAMP)
 # one worker, xdist_group), then those that depend on the wall clock
 # (real-time fleets, link cuts, network namespaces) one by one, unloaded.
 test: lint
-	$(BIN)/python -m pytest -m "not timing" -n 2 --dist loadgroup
-	$(BIN)/python -m pytest -m timing
+	$(BIN)/python -m pytest -m "not timing and not deploy" -n 2 --dist loadgroup
+	$(BIN)/python -m pytest -m "timing and not deploy"
+
+# The deployment tier, one by one: fleets across hosts made as network
+# namespaces (link cuts, lost and restarted hosts, a Zenoh router) and secure
+# mode against intruders, stolen, revoked and expiring certificates. Wall
+# clock for the most part (15 s link cuts, Zenoh's 10 s lease, 20 s attacks).
+test-deploy: $(STAMP)
+	$(BIN)/python -m pytest -m deploy
+
+test-all: test test-deploy
 
 # No process, no network, no clock: the loop to run while working.
 test-fast: $(STAMP)

@@ -193,6 +193,7 @@ class Fleet:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 @pytest.mark.parametrize("scenario", [STATIC, ACOUSTIC], ids=["paper", "acoustic"])
 def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan: Lan,
                                                             tmp_path: Path) -> None:
@@ -244,6 +245,7 @@ def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     """The same deployment with one command per host, `auvhunt launch
     --nodes PART`: the world on host 0, channel, recorder and agents 0-3 on
@@ -266,6 +268,7 @@ def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
                                                                   tmp_path: Path) -> None:
     """Hosts 1 and 2 cannot reach each other (blackhole routes), only host 0.
@@ -295,6 +298,7 @@ def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     """Host 2 (agents 4-7) loses its network at tick 30: its agents are marked
     lost together when their Zenoh lease (10 s) runs out, the rest of the
@@ -321,6 +325,7 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_vanished_world_ends_every_node_at_once(lan: Lan, tmp_path: Path) -> None:
     """The world's process dies at tick 30: every other node, on every host,
     ends within seconds, saying why, instead of at its 60 s stall timeout."""
@@ -341,6 +346,7 @@ def test_a_vanished_world_ends_every_node_at_once(lan: Lan, tmp_path: Path) -> N
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: Path) -> None:
     """Host 2's link goes down for 3 s at tick 30, less than the Zenoh lease:
     TCP holds what was sent, the lockstep waits, and the record is still the
@@ -362,6 +368,7 @@ def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: P
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
         lan: Lan, tmp_path: Path) -> None:
     """The outage of the lockstep test above under the real-time clock (100 ms
@@ -402,6 +409,7 @@ def cut_scenario(lan: Lan, folder: Path, duration_s: float) -> Path:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
 def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
         clock: str, lan: Lan, tmp_path: Path) -> None:
@@ -497,6 +505,7 @@ def rejoin_facts(out: Path) -> tuple[dict, list[dict], dict[int, list[int]]]:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
         lan: Lan, tmp_path: Path) -> None:
     """Host 2 (agents 4-7) loses its link for 15 s under the real-time clock
@@ -535,6 +544,7 @@ def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_host_killed_and_restarted_with_the_same_run_id_is_re_admitted(
         lan: Lan, tmp_path: Path) -> None:
     """Host 2's launcher (agents 4-7) is killed at about tick 40 and started

@@ -71,6 +71,7 @@ def results(procs: dict[str, subprocess.Popen]) -> dict[str, dict]:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
         lan4: Lan, tmp_path: Path) -> None:
     certs, stranger = tmp_path / "certs", tmp_path / "stranger"
@@ -117,6 +118,7 @@ def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
         lan4: Lan, tmp_path: Path) -> None:
     seed = 3
@@ -304,6 +306,7 @@ def in_process_record() -> Record:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
     """A second peer with agent 3's own certificate and key (tests/
     intruder.py as ``agent-3``, on loopback) puts well-formed commands for
@@ -336,6 +339,7 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_refused_tls_session_is_counted_and_makes_strict_exit_3(tmp_path: Path) -> None:
     """An outsider with a certificate of another CA (tests/intruder.py as
     ``agent-3``) tries to join a secure launch: Zenoh refuses its TLS
@@ -359,6 +363,7 @@ def test_a_refused_tls_session_is_counted_and_makes_strict_exit_3(tmp_path: Path
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_revoked_certificate_can_do_nothing_in_the_fleet(tmp_path: Path) -> None:
     """``auvhunt certs DIR --revoke agent-3`` after the theft: agent 3 runs on
     its new certificate, while the thief, with the old one, completes TLS
@@ -426,6 +431,7 @@ def lan3() -> Iterator[Lan]:
 
 
 @pytest.mark.timing
+@pytest.mark.deploy
 def test_a_certificate_that_expires_mid_run_is_named_as_the_cause(lan3: Lan,
                                                                  tmp_path: Path) -> None:
     """Certificates valid for 25 s, nodes started by hand on three hosts (a
