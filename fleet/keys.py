@@ -9,7 +9,6 @@ the classes of ``auvhunt.messages``.
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 
 from auvhunt.fleet.names import NodeName
@@ -23,8 +22,10 @@ PROFILE_ENV = "AUVHUNT_PROFILE"  # a folder: each node writes its profile there
 
 
 def ctl_mac(key: bytes, payload: bytes) -> bytes:
-    """The world's signature of a 'ctl' payload (HMAC-SHA256 under the run key)."""
-    return hmac.new(key, payload, hashlib.sha256).digest()
+    """The world's signature of a 'ctl' payload (HMAC-SHA256 under the run
+    key), and an agent's of each command under its own key."""
+    # the one-shot form: half the time of hmac.new(...).digest(), the same bytes
+    return hmac.digest(key, payload, "sha256")
 
 
 def signed(key: bytes, payload: bytes, mark: bytes | None) -> bool:

@@ -24,7 +24,7 @@ from typing import Any
 
 import msgpack
 
-from auvhunt.messages.maps import Sizes, agent_id, unpack
+from auvhunt.messages.maps import unpack
 from auvhunt.messages.wire import MessageError
 
 KINDS = ("obs", "inbox", "cmd", "tx")  # the per-agent keys that travel in batches
@@ -83,11 +83,11 @@ def _parts(raw: Any, first: int, last: int) -> list[Part]:
         raise MessageError("batch: expected an array of parts")
     parts: list[Part] = []
     for part in raw:
-        if not (isinstance(part, list) and len(part) == 3 and isinstance(part[1], bytes)
-                and (part[2] is None or isinstance(part[2], bytes))):
+        if not (type(part) is list and len(part) == 3 and type(part[1]) is bytes
+                and (part[2] is None or type(part[2]) is bytes)):
             raise MessageError("batch: a part is not [agent, bytes, bytes or nil]")
-        agent = agent_id(part[0], Sizes())
-        if not first <= agent <= last:
-            raise MessageError(f"batch: agent {agent} is not in {first}-{last}")
+        agent = part[0]
+        if type(agent) is not int or not first <= agent <= last:  # a bool is no int here
+            raise MessageError(f"batch: agent {agent!r} is not in {first}-{last}")
         parts.append((agent, part[1], part[2]))
     return parts

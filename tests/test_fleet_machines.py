@@ -577,6 +577,18 @@ def test_a_lockstep_stall_names_only_the_agents_that_came_in_its_second_half() -
     assert stall["waited_for"] == ["agent 4", "agent 5", "agent 6", "agent 7"], stall
 
 
+def test_the_fleets_signature_is_hmac_sha256() -> None:
+    """'ctl' and commands are signed with HMAC-SHA256, as docs/distributed.md
+    says: RFC 4231's test case 2 (key "Jefe"), so that a node written in
+    another language can check them."""
+    from auvhunt.fleet.keys import ctl_mac, signed
+    mac = ctl_mac(b"Jefe", b"what do ya want for nothing?")
+    assert mac.hex() == ("5bdcc146bf60754e6a042426089575c7"
+                         "5a003f089d2739839dec58b964ec3843")
+    assert signed(b"Jefe", b"what do ya want for nothing?", mac)
+    assert not signed(b"Jefe", b"what do ya want for nothing!", mac)
+
+
 def test_the_world_believes_no_command_of_an_agent_before_its_key() -> None:
     """A peer that puts agent 3's command before agent 3's 'ready' reached
     the world (a stolen certificate, a race at the start) is refused there;
