@@ -2,8 +2,9 @@
 
 Launches paper_static with ``fleet.count = N`` (lockstep, a long run with no
 early end) as a user would (``auvhunt launch``), and reads every node's CPU
-time (user and system, all its threads: Zenoh's Rust runtime too) from
-/proc at two instants of the run, and the world's tick at each from
+time (user and system, all its threads: Zenoh's Rust runtime too, and
+its main thread's alone: the node's own Python code) from /proc at two
+instants of the run, and the world's tick at each from
 ``telemetry.jsonl``. Prints CPU ms per tick per kind of node, the wall time
 per tick, how many of the cores the nodes kept busy, and the in-process
 episode's time per tick of the same scenario in the same run, the faster of
@@ -32,19 +33,26 @@ TICKS = 20_000  # longer than any window: the run is stopped when measured
 HZ = os.sysconf("SC_CLK_TCK")
 
 
-def node_cpu(launcher: int) -> dict[int, tuple[str, float]]:
-    """pid -> (kind of node, CPU s so far) for every node the launcher started."""
-    out: dict[int, tuple[str, float]] = {}
+def node_cpu(launcher: int) -> dict[int, tuple[str, float, float]]:
+    """pid -> (kind of node, CPU s so far, of which its main thread's: the
+    Python code; the rest is Zenoh's threads) for every node the launcher
+    started."""
+    out: dict[int, tuple[str, float, float]] = {}
     for pid in Path(f"/proc/{launcher}/task/{launcher}/children").read_text().split():
         try:
             args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-            stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total, main = (_cpu_s(Path(f"/proc/{pid}/{p}stat")) for p in ("", f"task/{pid}/"))
         except FileNotFoundError:
             continue
         if b"node" in args:
-            kind = args[args.index(b"node") + 1].decode()
-            out[int(pid)] = (kind, (int(stat[11]) + int(stat[12])) / HZ)
+            out[int(pid)] = (args[args.index(b"node") + 1].decode(), total, main)
     return out
+
+
+def _cpu_s(stat: Path) -> float:
+    """User and system CPU seconds of a process's or a thread's ``stat``."""
+    fields = stat.read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / HZ
 
 
 def world_tick(out: Path) -> int:
@@ -103,16 +111,19 @@ def measure(args: argparse.Namespace, hub: bool) -> None:
     if ticks <= 0:
         raise SystemExit(f"no tick in the {args.window:g} s measured: the fleet stalled")
     per_kind: dict[str, float] = {}
-    for pid, (kind, cpu) in c1.items():
+    mains: dict[str, float] = {}
+    for pid, (kind, cpu, main) in c1.items():
         if pid in c0:
             per_kind[kind] = per_kind.get(kind, 0.0) + cpu - c0[pid][1]
+            mains[kind] = mains.get(kind, 0.0) + main - c0[pid][2]
     local_ms = 1000.0 / max(before_tps, in_process_tps(local))
     print(f"{args.count} AUVs, {args.agents_per_process} agents per process"
           f"{', hub' if hub else ''}, {ticks} ticks in {t1 - t0:.2f} s\n")
-    print("| node | processes | CPU ms per tick |\n|---|---|---|")
+    print("| node | processes | CPU ms per tick | of which main threads |\n|---|---|---|---|")
     for kind in sorted(per_kind):
-        n = sum(1 for p, (k, _) in c1.items() if k == kind and p in c0)
-        print(f"| {kind} | {n} | {1000 * per_kind[kind] / ticks:.2f} |")
+        n = sum(1 for p, (k, *_) in c1.items() if k == kind and p in c0)
+        print(f"| {kind} | {n} | {1000 * per_kind[kind] / ticks:.2f} | "
+              f"{1000 * mains[kind] / ticks:.2f} |")
     total = sum(per_kind.values())
     wall_ms = 1000 * (t1 - t0) / ticks
     print(f"\nall nodes: {1000 * total / ticks:.2f} CPU ms per tick, {total / (t1 - t0):.2f} "

@@ -164,6 +164,17 @@ def _flat(d: JsonMap, prefix: str = "") -> JsonMap:
     return out
 
 
+def value_changes(there: JsonMap, here: JsonMap) -> list[str]:
+    """Where two scenarios (as ``to_dict`` makes them) differ: 'key X
+    there, Y here' for each dotted key, in key order ('-': no such key)."""
+    a, b = _flat(there), _flat(here)
+
+    def text(d: JsonMap, k: str) -> str:
+        return value_text(d[k]) if k in d else "-"
+    return [f"{k} {text(a, k)} there, {text(b, k)} here"
+            for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+
+
 def overrides_of(sc: Scenario) -> dict[str, str]:
     """What ``sc`` changes from the file it was loaded from (``load(path,
     overrides)`` or ``replace``), as dotted keys and values; {} when it has

@@ -151,6 +151,31 @@ def test_a_run_is_not_written_over_another_seeds_run(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 2
 
 
+def test_a_run_is_not_written_over_a_run_of_other_values_or_over_a_launch(
+        tmp_path: Path) -> None:
+    """Same name, controller and seed, other values (``--set``): refused,
+    naming what differs, the files as they were; the same values again are
+    fine. An in-process run over a launched one (nodes.json) is refused, a
+    launch over it is not."""
+    sc = ah.load(STATIC, {"run.steps": 4})
+    other = ah.load(STATIC, {"run.steps": 4, "fleet.count": 5,
+                             "channel.loss_probability": 0.5})
+    ah.run(other).save(tmp_path)
+    before = (tmp_path / "record.msgpack").read_bytes()
+    with pytest.raises(ah.ArgumentError, match=r"holds another run of paper_static \("
+                       r"channel.loss_probability 0.5 there, 0.0 here; fleet.count 5 there, "
+                       r"8 here\)"):
+        ah.run(sc).save(tmp_path)
+    assert (tmp_path / "record.msgpack").read_bytes() == before
+    ah.run(other).save(tmp_path)  # the same run again
+    (tmp_path / "nodes.json").write_text("{}")  # as a launch leaves it
+    with pytest.raises(ah.ArgumentError, match="holds a launched run"):
+        ah.run(other).save(tmp_path)
+    ah.check_run_out(tmp_path, other, launch=True)  # a launch of it again
+    with pytest.raises(ah.ArgumentError, match="holds another run of paper_static"):
+        ah.check_run_out(tmp_path, sc, launch=True)
+
+
 def test_a_study_of_a_changed_scenario_says_what_changed(tmp_path: Path) -> None:
     from auvhunt.studies.sweep import caption
 

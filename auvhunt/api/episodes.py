@@ -60,23 +60,68 @@ def changes_text(sc: Scenario) -> str:
     return ("; --set " + ", ".join(f"{k}={v}" for k, v in shown.items())) if shown else ""
 
 
-def check_run_out(out: str | Path, sc: Scenario, force: bool = False) -> None:
+def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
+                  launch: bool = False) -> None:
     """Whether one episode of ``sc`` may be written into ``out``: not over
-    another run's files (ArgumentError naming it), unless ``force``; the same
-    run written again is fine."""
+    another run's files, unless ``force`` (ArgumentError naming the run
+    there and, for another scenario, the values that differ). The same run
+    written again is fine, and so is a launch (``launch``) over an in-process
+    run of the same scenario; an in-process run over a launch is not: it
+    would drop what only a launch records (its runtime, network and
+    security metrics, the record's footer, the nodes' logs)."""
     import json
 
-    path = Path(out) / "metrics.json"
-    if force or not path.is_file():
+    folder = Path(out)
+    path = folder / "metrics.json"
+    if force or not (path.is_file() or (folder / "record.msgpack").is_file()):
         return
     try:
         m = json.loads(path.read_text(encoding="utf-8"))
         held = (m["scenario"], m["controller"], m["seed"])
-    except (ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError):
         held = ("?", "?", "?")
+    there = _held_scenario(folder / "record.msgpack")
+    if there is not None:
+        held = (there.get("run", {}).get("name", "?"), there.get("fleet", {}).get(
+            "controller", "?"), there.get("run", {}).get("seed", "?"))
+    again = "give another --out, or --force to replace it"
     if held != (sc.run.name, sc.fleet.controller, sc.run.seed):
         raise ArgumentError(f"{out}: holds another run ({held[0]}, {held[1]}, seed {held[2]}); "
-                            "give another --out, or --force to replace it")
+                            f"{again}")
+    if there is not None:
+        from auvhunt.studies.folder import value_changes
+
+        changes = value_changes(there, _as_read(sc))
+        if changes:
+            more = f" and {len(changes) - 3} more" if len(changes) > 3 else ""
+            raise ArgumentError(f"{out}: holds another run of {held[0]} ({'; '.join(changes[:3])}"
+                                f"{more}); {again}")
+    if not launch and (folder / "nodes.json").is_file():
+        raise ArgumentError(f"{out}: holds a launched run (nodes.json, logs/), whose runtime, "
+                            f"network and footer an in-process run would drop; {again}")
+
+
+def _held_scenario(record: Path) -> dict | None:
+    """The scenario in a record file's header (``to_dict``'s form), None
+    if there is no readable one."""
+    import msgpack
+
+    try:
+        with open(record, "rb") as fh:
+            head = next(iter(msgpack.Unpacker(fh, raw=False, max_buffer_size=1 << 24)))
+    except (OSError, ValueError, StopIteration, msgpack.UnpackException):
+        return None
+    scenario = head.get("scenario") if isinstance(head, dict) else None
+    return scenario if isinstance(scenario, dict) else None
+
+
+def _as_read(sc: Scenario) -> dict:
+    """``sc`` as a record's header holds it, read back (lists for tuples)."""
+    import msgpack
+
+    from auvhunt.scenarios.schema import to_dict
+
+    return msgpack.unpackb(msgpack.packb(to_dict(sc)))  # type: ignore[no-any-return]
 
 
 def run(sc: Scenario, seed: int | None = None, controller: str | None = None) -> Episode:

@@ -250,7 +250,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
-    check_run_out(folder, sc, force)  # before the run: nothing held is lost
+    check_run_out(folder, sc, force, launch=True)  # before the run: nothing held is lost
     _check_grouping(sc, agents_per_process, secure)
     check_hub(sc, part, secure, hub)
     if secure is None:
