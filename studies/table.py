@@ -4,6 +4,7 @@ flushed at once, and read back typed."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -66,14 +67,22 @@ def seed_of(row: Row) -> int:
 
 def read_table(path: Path, keys: Sequence[str]) -> list[Row]:
     """The rows of a runs.csv; axis columns ``keys`` typed as TOML values, the
-    rest as the metrics were. A last line cut mid-write is left out."""
+    rest as the metrics were. A last line cut mid-write (no newline at its
+    end, wherever the cut fell: inside a quoted cell too) is left out; a
+    cell this table cannot have written is a StudyError naming it."""
+    text = path.read_text(encoding="utf-8")
+    if not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
     rows = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
-        for raw in reader:
-            if None in raw.values() or None in raw:  # a truncated last line
-                continue
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    for raw in reader:
+        if None in raw.values() or None in raw:  # a line of too few or many cells
+            continue
+        try:
             rows.append({k: _axis_value(v) if k in keys else _typed(v) for k, v in raw.items()})
+        except ValueError as exc:  # a JSON cell, mangled
+            raise StudyError(f"{path}: line {reader.line_num}: a cell this table cannot "
+                             f"have written ({exc})") from None
     return rows
 
 

@@ -67,6 +67,34 @@ def test_resume_refuses_a_table_with_a_run_twice_or_a_run_of_another_grid(
         run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
 
 
+def test_a_row_cut_inside_a_quoted_cell_is_left_out_and_run_again(tmp_path: Path) -> None:
+    """A crash while a row was written, the cut inside a quoted JSON cell
+    (the events of a run): the row is not read, the resume runs it again and
+    keeps the others as they were; a cell mangled in a whole line is one
+    StudyError naming the file and line."""
+    from auvhunt.studies.table import read_table
+
+    out = tmp_path / "s"
+    run_study(small([0, 1]), jobs=1, progress=False, out=out)
+    whole = (out / "runs.csv").read_bytes()
+    last = whole[whole.rindex(b"\n", 0, len(whole) - 1) + 1:]
+    # the last row again, its events cell cut while written: '"[{""tick"": 3, '
+    torn = last[:last.rindex(b",[]")] + b',"[{""tick"": 3, '
+    head = whole[:len(whole) - len(last)]
+    (out / "runs.csv").write_bytes(head + torn)
+    assert len(read_table(out / "runs.csv", ["channel.loss_probability"])) == 3
+    run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
+    assert (out / "runs.csv").read_bytes().startswith(head)  # the others as they were
+    again, before = rows(out)[-1], list(csv.DictReader(whole.decode().splitlines()))[-1]
+    assert {k: v for k, v in again.items() if k != "compute_time_s"} == {
+        k: v for k, v in before.items() if k != "compute_time_s"}  # the same run again
+    lines = whole.decode().splitlines(keepends=True)
+    (out / "runs.csv").write_text("".join([*lines[:2], lines[2].replace(",[]", ',"[,"', 1),
+                                           *lines[3:]]))
+    with pytest.raises(StudyError, match=r"runs.csv: line 3: a cell this table cannot"):
+        read_table(out / "runs.csv", ["channel.loss_probability"])
+
+
 def test_more_seeds_extend_a_study_and_the_history_keeps_every_command(
         tmp_path: Path) -> None:
     out = tmp_path / "s"
