@@ -164,11 +164,13 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "centroid_step": centroid_step(pos[:, live] if live.any() else pos, rec.targets,
                                        sc.task.centroid_tolerance_m),
         "min_obstacle_distance_m": min_obs,
-        "path_length_m": float(path_lengths(pos, sc.metrics.path_window).mean()),
-        # from the start to the position at completion: the moves of steps 0 .. c - 1
-        "path_to_completion_m": float(path_lengths(
-            pos, [0, (completion_step if completion_step is not None else len(pos) - 1) - 1]
-        ).mean()),
+        # None: the run ended before the window's first step (not 0 m)
+        "path_length_m": None if len(pos) - 1 <= sc.metrics.path_window[0] else float(
+            path_lengths(pos, sc.metrics.path_window).mean()),
+        # from the start to the position at completion: the moves of steps
+        # 0 .. c - 1 (None: the run did not complete)
+        "path_to_completion_m": None if completion_step is None else float(
+            path_lengths(pos, [0, completion_step - 1]).mean()),
         "heading_deflections": float(heading_deflections(vel).mean()),
         "compute_time_s": compute_time_s,
         "formation": None if form is None else form.as_dict(),

@@ -8,7 +8,7 @@ from pathlib import Path
 from auvhunt.engine import run_episode
 from auvhunt.scenarios.schema import CONTROLLERS, load
 from auvhunt.studies.folder import check_folder
-from auvhunt.studies.metrics import path_lengths, run_metrics
+from auvhunt.studies.metrics import outcome_text, path_lengths, run_metrics
 from auvhunt.studies.montecarlo import summary, summary_markdown
 from auvhunt.studies.paper import TABLE23, scenario_path
 from auvhunt.studies.plots import detail_figure, trajectory_figure
@@ -82,7 +82,7 @@ def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True,
                                                          sc.metrics.path_window)]
             m, form = metrics, metrics["formation"]
             gap = "-" if form is None else f"{form['max_gap_deg']:.0f}"
-            readme += [f"- {c}: completed at step {m['completion_step']}, min obstacle "
+            readme += [f"- {c}: {outcome_text(m)}, min obstacle "
                        f"distance {m['min_obstacle_distance_m']:.2f} m, final ring gap "
                        f"{gap} deg. "
                        f"![{stem}]({stem}_trajectory.png) ![{stem} detail]({stem}_detail.png)"]

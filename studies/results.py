@@ -111,8 +111,8 @@ class EpisodeMetrics(TypedDict):
     completion_step: int | None
     centroid_step: int | None       # the paper's 1 m test alone
     min_obstacle_distance_m: float | None
-    path_length_m: float            # over the paper's window of steps
-    path_to_completion_m: float
+    path_length_m: float | None     # over the paper's window of steps (None: run too short)
+    path_to_completion_m: float | None  # None: not completed
     heading_deflections: float
     compute_time_s: float           # in the AUVs' decision code
     formation: FormationValues | None  # at the end (None: no AUV left)

@@ -139,11 +139,12 @@ def summary_line(m: EpisodeMetrics) -> str:
     """One episode's metrics in one line, as the command line prints them."""
     from auvhunt.studies.metrics import outcome_text
 
-    form, mo = m["formation"], m["min_obstacle_distance_m"]
+    form, mo, path = m["formation"], m["min_obstacle_distance_m"], m["path_length_m"]
     nan = float("nan")
     radius, spread, gap = (nan, nan, nan) if form is None else (
         form["radius_mean_m"], form["radius_std_m"], form["max_gap_deg"])
     return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {outcome_text(m)}; "
-            f"path {m['path_length_m']:.1f} m; deflections {m['heading_deflections']:.2f}; "
+            f"path {'-' if path is None else f'{path:.1f} m'}; "
+            f"deflections {m['heading_deflections']:.2f}; "
             f"min obstacle distance {'-' if mo is None else f'{mo:.2f} m'}; "
             f"ring radius {radius:.2f} +- {spread:.2f} m, max gap {gap:.0f} deg")
