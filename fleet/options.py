@@ -6,6 +6,7 @@ they make.
 from __future__ import annotations
 
 import json
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,9 +73,16 @@ def check_endpoint(flag: str, endpoint: str) -> None:
                               "(port 0-65535)")
 
 
+def check_start_timeout(seconds: float) -> None:
+    """``--start-timeout``: a number of seconds above 0 (OptionError)."""
+    if not 0 < seconds < math.inf:
+        raise OptionError(f"--start-timeout {seconds:g}: give the seconds to wait, above 0")
+
+
 def check_options(opts: NodeOptions) -> None:
     """Everything in ``opts`` that a session would refuse, named before any
     session opens (OptionError)."""
+    check_start_timeout(opts.start_timeout_s)
     for flag, endpoints in (("--connect", opts.connect), ("--listen", opts.listen)):
         for e in endpoints:
             check_endpoint(flag, e)

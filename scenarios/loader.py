@@ -119,6 +119,10 @@ def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
         raise ScenarioError(f"{p}: file not found") from None
     except OSError as exc:
         raise ScenarioError(f"{p}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:  # a record, a picture, a file in another encoding
+        raise ScenarioError(f"{p}: not a scenario: not UTF-8 text (byte {exc.start}: "
+                            f"{exc.object[exc.start:exc.start + 1]!r}); a scenario is a "
+                            "TOML file") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -348,3 +348,20 @@ def test_agents_per_process_refuses_what_it_cannot_keep_apart(tmp_path: Path) ->
     assert r.returncode == 2 and "in secure mode each agent runs in a process" in r.stderr
     with pytest.raises(ArgumentError, match="give 1 or more"):
         ah.launch(ah.load(STATIC), out=tmp_path / "z", agents_per_process=0)
+
+
+def test_a_start_timeout_not_above_zero_and_an_agent_without_id_are_bad_input(
+        tmp_path: Path) -> None:
+    """One line, exit 2, nothing started or written; a default the help
+    already names is not named twice."""
+    for value in ("-1", "0", "nan"):
+        r = cli_run("launch", str(STATIC), "--start-timeout", value, "--out",
+                    str(tmp_path / "run"))
+        assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+        assert "--start-timeout" in r.stderr and "above 0" in r.stderr
+    assert not (tmp_path / "run").exists()
+    r = cli_run("node", "agent", "--scenario", str(STATIC), "--run-id", "r")
+    assert r.returncode == 2 and "an agent needs an id in 0..7, and none was given" in r.stderr
+    r = cli_run("launch", "--help")
+    assert "(default 20)" in " ".join(r.stdout.split())
+    assert "(default: 20.0)" not in " ".join(r.stdout.split())

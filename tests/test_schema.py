@@ -90,6 +90,14 @@ def test_not_toml(tmp_path: Path) -> None:
     assert "not valid TOML" in msg
 
 
+def test_a_file_not_utf8_is_named_not_a_traceback(tmp_path: Path) -> None:
+    """A record given for a scenario, or a comment in Latin-1."""
+    p = tmp_path / "latin1.toml"
+    p.write_bytes("# caf\u00e9\n[fleet]\ncount = 8\n".encode("latin-1"))
+    msg = _error(p)
+    assert str(p) in msg and "not UTF-8 text (byte 5" in msg
+
+
 def test_override_changes_value_and_type_checks() -> None:
     assert load(STATIC, ["fleet.count=12"]).fleet.count == 12
     assert load(STATIC, ["fleet.controller=apf"]).fleet.controller == "apf"

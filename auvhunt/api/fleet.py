@@ -246,11 +246,16 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     """
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
+    from auvhunt.fleet.options import OptionError, check_start_timeout
 
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
     check_run_out(folder, sc, force, launch=True)  # before the run: nothing held is lost
+    try:
+        check_start_timeout(start_timeout_s)
+    except OptionError as exc:
+        raise ArgumentError(str(exc)) from None
     _check_grouping(sc, agents_per_process, secure)
     check_hub(sc, part, secure, hub)
     if secure is None:

@@ -160,7 +160,7 @@ def node(role: str, sc: Scenario, run_id: str, index: int | None = None,
         warn_if_open(listen, connect, node=True)
     if role == "agent" and (index is None or not 0 <= index < sc.fleet.count):
         raise ArgumentError(f"--id: an agent needs an id in 0..{sc.fleet.count - 1}, "
-                            f"got {index}")
+                            + ("and none was given" if index is None else f"got {index}"))
     if hub and role != "world":
         raise ArgumentError(f"--hub: only the world node hosts the hub, not the {role}")
     check_hub(sc, None, folder, hub)

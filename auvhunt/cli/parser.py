@@ -13,7 +13,8 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         if (action.default is None or isinstance(action.default, bool)
-                or action.default == [] or action.help is None):
+                or action.default == [] or action.help is None
+                or "(default" in action.help):  # it says so itself
             return action.help
         return super()._get_help_string(action)
 
