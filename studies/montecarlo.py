@@ -7,6 +7,7 @@ import gc
 import math
 import multiprocessing
 import os
+import signal
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 
@@ -41,6 +42,10 @@ def _worker_init(parent_pid: int) -> None:
     # for ever on the task queue, orphaned, holding the parent's stdout open
     # (seen in the interrupted-sweep test, about 1 run in 8).
     die_with(parent_pid)
+    # Ctrl-C reaches the whole foreground group: the parent alone answers it
+    # (it ends the pool and says what the table holds); a worker would only
+    # print a traceback of its own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Everything the worker inherited (the imported model, numpy, ...) is
     # moved out of the collector's sight, so a collection does not walk it
     # (nor touch, and so copy, the pages shared with the parent). An episode

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -210,8 +211,11 @@ def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Pat
             "--vary", "fleet.estimator=kalman,last", "--runs", "12", "--jobs", "2",
             "--no-progress"]
     cut = tmp_path / "cut"
+    # its own process group, as a terminal's foreground job: Ctrl-C reaches
+    # the workers too
     p = subprocess.Popen([sys.executable, "-m", "auvhunt", *args, "--out", str(cut)],
-                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
     try:
         table = cut / "runs.csv"
         deadline = time.monotonic() + 120
@@ -219,14 +223,15 @@ def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Pat
             if table.exists() and len(table.read_text().splitlines()) > 6:
                 break
             time.sleep(0.02)
-        p.send_signal(signal.SIGINT)
+        os.killpg(p.pid, signal.SIGINT)
         _, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
-            p.kill()
+            os.killpg(p.pid, signal.SIGKILL)
             p.communicate()
     assert p.returncode == 130, err
     assert f"in {cut}/runs.csv" in err and "--resume" in err
+    assert "Traceback" not in err and err.count("\n") == 1, err  # the workers say nothing
     before = (cut / "runs.csv").read_bytes()
     n_before = len(_table(cut))
     assert 5 <= n_before < 48

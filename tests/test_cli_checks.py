@@ -365,3 +365,20 @@ def test_a_start_timeout_not_above_zero_and_an_agent_without_id_are_bad_input(
     r = cli_run("launch", "--help")
     assert "(default 20)" in " ".join(r.stdout.split())
     assert "(default: 20.0)" not in " ".join(r.stdout.split())
+
+
+def test_an_interrupt_before_the_first_tick_names_no_record(tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    """Ctrl-C while the fleet starts: no record was written, and the line
+    says so instead of naming one."""
+    from auvhunt import api
+
+    def interrupted(*_: object, **__: object) -> None:
+        (tmp_path / "run").mkdir()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(api, "launch", interrupted)
+    r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"))
+    assert r.returncode == 130, r.stderr
+    assert "before the first tick: no record" in r.stderr and "record.msgpack" not in r.stderr

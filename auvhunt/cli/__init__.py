@@ -129,12 +129,13 @@ def cmd_launch(args: argparse.Namespace) -> int:
                         viewer=args.viewer, record_bus=args.record_bus, force=args.force,
                         agents_per_process=args.agents_per_process, hub=args.hub)
     except KeyboardInterrupt:
-        kept = (f", metrics so far (partial) in {out}/metrics.json"
-                if (out / "metrics.json").exists() else "")
+        kept = [f"record so far in {out}/record.msgpack"] * (out / "record.msgpack").is_file()
+        if (out / "metrics.json").exists():
+            kept.append(f"metrics so far (partial) in {out}/metrics.json")
         if args.record_bus and Path(args.record_bus).is_file():
-            kept += f", the bus so far in {args.record_bus}"
-        print(f"auvhunt: interrupted; every node stopped; record so far in "
-              f"{out}/record.msgpack{kept}", file=sys.stderr)
+            kept.append(f"the bus so far in {args.record_bus}")
+        print(f"auvhunt: interrupted; every node stopped; "
+              f"{', '.join(kept) or 'before the first tick: no record'}", file=sys.stderr)
         return 130
     except FleetError as exc:
         print(f"auvhunt: error: {exc}", file=sys.stderr)
