@@ -23,15 +23,31 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
     """Build and validate a scenario from a TOML-shaped dict plus overrides
     (dotted keys and typed values, or ``KEY=VALUE`` strings)."""
     data = _deepcopy(data)
-    for path, value, what in _changes(overrides):
+    changes = _changes(overrides)
+    for path, value, what in changes:
         _apply(data, path, value, what)
     raw = _deepcopy(data)
-    _apply_preset(data, source)
-    _apply_comms_aware(data)
-    sc = _build(source, "", data, Scenario)
-    sc = dataclasses.replace(sc, source=source, raw=raw, **_chosen_tables(sc))
-    _validate(sc)
+    try:
+        _apply_preset(data, source)
+        _apply_comms_aware(data)
+        sc = _build(source, "", data, Scenario)
+        sc = dataclasses.replace(sc, source=source, raw=raw, **_chosen_tables(sc))
+        _validate(sc)
+    except ScenarioError as exc:
+        raise _blamed(exc, source, {".".join(p): what for p, _, what in changes}) from None
     return _resolve_slot(sc)
+
+
+def _blamed(exc: ScenarioError, source: str, changed: dict[str, str]) -> ScenarioError:
+    """An error about a key an override set names the override too
+    ('FILE with --set fleet.cuont=8: fleet.cuont: unknown key'): the value
+    is not in the file."""
+    head, sep, rest = str(exc).partition(": ")
+    key = rest.split(":", 1)[0]
+    for k, what in changed.items():
+        if sep and head == source and (key == k or key.startswith((f"{k}.", f"{k}["))):
+            return ScenarioError(f"{source} with {what}: {rest}")
+    return exc
 
 
 def _chosen_tables(sc: Scenario) -> dict[str, object]:

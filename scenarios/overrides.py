@@ -51,7 +51,7 @@ def _changes(overrides: Overrides) -> list[tuple[list[str], Any, str]]:
             if not isinstance(key, str) or not key.strip() or "" in key.split("."):
                 raise ScenarioError(f"override {key!r}: expected a dotted key such as "
                                     "'fleet.count'")
-            out.append((key.strip().split("."), value, f"override {key}"))
+            out.append((key.strip().split("."), value, f"override {key} = {value!r}"))
         return out
     if isinstance(overrides, str):
         raise ScenarioError(f"overrides {overrides!r}: expected a dict of dotted keys "

@@ -154,7 +154,7 @@ def test_help_everywhere() -> None:
     flat = " ".join(r.stdout.split())
     assert "(default: 100; not with --seeds)" in flat and "(default: 0)" in flat
     assert "or the one of --set fleet.controller" in flat
-    assert "(default: 20.0)" in " ".join(cli_run("launch", "--help").stdout.split())
+    assert "(default 20)" in " ".join(cli_run("launch", "--help").stdout.split())
 
 
 def test_launch_in_parts_names_what_is_missing() -> None:

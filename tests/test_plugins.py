@@ -100,7 +100,8 @@ def plugins() -> Iterator[None]:
 def test_a_plugins_table_is_checked_by_its_config_dataclass(plugins: None) -> None:
     sc = load(STATIC, {"fleet.controller": "wander", "controller.wander.gain": 0.8})
     assert sc.controller.table("wander") == WanderConfig(gain=0.8)
-    with pytest.raises(ScenarioError, match=r"paper_static.toml: controller.wander.gian: "
+    with pytest.raises(ScenarioError, match=r"paper_static.toml with override "
+                       r"controller.wander.gian = 1.0: controller.wander.gian: "
                        r"unknown key \(did you mean 'gain'\?\)"):
         load(STATIC, {"controller.wander.gian": 1.0})
     with pytest.raises(ScenarioError, match="controller.wander.gain: must be at least 0"):

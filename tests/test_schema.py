@@ -137,3 +137,18 @@ def test_every_key_is_documented() -> None:
     documented = set(re.findall(r"^\| `([^`]+)` \|", doc, flags=re.M))
     keys = {row[0] for row in describe()}
     assert keys == documented, f"missing {keys - documented}, stale {documented - keys}"
+
+
+def test_an_error_in_a_value_an_override_set_names_the_override() -> None:
+    """The value is not in the file: the error says where it came from."""
+    with pytest.raises(ScenarioError, match=r"paper_static.toml with --set fleet.cuont=8: "
+                       r"fleet.cuont: unknown key \(did you mean 'count'\?\)"):
+        load(STATIC, ["fleet.cuont=8"])
+    with pytest.raises(ScenarioError, match=r"with --set fleet.start_positions_m=\[\[0, 0\]\]: "
+                       r"fleet.start_positions_m: 1 positions"):
+        load(STATIC, ["fleet.start_positions_m=[[0, 0]]"])
+
+
+def test_an_error_in_the_files_own_value_names_the_file_alone(tmp_path: Path) -> None:
+    msg = _error(write(tmp_path, "[fleet]\ncount = 0\n"), "run.steps=5")
+    assert ": fleet.count: must be at least 1" in msg and "--set" not in msg
