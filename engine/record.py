@@ -6,6 +6,7 @@ runtimes write the same objects; equivalence tests compare them.
 
 # Annotations evaluated at class creation (no __future__ import): a TypedDict
 # then knows its Required and NotRequired keys at run time too.
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -183,6 +184,8 @@ class Record:
     header: RecordHeader
     ticks: list[TickEntry] = field(default_factory=list)
     footer: Footer | None = None  # how the run ended (distributed runs)
+    # read from a file that ends inside an object (cut short while written)
+    cut: bool = field(default=False, compare=False)
 
     def write(self, path: str | Path) -> None:
         with open(path, "wb") as fh:
@@ -200,16 +203,18 @@ class Record:
 
     @classmethod
     def read(cls, path: str | Path) -> "Record":
-        """Read a record; a truncated last object is ignored."""
+        """Read a record; a truncated last object is ignored (``cut`` says so)."""
         with open(path, "rb") as fh:
             unpacker = msgpack.Unpacker(fh, raw=False)
-            objs = []
+            objs, end = [], 0
             try:
                 for obj in unpacker:
                     objs.append(obj)
+                    end = unpacker.tell()  # the end of the last whole object
             except (msgpack.exceptions.ExtraData, msgpack.exceptions.FormatError,
                     msgpack.exceptions.StackError, ValueError):
                 pass
+            cut = end < os.fstat(fh.fileno()).st_size
         if not objs or not _is_header(objs[0]):
             raise ValueError(f"{path}: not an auvhunt record")
         header = objs[0]  # the file's own, as the ticks are (unchecked)
@@ -217,7 +222,7 @@ class Record:
         ticks = [TickEntry.from_record(o) for o in objs[1:] if isinstance(o, dict) and "tick" in o]
         footer = next((o["footer"] for o in objs[1:] if isinstance(o, dict)
                        and "footer" in o), None)
-        return cls(header, ticks, footer)
+        return cls(header, ticks, footer, cut)
 
     # Arrays over the run: index 0..K are the states at t_0..t_K.
     def array(self, key: str, width: int = 2) -> np.ndarray:

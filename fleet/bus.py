@@ -416,12 +416,18 @@ def open_bus(opts: NodeOptions, role: str, index: int = 0,
         session = zenoh.open(zenoh_config(opts, NodeName(role, index).identity))
     except zenoh.ZError as exc:
         raise NodeError(open_failure(str(exc))) from None
-    # a line at each end, so that a clean run's logs say when each node was in it
-    say(role, index, "info", f"joined run {opts.run_id} as Zenoh session {session.info.zid()}")
+    # a line at each end, so that a clean run's logs say when each node was
+    # in it; not for the launcher's own session (its stderr is the user's
+    # terminal)
+    node = role != "launcher"
+    if node:
+        say(role, index, "info", f"joined run {opts.run_id} as Zenoh session "
+            f"{session.info.zid()}")
     try:
         yield make(session, opts, role, index)
     finally:
-        say(role, index, "info", f"leaving run {opts.run_id}")
+        if node:
+            say(role, index, "info", f"leaving run {opts.run_id}")
         try:
             session.close()
         except zenoh.ZError as exc:

@@ -134,6 +134,11 @@ def _validate(sc: Scenario) -> None:
     """Cross-field checks that single-key limits cannot express."""
     src = sc.source
     f, t = sc.fleet, sc.target
+    name = sc.run.name
+    if not name.strip() or any(c in name for c in "/\\\0") or name in (".", ".."):
+        # it names the folders a run writes into (out/NAME/...)
+        raise _fail(src, "run.name", f"{name!r}: give a name that can be a folder's "
+                    "(not empty, no / or \\)")
     _vec(src, "fleet.start_center_m", f.start_center_m)
     _vec(src, "target.start_m", t.start_m)
     if f.min_speed_mps > f.max_speed_mps:

@@ -196,9 +196,10 @@ def outcome_text(m: EpisodeMetrics) -> str:
     else:
         verdict = f"completed at step {m['completion_step']}, not safely"
     harm = [] if s is None else [
-        f"{n} {name}" for n, name in ((s.get("hull_contacts"), "hull contacts"),
-                                      (s.get("obstacle_contacts"), "obstacle contacts"),
-                                      (s.get("breaches"), "safety breaches")) if n]
+        f"{n} {one if n == 1 else many}" for n, one, many in (
+            (s.get("hull_contacts"), "hull contact", "hull contacts"),
+            (s.get("obstacle_contacts"), "obstacle contact", "obstacle contacts"),
+            (s.get("breaches"), "safety breach", "safety breaches")) if n]
     return verdict + (f" ({', '.join(harm)})" if harm else "")
 
 

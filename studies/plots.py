@@ -42,13 +42,21 @@ def auv_colours(n: int) -> list[tuple[float, float, float, float]]:
     return [matplotlib.colormaps["turbo"](v) for v in np.linspace(0.05, 0.95, n)]
 
 
+LEGEND_AUVS = 20  # up to this many AUVs, each has its line in a legend
+
+
 def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
     radii = obstacle_radii_m(rec.header)
     safety = _safety_m(rec)
-    colours = auv_colours(pos.shape[1])
-    for i in range(pos.shape[1]):
-        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=colours[i], label=f"AUV {i}")
+    n = pos.shape[1]
+    colours = auv_colours(n)
+    for i in range(n):
+        # a large fleet: one legend line for all (a line per AUV would
+        # cover the plot)
+        label = (f"AUV {i}" if n <= LEGEND_AUVS
+                 else f"AUVs 0-{n - 1} (colour by id)" if i == 0 else None)
+        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=colours[i], label=label)
         ax.plot(*pos[0, i], "o", ms=3, color=colours[i])
     ax.plot(tgt[:, 0], tgt[:, 1], "r--", lw=1.2, label="target")
     ax.plot(*tgt[-1], "r*", ms=12)

@@ -702,6 +702,7 @@ def test_a_scenario_with_faults_is_one_launch_and_records_them(tmp_path: Path) -
     proc = start(scenario, out)
     rc, so, se = finish(proc, out)
     assert rc == 0, se
+    assert "launcher 0: info" not in se, se  # its own session is not a node's log
     m = json.loads((out / "metrics.json").read_text())
     faults = [(e["event"], e["kind"], e["node"]) for e in m["faults"]]
     assert faults == [("fault", "kill", "agent 3"), ("fault", "pause", "agent 5"),
@@ -793,6 +794,7 @@ def test_a_foxglove_client_watches_the_fleet_live(tmp_path: Path) -> None:
     assert frames.get(1, 0) >= 10 and frames.get(2, 0) >= 5, frames
     assert last is not None and last["live_auvs"] == 8 and last["formation_error_m"] >= 0
     assert rc == 0, se
+    assert "launched 12 processes (world, channel, recorder, 8 agents, viewer)" in so, so
     assert not any(alive(p) for p in nodes_of(out).values())
 
 

@@ -152,3 +152,11 @@ def test_an_error_in_a_value_an_override_set_names_the_override() -> None:
 def test_an_error_in_the_files_own_value_names_the_file_alone(tmp_path: Path) -> None:
     msg = _error(write(tmp_path, "[fleet]\ncount = 0\n"), "run.steps=5")
     assert ": fleet.count: must be at least 1" in msg and "--set" not in msg
+
+
+def test_a_run_name_must_be_able_to_name_a_folder() -> None:
+    for bad in ("", " ", "a/b", ".."):
+        with pytest.raises(ScenarioError, match=r"run.name: .*give a name that can be a "
+                                                r"folder's"):
+            load(STATIC, {"run.name": bad})
+    assert load(STATIC, {"run.name": "trial-3"}).run.name == "trial-3"

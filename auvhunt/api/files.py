@@ -21,12 +21,25 @@ def read_record(path: str | Path) -> Record:
         raise ArgumentError(str(exc)) from None
 
 
+class CutRecord(UserWarning):
+    """A record file that ends inside an object: its run was cut short while
+    it was written (a crash, a full disk, a copy cut off); what is drawn or
+    exported is the ticks before the cut."""
+
+
 def _drawable(path: str | Path) -> Record:
-    """A record with a tick at least, to draw or export; ArgumentError if not."""
+    """A record with a tick at least, to draw or export; ArgumentError if
+    not, CutRecord (a warning) if its file is cut short."""
+    import warnings
+
     rec = read_record(path)
     if not rec.ticks:
         raise ArgumentError(f"{path}: the record holds no tick (the run was cut before "
                             "its first tick): nothing to draw")
+    if rec.cut:
+        warnings.warn(f"{path} ends inside an object (cut short while written): "
+                      f"{len(rec.ticks)} ticks read, up to t = {rec.ticks[-1].t:g} s",
+                      CutRecord, stacklevel=2)
     return rec
 
 
@@ -61,7 +74,8 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
 
 def _title(rec: Record) -> str:
     h = rec.header
-    return f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}"
+    cut = f" (file cut short: {len(rec.ticks)} ticks)" if rec.cut else ""
+    return f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}{cut}"
 
 
 def plot_record(path: str | Path, out: str | Path | None = None) -> list[Path]:

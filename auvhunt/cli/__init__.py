@@ -158,7 +158,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         central = ("world with channel and recorder"
                    if fl.nodes.get("channel") == fl.nodes.get("world") else
                    "world, channel, recorder")
-        print(f"launched {procs} processes ({central}, {agents}), run {fl.run_id}")
+        viewer = ", viewer" if "viewer" in fl.nodes else ""
+        print(f"launched {procs} processes ({central}, {agents}{viewer}), run {fl.run_id}")
     print(api.summary_line(m))
     if m["auvs_lost"]:
         print(f"AUVs lost during the run: {m['auvs_lost']}, re-admitted: "
@@ -363,8 +364,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 def _note(message: Warning | str, category: type[Warning], filename: str = "",
           lineno: int = 0, file: TextIO | None = None, line: str | None = None) -> None:
     """Warnings as one line each: a study's notes, anything else by its kind."""
-    kind = {"StudyNote": "note", "OpenWarning": "warning",
-            "IntegrityWarning": "warning"}.get(category.__name__, category.__name__)
+    kind = {"StudyNote": "note", "OpenWarning": "warning", "IntegrityWarning": "warning",
+            "CutRecord": "warning"}.get(category.__name__, category.__name__)
     print(f"auvhunt: {kind}: {message}", file=sys.stderr)
 
 
