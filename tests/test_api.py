@@ -58,11 +58,14 @@ def test_bad_overrides_raise_scenario_error_naming_the_key(changes: dict, key: s
 @pytest.mark.process
 def test_the_cli_prints_the_apis_message(tmp_path: Path) -> None:
     with pytest.raises(ah.ScenarioError) as err:
-        ah.load(STATIC, {"fleet.cuont": 3})
+        ah.load(STATIC, ["fleet.cuont=3"])  # as --set gives it
     r = subprocess.run([sys.executable, "-m", "auvhunt", "validate", str(STATIC), "--set",
                         "fleet.cuont=3"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr == f"auvhunt: error: {err.value}\n"
+    with pytest.raises(ah.ScenarioError, match=r"with override fleet.cuont = 3: fleet.cuont: "
+                                               r"unknown key"):
+        ah.load(STATIC, {"fleet.cuont": 3})  # a dict's override is named as the API's
 
 
 def test_run_is_the_engines_episode_and_writes_nothing(tmp_path: Path,
