@@ -2,7 +2,7 @@
 #   make run   - create .venv, install, launch the paper's static fleet (one process per AUV)
 #   make test  - create .venv, install with test tools, lint (ruff, mypy, layers), run the default suite
 #                (the tests without the wall clock two at a time, then the timing ones alone)
-#   make test-fast - the tests that start no process (seconds), while you work
+#   make test-fast - the tests that start no process (about a minute), while you work
 #   make test-deploy - the deployment tier: hosts as network namespaces, secure mode's attacks
 #                (root; CI runs it after make test; make test-all runs both)
 
