@@ -48,10 +48,13 @@ def recorded_ins(sc: Scenario, per_process: int, d: Path) -> list[Sample]:
                  hub=True, record_bus=d / "bus.mcap")
     if res.world_rc != 0:
         raise SystemExit(f"the launch failed: {res.errors}")
-    key = f"in/0-{per_process - 1}"
+    key = f"in/0-{min(per_process, sc.fleet.count) - 1}"
     with open(d / "bus.mcap", "rb") as fh:
-        return [("in", f"auvhunt/replay/{key}", m.data, False)
-                for _, ch, m in make_reader(fh).iter_messages() if ch.topic.endswith(key)]
+        ins = [("in", f"auvhunt/replay/{key}", m.data, False)
+               for _, ch, m in make_reader(fh).iter_messages() if ch.topic.endswith(key)]
+    if not ins:
+        raise SystemExit(f"no message on {key} in the bus: give --agents-per-process 2 or more")
+    return ins
 
 
 def replay(sc: Scenario, ins: list[Sample], agents: list[int]) -> tuple[float, float]:

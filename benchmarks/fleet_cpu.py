@@ -3,7 +3,8 @@
 Launches paper_static with ``fleet.count = N`` (lockstep, a long run with no
 early end) as a user would (``auvhunt launch``), and reads every node's CPU
 time (user and system, all its threads: Zenoh's Rust runtime too, and
-its main thread's alone: the node's own Python code) from /proc at two
+its main thread's alone: the node's loop; the Python of its subscriber
+callbacks runs on Zenoh's threads) from /proc at two
 instants of the run, and the world's tick at each from
 ``telemetry.jsonl``. Prints CPU ms per tick per kind of node, the wall time
 per tick, how many of the cores the nodes kept busy, and the in-process
@@ -35,8 +36,8 @@ HZ = os.sysconf("SC_CLK_TCK")
 
 def node_cpu(launcher: int) -> dict[int, tuple[str, float, float]]:
     """pid -> (kind of node, CPU s so far, of which its main thread's: the
-    Python code; the rest is Zenoh's threads) for every node the launcher
-    started."""
+    node's loop; the rest is Zenoh's threads, the subscriber callbacks
+    among them) for every node the launcher started."""
     out: dict[int, tuple[str, float, float]] = {}
     for pid in Path(f"/proc/{launcher}/task/{launcher}/children").read_text().split():
         try:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 from typing import Any
 
 from auvhunt.scenarios.channel_config import F_MAX_KHZ, F_MIN_KHZ, frame_airtime_s
@@ -130,15 +131,19 @@ def _vec(source: str, key: str, value: list[float], n: int = 2) -> None:
         raise _fail(source, key, f"expected {n} numbers, got {value!r}")
 
 
+NAME = re.compile(r"[A-Za-z0-9._-]+")
+
+
 def _validate(sc: Scenario) -> None:
     """Cross-field checks that single-key limits cannot express."""
     src = sc.source
     f, t = sc.fleet, sc.target
     name = sc.run.name
-    if not name.strip() or any(c in name for c in "/\\\0") or name in (".", ".."):
-        # it names the folders a run writes into (out/NAME/...)
-        raise _fail(src, "run.name", f"{name!r}: give a name that can be a folder's "
-                    "(not empty, no / or \\)")
+    if not NAME.fullmatch(name) or name in (".", ".."):
+        # it names the folders a run writes into (out/NAME/...) and is part
+        # of a launch's run id, in every Zenoh key
+        raise _fail(src, "run.name", f"{name!r}: give a name of letters, digits, '.', '_' "
+                    "and '-' (it names folders and a fleet's keys)")
     _vec(src, "fleet.start_center_m", f.start_center_m)
     _vec(src, "target.start_m", t.start_m)
     if f.min_speed_mps > f.max_speed_mps:

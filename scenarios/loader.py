@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +35,17 @@ def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> 
         sc = dataclasses.replace(sc, source=source, raw=raw, **_chosen_tables(sc))
         _validate(sc)
     except ScenarioError as exc:
-        raise _blamed(exc, source, {".".join(p): what for p, _, what in changes}) from None
+        raise _blamed(exc, source, {k: what for p, v, what in changes
+                                    for k in _leaves(".".join(p), v)}) from None
     return _resolve_slot(sc)
+
+
+def _leaves(key: str, value: object) -> list[str]:
+    """The dotted keys an override sets: a table's merge sets its own keys
+    only (``--set 'fleet={count=3}'`` sets fleet.count)."""
+    if isinstance(value, Mapping) and value:
+        return [k for sub, v in value.items() for k in _leaves(f"{key}.{sub}", v)]
+    return [key]
 
 
 def _blamed(exc: ScenarioError, source: str, changed: dict[str, str]) -> ScenarioError:

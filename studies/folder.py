@@ -164,15 +164,18 @@ def _flat(d: JsonMap, prefix: str = "") -> JsonMap:
     return out
 
 
-def value_changes(there: JsonMap, here: JsonMap) -> list[str]:
+def value_changes(there: JsonMap, here: JsonMap, both: bool = False) -> list[str]:
     """Where two scenarios (as ``to_dict`` makes them) differ: 'key X
-    there, Y here' for each dotted key, in key order ('-': no such key)."""
+    there, Y here' for each dotted key, in key order ('-': no such key;
+    long values cut); with ``both``, only keys that both hold."""
     a, b = _flat(there), _flat(here)
 
     def text(d: JsonMap, k: str) -> str:
-        return value_text(d[k]) if k in d else "-"
+        v = value_text(d[k]) if k in d else "-"
+        return v if len(v) <= 60 else v[:57] + "..."
+    keys = set(a) & set(b) if both else set(a) | set(b)
     return [f"{k} {text(a, k)} there, {text(b, k)} here"
-            for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+            for k in sorted(keys) if a.get(k) != b.get(k)]
 
 
 def overrides_of(sc: Scenario) -> dict[str, str]:

@@ -142,7 +142,8 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
         for j in range(obs.shape[1]):
             for i in range(pos.shape[1]):
                 d.plot(t, dist[:, i, j], styles[j % 4], color=cmap(i % 10), lw=0.8,
-                       label=f"AUV {i}" if j == 0 else None)
+                       label=None if j else f"AUV {i}" if pos.shape[1] <= LEGEND_AUVS
+                       else f"AUVs 0-{pos.shape[1] - 1}" if i == 0 else None)
         safety = _safety_m(rec)
         d.axhline(safety, color="r", lw=1, label=f"safety {safety:g} m")
         d.set_ylim(0, 40)

@@ -70,7 +70,8 @@ def read_table(path: Path, keys: Sequence[str]) -> list[Row]:
     rest as the metrics were. A last line cut mid-write (no newline at its
     end, wherever the cut fell: inside a quoted cell too) is left out; a
     cell this table cannot have written is a StudyError naming it."""
-    text = path.read_text(encoding="utf-8")
+    with open(path, newline="", encoding="utf-8") as fh:  # '\r' kept as written
+        text = fh.read()
     if not text.endswith("\n"):
         text = text[:text.rfind("\n") + 1]
     rows = []

@@ -382,3 +382,25 @@ def test_an_interrupt_before_the_first_tick_names_no_record(tmp_path: Path,
     r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"))
     assert r.returncode == 130, r.stderr
     assert "before the first tick: no record" in r.stderr and "record.msgpack" not in r.stderr
+    monkeypatch.undo()
+
+
+def test_an_interrupt_of_a_relaunch_leaves_nothing_of_the_run_before(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same run launched again into its folder and interrupted before
+    the recorder wrote: the earlier run's record is not passed off as this
+    one's (nor its metrics made from it)."""
+    import auvhunt as ah
+    from auvhunt.fleet import launcher
+
+    out = tmp_path / "run"
+    ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
+
+    def interrupted(*_: object, **__: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(launcher, "launch", interrupted)
+    r = cli_run("launch", str(STATIC), "--set", "run.steps=4", "--out", str(out))
+    assert r.returncode == 130, r.stderr
+    assert "before the first tick: no record" in r.stderr, r.stderr
+    assert not (out / "record.msgpack").exists() and not (out / "metrics.json").exists()

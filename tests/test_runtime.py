@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import pytest
 
@@ -128,6 +129,32 @@ def test_record_round_trip_and_truncation(tmp_path: Path) -> None:
     part = Record.read(path)
     assert 0 < len(part.ticks) < len(back.ticks)
     assert np.array_equal(part.positions, back.positions[: len(part.ticks)])
+    assert part.cut and not back.cut  # the file ends inside an object
+    ep.record.write(path)
+    whole = path.read_bytes()
+    path.write_bytes(whole[:_end_of(whole, 10)])
+    assert not Record.read(path).cut  # cut at an object's end: an interrupted run's file
+
+
+def _end_of(data: bytes, objects: int) -> int:
+    """The offset where the first ``objects`` msgpack objects of ``data`` end."""
+    import io
+
+    u = msgpack.Unpacker(io.BytesIO(data), raw=False)
+    for _ in range(objects):
+        next(u)
+    return u.tell()
+
+
+def test_short_runs_have_no_window_path_and_unfinished_no_path_to_completion() -> None:
+    """A run that ends before the window's first step has no window path
+    (not 0 m), one that does not complete no path to completion; the
+    summary line says '-'."""
+    m = ah.run(load(STATIC, ["run.steps=10"])).metrics
+    assert m["path_length_m"] is None and m["path_to_completion_m"] is None
+    assert "path -;" in ah.summary_line(m)
+    m = ah.run(load(STATIC, ["run.steps=30"])).metrics  # inside the window [20, 40]
+    assert m["path_length_m"] > 0 and m["path_to_completion_m"] is None
 
 
 def test_record_rejects_other_files(tmp_path: Path) -> None:

@@ -155,8 +155,7 @@ def test_an_error_in_the_files_own_value_names_the_file_alone(tmp_path: Path) ->
 
 
 def test_a_run_name_must_be_able_to_name_a_folder() -> None:
-    for bad in ("", " ", "a/b", ".."):
-        with pytest.raises(ScenarioError, match=r"run.name: .*give a name that can be a "
-                                                r"folder's"):
+    for bad in ("", " ", "a/b", "..", "a*b", "my run"):
+        with pytest.raises(ScenarioError, match=r"run.name: .*give a name of letters, digits"):
             load(STATIC, {"run.name": bad})
     assert load(STATIC, {"run.name": "trial-3"}).run.name == "trial-3"

@@ -17,7 +17,7 @@ import auvhunt as ah
 import auvhunt.studies.study as study_module
 from auvhunt.studies import folder
 from auvhunt.studies.study import StudyError, make_study, run_study
-from tests.conftest import STATIC
+from tests.conftest import ROOT, STATIC
 
 
 @pytest.fixture(autouse=True)
@@ -196,12 +196,30 @@ def test_a_run_is_not_written_over_a_run_of_other_values_or_over_a_launch(
         ah.run(sc).save(tmp_path)
     assert (tmp_path / "record.msgpack").read_bytes() == before
     ah.run(other).save(tmp_path)  # the same run again
-    (tmp_path / "nodes.json").write_text("{}")  # as a launch leaves it
+    launched = {**json.loads((tmp_path / "metrics.json").read_text()), "runtime": "distributed"}
+    (tmp_path / "metrics.json").write_text(json.dumps(launched))  # as a launch writes them
     with pytest.raises(ah.ArgumentError, match="holds a launched run"):
         ah.run(other).save(tmp_path)
     ah.check_run_out(tmp_path, other, launch=True)  # a launch of it again
     with pytest.raises(ah.ArgumentError, match="holds another run of paper_static"):
         ah.check_run_out(tmp_path, sc, launch=True)
+    ah.run(other).save(tmp_path, force=True)  # forced: an in-process run from now on
+    ah.run(other).save(tmp_path)
+
+
+def test_a_drawn_world_and_an_older_record_are_the_same_run_again(tmp_path: Path) -> None:
+    """The record holds the world a run drew, and a record of a version
+    without some key holds no value for it: neither is another run."""
+    import msgpack
+
+    sc = ah.load(ROOT / "scenarios" / "worlds_open.toml", {"run.steps": 4})
+    ah.run(sc).save(tmp_path)
+    ah.run(sc).save(tmp_path)  # the same drawn world again
+    rec = tmp_path / "record.msgpack"
+    objs = list(msgpack.Unpacker(open(rec, "rb"), raw=False))
+    del objs[0]["scenario"]["metrics"]  # as a record made before [metrics] was
+    rec.write_bytes(b"".join(msgpack.packb(o) for o in objs))
+    ah.run(sc).save(tmp_path)
 
 
 def test_a_study_of_a_changed_scenario_says_what_changed(tmp_path: Path) -> None:
@@ -281,6 +299,20 @@ def test_figures_label_lines_plainly_and_never_reuse_an_auvs_colour() -> None:
     point = next(iter(lines.values()))[0]
     assert point["second"] == "last" and len(point["aoi_ci95"]) == 2
     assert 0.0 <= point["no_fix"] <= 1.0  # the share of AUV-ticks that hold no fix
+
+
+def test_a_large_fleets_figure_has_one_legend_line_for_its_auvs() -> None:
+    from matplotlib.figure import Figure
+
+    from auvhunt.studies.plots import LEGEND_AUVS, draw_trajectories
+
+    for n, lines in ((8, 8), (LEGEND_AUVS + 4, 1)):
+        rec = ah.run(ah.load(STATIC, {"run.steps": 2, "fleet.count": n})).record
+        ax = Figure().subplots()
+        draw_trajectories(ax, rec)
+        labels = [t for t in ax.get_legend_handles_labels()[1] if t.startswith("AUV")]
+        assert len(labels) == lines, labels
+    assert labels == [f"AUVs 0-{LEGEND_AUVS + 3} (colour by id)"]
 
 
 def test_a_figures_title_names_what_the_scenario_changes() -> None:

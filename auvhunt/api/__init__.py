@@ -19,6 +19,7 @@ folder: its nodes write their record and logs there).
 from auvhunt.api.base import ArgumentError, FleetError
 from auvhunt.api.episodes import Episode, check_run_out, load, run, summary_line
 from auvhunt.api.files import (
+    CutRecord,
     animate,
     export,
     keys_markdown,
@@ -54,7 +55,7 @@ from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse
 
 __all__ = ["ArgumentError", "CONTROLLERS", "CheckReport", "check_plugin", "list_plugins",
            "register_channel", "register_controller", "register_estimator", "unregister",
-           "Episode", "Fleet", "FleetError", "IntegrityWarning",
+           "CutRecord", "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "Value", "animate",
            "certs",
            "revoke",

@@ -33,7 +33,8 @@ class Episode:
     def save(self, out: str | Path, force: bool = False) -> list[Path]:
         """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
         into ``out``; return their paths. A folder that holds another run
-        (another scenario, controller or seed) is refused unless ``force``."""
+        (another scenario, controller, seed or value) or a launched one is
+        refused unless ``force`` (``check_run_out``)."""
         from auvhunt.studies.metrics import outcome_text
         from auvhunt.studies.plots import trajectory_figure
 
@@ -68,7 +69,7 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     written again is fine, and so is a launch (``launch``) over an in-process
     run of the same scenario; an in-process run over a launch is not: it
     would drop what only a launch records (its runtime, network and
-    security metrics, the record's footer, the nodes' logs)."""
+    security metrics, the record's footer)."""
     import json
 
     folder = Path(out)
@@ -79,26 +80,30 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
         m = json.loads(path.read_text(encoding="utf-8"))
         held = (m["scenario"], m["controller"], m["seed"])
     except (OSError, ValueError, KeyError, TypeError):
-        held = ("?", "?", "?")
+        m, held = {}, ("?", "?", "?")
     there = _held_scenario(folder / "record.msgpack")
     if there is not None:
-        held = (there.get("run", {}).get("name", "?"), there.get("fleet", {}).get(
-            "controller", "?"), there.get("run", {}).get("seed", "?"))
+        run, fleet = (t if isinstance(t, dict) else {} for t in (there.get("run"),
+                                                                 there.get("fleet")))
+        held = (run.get("name", "?"), fleet.get("controller", "?"), run.get("seed", "?"))
     again = "give another --out, or --force to replace it"
     if held != (sc.run.name, sc.fleet.controller, sc.run.seed):
         raise ArgumentError(f"{out}: holds another run ({held[0]}, {held[1]}, seed {held[2]}); "
                             f"{again}")
     if there is not None:
+        from auvhunt.scenarios.generate import realise
         from auvhunt.studies.folder import value_changes
 
-        changes = value_changes(there, _as_read(sc))
+        # the record holds the world a run drew; a key of a later version is
+        # not compared with a record that predates it
+        changes = value_changes(there, _as_read(realise(sc)), both=True)
         if changes:
             more = f" and {len(changes) - 3} more" if len(changes) > 3 else ""
             raise ArgumentError(f"{out}: holds another run of {held[0]} ({'; '.join(changes[:3])}"
                                 f"{more}); {again}")
-    if not launch and (folder / "nodes.json").is_file():
-        raise ArgumentError(f"{out}: holds a launched run (nodes.json, logs/), whose runtime, "
-                            f"network and footer an in-process run would drop; {again}")
+    if not launch and isinstance(m, dict) and "runtime" in m:
+        raise ArgumentError(f"{out}: holds a launched run, whose runtime, network and "
+                            f"footer an in-process run would drop; {again}")
 
 
 def _held_scenario(record: Path) -> dict | None:

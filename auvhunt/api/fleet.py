@@ -267,7 +267,10 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
     if record_bus is not None:
         _check_bus_path(record_bus, force)
-    (folder / "metrics.json").unlink(missing_ok=True)  # this run's, or none
+    for held in ("metrics.json", "record.msgpack", "telemetry.jsonl"):
+        # the same run's from before, or none: what an interrupt leaves must
+        # be this run's alone
+        (folder / held).unlink(missing_ok=True)
     started = time.time() - 1.0  # node logs touched since then are this run's
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,

@@ -134,8 +134,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
             kept.append(f"metrics so far (partial) in {out}/metrics.json")
         if args.record_bus and Path(args.record_bus).is_file():
             kept.append(f"the bus so far in {args.record_bus}")
-        print(f"auvhunt: interrupted; every node stopped; "
-              f"{', '.join(kept) or 'before the first tick: no record'}", file=sys.stderr)
+        recorder_here = args.nodes is None or "recorder" in args.nodes
+        none = ("before the first tick: no record" if recorder_here
+                else "the record is on the recorder's host")
+        print(f"auvhunt: interrupted; every node stopped; {', '.join(kept) or none}",
+              file=sys.stderr)
         return 130
     except FleetError as exc:
         print(f"auvhunt: error: {exc}", file=sys.stderr)
