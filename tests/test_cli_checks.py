@@ -374,14 +374,17 @@ def test_an_interrupt_before_the_first_tick_names_no_record(tmp_path: Path,
     says so instead of naming one."""
     from auvhunt import api
 
-    def interrupted(*_: object, **__: object) -> None:
-        (tmp_path / "run").mkdir()
+    def interrupted(*_: object, out: Path, **__: object) -> None:
+        out.mkdir()
         raise KeyboardInterrupt
 
     monkeypatch.setattr(api, "launch", interrupted)
     r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"))
     assert r.returncode == 130, r.stderr
     assert "before the first tick: no record" in r.stderr and "record.msgpack" not in r.stderr
+    r = cli_run("launch", str(STATIC), "--nodes", "agents:4-7", "--connect",
+                "tcp/127.0.0.1:7447", "--run-id", "r", "--out", str(tmp_path / "part"))
+    assert r.returncode == 130 and "the record is on the recorder's host" in r.stderr, r.stderr
     monkeypatch.undo()
 
 
