@@ -20,7 +20,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -32,6 +32,13 @@ from auvhunt.scenarios.schema import load
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args
 
 pytestmark = pytest.mark.process
+
+
+def deployment(test: Callable[..., None]) -> Callable[..., None]:
+    """A test of the deployment tier (``make test-deploy``), on the wall clock."""
+    return pytest.mark.timing(pytest.mark.deploy(test))
+
+
 ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
 HOSTS = 3
 PORT = 7447
@@ -192,8 +199,7 @@ class Fleet:
             return 0
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 @pytest.mark.parametrize("scenario", [STATIC, ACOUSTIC], ids=["paper", "acoustic"])
 def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan: Lan,
                                                             tmp_path: Path) -> None:
@@ -244,8 +250,7 @@ def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],
     return [(p.returncode, o[0], o[1]) for p, o in zip(procs, outs, strict=True)]
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     """The same deployment with one command per host, `auvhunt launch
     --nodes PART`: the world on host 0, channel, recorder and agents 0-3 on
@@ -267,8 +272,7 @@ def test_one_launch_per_host_runs_the_fleet(lan: Lan, tmp_path: Path) -> None:
     assert lan.rx_bytes(0) > 100_000 and lan.rx_bytes(2) > 100_000  # across the switch
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
                                                                   tmp_path: Path) -> None:
     """Hosts 1 and 2 cannot reach each other (blackhole routes), only host 0.
@@ -297,8 +301,7 @@ def test_firewalled_hosts_run_through_the_world_as_a_zenoh_router(lan: Lan,
     assert dist.ticks_bytes() == local.record.ticks_bytes()
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     """Host 2 (agents 4-7) loses its network at tick 30: its agents are marked
     lost together when their Zenoh lease (10 s) runs out, the rest of the
@@ -324,8 +327,7 @@ def test_a_host_cut_off_mid_run_is_survived(lan: Lan, tmp_path: Path) -> None:
     assert rec.footer is not None
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_vanished_world_ends_every_node_at_once(lan: Lan, tmp_path: Path) -> None:
     """The world's process dies at tick 30: every other node, on every host,
     ends within seconds, saying why, instead of at its 60 s stall timeout."""
@@ -345,8 +347,7 @@ def test_a_vanished_world_ends_every_node_at_once(lan: Lan, tmp_path: Path) -> N
     assert Record.read(fleet.record).ticks  # the record so far stays readable
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: Path) -> None:
     """Host 2's link goes down for 3 s at tick 30, less than the Zenoh lease:
     TCP holds what was sent, the lockstep waits, and the record is still the
@@ -367,8 +368,7 @@ def test_a_short_outage_delays_the_run_but_changes_nothing(lan: Lan, tmp_path: P
     assert dist.ticks_bytes() == local.ticks_bytes()
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
         lan: Lan, tmp_path: Path) -> None:
     """The outage of the lockstep test above under the real-time clock (100 ms
@@ -408,8 +408,7 @@ def cut_scenario(lan: Lan, folder: Path, duration_s: float) -> Path:
     return scenario
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 @pytest.mark.parametrize("clock", ["lockstep", "realtime"])
 def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
         clock: str, lan: Lan, tmp_path: Path) -> None:
@@ -504,8 +503,7 @@ def rejoin_facts(out: Path) -> tuple[dict, list[dict], dict[int, list[int]]]:
     return m, events, late
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
         lan: Lan, tmp_path: Path) -> None:
     """Host 2 (agents 4-7) loses its link for 15 s under the real-time clock
@@ -543,8 +541,7 @@ def test_a_host_whose_link_returns_is_re_admitted_and_stalls_only_itself(
     assert re.search(r"agent 4 re-admitted at tick \d+", world), world[-800:]
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_host_killed_and_restarted_with_the_same_run_id_is_re_admitted(
         lan: Lan, tmp_path: Path) -> None:
     """Host 2's launcher (agents 4-7) is killed at about tick 40 and started

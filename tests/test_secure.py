@@ -30,7 +30,7 @@ from auvhunt.engine.record import Record
 from auvhunt.fleet.secure import make_certs
 from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC
-from tests.test_hosts import PORT, Fleet, Lan, make_lan
+from tests.test_hosts import PORT, Fleet, Lan, deployment, make_lan
 
 pytestmark = pytest.mark.process
 INTRUDER = 3  # the host index of the intruder
@@ -70,8 +70,7 @@ def results(procs: dict[str, subprocess.Popen]) -> dict[str, dict]:
     return out
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
         lan4: Lan, tmp_path: Path) -> None:
     certs, stranger = tmp_path / "certs", tmp_path / "stranger"
@@ -117,8 +116,7 @@ def test_secure_mode_keeps_outsiders_out_and_insiders_to_their_keys(
     assert dist.ticks_bytes() == local.ticks_bytes()
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_plain_mode_counts_the_same_attacks_and_crashes_nothing(
         lan4: Lan, tmp_path: Path) -> None:
     seed = 3
@@ -305,8 +303,7 @@ def in_process_record() -> Record:
     return ah.run(load(STATIC, [s for s in LONG if s != "--set"])).record
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path) -> None:
     """A second peer with agent 3's own certificate and key (tests/
     intruder.py as ``agent-3``, on loopback) puts well-formed commands for
@@ -338,8 +335,7 @@ def test_a_stolen_certificate_cannot_command_its_auv_and_is_named(tmp_path: Path
     assert "\x1b[" not in log  # a log file gets no colour codes
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_refused_tls_session_is_counted_and_makes_strict_exit_3(tmp_path: Path) -> None:
     """An outsider with a certificate of another CA (tests/intruder.py as
     ``agent-3``) tries to join a secure launch: Zenoh refuses its TLS
@@ -362,8 +358,7 @@ def test_a_refused_tls_session_is_counted_and_makes_strict_exit_3(tmp_path: Path
     assert record.ticks_bytes() == in_process_record().ticks_bytes()
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_revoked_certificate_can_do_nothing_in_the_fleet(tmp_path: Path) -> None:
     """``auvhunt certs DIR --revoke agent-3`` after the theft: agent 3 runs on
     its new certificate, while the thief, with the old one, completes TLS
@@ -430,8 +425,7 @@ def lan3() -> Iterator[Lan]:
     yield from make_lan(3)
 
 
-@pytest.mark.timing
-@pytest.mark.deploy
+@deployment
 def test_a_certificate_that_expires_mid_run_is_named_as_the_cause(lan3: Lan,
                                                                  tmp_path: Path) -> None:
     """Certificates valid for 25 s, nodes started by hand on three hosts (a
