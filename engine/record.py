@@ -123,6 +123,22 @@ def record_header(sc: Scenario) -> RecordHeader:
     return head
 
 
+def read_header(path: str | Path) -> RecordHeader | None:
+    """The first object of a record file (without reading its ticks), None
+    if the file has no readable header."""
+    try:
+        with open(path, "rb") as fh:
+            head = next(iter(msgpack.Unpacker(fh, raw=False, max_buffer_size=1 << 24)))
+    except (OSError, ValueError, StopIteration, msgpack.UnpackException):
+        return None
+    return head if _is_header(head) else None  # type: ignore[no-any-return]
+
+
+def as_read(header: RecordHeader) -> RecordHeader:
+    """A header as a file gives it back (lists where it held tuples)."""
+    return msgpack.unpackb(msgpack.packb(header))  # type: ignore[no-any-return]
+
+
 def pack_header(packer: msgpack.Packer, header: RecordHeader) -> bytes:
     """The record's first object as the file holds it (``format`` first)."""
     return packer.pack({"format": FORMAT, **header})

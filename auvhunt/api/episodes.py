@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, with_seed, write_json
-from auvhunt.engine.record import Record
+from auvhunt.engine.record import Record, as_read, read_header, record_header
 from auvhunt.scenarios.schema import Overrides, Scenario
 from auvhunt.scenarios.schema import load as _load
 
@@ -81,22 +81,22 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
         held = (m["scenario"], m["controller"], m["seed"])
     except (OSError, ValueError, KeyError, TypeError):
         m, held = {}, ("?", "?", "?")
-    there = _held_scenario(folder / "record.msgpack")
-    if there is not None:
-        run, fleet = (t if isinstance(t, dict) else {} for t in (there.get("run"),
-                                                                 there.get("fleet")))
-        held = (run.get("name", "?"), fleet.get("controller", "?"), run.get("seed", "?"))
+    head = read_header(folder / "record.msgpack")
+    there = head.get("scenario") if head is not None else None
+    if head is not None:  # the record's word over the metrics'
+        held = (head.get("name", "?"), head.get("controller", "?"), head.get("seed", "?"))
     again = "give another --out, or --force to replace it"
     if held != (sc.run.name, sc.fleet.controller, sc.run.seed):
         raise ArgumentError(f"{out}: holds another run ({held[0]}, {held[1]}, seed {held[2]}); "
                             f"{again}")
-    if there is not None:
+    if isinstance(there, dict):
         from auvhunt.scenarios.generate import realise
         from auvhunt.studies.folder import value_changes
 
         # the record holds the world a run drew; a key of a later version is
         # not compared with a record that predates it
-        changes = value_changes(there, _as_read(realise(sc)), both=True)
+        here = as_read(record_header(realise(sc)))["scenario"]
+        changes = value_changes(there, here, both=True)
         if changes:
             more = f" and {len(changes) - 3} more" if len(changes) > 3 else ""
             raise ArgumentError(f"{out}: holds another run of {held[0]} ({'; '.join(changes[:3])}"
@@ -104,29 +104,6 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     if not launch and isinstance(m, dict) and "runtime" in m:
         raise ArgumentError(f"{out}: holds a launched run, whose runtime, network and "
                             f"footer an in-process run would drop; {again}")
-
-
-def _held_scenario(record: Path) -> dict | None:
-    """The scenario in a record file's header (``to_dict``'s form), None
-    if there is no readable one."""
-    import msgpack
-
-    try:
-        with open(record, "rb") as fh:
-            head = next(iter(msgpack.Unpacker(fh, raw=False, max_buffer_size=1 << 24)))
-    except (OSError, ValueError, StopIteration, msgpack.UnpackException):
-        return None
-    scenario = head.get("scenario") if isinstance(head, dict) else None
-    return scenario if isinstance(scenario, dict) else None
-
-
-def _as_read(sc: Scenario) -> dict:
-    """``sc`` as a record's header holds it, read back (lists for tuples)."""
-    import msgpack
-
-    from auvhunt.scenarios.schema import to_dict
-
-    return msgpack.unpackb(msgpack.packb(to_dict(sc)))  # type: ignore[no-any-return]
 
 
 def run(sc: Scenario, seed: int | None = None, controller: str | None = None) -> Episode:

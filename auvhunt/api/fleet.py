@@ -213,6 +213,23 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
     return rec, m
 
 
+def _check_launch(sc: Scenario, part: list[tuple[str, int]] | None, start_timeout_s: float,
+                  secure: str | Path | None, listen: Sequence[str], agents_per_process: int,
+                  hub: bool) -> None:
+    """The launch's options that need no file: ArgumentError for a bad one;
+    plain Zenoh listening beyond loopback is an OpenWarning."""
+    from auvhunt.fleet.options import OptionError, check_start_timeout
+
+    try:
+        check_start_timeout(start_timeout_s)
+    except OptionError as exc:
+        raise ArgumentError(str(exc)) from None
+    _check_grouping(sc, agents_per_process, secure)
+    check_hub(sc, part, secure, hub)
+    if secure is None:
+        warn_if_open(listen)
+
+
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
@@ -246,20 +263,12 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     """
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
-    from auvhunt.fleet.options import OptionError, check_start_timeout
 
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
     check_run_out(folder, sc, force, launch=True)  # before the run: nothing held is lost
-    try:
-        check_start_timeout(start_timeout_s)
-    except OptionError as exc:
-        raise ArgumentError(str(exc)) from None
-    _check_grouping(sc, agents_per_process, secure)
-    check_hub(sc, part, secure, hub)
-    if secure is None:
-        warn_if_open(listen)
+    _check_launch(sc, part, start_timeout_s, secure, listen, agents_per_process, hub)
     zargs = list(zenoh_args)
     if secure is not None:
         extra = ["launcher"] * (bool(sc.faults) or record_bus is not None) + [
