@@ -385,7 +385,15 @@ def test_an_interrupt_before_the_first_tick_names_no_record(tmp_path: Path,
     r = cli_run("launch", str(STATIC), "--nodes", "agents:4-7", "--connect",
                 "tcp/127.0.0.1:7447", "--run-id", "r", "--out", str(tmp_path / "part"))
     assert r.returncode == 130 and "the record is on the recorder's host" in r.stderr, r.stderr
+    # the world's part with the hub writes the record (the recorder is in it)
+    r = cli_run("launch", str(STATIC), "--nodes", "world,agents:0-3", "--hub", "--listen",
+                "tcp/127.0.0.1:7447", "--run-id", "r", "--out", str(tmp_path / "hub"))
+    assert r.returncode == 130 and "before the first tick: no record" in r.stderr, r.stderr
     monkeypatch.undo()
+    r = cli_run("launch", str(STATIC), "--connect", "tcp/127.0.0.1:7447", "--run-id", "r",
+                "--out", str(tmp_path / "part"))  # every node, and so the world: --listen
+    assert r.returncode == 2 and ("--listen: no --nodes (world,channel,recorder,agents) runs "
+                                  "the world") in r.stderr, r.stderr
 
 
 def test_an_interrupt_of_a_relaunch_leaves_nothing_of_the_run_before(

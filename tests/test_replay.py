@@ -182,3 +182,36 @@ def test_the_animation_marks_lost_auvs_contacts_and_ids(tmp_path: Path) -> None:
     # the first frame has the target's red star only; the last also the red
     # ring of each contact
     assert red_pixels(len(rec.ticks) - 1) > red_pixels(0) + 10
+
+
+def test_export_replaces_its_own_file_but_no_other(record: Path, tmp_path: Path,
+                                                   capsys) -> None:
+    """An earlier export at ``--mcap`` is replaced (a rerun); a bus recording
+    (nothing can make it again) or a file that is not MCAP is kept, exit 2,
+    unless ``--force``."""
+    from mcap.writer import Writer
+
+    from auvhunt.api.files import _an_export
+
+    out = tmp_path / "run.mcap"
+    assert main(["export", str(record), "--mcap", str(out)]) == 0
+    assert _an_export(out)
+    assert main(["export", str(record), "--mcap", str(out)]) == 0
+    bus = tmp_path / "bus.mcap"
+    with open(bus, "wb") as fh:
+        w = Writer(fh)
+        w.start("auvhunt-bus", "auvhunt")
+        w.add_metadata("auvhunt bus", {"run": "r"})
+        w.finish()
+    bus_bytes = bus.read_bytes()
+    other = tmp_path / "notes.mcap"
+    other.write_text("not MCAP")
+    for path in (bus, other):
+        held = path.read_bytes()
+        capsys.readouterr()
+        assert main(["export", str(record), "--mcap", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert f"--mcap {path}: the file is there and is not an export" in err, err
+        assert path.read_bytes() == held
+    assert main(["export", str(record), "--mcap", str(bus), "--force"]) == 0
+    assert bus.read_bytes() != bus_bytes and _an_export(bus)

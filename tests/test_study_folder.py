@@ -179,6 +179,23 @@ def test_a_run_is_not_written_over_another_seeds_run(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 2
 
 
+def test_a_run_is_not_written_into_a_study_folder(tmp_path: Path) -> None:
+    """``run --out`` or ``launch --out`` of a study's folder: refused unless
+    ``force``, its table as it was."""
+    sc = ah.load(STATIC, {"run.steps": 4})
+    ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=tmp_path)
+    before = (tmp_path / "runs.csv").read_bytes()
+    for launch in (False, True):
+        with pytest.raises(ah.ArgumentError, match=r"holds a study \(runs.csv, study.json\), "
+                                                   "not a run"):
+            ah.check_run_out(tmp_path, sc, launch=launch)
+    with pytest.raises(ah.ArgumentError, match="holds a study"):
+        ah.run(sc).save(tmp_path)
+    assert (tmp_path / "runs.csv").read_bytes() == before
+    ah.run(sc).save(tmp_path, force=True)  # beside it, asked for
+    assert (tmp_path / "runs.csv").read_bytes() == before
+
+
 def test_a_run_is_not_written_over_a_run_of_other_values_or_over_a_launch(
         tmp_path: Path) -> None:
     """Same name, controller and seed, other values (``--set``): refused,

@@ -74,6 +74,11 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
 
     folder = Path(out)
     path = folder / "metrics.json"
+    again = "give another --out, or --force to replace it"
+    study = [f for f in ("runs.csv", "study.json") if (folder / f).is_file()]
+    if study and not force:
+        raise ArgumentError(f"{out}: holds a study ({', '.join(study)}), not a run; give "
+                            "another --out, or --force to write the run beside it")
     if force or not (path.is_file() or (folder / "record.msgpack").is_file()):
         return
     try:
@@ -85,7 +90,6 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     there = head.get("scenario") if head is not None else None
     if head is not None:  # the record's word over the metrics'
         held = (head.get("name", "?"), head.get("controller", "?"), head.get("seed", "?"))
-    again = "give another --out, or --force to replace it"
     if held != (sc.run.name, sc.fleet.controller, sc.run.seed):
         raise ArgumentError(f"{out}: holds another run ({held[0]}, {held[1]}, seed {held[2]}); "
                             f"{again}")

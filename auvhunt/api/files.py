@@ -108,18 +108,36 @@ def animate(path: str | Path, target: str | Path) -> int:
     return animation(rec, target, _title(rec))
 
 
-def export(path: str | Path, mcap: str | Path) -> int:
+def export(path: str | Path, mcap: str | Path, force: bool = False) -> int:
     """A run record as an MCAP file for Foxglove (the scene, metrics, events,
     commands, packets, telemetry and the run's metadata; fleet/recording.py);
-    returns the tick count."""
+    returns the tick count. An earlier export at ``mcap`` is replaced; any
+    other file there (a bus recording, which nothing can make again) is an
+    ArgumentError unless ``force``."""
     from auvhunt.fleet.recording import export_mcap
 
     _drawable(path)
     out = Path(mcap)
     if out.suffix != ".mcap":
         raise ArgumentError(f"--mcap {out}: give a .mcap file")
+    if out.exists() and not force and not _an_export(out):
+        raise ArgumentError(f"--mcap {out}: the file is there and is not an export of a "
+                            "record (a bus recording, say); give another name, or --force "
+                            "to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
     return export_mcap(Path(path), out)
+
+
+def _an_export(path: Path) -> bool:
+    """Whether ``path`` is an MCAP file that ``export`` wrote (its metadata
+    record is named "auvhunt"; a bus recording's is "auvhunt bus")."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as fh:
+            return any(m.name == "auvhunt" for m in make_reader(fh).iter_metadata())
+    except Exception:  # not MCAP, or cut short: not one to replace unasked
+        return False
 
 
 def keys_markdown(plugins: bool = True) -> str:

@@ -82,17 +82,18 @@ def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
     except (ValueError, OptionError) as exc:
         raise ArgumentError(str(exc)) from None
     world = ("world", 0) in part
+    given = f"--nodes {nodes!r}" if nodes is not None else f"no --nodes ({PART_DEFAULT})"
     if not run_id:
         raise ArgumentError("--run-id: a fleet spread over machines needs one run id, the "
                             "same on every machine (e.g. --run-id trial-7)")
     if not world and not connect:
-        raise ArgumentError(f"--connect: --nodes {nodes!r} has no world; give the "
+        raise ArgumentError(f"--connect: {given} has no world; give the "
                             f"world's endpoint (e.g. --connect tcp/HOST:7447)")
     if any(parse_endpoint(e).port == "0" for e in listen):
         raise ArgumentError(f"--listen {listen[0]!r}: give a fixed port; the other "
                             f"machines connect to it")
     if world and not listen:
-        raise ArgumentError(f"--listen: --nodes {nodes!r} runs the world; give where it "
+        raise ArgumentError(f"--listen: {given} runs the world; give where it "
                             f"listens for the other machines (e.g. --listen tcp/0.0.0.0:7447)")
     if world and connect:
         raise ArgumentError("--connect: this part runs the world, which others connect to; "

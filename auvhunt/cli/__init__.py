@@ -116,6 +116,16 @@ def _lockstep_note(sc: Scenario) -> None:
               "this in-process run is lockstep", file=sys.stderr)
 
 
+def _recorder_here(args: argparse.Namespace, sc: Scenario) -> bool:
+    """Whether this launch (checked: ``api.launch`` took it) wrote the record
+    here: its part has the recorder, or the world with ``--hub``."""
+    from auvhunt.api.nodes import check_part
+
+    part = check_part(sc, args.nodes, args.run_id, args.listen, args.connect)
+    roles = {"world", "recorder"} if part is None else {role for role, _ in part}
+    return "recorder" in roles or (args.hub and "world" in roles)
+
+
 def cmd_launch(args: argparse.Namespace) -> int:
     sc = _load(args)
     zargs = api.zenoh_args(args.connect, args.listen, args.zenoh_config, args.cfg, args.secure)
@@ -134,8 +144,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
             kept.append(f"metrics so far (partial) in {out}/metrics.json")
         if args.record_bus and Path(args.record_bus).is_file():
             kept.append(f"the bus so far in {args.record_bus}")
-        recorder_here = args.nodes is None or "recorder" in args.nodes
-        none = ("before the first tick: no record" if recorder_here
+        none = ("before the first tick: no record" if _recorder_here(args, sc)
                 else "the record is on the recorder's host")
         print(f"auvhunt: interrupted; every node stopped; {', '.join(kept) or none}",
               file=sys.stderr)
@@ -325,7 +334,7 @@ def cmd_keys(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    ticks = api.export(args.record, args.mcap)
+    ticks = api.export(args.record, args.mcap, force=args.force)
     print(f"wrote {args.mcap}: {ticks} ticks on /scene, /metrics, /commands and /packets, "
           "the run's events and telemetry, its metadata (open it in Foxglove; "
           "layout: docs/foxglove-layout.json)")

@@ -251,4 +251,7 @@ def _file_commands(sub: Commands[_Parser]) -> None:
 
     ex = sub.add_parser("export", help="turn a run record into an MCAP file for Foxglove")
     ex.add_argument("record", help="record.msgpack of a run (in-process or launched)")
-    ex.add_argument("--mcap", required=True, metavar="FILE", help="the MCAP file to write")
+    ex.add_argument("--mcap", required=True, metavar="FILE", help="the MCAP file to write "
+                    "(an earlier export there is replaced)")
+    ex.add_argument("--force", action="store_true", help="replace a file at --mcap that is "
+                    "not an export (a bus recording, say)")
