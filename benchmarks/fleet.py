@@ -4,8 +4,10 @@ For 8, 16 and 32 AUVs: lockstep ticks per second of `auvhunt launch` (from
 the world's first tick to its last), the time from starting the processes to
 the first tick, and in-process ticks per second, with their ratio; with
 ``--agents-per-process 1,4`` each count is launched once per K, back to back,
-and with ``--hub no,yes`` once without and once with the hub (the channel
-and the recorder in the world's process).
+with ``--hub no,yes`` once without and once with the hub (the channel
+and the recorder in the world's process), and with ``--pin no,yes`` once
+with the processes where the system puts them and once each on one CPU
+(launch --pin-cores).
 With ``--rx 1,8,28``: instead, lockstep ticks per second of 8 AUVs with
 that many Zenoh rx workers per node, in alternating rounds (the ratio to
 the first is the figure). With ``--realtime 10,50,100``: instead, the
@@ -13,7 +15,7 @@ real-time clock at each of these factors (8 AUVs, 1 s ticks): the tick it
 asks for, the pace it kept and the commands that came late, i.e. how far
 the fleet can be sped up on this machine before agents fall behind.
 Usage: python benchmarks/fleet.py [--steps N] [--counts 8,16,32] [--agents-per-process 1,4]
-       [--hub no,yes]
+       [--hub no,yes] [--pin no,yes]
        [--realtime F1,F2,...] [--rx K1,K2,... [--rounds R]]
 """
 
@@ -32,11 +34,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"
 
 
-def launched(sc: Scenario, per_process: int = 1, hub: bool = False) -> Record | str:
+def launched(sc: Scenario, per_process: int = 1, hub: bool = False, pin: bool = False
+             ) -> Record | str:
     """The record of one `auvhunt launch` of the fleet, or why it failed."""
     with tempfile.TemporaryDirectory() as d:
         res = launch(sc, Path(d), start_timeout_s=60.0, agents_per_process=per_process,
-                     hub=hub)
+                     hub=hub, pin_cores=pin)
         if res.world_rc != 0:
             return str(res.errors)
         return Record.read(res.record)
@@ -65,17 +68,20 @@ def main() -> None:
                     help="agents per process to compare, e.g. 1,4 (launch --agents-per-process)")
     ap.add_argument("--hub", default="no", help="no, yes or no,yes: without and with the "
                     "hub (launch --hub)")
+    ap.add_argument("--pin", default="no", help="no, yes or no,yes: each process on one "
+                    "CPU (launch --pin-cores)")
     args = ap.parse_args()
     hubs = [{"no": False, "yes": True}[h] for h in args.hub.split(",")]
+    pins = [{"no": False, "yes": True}[p] for p in args.pin.split(",")]
     if args.rx:
         rx_workers(args.steps, [int(k) for k in args.rx.split(",")], args.rounds)
         return
     if args.realtime:
         realtime(args.steps, [float(f) for f in args.realtime.split(",")])
         return
-    print("| AUVs | agents per process | hub | processes | launch to first tick s "
+    print("| AUVs | agents per process | hub | pinned | processes | launch to first tick s "
           "| distributed ticks/s | in-process ticks/s | in-process / distributed |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for n in (int(c) for c in args.counts.split(",")):
         # the whole length (no early end at the capture), so that the
         # distributed rate is taken over many ticks
@@ -84,10 +90,10 @@ def main() -> None:
         sc = load(SCENARIO, overrides)
         local_tps = in_process_tps(sc)
         for k in (int(x) for x in args.agents_per_process.split(",")):
-            for hub in hubs:
+            for hub, pin in ((h, p) for h in hubs for p in pins):
                 wall0 = time.time()
-                rec = launched(sc, k, hub)
-                said = "yes" if hub else "no"
+                rec = launched(sc, k, hub, pin)
+                said = f"{'yes' if hub else 'no'} | {'yes' if pin else 'no'}"
                 if isinstance(rec, str):
                     print(f"| {n} | {k} | {said} | failed: {rec} |")
                     continue

@@ -11,7 +11,8 @@ per tick, how many of the cores the nodes kept busy, and the in-process
 episode's time per tick of the same scenario in the same run, the faster of
 one taken before the launch and one after (Linux only).
 Usage: python benchmarks/fleet_cpu.py [--count N] [--agents-per-process K] [--window S]
-       [--hub yes|no|both] (both: a run with and one without, back to back)
+       [--hub yes|no|both] [--pin yes|no|both] [--rounds R]
+       (both: a run with and one without, back to back; R rounds of them)
 """
 
 from __future__ import annotations
@@ -70,13 +71,19 @@ def main() -> int:
     ap.add_argument("--window", type=float, default=3.0, help="seconds measured")
     ap.add_argument("--hub", choices=("yes", "no", "both"), default="no",
                     help="the channel and the recorder in the world's process (--hub)")
+    ap.add_argument("--pin", choices=("yes", "no", "both"), default="no",
+                    help="each process on one CPU (--pin-cores)")
+    ap.add_argument("--rounds", type=int, default=1)
     args = ap.parse_args()
-    for hub in {"yes": [True], "no": [False], "both": [False, True]}[args.hub]:
-        measure(args, hub)
+    which = {"yes": [True], "no": [False], "both": [False, True]}
+    for _ in range(args.rounds):
+        for hub in which[args.hub]:
+            for pin in which[args.pin]:
+                measure(args, hub, pin)
     return 0
 
 
-def measure(args: argparse.Namespace, hub: bool) -> None:
+def measure(args: argparse.Namespace, hub: bool, pin: bool = False) -> None:
     """One launch, measured; its table printed."""
     sets = [f"fleet.count={args.count}", f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]
     # in-process before and after the launch, the faster taken (the machine
@@ -86,7 +93,8 @@ def measure(args: argparse.Namespace, hub: bool) -> None:
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run"
         cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out", str(out),
-               "--agents-per-process", str(args.agents_per_process)] + ["--hub"] * hub
+               "--agents-per-process", str(args.agents_per_process)] + ["--hub"] * hub + [
+                   "--pin-cores"] * pin
         for s in sets:
             cmd += ["--set", s]
         with open(Path(d) / "launch.log", "wb") as log:
@@ -119,7 +127,8 @@ def measure(args: argparse.Namespace, hub: bool) -> None:
             mains[kind] = mains.get(kind, 0.0) + main - c0[pid][2]
     local_ms = 1000.0 / max(before_tps, in_process_tps(local))
     print(f"{args.count} AUVs, {args.agents_per_process} agents per process"
-          f"{', hub' if hub else ''}, {ticks} ticks in {t1 - t0:.2f} s\n")
+          f"{', hub' if hub else ''}{', pinned' if pin else ''}, {ticks} ticks in "
+          f"{t1 - t0:.2f} s\n")
     print("| node | processes | CPU ms per tick | of which main threads |\n|---|---|---|---|")
     for kind in sorted(per_kind):
         n = sum(1 for p, (k, *_) in c1.items() if k == kind and p in c0)

@@ -10,7 +10,7 @@ as well), and the functions of the longer launch that took most time over
 all nodes. cProfile slows Python code alike in both runtimes, so the ratio
 is the figure; the absolute times are inflated.
 Usage: python benchmarks/fleet_profile.py [--count N] [--steps S] [--top K] [--keep DIR]
-       [--agents-per-process K]
+       [--agents-per-process K] [--hub]
 """
 
 from __future__ import annotations
@@ -45,13 +45,14 @@ def in_process_cpu_s(sc: Scenario) -> float:
     return time.process_time() - t0
 
 
-def profiled_launch(sc: Scenario, folder: Path, per_process: int = 1
+def profiled_launch(sc: Scenario, folder: Path, per_process: int = 1, hub: bool = False
                     ) -> dict[str, list[dict[str, float]]]:
     """Launch ``sc`` with every node profiled into ``folder``; the nodes'
     figures (fleet/nodes.py: _profiled) by kind."""
     os.environ[PROFILE_ENV] = str(folder / "profiles")
     try:
-        res = launch(sc, folder / "out", start_timeout_s=60.0, agents_per_process=per_process)
+        res = launch(sc, folder / "out", start_timeout_s=60.0, agents_per_process=per_process,
+                     hub=hub)
     finally:
         del os.environ[PROFILE_ENV]
     if res.world_rc != 0:
@@ -71,6 +72,8 @@ def main() -> None:
     ap.add_argument("--keep", help="keep the profiles in this folder")
     ap.add_argument("--agents-per-process", type=int, default=1,
                     help="launch --agents-per-process K")
+    ap.add_argument("--hub", action="store_true",
+                    help="launch --hub: the channel and the recorder in the world's process")
     args = ap.parse_args()
     lengths = (args.steps, 3 * args.steps)
     scs = [load(SCENARIO, [f"fleet.count={args.count}", f"run.steps={n}",
@@ -78,7 +81,8 @@ def main() -> None:
     local = in_process_cpu_s(scs[1]) - in_process_cpu_s(scs[0])
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep or tmp)
-        short, long = (profiled_launch(sc, root / f"steps{n}", args.agents_per_process)
+        short, long = (profiled_launch(sc, root / f"steps{n}", args.agents_per_process,
+                                              args.hub)
                        for sc, n in zip(scs, lengths, strict=True))
         report(short, long, local, lengths[1] - lengths[0])
         stats = pstats.Stats(*map(str, sorted((root / f"steps{lengths[1]}" / "profiles")

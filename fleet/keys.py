@@ -19,6 +19,7 @@ from auvhunt.fleet.names import NodeName
 RUN_KEY_ENV = "AUVHUNT_RUN_KEY"
 LAUNCHER_PID_ENV = "AUVHUNT_LAUNCHER_PID"  # a node started by a launcher ends with it
 PROFILE_ENV = "AUVHUNT_PROFILE"  # a folder: each node writes its profile there
+CPU_ENV = "AUVHUNT_CPU"  # a CPU's number: the node runs on it alone (launch --pin-cores)
 
 
 def ctl_mac(key: bytes, payload: bytes) -> bytes:

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 
 from auvhunt.fleet.bustap import WAIT_ENV, tap_for
 from auvhunt.fleet.endpoints import default_listen, free_port, parse_endpoint
-from auvhunt.fleet.keys import LAUNCHER_PID_ENV, RUN_KEY_ENV
+from auvhunt.fleet.keys import CPU_ENV, LAUNCHER_PID_ENV, RUN_KEY_ENV
 from auvhunt.fleet.names import NodeName, agent_groups, all_nodes_of
 from auvhunt.fleet.runs import register
 from auvhunt.messages import Event
@@ -158,7 +158,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
            listen: list[str] | None = None, connect: list[str] | None = None,
            zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None,
            record_bus: Path | None = None, agents_per_process: int = 1,
-           hub: bool = False) -> Launched:
+           hub: bool = False, pin_cores: bool = False) -> Launched:
     """Run the fleet, or this machine's part of it; what became of its nodes.
 
     The whole fleet (the default) meets on a free loopback port. A part
@@ -173,7 +173,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     host (fleet/bustap.py), from before the first node starts.
     ``agents_per_process``: up to that many agents (consecutive ids) share
     one process and session; ``hub``: the channel and the recorder run in
-    the world's process (fleet/hub.py)."""
+    the world's process (fleet/hub.py); ``pin_cores``: each process started
+    on one CPU of this process's, in turn (``placed``)."""
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)
@@ -204,16 +205,22 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     try:
         if tap is not None:
             tap.__enter__()
-        for role, i, last in agent_groups(specs, agents_per_process):
-            if NodeName(role, i).label not in skip:
-                cmd = _command(role, i, last, out, run_id, meet, start_timeout_s, zenoh_args,
-                               viewer, hub)
-                nodes.append(_start(NodeName(role, i), cmd, out, env, last,
-                                    hub and role == "world"))
+        started = [(role, i, last) for role, i, last in agent_groups(specs, agents_per_process)
+                   if NodeName(role, i).label not in skip]
+        cpus = placed(len(started)) if pin_cores else [None] * len(started)
+        for (role, i, last), cpu in zip(started, cpus, strict=True):
+            cmd = _command(role, i, last, out, run_id, meet, start_timeout_s, zenoh_args,
+                           viewer, hub)
+            nodes.append(_start(NodeName(role, i), cmd, out,
+                                env if cpu is None else {**env, CPU_ENV: str(cpu)}, last,
+                                hub and role == "world"))
         pids = {label: n.proc.pid for n in nodes for label in n.labels}
         info = {"run_id": run_id, "endpoint": meet.hub[0],
                 "world_listens": [x for e in meet.world_listen for x in _expand(e)],
                 "nodes": pids}
+        if pin_cores:
+            info["cpus"] = {label: cpu for n, cpu in zip(nodes, cpus, strict=True)
+                            for label in n.labels}
         (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
         note = register(run_id, out, sc.source, pids)
         with _faults(sc, pids, has_world, run_id, meet.hub, zenoh_args) as faults:
@@ -232,6 +239,16 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             note.unlink(missing_ok=True)
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def placed(processes: int) -> list[int]:
+    """The CPU of each of ``processes`` in start order (``launch
+    --pin-cores``): the CPUs this process may run on, in turn. A process
+    that stays on one core is woken there: on a machine of few cores the
+    fleet's hand-offs then cost less than when the scheduler moves the
+    processes and their Zenoh threads between cores (docs/benchmarks.md)."""
+    cores = sorted(os.sched_getaffinity(0))
+    return [cores[j % len(cores)] for j in range(processes)]
 
 
 def _command(role: str, i: int, last: int | None, out: Path, run_id: str, meet: Meeting,

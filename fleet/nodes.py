@@ -10,7 +10,7 @@ from pathlib import Path
 
 from auvhunt.engine.process import die_with
 from auvhunt.fleet.bus import NodeError, NodeOptions, say
-from auvhunt.fleet.keys import LAUNCHER_PID_ENV, PROFILE_ENV
+from auvhunt.fleet.keys import CPU_ENV, LAUNCHER_PID_ENV, PROFILE_ENV
 from auvhunt.fleet.names import NodeName
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.schema import Scenario, ScenarioError
@@ -33,6 +33,11 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
     node with ``last`` hosts the agents ``index`` .. ``last``; a world node
     with ``hub`` also the channel and the recorder (fleet/hub.py)."""
     opts = node_options(sc, opts)
+    cpu = os.environ.get(CPU_ENV)
+    if cpu:  # before any thread starts: Zenoh's threads run there too
+        os.sched_setaffinity(0, {int(cpu)})
+        say(role, index, "info", "runs on CPU "
+            + ",".join(map(str, sorted(os.sched_getaffinity(0)))))
     launcher = os.environ.get(LAUNCHER_PID_ENV)
     if launcher and launcher.isdigit():  # started by `auvhunt launch`: end with it
         die_with(int(launcher), signal.SIGTERM)

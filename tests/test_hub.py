@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 import auvhunt as ah
 from auvhunt.engine.record import Record
+from auvhunt.fleet.launcher import placed
 from auvhunt.fleet.recording import read_telemetry
 from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC, set_args, write
@@ -37,20 +38,29 @@ pytestmark = pytest.mark.process
 
 def test_a_hub_fleet_equals_the_in_process_run(tmp_path: Path) -> None:
     """The acoustic scenario (Kalman tracks), 8 agents in 3 processes beside
-    the world's: 4 processes; the record is the in-process one bit for bit,
-    its footer has every node's counts (the channel's and the recorder's
-    too), and telemetry.jsonl both the world's and the channel's lines."""
+    the world's, each process on one CPU (``--pin-cores``): 4 processes; the
+    record is the in-process one bit for bit, its footer has every node's
+    counts (the channel's and the recorder's too), and telemetry.jsonl both
+    the world's and the channel's lines. Each node ran where nodes.json says,
+    the CPUs in turn."""
     out = tmp_path / "hub"
-    rc, so, se = finish(start(ACOUSTIC, out, "--hub", "--agents-per-process", "3"), out)
+    rc, so, se = finish(start(ACOUSTIC, out, "--hub", "--agents-per-process", "3",
+                              "--pin-cores"), out)
     assert rc == 0, se
     rec = Record.read(out / "record.msgpack")
     assert rec.ticks_bytes() == ah.run(load(ACOUSTIC)).record.ticks_bytes()
     pids = nodes_of(out)
     assert pids["world"] == pids["channel"] == pids["recorder"] != pids["agent 0"]
     assert len(set(pids.values())) == 4, pids
-    assert "launched 4 processes (world with channel and recorder, 8 agents in 3)" in so, so
-    assert sorted(p.name for p in (out / "logs").glob("*.log")) == [
-        "agent0.log", "agent3.log", "agent6.log", "world.log"]
+    assert ("launched 4 processes (world with channel and recorder, 8 agents in 3; each on "
+            "one CPU, nodes.json names it)") in so, so
+    logs = sorted((out / "logs").glob("*.log"))
+    assert [p.name for p in logs] == ["agent0.log", "agent3.log", "agent6.log", "world.log"]
+    cpus = json.loads((out / "nodes.json").read_text())["cpus"]
+    assert [cpus[n] for n in ("world", "agent 0", "agent 3", "agent 6")] == placed(4), cpus
+    for log, name in zip(logs, ("agent 0", "agent 3", "agent 6", "world"), strict=True):
+        said = re.findall(r"info: runs on CPU (\S+)", log.read_text())
+        assert said == [str(cpus[name])], (log.name, said)
     foot = rec.footer or {}
     assert foot["type"] == "end" and foot["final_tick"] == len(rec.ticks) - 1
     assert set(foot["dropped"]) == {"world/0", "channel/0", "recorder/0"} | {

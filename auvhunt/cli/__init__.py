@@ -137,7 +137,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
                         viewer=args.viewer, record_bus=args.record_bus, force=args.force,
-                        agents_per_process=args.agents_per_process, hub=args.hub)
+                        agents_per_process=args.agents_per_process, hub=args.hub,
+                        pin_cores=args.pin_cores)
     except KeyboardInterrupt:
         kept = [f"record so far in {out}/record.msgpack"] * (out / "record.msgpack").is_file()
         if (out / "metrics.json").exists():
@@ -171,7 +172,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
                    if fl.nodes.get("channel") == fl.nodes.get("world") else
                    "world, channel, recorder")
         viewer = ", viewer" if "viewer" in fl.nodes else ""
-        print(f"launched {procs} processes ({central}, {agents}{viewer}), run {fl.run_id}")
+        pinned = "; each on one CPU, nodes.json names it" if args.pin_cores else ""
+        print(f"launched {procs} processes ({central}, {agents}{viewer}{pinned}), "
+              f"run {fl.run_id}")
     print(api.summary_line(m))
     if m["auvs_lost"]:
         print(f"AUVs lost during the run: {m['auvs_lost']}, re-admitted: "

@@ -144,6 +144,9 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
     la.add_argument("--hub", action="store_true", help="run the channel and the recorder "
                     "in the world's process: only the agents' messages cross Zenoh, for a "
                     "faster lockstep tick (default: a process each)")
+    la.add_argument("--pin-cores", action="store_true", help="run each process it starts "
+                    "on one CPU, the CPUs in turn (Linux; nodes.json names them): a "
+                    "faster lockstep tick on few cores (default: where the system puts them)")
     la.add_argument("--force", action="store_true", help="replace another run's files in "
                     "--out, and a --record-bus file already there")
     la.add_argument("--viewer", nargs="?", const="8765", metavar="[HOST:]PORT",
