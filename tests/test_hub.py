@@ -21,17 +21,16 @@ from auvhunt.fleet.launcher import placed
 from auvhunt.fleet.recording import read_telemetry
 from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC, set_args, write
-from tests.test_distributed import (
+from tests.fleet_run import (
     ACOUSTIC,
     REALTIME,
-    _garbage,
-    _launch_with_garbage,
     alive,
     bus_counts,
     finish,
     nodes_of,
     start,
 )
+from tests.test_fleet_peers import _garbage, _launch_with_garbage
 
 pytestmark = pytest.mark.process
 
