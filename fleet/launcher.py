@@ -214,14 +214,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             nodes.append(_start(NodeName(role, i), cmd, out,
                                 env if cpu is None else {**env, CPU_ENV: str(cpu)}, last,
                                 hub and role == "world"))
-        pids = {label: n.proc.pid for n in nodes for label in n.labels}
-        info = {"run_id": run_id, "endpoint": meet.hub[0],
-                "world_listens": [x for e in meet.world_listen for x in _expand(e)],
-                "nodes": pids}
-        if pin_cores:
-            info["cpus"] = {label: cpu for n, cpu in zip(nodes, cpus, strict=True)
-                            for label in n.labels}
-        (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
+        pids = _write_nodes(out, run_id, meet, nodes, cpus)
         note = register(run_id, out, sc.source, pids)
         with _faults(sc, pids, has_world, run_id, meet.hub, zenoh_args) as faults:
             res = _run(sc, out, nodes, pids, has_world, start_timeout_s, stopping,
@@ -241,11 +234,27 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             signal.signal(s, h)
 
 
+def _write_nodes(out: Path, run_id: str, meet: Meeting, nodes: list[Node],
+                 cpus: list[int | None]) -> dict[str, int]:
+    """``out/nodes.json``: the run id, where the world listens, each node's
+    pid and, when pinned, its CPU (``cpus``, one per process of ``nodes``);
+    the pids by node."""
+    pids = {label: n.proc.pid for n in nodes for label in n.labels}
+    info: dict[str, object] = {
+        "run_id": run_id, "endpoint": meet.hub[0],
+        "world_listens": [x for e in meet.world_listen for x in _expand(e)], "nodes": pids}
+    if any(cpu is not None for cpu in cpus):
+        info["cpus"] = {label: cpu for n, cpu in zip(nodes, cpus, strict=True)
+                        for label in n.labels}
+    (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
+    return pids
+
+
 def placed(processes: int) -> list[int]:
     """The CPU of each of ``processes`` in start order (``launch
     --pin-cores``): the CPUs this process may run on, in turn. A process
-    that stays on one core is woken there: on a machine of few cores the
-    fleet's hand-offs then cost less than when the scheduler moves the
+    that stays on one core is woken there: with few processes on few cores
+    the fleet's hand-offs can cost less than when the scheduler moves the
     processes and their Zenoh threads between cores (docs/benchmarks.md)."""
     cores = sorted(os.sched_getaffinity(0))
     return [cores[j % len(cores)] for j in range(processes)]
@@ -300,6 +309,7 @@ def _node_env(whole: bool, local: bool) -> dict[str, str]:
     starts every node of the run, ``whole`` when they also meet on loopback
     only."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1", LAUNCHER_PID_ENV: str(os.getpid())}
+    env.pop(CPU_ENV, None)  # set per node, with pin_cores only
     if plugins := packages_text():  # a node without one names the package to install
         env[PACKAGES_ENV] = plugins
     # One worker per Zenoh runtime pool: a dozen sessions on a 2-core machine

@@ -261,7 +261,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     (fleet/hub.py): only the agents' messages cross Zenoh, and the lockstep
     tick is shorter (plain mode, no scripted fault on those three nodes).
     ``pin_cores`` runs each process it starts on one CPU, the CPUs in turn
-    (Linux; ``nodes.json`` names them): a shorter lockstep tick on few cores.
+    (Linux; ``nodes.json`` names them): with few processes on few cores,
+    at times a shorter lockstep tick (docs/benchmarks.md, section 5).
     """
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet

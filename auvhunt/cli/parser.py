@@ -145,8 +145,9 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
                     "in the world's process: only the agents' messages cross Zenoh, for a "
                     "faster lockstep tick (default: a process each)")
     la.add_argument("--pin-cores", action="store_true", help="run each process it starts "
-                    "on one CPU, the CPUs in turn (Linux; nodes.json names them): a "
-                    "faster lockstep tick on few cores (default: where the system puts them)")
+                    "on one CPU, the CPUs in turn (Linux; nodes.json names them): with few "
+                    "processes on few cores, at times a shorter lockstep tick (default: "
+                    "where the system puts them)")
     la.add_argument("--force", action="store_true", help="replace another run's files in "
                     "--out, and a --record-bus file already there")
     la.add_argument("--viewer", nargs="?", const="8765", metavar="[HOST:]PORT",
