@@ -34,7 +34,7 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
     with ``hub`` also the channel and the recorder (fleet/hub.py)."""
     opts = node_options(sc, opts)
     cpu = os.environ.get(CPU_ENV)
-    if cpu:  # before any thread starts: Zenoh's threads run there too
+    if cpu:  # this thread, before the session opens: the Zenoh threads it starts follow
         os.sched_setaffinity(0, {int(cpu)})
         say(role, index, "info", "runs on CPU "
             + ",".join(map(str, sorted(os.sched_getaffinity(0)))))
