@@ -207,7 +207,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
             tap.__enter__()
         started = [(role, i, last) for role, i, last in agent_groups(specs, agents_per_process)
                    if NodeName(role, i).label not in skip]
-        cpus = placed(len(started)) if pin_cores else [None] * len(started)
+        cpus: list[int | None] = [*placed(len(started))] if pin_cores else [None] * len(started)
         for (role, i, last), cpu in zip(started, cpus, strict=True):
             cmd = _command(role, i, last, out, run_id, meet, start_timeout_s, zenoh_args,
                            viewer, hub)
