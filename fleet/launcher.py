@@ -14,7 +14,6 @@ import json
 import os
 import secrets
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -27,9 +26,14 @@ from types import FrameType
 from typing import TYPE_CHECKING
 
 from auvhunt.fleet.bustap import WAIT_ENV, tap_for
-from auvhunt.fleet.endpoints import default_listen, free_port, parse_endpoint
+from auvhunt.fleet.endpoints import (
+    default_listen,
+    free_port,
+    interface_addresses,
+    parse_endpoint,
+)
 from auvhunt.fleet.keys import CPU_ENV, LAUNCHER_PID_ENV, RUN_KEY_ENV
-from auvhunt.fleet.names import NodeName, agent_groups, all_nodes_of
+from auvhunt.fleet.names import NodeName, agent_groups, all_nodes_of, placed
 from auvhunt.fleet.runs import register
 from auvhunt.messages import Event
 from auvhunt.scenarios.registry import PACKAGES_ENV, packages_text
@@ -102,23 +106,6 @@ def _local(endpoint: str) -> str:
     return f"{e.proto}/{host}:{e.port}"
 
 
-def _interface_addresses() -> list[str]:
-    """This machine's IPv4 addresses, one per interface that has one (Linux)."""
-    import fcntl
-    import struct
-
-    out = []
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        for _, name in socket.if_nameindex():
-            try:
-                raw = fcntl.ioctl(s.fileno(), 0x8915,  # SIOCGIFADDR
-                                  struct.pack("256s", name[:15].encode()))
-            except OSError:
-                continue
-            out.append(socket.inet_ntoa(raw[20:24]))
-    return out
-
-
 def _expand(endpoint: str) -> list[str]:
     """The endpoints a world listening on ``endpoint`` can be reached at: its
     own address, or every interface's for 0.0.0.0."""
@@ -126,7 +113,7 @@ def _expand(endpoint: str) -> list[str]:
     if e.host != "0.0.0.0":
         return [endpoint]
     try:
-        return [f"{e.proto}/{a}:{e.port}" for a in _interface_addresses()] or [endpoint]
+        return [f"{e.proto}/{a}:{e.port}" for a in interface_addresses()] or [endpoint]
     except (OSError, ImportError):
         return [endpoint]
 
@@ -248,16 +235,6 @@ def _write_nodes(out: Path, run_id: str, meet: Meeting, nodes: list[Node],
                         for label in n.labels}
     (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
     return pids
-
-
-def placed(processes: int) -> list[int]:
-    """The CPU of each of ``processes`` in start order (``launch
-    --pin-cores``): the CPUs this process may run on, in turn. A process
-    that stays on one core is woken there: with few processes on few cores
-    the fleet's hand-offs can cost less than when the scheduler moves the
-    processes and their Zenoh threads between cores (docs/benchmarks.md)."""
-    cores = sorted(os.sched_getaffinity(0))
-    return [cores[j % len(cores)] for j in range(processes)]
 
 
 def _command(role: str, i: int, last: int | None, out: Path, run_id: str, meet: Meeting,

@@ -10,6 +10,7 @@ and "agent 3" or "world 0" at the head of its log lines.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 ROLES = ("world", "channel", "recorder", "agent", "launcher")
@@ -154,3 +155,13 @@ def agent_groups(specs: list[tuple[str, int]], per_process: int
         run.append(i)
     close()
     return out
+
+
+def placed(processes: int) -> list[int]:
+    """The CPU of each of ``processes`` in start order (``launch
+    --pin-cores``): the CPUs this process may run on, in turn. A process
+    that stays on one core is woken there: with few processes on few cores
+    the fleet's hand-offs can cost less than when the scheduler moves the
+    processes and their Zenoh threads between cores (docs/benchmarks.md)."""
+    cores = sorted(os.sched_getaffinity(0))
+    return [cores[j % len(cores)] for j in range(processes)]

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 import auvhunt as ah
 from auvhunt.engine.record import Record
-from auvhunt.fleet.launcher import placed
+from auvhunt.fleet.names import placed
 from auvhunt.fleet.recording import read_telemetry
 from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC, set_args, write

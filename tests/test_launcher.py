@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from auvhunt.fleet.launcher import placed
+from auvhunt.fleet.names import placed
 
 
 def test_pinned_processes_take_the_allowed_cpus_in_turn(monkeypatch: pytest.MonkeyPatch

@@ -260,10 +260,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     ``hub`` runs the channel and the recorder in the world's process
     (fleet/hub.py): only the agents' messages cross Zenoh, and the lockstep
     tick is shorter (plain mode, no scripted fault on those three nodes).
-    ``pin_cores`` runs each process it starts on one CPU, the CPUs in turn
-    (Linux; ``nodes.json`` names them): with few processes on few cores,
-    at times a shorter lockstep tick (docs/benchmarks.md, section 5).
-    """
+    ``pin_cores``: each process it starts on one CPU, in turn (docs/distributed.md)."""
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
 
