@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -207,6 +208,18 @@ def test_the_cli_names_an_unknown_controller(capsys: pytest.CaptureFixture[str])
     err = capsys.readouterr().err
     assert "fleet.controller: 'pursuitt' is not one of hap-iapf, apf, oapf" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_the_check_of_an_unknown_name_or_scenario_exits_2(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert main(["check", "controller", "hap-iapff"]) == 2
+    out = capsys.readouterr().out
+    assert out.startswith("controller 'hap-iapff': fails\nFAIL loads: 'hap-iapff' is not one "
+                          "of hap-iapf, apf, oapf")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[fleet]\ncount = "eight"\n')
+    assert main(["check", "controller", "apf", "--scenario", str(bad)]) == 2
+    assert "FAIL scenario: " in capsys.readouterr().out
 
 
 @pytest.mark.process

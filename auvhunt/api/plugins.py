@@ -95,11 +95,14 @@ class CheckItem:
 
 @dataclass(frozen=True)
 class CheckReport:
-    """Every item of ``check``'s run on one plugin."""
+    """Every item of ``check``'s run on one plugin; ``bad_input``: it could
+    not start on what it was given (an unknown name, a scenario that does
+    not load), which ``auvhunt check`` answers with exit code 2."""
 
     kind: str
     name: str
     items: list[CheckItem]
+    bad_input: bool = False
 
     @property
     def ok(self) -> bool:
@@ -121,6 +124,9 @@ def check(kind: str, name: str, scenario: str | Path | Scenario | None = None,
     _kind(kind)
     try:
         plugin = REGISTRY.get(kind, name)
+    except PluginError as exc:  # no such name (a typo?)
+        return CheckReport(kind, name, [CheckItem("loads", False, str(exc))], bad_input=True)
+    try:
         plugin.load()
     except PluginError as exc:
         return CheckReport(kind, name, [CheckItem("loads", False, str(exc))])
@@ -129,7 +135,8 @@ def check(kind: str, name: str, scenario: str | Path | Scenario | None = None,
     try:
         sc = _scenario(kind, name, scenario)
     except ScenarioError as exc:
-        return CheckReport(kind, name, [*items, CheckItem("scenario", False, str(exc))])
+        return CheckReport(kind, name, [*items, CheckItem("scenario", False, str(exc))],
+                           bad_input=True)
     from auvhunt.agents.brain import ControllerError
 
     try:

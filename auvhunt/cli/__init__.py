@@ -360,6 +360,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     report = api.check_plugin(args.kind, args.name, args.scenario, launch=not args.no_launch)
     print(report.text())
+    if report.bad_input:  # a typo in the name, a scenario that does not load
+        return EXIT_BAD_INPUT
     return EXIT_OK if report.ok else EXIT_FAIL
 
 
