@@ -4,7 +4,7 @@ A node (agent, channel, recorder) is a class fed the samples its bus
 delivers, one at a time, that returns a ``Step``: what to publish, what to
 log, whether to answer the world's start call and whether the world has
 ended the run. Its ``main`` only moves samples in and steps out, so the
-logic runs without a network (tests/test_fleet_machines.py).
+logic runs without a network (tests/test_fleet_machines*.py).
 """
 
 from __future__ import annotations

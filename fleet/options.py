@@ -148,7 +148,7 @@ def zenoh_config(opts: NodeOptions, identity: str = "") -> zenoh.Config:
 # fleet dropped a lost host's links one or two per linger; with 8, a healthy
 # agent's 8 workers were all held by the closes of its links to a cut-off
 # host's four agents, and it heard nothing until the link came back
-# (tests/test_hosts.py). Two workers per other node of the fleet, plus some,
+# (tests/test_host_outages.py). Two workers per other node of the fleet, plus some,
 # keep one free whatever host is lost. One worker each elsewhere, as in the
 # launcher; idle workers cost nothing per tick (docs/benchmarks.md). A user's
 # ZENOH_RUNTIME wins.

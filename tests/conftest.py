@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import os
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from auvhunt.scenarios.schema import Scenario, load
+
+if TYPE_CHECKING:  # tests/lan.py imports this module
+    from tests.lan import Lan
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"
@@ -23,6 +28,14 @@ LONG_RUN = ("run.steps=400", "run.settle_steps=400")
 def set_args(overrides: tuple[str, ...] | list[str]) -> list[str]:
     """Scenario overrides as command-line arguments: --set KEY=VALUE ..."""
     return [a for o in overrides for a in ("--set", o)]
+
+
+@pytest.fixture
+def lan() -> Iterator[Lan]:
+    """Hosts as network namespaces (tests/lan.py), removed afterwards."""
+    from tests.lan import HOSTS, make_lan
+
+    yield from make_lan(HOSTS)
 
 
 @pytest.fixture

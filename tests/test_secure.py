@@ -1,7 +1,7 @@
 """Secure mode across hosts: who may join a fleet, and what each may put.
 
 Three hosts run the fleet as in tests/test_hosts.py (network namespaces on
-one switch); a fourth runs tests/intruder.py, which attacks the run for its
+one switch, tests/lan.py); a fourth runs tests/intruder.py, which attacks the run for its
 whole length: commands for AUV 3, inboxes with a ghost packet, a ``ctl``
 abort, a forged ``truth``. In secure mode an intruder without a certificate
 of the fleet's CA gets no link; one holding agent 2's certificate or the
@@ -30,7 +30,7 @@ from auvhunt.engine.record import Record
 from auvhunt.fleet.secure import make_certs
 from auvhunt.scenarios.schema import load
 from tests.conftest import ROOT, STATIC
-from tests.test_hosts import PORT, Fleet, Lan, deployment, make_lan
+from tests.lan import PORT, Fleet, Lan, deployment, make_lan
 
 pytestmark = pytest.mark.process
 INTRUDER = 3  # the host index of the intruder
