@@ -77,8 +77,6 @@ class Lan:
         return int(out.stdout)
 
 
-
-
 def make_lan(hosts: int) -> Iterator[Lan]:
     """A Lan of ``hosts`` namespaces, removed afterwards (skips without root)."""
     if os.geteuid() != 0 or shutil.which("ip") is None:
@@ -97,7 +95,6 @@ def make_lan(hosts: int) -> Iterator[Lan]:
 
 def net_ns(pid: int) -> str:
     return os.readlink(f"/proc/{pid}/ns/net")
-
 
 
 class Fleet:
@@ -177,7 +174,6 @@ class Fleet:
             return len(Record.read(self.record).ticks)
         except (OSError, ValueError):
             return 0
-
 
 
 def launch_parts(lan: Lan, out: Path, parts: list[tuple[int, str, list[str]]],

@@ -117,7 +117,6 @@ def _inbox(agent: int, tick: int, packets: int = 0) -> bytes:
     return Inbox(agent, tick, [_packet(9, s) for s in range(packets)]).to_wire()
 
 
-
 def _entry(sc: Scenario, tick: int, final: bool = False) -> bytes:
     n, m = sc.fleet.count, len(sc.obstacles)
     return TickEntry(tick, float(tick), [0.0] * (2 * n), [0.0] * (2 * n), [0.0, 0.0],

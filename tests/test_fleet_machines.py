@@ -97,7 +97,6 @@ def test_the_tick_buffer_by_slot_and_without_counting_old_ones() -> None:
 # -- helpers ------------------------------------------------------------------
 
 
-
 # -- the channel --------------------------------------------------------------
 
 def test_the_channel_closes_a_tick_once_every_agent_sent() -> None:

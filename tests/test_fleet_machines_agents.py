@@ -121,7 +121,6 @@ def test_the_agent_answers_start_and_ends_on_end_or_abort() -> None:
 # -- the recorder -------------------------------------------------------------
 
 
-
 def test_agents_are_grouped_into_processes_by_runs_of_consecutive_ids() -> None:
     """``--agents-per-process K``: up to K consecutive agents per process,
     every other node alone; a part with a gap in its ids splits there."""

@@ -87,7 +87,6 @@ def test_the_recorders_telemetry_lines() -> None:
     assert rec.on_message("ctl", _ctl(Start())[2]).ready
 
 
-
 def test_a_lockstep_stall_names_only_the_agents_that_came_in_its_second_half() -> None:
     """Ticks of 1 ms, then one of 4 s in which agents 0-3 came within 20 ms
     (a few normal ticks: the world's own hiccup, not theirs) and agents 4-7

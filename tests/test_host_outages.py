@@ -82,7 +82,6 @@ def test_under_the_realtime_clock_a_host_outage_delays_only_its_own_agents(
         assert accel[ticks[-1] + 1] != accel[ticks[-1]]  # back in control
 
 
-
 def cut_scenario(lan: Lan, folder: Path, duration_s: float) -> Path:
     """paper_static with a scripted cut of host 2's link at tick 30."""
     text = (ROOT / "scenarios" / "paper_static.toml").read_text()

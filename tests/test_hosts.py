@@ -49,7 +49,6 @@ def test_default_listen_is_loopback_only_for_a_fleet_on_one_machine() -> None:
         assert default_listen(connect) == ["tcp/0.0.0.0:0"], connect
 
 
-
 @deployment
 @pytest.mark.parametrize("scenario", [STATIC, ACOUSTIC], ids=["paper", "acoustic"])
 def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan: Lan,
@@ -76,7 +75,6 @@ def test_fleet_across_three_hosts_equals_the_in_process_run(scenario: Path, lan:
     # The hosts talked over the switch: the world's host alone heard every
     # agent's command each tick.
     assert lan.rx_bytes(0) > 100_000 and lan.rx_bytes(2) > 100_000
-
 
 
 @deployment
