@@ -203,6 +203,24 @@ def test_a_controller_that_gives_nan_stops_the_run_naming_it(plugins: None) -> N
         ah.run(load(STATIC, {"fleet.controller": "nan"}), seed=0)
 
 
+@pytest.mark.process
+def test_montecarlo_runs_the_scenario_files_own_controller_beside_the_papers(
+        plugins: None, tmp_path: Path) -> None:
+    """A scenario file that chooses a plugin's controller: `auvhunt
+    montecarlo` without --controllers runs it beside the paper's three."""
+    import csv
+
+    text = STATIC.read_text().replace('controller = "hap-iapf"', 'controller = "wander"', 1)
+    scenario = tmp_path / "wander.toml"
+    scenario.write_text(text)
+    out = tmp_path / "mc"
+    assert main(["montecarlo", str(scenario), "--runs", "1", "--jobs", "1", "--no-progress",
+                 "--out", str(out)]) == 0
+    with open(out / "runs.csv", newline="") as fh:
+        ran = [row["fleet.controller"] for row in csv.DictReader(fh)]
+    assert ran == ["hap-iapf", "apf", "oapf", "wander"]
+
+
 def test_the_cli_names_an_unknown_controller(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(STATIC), "--controller", "pursuitt"]) == 2
     err = capsys.readouterr().err

@@ -224,6 +224,28 @@ def test_a_run_is_not_written_over_a_run_of_other_values_or_over_a_launch(
     ah.run(other).save(tmp_path)
 
 
+def test_force_replaces_every_file_of_the_run_there_and_keeps_the_users(
+        tmp_path: Path) -> None:
+    """``--force`` over another run (here a launch's folder): the files a run
+    or a launch writes are that run's and go, so that the folder holds one
+    run; a file the user named there stays."""
+    sc = ah.load(STATIC, {"run.steps": 4})
+    ah.run(sc, seed=0).save(tmp_path)
+    launch_only = ["scenario.toml", "nodes.json", "telemetry.jsonl", "faults.json"]
+    for name in launch_only:
+        (tmp_path / name).write_text("{}")
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "world.log").write_text("seed 0")
+    (tmp_path / "notes.txt").write_text("mine")
+    assert not ah.check_run_out(tmp_path, sc.replace({"run.seed": 0}), launch=True)
+    assert ah.check_run_out(tmp_path, sc.replace({"run.seed": 2}), force=True)
+    assert all((tmp_path / name).exists() for name in launch_only)  # the check removes nothing
+    ah.run(sc, seed=2).save(tmp_path, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "metrics.json", "notes.txt", "record.msgpack", "trajectory.png"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["seed"] == 2
+
+
 def test_a_drawn_world_and_an_older_record_are_the_same_run_again(tmp_path: Path) -> None:
     """The record holds the world a run drew, and a record of a version
     without some key holds no value for it: neither is another run."""

@@ -38,7 +38,8 @@ class Episode:
         from auvhunt.studies.metrics import outcome_text
         from auvhunt.studies.plots import trajectory_figure
 
-        check_run_out(out, self.scenario, force)
+        if check_run_out(out, self.scenario, force):
+            clear_run(out)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         sc = self.scenario
@@ -61,25 +62,58 @@ def changes_text(sc: Scenario) -> str:
     return ("; --set " + ", ".join(f"{k}={v}" for k, v in shown.items())) if shown else ""
 
 
+# what a run (metrics, record, figure) and a launch (also its scenario, nodes,
+# telemetry, faults and logs) write into their folder: what --force replaces;
+# a file named by the user there (an export, a bus recording) stays
+RUN_FILES = ("metrics.json", "record.msgpack", "trajectory.png", "scenario.toml",
+             "nodes.json", "telemetry.jsonl", "faults.json", "logs")
+
+
+def clear_run(out: str | Path) -> None:
+    """Remove the files of the run in ``out`` (``RUN_FILES``), so that what
+    is written next is not mixed with another run's."""
+    import shutil
+
+    for name in RUN_FILES:
+        path = Path(out) / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+
+
 def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
-                  launch: bool = False) -> None:
+                  launch: bool = False) -> bool:
     """Whether one episode of ``sc`` may be written into ``out``: not over
     another run's files, unless ``force`` (ArgumentError naming the run
-    there and, for another scenario, the values that differ). The same run
-    written again is fine, and so is a launch (``launch``) over an in-process
-    run of the same scenario; an in-process run over a launch is not: it
-    would drop what only a launch records (its runtime, network and
-    security metrics, the record's footer)."""
+    there and, for another scenario, the values that differ); True when
+    ``force`` replaces another run (its files are then the caller's to
+    remove, ``clear_run``). The same run written again is fine, and so is a
+    launch (``launch``) over an in-process run of the same scenario; an
+    in-process run over a launch is not: it would drop what only a launch
+    records (its runtime, network and security metrics, the record's footer)."""
+    try:
+        _other_run(out, sc, launch)
+    except ArgumentError:
+        if not force:
+            raise
+        return True
+    return False
+
+
+def _other_run(out: str | Path, sc: Scenario, launch: bool) -> None:
+    """ArgumentError if ``out`` holds what one episode of ``sc`` must not
+    be written over (``check_run_out``)."""
     import json
 
     folder = Path(out)
     path = folder / "metrics.json"
     again = "give another --out, or --force to replace it"
     study = [f for f in ("runs.csv", "study.json") if (folder / f).is_file()]
-    if study and not force:
+    if study:
         raise ArgumentError(f"{out}: holds a study ({', '.join(study)}), not a run; give "
                             "another --out, or --force to write the run beside it")
-    if force or not (path.is_file() or (folder / "record.msgpack").is_file()):
+    if not (path.is_file() or (folder / "record.msgpack").is_file()):
         return
     try:
         m = json.loads(path.read_text(encoding="utf-8"))

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
-from auvhunt.api.episodes import changes_text, check_run_out
+from auvhunt.api.episodes import changes_text, check_run_out, clear_run
 from auvhunt.api.nodes import OpenWarning, check_hub, check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.messages.values import Event, JsonMap
@@ -267,7 +267,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     sc = with_seed(sc, seed, None)
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
-    check_run_out(folder, sc, force, launch=True)  # before the run: nothing held is lost
+    # before the run: nothing held is lost, unless force replaces another run
+    replaced = check_run_out(folder, sc, force, launch=True)
     _check_launch(sc, part, start_timeout_s, secure, listen, agents_per_process, hub)
     zargs = list(zenoh_args)
     if secure is not None:
@@ -276,6 +277,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
     if record_bus is not None:
         _check_bus_path(record_bus, force)
+    if replaced:
+        clear_run(folder)
     for held in ("metrics.json", "record.msgpack", "telemetry.jsonl"):
         # the same run's from before, or none: what an interrupt leaves must
         # be this run's alone

@@ -250,13 +250,13 @@ def cmd_node(args: argparse.Namespace) -> int:
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     kw = _study_args(args)
+    sc = _load(args)
     if args.controllers:
         controllers: list[str] | None = _controllers(args.controllers)
     elif "fleet.controller" in kw["fixed"]:
         controllers = None  # --set fleet.controller=X: that one
-    else:
-        controllers = list(CONTROLLERS)
-    sc = _load(args)
+    else:  # the paper's three, and the scenario's own beside them (a plugin)
+        controllers = list(dict.fromkeys([*CONTROLLERS, sc.fleet.controller]))
     if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
         _lockstep_note(sc)
     out = Path(args.out or f"out/{sc.run.name}/montecarlo")

@@ -209,7 +209,8 @@ def _study_commands(sub: Commands[_Parser]) -> None:
     m = sub.add_parser("montecarlo", help="many seeds per controller, in parallel")
     _scenario_args(m)
     _monte_carlo_args(m, None, "out/NAME/montecarlo",
-                      "hap-iapf,apf,oapf, or the one of --set fleet.controller")
+                      "hap-iapf,apf,oapf and the scenario's own fleet.controller if "
+                      "another (a plugin), or the one of --set fleet.controller")
 
     sw = sub.add_parser("sweep", help="a Monte Carlo at every point of a grid of "
                         "scenario values (robustness studies)")
