@@ -230,12 +230,19 @@ def _same(key: str, old: object, new: object) -> bool:
 def check_folder(study: Study, out: Path, resume: bool, force: bool
                  ) -> list[Row]:
     """Whether ``study`` may run into ``out``, reading only: a folder that
-    holds a study is refused unless ``force``, or ``resume`` of the same
+    holds a run (its metrics or record) and no study is refused unless
+    ``force``; one that holds a study is refused unless ``force``, or ``resume`` of the same
     study (with the same seeds or more); a table that holds a run twice, or
     runs the study does not have, is refused whatever is asked but ``force``.
     The rows already in the table (none under ``force``)."""
     table, prov = out / TABLE, out / PROVENANCE
-    if force or not (table.exists() or prov.exists()):
+    if force:
+        return []
+    if not (table.exists() or prov.exists()):
+        run = [f for f in ("metrics.json", "record.msgpack") if (out / f).is_file()]
+        if run:  # a run's folder (beside a study, asked for with --force, it stays)
+            raise StudyError(f"{out}: holds a run ({', '.join(run)}), not a study; give "
+                             "another --out, or --force to write the study beside it")
         return []
     rows = read_table(table, study.keys) if table.exists() else []
     if not resume:

@@ -228,6 +228,23 @@ def test_the_cli_names_an_unknown_controller(capsys: pytest.CaptureFixture[str])
     assert len(err.strip().splitlines()) == 1
 
 
+def test_the_check_counts_a_built_ins_keys_in_the_scenarios_tables() -> None:
+    """A built-in's keys are the scenario's own: hap-iapf's table, or the
+    section the built-in estimators share; each is documented."""
+    from auvhunt.api.plugins import _keys_documented
+    from auvhunt.scenarios.docs import describe
+    from auvhunt.scenarios.registry import REGISTRY
+
+    table = [r for r in describe() if r[0].startswith("controller.hap-iapf.")]
+    item = _keys_documented("controller", REGISTRY.get("controller", "hap-iapf"))
+    assert item.ok and item.reason == (f"built in: {len(table)} keys in "
+                                       "[controller.hap-iapf] (auvhunt keys)")
+    assert len(table) > 20
+    kalman = _keys_documented("estimator", REGISTRY.get("estimator", "kalman"))
+    assert kalman.ok and "keys in [estimation], shared by the built-in estimators" in \
+        kalman.reason
+
+
 def test_the_check_of_an_unknown_name_or_scenario_exits_2(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert main(["check", "controller", "hap-iapff"]) == 2

@@ -194,6 +194,24 @@ def test_a_run_is_not_written_into_a_study_folder(tmp_path: Path) -> None:
     assert (tmp_path / "runs.csv").read_bytes() == before
     ah.run(sc).save(tmp_path, force=True)  # beside it, asked for
     assert (tmp_path / "runs.csv").read_bytes() == before
+    ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=tmp_path,
+                   resume=True)  # the study there goes on
+
+
+def test_a_study_is_not_written_into_a_runs_folder(tmp_path: Path) -> None:
+    """``montecarlo --out`` or ``sweep --out`` of a run's folder: refused
+    unless ``force``, the run as it was."""
+    sc = ah.load(STATIC, {"run.steps": 4})
+    ah.run(sc).save(tmp_path)
+    before = (tmp_path / "record.msgpack").read_bytes()
+    with pytest.raises(ah.ArgumentError, match=r"holds a run \(metrics.json, record.msgpack\), "
+                                               "not a study; give another --out, or --force"):
+        ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=tmp_path)
+    assert not (tmp_path / "runs.csv").exists()
+    ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=tmp_path,
+                   force=True)  # beside it, asked for
+    assert (tmp_path / "record.msgpack").read_bytes() == before
+    assert (tmp_path / "runs.csv").exists()
 
 
 def test_a_run_is_not_written_over_a_run_of_other_values_or_over_a_launch(

@@ -192,6 +192,8 @@ def _episode(sc: Scenario, seed: int) -> Episode:
 
 def _keys_documented(kind: str, plugin: Plugin) -> CheckItem:
     item = "keys documented"
+    if plugin.builtin:
+        return _builtin_keys(kind, plugin.name)
     if plugin.config is None:
         return CheckItem(item, True, "it has no keys")
     fields = dataclasses.fields(plugin.config)
@@ -201,6 +203,28 @@ def _keys_documented(kind: str, plugin: Plugin) -> CheckItem:
                          f"{', '.join(bare)} without a doc (declare each with "
                          "auvhunt.plugins.spec(default, doc, unit, ...))")
     return CheckItem(item, True, f"{len(fields)} keys")
+
+
+def _builtin_keys(kind: str, name: str) -> CheckItem:
+    """A built-in's keys are the scenario's own (``auvhunt keys``): its table
+    ([controller.hap-iapf]) or, with none, the section the built-ins of its
+    kind share ([estimation], [channel])."""
+    from auvhunt.scenarios.docs import describe
+
+    own = f"{SECTIONS[kind]}.{name}."
+    rows = [r for r in describe() if r[0].startswith(own)]
+    where = f"[{own[:-1]}]"
+    if not rows and kind != "controller":
+        shared = f"{SECTIONS[kind]}."
+        rows = [r for r in describe() if r[0].startswith(shared) and r[0].count(".") == 1]
+        where = f"[{SECTIONS[kind]}], shared by the built-in {kind}s"
+    if not rows:
+        return CheckItem("keys documented", True, "built in, with no keys of its own")
+    bare = [r[0] for r in rows if not r[3]]
+    if bare:
+        return CheckItem("keys documented", False, f"{', '.join(bare)} without a doc")
+    return CheckItem("keys documented", True, f"built in: {len(rows)} keys in {where} "
+                     "(auvhunt keys)")
 
 
 def _bounded(sc: Scenario, eps: list[Episode]) -> CheckItem:
