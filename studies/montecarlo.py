@@ -370,8 +370,10 @@ def summary_markdown(summ: Summary) -> str:
         p = paper.get(c, {})
         cs = s["completion_step"]
         ci = cs["ci95"]
-        cstr = (f"{fmt(cs['mean'])} ({fmt(cs['median'], 0)}) [{fmt(ci[0])}, {fmt(ci[1])}]"
-                if ci is not None else "-")
+        med = cs["median"]  # of whole steps: a half one between two of an even count
+        half = isinstance(med, float) and not med.is_integer()
+        cstr = (f"{fmt(cs['mean'])} ({fmt(med, 1 if half else 0)}) [{fmt(ci[0])}, "
+                f"{fmt(ci[1])}]" if ci is not None else "-")
         lines.append(
             f"| {c} | {s['runs']} | {rate_text(s, 'success')} | {rate_text(s, 'safe_success')} "
             f"| {fmt(s['hull_contacts']['mean'], 2)} | {cstr} | {fmt(p.get('steps'))} "

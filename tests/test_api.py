@@ -101,6 +101,23 @@ def test_monte_carlo_rows_and_summary() -> None:
     assert "| apf | 3 |" in mc.markdown()
 
 
+def test_a_median_between_two_steps_is_shown_with_its_half() -> None:
+    """Completion steps of an even count of runs: the median of 72 and 73
+    is 72.5 in summary.md, not 72 (round half to even)."""
+    import copy
+
+    from auvhunt.studies.montecarlo import summary_markdown
+
+    mc = ah.monte_carlo(ah.load(STATIC), seeds=[0, 1], controllers=["hap-iapf"], jobs=1,
+                        progress=False)
+    summ = copy.deepcopy(mc.summary)
+    steps = summ["controllers"]["hap-iapf"]["completion_step"]
+    steps.update(mean=72.5, median=72.5, ci95=[71.5, 73.5])
+    assert "| 72.5 (72.5) [71.5, 73.5] |" in summary_markdown(summ)
+    steps.update(median=72.0)
+    assert "| 72.5 (72) [71.5, 73.5] |" in summary_markdown(summ)
+
+
 @pytest.mark.parametrize("kwargs,msg", [
     ({"runs": 0}, "runs: must be an integer of at least 1"),
     ({"jobs": -1}, "jobs: must be an integer of at least 0"),

@@ -18,17 +18,22 @@ from auvhunt.api.base import (
 from auvhunt.messages import Row, Value
 from auvhunt.scenarios.schema import Scenario
 
+RUNS = 100  # seeds per point of a study unless the runs or the seeds are given
+
 if TYPE_CHECKING:
     from auvhunt.studies.compare import Paired
     from auvhunt.studies.results import EpisodeMetrics, Summary, SweepPoint
     from auvhunt.studies.study import Study
 
 
-def _study(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int,
+def _study(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None,
            controllers: Sequence[str] | None, jobs: int, seeds: Sequence[int] | None,
            fixed: Mapping[str, Value] | None) -> Study:
     from auvhunt.studies.study import StudyError, make_study
 
+    if runs is not None and seeds is not None:
+        raise ArgumentError(f"runs={runs} and seeds: give one (the seeds say how many runs)")
+    runs = RUNS if runs is None else runs
     check_counts(runs, jobs)
     names = None if controllers is None else check_controllers(sc, controllers)
     if seeds is not None and "run.seed" in (fixed or {}):
@@ -95,13 +100,14 @@ class MonteCarlo:
         return [out / "summary.json", out / "summary.md"]
 
 
-def monte_carlo(sc: Scenario, runs: int = 100, controllers: Sequence[str] | None = None,
+def monte_carlo(sc: Scenario, runs: int | None = None, controllers: Sequence[str] | None = None,
                 jobs: int = 0, progress: bool = True, seeds: Sequence[int] | None = None,
                 out: str | Path | None = None, resume: bool = False, force: bool = False,
                 fixed: Mapping[str, Value] | None = None, command: str | None = None,
                 cluster: str | None = None, chunk: int = 1) -> MonteCarlo:
     """In-process episodes of every controller on the same seeds: ``seeds``,
-    or ``run.seed`` to ``run.seed + runs - 1``; on ``jobs`` processes (0: one
+    or ``run.seed`` to ``run.seed + runs - 1`` (``runs`` 100 unless given;
+    not both); on ``jobs`` processes (0: one
     per core). ``controllers`` defaults to the scenario's own.
 
     With ``out`` every run is appended to ``out/runs.csv`` as it finishes and
@@ -141,7 +147,7 @@ class Sweep:
     made: int = 0  # runs this call ran (the rest were in the table already)
 
 
-def sweep(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int = 100,
+def sweep(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None = None,
           controllers: Sequence[str] | None = None, jobs: int = 0, progress: bool = True,
           out: str | Path | None = None, seeds: Sequence[int] | None = None,
           resume: bool = False, force: bool = False, fixed: Mapping[str, Value] | None = None,

@@ -36,7 +36,7 @@ class StudyArgs(TypedDict):
     """The arguments montecarlo and sweep share, as ``api.monte_carlo`` and
     ``api.sweep`` take them."""
 
-    runs: int
+    runs: int | None
     seeds: list[int] | None
     jobs: int
     fixed: dict[str, api.Value]
@@ -55,7 +55,7 @@ def _study_args(args: argparse.Namespace) -> StudyArgs:
     if args.seeds is not None and args.runs is not None:
         raise BadInput(f"--runs {args.runs} and --seeds {args.seeds!r}: give one (the "
                        "seeds say how many runs)")
-    runs = _positive("--runs", 100 if args.runs is None else args.runs)
+    runs = None if args.runs is None else _positive("--runs", args.runs)
     seeds = None if args.seeds is None else api.parse_seeds(args.seeds)
     fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
     return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
