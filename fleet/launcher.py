@@ -145,7 +145,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
            listen: list[str] | None = None, connect: list[str] | None = None,
            zenoh_args: list[str] | None = None, viewer: tuple[str, int] | None = None,
            record_bus: Path | None = None, agents_per_process: int = 1,
-           hub: bool = False, pin_cores: bool = False) -> Launched:
+           hub: bool = False, pin_cores: bool = False,
+           on_start: Callable[[str, dict[str, int]], None] | None = None) -> Launched:
     """Run the fleet, or this machine's part of it; what became of its nodes.
 
     The whole fleet (the default) meets on a free loopback port. A part
@@ -161,7 +162,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     ``agents_per_process``: up to that many agents (consecutive ids) share
     one process and session; ``hub``: the channel and the recorder run in
     the world's process (fleet/hub.py); ``pin_cores``: each process started
-    on one CPU of this process's, in turn (``placed``)."""
+    on one CPU of this process's, in turn (``placed``); ``on_start(run id,
+    node -> pid)`` once every process is started."""
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)
@@ -203,6 +205,8 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
                                 hub and role == "world"))
         pids = _write_nodes(out, run_id, meet, nodes, cpus)
         note = register(run_id, out, sc.source, pids)
+        if on_start is not None:
+            on_start(run_id, pids)
         with _faults(sc, pids, has_world, run_id, meet.hub, zenoh_args) as faults:
             res = _run(sc, out, nodes, pids, has_world, start_timeout_s, stopping,
                        out / "record.msgpack", run_id)

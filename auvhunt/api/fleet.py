@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -236,7 +236,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            zenoh_args: Sequence[str] = (), start_timeout_s: float = 20.0,
            secure: str | Path | None = None, viewer: int | str | None = None,
            record_bus: str | Path | None = None, force: bool = False,
-           agents_per_process: int = 1, hub: bool = False, pin_cores: bool = False) -> Fleet:
+           agents_per_process: int = 1, hub: bool = False, pin_cores: bool = False,
+           on_start: Callable[[str, dict[str, int]], None] | None = None) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
     left behind, whatever happens.
@@ -260,7 +261,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     ``hub`` runs the channel and the recorder in the world's process
     (fleet/hub.py): only the agents' messages cross Zenoh, and the lockstep
     tick is shorter (plain mode, no scripted fault on those three nodes).
-    ``pin_cores``: each process it starts on one CPU, in turn (docs/distributed.md)."""
+    ``pin_cores``: each process it starts on one CPU, in turn (docs/distributed.md).
+    ``on_start(run_id, {node: pid})`` is called once they are all started."""
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
 
@@ -290,7 +292,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                           zenoh_args=zargs, viewer=viewer_at(viewer),
                           record_bus=None if record_bus is None else Path(record_bus),
                           agents_per_process=agents_per_process, hub=hub,
-                          pin_cores=pin_cores)
+                          pin_cores=pin_cores, on_start=on_start)
     except LaunchError as exc:
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None

@@ -126,19 +126,38 @@ def _recorder_here(args: argparse.Namespace, sc: Scenario) -> bool:
     return "recorder" in roles or (args.hub and "world" in roles)
 
 
+def _launched(sc: Scenario, run_id: str, nodes: dict[str, int], pinned: bool) -> str:
+    """What a whole launch started: its processes and run id."""
+    procs = len(set(nodes.values()))
+    grouped = len({pid for name, pid in nodes.items() if name.startswith("agent")})
+    agents = (f"{sc.fleet.count} agents" if grouped == sc.fleet.count
+              else f"{sc.fleet.count} agents in {grouped}")
+    central = ("world with channel and recorder" if nodes.get("channel") == nodes.get("world")
+               else "world, channel, recorder")
+    viewer = ", viewer" if "viewer" in nodes else ""
+    pin = "; each on one CPU, nodes.json names it" if pinned else ""
+    return (f"launched {procs} processes ({central}, {agents}{viewer}{pin}), run {run_id} "
+            f"(auvhunt stop {run_id} ends it)")
+
+
 def cmd_launch(args: argparse.Namespace) -> int:
     sc = _load(args)
     zargs = api.zenoh_args(args.connect, args.listen, args.zenoh_config, args.cfg, args.secure)
     seed = sc.run.seed if args.seed is None else args.seed
     out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
     whole = args.nodes is None and not args.listen and not args.connect
+
+    def started(run_id: str, nodes: dict[str, int]) -> None:
+        # at the start, so that a long run's id is on the screen for `auvhunt stop`
+        print(_launched(sc, run_id, nodes, args.pin_cores) if whole else
+              f"started {', '.join(nodes)} of run {run_id} here", flush=True)
     try:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
                         start_timeout_s=args.start_timeout, secure=args.secure,
                         viewer=args.viewer, record_bus=args.record_bus, force=args.force,
                         agents_per_process=args.agents_per_process, hub=args.hub,
-                        pin_cores=args.pin_cores)
+                        pin_cores=args.pin_cores, on_start=started)
     except KeyboardInterrupt:
         kept = [f"record so far in {out}/record.msgpack"] * (out / "record.msgpack").is_file()
         if (out / "metrics.json").exists():
@@ -163,18 +182,6 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if fl.metrics is None:
         return EXIT_OK  # the metrics are made where the record is
     m = fl.metrics
-    if whole:
-        procs = len(set(fl.nodes.values()))
-        grouped = len({pid for name, pid in fl.nodes.items() if name.startswith("agent")})
-        agents = (f"{sc.fleet.count} agents" if grouped == sc.fleet.count
-                  else f"{sc.fleet.count} agents in {grouped}")
-        central = ("world with channel and recorder"
-                   if fl.nodes.get("channel") == fl.nodes.get("world") else
-                   "world, channel, recorder")
-        viewer = ", viewer" if "viewer" in fl.nodes else ""
-        pinned = "; each on one CPU, nodes.json names it" if args.pin_cores else ""
-        print(f"launched {procs} processes ({central}, {agents}{viewer}{pinned}), "
-              f"run {fl.run_id}")
     print(api.summary_line(m))
     if m["auvs_lost"]:
         print(f"AUVs lost during the run: {m['auvs_lost']}, re-admitted: "
