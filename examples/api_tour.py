@@ -46,8 +46,9 @@ def main(out: Path, runs: int = RUNS) -> None:
     print(f"launched {len(fl.nodes)} processes; record equal to the in-process one: {same}")
 
     # The same fleet in secure mode: a fleet CA, a certificate per node,
-    # mutual TLS and access rules that let each node put only its own keys.
-    names = ah.certs(lossy, out / "certs")
+    # mutual TLS and access rules that let each node put only its own keys
+    # (force: this tour's own CA, made anew when the tour runs again).
+    names = ah.certs(lossy, out / "certs", force=True)
     secure = ah.launch(lossy, seed=3, out=out / "secure", secure=out / "certs")
     print(f"secure mode ({len(names)} certificates): record equal: "
           f"{secure.record.ticks == ep.record.ticks}")

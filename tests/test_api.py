@@ -230,6 +230,7 @@ def test_a_failed_launch_raises_and_leaves_no_process(tmp_path: Path) -> None:
 
 @pytest.mark.process
 def test_the_example_script_runs(tmp_path: Path) -> None:
+    ah.certs(ah.load(STATIC), tmp_path / "certs")  # as a run of the tour before leaves
     r = subprocess.run([sys.executable, "examples/api_tour.py", str(tmp_path)], cwd=ROOT,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr

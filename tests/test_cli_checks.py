@@ -155,6 +155,10 @@ def test_help_everywhere() -> None:
     assert "(default: 100; not with --seeds)" in flat and "(default: 0)" in flat
     assert "or the one of --set fleet.controller" in flat
     assert "(default 20)" in " ".join(cli_run("launch", "--help").stdout.split())
+    from importlib.metadata import version
+
+    r = cli_run("--version")
+    assert r.returncode == 0 and r.stdout == f"auvhunt {version('auvhunt')}\n"
 
 
 def test_launch_in_parts_names_what_is_missing() -> None:

@@ -77,6 +77,7 @@ Commands = argparse._SubParsersAction  # what add_subparsers returns, to add com
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="auvhunt", description="Cooperative hunting by AUV swarms "
                 "(HAP-IAPF, APF, OAPF) under weak underwater communication.")
+    p.add_argument("--version", action="version", version=f"auvhunt {_version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _episode_commands(sub)
     _node_commands(sub)
@@ -86,9 +87,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _version() -> str:
+    """The installed package's version ("unknown" in a tree never installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("auvhunt")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def _plugin_commands(sub: Commands[_Parser]) -> None:
     ck = sub.add_parser("check", help="the conformance check of a controller, estimator or "
-                        "channel model (a plugin or a built-in): exit 0 if it passes, 1 if not")
+                        "channel model (a plugin or a built-in): exit 0 if it passes, 1 if not, 2 "
+                        "for a name or --scenario it cannot start on")
     ck.add_argument("kind", choices=("controller", "estimator", "channel"))
     ck.add_argument("name")
     ck.add_argument("--scenario", help="the world to check it on (default "
