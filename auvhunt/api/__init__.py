@@ -17,7 +17,7 @@ folder: its nodes write their record and logs there).
 """
 
 from auvhunt.api.base import ArgumentError, FleetError
-from auvhunt.api.episodes import Episode, check_run_out, load, run, summary_line
+from auvhunt.api.episodes import RUN_FILES, Episode, check_run_out, load, run, summary_line
 from auvhunt.api.files import (
     CutRecord,
     animate,
@@ -53,7 +53,8 @@ from auvhunt.api.studies import (
 from auvhunt.messages import Value
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
-__all__ = ["ArgumentError", "CONTROLLERS", "CheckReport", "check_plugin", "list_plugins",
+__all__ = ["ArgumentError", "CONTROLLERS", "RUN_FILES", "CheckReport", "check_plugin",
+           "list_plugins",
            "register_channel", "register_controller", "register_estimator", "unregister",
            "CutRecord", "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "Value", "animate",

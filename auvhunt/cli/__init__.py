@@ -64,10 +64,17 @@ def _study_args(args: argparse.Namespace) -> StudyArgs:
             "command": " ".join(["auvhunt", *sys.argv[1:]])}
 
 
-def _ran(made: int, total: int, wall_s: float | None = None) -> str:
+def _ran(made: int, total: int, wall_s: float | None = None, where: str = "") -> str:
     took = f" in {wall_s:.2f} s" if wall_s is not None else ""
-    return (f"ran {made} run(s){took}" + (f"; {total - made} were in the table already"
-                                          if total > made else ""))
+    on = f" on {where}" if where else ""
+    return (f"ran {made} run(s){took}{on}" + (f"; {total - made} were in the table already"
+                                              if total > made else ""))
+
+
+def _wrote(out: Path, names: list[str]) -> str:
+    """'wrote out/a, out/b': those of ``names`` that are there (a file or a folder/)."""
+    return "wrote " + ", ".join(f"{out / n}" + "/" * (out / n).is_dir()
+                                for n in names if (out / n).exists())
 
 
 def _load(args: argparse.Namespace) -> Scenario:
@@ -190,7 +197,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if sc.run.clock == "realtime":
         print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
               f"command(s), {m['stale_commands']} stale")
-    print(f"wrote {out}/metrics.json, {out}/record.msgpack, {out}/trajectory.png")
+    print(_wrote(out, list(api.RUN_FILES)))
     if args.strict and m["security"]["events"]:
         return EXIT_INTEGRITY
     return EXIT_OK
@@ -274,9 +281,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     print(mc.markdown())
     where = (f"the cluster at {args.cluster}" if args.cluster
              else f"{mc.summary['jobs']} process(es)")
-    print(f"{_ran(mc.made, len(mc.rows), mc.summary['wall_time_s'])} on {where}")
-    print(f"wrote {out}/runs.csv, {out}/study.json, {out}/summary.json, {out}/summary.md, "
-          f"{out}/summary.png")
+    print(_ran(mc.made, len(mc.rows), mc.summary["wall_time_s"], where))
+    print(_wrote(out, ["runs.csv", "runs.parquet", "study.json", "summary.json", "summary.md",
+                       "summary.png"]))
     return EXIT_OK
 
 
@@ -301,10 +308,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _interrupted(out)
     print((out / "sweep.md").read_text(encoding="utf-8"))
     print(_ran(sw.made, len(sw.rows)))
-    names = ["runs.csv", "study.json", "sweep.json", "sweep.md", "sweep.png",
-             "sweep_heatmap.png"]
-    print("wrote " + ", ".join(f"{out}/{n}" for n in names if (out / n).exists())
-          + f" ({len(sw.points)} points)")
+    print(_wrote(out, ["runs.csv", "runs.parquet", "study.json", "sweep.json", "sweep.md",
+                       "sweep.png", "sweep_heatmap.png"]) + f" ({len(sw.points)} points)")
     return EXIT_OK
 
 
