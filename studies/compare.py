@@ -122,11 +122,19 @@ def compare_markdown(axis: str, base: str, rows: list[Paired], made: str = "") -
     return "\n".join(lines) + "\n"
 
 
+def row_labels(axis: str, rows: list[Paired]) -> list[str]:
+    """The figure's row labels: every value with its key, the other axes'
+    then the compared one's ('channel.loss_probability=0.3,
+    fleet.controller=apf'); a bare '0.3' would not say which axis it is of."""
+    return [", ".join(f"{k}={v}" for k, v in [*r.point.items(), (axis, r.value)])
+            for r in rows]
+
+
 def compare_figure(axis: str, base: str, rows: list[Paired], path: Path) -> None:
     """Success and safe success minus the base per row, with their intervals."""
     from matplotlib.figure import Figure
 
-    labels = [", ".join([*map(str, r.point.values()), f"{axis}={r.value}"]) for r in rows]
+    labels = row_labels(axis, rows)
     fig = Figure(figsize=(8, 2.0 + 0.6 * max(len(rows), 1)), layout="constrained")
     ax = fig.add_subplot()
     for k, (name, off) in enumerate((("success", -0.15), ("safe success", 0.15))):

@@ -86,3 +86,18 @@ def test_compare_a_real_study_through_the_command_line(tmp_path: Path,
     assert main(["compare", str(out), "--axis", "fleet.count", "--base", "8"]) == 2
     assert "not an axis" in capsys.readouterr().err
     assert main(["compare", str(out), "--axis", AXIS, "--base", "maybe"]) == 2
+
+
+def test_the_figures_rows_name_the_key_of_every_value(tmp_path: Path) -> None:
+    """compare.png: 'channel.loss_probability=0.3, fleet.controller=apf', not '0.3, ...'."""
+    from auvhunt.studies.compare import Paired, compare_figure, row_labels
+    from auvhunt.studies.results import Stats
+
+    none: Stats = {"n": 0, "mean": None, "median": None, "ci95": None}
+    rows = [Paired({"channel.loss_probability": v}, "apf", 3, [0.0, -0.5, 0.5], 1.0,
+                   [0.0, -0.5, 0.5], 1.0, none) for v in ("0", "0.3")]
+    assert row_labels("fleet.controller", rows) == [
+        "channel.loss_probability=0, fleet.controller=apf",
+        "channel.loss_probability=0.3, fleet.controller=apf"]
+    compare_figure("fleet.controller", "hap-iapf", rows, tmp_path / "compare.png")
+    assert (tmp_path / "compare.png").stat().st_size > 5_000
