@@ -45,19 +45,47 @@ def auv_colours(n: int) -> list[tuple[float, float, float, float]]:
 LEGEND_AUVS = 20  # up to this many AUVs, each has its line in a legend
 
 
-def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
-    pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
-    radii = obstacle_radii_m(rec.header)
-    safety = _safety_m(rec)
+def _lost_at(active: np.ndarray, i: int) -> list[int]:
+    """The ticks at which AUV ``i`` went from active to lost."""
+    return [k for k in range(1, len(active)) if active[k - 1, i] and not active[k, i]]
+
+
+def _draw_tracks(ax: Axes, rec: Record) -> None:
+    """Each AUV's track in its colour; where it was lost (``active`` false:
+    its node gone) dashed and faint, with an x where it was lost."""
+    pos = rec.positions
     n = pos.shape[1]
+    active = np.array([t.active for t in rec.ticks], dtype=bool).reshape(len(rec.ticks), n)
     colours = auv_colours(n)
     for i in range(n):
+        lost = _lost_at(active, i)
         # a large fleet: one legend line for all (a line per AUV would
         # cover the plot)
         label = (f"AUV {i}" if n <= LEGEND_AUVS
                  else f"AUVs 0-{n - 1} (colour by id)" if i == 0 else None)
-        ax.plot(pos[:, i, 0], pos[:, i, 1], lw=1.0, color=colours[i], label=label)
+        if label and lost and n <= LEGEND_AUVS:
+            label += f" (lost at t = {rec.ticks[lost[0]].t:g} s"
+            label += ")" if not active[-1, i] else ", back)"
+        track = np.where(active[:, i, None], pos[:, i], np.nan)
+        ax.plot(track[:, 0], track[:, 1], lw=1.0, color=colours[i], label=label)
+        if lost:  # the lost ticks and the active ticks either side, so the lines join
+            off = ~active[:, i]
+            near = off | np.append(off[1:], False) | np.insert(off[:-1], 0, False)
+            gone = np.where(near[:, None], pos[:, i], np.nan)
+            ax.plot(gone[:, 0], gone[:, 1], "--", lw=0.9, color=colours[i], alpha=0.55)
+            ax.plot(pos[lost, i, 0], pos[lost, i, 1], "x", ms=8, mew=2, color=colours[i])
         ax.plot(*pos[0, i], "o", ms=3, color=colours[i])
+    if not active.all():
+        ax.plot([], [], "kx--", lw=0.9, ms=7, alpha=0.7, label="lost (node gone): x, then dashed")
+
+
+def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
+    """The tracks, the target, the obstacles and the final ring, joining the
+    AUVs active at the end (a lost AUV is not part of the formation)."""
+    pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
+    radii = obstacle_radii_m(rec.header)
+    safety = _safety_m(rec)
+    _draw_tracks(ax, rec)
     ax.plot(tgt[:, 0], tgt[:, 1], "r--", lw=1.2, label="target")
     ax.plot(*tgt[-1], "r*", ms=12)
     for j, r in enumerate(radii):
@@ -65,7 +93,7 @@ def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
         for k in ([0, len(obs) - 1] if np.ptp(obs[:, j], axis=0).any() else [len(obs) - 1]):
             ax.add_patch(Circle(obs[k, j], r, color="0.3", alpha=0.6 if k else 0.25))
         ax.add_patch(Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
-    final = pos[-1]
+    final = pos[-1][np.asarray(rec.ticks[-1].active, dtype=bool)]
     ring = np.vstack([final[np.argsort(np.arctan2(*(final - tgt[-1]).T[::-1]))]])
     ax.fill(ring[:, 0], ring[:, 1], fill=False, ec="k", lw=0.8)
     ax.set_aspect("equal")
@@ -87,9 +115,10 @@ def world_text(rec: Record) -> str:
             + (f", {moving} of them moving" if moving else ""))
 
 
-def trajectory_figure(rec: Record, path: str | Path, title: str = "") -> None:
+def trajectory_figure(rec: Record, path: str | Path, title: str = "",
+                      metadata: dict[str, str] | None = None) -> None:
     """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10);
-    a drawn world says so under the title."""
+    a drawn world says so under the title. ``metadata``: the PNG's text."""
     fig = Figure(figsize=(6.5, 6.5))
     ax = fig.subplots()
     world = world_text(rec)
@@ -101,11 +130,12 @@ def trajectory_figure(rec: Record, path: str | Path, title: str = "") -> None:
         ax.title.set_fontsize(8)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, metadata=metadata)
 
 
 def detail_figure(rec: Record, path: str | Path, title: str = "",
-                  completion_step: int | None = None) -> None:
+                  completion_step: int | None = None,
+                  metadata: dict[str, str] | None = None) -> None:
     """Start, obstacle passage, centre-to-target distance, obstacle distances
     (cf. Figs. 5, 7, 9, 11)."""
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
@@ -154,7 +184,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     d.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=metadata)
 
 
 def _number(text: str) -> float | None:
