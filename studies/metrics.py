@@ -138,7 +138,10 @@ def safety_metrics(rec: Record) -> SafetyMetrics:
 
 
 def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
-                    compute_time_s: float) -> EpisodeMetrics:
+                    compute_time_s: float,
+                    overrides: dict[str, str] | None = None) -> EpisodeMetrics:
+    """An episode's metrics from its record; ``overrides`` (what the
+    scenario changes from its file) kept with them when given."""
     pos, vel = rec.positions, rec.velocities
     active = np.array([t.active for t in rec.ticks], dtype=bool)
     live = active[-1]
@@ -149,7 +152,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
     safety = safety_metrics(rec)
     sense_m = sc.world.target_range_m or sc.fleet.sensing_range_m
     first_seen = first_detection_tick(rec, sense_m)
-    return {
+    m: EpisodeMetrics = {
         "scenario": sc.run.name,
         "controller": sc.fleet.controller,
         "estimator": sc.fleet.estimator,
@@ -183,6 +186,9 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         **weak_comm_metrics(sc, rec),
         "events": [e for t in rec.ticks for e in t.events],
     }
+    if overrides is not None:
+        m["overrides"] = overrides
+    return m
 
 
 def outcome_text(m: EpisodeMetrics) -> str:
@@ -203,9 +209,11 @@ def outcome_text(m: EpisodeMetrics) -> str:
     return verdict + (f" ({', '.join(harm)})" if harm else "")
 
 
-def run_metrics(sc: Scenario, run: EngineRun) -> EpisodeMetrics:
+def run_metrics(sc: Scenario, run: EngineRun,
+                overrides: dict[str, str] | None = None) -> EpisodeMetrics:
     """The metrics of an in-process episode."""
-    return episode_metrics(sc, run.record, run.completion_step, run.compute_time_s)
+    return episode_metrics(sc, run.record, run.completion_step, run.compute_time_s,
+                           overrides)
 
 
 def episode(sc: Scenario) -> EpisodeMetrics:
@@ -220,17 +228,18 @@ NO_FOOTER: Footer = {"type": "none", "dropped": {}, "duplicates": {}, "foreign_c
 
 def fleet_metrics(sc: Scenario, rec: Record, nodes: dict[str, int],
                   faults: list[Event] | None = None,
-                  zenoh: ZenohRefusals | None = None) -> FleetMetrics:
+                  zenoh: ZenohRefusals | None = None,
+                  overrides: dict[str, str] | None = None) -> FleetMetrics:
     """The metrics of a launched fleet's record (its footer says how it ended),
     with what only a distributed run has: its nodes, the payloads they
     dropped as malformed, the clock, late and stale commands, what the
     nodes refused as repeats (a second command of a tick, a second message
     of a key and tick) or as not the world's (an 'end' or 'abort'), and
     the TLS sessions Zenoh refused (``zenoh``, from the node logs:
-    fleet/zenoh_log.py)."""
+    fleet/zenoh_log.py); ``overrides`` kept as ``episode_metrics`` keeps them."""
     foot = rec.footer or NO_FOOTER
     m = episode_metrics(sc, rec, foot.get("completion_step"),
-                        float(foot.get("compute_time_s", 0.0)))
+                        float(foot.get("compute_time_s", 0.0)), overrides)
     # what peers other than the fleet's own nodes may have sent (docs/distributed.md)
     refused: RefusedCounts = {
         "duplicate_commands": int(sum(foot.get("duplicate_commands", []))),

@@ -125,6 +125,9 @@ class EpisodeMetrics(TypedDict):
     connectivity: ConnectivityMetrics
     stragglers: int                 # AUVs out of everyone's range at the end
     events: list[Event]
+    # what the scenario changes from its file (--set; the seed and controller
+    # apart), as the run's figure names them: in metrics.json of run and launch
+    overrides: NotRequired[dict[str, str]]
 
 
 class HostMetrics(TypedDict):

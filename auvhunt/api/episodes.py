@@ -35,30 +35,60 @@ class Episode:
         into ``out``; return their paths. A folder that holds another run
         (another scenario, controller, seed or value) or a launched one is
         refused unless ``force`` (``check_run_out``)."""
-        from auvhunt.studies.metrics import outcome_text
         from auvhunt.studies.plots import trajectory_figure
 
         check_run_out(out, self.scenario, force)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        sc = self.scenario
         paths = [out / "metrics.json", out / "record.msgpack", out / "trajectory.png"]
         self.record.write(paths[1])
         write_json(paths[0], self.metrics)
-        trajectory_figure(self.record, paths[2],
-                          f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed}"
-                          f"{changes_text(sc)}\n{outcome_text(self.metrics)}")
+        trajectory_figure(self.record, paths[2], run_title(
+            self.record, self.metrics, launched=False, overrides=shown_overrides(self.scenario)))
         return paths
+
+
+def shown_overrides(sc: Scenario) -> dict[str, str]:
+    """What ``sc`` changes from its file, as a figure's title names it (the
+    seed and controller are named apart); {} when nothing."""
+    from auvhunt.studies.folder import overrides_of
+
+    return {k: v for k, v in overrides_of(sc).items()
+            if k not in ("run.seed", "fleet.controller")}
 
 
 def changes_text(sc: Scenario) -> str:
     """'; --set fleet.count=5, ...': what ``sc`` changes from its file, for a
     figure's title ('' when nothing; the seed and controller are named apart)."""
-    from auvhunt.studies.folder import overrides_of
+    return _set_text(shown_overrides(sc))
 
-    shown = {k: v for k, v in overrides_of(sc).items()
-             if k not in ("run.seed", "fleet.controller")}
+
+def _set_text(shown: dict[str, str]) -> str:
     return ("; --set " + ", ".join(f"{k}={v}" for k, v in shown.items())) if shown else ""
+
+
+def run_title(rec: Record, m: EpisodeMetrics | None, launched: bool,
+              overrides: dict[str, str] | None = None) -> str:
+    """The title of a run's figures, from its record and metrics: the run,
+    '(launched)', what its scenario changes from its file (``overrides``,
+    else the metrics' own), then how much the record holds when it is not
+    the whole run (a file cut short; a launch's record without its footer)
+    and the outcome (``m``; none when None)."""
+    from auvhunt.studies.metrics import outcome_text
+
+    h = rec.header
+    if overrides is None:
+        overrides = m.get("overrides", {}) if m is not None else {}
+    head = (f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}"
+            + " (launched)" * launched + _set_text(overrides))
+    notes = []
+    if rec.cut:
+        notes.append(f"file cut short: {len(rec.ticks)} ticks")
+    elif launched and rec.footer is None:
+        notes.append(f"partial: {len(rec.ticks)} ticks, no footer (the launch did not end)")
+    if m is not None:
+        notes.append(outcome_text(m))
+    return "\n".join([head, *notes])
 
 
 def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
@@ -118,7 +148,7 @@ def run(sc: Scenario, seed: int | None = None, controller: str | None = None) ->
 
     sc = with_seed(sc, seed, controller)
     result = run_episode(sc)
-    return Episode(sc, result.record, run_metrics(sc, result))
+    return Episode(sc, result.record, run_metrics(sc, result, shown_overrides(sc)))
 
 
 def summary_line(m: EpisodeMetrics) -> str:

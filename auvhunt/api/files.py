@@ -4,9 +4,13 @@ study folder, an MCAP replay, the table of scenario keys."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError
 from auvhunt.engine.record import Record
+
+if TYPE_CHECKING:
+    from auvhunt.studies.results import EpisodeMetrics
 
 
 def read_record(path: str | Path) -> Record:
@@ -58,6 +62,9 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
     try:
         points, done, total = folder_points(folder)
     except StudyError as exc:
+        if (folder / "record.msgpack").is_file() and not (folder / PROVENANCE).is_file():
+            raise ArgumentError(f"{folder}: a run's folder, not a study's; plot its record: "
+                                f"auvhunt plot {folder / 'record.msgpack'}") from None
         raise ArgumentError(str(exc)) from None
     axes = list(json.loads((folder / PROVENANCE).read_text(encoding="utf-8"))["axes"])
     where = Path(out) if out else folder
@@ -72,23 +79,72 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
     return wrote, f"{len(points)} points{partial}"
 
 
-def _title(rec: Record) -> str:
+def _metrics_beside(rec: Record, folder: Path) -> EpisodeMetrics | None:
+    """The run's metrics.json in ``folder`` when it is this record's (the same
+    run and as many steps); None if there is none or it is another's."""
+    import json
+
+    try:
+        m = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
     h = rec.header
-    cut = f" (file cut short: {len(rec.ticks)} ticks)" if rec.cut else ""
-    return f"{h.get('name')}: {h.get('controller')}, seed {h.get('seed')}{cut}"
+    same = isinstance(m, dict) and (m.get("scenario"), m.get("controller"), m.get("seed"),
+                                    m.get("steps")) == (h.get("name"), h.get("controller"),
+                                                        h.get("seed"), len(rec.ticks) - 1)
+    return m if same else None  # type: ignore[return-value]
 
 
-def plot_record(path: str | Path, out: str | Path | None = None) -> list[Path]:
+def _record_title(rec: Record, path: str | Path, outcome: bool = True) -> str:
+    """The title the run gave its figures, from the record and its folder:
+    launched if it has a footer or its folder a launch's files; without the
+    outcome unless ``outcome`` (a replay does not tell the end first)."""
+    from auvhunt.api.episodes import run_title
+
+    folder = Path(path).parent
+    m = _metrics_beside(rec, folder)
+    launched = (rec.footer is not None or (m is not None and "runtime" in m)
+                or (folder / "nodes.json").is_file())
+    return run_title(rec, m if outcome else None, launched,
+                     m.get("overrides", {}) if m is not None else {})
+
+
+REPLOT = "auvhunt plot"  # a PNG's Software text: a figure that plot drew
+
+
+def _replaceable(png: Path) -> bool:
+    """Whether ``png`` may be replaced unasked: it is not there, or plot drew it."""
+    from PIL import Image
+
+    if not png.exists():
+        return True
+    try:
+        with Image.open(png) as im:
+            return im.info.get("Software") == REPLOT
+    except (OSError, ValueError):  # not a PNG: not one to replace unasked
+        return False
+
+
+def plot_record(path: str | Path, out: str | Path | None = None,
+                force: bool = False) -> list[Path]:
     """``trajectory.png`` and ``detail.png`` of a run record, into ``out``
-    (default: the record's folder)."""
+    (default: the record's folder), titled as the run titled its own figure
+    (from the record's footer and the folder's metrics.json). A
+    ``trajectory.png`` there that plot did not draw (the run's own) is an
+    ArgumentError unless ``force``; one that plot drew is replaced."""
     from auvhunt.studies.plots import detail_figure, trajectory_figure
 
     rec = _drawable(path)
     where = Path(out) if out else Path(path).parent
+    figure = where / "trajectory.png"
+    if not force and not _replaceable(figure):
+        raise ArgumentError(f"{figure}: the run's own figure is there; give --out DIR for "
+                            "the figures, or --force to replace it")
     where.mkdir(parents=True, exist_ok=True)
-    trajectory_figure(rec, where / "trajectory.png", _title(rec))
-    detail_figure(rec, where / "detail.png", _title(rec))
-    return [where / "trajectory.png", where / "detail.png"]
+    title, mark = _record_title(rec, path), {"Software": REPLOT}
+    trajectory_figure(rec, figure, title, mark)
+    detail_figure(rec, where / "detail.png", title, metadata=mark)
+    return [figure, where / "detail.png"]
 
 
 def animate(path: str | Path, target: str | Path) -> int:
@@ -105,7 +161,7 @@ def animate(path: str | Path, target: str | Path) -> int:
         raise ArgumentError(f"--animate {target}: an MP4 needs ffmpeg on the PATH; "
                             "a .gif needs nothing more")
     rec = _drawable(path)
-    return animation(rec, target, _title(rec))
+    return animation(rec, target, _record_title(rec, path, outcome=False))
 
 
 def export(path: str | Path, mcap: str | Path, force: bool = False) -> int:

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
-from auvhunt.api.episodes import changes_text, check_run_out
+from auvhunt.api.episodes import check_run_out, run_title, shown_overrides
 from auvhunt.api.nodes import OpenWarning, check_hub, check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.messages.values import Event, JsonMap
@@ -92,7 +92,8 @@ def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
         return
     nodes = json.loads((folder / "nodes.json").read_text())["nodes"] if (
         folder / "nodes.json").exists() else {}
-    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs", since))
+    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs", since),
+                      overrides=shown_overrides(sc))
     m["partial"] = True  # cut short: the run did not reach its end
     write_json(folder / "metrics.json", m)
 
@@ -197,7 +198,7 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
     written in ``folder`` (the node logs written since ``since`` are this
     run's); FleetError when the record holds no tick."""
     from auvhunt.fleet.zenoh_log import refusals
-    from auvhunt.studies.metrics import fleet_metrics, outcome_text
+    from auvhunt.studies.metrics import fleet_metrics
     from auvhunt.studies.plots import trajectory_figure
 
     rec = Record.read(record)
@@ -205,11 +206,10 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
         raise FleetError(f"the recorder wrote no tick of the run to {record}: it heard "
                          f"nothing from the world after the start; node logs in "
                          f"{folder}/logs")
-    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs", since))
+    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs", since),
+                      shown_overrides(sc))
     write_json(folder / "metrics.json", m)
-    trajectory_figure(rec, folder / "trajectory.png",
-                      f"{sc.run.name}: {sc.fleet.controller}, seed {sc.run.seed} (launched)"
-                      f"{changes_text(sc)}\n{outcome_text(m)}")
+    trajectory_figure(rec, folder / "trajectory.png", run_title(rec, m, launched=True))
     return rec, m
 
 

@@ -353,7 +353,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         frames = api.animate(path, args.animate)
         print(f"wrote {args.animate} ({frames} frames, one per tick)")
     else:
-        print(f"wrote {', '.join(map(str, api.plot_record(path, args.out)))}")
+        print(f"wrote {', '.join(map(str, api.plot_record(path, args.out, args.force)))}")
     return EXIT_OK
 
 

@@ -250,6 +250,8 @@ def _file_commands(sub: Commands[_Parser]) -> None:
     pl.add_argument("record", help="record.msgpack of a run, or the folder of a study "
                     "(montecarlo or sweep; an unfinished one too)")
     pl.add_argument("--out", help="output folder (default: beside the record)")
+    pl.add_argument("--force", action="store_true", help="replace the run's own "
+                    "trajectory.png (one that plot drew is replaced unasked)")
     pl.add_argument("--animate", metavar="FILE", help="a replay of a record instead, one "
                     "frame per tick: FILE.gif (or .mp4, with ffmpeg)")
 
