@@ -19,7 +19,7 @@ from typing import IO, TYPE_CHECKING, NotRequired, TypedDict
 
 from auvhunt.messages import JsonMap, Row, Value
 from auvhunt.scenarios.schema import Scenario, load, to_dict
-from auvhunt.studies.montecarlo import value_text
+from auvhunt.studies.montecarlo import seed_text, value_text
 from auvhunt.studies.table import SEED, TABLE, StudyError, read_table
 
 if TYPE_CHECKING:
@@ -251,8 +251,8 @@ def check_folder(study: Study, out: Path, resume: bool, force: bool
     old = json.loads(prov.read_text(encoding="utf-8")) if prov.exists() else {}
     for key, value in study.spec().items():
         if not _same(key, old.get(key), value):
-            raise StudyError(f"--resume: {out} holds another study ({key}: "
-                             f"{old.get(key)!r} there, {value!r} here)")
+            raise StudyError(f"--resume: {out} holds another study "
+                             f"({_differs(key, old, study)})")
     keys = Counter(study.row_key(r, r[SEED]) for r in rows)
     twice = [k for k, n in keys.items() if n > 1]
     if twice:
@@ -265,6 +265,28 @@ def check_folder(study: Study, out: Path, resume: bool, force: bool
         raise StudyError(f"--resume: {table} holds {len(extra)} run(s) that are not points "
                          f"of this study (e.g. {', '.join(extra[0])})")
     return rows
+
+
+def _differs(key: str, old: JsonMap, study: Study) -> str:
+    """How the folder's study differs from ``study`` in ``key`` of its spec:
+    the scenario values that differ, each axis's values, or the seeds."""
+    spec = study.spec()
+    there, axes, seeds = old.get("scenario"), old.get("axes"), old.get("seeds")
+    values = there.get("values") if isinstance(there, dict) else None
+    if key == "scenario_digest" and isinstance(values, dict):
+        changes = value_changes(values, to_dict(study.base))
+        if changes:
+            more = f" and {len(changes) - 3} more" if len(changes) > 3 else ""
+            return "scenario: " + "; ".join(changes[:3]) + more
+    if key == "axes" and isinstance(axes, dict):
+        def shown(text: dict[str, list[str]]) -> str:
+            return "; ".join(f"{k} = {', '.join(vs)}" for k, vs in text.items()) or "none"
+        return f"axes: {shown(_as_text(axes))} there, {shown(spec['axes'])} here"
+    if key == "seeds" and isinstance(seeds, list):
+        return (f"seeds {seed_text([x for x in seeds if isinstance(x, int)])} there, "
+                f"{seed_text(spec['seeds'])} here: more seeds extend a study, other seeds "
+                "are another")
+    return f"{key}: {old.get(key)!r} there, {spec[key]!r} here"  # type: ignore[literal-required]
 
 
 def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | None,

@@ -110,8 +110,27 @@ def test_more_seeds_extend_a_study_and_the_history_keeps_every_command(
     assert prov["axis_values"]["channel.loss_probability"] == [0.0, 0.5]  # typed
     assert set(prov["versions"]) >= {"python", "numpy", "msgpack"} and prov["host"]
     assert prov["scenario"]["values"]["fleet"]["count"] == 8
-    with pytest.raises(StudyError, match="holds another study"):  # fewer seeds: another one
+    with pytest.raises(StudyError, match=r"holds another study \(seeds 0-3 there, 0 here: "
+                       "more seeds extend a study"):  # fewer seeds: another one
         run_study(small([0]), jobs=1, progress=False, out=out, resume=True)
+
+
+def test_resume_names_what_differs_from_the_study_there(tmp_path: Path) -> None:
+    """Another scenario value or other axis values than the folder's study:
+    the error names the key and both values, not a digest."""
+    sc = ah.load(STATIC, {"run.steps": 4})
+    out = tmp_path / "s"
+    ah.sweep(sc, {"channel.loss_probability": [0, 0.3]}, runs=1, jobs=1, progress=False,
+             out=out)
+    with pytest.raises(ah.ArgumentError, match=r"holds another study \(scenario: fleet.count "
+                       r"8 there, 6 here\)"):
+        ah.sweep(sc.replace({"fleet.count": 6}), {"channel.loss_probability": [0, 0.3]},
+                 runs=1, jobs=1, progress=False, out=out, resume=True)
+    with pytest.raises(ah.ArgumentError, match=r"\(axes: channel.loss_probability = 0, 0.3; "
+                       r"fleet.controller = hap-iapf there, channel.loss_probability = 0, "
+                       r"0.1; fleet.controller = hap-iapf here\)"):
+        ah.sweep(sc, {"channel.loss_probability": [0, 0.1]}, runs=1, jobs=1, progress=False,
+                 out=out, resume=True)
 
 
 def test_force_leaves_nothing_of_the_old_study(tmp_path: Path) -> None:

@@ -76,7 +76,8 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
     if len(points[0]["values"]) == 2:
         draw_heatmap(points, where / "sweep_heatmap.png", partial)
         wrote.append(where / "sweep_heatmap.png")
-    return wrote, f"{len(points)} points{partial}"
+    cut = f"; partial: {done} of {total} runs" if done < total else ""
+    return wrote, f"{len(points)} point{'s' * (len(points) != 1)}{cut}"
 
 
 def _metrics_beside(rec: Record, folder: Path) -> EpisodeMetrics | None:
