@@ -3,11 +3,10 @@ access-control rules that let each node put and read only its own keys.
 
 ``auvhunt certs DIR --scenario S`` writes ``DIR/ca.pem`` (and ``ca.key``,
 to keep offline) and ``DIR/NAME.pem`` + ``DIR/NAME.key`` for every node of
-the scenario's fleet: ``world``, ``channel``, ``recorder``, ``agent-0`` ..
-``agent-(n-1)``, ``viewer`` (reads, writes nothing) and ``launcher`` (the
-launcher's own session that follows the ticks to carry out faults; reads
-``truth`` and ``ctl``, answers the start call). The certificate's common
-name is the node's identity.
+the fleet (common name: its identity): ``world``, ``channel``, ``recorder``,
+``agent-0`` .. ``agent-(n-1)``, ``viewer`` (reads only) and ``launcher``
+(follows the ticks to carry out faults). ``--add`` signs, with the CA
+there, those of a larger fleet that have none.
 
 With ``--secure DIR`` every session speaks TLS only (``tls/`` endpoints),
 presents its own certificate and requires one from each peer signed by the
@@ -134,14 +133,20 @@ def _issue(folder: Path, stem: str, cn: str, ca: x509.Certificate,
 
 
 def make_certs(folder: Path, count: int, days: float = 365.0,
-               names: list[str] | None = None) -> list[str]:
-    """A fleet CA and a key pair per node in ``folder``; the names written.
-    ECDSA P-256 keys. A new CA forgets every revocation (``names.json``): the
-    old certificates are not signed by it."""
+               names: list[str] | None = None, add: bool = False) -> list[str]:
+    """A fleet CA and a key pair per node in ``folder`` (ECDSA P-256); the
+    names written. A new CA forgets every revocation (``names.json``). With
+    ``add``, the CA there signs those of the nodes that have none, only."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
 
+    if add:
+        ca_cert, held_key = _fleet_ca(folder, "--add")
+        missing = [cn for cn in names or fleet_names(count) if not (folder / f"{cn}.pem").exists()]
+        for cn in missing:  # the CA, its other certificates and names.json as they are
+            _issue(folder, cn, cn, ca_cert, held_key, days)
+        return missing
     folder.mkdir(parents=True, exist_ok=True)
     now = dt.datetime.now(dt.UTC)
     ca_key = ec.generate_private_key(ec.SECP256R1())
@@ -178,8 +183,9 @@ def _revocable(folder: Path, name: str) -> None:
                           f"named {name}{hint}")
 
 
-def _fleet_ca(folder: Path, name: str) -> tuple[x509.Certificate, ec.EllipticCurvePrivateKey]:
-    """The CA certificate and its key in ``folder``, checked to belong together."""
+def _fleet_ca(folder: Path, asked: str) -> tuple[x509.Certificate, ec.EllipticCurvePrivateKey]:
+    """The CA certificate and its key in ``folder``, checked to belong together
+    (``asked``: the option that needs them, for the errors)."""
     from cryptography import x509
     from cryptography.hazmat.primitives import serialization
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -187,17 +193,17 @@ def _fleet_ca(folder: Path, name: str) -> tuple[x509.Certificate, ec.EllipticCur
     for f, what in (("ca.pem", "the fleet CA"),
                     ("ca.key", "the CA's private key (the one auvhunt certs kept beside it)")):
         if not (folder / f).is_file():
-            raise SecureError(f"--revoke {name}: {folder} holds no {f}, {what}")
+            raise SecureError(f"{asked}: {folder} holds no {f}, {what}")
     try:
         ca = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
         ca_key = serialization.load_pem_private_key((folder / "ca.key").read_bytes(), None)
     except (ValueError, TypeError) as exc:
-        raise SecureError(f"--revoke {name}: {folder}/ca.pem or ca.key cannot be read "
+        raise SecureError(f"{asked}: {folder}/ca.pem or ca.key cannot be read "
                           f"({exc})") from None
     if not isinstance(ca_key, ec.EllipticCurvePrivateKey):
-        raise SecureError(f"--revoke {name}: {folder}/ca.key is not an EC private key")
+        raise SecureError(f"{asked}: {folder}/ca.key is not an EC private key")
     if ca_key.public_key() != ca.public_key():
-        raise SecureError(f"--revoke {name}: {folder}/ca.key is not the key of "
+        raise SecureError(f"{asked}: {folder}/ca.key is not the key of "
                           f"{folder}/ca.pem (another fleet's?); nothing was changed")
     return ca, ca_key
 
@@ -213,7 +219,7 @@ def revoke(folder: Path, name: str, days: float = 365.0) -> str:
     from cryptography import x509
 
     _revocable(folder, name)
-    ca, ca_key = _fleet_ca(folder, name)
+    ca, ca_key = _fleet_ca(folder, f"--revoke {name}")
     try:
         old = x509.load_pem_x509_certificate((folder / f"{name}.pem").read_bytes())
     except ValueError as exc:
@@ -250,8 +256,9 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
              "private key": folder / f"{cn}.key"}
     for what, p in paths.items():
         if not p.is_file():
+            add = " --add, signed by its CA" if (folder / "ca.pem").is_file() else ""
             raise SecureError(f"--secure {folder}: no {what} {p.name} for {cn} (make them "
-                              f"with: auvhunt certs {folder} --scenario SCENARIO)")
+                              f"with: auvhunt certs {folder} --scenario SCENARIO{add})")
     try:
         ca = x509.load_pem_x509_certificate(paths["CA certificate"].read_bytes())
         cert = x509.load_pem_x509_certificate(paths["certificate"].read_bytes())

@@ -99,21 +99,31 @@ def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
 
 
 def certs(sc: Scenario, folder: str | Path, days: float = 365.0,
-          force: bool = False) -> list[str]:
+          force: bool = False, add: bool = False) -> list[str]:
     """Make a fleet CA and a certificate and key per node of ``sc``'s fleet in
     ``folder``, for secure mode (``launch(..., secure=folder)``); returns the
     node names (the certificates' common names). A folder that holds a CA
     already is refused unless ``force``: certificates made now would not be
-    trusted by nodes that hold the old one."""
-    from auvhunt.fleet.secure import make_certs
+    trusted by nodes that hold the old one. ``add``: the CA there signs
+    certificates for the nodes of ``sc`` that have none (a larger fleet),
+    and only those names are returned."""
+    from auvhunt.fleet.secure import SecureError, make_certs
 
     folder = Path(folder)
+    if not days > 0:
+        raise ArgumentError(f"--days: must be above 0, got {days:g}")
+    if add and force:
+        raise ArgumentError("--add and --force: give one (--force makes a new CA)")
+    if add:
+        try:
+            return make_certs(folder, sc.fleet.count, days, add=True)
+        except SecureError as exc:
+            raise ArgumentError(str(exc)) from None
     if (folder / "ca.pem").exists() and not force:
         raise ArgumentError(f"{folder}: holds a fleet CA already (ca.pem); certificates made "
                             "now would not be trusted by nodes that hold the old one. Give "
-                            "--force to make a new CA and new certificates for every node")
-    if not days > 0:
-        raise ArgumentError(f"--days: must be above 0, got {days:g}")
+                            "--add (add=True) for the nodes without one, signed by that CA, "
+                            "or --force for a new CA and new certificates for every node")
     return make_certs(folder, sc.fleet.count, days)
 
 

@@ -244,10 +244,15 @@ def cmd_certs(args: argparse.Namespace) -> int:
         raise BadInput("certs: --scenario is needed (its fleet.count says how many "
                                 "agent certificates to make), unless --revoke NAME")
     sc = _load(args)
-    names = api.certs(sc, folder, days=args.days, force=args.force)
-    print(f"wrote {folder}/ca.pem (and ca.key: keep it offline) and a certificate and "
-          f"key for each of {len(names)} nodes: {', '.join(names)}, valid "
-          f"{args.days:g} days")
+    names = api.certs(sc, folder, days=args.days, force=args.force, add=args.add)
+    if args.add:
+        print(f"signed with {folder}/ca.pem a certificate and key for each of {len(names)} "
+              f"nodes that had none: {', '.join(names) or 'none (every node has one)'}, "
+              f"valid {args.days:g} days")
+    else:
+        print(f"wrote {folder}/ca.pem (and ca.key: keep it offline) and a certificate and "
+              f"key for each of {len(names)} nodes: {', '.join(names)}, valid "
+              f"{args.days:g} days")
     print(f"copy ca.pem and each node's NAME.pem and NAME.key to its machine; then "
           f"auvhunt launch {sc.source} --secure {folder}")
     return EXIT_OK

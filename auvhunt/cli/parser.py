@@ -177,6 +177,9 @@ def _node_commands(sub: Commands[_Parser]) -> None:
                     metavar="KEY=VALUE", help="override a scenario value by dotted key")
     ce.add_argument("--days", type=float, default=365.0, help="validity (default 365)")
     ce.add_argument("--force", action="store_true", help="replace a CA already there")
+    ce.add_argument("--add", action="store_true", help="with a CA already there: sign "
+                    "certificates for the nodes of the scenario that have none (a larger "
+                    "fleet), keeping the CA, the others and the revocations")
     ce.add_argument("--revoke", metavar="NAME", help="revoke node NAME's certificate "
                     "(agent-3, world ...): a new one under a new common name, and "
                     "names.json binding the access rules to it; copy both to the hosts")
