@@ -190,11 +190,14 @@ def summary_line(m: EpisodeMetrics) -> str:
     from auvhunt.studies.metrics import outcome_text
 
     form, mo, path = m["formation"], m["min_obstacle_distance_m"], m["path_length_m"]
+    whole = m["path_to_completion_m"]
     nan = float("nan")
     radius, spread, gap = (nan, nan, nan) if form is None else (
         form["radius_mean_m"], form["radius_std_m"], form["max_gap_deg"])
+    # path_length_m is Table 4's: over the steps of metrics.path_window only
     return (f"{m['scenario']} / {m['controller']} / seed {m['seed']}: {outcome_text(m)}; "
-            f"path {'-' if path is None else f'{path:.1f} m'}; "
+            f"window path {'-' if path is None else f'{path:.1f} m'}"
+            + ("" if whole is None else f", to capture {whole:.1f} m") + "; "
             f"deflections {m['heading_deflections']:.2f}; "
             f"min obstacle distance {'-' if mo is None else f'{mo:.2f} m'}; "
             f"ring radius {radius:.2f} +- {spread:.2f} m, max gap {gap:.0f} deg")
