@@ -88,13 +88,18 @@ def replay(sc: Scenario, ins: list[Sample], agents: list[int]) -> tuple[float, f
     return time.perf_counter() - t0, in_brains[0]
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def replay_args(doc: str) -> argparse.Namespace:
+    """The options of a replay (this one, benchmarks/hub_replay.py)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--count", type=int, default=8)
     ap.add_argument("--agents-per-process", type=int, default=8)
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--rounds", type=int, default=5)
-    args = ap.parse_args()
+    return ap.parse_args()
+
+
+def main() -> int:
+    args = replay_args(__doc__)
     k = args.agents_per_process
     sc = load(SCENARIO, [f"fleet.count={args.count}", f"run.steps={args.steps}",
                          f"run.settle_steps={args.steps}"])

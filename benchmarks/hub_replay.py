@@ -18,13 +18,13 @@ Usage: python benchmarks/hub_replay.py [--count N] [--agents-per-process K] [--s
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from agent_replay import replay_args  # benchmarks/agent_replay.py
 from mcap.reader import make_reader
 
 from auvhunt.channel import make_channel
@@ -105,12 +105,7 @@ def best_s(run: Callable[[], None], rounds: int) -> float:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--count", type=int, default=8)
-    ap.add_argument("--agents-per-process", type=int, default=8)
-    ap.add_argument("--steps", type=int, default=400)
-    ap.add_argument("--rounds", type=int, default=5)
-    args = ap.parse_args()
+    args = replay_args(__doc__)
     sc = load(SCENARIO, [f"fleet.count={args.count}", f"run.steps={args.steps}",
                          f"run.settle_steps={args.steps}"])
     with tempfile.TemporaryDirectory() as d:
