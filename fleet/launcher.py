@@ -153,17 +153,11 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
     (``nodes_to_start``, for a fleet spread over machines) needs the run id
     every machine shares; the part with the world listens on ``listen``, a
     part without it connects to ``connect``, and its nodes listen on every
-    interface once the fleet spans machines. ``zenoh_args`` (``--cfg``,
-    ``--zenoh-config``, ``--secure DIR``) go to every node started. ``skip``
-    names nodes not to start ("agent 3", "channel"), for tests of a missing
-    node. The nodes load ``sc`` from ``out/scenario.toml``, written first.
-    ``record_bus``: an MCAP file of every sample of the run that reaches this
-    host (fleet/bustap.py), from before the first node starts.
-    ``agents_per_process``: up to that many agents (consecutive ids) share
-    one process and session; ``hub``: the channel and the recorder run in
-    the world's process (fleet/hub.py); ``pin_cores``: each process started
-    on one CPU of this process's, in turn (``placed``); ``on_start(run id,
-    node -> pid)`` once every process is started."""
+    interface once the fleet spans machines. ``zenoh_args`` go to every
+    node started; ``skip`` names nodes not to start ("agent 3"), for tests
+    of a missing one. The nodes load ``sc`` from ``out/scenario.toml``.
+    ``record_bus``, ``agents_per_process``, ``hub``, ``pin_cores`` (CPUs by
+    ``placed``) and ``on_start(run id, node -> pid)`` as for ``ah.launch``."""
     out.mkdir(parents=True, exist_ok=True)
     write_scenario(sc, out / "scenario.toml")
     specs = nodes_to_start or all_nodes_of(sc.fleet.count)

@@ -143,6 +143,19 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
         assert message in r.stderr, (message, r.stderr)
 
 
+@pytest.mark.parametrize(("args", "said"), [
+    (("run", str(STATIC), "--seed", "-3"), "with --seed -3: run.seed: must be at least 0"),
+    (("launch", str(STATIC), "--seed", "-3"), "with --seed -3: run.seed: must be at least 0"),
+    (("run", str(STATIC), "--controller", "foo"),
+     "with --controller foo: fleet.controller: 'foo' is not one of"),
+    (("sweep", str(STATIC), "--vary", "channel.los_probability=0,0.3", "--runs", "1"),
+     "with --vary channel.los_probability=0,0.3: channel.los_probability: unknown key"),
+])
+def test_a_bad_value_of_a_flag_is_named_by_the_flag(args: tuple[str, ...], said: str) -> None:
+    r = cli_run(*args)
+    assert r.returncode == 2 and said in r.stderr, r.stderr
+
+
 def test_help_everywhere() -> None:
     for cmd in ("run", "launch", "node", "status", "stop", "compare", "montecarlo", "sweep",
                 "reproduce", "validate",

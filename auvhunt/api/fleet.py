@@ -250,29 +250,22 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            on_start: Callable[[str, dict[str, int]], None] | None = None) -> Fleet:
     """Run one episode as a fleet of OS processes over Zenoh (lockstep or
     real time, as ``run.clock`` says) and wait for its end; no process is
-    left behind, whatever happens.
+    left behind, whatever happens (docs/api.md, docs/distributed.md).
 
     ``out`` (default ``out/NAME/launch-seedN``) gets the record, the node
-    logs, ``nodes.json``, ``scenario.toml`` (what the nodes loaded),
-    ``metrics.json`` and ``trajectory.png``. For a fleet spread over
-    machines, ``nodes`` names this machine's part ("world,channel,recorder,
-    agents:0-3"), with the shared ``run_id`` and ``listen`` (the part with the
-    world) or ``connect`` (the others). Raises FleetError if the fleet did not
-    run to the end, ArgumentError for a bad part. ``secure`` (a folder of
-    ``certs``) runs every node in secure mode: mutual TLS and access rules.
-    ``viewer`` (a port, or "HOST:PORT") adds a viewer node: the run live in
-    Foxglove at ws://HOST:PORT (host 127.0.0.1 unless given). ``record_bus``
-    (an .mcap path) records every sample of the run that reaches this host,
-    raw (fleet/bustap.py); ``Fleet.bus`` then sums it up. An ``out`` that
-    holds another run, or a ``record_bus`` file already there, is refused
-    (ArgumentError) unless ``force``. ``agents_per_process`` K > 1 runs up
-    to K agents (consecutive ids) in one process over one session, for
-    large fleets on few cores (plain mode, no scripted fault on an agent).
-    ``hub`` runs the channel and the recorder in the world's process
-    (fleet/hub.py): only the agents' messages cross Zenoh, and the lockstep
-    tick is shorter (plain mode, no scripted fault on those three nodes).
-    ``pin_cores``: each process it starts on one CPU, in turn (docs/distributed.md).
-    ``on_start(run_id, {node: pid})`` is called once they are all started."""
+    logs, ``nodes.json``, ``scenario.toml``, ``metrics.json`` and
+    ``trajectory.png``. ``nodes``: this machine's part of a fleet spread
+    over machines ("world,channel,recorder,agents:0-3"), with the shared
+    ``run_id`` and ``listen`` (the world's part) or ``connect``. FleetError
+    if the fleet did not run to the end, ArgumentError for a bad part, an
+    ``out`` of another run or a ``record_bus`` file there (unless
+    ``force``). ``secure``: a folder of ``certs`` (mutual TLS, access
+    rules). ``viewer``: a port or "HOST:PORT" for Foxglove. ``record_bus``:
+    an .mcap of every sample reaching this host (``Fleet.bus`` sums it up).
+    ``agents_per_process`` K: up to K agents per process and session;
+    ``hub``: the channel and the recorder in the world's process (plain
+    mode, no scripted fault on those nodes); ``pin_cores``: each process on
+    one CPU, in turn; ``on_start(run_id, {node: pid})`` once all started."""
     from auvhunt.fleet.launcher import LaunchError
     from auvhunt.fleet.launcher import launch as start_fleet
 

@@ -1,5 +1,5 @@
 """The ``auvhunt`` command line, a thin layer over ``auvhunt.api`` (its arguments:
-``parser.py``).
+``parser.py``; the study commands: ``studies.py``; what they share: ``common.py``).
 
 Exit codes: 0 ok, 1 failure, 2 bad input, 3 integrity events under ``launch
 --strict``, 130 interrupted.
@@ -12,115 +12,42 @@ import dataclasses
 import os
 import sys
 from pathlib import Path
-from typing import TextIO, TypedDict
+from typing import TextIO
 
 from auvhunt import api
-from auvhunt.api import (
-    CONTROLLERS,
-    ArgumentError,
-    FleetError,
-    Scenario,
-    ScenarioError,
-    parse_override,
+from auvhunt.api import ArgumentError, FleetError, Scenario, ScenarioError
+from auvhunt.cli.common import (
+    EXIT_FAIL,
+    EXIT_INTEGRITY,
+    EXIT_OK,
+    BadInput,
+    flagged,
+    load_scenario,
+    lockstep_note,
+    wrote_line,
 )
 from auvhunt.cli.parser import EXIT_BAD_INPUT, build_parser
-
-EXIT_OK, EXIT_FAIL, EXIT_INTEGRITY = 0, 1, 3
-
-
-class BadInput(ArgumentError):
-    """A command-line argument that is wrong (not a scenario key)."""
-
-
-class StudyArgs(TypedDict):
-    """The arguments montecarlo and sweep share, as ``api.monte_carlo`` and
-    ``api.sweep`` take them."""
-
-    runs: int | None
-    seeds: list[int] | None
-    jobs: int
-    fixed: dict[str, api.Value]
-    resume: bool
-    force: bool
-    progress: bool
-    cluster: str | None
-    chunk: int
-    command: str
-
-
-def _study_args(args: argparse.Namespace) -> StudyArgs:
-    """What montecarlo and sweep share: seeds, the fixed overrides, the folder."""
-    if args.resume and args.force:
-        raise BadInput("--resume and --force: give one")
-    if args.seeds is not None and args.runs is not None:
-        raise BadInput(f"--runs {args.runs} and --seeds {args.seeds!r}: give one (the "
-                       "seeds say how many runs)")
-    runs = None if args.runs is None else _positive("--runs", args.runs)
-    seeds = None if args.seeds is None else api.parse_seeds(args.seeds)
-    fixed = {".".join(path): value for path, value in map(parse_override, args.overrides)}
-    return {"runs": runs, "seeds": seeds, "jobs": _jobs(args.jobs), "fixed": fixed,
-            "resume": args.resume, "force": args.force, "progress": args.progress,
-            "cluster": args.cluster, "chunk": _positive("--chunk", args.chunk),
-            "command": " ".join(["auvhunt", *sys.argv[1:]])}
-
-
-def _ran(made: int, total: int, wall_s: float | None = None, where: str = "") -> str:
-    took = f" in {wall_s:.2f} s" if wall_s is not None else ""
-    on = f" on {where}" if where else ""
-    return (f"ran {made} run(s){took}{on}" + (f"; {total - made} were in the table already"
-                                              if total > made else ""))
-
-
-def _wrote(out: Path, names: list[str]) -> str:
-    """'wrote out/a, out/b': those of ``names`` that are there (a file or a folder/)."""
-    return "wrote " + ", ".join(f"{out / n}" + "/" * (out / n).is_dir()
-                                for n in names if (out / n).exists())
-
-
-def _load(args: argparse.Namespace) -> Scenario:
-    return api.load(args.scenario, args.overrides)
-
-
-def _controllers(text: str) -> list[str]:
-    """``--controllers a,b``: the names (the API checks them)."""
-    names = [c.strip() for c in text.split(",")]
-    if any(not c for c in names):
-        raise BadInput(f"--controllers {text!r}: an empty name (a stray comma?)")
-    return names
-
-
-def _positive(name: str, value: int) -> int:
-    if value < 1:
-        raise BadInput(f"{name}: must be at least 1, got {value}")
-    return value
-
-
-def _jobs(value: int) -> int:
-    if value < 0:
-        raise BadInput(f"--jobs: must be at least 0 (0: one per core), got {value}")
-    return value
+from auvhunt.cli.studies import cmd_compare, cmd_montecarlo, cmd_reproduce, cmd_sweep
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    sc = _load(args)
-    _lockstep_note(sc)
+    sc = load_scenario(args)
+    lockstep_note(sc)
     seed = sc.run.seed if args.seed is None else args.seed
     controller = args.controller or sc.fleet.controller
     out = Path(args.out or f"out/{sc.run.name}/{controller}-seed{seed}")
-    api.check_run_out(out, sc.replace({"run.seed": seed, "fleet.controller": controller}),
-                      args.force)  # before the run: nothing held is lost
+    try:
+        api.check_run_out(out, sc.replace({"run.seed": seed, "fleet.controller": controller}),
+                          args.force)  # before the run: nothing held is lost
+    except ScenarioError as exc:
+        raise flagged(exc, [("run.seed", seed, f"--seed {args.seed}"),
+                             ("fleet.controller", controller,
+                              f"--controller {args.controller}")]) from None
     ep = api.run(sc, seed=args.seed, controller=args.controller)
     paths = ep.save(out, force=args.force)
     print(api.summary_line(ep.metrics))
     print(f"wrote {', '.join(map(str, paths))}")
     return EXIT_OK
-
-
-def _lockstep_note(sc: Scenario) -> None:
-    """The in-process runtime has no wall clock: say so when asked for one."""
-    if sc.run.clock == "realtime":
-        print("auvhunt: note: run.clock = \"realtime\" applies to `auvhunt launch`; "
-              "this in-process run is lockstep", file=sys.stderr)
 
 
 def _recorder_here(args: argparse.Namespace, sc: Scenario) -> bool:
@@ -148,7 +75,7 @@ def _launched(sc: Scenario, run_id: str, nodes: dict[str, int], pinned: bool) ->
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    sc = _load(args)
+    sc = load_scenario(args)
     zargs = api.zenoh_args(args.connect, args.listen, args.zenoh_config, args.cfg, args.secure)
     seed = sc.run.seed if args.seed is None else args.seed
     out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")
@@ -179,6 +106,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     except FleetError as exc:
         print(f"auvhunt: error: {exc}", file=sys.stderr)
         return EXIT_FAIL
+    except ScenarioError as exc:
+        raise flagged(exc, [("run.seed", args.seed, f"--seed {args.seed}")]) from None
     sc = fl.scenario
     if not whole:
         print(f"ran {', '.join(fl.nodes)} of run {fl.run_id} here, to the end")
@@ -197,7 +126,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if sc.run.clock == "realtime":
         print(f"real-time clock x{sc.run.realtime_factor:g}: {m['late_commands']} late "
               f"command(s), {m['stale_commands']} stale")
-    print(_wrote(out, list(api.RUN_FILES)))
+    print(wrote_line(out, list(api.RUN_FILES)))
     if args.strict and m["security"]["events"]:
         return EXIT_INTEGRITY
     return EXIT_OK
@@ -243,7 +172,7 @@ def cmd_certs(args: argparse.Namespace) -> int:
     if not args.scenario:
         raise BadInput("certs: --scenario is needed (its fleet.count says how many "
                                 "agent certificates to make), unless --revoke NAME")
-    sc = _load(args)
+    sc = load_scenario(args)
     names = api.certs(sc, folder, days=args.days, force=args.force, add=args.add)
     if args.add:
         print(f"signed with {folder}/ca.pem a certificate and key for each of {len(names)} "
@@ -267,76 +196,8 @@ def cmd_node(args: argparse.Namespace) -> int:
                     args.record, (args.host, args.port), last, args.hub)
 
 
-def cmd_montecarlo(args: argparse.Namespace) -> int:
-    kw = _study_args(args)
-    sc = _load(args)
-    if args.controllers:
-        controllers: list[str] | None = _controllers(args.controllers)
-    elif "fleet.controller" in kw["fixed"]:
-        controllers = None  # --set fleet.controller=X: that one
-    else:  # the paper's three, and the scenario's own beside them (a plugin)
-        controllers = list(dict.fromkeys([*CONTROLLERS, sc.fleet.controller]))
-    if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
-        _lockstep_note(sc)
-    out = Path(args.out or f"out/{sc.run.name}/montecarlo")
-    try:
-        mc = api.monte_carlo(sc, controllers=controllers, out=out, **kw)
-    except KeyboardInterrupt:
-        return _interrupted(out)
-    print(mc.markdown())
-    where = (f"the cluster at {args.cluster}" if args.cluster
-             else f"{mc.summary['jobs']} process(es)")
-    print(_ran(mc.made, len(mc.rows), mc.summary["wall_time_s"], where))
-    print(_wrote(out, ["runs.csv", "runs.parquet", "study.json", "summary.json", "summary.md",
-                       "summary.png"]))
-    return EXIT_OK
-
-
-def _interrupted(out: Path) -> int:
-    table, n = api.finished_runs(out)
-    print(f"auvhunt: interrupted; {n} finished run(s) in {table}; the same command with "
-          "--resume completes the study", file=sys.stderr)
-    return 130
-
-
-def cmd_sweep(args: argparse.Namespace) -> int:
-    axes = api.parse_axes(args.vary)
-    controllers = _controllers(args.controllers) if args.controllers else None
-    kw = _study_args(args)
-    sc = _load(args)  # the base scenario; every point is checked before any runs
-    if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
-        _lockstep_note(sc)
-    out = Path(args.out or f"out/{sc.run.name}/sweep")
-    try:
-        sw = api.sweep(sc, axes, controllers=controllers, out=out, **kw)
-    except KeyboardInterrupt:
-        return _interrupted(out)
-    print((out / "sweep.md").read_text(encoding="utf-8"))
-    print(_ran(sw.made, len(sw.rows)))
-    print(_wrote(out, ["runs.csv", "runs.parquet", "study.json", "sweep.json", "sweep.md",
-                       "sweep.png", "sweep_heatmap.png"]) + f" ({len(sw.points)} points)")
-    return EXIT_OK
-
-
-def cmd_reproduce(args: argparse.Namespace) -> int:
-    if args.resume and args.force:
-        raise BadInput("--resume and --force: give one")
-    index = api.reproduce(args.out or "out/reproduce", _positive("--runs", args.runs),
-                          _jobs(args.jobs), args.progress, args.resume, args.force,
-                          " ".join(["auvhunt", *sys.argv[1:]]))
-    print(f"wrote {index}")
-    return EXIT_OK
-
-
-def cmd_compare(args: argparse.Namespace) -> int:
-    rows, paths = api.compare(args.study, args.axis, args.base)
-    print(paths[1].read_text(encoding="utf-8"))
-    print(f"wrote {', '.join(map(str, paths))} ({len(rows)} comparisons)")
-    return EXIT_OK
-
-
 def cmd_validate(args: argparse.Namespace) -> int:
-    sc = _load(args)
+    sc = load_scenario(args)
     g = sc.world.generate
     drawn = (f" + {g.obstacles + g.moving_obstacles} drawn per seed"
              if g.obstacles + g.moving_obstacles else "")

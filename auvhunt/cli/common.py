@@ -1,0 +1,57 @@
+"""What the command line's modules share: bad input, loading the scenario,
+the flags named in errors, the lines that say what was written."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from auvhunt import api
+from auvhunt.api import ArgumentError, Scenario, ScenarioError
+
+EXIT_OK, EXIT_FAIL, EXIT_INTEGRITY = 0, 1, 3
+
+
+class BadInput(ArgumentError):
+    """A command-line argument that is wrong (not a scenario key)."""
+
+
+def wrote_line(out: Path, names: list[str]) -> str:
+    """'wrote out/a, out/b': those of ``names`` that are there (a file or a folder/)."""
+    return "wrote " + ", ".join(f"{out / n}" + "/" * (out / n).is_dir()
+                                for n in names if (out / n).exists())
+
+
+def load_scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario of ``--scenario``/SCENARIO with the ``--set`` overrides."""
+    return api.load(args.scenario, args.overrides)
+
+
+def flagged(exc: ScenarioError | ArgumentError, flags: list[tuple[str, object, str]]
+            ) -> ScenarioError | ArgumentError:
+    """``exc`` naming the flag that gave a value (``--seed -3``), not an
+    override: ``flags`` holds (dotted key, its value, the flag as typed)."""
+    text = str(exc)
+    for key, value, flag in flags:
+        text = text.replace(f"with override {key} = {value!r}", f"with {flag}")
+    return type(exc)(text)
+
+
+def positive(name: str, value: int) -> int:
+    if value < 1:
+        raise BadInput(f"{name}: must be at least 1, got {value}")
+    return value
+
+
+def jobs_arg(value: int) -> int:
+    if value < 0:
+        raise BadInput(f"--jobs: must be at least 0 (0: one per core), got {value}")
+    return value
+
+
+def lockstep_note(sc: Scenario) -> None:
+    """The in-process runtime has no wall clock: say so when asked for one."""
+    if sc.run.clock == "realtime":
+        print("auvhunt: note: run.clock = \"realtime\" applies to `auvhunt launch`; "
+              "this in-process run is lockstep", file=sys.stderr)
