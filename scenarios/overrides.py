@@ -19,6 +19,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     key = key.strip()
     if not key:
         raise ScenarioError(f"--set {text}: empty key")
+    if "[" in key:  # obstacles[0].radius_m: no key of a list's item
+        head = key.split("[", 1)[0]
+        raise ScenarioError(f"--set {text}: {key}: an item of a list is not set by its index; "
+                            f"give the whole list (--set '{head}=[{{...}}, ...]') or edit the "
+                            "file")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:

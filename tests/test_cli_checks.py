@@ -150,6 +150,9 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
      "with --controller foo: fleet.controller: 'foo' is not one of"),
     (("sweep", str(STATIC), "--vary", "channel.los_probability=0,0.3", "--runs", "1"),
      "with --vary channel.los_probability=0,0.3: channel.los_probability: unknown key"),
+    (("run", str(STATIC), "--set", "obstacles[0].radius_m=5"),
+     "obstacles[0].radius_m: an item of a list is not set by its index; give the whole list "
+     "(--set 'obstacles=[{...}, ...]')"),
 ])
 def test_a_bad_value_of_a_flag_is_named_by_the_flag(args: tuple[str, ...], said: str) -> None:
     r = cli_run(*args)
