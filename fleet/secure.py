@@ -21,9 +21,8 @@ get a link at all.
 ``auvhunt certs DIR --revoke NAME`` (a stolen or lost certificate) signs a
 new key pair for NAME under a new common name (``agent-3.r2``) and records
 it in ``DIR/names.json``; the access rules bind each identity to its current
-common name only, so the old certificate still completes TLS but may do
-nothing. Copy the new ``NAME.pem``/``NAME.key`` to NAME's host and
-``names.json`` to every host.
+common name only, so the old certificate completes TLS but may do nothing.
+Copy the new ``NAME.pem``/``.key`` to NAME's host, ``names.json`` to all.
 """
 
 from __future__ import annotations
@@ -141,11 +140,12 @@ def make_certs(folder: Path, count: int, days: float = 365.0,
     from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.hazmat.primitives.asymmetric import ec
 
-    if add:
-        ca_cert, held_key = _fleet_ca(folder, "--add")
-        missing = [cn for cn in names or fleet_names(count) if not (folder / f"{cn}.pem").exists()]
-        for cn in missing:  # the CA, its other certificates and names.json as they are
-            _issue(folder, cn, cn, ca_cert, held_key, days)
+    if add:  # a node without its certificate or key; each under its current name
+        ca_cert, held_key, now_cn = *_fleet_ca(folder, "--add"), common_names(folder)
+        missing = [n for n in names or fleet_names(count)
+                   if not ((folder / f"{n}.pem").is_file() and (folder / f"{n}.key").is_file())]
+        for n in missing:  # the CA, its other certificates and names.json as they are
+            _issue(folder, n, now_cn.get(n, n), ca_cert, held_key, days)
         return missing
     folder.mkdir(parents=True, exist_ok=True)
     now = dt.datetime.now(dt.UTC)

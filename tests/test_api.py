@@ -207,7 +207,14 @@ def _alive(pid: int) -> bool:
 @pytest.mark.process
 def test_launch_runs_the_fleet_and_leaves_no_process(tmp_path: Path) -> None:
     sc = ah.load(STATIC, {"channel.loss_probability": 0.3})
-    fl = ah.launch(sc, seed=3, out=tmp_path / "fleet")
+    told: list[tuple[str, dict[str, int], bool]] = []
+
+    def started(run_id: str, nodes: dict[str, int]) -> None:  # every node running then
+        told.append((run_id, nodes, all(_alive(pid) for pid in nodes.values())))
+        with pytest.raises(ah.ArgumentError, match=f"launch {run_id} is writing into it now"):
+            ah.launch(sc, seed=3, out=tmp_path / "fleet", force=True)
+    fl = ah.launch(sc, seed=3, out=tmp_path / "fleet", on_start=started)
+    assert told == [(fl.run_id, fl.nodes, True)]
     assert len(fl.nodes) == 11 and not any(_alive(pid) for pid in fl.nodes.values())
     assert fl.record.ticks == ah.run(sc, seed=3).record.ticks
     assert fl.metrics["runtime"] == "distributed" and fl.metrics["seed"] == 3

@@ -33,6 +33,11 @@ def test_a_larger_fleet_gets_its_new_nodes_certificates_from_the_ca_there(
     check_identity(certs, "agent-9")
     assert {name: (certs / name).read_bytes() for name in kept} == kept  # nothing else changed
     assert ah.certs(ah.load(STATIC), certs, add=True) == []  # every node has one
+    (certs / "agent-3.key").unlink()  # a key lost; a revoked node's certificate lost
+    (certs / "agent-2.pem").unlink()
+    assert ah.certs(ah.load(STATIC), certs, add=True) == ["agent-2", "agent-3"]
+    check_identity(certs, "agent-2")  # under its current common name (names.json)
+    check_identity(certs, "agent-3")
     with pytest.raises(ah.ArgumentError, match="--add and --force: give one"):
         ah.certs(ah.load(STATIC), certs, add=True, force=True)
     with pytest.raises(ah.ArgumentError, match=r"--add: .* holds no ca.pem, the fleet CA"):

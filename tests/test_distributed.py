@@ -74,7 +74,9 @@ def test_agents_sharing_processes_equal_the_in_process_run(tmp_path: Path) -> No
     assert pids["agent 0"] == pids["agent 2"] != pids["agent 3"] == pids["agent 5"]
     assert sorted(p.name for p in (out / "logs").glob("agent*.log")) == [
         "agent0.log", "agent3.log", "agent6.log"]
-    assert "launched 6 processes (world, channel, recorder, 8 agents in 3)" in so, so
+    first, *_ = so.splitlines()  # said as the run starts, before its summary
+    assert first.startswith("launched 6 processes (world, channel, recorder, 8 agents in 3), "
+                            "run ") and first.endswith(" ends it)"), so
     bad = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(ACOUSTIC),
                           "--agents-per-process", "0", "--out", str(tmp_path / "bad")],
                          capture_output=True, text=True, cwd=ROOT, timeout=60)

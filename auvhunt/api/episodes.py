@@ -71,8 +71,8 @@ def _set_text(shown: dict[str, str]) -> str:
 # what a run (metrics, record, figure) and a launch (also its scenario, nodes,
 # telemetry, faults and logs) write into their folder: what --force replaces;
 # a file named by the user there (an export, a bus recording) stays
-RUN_FILES = ("metrics.json", "record.msgpack", "trajectory.png", "scenario.toml",
-             "nodes.json", "telemetry.jsonl", "faults.json", "logs")
+RUN_FILES = ("metrics.json", "record.msgpack", "trajectory.png", "detail.png",
+             "scenario.toml", "nodes.json", "telemetry.jsonl", "faults.json", "logs")
 
 
 def clear_run(out: str | Path) -> None:
@@ -117,8 +117,9 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     """Whether one episode of ``sc`` may be written into ``out``: not over
     another run's files, unless ``force`` (ArgumentError naming the run
     there and, for another scenario, the values that differ); True when
-    ``force`` replaces another run (its files are then the caller's to
-    remove, ``clear_run``). The same run written again is fine, and so is a
+    ``force`` overrides a refusal: another run there (its files are then
+    the caller's to remove, ``clear_run``) or a study (the run goes beside
+    it). The same run written again is fine, and so is a
     launch (``launch``) over an in-process run of the same scenario; an
     in-process run over a launch is not: it would drop what only a launch
     records (its runtime, network and security metrics, the record's footer)."""

@@ -189,6 +189,17 @@ def _warn_integrity(m: FleetMetrics) -> None:
     warnings.warn(IntegrityWarning(security_text(m["security"])), stacklevel=3)
 
 
+def _check_not_running(folder: Path) -> None:
+    """A folder a launch on this host writes into now is no one else's, force or not."""
+    from auvhunt.fleet.runs import live_runs
+
+    for run in live_runs():
+        if Path(run["out"]) == folder.resolve():
+            raise ArgumentError(f"{folder}: launch {run['run_id']} is writing into it now; "
+                                f"give another --out, or end that one first (auvhunt stop "
+                                f"{run['run_id']})")
+
+
 def _check_bus_path(record_bus: str | Path, force: bool) -> None:
     """``--record-bus``: a file (made, with its folder, like --out's), and not
     one already there unless ``force``."""
@@ -273,6 +284,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
     # before the run: nothing held is lost, unless force replaces another run
+    _check_not_running(folder)
     replaced = check_run_out(folder, sc, force, launch=True)
     _check_launch(sc, part, start_timeout_s, secure, listen, agents_per_process, hub)
     zargs = list(zenoh_args)

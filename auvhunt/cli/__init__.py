@@ -8,6 +8,7 @@ Exit codes: 0 ok, 1 failure, 2 bad input, 3 integrity events under ``launch
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import sys
@@ -83,8 +84,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
     def started(run_id: str, nodes: dict[str, int]) -> None:
         # at the start, so that a long run's id is on the screen for `auvhunt stop`
-        print(_launched(sc, run_id, nodes, args.pin_cores) if whole else
-              f"started {', '.join(nodes)} of run {run_id} here", flush=True)
+        with contextlib.suppress(BrokenPipeError):  # no reader: the run goes on
+            print(_launched(sc, run_id, nodes, args.pin_cores) if whole else
+                  f"started {', '.join(nodes)} of run {run_id} here", flush=True)
     try:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
