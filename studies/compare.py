@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from auvhunt.messages import Row
-from auvhunt.studies.folder import PROVENANCE
+from auvhunt.studies.folder import PROVENANCE, not_a_study
 from auvhunt.studies.montecarlo import paired_difference95, stats, value_text
 from auvhunt.studies.results import Stats
 from auvhunt.studies.table import TABLE, StudyError, read_table, seed_of
@@ -59,7 +59,7 @@ def compare(folder: Path, axis: str, base: str) -> list[Paired]:
     against its value ``base`` (as the command line writes it)."""
     prov_path, table = folder / PROVENANCE, folder / TABLE
     if not prov_path.is_file() or not table.is_file():
-        raise StudyError(f"{folder}: not a study folder (no {PROVENANCE} and {TABLE})")
+        raise not_a_study(folder)
     prov = json.loads(prov_path.read_text(encoding="utf-8"))
     keys = list(prov["axes"])
     if axis not in keys:

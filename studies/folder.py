@@ -227,6 +227,14 @@ def _same(key: str, old: object, new: object) -> bool:
     return bool(old == new)
 
 
+def not_a_study(folder: Path) -> StudyError:
+    """The error for a folder without a study's study.json and runs.csv,
+    naming the run's record when it holds one instead."""
+    run = (f"; it holds a run ({folder / 'record.msgpack'}), not a study"
+           if (folder / "record.msgpack").is_file() else "")
+    return StudyError(f"{folder}: not a study folder (no {PROVENANCE} and {TABLE}){run}")
+
+
 def check_folder(study: Study, out: Path, resume: bool, force: bool
                  ) -> list[Row]:
     """Whether ``study`` may run into ``out``, reading only: a folder that

@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from auvhunt.messages import Row
-from auvhunt.studies.folder import PROVENANCE
+from auvhunt.studies.folder import PROVENANCE, not_a_study
 from auvhunt.studies.montecarlo import (
     fmt,
     rate_text,
@@ -131,7 +131,7 @@ def folder_points(out: Path) -> tuple[list[SweepPoint], int, int]:
     unfinished one too), with the runs done and the runs it has in all."""
     prov_path, table = out / PROVENANCE, out / TABLE
     if not prov_path.is_file() or not table.is_file():
-        raise StudyError(f"{out}: not a study folder (no {PROVENANCE} and {TABLE})")
+        raise not_a_study(out)
     prov = json.loads(prov_path.read_text(encoding="utf-8"))
     keys = list(prov["axes"])
     shown = [k for k in keys if k != CONTROLLER] or [CONTROLLER]

@@ -86,6 +86,11 @@ def test_compare_a_real_study_through_the_command_line(tmp_path: Path,
     assert main(["compare", str(out), "--axis", "fleet.count", "--base", "8"]) == 2
     assert "not an axis" in capsys.readouterr().err
     assert main(["compare", str(out), "--axis", AXIS, "--base", "maybe"]) == 2
+    capsys.readouterr()
+    ah.run(ah.load(STATIC, {"run.steps": 5})).save(tmp_path / "run")
+    assert main(["compare", str(tmp_path / "run"), "--axis", AXIS, "--base", "false"]) == 2
+    assert f"it holds a run ({tmp_path / 'run' / 'record.msgpack'}), not a study" in \
+        capsys.readouterr().err
 
 
 def test_the_figures_rows_name_the_key_of_every_value(tmp_path: Path) -> None:
