@@ -17,7 +17,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, TYPE_CHECKING, NotRequired, TypedDict
 
-from auvhunt.messages import JsonMap, Row, Value
+from auvhunt.messages import Json, JsonMap, Row, Value
 from auvhunt.scenarios.schema import Scenario, load, to_dict
 from auvhunt.studies.montecarlo import seed_text, value_text
 from auvhunt.studies.table import SEED, TABLE, StudyError, read_table
@@ -35,11 +35,14 @@ VERSIONED = ("auvhunt", "numpy", "filterpy", "msgpack", "eclipse-zenoh", "dask",
 
 class StudySpec(TypedDict):
     """What makes two studies the same study (checked on resume): the base
-    scenario's digest, the axes' values as text, the seeds."""
+    scenario's digest, the axes' values as text, the seeds, and the tables
+    of the plugins its points choose ("controller.NAME": its values; none
+    when every point runs built-ins)."""
 
     scenario_digest: str
     axes: dict[str, list[str]]
     seeds: list[int]
+    plugin_tables: NotRequired[dict[str, Json]]
 
 
 class Ran(TypedDict):
@@ -290,6 +293,11 @@ def _differs(key: str, old: JsonMap, study: Study) -> str:
         def shown(text: dict[str, list[str]]) -> str:
             return "; ".join(f"{k} = {', '.join(vs)}" for k, vs in text.items()) or "none"
         return f"axes: {shown(_as_text(axes))} there, {shown(spec['axes'])} here"
+    tables = old.get(key)
+    if key == "plugin_tables":
+        mine = spec.get("plugin_tables", {})
+        changes = value_changes(tables if isinstance(tables, dict) else {}, dict(mine))
+        return "the plugins' tables: " + ("; ".join(changes[:3]) or "not recorded there")
     if key == "seeds" and isinstance(seeds, list):
         return (f"seeds {seed_text([x for x in seeds if isinstance(x, int)])} there, "
                 f"{seed_text(spec['seeds'])} here: more seeds extend a study, other seeds "

@@ -90,9 +90,29 @@ class Study:
 
     def spec(self) -> StudySpec:
         """What makes two studies the same study (checked on resume)."""
-        return {"scenario_digest": digest(self.base),
-                "axes": {k: [value_text(v) for v in vs] for k, vs in self.axes},
-                "seeds": self.seeds}
+        spec: StudySpec = {"scenario_digest": digest(self.base),
+                           "axes": {k: [value_text(v) for v in vs] for k, vs in self.axes},
+                           "seeds": self.seeds}
+        tables = plugin_tables([sc for _, sc in self.points])
+        if tables:  # a plugin chosen by an axis: its values are in no digest else
+            spec["plugin_tables"] = tables
+        return spec
+
+
+def plugin_tables(scenarios: Sequence[Scenario]) -> dict[str, Json]:
+    """The table of each plugin the scenarios choose ("controller.NAME": its
+    values, as the resolved scenario holds them, defaults filled in)."""
+    from auvhunt.scenarios.registry import REGISTRY, SECTIONS
+
+    out: dict[str, Json] = {}
+    for sc in scenarios:
+        values = to_dict(sc)
+        for kind, chosen in (("controller", sc.fleet.controller),
+                             ("estimator", sc.fleet.estimator), ("channel", sc.channel.model)):
+            section = values.get(SECTIONS[kind])
+            if not REGISTRY.get(kind, chosen).builtin and isinstance(section, dict):
+                out[f"{SECTIONS[kind]}.{chosen}"] = section.get(chosen)
+    return out
 
 
 def grid(axes: Sequence[tuple[str, Sequence[Value]]]) -> list[Point]:

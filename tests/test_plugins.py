@@ -221,6 +221,32 @@ def test_montecarlo_runs_the_scenario_files_own_controller_beside_the_papers(
     assert ran == ["hap-iapf", "apf", "oapf", "wander"]
 
 
+@pytest.mark.process
+def test_a_resume_refuses_other_values_of_a_plugin_on_an_axis(plugins: None,
+                                                              tmp_path: Path) -> None:
+    """A plugin's controller on the controller axis: its table (defaults
+    filled in) is in study.json, and a resume under other values of it (a
+    new version of the package, another default) is another study."""
+    import json
+
+    @dataclass(frozen=True)
+    class Bolder:
+        gain: float = spec(0.9, "Gain on the offset to the believed target.", "1/s", lo=0.0)
+        offsets_m: list[float] = spec([0.0, 0.0], "A fixed offset of the aim point.", "m")
+
+    sc = load(STATIC, {"run.steps": 5})
+    kw = {"runs": 1, "controllers": ["hap-iapf", "wander"], "jobs": 1, "progress": False,
+          "out": tmp_path / "s"}
+    ah.sweep(sc, {"channel.loss_probability": [0.0]}, **kw)
+    tables = json.loads((tmp_path / "s" / "study.json").read_text())["plugin_tables"]
+    assert tables == {"controller.wander": {"gain": 0.4, "offsets_m": [0.0, 0.0]}}
+    ah.unregister("controller", "wander")
+    ah.register_controller("wander", Wander, Bolder)
+    with pytest.raises(ah.ArgumentError, match=r"holds another study \(the plugins' tables: "
+                       r"controller.wander.gain 0.4 there, 0.9 here\)"):
+        ah.sweep(sc, {"channel.loss_probability": [0.0]}, resume=True, **kw)
+
+
 def test_the_cli_names_an_unknown_controller(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", str(STATIC), "--controller", "pursuitt"]) == 2
     err = capsys.readouterr().err
@@ -255,6 +281,17 @@ def test_the_check_of_an_unknown_name_or_scenario_exits_2(
     bad.write_text('[fleet]\ncount = "eight"\n')
     assert main(["check", "controller", "apf", "--scenario", str(bad)]) == 2
     assert "FAIL scenario: " in capsys.readouterr().out
+
+
+def test_a_launch_of_a_plugin_registered_by_script_is_refused_before_any_node(
+        plugins: None, tmp_path: Path) -> None:
+    """No node could find it: refused before a process starts (this test may
+    start none), naming the key and where a node looks."""
+    with pytest.raises(ah.ArgumentError, match=r"fleet.controller = 'wander': registered in "
+                       r"this process only; a launched node finds a plugin through an "
+                       r"installed package's entry point \(group auvhunt.controllers"):
+        ah.launch(load(STATIC, {"fleet.controller": "wander"}), out=tmp_path / "f")
+    assert not (tmp_path / "f").exists()
 
 
 @pytest.mark.process

@@ -247,8 +247,25 @@ def _check_launch(sc: Scenario, part: list[tuple[str, int]] | None, start_timeou
         raise ArgumentError(str(exc)) from None
     _check_grouping(sc, agents_per_process, secure)
     check_hub(sc, part, secure, hub)
+    _check_plugins_installed(sc)
     if secure is None:
         warn_if_open(listen)
+
+
+def _check_plugins_installed(sc: Scenario) -> None:
+    """A plugin the nodes must find: one registered in this process only
+    (``ah.register_controller``) is in no node's, which load it by its
+    package's entry point."""
+    from auvhunt.scenarios.registry import REGISTRY, setting_key
+
+    for kind, chosen in (("controller", sc.fleet.controller),
+                         ("estimator", sc.fleet.estimator), ("channel", sc.channel.model)):
+        plugin = REGISTRY.get(kind, chosen)
+        if not plugin.builtin and plugin.package is None:
+            raise ArgumentError(f"{setting_key(kind)} = {chosen!r}: registered in this process "
+                                "only; a launched node finds a plugin through an installed "
+                                f"package's entry point (group auvhunt.{kind}s, "
+                                "docs/plugins.md)")
 
 
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
