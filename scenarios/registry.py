@@ -81,6 +81,7 @@ class Registry:
     def __init__(self) -> None:
         self._added: dict[str, dict[str, Plugin]] = {k: {} for k in KINDS}
         self._installed: dict[str, dict[str, Plugin]] | None = None
+        self._refused: list[str] = []  # entry points that take a built-in name
 
     def register(self, kind: str, name: str, cls: object,
                  config: type | None = None) -> Plugin:
@@ -137,8 +138,14 @@ class Registry:
     def installed(self) -> dict[str, dict[str, Plugin]]:
         """The plugins installed packages declare, read once."""
         if self._installed is None:
-            self._installed = _entry_points()
+            self._installed, self._refused = _entry_points()
         return self._installed
+
+    def refused(self) -> list[str]:
+        """A line for each installed entry point that is ignored: its name is
+        a built-in's, which a package cannot replace."""
+        self.installed()
+        return list(self._refused)
 
     def refresh(self) -> None:
         """Read the entry points again (after installing a package)."""
@@ -160,18 +167,23 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
     return config
 
 
-def _entry_points() -> dict[str, dict[str, Plugin]]:
-    """Every installed plugin, by kind and name; the class is imported here
-    (the config dataclass is needed to read the scenario)."""
+def _entry_points() -> tuple[dict[str, dict[str, Plugin]], list[str]]:
+    """Every installed plugin, by kind and name (the class is imported here:
+    the config dataclass is needed to read the scenario), and a line for
+    each entry point ignored because it takes a built-in's name."""
     from importlib.metadata import entry_points
 
     found: dict[str, dict[str, Plugin]] = {k: {} for k in KINDS}
+    refused: list[str] = []
     for kind, group in GROUPS.items():
         for ep in entry_points(group=group):
-            if ep.name in _BUILTIN[kind]:
-                continue  # a package cannot replace a built-in method
             dist = ep.dist.name if ep.dist is not None else None
             version = ep.dist.version if ep.dist is not None else None
+            if ep.name in _BUILTIN[kind]:  # a package cannot replace a built-in method
+                refused.append(f"{kind} {ep.name!r} of package {dist} {version} (entry point "
+                               f"{ep.value}) is ignored: {ep.name!r} is a built-in's name; "
+                               "give the plugin another")
+                continue
             try:
                 cls = ep.load()
                 config = _config_of(kind, ep.name, cls, None)
@@ -182,7 +194,7 @@ def _entry_points() -> dict[str, dict[str, Plugin]]:
                     f"cannot load: {exc}")
                 continue
             found[kind][ep.name] = Plugin(kind, ep.name, cls, config, dist, version)
-    return found
+    return found, refused
 
 
 # Set by a launcher for its nodes: the package of each installed plugin

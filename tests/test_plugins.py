@@ -283,6 +283,27 @@ def test_the_check_of_an_unknown_name_or_scenario_exits_2(
     assert "FAIL scenario: " in capsys.readouterr().out
 
 
+def test_an_entry_point_with_a_built_in_name_is_ignored_and_said(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.metadata
+
+    from auvhunt.scenarios.registry import REGISTRY
+
+    fake = importlib.metadata.EntryPoint("apf", "auvhunt_bad:Fake", "auvhunt.controllers")
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda group: [fake] if group == "auvhunt.controllers" else [])
+    REGISTRY.refresh()
+    try:
+        assert main(["plugins"]) == 0
+        err = capsys.readouterr().err
+        assert "controller 'apf' of package None None (entry point auvhunt_bad:Fake) is " \
+            "ignored: 'apf' is a built-in's name" in err
+        assert REGISTRY.get("controller", "apf").builtin  # the built-in runs
+    finally:
+        monkeypatch.undo()
+        REGISTRY.refresh()
+
+
 def test_a_launch_of_a_plugin_registered_by_script_is_refused_before_any_node(
         plugins: None, tmp_path: Path) -> None:
     """No node could find it: refused before a process starts (this test may

@@ -33,6 +33,7 @@ from auvhunt.api.nodes import OpenWarning, node, zenoh_args
 from auvhunt.api.plugins import (
     CheckReport,
     list_plugins,
+    refused_plugins,
     register_channel,
     register_controller,
     register_estimator,
@@ -54,8 +55,8 @@ from auvhunt.messages import Value
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
 __all__ = ["ArgumentError", "CONTROLLERS", "RUN_FILES", "CheckReport", "check_plugin",
-           "list_plugins", "register_channel", "register_controller", "register_estimator",
-           "unregister",
+           "list_plugins", "refused_plugins", "register_channel", "register_controller",
+           "register_estimator", "unregister",
            "CutRecord", "Episode", "Fleet", "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "Value", "animate",
            "certs",

@@ -74,6 +74,12 @@ def list_plugins(kind: str | None = None) -> list[Plugin]:
     return [p for k in ([_kind(kind)] if kind else KINDS) for p in REGISTRY.plugins(k)]
 
 
+def refused_plugins() -> list[str]:
+    """A line for each installed entry point that is ignored (it takes a
+    built-in's name, which a package cannot replace)."""
+    return REGISTRY.refused()
+
+
 def _kind(kind: str) -> str:
     if kind not in KINDS:
         raise ArgumentError(f"plugin kind {kind!r}: choose from {', '.join(KINDS)}")

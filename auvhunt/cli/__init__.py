@@ -247,6 +247,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     found = api.list_plugins(args.kind)
+    for line in api.refused_plugins():
+        print(f"auvhunt: warning: {line}", file=sys.stderr)
     if not found:
         print("no plugins installed or registered (entry point groups auvhunt.controllers, "
               "auvhunt.estimators, auvhunt.channels)")
