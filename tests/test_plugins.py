@@ -237,14 +237,14 @@ def test_a_resume_refuses_other_values_of_a_plugin_on_an_axis(plugins: None,
     sc = load(STATIC, {"run.steps": 5})
     kw = {"runs": 1, "controllers": ["hap-iapf", "wander"], "jobs": 1, "progress": False,
           "out": tmp_path / "s"}
-    ah.sweep(sc, {"channel.loss_probability": [0.0]}, **kw)
+    ah.monte_carlo(sc, **kw)
     tables = json.loads((tmp_path / "s" / "study.json").read_text())["plugin_tables"]
     assert tables == {"controller.wander": {"gain": 0.4, "offsets_m": [0.0, 0.0]}}
     ah.unregister("controller", "wander")
     ah.register_controller("wander", Wander, Bolder)
     with pytest.raises(ah.ArgumentError, match=r"holds another study \(the plugins' tables: "
                        r"controller.wander.gain 0.4 there, 0.9 here\)"):
-        ah.sweep(sc, {"channel.loss_probability": [0.0]}, resume=True, **kw)
+        ah.monte_carlo(sc, resume=True, **kw)
 
 
 def test_the_cli_names_an_unknown_controller(capsys: pytest.CaptureFixture[str]) -> None:
