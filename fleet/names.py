@@ -106,7 +106,7 @@ def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
     for part in (p.strip() for p in text.split(",")):
         role, _, ids = part.partition(":")
         if role in ("world", "channel", "recorder") and not ids:
-            chosen.add((role, 0))
+            _add(chosen, {(role, 0)}, part)
             continue
         if role not in ("agent", "agents") or (role == "agent" and not ids):
             raise ValueError(f"--nodes: {part!r} is not a node; give world, channel, "
@@ -122,8 +122,18 @@ def parse_nodes(text: str, count: int) -> list[tuple[str, int]]:
         if not 0 <= first <= last < count:
             raise ValueError(f"--nodes: {part!r}: agent ids go from 0 to {count - 1} "
                              f"(fleet.count = {count})")
-        chosen |= {("agent", i) for i in range(first, last + 1)}
+        _add(chosen, {("agent", i) for i in range(first, last + 1)}, part)
     return [n for n in all_nodes_of(count) if n in chosen]
+
+
+def _add(chosen: set[tuple[str, int]], more: set[tuple[str, int]], part: str) -> None:
+    """``more`` into ``chosen``; ValueError if a node of ``part`` is there already."""
+    twice = sorted(chosen & more)
+    if twice:
+        role, i = twice[0]
+        name = role if role != "agent" else f"agent {i}"
+        raise ValueError(f"--nodes: {part!r}: {name} is named twice")
+    chosen |= more
 
 
 def all_nodes_of(count: int) -> list[tuple[str, int]]:

@@ -50,7 +50,7 @@ class Ran(TypedDict):
 
     command: str
     started: str
-    jobs: int
+    jobs: int | None  # the local pool's processes; None: the runs went to ``cluster``
     cluster: str | None
     finished: NotRequired[str]
 
@@ -197,7 +197,7 @@ def provenance(study: Study, command: str | None, jobs: int = 0,
                cluster: str | None = None) -> Provenance:
     """A fresh study.json: the study's spec with what made it."""
     ran: Ran = {"command": command if command is not None else " ".join(["python", *sys.argv]),
-           "started": now(), "jobs": jobs, "cluster": cluster}
+           "started": now(), "jobs": None if cluster else jobs, "cluster": cluster}
     installed = versions()
     return {"command": ran["command"],
             "scenario": {"source": study.base.source, "name": study.base.run.name,

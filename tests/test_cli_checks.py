@@ -150,6 +150,10 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
      "with --controller foo: fleet.controller: 'foo' is not one of"),
     (("sweep", str(STATIC), "--vary", "channel.los_probability=0,0.3", "--runs", "1"),
      "with --vary channel.los_probability=0,0.3: channel.los_probability: unknown key"),
+    (("launch", str(STATIC), "--nodes", "agents:4-7,agent:5", "--run-id", "x", "--connect",
+      "tcp/127.0.0.1:7447"), "--nodes: 'agent:5': agent 5 is named twice"),
+    (("launch", str(STATIC), "--nodes", "world,world", "--run-id", "x"),
+     "--nodes: 'world': world is named twice"),
     (("run", str(STATIC), "--set", "obstacles[0].radius_m=5"),
      "obstacles[0].radius_m: an item of a list is not set by its index; give the whole list "
      "(--set 'obstacles=[{...}, ...]')"),

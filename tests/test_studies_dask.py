@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 import time
@@ -54,6 +55,8 @@ def test_a_sweep_on_dask_equals_the_local_one_and_survives_a_lost_worker(
         r = auvhunt(*STUDY, "--out", str(on_dask), "--cluster", cluster.address)
         assert r.returncode == 0, r.stderr
         assert table(on_dask) == table(local)
+        ran = json.loads((on_dask / "study.json").read_text())["history"][-1]
+        assert ran["cluster"] == cluster.address and ran["jobs"] is None  # no local pool
         # one worker killed mid-study: Dask runs its share again on the other
         cut = tmp_path / "cut"
         p = subprocess.Popen([sys.executable, "-m", "auvhunt", *STUDY, "--out", str(cut),
