@@ -233,9 +233,11 @@ def _same(key: str, old: object, new: object) -> bool:
 def not_a_study(folder: Path) -> StudyError:
     """The error for a folder without a study's study.json and runs.csv,
     naming the run's record when it holds one instead."""
-    run = (f"; it holds a run ({folder / 'record.msgpack'}), not a study"
-           if (folder / "record.msgpack").is_file() else "")
-    return StudyError(f"{folder}: not a study folder (no {PROVENANCE} and {TABLE}){run}")
+    record = folder / "record.msgpack"
+    if record.is_file():
+        return StudyError(f"{folder}: a run's folder, not a study's (no {PROVENANCE} and "
+                          f"{TABLE}); plot its record: auvhunt plot {record}")
+    return StudyError(f"{folder}: not a study folder (no {PROVENANCE} and {TABLE})")
 
 
 def check_folder(study: Study, out: Path, resume: bool, force: bool

@@ -89,8 +89,8 @@ def test_compare_a_real_study_through_the_command_line(tmp_path: Path,
     capsys.readouterr()
     ah.run(ah.load(STATIC, {"run.steps": 5})).save(tmp_path / "run")
     assert main(["compare", str(tmp_path / "run"), "--axis", AXIS, "--base", "false"]) == 2
-    assert f"it holds a run ({tmp_path / 'run' / 'record.msgpack'}), not a study" in \
-        capsys.readouterr().err
+    assert ("a run's folder, not a study's (no study.json and runs.csv); plot its record: "
+            f"auvhunt plot {tmp_path / 'run' / 'record.msgpack'}") in capsys.readouterr().err
 
 
 def test_the_figures_rows_name_the_key_of_every_value(tmp_path: Path) -> None:

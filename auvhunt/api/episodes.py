@@ -44,8 +44,8 @@ class Episode:
         paths = [out / "metrics.json", out / "record.msgpack", out / "trajectory.png"]
         self.record.write(paths[1])
         write_json(paths[0], self.metrics)
-        trajectory_figure(self.record, paths[2], run_title(
-            self.record, self.metrics, launched=False, overrides=shown_overrides(self.scenario)))
+        trajectory_figure(self.record, paths[2], run_title(self.record, self.metrics,
+                                                            launched=False))
         return paths
 
 

@@ -61,10 +61,7 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
     folder = Path(folder)
     try:
         points, done, total = folder_points(folder)
-    except StudyError as exc:
-        if (folder / "record.msgpack").is_file() and not (folder / PROVENANCE).is_file():
-            raise ArgumentError(f"{folder}: a run's folder, not a study's; plot its record: "
-                                f"auvhunt plot {folder / 'record.msgpack'}") from None
+    except StudyError as exc:  # a run's folder named as such (not_a_study)
         raise ArgumentError(str(exc)) from None
     axes = list(json.loads((folder / PROVENANCE).read_text(encoding="utf-8"))["axes"])
     where = Path(out) if out else folder

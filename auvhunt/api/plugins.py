@@ -217,12 +217,12 @@ def _builtin_keys(kind: str, name: str) -> CheckItem:
     kind share ([estimation], [channel])."""
     from auvhunt.scenarios.docs import describe
 
-    own = f"{SECTIONS[kind]}.{name}."
-    rows = [r for r in describe() if r[0].startswith(own)]
+    keys, own = describe(), f"{SECTIONS[kind]}.{name}."
+    rows = [r for r in keys if r[0].startswith(own)]
     where = f"[{own[:-1]}]"
     if not rows and kind != "controller":
         shared = f"{SECTIONS[kind]}."
-        rows = [r for r in describe() if r[0].startswith(shared) and r[0].count(".") == 1]
+        rows = [r for r in keys if r[0].startswith(shared) and r[0].count(".") == 1]
         where = f"[{SECTIONS[kind]}], shared by the built-in {kind}s"
     if not rows:
         return CheckItem("keys documented", True, "built in, with no keys of its own")
