@@ -403,11 +403,14 @@ def test_a_large_fleets_figure_has_one_legend_line_for_its_auvs() -> None:
 
 
 def test_a_figures_title_names_what_the_scenario_changes() -> None:
-    from auvhunt.api.episodes import changes_text
+    from auvhunt.api.episodes import run_title
 
-    assert changes_text(ah.load(STATIC, {"fleet.count": 12, "run.seed": 3})) == (
-        "; --set fleet.count=12")
-    assert changes_text(ah.load(STATIC)) == ""
+    ep = ah.run(ah.load(STATIC, {"fleet.count": 12, "run.seed": 3, "run.steps": 3}))
+    head = run_title(ep.record, ep.metrics, launched=False).splitlines()[0]
+    assert head == "paper_static: hap-iapf, seed 3; --set run.steps=3, fleet.count=12"
+    plain = ah.run(ah.load(STATIC))  # nothing changed from the file
+    assert run_title(plain.record, plain.metrics, launched=True).splitlines()[0] == (
+        "paper_static: hap-iapf, seed 0 (launched)")
 
 
 def test_figure_axes_are_labelled_from_the_schemas_meaning_texts() -> None:

@@ -58,12 +58,6 @@ def shown_overrides(sc: Scenario) -> dict[str, str]:
             if k not in ("run.seed", "fleet.controller")}
 
 
-def changes_text(sc: Scenario) -> str:
-    """'; --set fleet.count=5, ...': what ``sc`` changes from its file, for a
-    figure's title ('' when nothing; the seed and controller are named apart)."""
-    return _set_text(shown_overrides(sc))
-
-
 def _set_text(shown: dict[str, str]) -> str:
     return ("; --set " + ", ".join(f"{k}={v}" for k, v in shown.items())) if shown else ""
 
