@@ -42,14 +42,20 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"
 
 
-def recorded_ins(sc: Scenario, per_process: int, d: Path) -> list[Sample]:
-    """The ``in`` messages of agents 0 .. K-1 of one launch, in order."""
+def hub_bus(sc: Scenario, per_process: int, d: Path) -> Path:
+    """The bus recording of one hub launch (this one, benchmarks/hub_replay.py)."""
     res = launch(sc, d / "run", start_timeout_s=60.0, agents_per_process=per_process,
                  hub=True, record_bus=d / "bus.mcap")
     if res.world_rc != 0:
         raise SystemExit(f"the launch failed: {res.errors}")
+    return d / "bus.mcap"
+
+
+def recorded_ins(sc: Scenario, per_process: int, d: Path) -> list[Sample]:
+    """The ``in`` messages of agents 0 .. K-1 of one launch, in order."""
+    bus = hub_bus(sc, per_process, d)
     key = f"in/0-{min(per_process, sc.fleet.count) - 1}"
-    with open(d / "bus.mcap", "rb") as fh:
+    with open(bus, "rb") as fh:
         ins = [("in", f"auvhunt/replay/{key}", m.data, False)
                for _, ch, m in make_reader(fh).iter_messages() if ch.topic.endswith(key)]
     if not ins:

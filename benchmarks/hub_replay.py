@@ -24,14 +24,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from agent_replay import replay_args  # benchmarks/agent_replay.py
+from agent_replay import hub_bus, replay_args  # benchmarks/agent_replay.py
 from mcap.reader import make_reader
 
 from auvhunt.channel import make_channel
 from auvhunt.fleet.batching import split
 from auvhunt.fleet.channel_node import ChannelMachine
 from auvhunt.fleet.counters import Counters
-from auvhunt.fleet.launcher import launch
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import Command, Outbox, Sizes, Truth
 from auvhunt.scenarios import Scenario, load
@@ -46,12 +45,8 @@ Bus = list[tuple[str, Sample]]  # ("truth" | "out", the sample), in the bus's or
 
 def recorded(sc: Scenario, per_process: int, d: Path) -> Bus:
     """The world's ``truth`` and every process's ``out`` of one launch, in order."""
-    res = launch(sc, d / "run", start_timeout_s=60.0, agents_per_process=per_process,
-                 hub=True, record_bus=d / "bus.mcap")
-    if res.world_rc != 0:
-        raise SystemExit(f"the launch failed: {res.errors}")
     bus: Bus = []
-    with open(d / "bus.mcap", "rb") as fh:
+    with open(hub_bus(sc, per_process, d), "rb") as fh:
         for _, ch, m in make_reader(fh).iter_messages(log_time_order=True):
             kind = ch.topic.split("/")[-2] if "/out/" in ch.topic else ch.topic.split("/")[-1]
             if kind in ("truth", "out"):
