@@ -36,6 +36,7 @@ from auvhunt.fleet.endpoints import (
     probe,
     reach,
 )
+from auvhunt.fleet.expiry import CertClock, expiry_note
 from auvhunt.fleet.intake import AHEAD
 from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, signed
 from auvhunt.fleet.log import NodeError, say
@@ -81,6 +82,8 @@ class Bus:
         self._subs: list[zenoh.Subscriber[None]] = []
         self._pubs: dict[str, zenoh.Publisher] = {}
         self.name = NodeName(role, index)
+        # secure mode: the node leaves once its certificate or the CA expires
+        self.certs = CertClock(opts.secure, self.name.identity)
         self.counts = Counters()  # what it refused, reported at the end
         self._token: zenoh.LivelinessToken | None = None
         self.run_key = os.environ.get(RUN_KEY_ENV, "").encode()
@@ -286,7 +289,9 @@ class Bus:
             now = time.monotonic()
             if until is not None and now >= until:
                 return None
-            due = self.watch.wait_until(now, deadline, until)
+            if now >= self.certs.at:
+                raise NodeError(self.certs.error())
+            due = min(self.watch.wait_until(now, deadline, until), self.certs.at)
             try:
                 if self._parts:
                     item = self._parts.popleft()
@@ -300,6 +305,8 @@ class Bus:
                         self.counts.drop()
                         continue
             except queue.Empty:
+                if time.monotonic() >= self.certs.at:
+                    continue  # said at the top
                 if self.watch.on_silence(time.monotonic(), until, self._no_world,
                                          f"{self.name.tag}: nothing heard for {wait:g} s"):
                     return None
@@ -328,11 +335,7 @@ class Bus:
     def expiry_note(self) -> str:
         """Secure mode: a clause naming a certificate of the folder that has
         expired (its links closed), '' if none has."""
-        if not self.opts.secure:
-            return ""
-        from auvhunt.fleet.secure import expiry_note
-
-        return expiry_note(Path(self.opts.secure))
+        return expiry_note(Path(self.opts.secure)) if self.opts.secure else ""
 
     def _world_may_return(self) -> bool:
         """Whether a world that vanished may come back: some endpoint this

@@ -310,26 +310,6 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
                           f"the two that auvhunt certs made together)")
 
 
-def expiry_note(folder: Path) -> str:
-    """'': no certificate of ``folder`` has expired; otherwise a clause naming
-    the first that has and when, with this machine's clock (links drop when
-    a certificate expires: the cause of a node that vanished mid-run)."""
-    from cryptography import x509
-
-    now = dt.datetime.now(dt.UTC)
-    for path in sorted(folder.glob("*.pem")):
-        try:
-            cert = x509.load_pem_x509_certificate(path.read_bytes())
-        except ValueError:
-            continue
-        if now > cert.not_valid_after_utc:
-            return (f"; {path.name} in {folder} expired at "
-                    f"{cert.not_valid_after_utc:%Y-%m-%d %H:%M:%S} UTC (this machine's clock "
-                    f"says {now:%Y-%m-%d %H:%M:%S} UTC), and an expired certificate closes "
-                    "its links: make new ones with auvhunt certs --force, or check the clock")
-    return ""
-
-
 def permissions(count: int) -> dict[str, dict[str, list[str]]]:
     """Per common name, the keys (under ``auvhunt/<run>/``) it puts, the key
     expressions it subscribes to, its liveliness token and the liveliness it

@@ -4,6 +4,7 @@ changes nothing else (the CA, the other certificates, the revocations)."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -42,3 +43,36 @@ def test_a_larger_fleet_gets_its_new_nodes_certificates_from_the_ca_there(
         ah.certs(ah.load(STATIC), certs, add=True, force=True)
     with pytest.raises(ah.ArgumentError, match=r"--add: .* holds no ca.pem, the fleet CA"):
         ah.certs(ah.load(STATIC), tmp_path / "empty", add=True)
+
+
+def test_a_node_whose_certificate_expires_leaves_at_that_moment_naming_it(
+        tmp_path: Path) -> None:
+    """Zenoh closes a link when the peer's certificate expires; the node itself
+    ends at its own certificate's expiry, with the file and the clock, not
+    at the stall timeout nor as a bare 'nothing heard'."""
+    import zenoh
+
+    from auvhunt.fleet.bus import Bus, NodeError, NodeOptions
+    from auvhunt.fleet.expiry import CertClock
+    from auvhunt.fleet.secure import make_certs
+
+    certs = tmp_path / "certs"
+    make_certs(certs, 2, days=2 / 86400)  # valid for 2 s from now
+    assert CertClock(None, "agent-1").at == float("inf")  # plain mode: never
+    opts = NodeOptions("expiry", secure=str(certs), fleet_count=2, stall_timeout_s=60)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", "[]")
+    with zenoh.open(conf) as session:
+        bus = Bus(session, opts, "agent", 1)
+        with pytest.raises(NodeError, match=r"^this node's certificate agent-1\.pem in \S+ "
+                           r"expired at .* UTC \(this machine's clock says .* UTC\), and an "
+                           r"expired certificate closes its links, so the node leaves the run"):
+            bus.get()  # the world's token never comes: only the expiry ends the wait
+    expired = tmp_path / "expired"
+    make_certs(expired, 1, days=-1 / 1440)  # expired a minute ago (valid from 5 minutes ago)
+    clock = CertClock(str(expired), "world")
+    assert clock.at < time.monotonic()
+    assert clock.error().startswith(f"this node's certificate world.pem in {expired} expired")
+    assert CertClock(str(expired), "nobody").error().startswith("the fleet's CA ca.pem in")

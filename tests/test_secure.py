@@ -430,8 +430,10 @@ def test_a_certificate_that_expires_mid_run_is_named_as_the_cause(lan3: Lan,
                                                                  tmp_path: Path) -> None:
     """Certificates valid for 25 s, nodes started by hand on three hosts (a
     node checks only that its certificate is valid now; a launch would refuse
-    them): when they expire every link closes, and the world's error names
-    the expiry and the clock instead of a bare 'the channel node vanished'."""
+    them): when they expire the world ends, whether it sees its own
+    certificate expire first or a node vanish as its links close, and its
+    error names the expiry and the clock instead of a bare 'the channel node
+    vanished'."""
     certs = tmp_path / "certs"
     make_certs(certs, 8, days=25 / 86400)
     fleet = Fleet(lan3, tmp_path, 0, ("run.clock=realtime", "run.realtime_factor=10",
@@ -441,7 +443,7 @@ def test_a_certificate_that_expires_mid_run_is_named_as_the_cause(lan3: Lan,
         rc = world.wait(timeout=120)
     log = (tmp_path / "world.log").read_text(errors="replace")
     assert rc == 1, log[-800:]
-    assert re.search(r"node vanished at tick \d+; \S+\.pem in \S+ expired at .* UTC \(this "
-                     r"machine's clock says .*\), and an expired certificate closes its links",
-                     log), log[-1200:]
+    assert re.search(r"(node vanished at tick \d+; \S+\.pem|this node's certificate world\.pem)"
+                     r" in \S+ expired at .* UTC \(this machine's clock says .*\), and an "
+                     r"expired certificate closes its links", log), log[-1200:]
     assert Record.read(fleet.record).ticks  # the record so far stays readable
