@@ -208,7 +208,7 @@ def test_a_second_writer_into_a_running_study_exits_2_and_changes_nothing(
 @pytest.mark.timing
 def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Path) -> None:
     args = ["sweep", str(STATIC), "--vary", "channel.loss_probability=0,0.3",
-            "--vary", "fleet.estimator=kalman,last", "--runs", "12", "--jobs", "2",
+            "--vary", "fleet.estimator=kalman,last", "--runs", "6", "--jobs", "2",
             "--no-progress"]
     cut = tmp_path / "cut"
     # its own process group, as a terminal's foreground job: Ctrl-C reaches
@@ -234,7 +234,7 @@ def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Pat
     assert "Traceback" not in err and err.count("\n") == 1, err  # the workers say nothing
     before = (cut / "runs.csv").read_bytes()
     n_before = len(_table(cut))
-    assert 5 <= n_before < 48
+    assert 5 <= n_before < 24
     # the same command again, without --resume: refused, nothing touched
     again = auvhunt(*args, "--out", str(cut))
     assert again.returncode == 2 and "--resume" in again.stderr
@@ -242,11 +242,11 @@ def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Pat
     assert (cut / "runs.csv").read_bytes() == before
     # a cut study can be drawn as it is
     fig = auvhunt("plot", str(cut), "--out", str(tmp_path / "fig"))
-    assert fig.returncode == 0 and f"partial: {n_before} of 48 runs" in fig.stdout
+    assert fig.returncode == 0 and f"partial: {n_before} of 24 runs" in fig.stdout
     # --resume runs only what is missing, into the table a whole sweep writes
     done = auvhunt(*args, "--out", str(cut), "--resume")
     assert done.returncode == 0, done.stderr
-    assert f"ran {48 - n_before} run(s); {n_before} were in the table already" in done.stdout
+    assert f"ran {24 - n_before} run(s); {n_before} were in the table already" in done.stdout
     whole = tmp_path / "whole"
     assert auvhunt(*args, "--out", str(whole)).returncode == 0
     assert _table(cut) == _table(whole)

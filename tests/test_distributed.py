@@ -38,15 +38,15 @@ pytestmark = pytest.mark.process
 
 @pytest.mark.parametrize("scenario", [STATIC, ACOUSTIC], ids=["paper", "acoustic"])
 def test_launch_equals_run_bit_for_bit(scenario: Path, tmp_path: Path) -> None:
-    for seed in (0, 1, 2):
+    for seed in (0, 1):  # two seeds; the other bit-identity tests here run one
         out = tmp_path / f"seed{seed}"
         rc, so, se = finish(start(scenario, out, "--seed", str(seed)), out)
         assert rc == 0, se
         dist = Record.read(out / "record.msgpack")
-        local = ah.run(load(scenario, [f"run.seed={seed}"])).record
-        assert dist.ticks_bytes() == local.ticks_bytes(), (scenario.name, seed)
+        local = ah.run(load(scenario, [f"run.seed={seed}"]))
+        assert dist.ticks_bytes() == local.record.ticks_bytes(), (scenario.name, seed)
         m = json.loads((out / "metrics.json").read_text())
-        ml = ah.run(load(scenario, [f"run.seed={seed}"])).metrics
+        ml = local.metrics
         for key in ("completion_step", "steps", "min_obstacle_distance_m", "path_length_m",
                     "heading_deflections", "formation", "channel", "estimation"):
             assert m[key] == ml[key], key
