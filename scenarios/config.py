@@ -304,14 +304,16 @@ class Scenario:
     # was drawn by, and how many of ``obstacles`` were drawn; empty otherwise.
     drawn: dict = field(default_factory=dict, compare=False, repr=False)
 
-    def replace(self, changes: Mapping[str, Any] | Sequence[str]) -> Scenario:
+    def replace(self, changes: Mapping[str, Any] | Sequence[str],
+                said: Mapping[str, str] | None = None) -> Scenario:
         """A new, validated scenario with these values changed: dotted keys and
         typed values, ``{"channel.loss_probability": 0.3}`` (or ``KEY=VALUE``
         strings, as ``--set`` takes them). A bad key or value raises
-        ScenarioError naming it."""
+        ScenarioError naming it: as an override, or as ``said`` names that
+        key's change (``{"run.seed": "--seed -3"}``)."""
         from auvhunt.scenarios.loader import from_dict
 
-        return from_dict(self.raw, self.source, changes)
+        return from_dict(self.raw, self.source, changes, said)
 
     @property
     def comm_range_m(self) -> float:

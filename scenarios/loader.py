@@ -20,11 +20,13 @@ from auvhunt.scenarios.registry import REGISTRY
 from auvhunt.scenarios.serialise import _deepcopy
 
 
-def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = ()) -> Scenario:
+def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = (),
+              said: Mapping[str, str] | None = None) -> Scenario:
     """Build and validate a scenario from a TOML-shaped dict plus overrides
-    (dotted keys and typed values, or ``KEY=VALUE`` strings)."""
+    (dotted keys and typed values, or ``KEY=VALUE`` strings; ``said``: how an
+    error names a dotted key's override, see ``_changes``)."""
     data = _deepcopy(data)
-    changes = _changes(overrides)
+    changes = _changes(overrides, said)
     for path, value, what in changes:
         _apply(data, path, value, what)
     raw = _deepcopy(data)

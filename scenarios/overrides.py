@@ -48,15 +48,19 @@ def _apply(data: dict, path: list[str], value: Any, what: str) -> None:
 Overrides = Mapping[str, Any] | Sequence[str]
 
 
-def _changes(overrides: Overrides) -> list[tuple[list[str], Any, str]]:
-    """(key path, value, how to name it in an error) of each override."""
+def _changes(overrides: Overrides, said: Mapping[str, str] | None = None
+             ) -> list[tuple[list[str], Any, str]]:
+    """(key path, value, how to name it in an error) of each override: a
+    dotted key's as ``said`` names it (the flag that gave it, ``--seed 3``),
+    or as an override."""
     if isinstance(overrides, Mapping):
         out = []
         for key, value in overrides.items():
             if not isinstance(key, str) or not key.strip() or "" in key.split("."):
                 raise ScenarioError(f"override {key!r}: expected a dotted key such as "
                                     "'fleet.count'")
-            out.append((key.strip().split("."), value, f"override {key} = {value!r}"))
+            out.append((key.strip().split("."), value,
+                        (said or {}).get(key, f"override {key} = {value!r}")))
         return out
     if isinstance(overrides, str):
         raise ScenarioError(f"overrides {overrides!r}: expected a dict of dotted keys "

@@ -115,6 +115,11 @@ def plugin_tables(scenarios: Sequence[Scenario]) -> dict[str, Json]:
     return out
 
 
+def vary_said(cell: Point) -> dict[str, str]:
+    """How an error names a point's values: as the axis that gave each."""
+    return {key: f"--vary {key}={value_text(value)}" for key, value in cell.items()}
+
+
 def grid(axes: Sequence[tuple[str, Sequence[Value]]]) -> list[Point]:
     """Every combination of the axes' values, as override dicts, first axis slowest."""
     return [dict(zip((key for key, _ in axes), combo, strict=True))
@@ -124,7 +129,7 @@ def grid(axes: Sequence[tuple[str, Sequence[Value]]]) -> list[Point]:
 def _as_run(base: Scenario, key: str, value: Value) -> Json:
     """``value`` of ``key`` as a run would see it (its type from the schema:
     0 and 0.0 of a float key are one value); ScenarioError if it is not one."""
-    node: Json = to_dict(base.replace({key: value}))
+    node: Json = to_dict(base.replace({key: value}, vary_said({key: value})))
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
             return value_text(value)
@@ -199,7 +204,7 @@ def make_study(base: Scenario, vary: Mapping[str, Sequence[Value]],
     if not seeds:
         raise StudyError("--seeds: no seed")
     study = Study(base, axes, list(seeds), fixed)
-    study.points = [(cell, base.replace(cell)) for cell in grid(axes)]
+    study.points = [(cell, base.replace(cell, vary_said(cell))) for cell in grid(axes)]
     few = next(((cell, sc) for cell, sc in study.points if sc.fleet.count < MIN_HUNTERS), None)
     if few is not None:
         where = ", ".join(f"{k}={value_text(v)}" for k, v in few[0].items())

@@ -66,6 +66,13 @@ def test_the_cli_prints_the_apis_message(tmp_path: Path) -> None:
     with pytest.raises(ah.ScenarioError, match=r"with override fleet.cuont = 3: fleet.cuont: "
                                                r"unknown key"):
         ah.load(STATIC, {"fleet.cuont": 3})  # a dict's override is named as the API's
+    # a keyword's bad value is named by its flag, as the command line prints it
+    with pytest.raises(ah.ScenarioError, match=r"with --seed -3: run.seed: must be at least 0"):
+        ah.run(ah.load(STATIC), seed=-3)
+    with pytest.raises(ah.ScenarioError, match=r"with --vary channel.los_probability=0.3: "
+                                               r"channel.los_probability: unknown key"):
+        ah.sweep(ah.load(STATIC), {"channel.los_probability": [0.3]}, runs=1,
+                 out=tmp_path / "sweep")
 
 
 def test_run_is_the_engines_episode_and_writes_nothing(tmp_path: Path,

@@ -149,7 +149,7 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
     (("run", str(STATIC), "--controller", "foo"),
      "with --controller foo: fleet.controller: 'foo' is not one of"),
     (("sweep", str(STATIC), "--vary", "channel.los_probability=0,0.3", "--runs", "1"),
-     "with --vary channel.los_probability=0,0.3: channel.los_probability: unknown key"),
+     "with --vary channel.los_probability=0: channel.los_probability: unknown key"),
     (("launch", str(STATIC), "--nodes", "agents:4-7,agent:5", "--run-id", "x", "--connect",
       "tcp/127.0.0.1:7447"), "--nodes: 'agent:5': agent 5 is named twice"),
     (("launch", str(STATIC), "--nodes", "world,world", "--run-id", "x"),

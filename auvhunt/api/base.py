@@ -20,12 +20,15 @@ class FleetError(RuntimeError):
 
 
 def with_seed(sc: Scenario, seed: int | None, controller: str | None) -> Scenario:
+    """``sc`` with this seed and controller (None: its own); a bad value is a
+    ScenarioError that names it as its flag (docs/api.md)."""
     changes: dict[str, int | str] = {}
     if seed is not None:
         changes["run.seed"] = seed
     if controller is not None:
         changes["fleet.controller"] = controller
-    return sc.replace(changes) if changes else sc
+    said = {"run.seed": f"--seed {seed}", "fleet.controller": f"--controller {controller}"}
+    return sc.replace(changes, said) if changes else sc
 
 
 def write_json(path: Path, obj: object) -> None:

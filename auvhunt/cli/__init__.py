@@ -22,7 +22,6 @@ from auvhunt.cli.common import (
     EXIT_INTEGRITY,
     EXIT_OK,
     BadInput,
-    flagged,
     load_scenario,
     lockstep_note,
     wrote_line,
@@ -37,13 +36,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     seed = sc.run.seed if args.seed is None else args.seed
     controller = args.controller or sc.fleet.controller
     out = Path(args.out or f"out/{sc.run.name}/{controller}-seed{seed}")
-    try:
-        api.check_run_out(out, sc.replace({"run.seed": seed, "fleet.controller": controller}),
-                          args.force)  # before the run: nothing held is lost
-    except ScenarioError as exc:
-        raise flagged(exc, [("run.seed", seed, f"--seed {args.seed}"),
-                             ("fleet.controller", controller,
-                              f"--controller {args.controller}")]) from None
+    said = {"run.seed": f"--seed {seed}", "fleet.controller": f"--controller {controller}"}
+    api.check_run_out(out, sc.replace({"run.seed": seed, "fleet.controller": controller}, said),
+                      args.force)  # before the run: nothing held is lost
     ep = api.run(sc, seed=args.seed, controller=args.controller)
     paths = ep.save(out, force=args.force)
     print(api.summary_line(ep.metrics))
@@ -108,8 +103,6 @@ def cmd_launch(args: argparse.Namespace) -> int:
     except FleetError as exc:
         print(f"auvhunt: error: {exc}", file=sys.stderr)
         return EXIT_FAIL
-    except ScenarioError as exc:
-        raise flagged(exc, [("run.seed", args.seed, f"--seed {args.seed}")]) from None
     sc = fl.scenario
     if not whole:
         print(f"ran {', '.join(fl.nodes)} of run {fl.run_id} here, to the end")

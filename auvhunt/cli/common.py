@@ -1,5 +1,5 @@
 """What the command line's modules share: bad input, loading the scenario,
-the flags named in errors, the lines that say what was written."""
+the lines that say what was written."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from auvhunt import api
-from auvhunt.api import ArgumentError, Scenario, ScenarioError
+from auvhunt.api import ArgumentError, Scenario
 
 EXIT_OK, EXIT_FAIL, EXIT_INTEGRITY = 0, 1, 3
 
@@ -26,16 +26,6 @@ def wrote_line(out: Path, names: list[str]) -> str:
 def load_scenario(args: argparse.Namespace) -> Scenario:
     """The scenario of ``--scenario``/SCENARIO with the ``--set`` overrides."""
     return api.load(args.scenario, args.overrides)
-
-
-def flagged(exc: ScenarioError | ArgumentError, flags: list[tuple[str, object, str]]
-            ) -> ScenarioError | ArgumentError:
-    """``exc`` naming the flag that gave a value (``--seed -3``), not an
-    override: ``flags`` holds (dotted key, its value, the flag as typed)."""
-    text = str(exc)
-    for key, value, flag in flags:
-        text = text.replace(f"with override {key} = {value!r}", f"with {flag}")
-    return type(exc)(text)
 
 
 def positive(name: str, value: int) -> int:

@@ -8,11 +8,10 @@ from pathlib import Path
 from typing import TypedDict
 
 from auvhunt import api
-from auvhunt.api import CONTROLLERS, ArgumentError, ScenarioError, parse_override
+from auvhunt.api import CONTROLLERS, parse_override
 from auvhunt.cli.common import (
     EXIT_OK,
     BadInput,
-    flagged,
     jobs_arg,
     load_scenario,
     lockstep_note,
@@ -112,10 +111,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         sw = api.sweep(sc, axes, controllers=controllers, out=out, **kw)
     except KeyboardInterrupt:
         return _interrupted(out)
-    except (ScenarioError, ArgumentError) as exc:  # a point's value: name its --vary
-        raise flagged(exc, [(key, value, f"--vary {text}") for text in args.vary
-                             for key in [text.partition("=")[0].strip()]
-                             for value in axes.get(key, [])]) from None
     print((out / "sweep.md").read_text(encoding="utf-8"))
     print(_ran(sw.made, len(sw.rows)))
     print(wrote_line(out, ["runs.csv", "runs.parquet", "study.json", "sweep.json", "sweep.md",
