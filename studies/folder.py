@@ -182,14 +182,15 @@ def value_changes(there: JsonMap, here: JsonMap, both: bool = False) -> list[str
 
 
 def overrides_of(sc: Scenario) -> dict[str, str]:
-    """What ``sc`` changes from the file it was loaded from (``load(path,
-    overrides)`` or ``replace``), as dotted keys and values; {} when it has
-    no file to compare with."""
+    """What ``sc``'s overrides (``load(path, overrides)`` or ``replace``)
+    changed in the file it was loaded from, as dotted keys and values; {}
+    when it has no file to compare with. Only what they set: not the values
+    the scenario fills in from them (a chosen plugin's defaults, a preset's)."""
     try:
         base = load(sc.source)
     except (OSError, ValueError):
         return {}
-    mine, theirs = _flat(to_dict(sc)), _flat(to_dict(base))
+    mine, theirs = _flat(sc.raw), _flat(base.raw)
     return {k: value_text(v) for k, v in mine.items() if theirs.get(k) != v}
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -439,3 +440,18 @@ def test_an_interrupt_of_a_relaunch_leaves_nothing_of_the_run_before(
     assert r.returncode == 130, r.stderr
     assert "before the first tick: no record" in r.stderr, r.stderr
     assert not (out / "record.msgpack").exists() and not (out / "metrics.json").exists()
+
+
+def test_a_value_set_for_a_controller_the_run_does_not_use_is_noted(tmp_path: Path) -> None:
+    """A ``--set`` into another controller's table changes nothing: the run
+    says so, and its metrics name the value as set (not as used)."""
+    gain = "controller.apf.attraction_gain=2"
+    r = cli_run("run", str(STATIC), "--set", gain, "--out", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    assert (f"auvhunt: note: --set {gain}: this run's controller is hap-iapf, not apf, so the "
+            "value is not used") in r.stderr
+    metrics = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert metrics["overrides"] == {"controller.apf.attraction_gain": "2"}
+    used = cli_run("run", str(STATIC), "--controller", "apf", "--set", gain,
+                   "--out", str(tmp_path / "b"))
+    assert used.returncode == 0 and "note" not in used.stderr, used.stderr

@@ -120,6 +120,12 @@ def test_the_chosen_plugins_defaults_are_part_of_the_resolved_scenario(plugins: 
     assert to_dict(sc)["controller"]["wander"] == {"gain": 0.4, "offsets_m": [0.0, 0.0]}
     # a plugin nobody chose adds nothing: the built-in worlds keep their digest
     assert "wander" not in to_dict(load(STATIC))["controller"]
+    # what a run says the user set (metrics.json, titles; the controller is
+    # named apart): not the defaults the choice filled in
+    ep = ah.run(sc, seed=1)
+    assert ep.metrics["overrides"] == {} and ep.metrics["controller"] == "wander"
+    set_only = ah.run(load(STATIC, ["controller.wander.gain=0.9"]), seed=1)
+    assert set_only.metrics["overrides"] == {"controller.wander.gain": "0.9"}
 
 
 def test_registering_plugins_changes_no_built_in_scenario() -> None:

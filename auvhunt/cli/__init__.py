@@ -24,6 +24,7 @@ from auvhunt.cli.common import (
     BadInput,
     load_scenario,
     lockstep_note,
+    unused_tables_note,
     wrote_line,
 )
 from auvhunt.cli.parser import EXIT_BAD_INPUT, build_parser
@@ -35,6 +36,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     lockstep_note(sc)
     seed = sc.run.seed if args.seed is None else args.seed
     controller = args.controller or sc.fleet.controller
+    unused_tables_note(sc, args.overrides, controller)
     out = Path(args.out or f"out/{sc.run.name}/{controller}-seed{seed}")
     said = {"run.seed": f"--seed {seed}", "fleet.controller": f"--controller {controller}"}
     api.check_run_out(out, sc.replace({"run.seed": seed, "fleet.controller": controller}, said),
@@ -72,6 +74,7 @@ def _launched(sc: Scenario, run_id: str, nodes: dict[str, int], pinned: bool) ->
 
 def cmd_launch(args: argparse.Namespace) -> int:
     sc = load_scenario(args)
+    unused_tables_note(sc, args.overrides, sc.fleet.controller)
     zargs = api.zenoh_args(args.connect, args.listen, args.zenoh_config, args.cfg, args.secure)
     seed = sc.run.seed if args.seed is None else args.seed
     out = Path(args.out or f"out/{sc.run.name}/launch-seed{seed}")

@@ -40,6 +40,21 @@ def jobs_arg(value: int) -> int:
     return value
 
 
+def unused_tables_note(sc: Scenario, overrides: list[str], controller: str) -> None:
+    """A ``--set`` into the table of a controller, estimator or channel model
+    the run does not use changes nothing: say so (the run's title names it)."""
+    chosen = {"controller": controller, "estimation": sc.fleet.estimator,
+              "channel": sc.channel.model}
+    tables = {section: {k for k, v in sc.raw.get(section, {}).items() if isinstance(v, dict)}
+              for section in chosen}
+    for text in overrides:
+        section, _, rest = text.partition("=")[0].strip().partition(".")
+        name = rest.partition(".")[0]
+        if section in chosen and name in tables[section] and name != chosen[section]:
+            print(f"auvhunt: note: --set {text}: this run's {section} is "
+                  f"{chosen[section]}, not {name}, so the value is not used", file=sys.stderr)
+
+
 def lockstep_note(sc: Scenario) -> None:
     """The in-process runtime has no wall clock: say so when asked for one."""
     if sc.run.clock == "realtime":
