@@ -115,6 +115,18 @@ def world_text(rec: Record) -> str:
             + (f", {moving} of them moving" if moving else ""))
 
 
+def _wrapped(title: str, width: int) -> str:
+    """A title's lines folded at ``width`` characters: a long list of
+    overrides wraps instead of running off the figure's edges."""
+    return "\n".join(textwrap.fill(line, width, break_on_hyphens=False)
+                     for line in title.split("\n"))
+
+
+def _suptitle(fig: Figure, title: str) -> None:
+    """The figure's title, folded to its width (about 10 characters an inch)."""
+    fig.suptitle(_wrapped(title, int(fig.get_figwidth() * 10)))
+
+
 def trajectory_figure(rec: Record, path: str | Path, title: str = "",
                       metadata: dict[str, str] | None = None) -> None:
     """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10);
@@ -122,9 +134,7 @@ def trajectory_figure(rec: Record, path: str | Path, title: str = "",
     fig = Figure(figsize=(6.5, 6.5))
     ax = fig.subplots()
     world = world_text(rec)
-    # a long list of overrides wraps instead of running off the figure
-    text = "\n".join(textwrap.fill(line, 72, break_on_hyphens=False)
-                     for line in title.split("\n"))
+    text = _wrapped(title, 72)
     draw_trajectories(ax, rec, text + (f"\n{world}" if world else ""))
     if text.count("\n") > 2:
         ax.title.set_fontsize(8)
@@ -182,7 +192,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     d.set_ylabel("distance to obstacle centre (m)")
     d.set_title("(d) distance to each obstacle (line style = obstacle)")
     d.grid(alpha=0.3)
-    fig.suptitle(title)
+    _suptitle(fig, title)
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata=metadata)
 
@@ -381,7 +391,7 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
             ax.set_ylim(bottom=0.0)
     if len(lines) > 1 or next(iter(lines), ""):
         axes[0].legend(fontsize=7)
-    fig.suptitle(title)
+    _suptitle(fig, title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
@@ -416,5 +426,5 @@ def heatmap_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path
         ax.set_ylabel(axis_label(keys[1]))
         ax.set_title(f"success: {c}")
     fig.colorbar(im, ax=list(axes), shrink=0.85)
-    fig.suptitle(title)
+    _suptitle(fig, title)
     fig.savefig(path, dpi=100)

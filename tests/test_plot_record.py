@@ -95,3 +95,18 @@ def test_plot_of_a_runs_folder_points_to_its_record(tmp_path: Path,
     assert main(["plot", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert f"plot {tmp_path / 'run' / 'record.msgpack'}" in err and "a run's folder" in err
+
+
+def test_a_long_title_folds_to_the_figures_width() -> None:
+    """A title with many overrides (detail.png, summary.png, sweep.png) wraps
+    at about 10 characters an inch instead of running off both edges."""
+    keys = ", ".join(f"controller.hap-iapf.key_{i}={i}.5" for i in range(12))
+    for width_in in (11, 18):
+        fig = Figure(figsize=(width_in, 8))
+        plots._suptitle(fig, f"paper_static: hap-iapf, seed 0; --set {keys}\nsecond line")
+        assert fig._suptitle is not None
+        lines = fig._suptitle.get_text().split("\n")
+        assert len(lines) > 2 and lines[-1] == "second line"
+        assert max(map(len, lines)) <= width_in * 10
+        assert " ".join(lines[:-1]).replace(" ", "") == (
+            f"paper_static: hap-iapf, seed 0; --set {keys}").replace(" ", "")
