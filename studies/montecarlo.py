@@ -362,7 +362,7 @@ def summary_markdown(summ: Summary) -> str:
         "| hull contacts per run | completion step ours (median) [95% CI] "
         "| paper | centroid-only step ours | path length m ours | paper "
         "| path to completion m ours | heading deflections ours "
-        "| paper | min obstacle dist m ours | paper (one run) | compute s total ours "
+        "| paper | min obstacle dist m ours | paper (one run) | compute s per 100 runs ours "
         "| paper |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -383,7 +383,7 @@ def summary_markdown(summ: Summary) -> str:
             f"| {fmt(s['heading_deflections']['mean'], 2)} | {fmt(p.get('deflections'))} "
             f"| {fmt(s['min_obstacle_distance_m']['min'], 2)} "
             f"| {fmt(p.get('min_obstacle_m'))} "
-            f"| {fmt(s['compute_time_s']['total'], 3)} | {fmt(p.get('time_s'))} |")
+            f"| {fmt(100 * s['compute_time_s']['mean'], 3)} | {fmt(p.get('time_s'))} |")
     lines += ["", "Safe success: captured with no collision (hull on hull, hull on obstacle) "
               "and no breach of the safety distance over the whole run. "
               "Completion (ours): formation centre within 1 m of the target, every AUV "
@@ -392,5 +392,7 @@ def summary_markdown(summ: Summary) -> str:
               "over its fixed window of steps (20-40 static, 20-60 dynamic); path to "
               "completion: from the start to completion, completed runs "
               "(docs/paper-notes.md, open point 12). Compute time: time spent in "
-              "the AUVs' decision code, summed over the runs.", ""]
+              "the AUVs' decision code, per 100 runs (our mean run times 100, whatever "
+              "the number of runs; Table 4 totals its 100 runs, in MATLAB on another "
+              "machine, so the two are not a speed-up).", ""]
     return "\n".join(lines)

@@ -108,7 +108,7 @@ def test_monte_carlo_rows_and_summary() -> None:
     assert "| apf | 3 |" in mc.markdown()
 
 
-def test_a_median_between_two_steps_is_shown_with_its_half() -> None:
+def test_summary_md_shows_a_median_with_its_half_and_compute_per_100_runs() -> None:
     """Completion steps of an even count of runs: the median of 72 and 73
     is 72.5 in summary.md, not 72 (round half to even)."""
     import copy
@@ -123,6 +123,12 @@ def test_a_median_between_two_steps_is_shown_with_its_half() -> None:
     assert "| 72.5 (72.5) [71.5, 73.5] |" in summary_markdown(summ)
     steps.update(median=72.0)
     assert "| 72.5 (72) [71.5, 73.5] |" in summary_markdown(summ)
+    # compute time per 100 runs whatever the count, as Table 4 gives its 100
+    summ["controllers"]["hap-iapf"]["compute_time_s"] = {"total": 0.2, "mean": 0.1}
+    text = summary_markdown(summ)
+    assert "| compute s per 100 runs ours | paper |" in text
+    row = next(line for line in text.splitlines() if line.startswith("| hap-iapf | 2 |"))
+    assert row.endswith("| 10.000 | 119.8 |"), row
 
 
 @pytest.mark.parametrize("kwargs,msg", [
