@@ -144,15 +144,28 @@ def episodes(tasks: Sequence[tuple[Scenario, int]], jobs: int = 0,
         yield from pool.imap_unordered(_worker_task, enumerate(tasks), chunksize=chunk)
 
 
-def stats(values: Iterable[float | None]) -> Stats:
-    """mean, median and a normal 95 % interval of the mean (None when empty)."""
+def stats(values: Iterable[float | None], lo: float = -math.inf,
+          hi: float = math.inf) -> Stats:
+    """mean, median and a normal 95 % interval of the mean (None when empty),
+    the interval cut to what the values can be, [``lo``, ``hi``] (a count is
+    never below 0, a share never above 1)."""
     v = np.asarray([x for x in values if x is not None], dtype=float)
     if len(v) == 0:
         return {"n": 0, "mean": None, "median": None, "ci95": None}
     mean = float(v.mean())
     half = Z95 * float(v.std(ddof=1)) / math.sqrt(len(v)) if len(v) > 1 else 0.0
     return {"n": int(len(v)), "mean": mean, "median": float(np.median(v)),
-            "ci95": [mean - half, mean + half]}
+            "ci95": [max(lo, mean - half), min(hi, mean + half)]}
+
+
+def _never_negative(values: Iterable[float | None]) -> Stats:
+    """``stats`` of values that are never negative (counts, steps, lengths, errors)."""
+    return stats(values, lo=0.0)
+
+
+def _shares(values: Iterable[float | None]) -> Stats:
+    """``stats`` of shares, in [0, 1]."""
+    return stats(values, lo=0.0, hi=1.0)
 
 
 def wilson95(successes: int, runs: int) -> list[float] | None:
@@ -216,17 +229,17 @@ def summarise(results: Sequence[EpisodeMetrics], steps: int) -> ControllerSummar
         "success_ci95": wilson95(len(done), len(results)),
         "safe_success_rate": (safe / len(results) if results else 0.0) if known else None,
         "safe_success_ci95": wilson95(safe, len(results)) if known else None,
-        "hull_contacts": stats(hulls) if hulls_known else stats([]),
+        "hull_contacts": _never_negative(hulls) if hulls_known else _never_negative([]),
         "hull_contact_free_rate": free / len(hulls) if hulls_known else None,
         "hull_contact_free_ci95": wilson95(free, len(hulls)) if hulls_known else None,
-        "completion_step": stats(m["completion_step"] for m in done),
+        "completion_step": _never_negative(m["completion_step"] for m in done),
         # Failed runs counted as run.steps: a fair time-to-capture across methods.
-        "completion_step_censored": stats(
+        "completion_step_censored": _never_negative(
             m["completion_step"] if m["completed"] else steps for m in results),
-        "centroid_step": stats(m["centroid_step"] for m in results),
-        "path_length_m": stats(m["path_length_m"] for m in results),
-        "path_to_completion_m": stats(m["path_to_completion_m"] for m in done),
-        "heading_deflections": stats(m["heading_deflections"] for m in results),
+        "centroid_step": _never_negative(m["centroid_step"] for m in results),
+        "path_length_m": _never_negative(m["path_length_m"] for m in results),
+        "path_to_completion_m": _never_negative(m["path_to_completion_m"] for m in done),
+        "heading_deflections": _never_negative(m["heading_deflections"] for m in results),
         "min_obstacle_distance_m": {"min": min(obs) if obs else None,
                                     "mean": float(np.mean(obs)) if obs else None},
         "compute_time_s": {"total": float(sum(ct)), "mean": float(np.mean(ct)) if ct else 0.0},
@@ -237,17 +250,17 @@ def summarise(results: Sequence[EpisodeMetrics], steps: int) -> ControllerSummar
         "live_auvs_min": min((m["live_auvs"] for m in results), default=None),
         "channel": _channel_summary(results),
         "estimation": {
-            "neighbour_rmse_m": stats(e.get("neighbour_rmse_m") for e in est),
-            "target_rmse_m": stats(e.get("target_rmse_m") for e in est),
-            "target_rmse_before_detection_m": stats(e.get("target_rmse_before_detection_m")
+            "neighbour_rmse_m": _never_negative(e.get("neighbour_rmse_m") for e in est),
+            "target_rmse_m": _never_negative(e.get("target_rmse_m") for e in est),
+            "target_rmse_before_detection_m": _never_negative(e.get("target_rmse_before_detection_m")
                                                     for e in est),
-            "target_rmse_after_detection_m": stats(e.get("target_rmse_after_detection_m")
+            "target_rmse_after_detection_m": _never_negative(e.get("target_rmse_after_detection_m")
                                                    for e in est)},
-        "target_aoi_s": stats(m.get("target_aoi_s", {}).get("mean") for m in results),
-        "target_no_fix_share": stats(m.get("target_aoi_s", {}).get("no_fix_share")
+        "target_aoi_s": _never_negative(m.get("target_aoi_s", {}).get("mean") for m in results),
+        "target_no_fix_share": _shares(m.get("target_aoi_s", {}).get("no_fix_share")
                                      for m in results),
-        "connectivity": stats(m.get("connectivity", {}).get("mean") for m in results),
-        "connected_share": stats(m.get("connectivity", {}).get("connected_share")
+        "connectivity": _never_negative(m.get("connectivity", {}).get("mean") for m in results),
+        "connected_share": _shares(m.get("connectivity", {}).get("connected_share")
                                  for m in results),
         # of the runs that failed, how many end with an AUV out of everyone's range
         "failed_with_straggler": {

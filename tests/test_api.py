@@ -280,3 +280,22 @@ def test_every_call_the_api_doc_names_is_there() -> None:
     named = set(re.findall(r"`ah\.(\w+)", doc)) | set(ah.__all__)
     missing = sorted(n for n in named if not hasattr(ah, n))
     assert not missing, missing
+
+
+def test_a_summarys_intervals_stay_inside_what_the_values_can_be() -> None:
+    """A 95 % interval of few, spread runs is cut at 0 for counts and at 1
+    for shares: no negative deflection count, no share above 1."""
+    from auvhunt.studies.montecarlo import stats, summarise
+
+    mc = ah.monte_carlo(ah.load(STATIC), seeds=[0, 1, 2], controllers=["apf"], jobs=1,
+                        progress=False)
+    results = [dict(m) for m in mc.results["apf"]]
+    for m, deflections, no_fix in zip(results, (0.0, 0.0, 0.3), (0.95, 1.0, 0.1),
+                                      strict=True):
+        m["heading_deflections"] = deflections
+        m["target_aoi_s"] = {**m["target_aoi_s"], "no_fix_share": no_fix}
+    s = summarise(results, 100)  # type: ignore[arg-type]
+    assert stats([0.0, 0.0, 0.3])["ci95"][0] < 0  # the plain normal interval
+    assert s["heading_deflections"]["ci95"][0] == 0.0
+    assert s["target_no_fix_share"]["ci95"][1] == 1.0
+    assert s["heading_deflections"]["mean"] == pytest.approx(0.1)
