@@ -252,10 +252,10 @@ def summarise(results: Sequence[EpisodeMetrics], steps: int) -> ControllerSummar
         "estimation": {
             "neighbour_rmse_m": _never_negative(e.get("neighbour_rmse_m") for e in est),
             "target_rmse_m": _never_negative(e.get("target_rmse_m") for e in est),
-            "target_rmse_before_detection_m": _never_negative(e.get("target_rmse_before_detection_m")
-                                                    for e in est),
-            "target_rmse_after_detection_m": _never_negative(e.get("target_rmse_after_detection_m")
-                                                   for e in est)},
+            "target_rmse_before_detection_m": _never_negative(
+                e.get("target_rmse_before_detection_m") for e in est),
+            "target_rmse_after_detection_m": _never_negative(
+                e.get("target_rmse_after_detection_m") for e in est)},
         "target_aoi_s": _never_negative(m.get("target_aoi_s", {}).get("mean") for m in results),
         "target_no_fix_share": _shares(m.get("target_aoi_s", {}).get("no_fix_share")
                                      for m in results),
