@@ -137,6 +137,13 @@ def _as_run(base: Scenario, key: str, value: Value) -> Json:
     return node
 
 
+def distinct_runs(study: Study, rows: Sequence[Row]) -> int:
+    """How many runs are behind ``rows``: the rows of two points that are the
+    same runs (``_note_same_runs``) share one per seed."""
+    of = {study.row_key(cell, "")[:-1]: runs_key(sc) for cell, sc in study.points}
+    return len({(of[study.row_key(row, "")[:-1]], row[SEED]) for row in rows})
+
+
 def runs_key(sc: Scenario) -> str:
     """What one point's runs depend on: its scenario without the tables of
     the controllers it does not run (two points with one key run the same

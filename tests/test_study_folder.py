@@ -365,6 +365,10 @@ def test_the_same_runs_are_made_once_and_written_for_every_point(tmp_path: Path)
         [("hap-iapf", 1)] * 2
     apf = [r for r in sw.rows if r["controller"] == "apf"]
     assert len(apf) == 4 and len(sw.rows) == 8
+    assert (sw.made, sw.ran) == (8, len(made)) == (8, 6)
+    from auvhunt.cli.studies import _ran
+    assert _ran(sw.made, len(sw.rows), ran=sw.ran) == (
+        "ran 6 run(s) for 8 rows (points that are the same runs share them)")
     for seed in (0, 1):
         pair = [r for r in apf if r["seed"] == seed]
         assert {r["controller.hap-iapf.comms_aware"] for r in pair} == {False, True}

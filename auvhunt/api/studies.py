@@ -47,30 +47,28 @@ def _study(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None,
 
 def _run(study: Study, jobs: int, progress: bool, out: str | Path | None, resume: bool,
          force: bool, command: str | None, cluster: str | None = None,
-         chunk: int = 1) -> tuple[list[Row], float, int]:
+         chunk: int = 1) -> tuple[list[Row], float, int, int]:
     """The study's rows, the wall time of this call (after the imports that
-    a run needs, as benchmarks/montecarlo.py counts) and the runs it made."""
+    a run needs, as benchmarks/montecarlo.py counts), the rows it made and
+    the runs behind them (fewer when two points are the same runs)."""
     import time
 
     from auvhunt.agents.estimation import estimator_class
     from auvhunt.studies.montecarlo import worker_count
-    from auvhunt.studies.study import StudyError, run_study
+    from auvhunt.studies.study import StudyError, distinct_runs, run_study
 
     check_cluster(cluster, chunk)
     for name in sorted({p.fleet.estimator for _, p in study.points}):
         estimator_class(name)
-    made = [0]
-
-    def count(_row: Row) -> None:
-        made[0] += 1
+    made: list[Row] = []
 
     t0 = time.perf_counter()
     try:
         rows = run_study(study, worker_count(jobs), progress, Path(out) if out else None,
-                         resume, force, command, on_row=count, cluster=cluster, chunk=chunk)
+                         resume, force, command, on_row=made.append, cluster=cluster, chunk=chunk)
     except StudyError as exc:
         raise ArgumentError(str(exc)) from None
-    return rows, time.perf_counter() - t0, made[0]
+    return rows, time.perf_counter() - t0, len(made), distinct_runs(study, made)
 
 
 @dataclass
@@ -121,8 +119,8 @@ def monte_carlo(sc: Scenario, runs: int | None = None, controllers: Sequence[str
     from auvhunt.studies.study import grouped
 
     study = _study(sc, {}, runs, controllers, jobs, seeds, fixed)
-    rows, wall, made = _run(study, jobs, progress, out, resume, force, command, cluster,
-                            chunk)
+    rows, wall, made, _ = _run(study, jobs, progress, out, resume, force, command, cluster,
+                               chunk)
     ((_, point, results),) = grouped(study, rows, keys=[])
     mc = MonteCarlo(sc, rows, results, {**summary(point, results), "wall_time_s": wall,
                                         "jobs": worker_count(jobs)}, made)
@@ -144,7 +142,10 @@ class Sweep:
     keys: list[str]
     points: list[SweepPoint]
     rows: list[Row]
-    made: int = 0  # runs this call ran (the rest were in the table already)
+    made: int = 0  # rows this call made (the rest were in the table already)
+    # the runs behind them: fewer when two points are the same runs (a key
+    # that a controller does not read), whose rows share one run per seed
+    ran: int = 0
 
 
 def sweep(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None = None,
@@ -170,11 +171,12 @@ def sweep(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None = 
             raise ArgumentError(f"vary: {key}: expected a non-empty list of values, "
                                 f"got {values!r}")
     study = _study(sc, vary, runs, controllers, jobs, seeds, fixed)
-    rows, _, made = _run(study, jobs, progress, out, resume, force, command, cluster, chunk)
+    rows, _, made, ran = _run(study, jobs, progress, out, resume, force, command, cluster,
+                              chunk)
     points = points_of(study, rows)
     if out is not None:
         write_outputs(study, points, Path(out))
-    return Sweep(sc, point_keys(study), points, rows, made)
+    return Sweep(sc, point_keys(study), points, rows, made, ran)
 
 
 def reproduce(out: str | Path = "out/reproduce", runs: int = 100, jobs: int = 0,

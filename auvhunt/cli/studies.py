@@ -52,11 +52,16 @@ def _study_args(args: argparse.Namespace) -> StudyArgs:
             "command": " ".join(["auvhunt", *sys.argv[1:]])}
 
 
-def _ran(made: int, total: int, wall_s: float | None = None, where: str = "") -> str:
+def _ran(made: int, total: int, wall_s: float | None = None, where: str = "",
+         ran: int | None = None) -> str:
+    """'ran 15 run(s) for 20 rows ...': the runs of this call, and the rows
+    when points that are the same runs share them."""
     took = f" in {wall_s:.2f} s" if wall_s is not None else ""
     on = f" on {where}" if where else ""
-    return (f"ran {made} run(s){took}{on}" + (f"; {total - made} were in the table already"
-                                              if total > made else ""))
+    ran = made if ran is None else ran
+    rows = f" for {made} rows (points that are the same runs share them)" if ran < made else ""
+    return (f"ran {ran} run(s){rows}{took}{on}"
+            + (f"; {total - made} were in the table already" if total > made else ""))
 
 
 def _controllers(text: str) -> list[str]:
@@ -112,7 +117,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         return _interrupted(out)
     print((out / "sweep.md").read_text(encoding="utf-8"))
-    print(_ran(sw.made, len(sw.rows)))
+    print(_ran(sw.made, len(sw.rows), ran=sw.ran))
     print(wrote_line(out, ["runs.csv", "runs.parquet", "study.json", "sweep.json", "sweep.md",
                        "sweep.png", "sweep_heatmap.png"]) + f" ({len(sw.points)} points)")
     return EXIT_OK
