@@ -8,6 +8,7 @@ import dataclasses
 import difflib
 import math
 import re
+from collections.abc import Mapping
 from typing import Any
 
 from auvhunt.scenarios.channel_config import F_MAX_KHZ, F_MIN_KHZ, frame_airtime_s
@@ -90,15 +91,29 @@ def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
             tables[raw_key] = _build(source, key, value, plugin)
             continue
         if name not in fields or raw_key in _TOML_NAMES:
-            valid = [_TOML_NAMES.get(n, n) for n in fields]
-            near = difflib.get_close_matches(raw_key, valid, n=1, cutoff=0.5)
-            hint = f" (did you mean {near[0]!r}?)" if near else ""
-            raise _fail(source, key, f"unknown key{hint}")
+            raise _fail(source, key, "unknown key" + _near(raw_key, value, cls, fields))
         kwargs[name] = _check_value(source, key, value, hints[name],
                                     dict(fields[name].metadata))
     if tables:
         kwargs["plugins"] = tables
     return cls(**kwargs)
+
+
+def _near(raw_key: str, value: object, cls: Any, fields: Mapping[str, object]) -> str:
+    """' (did you mean ...?)': the nearest key of the table, or, for a table
+    in a section of plugin tables, the nearest plugin name; if none is near,
+    the plugins there are."""
+    valid = [_TOML_NAMES.get(n, n) for n in fields]
+    kind = getattr(cls, "plugin_kind", None) if isinstance(value, dict) else None
+    if kind:
+        valid += [n for n in REGISTRY.names(kind) if n not in valid]
+    near = difflib.get_close_matches(raw_key, valid, n=1, cutoff=0.5)
+    if near:
+        return f" (did you mean {near[0]!r}?)"
+    if kind:
+        return (f" (no {kind} of that name is built in or installed: "
+                f"{', '.join(REGISTRY.names(kind))})")
+    return ""
 
 
 def _plugin_table(source: str, key: str, cls: Any, name: str) -> type | None:

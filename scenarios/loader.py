@@ -57,7 +57,8 @@ def _blamed(exc: ScenarioError, source: str, changed: dict[str, str]) -> Scenari
     head, sep, rest = str(exc).partition(": ")
     key = rest.split(":", 1)[0]
     for k, what in changed.items():
-        if sep and head == source and (key == k or key.startswith((f"{k}.", f"{k}["))):
+        if sep and head == source and (key == k or key.startswith((f"{k}.", f"{k}["))
+                                       or k.startswith(f"{key}.")):
             return ScenarioError(f"{source} with {what}: {rest}")
     return exc
 

@@ -164,6 +164,14 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
                                    and dataclasses.is_dataclass(config)):
         raise PluginError(f"{kind} {name!r}: its config must be a dataclass type, "
                           f"got {config!r}")
+    if config is None:
+        return None
+    bare = [f.name for f in dataclasses.fields(config)
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if bare:
+        raise PluginError(f"{kind} {name!r}: its config {config.__name__} gives no default "
+                          f"for {', '.join(bare)}; a scenario may leave out any key of the "
+                          "table, so each field needs one (spec(DEFAULT, DOC, ...))")
     return config
 
 

@@ -107,6 +107,14 @@ def test_a_plugins_table_is_checked_by_its_config_dataclass(plugins: None) -> No
         load(STATIC, {"controller.wander.gian": 1.0})
     with pytest.raises(ScenarioError, match="controller.wander.gain: must be at least 0"):
         load(STATIC, {"controller.wander.gain": -1.0})
+    # a plugin's table name mistyped: named with its override, the nearest plugin
+    with pytest.raises(ScenarioError, match=r"paper_static.toml with --set "
+                       r"controller.wandr.gain=2: controller.wandr: unknown key \(did you "
+                       r"mean 'wander'\?\)"):
+        load(STATIC, ["controller.wandr.gain=2"])
+    with pytest.raises(ScenarioError, match=r"controller.zzz: unknown key \(no controller of "
+                       r"that name is built in or installed: hap-iapf, apf, oapf, wander"):
+        load(STATIC, {"controller.zzz.gain": 2.0})
     with pytest.raises(ScenarioError, match=r"controller.wander.offsets_m\[1\]: expected a "
                        "number"):
         load(STATIC, ["controller.wander.offsets_m=[1, 'x']"])
@@ -158,9 +166,18 @@ def test_an_unknown_name_names_the_choices_and_where_plugins_come_from() -> None
 ])
 def test_register_refuses_what_it_cannot_serve(args: tuple, message: str) -> None:
     name, cls = args
-    if name == "wander":  # a config that is no dataclass
+    if name == "wander":  # a config that is no dataclass, or one with a bare field
         with pytest.raises(ah.ArgumentError, match="must be a dataclass type"):
             ah.register_controller(name, cls, config=dict)
+
+        @dataclass(frozen=True)
+        class Bare:
+            gain: float
+            horizon_s: float = spec(2.0, "A horizon.", "s")
+
+        with pytest.raises(ah.ArgumentError, match=r"controller 'wander': its config Bare "
+                           r"gives no default for gain; a scenario may leave out any key"):
+            ah.register_controller(name, cls, config=Bare)
         return
     with pytest.raises(ah.ArgumentError, match=message):
         ah.register_controller(name, cls)
