@@ -282,6 +282,7 @@ def sweep_series(rows: Sequence[SweepPoint], keys: list[str]
                 "neighbour": _mean(s, "estimation", "neighbour_rmse_m"),
                 "neighbour_ci95": _ci(s, "estimation", "neighbour_rmse_m"),
                 "aoi": _mean(s, "target_aoi_s"), "aoi_ci95": _ci(s, "target_aoi_s"),
+                "aoi_n": (s.get("target_aoi_s") or {}).get("n", 0), "runs": s["runs"],
                 "no_fix": _mean(s, "target_no_fix_share"),
                 "connected": _mean(s, "connected_share"),
                 "connected_ci95": _ci(s, "connected_share"),
@@ -331,6 +332,15 @@ def axis_label(key: str) -> str:
     return f"{head}\n{key}" if meaning else (key if unit in ("-", "") else f"{key} ({unit})")
 
 
+def _over_fewer_runs(ax: Axes, x: np.ndarray, y: np.ndarray, pts: list[dict]) -> None:
+    """A point's mean age of the target fix is over the runs that had a fix:
+    where some never had one, the point says over how many ('n=2')."""
+    for xi, yi, p in zip(x, y, pts, strict=True):
+        if 0 < p["aoi_n"] < p["runs"] and np.isfinite(yi):
+            ax.annotate(f"n={p['aoi_n']}", (xi, yi), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points")
+
+
 def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
                  title: str = "") -> None:
     """Success and safe success (Wilson 95 %), time to capture (failures
@@ -369,6 +379,7 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
             else:
                 ax.plot(x, y, **style)
             if key == "aoi":
+                _over_fewer_runs(ax, x, y, pts)
                 no_fix.plot(x, [p["no_fix"] for p in pts], marker="x", ms=4, lw=0.8,
                             ls=":" if numeric else "none", color=drawn[0].get_color())
             if key == "success":

@@ -110,3 +110,21 @@ def test_a_long_title_folds_to_the_figures_width() -> None:
         assert max(map(len, lines)) <= width_in * 10
         assert " ".join(lines[:-1]).replace(" ", "") == (
             f"paper_static: hap-iapf, seed 0; --set {keys}").replace(" ", "")
+
+
+def test_a_mean_age_of_fix_over_fewer_runs_says_its_n() -> None:
+    """sweep.png (f): a point whose mean age of the target fix is over only
+    the runs that had a fix names how many."""
+    ax = Figure().subplots()
+    pts = [{"aoi_n": 2, "runs": 5}, {"aoi_n": 5, "runs": 5}, {"aoi_n": 0, "runs": 5}]
+    plots._over_fewer_runs(ax, np.array([0.0, 1.0, 2.0]), np.array([28.0, 3.0, np.nan]), pts)
+    assert [t.get_text() for t in ax.texts] == ["n=2"]
+    xs, lines = plots.sweep_series([{
+        "values": {"fleet.controller": "apf"},
+        "summary": {"scenario": "s", "controllers": {"apf": {
+            "runs": 5, "success_rate": 0.0, "success_ci95": [0.0, 0.4],
+            "completion_step_censored": {"mean": 100.0, "ci95": [100.0, 100.0]},
+            "target_aoi_s": {"n": 2, "mean": 28.0, "median": 28.0, "ci95": [28.0, 28.0]}}}}}],
+        ["fleet.controller"])
+    point = lines["apf"][0]
+    assert (point["aoi_n"], point["runs"], point["aoi"]) == (2, 5, 28.0)
