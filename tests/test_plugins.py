@@ -297,13 +297,17 @@ def test_the_check_counts_a_built_ins_keys_in_the_scenarios_tables() -> None:
 def test_the_check_of_an_unknown_name_or_scenario_exits_2(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert main(["check", "controller", "hap-iapff"]) == 2
-    out = capsys.readouterr().out
-    assert out.startswith("controller 'hap-iapff': fails\nFAIL loads: 'hap-iapff' is not one "
-                          "of hap-iapf, apf, oapf")
+    said = capsys.readouterr()
+    assert said.out == "" and said.err.startswith(
+        "auvhunt: error: 'hap-iapff' is not one of hap-iapf, apf, oapf")
+    assert said.err.count("\n") == 1
     bad = tmp_path / "bad.toml"
     bad.write_text('[fleet]\ncount = "eight"\n')
-    assert main(["check", "controller", "apf", "--scenario", str(bad)]) == 2
-    assert "FAIL scenario: " in capsys.readouterr().out
+    for scenario, names in ((bad, "bad.toml: fleet.count"), (tmp_path / "nope.toml", "nope.toml")):
+        assert main(["check", "controller", "apf", "--scenario", str(scenario)]) == 2
+        said = capsys.readouterr()
+        assert said.out == "" and said.err.count("\n") == 1, said
+        assert said.err.startswith("auvhunt: error: ") and names in said.err, said.err
 
 
 def test_an_entry_point_with_a_built_in_name_is_ignored_and_said(

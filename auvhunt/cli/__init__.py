@@ -235,9 +235,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     report = api.check_plugin(args.kind, args.name, args.scenario, launch=not args.no_launch)
-    print(report.text())
-    if report.bad_input:  # a typo in the name, a scenario that does not load
+    if report.bad_input:  # a typo in the name, a scenario that does not load: one line
+        bad = next(i for i in report.items if not i.ok)
+        print(f"auvhunt: error: {bad.reason}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    print(report.text())
     return EXIT_OK if report.ok else EXIT_FAIL
 
 
