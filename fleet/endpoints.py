@@ -99,7 +99,9 @@ def host_towards(ends: list[str]) -> str:
     """This node's host as the others see it: its address on the way to the
     first of ``ends`` (where it connects, or else listens), so that the nodes
     of one machine of a fleet over several share it; the host name if that
-    says nothing (no endpoint, or every interface)."""
+    says nothing (no endpoint, every interface, or loopback: a world that
+    listens on every interface and the nodes of its machine that reach it
+    on 127.0.0.1 are then one host)."""
     e = parse_endpoint(ends[0]) if ends else Endpoint("", "")
     hostname = e.bare_host
     if not hostname or hostname in ("0.0.0.0", "::"):
@@ -108,9 +110,10 @@ def host_towards(ends: list[str]) -> str:
         with socket.socket(socket.AF_INET6 if ":" in hostname else socket.AF_INET,
                            socket.SOCK_DGRAM) as s:
             s.connect((hostname, int(e.port or 9)))  # picks a route, sends nothing
-            return str(s.getsockname()[0])
+            mine = str(s.getsockname()[0])
     except (OSError, ValueError):
         return socket.gethostname()
+    return socket.gethostname() if ipaddress.ip_address(mine).is_loopback else mine
 
 
 def ephemeral_low() -> int:

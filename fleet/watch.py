@@ -98,8 +98,10 @@ class WorldWatch:
             self.away = True
             return self._give_up_at(now)
         if now >= end:
-            raise NodeError(VANISHED + (f" (waited {self.away_s:g} s for it to come back)"
-                                        if self.away else "") + self.why())
+            raise NodeError(VANISHED + (f" (waited {self.away_s:g} s for it to come back; if "
+                                        "this node's link was cut, the world may have lost "
+                                        "it and ended the run without it: see the world's "
+                                        "log)" if self.away else "") + self.why())
         return end
 
     def on_silence(self, now: float, until: float | None, no_world: Callable[[], str],

@@ -110,6 +110,9 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
         mark("obs_out", s.tick)
         entries.send()  # the tick before's, while the agents think
         mark("rec_done", s.tick)
+        # who the tick waits for: an agent lost while it waits (its lease
+        # ran out) is what a stall waited for, not nobody
+        expected = ticks.active.tolist()
         got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
         mark("cmd_last", s.tick)
         got.events[:0] = regained
@@ -120,7 +123,7 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
         active = ticks.active.tolist()
         seen = len(tel.events)
         lines[s.tick] = tel.end(s.tick, active, [i for i in range(n)
-                                                 if active[i] and i not in got.commands])
+                                                 if expected[i] and i not in got.commands])
         for e in tel.events[seen:]:
             say("world", 0, "event", _event_line(e))
         return got

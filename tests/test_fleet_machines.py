@@ -275,3 +275,20 @@ def test_the_world_calls_a_lost_agent_back_and_admits_it_after_its_answer() -> N
     assert r.calls(61, 500.0) == [] and not r.answered(1, 62)
 
 
+
+
+def test_a_host_is_named_by_its_address_towards_the_world_or_its_name() -> None:
+    """by_host's key: the address a node reaches the world from; the host
+    name where that says nothing (every interface, loopback), so that a
+    world listening on 0.0.0.0 and the nodes of its machine on 127.0.0.1
+    are one host."""
+    import socket
+
+    from auvhunt.fleet.endpoints import host_towards
+
+    name = socket.gethostname()
+    assert host_towards(["tcp/127.0.0.1:7447"]) == host_towards(["tcp/0.0.0.0:7447"]) == name
+    assert host_towards([]) == name
+    # a documentation address: the route's source address (no packet sent),
+    # or the name on a machine with no route there; never a loopback one
+    assert not host_towards(["tcp/192.0.2.7:7447"]).startswith("127.")

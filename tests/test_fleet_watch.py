@@ -88,7 +88,9 @@ def test_an_agent_waits_for_a_world_it_cannot_reach_and_goes_on_when_it_returns(
     w.on_sample(("world_here", "", b"", False), 21.0)  # the link is back
     assert w.wait_until(22.0, 100.0, None) == 100.0 and w.gone_at is None
     w.on_sample(("world_gone", "", b"", True), 50.0)
-    with pytest.raises(NodeError, match=r"waited 30 s for it to come back"):
+    with pytest.raises(NodeError, match=r"waited 30 s for it to come back; if this node's "
+                       r"link was cut, the world may have lost it and ended the run without "
+                       r"it: see the world's log\)"):
         w.wait_until(80.0, 200.0, None)
     gone = WorldWatch(False, lambda: None, away_s=30.0, may_return=lambda: False)
     gone.on_sample(("world_gone", "", b"", True), 5.0)

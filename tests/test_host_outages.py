@@ -135,12 +135,13 @@ def test_a_scripted_link_cut_is_a_stall_in_the_footer_metrics_and_logs(
     lost = {e["agent"] for e in m["events"] if e["event"] == "agent_lost"}
     regained = {e["agent"] for e in m["events"] if e["event"] == "agent_regained"}
     assert lost <= {4, 5, 6, 7} and regained == lost, (lost, regained)
-    if not lost:
-        # (what the channel itself reported, should it not name the cause)
-        foot = Record.read(out / "record.msgpack").footer or {}
-        assert waited and waited <= {4, 5, 6, 7}, (stalls, foot.get("node_events"))
-        assert hosts[lan.addr[2]]["stalls"] >= 1 and hosts[lan.addr[1]]["stalls"] == 0, hosts
-        assert hosts[lan.addr[2]]["stalled_s"] >= 1.0
+    # the stall is host 2's, whether its agents were lost while the world
+    # waited for them (their lease ran out) or their commands came late
+    # (what the channel itself reported, should it not name the cause)
+    foot = Record.read(out / "record.msgpack").footer or {}
+    assert waited and waited <= {4, 5, 6, 7}, (stalls, foot.get("node_events"))
+    assert hosts[lan.addr[2]]["stalls"] >= 1 and hosts[lan.addr[1]]["stalls"] == 0, hosts
+    assert hosts[lan.addr[2]]["stalled_s"] >= 1.0
     if clock == "lockstep" and not lost:  # the commands it waited for came after the cut
         assert hosts[lan.addr[2]]["arrival_max_ms"] > 1000.0 > hosts[lan.addr[1]][
             "arrival_max_ms"]
