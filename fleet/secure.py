@@ -254,11 +254,19 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
 
     paths = {"CA certificate": folder / "ca.pem", "certificate": folder / f"{cn}.pem",
              "private key": folder / f"{cn}.key"}
+    if not folder.is_dir():
+        raise SecureError(f"--secure {folder}: no such folder (make one with: auvhunt certs "
+                          f"{folder} --scenario SCENARIO, or give the folder that holds "
+                          "this node's certificate)")
     for what, p in paths.items():
         if not p.is_file():
-            add = " --add, signed by its CA" if (folder / "ca.pem").is_file() else ""
-            raise SecureError(f"--secure {folder}: no {what} {p.name} for {cn} (make them "
-                              f"with: auvhunt certs {folder} --scenario SCENARIO{add})")
+            if (folder / "ca.pem").is_file() and not (folder / "ca.key").is_file():
+                how = (f"copy {cn}.pem and {cn}.key here from the folder where auvhunt certs "
+                       "made them (this one holds no ca.key to sign new ones)")
+            else:
+                add = " --add, signed by its CA" if (folder / "ca.pem").is_file() else ""
+                how = f"make them with: auvhunt certs {folder} --scenario SCENARIO{add}"
+            raise SecureError(f"--secure {folder}: no {what} {p.name} for {cn} ({how})")
     try:
         ca = x509.load_pem_x509_certificate(paths["CA certificate"].read_bytes())
         cert = x509.load_pem_x509_certificate(paths["certificate"].read_bytes())

@@ -160,6 +160,14 @@ def test_a_nodes_own_certificate_is_checked_before_any_session(tmp_path: Path) -
     with pytest.raises(SecureError, match=r"agent-1.pem is not signed by this folder's "
                                           r"ca.pem \(unknown CA\)"):
         check_identity(tmp_path / "mixed", "agent-1")
+    # a host's folder (the CA's certificate, no CA key) without this node's
+    # files: copy them, since nothing here can sign them; no folder at all
+    with pytest.raises(SecureError, match=r"no certificate agent-2.pem for agent-2 \(copy "
+                       r"agent-2.pem and agent-2.key here from the folder where auvhunt certs "
+                       r"made them \(this one holds no ca.key"):
+        check_identity(tmp_path / "mixed", "agent-2")
+    with pytest.raises(SecureError, match=r"--secure \S+nowhere: no such folder"):
+        check_identity(tmp_path / "nowhere", "agent-2")
     with pytest.raises(SecureError, match=r"agent-2.pem: the certificate expired on "):
         check_identity(old, "agent-2")
     (good / "agent-2.key").write_bytes((good / "agent-1.key").read_bytes())
