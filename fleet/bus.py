@@ -327,8 +327,8 @@ class Bus:
         if idle:
             return (f"nothing listens at {', '.join(idle)} ({wait}): is the world "
                     "running there, and reachable from this machine?")
-        extra = (" or refused this node's certificate (is it of the fleet's CA, "
-                 "and still valid?)" if self.opts.secure else "")
+        extra = (", or a peer that refused this node's certificate (one of another "
+                 "CA, or expired)" if self.opts.secure else "")
         return (f"something listens at {', '.join(ends)}, but no world node of run "
                 f"{self.opts.run_id!r} appeared there {wait}: another --run-id{extra}?")
 

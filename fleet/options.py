@@ -73,6 +73,29 @@ def check_endpoint(flag: str, endpoint: str) -> None:
                               "(port 0-65535)")
 
 
+def check_listen_address(endpoint: str) -> None:
+    """A ``--listen`` on an IP address this machine does not have: said now,
+    as bad input, rather than by the world's session at the start."""
+    import errno
+    import ipaddress
+    import socket
+
+    e = parse_endpoint(endpoint)
+    try:
+        ip = ipaddress.ip_address(e.bare_host)
+    except ValueError:
+        return  # a host name, or no IP endpoint: Zenoh resolves it
+    if ip.is_unspecified:
+        return
+    with socket.socket(socket.AF_INET6 if ip.version == 6 else socket.AF_INET) as s:
+        try:
+            s.bind((str(ip), 0))
+        except OSError as exc:
+            if exc.errno == errno.EADDRNOTAVAIL:
+                raise OptionError(f"--listen {endpoint!r}: this machine has no address "
+                                  f"{ip}; give one of its own, or 0.0.0.0") from None
+
+
 def check_start_timeout(seconds: float) -> None:
     """``--start-timeout``: a number of seconds above 0 (OptionError)."""
     if not 0 < seconds < math.inf:
@@ -86,6 +109,8 @@ def check_options(opts: NodeOptions) -> None:
     for flag, endpoints in (("--connect", opts.connect), ("--listen", opts.listen)):
         for e in endpoints:
             check_endpoint(flag, e)
+            if flag == "--listen":
+                check_listen_address(e)
             if opts.secure and not e.startswith("tls/"):
                 raise OptionError(f"{flag} {e!r}: secure mode speaks TLS only; give "
                                   f"tls/{e.partition('/')[2] or 'HOST:PORT'}")

@@ -132,6 +132,9 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
         (("--connect", "notanendpoint"), "--connect 'notanendpoint': expected PROTOCOL/ADDRESS"),
         (("--connect", "tcp/127.0.0.1"), "--connect 'tcp/127.0.0.1': expected tcp/HOST:PORT"),
         (("--listen", "tcp/127.0.0.1:70000"), "--listen 'tcp/127.0.0.1:70000'"),
+        # a documentation address (RFC 5737) that no machine here has
+        (("--listen", "tcp/192.0.2.77:7447"), "--listen 'tcp/192.0.2.77:7447': this machine "
+                                              "has no address 192.0.2.77"),
         (("--cfg", "nonsense"), "--cfg 'nonsense': expected KEY:VALUE"),
         (("--cfg", 'mode:"peer"x'), "--cfg 'mode:\"peer\"x': not JSON5"),
         (("--cfg", "no/such/key:1"), "--cfg 'no/such/key:1': unknown key"),
