@@ -200,6 +200,9 @@ class FleetMetrics(EpisodeMetrics):
     network: NetworkMetrics
     security: SecurityMetrics
     faults: list[Event]
+    # a part of a fleet over machines: the scripted faults another part's
+    # launcher carried out (in that part's faults.json), not in ``faults``
+    faults_elsewhere: NotRequired[list[str]]
     partial: NotRequired[bool]      # cut short: the metrics of the record so far
 
 

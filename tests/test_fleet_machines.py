@@ -292,3 +292,26 @@ def test_a_host_is_named_by_its_address_towards_the_world_or_its_name() -> None:
     # a documentation address: the route's source address (no packet sent),
     # or the name on a machine with no route there; never a loopback one
     assert not host_towards(["tcp/192.0.2.7:7447"]).startswith("127.")
+
+
+def test_a_part_names_the_scripted_faults_that_another_parts_launcher_ran() -> None:
+    """metrics.json of a part with the recorder but not the nodes a kill or
+    pause acts on, nor the world (whose launcher cuts links), says where
+    those faults are instead of an empty list claiming none happened."""
+    import auvhunt as ah
+    from auvhunt.api.fleet import faults_elsewhere
+    from tests.conftest import ROOT
+
+    sc = ah.load(ROOT / "scenarios" / "deploy_faults.toml", [
+        'faults=[{kind="kill", node="agent 3", at_tick=30}, {kind="cut", netns="host2", '
+        'device="eth0", at_tick=30, duration_s=2.0}]'])
+    here = {"channel": 1, "recorder": 2, **{f"agent {i}": 3 + i for i in range(4)}}
+    assert faults_elsewhere(sc, here) == [
+        "cut of host2 eth0 at tick 30: by the launcher of the part that runs the world, "
+        "in its faults.json"]
+    assert faults_elsewhere(sc, {"recorder": 2, "agent 4": 9}) == [
+        "kill of agent 3 at tick 30: by the launcher of the part that runs agent 3, in its "
+        "faults.json",
+        "cut of host2 eth0 at tick 30: by the launcher of the part that runs the world, "
+        "in its faults.json"]
+    assert faults_elsewhere(sc, {**here, "world": 0}) == []

@@ -212,6 +212,17 @@ def _check_bus_path(record_bus: str | Path, force: bool) -> None:
     Path(record_bus).parent.mkdir(parents=True, exist_ok=True)
 
 
+def faults_elsewhere(sc: Scenario, nodes: dict[str, int]) -> list[str]:
+    """The scenario's kills, pauses and cuts that fall to another part's
+    launcher than this one (which ran ``nodes``): a kill or pause of a node
+    it did not start, a cut where the world is not here."""
+    return [f"{f.kind} of {f.node or f.netns + ' ' + f.device} at tick {f.at_tick}: by the "
+            "launcher of the part that runs " + ("the world" if f.kind == "cut" else f.node)
+            + ", in its faults.json"
+            for f in sc.faults if (f.kind == "cut" and "world" not in nodes)
+            or (f.kind in ("kill", "pause") and f.node not in nodes)]
+
+
 def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
                         faults: list[Event], folder: Path, since: float
                         ) -> tuple[Record, FleetMetrics]:
@@ -229,6 +240,8 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
                          f"{folder}/logs")
     m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs", since),
                       shown_overrides(sc))
+    if elsewhere := faults_elsewhere(sc, nodes):
+        m["faults_elsewhere"] = elsewhere
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png", run_title(rec, m, launched=True))
     return rec, m
