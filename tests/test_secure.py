@@ -251,7 +251,7 @@ def test_a_secure_fleet_on_loopback_equals_the_in_process_run(tmp_path: Path) ->
     bad = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--secure",
                           str(tmp_path / "none"), "--out", str(tmp_path / "o2")], cwd=ROOT,
                          capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "no CA certificate ca.pem for world" in bad.stderr
+    assert bad.returncode == 2 and "none: no such folder" in bad.stderr, bad.stderr
     assert not (tmp_path / "o2").exists()  # nothing started
     (certs / "viewer.pem").unlink()  # the viewer's certificate is checked with --viewer
     no_viewer = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC),
@@ -426,6 +426,39 @@ def test_a_revoked_certificate_is_refused_by_the_node_check(tmp_path: Path) -> N
         r = subprocess.run([sys.executable, "-m", "auvhunt", "certs", str(certs), *args],
                            cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert r.returncode == 2 and says in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.mark.process
+def test_a_start_that_fails_on_refused_certificates_says_so(tmp_path: Path) -> None:
+    """An agent started by hand with the certificates of another CA gets no
+    link: the launch's start timeout names the agent it missed and the TLS
+    sessions Zenoh refused, with the first refusal, not only 'missing agent 7'."""
+    from auvhunt.fleet.endpoints import free_port
+
+    ours, theirs = tmp_path / "ours", tmp_path / "theirs"
+    make_certs(ours, 8)
+    make_certs(theirs, 8)
+    hub = f"tls/127.0.0.1:{free_port()}"
+    common = ["--run-id", "tls-refused", "--start-timeout", "4"]
+    agent = subprocess.Popen([sys.executable, "-m", "auvhunt", "node", "agent", "--id", "7",
+                              "--scenario", str(STATIC), "--connect", hub, "--secure",
+                              str(theirs), *common], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        r = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--nodes",
+                            "world,channel,recorder,agents:0-6", "--listen", hub, "--secure",
+                            str(ours), "--out", str(tmp_path / "out"), *common], cwd=ROOT,
+                           capture_output=True, text=True, timeout=120)
+        agent.communicate(timeout=60)
+    finally:
+        if agent.poll() is None:
+            os.killpg(agent.pid, signal.SIGKILL)
+            agent.communicate()
+    assert r.returncode == 1, r.stderr
+    assert "agent 7" in r.stderr and re.search(
+        r"Zenoh refused \d+ TLS session\(s\) here \(a certificate of another CA\?\), the "
+        r"first: world: ", r.stderr), r.stderr
+    assert agent.returncode == 1
 
 
 @pytest.fixture

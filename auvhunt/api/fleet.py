@@ -345,11 +345,17 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         _partial_metrics(sc, folder, started)
         raise
     if res.world_rc not in (0, None) or res.errors:
+        from auvhunt.fleet.zenoh_log import refusals
+
         detail = _failures(res.errors) or f"world exited with {res.world_rc}"
         kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes
                 else "")
-        raise FleetError(f"the fleet did not run to the end: {detail}; {kept}node logs in "
-                         f"{folder}/logs")
+        refused = refusals(folder / "logs", started)
+        why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
+               f"certificate of another CA?), the first: {refused['first']}"
+               if refused["refused_sessions"] else "")
+        raise FleetError(f"the fleet did not run to the end: {detail}{why}; {kept}node logs "
+                         f"in {folder}/logs")
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
