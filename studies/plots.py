@@ -95,7 +95,10 @@ def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
         ax.add_patch(Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
     final = pos[-1][np.asarray(rec.ticks[-1].active, dtype=bool)]
     ring = np.vstack([final[np.argsort(np.arctan2(*(final - tgt[-1]).T[::-1]))]])
-    ax.fill(ring[:, 0], ring[:, 1], fill=False, ec="k", lw=0.8)
+    # named for what it is: the positions at the end, a capture or not (the
+    # title says which)
+    ax.fill(ring[:, 0], ring[:, 1], fill=False, ec="k", lw=0.8,
+            label="active AUVs at the end, joined")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")

@@ -84,6 +84,7 @@ def test_the_ring_joins_only_the_auvs_active_at_the_end() -> None:
     labels = ax.get_legend_handles_labels()[1]
     assert f"AUV 3 (lost at t = {rec.ticks[10].t:g} s)" in labels
     assert any(t.startswith("lost") for t in labels)
+    assert "active AUVs at the end, joined" in labels  # not a claim of a capture ring
     dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"
               and ln.get_color() == plots.auv_colours(8)[3]]
     assert len(dashed) == 1  # the track after the loss
