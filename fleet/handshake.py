@@ -93,7 +93,8 @@ def wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
         if answer.digest != bus.opts.scenario_digest:
             # Across machines each node loads its own copy of the scenario:
             # one that differs would run another episode without a word.
-            reason = (f"{who.label} runs another scenario than the world: "
+            host = f" (on {answer.host})" if answer.host else ""
+            reason = (f"{who.label}{host} runs another scenario than the world: "
                       f"{differences(bus.opts.scenario_values, answer.values)}")
             bus.put_ctl(Abort(reason))
             raise NodeError(reason)

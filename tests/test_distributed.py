@@ -219,8 +219,8 @@ def test_parts_with_different_scenarios_are_stopped_before_the_first_tick(
     rb, _, seb = finish(pb, b, timeout_s=60)
     ra, _, sea = finish(pa, a, timeout_s=60)
     assert (ra, rb) == (1, 1), (sea, seb)
-    assert re.search(r"agent [4-7] runs another scenario than the world: run.seed: here 1, "
-                     r"there 2 \(its scenario file, --set or --seed differ\)", sea), sea
+    assert re.search(r"agent [4-7] \(on \S+\) runs another scenario than the world: run.seed: "
+                     r"here 1, there 2 \(its scenario file, --set or --seed differ\)", sea), sea
     assert "the world aborted the run: agent" in seb and "runs another scenario" in seb
     assert not Record.read(a / "record.msgpack").ticks  # stopped before the first tick
 
