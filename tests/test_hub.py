@@ -217,7 +217,8 @@ def test_a_hub_whose_start_is_aborted_keeps_a_record_that_says_why(tmp_path: Pat
     rb, _, seb = finish(pb, b, timeout_s=60)
     ra, _, sea = finish(pa, a, timeout_s=60)
     assert (ra, rb) == (1, 1), (sea, seb)
-    assert re.search(r"agent [4-7] \(on \S+\) runs another scenario than the world: run.seed", sea), sea
+    assert re.search(r"agent [4-7] \(on \S+\) runs another scenario than the world: "
+                     r"run.seed", sea), sea
     rec = Record.read(a / "record.msgpack")
     assert not rec.ticks
     foot = rec.footer or {}
