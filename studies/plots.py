@@ -285,7 +285,7 @@ def sweep_series(rows: Sequence[SweepPoint], keys: list[str]
                 "neighbour": _mean(s, "estimation", "neighbour_rmse_m"),
                 "neighbour_ci95": _ci(s, "estimation", "neighbour_rmse_m"),
                 "aoi": _mean(s, "target_aoi_s"), "aoi_ci95": _ci(s, "target_aoi_s"),
-                "aoi_n": (s.get("target_aoi_s") or {}).get("n", 0), "runs": s["runs"],
+                "aoi_n": (s.get("target_aoi_s") or {}).get("n", 0), "runs": s.get("runs", 0),
                 "no_fix": _mean(s, "target_no_fix_share"),
                 "connected": _mean(s, "connected_share"),
                 "connected_ci95": _ci(s, "connected_share"),
