@@ -110,8 +110,9 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
         mark("obs_out", s.tick)
         entries.send()  # the tick before's, while the agents think
         mark("rec_done", s.tick)
-        # who the tick waits for: an agent lost while it waits (its lease
-        # ran out) is what a stall waited for, not nobody
+        # who a lockstep tick waits for: an agent lost while it waits (its
+        # lease ran out) is what a stall waited for, not nobody (the
+        # real-time clock waits for nobody past its deadline)
         expected = ticks.active.tolist()
         got = _collect(bus, ticks, s.tick, ticks.clock.deadline(s.tick), intake)
         mark("cmd_last", s.tick)
@@ -122,8 +123,9 @@ def _run(sc: Scenario, bus: Bus, hub: Hub | None) -> int:
             tel.events.append(event_of(f))
         active = ticks.active.tolist()
         seen = len(tel.events)
+        waited = active if sc.run.clock == "realtime" else expected
         lines[s.tick] = tel.end(s.tick, active, [i for i in range(n)
-                                                 if expected[i] and i not in got.commands])
+                                                 if waited[i] and i not in got.commands])
         for e in tel.events[seen:]:
             say("world", 0, "event", _event_line(e))
         return got
