@@ -17,6 +17,7 @@ from auvhunt.messages.values import Event, JsonMap
 from auvhunt.scenarios.schema import Scenario
 
 if TYPE_CHECKING:
+    from auvhunt.fleet.launcher import Launched
     from auvhunt.fleet.runs import LiveRun
     from auvhunt.studies.results import FleetMetrics
 
@@ -281,6 +282,22 @@ def _check_plugins_installed(sc: Scenario) -> None:
                                 "docs/plugins.md)")
 
 
+def _not_to_the_end(res: Launched, folder: Path, since: float) -> FleetError:
+    """Why a launch's fleet did not run to the end: the nodes that failed
+    and why, the TLS sessions Zenoh refused on this machine (since
+    ``since``; a certificate of another CA), and what is kept where."""
+    from auvhunt.fleet.zenoh_log import refusals
+
+    detail = _failures(res.errors) or f"world exited with {res.world_rc}"
+    kept = f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes else ""
+    refused = refusals(folder / "logs", since)
+    why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
+           f"certificate of another CA?), the first: {refused['first']}"
+           if refused["refused_sessions"] else "")
+    return FleetError(f"the fleet did not run to the end: {detail}{why}; {kept}node logs "
+                      f"in {folder}/logs")
+
+
 def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
            nodes: str | None = None, run_id: str | None = None,
            listen: Sequence[str] = (), connect: Sequence[str] = (),
@@ -345,17 +362,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         _partial_metrics(sc, folder, started)
         raise
     if res.world_rc not in (0, None) or res.errors:
-        from auvhunt.fleet.zenoh_log import refusals
-
-        detail = _failures(res.errors) or f"world exited with {res.world_rc}"
-        kept = (f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes
-                else "")
-        refused = refusals(folder / "logs", started)
-        why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
-               f"certificate of another CA?), the first: {refused['first']}"
-               if refused["refused_sessions"] else "")
-        raise FleetError(f"the fleet did not run to the end: {detail}{why}; {kept}node logs "
-                         f"in {folder}/logs")
+        raise _not_to_the_end(res, folder, started)
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
