@@ -110,6 +110,10 @@ class Bus:
         # nothing.
         self.mixed_in = False
         self._tokens: list[zenoh.LivelinessToken] = []
+        # the run ids of the worlds this node has seen, its own or others (a
+        # part started with another --run-id; that world may be gone by the
+        # time this node gives up waiting for its own)
+        self.other_worlds: set[str] = set()
         if role == "agent":
             self.host_agents([index])
 
@@ -188,6 +192,11 @@ class Bus:
             self.watch.expect(time.monotonic() + self.opts.start_timeout_s)
             self._subs.append(self.s.liveliness().declare_subscriber(
                 self.keys.alive("world"), world, history=True))
+
+            def any_world(sample: zenoh.Sample) -> None:  # of any run: for _no_world
+                self.other_worlds.add(str(sample.key_expr).split("/")[1])
+            self._subs.append(self.s.liveliness().declare_subscriber(
+                "auvhunt/*/alive/world/0", any_world, history=True))
         if token:
             self._token = self.s.liveliness().declare_token(
                 self.keys.alive(self.role, self.index))
@@ -321,6 +330,10 @@ class Bus:
         mode, a peer that refused this node's certificate)."""
         wait = f"within {self.opts.start_timeout_s:g} s"
         ends = [e for e in self.opts.connect if e.startswith(("tcp/", "tls/"))]
+        others = sorted(self.other_worlds - {self.opts.run_id})
+        if others:
+            return (f"no world node of run {self.opts.run_id!r} appeared {wait}, but one of "
+                    f"run {', '.join(map(repr, others))} did: another --run-id?")
         if not ends:
             return f"no world node of run {self.opts.run_id!r} appeared {wait}"
         idle = [e for e in ends if probe(e) == "nothing"]

@@ -265,6 +265,34 @@ def test_a_part_that_finds_a_listener_but_no_world_of_its_run_says_so(
             "appeared there within 3 s: another --run-id?") in se, se
 
 
+def test_a_part_of_another_run_id_than_its_world_names_the_run_seen(tmp_path: Path) -> None:
+    """A world of run 'other-run' listens where a part of run 'wrong-id'
+    connects, and leaves (its own start timeout) before the part gives up:
+    the part names the run it saw, not an empty endpoint."""
+    import zenoh
+
+    from auvhunt.fleet.launcher import free_port
+
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    conf = zenoh.Config()
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([hub]))
+    with zenoh.open(conf) as s:
+        token = s.liveliness().declare_token("auvhunt/other-run/alive/world/0")
+        proc = start(STATIC, tmp_path / "part", "--nodes", "agent:4", "--connect", hub,
+                     "--run-id", "wrong-id", "--start-timeout", "4")
+        for _ in range(150):  # until the part's session has come (15 s at most)
+            if list(s.info.peers_zid()):
+                break
+            time.sleep(0.1)
+        time.sleep(0.5)
+        token.undeclare()
+    rc, so, se = finish(proc, tmp_path / "part", timeout_s=45)
+    assert rc == 1, se
+    assert ("agent 4: no world node of run 'wrong-id' appeared within 4 s, but one of run "
+            "'other-run' did: another --run-id?") in se, se
+
+
 @pytest.mark.timing
 def test_realtime_clock_keeps_pace_and_equals_lockstep_when_nobody_is_late(
         tmp_path: Path) -> None:
