@@ -78,7 +78,8 @@ class Provenance(StudySpec):
     history: list[Ran]
     started: str
     finished: str | None
-    runs_done: int | None
+    runs_done: int | None           # rows of runs.csv, as runs_total (a point and a seed each)
+    distinct_runs_done: int | None  # the episodes behind them (fewer: points with the same runs)
 
 
 class FolderLock:
@@ -212,7 +213,8 @@ def provenance(study: Study, command: str | None, jobs: int = 0,
             "version": installed.get("auvhunt", "unknown"),
             "versions": installed, "host": socket.gethostname(),
             "git_commit": _git_commit(), "history": [ran],
-            "started": ran["started"], "finished": None, "runs_done": None}
+            "started": ran["started"], "finished": None, "runs_done": None,
+            "distinct_runs_done": None}
 
 
 def _as_text(axes: JsonMap) -> dict[str, list[str]]:
@@ -329,10 +331,11 @@ def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | N
     return {study.row_key(r, r[SEED]) for r in rows}
 
 
-def finish(out: Path, runs_done: int) -> None:
-    """Stamp study.json with the end of this command and the runs done."""
+def finish(out: Path, runs_done: int, distinct: int) -> None:
+    """Stamp study.json with the end of this command, the rows done and the
+    distinct runs behind them."""
     path = out / PROVENANCE
     prov = json.loads(path.read_text(encoding="utf-8"))
-    prov.update(finished=now(), runs_done=runs_done)
+    prov.update(finished=now(), runs_done=runs_done, distinct_runs_done=distinct)
     prov["history"][-1]["finished"] = prov["finished"]
     path.write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")

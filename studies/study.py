@@ -254,7 +254,7 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
         if len(rows) == len(study.tasks()):  # complete: the table in grid order, replaced whole
             _rewrite(out / TABLE, rows)
         write_parquet(rows, out / "runs.parquet")
-        finish(out, len(rows))
+        finish(out, len(rows), distinct_runs(study, rows))
     return rows
 
 

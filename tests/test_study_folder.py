@@ -369,6 +369,8 @@ def test_the_same_runs_are_made_once_and_written_for_every_point(tmp_path: Path)
     from auvhunt.cli.studies import _ran
     assert _ran(sw.made, len(sw.rows), ran=sw.ran) == (
         "ran 6 run(s) for 8 rows (points that are the same runs share them)")
+    prov = json.loads((tmp_path / "s" / "study.json").read_text())
+    assert (prov["runs_total"], prov["runs_done"], prov["distinct_runs_done"]) == (8, 8, 6)
     for seed in (0, 1):
         pair = [r for r in apf if r["seed"] == seed]
         assert {r["controller.hap-iapf.comms_aware"] for r in pair} == {False, True}
