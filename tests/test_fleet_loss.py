@@ -125,15 +125,16 @@ def test_ctrl_c_stops_every_node_and_keeps_the_record(tmp_path: Path) -> None:
     proc = start(STATIC, out)
     nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
     wait_for(lambda: ticks_written(out) >= 10, 90, "tick 10")
-    t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
-    rc, so, se = finish(proc, out, timeout_s=10)
-    assert time.monotonic() - t0 < 5.0
+    wait_for(lambda: not any(alive(p) for p in nodes.values()), 5, "every node stopped")
+    rc, so, se = finish(proc, out, timeout_s=15)  # then the metrics and the figure so far
     assert rc == 130 and "record so far" in se
-    assert not any(alive(p) for p in nodes.values())
     assert ticks_written(out) >= 10
     m = json.loads((out / "metrics.json").read_text())  # the metrics so far, marked
     assert m["partial"] is True and m["steps"] >= 9 and "metrics so far (partial)" in se
+    assert (out / "trajectory.png").stat().st_size > 0 and "its trajectory in" in se
+    assert ("auvhunt node world 0: info: stopped by SIGTERM (its launcher ended the run"
+            in (out / "logs" / "world.log").read_text())
 
 
 @pytest.mark.timing

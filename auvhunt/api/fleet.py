@@ -80,10 +80,11 @@ class IntegrityWarning(UserWarning):
 
 def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
     """The metrics of a run cut short, from the record so far, marked
-    ``partial`` (nothing when no tick was recorded here); the node logs
-    written since ``since`` (Unix time) are this run's."""
+    ``partial``, and its trajectory.png (nothing when no tick was recorded
+    here); the node logs written since ``since`` (Unix time) are this run's."""
     from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics
+    from auvhunt.studies.plots import trajectory_figure
 
     try:
         rec = Record.read(folder / "record.msgpack")
@@ -97,6 +98,7 @@ def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
                       overrides=shown_overrides(sc))
     m["partial"] = True  # cut short: the run did not reach its end
     write_json(folder / "metrics.json", m)
+    trajectory_figure(rec, folder / "trajectory.png", run_title(rec, m, launched=True))
 
 
 def certs(sc: Scenario, folder: str | Path, days: float = 365.0,
@@ -343,7 +345,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         _check_bus_path(record_bus, force)
     if replaced:
         clear_run(folder)
-    for held in ("metrics.json", "record.msgpack", "telemetry.jsonl"):
+    for held in ("metrics.json", "record.msgpack", "telemetry.jsonl", "trajectory.png"):
         # the same run's from before, or none: what an interrupt leaves must
         # be this run's alone
         (folder / held).unlink(missing_ok=True)
@@ -386,7 +388,8 @@ def status() -> list[LiveRun]:
 
 def stop(run_id: str, timeout_s: float = 15.0) -> LiveRun:
     """End the launch ``run_id`` on this host as Ctrl-C would: every node
-    stopped, the record and the metrics so far (partial) kept in its folder.
+    stopped, the record, the metrics (partial) and the trajectory figure so
+    far kept in its folder.
     ArgumentError when no launch here has that id."""
     from auvhunt.fleet.runs import live_runs
     from auvhunt.fleet.runs import stop as stop_run

@@ -96,6 +96,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         kept = [f"record so far in {out}/record.msgpack"] * (out / "record.msgpack").is_file()
         if (out / "metrics.json").exists():
             kept.append(f"metrics so far (partial) in {out}/metrics.json")
+        if (out / "trajectory.png").exists():
+            kept.append(f"its trajectory in {out}/trajectory.png")
         if args.record_bus and Path(args.record_bus).is_file():
             kept.append(f"the bus so far in {args.record_bus}")
         none = ("before the first tick: no record" if _recorder_here(args, sc)
