@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from auvhunt.messages import Row
+from auvhunt.messages import Json, Row
 from auvhunt.studies.folder import PROVENANCE, not_a_study
 from auvhunt.studies.montecarlo import paired_difference95, stats, value_text
 from auvhunt.studies.results import Stats
@@ -66,9 +66,11 @@ def compare(folder: Path, axis: str, base: str) -> list[Paired]:
         raise StudyError(f"--axis {axis}: not an axis of {folder} (its axes: "
                          f"{', '.join(keys)})")
     values = prov["axes"][axis]
-    if value_text(base) not in map(value_text, values):
+    named = _value_named(base, values)
+    if named is None:
         raise StudyError(f"--base {base}: not a value of {axis} in {folder} (its values: "
                          f"{', '.join(map(value_text, values))})")
+    base = named
     steps = int(prov["run_steps"])
     others = [k for k in keys if k != axis]
     groups: dict[tuple[str, ...], dict[str, dict[int, Row]]] = {}
@@ -96,13 +98,37 @@ def compare(folder: Path, axis: str, base: str) -> list[Paired]:
     return out
 
 
+def _value_named(text: str, values: Sequence[Json]) -> str | None:
+    """The text of the axis value that ``text`` names: the same text, or the
+    same number ('0.0' for 0 on a float axis); None if none."""
+    for v in values:
+        if value_text(v) == value_text(text):
+            return value_text(v)
+    x = _number(text)
+    for v in values:
+        if x is not None and _number(v) == x:
+            return value_text(v)
+    return None
+
+
+def _number(v: object) -> float | None:
+    """A number, or the text of one; None for anything else (a bool too)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        return None
+    try:
+        return float(v)
+    except ValueError:
+        return None
+
+
 def _diff(d: Sequence[float]) -> str:
     return f"{d[0]:+.2f} [{d[1]:+.2f}, {d[2]:+.2f}]"
 
 
-def compare_markdown(axis: str, base: str, rows: list[Paired], made: str = "") -> str:
+def compare_markdown(axis: str, base: str, rows: list[Paired], made: str = "",
+                     cut: str = "") -> str:
     head = "| " + " | ".join([*(rows[0].point if rows else {}), axis]) + " | pairs "
-    lines = [f"# Paired comparison: {axis} against {base}", "",
+    lines = [f"# Paired comparison: {axis} against {base}{cut}", "",
              *([f"Made from {made}.", ""] if made else []),
              "Each value minus the base, run by run on the seeds both ran: success and "
              "safe success (captured with no collision and no safety-distance breach) "
@@ -130,12 +156,18 @@ def row_labels(axis: str, rows: list[Paired]) -> list[str]:
             for r in rows]
 
 
-def compare_figure(axis: str, base: str, rows: list[Paired], path: Path) -> None:
-    """Success and safe success minus the base per row, with their intervals."""
+def compare_figure(axis: str, base: str, rows: list[Paired], path: Path,
+                   title: str = "") -> None:
+    """Success and safe success minus the base per row, with their intervals;
+    each row's label gives its values one per line and its pairs."""
     from matplotlib.figure import Figure
 
-    labels = row_labels(axis, rows)
-    fig = Figure(figsize=(8, 2.0 + 0.6 * max(len(rows), 1)), layout="constrained")
+    from auvhunt.studies.plots import suptitle
+
+    labels = [label.replace(", ", "\n") + f"\n({r.pairs} pairs)"
+              for label, r in zip(row_labels(axis, rows), rows, strict=True)]
+    lines = max((label.count("\n") + 1 for label in labels), default=1)
+    fig = Figure(figsize=(10, 2.4 + 0.22 * lines * max(len(rows), 1)), layout="constrained")
     ax = fig.add_subplot()
     for k, (name, off) in enumerate((("success", -0.15), ("safe success", 0.15))):
         ds = [r.success_diff if k == 0 else r.safe_success_diff for r in rows]
@@ -146,25 +178,41 @@ def compare_figure(axis: str, base: str, rows: list[Paired], path: Path) -> None
     ax.axvline(0.0, color="grey", lw=0.8)
     ax.set_xlim(-1.05, 1.05)
     ax.set_ylim(-0.6, len(rows) - 0.4)
-    ax.set_yticks(range(len(rows)), labels)
-    ax.set_xlabel(f"rate minus the rate at {axis} = {base}\n(same seeds; 95 % interval, "
-                  "Newcombe paired)")
-    fig.legend(loc="outside upper center", ncols=2)
+    ax.set_yticks(range(len(rows)), labels, fontsize=8)
+    ax.set_xlabel(f"rate minus the rate at {axis} = {base}\n(the same seeds; 95 % "
+                  "interval, Newcombe, paired)")
+    ax.legend(loc="best", fontsize=8)
+    suptitle(fig, title or f"Paired comparison: {axis} against {base}")
     fig.savefig(path, dpi=110)
 
 
 def write_comparison(folder: Path, axis: str, base: str) -> tuple[list[Paired], list[Path]]:
     """compare.json, compare.md and compare.png of the study in ``folder``;
-    the rows and the paths."""
-    from auvhunt.studies.sweep import caption
+    the rows and the paths. A study not finished is said in the title of
+    both (its rows pair only the seeds both values ran), and in a StudyNote."""
+    import warnings
+
+    from auvhunt.studies.study import StudyNote
+    from auvhunt.studies.sweep import caption, folder_points
 
     rows = compare(folder, axis, base)
     if not rows:
         raise StudyError(f"{folder}: no seed was run at {axis}={base} and at another value")
+    base = _value_named(base, json.loads((folder / PROVENANCE).read_text(
+        encoding="utf-8"))["axes"][axis]) or base
+    _, done, total = folder_points(folder)
+    cut = f" (partial: {done} of {total} runs)" if done < total else ""
+    if cut:
+        warnings.warn(f"{folder}: the study is not finished ({done} of {total} runs): each "
+                      "row pairs only the seeds run at both values (its pairs)", StudyNote,
+                      stacklevel=2)
     paths = [folder / "compare.json", folder / "compare.md", folder / "compare.png"]
-    paths[0].write_text(json.dumps({"axis": axis, "base": base,
+    paths[0].write_text(json.dumps({"axis": axis, "base": base, "runs_done": done,
+                                    "runs_total": total,
                                     "rows": [asdict(r) for r in rows]}, indent=2) + "\n",
                         encoding="utf-8")
-    paths[1].write_text(compare_markdown(axis, base, rows, caption(folder)), encoding="utf-8")
-    compare_figure(axis, base, rows, paths[2])
+    made = caption(folder)
+    paths[1].write_text(compare_markdown(axis, base, rows, made, cut), encoding="utf-8")
+    compare_figure(axis, base, rows, paths[2],
+                   f"Paired comparison: {axis} against {base}{cut}\n{made}")
     return rows, paths

@@ -125,7 +125,7 @@ def _wrapped(title: str, width: int) -> str:
                      for line in title.split("\n"))
 
 
-def _suptitle(fig: Figure, title: str) -> None:
+def suptitle(fig: Figure, title: str) -> None:
     """The figure's title, folded to its width (about 10 characters an inch)."""
     fig.suptitle(_wrapped(title, int(fig.get_figwidth() * 10)))
 
@@ -195,7 +195,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     d.set_ylabel("distance to obstacle centre (m)")
     d.set_title("(d) distance to each obstacle (line style = obstacle)")
     d.grid(alpha=0.3)
-    _suptitle(fig, title)
+    suptitle(fig, title)
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata=metadata)
 
@@ -371,10 +371,14 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
         shift = (j - (len(lines) - 1) / 2) * spread
         x = np.array([where[p["x"]] + shift for p in pts], dtype=float)
         mark = MARKERS[seconds.index(pts[0]["second"]) % len(MARKERS)]
+        # the first lines widest: a later line drawn over an equal one leaves
+        # the earlier's colour showing on both sides of it
+        under = (len(lines) - 1 - j) / max(len(lines) - 1, 1)
         for ax, (key, _, _) in zip(axes, PANELS, strict=True):
             y = np.array([p[key] for p in pts], dtype=float)
-            style = {"marker": mark, "ms": 5, "ls": "-" if numeric else "none", "lw": 1.2,
-                     "label": label, "mfc": "none" if j % 2 else None}
+            style = {"marker": mark, "ms": 5 + 3 * under, "ls": "-" if numeric else "none",
+                     "lw": 1.2 + 2.0 * under, "label": label,
+                     "mfc": "none" if j % 2 else None}
             if f"{key}_ci95" in pts[0]:
                 ci = np.array([p[f"{key}_ci95"] for p in pts], dtype=float)
                 err = np.clip([y - ci[:, 0], ci[:, 1] - y], 0.0, None)  # rounding: -1e-16
@@ -389,13 +393,16 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
                 ys = np.array([p["safe"] for p in pts], dtype=float)
                 ci = np.array([p["safe_ci95"] for p in pts], dtype=float)
                 err = np.clip([ys - ci[:, 0], ci[:, 1] - ys], 0.0, None)
-                ax.errorbar(x, ys, yerr=err, capsize=2, marker="s", ms=3, lw=1.0,
+                # on a text axis, beside its success marker instead of on it
+                ax.errorbar(x + (0 if numeric else 0.15), ys, yerr=err, capsize=2,
+                            marker="s", ms=3 + 3 * under, lw=1.0 + 2.0 * under,
                             ls="--" if numeric else "none", color=drawn[0].get_color(),
                             alpha=0.8)
     for ax, (key, name, ylabel) in zip(axes, PANELS, strict=True):
         ax.set_xlabel(axis_label(keys[0]))
         ax.set_ylabel(ylabel)
-        ax.set_title(name)
+        ax.set_title(name if numeric or key != "success" else
+                     "(a) success (left) and safe success (squares, right)")
         if not numeric:
             ax.set_xticks(range(len(xs)), xs)
         ax.grid(alpha=0.3)
@@ -405,14 +412,16 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
             ax.set_ylim(bottom=0.0)
     if len(lines) > 1 or next(iter(lines), ""):
         axes[0].legend(fontsize=7)
-    _suptitle(fig, title)
+    suptitle(fig, title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
 
 def heatmap_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
                    title: str = "") -> None:
-    """Success rate over a two-axis grid, one panel per controller."""
+    """Safe success rate over a two-axis grid (each cell also gives the
+    success rate, and its runs when fewer than the fullest cell's), one panel
+    per controller."""
     xs = list(dict.fromkeys(value_text(r["values"][keys[0]]) for r in rows))
     ys = list(dict.fromkeys(value_text(r["values"][keys[1]]) for r in rows))
     if all(_number(v) is not None for v in xs):
@@ -420,25 +429,33 @@ def heatmap_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path
     if all(_number(v) is not None for v in ys):
         ys.sort(key=float)
     controllers = list(dict.fromkeys(c for r in rows for c in r["summary"]["controllers"]))
-    fig = Figure(figsize=(4.5 * len(controllers) + 1, 4.4), layout="constrained")
+    most = max(s.get("runs", 0) for r in rows for s in r["summary"]["controllers"].values())
+    fig = Figure(figsize=(4.5 * len(controllers) + 1, 4.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(controllers)))
     for ax, c in zip(axes, controllers, strict=True):
         grid = np.full((len(ys), len(xs)), np.nan)
+        texts: dict[tuple[int, int], str] = {}
         for r in rows:
             s = r["summary"]["controllers"].get(c)
-            if s is not None:
-                grid[ys.index(value_text(r["values"][keys[1]])),
-                     xs.index(value_text(r["values"][keys[0]]))] = s["success_rate"]
+            if s is None:
+                continue
+            at = (ys.index(value_text(r["values"][keys[1]])),
+                  xs.index(value_text(r["values"][keys[0]])))
+            safe = s.get("safe_success_rate")
+            grid[at] = np.nan if safe is None else safe
+            n = s.get("runs", 0)
+            texts[at] = (f"{'-' if safe is None else f'{safe:.2f}'}\n"
+                         f"({s['success_rate']:.2f})" + (f"\nn={n}" if n < most else ""))
         im = ax.imshow(grid, origin="lower", vmin=0, vmax=1, cmap="viridis", aspect="auto")
-        for (yi, xi), v in np.ndenumerate(grid):
-            if not np.isnan(v):
-                ax.text(xi, yi, f"{v:.2f}", ha="center", va="center", fontsize=8,
-                        color="w" if v < 0.6 else "k")
+        for (yi, xi), text in texts.items():
+            v = grid[yi, xi]
+            ax.text(xi, yi, text, ha="center", va="center", fontsize=8,
+                    color="w" if np.isnan(v) or v < 0.6 else "k")
         ax.set_xticks(range(len(xs)), xs)
         ax.set_yticks(range(len(ys)), ys)
         ax.set_xlabel(axis_label(keys[0]))
         ax.set_ylabel(axis_label(keys[1]))
-        ax.set_title(f"success: {c}")
-    fig.colorbar(im, ax=list(axes), shrink=0.85)
-    _suptitle(fig, title)
+        ax.set_title(f"safe success (in brackets: success): {c}", fontsize=9)
+    fig.colorbar(im, ax=list(axes), shrink=0.85, label="safe success rate")
+    suptitle(fig, title)
     fig.savefig(path, dpi=100)

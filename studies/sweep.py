@@ -111,7 +111,8 @@ def draw(rows: list[SweepPoint], path: Path, partial: str = "", made: str = "") 
     from auvhunt.studies.plots import sweep_figure
 
     keys = list(rows[0]["values"])
-    runs = max(s["runs"] for r in rows for s in r["summary"]["controllers"].values())
+    counts = {s["runs"] for r in rows for s in r["summary"]["controllers"].values()}
+    runs = f"{max(counts)}" if len(counts) == 1 else f"{min(counts)}-{max(counts)}"
     kind = "Monte Carlo" if keys == [CONTROLLER] else "Sweep"
     sweep_figure(rows, keys, path, f"{kind}: {rows[0]['summary']['scenario']}, {runs} runs "
                  f"per {'controller' if kind == 'Monte Carlo' else 'point'}{partial}"

@@ -106,3 +106,26 @@ def test_the_figures_rows_name_the_key_of_every_value(tmp_path: Path) -> None:
         "channel.loss_probability=0.3, fleet.controller=apf"]
     compare_figure("fleet.controller", "hap-iapf", rows, tmp_path / "compare.png")
     assert (tmp_path / "compare.png").stat().st_size > 5_000
+
+
+def test_a_float_base_as_written_and_a_cut_study_said(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture) -> None:
+    """`--base 0` names the value 0.0 of a float axis (and 0.0 the value 0),
+    as `--vary` takes them;
+    a study cut short is compared on the seeds both values ran, and says so
+    (a note, and "partial" in compare.md and compare.png's title)."""
+    monkeypatch.setattr(folder, "_git_commit", lambda: "test")
+    out = tmp_path / "s"
+    ah.sweep(ah.load(STATIC, {"run.steps": 10}), {"channel.loss_probability": [0.0, 0.5]},
+             runs=2, jobs=1, progress=False, out=out)
+    table = out / "runs.csv"
+    table.write_text("\n".join(table.read_text().splitlines()[:-1]) + "\n")  # 3 of 4 runs
+    assert main(["compare", str(out), "--axis", "channel.loss_probability",
+                 "--base", "0"]) == 0
+    err = capsys.readouterr().err
+    assert "the study is not finished (3 of 4 runs)" in err
+    md = (out / "compare.md").read_text()
+    assert md.startswith("# Paired comparison: channel.loss_probability against 0.0 "
+                         "(partial: 3 of 4 runs)")
+    assert json.loads((out / "compare.json").read_text())["rows"][0]["pairs"] == 1

@@ -104,7 +104,7 @@ def test_a_long_title_folds_to_the_figures_width() -> None:
     keys = ", ".join(f"controller.hap-iapf.key_{i}={i}.5" for i in range(12))
     for width_in in (11, 18):
         fig = Figure(figsize=(width_in, 8))
-        plots._suptitle(fig, f"paper_static: hap-iapf, seed 0; --set {keys}\nsecond line")
+        plots.suptitle(fig, f"paper_static: hap-iapf, seed 0; --set {keys}\nsecond line")
         assert fig._suptitle is not None
         lines = fig._suptitle.get_text().split("\n")
         assert len(lines) > 2 and lines[-1] == "second line"
