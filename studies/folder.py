@@ -261,6 +261,8 @@ def check_folder(study: Study, out: Path, resume: bool, force: bool
                              "another --out, or --force to write the study beside it")
         return []
     rows = read_table(table, study.keys) if table.exists() else []
+    if not (resume or rows):  # a study that ran nothing (its scheduler never answered)
+        return []
     if not resume:
         raise StudyError(f"{out}: already holds a study ({len(rows)} runs in {TABLE}); give "
                          "--resume to complete it or --force to start it again")
@@ -316,7 +318,7 @@ def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | N
     in it), write its study.json (a resumed study keeps its history and adds
     this command); the keys of the runs already done."""
     rows = check_folder(study, out, resume, force)
-    if force:
+    if force or not (resume or rows):  # under force, or a study that never ran a run
         for name in OUTPUTS:
             (out / name).unlink(missing_ok=True)
     fresh = provenance(study, command, jobs, cluster)
@@ -331,11 +333,17 @@ def prepare(study: Study, out: Path, resume: bool, force: bool, command: str | N
     return {study.row_key(r, r[SEED]) for r in rows}
 
 
-def finish(out: Path, runs_done: int, distinct: int) -> None:
+def finish(out: Path, runs_done: int, distinct: int, cut: bool = False) -> None:
     """Stamp study.json with the end of this command, the rows done and the
-    distinct runs behind them."""
+    distinct runs behind them; ``cut``: the command was cut short (Ctrl-C, a
+    failed run), so the study is not finished."""
     path = out / PROVENANCE
     prov = json.loads(path.read_text(encoding="utf-8"))
-    prov.update(finished=now(), runs_done=runs_done, distinct_runs_done=distinct)
-    prov["history"][-1]["finished"] = prov["finished"]
+    stamp = now()
+    prov.update(runs_done=runs_done, distinct_runs_done=distinct)
+    if not cut:
+        prov["finished"] = stamp
+    prov["history"][-1]["finished"] = stamp
+    if cut:
+        prov["history"][-1]["cut_short"] = True
     path.write_text(json.dumps(prov, indent=2) + "\n", encoding="utf-8")

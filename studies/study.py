@@ -11,6 +11,7 @@ its digest, fixed overrides, axes, seeds, version, git commit, times).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -245,17 +246,41 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
     out.mkdir(parents=True, exist_ok=True)
     with FolderLock(out):
         done = prepare(study, out, resume, force, command, jobs, cluster)
+        if len(done) < len(study.tasks()):
+            _drop_stale_compare(out)
         table = Table(out / TABLE)
         try:
             _run_rows(study, done, table, jobs, progress, on_row, cluster, chunk)
-        finally:
+        except BaseException:  # Ctrl-C, a failed run: what is done stamped, then raised
             table.close()
+            _cut_short(study, out)
+            raise
+        table.close()
         rows = _in_task_order(study, read_table(out / TABLE, study.keys))
         if len(rows) == len(study.tasks()):  # complete: the table in grid order, replaced whole
             _rewrite(out / TABLE, rows)
         write_parquet(rows, out / "runs.parquet")
         finish(out, len(rows), distinct_runs(study, rows))
     return rows
+
+
+def _drop_stale_compare(out: Path) -> None:
+    """A study about to gain runs: its compare.* (``auvhunt compare``) would
+    speak of the table before; they go, said in a note."""
+    stale = [n for n in ("compare.json", "compare.md", "compare.png") if (out / n).exists()]
+    for name in stale:
+        (out / name).unlink()
+    if stale:
+        warnings.warn(f"{out}: removed {', '.join(stale)}, drawn from the table before "
+                      "these runs; run compare again", StudyNote, stacklevel=3)
+
+
+def _cut_short(study: Study, out: Path) -> None:
+    """study.json of a command cut short: its end and the rows done so far
+    (best effort: never in the way of the error or interrupt under way)."""
+    with contextlib.suppress(Exception):
+        rows = read_table(out / TABLE, study.keys)
+        finish(out, len(rows), distinct_runs(study, rows), cut=True)
 
 
 def _run_rows(study: Study, done: set[tuple[str, ...]], table: Table | None, jobs: int,

@@ -235,6 +235,9 @@ def test_an_interrupted_sweep_resumes_into_the_uninterrupted_table(tmp_path: Pat
     before = (cut / "runs.csv").read_bytes()
     n_before = len(_table(cut))
     assert 5 <= n_before < 24
+    prov = json.loads((cut / "study.json").read_text())  # the command's end and its rows
+    assert prov["runs_done"] == n_before and prov["finished"] is None
+    assert prov["history"][-1]["cut_short"] is True and prov["history"][-1]["finished"]
     # the same command again, without --resume: refused, nothing touched
     again = auvhunt(*args, "--out", str(cut))
     assert again.returncode == 2 and "--resume" in again.stderr

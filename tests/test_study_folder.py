@@ -99,9 +99,13 @@ def test_more_seeds_extend_a_study_and_the_history_keeps_every_command(
         tmp_path: Path) -> None:
     out = tmp_path / "s"
     run_study(small([0, 1]), jobs=1, progress=False, out=out, command="first")
+    (out / "compare.md").write_text("of seeds 0-1\n")  # as `auvhunt compare` leaves it
     made: list[dict] = []
-    got = run_study(small([0, 1, 2, 3]), jobs=1, progress=False, out=out, resume=True,
-                    command="second", on_row=made.append)
+    with pytest.warns(study_module.StudyNote, match=r"removed compare\.md, drawn from the "
+                      "table before these runs"):
+        got = run_study(small([0, 1, 2, 3]), jobs=1, progress=False, out=out, resume=True,
+                        command="second", on_row=made.append)
+    assert not (out / "compare.md").exists()
     assert len(made) == 4 and len(got) == 8  # only seeds 2, 3 of both points ran
     assert [r["seed"] for r in rows(out)] == ["0", "1", "2", "3"] * 2
     prov = json.loads((out / "study.json").read_text())
@@ -144,6 +148,20 @@ def test_force_leaves_nothing_of_the_old_study(tmp_path: Path) -> None:
     left = sorted(p.name for p in out.iterdir())
     assert left == ["runs.csv", "runs.parquet", "study.json", "summary.json", "summary.md",
                     "summary.png"]
+
+
+def test_a_study_that_ran_nothing_is_started_again_unasked(tmp_path: Path) -> None:
+    """A study whose command ran no run (a Dask scheduler that never
+    answered, an interrupt before the first row) holds nothing to lose: the
+    same command again starts it, where one with runs asks for --resume."""
+    out, sc = tmp_path / "s", ah.load(STATIC, {"run.steps": 6})
+    ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=out)
+    table = out / "runs.csv"
+    with pytest.raises(ah.ArgumentError, match="--resume"):
+        ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=out)
+    table.write_text(table.read_text().splitlines()[0] + "\n")  # the header alone
+    mc = ah.monte_carlo(sc, runs=1, controllers=["apf"], jobs=1, progress=False, out=out)
+    assert len(mc.rows) == 1 and len(table.read_text().splitlines()) == 2
 
 
 def test_axis_values_are_compared_as_a_run_sees_them() -> None:
