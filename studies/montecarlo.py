@@ -232,10 +232,11 @@ def summarise(results: Sequence[EpisodeMetrics], steps: int) -> ControllerSummar
         "hull_contacts": _never_negative(hulls) if hulls_known else _never_negative([]),
         "hull_contact_free_rate": free / len(hulls) if hulls_known else None,
         "hull_contact_free_ci95": wilson95(free, len(hulls)) if hulls_known else None,
-        "completion_step": _never_negative(m["completion_step"] for m in done),
+        "completion_step": stats((m["completion_step"] for m in done), lo=0.0, hi=float(steps)),
         # Failed runs counted as run.steps: a fair time-to-capture across methods.
-        "completion_step_censored": _never_negative(
-            m["completion_step"] if m["completed"] else steps for m in results),
+        "completion_step_censored": stats(
+            (m["completion_step"] if m["completed"] else steps for m in results),
+            lo=0.0, hi=float(steps)),
         "centroid_step": _never_negative(m["centroid_step"] for m in results),
         "path_length_m": _never_negative(m["path_length_m"] for m in results),
         "path_to_completion_m": _never_negative(m["path_to_completion_m"] for m in done),

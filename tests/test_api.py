@@ -135,7 +135,7 @@ def test_summary_md_shows_a_median_with_its_half_and_compute_per_100_runs() -> N
     ({"runs": 0}, "runs: must be an integer of at least 1"),
     ({"jobs": -1}, "jobs: must be an integer of at least 0"),
     ({"controllers": ["hap-iapf", "hap-iapf"]}, "names one twice"),
-    ({"controllers": ["hap-iapf", ""]}, "unknown controller ''"),
+    ({"controllers": ["hap-iapf", ""]}, "controllers: '' is not one of"),
     ({"controllers": "apf"}, "expected a list of names"),
 ])
 def test_bad_study_arguments_raise_argument_error(kwargs: dict, msg: str) -> None:
@@ -283,8 +283,9 @@ def test_every_call_the_api_doc_names_is_there() -> None:
 
 
 def test_a_summarys_intervals_stay_inside_what_the_values_can_be() -> None:
-    """A 95 % interval of few, spread runs is cut at 0 for counts and at 1
-    for shares: no negative deflection count, no share above 1."""
+    """A 95 % interval of few, spread runs is cut at 0 for counts, at 1 for
+    shares and at the run length for steps: no negative deflection count,
+    no share above 1, no time to capture past the end of the run."""
     from auvhunt.studies.montecarlo import stats, summarise
 
     mc = ah.monte_carlo(ah.load(STATIC), seeds=[0, 1, 2], controllers=["apf"], jobs=1,
@@ -294,8 +295,13 @@ def test_a_summarys_intervals_stay_inside_what_the_values_can_be() -> None:
                                       strict=True):
         m["heading_deflections"] = deflections
         m["target_aoi_s"] = {**m["target_aoi_s"], "no_fix_share": no_fix}
+    results[0]["completed"], results[0]["completion_step"] = True, 60
+    for m in results[1:]:
+        m["completed"], m["completion_step"] = False, None
     s = summarise(results, 100)  # type: ignore[arg-type]
     assert stats([0.0, 0.0, 0.3])["ci95"][0] < 0  # the plain normal interval
+    assert stats([60.0, 100.0, 100.0])["ci95"][1] > 100  # the same
+    assert s["completion_step_censored"]["ci95"][1] == 100.0  # failures: the run length
     assert s["heading_deflections"]["ci95"][0] == 0.0
     assert s["target_no_fix_share"]["ci95"][1] == 1.0
     assert s["heading_deflections"]["mean"] == pytest.approx(0.1)

@@ -46,7 +46,7 @@ def check_controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
         if REGISTRY.find("controller", c) is None:
             choices = REGISTRY.names("controller")
             why = unknown_text("controller", c, choices)
-            raise ArgumentError(f"controllers: unknown controller {why}")
+            raise ArgumentError(f"controllers: {why}")
     if len(set(names)) < len(names):
         raise ArgumentError(f"controllers: {', '.join(names)} names one twice")
     return names

@@ -136,5 +136,5 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     rows, paths = api.compare(args.study, args.axis, args.base)
     print(paths[1].read_text(encoding="utf-8"))
-    print(f"wrote {', '.join(map(str, paths))} ({len(rows)} comparisons)")
+    print(f"wrote {', '.join(map(str, paths))} ({len(rows)} comparison{'s' * (len(rows) != 1)})")
     return EXIT_OK
