@@ -166,12 +166,15 @@ def write_outputs(study: Study, points: list[SweepPoint], out: Path) -> list[Pat
     draw(points, paths[2], made=made)
     if len(keys) == 2:
         paths.append(out / "sweep_heatmap.png")
-        draw_heatmap(points, paths[-1])
+        draw_heatmap(points, paths[-1], made=made)
     return paths
 
 
-def draw_heatmap(rows: list[SweepPoint], path: Path, partial: str = "") -> None:
+def draw_heatmap(rows: list[SweepPoint], path: Path, partial: str = "",
+                 made: str = "") -> None:
+    """sweep_heatmap.png of a two-axis grid; ``partial`` and ``made`` as in ``draw``."""
     from auvhunt.studies.plots import heatmap_figure
 
     heatmap_figure(rows, list(rows[0]["values"]), path,
-                   f"Sweep: {rows[0]['summary']['scenario']}{partial}")
+                   f"Sweep: {rows[0]['summary']['scenario']}{partial}"
+                   + (f"\n{made}" if made else ""))

@@ -68,10 +68,11 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
     where.mkdir(parents=True, exist_ok=True)
     partial = f" (partial: {done} of {total} runs)" if done < total else ""
     figure = where / ("summary.png" if axes == [CONTROLLER] else "sweep.png")
-    draw(points, figure, partial, caption(folder))
+    made = caption(folder)
+    draw(points, figure, partial, made)
     wrote = [figure]
     if len(points[0]["values"]) == 2:
-        draw_heatmap(points, where / "sweep_heatmap.png", partial)
+        draw_heatmap(points, where / "sweep_heatmap.png", partial, made)
         wrote.append(where / "sweep_heatmap.png")
     cut = f"; partial: {done} of {total} runs" if done < total else ""
     return wrote, f"{len(points)} point{'s' * (len(points) != 1)}{cut}"
