@@ -229,7 +229,8 @@ def _same(key: str, old: object, new: object) -> bool:
     if key == "seeds":
         return isinstance(old, list) and isinstance(new, list) and set(old) <= set(new)
     if key == "axes" and isinstance(old, dict) and isinstance(new, dict):
-        return _as_text(old) == _as_text(new)
+        # in order, axes and values alike: the order is the table's and the figures'
+        return list(_as_text(old).items()) == list(_as_text(new).items())
     return bool(old == new)
 
 
@@ -299,7 +300,11 @@ def _differs(key: str, old: JsonMap, study: Study) -> str:
     if key == "axes" and isinstance(axes, dict):
         def shown(text: dict[str, list[str]]) -> str:
             return "; ".join(f"{k} = {', '.join(vs)}" for k, vs in text.items()) or "none"
-        return f"axes: {shown(_as_text(axes))} there, {shown(spec['axes'])} here"
+        there_text = _as_text(axes)
+        order = ("; the same axes and values in another order: give them in the order "
+                 "of the study there" if {k: sorted(v) for k, v in there_text.items()}
+                 == {k: sorted(v) for k, v in spec["axes"].items()} else "")
+        return f"axes: {shown(there_text)} there, {shown(spec['axes'])} here{order}"
     tables = old.get(key)
     if key == "plugin_tables":
         mine = spec.get("plugin_tables", {})

@@ -287,6 +287,11 @@ def _channel_summary(results: Sequence[EpisodeMetrics]) -> ChannelSummary:
             "delivery_ratio": out["delivered"] / pairs if pairs else None}
 
 
+def _over(s: Stats, runs: int) -> str:
+    """' (n=3)' after a mean over fewer runs than the controller's, else ''."""
+    return f" (n={s['n']})" if 0 < s["n"] < runs else ""
+
+
 def seed_text(seeds: Sequence[int]) -> str:
     """Seeds as ranges: [0, 1, 2, 5] -> '0-2, 5'."""
     spans: list[list[int]] = []
@@ -391,9 +396,10 @@ def summary_markdown(summ: Summary) -> str:
         lines.append(
             f"| {c} | {s['runs']} | {rate_text(s, 'success')} | {rate_text(s, 'safe_success')} "
             f"| {fmt(s['hull_contacts']['mean'], 2)} | {cstr} | {fmt(p.get('steps'))} "
-            f"| {fmt(s['centroid_step']['mean'])} "
+            f"| {fmt(s['centroid_step']['mean'])}{_over(s['centroid_step'], s['runs'])} "
             f"| {fmt(s['path_length_m']['mean'], 2)} | {fmt(p.get('path_m'))} "
-            f"| {fmt(s['path_to_completion_m']['mean'])} "
+            f"| {fmt(s['path_to_completion_m']['mean'])}"
+            f"{_over(s['path_to_completion_m'], s['runs'])} "
             f"| {fmt(s['heading_deflections']['mean'], 2)} | {fmt(p.get('deflections'))} "
             f"| {fmt(s['min_obstacle_distance_m']['min'], 2)} "
             f"| {fmt(p.get('min_obstacle_m'))} "
@@ -405,7 +411,8 @@ def summary_markdown(summ: Summary) -> str:
               "Centroid-only step: the paper's 1 m test alone. Path length: the paper's, "
               "over its fixed window of steps (20-40 static, 20-60 dynamic); path to "
               "completion: from the start to completion, completed runs "
-              "(docs/paper-notes.md, open point 12). Compute time: time spent in "
+              "(docs/paper-notes.md, open point 12); (n=k): a mean over the k runs "
+              "that reached it, when fewer than all. Compute time: time spent in "
               "the AUVs' decision code, per 100 runs (our mean run times 100, whatever "
               "the number of runs; Table 4 totals its 100 runs, in MATLAB on another "
               "machine, so the two are not a speed-up).", ""]

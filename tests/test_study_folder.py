@@ -135,6 +135,17 @@ def test_resume_names_what_differs_from_the_study_there(tmp_path: Path) -> None:
                        r"0.1; fleet.controller = hap-iapf here\)"):
         ah.sweep(sc, {"channel.loss_probability": [0, 0.1]}, runs=1, jobs=1, progress=False,
                  out=out, resume=True)
+    # the same values, or axes, in another order: the table's order is the study's
+    with pytest.raises(ah.ArgumentError, match="another order: give them in the order of "
+                       "the study there"):
+        ah.sweep(sc, {"channel.loss_probability": [0.3, 0]}, runs=1, jobs=1, progress=False,
+                 out=out, resume=True)
+    two = tmp_path / "two"
+    ah.sweep(sc, {"channel.loss_probability": [0], "fleet.estimator": ["last"]}, runs=1,
+             jobs=1, progress=False, out=two)
+    with pytest.raises(ah.ArgumentError, match="another order"):
+        ah.sweep(sc, {"fleet.estimator": ["last"], "channel.loss_probability": [0]}, runs=1,
+                 jobs=1, progress=False, out=two, resume=True)
 
 
 def test_force_leaves_nothing_of_the_old_study(tmp_path: Path) -> None:
