@@ -340,7 +340,7 @@ def _over_fewer_runs(ax: Axes, x: np.ndarray, y: np.ndarray, pts: list[dict]) ->
     where some never had one, the point says over how many ('n=2')."""
     for xi, yi, p in zip(x, y, pts, strict=True):
         if 0 < p["aoi_n"] < p["runs"] and np.isfinite(yi):
-            ax.annotate(f"n={p['aoi_n']}", (xi, yi), fontsize=6, xytext=(3, 3),
+            ax.annotate(f"n={p['aoi_n']}", (xi, yi), fontsize=7, xytext=(3, 3),
                         textcoords="offset points")
 
 
