@@ -10,6 +10,7 @@ written so far stays readable. Nothing is left running, whatever happens.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import secrets
@@ -33,6 +34,7 @@ from auvhunt.fleet.endpoints import (
     parse_endpoint,
 )
 from auvhunt.fleet.keys import CPU_ENV, LAUNCHER_PID_ENV, RUN_KEY_ENV
+from auvhunt.fleet.log import stamp
 from auvhunt.fleet.names import NodeName, agent_groups, all_nodes_of, placed
 from auvhunt.fleet.runs import register
 from auvhunt.messages import Event
@@ -210,7 +212,7 @@ def launch(sc: Scenario, out: Path, start_timeout_s: float = 20.0, skip: tuple[s
         res.faults, res.fault_errors, res.bus = faults.events, faults.errors, tap
         return res
     finally:
-        _stop_all(nodes)
+        _stop_all(nodes, out)
         if tap is not None:
             tap.__exit__(None, None, None)
         if note is not None:
@@ -374,7 +376,7 @@ def _run(sc: Scenario, out: Path, nodes: list[Node], pids: dict[str, int], has_w
         for n in nodes:
             _wait(n.proc, 5.0)
     else:  # the world failed: nobody will tick, stop them now
-        _stop_all(nodes)
+        _stop_all(nodes, out)
     # the nodes that failed on their own; a node killed by a signal is a cause
     # only when it is the world (the others may be a scripted fault's, or
     # stopped here after the world failed)
@@ -423,8 +425,9 @@ def _why(out: Path, node: Node) -> str:
     return (own or said)[-1].strip() if said else (lines[-1].strip() if lines else "")
 
 
-def _stop_all(nodes: list[Node], grace_s: float = 3.0) -> None:
-    """SIGTERM every node still running, then SIGKILL what is left after grace_s."""
+def _stop_all(nodes: list[Node], out: Path, grace_s: float = 3.0) -> None:
+    """SIGTERM every node still running, then SIGKILL what is left after
+    grace_s; each stopped node's log ends with a line saying so."""
     live = [n for n in nodes if n.proc.poll() is None]
     for n in live:
         try:
@@ -434,10 +437,17 @@ def _stop_all(nodes: list[Node], grace_s: float = 3.0) -> None:
     deadline = time.monotonic() + grace_s
     for n in live:
         _wait(n.proc, max(0.0, deadline - time.monotonic()))
+    killed = set()
     for n in nodes:
         if n.proc.poll() is None:
+            killed.add(n.name)
             try:
                 os.killpg(n.proc.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
             _wait(n.proc, 2.0)
+    for n in live:
+        how = f"SIGTERM, then SIGKILL after {grace_s:g} s" if n.name in killed else "SIGTERM"
+        with contextlib.suppress(OSError), open(out / "logs" / n.node.log_file, "a") as fh:
+            fh.write(f"{stamp()} auvhunt launch: stopped {n.name} ({how}) as the launch "
+                     "ended (the launch's own output says why)\n")

@@ -9,11 +9,15 @@ import time
 from auvhunt.fleet.names import NodeName
 
 
+def stamp() -> str:
+    """The UTC wall time a log line starts with: 2026-12-25T02:57:08.749Z."""
+    now = time.time()
+    return f"{time.strftime('%Y-%m-%dT%H:%M:%S', time.gmtime(now))}.{int(now * 1000) % 1000:03d}Z"
+
+
 def say(role: str, index: int, level: str, msg: str) -> None:
     """One line on the node's stderr (its log), stamped with UTC wall time."""
-    stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
-    ms = int(time.time() * 1000) % 1000
-    print(f"{stamp}.{ms:03d}Z auvhunt node {NodeName(role, index).tag}: {level}: {msg}",
+    print(f"{stamp()} auvhunt node {NodeName(role, index).tag}: {level}: {msg}",
           file=sys.stderr, flush=True)
 
 

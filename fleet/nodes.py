@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
 import signal
@@ -42,26 +41,12 @@ def run_node(role: str, sc: Scenario, opts: NodeOptions, index: int = 0,
     launcher = os.environ.get(LAUNCHER_PID_ENV)
     if launcher and launcher.isdigit():  # started by `auvhunt launch`: end with it
         die_with(int(launcher), signal.SIGTERM)
-    _say_when_stopped(role, index)
     folder = os.environ.get(PROFILE_ENV)
     if folder:
         return _profiled(Path(folder), NodeName(role, index),
                          lambda: _run_role(role, sc, opts, index, record, viewer_at, last,
                                            hub))
     return _run_role(role, sc, opts, index, record, viewer_at, last, hub)
-
-
-def _say_when_stopped(role: str, index: int) -> None:
-    """A node stopped by SIGTERM (its launcher ending the run: Ctrl-C,
-    ``auvhunt stop``, a lost node, the launcher gone; or a ``kill`` by hand)
-    says so in its log, then ends as the signal would have ended it."""
-    def stopped(signum: int, _frame: object) -> None:
-        with contextlib.suppress(Exception):  # a print already under way: no line
-            say(role, index, "info", f"stopped by {signal.Signals(signum).name} (its "
-                "launcher ended the run, or a kill)")
-        signal.signal(signum, signal.SIG_DFL)
-        os.kill(os.getpid(), signum)
-    signal.signal(signal.SIGTERM, stopped)
 
 
 def _run_role(role: str, sc: Scenario, opts: NodeOptions, index: int, record: Path | None,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import time
 from pathlib import Path
@@ -133,8 +134,8 @@ def test_ctrl_c_stops_every_node_and_keeps_the_record(tmp_path: Path) -> None:
     m = json.loads((out / "metrics.json").read_text())  # the metrics so far, marked
     assert m["partial"] is True and m["steps"] >= 9 and "metrics so far (partial)" in se
     assert (out / "trajectory.png").stat().st_size > 0 and "its trajectory in" in se
-    assert ("auvhunt node world 0: info: stopped by SIGTERM (its launcher ended the run"
-            in (out / "logs" / "world.log").read_text())
+    assert re.search(r"\.\d{3}Z auvhunt launch: stopped world \(SIGTERM\) as the launch ended",
+                     (out / "logs" / "world.log").read_text())
 
 
 @pytest.mark.timing
