@@ -226,8 +226,14 @@ def test_launch_runs_the_fleet_and_leaves_no_process(tmp_path: Path) -> None:
         told.append((run_id, nodes, all(_alive(pid) for pid in nodes.values())))
         with pytest.raises(ah.ArgumentError, match=f"launch {run_id} is writing into it now"):
             ah.launch(sc, seed=3, out=tmp_path / "fleet", force=True)
+        with pytest.raises(ah.ArgumentError, match=f"launch {run_id} is writing into it now"):
+            ah.check_run_out(tmp_path / "fleet", sc, force=True)  # an in-process run's check
+    stale = tmp_path / "fleet" / "logs" / "agent9.log"  # a node log of an earlier run there
+    stale.parent.mkdir(parents=True)
+    stale.write_text("an earlier run\n")
     fl = ah.launch(sc, seed=3, out=tmp_path / "fleet", on_start=started)
     assert told == [(fl.run_id, fl.nodes, True)]
+    assert not stale.exists() and (tmp_path / "fleet" / "logs" / "world.log").exists()
     assert len(fl.nodes) == 11 and not any(_alive(pid) for pid in fl.nodes.values())
     assert fl.record.ticks == ah.run(sc, seed=3).record.ticks
     assert fl.metrics["runtime"] == "distributed" and fl.metrics["seed"] == 3

@@ -30,6 +30,12 @@ class Episode:
     record: Record
     metrics: EpisodeMetrics
 
+    def __repr__(self) -> str:  # a line, not the record (megabytes in a notebook)
+        sc, m = self.scenario, self.metrics
+        return (f"Episode({sc.run.name!r}, {sc.fleet.controller!r}, seed {sc.run.seed}: "
+                f"{len(self.record.ticks)} ticks, completed={m.get('completed')}, "
+                f"safely={m.get('completed_safely')})")
+
     def save(self, out: str | Path, force: bool = False) -> list[Path]:
         """Write ``record.msgpack``, ``metrics.json`` and ``trajectory.png``
         into ``out``; return their paths. A folder that holds another run
@@ -37,8 +43,8 @@ class Episode:
         refused unless ``force`` (``check_run_out``)."""
         from auvhunt.studies.plots import trajectory_figure
 
-        if check_run_out(out, self.scenario, force):
-            clear_run(out)
+        check_run_out(out, self.scenario, force)
+        clear_run(out)  # another run's (under force), or this one's from before
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         paths = [out / "metrics.json", out / "record.msgpack", out / "trajectory.png"]
@@ -100,7 +106,8 @@ def run_title(rec: Record, m: EpisodeMetrics | None, launched: bool,
     if rec.cut:
         notes.append(f"file cut short: {len(rec.ticks)} ticks")
     elif launched and rec.footer is None:
-        notes.append(f"partial: {len(rec.ticks)} ticks, no footer (the launch did not end)")
+        notes.append(f"partial: {len(rec.ticks) - 1} steps, no footer (the run did not "
+                     "reach its end)")
     if m is not None:
         notes.append(outcome_text(m))
     return "\n".join([head, *notes])
@@ -116,7 +123,10 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     it). The same run written again is fine, and so is a
     launch (``launch``) over an in-process run of the same scenario; an
     in-process run over a launch is not: it would drop what only a launch
-    records (its runtime, network and security metrics, the record's footer)."""
+    records (its runtime, network and security metrics, the record's footer).
+    A folder a launch on this host is writing into now is refused, ``force``
+    or not."""
+    _check_not_running(Path(out))
     try:
         _other_run(out, sc, launch)
     except ArgumentError:
@@ -124,6 +134,17 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
             raise
         return True
     return False
+
+
+def _check_not_running(folder: Path) -> None:
+    """A folder a launch on this host writes into now is no one else's, force or not."""
+    from auvhunt.fleet.runs import live_runs
+
+    for run in live_runs():
+        if Path(run["out"]) == folder.resolve():
+            raise ArgumentError(f"{folder}: launch {run['run_id']} is writing into it now; "
+                                f"give another --out, or end that one first (auvhunt stop "
+                                f"{run['run_id']})")
 
 
 def _other_run(out: str | Path, sc: Scenario, launch: bool) -> None:

@@ -36,6 +36,14 @@ class Fleet:
     metrics: FleetMetrics | None
     bus: JsonMap | None = None  # --record-bus: file, messages, topics, first_truth_tick
 
+    def __repr__(self) -> str:  # a line, not the record (megabytes in a notebook)
+        sc, m = self.scenario, self.metrics
+        run = (f"{len(self.record.ticks)} ticks, completed={m.get('completed')}, "
+               f"safely={m.get('completed_safely')}" if self.record is not None
+               and m is not None else "the record on another host")
+        return (f"Fleet({sc.run.name!r}, run {self.run_id!r}, {len(self.nodes)} processes, "
+                f"out {str(self.out)!r}: {run})")
+
 
 def viewer_at(viewer: int | str | None) -> tuple[str, int] | None:
     """``--viewer``: a port or "HOST:PORT" -> (host, port); ArgumentError
@@ -167,9 +175,9 @@ def _check_grouping(sc: Scenario, per_process: int, secure: str | Path | None) -
     """``--agents-per-process``: a count of 1 or more; above 1, plain mode
     (each agent's certificate is its own) and no scripted fault on an agent
     (it would hit every agent of its process)."""
-    what = f"--agents-per-process {per_process}"
-    if per_process < 1:
-        raise ArgumentError(f"{what}: give 1 or more")
+    what = f"--agents-per-process {per_process!r}"
+    if isinstance(per_process, bool) or not isinstance(per_process, int) or per_process < 1:
+        raise ArgumentError(f"{what}: give a whole number, 1 or more")
     if per_process == 1:
         return
     if secure is not None:
@@ -190,17 +198,6 @@ def _warn_integrity(m: FleetMetrics) -> None:
     from auvhunt.studies.metrics import security_text
 
     warnings.warn(IntegrityWarning(security_text(m["security"])), stacklevel=3)
-
-
-def _check_not_running(folder: Path) -> None:
-    """A folder a launch on this host writes into now is no one else's, force or not."""
-    from auvhunt.fleet.runs import live_runs
-
-    for run in live_runs():
-        if Path(run["out"]) == folder.resolve():
-            raise ArgumentError(f"{folder}: launch {run['run_id']} is writing into it now; "
-                                f"give another --out, or end that one first (auvhunt stop "
-                                f"{run['run_id']})")
 
 
 def _check_bus_path(record_bus: str | Path, force: bool) -> None:
@@ -333,8 +330,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     folder = Path(out) if out else Path(f"out/{sc.run.name}/launch-seed{sc.run.seed}")
     part = check_part(sc, nodes, run_id, listen, connect)
     # before the run: nothing held is lost, unless force replaces another run
-    _check_not_running(folder)
-    replaced = check_run_out(folder, sc, force, launch=True)
+    check_run_out(folder, sc, force, launch=True)
     _check_launch(sc, part, start_timeout_s, secure, listen, agents_per_process, hub)
     zargs = list(zenoh_args)
     if secure is not None:
@@ -343,12 +339,9 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
     if record_bus is not None:
         _check_bus_path(record_bus, force)
-    if replaced:
-        clear_run(folder)
-    for held in ("metrics.json", "record.msgpack", "telemetry.jsonl", "trajectory.png"):
-        # the same run's from before, or none: what an interrupt leaves must
-        # be this run's alone
-        (folder / held).unlink(missing_ok=True)
+    # another run's files (under force) or this run's from before (its node
+    # logs among them): what this launch leaves, cut short or not, is its own
+    clear_run(folder)
     started = time.time() - 1.0  # node logs touched since then are this run's
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
