@@ -85,7 +85,10 @@ def metadata(rec: Record, record_path: Path, clock: str) -> dict[str, str]:
            "runtime": "distributed" if rec.footer else "in-process", "log_time": clock,
            "scenario_values": json.dumps(head["scenario"], sort_keys=True)}
     nodes = record_path.parent / "nodes.json"
-    if rec.footer and nodes.is_file():
+    if rec.footer is None and nodes.is_file():  # a launch cut short: no footer, no wall clock
+        out["runtime"] = "distributed, cut short (no footer)"
+        out["log_time"] = f"{clock} (the footer of a launch that ends holds the wall clock)"
+    if nodes.is_file():
         try:
             out["run_id"] = str(json.loads(nodes.read_text(encoding="utf-8"))["run_id"])
         except (ValueError, KeyError, TypeError):

@@ -28,6 +28,9 @@ from auvhunt.studies.results import ControllerSummary, SweepPoint
 _CMAP = matplotlib.colormaps["tab10"]
 
 
+LABELLED_AUVS = 32  # ids written beside the start positions
+
+
 def _safety_m(rec: Record) -> float:
     return scenario_number(rec.header, "world", "safety_distance_m")
 
@@ -94,9 +97,12 @@ def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
             ax.add_patch(Circle(obs[k, j], r, color="0.3", alpha=0.6 if k else 0.25))
         ax.add_patch(Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
     final = pos[-1][np.asarray(rec.ticks[-1].active, dtype=bool)]
-    ring = np.vstack([final[np.argsort(np.arctan2(*(final - tgt[-1]).T[::-1]))]])
-    # named for what it is: the positions at the end, a capture or not (the
-    # title says which)
+    # in order of bearing from their centre: a polygon that never crosses
+    # itself (the ring around a captured target; a target outside the group
+    # made a tangle of the order of bearing from it). Named for what it is:
+    # the positions at the end, a capture or not (the title says which)
+    centre = final.mean(axis=0) if len(final) else tgt[-1]
+    ring = final[np.argsort(np.arctan2(*(final - centre).T[::-1]))]
     ax.fill(ring[:, 0], ring[:, 1], fill=False, ec="k", lw=0.8,
             label="active AUVs at the end, joined")
     ax.set_aspect("equal")
@@ -157,11 +163,17 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     axes = fig.subplots(2, 2)
     a, b, c, d = axes.ravel()
     cmap = _CMAP
-    for i in range(pos.shape[1]):
-        a.plot(*pos[0, i], "o", color=cmap(i % 10))
-        a.annotate(str(i), pos[0, i], fontsize=7, xytext=(3, 3), textcoords="offset points")
-    a.set_aspect("equal")
-    a.set_title("(a) initial positions")
+    n = pos.shape[1]
+    every = 1 if n <= LABELLED_AUVS else -(-n // 16)  # beyond 32 AUVs, 16 ids or so
+    for i in range(n):
+        a.plot(*pos[0, i], "o", color=cmap(i % 10), ms=6 if n <= LABELLED_AUVS else 3)
+        if i % every == 0 or i == n - 1:
+            a.annotate(str(i), pos[0, i], fontsize=7, xytext=(3, 3),
+                       textcoords="offset points")
+    span = np.ptp(pos[0], axis=0)
+    # a block of starts much taller than wide (or wider than tall) fills the panel
+    a.set_aspect("equal" if span.min() > 0 and span.max() / span.min() < 3 else "auto")
+    a.set_title("(a) initial positions" + (f" (every {every}th id)" if every > 1 else ""))
     a.grid(alpha=0.3)
     draw_trajectories(b, rec, "(b) passing the obstacles")
     if obs.shape[1]:

@@ -374,8 +374,9 @@ def test_agents_per_process_refuses_what_it_cannot_keep_apart(tmp_path: Path) ->
     r = cli_run("launch", str(STATIC), "--agents-per-process", "2", "--secure",
                 str(tmp_path / "certs"), "--out", str(tmp_path / "s"))
     assert r.returncode == 2 and "in secure mode each agent runs in a process" in r.stderr
-    with pytest.raises(ArgumentError, match="give 1 or more"):
-        ah.launch(ah.load(STATIC), out=tmp_path / "z", agents_per_process=0)
+    for bad in (0, 2.5, "4", None, True):
+        with pytest.raises(ArgumentError, match=r"give a whole number, 1 or more"):
+            ah.launch(ah.load(STATIC), out=tmp_path / "z", agents_per_process=bad)
 
 
 def test_a_start_timeout_not_above_zero_and_an_agent_without_id_are_bad_input(

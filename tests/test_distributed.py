@@ -80,7 +80,8 @@ def test_agents_sharing_processes_equal_the_in_process_run(tmp_path: Path) -> No
     bad = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(ACOUSTIC),
                           "--agents-per-process", "0", "--out", str(tmp_path / "bad")],
                          capture_output=True, text=True, cwd=ROOT, timeout=60)
-    assert bad.returncode == 2 and "--agents-per-process 0: give 1 or more" in bad.stderr
+    assert bad.returncode == 2
+    assert "--agents-per-process 0: give a whole number, 1 or more" in bad.stderr
 
 
 def test_launch_equals_run_bit_for_bit_with_the_comms_aware_extensions(tmp_path: Path) -> None:

@@ -160,6 +160,8 @@ def test_status_lists_a_running_launch_and_stop_ends_it(tmp_path: Path,
         stopped = subprocess.run([sys.executable, "-m", "auvhunt", "stop", run_id],
                                  capture_output=True, text=True, timeout=60, cwd=ROOT)
         assert stopped.returncode == 0 and f"stopped {run_id}" in stopped.stdout
+        assert ("kept record.msgpack, metrics.json, trajectory.png (so far) in "
+                f"{out}") in stopped.stdout, stopped.stdout
         assert proc.wait(timeout=10) == 130
     finally:
         if proc.poll() is None:

@@ -66,7 +66,7 @@ def test_a_launchs_record_without_its_footer_is_called_partial(tmp_path: Path,
     m["partial"] = True
     (folder / "metrics.json").write_text(json.dumps(m))
     assert main(["plot", str(folder / "record.msgpack")]) == 0
-    head = "paper_static: hap-iapf, seed 0 (launched)\npartial: 12 ticks, no footer"
+    head = "paper_static: hap-iapf, seed 0 (launched)\npartial: 11 steps, no footer"
     assert titles[0].startswith(head) and titles[1].startswith(head)
     assert titles[1].endswith(f"\n{outcome_text(m)}") and "not completed in 11" in titles[1]
 

@@ -158,6 +158,15 @@ def test_export_of_a_launched_run_is_on_its_wall_clock(tmp_path: Path) -> None:
     assert "fault" in names and "agent_lost" in names  # the launcher's and the world's
     lines = (tmp_path / "fleet" / "telemetry.jsonl").read_text().splitlines()
     assert len(topics["/telemetry"]) == len(lines)
+    # the same launch cut short (its record without the footer): still the launch's
+    cut = Record.read(record)
+    cut.footer = None
+    cut.write(record)
+    ah.export(record, tmp_path / "cut.mcap")
+    meta, _ = read_mcap(tmp_path / "cut.mcap")
+    assert meta["run_id"] == fleet.run_id
+    assert meta["runtime"] == "distributed, cut short (no footer)"
+    assert meta["log_time"].startswith("simulated time (the footer of a launch")
 
 
 

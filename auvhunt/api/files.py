@@ -39,7 +39,7 @@ def _drawable(path: str | Path) -> Record:
     rec = read_record(path)
     if not rec.ticks:
         raise ArgumentError(f"{path}: the record holds no tick (the run was cut before "
-                            "its first tick): nothing to draw")
+                            "its first tick): nothing to draw or export")
     if rec.cut:
         warnings.warn(f"{path} ends inside an object (cut short while written): "
                       f"{len(rec.ticks)} ticks read, up to t = {rec.ticks[-1].t:g} s",

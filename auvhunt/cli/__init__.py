@@ -155,8 +155,12 @@ def cmd_stop(args: argparse.Namespace) -> int:
         print(f"auvhunt: error: {args.run_id}: the launcher (pid {run['launcher_pid']}) is "
               "still running", file=sys.stderr)
         return EXIT_FAIL
-    print(f"stopped {args.run_id}: every node stopped; record and metrics so far in "
-          f"{run['out']}")
+    out = Path(run["out"])
+    kept = [name for name in ("record.msgpack", "metrics.json", "trajectory.png")
+            if (out / name).is_file()]
+    what = (f"kept {', '.join(kept)} (so far) in {out}" if "metrics.json" in kept else
+            f"stopped before its first tick: {' and '.join(kept) or 'nothing'} in {out}")
+    print(f"stopped {args.run_id}: every node stopped; {what}")
     return EXIT_OK
 
 
