@@ -173,7 +173,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     span = np.ptp(pos[0], axis=0)
     # a block of starts much taller than wide (or wider than tall) fills the panel
     a.set_aspect("equal" if span.min() > 0 and span.max() / span.min() < 3 else "auto")
-    a.set_title("(a) initial positions" + (f" (every {every}th id)" if every > 1 else ""))
+    a.set_title("(a) initial positions" + (f" (one id in {every} written)" if every > 1 else ""))
     a.grid(alpha=0.3)
     draw_trajectories(b, rec, "(b) passing the obstacles")
     if obs.shape[1]:
