@@ -132,10 +132,10 @@ def test_summary_md_shows_a_median_with_its_half_and_compute_per_100_runs() -> N
 
 
 @pytest.mark.parametrize("kwargs,msg", [
-    ({"runs": 0}, "runs: must be an integer of at least 1"),
-    ({"jobs": -1}, "jobs: must be an integer of at least 0"),
+    ({"runs": 0}, "--runs: must be an integer of at least 1"),
+    ({"jobs": -1}, "--jobs: must be an integer of at least 0"),
     ({"controllers": ["hap-iapf", "hap-iapf"]}, "names one twice"),
-    ({"controllers": ["hap-iapf", ""]}, "controllers: '' is not one of"),
+    ({"controllers": ["hap-iapf", ""]}, "--controllers: '' is not one of"),
     ({"controllers": "apf"}, "expected a list of names"),
 ])
 def test_bad_study_arguments_raise_argument_error(kwargs: dict, msg: str) -> None:

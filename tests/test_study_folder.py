@@ -251,7 +251,7 @@ def test_a_study_takes_the_runs_or_the_seeds_not_both() -> None:
     for call in (lambda: ah.monte_carlo(sc, runs=7, seeds=[5, 6], progress=False),
                  lambda: ah.sweep(sc, {"channel.loss_probability": [0]}, runs=2,
                                   seeds=[0, 1, 2, 3], progress=False)):
-        with pytest.raises(ah.ArgumentError, match="and seeds: give one"):
+        with pytest.raises(ah.ArgumentError, match="and --seeds: give one"):
             call()
     mc = ah.monte_carlo(sc, seeds=[5, 6], controllers=["apf"], jobs=1, progress=False)
     assert [r["seed"] for r in mc.rows] == [5, 6]

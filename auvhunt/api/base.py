@@ -38,33 +38,33 @@ def write_json(path: Path, obj: object) -> None:
 
 def check_controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
     if isinstance(controllers, str):
-        raise ArgumentError(f"controllers {controllers!r}: expected a list of names")
+        raise ArgumentError(f"--controllers {controllers!r}: expected a list of names")
     names = list(controllers)
     if not names:
-        raise ArgumentError("controllers: empty list")
+        raise ArgumentError("--controllers: empty list")
     for c in names:
         if REGISTRY.find("controller", c) is None:
             choices = REGISTRY.names("controller")
             why = unknown_text("controller", c, choices)
-            raise ArgumentError(f"controllers: {why}")
+            raise ArgumentError(f"--controllers: {why}")
     if len(set(names)) < len(names):
-        raise ArgumentError(f"controllers: {', '.join(names)} names one twice")
+        raise ArgumentError(f"--controllers: {', '.join(names)} names one twice")
     return names
 
 
 def check_cluster(cluster: str | None, chunk: int) -> None:
     if cluster is not None and not (isinstance(cluster, str) and "://" in cluster):
-        raise ArgumentError(f"cluster {cluster!r}: expected a scheduler address such as "
+        raise ArgumentError(f"--cluster {cluster!r}: expected a scheduler address such as "
                             "tcp://HOST:8786")
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-        raise ArgumentError(f"chunk: must be an integer of at least 1, got {chunk!r}")
+        raise ArgumentError(f"--chunk: must be an integer of at least 1, got {chunk!r}")
 
 
 def check_counts(runs: int, jobs: int) -> None:
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-        raise ArgumentError(f"runs: must be an integer of at least 1, got {runs!r}")
+        raise ArgumentError(f"--runs: must be an integer of at least 1, got {runs!r}")
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
-        raise ArgumentError(f"jobs: must be an integer of at least 0 (0: one per core), "
+        raise ArgumentError(f"--jobs: must be an integer of at least 0 (0: one per core), "
                             f"got {jobs!r}")
 
 
@@ -82,7 +82,7 @@ def study_seeds(sc: Scenario, runs: int, seeds: Sequence[int] | str | None) -> l
             raise ArgumentError(str(exc)) from None
     seeds = list(seeds)
     if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in seeds):
-        raise ArgumentError(f"seeds: expected integers of at least 0, got {seeds!r}")
+        raise ArgumentError(f"--seeds: expected integers of at least 0, got {seeds!r}")
     if len(set(seeds)) < len(seeds):
-        raise ArgumentError("seeds: a seed is given twice")
+        raise ArgumentError("--seeds: a seed is given twice")
     return seeds

@@ -32,7 +32,7 @@ def _study(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None,
     from auvhunt.studies.study import StudyError, make_study
 
     if runs is not None and seeds is not None:
-        raise ArgumentError(f"runs={runs} and seeds: give one (the seeds say how many runs)")
+        raise ArgumentError(f"--runs {runs} and --seeds: give one (the seeds say how many runs)")
     runs = RUNS if runs is None else runs
     check_counts(runs, jobs)
     names = None if controllers is None else check_controllers(sc, controllers)
@@ -164,11 +164,11 @@ def sweep(sc: Scenario, vary: Mapping[str, Sequence[Value]], runs: int | None = 
     from auvhunt.studies.sweep import points_of, write_outputs
 
     if not isinstance(vary, Mapping) or not vary:
-        raise ArgumentError("vary: give at least one key and its values, e.g. "
+        raise ArgumentError("--vary: give at least one key and its values, e.g. "
                             "{'channel.loss_probability': [0, 0.3]}")
     for key, values in vary.items():
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
-            raise ArgumentError(f"vary: {key}: expected a non-empty list of values, "
+            raise ArgumentError(f"--vary {key}: expected a non-empty list of values, "
                                 f"got {values!r}")
     study = _study(sc, vary, runs, controllers, jobs, seeds, fixed)
     rows, _, made, ran = _run(study, jobs, progress, out, resume, force, command, cluster,
@@ -193,7 +193,7 @@ def reproduce(out: str | Path = "out/reproduce", runs: int = 100, jobs: int = 0,
 
     check_counts(runs, jobs)
     if resume and force:
-        raise ArgumentError("resume and force: give one")
+        raise ArgumentError("--resume and --force: give one")
     try:
         return make(Path(out), runs, worker_count(jobs), progress, resume, force, command)
     except StudyError as exc:
