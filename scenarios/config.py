@@ -239,9 +239,9 @@ class TaskConfig:
 class MetricsConfig:
     path_window: list[int] = spec([20, 40], "Steps [first, last], both included, "
                                   "whose moves path_length_m adds up (paper Tables 2-3: "
-                                  "[20, 40] is 21 moves; a run that ends inside the "
-                                  "window counts its moves up to its end, one that ends "
-                                  "before it has none: empty).", "steps")
+                                  "[20, 40] is 21 moves; a run that ends before the "
+                                  "window's last move has none: empty, not a part of "
+                                  "the window).", "steps")
 
 
 FAULT_KINDS = ("kill", "pause", "cut", "delay", "loss", "partition")

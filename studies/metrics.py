@@ -167,8 +167,9 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
         "centroid_step": centroid_step(pos[:, live] if live.any() else pos, rec.targets,
                                        sc.task.centroid_tolerance_m),
         "min_obstacle_distance_m": min_obs,
-        # None: the run ended before the window's first step (not 0 m)
-        "path_length_m": None if len(pos) - 1 <= sc.metrics.path_window[0] else float(
+        # None: the run ended before the window's last move (not the path of
+        # part of the window under its name, nor 0 m)
+        "path_length_m": None if len(pos) - 1 < sc.metrics.path_window[1] + 1 else float(
             path_lengths(pos, sc.metrics.path_window).mean()),
         # from the start to the position at completion: the moves of steps
         # 0 .. c - 1 (None: the run did not complete)

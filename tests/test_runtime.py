@@ -147,14 +147,17 @@ def _end_of(data: bytes, objects: int) -> int:
 
 
 def test_short_runs_have_no_window_path_and_unfinished_no_path_to_completion() -> None:
-    """A run that ends before the window's first step has no window path
-    (not 0 m), one that does not complete no path to completion; the
+    """A run that ends before the window's last move (steps 20-40: the
+    positions up to 41) has no window path (not 0 m, nor the path of part of
+    the window), one that does not complete no path to completion; the
     summary line says '-'."""
     m = ah.run(load(STATIC, ["run.steps=10"])).metrics
     assert m["path_length_m"] is None and m["path_to_completion_m"] is None
     assert "path -;" in ah.summary_line(m)
-    m = ah.run(load(STATIC, ["run.steps=30"])).metrics  # inside the window [20, 40]
-    assert m["path_length_m"] > 0 and m["path_to_completion_m"] is None
+    for steps, whole in ((30, False), (40, False), (41, True)):
+        m = ah.run(load(STATIC, [f"run.steps={steps}"])).metrics
+        assert (m["path_length_m"] is not None) == whole, steps
+        assert m["path_to_completion_m"] is None
 
 
 def test_record_rejects_other_files(tmp_path: Path) -> None:
