@@ -43,6 +43,12 @@ def table4_study(name: str, runs: int) -> Study:
     return make_study(base, {}, CONTROLLERS, list(range(base.run.seed, base.run.seed + runs)))
 
 
+def _cf(figure: int | str) -> str:
+    """The paper's figure a figure of ours stands beside, or that it has none."""
+    return (f" (cf. the paper's Fig. {figure})" if figure != "-" else
+            " (the paper has no figure of it: OAPF is our design)")
+
+
 def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True,
               resume: bool = False, force: bool = False, command: str | None = None) -> Path:
     """Write figures, tables and a README into ``out``; return the README path.
@@ -56,12 +62,16 @@ def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True,
     readme = ["# Reproduction of HAP-IAPF (J. Mar. Sci. Eng. 2022, 10, 1266)", "",
               f"Made by `auvhunt reproduce --runs {runs}`. Figures: seed {FIGURE_SEED} of "
               "each case; tables: Monte Carlo over "
-              f"{runs} seeds per controller, each case a study in its own folder "
-              "(`CASE/runs.csv`, `CASE/study.json`; `--resume` completes one cut short). "
+              f"{runs} seeds per controller (from each case's run.seed on), each case a study "
+              "in its own folder (`CASE/runs.csv`, `CASE/study.json`; `--resume` completes "
+              "one cut short). The presets' gains were chosen on seeds 0-299 "
+              "(docs/paper-notes.md), so these seeds are among them; the project's README "
+              "gives the same columns on seeds 2000-2099, which nothing was chosen on. "
               "The paper's values stand beside ours; "
               "docs/paper-notes.md says how each open point of the paper was read.", ""]
-    fig_no = {"paper_static": {"hap-iapf": (4, 5), "apf": (6, 7), "oapf": ("-", "-")},
-              "paper_dynamic": {"hap-iapf": (8, 9), "apf": (10, 11), "oapf": ("-", "-")}}
+    fig_no: dict[str, dict[str, tuple[int | str, int | str]]] = {
+        "paper_static": {"hap-iapf": (4, 5), "apf": (6, 7), "oapf": ("-", "-")},
+        "paper_dynamic": {"hap-iapf": (8, 9), "apf": (10, 11), "oapf": ("-", "-")}}
     for name in CASES:
         base = load(scenario_path(name))
         readme += [f"## {name}", ""]
@@ -71,11 +81,12 @@ def reproduce(out: Path, runs: int, jobs: int = 0, progress: bool = True,
             run = run_episode(sc)
             metrics = run_metrics(sc, run)
             stem = f"{name}_{c}"
+            head = f"{name}: {c}, seed {FIGURE_SEED}"
+            said = f"\n{outcome_text(metrics)}"
             trajectory_figure(run.record, out / f"{stem}_trajectory.png",
-                              f"{name}: {c} (cf. Fig. {fig_no[name][c][0]})")
+                              head + _cf(fig_no[name][c][0]) + said)
             detail_figure(run.record, out / f"{stem}_detail.png",
-                          f"{name}: {c} (cf. Fig. {fig_no[name][c][1]})",
-                          metrics["completion_step"])
+                          head + _cf(fig_no[name][c][1]) + said, metrics["completion_step"])
             run.record.write(out / f"{stem}.record.msgpack")
             (out / f"{stem}_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
             per_auv[c] = [float(v) for v in path_lengths(run.record.positions,
