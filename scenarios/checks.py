@@ -18,23 +18,37 @@ from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.registry import REGISTRY, PluginError
 
 
+def toml_text(value: Any) -> str:
+    """A value as TOML spells it, for an error ('true', '"abc"', '[1, 2]'),
+    not as Python does ('True', "'abc'")."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(map(toml_text, value)) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {toml_text(v)}" for k, v in value.items()) + "}"
+    return repr(value)
+
+
 def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
     if typ is bool:
         if not isinstance(value, bool):
-            raise _fail(source, key, f"expected true or false, got {value!r}")
+            raise _fail(source, key, f"expected true or false, got {toml_text(value)}")
         return value
     if typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise _fail(source, key, f"expected an integer, got {value!r}")
+            raise _fail(source, key, f"expected an integer, got {toml_text(value)}")
     elif typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise _fail(source, key, f"expected a number, got {value!r}")
+            raise _fail(source, key, f"expected a number, got {toml_text(value)}")
         value = float(value)
         if not math.isfinite(value):
-            raise _fail(source, key, f"expected a finite number, got {value!r}")
+            raise _fail(source, key, f"expected a finite number, got {toml_text(value)}")
     elif typ is str:
         if not isinstance(value, str):
-            raise _fail(source, key, f"expected a string, got {value!r}")
+            raise _fail(source, key, f"expected a string, got {toml_text(value)}")
         if meta.get("plugin"):
             _check_plugin(source, key, meta["plugin"], value)
         choices = meta.get("choices")
@@ -46,9 +60,9 @@ def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> An
     lo, hi = meta.get("lo"), meta.get("hi")
     if lo is not None and (value < lo or (meta.get("strict_lo") and value == lo)):
         rel = "greater than" if meta.get("strict_lo") else "at least"
-        raise _fail(source, key, f"must be {rel} {lo:g}, got {value!r}")
+        raise _fail(source, key, f"must be {rel} {lo:g}, got {toml_text(value)}")
     if hi is not None and value > hi:
-        raise _fail(source, key, f"must be at most {hi:g}, got {value!r}")
+        raise _fail(source, key, f"must be at most {hi:g}, got {toml_text(value)}")
     return value
 
 
@@ -68,7 +82,7 @@ def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any
     if origin is list:
         (inner,) = typ.__args__
         if not isinstance(value, list):
-            raise _fail(source, key, f"expected a list, got {value!r}")
+            raise _fail(source, key, f"expected a list, got {toml_text(value)}")
         return [_check_value(source, f"{key}[{i}]", v, inner, meta)
                 for i, v in enumerate(value)]
     if dataclasses.is_dataclass(typ):
@@ -78,7 +92,7 @@ def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any
 
 def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
     if not isinstance(table, dict):
-        raise _fail(source, prefix, f"expected a table, got {table!r}")
+        raise _fail(source, prefix, f"expected a table, got {toml_text(table)}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in _META}
     hints = _type_hints(cls)
     kwargs: dict[str, Any] = {}
@@ -143,7 +157,7 @@ def _type_hints(cls: Any) -> dict[str, Any]:
 
 def _vec(source: str, key: str, value: list[float], n: int = 2) -> None:
     if len(value) != n:
-        raise _fail(source, key, f"expected {n} numbers, got {value!r}")
+        raise _fail(source, key, f"expected {n} numbers, got {toml_text(value)}")
 
 
 NAME = re.compile(r"[A-Za-z0-9._-]+")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -155,5 +156,13 @@ def load(path: str | Path, overrides: Overrides = ()) -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"{p}: not valid TOML: {_toml_names(str(exc))}") from None
     return from_dict(data, str(p), overrides)
+
+
+def _toml_names(message: str) -> str:
+    """tomllib's message with a table's name as TOML writes it: "Cannot
+    declare [task] twice", not "Cannot declare ('task',) twice"."""
+    def table(m: re.Match[str]) -> str:
+        return "[" + ".".join(re.findall(r"'([^']*)'", m.group(1))) + "]"
+    return re.sub(r"\(((?:'[^']*',? ?)+)\)", table, message)

@@ -338,7 +338,7 @@ def value_text(v: Json) -> str:
     return repr(v)
 
 
-def _shown(path: str) -> str:
+def shown_path(path: str) -> str:
     """A scenario path as a reader of the report can use it: relative to the
     current folder when inside it (no machine-specific prefix)."""
     p = Path(path)
@@ -369,10 +369,10 @@ def summary_markdown(summ: Summary) -> str:
     lines = [
         f"# Monte Carlo summary: {name}",
         "",
-        f"Source `{_shown(summ['source'])}`; seeds {summ.get('seeds', summ['first_seed'])}. "
-        "Ours = mean "
-        "over the "
-        "runs (completion: completed runs; path and deflections: all runs); "
+        f"Source `{shown_path(summ['source'])}`; seeds {summ.get('seeds', summ['first_seed'])}. "
+        "Ours = mean over the runs (completion: completed runs; path and deflections: "
+        "all runs), but the min obstacle distance: the smallest over all runs, beside "
+        "the paper's of one run; "
         + ("paper = Table 4 (MATLAB, i7-8700, 100 runs)." if paper else
            "the paper columns are empty: Table 4 is of the paper's two worlds as published, "
            "and this scenario is not one of them."),
@@ -392,7 +392,7 @@ def summary_markdown(summ: Summary) -> str:
         med = cs["median"]  # of whole steps: a half one between two of an even count
         half = isinstance(med, float) and not med.is_integer()
         cstr = (f"{fmt(cs['mean'])} ({fmt(med, 1 if half else 0)}) [{fmt(ci[0])}, "
-                f"{fmt(ci[1])}]" if ci is not None else "-")
+                f"{fmt(ci[1])}]{_over(cs, s['runs'])}" if ci is not None else "-")
         lines.append(
             f"| {c} | {s['runs']} | {rate_text(s, 'success')} | {rate_text(s, 'safe_success')} "
             f"| {fmt(s['hull_contacts']['mean'], 2)} | {cstr} | {fmt(p.get('steps'))} "

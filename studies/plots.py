@@ -91,9 +91,12 @@ def draw_trajectories(ax: Axes, rec: Record, title: str = "") -> None:
     _draw_tracks(ax, rec)
     ax.plot(tgt[:, 0], tgt[:, 1], "r--", lw=1.2, label="target")
     ax.plot(*tgt[-1], "r*", ms=12)
+    moving = [j for j in range(len(radii)) if np.ptp(obs[:, j], axis=0).any()]
     for j, r in enumerate(radii):
-        ax.plot(obs[:, j, 0], obs[:, j, 1], ":", color="0.4", lw=0.8)
-        for k in ([0, len(obs) - 1] if np.ptp(obs[:, j], axis=0).any() else [len(obs) - 1]):
+        ax.plot(obs[:, j, 0], obs[:, j, 1], ":", color="0.4", lw=0.8,
+                label="moving obstacle: path, faint at its start" if moving[:1] == [j]
+                else None)
+        for k in ([0, len(obs) - 1] if j in moving else [len(obs) - 1]):
             ax.add_patch(Circle(obs[k, j], r, color="0.3", alpha=0.6 if k else 0.25))
         ax.add_patch(Circle(obs[-1, j], safety, fill=False, ls="--", color="0.5", lw=0.6))
     final = pos[-1][np.asarray(rec.ticks[-1].active, dtype=bool)]
@@ -170,6 +173,8 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
         if i % every == 0 or i == n - 1:
             a.annotate(str(i), pos[0, i], fontsize=7, xytext=(3, 3),
                        textcoords="offset points")
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
     span = np.ptp(pos[0], axis=0)
     # a block of starts much taller than wide (or wider than tall) fills the panel
     a.set_aspect("equal" if span.min() > 0 and span.max() / span.min() < 3 else "auto")
@@ -199,6 +204,8 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
                 d.plot(t, dist[:, i, j], styles[j % 4], color=cmap(i % 10), lw=0.8,
                        label=None if j else f"AUV {i}" if pos.shape[1] <= LEGEND_AUVS
                        else f"AUVs 0-{pos.shape[1] - 1}" if i == 0 else None)
+        for j in range(obs.shape[1]):  # which line style is which obstacle
+            d.plot([], [], styles[j % 4], color="k", lw=0.8, label=f"obstacle {j}")
         safety = _safety_m(rec)
         d.axhline(safety, color="r", lw=1, label=f"safety {safety:g} m")
         d.set_ylim(0, 40)
@@ -413,8 +420,9 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
     for ax, (key, name, ylabel) in zip(axes, PANELS, strict=True):
         ax.set_xlabel(axis_label(keys[0]))
         ax.set_ylabel(ylabel)
-        ax.set_title(name if numeric or key != "success" else
-                     "(a) success (left) and safe success (squares, right)")
+        text_axis = {"success": "(a) success (left) and safe success (squares, right)",
+                     "aoi": "(f) age of the target fix (x, right axis: share with none)"}
+        ax.set_title(name if numeric else text_axis.get(key, name))
         if not numeric:
             ax.set_xticks(range(len(xs)), xs)
         ax.grid(alpha=0.3)

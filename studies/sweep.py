@@ -19,6 +19,7 @@ from auvhunt.studies.montecarlo import (
     fmt,
     rate_text,
     seed_text,
+    shown_path,
     summary,
     summary_of,
     value_text,
@@ -61,7 +62,7 @@ def caption(out: Path) -> str:
     changed = {**prov["scenario"].get("overrides", {}), **prov.get("fixed_overrides", {})}
     fixed = ", ".join(f"{k}={v}" for k, v in changed.items() if k != "run.seed")
     commit = (prov.get("git_commit") or "")[:12]
-    return (f"{prov['scenario']['source']}; seeds {seed_text(prov['seeds'])}"
+    return (f"{shown_path(prov['scenario']['source'])}; seeds {seed_text(prov['seeds'])}"
             + (f"; --set {fixed}" if fixed else "")
             + f"; auvhunt {prov.get('version')}" + (f" ({commit})" if commit else ""))
 

@@ -92,7 +92,7 @@ def test_run_is_the_engines_episode_and_writes_nothing(tmp_path: Path,
 
 
 def test_monte_carlo_rows_and_summary() -> None:
-    sc = ah.load(STATIC, {"run.steps": 40})
+    sc = ah.load(STATIC, {"run.steps": 41})
     mc = ah.monte_carlo(sc, runs=3, controllers=["hap-iapf", "apf"], jobs=1, progress=False)
     assert [(r["controller"], r["seed"]) for r in mc.rows] == [
         ("hap-iapf", 0), ("hap-iapf", 1), ("hap-iapf", 2), ("apf", 0), ("apf", 1), ("apf", 2)]

@@ -94,7 +94,7 @@ def test_sweep_runs_every_point_of_the_grid(tmp_path: Path) -> None:
 def test_a_controller_axis_runs_each_controller(tmp_path: Path) -> None:
     out = tmp_path / "c"
     r = auvhunt("sweep", str(STATIC), "--vary", "fleet.controller=hap-iapf,apf", "--runs",
-                "2", "--set", "run.steps=40", "--out", str(out), "--no-progress")
+                "2", "--set", "run.steps=41", "--out", str(out), "--no-progress")
     assert r.returncode == 0, r.stderr
     rows = list(csv.DictReader((out / "runs.csv").open()))
     assert [(x["fleet.controller"], x["controller"]) for x in rows] == [

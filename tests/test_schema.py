@@ -56,7 +56,7 @@ def test_misspelt_override_is_rejected() -> None:
 
 def test_wrong_type(tmp_path: Path) -> None:
     msg = _error(write(tmp_path, '[fleet]\ncount = "eight"\n'))
-    assert "fleet.count" in msg and "'eight'" in msg and "integer" in msg
+    assert "fleet.count" in msg and '"eight"' in msg and "integer" in msg
 
 
 def test_negative_range(tmp_path: Path) -> None:

@@ -78,13 +78,17 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
     return wrote, f"{len(points)} point{'s' * (len(points) != 1)}{cut}"
 
 
-def _metrics_beside(rec: Record, folder: Path) -> EpisodeMetrics | None:
-    """The run's metrics.json in ``folder`` when it is this record's (the same
-    run and as many steps); None if there is none or it is another's."""
+def _metrics_beside(rec: Record, path: Path) -> EpisodeMetrics | None:
+    """The run's metrics beside its record ``path`` when they are this
+    record's (the same run and as many steps): metrics.json, or for
+    ``NAME.record.msgpack`` (what ``reproduce`` writes) ``NAME_metrics.json``;
+    None if there are none or they are another's."""
     import json
 
+    name = path.name.removesuffix(".record.msgpack")
+    beside = path.parent / (f"{name}_metrics.json" if name != path.name else "metrics.json")
     try:
-        m = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+        m = json.loads(beside.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
     h = rec.header
@@ -101,7 +105,7 @@ def _record_title(rec: Record, path: str | Path, outcome: bool = True) -> str:
     from auvhunt.api.episodes import run_title
 
     folder = Path(path).parent
-    m = _metrics_beside(rec, folder)
+    m = _metrics_beside(rec, Path(path))
     launched = (rec.footer is not None or (m is not None and "runtime" in m)
                 or (folder / "nodes.json").is_file())
     return run_title(rec, m if outcome else None, launched,
@@ -141,8 +145,10 @@ def plot_record(path: str | Path, out: str | Path | None = None,
                             "the figures, or --force to replace it")
     where.mkdir(parents=True, exist_ok=True)
     title, mark = _record_title(rec, path), {"Software": REPLOT}
+    m = _metrics_beside(rec, Path(path))
     trajectory_figure(rec, figure, title, mark)
-    detail_figure(rec, where / "detail.png", title, metadata=mark)
+    detail_figure(rec, where / "detail.png", title,
+                  None if m is None else m.get("completion_step"), metadata=mark)
     return [figure, where / "detail.png"]
 
 

@@ -250,7 +250,7 @@ def _study_commands(sub: Commands[_Parser]) -> None:
 
     rp = sub.add_parser("reproduce", help="the paper's figures and tables")
     rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")
-    rp.add_argument("--jobs", type=int, default=0)
+    rp.add_argument("--jobs", type=int, default=0, help="worker processes (0: one per core)")
     rp.add_argument("--out", help="output folder (default out/reproduce)")
     rp.add_argument("--resume", action="store_true", help="complete the Monte Carlo studies "
                     "in --out (OUT/paper_static, OUT/paper_dynamic): run only what they lack")
