@@ -440,10 +440,14 @@ def test_a_start_that_fails_on_refused_certificates_says_so(tmp_path: Path) -> N
     make_certs(theirs, 8)
     hub = f"tls/127.0.0.1:{free_port()}"
     common = ["--run-id", "tls-refused", "--start-timeout", "4"]
+    # the agent, started first, keeps trying for longer than the world waits:
+    # under load the world may listen only seconds after it (Zenoh retries a
+    # connect at growing intervals)
     agent = subprocess.Popen([sys.executable, "-m", "auvhunt", "node", "agent", "--id", "7",
                               "--scenario", str(STATIC), "--connect", hub, "--secure",
-                              str(theirs), *common], cwd=ROOT, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+                              str(theirs), "--run-id", "tls-refused", "--start-timeout", "12"],
+                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             text=True, start_new_session=True)
     try:
         r = subprocess.run([sys.executable, "-m", "auvhunt", "launch", str(STATIC), "--nodes",
                             "world,channel,recorder,agents:0-6", "--listen", hub, "--secure",
