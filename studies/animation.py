@@ -16,12 +16,14 @@ ID_LIMIT = 32
 LOST = (0.55, 0.55, 0.55, 1.0)
 
 
-def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> int:
+def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10,
+              end: str = "") -> int:
     """A replay of the run, one frame per tick (GIF by Pillow, MP4 by ffmpeg,
     from the file's suffix): AUVs with their trails and ids (grey with a
-    cross once lost), the target, obstacles with their safety rings, the
-    tick's delivered packets as links, and every collision so far as a red
-    ring where it happened. Returns the frame count."""
+    cross once lost), the target and its track, obstacles with their safety
+    rings, the tick's delivered packets as links, and every collision so far
+    as a red ring where it happened, with a key to them; ``end`` (the
+    outcome) is written on the last frame. Returns the frame count."""
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
     from auvhunt.studies.plots import auv_colours
@@ -50,6 +52,7 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
     ids = [ax.text(0, 0, str(i), fontsize=6, zorder=5) for i in range(n)] \
         if n <= ID_LIMIT else []
     contacts = ax.plot([], [], "o", mfc="none", mec="red", ms=10, mew=1.2, zorder=4)[0]
+    track = ax.plot([], [], "r--", lw=0.8)[0]
     target = ax.plot(*tgt[0], "r*", ms=12)[0]
     bodies = [Circle(obs[0, j], r, color="0.3", alpha=0.6) for j, r in enumerate(radii)]
     rings = [Circle(obs[0, j], safety, fill=False, ls="--", color="0.5", lw=0.6)
@@ -57,7 +60,15 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
     for patch in (*bodies, *rings):
         ax.add_patch(patch)
     links = ax.plot([], [], color="tab:green", lw=0.5, alpha=0.6)[0]
-    label = ax.set_title(title)
+    label = ax.set_title(title, fontsize=8)
+    for style, text in ((dict(marker="o", ls="-", color="tab:blue", ms=4), "AUVs, their trails"),
+                        (dict(marker="*", ls="--", color="r", ms=8), "target, its track"),
+                        (dict(ls="-", color="tab:green"), "packet delivered this tick"),
+                        (dict(marker="o", ls="none", mfc="none", mec="red", ms=8),
+                         "collision so far"),
+                        (dict(marker="x", ls="none", color="0.2"), "AUV lost")):
+        ax.plot([], [], label=text, **style)  # type: ignore[arg-type]
+    ax.legend(loc="lower right", fontsize=6)
 
     def frame(k: int) -> list:
         for i, line in enumerate(trails):
@@ -72,6 +83,7 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
         contacts.set_data([x for t, x, _ in hits if t <= tick],
                           [y for t, _, y in hits if t <= tick])
         target.set_data([tgt[k, 0]], [tgt[k, 1]])
+        track.set_data(tgt[: k + 1, 0], tgt[: k + 1, 1])
         for j in range(len(radii)):
             bodies[j].center = rings[j].center = tuple(obs[k, j])
         xs: list[float] = []
@@ -82,8 +94,10 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10) -> 
                 ys += [pos[k, f.sender, 1], pos[k, f.receiver, 1], np.nan]
         links.set_data(xs, ys)
         shown = f"{title}  t = {rec.ticks[k].t:.0f} s".strip()
-        label.set_text(shown + (f", {int(gone.sum())} lost" if gone.any() else ""))
-        return [*trails, dots, lost, *ids, contacts, target, *bodies, *rings, links, label]
+        label.set_text(shown + (f", {int(gone.sum())} lost" if gone.any() else "")
+                       + (f"\n{end}" if end and k == len(rec.ticks) - 1 else ""))
+        return [*trails, dots, lost, *ids, contacts, track, target, *bodies, *rings, links,
+                label]
 
     frames = len(rec.ticks)
     anim = FuncAnimation(fig, frame, frames=frames, blit=False)

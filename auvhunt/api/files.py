@@ -165,8 +165,12 @@ def animate(path: str | Path, target: str | Path) -> int:
     if target.suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise ArgumentError(f"--animate {target}: an MP4 needs ffmpeg on the PATH; "
                             "a .gif needs nothing more")
+    from auvhunt.studies.metrics import outcome_text
+
     rec = _drawable(path)
-    return animation(rec, target, _record_title(rec, path, outcome=False))
+    m = _metrics_beside(rec, Path(path))  # the outcome, on the last frame only
+    return animation(rec, target, _record_title(rec, path, outcome=False),
+                     end="" if m is None else outcome_text(m))
 
 
 def export(path: str | Path, mcap: str | Path, force: bool = False) -> int:
