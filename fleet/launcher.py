@@ -430,10 +430,8 @@ def _stop_all(nodes: list[Node], out: Path, grace_s: float = 3.0) -> None:
     grace_s; each stopped node's log ends with a line saying so."""
     live = [n for n in nodes if n.proc.poll() is None]
     for n in live:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(n.proc.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
     deadline = time.monotonic() + grace_s
     for n in live:
         _wait(n.proc, max(0.0, deadline - time.monotonic()))
@@ -441,10 +439,8 @@ def _stop_all(nodes: list[Node], out: Path, grace_s: float = 3.0) -> None:
     for n in nodes:
         if n.proc.poll() is None:
             killed.add(n.name)
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(n.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
             _wait(n.proc, 2.0)
     for n in live:
         how = f"SIGTERM, then SIGKILL after {grace_s:g} s" if n.name in killed else "SIGTERM"

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
@@ -19,11 +20,10 @@ LOST = (0.55, 0.55, 0.55, 1.0)
 def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10,
               end: str = "") -> int:
     """A replay of the run, one frame per tick (GIF by Pillow, MP4 by ffmpeg,
-    from the file's suffix): AUVs with their trails and ids (grey with a
-    cross once lost), the target and its track, obstacles with their safety
-    rings, the tick's delivered packets as links, and every collision so far
-    as a red ring where it happened, with a key to them; ``end`` (the
-    outcome) is written on the last frame. Returns the frame count."""
+    from the suffix): AUVs with trails and ids (grey with a cross once lost),
+    the target and its track, obstacles with their safety rings, the tick's
+    delivered packets as links, every collision so far as a red ring, a key
+    to them; ``end`` (the outcome) on the last frame. The frame count."""
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
     from auvhunt.studies.plots import auv_colours
@@ -61,14 +61,7 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10,
         ax.add_patch(patch)
     links = ax.plot([], [], color="tab:green", lw=0.5, alpha=0.6)[0]
     label = ax.set_title(title, fontsize=8)
-    for style, text in ((dict(marker="o", ls="-", color="tab:blue", ms=4), "AUVs, their trails"),
-                        (dict(marker="*", ls="--", color="r", ms=8), "target, its track"),
-                        (dict(ls="-", color="tab:green"), "packet delivered this tick"),
-                        (dict(marker="o", ls="none", mfc="none", mec="red", ms=8),
-                         "collision so far"),
-                        (dict(marker="x", ls="none", color="0.2"), "AUV lost")):
-        ax.plot([], [], label=text, **style)  # type: ignore[arg-type]
-    ax.legend(loc="lower right", fontsize=6)
+    _key(ax)
 
     def frame(k: int) -> list:
         for i, line in enumerate(trails):
@@ -104,3 +97,15 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10,
     writer = FFMpegWriter(fps=fps) if str(path).endswith(".mp4") else PillowWriter(fps=fps)
     anim.save(str(path), writer=writer, dpi=80)
     return frames
+
+
+def _key(ax: Axes) -> None:
+    """The legend of what a frame draws."""
+    for style, text in ((dict(marker="o", ls="-", color="tab:blue", ms=4), "AUVs, their trails"),
+                        (dict(marker="*", ls="--", color="r", ms=8), "target, its track"),
+                        (dict(ls="-", color="tab:green"), "packet delivered this tick"),
+                        (dict(marker="o", ls="none", mfc="none", mec="red", ms=8),
+                         "collision so far"),
+                        (dict(marker="x", ls="none", color="0.2"), "AUV lost")):
+        ax.plot([], [], label=text, **style)  # type: ignore[arg-type]
+    ax.legend(loc="lower right", fontsize=6)

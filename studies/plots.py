@@ -219,7 +219,7 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     fig.savefig(path, dpi=110, metadata=metadata)
 
 
-def _number(text: str) -> float | None:
+def as_number(text: str) -> float | None:
     try:
         return float(text)
     except (TypeError, ValueError):
@@ -309,7 +309,7 @@ def sweep_series(rows: Sequence[SweepPoint], keys: list[str]
                 "connected": _mean(s, "connected_share"),
                 "connected_ci95": _ci(s, "connected_share"),
                 "second": value_text(row["values"][keys[1]]) if len(keys) > 1 else ""})
-    nums = [_number(x) for x in xs]
+    nums = [as_number(x) for x in xs]
     if all(n is not None for n in nums):
         xs = sorted(xs, key=lambda x: float(x))
         for pts in lines.values():
@@ -371,7 +371,7 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
     target fix, connectivity) over the first axis, one line per value of the
     other axes (or per controller)."""
     xs, lines = sweep_series(rows, keys)
-    nums = [_number(x) for x in xs]
+    nums = [as_number(x) for x in xs]
     numeric = all(n is not None for n in nums)
     where = {x: (float(x) if numeric else i) for i, x in enumerate(xs)}
     fig = Figure(figsize=(18, 8))
@@ -434,48 +434,4 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
         axes[0].legend(fontsize=7)
     suptitle(fig, title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-
-
-def heatmap_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
-                   title: str = "") -> None:
-    """Safe success rate over a two-axis grid (each cell also gives the
-    success rate, and its runs when fewer than the fullest cell's), one panel
-    per controller."""
-    xs = list(dict.fromkeys(value_text(r["values"][keys[0]]) for r in rows))
-    ys = list(dict.fromkeys(value_text(r["values"][keys[1]]) for r in rows))
-    if all(_number(v) is not None for v in xs):
-        xs.sort(key=float)
-    if all(_number(v) is not None for v in ys):
-        ys.sort(key=float)
-    controllers = list(dict.fromkeys(c for r in rows for c in r["summary"]["controllers"]))
-    most = max(s.get("runs", 0) for r in rows for s in r["summary"]["controllers"].values())
-    fig = Figure(figsize=(4.5 * len(controllers) + 1, 4.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(controllers)))
-    for ax, c in zip(axes, controllers, strict=True):
-        grid = np.full((len(ys), len(xs)), np.nan)
-        texts: dict[tuple[int, int], str] = {}
-        for r in rows:
-            s = r["summary"]["controllers"].get(c)
-            if s is None:
-                continue
-            at = (ys.index(value_text(r["values"][keys[1]])),
-                  xs.index(value_text(r["values"][keys[0]])))
-            safe = s.get("safe_success_rate")
-            grid[at] = np.nan if safe is None else safe
-            n = s.get("runs", 0)
-            texts[at] = (f"{'-' if safe is None else f'{safe:.2f}'}\n"
-                         f"({s['success_rate']:.2f})" + (f"\nn={n}" if n < most else ""))
-        im = ax.imshow(grid, origin="lower", vmin=0, vmax=1, cmap="viridis", aspect="auto")
-        for (yi, xi), text in texts.items():
-            v = grid[yi, xi]
-            ax.text(xi, yi, text, ha="center", va="center", fontsize=8,
-                    color="w" if np.isnan(v) or v < 0.6 else "k")
-        ax.set_xticks(range(len(xs)), xs)
-        ax.set_yticks(range(len(ys)), ys)
-        ax.set_xlabel(axis_label(keys[0]))
-        ax.set_ylabel(axis_label(keys[1]))
-        ax.set_title(f"safe success (in brackets: success): {c}", fontsize=9)
-    fig.colorbar(im, ax=list(axes), shrink=0.85, label="safe success rate")
-    suptitle(fig, title)
     fig.savefig(path, dpi=100)

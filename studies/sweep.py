@@ -174,7 +174,7 @@ def write_outputs(study: Study, points: list[SweepPoint], out: Path) -> list[Pat
 def draw_heatmap(rows: list[SweepPoint], path: Path, partial: str = "",
                  made: str = "") -> None:
     """sweep_heatmap.png of a two-axis grid; ``partial`` and ``made`` as in ``draw``."""
-    from auvhunt.studies.plots import heatmap_figure
+    from auvhunt.studies.heatmap import heatmap_figure
 
     heatmap_figure(rows, list(rows[0]["values"]), path,
                    f"Sweep: {rows[0]['summary']['scenario']}{partial}"
