@@ -21,6 +21,7 @@ from pathlib import Path
 import msgpack
 import zenoh
 
+from auvhunt.fleet.options import CONNECT_RETRY
 from auvhunt.fleet.secure import tls_settings
 from auvhunt.messages import Command, Inbox, Packet
 
@@ -34,6 +35,10 @@ def config(args: argparse.Namespace) -> zenoh.Config:
     conf.insert_json5("scouting/multicast/enabled", "false")
     proto = "tcp" if args.identity == "plain" else "tls"
     conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+    # started before the fleet: it tries the world's listener as often as the
+    # fleet's own nodes do, not at Zenoh's growing default intervals (which
+    # could first reach it after a short run had ended)
+    conf.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     conf.insert_json5("listen/endpoints", json.dumps([f"{proto}/{args.address}:0"]))
     if args.identity == "none":
         ca = str((Path(args.certs) / "ca.pem").resolve())
