@@ -11,9 +11,8 @@ from matplotlib.patches import Circle
 
 from auvhunt.channel.base import DELIVERED
 from auvhunt.engine.record import Record, obstacle_radii_m, scenario_number
+from auvhunt.studies.plots import LABELLED_AUVS, auv_colours
 
-# Ids are written beside the AUVs up to this fleet size (beyond, they crowd).
-ID_LIMIT = 32
 LOST = (0.55, 0.55, 0.55, 1.0)
 
 
@@ -25,8 +24,6 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10,
     delivered packets as links, every collision so far as a red ring, a key
     to them; ``end`` (the outcome) on the last frame. The frame count."""
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
-
-    from auvhunt.studies.plots import auv_colours
 
     pos, tgt, obs = rec.positions, rec.targets, rec.obstacles
     radii = obstacle_radii_m(rec.header)
@@ -50,7 +47,7 @@ def animation(rec: Record, path: str | Path, title: str = "", fps: int = 10,
     dots = ax.scatter(pos[0, :, 0], pos[0, :, 1], s=18, c=colours, zorder=3)
     lost = ax.plot([], [], "x", color="0.2", ms=7, zorder=4)[0]
     ids = [ax.text(0, 0, str(i), fontsize=6, zorder=5) for i in range(n)] \
-        if n <= ID_LIMIT else []
+        if n <= LABELLED_AUVS else []
     contacts = ax.plot([], [], "o", mfc="none", mec="red", ms=10, mew=1.2, zorder=4)[0]
     track = ax.plot([], [], "r--", lw=0.8)[0]
     target = ax.plot(*tgt[0], "r*", ms=12)[0]

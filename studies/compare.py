@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from auvhunt.messages import Json, Row
-from auvhunt.studies.folder import PROVENANCE, not_a_study
-from auvhunt.studies.montecarlo import paired_difference95, stats, value_text
+from auvhunt.studies.folder import COMPARE_FILES, PROVENANCE, not_a_study
+from auvhunt.studies.montecarlo import as_number, paired_difference95, stats, value_text
 from auvhunt.studies.results import Stats
 from auvhunt.studies.table import TABLE, StudyError, read_table, seed_of
 
@@ -104,21 +104,11 @@ def _value_named(text: str, values: Sequence[Json]) -> str | None:
     for v in values:
         if value_text(v) == value_text(text):
             return value_text(v)
-    x = _number(text)
+    x = as_number(text)
     for v in values:
-        if x is not None and _number(v) == x:
+        if x is not None and as_number(v) == x:
             return value_text(v)
     return None
-
-
-def _number(v: object) -> float | None:
-    """A number, or the text of one; None for anything else (a bool too)."""
-    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
-        return None
-    try:
-        return float(v)
-    except ValueError:
-        return None
 
 
 def _diff(d: Sequence[float]) -> str:
@@ -193,20 +183,20 @@ def write_comparison(folder: Path, axis: str, base: str) -> tuple[list[Paired], 
     import warnings
 
     from auvhunt.studies.study import StudyNote
-    from auvhunt.studies.sweep import caption, folder_points
+    from auvhunt.studies.sweep import caption
 
     rows = compare(folder, axis, base)
     if not rows:
         raise StudyError(f"{folder}: no seed was run at {axis}={base} and at another value")
-    base = _value_named(base, json.loads((folder / PROVENANCE).read_text(
-        encoding="utf-8"))["axes"][axis]) or base
-    _, done, total = folder_points(folder)
+    prov = json.loads((folder / PROVENANCE).read_text(encoding="utf-8"))
+    base = _value_named(base, prov["axes"][axis]) or base  # as the study spells it
+    done, total = len(read_table(folder / TABLE, list(prov["axes"]))), int(prov["runs_total"])
     cut = f" (partial: {done} of {total} runs)" if done < total else ""
     if cut:
         warnings.warn(f"{folder}: the study is not finished ({done} of {total} runs): each "
                       "row pairs only the seeds run at both values (its pairs)", StudyNote,
                       stacklevel=2)
-    paths = [folder / "compare.json", folder / "compare.md", folder / "compare.png"]
+    paths = [folder / name for name in COMPARE_FILES]
     paths[0].write_text(json.dumps({"axis": axis, "base": base, "runs_done": done,
                                     "runs_total": total,
                                     "rows": [asdict(r) for r in rows]}, indent=2) + "\n",

@@ -26,10 +26,10 @@ if TYPE_CHECKING:
     from auvhunt.studies.study import Study
 
 PROVENANCE, LOCK = "study.json", "study.lock"
+COMPARE_FILES = ("compare.json", "compare.md", "compare.png")  # auvhunt compare's
 # Everything a study writes into its folder, which --force clears.
 OUTPUTS = (TABLE, PROVENANCE, "runs.parquet", "summary.json", "summary.md", "summary.png",
-           "sweep.json", "sweep.md", "sweep.png", "sweep_heatmap.png", "compare.json",
-           "compare.md", "compare.png")
+           "sweep.json", "sweep.md", "sweep.png", "sweep_heatmap.png", *COMPARE_FILES)
 VERSIONED = ("auvhunt", "numpy", "filterpy", "msgpack", "eclipse-zenoh", "dask", "distributed")
 
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from auvhunt.studies.montecarlo import value_text
-from auvhunt.studies.plots import as_number, axis_label, suptitle
+from auvhunt.studies.montecarlo import as_number, value_text
+from auvhunt.studies.plots import axis_label, suptitle
 from auvhunt.studies.results import SweepPoint
 
 

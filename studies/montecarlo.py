@@ -338,6 +338,16 @@ def value_text(v: Json) -> str:
     return repr(v)
 
 
+def as_number(v: object) -> float | None:
+    """A number, or the text of one ('0.3'); None for anything else (a bool too)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        return None
+    try:
+        return float(v)
+    except ValueError:
+        return None
+
+
 def shown_path(path: str) -> str:
     """A scenario path as a reader of the report can use it: relative to the
     current folder when inside it (no machine-specific prefix)."""

@@ -22,13 +22,13 @@ from matplotlib.patches import Circle
 from auvhunt.engine.record import Record, obstacle_radii_m, scenario_number
 from auvhunt.messages import Value
 from auvhunt.studies.metrics import obstacle_distances
-from auvhunt.studies.montecarlo import value_text
+from auvhunt.studies.montecarlo import as_number, value_text
 from auvhunt.studies.results import ControllerSummary, SweepPoint
 
 _CMAP = matplotlib.colormaps["tab10"]
 
 
-LABELLED_AUVS = 32  # ids written beside the start positions
+LABELLED_AUVS = 32  # up to this fleet size, each AUV's id is written beside it
 
 
 def _safety_m(rec: Record) -> float:
@@ -217,13 +217,6 @@ def detail_figure(rec: Record, path: str | Path, title: str = "",
     suptitle(fig, title)
     fig.tight_layout()
     fig.savefig(path, dpi=110, metadata=metadata)
-
-
-def as_number(text: str) -> float | None:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return None
 
 
 def _ci(s: ControllerSummary, *path: str) -> list[float]:

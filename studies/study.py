@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from auvhunt.messages import Json, Row, Value
 from auvhunt.scenarios.schema import Scenario, digest, to_dict
-from auvhunt.studies.folder import FolderLock, StudySpec, finish, prepare
+from auvhunt.studies.folder import COMPARE_FILES, FolderLock, StudySpec, finish, prepare
 from auvhunt.studies.metrics import flat_metrics, nested_metrics
 from auvhunt.studies.montecarlo import episodes, value_text
 from auvhunt.studies.results import EpisodeMetrics
@@ -267,7 +267,7 @@ def run_study(study: Study, jobs: int = 0, progress: bool = True, out: Path | No
 def _drop_stale_compare(out: Path) -> None:
     """A study about to gain runs: its compare.* (``auvhunt compare``) would
     speak of the table before; they go, said in a note."""
-    stale = [n for n in ("compare.json", "compare.md", "compare.png") if (out / n).exists()]
+    stale = [n for n in COMPARE_FILES if (out / n).exists()]
     for name in stale:
         (out / name).unlink()
     if stale:
