@@ -83,8 +83,9 @@ def main() -> int:
     return 0
 
 
-def measure(args: argparse.Namespace, hub: bool, pin: bool = False) -> None:
-    """One launch, measured; its table printed."""
+def measure(args: argparse.Namespace, hub: bool, pin: bool = False) -> tuple[float, float]:
+    """One launch, measured; its table printed. Returns its wall ms per
+    tick and the in-process ms per tick of the same run."""
     sets = [f"fleet.count={args.count}", f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]
     # in-process before and after the launch, the faster taken (the machine
     # swings; the slower would flatter the distributed runtime)
@@ -139,6 +140,7 @@ def measure(args: argparse.Namespace, hub: bool, pin: bool = False) -> None:
     print(f"\nall nodes: {1000 * total / ticks:.2f} CPU ms per tick, {total / (t1 - t0):.2f} "
           f"cores busy; {wall_ms:.2f} ms per tick against {local_ms:.2f} in-process "
           f"(ratio {wall_ms / local_ms:.2f})\n")
+    return wall_ms, local_ms
 
 
 if __name__ == "__main__":

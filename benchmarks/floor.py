@@ -1,0 +1,205 @@
+"""Benchmark: the floor of a distributed tick, the in-process episode split
+over processes with nothing else, against the launched fleet.
+
+The world's process runs the in-process runtime's own tick (world, channel,
+record kept in memory) and, at each exchange, puts every agent's
+observation and inbox to the process(es) of agents as one message and
+waits for their commands and packets, one message from each; the agents'
+process steps the same brains as the in-process runtime. Nothing else: no
+checks, signatures, machines, telemetry or recorder, and pickle on the
+wire (the cheapest way to carry these objects: both ends are this
+benchmark's own processes on loopback). The launcher's Zenoh pools, peer
+mode, express publishers, each process reading its subscriber's channel
+(the cheapest hand-off, benchmarks/handoff.py).
+
+So the floor's tick is the in-process work plus two hops (one to the
+agents, one back) and the cheapest encoding; no protocol between two
+Python processes over Zenoh on this machine does less. Per round, with
+the in-process tick of the same scenario taken as benchmarks/fleet_cpu.py
+takes it (the faster of a 300-tick episode before and one after): the
+floor with 1 (and 2: the brains side by side on the two cores) processes
+of agents, mid-run (ticks 500 to the end of a 2,000-tick run), and the
+launched fleet (`auvhunt launch --agents-per-process 8 --hub`, mid-run,
+benchmarks/fleet_cpu.py); ms per tick and each over in-process.
+Usage: python benchmarks/floor.py [--rounds R] [--processes 1,2] [--fleet yes|no]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import os
+import pickle
+import subprocess
+import sys
+import time
+from typing import Any
+
+from fleet_cpu import SCENARIO, measure  # benchmarks/fleet_cpu.py
+from handoff import RUNTIME  # benchmarks/handoff.py: the launcher's pools
+
+TICKS = 2000
+SKIP = 500  # ticks of the start, the capture and the settling left out
+
+
+def session(role: str, endpoint: str, part: int) -> tuple[Any, Any, Any]:
+    """A peer session on ``endpoint``, its publisher and its subscriber:
+    the world puts on ``floor/in`` and hears ``floor/out/*``; agents'
+    process ``part`` the other way round."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    where = "listen/endpoints" if role == "world" else "connect/endpoints"
+    conf.insert_json5(where, json.dumps([endpoint]))
+    s = zenoh.open(conf)
+    mine, theirs = (("floor/in", "floor/out/*") if role == "world"
+                    else (f"floor/out/{part}", "floor/in"))
+    pub = s.declare_publisher(mine, congestion_control=zenoh.CongestionControl.BLOCK,
+                              reliability=zenoh.Reliability.RELIABLE, express=True)
+    sub = s.declare_subscriber(theirs, zenoh.handlers.FifoChannel(64))
+    deadline = time.monotonic() + 20.0
+    while not pub.matching_status.matching:
+        if time.monotonic() > deadline:
+            raise SystemExit(f"{role}: no peer within 20 s")
+        time.sleep(0.01)
+    return s, pub, sub
+
+
+def scenario() -> Any:
+    from auvhunt.scenarios import load
+    from auvhunt.scenarios.generate import realise
+
+    return realise(load(SCENARIO, [f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]))
+
+
+def world(endpoint: str, parts: int) -> None:
+    """The world's process: the in-process tick, the exchange over Zenoh."""
+    from auvhunt.channel import make_channel
+    from auvhunt.engine.record import Record, record_header
+    from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
+    from auvhunt.scenarios.seeding import ROLE_CHANNEL, ROLE_WORLD, stream
+    from auvhunt.world.world import World
+
+    sc = scenario()
+    s, pub, sub = session("world", endpoint, 0)
+    time.sleep(1.0)  # every agents' process has matched too
+    w = World(sc, stream(sc.run.seed, ROLE_WORLD))
+    channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
+    rec, stamps = Record(record_header(sc)), []
+
+    def exchange(ticks: Any, st: Any, observations: Any) -> Exchanged:
+        inboxes, fates = channel.deliver(st.t_s)
+        pub.put(pickle.dumps((observations, inboxes), protocol=5))
+        answers = [sub.recv() for _ in range(parts)]
+        commands, packets, compute_s = {}, [], 0.0
+        for a in sorted(answers, key=lambda a: str(a.key_expr)):  # the agents' order
+            c, p, t = pickle.loads(a.payload.to_bytes())
+            commands.update(c)
+            packets += p
+            compute_s += t
+        channel.transmit(st.t_s, packets, st.pos_m, ticks.active)
+        sent, dropped = channel.take_sent()
+        stamps.append(time.perf_counter())
+        return Exchanged(commands, compute_s, [], fates, sent, dropped)
+
+    Ticks(sc, w, Lockstep()).run(exchange, rec.ticks.append)
+    pub.put(b"stop")
+    ms = 1e3 * (stamps[-1] - stamps[SKIP]) / (len(stamps) - 1 - SKIP)
+    print(json.dumps({"ms_per_tick": ms, "ticks": len(rec.ticks)}))
+    s.close()
+
+
+def agents(endpoint: str, part: int, parts: int) -> None:
+    """Agents' process ``part`` of ``parts``: its share of the brains."""
+    from auvhunt.agents.brain import Brain
+    from auvhunt.scenarios.seeding import ROLE_AGENT, stream
+
+    sc = scenario()
+    n = sc.fleet.count
+    mine = range(part * n // parts, (part + 1) * n // parts)
+    brains = {i: Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)) for i in mine}
+    s, pub, sub = session("agents", endpoint, part)
+    for _ in range(TICKS + 2):
+        data = sub.recv().payload.to_bytes()
+        if data == b"stop":
+            break
+        observations, inboxes = pickle.loads(data)
+        commands, packets, compute_s = {}, [], 0.0
+        for i, brain in brains.items():
+            t0 = time.perf_counter()
+            commands[i], out = brain.step(observations[i], inboxes[i])
+            compute_s += time.perf_counter() - t0
+            packets += out
+        pub.put(pickle.dumps((commands, packets, compute_s), protocol=5))
+    s.close()
+
+
+def split(parts: int) -> float:
+    """One floor run with ``parts`` processes of agents: its ms per tick."""
+    from auvhunt.fleet.endpoints import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    env = {**os.environ, "ZENOH_RUNTIME": RUNTIME}
+    me = [sys.executable, __file__, "--side"]
+    procs = [subprocess.Popen([*me, "world", endpoint, "0", str(parts)], env=env,
+                              stdout=subprocess.PIPE, text=True)]
+    try:
+        time.sleep(0.3)
+        procs += [subprocess.Popen([*me, "agents", endpoint, str(p), str(parts)], env=env)
+                  for p in range(parts)]
+        out, _ = procs[0].communicate(timeout=600)
+        for p in procs[1:]:
+            p.wait(timeout=30)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return float(json.loads(out)["ms_per_tick"])
+
+
+def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] == "--side":
+        role, endpoint, part, parts = sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5])
+        if role == "world":
+            world(endpoint, parts)
+        else:
+            agents(endpoint, part, parts)
+        return 0
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--processes", default="1,2", help="processes of agents in the floor")
+    ap.add_argument("--fleet", choices=("yes", "no"), default="yes",
+                    help="also the launched fleet (8 agents in one process, --hub)")
+    args = ap.parse_args()
+    counts = [int(x) for x in args.processes.split(",")]
+    fleet_args = argparse.Namespace(count=8, agents_per_process=8, window=3.0)
+    print("| round | in-process ms | " + " | ".join(f"floor, {p} agents' process(es) ms"
+                                                    for p in counts)
+          + " | fleet ms | " + " | ".join(f"floor {p} / in-process" for p in counts)
+          + " | fleet / in-process | fleet / floor 1 |")
+    print("|---" * (4 + 2 * len(counts) + 1) + "|")
+    for r in range(args.rounds):
+        floors = [split(p) for p in counts]
+        fleet_ms, local_ms = float("nan"), float("nan")
+        if args.fleet == "yes":
+            with contextlib.redirect_stdout(io.StringIO()):
+                fleet_ms, local_ms = measure(fleet_args, hub=True)
+        else:
+            from auvhunt.scenarios import load
+            from fleet import in_process_tps  # benchmarks/fleet.py
+
+            local_ms = 1000.0 / in_process_tps(load(SCENARIO, ["run.steps=300",
+                                                               "run.settle_steps=300"]))
+        print(f"| {r + 1} | {local_ms:.3f} | " + " | ".join(f"{f:.3f}" for f in floors)
+              + f" | {fleet_ms:.3f} | " + " | ".join(f"{f / local_ms:.2f}" for f in floors)
+              + f" | {fleet_ms / local_ms:.2f} | {fleet_ms / floors[0]:.2f} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
