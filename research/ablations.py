@@ -1,9 +1,13 @@
 """Ablations and range study behind docs/paper-notes.md.
 
-Each row: one change to a paper scenario (``--set`` overrides), N seeds of
-HAP-IAPF; prints a markdown table of success rate, median completion step,
-minimum obstacle distance, ring regularity and heading deflections.
-Usage: python research/ablations.py [--runs N]
+Each row: one change to a paper scenario (``--set`` overrides), HAP-IAPF on
+the same seeds; prints a markdown table of success rate, safe success (no
+collision, no breach of the safety distance), hull contacts per run, median
+completion step, minimum obstacle distance, ring regularity and heading
+deflections. The seeds default to 2000-2099: the shipped gains were chosen
+on seeds 0-299 (docs/paper-notes.md, open point 12), and a reading compared
+on those seeds would flatter the shipped one.
+Usage: python research/ablations.py [--seeds 2000-2099]
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ import numpy as np
 
 import auvhunt as ah
 from auvhunt.scenarios.schema import load
+from auvhunt.studies.montecarlo import summarise
+from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 S, D = ROOT / "scenarios" / "paper_static.toml", ROOT / "scenarios" / "paper_dynamic.toml"
@@ -62,27 +68,35 @@ ROWS: list[tuple[str, Path, list[str]]] = [
 ]
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--seeds", default="2000-2099", help="e.g. 2000-2099, 0-99 or 1,5,9")
     args = ap.parse_args()
-    print(f"HAP-IAPF, {args.runs} seeds per row (seeds 0..{args.runs - 1}).\n")
-    print("| change | success | median step | min obstacle distance m | worst gap deg "
-          "| worst radius std m | deflections |")
-    print("|---|---|---|---|---|---|---|")
+    try:
+        seeds = parse_seeds(args.seeds)
+    except StudyError as e:
+        ap.error(str(e))
+    print(f"HAP-IAPF, {len(seeds)} seeds per row (seeds {args.seeds}).\n")
+    print("| change | success | safe success | hull contacts per run | median step "
+          "| min obstacle distance m | worst gap deg | worst radius std m | deflections |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for label, path, overrides in ROWS:
         sc = load(path, overrides)
-        res = ah.monte_carlo(sc, args.runs, ["hap-iapf"], progress=False).results["hap-iapf"]
+        res = ah.monte_carlo(sc, controllers=["hap-iapf"], seeds=seeds,
+                             progress=False).results["hap-iapf"]
+        s = summarise(res, sc.run.steps)
         done = [m for m in res if m["completed"]]
-        obs = [m["min_obstacle_distance_m"] for m in res if m["min_obstacle_distance_m"]]
+        obs = [m["min_obstacle_distance_m"] for m in res
+               if m["min_obstacle_distance_m"] is not None]
         med = f"{np.median([m['completion_step'] for m in done]):.0f}" if done else "-"
         gap = f"{max(m['formation']['max_gap_deg'] for m in done):.0f}" if done else "-"
         rstd = f"{max(m['formation']['radius_std_m'] for m in done):.2f}" if done else "-"
         mo = f"{min(obs):.2f}" if obs else "-"
         defl = np.mean([m["heading_deflections"] for m in res])
-        print(f"| {label} | {len(done) / len(res):.2f} | {med} | {mo} | {gap} | {rstd} "
+        print(f"| {label} | {s['success_rate']:.2f} | {s['safe_success_rate']:.2f} "
+              f"| {s['hull_contacts']['mean']:.2f} | {med} | {mo} | {gap} | {rstd} "
               f"| {defl:.2f} |", flush=True)
-
+    return 0
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
