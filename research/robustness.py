@@ -3,8 +3,9 @@
 HAP-IAPF on the paper's static scenario: fixed loss 0, 0.1, 0.3, 0.5 with each
 estimator; the acoustic study case (modem, TDMA) and MAC variants; latency
 against update period on an otherwise ideal channel.
-Prints markdown tables.
-Usage: python research/robustness.py [--runs N] [--sections loss,acoustic,latency]
+Prints markdown tables. The seeds default to 2000-2099: the presets' gains
+were chosen on seeds 0-299 (docs/paper-notes.md, open point 12).
+Usage: python research/robustness.py [--seeds 2000-2099] [--sections loss,acoustic,latency]
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 import auvhunt as ah
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.montecarlo import summarise
+from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"
@@ -22,9 +24,10 @@ ACOUSTIC = ROOT / "scenarios" / "acoustic_static.toml"
 ESTIMATORS = ("kalman", "dead-reckoning", "last")
 
 
-def row(label: str, path: Path, overrides: list[str], runs: int) -> str:
+def row(label: str, path: Path, overrides: list[str], seeds: list[int]) -> str:
     sc = load(path, overrides)
-    res = ah.monte_carlo(sc, runs, ["hap-iapf"], progress=False).results["hap-iapf"]
+    res = ah.monte_carlo(sc, controllers=["hap-iapf"], seeds=seeds,
+                         progress=False).results["hap-iapf"]
     s = summarise(res, sc.run.steps)
     cs = s["completion_step"]
     ch = s["channel"]
@@ -45,13 +48,13 @@ HEAD = ("| case | success | safe success | hull contacts per run | median step |
         "|---|---|---|---|---|---|---|---|---|---|")
 
 
-def loss_section(n: int) -> None:
-    print(f"## Fixed loss on the paper's static scenario ({n} seeds each)\n")
+def loss_section(seeds: list[int]) -> None:
+    print(f"## Fixed loss on the paper's static scenario ({len(seeds)} seeds each)\n")
     print(HEAD)
     for loss in (0.0, 0.1, 0.3, 0.5):
         for est in ESTIMATORS:
             print(row(f"loss {loss:.1f}, {est}", STATIC,
-                      [f"channel.loss_probability={loss}", f"fleet.estimator={est}"], n),
+                      [f"channel.loss_probability={loss}", f"fleet.estimator={est}"], seeds),
                   flush=True)
     # The gain that trades the paper's window path for cohesion under loss
     # (docs/paper-notes.md, open point 12): the attraction saturated at 3 m/s
@@ -60,14 +63,14 @@ def loss_section(n: int) -> None:
     for loss in (0.3, 0.5):
         print(row(f"loss {loss:.1f}, kalman, target_force_max 3", STATIC,
                   [f"channel.loss_probability={loss}", "fleet.estimator=kalman",
-                   "controller.hap-iapf.target_force_max=3"], n), flush=True)
+                   "controller.hap-iapf.target_force_max=3"], seeds), flush=True)
 
 
-def acoustic_section(n: int) -> None:
-    print(f"## Acoustic study case, scenarios/acoustic_static.toml ({n} seeds each)\n")
+def acoustic_section(seeds: list[int]) -> None:
+    print(f"## Acoustic study case, scenarios/acoustic_static.toml ({len(seeds)} seeds each)\n")
     print(HEAD)
     for est in ESTIMATORS:
-        print(row(f"nanomodem, TDMA, {est}", ACOUSTIC, [f"fleet.estimator={est}"], n),
+        print(row(f"nanomodem, TDMA, {est}", ACOUSTIC, [f"fleet.estimator={est}"], seeds),
               flush=True)
     for label, ov in [("every_tick (all at once)", ["channel.mac=every_tick"]),
                       ("ALOHA p = 0.3", ["channel.mac=aloha", "channel.aloha_probability=0.3"]),
@@ -85,36 +88,36 @@ def acoustic_section(n: int) -> None:
                        ["channel.source_level_db=100", "channel.fading=rayleigh"]),
                       ("TDMA, Rayleigh fading, 6 dB shadowing",
                        ["channel.fading=rayleigh", "channel.shadowing_std_db=6"])]:
-        print(row(label, ACOUSTIC, ov, n), flush=True)
+        print(row(label, ACOUSTIC, ov, seeds), flush=True)
 
 
-def latency_section(n: int) -> None:
+def latency_section(seeds: list[int]) -> None:
     """Latency and update period apart: the ideal channel, but every AUV hears
     every other (range 1000 m, as the acoustic modem does), tracks kept 20 s
     (as in the acoustic case), Kalman."""
-    print(f"## Latency against update period, paper static world ({n} seeds each)\n")
+    print(f"## Latency against update period, paper static world ({len(seeds)} seeds each)\n")
     print(HEAD)
     base = ["fleet.estimator=kalman", "channel.range_m=1000", "fleet.neighbour_timeout_s=20"]
     for d in (0, 1, 2, 3, 4, 5):
         print(row(f"every tick, extra delay {d} s", STATIC, base + [f"channel.extra_delay_s={d}"],
-                  n), flush=True)
+                  seeds), flush=True)
     for slot in (0.2, 0.4, 0.8):
         print(row(f"TDMA, frame {8 * slot:.1f} s", STATIC,
-                  base + ["channel.mac=tdma", f"channel.tdma_slot_s={slot}"], n), flush=True)
+                  base + ["channel.mac=tdma", f"channel.tdma_slot_s={slot}"], seeds), flush=True)
     print(row("TDMA, frame 6.4 s, extra delay 1 s", STATIC,
               base + ["channel.mac=tdma", "channel.tdma_slot_s=0.8", "channel.extra_delay_s=1"],
-              n), flush=True)
+              seeds), flush=True)
     print(row("every tick, extra delay 3 s, tracks kept 2 s (the default)", STATIC,
-              ["fleet.estimator=kalman", "channel.range_m=1000", "channel.extra_delay_s=3"], n),
+              ["fleet.estimator=kalman", "channel.range_m=1000", "channel.extra_delay_s=3"], seeds),
           flush=True)
 
 
 SECTIONS = {"loss": loss_section, "acoustic": acoustic_section, "latency": latency_section}
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--seeds", default="2000-2099", help="e.g. 2000-2099, 0-99 or 1,5,9")
     ap.add_argument("--sections", default=",".join(SECTIONS),
                     help="comma-separated: " + ", ".join(SECTIONS))
     args = ap.parse_args()
@@ -122,11 +125,17 @@ def main() -> None:
     unknown = [x for x in names if x not in SECTIONS]
     if unknown:
         ap.error(f"--sections: unknown {', '.join(unknown)} (known: {', '.join(SECTIONS)})")
+    try:
+        seeds = parse_seeds(args.seeds)
+    except StudyError as e:
+        ap.error(str(e))
+    print(f"seeds {args.seeds}\n")
     for i, name in enumerate(names):
         if i:
             print()
-        SECTIONS[name](args.runs)
+        SECTIONS[name](seeds)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
