@@ -14,8 +14,9 @@ from tests.conftest import ROOT
 pytestmark = pytest.mark.process  # each script is its own process, with a worker pool
 
 CASES = {
-    "robustness": (["--runs", "2", "--sections", "latency"], "| every tick, extra delay 0 s |"),
-    "ablations": (["--runs", "1"], "| no obstacles |"),
+    "robustness": (["--seeds", "2000-2001", "--sections", "latency"],
+                   "| every tick, extra delay 0 s |"),
+    "ablations": (["--seeds", "2000"], "| no obstacles |"),
     "window_path": (["--sets", "1", "--runs", "1", "--verify", "0", "--final", "0"],
                     "random sets meet every item on 1 seeds"),
     "comms_aware": (["--seeds", "0-1", "--sections", "sizes", "--cases",
@@ -41,6 +42,17 @@ def test_a_research_study_runs_at_small_n(name: str) -> None:
     assert r.returncode == 0, r.stderr
     assert words in r.stdout, r.stdout
     assert "|---" in r.stdout and "nan" not in r.stdout
+
+
+@pytest.mark.parametrize("name", ["robustness", "ablations"])
+def test_a_study_on_the_held_out_seeds_by_default_refuses_a_bad_seed_list(name: str) -> None:
+    """Both default to seeds 2000-2099 (the gains were chosen on 0-299), and
+    say which seeds their tables are on."""
+    assert "2000-2099" in research(name, "--help").stdout
+    r = research(name, "--seeds", "20x")
+    assert r.returncode == 2 and "--seeds '20x'" in r.stderr, r.stderr
+    assert "seeds 2000-2001" in research(name, "--seeds", "2000-2001", *(
+        ["--sections", "latency"] if name == "robustness" else [])).stdout
 
 
 def test_a_paired_study_keeps_its_runs_and_resumes(tmp_path: Path) -> None:
