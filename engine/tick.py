@@ -57,6 +57,10 @@ class Stopper:
         return tick >= self.end_tick
 
 
+# the real-time clock's start-up: ticks 0 .. STARTUP_TICKS - 1 wait for every agent
+STARTUP_TICKS = 2
+
+
 class Lockstep:
     """Every tick waits for every live agent, however long it takes."""
 
@@ -77,10 +81,13 @@ class Realtime(Lockstep):
     schedule still gives the agents half a period, so a hiccup of its own
     does not make the whole fleet late.
 
-    Tick 0 waits for every agent, as in lockstep: the fleet has only just
-    started, and the first message on each route takes longer than the
-    ones after it. A tick 0 that took longer than a period moves the
-    schedule of the ticks after it back by as much."""
+    The first STARTUP_TICKS ticks are paced but wait for every agent, as in
+    lockstep: the fleet has only just started, and the first message on
+    each route takes longer than the ones after it (tick 0: the first
+    observations and commands; tick 1: the first inboxes with packets, each
+    agent's first neighbour reports). Start-up ticks that took longer than
+    their periods move the schedule of the ticks after them back by as
+    much."""
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
@@ -93,12 +100,12 @@ class Realtime(Lockstep):
         self.t0 = time.monotonic()
 
     def wait_for(self, tick: int) -> None:
-        if tick == 1:  # tick 1 starts a period after tick 0, or now if that is past
-            self.t0 = max(self.t0, time.monotonic() - self.period_s)
+        if tick <= STARTUP_TICKS:  # on schedule, or now if that is past
+            self.t0 = max(self.t0, time.monotonic() - tick * self.period_s)
         self.pause(self.t0 + tick * self.period_s)
 
     def deadline(self, tick: int) -> float | None:
-        if tick == 0:
+        if tick < STARTUP_TICKS:
             return None
         return max(self.t0 + (tick + 1) * self.period_s, time.monotonic() + self.period_s / 2)
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 from auvhunt.channel import make_channel
 from auvhunt.channel.base import Channel
+from auvhunt.engine.tick import STARTUP_TICKS
 from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
@@ -99,10 +100,11 @@ class ChannelMachine:
 
     def deadline(self) -> float | None:
         """When the current tick's time is up (the real-time clock, once its
-        truth came; on ``clock``), None while it may wait: always at tick 0,
-        which waits for every agent (engine/tick.py: Realtime)."""
+        truth came; on ``clock``), None while it may wait: always in the
+        clock's start-up ticks, which wait for every agent (engine/tick.py:
+        Realtime)."""
         due = (self.heard.get(self.tick) if self.period is not None and self.started
-               and self.tick > 0 else None)
+               and self.tick >= STARTUP_TICKS else None)
         return None if due is None or self.period is None else due + self.period
 
     def on_message(self, tag: str, key: str, payload: bytes, deleted: bool) -> ChannelStep:

@@ -175,31 +175,64 @@ def test_the_channel_closes_without_an_agent_the_world_found_late() -> None:
 
 
 def test_under_the_realtime_clock_a_late_agent_misses_its_tick() -> None:
-    """Tick 0 waits for every agent (the fleet has just started); from tick
-    1 on, a tick closes a period after its truth came, without the late."""
+    """Ticks 0 and 1 wait for every agent (the fleet has just started, and
+    tick 1's inboxes are the first with packets); from tick 2 on, a tick
+    closes a period after its truth came, without the late."""
     sc = _scenario("run.clock=realtime", "run.realtime_factor=10")
     ch, counts, clock = _channel(sc)
     senders = _senders(ch)
     assert ch.deadline() is None  # not started
-    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 0), False)
-    assert ch.deadline() is None  # tick 0: no deadline
-    for i in range(4):
-        ch.on_message(*_tx(i, 0))
-    assert ch.tick == 1 and senders == [[0, 1, 2, 3]]
-    clock.now += 1.0
-    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1), False)
-    assert ch.deadline() == pytest.approx(101.0 + sc.run.dt_s / 10)
+    for tick in (0, 1):
+        ch.on_message("truth", f"{BASE}/truth", _truth(sc, tick), False)
+        assert ch.deadline() is None  # a start-up tick: no deadline
+        clock.now += 1.0  # however long its agents take
+        for i in range(4):
+            ch.on_message(*_tx(i, tick))
+        assert ch.tick == tick + 1
+    assert senders == [[0, 1, 2, 3]] * 2
+    ch.on_message("truth", f"{BASE}/truth", _truth(sc, 2), False)
+    assert ch.deadline() == pytest.approx(102.0 + sc.run.dt_s / 10)
     for i in (0, 1, 2):
         clock.now += 0.01
-        ch.on_message(*_tx(i, 1))
+        ch.on_message(*_tx(i, 2))
     clock.now = ch.deadline() or 0.0
     step = ch.on_deadline()
     rep = _chan(step)
-    assert rep["tick"] == 1 and senders == [[0, 1, 2, 3], [0, 1, 2]]
-    assert rep["telemetry"] == {"tick": 1, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
-    assert ch.tick == 2 and ch.deadline() is None  # tick 2's truth is not in yet
-    ch.on_message(*_tx(3, 1))
+    assert rep["tick"] == 2 and senders == [[0, 1, 2, 3]] * 2 + [[0, 1, 2]]
+    assert rep["telemetry"] == {"tick": 2, "outbox_ms": {"0": 10.0, "1": 20.0, "2": 30.0}}
+    assert ch.tick == 3 and ch.deadline() is None  # tick 3's truth is not in yet
+    ch.on_message(*_tx(3, 2))
     assert counts.duplicates == 0
+
+
+def test_the_realtime_clock_waits_for_everyone_in_its_start_up_ticks(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ticks 0 and 1 have no deadline; a start-up tick that ran long moves
+    the schedule after it back by as much; tick 2 on is due a period after
+    it is scheduled to start (at least half a period after the world is
+    ready), as the world's clock keeps it."""
+    from auvhunt.engine import tick as engine_tick
+
+    now = [100.0]
+    monkeypatch.setattr(engine_tick.time, "monotonic", lambda: now[0])
+    clock = engine_tick.Realtime(0.1)
+    paused: list[float] = []
+    clock.pause = lambda at: (paused.append(at), now.__setitem__(0, max(now[0], at)))
+    clock.start()
+    clock.wait_for(0)
+    assert clock.deadline(0) is None and paused == [100.0]
+    now[0] = 100.35  # tick 0 took 0.35 s: tick 1 starts now, not at 100.1
+    clock.wait_for(1)
+    assert clock.deadline(1) is None and paused[-1] == pytest.approx(100.35)
+    now[0] = 100.40  # tick 1 on time: tick 2 at 100.45, due at 100.55
+    clock.wait_for(2)
+    assert paused[-1] == pytest.approx(100.45)
+    assert clock.deadline(2) == pytest.approx(100.55)
+    now[0] = 101.0  # tick 2 ran long: tick 3 is due half a period from now
+    clock.wait_for(3)
+    assert paused[-1] == pytest.approx(100.55)  # no wait: behind its schedule
+    assert clock.deadline(3) == pytest.approx(101.05)
+    assert engine_tick.Lockstep().deadline(1) is None
 
 
 def test_the_channel_finishes_the_ticks_before_the_end_then_stops() -> None:
