@@ -4,41 +4,15 @@ help everywhere. No process is started (the fast tier)."""
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from auvhunt import cli
+from tests.cli_inproc import _keep_warnings, cli_run  # noqa: F401 (an autouse fixture)
 from tests.conftest import STATIC
-
-
-@dataclass
-class Result:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
-@pytest.fixture(autouse=True)
-def _keep_warnings(monkeypatch: pytest.MonkeyPatch) -> None:
-    """cli.main replaces warnings.showwarning; put it back after each test."""
-    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
-
-
-def cli_run(*args: str) -> Result:
-    """``auvhunt ARGS`` in this process: its exit code and what it printed."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = cli.main(list(args))
-        except SystemExit as exc:  # argparse: --help, usage errors
-            code = exc.code if isinstance(exc.code, int) else 1
-    return Result(code, out.getvalue(), err.getvalue())
 
 
 def test_sweep_checks_every_point_before_running(tmp_path: Path) -> None:
@@ -394,56 +368,6 @@ def test_a_start_timeout_not_above_zero_and_an_agent_without_id_are_bad_input(
     r = cli_run("launch", "--help")
     assert "(default 20)" in " ".join(r.stdout.split())
     assert "(default: 20.0)" not in " ".join(r.stdout.split())
-
-
-def test_an_interrupt_before_the_first_tick_names_no_record(tmp_path: Path,
-                                                            monkeypatch: pytest.MonkeyPatch
-                                                            ) -> None:
-    """Ctrl-C while the fleet starts: no record was written, and the line
-    says so instead of naming one."""
-    from auvhunt import api
-
-    def interrupted(*_: object, out: Path, **__: object) -> None:
-        out.mkdir()
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(api, "launch", interrupted)
-    r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"))
-    assert r.returncode == 130, r.stderr
-    assert "before the first tick: no record" in r.stderr and "record.msgpack" not in r.stderr
-    r = cli_run("launch", str(STATIC), "--nodes", "agents:4-7", "--connect",
-                "tcp/127.0.0.1:7447", "--run-id", "r", "--out", str(tmp_path / "part"))
-    assert r.returncode == 130 and "the record is on the recorder's host" in r.stderr, r.stderr
-    # the world's part with the hub writes the record (the recorder is in it)
-    r = cli_run("launch", str(STATIC), "--nodes", "world,agents:0-3", "--hub", "--listen",
-                "tcp/127.0.0.1:7447", "--run-id", "r", "--out", str(tmp_path / "hub"))
-    assert r.returncode == 130 and "before the first tick: no record" in r.stderr, r.stderr
-    monkeypatch.undo()
-    r = cli_run("launch", str(STATIC), "--connect", "tcp/127.0.0.1:7447", "--run-id", "r",
-                "--out", str(tmp_path / "part"))  # every node, and so the world: --listen
-    assert r.returncode == 2 and ("--listen: no --nodes (world,channel,recorder,agents) runs "
-                                  "the world") in r.stderr, r.stderr
-
-
-def test_an_interrupt_of_a_relaunch_leaves_nothing_of_the_run_before(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The same run launched again into its folder and interrupted before
-    the recorder wrote: the earlier run's record is not passed off as this
-    one's (nor its metrics made from it)."""
-    import auvhunt as ah
-    from auvhunt.fleet import launcher
-
-    out = tmp_path / "run"
-    ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
-
-    def interrupted(*_: object, **__: object) -> None:
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(launcher, "launch", interrupted)
-    r = cli_run("launch", str(STATIC), "--set", "run.steps=4", "--out", str(out))
-    assert r.returncode == 130, r.stderr
-    assert "before the first tick: no record" in r.stderr, r.stderr
-    assert not (out / "record.msgpack").exists() and not (out / "metrics.json").exists()
 
 
 def test_a_value_set_for_a_controller_the_run_does_not_use_is_noted(tmp_path: Path) -> None:
