@@ -2,11 +2,12 @@
 
 Each row: one change to a paper scenario (``--set`` overrides), HAP-IAPF on
 the same seeds; prints a markdown table of success rate, safe success (no
-collision, no breach of the safety distance), hull contacts per run, median
-completion step, minimum obstacle distance, ring regularity and heading
-deflections. The seeds default to 2000-2099: the shipped gains were chosen
-on seeds 0-299 (docs/paper-notes.md, open point 12), and a reading compared
-on those seeds would flatter the shipped one.
+collision, no breach of the safety distance), collisions per run (hull on
+hull, and hull on an obstacle), median completion step, minimum obstacle
+distance, ring regularity and heading deflections. The seeds default to
+2000-2099: the shipped gains were chosen on seeds 0-299 (docs/paper-notes.md,
+open point 12), and a reading compared on those seeds would flatter the
+shipped one.
 Usage: python research/ablations.py [--seeds 2000-2099]
 """
 
@@ -69,17 +70,22 @@ ROWS: list[tuple[str, Path, list[str]]] = [
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--seeds", default="2000-2099", help="e.g. 2000-2099, 0-99 or 1,5,9")
+    ap.add_argument("--runs", help=argparse.SUPPRESS)  # the old option, named in its error
     args = ap.parse_args()
+    if args.runs is not None:
+        ap.error(f"--runs {args.runs}: give the seeds instead, e.g. --seeds 2000-2099 (the "
+                 "default: 100 seeds the gains were not chosen on)")
     try:
         seeds = parse_seeds(args.seeds)
     except StudyError as e:
         ap.error(str(e))
     print(f"HAP-IAPF, {len(seeds)} seeds per row (seeds {args.seeds}).\n")
-    print("| change | success | safe success | hull contacts per run | median step "
-          "| min obstacle distance m | worst gap deg | worst radius std m | deflections |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| change | success | safe success | hull-on-hull contacts per run "
+          "| obstacle contacts per run | median step | min obstacle distance m "
+          "| worst gap deg | worst radius std m | deflections |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for label, path, overrides in ROWS:
         sc = load(path, overrides)
         res = ah.monte_carlo(sc, controllers=["hap-iapf"], seeds=seeds,
@@ -93,9 +99,10 @@ def main() -> int:
         rstd = f"{max(m['formation']['radius_std_m'] for m in done):.2f}" if done else "-"
         mo = f"{min(obs):.2f}" if obs else "-"
         defl = np.mean([m["heading_deflections"] for m in res])
+        hits = np.mean([m["safety"]["obstacle_contacts"] for m in res])
         print(f"| {label} | {s['success_rate']:.2f} | {s['safe_success_rate']:.2f} "
-              f"| {s['hull_contacts']['mean']:.2f} | {med} | {mo} | {gap} | {rstd} "
-              f"| {defl:.2f} |", flush=True)
+              f"| {s['hull_contacts']['mean']:.2f} | {hits:.2f} | {med} | {mo} | {gap} "
+              f"| {rstd} | {defl:.2f} |", flush=True)
     return 0
 
 if __name__ == "__main__":
