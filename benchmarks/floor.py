@@ -170,13 +170,21 @@ def main() -> int:
         else:
             agents(endpoint, part, parts)
         return 0
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--processes", default="1,2", help="processes of agents in the floor")
     ap.add_argument("--fleet", choices=("yes", "no"), default="yes",
                     help="also the launched fleet (8 agents in one process, --hub)")
     args = ap.parse_args()
-    counts = [int(x) for x in args.processes.split(",")]
+    try:
+        counts = [int(x) for x in args.processes.split(",")]
+    except ValueError:
+        counts = []
+    if not counts or min(counts) < 1:
+        ap.error(f"--processes {args.processes!r}: give whole numbers of 1 or more, "
+                 "comma-separated (e.g. 1,2)")
+    if args.rounds < 1:
+        ap.error(f"--rounds {args.rounds}: give 1 or more")
     fleet_args = argparse.Namespace(count=8, agents_per_process=8, window=3.0)
     print("| round | in-process ms | " + " | ".join(f"floor, {p} agents' process(es) ms"
                                                     for p in counts)

@@ -115,7 +115,7 @@ def table(res: dict[str, list[dict[str, Any]]], steps: int) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--seeds", default="0-99", help="e.g. 0-99, 100-399 or 1,5,9")
     ap.add_argument("--sections", default=",".join(SECTIONS),
                     help="comma-separated: " + ", ".join(SECTIONS))

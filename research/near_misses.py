@@ -46,7 +46,7 @@ def miss(path: Path, seed: int, overrides: list[str]) -> dict[str, float | int |
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--family", default="open", choices=("open", "cluttered", "moving"))
     ap.add_argument("--seeds", default="0-99")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

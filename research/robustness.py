@@ -116,15 +116,20 @@ SECTIONS = {"loss": loss_section, "acoustic": acoustic_section, "latency": laten
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--seeds", default="2000-2099", help="e.g. 2000-2099, 0-99 or 1,5,9")
+    ap.add_argument("--runs", help=argparse.SUPPRESS)  # the old option, named in its error
     ap.add_argument("--sections", default=",".join(SECTIONS),
                     help="comma-separated: " + ", ".join(SECTIONS))
     args = ap.parse_args()
     names = args.sections.split(",")
     unknown = [x for x in names if x not in SECTIONS]
     if unknown:
-        ap.error(f"--sections: unknown {', '.join(unknown)} (known: {', '.join(SECTIONS)})")
+        ap.error(f"--sections {args.sections!r}: unknown {', '.join(map(repr, unknown))} "
+                 f"(known: {', '.join(SECTIONS)})")
+    if args.runs is not None:
+        ap.error(f"--runs {args.runs}: give the seeds instead, e.g. --seeds 2000-2099 (the "
+                 "default: 100 seeds the gains were not chosen on)")
     try:
         seeds = parse_seeds(args.seeds)
     except StudyError as e:

@@ -115,7 +115,7 @@ def check(res: dict[str, list[dict[str, Any]]], bound: float | None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--seeds", default="1000-1199")
     ap.add_argument("--cases", default="", help="only cases whose name contains this")
     ap.add_argument("--variants", default=",".join(VARIANTS))

@@ -126,7 +126,7 @@ def table(title: str, rows: list[dict[str, Any]], apf: dict[str, dict[str, Any]]
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0], allow_abbrev=False)
     ap.add_argument("--sets", type=int, default=60, help="random gain sets")
     ap.add_argument("--runs", type=int, default=40, help="seeds per case and set")
     ap.add_argument("--verify", type=int, default=5,

@@ -61,7 +61,8 @@ def caption(out: Path) -> str:
         return ""
     changed = {**prov["scenario"].get("overrides", {}), **prov.get("fixed_overrides", {})}
     fixed = ", ".join(f"{k}={v}" for k, v in changed.items() if k != "run.seed")
-    commit = (prov.get("git_commit") or "")[:12]
+    full = prov.get("git_commit") or ""
+    commit = full[:12] + ("+changes" if full.endswith("+changes") else "")  # a changed tree said
     return (f"{shown_path(prov['scenario']['source'])}; seeds {seed_text(prov['seeds'])}"
             + (f"; --set {fixed}" if fixed else "")
             + f"; auvhunt {prov.get('version')}" + (f" ({commit})" if commit else ""))

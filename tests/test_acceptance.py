@@ -1,4 +1,7 @@
-"""Issue 2's acceptance: 100-run Monte Carlo of every controller in both paper cases."""
+"""Issue 2's acceptance: 100-run Monte Carlo of every controller in both
+paper cases, and issue 3's loss robustness, on seeds 2000-2099: the gains
+were chosen on seeds 0-299 (docs/paper-notes.md, open point 12), so the
+acceptance is checked on seeds nothing was chosen on."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ from auvhunt.scenarios.schema import CONTROLLERS, load
 from auvhunt.studies.montecarlo import summarise
 from tests.conftest import DYNAMIC, STATIC
 
-RUNS = 100
+SEEDS = list(range(2000, 2100))
 
 
 def _apart(a: dict, b: dict) -> bool:
@@ -26,7 +29,7 @@ def _apart(a: dict, b: dict) -> bool:
 def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
                            window_apart: bool) -> None:
     sc = load(path)
-    res = ah.monte_carlo(sc, RUNS, CONTROLLERS, progress=False).results
+    res = ah.monte_carlo(sc, controllers=CONTROLLERS, seeds=SEEDS, progress=False).results
     s = {c: summarise(r, sc.run.steps) for c, r in res.items()}
     h, apf = s["hap-iapf"], s["apf"]
     assert h["success_rate"] >= 0.95
@@ -40,10 +43,10 @@ def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
     assert h["heading_deflections"]["mean"] < apf["heading_deflections"]["mean"]
     assert h["success_rate"] > apf["success_rate"]
     # Path over the paper's window (steps 20-40 / 20-60), as Table 4 orders it.
-    # Static: 60.97 against 61.10 m, the intervals touch on 100 seeds; on 500
-    # (docs/paper-notes.md, open point 12) HAP-IAPF's is lower in every block
-    # of 100. Dynamic: 103.8 against 109.5 m, the intervals apart. From the
-    # start to completion it is far shorter in both cases.
+    # Static: 60.97 against 61.15 m, the intervals touch (README); on seeds
+    # 0-499 (docs/paper-notes.md, open point 12) HAP-IAPF's is lower in every
+    # block of 100. Dynamic: the intervals apart. From the start to
+    # completion it is far shorter in both cases.
     assert h["path_length_m"]["mean"] < apf["path_length_m"]["mean"]
     if window_apart:
         assert _apart(h["path_length_m"], apf["path_length_m"])
@@ -54,9 +57,10 @@ def test_paper_monte_carlo(path: Path, median_band: tuple[int, int],
 @pytest.mark.process  # forked Monte Carlo workers
 def test_loss_robustness_issue_3() -> None:
     """Issue 3's item 4: success >= 0.9 at 30 % fixed loss with Kalman tracks
-    (0.93 with the gains that reproduce Table 4; docs/robustness.md)."""
+    (0.96 on these seeds with the gains that reproduce Table 4;
+    docs/robustness.md)."""
     sc = load(STATIC, ["channel.loss_probability=0.3", "fleet.estimator=kalman"])
-    h = summarise(ah.monte_carlo(sc, RUNS, ["hap-iapf"], progress=False).results["hap-iapf"],
-                  sc.run.steps)
+    res = ah.monte_carlo(sc, controllers=["hap-iapf"], seeds=SEEDS, progress=False).results
+    h = summarise(res["hap-iapf"], sc.run.steps)
     assert h["success_rate"] >= 0.9
     assert h["channel"]["delivery_ratio"] < 0.4  # the loss is there (0.34)

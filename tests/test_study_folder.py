@@ -348,6 +348,12 @@ def test_a_study_of_a_changed_scenario_says_what_changed(tmp_path: Path) -> None
     assert prov["scenario"]["overrides"] == {"fleet.count": "5", "run.steps": "4"}
     assert prov["command"].startswith("python ")
     assert "fleet.count=5" in caption(tmp_path)
+    # a figure made from a changed tree says so, the commit cut to 12 digits
+    for made, shown in (("0123456789abcdef" * 2, "(0123456789ab)"),
+                        ("0123456789abcdef+changes", "(0123456789ab+changes)")):
+        prov["git_commit"] = made
+        (tmp_path / "study.json").write_text(json.dumps(prov))
+        assert caption(tmp_path).endswith(shown)
 
 
 def test_a_column_empty_in_every_run_keeps_its_type_in_parquet(tmp_path: Path) -> None:
