@@ -38,7 +38,7 @@ import time
 from typing import Any
 
 from fleet_cpu import SCENARIO, measure  # benchmarks/fleet_cpu.py
-from handoff import RUNTIME  # benchmarks/handoff.py: the launcher's pools
+from handoff import RUNTIME, peer_session  # benchmarks/handoff.py: the launcher's pools
 
 TICKS = 2000
 SKIP = 500  # ticks of the start, the capture and the settling left out
@@ -50,12 +50,7 @@ def session(role: str, endpoint: str, part: int) -> tuple[Any, Any, Any]:
     process ``part`` the other way round."""
     import zenoh
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    where = "listen/endpoints" if role == "world" else "connect/endpoints"
-    conf.insert_json5(where, json.dumps([endpoint]))
-    s = zenoh.open(conf)
+    s = peer_session(endpoint, listen=role == "world")
     mine, theirs = (("floor/in", "floor/out/*") if role == "world"
                     else (f"floor/out/{part}", "floor/in"))
     pub = s.declare_publisher(mine, congestion_control=zenoh.CongestionControl.BLOCK,

@@ -39,6 +39,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 MODES = ("queue", "simple", "direct", "fifo", "spin", "unix", "lazy")
 PAYLOAD = b"x" * 600
@@ -53,16 +54,24 @@ def cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def side(role: str, mode: str, endpoint: str, trips: int) -> None:
-    """One process of the pair: ``ping`` listens, ``echo`` connects."""
+def peer_session(endpoint: str, listen: bool) -> Any:
+    """A Zenoh peer session that listens on (or connects to) ``endpoint``
+    only, no scouting."""
     import zenoh
 
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
-    where = "listen/endpoints" if role == "ping" else "connect/endpoints"
+    where = "listen/endpoints" if listen else "connect/endpoints"
     conf.insert_json5(where, json.dumps([endpoint]))
-    session = zenoh.open(conf)
+    return zenoh.open(conf)
+
+
+def side(role: str, mode: str, endpoint: str, trips: int) -> None:
+    """One process of the pair: ``ping`` listens, ``echo`` connects."""
+    import zenoh
+
+    session = peer_session(endpoint, listen=role == "ping")
     mine, theirs = ("hb/ping", "hb/echo") if role == "ping" else ("hb/echo", "hb/ping")
     pub = session.declare_publisher(mine, congestion_control=zenoh.CongestionControl.BLOCK,
                                     reliability=zenoh.Reliability.RELIABLE,

@@ -17,11 +17,11 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from held_out import add_seeds, seeds_of  # research/held_out.py
 
 import auvhunt as ah
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.montecarlo import summarise
-from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 S, D = ROOT / "scenarios" / "paper_static.toml", ROOT / "scenarios" / "paper_dynamic.toml"
@@ -71,16 +71,9 @@ ROWS: list[tuple[str, Path, list[str]]] = [
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
-    ap.add_argument("--seeds", default="2000-2099", help="e.g. 2000-2099, 0-99 or 1,5,9")
-    ap.add_argument("--runs", help=argparse.SUPPRESS)  # the old option, named in its error
+    add_seeds(ap)
     args = ap.parse_args()
-    if args.runs is not None:
-        ap.error(f"--runs {args.runs}: give the seeds instead, e.g. --seeds 2000-2099 (the "
-                 "default: 100 seeds the gains were not chosen on)")
-    try:
-        seeds = parse_seeds(args.seeds)
-    except StudyError as e:
-        ap.error(str(e))
+    seeds = seeds_of(ap, args)
     print(f"HAP-IAPF, {len(seeds)} seeds per row (seeds {args.seeds}).\n")
     print("| change | success | safe success | hull-on-hull contacts per run "
           "| obstacle contacts per run | median step | min obstacle distance m "

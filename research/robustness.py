@@ -13,10 +13,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from held_out import add_seeds, seeds_of  # research/held_out.py
+
 import auvhunt as ah
 from auvhunt.scenarios.schema import load
 from auvhunt.studies.montecarlo import summarise
-from auvhunt.studies.study import StudyError, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "scenarios" / "paper_static.toml"
@@ -117,8 +118,7 @@ SECTIONS = {"loss": loss_section, "acoustic": acoustic_section, "latency": laten
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
-    ap.add_argument("--seeds", default="2000-2099", help="e.g. 2000-2099, 0-99 or 1,5,9")
-    ap.add_argument("--runs", help=argparse.SUPPRESS)  # the old option, named in its error
+    add_seeds(ap)
     ap.add_argument("--sections", default=",".join(SECTIONS),
                     help="comma-separated: " + ", ".join(SECTIONS))
     args = ap.parse_args()
@@ -127,13 +127,7 @@ def main() -> int:
     if unknown:
         ap.error(f"--sections {args.sections!r}: unknown {', '.join(map(repr, unknown))} "
                  f"(known: {', '.join(SECTIONS)})")
-    if args.runs is not None:
-        ap.error(f"--runs {args.runs}: give the seeds instead, e.g. --seeds 2000-2099 (the "
-                 "default: 100 seeds the gains were not chosen on)")
-    try:
-        seeds = parse_seeds(args.seeds)
-    except StudyError as e:
-        ap.error(str(e))
+    seeds = seeds_of(ap, args)
     print(f"seeds {args.seeds}\n")
     for i, name in enumerate(names):
         if i:
