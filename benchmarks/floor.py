@@ -188,7 +188,7 @@ def main() -> int:
     print("|---" * (4 + 2 * len(counts) + 1) + "|")
     for r in range(args.rounds):
         floors = [split(p) for p in counts]
-        fleet_ms, local_ms = float("nan"), float("nan")
+        fleet_ms = local_ms = 0.0
         if args.fleet == "yes":
             with contextlib.redirect_stdout(io.StringIO()):
                 fleet_ms, local_ms = measure(fleet_args, hub=True)
@@ -198,9 +198,11 @@ def main() -> int:
 
             local_ms = 1000.0 / in_process_tps(load(SCENARIO, ["run.steps=300",
                                                                "run.settle_steps=300"]))
+        fleet = ((f"{fleet_ms:.3f}", f"{fleet_ms / local_ms:.2f}", f"{fleet_ms / floors[0]:.2f}")
+                 if args.fleet == "yes" else ("-", "-", "-"))  # not measured
         print(f"| {r + 1} | {local_ms:.3f} | " + " | ".join(f"{f:.3f}" for f in floors)
-              + f" | {fleet_ms:.3f} | " + " | ".join(f"{f / local_ms:.2f}" for f in floors)
-              + f" | {fleet_ms / local_ms:.2f} | {fleet_ms / floors[0]:.2f} |", flush=True)
+              + f" | {fleet[0]} | " + " | ".join(f"{f / local_ms:.2f}" for f in floors)
+              + f" | {fleet[1]} | {fleet[2]} |", flush=True)
     return 0
 
 
