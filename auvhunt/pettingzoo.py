@@ -75,6 +75,13 @@ class Rewards:
     completion: float = 10.0
     contact: float = 1.0
 
+    def __post_init__(self) -> None:
+        for name in ("ring_per_m", "completion", "contact"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not np.isfinite(value):
+                raise ValueError(f"Rewards.{name}: expected a finite number, got {value!r}")
+
 
 @dataclass(frozen=True)
 class Layout:
@@ -161,7 +168,8 @@ def parallel_env(scenario: Scenario | str | Path, obstacle_slots: int = 4,
     Ends: the episode ends where ``ah.run`` ends it (``Ticks``'s stopper):
     ``run.settle_steps`` after the completion test first holds (then every
     agent is terminated; ``run.settle_steps = 0`` ends on completion), or at
-    ``run.steps`` (every agent is truncated). The last observation is the
+    ``run.steps`` (every agent is truncated; terminated, if the completion
+    test held before and ``run.steps`` cut the settling short). The last observation is the
     sensors' at the final state with an empty inbox.
 
     Seeds: ``reset(seed=s)`` runs the episode ``ah.run(sc, seed=s)`` runs
@@ -175,6 +183,9 @@ def parallel_env(scenario: Scenario | str | Path, obstacle_slots: int = 4,
             or obstacle_slots < 0:
         raise ValueError(f"obstacle_slots: expected an integer of at least 0, "
                          f"got {obstacle_slots!r}")
+    if rewards is not None and not isinstance(rewards, Rewards):
+        raise ValueError(f"rewards: expected a Rewards (auvhunt.pettingzoo.Rewards(ring_per_m="
+                         f"..., completion=..., contact=...)), got {rewards!r}")
     sc = scenario if isinstance(scenario, Scenario) else load(scenario)
     return HuntEnv(sc, obstacle_slots, rewards or Rewards())
 
@@ -282,12 +293,14 @@ class HuntEnv(ParallelEnv):
         ticks = self._ticks
         if ticks is None or not self.agents:
             raise RuntimeError("step: no episode under way (call reset)")
-        stray = sorted(set(actions) - set(self.agents))
+        stray = sorted(repr(a) for a in set(actions) - set(self.agents))
         if stray:
             raise ValueError(f"actions for {', '.join(stray)}: not live agents "
                              f"({', '.join(self.agents)})")
+        # every action checked before anything moves: a refused step changes nothing
+        accels = {a: accel_of(a, action) for a, action in actions.items()}
         completed_before = ticks.completion_step is not None
-        got = self._exchange(actions)
+        got = self._exchange(accels)
         observations = ticks.step(got)
         agents, done = self.agents, observations is None
         completed = ticks.completion_step is not None
@@ -301,9 +314,9 @@ class HuntEnv(ParallelEnv):
         self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
         return obs, rewards, terminations, truncations, infos
 
-    def _exchange(self, actions: dict[str, ArrayLike]) -> Exchanged:
-        """The tick's exchange: the actions as commands, and every live AUV's
-        report through the channel."""
+    def _exchange(self, accels: dict[str, tuple[float, float]]) -> Exchanged:
+        """The tick's exchange: the checked actions as commands, and every
+        live AUV's report through the channel."""
         s, ticks = self._world.state, self._ticks
         assert ticks is not None
         commands: dict[int, Command] = {}
@@ -311,8 +324,8 @@ class HuntEnv(ParallelEnv):
         for a in self.agents:
             i = int(a[4:])
             packets.append(self._reporters[i].report(self._observations[i]))
-            if a in actions:
-                commands[i] = Command(i, s.tick, accel_of(a, actions[a]), 0.0, self._beliefs[i])
+            if a in accels:
+                commands[i] = Command(i, s.tick, accels[a], 0.0, self._beliefs[i])
         self._channel.transmit(s.t_s, packets, s.pos_m, ticks.active)
         sent, dropped = self._channel.take_sent()
         return Exchanged(commands, 0.0, [], self._fates, sent, dropped)
@@ -343,7 +356,10 @@ class HuntEnv(ParallelEnv):
 
 def accel_of(agent: str, action: ArrayLike) -> tuple[float, float]:
     """An action as a command's acceleration (m/s^2): two finite numbers."""
-    a = np.asarray(action, dtype=float)
+    try:
+        a = np.asarray(action, dtype=float)
+    except (TypeError, ValueError):
+        a = np.full(1, np.nan)  # not numbers: refused below
     if a.shape != (2,) or not np.all(np.isfinite(a)):
         raise ValueError(f"action of {agent}: expected two finite numbers (ax, ay in m/s^2), "
                          f"got {action!r}")

@@ -145,3 +145,34 @@ def test_reset_reseeds_as_run_seed_and_bad_input_is_refused() -> None:
     env.close()
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
+
+
+def test_a_refused_step_changes_nothing_and_the_record_is_still_ah_runs() -> None:
+    """A NaN action for one AUV refuses the whole step before any AUV
+    reports: the episode driven on with good actions is ah.run's."""
+    from auvhunt.pettingzoo import Rewards
+
+    sc = ah.load(STATIC)
+    env = parallel_env(sc)
+    _, infos = env.reset(seed=0)
+    assert env.episode is not None
+    brains = {a: Brain(i, env.episode, stream(0, ROLE_AGENT, i))
+              for i, a in enumerate(env.possible_agents)}
+    tick = 0
+    while env.agents:
+        actions = {a: brains[a].step(infos[a]["observation"], infos[a]["inbox"])[0].accel_mps2
+                   for a in env.agents}
+        if tick == 11:  # every bad kind of action, each refused whole
+            for bad in ([np.nan, 0.0], "ab", [1.0, 2.0, 3.0], None):
+                with pytest.raises(ValueError, match="action of auv_5: expected two finite"):
+                    env.step({**actions, "auv_5": bad})
+            with pytest.raises(ValueError, match="actions for 0: not live agents"):
+                env.step({**actions, 0: [0.0, 0.0]})  # type: ignore[dict-item]
+        _, _, _, _, infos = env.step(actions)
+        tick += 1
+    assert env.record is not None
+    assert env.record.ticks_bytes() == ah.run(sc, seed=0).record.ticks_bytes()
+    with pytest.raises(ValueError, match=r"rewards: expected a Rewards"):
+        parallel_env(STATIC, rewards={"completion": 5})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"Rewards.ring_per_m: expected a finite number"):
+        Rewards(ring_per_m=float("nan"))
