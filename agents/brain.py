@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from numbers import Real
 
 import numpy as np
 
@@ -94,8 +95,9 @@ def literal_command(fx: float, fy: float, a_max: float) -> tuple[float, float]:
 
 
 class ControllerError(ValueError):
-    """A controller's output the brain cannot use (not finite); the message
-    names the controller, the AUV and the tick."""
+    """A controller that raised, or whose output the brain cannot use (not
+    two finite numbers); the message names the controller, the seed, the AUV
+    and the tick."""
 
 
 class Reporter:
@@ -162,6 +164,31 @@ class Brain(Reporter):
                                f.max_accel_mps2, sc.run.dt_s,
                                f.max_speed_mps) if f.safety_barrier else None
 
+    def _force(self, belief: Belief, tick: int) -> tuple[float, float]:
+        """The controller's desired velocity; ControllerError, naming the
+        controller, the seed, the AUV and the tick, when it raises or gives
+        anything but two finite numbers."""
+        where = (f"controller {self.sc.fleet.controller!r}, seed {self.sc.run.seed}: AUV "
+                 f"{self.agent_id} at tick {tick}")
+        try:
+            out = self.controller.force(belief)
+        except ControllerError:
+            raise
+        except Exception as exc:
+            raise ControllerError(f"{where}: force() raised {type(exc).__name__}: "
+                                  f"{exc}") from exc
+        try:
+            vx, vy = out
+            if not (isinstance(vx, Real) and isinstance(vy, Real)
+                    and math.isfinite(vx) and math.isfinite(vy)):
+                raise ValueError
+        except (TypeError, ValueError):
+            shown = " ".join(repr(out).split())  # one line, however the value prints
+            shown = shown if len(shown) <= 120 else shown[:117] + "..."
+            raise ControllerError(f"{where}: force() gave {shown}, not a finite velocity "
+                                  "(vx, vy) in m/s") from None
+        return vx, vy
+
     def sonar_hulls(self, obs: Observation) -> list[tuple[float, float]] | None:
         """The bodies of a hull's size the sonar senses, for the ring
         spacing (``ring_spacing_sonar``); None: it reads the believed
@@ -210,11 +237,7 @@ class Brain(Reporter):
         # What the controller used, for the record: [[neighbour id, x, y], ...]
         # and [target x, y].
         belief_row = [rows, target_m.tolist()]
-        vx, vy = self.controller.force(belief)
-        if not (math.isfinite(vx) and math.isfinite(vy)):
-            raise ControllerError(f"controller {self.sc.fleet.controller!r}: AUV "
-                                  f"{self.agent_id} at tick {obs.tick}: force() gave "
-                                  f"({vx}, {vy}), not a finite velocity")
+        vx, vy = self._force(belief, obs.tick)
         f, dt = self.sc.fleet, self.sc.run.dt_s
         n = math.hypot(vx, vy)
         if n > f.max_speed_mps:

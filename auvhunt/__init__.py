@@ -26,8 +26,8 @@ from auvhunt.scenarios.schema import Scenario, ScenarioError
 if TYPE_CHECKING:  # the names __getattr__ gives, for type checkers
     from auvhunt.api import *  # noqa: F403
 
-__all__ = ["ArgumentError", "RUN_FILES", "CutRecord", "Episode", "Fleet", "FleetError",
-           "IntegrityWarning",
+__all__ = ["ArgumentError", "ControllerError", "RUN_FILES", "CutRecord", "Episode", "Fleet",
+           "FleetError", "IntegrityWarning",
            "MonteCarlo", "OpenWarning", "Scenario", "ScenarioError", "Sweep", "animate", "certs",
            "check_run_out", "compare", "export", "keys_markdown", "launch", "load", "monte_carlo",
            "node", "parse_axes", "parse_override", "parse_seeds", "plot_record", "plot_study",

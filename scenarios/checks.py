@@ -116,7 +116,7 @@ def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
 def _near(raw_key: str, value: object, cls: Any, fields: Mapping[str, object]) -> str:
     """' (did you mean ...?)': the nearest key of the table, or, for a table
     in a section of plugin tables, the nearest plugin name; if none is near,
-    the plugins there are."""
+    the plugins there are, or the table's keys when they are few."""
     valid = [_TOML_NAMES.get(n, n) for n in fields]
     kind = getattr(cls, "plugin_kind", None) if isinstance(value, dict) else None
     if kind:
@@ -127,7 +127,10 @@ def _near(raw_key: str, value: object, cls: Any, fields: Mapping[str, object]) -
     if kind:
         return (f" (no {kind} of that name is built in or installed: "
                 f"{', '.join(REGISTRY.names(kind))})")
-    return ""
+    keys = [n for n in valid if n != "plugins"]
+    if len(keys) > 12:
+        return " (`auvhunt keys` lists every key with its meaning)"
+    return f" (the keys here: {', '.join(keys)})" if keys else ""
 
 
 def _plugin_table(source: str, key: str, cls: Any, name: str) -> type | None:

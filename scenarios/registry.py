@@ -68,11 +68,14 @@ class Plugin:
             return self.target
         module, _, attr = self.target.partition(":")
         try:
-            return getattr(importlib.import_module(module), attr)
+            cls = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             where = f" (package {self.package})" if self.package else ""
             raise PluginError(f"{self.kind} {self.name!r}{where}: cannot import "
                               f"{self.target}: {exc}") from None
+        if not self.builtin:
+            _check_methods(self.kind, self.name, cls)
+        return cls
 
 
 class Registry:
@@ -96,6 +99,7 @@ class Registry:
             raise PluginError(f"{kind} {name!r} is built in; choose another name")
         if not callable(cls):
             raise PluginError(f"{kind} {name!r}: expected a class, got {cls!r}")
+        _check_methods(kind, name, cls)
         config = _config_of(kind, name, cls, config)
         plugin = Plugin(kind, name, cls, config)
         self._added[kind][name] = plugin
@@ -155,6 +159,23 @@ class Registry:
 def _check_kind(kind: str) -> None:
     if kind not in KINDS:
         raise PluginError(f"plugin kind {kind!r} is not one of {', '.join(KINDS)}")
+
+
+# what the runtimes call on an instance of each kind
+METHODS = {"controller": ("force",), "estimator": ("update", "neighbours", "target"),
+           "channel": ("transmit", "deliver", "take_sent")}
+
+
+def _check_methods(kind: str, name: str, cls: object) -> None:
+    """A class of ``kind`` has the methods the runtimes call (a factory that
+    is not a class is taken on trust)."""
+    if not isinstance(cls, type):
+        return
+    missing = [m for m in METHODS[kind] if not callable(getattr(cls, m, None))]
+    if missing:
+        raise PluginError(f"{kind} {name!r}: {cls.__name__} has no "
+                          f"{', '.join(m + '()' for m in missing)} (every {kind} needs "
+                          f"{', '.join(m + '()' for m in METHODS[kind])})")
 
 
 def _config_of(kind: str, name: str, cls: object, config: type | None) -> type | None:

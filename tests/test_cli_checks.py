@@ -132,6 +132,8 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
       "tcp/127.0.0.1:7447"), "--nodes: 'agent:5': agent 5 is named twice"),
     (("launch", str(STATIC), "--nodes", "world,world", "--run-id", "x"),
      "--nodes: 'world': world is named twice"),
+    (("montecarlo", str(STATIC), "--controllers", "", "--runs", "1"),
+     "--controllers '': an empty name"),  # not the default three, silently
     (("run", str(STATIC), "--set", "obstacles[0].radius_m=5"),
      "obstacles[0].radius_m: an item of a list is not set by its index; give the whole list "
      "(--set 'obstacles=[{...}, ...]')"),

@@ -16,6 +16,7 @@ written to disk unless a call is given ``out`` (``launch`` always needs a
 folder: its nodes write their record and logs there).
 """
 
+from auvhunt.agents.brain import ControllerError
 from auvhunt.api.base import ArgumentError, FleetError
 from auvhunt.api.episodes import RUN_FILES, Episode, check_run_out, load, run, summary_line
 from auvhunt.api.files import (
@@ -54,7 +55,8 @@ from auvhunt.api.studies import (
 from auvhunt.messages import Value
 from auvhunt.scenarios.schema import CONTROLLERS, Scenario, ScenarioError, parse_override
 
-__all__ = ["ArgumentError", "CONTROLLERS", "RUN_FILES", "CheckReport", "check_plugin",
+__all__ = ["ArgumentError", "CONTROLLERS", "RUN_FILES", "CheckReport", "ControllerError",
+           "check_plugin",
            "list_plugins", "refused_plugins", "register_channel", "register_controller",
            "register_estimator", "unregister",
            "CutRecord", "Episode", "Fleet", "FleetError", "IntegrityWarning",

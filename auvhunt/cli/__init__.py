@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TextIO
 
 from auvhunt import api
-from auvhunt.api import ArgumentError, FleetError, Scenario, ScenarioError
+from auvhunt.api import ArgumentError, ControllerError, FleetError, Scenario, ScenarioError
 from auvhunt.cli.common import (
     EXIT_FAIL,
     EXIT_INTEGRITY,
@@ -293,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("auvhunt: interrupted", file=sys.stderr)
         return 130
+    except ControllerError as exc:  # a controller's code, not the input: exit 1
+        print(f"auvhunt: error: {exc}", file=sys.stderr)
+        return EXIT_FAIL
     except BrokenPipeError:
         # The reader of our output went away (`auvhunt run ... | head -1`):
         # the work is done; say nothing more and do not fail on exit's flush.

@@ -10,6 +10,7 @@ from typing import TypedDict
 from auvhunt import api
 from auvhunt.api import CONTROLLERS, parse_override
 from auvhunt.cli.common import (
+    EXIT_FAIL,
     EXIT_OK,
     BadInput,
     jobs_arg,
@@ -75,7 +76,7 @@ def _controllers(text: str) -> list[str]:
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     kw = _study_args(args)
     sc = load_scenario(args)
-    if args.controllers:
+    if args.controllers is not None:
         controllers: list[str] | None = _controllers(args.controllers)
     elif "fleet.controller" in kw["fixed"]:
         controllers = None  # --set fleet.controller=X: that one
@@ -88,6 +89,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         mc = api.monte_carlo(sc, controllers=controllers, out=out, **kw)
     except KeyboardInterrupt:
         return _interrupted(out)
+    except api.ControllerError as exc:
+        return _failed(out, exc)
     print(mc.markdown())
     where = (f"the cluster at {args.cluster}" if args.cluster
              else f"{mc.summary['jobs']} process(es)")
@@ -104,9 +107,17 @@ def _interrupted(out: Path) -> int:
     return 130
 
 
+def _failed(out: Path, exc: Exception) -> int:
+    """A controller failed in a run: what, and the runs kept."""
+    table, n = api.finished_runs(out)
+    print(f"auvhunt: error: {exc}; {n} finished run(s) kept in {table}; once the controller "
+          "is mended, the same command with --resume completes the study", file=sys.stderr)
+    return EXIT_FAIL
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     axes = api.parse_axes(args.vary)
-    controllers = _controllers(args.controllers) if args.controllers else None
+    controllers = _controllers(args.controllers) if args.controllers is not None else None
     kw = _study_args(args)
     sc = load_scenario(args)  # the base scenario; every point is checked before any runs
     if "run.clock" not in kw["fixed"]:  # given with --set it is an error, below
@@ -116,6 +127,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         sw = api.sweep(sc, axes, controllers=controllers, out=out, **kw)
     except KeyboardInterrupt:
         return _interrupted(out)
+    except api.ControllerError as exc:
+        return _failed(out, exc)
     print((out / "sweep.md").read_text(encoding="utf-8"))
     print(_ran(sw.made, len(sw.rows), ran=sw.ran))
     print(wrote_line(out, ["runs.csv", "runs.parquet", "study.json", "sweep.json", "sweep.md",
