@@ -8,6 +8,8 @@ import dataclasses
 import difflib
 import math
 import re
+import types
+import typing
 from collections.abc import Mapping
 from typing import Any
 
@@ -57,6 +59,8 @@ def _check_scalar(source: str, key: str, value: Any, typ: Any, meta: dict) -> An
             hint = f" (did you mean {near[0]!r}?)" if near else ""
             raise _fail(source, key, f"{value!r} is not one of {', '.join(choices)}{hint}")
         return value
+    else:  # registration refuses such a field; never a silent pass
+        raise _fail(source, key, f"a key of type {typ!r} cannot be set in a scenario")
     lo, hi = meta.get("lo"), meta.get("hi")
     if lo is not None and (value < lo or (meta.get("strict_lo") and value == lo)):
         rel = "greater than" if meta.get("strict_lo") else "at least"
@@ -78,13 +82,25 @@ def _check_plugin(source: str, key: str, kind: str, name: str) -> None:
 
 
 def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any:
-    origin = getattr(typ, "__origin__", None)
+    origin = typing.get_origin(typ)
     if origin is list:
         (inner,) = typ.__args__
         if not isinstance(value, list):
             raise _fail(source, key, f"expected a list, got {toml_text(value)}")
         return [_check_value(source, f"{key}[{i}]", v, inner, meta)
                 for i, v in enumerate(value)]
+    if origin is tuple:  # a plugin's field: (x, y) fixed, or (x, ...) of any length
+        args = typ.__args__
+        each = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+        if not isinstance(value, list) or len(value) != len(each):
+            raise _fail(source, key, f"expected a list of {len(each)} values, "
+                                     f"got {toml_text(value)}")
+        return tuple(_check_value(source, f"{key}[{i}]", v, t, meta)
+                     for i, (v, t) in enumerate(zip(value, each, strict=True)))
+    if origin in (typing.Union, types.UnionType):  # X | None: a value given is an X
+        options = [t for t in typ.__args__ if t is not type(None)]
+        if len(options) == 1:
+            return _check_value(source, key, value, options[0], meta)
     if dataclasses.is_dataclass(typ):
         return _build(source, key, value, typ)
     return _check_scalar(source, key, value, typ, meta)

@@ -19,6 +19,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import importlib
+import types
+import typing
 from dataclasses import dataclass
 
 KINDS = ("controller", "estimator", "channel")
@@ -193,7 +195,34 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
         raise PluginError(f"{kind} {name!r}: its config {config.__name__} gives no default "
                           f"for {', '.join(bare)}; a scenario may leave out any key of the "
                           "table, so each field needs one (spec(DEFAULT, DOC, ...))")
+    try:
+        hints = typing.get_type_hints(config)
+    except (NameError, TypeError) as exc:
+        raise PluginError(f"{kind} {name!r}: the types of its config {config.__name__} do "
+                          f"not resolve: {exc}") from None
+    odd = [f"{f.name} ({hints[f.name]!r})" for f in dataclasses.fields(config)
+           if not _settable(hints[f.name])]
+    if odd:
+        raise PluginError(f"{kind} {name!r}: its config {config.__name__} has fields a "
+                          f"scenario cannot set: {', '.join(odd)} (give bool, int, float, "
+                          "str, list[...], tuple[...], X | None or a dataclass of those)")
     return config
+
+
+def _settable(typ: object) -> bool:
+    """Whether a scenario's checks know how to take a value of ``typ``."""
+    if typ in (bool, int, float, str):
+        return True
+    origin, args = typing.get_origin(typ), typing.get_args(typ)
+    if origin in (list, tuple):
+        return bool(args) and all(a is Ellipsis or _settable(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in args if a is not type(None)]
+        return len(options) == 1 and _settable(options[0])
+    if isinstance(typ, type) and dataclasses.is_dataclass(typ):
+        hints = typing.get_type_hints(typ)
+        return all(_settable(hints[f.name]) for f in dataclasses.fields(typ))
+    return False
 
 
 def _entry_points() -> tuple[dict[str, dict[str, Plugin]], list[str]]:

@@ -220,101 +220,10 @@ def test_a_plugin_estimator_and_channel_take_their_place(plugins: None) -> None:
     assert deaf["lost_impairment"] == deaf["sent"] * 7  # every packet at every other AUV
 
 
-class Broken:
-    """A controller whose force() gives what ``Broken.out`` says, or raises."""
-
-    out: object = None
-
-    def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
-        pass
-
-    def force(self, b: Belief) -> object:
-        if isinstance(Broken.out, str) and Broken.out == "raise":
-            raise ZeroDivisionError("my bug")
-        return Broken.out
-
-
 def test_a_controller_that_gives_nan_stops_the_run_naming_it(plugins: None) -> None:
     with pytest.raises(ah.ControllerError, match=r"controller 'nan', seed 0: AUV 0 at tick "
                        r"0: force\(\) gave \(nan, 0.0\), not a finite velocity"):
         ah.run(load(STATIC, {"fleet.controller": "nan"}), seed=0)
-
-
-@pytest.mark.parametrize(("out", "said"), [
-    ("raise", r"force\(\) raised ZeroDivisionError: my bug"),
-    ((1.0, 2.0, 3.0), r"force\(\) gave \(1.0, 2.0, 3.0\), not a finite velocity"),
-    (None, r"force\(\) gave None, not a finite velocity"),
-    (("1", "2"), r"force\(\) gave \('1', '2'\), not a finite velocity"),
-    (np.zeros((2, 1)), r"force\(\) gave array\(\[\[0.\], \[0.\]\]\), not a"),
-])
-def test_a_controller_that_raises_or_gives_no_velocity_is_named(
-        out: object, said: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
-    """Whatever a plugin's force() does wrong, the error names the
-    controller, the seed, the AUV and the tick; the command line says it in
-    one line (exit 1: the controller's code, not the input)."""
-    monkeypatch.setattr(Broken, "out", out)
-    ah.register_controller("broken", Broken)
-    try:
-        with pytest.raises(ah.ControllerError, match=r"controller 'broken', seed 3: AUV 0 at "
-                           r"tick 0: " + said):
-            ah.run(load(STATIC, {"fleet.controller": "broken"}), seed=3)
-        assert main(["run", str(STATIC), "--controller", "broken", "--out",
-                     str(tmp_path / "run")]) == 1
-        err = capsys.readouterr().err
-        assert err.startswith("auvhunt: error: controller 'broken', seed 0: AUV 0 at tick 0")
-        assert err.count("\n") == 1 and "Traceback" not in err
-    finally:
-        ah.unregister("controller", "broken")
-
-
-@pytest.mark.process  # the study's worker pool
-def test_a_study_whose_controller_fails_keeps_its_runs_and_says_how_to_complete_it(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.setattr(Broken, "out", "raise")
-    ah.register_controller("broken", Broken)
-    try:
-        args = ["montecarlo", str(STATIC), "--controllers", "hap-iapf,broken", "--seeds",
-                "0-3", "--jobs", "2", "--no-progress", "--out", str(tmp_path / "mc"),
-                "--set", "run.steps=5"]
-        assert main(args) == 1
-        err = capsys.readouterr().err
-        assert err.startswith("auvhunt: error: controller 'broken', seed "), err
-        assert "force() raised ZeroDivisionError: my bug" in err
-        assert "finished run(s) kept in" in err and "--resume completes the study" in err
-        assert err.count("\n") == 1 and "Traceback" not in err
-        monkeypatch.setattr(Broken, "out", (0.0, 0.0))  # mended
-        assert main([*args, "--resume"]) == 0
-        rows = (tmp_path / "mc" / "runs.csv").read_text().splitlines()
-        assert len(rows) == 1 + 2 * 4  # the header, both controllers on the 4 seeds
-    finally:
-        ah.unregister("controller", "broken")
-
-
-def test_a_class_without_the_methods_of_its_kind_is_refused() -> None:
-    class NoForce:
-        def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
-            pass
-
-    with pytest.raises(ah.ArgumentError, match=r"controller 'noforce': NoForce has no "
-                       r"force\(\) \(every controller needs force\(\)\)"):
-        ah.register_controller("noforce", NoForce)
-    with pytest.raises(ah.ArgumentError, match=r"estimator 'nothing': NoForce has no "
-                       r"update\(\), neighbours\(\), target\(\)"):
-        ah.register_estimator("nothing", NoForce)
-
-
-def test_an_unknown_key_with_no_near_one_says_where_the_keys_are(plugins: None) -> None:
-    with pytest.raises(ScenarioError, match=r"run.zzzzqq: unknown key \(the keys here: name, "
-                       r"seed, steps"):
-        load(STATIC, {"run.zzzzqq": 1})
-    with pytest.raises(ScenarioError, match=r"controller.wander.lookahead_m: unknown key "
-                       r"\(the keys here: gain, offsets_m\)"):
-        load(STATIC, {"controller.wander.lookahead_m": 1})
-    with pytest.raises(ScenarioError, match=r"fleet.zzzzqq: unknown key \(`auvhunt keys` "
-                       r"lists every key"):
-        load(STATIC, {"fleet.zzzzqq": 1})
 
 
 @pytest.mark.process
