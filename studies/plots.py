@@ -424,7 +424,7 @@ def sweep_figure(rows: Sequence[SweepPoint], keys: list[str], path: str | Path,
         if key == "hulls":
             ax.set_ylim(bottom=0.0)
     if len(lines) > 1 or next(iter(lines), ""):
-        axes[0].legend(fontsize=7)
+        axes[0].legend(fontsize=7, framealpha=0.6)  # the bars show through
     suptitle(fig, title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
