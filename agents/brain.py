@@ -100,6 +100,12 @@ class ControllerError(ValueError):
     and the tick."""
 
 
+def _one_line(text: str, limit: int = 120) -> str:
+    """``text`` on one line (its whitespace collapsed), cut at ``limit``."""
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 class Reporter:
     """What one AUV knows and tells, without deciding: its estimator (fed by
     the caller) and its position report, one packet a tick. A ``Brain`` is
@@ -168,26 +174,27 @@ class Brain(Reporter):
         """The controller's desired velocity; ControllerError, naming the
         controller, the seed, the AUV and the tick, when it raises or gives
         anything but two finite numbers."""
-        where = (f"controller {self.sc.fleet.controller!r}, seed {self.sc.run.seed}: AUV "
-                 f"{self.agent_id} at tick {tick}")
         try:
             out = self.controller.force(belief)
         except ControllerError:
             raise
         except Exception as exc:
-            raise ControllerError(f"{where}: force() raised {type(exc).__name__}: "
-                                  f"{exc}") from exc
+            raise ControllerError(f"{self._where(tick)}: force() raised {type(exc).__name__}: "
+                                  f"{_one_line(str(exc))}") from exc
         try:
             vx, vy = out
-            if not (isinstance(vx, Real) and isinstance(vy, Real)
+            if not ((isinstance(vx, float) or isinstance(vx, Real))  # float: the fast path
+                    and (isinstance(vy, float) or isinstance(vy, Real))
                     and math.isfinite(vx) and math.isfinite(vy)):
                 raise ValueError
         except (TypeError, ValueError):
-            shown = " ".join(repr(out).split())  # one line, however the value prints
-            shown = shown if len(shown) <= 120 else shown[:117] + "..."
-            raise ControllerError(f"{where}: force() gave {shown}, not a finite velocity "
-                                  "(vx, vy) in m/s") from None
+            raise ControllerError(f"{self._where(tick)}: force() gave {_one_line(repr(out))}, "
+                                  "not a finite velocity (vx, vy) in m/s") from None
         return vx, vy
+
+    def _where(self, tick: int) -> str:
+        return (f"controller {self.sc.fleet.controller!r}, seed {self.sc.run.seed}: AUV "
+                f"{self.agent_id} at tick {tick}")
 
     def sonar_hulls(self, obs: Observation) -> list[tuple[float, float]] | None:
         """The bodies of a hull's size the sonar senses, for the ring

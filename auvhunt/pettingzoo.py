@@ -28,7 +28,9 @@ does not import it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from numbers import Real
 from pathlib import Path
 from typing import TypedDict
 
@@ -78,8 +80,8 @@ class Rewards:
     def __post_init__(self) -> None:
         for name in ("ring_per_m", "completion", "contact"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not np.isfinite(value):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
+                    or not math.isfinite(value):
                 raise ValueError(f"Rewards.{name}: expected a finite number, got {value!r}")
 
 
@@ -357,9 +359,11 @@ class HuntEnv(ParallelEnv):
 def accel_of(agent: str, action: ArrayLike) -> tuple[float, float]:
     """An action as a command's acceleration (m/s^2): two finite numbers."""
     try:
-        a = np.asarray(action, dtype=float)
-    except (TypeError, ValueError):
-        a = np.full(1, np.nan)  # not numbers: refused below
+        raw = np.asarray(action)
+    except (TypeError, ValueError):  # ragged
+        raw = np.full(1, np.nan)
+    # numbers only (not strings that would convert, nor booleans), then two finite ones
+    a = raw.astype(float) if raw.dtype.kind in "fiu" else np.full(1, np.nan)
     if a.shape != (2,) or not np.all(np.isfinite(a)):
         raise ValueError(f"action of {agent}: expected two finite numbers (ax, ay in m/s^2), "
                          f"got {action!r}")

@@ -91,8 +91,10 @@ def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any
                 for i, v in enumerate(value)]
     if origin is tuple:  # a plugin's field: (x, y) fixed, or (x, ...) of any length
         args = typ.__args__
+        if not isinstance(value, list):
+            raise _fail(source, key, f"expected a list, got {toml_text(value)}")
         each = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
-        if not isinstance(value, list) or len(value) != len(each):
+        if len(value) != len(each):
             raise _fail(source, key, f"expected a list of {len(each)} values, "
                                      f"got {toml_text(value)}")
         return tuple(_check_value(source, f"{key}[{i}]", v, t, meta)
@@ -169,7 +171,6 @@ _HINTS: dict[Any, dict[str, Any]] = {}
 
 def _type_hints(cls: Any) -> dict[str, Any]:
     if cls not in _HINTS:
-        import typing
         _HINTS[cls] = typing.get_type_hints(cls)
     return _HINTS[cls]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from auvhunt.scenarios.checks import _type_hints
+from auvhunt.scenarios.checks import _type_hints, toml_text
 from auvhunt.scenarios.config import _META, _TOML_NAMES, Scenario
 from auvhunt.scenarios.registry import KINDS, REGISTRY, SECTIONS
 
@@ -43,11 +43,8 @@ def describe(plugins: bool = False) -> list[tuple[str, str, str, str]]:
 
 
 def _fmt_default(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f'"{v}"'
-    return repr(v)
+    """A default as TOML spells it; None (a plugin's ``X | None``) as none."""
+    return "none" if v is None else toml_text(v)
 
 
 def keys_markdown(plugins: bool = False) -> str:

@@ -70,14 +70,11 @@ class Plugin:
             return self.target
         module, _, attr = self.target.partition(":")
         try:
-            cls = getattr(importlib.import_module(module), attr)
+            return getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as exc:
             where = f" (package {self.package})" if self.package else ""
             raise PluginError(f"{self.kind} {self.name!r}{where}: cannot import "
                               f"{self.target}: {exc}") from None
-        if not self.builtin:
-            _check_methods(self.kind, self.name, cls)
-        return cls
 
 
 class Registry:
@@ -197,11 +194,11 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
                           "table, so each field needs one (spec(DEFAULT, DOC, ...))")
     try:
         hints = typing.get_type_hints(config)
+        odd = [f"{f.name} ({hints[f.name]!r})" for f in dataclasses.fields(config)
+               if not _settable(hints[f.name])]
     except (NameError, TypeError) as exc:
         raise PluginError(f"{kind} {name!r}: the types of its config {config.__name__} do "
                           f"not resolve: {exc}") from None
-    odd = [f"{f.name} ({hints[f.name]!r})" for f in dataclasses.fields(config)
-           if not _settable(hints[f.name])]
     if odd:
         raise PluginError(f"{kind} {name!r}: its config {config.__name__} has fields a "
                           f"scenario cannot set: {', '.join(odd)} (give bool, int, float, "
@@ -210,12 +207,17 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
 
 
 def _settable(typ: object) -> bool:
-    """Whether a scenario's checks know how to take a value of ``typ``."""
+    """Whether a scenario's checks (scenarios/checks.py: ``_check_value``)
+    take a value of ``typ``: the same forms, here for the registration."""
     if typ in (bool, int, float, str):
         return True
     origin, args = typing.get_origin(typ), typing.get_args(typ)
-    if origin in (list, tuple):
-        return bool(args) and all(a is Ellipsis or _settable(a) for a in args)
+    if origin is list:
+        return len(args) == 1 and _settable(args[0])
+    if origin is tuple:  # tuple[X, ...], or tuple[X, Y, ...] of a fixed length
+        if len(args) == 2 and args[1] is Ellipsis:
+            return _settable(args[0])
+        return bool(args) and all(a is not Ellipsis and _settable(a) for a in args)
     if origin in (typing.Union, types.UnionType):
         options = [a for a in args if a is not type(None)]
         return len(options) == 1 and _settable(options[0])
@@ -244,6 +246,7 @@ def _entry_points() -> tuple[dict[str, dict[str, Plugin]], list[str]]:
                 continue
             try:
                 cls = ep.load()
+                _check_methods(kind, ep.name, cls)
                 config = _config_of(kind, ep.name, cls, None)
             except Exception as exc:  # a broken package must not hide the others
                 found[kind][ep.name] = Plugin(

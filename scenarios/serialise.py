@@ -22,15 +22,18 @@ def digest(sc: Scenario) -> str:
 
 
 def to_dict(sc: Scenario) -> dict:
-    """The scenario as a TOML-shaped dict (round-trips through from_dict)."""
+    """The scenario as a TOML-shaped dict (round-trips through from_dict): a
+    tuple as a list, and a None (a plugin's ``X | None`` field left at its
+    default; TOML has no null) left out, so that the default comes back."""
     def conv(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj):
-            out = {_TOML_NAMES.get(f.name, f.name): conv(getattr(obj, f.name))
-                   for f in dataclasses.fields(obj) if f.name not in _META}
+            out = {_TOML_NAMES.get(f.name, f.name): conv(v)
+                   for f in dataclasses.fields(obj)
+                   if f.name not in _META and (v := getattr(obj, f.name)) is not None}
             if isinstance(obj, PluginTables):  # [controller.NAME] and the like
                 out.update((name, conv(cfg)) for name, cfg in obj.plugins.items())
             return out
-        if isinstance(obj, list):
+        if isinstance(obj, (list, tuple)):
             return [conv(v) for v in obj]
         return obj
     return conv(sc)

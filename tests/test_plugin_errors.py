@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import auvhunt as ah
-from auvhunt.cli import main
 from auvhunt.plugins import Belief, Scenario, spec
 from auvhunt.scenarios.schema import ScenarioError, from_dict, load, to_dict
+from tests.cli_inproc import _keep_warnings, cli_run  # noqa: F401 (an autouse fixture)
 from tests.conftest import STATIC
 from tests.test_plugins import plugins  # noqa: F401 (the fixture: wander and the others)
 
@@ -30,20 +30,19 @@ class Broken:
 
     def force(self, b: Belief) -> object:
         if isinstance(Broken.out, str) and Broken.out == "raise":
-            raise ZeroDivisionError("my bug")
+            raise ZeroDivisionError("my bug\non two lines")
         return Broken.out
 
 
 @pytest.mark.parametrize(("out", "said"), [
-    ("raise", r"force\(\) raised ZeroDivisionError: my bug"),
+    ("raise", r"force\(\) raised ZeroDivisionError: my bug on two lines$"),
     ((1.0, 2.0, 3.0), r"force\(\) gave \(1.0, 2.0, 3.0\), not a finite velocity"),
     (None, r"force\(\) gave None, not a finite velocity"),
     (("1", "2"), r"force\(\) gave \('1', '2'\), not a finite velocity"),
     (np.zeros((2, 1)), r"force\(\) gave array\(\[\[0.\], \[0.\]\]\), not a"),
 ])
 def test_a_controller_that_raises_or_gives_no_velocity_is_named(
-        out: object, said: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
+        out: object, said: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Whatever a plugin's force() does wrong, the error names the
     controller, the seed, the AUV and the tick; the command line says it in
     one line (exit 1: the controller's code, not the input)."""
@@ -53,9 +52,10 @@ def test_a_controller_that_raises_or_gives_no_velocity_is_named(
         with pytest.raises(ah.ControllerError, match=r"controller 'broken', seed 3: AUV 0 at "
                            r"tick 0: " + said):
             ah.run(load(STATIC, {"fleet.controller": "broken"}), seed=3)
-        assert main(["run", str(STATIC), "--controller", "broken", "--out",
-                     str(tmp_path / "run")]) == 1
-        err = capsys.readouterr().err
+        r = cli_run("run", str(STATIC), "--controller", "broken", "--out",
+                    str(tmp_path / "run"))
+        err = r.stderr
+        assert r.returncode == 1
         assert err.startswith("auvhunt: error: controller 'broken', seed 0: AUV 0 at tick 0")
         assert err.count("\n") == 1 and "Traceback" not in err
     finally:
@@ -64,22 +64,22 @@ def test_a_controller_that_raises_or_gives_no_velocity_is_named(
 
 @pytest.mark.process  # the study's worker pool
 def test_a_study_whose_controller_fails_keeps_its_runs_and_says_how_to_complete_it(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(Broken, "out", "raise")
     ah.register_controller("broken", Broken)
     try:
         args = ["montecarlo", str(STATIC), "--controllers", "hap-iapf,broken", "--seeds",
                 "0-3", "--jobs", "2", "--no-progress", "--out", str(tmp_path / "mc"),
                 "--set", "run.steps=5"]
-        assert main(args) == 1
-        err = capsys.readouterr().err
-        assert err.startswith("auvhunt: error: controller 'broken', seed "), err
-        assert "force() raised ZeroDivisionError: my bug" in err
+        r = cli_run(*args)
+        err = r.stderr
+        assert r.returncode == 1 and err.startswith("auvhunt: error: controller 'broken', "
+                                                    "seed "), err
+        assert "force() raised ZeroDivisionError: my bug on two lines" in err
         assert "finished run(s) kept in" in err and "--resume completes the study" in err
         assert err.count("\n") == 1 and "Traceback" not in err
         monkeypatch.setattr(Broken, "out", (0.0, 0.0))  # mended
-        assert main([*args, "--resume"]) == 0
+        assert cli_run(*args, "--resume").returncode == 0
         rows = (tmp_path / "mc" / "runs.csv").read_text().splitlines()
         assert len(rows) == 1 + 2 * 4  # the header, both controllers on the 4 seeds
     finally:
@@ -115,6 +115,7 @@ def test_an_unknown_key_with_no_near_one_says_where_the_keys_are() -> None:
 @dataclass(frozen=True)
 class PointConfig:
     aim_m: tuple[float, float] = spec((0.0, 0.0), "A point to head for.", "m", lo=-100.0)
+    offsets_m: tuple[float, ...] = spec((), "Offsets, any number of them.", "m")
     cap_mps: float | None = field(default=None, metadata={"doc": "A speed cap, or none.",
                                                           "unit": "m/s", "lo": 0.0})
 
@@ -129,7 +130,8 @@ class Point:
         return tuple((np.asarray(self.cfg.aim_m) - b.pos_m).tolist())  # type: ignore[return-value]
 
 
-def test_a_plugins_tuple_and_optional_fields_are_checked_as_a_scenario_gives_them() -> None:
+def test_a_plugins_tuple_and_optional_fields_are_checked_as_a_scenario_gives_them(
+        tmp_path: Path) -> None:
     ah.register_controller("point", Point)
     try:
         sc = load(STATIC, ["fleet.controller=point", "controller.point.aim_m=[60, 70]",
@@ -138,13 +140,25 @@ def test_a_plugins_tuple_and_optional_fields_are_checked_as_a_scenario_gives_the
         assert cfg.aim_m == (60.0, 70.0) and cfg.cap_mps == 2.0
         assert from_dict(to_dict(sc)) == sc
         assert load(STATIC, ["fleet.controller=point"]).controller.table("point").cap_mps is None
-        for given, said in (("3", "aim_m: expected a list of 2 values, got 3"),
-                            ("'abc'", 'aim_m: expected a list of 2 values, got "abc"'),
+        for given, said in (("3", "aim_m: expected a list, got 3"),
+                            ("'abc'", 'aim_m: expected a list, got "abc"'),
                             ("[1, 2, 3]", "aim_m: expected a list of 2 values, got [1, 2, 3]"),
                             ("[1, 'x']", "aim_m[1]: expected a number"),
                             ("[-200, 0]", "aim_m[0]: must be at least -100")):
             with pytest.raises(ScenarioError, match=re.escape(f"controller.point.{said}")):
                 load(STATIC, [f"controller.point.aim_m={given}"])
+        with pytest.raises(ScenarioError, match=re.escape(
+                "controller.point.offsets_m: expected a list, got 3")):
+            load(STATIC, ["controller.point.offsets_m=3"])
+        # left at its None, the field is not written: the default comes back,
+        # in the round trip and in the file a launch gives its nodes
+        from auvhunt.fleet.launcher import write_scenario
+
+        plain = load(STATIC, ["fleet.controller=point"])
+        assert from_dict(to_dict(plain)) == plain
+        write_scenario(plain, tmp_path / "scenario.toml")
+        assert to_dict(load(tmp_path / "scenario.toml")) == to_dict(plain)
+        assert load(tmp_path / "scenario.toml").controller.table("point").cap_mps is None
         with pytest.raises(ScenarioError, match=r"controller.point.cap_mps: expected a "
                            r'number, got "hello"'):
             load(STATIC, ["controller.point.cap_mps='hello'"])
@@ -166,3 +180,29 @@ def test_a_config_field_a_scenario_cannot_set_is_refused_at_registration() -> No
     with pytest.raises(ah.ArgumentError, match=r"controller 'odd': its config Odd has fields "
                        r"a scenario cannot set: table \(<class 'dict'>\)"):
         ah.register_controller("odd", Point, config=Odd)
+
+
+def test_an_installed_class_without_its_kinds_methods_is_refused_by_name(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """An entry point whose class has no force(): the package's plugin is
+    named with what it lacks when a scenario asks for it."""
+    import importlib.metadata
+
+    from auvhunt.scenarios.registry import REGISTRY
+
+    (tmp_path / "auvhunt_noforce.py").write_text(
+        "class NoForce:\n    def __init__(self, sc, rng):\n        pass\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    fake = importlib.metadata.EntryPoint("noforce", "auvhunt_noforce:NoForce",
+                                         "auvhunt.controllers")
+    monkeypatch.setattr(importlib.metadata, "entry_points",
+                        lambda group: [fake] if group == "auvhunt.controllers" else [])
+    REGISTRY.refresh()
+    try:
+        with pytest.raises(ScenarioError, match=r"fleet.controller: controller 'noforce' "
+                           r"\(package None, entry point auvhunt_noforce:NoForce\): cannot "
+                           r"load: controller 'noforce': NoForce has no force\(\)"):
+            load(STATIC, {"fleet.controller": "noforce"})
+    finally:
+        monkeypatch.undo()
+        REGISTRY.refresh()
