@@ -10,7 +10,8 @@ checks, signatures, machines, telemetry or recorder, and pickle on the
 wire (the cheapest way to carry these objects: both ends are this
 benchmark's own processes on loopback). The launcher's Zenoh pools, peer
 mode, express publishers, each process reading its subscriber's channel
-(the cheapest hand-off, benchmarks/handoff.py).
+(the cheapest hand-off, benchmarks/handoff.py). Each run's record is
+checked against the in-process one, bit for bit.
 
 So the floor's tick is the in-process work plus two hops (one to the
 agents, one back) and the cheapest encoding; no protocol between two
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import io
 import json
 import os
@@ -81,7 +83,9 @@ def world(endpoint: str, parts: int) -> None:
 
     sc = scenario()
     s, pub, sub = session("world", endpoint, 0)
-    time.sleep(1.0)  # every agents' process has matched too
+    for _ in range(parts):  # each process of agents says hello once it hears floor/in
+        if sub.recv().payload.to_bytes() != b"hello":
+            raise SystemExit("world: an answer before every hello")
     w = World(sc, stream(sc.run.seed, ROLE_WORLD))
     channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
     rec, stamps = Record(record_header(sc)), []
@@ -91,7 +95,7 @@ def world(endpoint: str, parts: int) -> None:
         pub.put(pickle.dumps((observations, inboxes), protocol=5))
         answers = [sub.recv() for _ in range(parts)]
         commands, packets, compute_s = {}, [], 0.0
-        for a in sorted(answers, key=lambda a: str(a.key_expr)):  # the agents' order
+        for a in sorted(answers, key=lambda a: int(str(a.key_expr).rsplit("/", 1)[1])):
             c, p, t = pickle.loads(a.payload.to_bytes())
             commands.update(c)
             packets += p
@@ -104,7 +108,9 @@ def world(endpoint: str, parts: int) -> None:
     Ticks(sc, w, Lockstep()).run(exchange, rec.ticks.append)
     pub.put(b"stop")
     ms = 1e3 * (stamps[-1] - stamps[SKIP]) / (len(stamps) - 1 - SKIP)
-    print(json.dumps({"ms_per_tick": ms, "ticks": len(rec.ticks)}))
+    print(json.dumps({"ms_per_tick": ms, "ticks": len(rec.ticks),
+                      "record": hashlib.sha256(rec.ticks_bytes()).hexdigest()}))
+    time.sleep(0.2)  # the stop on its way before the session closes
     s.close()
 
 
@@ -117,7 +123,8 @@ def agents(endpoint: str, part: int, parts: int) -> None:
     n = sc.fleet.count
     mine = range(part * n // parts, (part + 1) * n // parts)
     brains = {i: Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)) for i in mine}
-    s, pub, sub = session("agents", endpoint, part)
+    s, pub, sub = session("agents", endpoint, part)  # the world hears floor/out/PART
+    pub.put(b"hello")
     for _ in range(TICKS + 2):
         data = sub.recv().payload.to_bytes()
         if data == b"stop":
@@ -133,8 +140,9 @@ def agents(endpoint: str, part: int, parts: int) -> None:
     s.close()
 
 
-def split(parts: int) -> float:
-    """One floor run with ``parts`` processes of agents: its ms per tick."""
+def split(parts: int, reference: str) -> float:
+    """One floor run with ``parts`` processes of agents: its ms per tick;
+    exits if its record is not ``reference`` (the in-process one's digest)."""
     from auvhunt.fleet.endpoints import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -154,7 +162,11 @@ def split(parts: int) -> float:
             if p.poll() is None:
                 p.kill()
                 p.wait()
-    return float(json.loads(out)["ms_per_tick"])
+    got = json.loads(out)
+    if got["record"] != reference:
+        raise SystemExit(f"floor with {parts} process(es) of agents: its record is not the "
+                         "in-process one")
+    return float(got["ms_per_tick"])
 
 
 def main() -> int:
@@ -184,10 +196,13 @@ def main() -> int:
     print("| round | in-process ms | " + " | ".join(f"floor, {p} agents' process(es) ms"
                                                     for p in counts)
           + " | fleet ms | " + " | ".join(f"floor {p} / in-process" for p in counts)
-          + " | fleet / in-process | fleet / floor 1 |")
+          + f" | fleet / in-process | fleet / floor {counts[0]} |")
     print("|---" * (4 + 2 * len(counts) + 1) + "|")
+    from auvhunt.engine.inprocess import run_episode
+
+    reference = hashlib.sha256(run_episode(scenario()).record.ticks_bytes()).hexdigest()
     for r in range(args.rounds):
-        floors = [split(p) for p in counts]
+        floors = [split(p, reference) for p in counts]
         fleet_ms = local_ms = 0.0
         if args.fleet == "yes":
             with contextlib.redirect_stdout(io.StringIO()):

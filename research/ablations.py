@@ -98,5 +98,6 @@ def main() -> int:
               f"| {rstd} | {defl:.2f} |", flush=True)
     return 0
 
+
 if __name__ == "__main__":
     raise SystemExit(main())
