@@ -108,6 +108,27 @@ def _check_value(source: str, key: str, value: Any, typ: Any, meta: dict) -> Any
     return _check_scalar(source, key, value, typ, meta)
 
 
+def settable(typ: object) -> bool:
+    """Whether ``_check_value`` takes a value of ``typ`` (the forms it
+    handles, for a plugin's registration: scenarios/registry.py)."""
+    if typ in (bool, int, float, str):
+        return True
+    origin, args = typing.get_origin(typ), typing.get_args(typ)
+    if origin is list:
+        return len(args) == 1 and settable(args[0])
+    if origin is tuple:  # tuple[X, ...], or tuple[X, Y, ...] of a fixed length
+        if len(args) == 2 and args[1] is Ellipsis:
+            return settable(args[0])
+        return bool(args) and all(a is not Ellipsis and settable(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in args if a is not type(None)]
+        return len(options) == 1 and settable(options[0])
+    if isinstance(typ, type) and dataclasses.is_dataclass(typ):
+        hints = typing.get_type_hints(typ)
+        return all(settable(hints[f.name]) for f in dataclasses.fields(typ))
+    return False
+
+
 def _build(source: str, prefix: str, table: Any, cls: Any) -> Any:
     if not isinstance(table, dict):
         raise _fail(source, prefix, f"expected a table, got {toml_text(table)}")
@@ -145,10 +166,9 @@ def _near(raw_key: str, value: object, cls: Any, fields: Mapping[str, object]) -
     if kind:
         return (f" (no {kind} of that name is built in or installed: "
                 f"{', '.join(REGISTRY.names(kind))})")
-    keys = [n for n in valid if n != "plugins"]
-    if len(keys) > 12:
+    if len(valid) > 12:
         return " (`auvhunt keys` lists every key with its meaning)"
-    return f" (the keys here: {', '.join(keys)})" if keys else ""
+    return f" (the keys here: {', '.join(valid)})" if valid else ""
 
 
 def _plugin_table(source: str, key: str, cls: Any, name: str) -> type | None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import importlib
-import types
 import typing
 from dataclasses import dataclass
 
@@ -192,10 +191,12 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
         raise PluginError(f"{kind} {name!r}: its config {config.__name__} gives no default "
                           f"for {', '.join(bare)}; a scenario may leave out any key of the "
                           "table, so each field needs one (spec(DEFAULT, DOC, ...))")
+    from auvhunt.scenarios.checks import settable  # beside the checks it answers for
+
     try:
         hints = typing.get_type_hints(config)
         odd = [f"{f.name} ({hints[f.name]!r})" for f in dataclasses.fields(config)
-               if not _settable(hints[f.name])]
+               if not settable(hints[f.name])]
     except (NameError, TypeError) as exc:
         raise PluginError(f"{kind} {name!r}: the types of its config {config.__name__} do "
                           f"not resolve: {exc}") from None
@@ -204,27 +205,6 @@ def _config_of(kind: str, name: str, cls: object, config: type | None) -> type |
                           f"scenario cannot set: {', '.join(odd)} (give bool, int, float, "
                           "str, list[...], tuple[...], X | None or a dataclass of those)")
     return config
-
-
-def _settable(typ: object) -> bool:
-    """Whether a scenario's checks (scenarios/checks.py: ``_check_value``)
-    take a value of ``typ``: the same forms, here for the registration."""
-    if typ in (bool, int, float, str):
-        return True
-    origin, args = typing.get_origin(typ), typing.get_args(typ)
-    if origin is list:
-        return len(args) == 1 and _settable(args[0])
-    if origin is tuple:  # tuple[X, ...], or tuple[X, Y, ...] of a fixed length
-        if len(args) == 2 and args[1] is Ellipsis:
-            return _settable(args[0])
-        return bool(args) and all(a is not Ellipsis and _settable(a) for a in args)
-    if origin in (typing.Union, types.UnionType):
-        options = [a for a in args if a is not type(None)]
-        return len(options) == 1 and _settable(options[0])
-    if isinstance(typ, type) and dataclasses.is_dataclass(typ):
-        hints = typing.get_type_hints(typ)
-        return all(_settable(hints[f.name]) for f in dataclasses.fields(typ))
-    return False
 
 
 def _entry_points() -> tuple[dict[str, dict[str, Plugin]], list[str]]:
