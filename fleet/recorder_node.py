@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,10 +179,14 @@ class RecordFiles:
     def __init__(self, path: Path, machine: RecorderMachine) -> None:
         self.packer = msgpack.Packer()
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.fh: IO[bytes] = open(path, "wb")  # noqa: SIM115 (closed by close())
+        # the header is written under another name and the file renamed: a
+        # reader that finds ``path`` (a test, a live view) finds a record
+        part = path.with_name(path.name + ".part")
+        self.fh: IO[bytes] = open(part, "wb")  # noqa: SIM115 (closed by close())
         self.tel: IO[str] = open(path.with_name("telemetry.jsonl"), "w",  # noqa: SIM115
                                  encoding="utf-8")
         self.put(machine.header(self.packer))
+        os.replace(part, path)
 
     def write(self, step: RecorderStep) -> None:
         """A step's telemetry lines and record objects."""

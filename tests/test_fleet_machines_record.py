@@ -5,14 +5,18 @@ and a profiled node (no process, no Zenoh session)."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from types import SimpleNamespace
 
 import msgpack
+import pytest
 
+from auvhunt.engine.record import Record
+from auvhunt.fleet import recorder_node
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.names import NodeName
-from auvhunt.fleet.recorder_node import RecorderMachine
+from auvhunt.fleet.recorder_node import RecorderMachine, RecordFiles
 from auvhunt.messages import Abort, Command, Start
 from tests.machines import _ctl, _end, _entry, _report, _scenario, _stats
 
@@ -39,6 +43,27 @@ def test_the_recorder_writes_each_tick_once_both_parts_are_in() -> None:
     assert rec.wrote_final and not rec.finished  # no 'end' yet
     rec.on_message("rec", b"\x92\x01")  # not a map: dropped
     assert counts.dropped == 1
+
+
+def test_a_record_is_under_its_name_only_once_its_header_is_in(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A reader polling for ``record.msgpack`` (a test, a live view) never
+    finds an empty file: the header is written under another name first."""
+    path = tmp_path / "run" / "record.msgpack"
+    seen: list[tuple[bool, int]] = []
+    replace = os.replace
+
+    def spy(src: str, dst: str) -> None:
+        seen.append((Path(dst).exists(), len(Record.read(src).ticks)))
+        replace(src, dst)
+
+    monkeypatch.setattr(recorder_node.os, "replace", spy)
+    sc = _scenario()
+    with RecordFiles(path, RecorderMachine(sc, Counters())):
+        assert seen == [(False, 0)]
+        assert Record.read(path).header["name"] == sc.run.name
+        assert sorted(p.name for p in path.parent.iterdir()) == ["record.msgpack",
+                                                                 "telemetry.jsonl"]
 
 
 def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
