@@ -74,15 +74,13 @@ class ZenohRefusals(TypedDict):
     first: str              # the earliest such line's message, '' when none
 
 
-def refusals(logs: Path, since: float = 0.0) -> ZenohRefusals:
+def refusals(logs: Path) -> ZenohRefusals:
     """Count the refused handshakes in ``logs/*.log`` (the node logs of this
-    host, written to since ``since``, a Unix time, so that an earlier run's
-    leftovers are not counted; none when the folder is missing)."""
+    host's part of one run: a launch clears the folder's before it starts;
+    none when the folder is missing)."""
     out: ZenohRefusals = {"refused_sessions": 0, "first": ""}
     first = ("~", "")  # (time stamp, 'node: message'); '~' sorts after any stamp
     for path in sorted(logs.glob("*.log")) if logs.is_dir() else []:
-        if path.stat().st_mtime < since:
-            continue
         with path.open(errors="replace") as f:
             for line in f:
                 m = _REFUSED.match(line)

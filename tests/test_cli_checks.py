@@ -230,10 +230,8 @@ def test_what_zenoh_refused_is_counted_from_the_node_logs(tmp_path: Path) -> Non
     certificate error) are counted from the node logs, the earliest named;
     connections closed before their handshake (a TCP probe), timeouts,
     Zenoh's other warnings, its access decisions (which it logs per subject,
-    in clean runs too), the nodes' own lines and logs older than the run are
-    not. A secure node's RUST_LOG keeps the user's and adds the TLS errors."""
-    import os
-
+    in clean runs too) and the nodes' own lines are not. A secure node's
+    RUST_LOG keeps the user's and adds the TLS errors."""
     from auvhunt.fleet.zenoh_log import SECURE_DEFAULT, node_log_filter, refusals
 
     logs = tmp_path / "logs"
@@ -258,14 +256,9 @@ def test_what_zenoh_refused_is_counted_from_the_node_logs(tmp_path: Path) -> Non
         "is authorized to Put (ingress) on auvhunt/r/tx/1\n"
         f"2026-12-23T22:29:02.000001Z TRACE rx-1 ThreadId(07) {acl} CertCommonName(agent-3) "
         "is unauthorized to Put (ingress) on auvhunt/r/truth\n")
-    old = logs / "viewer.log"  # an earlier run's, in the same folder
-    old.write_text(f"2026-12-22T10:00:00.000001Z  WARN acc-0 ThreadId(05) {tls} received "
-                   f"fatal alert: BadCertificate{hint}\n")
-    os.utime(old, (1000.0, 1000.0))
-    got = refusals(logs, since=2000.0)
+    got = refusals(logs)
     assert got == {"refused_sessions": 2,
                    "first": "world: received fatal alert: DecryptError"}, got
-    assert refusals(logs)["refused_sessions"] == 3  # the old log too, when not told
     assert refusals(tmp_path / "none") == {"refused_sessions": 0, "first": ""}
     assert node_log_filter(None) == node_log_filter("") == SECURE_DEFAULT
     assert node_log_filter(f"error,{acl[:-1]}=trace") == (

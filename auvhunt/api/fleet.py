@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,10 +85,10 @@ class IntegrityWarning(UserWarning):
     someone else may be on its network or keys."""
 
 
-def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
+def _partial_metrics(sc: Scenario, folder: Path) -> None:
     """The metrics of a run cut short, from the record so far, marked
     ``partial``, and its trajectory.png (nothing when no tick was recorded
-    here); the node logs written since ``since`` (Unix time) are this run's."""
+    here)."""
     from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics
     from auvhunt.studies.plots import trajectory_figure
@@ -102,7 +101,7 @@ def _partial_metrics(sc: Scenario, folder: Path, since: float) -> None:
         return
     nodes = json.loads((folder / "nodes.json").read_text())["nodes"] if (
         folder / "nodes.json").exists() else {}
-    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs", since),
+    m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs"),
                       overrides=shown_overrides(sc))
     m["partial"] = True  # cut short: the run did not reach its end
     write_json(folder / "metrics.json", m)
@@ -224,11 +223,9 @@ def faults_elsewhere(sc: Scenario, nodes: dict[str, int]) -> list[str]:
 
 
 def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
-                        faults: list[Event], folder: Path, since: float
-                        ) -> tuple[Record, FleetMetrics]:
+                        faults: list[Event], folder: Path) -> tuple[Record, FleetMetrics]:
     """The launched run's record, and its metrics.json and trajectory.png
-    written in ``folder`` (the node logs written since ``since`` are this
-    run's); FleetError when the record holds no tick."""
+    written in ``folder``; FleetError when the record holds no tick."""
     from auvhunt.fleet.zenoh_log import refusals
     from auvhunt.studies.metrics import fleet_metrics
     from auvhunt.studies.plots import trajectory_figure
@@ -238,7 +235,7 @@ def _record_and_metrics(sc: Scenario, record: Path, nodes: dict[str, int],
         raise FleetError(f"the recorder wrote no tick of the run to {record}: it heard "
                          f"nothing from the world after the start; node logs in "
                          f"{folder}/logs")
-    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs", since),
+    m = fleet_metrics(sc, rec, nodes, faults, refusals(folder / "logs"),
                       shown_overrides(sc))
     if elsewhere := faults_elsewhere(sc, nodes):
         m["faults_elsewhere"] = elsewhere
@@ -281,15 +278,15 @@ def _check_plugins_installed(sc: Scenario) -> None:
                                 "docs/plugins.md)")
 
 
-def _not_to_the_end(res: Launched, folder: Path, since: float) -> FleetError:
+def _not_to_the_end(res: Launched, folder: Path) -> FleetError:
     """Why a launch's fleet did not run to the end: the nodes that failed
-    and why, the TLS sessions Zenoh refused on this machine (since
-    ``since``; a certificate of another CA), and what is kept where."""
+    and why, the TLS sessions Zenoh refused on this machine (a certificate
+    of another CA), and what is kept where."""
     from auvhunt.fleet.zenoh_log import refusals
 
     detail = _failures(res.errors) or f"world exited with {res.world_rc}"
     kept = f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes else ""
-    refused = refusals(folder / "logs", since)
+    refused = refusals(folder / "logs")
     why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
            f"certificate of another CA?), the first: {refused['first']}"
            if refused["refused_sessions"] else "")
@@ -342,7 +339,6 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     # another run's files (under force) or this run's from before (its node
     # logs among them): what this launch leaves, cut short or not, is its own
     clear_run(folder)
-    started = time.time() - 1.0  # node logs touched since then are this run's
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
@@ -354,14 +350,14 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         raise FleetError(f"{exc}; every node stopped; record so far in "
                          f"{folder}/record.msgpack, node logs in {folder}/logs") from None
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: every node is stopped
-        _partial_metrics(sc, folder, started)
+        _partial_metrics(sc, folder)
         raise
     if res.world_rc not in (0, None) or res.errors:
-        raise _not_to_the_end(res, folder, started)
+        raise _not_to_the_end(res, folder)
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
-    rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder, started)
+    rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder)
     if m["security"]["events"]:
         _warn_integrity(m)
     if res.fault_errors:
