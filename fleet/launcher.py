@@ -26,6 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from auvhunt.engine.files import write_text_atomic
 from auvhunt.fleet.bustap import WAIT_ENV, tap_for
 from auvhunt.fleet.endpoints import (
     default_listen,
@@ -233,7 +234,7 @@ def _write_nodes(out: Path, run_id: str, meet: Meeting, nodes: list[Node],
     if any(cpu is not None for cpu in cpus):
         info["cpus"] = {label: cpu for n, cpu in zip(nodes, cpus, strict=True)
                         for label in n.labels}
-    (out / "nodes.json").write_text(json.dumps(info, indent=2) + "\n")
+    write_text_atomic(out / "nodes.json", json.dumps(info, indent=2) + "\n")
     return pids
 
 

@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 from typing import NotRequired, TypedDict
 
+from auvhunt.engine.files import write_text_atomic
+
 RUNS_DIR_ENV = "AUVHUNT_RUNS_DIR"  # where the files go (default: per user, under the run dir)
 
 
@@ -52,7 +54,7 @@ def register(run_id: str, out: Path, scenario: str, nodes: dict[str, int]) -> Pa
     path = folder / f"{run_id}.json"
     run: LiveRun = {"run_id": run_id, "launcher_pid": os.getpid(), "out": str(out.resolve()),
                     "scenario": scenario, "started": time.time(), "nodes": nodes}
-    path.write_text(json.dumps(run) + "\n")
+    write_text_atomic(path, json.dumps(run) + "\n")
     return path
 
 

@@ -93,21 +93,37 @@ class FolderLock:
         self._fh: IO[str] | None = None
 
     def __enter__(self) -> FolderLock:
-        fh = open(self.path, "a+", encoding="utf-8")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            holder = fh.read().strip() or "unknown"
-            fh.close()
-            raise StudyError(f"{self.path.parent}: another run (pid {holder}) is writing this "
-                             "study; wait for it to end, or give another --out") from None
+        for _ in range(10):  # bounded: each retry follows a holder that just ended
+            fh = open(self.path, "a+", encoding="utf-8")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                holder = fh.read().strip() or "unknown"
+                fh.close()
+                raise StudyError(f"{self.path.parent}: another run (pid {holder}) is writing "
+                                 "this study; wait for it to end, or give another --out") from None
+            if self._still_there(fh):
+                break
+            fh.close()  # the lock of a file its holder removed as it ended: not this folder's
+        else:
+            raise StudyError(f"{self.path}: the lock file keeps being removed; is another "
+                             "program cleaning this folder?")
         fh.seek(0)
         fh.truncate()
         fh.write(f"{os.getpid()}\n")
         fh.flush()
         self._fh = fh
         return self
+
+    def _still_there(self, fh: IO[str]) -> bool:
+        """Whether the locked file is still the folder's ``study.lock`` (a
+        writer removes it as it ends; one that opened it before then holds
+        a lock nobody else sees)."""
+        try:
+            return os.stat(self.path).st_ino == os.fstat(fh.fileno()).st_ino
+        except FileNotFoundError:
+            return False
 
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:

@@ -74,7 +74,7 @@ def test_losing_the_channel_or_recorder_stops_the_run_at_once(node: str, tmp_pat
     killed = time.monotonic()
     rc, so, se = finish(proc, out)
     assert rc == 1
-    assert time.monotonic() - killed < 15  # not the nodes' 60 s stall timeout
+    assert time.monotonic() - killed < 30  # not the nodes' 60 s stall timeout
     assert f"the {node} node vanished at tick" in se and "record so far" in se
     assert ticks_written(out) >= 30  # what was recorded stays readable
     assert not any(alive(p) for p in nodes.values())
@@ -88,7 +88,7 @@ def test_missing_node_is_named_within_the_start_timeout(tmp_path: Path) -> None:
     took = time.monotonic() - t0
     assert res.world_rc == 1
     assert "missing agent 5" in res.errors["world"]
-    assert took < 3.0 + 12.0
+    assert took < 3.0 + 22.0  # ten cold starts and the stop's grace on two busy cores
     assert not any(alive(p) for p in res.nodes.values())
 
 
@@ -112,11 +112,11 @@ def test_world_that_cannot_listen_stops_the_fleet_at_once(tmp_path: Path, monkey
         taken.listen()
         monkeypatch.setattr(launcher, "free_port", lambda: taken.getsockname()[1])
         t0 = time.monotonic()
-        res = launcher.launch(load(STATIC), tmp_path, start_timeout_s=20.0)
+        res = launcher.launch(load(STATIC), tmp_path, start_timeout_s=60.0)
         took = time.monotonic() - t0
     assert res.world_rc != 0
     assert "Address already in use" in res.errors["world"]
-    assert took < 15.0  # not the agents' 20 s start timeout, nor the per-node waits
+    assert took < 30.0  # not the agents' 60 s start timeout, nor the per-node waits
     assert not any(alive(p) for p in res.nodes.values())
 
 

@@ -12,6 +12,8 @@ from types import SimpleNamespace
 import msgpack
 import pytest
 
+from auvhunt.engine import files
+from auvhunt.engine.files import write_text_atomic
 from auvhunt.engine.record import Record
 from auvhunt.fleet import recorder_node
 from auvhunt.fleet.counters import Counters
@@ -64,6 +66,28 @@ def test_a_record_is_under_its_name_only_once_its_header_is_in(
         assert Record.read(path).header["name"] == sc.run.name
         assert sorted(p.name for p in path.parent.iterdir()) == ["record.msgpack",
                                                                  "telemetry.jsonl"]
+
+
+def test_a_json_file_is_replaced_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """nodes.json, metrics.json and the live-run files go in whole: until the
+    rename a reader finds the old file, and a failed write leaves it and no
+    part behind."""
+    path = tmp_path / "nodes.json"
+    path.write_text("old\n")
+    seen: list[str] = []
+    replace = os.replace
+
+    def spy(src: str, dst: str) -> None:
+        seen.extend([Path(dst).read_text(), Path(src).read_text()])
+        replace(src, dst)
+
+    monkeypatch.setattr(files.os, "replace", spy)
+    write_text_atomic(path, '{"nodes": {}}\n')
+    assert seen == ["old\n", '{"nodes": {}}\n'] and path.read_text() == '{"nodes": {}}\n'
+    with pytest.raises(UnicodeEncodeError):
+        write_text_atomic(path, "\ud800")  # a lone surrogate: no UTF-8 for it
+    assert path.read_text() == '{"nodes": {}}\n' and [p.name for p in tmp_path.iterdir()] == [
+        "nodes.json"]
 
 
 def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:

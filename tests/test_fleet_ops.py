@@ -20,6 +20,7 @@ from auvhunt.engine.record import Record
 from auvhunt.scenarios.schema import load
 from tests.conftest import LONG_RUN, ROOT, STATIC, set_args, write
 from tests.fleet_run import (
+    REALTIME,
     alive,
     bus_counts,
     finish,
@@ -147,7 +148,9 @@ def test_status_lists_a_running_launch_and_stop_ends_it(tmp_path: Path,
     the metrics so far written); a run id nobody runs is one line, exit 2."""
     monkeypatch.setenv("AUVHUNT_RUNS_DIR", str(tmp_path / "runs"))
     out = tmp_path / "run"
-    proc = start(STATIC, out, *set_args(LONG_RUN))
+    # 40 s of 100 ms ticks: still running when two cold CLIs have started
+    # (a lockstep run of 400 ticks can end in 2 s)
+    proc = start(STATIC, out, *set_args((*LONG_RUN, *REALTIME)))
     try:
         nodes = wait_for(lambda: nodes_of(out), 30, "nodes.json")
         wait_for(lambda: ticks_written(out) >= 5, 90, "tick 5")

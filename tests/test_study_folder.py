@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import fcntl
 import json
+import os
 import warnings
 from pathlib import Path
 
@@ -51,6 +52,28 @@ def test_a_second_writer_is_refused_with_the_holders_pid(tmp_path: Path) -> None
     assert (out / folder.LOCK).exists()
     run_study(small([0, 1]), jobs=1, progress=False, out=out, resume=True)
     assert len(rows(out)) == 4 and not (out / folder.LOCK).exists()
+
+
+def test_a_lock_taken_on_a_file_its_holder_just_removed_is_taken_again(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A writer that opened study.lock just before the holder ended (and
+    removed it) would lock a file no one else sees, beside a third writer's
+    new one: it locks the folder's file instead."""
+    calls = []
+    flock = fcntl.flock
+
+    def holder_ends_first(fh, op: int) -> None:
+        calls.append(op)
+        if len(calls) == 1:  # between this writer's open and its lock
+            (tmp_path / folder.LOCK).unlink()
+        flock(fh, op)
+
+    monkeypatch.setattr(folder.fcntl, "flock", holder_ends_first)
+    with folder.FolderLock(tmp_path) as lock:
+        assert lock._fh is not None and len(calls) == 2
+        assert (tmp_path / folder.LOCK).stat().st_ino == os.fstat(lock._fh.fileno()).st_ino
+        assert (tmp_path / folder.LOCK).read_text() == f"{os.getpid()}\n"
+    assert not (tmp_path / folder.LOCK).exists()
 
 
 def test_resume_refuses_a_table_with_a_run_twice_or_a_run_of_another_grid(

@@ -32,8 +32,11 @@ def with_seed(sc: Scenario, seed: int | None, controller: str | None) -> Scenari
 
 
 def write_json(path: Path, obj: object) -> None:
-    """``obj`` (a JSON value: a dict, list, number, string) as indented JSON."""
-    path.write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+    """``obj`` (a JSON value: a dict, list, number, string) as indented JSON,
+    whole or not at all to a reader (``write_text_atomic``)."""
+    from auvhunt.engine.files import write_text_atomic
+
+    write_text_atomic(path, json.dumps(obj, indent=2) + "\n")
 
 
 def check_controllers(sc: Scenario, controllers: Sequence[str]) -> list[str]:
