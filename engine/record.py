@@ -134,6 +134,18 @@ def read_header(path: str | Path) -> RecordHeader | None:
     return head if _is_header(head) else None  # type: ignore[no-any-return]
 
 
+def holds_a_tick(path: str | Path) -> bool:
+    """Whether a record file holds a header and at least one tick (reading
+    two objects, not the whole file)."""
+    try:
+        with open(path, "rb") as fh:
+            objs = iter(msgpack.Unpacker(fh, raw=False, max_buffer_size=1 << 26))
+            head, first = next(objs), next(objs)
+    except (OSError, ValueError, StopIteration, msgpack.UnpackException):
+        return False
+    return _is_header(head) and isinstance(first, dict) and "tick" in first
+
+
 def as_read(header: RecordHeader) -> RecordHeader:
     """A header as a file gives it back (lists where it held tuples)."""
     return msgpack.unpackb(msgpack.packb(header))  # type: ignore[no-any-return]

@@ -5,10 +5,12 @@ is started (the fast tier)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
+from auvhunt.engine.record import Record
 from tests.cli_inproc import _keep_warnings, cli_run  # noqa: F401 (an autouse fixture)
 from tests.conftest import STATIC
 
@@ -42,16 +44,18 @@ def test_an_interrupt_before_the_first_tick_names_no_record(tmp_path: Path,
                                   "the world") in r.stderr, r.stderr
 
 
-def test_an_interrupt_of_a_relaunch_leaves_nothing_of_the_run_before(
+def test_an_interrupt_of_a_relaunch_before_its_first_tick_keeps_the_run_before(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The same run launched again into its folder and interrupted before
-    the recorder wrote: the earlier run's record is not passed off as this
-    one's (nor its metrics made from it)."""
+    its recorder wrote a tick: the run from before is left as it was, and
+    named as the run from before (not passed off as this one's); one that
+    recorded a tick replaces it."""
     import auvhunt as ah
     from auvhunt.fleet import launcher
 
     out = tmp_path / "run"
     ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def interrupted(*_: object, **__: object) -> None:
         raise KeyboardInterrupt
@@ -59,5 +63,81 @@ def test_an_interrupt_of_a_relaunch_leaves_nothing_of_the_run_before(
     monkeypatch.setattr(launcher, "launch", interrupted)
     r = cli_run("launch", str(STATIC), "--set", "run.steps=4", "--out", str(out))
     assert r.returncode == 130, r.stderr
-    assert "before the first tick: no record" in r.stderr, r.stderr
-    assert not (out / "record.msgpack").exists() and not (out / "metrics.json").exists()
+    assert (f"interrupted before the first tick; every node stopped; the run from before "
+            f"kept in {out} (record.msgpack, metrics.json, trajectory.png)") in r.stderr, r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing else there
+
+    def one_tick_then_interrupted(sc: object, folder: Path, *_: object, **__: object) -> None:
+        ah.run(ah.load(STATIC, {"run.steps": 1})).record.write(folder / "record.msgpack")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(launcher, "launch", one_tick_then_interrupted)
+    r = cli_run("launch", str(STATIC), "--set", "run.steps=4", "--out", str(out))
+    assert r.returncode == 130 and "record so far in" in r.stderr, r.stderr
+    assert "run from before" not in r.stderr
+    assert not (out / ".run-before").exists()
+    assert Record.read(out / "record.msgpack").header["scenario"]["run"]["steps"] == 1
+    assert json.loads((out / "metrics.json").read_text())["partial"] is True
+
+
+def test_what_a_killed_launch_set_aside_is_put_back_and_kept_from_an_in_process_run(
+        tmp_path: Path) -> None:
+    """A launcher killed (SIGKILL) before its first tick leaves the run from
+    before in ``.run-before``: the next run into the folder puts it back
+    first, and as it is a launch's (its nodes.json, even without its
+    metrics), an in-process run does not replace it without --force."""
+    import auvhunt as ah
+    from auvhunt.api.episodes import set_aside
+
+    out = tmp_path / "run"
+    ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
+    (out / "metrics.json").unlink()  # a launch killed (SIGKILL) left no metrics
+    (out / "nodes.json").write_text('{"nodes": {}}\n')
+    record = (out / "record.msgpack").read_bytes()
+    set_aside(out)  # then the next launch was killed before its first tick
+    assert sorted(p.name for p in out.iterdir()) == [".run-before"]
+    (out / "nodes.json").write_text('{"nodes": {}}\n')
+    r = cli_run("run", str(STATIC), "--set", "run.steps=4", "--out", str(out))
+    assert r.returncode == 2 and "holds a launched run" in r.stderr, r.stderr
+    assert (out / "record.msgpack").read_bytes() == record and not (out / ".run-before").exists()
+
+
+def test_a_second_interrupt_while_the_metrics_so_far_are_made_leaves_them_made(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C twice: the second comes while the launch writes the metrics of
+    the run so far; they are written all the same (the stop signals are
+    held for that block, then given back)."""
+    import os
+    import signal
+
+    import auvhunt as ah
+    from auvhunt.api import fleet
+    from auvhunt.fleet import launcher
+
+    class SecondSignal(Exception):
+        pass
+
+    def raise_second(*_: object) -> None:
+        raise SecondSignal
+
+    def ticks_then_interrupted(sc: object, folder: Path, *_: object, **__: object) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        ah.run(ah.load(STATIC, {"run.steps": 3})).record.write(folder / "record.msgpack")
+        raise KeyboardInterrupt
+
+    partial = fleet._partial_metrics
+
+    def hit_again(*args: object) -> None:
+        os.kill(os.getpid(), signal.SIGHUP)  # as a second Ctrl-C would come
+        partial(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(launcher, "launch", ticks_then_interrupted)
+    monkeypatch.setattr(fleet, "_partial_metrics", hit_again)
+    old = signal.signal(signal.SIGHUP, raise_second)
+    try:
+        r = cli_run("launch", str(STATIC), "--set", "run.steps=3", "--out", str(tmp_path / "r"))
+        assert signal.getsignal(signal.SIGHUP) is raise_second  # given back
+    finally:
+        signal.signal(signal.SIGHUP, old)
+    assert r.returncode == 130 and "metrics so far (partial)" in r.stderr, r.stderr
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["partial"] is True

@@ -88,6 +88,48 @@ def clear_run(out: str | Path) -> None:
             path.unlink(missing_ok=True)
 
 
+# what a launch sets aside, not removes, until its own record holds a tick:
+# interrupted or failed before that, it leaves the run from before as it was
+RESULTS = ("record.msgpack", "metrics.json", "trajectory.png", "detail.png",
+           "telemetry.jsonl", "faults.json")
+ASIDE = ".run-before"
+
+
+def set_aside(out: str | Path) -> None:
+    """Move the results of the run in ``out`` (``RESULTS``) into
+    ``out/.run-before`` and remove its other files (``clear_run``)."""
+    import os
+
+    folder = Path(out)
+    take_back(folder)  # a launch killed before its first tick left one there
+    held = [name for name in RESULTS if (folder / name).is_file()]
+    if held:
+        (folder / ASIDE).mkdir()
+    for name in held:
+        os.replace(folder / name, folder / ASIDE / name)
+    clear_run(folder)
+
+
+def take_back(out: str | Path) -> bool:
+    """The results ``set_aside`` in ``out`` put back when the record there
+    holds no tick (the launch since ended before its first), else dropped;
+    True when put back. Files of the run from before keep their times."""
+    import os
+    import shutil
+
+    from auvhunt.engine.record import holds_a_tick
+
+    folder, aside = Path(out), Path(out) / ASIDE
+    if not aside.is_dir():
+        return False
+    back = not holds_a_tick(folder / "record.msgpack")
+    if back:
+        for path in aside.iterdir():
+            os.replace(path, folder / path.name)
+    shutil.rmtree(aside)
+    return back
+
+
 def run_title(rec: Record, m: EpisodeMetrics | None, launched: bool,
               overrides: dict[str, str] | None = None) -> str:
     """The title of a run's figures, from its record and metrics: the run,
@@ -125,8 +167,10 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     in-process run over a launch is not: it would drop what only a launch
     records (its runtime, network and security metrics, the record's footer).
     A folder a launch on this host is writing into now is refused, ``force``
-    or not."""
+    or not; what a launch killed before its first tick set aside there is
+    first put back (``take_back``)."""
     _check_not_running(Path(out))
+    take_back(out)  # what a launch killed before its first tick set aside
     try:
         _other_run(out, sc, launch)
     except ArgumentError:
@@ -185,7 +229,11 @@ def _other_run(out: str | Path, sc: Scenario, launch: bool) -> None:
             more = f" and {len(changes) - 3} more" if len(changes) > 3 else ""
             raise ArgumentError(f"{out}: holds another run of {held[0]} ({'; '.join(changes[:3])}"
                                 f"{more}); {again}")
-    if not launch and isinstance(m, dict) and "runtime" in m:
+    # a launch's metrics say so; a launch killed before it wrote them left
+    # its record and nodes.json (an in-process run writes its metrics)
+    launched = (isinstance(m, dict) and "runtime" in m) or (
+        not path.is_file() and (folder / "nodes.json").is_file())
+    if not launch and launched:
         raise ArgumentError(f"{out}: holds a launched run, whose runtime, network and "
                             f"footer an in-process run would drop; {again}")
 

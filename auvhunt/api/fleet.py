@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable, Mapping, Sequence
+import signal
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
-from auvhunt.api.episodes import check_run_out, clear_run, run_title, shown_overrides
+from auvhunt.api.episodes import check_run_out, run_title, set_aside, shown_overrides, take_back
 from auvhunt.api.nodes import OpenWarning, check_hub, check_part, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.messages.values import Event, JsonMap
@@ -83,6 +85,20 @@ class IntegrityWarning(UserWarning):
     """A launched run's nodes refused messages that the fleet's own nodes
     never send, or Zenoh refused a TLS session (``metrics["security"]``):
     someone else may be on its network or keys."""
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Ctrl-C, SIGTERM and SIGHUP ignored for the block (the metrics of a
+    run cut short, a few seconds): the launch is ending already."""
+    from auvhunt.fleet.launcher import STOP_SIGNALS
+
+    old = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _partial_metrics(sc: Scenario, folder: Path) -> None:
@@ -278,14 +294,16 @@ def _check_plugins_installed(sc: Scenario) -> None:
                                 "docs/plugins.md)")
 
 
-def _not_to_the_end(res: Launched, folder: Path) -> FleetError:
+def _not_to_the_end(res: Launched, folder: Path, before: bool) -> FleetError:
     """Why a launch's fleet did not run to the end: the nodes that failed
     and why, the TLS sessions Zenoh refused on this machine (a certificate
-    of another CA), and what is kept where."""
+    of another CA), and what is kept where (``before``: the run from before,
+    this one having recorded no tick)."""
     from auvhunt.fleet.zenoh_log import refusals
 
     detail = _failures(res.errors) or f"world exited with {res.world_rc}"
-    kept = f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes else ""
+    kept = ("the run from before kept there, " if before else
+            f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes else "")
     refused = refusals(folder / "logs")
     why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
            f"certificate of another CA?), the first: {refused['first']}"
@@ -337,8 +355,10 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
     if record_bus is not None:
         _check_bus_path(record_bus, force)
     # another run's files (under force) or this run's from before (its node
-    # logs among them): what this launch leaves, cut short or not, is its own
-    clear_run(folder)
+    # logs among them): what this launch leaves, cut short or not, is its
+    # own; the results of the run from before are set aside until its
+    # record holds a tick, and put back if it ends before that
+    set_aside(folder)
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),
@@ -347,13 +367,18 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                           agents_per_process=agents_per_process, hub=hub,
                           pin_cores=pin_cores, on_start=on_start)
     except LaunchError as exc:
-        raise FleetError(f"{exc}; every node stopped; record so far in "
-                         f"{folder}/record.msgpack, node logs in {folder}/logs") from None
+        kept = ("the run from before kept there" if take_back(folder)
+                else f"record so far in {folder}/record.msgpack")
+        raise FleetError(f"{exc}; every node stopped; {kept}, node logs in "
+                         f"{folder}/logs") from None
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: every node is stopped
-        _partial_metrics(sc, folder)
+        with _signals_held():  # a second Ctrl-C would leave no metrics
+            if not take_back(folder):
+                _partial_metrics(sc, folder)
         raise
+    before = take_back(folder)
     if res.world_rc not in (0, None) or res.errors:
-        raise _not_to_the_end(res, folder)
+        raise _not_to_the_end(res, folder, before)
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)

@@ -12,6 +12,7 @@ import contextlib
 import dataclasses
 import os
 import sys
+import time
 from pathlib import Path
 from typing import TextIO
 
@@ -85,6 +86,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         with contextlib.suppress(BrokenPipeError):  # no reader: the run goes on
             print(_launched(sc, run_id, nodes, args.pin_cores) if whole else
                   f"started {', '.join(nodes)} of run {run_id} here", flush=True)
+    begun = time.time()
     try:
         fl = api.launch(sc, seed=args.seed, out=out, nodes=args.nodes, run_id=args.run_id,
                         listen=args.listen, connect=args.connect, zenoh_args=zargs,
@@ -93,6 +95,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
                         agents_per_process=args.agents_per_process, hub=args.hub,
                         pin_cores=args.pin_cores, on_start=started)
     except KeyboardInterrupt:
+        if before := _from_before(out, begun):
+            print(f"auvhunt: interrupted before the first tick; every node stopped; the run "
+                  f"from before kept in {out} ({', '.join(before)})", file=sys.stderr)
+            return 130
         kept = [f"record so far in {out}/record.msgpack"] * (out / "record.msgpack").is_file()
         if (out / "metrics.json").exists():
             kept.append(f"metrics so far (partial) in {out}/metrics.json")
@@ -149,6 +155,13 @@ def cmd_status(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _from_before(out: Path, begun: float) -> list[str]:
+    """The results in ``out`` of the run from before ``begun`` (Unix time),
+    which a launch that recorded no tick leaves as they were."""
+    return [name for name in ("record.msgpack", "metrics.json", "trajectory.png")
+            if (out / name).is_file() and (out / name).stat().st_mtime < begun]
+
+
 def cmd_stop(args: argparse.Namespace) -> int:
     run = api.stop(args.run_id)
     if not run["stopped"]:
@@ -158,7 +171,10 @@ def cmd_stop(args: argparse.Namespace) -> int:
     out = Path(run["out"])
     kept = [name for name in ("record.msgpack", "metrics.json", "trajectory.png")
             if (out / name).is_file()]
-    what = (f"kept {', '.join(kept)} (so far) in {out}" if "metrics.json" in kept else
+    before = _from_before(out, run["started"])
+    what = (f"stopped before its first tick; the run from before kept in {out} "
+            f"({', '.join(before)})" if before else
+            f"kept {', '.join(kept)} (so far) in {out}" if "metrics.json" in kept else
             f"stopped before its first tick: {' and '.join(kept) or 'nothing'} in {out}")
     print(f"stopped {args.run_id}: every node stopped; {what}")
     return EXIT_OK
