@@ -57,7 +57,11 @@ def test_an_interrupt_of_a_relaunch_before_its_first_tick_keeps_the_run_before(
     ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    def interrupted(*_: object, **__: object) -> None:
+    def interrupted(sc: object, folder: Path, *_: object, **__: object) -> None:
+        for name in ("nodes.json", "scenario.toml", "telemetry.jsonl"):  # as a launch starts
+            (folder / name).write_text("this launch's\n")
+        (folder / "logs").mkdir()
+        (folder / "logs" / "world.log").write_text("why this launch ended\n")
         raise KeyboardInterrupt
 
     monkeypatch.setattr(launcher, "launch", interrupted)
@@ -65,7 +69,9 @@ def test_an_interrupt_of_a_relaunch_before_its_first_tick_keeps_the_run_before(
     assert r.returncode == 130, r.stderr
     assert (f"interrupted before the first tick; every node stopped; the run from before "
             f"kept in {out} (record.msgpack, metrics.json, trajectory.png)") in r.stderr, r.stderr
-    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing else there
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert [p.name for p in out.iterdir() if p.is_dir()] == ["logs"]  # this launch's, kept
+    (out / "logs" / "world.log").unlink()
 
     def one_tick_then_interrupted(sc: object, folder: Path, *_: object, **__: object) -> None:
         ah.run(ah.load(STATIC, {"run.steps": 1})).record.write(folder / "record.msgpack")

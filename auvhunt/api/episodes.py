@@ -88,21 +88,20 @@ def clear_run(out: str | Path) -> None:
             path.unlink(missing_ok=True)
 
 
-# what a launch sets aside, not removes, until its own record holds a tick:
-# interrupted or failed before that, it leaves the run from before as it was
-RESULTS = ("record.msgpack", "metrics.json", "trajectory.png", "detail.png",
-           "telemetry.jsonl", "faults.json")
+# a launch sets the files of the run from before aside, not removes them,
+# until its own record holds a tick: interrupted or failed before that, it
+# leaves that run as it was, with its own node logs (why it ended) beside
 ASIDE = ".run-before"
 
 
 def set_aside(out: str | Path) -> None:
-    """Move the results of the run in ``out`` (``RESULTS``) into
-    ``out/.run-before`` and remove its other files (``clear_run``)."""
+    """Move the files of the run in ``out`` (``RUN_FILES`` but its node
+    logs) into ``out/.run-before``, and remove its logs."""
     import os
 
     folder = Path(out)
     take_back(folder)  # a launch killed before its first tick left one there
-    held = [name for name in RESULTS if (folder / name).is_file()]
+    held = [name for name in RUN_FILES if name != "logs" and (folder / name).is_file()]
     if held:
         (folder / ASIDE).mkdir()
     for name in held:
@@ -111,9 +110,10 @@ def set_aside(out: str | Path) -> None:
 
 
 def take_back(out: str | Path) -> bool:
-    """The results ``set_aside`` in ``out`` put back when the record there
-    holds no tick (the launch since ended before its first), else dropped;
-    True when put back. Files of the run from before keep their times."""
+    """The run ``set_aside`` in ``out`` put back in place of what a launch
+    wrote since (its node logs kept) when the record there holds no tick
+    (that launch ended before its first), else dropped; True when put back.
+    The files put back keep their times."""
     import os
     import shutil
 
@@ -124,6 +124,9 @@ def take_back(out: str | Path) -> bool:
         return False
     back = not holds_a_tick(folder / "record.msgpack")
     if back:
+        for name in RUN_FILES:
+            if name != "logs" and (folder / name).is_file():
+                (folder / name).unlink()
         for path in aside.iterdir():
             os.replace(path, folder / path.name)
     shutil.rmtree(aside)
