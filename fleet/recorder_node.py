@@ -242,12 +242,19 @@ def main(sc: Scenario, opts: NodeOptions, out_path: Path) -> int:
 
 
 def collect_stats(bus: Bus, machine: RecorderMachine, expected: int,
-                   grace_s: float = 3.0) -> None:
-    """Wait (bounded) for the other nodes' counts."""
-    deadline = time.monotonic() + grace_s
-    while len(machine.stats) < expected and time.monotonic() < deadline:
-        item = bus.poll(max(0.01, deadline - time.monotonic()))
+                  quiet_s: float = 3.0, limit_s: float = 10.0) -> None:
+    """Wait for the other nodes' counts: until every one is in, ``quiet_s``
+    pass without one (a lost node sends none), or ``limit_s`` in all; a
+    node slow to end on a busy machine still gets in while others come."""
+    now = time.monotonic()
+    end, last = now + limit_s, now
+    while len(machine.stats) < expected:
+        wait = min(end, last + quiet_s) - time.monotonic()
+        if wait <= 0:
+            return
+        item = bus.poll(max(0.01, wait))
         if item is None:
             return
         if item[0] == "stats":
             machine.on_stats(item[2])
+            last = time.monotonic()

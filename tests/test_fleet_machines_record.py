@@ -110,6 +110,38 @@ def test_the_recorders_end_waits_for_the_final_entry_then_the_footer() -> None:
     assert rec2.finished  # an abort ends at once
 
 
+class _TimedBus:
+    """A bus whose samples come at given times, on a clock of its own."""
+
+    def __init__(self, arrivals: list[float]) -> None:
+        self.now, self.arrivals = 0.0, [(t, _stats("agent", i)) for i, t in enumerate(arrivals)]
+
+    def clock(self) -> float:
+        return self.now
+
+    def poll(self, timeout_s: float) -> tuple[str, str, bytes, None] | None:
+        if self.arrivals and self.arrivals[0][0] <= self.now + timeout_s:
+            self.now, payload = self.arrivals.pop(0)
+            return "stats", "k", payload, None
+        self.now += timeout_s
+        return None
+
+
+@pytest.mark.parametrize(("arrivals", "expected", "got", "ended_s"), [
+    ([1.0, 3.5, 6.0, 8.5], 4, 4, 8.5),  # each within 3 s of the last: all in, past 3 s
+    ([1.0], 3, 1, 4.0),                 # then silence (lost nodes): 3 s after the last
+    ([2.5 * k for k in range(1, 7)], 6, 4, 10.0),  # a steady trickle: 10 s in all
+])
+def test_the_recorder_waits_for_the_nodes_counts_while_they_come(
+        monkeypatch: pytest.MonkeyPatch, arrivals: list[float], expected: int, got: int,
+        ended_s: float) -> None:
+    bus = _TimedBus(arrivals)
+    monkeypatch.setattr(recorder_node.time, "monotonic", bus.clock)
+    machine = RecorderMachine(_scenario(), Counters())
+    recorder_node.collect_stats(bus, machine, expected)  # type: ignore[arg-type]
+    assert (len(machine.stats), bus.now) == (got, pytest.approx(ended_s))
+
+
 def test_the_recorders_telemetry_lines() -> None:
     """The world's and the channel's telemetry ride in their tick's ``rec``
     and ``chan``: one line each for ``telemetry.jsonl``, none for a second
