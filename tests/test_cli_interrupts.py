@@ -147,3 +147,26 @@ def test_a_second_interrupt_while_the_metrics_so_far_are_made_leaves_them_made(
         signal.signal(signal.SIGHUP, old)
     assert r.returncode == 130 and "metrics so far (partial)" in r.stderr, r.stderr
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["partial"] is True
+
+
+def test_a_part_without_the_recorder_launched_again_leaves_only_its_own_files(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A host's part that records nothing (agents 4-7) run again into its
+    folder: nothing is set aside to be put back (it never holds a record),
+    so the folder holds this launch's files, not the last one's."""
+    import auvhunt as ah
+    from auvhunt.fleet import launcher
+
+    out = tmp_path / "part"
+    out.mkdir()
+    (out / "nodes.json").write_text("the last launch's\n")
+
+    def part_ran(sc: object, folder: Path, *_: object, **kw: object) -> launcher.Launched:
+        (folder / "nodes.json").write_text("this launch's\n")
+        return launcher.Launched(folder / "record.msgpack", {"agent 4": 1}, None, {}, "r")
+
+    monkeypatch.setattr(launcher, "launch", part_ran)
+    fl = ah.launch(ah.load(STATIC), out=out, nodes="agents:4-7", run_id="r",
+                   connect=["tcp/127.0.0.1:7447"])
+    assert fl.record is None and (out / "nodes.json").read_text() == "this launch's\n"
+    assert sorted(p.name for p in out.iterdir()) == ["nodes.json"]

@@ -11,8 +11,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, with_seed, write_json
-from auvhunt.api.episodes import check_run_out, run_title, set_aside, shown_overrides, take_back
-from auvhunt.api.nodes import OpenWarning, check_hub, check_part, warn_if_open
+from auvhunt.api.episodes import (
+    check_run_out,
+    clear_run,
+    run_title,
+    set_aside,
+    shown_overrides,
+    take_back,
+)
+from auvhunt.api.nodes import OpenWarning, check_hub, check_part, records_here, warn_if_open
 from auvhunt.engine.record import Record
 from auvhunt.messages.values import Event, JsonMap
 from auvhunt.scenarios.schema import Scenario
@@ -99,6 +106,17 @@ def _signals_held() -> Iterator[None]:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+def _make_room(folder: Path, records: bool) -> None:
+    """Another run's files (under force) or this run's from before (its node
+    logs among them) out of ``folder``: what this launch leaves, cut short
+    or not, is its own. Where it ``records``, the run from before is set
+    aside until its record holds a tick, and put back if it ends before."""
+    if records:
+        set_aside(folder)
+    else:
+        clear_run(folder)
 
 
 def _partial_metrics(sc: Scenario, folder: Path) -> None:
@@ -354,11 +372,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
     if record_bus is not None:
         _check_bus_path(record_bus, force)
-    # another run's files (under force) or this run's from before (its node
-    # logs among them): what this launch leaves, cut short or not, is its
-    # own; the results of the run from before are set aside until its
-    # record holds a tick, and put back if it ends before that
-    set_aside(folder)
+    _make_room(folder, records_here(part, hub))
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,
                           listen=list(listen), connect=list(connect),

@@ -51,6 +51,14 @@ def warn_if_open(listen: Sequence[str], connect: Sequence[str] = (),
             stacklevel=3)
 
 
+def records_here(part: list[tuple[str, int]] | None, hub: bool) -> bool:
+    """Whether a launch of ``part`` (``check_part``; None: the whole fleet)
+    writes the record here: its part has the recorder, or the world with
+    ``hub``."""
+    roles = {"world", "recorder"} if part is None else {role for role, _ in part}
+    return "recorder" in roles or (hub and "world" in roles)
+
+
 def check_part(sc: Scenario, nodes: str | None, run_id: str | None,
                listen: Sequence[str], connect: Sequence[str]) -> list[tuple[str, int]] | None:
     """This machine's part of a fleet spread over machines (None: the whole

@@ -52,11 +52,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _recorder_here(args: argparse.Namespace, sc: Scenario) -> bool:
     """Whether this launch (checked: ``api.launch`` took it) wrote the record
     here: its part has the recorder, or the world with ``--hub``."""
-    from auvhunt.api.nodes import check_part
+    from auvhunt.api.nodes import check_part, records_here
 
-    part = check_part(sc, args.nodes, args.run_id, args.listen, args.connect)
-    roles = {"world", "recorder"} if part is None else {role for role, _ in part}
-    return "recorder" in roles or (args.hub and "world" in roles)
+    return records_here(check_part(sc, args.nodes, args.run_id, args.listen, args.connect),
+                        args.hub)
 
 
 def _launched(sc: Scenario, run_id: str, nodes: dict[str, int], pinned: bool) -> str:
