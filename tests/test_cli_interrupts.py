@@ -6,6 +6,7 @@ is started (the fast tier)."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import pytest
@@ -170,3 +171,30 @@ def test_a_part_without_the_recorder_launched_again_leaves_only_its_own_files(
                    connect=["tcp/127.0.0.1:7447"])
     assert fl.record is None and (out / "nodes.json").read_text() == "this launch's\n"
     assert sorted(p.name for p in out.iterdir()) == ["nodes.json"]
+
+
+def test_a_part_without_the_recorder_warns_of_the_tls_sessions_refused_at_its_nodes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The world's host (``--nodes world``, where outsiders knock) has no
+    metrics to count what Zenoh refused there: its launch warns of it, and
+    ``--strict`` exits 3."""
+    from auvhunt.fleet import launcher
+
+    def world_ran(sc: object, folder: Path, *_: object, **__: object) -> launcher.Launched:
+        (folder / "logs").mkdir(parents=True)
+        (folder / "logs" / "world.log").write_text(
+            "2026-12-25T09:00:00.000001Z  WARN acc-0 ThreadId(05) zenoh_link_tls::unicast: "
+            "received fatal alert: DecryptError. Hint: increase the system open file limit.\n")
+        return launcher.Launched(folder / "record.msgpack", {"world": 1}, 0, {}, "r")
+
+    monkeypatch.setattr(launcher, "launch", world_ran)
+    args = ("launch", str(STATIC), "--nodes", "world", "--listen", "tcp/127.0.0.1:7447",
+            "--run-id", "r")
+    r = cli_run(*args, "--out", str(tmp_path / "a"))
+    assert r.returncode == 0, r.stderr
+    assert ("warning: Zenoh refused 1 TLS session(s) at this host's nodes (a certificate of "
+            "another CA?), the earliest: world: received fatal alert: DecryptError") in r.stderr
+    with warnings.catch_warnings():  # a warning is shown once per place in one process
+        warnings.simplefilter("always")
+        r = cli_run(*args, "--strict", "--out", str(tmp_path / "b"))
+    assert r.returncode == 3 and "Zenoh refused 1 TLS session(s)" in r.stderr, r.stderr

@@ -43,6 +43,9 @@ class Fleet:
     record: Record | None
     metrics: FleetMetrics | None
     bus: JsonMap | None = None  # --record-bus: file, messages, topics, first_truth_tick
+    # a part without the recorder: the TLS sessions Zenoh refused at its nodes
+    # (the metrics, on the recorder's host, count that host's)
+    refused_sessions: int = 0
 
     def __repr__(self) -> str:  # a line, not the record (megabytes in a notebook)
         sc, m = self.scenario, self.metrics
@@ -233,6 +236,23 @@ def _warn_integrity(m: FleetMetrics) -> None:
     warnings.warn(IntegrityWarning(security_text(m["security"])), stacklevel=3)
 
 
+def _refused_here(folder: Path) -> int:
+    """The TLS sessions Zenoh refused at the nodes of a part without the
+    recorder (its logs), warned of as an IntegrityWarning when any: where
+    the world listens, outsiders knock."""
+    import warnings
+
+    from auvhunt.fleet.zenoh_log import refusals
+
+    refused = refusals(folder / "logs")
+    if n := refused["refused_sessions"]:
+        warnings.warn(IntegrityWarning(
+            f"Zenoh refused {n} TLS session(s) at this host's nodes (a certificate of another "
+            f"CA?), the earliest: {refused['first']}; the run's metrics, on the recorder's "
+            "host, count that host's only"), stacklevel=3)
+    return n
+
+
 def _check_bus_path(record_bus: str | Path, force: bool) -> None:
     """``--record-bus``: a file (made, with its folder, like --out's), and not
     one already there unless ``force``."""
@@ -395,7 +415,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
         raise _not_to_the_end(res, folder, before)
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
-        return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus)
+        return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus, _refused_here(folder))
     rec, m = _record_and_metrics(sc, res.record, res.nodes, res.faults, folder)
     if m["security"]["events"]:
         _warn_integrity(m)

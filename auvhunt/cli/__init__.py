@@ -120,8 +120,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         b = fl.bus
         print(f"recorded the bus to {b['file']}: {b['messages']} messages on {b['topics']} "
               f"keys, from tick {b['first_truth_tick']}")
-    if fl.metrics is None:
-        return EXIT_OK  # the metrics are made where the record is
+    if fl.metrics is None:  # the metrics are made where the record is
+        return EXIT_INTEGRITY if args.strict and fl.refused_sessions else EXIT_OK
     m = fl.metrics
     print(api.summary_line(m))
     if m["auvs_lost"]:

@@ -152,7 +152,8 @@ def _episode_commands(sub: Commands[_Parser]) -> None:
                     "node put and read only its own keys")
     la.add_argument("--strict", action="store_true", help="exit 3 when the nodes refused "
                     "anything the fleet's own nodes never send, or Zenoh refused a TLS "
-                    "session (metrics.json: security)")
+                    "session (metrics.json: security; a part without the recorder: at "
+                    "its own nodes)")
     la.add_argument("--record-bus", metavar="FILE.mcap", help="also record every message "
                     "of the run that reaches this host, raw (msgpack), to an MCAP file")
     la.add_argument("--agents-per-process", type=int, default=1, metavar="K",
