@@ -191,9 +191,23 @@ _LISTEN_HINTS = {"99": "this machine has no such address",
 def open_failure(text: str) -> str:
     """Why a session did not open, in one line: a listener that cannot bind
     names its endpoint and the reason, without Zenoh's source locations."""
-    bind = re.search(r"bound to (\S+?): \[.*?: (.*?) \(os error (\d+)\)", text)
-    if bind:
-        endpoint, reason, errno = bind.groups()
+    found = _bind_failure(text)
+    if found:
+        endpoint, reason, errno = found
         hint = _LISTEN_HINTS.get(errno)
         return (f"cannot listen on {endpoint}: {reason}" + (f" ({hint})" if hint else ""))
     return f"cannot open the Zenoh session: {zenoh_message(Exception(text))}"
+
+
+def _bind_failure(text: str) -> tuple[str, str, str] | None:
+    """(endpoint, reason, errno) of a listener that could not bind: TCP says
+    "bound to ENDPOINT: [...: why (os error N)", TLS and QUIC "new TLS
+    listener on ADDRESS: ADDRESS: why (os error N)"."""
+    tcp = re.search(r"bound to (\S+?): \[.*?: (.*?) \(os error (\d+)\)", text)
+    if tcp:
+        return tcp.group(1), tcp.group(2), tcp.group(3)
+    other = re.search(r"new (TLS|QUIC) listener on (\S+?): (?:\S+: )?(.*?) \(os error (\d+)\)",
+                      text)
+    if other:
+        return f"{other.group(1).lower()}/{other.group(2)}", other.group(3), other.group(4)
+    return None

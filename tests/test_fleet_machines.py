@@ -69,6 +69,18 @@ def test_the_endpoint_parser(text: str, proto: str, host: str, port: str, bare: 
 
 # -- the tick buffer ----------------------------------------------------------
 
+def test_a_listener_that_cannot_bind_is_named_in_tcp_and_in_tls() -> None:
+    """Zenoh words a taken port otherwise for TLS; both give the same line
+    (the TLS text as zenoh-python 1.x gave it on 2026-12-25)."""
+    from auvhunt.fleet.options import open_failure
+
+    tls = ("Can not create a new TLS listener on 127.0.0.1:17999: 127.0.0.1:17999: Address "
+           "already in use (os error 98)")
+    assert open_failure(tls) == ("cannot listen on tls/127.0.0.1:17999: Address already in "
+                                 "use (another process listens there already)")
+    assert open_failure("nothing we know").startswith("cannot open the Zenoh session: ")
+
+
 def test_the_tick_buffer_keeps_the_first_of_a_tick() -> None:
     counts = Counters()
     buf: TickBuffer[str] = TickBuffer(counts, "truth", ahead=2)

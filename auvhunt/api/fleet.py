@@ -341,7 +341,8 @@ def _not_to_the_end(res: Launched, folder: Path, before: bool) -> FleetError:
 
     detail = _failures(res.errors) or f"world exited with {res.world_rc}"
     kept = ("the run from before kept there, " if before else
-            f"record so far in {folder}/record.msgpack, " if "recorder" in res.nodes else "")
+            f"record so far in {folder}/record.msgpack, " if (folder / "record.msgpack").is_file()
+            else "no record, " if "recorder" in res.nodes else "")
     refused = refusals(folder / "logs")
     why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
            f"certificate of another CA?), the first: {refused['first']}"
@@ -402,7 +403,8 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                           pin_cores=pin_cores, on_start=on_start)
     except LaunchError as exc:
         kept = ("the run from before kept there" if take_back(folder)
-                else f"record so far in {folder}/record.msgpack")
+                else f"record so far in {folder}/record.msgpack"
+                if (folder / "record.msgpack").is_file() else "no record")
         raise FleetError(f"{exc}; every node stopped; {kept}, node logs in "
                          f"{folder}/logs") from None
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: every node is stopped
