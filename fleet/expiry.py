@@ -18,15 +18,25 @@ import math
 import time
 from pathlib import Path
 
-__all__ = ["CertClock", "expiry_note"]
+__all__ = ["CertClock", "expiry_note", "renew_advice"]
+
+
+def renew_advice(folder: Path) -> str:
+    """How to make new certificates for ``folder``: there, if it holds the
+    fleet's CA key; else where that key is (run here, ``certs --force``
+    would make another CA, which the other hosts do not trust)."""
+    if (folder / "ca.key").is_file():
+        return f"make new ones with auvhunt certs {folder} --force"
+    return ("make new ones with auvhunt certs --force in the folder that holds the fleet's "
+            f"ca.key (not here: {folder} has none, and a new CA would shut this host out) "
+            "and copy each host its files")
 
 
 def _expired(path: Path, folder: Path, when: dt.datetime, now: dt.datetime,
              so: str = "") -> str:
     return (f"{path.name} in {folder} expired at {when:%Y-%m-%d %H:%M:%S} UTC (this "
             f"machine's clock says {now:%Y-%m-%d %H:%M:%S} UTC), and an expired certificate "
-            f"closes its links{so}: make new ones with auvhunt certs --force, or check the "
-            "clock")
+            f"closes its links{so}: {renew_advice(folder)}, or check the clock")
 
 
 def expiry_note(folder: Path) -> str:

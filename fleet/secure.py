@@ -33,6 +33,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, TypedDict
 
+from auvhunt.fleet.expiry import renew_advice
 from auvhunt.fleet.names import NodeName
 
 if TYPE_CHECKING:
@@ -292,8 +293,7 @@ def check_identity(folder: Path, cn: str, valid_for_s: float = 0.0) -> None:
             raise SecureError(f"--secure {folder}: {f}: the {what} expires at "
                               f"{c.not_valid_after_utc:%Y-%m-%d %H:%M:%S} UTC, before the run "
                               f"can end ({valid_for_s:.0f} s from now, the launch's budget); "
-                              f"make new ones with auvhunt certs {folder} --force "
-                              f"{clock}")
+                              f"{renew_advice(folder)} {clock}")
     got = [str(a.value) for a in cert.subject.get_attributes_for_oid(
         x509.oid.NameOID.COMMON_NAME)]
     expected = common_names(folder).get(cn, cn)

@@ -72,6 +72,17 @@ def test_certificates_that_would_expire_during_the_run_are_refused_before_it(
                                                r"this machine's clock says") as err:
         ah.launch(sc, out=tmp_path / "run", secure=short)
     assert "\n" not in str(err.value) and not (tmp_path / "run").exists()
+    assert f"make new ones with auvhunt certs {short} --force" in str(err.value)
+    # an agent's host has the CA's certificate, not its key: renewing there
+    # would make a CA the other hosts do not trust
+    host = tmp_path / "host2"
+    host.mkdir()
+    for name in ("ca.pem", "agent-3.pem", "agent-3.key", "names.json"):
+        if (short / name).exists():
+            (host / name).write_bytes((short / name).read_bytes())
+    with pytest.raises(SecureError, match=r"in the folder that holds the fleet's ca.key \(not "
+                                          r"here: .*host2 has none"):
+        check_identity(host, "agent-3", valid_for_s=3600)
 
 
 def test_the_access_rules_give_each_node_its_own_keys_only() -> None:
