@@ -32,9 +32,10 @@ TLS_TARGET = "zenoh_link_tls::unicast=warn"
 # received fatal alert: DecryptError. Hint: increase the system open file limit.'
 _REFUSED = re.compile(r"^(\S+)\s+(?:WARN|ERROR) \S+ \S+ zenoh_link_tls::unicast: (.*?)"
                       r"(?:\.? Hint: .*)?$")
-# what makes an accept error a refusal of the peer's certificate or TLS, not
+# what makes an accept error a refusal of the peer's certificate or TLS (a
+# plain peer's bytes are a "corrupt message of type InvalidContentType"), not
 # a closed or idle connection (a TCP probe, a timeout) or the machine's limits
-_REFUSAL = re.compile(r"alert|certificate", re.IGNORECASE)
+_REFUSAL = re.compile(r"alert|certificate|corrupt message", re.IGNORECASE)
 _NOT_REFUSAL = re.compile(r"eof|timeout|timed out|open files|NODELAY|LINGER|reset by peer",
                           re.IGNORECASE)
 

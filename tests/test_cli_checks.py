@@ -227,7 +227,7 @@ def test_launch_strict_exits_3_on_integrity_events(monkeypatch: pytest.MonkeyPat
 
 def test_what_zenoh_refused_is_counted_from_the_node_logs(tmp_path: Path) -> None:
     """Refused TLS handshakes (Zenoh's TLS listener, warn: an alert, a
-    certificate error) are counted from the node logs, the earliest named;
+    certificate error, a plain peer's bytes) are counted from the node logs, the earliest named;
     connections closed before their handshake (a TCP probe), timeouts,
     Zenoh's other warnings, its access decisions (which it logs per subject,
     in clean runs too) and the nodes' own lines are not. A secure node's
@@ -250,14 +250,16 @@ def test_what_zenoh_refused_is_counted_from_the_node_logs(tmp_path: Path) -> Non
         "2026-12-23T22:28:58.200001Z  WARN net-0 ThreadId(03) zenoh_link_tls::utils: Skipping "
         "name verification of TLS server\n"
         f"2026-12-23T22:28:59.000001Z ERROR acc-0 ThreadId(05) {tls} peer sent no "
-        f"certificates{hint}\n")
+        f"certificates{hint}\n"
+        f"2026-12-23T22:28:59.500001Z  WARN acc-0 ThreadId(05) {tls} received corrupt "
+        f"message of type InvalidContentType{hint}\n")
     (logs / "channel.log").write_text(
         f"2026-12-23T22:29:01.000001Z TRACE rx-1 ThreadId(07) {acl} CertCommonName(agent-1) "
         "is authorized to Put (ingress) on auvhunt/r/tx/1\n"
         f"2026-12-23T22:29:02.000001Z TRACE rx-1 ThreadId(07) {acl} CertCommonName(agent-3) "
         "is unauthorized to Put (ingress) on auvhunt/r/truth\n")
     got = refusals(logs)
-    assert got == {"refused_sessions": 2,
+    assert got == {"refused_sessions": 3,
                    "first": "world: received fatal alert: DecryptError"}, got
     assert refusals(tmp_path / "none") == {"refused_sessions": 0, "first": ""}
     assert node_log_filter(None) == node_log_filter("") == SECURE_DEFAULT
