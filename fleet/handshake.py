@@ -67,7 +67,7 @@ def wait_for_fleet(bus: Bus, n: int, mine: list[str], tap: bool = False,
     while not (want <= ready and bus.matched(mine)):
         now = time.monotonic()
         if now > deadline:
-            reason = _start_failure(want, seen, ready)
+            reason = _start_failure(want, seen, ready, bus.opts.secure is not None)
             bus.put_ctl(Abort(reason))
             raise NodeError(f"start timeout ({bus.opts.start_timeout_s:g} s): {reason}")
         if want <= seen and now >= next_call:
@@ -121,14 +121,21 @@ def differences(mine: JsonMap, theirs: object, most: int = 4) -> str:
     return f"{shown}{more} (its scenario file, --set or --seed differ)"
 
 
-def _start_failure(want: set[NodeName], seen: set[NodeName], ready: set[NodeName]) -> str:
-    """Why the fleet did not start: nodes never seen, or seen but unable to
-    reach the nodes they publish to (on several hosts: a node listening on an
-    address the others cannot reach)."""
+def _start_failure(want: set[NodeName], seen: set[NodeName], ready: set[NodeName],
+                   secure: bool = False) -> str:
+    """Why the fleet did not start: nodes never seen (in secure mode perhaps
+    kept out by this host's access rules), or seen but unable to reach the
+    nodes they publish to (on several hosts: a node listening on an address
+    the others cannot reach)."""
     def names(nodes: set[NodeName]) -> str:
         return ", ".join(n.label for n in sorted(nodes))
     if want - seen:
-        return f"missing {names(want - seen)}"
+        # a certificate this host's names.json does not give the node (one
+        # made by --revoke, names.json not copied here) is denied by the rules
+        rules = ("; in secure mode also a certificate that this host's names.json does not "
+                 "name (after auvhunt certs --revoke, copy names.json to every host)"
+                 if secure else "")
+        return f"missing {names(want - seen)}{rules}"
     if want - ready:
         return (f"{names(want - ready)} alive but not reaching the nodes they publish "
                 "to (across hosts every node must listen on an address the other hosts "

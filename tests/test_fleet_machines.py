@@ -81,6 +81,20 @@ def test_a_listener_that_cannot_bind_is_named_in_tcp_and_in_tls() -> None:
     assert open_failure("nothing we know").startswith("cannot open the Zenoh session: ")
 
 
+def test_a_missing_node_in_secure_mode_points_to_the_access_rules_too() -> None:
+    """A node whose new certificate (auvhunt certs --revoke) this host's
+    names.json does not name is kept out by the rules, never seen: the
+    start timeout names it, and in secure mode names.json as a cause."""
+    from auvhunt.fleet.handshake import _start_failure
+
+    want = {NodeName("agent", 3), NodeName("channel")}
+    seen = {NodeName("channel")}
+    assert _start_failure(want, seen, seen) == "missing agent 3"
+    assert _start_failure(want, seen, seen, secure=True) == (
+        "missing agent 3; in secure mode also a certificate that this host's names.json does "
+        "not name (after auvhunt certs --revoke, copy names.json to every host)")
+
+
 def test_the_tick_buffer_keeps_the_first_of_a_tick() -> None:
     counts = Counters()
     buf: TickBuffer[str] = TickBuffer(counts, "truth", ahead=2)
