@@ -338,10 +338,15 @@ class Bus:
             return f"no world node of run {self.opts.run_id!r} appeared {wait}"
         idle = [e for e in ends if probe(e) == "nothing"]
         if idle:
+            # a world that gave up its own start (its timeout, or a node it
+            # refused) has closed its listener by the time this one gives up
             return (f"nothing listens at {', '.join(idle)} ({wait}): is the world "
-                    "running there, and reachable from this machine?")
+                    "running there, and reachable from this machine? (A world that gave "
+                    "up its start before this node did listens no more: its log says "
+                    "why; give the world's part the longest --start-timeout)")
         extra = (", or a peer that refused this node's certificate (one of another "
-                 "CA, or expired)" if self.opts.secure else "")
+                 "CA, or expired) or whose names.json does not name it" if self.opts.secure
+                 else "")
         return (f"something listens at {', '.join(ends)}, but no world node of run "
                 f"{self.opts.run_id!r} appeared there {wait}: another --run-id{extra}?")
 
