@@ -198,3 +198,61 @@ def test_a_part_without_the_recorder_warns_of_the_tls_sessions_refused_at_its_no
         warnings.simplefilter("always")
         r = cli_run(*args, "--strict", "--out", str(tmp_path / "b"))
     assert r.returncode == 3 and "Zenoh refused 1 TLS session(s)" in r.stderr, r.stderr
+
+
+def test_the_run_from_before_comes_back_on_every_way_a_launch_ends_without_a_tick(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nodes that all end well yet leave no tick, or an error of any kind
+    in the launcher: the run from before is put back, whole, and the first
+    is an error that says so (no metrics made from the old record)."""
+    import auvhunt as ah
+    from auvhunt.fleet import launcher
+
+    out = tmp_path / "run"
+    ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def no_tick(sc: object, folder: Path, *_: object, **__: object) -> launcher.Launched:
+        (folder / "nodes.json").write_text("this launch's\n")
+        return launcher.Launched(folder / "record.msgpack", {"world": 1, "recorder": 2}, 0, {},
+                                 "r")
+
+    def fails(*_: object, **__: object) -> None:
+        raise OSError(24, "Too many open files")
+
+    sc = ah.load(STATIC, {"run.steps": 4})
+    monkeypatch.setattr(launcher, "launch", no_tick)
+    with pytest.raises(ah.FleetError, match="the recorder wrote no tick of the run; the run "
+                                            "from before kept there"):
+        ah.launch(sc, out=out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    monkeypatch.setattr(launcher, "launch", fails)
+    with pytest.raises(OSError, match="Too many open files"):
+        ah.launch(sc, out=out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_move_aside_cut_short_is_finished_and_a_failed_start_is_no_launched_run(
+        tmp_path: Path) -> None:
+    """A kill in the middle of setting aside (or putting back) leaves files
+    in ``.run-before.part``: the next run into the folder puts them back.
+    A launch that failed its start (nodes.json, a record with no tick)
+    holds nothing an in-process run would drop: ``auvhunt run`` goes in."""
+    import auvhunt as ah
+    from auvhunt.api.episodes import take_back
+
+    out = tmp_path / "run"
+    ah.run(ah.load(STATIC, {"run.steps": 4})).save(out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / ".run-before.part").mkdir()  # cut short after the record moved
+    (out / "record.msgpack").rename(out / ".run-before.part" / "record.msgpack")
+    assert take_back(out) is False
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    failed = tmp_path / "failed"
+    failed.mkdir()
+    (failed / "nodes.json").write_text('{"nodes": {}}\n')
+    header_only = ah.run(ah.load(STATIC, {"run.steps": 4})).record
+    header_only.ticks = []
+    header_only.write(failed / "record.msgpack")
+    r = cli_run("run", str(STATIC), "--set", "run.steps=4", "--out", str(failed))
+    assert r.returncode == 0, r.stderr

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, with_seed, write_json
-from auvhunt.engine.record import Record, as_read, read_header, record_header
+from auvhunt.engine.record import Record, as_read, holds_a_tick, read_header, record_header
 from auvhunt.scenarios.schema import Overrides, Scenario
 from auvhunt.scenarios.schema import load as _load
 
@@ -72,7 +72,8 @@ def _set_text(shown: dict[str, str]) -> str:
 # telemetry, faults and logs) write into their folder: what --force replaces;
 # a file named by the user there (an export, a bus recording) stays
 RUN_FILES = ("metrics.json", "record.msgpack", "trajectory.png", "detail.png",
-             "scenario.toml", "nodes.json", "telemetry.jsonl", "faults.json", "logs")
+             "scenario.toml", "nodes.json", "telemetry.jsonl", "faults.json", "logs",
+             "record.msgpack.part")  # (a recorder killed before its header was in)
 
 
 def clear_run(out: str | Path) -> None:
@@ -90,8 +91,11 @@ def clear_run(out: str | Path) -> None:
 
 # a launch sets the files of the run from before aside, not removes them,
 # until its own record holds a tick: interrupted or failed before that, it
-# leaves that run as it was, with its own node logs (why it ended) beside
+# leaves that run as it was, with its own node logs (why it ended) beside.
+# Files move through ``.run-before.part``, whose files always belong back in
+# the folder: a move cut short (a kill) is finished the next time.
 ASIDE = ".run-before"
+_MOVING = ASIDE + ".part"
 
 
 def set_aside(out: str | Path) -> None:
@@ -103,9 +107,10 @@ def set_aside(out: str | Path) -> None:
     take_back(folder)  # a launch killed before its first tick left one there
     held = [name for name in RUN_FILES if name != "logs" and (folder / name).is_file()]
     if held:
-        (folder / ASIDE).mkdir()
-    for name in held:
-        os.replace(folder / name, folder / ASIDE / name)
+        (folder / _MOVING).mkdir()
+        for name in held:
+            os.replace(folder / name, folder / _MOVING / name)
+        os.replace(folder / _MOVING, folder / ASIDE)
     clear_run(folder)
 
 
@@ -114,12 +119,10 @@ def take_back(out: str | Path) -> bool:
     wrote since (its node logs kept) when the record there holds no tick
     (that launch ended before its first), else dropped; True when put back.
     The files put back keep their times."""
-    import os
     import shutil
 
-    from auvhunt.engine.record import holds_a_tick
-
     folder, aside = Path(out), Path(out) / ASIDE
+    _finish_moving(folder)
     if not aside.is_dir():
         return False
     back = not holds_a_tick(folder / "record.msgpack")
@@ -127,10 +130,23 @@ def take_back(out: str | Path) -> bool:
         for name in RUN_FILES:
             if name != "logs" and (folder / name).is_file():
                 (folder / name).unlink()
-        for path in aside.iterdir():
-            os.replace(path, folder / path.name)
-    shutil.rmtree(aside)
+        aside.rename(folder / _MOVING)
+        _finish_moving(folder)
+    else:
+        shutil.rmtree(aside)
     return back
+
+
+def _finish_moving(folder: Path) -> None:
+    """The files of ``.run-before.part`` back in ``folder`` (a move that was
+    cut short, or one under way)."""
+    import os
+
+    moving = folder / _MOVING
+    if moving.is_dir():
+        for path in moving.iterdir():
+            os.replace(path, folder / path.name)
+        moving.rmdir()
 
 
 def run_title(rec: Record, m: EpisodeMetrics | None, launched: bool,
@@ -235,7 +251,8 @@ def _other_run(out: str | Path, sc: Scenario, launch: bool) -> None:
     # a launch's metrics say so; a launch killed before it wrote them left
     # its record and nodes.json (an in-process run writes its metrics)
     launched = (isinstance(m, dict) and "runtime" in m) or (
-        not path.is_file() and (folder / "nodes.json").is_file())
+        not path.is_file() and (folder / "nodes.json").is_file()
+        and holds_a_tick(folder / "record.msgpack"))
     if not launch and launched:
         raise ArgumentError(f"{out}: holds a launched run, whose runtime, network and "
                             f"footer an in-process run would drop; {again}")

@@ -332,6 +332,21 @@ def _check_plugins_installed(sc: Scenario) -> None:
                                 "docs/plugins.md)")
 
 
+def _kept(folder: Path, before: bool) -> str:
+    """What a launch that ended badly leaves in ``folder``, as a clause that
+    ends in ', ': the run from before (``before``: this one recorded no
+    tick), the record so far, or nothing of a record ('' where none is
+    made)."""
+    from auvhunt.engine.record import holds_a_tick
+
+    record = folder / "record.msgpack"
+    if before:
+        return "the run from before kept there, "
+    if holds_a_tick(record):
+        return f"record so far in {record}, "
+    return "no tick recorded, " if record.is_file() else ""
+
+
 def _not_to_the_end(res: Launched, folder: Path, before: bool) -> FleetError:
     """Why a launch's fleet did not run to the end: the nodes that failed
     and why, the TLS sessions Zenoh refused on this machine (a certificate
@@ -340,9 +355,7 @@ def _not_to_the_end(res: Launched, folder: Path, before: bool) -> FleetError:
     from auvhunt.fleet.zenoh_log import refusals
 
     detail = _failures(res.errors) or f"world exited with {res.world_rc}"
-    kept = ("the run from before kept there, " if before else
-            f"record so far in {folder}/record.msgpack, " if (folder / "record.msgpack").is_file()
-            else "no record, " if "recorder" in res.nodes else "")
+    kept = _kept(folder, before)
     refused = refusals(folder / "logs")
     why = (f"; Zenoh refused {refused['refused_sessions']} TLS session(s) here (a "
            f"certificate of another CA?), the first: {refused['first']}"
@@ -402,19 +415,28 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
                           agents_per_process=agents_per_process, hub=hub,
                           pin_cores=pin_cores, on_start=on_start)
     except LaunchError as exc:
-        kept = ("the run from before kept there" if take_back(folder)
-                else f"record so far in {folder}/record.msgpack"
-                if (folder / "record.msgpack").is_file() else "no record")
-        raise FleetError(f"{exc}; every node stopped; {kept}, node logs in "
-                         f"{folder}/logs") from None
+        raise FleetError(f"{exc}; every node stopped; {_kept(folder, take_back(folder))}node "
+                         f"logs in {folder}/logs") from None
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP: every node is stopped
         with _signals_held():  # a second Ctrl-C would leave no metrics
             if not take_back(folder):
                 _partial_metrics(sc, folder)
         raise
-    before = take_back(folder)
+    except BaseException:  # whatever ended it, the run from before is not left hidden
+        take_back(folder)
+        raise
+    return _ended(sc, res, folder, take_back(folder))
+
+
+def _ended(sc: Scenario, res: Launched, folder: Path, before: bool) -> Fleet:
+    """A launch whose nodes have ended: its Fleet, with its metrics where
+    the record is; FleetError if it did not run to the end (``before``:
+    it recorded no tick, and the run from before was put back)."""
     if res.world_rc not in (0, None) or res.errors:
         raise _not_to_the_end(res, folder, before)
+    if before:  # every node ended well, yet no tick came to the record
+        raise FleetError(f"the recorder wrote no tick of the run; {_kept(folder, before)}node "
+                         f"logs in {folder}/logs")
     bus = res.bus.summary() if res.bus is not None else None
     if "recorder" not in res.nodes:  # the metrics are made where the record is
         return Fleet(sc, folder, res.run_id, res.nodes, None, None, bus, _refused_here(folder))
