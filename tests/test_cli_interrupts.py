@@ -118,7 +118,7 @@ def test_a_second_interrupt_while_the_metrics_so_far_are_made_leaves_them_made(
     import signal
 
     import auvhunt as ah
-    from auvhunt.api import fleet
+    from auvhunt.api import outcome
     from auvhunt.fleet import launcher
 
     class SecondSignal(Exception):
@@ -132,14 +132,14 @@ def test_a_second_interrupt_while_the_metrics_so_far_are_made_leaves_them_made(
         ah.run(ah.load(STATIC, {"run.steps": 3})).record.write(folder / "record.msgpack")
         raise KeyboardInterrupt
 
-    partial = fleet._partial_metrics
+    partial = outcome._partial_metrics
 
     def hit_again(*args: object) -> None:
         os.kill(os.getpid(), signal.SIGHUP)  # as a second Ctrl-C would come
         partial(*args)  # type: ignore[arg-type]
 
     monkeypatch.setattr(launcher, "launch", ticks_then_interrupted)
-    monkeypatch.setattr(fleet, "_partial_metrics", hit_again)
+    monkeypatch.setattr(outcome, "_partial_metrics", hit_again)
     old = signal.signal(signal.SIGHUP, raise_second)
     try:
         r = cli_run("launch", str(STATIC), "--set", "run.steps=3", "--out", str(tmp_path / "r"))

@@ -358,7 +358,7 @@ def test_a_part_names_the_scripted_faults_that_another_parts_launcher_ran() -> N
     pause acts on, nor the world (whose launcher cuts links), says where
     those faults are instead of an empty list claiming none happened."""
     import auvhunt as ah
-    from auvhunt.api.fleet import faults_elsewhere
+    from auvhunt.api.outcome import faults_elsewhere
     from tests.conftest import ROOT
 
     sc = ah.load(ROOT / "scenarios" / "deploy_faults.toml", [
