@@ -32,6 +32,7 @@ from auvhunt.fleet.endpoints import (
     default_listen,
     exposed,
     host_towards,
+    no_world_reason,
     parse_endpoint,
     probe,
     reach,
@@ -325,30 +326,10 @@ class Bus:
                 return seen
 
     def _no_world(self) -> str:
-        """Why no world came: nothing listens at the endpoint, or something
-        does but it is not a world of this run (another run id; in secure
-        mode, a peer that refused this node's certificate)."""
-        wait = f"within {self.opts.start_timeout_s:g} s"
-        ends = [e for e in self.opts.connect if e.startswith(("tcp/", "tls/"))]
-        others = sorted(self.other_worlds - {self.opts.run_id})
-        if others:
-            return (f"no world node of run {self.opts.run_id!r} appeared {wait}, but one of "
-                    f"run {', '.join(map(repr, others))} did: another --run-id?")
-        if not ends:
-            return f"no world node of run {self.opts.run_id!r} appeared {wait}"
-        idle = [e for e in ends if probe(e) == "nothing"]
-        if idle:
-            # a world that gave up its own start (its timeout, or a node it
-            # refused) has closed its listener by the time this one gives up
-            return (f"nothing listens at {', '.join(idle)} ({wait}): is the world "
-                    "running there, and reachable from this machine? (A world that gave "
-                    "up its start before this node did listens no more: its log says "
-                    "why; give the world's part the longest --start-timeout)")
-        extra = (", or a peer that refused this node's certificate (one of another "
-                 "CA, or expired) or whose names.json does not name it" if self.opts.secure
-                 else "")
-        return (f"something listens at {', '.join(ends)}, but no world node of run "
-                f"{self.opts.run_id!r} appeared there {wait}: another --run-id{extra}?")
+        """Why no world came (``endpoints.no_world_reason``)."""
+        o = self.opts
+        return no_world_reason(o.connect, o.run_id, o.start_timeout_s, bool(o.secure),
+                               self.other_worlds)
 
     def expiry_note(self) -> str:
         """Secure mode: a clause naming a certificate of the folder that has

@@ -162,3 +162,32 @@ def interface_addresses() -> list[str]:
                 continue
             out.append(socket.inet_ntoa(raw[20:24]))
     return out
+
+
+def no_world_reason(connect: list[str], run_id: str, start_timeout_s: float, secure: bool,
+                    other_worlds: set[str]) -> str:
+    """Why no world of run ``run_id`` came to a node that connects to
+    ``connect``: a world of another run did (``other_worlds``), nothing
+    listens at the endpoint, or something does but it is not a world of this
+    run (another run id; in ``secure`` mode, a peer that refused this node's
+    certificate)."""
+    wait = f"within {start_timeout_s:g} s"
+    ends = [e for e in connect if e.startswith(("tcp/", "tls/"))]
+    others = sorted(other_worlds - {run_id})
+    if others:
+        return (f"no world node of run {run_id!r} appeared {wait}, but one of "
+                f"run {', '.join(map(repr, others))} did: another --run-id?")
+    if not ends:
+        return f"no world node of run {run_id!r} appeared {wait}"
+    idle = [e for e in ends if probe(e) == "nothing"]
+    if idle:
+        # a world that gave up its own start (its timeout, or a node it
+        # refused) has closed its listener by the time this one gives up
+        return (f"nothing listens at {', '.join(idle)} ({wait}): is the world "
+                "running there, and reachable from this machine? (A world that gave "
+                "up its start before this node did listens no more: its log says "
+                "why; give the world's part the longest --start-timeout)")
+    extra = (", or a peer that refused this node's certificate (one of another "
+             "CA, or expired) or whose names.json does not name it" if secure else "")
+    return (f"something listens at {', '.join(ends)}, but no world node of run "
+            f"{run_id!r} appeared there {wait}: another --run-id{extra}?")
