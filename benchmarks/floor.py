@@ -14,14 +14,16 @@ mode, express publishers, each process reading its subscriber's channel
 checked against the in-process one, bit for bit.
 
 So the floor's tick is the in-process work plus two hops (one to the
-agents, one back) and the cheapest encoding; no protocol between two
-Python processes over Zenoh on this machine does less. Per round, with
+agents, one back) and pickle's encoding. Per round, with
 the in-process tick of the same scenario taken as benchmarks/fleet_cpu.py
 takes it (the faster of a 300-tick episode before and one after): the
 floor with 1 (and 2: the brains side by side on the two cores) processes
 of agents, mid-run (ticks 500 to the end of a 2,000-tick run), and the
 launched fleet (`auvhunt launch --agents-per-process 8 --hub`, mid-run,
-benchmarks/fleet_cpu.py); ms per tick and each over in-process.
+benchmarks/fleet_cpu.py); ms per tick and each over in-process. Each side
+times its pickling on the tick's path (both ways; of two processes of
+agents the slower's), and the floor less it is given too: what the split
+and the hops cost without any encoding.
 Usage: python benchmarks/floor.py [--rounds R] [--processes 1,2] [--fleet yes|no]
 """
 
@@ -88,18 +90,23 @@ def world(endpoint: str, parts: int) -> None:
             raise SystemExit("world: an answer before every hello")
     w = World(sc, stream(sc.run.seed, ROLE_WORLD))
     channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
-    rec, stamps = Record(record_header(sc)), []
+    rec, stamps, coding_s = Record(record_header(sc)), [], []  # coding: pickle, both ways
 
     def exchange(ticks: Any, st: Any, observations: Any) -> Exchanged:
         inboxes, fates = channel.deliver(st.t_s)
-        pub.put(pickle.dumps((observations, inboxes), protocol=5))
+        t0 = time.perf_counter()
+        data = pickle.dumps((observations, inboxes), protocol=5)
+        coding = time.perf_counter() - t0
+        pub.put(data)
         answers = [sub.recv() for _ in range(parts)]
         commands, packets, compute_s = {}, [], 0.0
+        t0 = time.perf_counter()
         for a in sorted(answers, key=lambda a: int(str(a.key_expr).rsplit("/", 1)[1])):
             c, p, t = pickle.loads(a.payload.to_bytes())
             commands.update(c)
             packets += p
             compute_s += t
+        coding_s.append(coding + time.perf_counter() - t0)
         channel.transmit(st.t_s, packets, st.pos_m, ticks.active)
         sent, dropped = channel.take_sent()
         stamps.append(time.perf_counter())
@@ -108,7 +115,8 @@ def world(endpoint: str, parts: int) -> None:
     Ticks(sc, w, Lockstep()).run(exchange, rec.ticks.append)
     pub.put(b"stop")
     ms = 1e3 * (stamps[-1] - stamps[SKIP]) / (len(stamps) - 1 - SKIP)
-    print(json.dumps({"ms_per_tick": ms, "ticks": len(rec.ticks),
+    coding_ms = 1e3 * sum(coding_s[SKIP + 1:]) / (len(stamps) - 1 - SKIP)
+    print(json.dumps({"ms_per_tick": ms, "coding_ms": coding_ms, "ticks": len(rec.ticks),
                       "record": hashlib.sha256(rec.ticks_bytes()).hexdigest()}))
     time.sleep(0.2)  # the stop on its way before the session closes
     s.close()
@@ -125,24 +133,33 @@ def agents(endpoint: str, part: int, parts: int) -> None:
     brains = {i: Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)) for i in mine}
     s, pub, sub = session("agents", endpoint, part)  # the world hears floor/out/PART
     pub.put(b"hello")
+    coding_s = []  # pickle, both ways, per tick
     for _ in range(TICKS + 2):
         data = sub.recv().payload.to_bytes()
         if data == b"stop":
             break
+        t0 = time.perf_counter()
         observations, inboxes = pickle.loads(data)
+        coding = time.perf_counter() - t0
         commands, packets, compute_s = {}, [], 0.0
         for i, brain in brains.items():
             t0 = time.perf_counter()
             commands[i], out = brain.step(observations[i], inboxes[i])
             compute_s += time.perf_counter() - t0
             packets += out
-        pub.put(pickle.dumps((commands, packets, compute_s), protocol=5))
+        t0 = time.perf_counter()
+        answer = pickle.dumps((commands, packets, compute_s), protocol=5)
+        coding_s.append(coding + time.perf_counter() - t0)
+        pub.put(answer)
+    print(json.dumps({"coding_ms": 1e3 * sum(coding_s[SKIP:]) / max(1, len(coding_s) - SKIP)}))
     s.close()
 
 
-def split(parts: int, reference: str) -> float:
-    """One floor run with ``parts`` processes of agents: its ms per tick;
-    exits if its record is not ``reference`` (the in-process one's digest)."""
+def split(parts: int, reference: str) -> tuple[float, float]:
+    """One floor run with ``parts`` processes of agents: its ms per tick,
+    and the ms of it that pickling takes on the tick's path (the world's,
+    and the slowest agents' process's: side by side, only one waits); exits
+    if its record is not ``reference`` (the in-process one's digest)."""
     from auvhunt.fleet.endpoints import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -152,11 +169,10 @@ def split(parts: int, reference: str) -> float:
                               stdout=subprocess.PIPE, text=True)]
     try:
         time.sleep(0.3)
-        procs += [subprocess.Popen([*me, "agents", endpoint, str(p), str(parts)], env=env)
-                  for p in range(parts)]
+        procs += [subprocess.Popen([*me, "agents", endpoint, str(p), str(parts)], env=env,
+                                   stdout=subprocess.PIPE, text=True) for p in range(parts)]
         out, _ = procs[0].communicate(timeout=600)
-        for p in procs[1:]:
-            p.wait(timeout=30)
+        theirs = [json.loads(p.communicate(timeout=30)[0])["coding_ms"] for p in procs[1:]]
     finally:
         for p in procs:
             if p.poll() is None:
@@ -166,7 +182,7 @@ def split(parts: int, reference: str) -> float:
     if got["record"] != reference:
         raise SystemExit(f"floor with {parts} process(es) of agents: its record is not the "
                          "in-process one")
-    return float(got["ms_per_tick"])
+    return float(got["ms_per_tick"]), float(got["coding_ms"]) + max(theirs)
 
 
 def main() -> int:
@@ -193,11 +209,12 @@ def main() -> int:
     if args.rounds < 1:
         ap.error(f"--rounds {args.rounds}: give 1 or more")
     fleet_args = argparse.Namespace(count=8, agents_per_process=8, window=3.0)
-    print("| round | in-process ms | " + " | ".join(f"floor, {p} agents' process(es) ms"
-                                                    for p in counts)
-          + " | fleet ms | " + " | ".join(f"floor {p} / in-process" for p in counts)
+    print("| round | in-process ms | "
+          + " | ".join(f"floor, {p} agents' process(es) ms (of it pickling)" for p in counts)
+          + " | fleet ms | " + " | ".join(f"floor {p} / in-process | floor {p} less pickling "
+                                          "/ in-process" for p in counts)
           + f" | fleet / in-process | fleet / floor {counts[0]} |")
-    print("|---" * (4 + 2 * len(counts) + 1) + "|")
+    print("|---" * (4 + 3 * len(counts) + 1) + "|")
     from auvhunt.engine.inprocess import run_episode
 
     reference = hashlib.sha256(run_episode(scenario()).record.ticks_bytes()).hexdigest()
@@ -213,10 +230,11 @@ def main() -> int:
 
             local_ms = 1000.0 / in_process_tps(load(SCENARIO, ["run.steps=300",
                                                                "run.settle_steps=300"]))
-        fleet = ((f"{fleet_ms:.3f}", f"{fleet_ms / local_ms:.2f}", f"{fleet_ms / floors[0]:.2f}")
+        fleet = ((f"{fleet_ms:.3f}", f"{fleet_ms / local_ms:.2f}", f"{fleet_ms / floors[0][0]:.2f}")
                  if args.fleet == "yes" else ("-", "-", "-"))  # not measured
-        print(f"| {r + 1} | {local_ms:.3f} | " + " | ".join(f"{f:.3f}" for f in floors)
-              + f" | {fleet[0]} | " + " | ".join(f"{f / local_ms:.2f}" for f in floors)
+        print(f"| {r + 1} | {local_ms:.3f} | "
+              + " | ".join(f"{f:.3f} ({c:.3f})" for f, c in floors) + f" | {fleet[0]} | "
+              + " | ".join(f"{f / local_ms:.2f} | {(f - c) / local_ms:.2f}" for f, c in floors)
               + f" | {fleet[1]} | {fleet[2]} |", flush=True)
     return 0
 
