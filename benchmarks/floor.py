@@ -6,25 +6,28 @@ record kept in memory) and, at each exchange, puts every agent's
 observation and inbox to the process(es) of agents as one message and
 waits for their commands and packets, one message from each; the agents'
 process steps the same brains as the in-process runtime. Nothing else: no
-checks, signatures, machines, telemetry or recorder, and pickle on the
-wire (the cheapest way to carry these objects: both ends are this
-benchmark's own processes on loopback). The launcher's Zenoh pools, peer
+checks, signatures, machines, telemetry or recorder. On the wire, pickle
+(the objects as they are: both ends are this benchmark's own processes on
+loopback) or, with ``--wire msgpack``, the fleet's own messages
+(``to_wire`` and ``from_wire`` of the observations, packets and commands,
+gathered into one msgpack array each way). The launcher's Zenoh pools, peer
 mode, express publishers, each process reading its subscriber's channel
 (the cheapest hand-off, benchmarks/handoff.py). Each run's record is
 checked against the in-process one, bit for bit.
 
 So the floor's tick is the in-process work plus two hops (one to the
-agents, one back) and pickle's encoding. Per round, with
+agents, one back) and the encoding. Per round, with
 the in-process tick of the same scenario taken as benchmarks/fleet_cpu.py
 takes it (the faster of a 300-tick episode before and one after): the
 floor with 1 (and 2: the brains side by side on the two cores) processes
 of agents, mid-run (ticks 500 to the end of a 2,000-tick run), and the
 launched fleet (`auvhunt launch --agents-per-process 8 --hub`, mid-run,
 benchmarks/fleet_cpu.py); ms per tick and each over in-process. Each side
-times its pickling on the tick's path (both ways; of two processes of
-agents the slower's), and the floor less it is given too: what the split
-and the hops cost without any encoding.
-Usage: python benchmarks/floor.py [--rounds R] [--processes 1,2] [--fleet yes|no]
+times its encoding and decoding on the tick's path (both ways; of two
+processes of agents the slower's), and the floor less it is given too:
+what the split and the hops cost without any.
+Usage: python benchmarks/floor.py [--rounds R] [--processes 1,2] [--wire pickle,msgpack]
+       [--fleet yes|no]
 """
 
 from __future__ import annotations
@@ -75,7 +78,52 @@ def scenario() -> Any:
     return realise(load(SCENARIO, [f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]))
 
 
-def world(endpoint: str, parts: int) -> None:
+def pack_in(wire: str, observations: list[Any], inboxes: list[Any]) -> bytes:
+    """The world's message of a tick: every agent's observation and inbox."""
+    if wire == "pickle":
+        return pickle.dumps((observations, inboxes), protocol=5)
+    import msgpack
+
+    return msgpack.packb([[o.to_wire() for o in observations],
+                          [[p.to_wire() for p in box] for box in inboxes]])
+
+
+def unpack_in(wire: str, data: bytes) -> tuple[list[Any], list[Any]]:
+    if wire == "pickle":
+        return pickle.loads(data)  # type: ignore[no-any-return]
+    import msgpack
+
+    from auvhunt.messages import Observation, Packet
+
+    obs, boxes = msgpack.unpackb(data)
+    known: dict[bytes, Any] = {}  # one sender's packet in several inboxes, decoded once
+    return ([Observation.from_wire(o) for o in obs],
+            [[Packet.from_wire(p, known) for p in box] for box in boxes])
+
+
+def pack_out(wire: str, commands: dict[int, Any], packets: list[Any], compute_s: float) -> bytes:
+    """A process of agents' answer: its commands and packets."""
+    if wire == "pickle":
+        return pickle.dumps((commands, packets, compute_s), protocol=5)
+    import msgpack
+
+    return msgpack.packb([[c.to_wire() for c in commands.values()],
+                          [p.to_wire() for p in packets], compute_s])
+
+
+def unpack_out(wire: str, data: bytes, n: int) -> tuple[dict[int, Any], list[Any], float]:
+    if wire == "pickle":
+        return pickle.loads(data)  # type: ignore[no-any-return]
+    import msgpack
+
+    from auvhunt.messages import Command, Packet
+
+    cmds, packets, compute_s = msgpack.unpackb(data)
+    commands = [Command.from_wire(c, n) for c in cmds]
+    return {c.agent: c for c in commands}, [Packet.from_wire(p) for p in packets], compute_s
+
+
+def world(endpoint: str, parts: int, wire: str) -> None:
     """The world's process: the in-process tick, the exchange over Zenoh."""
     from auvhunt.channel import make_channel
     from auvhunt.engine.record import Record, record_header
@@ -90,19 +138,19 @@ def world(endpoint: str, parts: int) -> None:
             raise SystemExit("world: an answer before every hello")
     w = World(sc, stream(sc.run.seed, ROLE_WORLD))
     channel = make_channel(sc, stream(sc.run.seed, ROLE_CHANNEL))
-    rec, stamps, coding_s = Record(record_header(sc)), [], []  # coding: pickle, both ways
+    rec, stamps, coding_s = Record(record_header(sc)), [], []  # coding, both ways
 
     def exchange(ticks: Any, st: Any, observations: Any) -> Exchanged:
         inboxes, fates = channel.deliver(st.t_s)
         t0 = time.perf_counter()
-        data = pickle.dumps((observations, inboxes), protocol=5)
+        data = pack_in(wire, observations, inboxes)
         coding = time.perf_counter() - t0
         pub.put(data)
         answers = [sub.recv() for _ in range(parts)]
         commands, packets, compute_s = {}, [], 0.0
         t0 = time.perf_counter()
         for a in sorted(answers, key=lambda a: int(str(a.key_expr).rsplit("/", 1)[1])):
-            c, p, t = pickle.loads(a.payload.to_bytes())
+            c, p, t = unpack_out(wire, a.payload.to_bytes(), sc.fleet.count)
             commands.update(c)
             packets += p
             compute_s += t
@@ -122,7 +170,7 @@ def world(endpoint: str, parts: int) -> None:
     s.close()
 
 
-def agents(endpoint: str, part: int, parts: int) -> None:
+def agents(endpoint: str, part: int, parts: int, wire: str) -> None:
     """Agents' process ``part`` of ``parts``: its share of the brains."""
     from auvhunt.agents.brain import Brain
     from auvhunt.scenarios.seeding import ROLE_AGENT, stream
@@ -133,13 +181,13 @@ def agents(endpoint: str, part: int, parts: int) -> None:
     brains = {i: Brain(i, sc, stream(sc.run.seed, ROLE_AGENT, i)) for i in mine}
     s, pub, sub = session("agents", endpoint, part)  # the world hears floor/out/PART
     pub.put(b"hello")
-    coding_s = []  # pickle, both ways, per tick
+    coding_s = []  # coding, both ways, per tick
     for _ in range(TICKS + 2):
         data = sub.recv().payload.to_bytes()
         if data == b"stop":
             break
         t0 = time.perf_counter()
-        observations, inboxes = pickle.loads(data)
+        observations, inboxes = unpack_in(wire, data)
         coding = time.perf_counter() - t0
         commands, packets, compute_s = {}, [], 0.0
         for i, brain in brains.items():
@@ -148,14 +196,14 @@ def agents(endpoint: str, part: int, parts: int) -> None:
             compute_s += time.perf_counter() - t0
             packets += out
         t0 = time.perf_counter()
-        answer = pickle.dumps((commands, packets, compute_s), protocol=5)
+        answer = pack_out(wire, commands, packets, compute_s)
         coding_s.append(coding + time.perf_counter() - t0)
         pub.put(answer)
     print(json.dumps({"coding_ms": 1e3 * sum(coding_s[SKIP:]) / max(1, len(coding_s) - SKIP)}))
     s.close()
 
 
-def split(parts: int, reference: str) -> tuple[float, float]:
+def split(parts: int, reference: str, wire: str) -> tuple[float, float]:
     """One floor run with ``parts`` processes of agents: its ms per tick,
     and the ms of it that pickling takes on the tick's path (the world's,
     and the slowest agents' process's: side by side, only one waits); exits
@@ -165,11 +213,11 @@ def split(parts: int, reference: str) -> tuple[float, float]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = {**os.environ, "ZENOH_RUNTIME": RUNTIME}
     me = [sys.executable, __file__, "--side"]
-    procs = [subprocess.Popen([*me, "world", endpoint, "0", str(parts)], env=env,
+    procs = [subprocess.Popen([*me, "world", endpoint, "0", str(parts), wire], env=env,
                               stdout=subprocess.PIPE, text=True)]
     try:
         time.sleep(0.3)
-        procs += [subprocess.Popen([*me, "agents", endpoint, str(p), str(parts)], env=env,
+        procs += [subprocess.Popen([*me, "agents", endpoint, str(p), str(parts), wire], env=env,
                                    stdout=subprocess.PIPE, text=True) for p in range(parts)]
         out, _ = procs[0].communicate(timeout=600)
         theirs = [json.loads(p.communicate(timeout=30)[0])["coding_ms"] for p in procs[1:]]
@@ -180,22 +228,25 @@ def split(parts: int, reference: str) -> tuple[float, float]:
                 p.wait()
     got = json.loads(out)
     if got["record"] != reference:
-        raise SystemExit(f"floor with {parts} process(es) of agents: its record is not the "
-                         "in-process one")
+        raise SystemExit(f"floor with {parts} process(es) of agents and {wire}: its record is "
+                         "not the in-process one")
     return float(got["ms_per_tick"]), float(got["coding_ms"]) + max(theirs)
 
 
 def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--side":
-        role, endpoint, part, parts = sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5])
+        role, endpoint, part, parts, wire = sys.argv[2:7]
         if role == "world":
-            world(endpoint, parts)
+            world(endpoint, int(parts), wire)
         else:
-            agents(endpoint, part, parts)
+            agents(endpoint, int(part), int(parts), wire)
         return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--processes", default="1,2", help="processes of agents in the floor")
+    ap.add_argument("--wire", default="pickle",
+                    help="the floor's encodings, comma-separated: pickle (the objects as "
+                    "they are), msgpack (the fleet's own messages: to_wire, from_wire)")
     ap.add_argument("--fleet", choices=("yes", "no"), default="yes",
                     help="also the launched fleet (8 agents in one process, --hub)")
     args = ap.parse_args()
@@ -206,20 +257,24 @@ def main() -> int:
     if not counts or min(counts) < 1:
         ap.error(f"--processes {args.processes!r}: give whole numbers of 1 or more, "
                  "comma-separated (e.g. 1,2)")
+    wires = args.wire.split(",")
+    if not set(wires) <= {"pickle", "msgpack"}:
+        ap.error(f"--wire {args.wire!r}: give pickle, msgpack or both, comma-separated")
     if args.rounds < 1:
         ap.error(f"--rounds {args.rounds}: give 1 or more")
+    setups = [(w, p) for w in wires for p in counts]
     fleet_args = argparse.Namespace(count=8, agents_per_process=8, window=3.0)
     print("| round | in-process ms | "
-          + " | ".join(f"floor, {p} agents' process(es) ms (of it pickling)" for p in counts)
-          + " | fleet ms | " + " | ".join(f"floor {p} / in-process | floor {p} less pickling "
-                                          "/ in-process" for p in counts)
-          + f" | fleet / in-process | fleet / floor {counts[0]} |")
-    print("|---" * (4 + 3 * len(counts) + 1) + "|")
+          + " | ".join(f"floor, {w}, {p} agents' process(es) ms (of it coding)"
+                       for w, p in setups) + " | fleet ms | "
+          + " | ".join(f"floor {w} {p} / in-process | less coding" for w, p in setups)
+          + f" | fleet / in-process | fleet / floor {wires[0]} {counts[0]} |")
+    print("|---" * (4 + 3 * len(setups) + 1) + "|")
     from auvhunt.engine.inprocess import run_episode
 
     reference = hashlib.sha256(run_episode(scenario()).record.ticks_bytes()).hexdigest()
     for r in range(args.rounds):
-        floors = [split(p, reference) for p in counts]
+        floors = [split(p, reference, w) for w, p in setups]
         fleet_ms = local_ms = 0.0
         if args.fleet == "yes":
             with contextlib.redirect_stdout(io.StringIO()):
@@ -230,7 +285,8 @@ def main() -> int:
 
             local_ms = 1000.0 / in_process_tps(load(SCENARIO, ["run.steps=300",
                                                                "run.settle_steps=300"]))
-        fleet = ((f"{fleet_ms:.3f}", f"{fleet_ms / local_ms:.2f}", f"{fleet_ms / floors[0][0]:.2f}")
+        fleet = ((f"{fleet_ms:.3f}", f"{fleet_ms / local_ms:.2f}",
+                  f"{fleet_ms / floors[0][0]:.2f}")
                  if args.fleet == "yes" else ("-", "-", "-"))  # not measured
         print(f"| {r + 1} | {local_ms:.3f} | "
               + " | ".join(f"{f:.3f} ({c:.3f})" for f, c in floors) + f" | {fleet[0]} | "
