@@ -21,7 +21,7 @@ from pathlib import Path
 
 from auvhunt.engine.inprocess import run_episode
 from auvhunt.scenarios.schema import load
-from auvhunt.world.world import SafetyWatch
+from auvhunt.world.safety import SafetyWatch
 
 ROOT = Path(__file__).resolve().parents[1]
 

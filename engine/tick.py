@@ -37,8 +37,9 @@ from auvhunt.messages import (
     TxRecord,
 )
 from auvhunt.scenarios.schema import Scenario
+from auvhunt.world.safety import SafetyWatch
 from auvhunt.world.task import is_complete
-from auvhunt.world.world import SafetyWatch, World, WorldState
+from auvhunt.world.world import World, WorldState
 
 
 class Stopper:

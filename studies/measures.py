@@ -9,6 +9,7 @@ import numpy as np
 
 from auvhunt.channel.base import DELIVERED
 from auvhunt.engine.record import Record
+from auvhunt.world.safety import closest_in_step
 
 
 def heading_deflections(vel_mps: np.ndarray) -> np.ndarray:
@@ -42,6 +43,17 @@ def obstacle_distances(pos_m: np.ndarray, obstacles_m: np.ndarray) -> np.ndarray
     """(K+1, n, m) distances from each AUV to each obstacle centre."""
     d = pos_m[:, :, None, :] - obstacles_m[:, None, :, :]
     return np.sqrt((d * d).sum(axis=3))
+
+
+def closest_obstacle_distance(pos_m: np.ndarray, obstacles_m: np.ndarray) -> float:
+    """The smallest distance from any AUV to any obstacle centre over the
+    run, the motion within each step included (``world.safety``: bodies move
+    in straight lines between ticks), not only at the ticks."""
+    r = pos_m[:, :, None, :] - obstacles_m[:, None, :, :]
+    d2 = r[0, ..., 0] * r[0, ..., 0] + r[0, ..., 1] * r[0, ..., 1]
+    if len(r) > 1:
+        d2 = np.minimum(d2.min(), closest_in_step(r[:-1], r[1:]).min())
+    return float(np.sqrt(d2.min()))
 
 
 def centroid_step(pos_m: np.ndarray, target_m: np.ndarray, tol_m: float) -> int | None:

@@ -18,10 +18,10 @@ from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.measures import (
     algebraic_connectivity,
     centroid_step,
+    closest_obstacle_distance,
     deliveries,
     first_detection_tick,
     heading_deflections,
-    obstacle_distances,
     path_lengths,
     stragglers,
     target_fix_ages,
@@ -147,7 +147,7 @@ def episode_metrics(sc: Scenario, rec: Record, completion_step: int | None,
     live = active[-1]
     min_obs = None
     if rec.obstacles.shape[1]:  # the record's: a generated world has its own
-        min_obs = float(obstacle_distances(pos, rec.obstacles).min())
+        min_obs = closest_obstacle_distance(pos, rec.obstacles)
     form = formation(pos[-1][live], rec.targets[-1]) if live.any() else None
     safety = safety_metrics(rec)
     sense_m = sc.world.target_range_m or sc.fleet.sensing_range_m

@@ -21,7 +21,7 @@ from matplotlib.patches import Circle
 
 from auvhunt.engine.record import Record, obstacle_radii_m, scenario_number
 from auvhunt.messages import Value
-from auvhunt.studies.metrics import obstacle_distances
+from auvhunt.studies.measures import obstacle_distances
 from auvhunt.studies.montecarlo import as_number, value_text
 from auvhunt.studies.results import ControllerSummary, SweepPoint
 

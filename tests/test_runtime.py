@@ -99,7 +99,8 @@ def test_golden_seed0() -> None:
     """Regression guard: change these only with a reason in the commit message."""
     m = ah.run(load(STATIC)).metrics
     assert (m["completed"], m["completion_step"], m["steps"]) == (True, 72, 82)
-    assert m["min_obstacle_distance_m"] == pytest.approx(3.660, abs=1e-3)
+    # over the steps' moves (world/safety.py); 3.660 m at the ticks alone
+    assert m["min_obstacle_distance_m"] == pytest.approx(3.628, abs=1e-3)
     m = ah.run(load(DYNAMIC)).metrics
     assert m["completed"] and m["completion_step"] == 74
 
@@ -189,8 +190,15 @@ def test_metrics_agree_with_the_record() -> None:
     # the run stops settle_steps after completion
     assert m["steps"] == m["completion_step"] + 10
     pos = rec.positions
+    # the least over each step's straight moves: no more than at the ticks,
+    # and what 401 points along every move give (to 1 mm)
     d = np.linalg.norm(pos[:, :, None, :] - rec.obstacles[:, None, :, :], axis=3)
-    assert m["min_obstacle_distance_m"] == pytest.approx(d.min())
+    r = pos[:, :, None, :] - rec.obstacles[:, None, :, :]
+    s = np.linspace(0.0, 1.0, 401)[:, None, None, None, None]
+    rel = r[:-1] + s * (r[1:] - r[:-1])
+    sampled = float(np.sqrt((rel * rel).sum(axis=-1)).min())
+    assert m["min_obstacle_distance_m"] <= d.min()
+    assert m["min_obstacle_distance_m"] == pytest.approx(sampled, abs=1e-3)
     assert 0 < m["path_length_m"] <= 3.0 * 21 + 1e-9  # V_max x 21 moves of steps 20-40
     assert m["compute_time_s"] > 0
     f = m["formation"]

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from auvhunt.scenarios.schema import Scenario, from_dict
 from auvhunt.world.task import formation, is_complete, max_angular_gap_deg
-from auvhunt.world.world import SafetyWatch, World, integrate, target_velocity
+from auvhunt.world.world import World, integrate, target_velocity
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 
@@ -116,79 +116,3 @@ def test_ring_geometry_and_completion(static: Scenario) -> None:
     assert not is_complete(ring * 0.4, np.zeros(2), static.task)
     # the target just outside the hull: gap above 180 degrees
     assert max_angular_gap_deg(ring[:4], np.zeros(2)) > 180
-
-
-def _drive(sc: Scenario, velocity_mps: dict[int, tuple[float, float]]):
-    """Run ``sc``'s world with every AUV held at a fixed velocity (the command
-    that reaches it in one step); the record entries."""
-    from auvhunt.engine.record import Record, TickEntry, record_header
-    from auvhunt.engine.tick import Exchanged, Lockstep, Ticks
-    from auvhunt.messages import Command
-
-    ticks = Ticks(sc, World(sc, np.random.default_rng(0)), Lockstep())
-    entries: list[TickEntry] = []
-
-    def exchange(t, s, _obs):
-        return Exchanged({i: Command(i, s.tick, tuple(
-            (np.asarray(v) - s.vel_mps[i]) / sc.run.dt_s)) for i, v in velocity_mps.items()})
-    ticks.run(exchange, entries.append)
-    return Record(record_header(sc), entries)
-
-
-def test_safety_events_on_a_hand_made_crossing(static: Scenario) -> None:
-    """AUV 0 crosses an obstacle (radius 2 m, hull 0.5 m, safety distance
-    3 m) at 0.75 m/s from x = -10.2: x_k = -10.2 + 0.75 k, so it breaches the
-    safety distance at k = 10 (2.7 m) and touches the obstacle at k = 11
-    (1.95 m < 2.5 m). AUVs 1 and 2 meet head on from x = -/+10.2: their gap
-    20.4 - 1.5 k is below two hull radii (1 m) first at k = 13 (0.9 m). Each
-    contact is one event, at the tick it begins."""
-    from auvhunt.scenarios.schema import to_dict
-    from auvhunt.studies.metrics import safety_metrics
-
-    raw = to_dict(static)
-    raw["fleet"].update(count=3, start_positions_m=[[-10.2, 0.0], [-10.2, 30.0],
-                                                    [10.2, 30.0]], body_radius_m=0.5)
-    raw["target"]["start_m"] = [100.0, -100.0]
-    raw["obstacles"] = [{"center_m": [0.0, 0.0], "radius_m": 2.0, "velocity_mps": [0.0, 0.0]}]
-    raw["run"].update(steps=25)
-    sc = from_dict(raw)
-    rec = _drive(sc, {0: (0.75, 0.0), 1: (0.75, 0.0), 2: (-0.75, 0.0)})
-    got = [(e["tick"], e["event"], e["agent"], e.get("obstacle", e.get("other_agent")),
-            round(e["distance_m"], 6)) for t in rec.ticks for e in t.events]
-    assert got == [(10, "safety_breach", 0, 0, 2.7), (11, "collision", 0, 0, 1.95),
-                   (13, "collision", 1, 2, 0.9)]
-    assert safety_metrics(rec) == {"collisions": 2, "first_collision_tick": 11,
-                                   "breaches": 1, "first_safety_breach_tick": 10,
-                                   "hull_contacts": 1, "obstacle_contacts": 1}
-
-
-def test_no_contact_on_the_paper_presets(static: Scenario, dynamic: Scenario) -> None:
-    import auvhunt as ah
-
-    for sc in (static, dynamic):
-        m = ah.run(sc).metrics
-        assert m["safety"] == {"collisions": 0, "first_collision_tick": None,
-                               "breaches": 0, "first_safety_breach_tick": None,
-                               "hull_contacts": 0, "obstacle_contacts": 0}
-        assert m["completed_safely"]
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(2, 60), st.integers(0, 5), st.integers(0, 2**32 - 1))
-def test_the_safety_watch_finds_the_same_contacts_looped_and_with_numpy(n: int, m: int,
-                                                                        seed: int) -> None:
-    """Both ways of checking every pair give the same contacts and distances,
-    bit for bit, in a crowd where hulls and obstacles touch."""
-    from pathlib import Path
-
-    from auvhunt.scenarios import load
-    sc = load(Path(__file__).resolve().parents[1] / "scenarios" / "paper_static.toml")
-    rng = np.random.default_rng(seed)
-    radii = rng.uniform(0.5, 3.0, m)
-    watch = SafetyWatch(sc, radii)
-    pos = rng.uniform(0, 12, (n, 2))
-    pos[1] = pos[0] + 0.3  # one hull contact at least
-    obstacles = rng.uniform(0, 12, (m, 2))
-    looped = watch._near_looped(pos, obstacles)
-    assert looped == watch._near_numpy(pos, obstacles)
-    assert ("auv", 0, 1) in looped

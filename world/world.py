@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvhunt.messages import Contacts, Event, Observation, TargetFix
+from auvhunt.messages import Contacts, Observation, TargetFix
 from auvhunt.scenarios.layout import start_positions
 from auvhunt.scenarios.schema import FleetConfig, Scenario, TargetConfig
 
@@ -253,98 +253,3 @@ class World:
         s.obstacles_m = s.obstacles_m + self.obstacle_vel_mps * dt
         s.tick += 1
         s.t_s = s.tick * dt
-
-
-class SafetyWatch:
-    """Collisions and safety-distance breaches, as events, tick by tick.
-
-    ``collision``: an AUV's hull (``fleet.body_radius_m``) touches an
-    obstacle (centre distance below radius + hull radius) or another hull
-    (below two hull radii). ``safety_breach``: an AUV closer to an obstacle
-    centre than ``world.safety_distance_m``. An event marks the tick a
-    contact begins (it is not repeated while the contact lasts) and gives the
-    closest distance of that tick, in metres between centres.
-    """
-
-    def __init__(self, sc: Scenario, obstacle_radius_m: np.ndarray) -> None:
-        body = sc.fleet.body_radius_m
-        self._hit = (obstacle_radius_m + body).tolist()
-        self.hull_m = 2 * body
-        self.safety_m = sc.world.safety_distance_m
-        self._open: set[tuple[str, int, int]] = set()  # contacts going on
-
-    NUMPY_FROM = 24  # fleets this large check all pairs at once (numpy), smaller ones loop
-
-    def _near_looped(self, pos_m: np.ndarray, obstacles_m: np.ndarray
-                     ) -> dict[tuple[str, int, int], float]:
-        """Every contact now, with its distance: plain floats with squared
-        distances, pair by pair (faster than numpy for a few tens)."""
-        now: dict[tuple[str, int, int], float] = {}
-        pos = pos_m.tolist()
-        safety2 = self.safety_m * self.safety_m
-        for j, ((ox, oy), hit) in enumerate(zip(obstacles_m.tolist(), self._hit, strict=True)):
-            reach2 = max(hit * hit, safety2)
-            for i, (x, y) in enumerate(pos):
-                d2 = (x - ox) * (x - ox) + (y - oy) * (y - oy)
-                if d2 < reach2:
-                    d = math.sqrt(d2)
-                    if d < hit:
-                        now["obstacle", i, j] = d
-                    if d < self.safety_m:
-                        now["safety", i, j] = d
-        hull2 = self.hull_m * self.hull_m
-        for i, (x, y) in enumerate(pos):
-            for k in range(i + 1, len(pos)):
-                u, v = pos[k]
-                d2 = (x - u) * (x - u) + (y - v) * (y - v)
-                if d2 < hull2:
-                    now["auv", i, k] = math.sqrt(d2)
-        return now
-
-    def _near_numpy(self, pos_m: np.ndarray, obstacles_m: np.ndarray
-                    ) -> dict[tuple[str, int, int], float]:
-        """``_near_looped`` for all pairs at once, the same float operations
-        in the same order (so the same distances, bit for bit)."""
-        now: dict[tuple[str, int, int], float] = {}
-        x, y = pos_m[:, 0], pos_m[:, 1]
-        if len(obstacles_m):
-            dx = x[:, None] - obstacles_m[None, :, 0]
-            dy = y[:, None] - obstacles_m[None, :, 1]
-            d2 = dx * dx + dy * dy
-            hit = np.asarray(self._hit)
-            reach2 = np.maximum(hit * hit, self.safety_m * self.safety_m)
-            for i, j in zip(*np.nonzero(d2 < reach2[None, :]), strict=True):
-                d = math.sqrt(float(d2[i, j]))
-                if d < self._hit[j]:
-                    now["obstacle", int(i), int(j)] = d
-                if d < self.safety_m:
-                    now["safety", int(i), int(j)] = d
-        dx = x[:, None] - x[None, :]
-        dy = y[:, None] - y[None, :]
-        d2 = dx * dx + dy * dy
-        close = d2 < self.hull_m * self.hull_m
-        for i, k in zip(*np.nonzero(np.triu(close, 1)), strict=True):
-            now["auv", int(i), int(k)] = math.sqrt(float(d2[i, k]))
-        return now
-
-    def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
-              ) -> list[Event]:
-        """The events that begin at ``tick`` (state positions)."""
-        now = (self._near_numpy(pos_m, obstacles_m) if len(pos_m) >= self.NUMPY_FROM
-               else self._near_looped(pos_m, obstacles_m))
-        if not now and not self._open:
-            return []
-        events: list[Event] = []
-        for (kind, i, j), dist in sorted(now.items()):
-            if (kind, i, j) in self._open:
-                continue
-            e: Event = {"tick": tick, "event": "safety_breach" if kind == "safety" else "collision",
-                        "agent": i}
-            if kind == "auv":
-                e["other_agent"] = j
-            else:
-                e["obstacle"] = j
-            e["distance_m"] = dist
-            events.append(e)
-        self._open = set(now)
-        return events
