@@ -311,3 +311,23 @@ def test_a_summarys_intervals_stay_inside_what_the_values_can_be() -> None:
     assert s["heading_deflections"]["ci95"][0] == 0.0
     assert s["target_no_fix_share"]["ci95"][1] == 1.0
     assert s["heading_deflections"]["mean"] == pytest.approx(0.1)
+
+
+def test_an_out_that_is_a_file_is_an_argument_error(tmp_path: Path) -> None:
+    """What writes into a folder refuses a file there, or above it, by name."""
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    sc = ah.load(STATIC, {"run.steps": 30})
+    ep = ah.run(sc)
+    record = tmp_path / "record.msgpack"
+    ep.record.write(record)
+    calls = [(ah.check_run_out, {"sc": sc}), (ep.save, {}),
+             (ah.monte_carlo, {"sc": sc, "runs": 1, "jobs": 1, "progress": False}),
+             (ah.reproduce, {"runs": 1, "jobs": 1, "progress": False})]
+    for out in (afile, afile / "sub"):
+        for call, kw in calls:
+            with pytest.raises(ah.ArgumentError, match="is a file, not a folder"):
+                call(out=out, **kw)
+        with pytest.raises(ah.ArgumentError, match="is a file, not a folder"):
+            ah.plot_record(record, out)
+    assert afile.read_text() == "mine"

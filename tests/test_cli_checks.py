@@ -380,3 +380,38 @@ def test_a_value_set_for_a_controller_the_run_does_not_use_is_noted(tmp_path: Pa
     used = cli_run("run", str(STATIC), "--controller", "apf", "--set", gain,
                    "--out", str(tmp_path / "b"))
     assert used.returncode == 0 and "note" not in used.stderr, used.stderr
+
+
+def test_an_out_that_is_a_file_is_bad_input_before_anything_runs(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--out`` of a file, or of a path under one, and ``--record-bus``
+    under a file: one line naming the file, exit 2, no episode run, the
+    file as it was."""
+    import auvhunt.engine
+    import auvhunt.studies.metrics
+    import auvhunt.studies.reproduce
+
+    def no_run(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("an episode ran")
+
+    for module in (auvhunt.engine, auvhunt.studies.metrics, auvhunt.studies.reproduce):
+        monkeypatch.setattr(module, "run_episode", no_run)
+    afile = tmp_path / "afile"
+    afile.write_text("mine")
+    commands = [("run", str(STATIC)), ("launch", str(STATIC)),
+                ("montecarlo", str(STATIC), "--runs", "2", "--jobs", "1"),
+                ("sweep", str(STATIC), "--runs", "2", "--jobs", "1", "--vary",
+                 "fleet.estimator=last,kalman"),
+                ("reproduce", "--runs", "2", "--jobs", "1")]
+    for args in commands:
+        for out, says in ((afile, f"{afile}: is a file, not a folder; give a folder for --out"),
+                          (afile / "sub", f"{afile / 'sub'}: {afile} is a file, not a folder")):
+            r = cli_run(*args, "--out", str(out))
+            assert r.returncode == 2, (args, r.stderr)
+            assert r.stderr.startswith("auvhunt: error: ") and r.stderr.count("\n") == 1
+            assert says in r.stderr, (args, r.stderr)
+    r = cli_run("launch", str(STATIC), "--out", str(tmp_path / "run"), "--record-bus",
+                str(afile / "bus.mcap"))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"--record-bus {afile / 'bus.mcap'}: {afile} is a file, not a folder" in r.stderr
+    assert afile.read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

@@ -31,6 +31,27 @@ def with_seed(sc: Scenario, seed: int | None, controller: str | None) -> Scenari
     return sc.replace(changes, said) if changes else sc
 
 
+def file_in_the_way(path: Path) -> Path | None:
+    """The file that keeps ``path`` from being a folder: ``path`` itself, or
+    the nearest path above it that is there and not a folder; None when
+    there is none (the folders are there, or can be made)."""
+    for p in (path, *path.parents):
+        if p.is_dir():
+            return None
+        if p.exists():
+            return p
+    return None
+
+
+def check_out_folder(out: str | Path) -> None:
+    """ArgumentError when ``out`` cannot be the folder a command writes into:
+    it, or a path above it, is a file."""
+    found = file_in_the_way(Path(out))
+    if found is not None:
+        which = "" if found == Path(out) else f"{found} "
+        raise ArgumentError(f"{out}: {which}is a file, not a folder; give a folder for --out")
+
+
 def write_json(path: Path, obj: object) -> None:
     """``obj`` (a JSON value: a dict, list, number, string) as indented JSON,
     whole or not at all to a reader (``write_text_atomic``)."""

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from auvhunt.api.base import ArgumentError, with_seed, write_json
+from auvhunt.api.base import ArgumentError, check_out_folder, with_seed, write_json
 from auvhunt.engine.record import Record, as_read, holds_a_tick, read_header, record_header
 from auvhunt.scenarios.schema import Overrides, Scenario
 from auvhunt.scenarios.schema import load as _load
@@ -187,7 +187,9 @@ def check_run_out(out: str | Path, sc: Scenario, force: bool = False,
     records (its runtime, network and security metrics, the record's footer).
     A folder a launch on this host is writing into now is refused, ``force``
     or not; what a launch killed before its first tick set aside there is
-    first put back (``take_back``)."""
+    first put back (``take_back``). An ``out`` that is a file, or under one,
+    is refused whatever is asked (``check_out_folder``)."""
+    check_out_folder(out)
     _check_not_running(Path(out))
     take_back(out)  # what a launch killed before its first tick set aside
     try:

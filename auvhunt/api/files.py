@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from auvhunt.api.base import ArgumentError
+from auvhunt.api.base import ArgumentError, check_out_folder
 from auvhunt.engine.record import Record
 
 if TYPE_CHECKING:
@@ -65,6 +65,7 @@ def plot_study(folder: str | Path, out: str | Path | None = None) -> tuple[list[
         raise ArgumentError(str(exc)) from None
     axes = list(json.loads((folder / PROVENANCE).read_text(encoding="utf-8"))["axes"])
     where = Path(out) if out else folder
+    check_out_folder(where)
     where.mkdir(parents=True, exist_ok=True)
     partial = f" (partial: {done} of {total} runs)" if done < total else ""
     figure = where / ("summary.png" if axes == [CONTROLLER] else "sweep.png")
@@ -139,6 +140,7 @@ def plot_record(path: str | Path, out: str | Path | None = None,
 
     rec = _drawable(path)
     where = Path(out) if out else Path(path).parent
+    check_out_folder(where)
     figure = where / "trajectory.png"
     if not force and not _replaceable(figure):
         raise ArgumentError(f"{figure}: the run's own figure is there; give --out DIR for "

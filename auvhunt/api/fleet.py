@@ -8,7 +8,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from auvhunt.api.base import ArgumentError, FleetError, with_seed
+from auvhunt.api.base import ArgumentError, FleetError, file_in_the_way, with_seed
 from auvhunt.api.episodes import check_run_out, take_back
 from auvhunt.api.nodes import OpenWarning, check_hub, check_part, records_here, warn_if_open
 from auvhunt.api.outcome import (
@@ -142,6 +142,9 @@ def _check_bus_path(record_bus: str | Path, force: bool) -> None:
     if Path(record_bus).exists() and not force:
         raise ArgumentError(f"--record-bus {record_bus}: the file is already there; give "
                             "another name, or --force to replace it")
+    if (found := file_in_the_way(Path(record_bus).parent)) is not None:
+        raise ArgumentError(f"--record-bus {record_bus}: {found} is a file, not a folder; "
+                            "give a file name in a folder")
     Path(record_bus).parent.mkdir(parents=True, exist_ok=True)
 
 

@@ -12,6 +12,7 @@ from auvhunt.api.base import (
     check_cluster,
     check_controllers,
     check_counts,
+    check_out_folder,
     study_seeds,
     write_json,
 )
@@ -58,6 +59,8 @@ def _run(study: Study, jobs: int, progress: bool, out: str | Path | None, resume
     from auvhunt.studies.study import StudyError, distinct_runs, run_study
 
     check_cluster(cluster, chunk)
+    if out is not None:
+        check_out_folder(out)
     for name in sorted({p.fleet.estimator for _, p in study.points}):
         estimator_class(name)
     made: list[Row] = []
@@ -194,6 +197,7 @@ def reproduce(out: str | Path = "out/reproduce", runs: int = 100, jobs: int = 0,
     check_counts(runs, jobs)
     if resume and force:
         raise ArgumentError("--resume and --force: give one")
+    check_out_folder(out)
     try:
         return make(Path(out), runs, worker_count(jobs), progress, resume, force, command)
     except StudyError as exc:
