@@ -201,6 +201,13 @@ def _vec(source: str, key: str, value: list[float], n: int = 2) -> None:
 
 
 NAME = re.compile(r"[A-Za-z0-9._-]+")
+# the keys a cross-field check reads beside the one it names (ScenarioError.keys)
+AIRTIME = ("channel.mac", "channel.model", "channel.frame_bytes", "channel.bitrate_bps",
+           "channel.preamble_s")
+HULL = ("fleet.safety_barrier", "fleet.body_radius_m")
+STARTS = ("fleet.count", "fleet.start_center_m", "fleet.start_spacing_m",
+          "fleet.start_positions_m", "fleet.start_jitter_m")
+PACKING = ("radius_m", "min_gap_m", "approach_width_m", "area_margin_m")
 
 
 def _validate(sc: Scenario) -> None:
@@ -224,7 +231,7 @@ def _validate(sc: Scenario) -> None:
         raise _fail(src, "controller.hap-iapf.sweep_speed_mps",
                     f"{hap.sweep_speed_mps:g} m/s: the sweep's line must advance slower than "
                     f"fleet.max_speed_mps {f.max_speed_mps:g}, so that a held-back AUV "
-                    "can catch up")
+                    "can catch up", keys=("controller.hap-iapf.sweep_spacing_m",))
     if f.start_positions_m:
         if len(f.start_positions_m) != f.count:
             raise _fail(src, "fleet.start_positions_m",
@@ -252,10 +259,11 @@ def _validate(sc: Scenario) -> None:
         if ch.tdma_slot_s < need:
             raise _fail(src, "channel.tdma_slot_s",
                         f"{ch.tdma_slot_s:g} s is shorter than the airtime of a "
-                        f"{ch.frame_bytes}-byte frame ({need:.3f} s)")
+                        f"{ch.frame_bytes}-byte frame ({need:.3f} s)", keys=AIRTIME)
     if ch.mac == "tdma" and ch.tdma_slot_s == 0 and ch.model == "ideal" and \
             ch.tdma_guard_s == 0:
-        raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard")
+        raise _fail(src, "channel.tdma_guard_s", "a zero slot: set tdma_slot_s or a guard",
+                    keys=("channel.mac", "channel.model", "channel.tdma_slot_s"))
     for i, fault in enumerate(sc.faults):
         _check_fault(src, f"faults[{i}]", fault, f.count)
     _check_generate(sc)
@@ -266,13 +274,13 @@ def _validate(sc: Scenario) -> None:
                 raise _fail(src, f"obstacles[{i}].radius_m",
                             f"{ob.radius_m:g} m is no larger than a hull ({rb:g} m): the "
                             "safety layer (fleet.safety_barrier) would take it for a peer "
-                            "that gives way")
+                            "that gives way", keys=HULL)
         g = sc.world.generate
         if g.active and g.radius_m[0] <= rb:
             raise _fail(src, "world.generate.radius_m",
                         f"{g.radius_m!r}: radii no larger than a hull ({rb:g} m) would be "
                         "taken for peers that give way by the safety layer "
-                        "(fleet.safety_barrier)")
+                        "(fleet.safety_barrier)", keys=HULL)
     # A start inside an obstacle is a scenario error, not a collision to record.
     starts = start_positions(f, rng=None)
     for i, ob in enumerate(sc.obstacles):
@@ -281,7 +289,7 @@ def _validate(sc: Scenario) -> None:
             if d <= ob.radius_m + f.start_jitter_m * math.sqrt(2):
                 raise _fail(src, f"obstacles[{i}].center_m",
                             f"{ob.center_m!r} (radius {ob.radius_m:g} m) covers the start "
-                            f"of AUV {j} at [{p[0]:g}, {p[1]:g}]")
+                            f"of AUV {j} at [{p[0]:g}, {p[1]:g}]", keys=STARTS)
 
 
 def _check_generate(sc: Scenario) -> None:
@@ -302,14 +310,15 @@ def _check_generate(sc: Scenario) -> None:
         raise _fail(src, f"{key}.clearance_m",
                     f"{g.clearance_m:g} m lets an obstacle be drawn on the start grid: it "
                     f"must be at least world.safety_distance_m plus the start jitter "
-                    f"({need:.2f} m)")
+                    f"({need:.2f} m)", keys=("fleet.start_jitter_m",))
     for where, count, most in capacity(sc):
         if count > most:
             raise _fail(src, f"{key}.obstacles",
                         f"{count} obstacles of radius up to {g.radius_m[1]:g} m "
                         f"{g.min_gap_m:g} m apart cannot fit in the {where}: at most "
                         f"{most} (fewer obstacles, smaller radii, a smaller min_gap_m, or a "
-                        "wider approach_width_m / area_margin_m)")
+                        "wider approach_width_m / area_margin_m)",
+                        keys=tuple(f"{key}.{k}" for k in PACKING))
 
 
 def _check_node(src: str, key: str, node: str, count: int) -> None:
@@ -317,7 +326,8 @@ def _check_node(src: str, key: str, node: str, count: int) -> None:
     if node not in ("channel", "recorder", "world") and not (
             role == "agent" and index.isdigit() and int(index) < count):
         raise _fail(src, key, f"{node!r} is not a node: give 'agent N' (N from 0 to "
-                    f"{count - 1}), 'channel', 'recorder' or 'world'")
+                    f"{count - 1}), 'channel', 'recorder' or 'world'",
+                    keys=("fleet.count",) * (role == "agent"))
 
 
 def _check_fault(src: str, key: str, fault: FaultConfig, count: int) -> None:

@@ -7,6 +7,7 @@ and validation failure, its message naming file, key and value.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import field, fields
 from typing import Any, ClassVar
 
@@ -14,7 +15,13 @@ from auvhunt.scenarios.registry import REGISTRY, PluginError
 
 
 class ScenarioError(ValueError):
-    """Bad scenario input; the message names file, key and value."""
+    """Bad scenario input; the message names file, key and value. ``keys``:
+    the other keys a cross-field check read that the message may not name
+    (an override of one of them is named with the error)."""
+
+    def __init__(self, message: str, keys: Sequence[str] = ()) -> None:
+        super().__init__(message)
+        self.keys = tuple(keys)
 
 
 def spec(default: Any, doc: str, unit: str = "-", lo: float | None = None,
@@ -31,8 +38,8 @@ def spec(default: Any, doc: str, unit: str = "-", lo: float | None = None,
     return field(default=default, metadata=meta)
 
 
-def _fail(source: str, key: str, msg: str) -> ScenarioError:
-    return ScenarioError(f"{source}: {key}: {msg}")
+def _fail(source: str, key: str, msg: str, keys: Sequence[str] = ()) -> ScenarioError:
+    return ScenarioError(f"{source}: {key}: {msg}", keys)
 
 
 def plugin_tables() -> Any:

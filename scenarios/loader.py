@@ -52,16 +52,33 @@ def _leaves(key: str, value: object) -> list[str]:
 
 
 def _blamed(exc: ScenarioError, source: str, changed: dict[str, str]) -> ScenarioError:
-    """An error about a key an override set names the override too
-    ('FILE with --set fleet.cuont=8: fleet.cuont: unknown key'): the value
-    is not in the file."""
+    """An error names the overrides behind it too ('FILE with --set
+    fleet.cuont=8: fleet.cuont: unknown key'): those that set its key, a key
+    its message names (a cross-field check: 'V_min 0.1 exceeds
+    fleet.max_speed_mps 0.05') or a key its check read (``exc.keys``); the
+    value is not in the file."""
     head, sep, rest = str(exc).partition(": ")
-    key = rest.split(":", 1)[0]
-    for k, what in changed.items():
-        if sep and head == source and (key == k or key.startswith((f"{k}.", f"{k}["))
-                                       or k.startswith(f"{key}.")):
-            return ScenarioError(f"{source} with {what}: {rest}")
-    return exc
+    if not sep or head != source:
+        return exc
+    read = (rest.split(":", 1)[0], *exc.keys)
+    named = [what for k, what in changed.items()
+             if any(_sets(k, key) for key in read) or _names(rest, k)]
+    if not named:
+        return exc
+    return ScenarioError(f"{source} with {' and '.join(dict.fromkeys(named))}: {rest}", exc.keys)
+
+
+def _sets(override: str, key: str) -> bool:
+    """Whether an override of ``override`` sets ``key``, a part of it, or a
+    key in it (a table)."""
+    return (key == override or key.startswith((f"{override}.", f"{override}["))
+            or override.startswith(f"{key}."))
+
+
+def _names(message: str, key: str) -> bool:
+    """Whether ``message`` names ``key`` whole (fleet.max_speed_mps, not
+    fleet.max_speed_mps_x nor a.fleet.max_speed_mps)."""
+    return re.search(rf"(?<![\w.\[-]){re.escape(key)}(?![\w\[-]|\.\w)", message) is not None
 
 
 def _chosen_tables(sc: Scenario) -> dict[str, object]:

@@ -128,6 +128,11 @@ def test_bad_node_options_are_named_before_any_session_opens(tmp_path: Path) -> 
      "with --controller foo: fleet.controller: 'foo' is not one of"),
     (("sweep", str(STATIC), "--vary", "channel.los_probability=0,0.3", "--runs", "1"),
      "with --vary channel.los_probability=0: channel.los_probability: unknown key"),
+    (("sweep", str(STATIC), "--vary", "fleet.max_speed_mps=3,0.05", "--runs", "1"),
+     "paper_static.toml with --vary fleet.max_speed_mps=0.05: fleet.min_speed_mps: V_min 0.1 "
+     "exceeds fleet.max_speed_mps 0.05"),
+    (("run", str(STATIC), "--set", "fleet.max_speed_mps=0.05"),
+     "paper_static.toml with --set fleet.max_speed_mps=0.05: fleet.min_speed_mps: V_min 0.1"),
     (("launch", str(STATIC), "--nodes", "agents:4-7,agent:5", "--run-id", "x", "--connect",
       "tcp/127.0.0.1:7447"), "--nodes: 'agent:5': agent 5 is named twice"),
     (("launch", str(STATIC), "--nodes", "world,world", "--run-id", "x"),

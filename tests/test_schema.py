@@ -149,6 +149,22 @@ def test_an_error_in_a_value_an_override_set_names_the_override() -> None:
         load(STATIC, ["fleet.start_positions_m=[[0, 0]]"])
 
 
+def test_a_cross_field_error_names_the_overrides_behind_it() -> None:
+    """A check between keys names the overrides of the keys it read, whether
+    its message names them or not, and no other override."""
+    with pytest.raises(ScenarioError, match=r"^\S*paper_static.toml with --set "
+                       r"fleet.max_speed_mps=0.05: fleet.min_speed_mps: V_min 0.1 exceeds "
+                       r"fleet.max_speed_mps 0.05$"):
+        load(STATIC, ["fleet.count=8", "fleet.max_speed_mps=0.05"])
+    with pytest.raises(ScenarioError, match=r"^\S*paper_static.toml with --set "
+                       r"fleet.body_radius_m=3 and --set fleet.safety_barrier=true: "
+                       r"obstacles\[0\].radius_m: 2 m is no larger than a hull \(3 m\)"):
+        load(STATIC, ["run.steps=10", "fleet.body_radius_m=3", "fleet.safety_barrier=true"])
+    with pytest.raises(ScenarioError, match=r"with override fleet.max_speed_mps = 0.05: "
+                       r"fleet.min_speed_mps: "):
+        load(STATIC).replace({"fleet.max_speed_mps": 0.05})
+
+
 def test_an_error_in_the_files_own_value_names_the_file_alone(tmp_path: Path) -> None:
     msg = _error(write(tmp_path, "[fleet]\ncount = 0\n"), "run.steps=5")
     assert ": fleet.count: must be at least 1" in msg and "--set" not in msg
