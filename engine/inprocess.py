@@ -81,16 +81,20 @@ def run_episode(sc: Scenario, shadows: tuple[str, ...] = ()) -> EngineRun:
         inboxes, fates = channel.deliver(s.t_s)
         commands = {}
         packets: list[Packet] = []
+        # CPU time of this thread in the brains (compute_time_s): another
+        # process's load does not count, as the wall clock's would
         compute_s = 0.0
+        t0 = time.thread_time()
         for i, brain in enumerate(brains):
             if not ticks.active[i]:  # lost (a scripted kill): no brain, no packets
                 continue
-            t0 = time.perf_counter()
             commands[i], out = brain.step(observations[i], inboxes[i])
-            compute_s += time.perf_counter() - t0
             if shadow is not None:
+                compute_s += time.thread_time() - t0
                 shadow.step(i, observations[i], inboxes[i], s.pos_m, s.target_m)
+                t0 = time.thread_time()
             packets.extend(out)
+        compute_s += time.thread_time() - t0
         channel.transmit(s.t_s, packets, s.pos_m, ticks.active)
         sent, dropped = channel.take_sent()
         return Exchanged(commands, compute_s, [], fates, sent, dropped)

@@ -126,9 +126,9 @@ class AgentMachine:
             tick = self.done + 1
             obs, box = self.observations.take(tick)[0], self.inboxes.take(tick)[0]
             self.done = tick
-            t0 = time.perf_counter()
+            t0 = time.thread_time()  # CPU time, as in-process (engine/inprocess.py)
             cmd, out = self.brain.step(obs, box.packets)
-            dt = time.perf_counter() - t0  # travels with the command: compute_time_s
+            dt = time.thread_time() - t0  # travels with the command: compute_time_s
             # the packets first: the next tick's inboxes wait for them, and
             # a world that hosts the channel (fleet/hub.py) then hands them
             # out before it integrates the commands

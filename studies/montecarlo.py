@@ -422,8 +422,9 @@ def summary_markdown(summ: Summary) -> str:
               "over its fixed window of steps (20-40 static, 20-60 dynamic); path to "
               "completion: from the start to completion, completed runs "
               "(docs/paper-notes.md, open point 12); (n=k): a mean over the k runs "
-              "that reached it, when fewer than all. Compute time: time spent in "
-              "the AUVs' decision code, per 100 runs (our mean run times 100, whatever "
+              "that reached it, when fewer than all. Compute time: CPU time of the "
+              "AUVs' decision code (its thread's: other processes' load does not "
+              "count), per 100 runs (our mean run times 100, whatever "
               "the number of runs; Table 4 totals its 100 runs, in MATLAB on another "
               "machine, so the two are not a speed-up).", ""]
     return "\n".join(lines)

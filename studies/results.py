@@ -114,7 +114,7 @@ class EpisodeMetrics(TypedDict):
     path_length_m: float | None     # over the paper's window of steps (None: run too short)
     path_to_completion_m: float | None  # None: not completed
     heading_deflections: float
-    compute_time_s: float           # in the AUVs' decision code
+    compute_time_s: float           # CPU time in the AUVs' decision code
     formation: FormationValues | None  # at the end (None: no AUV left)
     live_auvs: int
     first_detection_tick: int | None

@@ -314,3 +314,20 @@ def test_summary_counts_safe_success_and_says_nothing_for_an_old_table() -> None
     old = [{k: v for k, v in m.items() if k != "completed_safely"} for m in runs]
     s = summarise(old, 100)
     assert s["safe_success_rate"] is None and rate_text(s, "safe_success") == "-"
+
+
+def test_compute_time_is_the_brains_cpu_time_not_the_wall_clock(monkeypatch) -> None:
+    """A brain that waits (as it would for a core another process holds)
+    adds nothing to ``compute_time_s``: 2 ms of sleep in each of 8 brains for
+    83 ticks is 1.3 s of wall clock, not CPU time."""
+    from auvhunt.agents.brain import Brain
+
+    step = Brain.step
+
+    def waiting(self, obs, inbox):
+        time.sleep(0.002)
+        return step(self, obs, inbox)
+
+    monkeypatch.setattr(Brain, "step", waiting)
+    m = ah.run(load(STATIC)).metrics
+    assert m["steps"] == 82 and 0 < m["compute_time_s"] < 1.0
