@@ -25,6 +25,7 @@ CASES = {
                       "plain,ca+layer", "--check"], "Acceptance: safe success"),
     # seed 3 of worlds_open without the sweep: the nearest AUV passes 12.5 m
     # from the target (with it, the run captures)
+    "deflections": (["--seeds", "2000-2001"], "| dynamic | H = "),
     "near_misses": (["--family", "open", "--seeds", "3", "--set",
                      "controller.hap-iapf.sweep_spacing_m=0"], "1 failed of 1; 1 near misses"),
 }
