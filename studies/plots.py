@@ -143,14 +143,16 @@ def trajectory_figure(rec: Record, path: str | Path, title: str = "",
                       metadata: dict[str, str] | None = None) -> None:
     """Trajectories with obstacles and the final formation (cf. Figs. 4, 6, 8, 10);
     a drawn world says so under the title. ``metadata``: the PNG's text."""
-    fig = Figure(figsize=(6.5, 6.5))
+    fig = Figure(figsize=(8.5, 6.5))
     ax = fig.subplots()
     world = world_text(rec)
     text = _wrapped(title, 72)
     draw_trajectories(ax, rec, text + (f"\n{world}" if world else ""))
     if text.count("\n") > 2:
         ax.title.set_fontsize(8)
-    ax.legend(fontsize=7, loc="upper left")
+    # beside the plot, not on it: wherever it sat inside, some world's paths
+    # or obstacles ran under it
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     fig.tight_layout()
     fig.savefig(path, dpi=120, metadata=metadata)
 
