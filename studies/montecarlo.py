@@ -388,7 +388,7 @@ def summary_markdown(summ: Summary) -> str:
            "and this scenario is not one of them."),
         "",
         "| algorithm | runs | success [Wilson 95%] | safe success [Wilson 95%] "
-        "| hull contacts per run | completion step ours (median) [95% CI] "
+        "| hull contacts per run | completion step ours: mean (median) [95% CI of the mean] "
         "| paper | centroid-only step ours | path length m ours | paper "
         "| path to completion m ours | heading deflections ours "
         "| paper | min obstacle dist m ours | paper (one run) | compute s per 100 runs ours "

@@ -154,7 +154,7 @@ def trajectory_figure(rec: Record, path: str | Path, title: str = "",
     # or obstacles ran under it
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     fig.tight_layout()
-    fig.savefig(path, dpi=120, metadata=metadata)
+    fig.savefig(path, dpi=120, metadata=metadata, bbox_inches="tight")  # the legend whole
 
 
 def detail_figure(rec: Record, path: str | Path, title: str = "",
