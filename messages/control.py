@@ -87,7 +87,7 @@ class End(ControlMessage):
 
     final_tick: int = wire("the final entry's tick", nat)
     completion_step: int | None = wire("nil: not completed", optional(nat))
-    compute_time_s: float = wire("in the brains, over the run", number)
+    compute_time_s: float = wire("CPU time in the brains, over the run", number)
     events: list[Event] = wire("the record's, over the run", event_list)
     stale_commands: int = wire("real-time clock: came after their tick", nat)
     duplicate_commands: list[int] = wire("per agent", sized(nat, lambda s: s.n))

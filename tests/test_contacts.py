@@ -130,6 +130,22 @@ def test_contacts_between_two_ticks_are_found(static: Scenario) -> None:
                for p, o in steps)
 
 
+def test_a_contact_within_each_step_counts_each_time(static: Scenario) -> None:
+    """AUV 0 passes the obstacle back and forth, 3.18 m from its centre at
+    every tick and 2.8 m at every mid-step: a breach in each step, each one
+    counted (a contact that ends within its step is not going on at the
+    next); AUV 1 comes inside the safety distance in step 1 and stays:
+    one breach."""
+    obstacle = [[0.0, 10.0]]
+    stays = [[-10.0, 14.0], [-2.0, 12.0], [-2.0, 12.0], [-2.0, 12.0]]
+    xs = [-1.5, 1.5, -1.5, 1.5]
+    steps = [([[x, 7.2], stays[k]], obstacle) for k, x in enumerate(xs)]
+    got = _events(SafetyWatch(static, np.array([2.0])), steps)
+    near = round(math.hypot(2, 2), 9)
+    assert got == [(1, "safety_breach", 0, 0, 2.8), (1, "safety_breach", 1, 0, near),
+                   (2, "safety_breach", 0, 0, 2.8), (3, "safety_breach", 0, 0, 2.8)]
+
+
 def test_a_moving_obstacle_that_sweeps_over_a_hull_between_ticks(static: Scenario) -> None:
     """An obstacle of 1 m radius crosses a still AUV 1.2 m off its track
     (hit: 1.5 m between centres), from 2.9 m before it to 2.9 m past it in

@@ -8,7 +8,9 @@ bodies over the step, from the relative position r0 at its start to r1 at
 its end, is that of the segment r0 + s (r1 - r0), s in [0, 1], to the
 origin: the closest is at s* = -(r0 . d) / (d . d), d = r1 - r0. A step
 counts its closest approach when s* falls inside it, else its end (the
-start is the step before's end, counted there). At 3 m/s and 1 s steps two
+start is the step before's end, counted there). The distance is convex in
+s, so a contact is one stretch of a step: it goes on into the next step
+only if it lasts to the step's end. At 3 m/s and 1 s steps two
 hulls 1 m across pass through each other between two ticks that see them
 metres apart: a check of the ticks alone misses the contact.
 """
@@ -23,6 +25,7 @@ from auvhunt.messages import Event
 from auvhunt.scenarios.schema import Scenario
 
 Contact = tuple[str, int, int]  # ("obstacle" | "safety" | "auv", agent, obstacle or agent)
+Near = dict[Contact, tuple[float, bool]]  # its least distance in the step; still at its end
 
 
 def closest_in_step(r0: np.ndarray, r1: np.ndarray) -> np.ndarray:
@@ -62,8 +65,8 @@ class SafetyWatch:
     centre than ``world.safety_distance_m``. Each is checked over the step
     that ends at a tick (the module's docstring): an event marks the tick
     whose step a contact begins in (it is not repeated while the contact
-    lasts) and gives the closest distance in that step, in metres between
-    centres.
+    lasts to the end of a step) and gives the closest distance in that step,
+    in metres between centres.
     """
 
     def __init__(self, sc: Scenario, obstacle_radius_m: np.ndarray) -> None:
@@ -77,12 +80,12 @@ class SafetyWatch:
     NUMPY_FROM = 24  # fleets this large check all pairs at once (numpy), smaller ones loop
 
     def _near_looped(self, pos_m: np.ndarray, obstacles_m: np.ndarray,
-                     before: tuple[np.ndarray, np.ndarray] | None = None
-                     ) -> dict[Contact, float]:
+                     before: tuple[np.ndarray, np.ndarray] | None = None) -> Near:
         """Every contact in the step from ``before`` (positions and obstacles;
-        None: the ends only) to now, with its distance: plain floats with
-        squared distances, pair by pair (faster than numpy for a few tens)."""
-        now: dict[Contact, float] = {}
+        None: the ends only) to now, with its least distance and whether it
+        lasts to now: plain floats with squared distances, pair by pair
+        (faster than numpy for a few tens)."""
+        now: Near = {}
         pos = pos_m.tolist()
         was, obs_was = (pos, obstacles_m.tolist()) if before is None else (
             before[0].tolist(), before[1].tolist())
@@ -91,45 +94,49 @@ class SafetyWatch:
                 obstacles_m.tolist(), obs_was, self._hit, strict=True)):
             reach2 = max(hit * hit, safety2)
             for i, ((x, y), (u, v)) in enumerate(zip(pos, was, strict=True)):
-                d2 = _closest2(u - qx, v - qy, x - ox, y - oy)
+                ex, ey = x - ox, y - oy
+                d2 = _closest2(u - qx, v - qy, ex, ey)
                 if d2 < reach2:
-                    d = math.sqrt(d2)
+                    d, e = math.sqrt(d2), math.sqrt(ex * ex + ey * ey)
                     if d < hit:
-                        now["obstacle", i, j] = d
+                        now["obstacle", i, j] = (d, e < hit)
                     if d < self.safety_m:
-                        now["safety", i, j] = d
+                        now["safety", i, j] = (d, e < self.safety_m)
         hull2 = self.hull_m * self.hull_m
         for i, ((x, y), (u, v)) in enumerate(zip(pos, was, strict=True)):
             for k in range(i + 1, len(pos)):
                 (x2, y2), (u2, v2) = pos[k], was[k]
-                d2 = _closest2(u - u2, v - v2, x - x2, y - y2)
+                ex, ey = x - x2, y - y2
+                d2 = _closest2(u - u2, v - v2, ex, ey)
                 if d2 < hull2:
-                    now["auv", i, k] = math.sqrt(d2)
+                    now["auv", i, k] = (math.sqrt(d2), ex * ex + ey * ey < hull2)
         return now
 
     def _near_numpy(self, pos_m: np.ndarray, obstacles_m: np.ndarray,
-                    before: tuple[np.ndarray, np.ndarray] | None = None
-                    ) -> dict[Contact, float]:
+                    before: tuple[np.ndarray, np.ndarray] | None = None) -> Near:
         """``_near_looped`` for all pairs at once, the same float operations
         in the same order (so the same distances, bit for bit)."""
-        now: dict[Contact, float] = {}
+        now: Near = {}
         was, obs_was = (pos_m, obstacles_m) if before is None else before
         if len(obstacles_m):
-            d2 = closest_in_step(was[:, None, :] - obs_was[None, :, :],
-                                 pos_m[:, None, :] - obstacles_m[None, :, :])
+            r1 = pos_m[:, None, :] - obstacles_m[None, :, :]
+            d2 = closest_in_step(was[:, None, :] - obs_was[None, :, :], r1)
             hit = np.asarray(self._hit)
             reach2 = np.maximum(hit * hit, self.safety_m * self.safety_m)
             for i, j in zip(*np.nonzero(d2 < reach2[None, :]), strict=True):
                 d = math.sqrt(float(d2[i, j]))
+                ex, ey = float(r1[i, j, 0]), float(r1[i, j, 1])
+                e = math.sqrt(ex * ex + ey * ey)
                 if d < self._hit[j]:
-                    now["obstacle", int(i), int(j)] = d
+                    now["obstacle", int(i), int(j)] = (d, e < self._hit[j])
                 if d < self.safety_m:
-                    now["safety", int(i), int(j)] = d
-        d2 = closest_in_step(was[:, None, :] - was[None, :, :],
-                             pos_m[:, None, :] - pos_m[None, :, :])
-        close = d2 < self.hull_m * self.hull_m
-        for i, k in zip(*np.nonzero(np.triu(close, 1)), strict=True):
-            now["auv", int(i), int(k)] = math.sqrt(float(d2[i, k]))
+                    now["safety", int(i), int(j)] = (d, e < self.safety_m)
+        r1 = pos_m[:, None, :] - pos_m[None, :, :]
+        d2 = closest_in_step(was[:, None, :] - was[None, :, :], r1)
+        hull2 = self.hull_m * self.hull_m
+        for i, k in zip(*np.nonzero(np.triu(d2 < hull2, 1)), strict=True):
+            ex, ey = float(r1[i, k, 0]), float(r1[i, k, 1])
+            now["auv", int(i), int(k)] = (math.sqrt(float(d2[i, k])), ex * ex + ey * ey < hull2)
         return now
 
     def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
@@ -142,7 +149,7 @@ class SafetyWatch:
         if not now and not self._open:
             return []
         events: list[Event] = []
-        for (kind, i, j), dist in sorted(now.items()):
+        for (kind, i, j), (dist, _) in sorted(now.items()):
             if (kind, i, j) in self._open:
                 continue
             e: Event = {"tick": tick, "event": "safety_breach" if kind == "safety" else "collision",
@@ -153,5 +160,5 @@ class SafetyWatch:
                 e["obstacle"] = j
             e["distance_m"] = dist
             events.append(e)
-        self._open = set(now)
+        self._open = {c for c, (_, lasts) in now.items() if lasts}
         return events
