@@ -70,7 +70,7 @@ class Rewards:
     ``completion``: given to every live AUV on the step the paper's
     completion test (world/task.py) first holds. ``contact``: taken per
     collision or safety breach that begins on the step and names the AUV
-    (the tick's events, ``world.world.SafetyWatch``).
+    (the step's events, ``world.safety.SafetyWatch``).
     """
 
     ring_per_m: float = 0.1

@@ -199,13 +199,15 @@ def agents(endpoint: str, part: int, parts: int, wire: str) -> None:
         answer = pack_out(wire, commands, packets, compute_s)
         coding_s.append(coding + time.perf_counter() - t0)
         pub.put(answer)
-    print(json.dumps({"coding_ms": 1e3 * sum(coding_s[SKIP:]) / max(1, len(coding_s) - SKIP)}))
+    # the world's window: the ticks after SKIP + 1 (its stamps start there)
+    print(json.dumps({"coding_ms": 1e3 * sum(coding_s[SKIP + 1:])
+                      / max(1, len(coding_s) - 1 - SKIP)}))
     s.close()
 
 
 def split(parts: int, reference: str, wire: str) -> tuple[float, float]:
     """One floor run with ``parts`` processes of agents: its ms per tick,
-    and the ms of it that pickling takes on the tick's path (the world's,
+    and the ms of it that coding (``wire``) takes on the tick's path (the world's,
     and the slowest agents' process's: side by side, only one waits); exits
     if its record is not ``reference`` (the in-process one's digest)."""
     from auvhunt.fleet.endpoints import free_port

@@ -164,7 +164,7 @@ class Ticks:
         self.late: list[int] = []
         self.events: list[Event] = []
         self.compute_s = 0.0
-        self.contacts: list[Event] = []  # events that begin at the current tick
+        self.contacts: list[Event] = []  # events that begin in the step ending at this tick
         self._emit: Callable[[TickEntry], None] = _nowhere
         self._last_cmd = np.zeros((n, 2))
         self._fresh = [0] * n  # tick of each agent's latest command

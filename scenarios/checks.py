@@ -207,7 +207,9 @@ AIRTIME = ("channel.mac", "channel.model", "channel.frame_bytes", "channel.bitra
 HULL = ("fleet.safety_barrier", "fleet.body_radius_m")
 STARTS = ("fleet.count", "fleet.start_center_m", "fleet.start_spacing_m",
           "fleet.start_positions_m", "fleet.start_jitter_m")
-PACKING = ("radius_m", "min_gap_m", "approach_width_m", "area_margin_m")
+PACKING = ("radius_m", "min_gap_m", "approach_width_m", "area_margin_m", "clearance_m",
+           "obstacles", "moving_obstacles", "approach_share", "target_distance_spread_m",
+           "target_bearing_spread_deg")
 
 
 def _validate(sc: Scenario) -> None:
@@ -318,7 +320,7 @@ def _check_generate(sc: Scenario) -> None:
                         f"{g.min_gap_m:g} m apart cannot fit in the {where}: at most "
                         f"{most} (fewer obstacles, smaller radii, a smaller min_gap_m, or a "
                         "wider approach_width_m / area_margin_m)",
-                        keys=tuple(f"{key}.{k}" for k in PACKING))
+                        keys=(*(f"{key}.{k}" for k in PACKING), *STARTS, "target.start_m"))
 
 
 def _check_node(src: str, key: str, node: str, count: int) -> None:

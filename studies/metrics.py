@@ -125,7 +125,7 @@ def weak_comm_metrics(sc: Scenario, rec: Record) -> WeakCommMetrics:
 
 def safety_metrics(rec: Record) -> SafetyMetrics:
     """How many contacts began (collisions, safety-distance breaches; see
-    ``world.SafetyWatch``) and the tick of the first of each kind; of the
+    ``world.safety.SafetyWatch``) and the tick of the first of each kind; of the
     collisions, how many were between two hulls (``hull_contacts``) and how
     many a hull on an obstacle (``obstacle_contacts``)."""
     hits, breaches = ([e["tick"] for t in rec.ticks for e in t.events if e["event"] == kind]

@@ -17,7 +17,7 @@ from auvhunt.world.task import FormationValues
 
 
 class SafetyMetrics(TypedDict):
-    """Contacts that began (``world.SafetyWatch``): collisions and
+    """Contacts that began (``world.safety.SafetyWatch``): collisions and
     safety-distance breaches, the first tick of each (None: none), and the
     collisions hull on hull and hull on obstacle."""
 

@@ -330,4 +330,9 @@ def test_an_out_that_is_a_file_is_an_argument_error(tmp_path: Path) -> None:
                 call(out=out, **kw)
         with pytest.raises(ah.ArgumentError, match="is a file, not a folder"):
             ah.plot_record(record, out)
+    mc = ah.monte_carlo(sc, runs=1, jobs=1, progress=False)
+    with pytest.raises(ah.ArgumentError, match="is a file, not a folder"):
+        mc.save(afile / "sub")
+    with pytest.raises(ah.ArgumentError, match="is a file, not a folder"):
+        ah.export(record, afile / "x.mcap")
     assert afile.read_text() == "mine"

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from auvhunt.api.base import ArgumentError, check_out_folder
+from auvhunt.api.base import ArgumentError, check_out_folder, file_in_the_way
 from auvhunt.engine.record import Record
 
 if TYPE_CHECKING:
@@ -191,6 +191,9 @@ def export(path: str | Path, mcap: str | Path, force: bool = False) -> int:
         raise ArgumentError(f"--mcap {out}: the file is there and is not an export of a "
                             "record (a bus recording, say); give another name, or --force "
                             "to replace it")
+    if (found := file_in_the_way(out.parent)) is not None:
+        raise ArgumentError(f"--mcap {out}: {found} is a file, not a folder; give a file "
+                            "name in a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
     return export_mcap(Path(path), out)
 

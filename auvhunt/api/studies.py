@@ -93,7 +93,9 @@ class MonteCarlo:
         return summary_markdown(self.summary)
 
     def save(self, out: str | Path) -> list[Path]:
-        """Write ``summary.json`` and ``summary.md`` into ``out``."""
+        """Write ``summary.json`` and ``summary.md`` into ``out``
+        (ArgumentError when ``out`` is a file, or under one)."""
+        check_out_folder(out)
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / "summary.json", self.summary)
