@@ -131,12 +131,21 @@ class SafetyWatch:
                     now["obstacle", int(i), int(j)] = (d, e < self._hit[j])
                 if d < self.safety_m:
                     now["safety", int(i), int(j)] = (d, e < self.safety_m)
-        r1 = pos_m[:, None, :] - pos_m[None, :, :]
-        d2 = closest_in_step(was[:, None, :] - was[None, :, :], r1)
+        # hull on hull: only the pairs that can touch within the step, those
+        # nearer at its end than two hull radii plus what both moved in it
+        # (the least distance of a step is at most that much below the end's)
+        x, y = pos_m[:, 0], pos_m[:, 1]
+        dx, dy = x[:, None] - x[None, :], y[:, None] - y[None, :]
+        moved = 0.0 if before is None else float(np.sqrt(((pos_m - was) ** 2).sum(axis=1)).max())
+        reach = self.hull_m + 2 * moved + 1e-9
         hull2 = self.hull_m * self.hull_m
-        for i, k in zip(*np.nonzero(np.triu(d2 < hull2, 1)), strict=True):
-            ex, ey = float(r1[i, k, 0]), float(r1[i, k, 1])
-            now["auv", int(i), int(k)] = (math.sqrt(float(d2[i, k])), ex * ex + ey * ey < hull2)
+        ii, kk = np.nonzero(np.triu(dx * dx + dy * dy < reach * reach, 1))
+        r1 = pos_m[ii] - pos_m[kk]
+        d2 = closest_in_step(was[ii] - was[kk], r1)
+        for c in np.flatnonzero(d2 < hull2):
+            ex, ey = float(r1[c, 0]), float(r1[c, 1])
+            now["auv", int(ii[c]), int(kk[c])] = (math.sqrt(float(d2[c])),
+                                                  ex * ex + ey * ey < hull2)
         return now
 
     def check(self, tick: int, pos_m: np.ndarray, obstacles_m: np.ndarray
