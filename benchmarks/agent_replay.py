@@ -85,7 +85,7 @@ def replay(sc: Scenario, ins: list[Sample], agents: list[int]) -> tuple[float, f
     group = [(agents[0], agents[-1])]
     t0 = time.perf_counter()
     for item in ins:
-        held: list[tuple[str, bytes]] = []
+        held: list[Any] = []
         for tag, key, payload, _ in split(item, counts, lambda *_: True):
             to = key_index(key)
             if to in machines:

@@ -78,10 +78,106 @@ def scenario() -> Any:
     return realise(load(SCENARIO, [f"run.steps={TICKS}", f"run.settle_steps={TICKS}"]))
 
 
+def _cols_in(observations: list[Any], inboxes: list[Any]) -> bytes:
+    """The tick's observations as columns (one list per field for all
+    agents) and each packet once, the inboxes as indices into them."""
+    import msgpack
+
+    pos, vel, counts, obst, obv, tgt, packets, boxes = [], [], [], [], [], [], [], []
+    at: dict[int, int] = {}
+    for o in observations:
+        pos += o.pos_m.tolist()
+        vel += o.vel_mps.tolist()
+        counts.append(len(o.obstacles_m))
+        obst += o.obstacles_m.ravel().tolist()
+        obv += o.obstacle_vel_mps.ravel().tolist()
+        f = o.target
+        tgt.append(None if f is None else [*f.pos_m.tolist(), *f.vel_mps.tolist(),
+                                           f.t_s, f.sigma_m])
+    for box in inboxes:
+        row = []
+        for p in box:
+            j = at.get(id(p))
+            if j is None:
+                j = at[id(p)] = len(packets)
+                packets.append([p.sender, p.seq, p.sent_ms, *p.pos_cm, *p.vel_cmps,
+                                *p.target_cm, *p.target_vel_cmps, p.target_ms,
+                                p.target_sigma_cm])
+            row.append(j)
+        boxes.append(row)
+    o0 = observations[0]
+    return msgpack.packb([o0.tick, o0.t_s, [o.agent for o in observations], pos, vel,
+                          counts, obst, obv, tgt, packets, boxes])
+
+
+def _cols_in_decode(data: bytes) -> tuple[list[Any], list[Any]]:
+    import math
+
+    import msgpack
+    import numpy as np
+
+    from auvhunt.messages import Observation, Packet, TargetFix
+
+    tick, t_s, agents, pos, vel, counts, obst, obv, tgt, packets, boxes = msgpack.unpackb(data)
+    for col in (pos, vel, obst, obv):  # every value a finite number, at once
+        if not math.isfinite(sum(col)):
+            raise ValueError("not finite")
+    pos_a = np.array(pos, dtype=float).reshape(-1, 2)
+    vel_a = np.array(vel, dtype=float).reshape(-1, 2)
+    obst_a = np.array(obst, dtype=float).reshape(-1, 2)
+    obv_a = np.array(obv, dtype=float).reshape(-1, 2)
+    cut = np.cumsum([0, *counts]).tolist()
+    out = []
+    for k, agent in enumerate(agents):
+        f = tgt[k]
+        fix = None if f is None else TargetFix(np.array(f[:2]), np.array(f[2:4]), f[4], f[5])
+        a, b = cut[k], cut[k + 1]
+        out.append(Observation(agent, tick, t_s, pos_a[k], vel_a[k], obst_a[a:b], obv_a[a:b],
+                               fix, None))
+    made = [Packet(r[0], r[1], r[2], (r[3], r[4]), (r[5], r[6]), (r[7], r[8]), (r[9], r[10]),
+                   r[11], r[12]) for r in packets]
+    return out, [[made[j] for j in row] for row in boxes]
+
+
+def _cols_out(commands: dict[int, Any], packets: list[Any], compute_s: float) -> bytes:
+    import msgpack
+
+    return msgpack.packb([[c.agent for c in commands.values()], commands[next(iter(commands))].tick,
+                          [v for c in commands.values() for v in c.accel_mps2],
+                          [c.compute_s for c in commands.values()],
+                          [c.belief for c in commands.values()],
+                          [[p.sender, p.seq, p.sent_ms, *p.pos_cm, *p.vel_cmps, *p.target_cm,
+                            *p.target_vel_cmps, p.target_ms, p.target_sigma_cm]
+                           for p in packets], compute_s])
+
+
+def _cols_out_decode(data: bytes, n: int) -> tuple[dict[int, Any], list[Any], float]:
+    import math
+
+    import msgpack
+
+    from auvhunt.messages import Command, Packet
+    from auvhunt.messages.wire import valid_belief
+
+    agents, tick, accel, times, beliefs, packets, compute_s = msgpack.unpackb(data)
+    if not math.isfinite(sum(accel) + sum(times)):
+        raise ValueError("not finite")
+    commands = {}
+    for k, agent in enumerate(agents):
+        if not valid_belief(beliefs[k], n):
+            raise ValueError("belief")
+        commands[agent] = Command(agent, tick, (accel[2 * k], accel[2 * k + 1]), times[k],
+                                  beliefs[k])
+    return commands, [Packet(r[0], r[1], r[2], (r[3], r[4]), (r[5], r[6]), (r[7], r[8]),
+                             (r[9], r[10]), r[11], r[12]) for r in packets], compute_s
+
+
 def pack_in(wire: str, observations: list[Any], inboxes: list[Any]) -> bytes:
     """The world's message of a tick: every agent's observation and inbox."""
     if wire == "pickle":
         return pickle.dumps((observations, inboxes), protocol=5)
+    if wire == "columns":
+        return _cols_in(observations, inboxes)
     import msgpack
 
     return msgpack.packb([[o.to_wire() for o in observations],
@@ -91,6 +187,8 @@ def pack_in(wire: str, observations: list[Any], inboxes: list[Any]) -> bytes:
 def unpack_in(wire: str, data: bytes) -> tuple[list[Any], list[Any]]:
     if wire == "pickle":
         return pickle.loads(data)  # type: ignore[no-any-return]
+    if wire == "columns":
+        return _cols_in_decode(data)
     import msgpack
 
     from auvhunt.messages import Observation, Packet
@@ -105,6 +203,8 @@ def pack_out(wire: str, commands: dict[int, Any], packets: list[Any], compute_s:
     """A process of agents' answer: its commands and packets."""
     if wire == "pickle":
         return pickle.dumps((commands, packets, compute_s), protocol=5)
+    if wire == "columns":
+        return _cols_out(commands, packets, compute_s)
     import msgpack
 
     return msgpack.packb([[c.to_wire() for c in commands.values()],
@@ -114,6 +214,8 @@ def pack_out(wire: str, commands: dict[int, Any], packets: list[Any], compute_s:
 def unpack_out(wire: str, data: bytes, n: int) -> tuple[dict[int, Any], list[Any], float]:
     if wire == "pickle":
         return pickle.loads(data)  # type: ignore[no-any-return]
+    if wire == "columns":
+        return _cols_out_decode(data, n)
     import msgpack
 
     from auvhunt.messages import Command, Packet
@@ -260,7 +362,7 @@ def main() -> int:
         ap.error(f"--processes {args.processes!r}: give whole numbers of 1 or more, "
                  "comma-separated (e.g. 1,2)")
     wires = args.wire.split(",")
-    if not set(wires) <= {"pickle", "msgpack"}:
+    if not set(wires) <= {"pickle", "msgpack", "columns"}:
         ap.error(f"--wire {args.wire!r}: give pickle, msgpack or both, comma-separated")
     if args.rounds < 1:
         ap.error(f"--rounds {args.rounds}: give 1 or more")

@@ -22,7 +22,7 @@ from auvhunt.agents.brain import Brain
 from auvhunt.fleet.bus import Bus, NodeOptions, open_bus, say
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD, TickBuffer
-from auvhunt.fleet.machine import Step
+from auvhunt.fleet.machine import Put, Step
 from auvhunt.fleet.names import key_index
 from auvhunt.fleet.trace import mark
 from auvhunt.messages import (
@@ -70,10 +70,13 @@ class AgentMachine:
         self.done = -1  # the last tick this brain has stepped
         self.rejoining = False  # called back: the next observation sets the tick
 
-    def on_message(self, tag: str, payload: bytes) -> Step:
-        """One sample: ``ctl``, ``obs`` (its observation) or ``inbox``."""
+    def on_message(self, tag: str, payload: bytes | Observation | Inbox) -> Step:
+        """One sample: ``ctl``, ``obs`` (its observation) or ``inbox``; the
+        latter two as bytes, or decoded already (a process's ``in``,
+        fleet/batching.py)."""
         try:
             if tag == "ctl":
+                assert type(payload) is bytes
                 msg = control_from_wire(payload, self.sizes)
                 if isinstance(msg, Start):
                     return Step(ready=True)
@@ -87,7 +90,8 @@ class AgentMachine:
                     return Step()  # another agent refused
                 return Step(end=msg)  # the end of the run, or this agent refused
             if tag == "obs":
-                obs = Observation.from_wire(payload)
+                obs = (payload if isinstance(payload, Observation)
+                       else Observation.from_wire(payload))  # type: ignore[arg-type]
                 if obs.agent != self.index:
                     raise MessageError("observation for another agent")
                 if (self.rejoining and obs.tick > self.done + 1
@@ -97,9 +101,12 @@ class AgentMachine:
                     self._resume(obs.tick)
                 self.observations.offer(obs.tick, obs)
             else:
-                if len(self.packets) > PACKETS_KEPT:
-                    self.packets.clear()
-                box = Inbox.from_wire(payload, self.packets)
+                if isinstance(payload, Inbox):
+                    box = payload
+                else:
+                    if len(self.packets) > PACKETS_KEPT:
+                        self.packets.clear()
+                    box = Inbox.from_wire(payload, self.packets)  # type: ignore[arg-type]
                 if box.agent != self.index:
                     raise MessageError("inbox for another agent")
                 self.inboxes.offer(box.tick, box)
@@ -132,9 +139,9 @@ class AgentMachine:
             # the packets first: the next tick's inboxes wait for them, and
             # a world that hosts the channel (fleet/hub.py) then hands them
             # out before it integrates the commands
-            step.puts.append((f"tx/{self.index}", Outbox(self.index, tick, out).to_wire()))
+            step.puts.append((f"tx/{self.index}", Outbox(self.index, tick, out)))
             step.puts.append((f"cmd/{self.index}", Command(
-                self.index, tick, cmd.accel_mps2, dt, cmd.belief).to_wire()))
+                self.index, tick, cmd.accel_mps2, dt, cmd.belief)))
         return step
 
 
@@ -163,7 +170,7 @@ def main(sc: Scenario, opts: NodeOptions, index: int, last: int | None = None) -
         bus.listen("ctl")
         bus.announce()
         ended: dict[int, End | Abort | Refuse] = {}
-        held: list[tuple[str, bytes]] = []  # the answers to the parts of one batch
+        held: list[Put] = []  # the answers to the parts of one batch
         while True:
             tag, key, payload, _ = bus.get()
             if tag in ("obs", "inbox"):

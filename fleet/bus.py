@@ -41,6 +41,7 @@ from auvhunt.fleet.expiry import CertClock, expiry_note
 from auvhunt.fleet.intake import AHEAD
 from auvhunt.fleet.keys import RUN_KEY_ENV, Keys, ctl_mac, signed
 from auvhunt.fleet.log import NodeError, say
+from auvhunt.fleet.machine import Put
 from auvhunt.fleet.names import ROLES, NodeName, key_index, key_range, parse_alive
 from auvhunt.fleet.netfaults import NetFaults
 from auvhunt.fleet.options import (
@@ -213,9 +214,9 @@ class Bus:
         else:
             self.put_publisher(key).put(payload)
 
-    def publish(self, puts: list[tuple[str, bytes]], groups: list[Group] | None = None,
+    def publish(self, puts: list[Put], groups: list[Group] | None = None,
                 mixed: str | None = None) -> None:
-        """Publish each (key under the run's base, payload), in order, the
+        """Publish each (key under the run's base, message or its bytes), in order, the
         messages of the agents of each of ``groups`` (processes hosting
         several; default: this one's own) as one batch per kind, or with
         ``mixed`` as one message per group (fleet/batching.py); this
@@ -309,7 +310,8 @@ class Bus:
                     item = self.q.get(timeout=max(0.0, due - time.monotonic()))
                     self.mixed_in = item[0] == "in"
                     if key_range(item[1]) is not None:  # a batch: its parts one by one
-                        self._parts.extend(split(item, self.counts, self.auth.admits))
+                        self._parts.extend(split(item, self.counts, self.auth.admits,
+                                                 self.opts.fleet_count or None))
                         continue
                     if item[0] in MIXED:  # 'in' or 'out' of no agents' range: not ours
                         self.counts.drop()

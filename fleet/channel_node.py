@@ -39,6 +39,7 @@ from auvhunt.messages import (
     Control,
     End,
     Fates,
+    Inbox,
     MessageError,
     Outbox,
     Packet,
@@ -47,7 +48,6 @@ from auvhunt.messages import (
     Start,
     Truth,
     control_from_wire,
-    inbox_wire,
 )
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
@@ -151,7 +151,7 @@ class ChannelMachine:
             # its process may have been started anew, alone: its own keys
             # until the world's truth lists it again
             self.groups = [g for g in self.groups if not g[0] <= msg.agent <= g[1]]
-            step.puts += [(f"inbox/{msg.agent}", inbox_wire(msg.agent, t, []))
+            step.puts += [(f"inbox/{msg.agent}", Inbox(msg.agent, t, []))
                           for t in range(msg.tick, self.tick + 1)]
         elif isinstance(msg, Abort):
             step.end = msg
@@ -175,10 +175,10 @@ class ChannelMachine:
         self._advance(step, closing=False)
         return step
 
-    def _on_outbox(self, key: str, payload: bytes) -> None:
+    def _on_outbox(self, key: str, payload: bytes | Outbox) -> None:
         i = key_index(key)
         try:
-            out = Outbox.from_wire(payload)
+            out = payload if isinstance(payload, Outbox) else Outbox.from_wire(payload)
             if i is None or out.agent != i or not 0 <= i < self.n or any(
                     p.sender != i for p in out.packets):
                 raise MessageError("sender does not match its key")
@@ -192,10 +192,9 @@ class ChannelMachine:
         """deliver(t_k) and the inboxes of tick k: they depend only on what
         was transmitted before, so they go out before the world asks."""
         inboxes, settled = self.channel.deliver(k_next * self.dt)
-        packed: dict[int, bytes] = {}  # a packet's bytes, for all its receivers
         for i in range(self.n):
-            if i not in self.lost:
-                step.puts.append((f"inbox/{i}", inbox_wire(i, k_next, inboxes[i], packed)))
+            if i not in self.lost:  # encoded as they leave, each packet once
+                step.puts.append((f"inbox/{i}", Inbox(i, k_next, inboxes[i])))
         return settled
 
     def _advance(self, step: ChannelStep, closing: bool) -> None:

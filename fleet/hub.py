@@ -28,6 +28,7 @@ from auvhunt.fleet.batching import Group
 from auvhunt.fleet.bus import Bus, say
 from auvhunt.fleet.channel_node import ChannelMachine, ChannelStep
 from auvhunt.fleet.counters import Counters
+from auvhunt.fleet.machine import Put
 from auvhunt.fleet.names import NodeName, parse_alive
 from auvhunt.fleet.recorder_node import (
     RecorderMachine,
@@ -128,7 +129,7 @@ class Hub:
                                       Counters())
         self.recorder = RecorderMachine(sc, Counters())
         self.held: list[ChannelReport] = []  # the channel's reports, not yet recorded
-        self.inboxes: list[tuple[str, bytes]] = []  # the channel's, for the next 'in'
+        self.inboxes: list[Put] = []  # the channel's, for the next 'in'
         self.footed = False  # the footer written
         self.files = RecordFiles(record, self.recorder)
 
@@ -194,7 +195,7 @@ class Hub:
             self.channel_step(self.channel.on_message(tag, key, payload, deleted))
         return False
 
-    def send_tick(self, tick: int, observations: list[tuple[str, bytes]],
+    def send_tick(self, tick: int, observations: list[Put],
                   batches: list[Group]) -> None:
         """The world's observations of ``tick``; in lockstep with the
         channel's inboxes of that tick, one ``in`` message for each process

@@ -10,8 +10,19 @@ logic runs without a network (tests/test_fleet_machines*.py).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from auvhunt.messages import Abort, End, Refuse
+
+
+class Message(Protocol):
+    def to_wire(self) -> bytes: ...
+
+
+# What a node puts: a message (the bus encodes it as it leaves, maybe with
+# others into one, fleet/batching.py) or its bytes.
+Payload = bytes | Message
+Put = tuple[str, Payload]
 
 
 @dataclass
@@ -26,7 +37,7 @@ class Step:
             ends the node (for an agent also the world's 'refuse' of it).
     """
 
-    puts: list[tuple[str, bytes]] = field(default_factory=list)
+    puts: list[Put] = field(default_factory=list)
     events: list[str] = field(default_factory=list)
     ready: bool = False
     end: End | Abort | Refuse | None = None

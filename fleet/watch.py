@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 from auvhunt.fleet.log import NodeError
 from auvhunt.messages import is_final
@@ -34,7 +35,9 @@ WORLD_GONE_GRACE_S = 2.0
 WORLD_AWAY_S = 60.0
 VANISHED = "the world node vanished before the end of the run"
 
-Sample = tuple[str, str, bytes, bool]  # tag, key, payload, deleted
+# tag, key, payload, deleted; the payload is bytes as it came, or the
+# message decoded already (a part of a process's 'in' or 'out', fleet/batching.py)
+Sample = tuple[str, str, Any, bool]
 
 
 class WorldWatch:

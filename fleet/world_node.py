@@ -38,6 +38,7 @@ from auvhunt.fleet.bus import (
 )
 from auvhunt.fleet.handshake import differences, pin_answer, wait_for_fleet
 from auvhunt.fleet.hub import Hub, HubBus
+from auvhunt.fleet.machine import Put
 from auvhunt.fleet.names import NodeName, key_index, parse_alive
 from auvhunt.fleet.netfaults import event_of, scheduled
 from auvhunt.fleet.rejoin import Rejoins
@@ -236,8 +237,8 @@ def _put_tick(bus: Bus, hub: Hub | None, ticks: Ticks, s: WorldState,
     truth first, so that no agent's packets reach the channel before it."""
     tr = Truth(s.tick, s.t_s, s.pos_m.ravel().tolist(), ticks.active.tolist(), ticks.late,
                [list(g) for g in batches])
-    puts = [(f"obs/{i}", obs.to_wire()) for i, obs in enumerate(observations)
-            if ticks.active[i]]
+    puts: list[Put] = [(f"obs/{i}", obs) for i, obs in enumerate(observations)
+                       if ticks.active[i]]
     if hub is None:
         bus.put(bus.keys("truth"), tr.to_wire())
         bus.publish(puts, batches)
@@ -280,8 +281,8 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         if tag != "cmd":  # no other key of the world's carries a command
             bus.counts.drop()
             continue
-        try:
-            cmd = Command.from_wire(payload, n)
+        try:  # decoded and checked already when it came in a process's 'out'
+            cmd = payload if isinstance(payload, Command) else Command.from_wire(payload, n)
         except MessageError:
             bus.counts.drop()
             continue

@@ -15,8 +15,8 @@ see from one process per agent.
 A world that hosts the channel (``launch --hub``, fleet/hub.py) sends a
 process of agents its tick as one message, ``in/<a>-<b>``: the agents'
 observations and inboxes together; a process that got its tick so answers
-with one, ``out/<a>-<b>``: its agents' packets and commands. Each holds one
-batch per kind, as above."""
+with one, ``out/<a>-<b>``: its agents' packets and commands. These two hold
+columns, not parts (messages/columns.py)."""
 
 from __future__ import annotations
 
@@ -33,12 +33,8 @@ FIELDS = ("[[agent, its message as on `<kind>/<agent>` (bytes), its signature as
           "there (bytes; `cmd` only) or nil], ...], the agents a .. b of one process "
           "(`--agents-per-process`); the world's `truth` lists these processes")
 
-# a process's whole tick as one message: the kinds each direction may hold
+# a process's whole tick as one message, in columns (messages/columns.py)
 MIXED = {"in": ("obs", "inbox"), "out": ("tx", "cmd")}
-MIXED_KEYS = tuple(f"{name}/<a>-<b>" for name in MIXED)
-MIXED_FIELDS = ("[[kind, [part, ...]], ...]: a batch (as on `<kind>/<a>-<b>`) per kind, "
-                "`in` (world with the channel (`--hub`) to a process of agents): `obs`, "
-                "`inbox`; `out` (the process's answer): `tx`, `cmd`")
 
 Part = tuple[int, bytes, bytes | None]
 
@@ -46,30 +42,6 @@ Part = tuple[int, bytes, bytes | None]
 def batch_wire(parts: list[Part]) -> bytes:
     """The parts as one payload, in order."""
     return msgpack.packb([[agent, payload, sign] for agent, payload, sign in parts])
-
-
-def mixed_wire(batches: list[tuple[str, list[Part]]]) -> bytes:
-    """A batch per kind, in order, as one payload (``in`` or ``out``)."""
-    return msgpack.packb([[kind, [[agent, payload, sign] for agent, payload, sign in parts]]
-                          for kind, parts in batches])
-
-
-def mixed_parts(data: bytes, name: str, first: int, last: int) -> list[tuple[str, Part]]:
-    """The (kind, part) of a message put on ``<name>/<first>-<last>``
-    (``in`` or ``out``), in order; MessageError for a malformed one, a kind
-    that ``name`` does not carry or a part of an agent outside ``first`` ..
-    ``last``."""
-    raw: Any = unpack(data, name)
-    if not isinstance(raw, list):
-        raise MessageError(f"{name}: expected an array of [kind, parts]")
-    out: list[tuple[str, Part]] = []
-    for entry in raw:
-        if not (isinstance(entry, list) and len(entry) == 2
-                and entry[0] in MIXED.get(name, ())):
-            raise MessageError(f"{name}: an entry is not [kind, parts] of one of "
-                               f"{', '.join(MIXED.get(name, ()))}")
-        out += [(entry[0], part) for part in _parts(entry[1], first, last)]
-    return out
 
 
 def batch_parts(data: bytes, first: int, last: int) -> list[Part]:

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from auvhunt.messages import batch
+from auvhunt.messages import batch, columns
 from auvhunt.messages.control import (
     ChannelTelemetry,
     Ready,
@@ -40,7 +40,8 @@ def payload_markdown() -> str:
         _row([Inbox.KEY, Outbox.KEY], "array", Inbox.FIELDS),
         _row([Command.KEY], "array", Command.FIELDS),
         _row(list(batch.KEYS), "array", batch.FIELDS),
-        _row(list(batch.MIXED_KEYS), "array", batch.MIXED_FIELDS),
+        _row(["in/<a>-<b>"], "array", columns.IN_FIELDS),
+        _row(["out/<a>-<b>"], "array", columns.OUT_FIELDS),
         _map(TickEntry),
         _map(ChannelReport),
         _row(["ctl"], "map", control_docs()),

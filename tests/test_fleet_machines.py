@@ -298,7 +298,7 @@ def test_a_called_back_agent_gets_its_inboxes_again_from_the_tick_named() -> Non
     # called back for tick 1, whose inboxes went out already: an empty one now
     step = ch.on_message(*_ctl(Rejoin(2, 1)))
     assert _keys(step.puts) == ["inbox/2"]
-    assert Inbox.from_wire(step.puts[0][1]) == Inbox(2, 1, [])
+    assert step.puts[0][1] == Inbox(2, 1, [])  # a message: the bus encodes it
     step = ch.on_message("truth", f"{BASE}/truth", _truth(sc, 1), False)
     for i in (0, 1, 2, 3):  # active again in tick 1's truth: its packets are waited for
         step = ch.on_message(*_tx(i, 1))

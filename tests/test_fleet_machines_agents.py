@@ -5,13 +5,27 @@ and batches (no process, no Zenoh session)."""
 from __future__ import annotations
 
 import msgpack
+import numpy as np
 
 from auvhunt.fleet.agent_node import AgentMachine
+from auvhunt.fleet.auth import CommandAuth
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.intake import AHEAD
+from auvhunt.fleet.keys import ctl_mac
 from auvhunt.fleet.names import NodeName, key_index
 from auvhunt.fleet.recorder_node import RecorderMachine
-from auvhunt.messages import Abort, Command, Outbox, Refuse, Rejoin, Start
+from auvhunt.messages import (
+    Abort,
+    Command,
+    Contacts,
+    Inbox,
+    Observation,
+    Outbox,
+    Refuse,
+    Rejoin,
+    Start,
+    TargetFix,
+)
 from tests.machines import (
     BASE,
     FakeBrain,
@@ -21,6 +35,7 @@ from tests.machines import (
     _inbox,
     _keys,
     _obs,
+    _packet,
     _scenario,
     _truth,
     _tx,
@@ -34,15 +49,16 @@ def test_the_agent_steps_each_tick_once_in_order() -> None:
     assert agent.on_message("obs", _obs(1, 0)).puts == []
     step = agent.on_message("inbox", _inbox(1, 0, packets=2))
     assert _keys(step.puts) == ["tx/1", "cmd/1"]  # the packets first
-    cmd = Command.from_wire(step.puts[1][1])
+    cmd, out = step.puts[1][1], step.puts[0][1]  # messages: the bus encodes them
+    assert isinstance(cmd, Command) and isinstance(out, Outbox)
     assert (cmd.agent, cmd.tick, cmd.accel_mps2) == (1, 0, (0.5, -0.5))
-    assert Outbox.from_wire(step.puts[0][1]).tick == 0
+    assert out.tick == 0 and Outbox.from_wire(out.to_wire()) == out
     # tick 2 complete first (two ahead): waits for tick 1
     agent.on_message("obs", _obs(1, 2))
     assert agent.on_message("inbox", _inbox(1, 2)).puts == []
     agent.on_message("inbox", _inbox(1, 1))
     step = agent.on_message("obs", _obs(1, 1))
-    assert [Command.from_wire(p).tick for k, p in step.puts if k == "cmd/1"] == [1, 2]
+    assert [p.tick for k, p in step.puts if k == "cmd/1"] == [1, 2]  # type: ignore[union-attr]
     assert brain.steps == [(0, 2), (1, 0), (2, 0)]
     # a duplicate of a tick stepped, and one of a tick waiting
     agent.on_message("obs", _obs(1, 1))
@@ -98,7 +114,7 @@ def test_a_called_back_agent_takes_up_the_ticks_at_the_first_after_its_gap() -> 
                                                          ).events == []
     agent.on_message("inbox", _inbox(1, 40))
     step = agent.on_message("obs", _obs(1, 40))
-    assert [Command.from_wire(p).tick for k, p in step.puts if k == "cmd/1"] == [40]
+    assert [p.tick for k, p in step.puts if k == "cmd/1"] == [40]  # type: ignore[union-attr]
     step = agent.on_message("inbox", _inbox(1, 41))
     assert agent.on_message("obs", _obs(1, 41)).puts and agent.done == 41
     assert brain.steps == [(0, 0), (1, 0), (40, 0), (41, 0)]
@@ -194,40 +210,99 @@ def test_a_batch_part_of_another_agent_or_not_signed_by_its_agent_is_refused() -
     assert auth.impostor_counts(2) == [0, 1]
 
 
-def test_a_processes_whole_tick_goes_as_one_message_and_comes_back_as_its_samples() -> None:
-    """``in`` and ``out`` (the hub, messages/batch.py): a group's messages of
-    every kind as one, a batch per kind; taken apart into the agents' own
-    samples, each tagged by its kind, a command's signature checked."""
+def _observation(agent: int, tick: int, obstacles: int, target: bool,
+                 contacts: bool) -> Observation:
+    g = np.random.default_rng(agent)
+    o = g.normal(size=(obstacles, 2))
+    fix = TargetFix(g.normal(size=2), g.normal(size=2), 1.5, 0.25) if target else None
+    return Observation(agent, tick, 0.5 * tick, g.normal(size=2), g.normal(size=2), o, -o,
+                       fix, Contacts([(1.0, 2.0, 0.5, -0.5, 0.4)]) if contacts else None)
+
+
+def test_a_processes_in_goes_as_columns_and_comes_back_as_its_agents_messages() -> None:
+    """``in`` (the hub, messages/columns.py): the observations and inboxes of
+    a group as one message, each packet once; taken apart into the agents'
+    own samples, decoded, equal to what was put."""
     from auvhunt.fleet.batching import gathered, split
-    puts = [(f"{kind}/{i}", bytes([i, j])) for i in range(3)
-            for j, kind in enumerate(("tx", "cmd"))]
-    out = gathered(puts, [(0, 1)], lambda key, _: b"s" if key.startswith("cmd") else None,
-                   mixed="out")
-    assert _keys(out) == ["out/0-1", "tx/2", "cmd/2"]
-    marks: list[str] = []
+    shared, own = _packet(5, 1), _packet(6, 2)
+    obs = [_observation(0, 3, 2, True, False), _observation(1, 3, 0, False, True),
+           _observation(2, 3, 1, True, True)]
+    boxes = [Inbox(0, 3, [shared, own]), Inbox(1, 3, [shared]), Inbox(1, 2, []),
+             Inbox(2, 3, [own])]
+    puts = [*[(f"obs/{o.agent}", o) for o in obs], *[(f"inbox/{b.agent}", b) for b in boxes]]
+    out = gathered(puts, [(0, 1)], lambda key, _: None, mixed="in")
+    assert _keys(out) == ["in/0-1", "obs/2", "inbox/2"]
+    assert Observation.from_wire(out[1][1]) == obs[2]  # the others' own keys, as bytes
+    back = split(("in", f"{BASE}/in/0-1", out[0][1], False), Counters(), lambda *a: True)
+    assert [(t, k) for t, k, _, _ in back] == [
+        ("obs", f"{BASE}/obs/0"), ("obs", f"{BASE}/obs/1"),
+        ("inbox", f"{BASE}/inbox/0"), ("inbox", f"{BASE}/inbox/1"), ("inbox", f"{BASE}/inbox/1")]
+    assert [m for _, _, m, _ in back] == [obs[0], obs[1], *boxes[:3]]
+    assert back[2][2].packets[0] is back[3][2].packets[0]  # decoded once for both
+    # what the agents step on is what the per-agent message gives
+    for o in (m for t, _, m, _ in back if t == "obs"):
+        ref = Observation.from_wire(o.to_wire())
+        assert (o.obstacles_m.shape, o.t_s, type(o.t_s)) == (ref.obstacles_m.shape, ref.t_s,
+                                                               float)
 
-    def admits(key: str, payload: bytes, mark: bytes | None) -> bool:
-        marks.append(key)
-        return mark == b"s"
 
-    back = split(("out", f"{BASE}/{out[0][0]}", out[0][1], False), Counters(), admits)
-    assert back == [("tx", f"{BASE}/tx/0", bytes([0, 0]), False),
-                    ("tx", f"{BASE}/tx/1", bytes([1, 0]), False),
-                    ("cmd", f"{BASE}/cmd/0", bytes([0, 1]), False),
-                    ("cmd", f"{BASE}/cmd/1", bytes([1, 1]), False)]
-    assert marks == [f"{BASE}/cmd/0", f"{BASE}/cmd/1"]
+def test_a_processes_out_carries_a_signature_of_each_command_over_the_whole() -> None:
+    from auvhunt.fleet.batching import gathered, split
+    cmds = [Command(i, 4, (0.5 * i, -0.25), 0.001, [[[1 - i, 1.0, 2.0]], [3.0, 4.0]])
+            for i in (0, 1)]
+    puts = [(k, m) for i in (0, 1) for k, m in ((f"tx/{i}", Outbox(i, 4, [_packet(i, 4)])),
+                                                (f"cmd/{i}", cmds[i]))]
+    keys = {f"cmd/{i}": bytes([i + 1]) * 16 for i in (0, 1)}
+    out = gathered(puts, [(0, 1)], lambda key, body: ctl_mac(keys[key], body), mixed="out")
+    assert _keys(out) == ["out/0-1"]
+    auth = CommandAuth(secure=False, pins=True)
+    for i in (0, 1):
+        assert auth.pin(NodeName("agent", i), keys[f"cmd/{i}"].hex())
+    back = split(("out", f"{BASE}/out/0-1", out[0][1], False), Counters(), auth.admits, 4)
+    assert [(t, m) for t, _, m, _ in back] == [("tx", Outbox(0, 4, [_packet(0, 4)])),
+                                               ("tx", Outbox(1, 4, [_packet(1, 4)])),
+                                               ("cmd", cmds[0]), ("cmd", cmds[1])]
+    # the body changed (one command's acceleration): neither signature holds
+    body, signs = msgpack.unpackb(out[0][1])
+    fields = msgpack.unpackb(body)
+    fields[3][0] = 9.0
+    forged = msgpack.packb([msgpack.packb(fields), signs])
+    back = split(("out", f"{BASE}/out/0-1", forged, False), Counters(), auth.admits, 4)
+    assert [t for t, *_ in back] == ["tx", "tx"] and auth.impostor_counts(2) == [1, 1]
 
 
-def test_an_in_or_out_message_with_a_kind_it_does_not_carry_is_refused() -> None:
-    from auvhunt.fleet.batching import split
-    from auvhunt.messages.batch import mixed_wire
+def test_an_in_or_out_message_that_is_malformed_is_refused_whole() -> None:
+    """Each of these is dropped and counted, nothing of it delivered."""
+    from auvhunt.fleet.batching import gathered, split
+    from auvhunt.messages.columns import in_wire
     counts = Counters()
-    wrong = mixed_wire([("cmd", [(0, b"go", None)])])  # a command on the world's 'in'
-    assert split(("in", f"{BASE}/in/0-1", wrong, False), counts, lambda *a: True) == []
-    stray = mixed_wire([("obs", [(4, b"o", None)])])  # an agent outside 0-1
-    assert split(("in", f"{BASE}/in/0-1", stray, False), counts, lambda *a: True) == []
+    good = msgpack.unpackb(in_wire([_observation(0, 1, 1, True, True)],
+                                   [Inbox(0, 1, [_packet(3, 1)])]))
+
+    def bent(at: int, value: object) -> bytes:
+        raw = [list(c) if isinstance(c, list) else c for c in good]
+        raw[at] = value
+        return msgpack.packb(raw)
+
+    bad = [
+        bent(0, [4]),  # an agent outside 0-1
+        bent(0, [True]),  # a bool is no agent
+        bent(3, [float("nan"), 0.0]),  # a position that is not finite
+        bent(5, [2]),  # more obstacles than the message holds
+        bent(9, [[0.0, 0.0, 0.0, 0.0, -1.0]]),  # a negative contact radius
+        bent(10, [[3, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, -1]]),  # a packet of 12 integers
+        bent(11, [[0, 1, [1]]]),  # an inbox naming a packet the message lacks
+        msgpack.packb([1, 2]),
+        b"\xc1",
+    ]
+    for data in bad:
+        assert split(("in", f"{BASE}/in/0-1", data, False), counts, lambda *a: True) == []
+    cmd = Command(3, 0, (0.0, 0.0))
+    (out,) = gathered([("cmd/3", cmd)], [(2, 3)], lambda *a: None, mixed="out")
+    # agent 3 in a fleet of 3: beyond it, whatever the key's range says
+    assert split(("out", f"{BASE}/{out[0]}", out[1], False), counts, lambda *a: True, 3) == []
     assert split(("out", f"{BASE}/out/0-1", b"\x93", False), counts, lambda *a: True) == []
-    assert counts.dropped == 3
+    assert counts.dropped == len(bad) + 2
 
 
 def test_the_channel_batches_the_inboxes_of_the_processes_the_truth_lists() -> None:

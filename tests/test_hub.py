@@ -191,10 +191,11 @@ def test_a_stray_in_message_does_not_turn_a_fleet_without_the_hub(tmp_path: Path
     processes of a fleet without the hub: each process still answers its
     ticks on ``tx`` and ``cmd`` (the form of what completed them), and the
     run is the in-process one."""
-    from auvhunt.messages.batch import mixed_wire
+    from auvhunt.messages import Inbox
+    from auvhunt.messages.columns import in_wire
 
     rc, se, sent, info = _launch_with_garbage(
-        tmp_path / "run", [mixed_wire([]), mixed_wire([("obs", [])])],
+        tmp_path / "run", [in_wire([], []), in_wire([], [Inbox(0, 10_000, [])])],
         ("--agents-per-process", "4"), ["in/0-3", "in/4-7"])
     assert rc == 0, se
     assert sent > 0
