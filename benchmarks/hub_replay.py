@@ -32,7 +32,7 @@ from auvhunt.fleet.batching import split
 from auvhunt.fleet.channel_node import ChannelMachine
 from auvhunt.fleet.counters import Counters
 from auvhunt.fleet.watch import Sample
-from auvhunt.messages import Command, Outbox, Sizes, Truth
+from auvhunt.messages import Sizes, Truth
 from auvhunt.scenarios import Scenario, load
 from auvhunt.scenarios.generate import realise
 from auvhunt.scenarios.seeding import ROLE_CHANNEL, stream
@@ -57,16 +57,12 @@ def recorded(sc: Scenario, per_process: int, d: Path) -> Bus:
 
 
 def decode(sc: Scenario, bus: Bus) -> None:
-    """Each ``out`` split, its packets and commands decoded."""
+    """Each ``out`` split: its packets and commands decoded and checked
+    (messages/columns.py)."""
     counts, n = Counters(), sc.fleet.count
     for kind, item in bus:
-        if kind != "out":
-            continue
-        for tag, _, payload, _ in split(item, counts, lambda *_: True):
-            if tag == "tx":
-                Outbox.from_wire(payload)
-            else:
-                Command.from_wire(payload, n)
+        if kind == "out" and not split(item, counts, lambda *_: True, n):
+            raise SystemExit("an 'out' message of the bus did not decode")
 
 
 def channel(sc: Scenario, bus: Bus) -> Callable[[], None]:
