@@ -14,6 +14,7 @@ Decoding checks every field as the per-agent messages' ``from_wire`` do.
 from __future__ import annotations
 
 import math
+from itertools import chain
 from typing import Any
 
 import msgpack
@@ -104,16 +105,21 @@ def out_wire(outboxes: list[Outbox], commands: list[Command],
     return msgpack.packb([body, [signs[c.agent] for c in commands]])
 
 
+def _only(values: list[Any], kind: type) -> bool:
+    """Whether every value is of type ``kind`` exactly (a bool is no int), in C."""
+    return set(map(type, values)) <= {kind}
+
+
 def _ids(values: Any, first: int, last: int, what: str) -> list[int]:
-    if type(values) is not list or not all(type(v) is int and first <= v <= last
-                                           for v in values):
+    if type(values) is not list or not _only(values, int) or (
+            values and not first <= min(values) <= max(values) <= last):
         raise MessageError(f"{what}: an agent that is not one of {first}-{last}")
     return values
 
 
 def _ticks(values: Any, k: int, what: str) -> list[int]:
-    if type(values) is not list or len(values) != k or not all(
-            type(v) is int and v >= 0 for v in values):
+    if type(values) is not list or len(values) != k or not _only(values, int) or (
+            values and min(values) < 0):
         raise MessageError(f"{what}: expected {k} ticks, non-negative integers")
     return values
 
@@ -131,13 +137,15 @@ def _numbers(values: Any, k: int, what: str) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
-def _packet(r: Any) -> Packet:
-    if type(r) is not list or len(r) != 13 or not all(type(v) is int for v in r):
+def _packets(rows: Any) -> list[Packet]:
+    """Packets of their rows of 13 integers, as ``Packet.from_wire`` checks them."""
+    if type(rows) is not list or not _only(rows, list) or not set(map(len, rows)) <= {13} \
+            or not _only(list(chain.from_iterable(rows)), int):
         raise MessageError("packet: expected 13 integers")
-    if r[0] < 0 or r[1] < 0 or r[12] < 0:
+    if any(r[0] < 0 or r[1] < 0 or r[12] < 0 for r in rows):
         raise MessageError("packet: negative sender, sequence number or sigma")
-    return Packet(r[0], r[1], r[2], (r[3], r[4]), (r[5], r[6]), (r[7], r[8]), (r[9], r[10]),
-                  r[11], r[12])
+    return [Packet(r[0], r[1], r[2], (r[3], r[4]), (r[5], r[6]), (r[7], r[8]), (r[9], r[10]),
+                   r[11], r[12]) for r in rows]
 
 
 def in_from_wire(data: bytes, first: int, last: int) -> In:
@@ -152,8 +160,8 @@ def in_from_wire(data: bytes, first: int, last: int) -> In:
     t = _numbers(times, k, "in: times").tolist()
     pos_a = _numbers(pos, 2 * k, "in: positions").reshape(-1, 2)
     vel_a = _numbers(vel, 2 * k, "in: velocities").reshape(-1, 2)
-    if type(counts) is not list or len(counts) != k or not all(
-            type(c) is int and c >= 0 for c in counts):
+    if type(counts) is not list or len(counts) != k or not _only(counts, int) or (
+            counts and min(counts) < 0):
         raise MessageError(f"in: expected {k} obstacle counts")
     m = sum(counts)
     obst_a = _numbers(obst, 2 * m, "in: obstacles").reshape(-1, 2)
@@ -167,15 +175,16 @@ def in_from_wire(data: bytes, first: int, last: int) -> In:
         out.append(("obs", Observation(agents[j], ticks[j], t[j], pos_a[j], vel_a[j],
                                        obst_a[cut[j]:cut[j + 1]], obv_a[cut[j]:cut[j + 1]],
                                        _fix(targets[j]), _contacts(contacts[j]))))
-    if type(rows) is not list or type(boxes) is not list:
-        raise MessageError("in: expected the packets and the inboxes as arrays")
-    packets = [_packet(r) for r in rows]
+    if type(boxes) is not list:
+        raise MessageError("in: expected the inboxes as an array")
+    packets = _packets(rows)
     for box in boxes:
         if not (type(box) is list and len(box) == 3 and type(box[2]) is list):
             raise MessageError("in: an inbox is not [agent, tick, [places]]")
         (agent,) = _ids([box[0]], first, last, "in")
         _ticks([box[1]], 1, "in: an inbox's tick")
-        if not all(type(i) is int and 0 <= i < len(packets) for i in box[2]):
+        if box[2] and not (_only(box[2], int) and 0 <= min(box[2])
+                           and max(box[2]) < len(packets)):
             raise MessageError("in: an inbox names a packet the message does not hold")
         out.append(("inbox", Inbox(agent, box[1], [packets[i] for i in box[2]])))
     return out
@@ -216,9 +225,8 @@ def out_from_wire(data: bytes, first: int, last: int,
     k = len(_ids(agents, first, last, "out"))
     _ticks(ticks, k, "out")
     if not (type(accel) is list and len(accel) == 2 * k and type(times) is list
-            and len(times) == k and all(type(v) is float for v in accel)
-            and all(type(v) is float and v >= 0 for v in times)
-            and math.isfinite(sum(accel) + sum(times))):
+            and len(times) == k and _only(accel, float) and _only(times, float)
+            and (not times or min(times) >= 0) and math.isfinite(sum(accel) + sum(times))):
         raise MessageError("out: accelerations and times must be finite floats, the "
                            "times not negative")
     if not (type(beliefs) is list and len(beliefs) == k
@@ -234,7 +242,7 @@ def out_from_wire(data: bytes, first: int, last: int,
             raise MessageError("out: an outbox is not [agent, tick, [packets]]")
         (agent,) = _ids([box[0]], first, last, "out")
         _ticks([box[1]], 1, "out: an outbox's tick")
-        out.append(("tx", Outbox(agent, box[1], [_packet(r) for r in box[2]]), None))
+        out.append(("tx", Outbox(agent, box[1], _packets(box[2])), None))
     out += [("cmd", Command(agents[j], ticks[j], (accel[2 * j], accel[2 * j + 1]), times[j],
                             beliefs[j]), signs[j]) for j in range(k)]
     return body, out
