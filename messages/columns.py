@@ -175,19 +175,27 @@ def in_from_wire(data: bytes, first: int, last: int) -> In:
         out.append(("obs", Observation(agents[j], ticks[j], t[j], pos_a[j], vel_a[j],
                                        obst_a[cut[j]:cut[j + 1]], obv_a[cut[j]:cut[j + 1]],
                                        _fix(targets[j]), _contacts(contacts[j]))))
-    if type(boxes) is not list:
-        raise MessageError("in: expected the inboxes as an array")
     packets = _packets(rows)
-    for box in boxes:
-        if not (type(box) is list and len(box) == 3 and type(box[2]) is list):
-            raise MessageError("in: an inbox is not [agent, tick, [places]]")
-        (agent,) = _ids([box[0]], first, last, "in")
-        _ticks([box[1]], 1, "in: an inbox's tick")
-        if box[2] and not (_only(box[2], int) and 0 <= min(box[2])
-                           and max(box[2]) < len(packets)):
-            raise MessageError("in: an inbox names a packet the message does not hold")
-        out.append(("inbox", Inbox(agent, box[1], [packets[i] for i in box[2]])))
+    who, when, places = _boxes(boxes, first, last, "in")
+    at = list(chain.from_iterable(places))
+    if at and not (_only(at, int) and 0 <= min(at) and max(at) < len(packets)):
+        raise MessageError("in: an inbox names a packet the message does not hold")
+    out += [("inbox", Inbox(a, t, [packets[i] for i in p]))
+            for a, t, p in zip(who, when, places, strict=True)]
     return out
+
+
+def _boxes(boxes: Any, first: int, last: int,
+           what: str) -> tuple[list[int], list[int], list[list[Any]]]:
+    """The agents, ticks and contents of rows [agent, tick, [...]], all checked at once."""
+    if type(boxes) is not list or not _only(boxes, list) or not set(map(len, boxes)) <= {3}:
+        raise MessageError(f"{what}: a box is not [agent, tick, [...]]")
+    who, when, inner = [b[0] for b in boxes], [b[1] for b in boxes], [b[2] for b in boxes]
+    _ids(who, first, last, what)
+    _ticks(when, len(boxes), what)
+    if not _only(inner, list):
+        raise MessageError(f"{what}: a box is not [agent, tick, [...]]")
+    return who, when, inner
 
 
 def _fix(tgt: Any) -> TargetFix | None:
@@ -234,15 +242,10 @@ def out_from_wire(data: bytes, first: int, last: int,
         raise MessageError("out: a malformed belief")
     if len(signs) != k or not all(s is None or type(s) is bytes for s in signs):
         raise MessageError(f"out: expected {k} signatures")
-    if type(boxes) is not list:
-        raise MessageError("out: expected the outboxes as an array")
-    out: Out = []
-    for box in boxes:
-        if not (type(box) is list and len(box) == 3 and type(box[2]) is list):
-            raise MessageError("out: an outbox is not [agent, tick, [packets]]")
-        (agent,) = _ids([box[0]], first, last, "out")
-        _ticks([box[1]], 1, "out: an outbox's tick")
-        out.append(("tx", Outbox(agent, box[1], _packets(box[2])), None))
+    who, when, rows = _boxes(boxes, first, last, "out")
+    packets = iter(_packets(list(chain.from_iterable(rows))))  # all checked at once
+    out: Out = [("tx", Outbox(a, t, [next(packets) for _ in r]), None)
+                for a, t, r in zip(who, when, rows, strict=True)]
     out += [("cmd", Command(agents[j], ticks[j], (accel[2 * j], accel[2 * j + 1]), times[j],
                             beliefs[j]), signs[j]) for j in range(k)]
     return body, out
