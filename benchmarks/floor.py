@@ -10,7 +10,10 @@ checks, signatures, machines, telemetry or recorder. On the wire, pickle
 (the objects as they are: both ends are this benchmark's own processes on
 loopback) or, with ``--wire msgpack``, the fleet's own messages
 (``to_wire`` and ``from_wire`` of the observations, packets and commands,
-gathered into one msgpack array each way). The launcher's Zenoh pools, peer
+gathered into one msgpack array each way), or with ``--wire columns`` the
+tick as the fleet's own ``in`` and ``out`` of a process of agents
+(messages/columns.py: one array per field for all the agents, each packet
+once, every field checked on decoding; no signatures). The launcher's Zenoh pools, peer
 mode, express publishers, each process reading its subscriber's channel
 (the cheapest hand-off, benchmarks/handoff.py). Each run's record is
 checked against the in-process one, bit for bit.
@@ -26,7 +29,7 @@ benchmarks/fleet_cpu.py); ms per tick and each over in-process. Each side
 times its encoding and decoding on the tick's path (both ways; of two
 processes of agents the slower's), and the floor less it is given too:
 what the split and the hops cost without any.
-Usage: python benchmarks/floor.py [--rounds R] [--processes 1,2] [--wire pickle,msgpack]
+Usage: python benchmarks/floor.py [--rounds R] [--processes 1,2] [--wire pickle,msgpack,columns]
        [--fleet yes|no]
 """
 
@@ -79,97 +82,45 @@ def scenario() -> Any:
 
 
 def _cols_in(observations: list[Any], inboxes: list[Any]) -> bytes:
-    """The tick's observations as columns (one list per field for all
-    agents) and each packet once, the inboxes as indices into them."""
-    import msgpack
+    """The tick as the fleet's ``in`` (messages/columns.py)."""
+    from auvhunt.messages import Inbox
+    from auvhunt.messages.columns import in_wire
 
-    pos, vel, counts, obst, obv, tgt, packets, boxes = [], [], [], [], [], [], [], []
-    at: dict[int, int] = {}
-    for o in observations:
-        pos += o.pos_m.tolist()
-        vel += o.vel_mps.tolist()
-        counts.append(len(o.obstacles_m))
-        obst += o.obstacles_m.ravel().tolist()
-        obv += o.obstacle_vel_mps.ravel().tolist()
-        f = o.target
-        tgt.append(None if f is None else [*f.pos_m.tolist(), *f.vel_mps.tolist(),
-                                           f.t_s, f.sigma_m])
-    for box in inboxes:
-        row = []
-        for p in box:
-            j = at.get(id(p))
-            if j is None:
-                j = at[id(p)] = len(packets)
-                packets.append([p.sender, p.seq, p.sent_ms, *p.pos_cm, *p.vel_cmps,
-                                *p.target_cm, *p.target_vel_cmps, p.target_ms,
-                                p.target_sigma_cm])
-            row.append(j)
-        boxes.append(row)
-    o0 = observations[0]
-    return msgpack.packb([o0.tick, o0.t_s, [o.agent for o in observations], pos, vel,
-                          counts, obst, obv, tgt, packets, boxes])
+    return in_wire(observations, [Inbox(o.agent, o.tick, box)
+                                  for o, box in zip(observations, inboxes, strict=True)])
 
 
 def _cols_in_decode(data: bytes) -> tuple[list[Any], list[Any]]:
-    import math
+    from auvhunt.messages.columns import in_from_wire
 
-    import msgpack
-    import numpy as np
-
-    from auvhunt.messages import Observation, Packet, TargetFix
-
-    tick, t_s, agents, pos, vel, counts, obst, obv, tgt, packets, boxes = msgpack.unpackb(data)
-    for col in (pos, vel, obst, obv):  # every value a finite number, at once
-        if not math.isfinite(sum(col)):
-            raise ValueError("not finite")
-    pos_a = np.array(pos, dtype=float).reshape(-1, 2)
-    vel_a = np.array(vel, dtype=float).reshape(-1, 2)
-    obst_a = np.array(obst, dtype=float).reshape(-1, 2)
-    obv_a = np.array(obv, dtype=float).reshape(-1, 2)
-    cut = np.cumsum([0, *counts]).tolist()
-    out = []
-    for k, agent in enumerate(agents):
-        f = tgt[k]
-        fix = None if f is None else TargetFix(np.array(f[:2]), np.array(f[2:4]), f[4], f[5])
-        a, b = cut[k], cut[k + 1]
-        out.append(Observation(agent, tick, t_s, pos_a[k], vel_a[k], obst_a[a:b], obv_a[a:b],
-                               fix, None))
-    made = [Packet(r[0], r[1], r[2], (r[3], r[4]), (r[5], r[6]), (r[7], r[8]), (r[9], r[10]),
-                   r[11], r[12]) for r in packets]
-    return out, [[made[j] for j in row] for row in boxes]
+    got = in_from_wire(data, 0, 1 << 30)
+    return ([m for kind, m in got if kind == "obs"],
+            [m.packets for kind, m in got if kind == "inbox"])  # type: ignore[union-attr]
 
 
 def _cols_out(commands: dict[int, Any], packets: list[Any], compute_s: float) -> bytes:
+    """The answer as the fleet's ``out`` (unsigned), the compute time beside."""
     import msgpack
 
-    return msgpack.packb([[c.agent for c in commands.values()], commands[next(iter(commands))].tick,
-                          [v for c in commands.values() for v in c.accel_mps2],
-                          [c.compute_s for c in commands.values()],
-                          [c.belief for c in commands.values()],
-                          [[p.sender, p.seq, p.sent_ms, *p.pos_cm, *p.vel_cmps, *p.target_cm,
-                            *p.target_vel_cmps, p.target_ms, p.target_sigma_cm]
-                           for p in packets], compute_s])
+    from auvhunt.messages import Outbox
+    from auvhunt.messages.columns import out_wire
+
+    outboxes = [Outbox(i, c.tick, [p for p in packets if p.sender == i])
+                for i, c in commands.items()]
+    return msgpack.packb([out_wire(outboxes, list(commands.values()), lambda *_: None),
+                          compute_s])
 
 
 def _cols_out_decode(data: bytes, n: int) -> tuple[dict[int, Any], list[Any], float]:
-    import math
-
     import msgpack
 
-    from auvhunt.messages import Command, Packet
-    from auvhunt.messages.wire import valid_belief
+    from auvhunt.messages.columns import out_from_wire
 
-    agents, tick, accel, times, beliefs, packets, compute_s = msgpack.unpackb(data)
-    if not math.isfinite(sum(accel) + sum(times)):
-        raise ValueError("not finite")
-    commands = {}
-    for k, agent in enumerate(agents):
-        if not valid_belief(beliefs[k], n):
-            raise ValueError("belief")
-        commands[agent] = Command(agent, tick, (accel[2 * k], accel[2 * k + 1]), times[k],
-                                  beliefs[k])
-    return commands, [Packet(r[0], r[1], r[2], (r[3], r[4]), (r[5], r[6]), (r[7], r[8]),
-                             (r[9], r[10]), r[11], r[12]) for r in packets], compute_s
+    out, compute_s = msgpack.unpackb(data)
+    _, got = out_from_wire(out, 0, n - 1, n)
+    return ({m.agent: m for kind, m, _ in got if kind == "cmd"},
+            [p for kind, m, _ in got if kind == "tx" for p in m.packets],  # type: ignore[union-attr]
+            compute_s)
 
 
 def pack_in(wire: str, observations: list[Any], inboxes: list[Any]) -> bytes:
@@ -350,7 +301,8 @@ def main() -> int:
     ap.add_argument("--processes", default="1,2", help="processes of agents in the floor")
     ap.add_argument("--wire", default="pickle",
                     help="the floor's encodings, comma-separated: pickle (the objects as "
-                    "they are), msgpack (the fleet's own messages: to_wire, from_wire)")
+                    "they are), msgpack (the fleet's own messages: to_wire, from_wire), "
+                    "columns (one list per field for all the agents)")
     ap.add_argument("--fleet", choices=("yes", "no"), default="yes",
                     help="also the launched fleet (8 agents in one process, --hub)")
     args = ap.parse_args()
@@ -363,7 +315,7 @@ def main() -> int:
                  "comma-separated (e.g. 1,2)")
     wires = args.wire.split(",")
     if not set(wires) <= {"pickle", "msgpack", "columns"}:
-        ap.error(f"--wire {args.wire!r}: give pickle, msgpack or both, comma-separated")
+        ap.error(f"--wire {args.wire!r}: give pickle, msgpack or columns, comma-separated")
     if args.rounds < 1:
         ap.error(f"--rounds {args.rounds}: give 1 or more")
     setups = [(w, p) for w in wires for p in counts]
