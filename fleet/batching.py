@@ -12,7 +12,10 @@ the batch key's range; for ``cmd`` signed by that agent, ``CommandAuth``)
 and gives the samples in order; what it refuses is counted as dropped.
 With ``mixed`` (``in`` or ``out``) a group's messages of every kind go as
 one message of columns (messages/columns.py), and ``split`` gives its
-messages decoded, so that no part is decoded twice.
+messages decoded, so that no part is decoded twice; an ``out``'s commands
+are signed over its body's digest, and each agent's signature is checked
+once per message (a forged ``out`` of many commands costs a hash, not a
+signature check over the whole message per command).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from auvhunt.fleet.names import key_range
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import Inbox, MessageError, inbox_wire
 from auvhunt.messages.batch import KINDS, batch_parts, batch_wire
-from auvhunt.messages.columns import in_from_wire, in_wire, out_from_wire, out_wire
+from auvhunt.messages.columns import Out, in_from_wire, in_wire, out_from_wire, out_wire
 
 Group = tuple[int, int]
 
@@ -77,7 +80,7 @@ def _wire(kinds: dict[str, list[tuple[int, Payload]]], mixed: str | None,
     if mixed == "out":
         return out_wire([p for _, p in kinds.get("tx", [])],  # type: ignore[misc]
                         [p for _, p in kinds.get("cmd", [])],  # type: ignore[misc]
-                        lambda agent, body: sign(f"cmd/{agent}", body))
+                        lambda agent, mark: sign(f"cmd/{agent}", mark))
     ((kind, parts),) = kinds.items()
     wires = [(agent, _bytes(p, packed)) for agent, p in parts]
     return batch_wire([(agent, w, sign(f"{kind}/{agent}", w)) for agent, w in wires])
@@ -100,12 +103,8 @@ def split(item: Sample, counts: Counters,
             return [(kind, f"{base}/{kind}/{msg.agent}", msg, deleted)
                     for kind, msg in in_from_wire(payload, first, last)]
         if tag == "out":
-            body, answers = out_from_wire(payload, first, last, n_agents)
-            samples: list[Sample] = [(kind, f"{base}/{kind}/{msg.agent}", msg, deleted)
-                                     for kind, msg, _ in answers]
-            # a command counts only signed by its agent, over the body
-            return [s for s, (kind, _, sign) in zip(samples, answers, strict=True)
-                    if kind != "cmd" or admits(s[1], body, sign)]
+            return _admitted(base, deleted, admits, *out_from_wire(payload, first, last,
+                                                                    n_agents))
         parts = batch_parts(payload, first, last)
     except MessageError:
         counts.drop()
@@ -116,4 +115,22 @@ def split(item: Sample, counts: Counters,
         if tag == "cmd" and not admits(key, inner, mark):
             continue
         out.append((tag, key, inner, deleted))
+    return out
+
+
+def _admitted(base: str, deleted: bool, admits: Callable[[str, bytes, bytes | None], bool],
+              mark: bytes, answers: Out) -> list[Sample]:
+    """An ``out``'s messages as samples; a command only when signed by its
+    agent over the body's digest ``mark``, each agent's signature checked once."""
+    out: list[Sample] = []
+    seen: dict[tuple[int, bytes | None], bool] = {}
+    for kind, msg, sign in answers:
+        key = f"{base}/{kind}/{msg.agent}"
+        if kind == "cmd":
+            ok = seen.get((msg.agent, sign))
+            if ok is None:
+                ok = seen[(msg.agent, sign)] = admits(key, mark, sign)
+            if not ok:
+                continue
+        out.append((kind, key, msg, deleted))
     return out

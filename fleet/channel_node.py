@@ -107,15 +107,17 @@ class ChannelMachine:
                and self.tick >= STARTUP_TICKS else None)
         return None if due is None or self.period is None else due + self.period
 
-    def on_message(self, tag: str, key: str, payload: bytes, deleted: bool) -> ChannelStep:
-        """One sample (``alive``, ``ctl``, ``truth`` or ``tx``); then every tick
-        that is complete is closed."""
+    def on_message(self, tag: str, key: str, payload: bytes | Outbox,
+                   deleted: bool) -> ChannelStep:
+        """One sample (``alive``, ``ctl``, ``truth`` or ``tx``: bytes, or for
+        ``tx`` decoded already); then every tick that is complete is closed."""
         step = ChannelStep()
         if tag == "alive":
             who = parse_alive(key)
             if deleted and who and who.kind == "agent":
                 self.lost.add(who.index)
         elif tag == "ctl":
+            assert type(payload) is bytes  # only a process's 'out' is decoded by the bus
             try:
                 msg = control_from_wire(payload, Sizes(self.n))
             except MessageError:
@@ -123,6 +125,7 @@ class ChannelMachine:
                 return step
             return self.on_control(msg)
         elif tag == "truth":
+            assert type(payload) is bytes
             try:
                 return self.on_truth(Truth.from_wire(payload, Sizes(self.n)))
             except MessageError:

@@ -286,7 +286,7 @@ def _collect(bus: Bus, ticks: Ticks, tick: int, deadline: float | None,
         except MessageError:
             bus.counts.drop()
             continue
-        if idx != cmd.agent or cmd.tick > tick:
+        if idx != cmd.agent or cmd.tick > tick or not 0 <= cmd.agent < n:
             bus.counts.drop()
             continue
         if not active[idx]:  # lost, or called back but not active yet

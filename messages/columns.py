@@ -4,15 +4,17 @@ world that hosts the channel (``launch --hub``, messages/batch.py).
 ``in/<a>-<b>`` holds the observations of the agents a .. b and their
 inboxes: one array per field for all the observations, and each packet
 once, the inboxes naming theirs by place. ``out/<a>-<b>`` holds their
-packets and commands the same way, with each command's signature over the
-whole message (the one its sample would carry alone, over these bytes):
+packets and commands the same way, and a signature for each command with
+its agent's key (as on ``cmd/<i>``) over the digest of the message's body:
 one encoding and one check for the process, not one per agent, and no
-message nested in another (docs/benchmarks.md, section 5, "The floor").
+per-agent message nested inside (docs/benchmarks.md, section 5, "The
+floor").
 Decoding checks every field as the per-agent messages' ``from_wire`` do.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from itertools import chain
 from typing import Any
@@ -43,10 +45,16 @@ OUT_FIELDS = (
     "[body (bytes), [signature of each command (bytes) or nil, ...]]; the body: "
     "[[[agent, tick, [packet, ...]], ...] (the outboxes), commanding agents, their "
     "ticks, accelerations [ax, ay, ...] (m/s^2), compute times (s), beliefs (as in "
-    "`cmd/<i>`)]; a signature is over the body's bytes")
+    "`cmd/<i>`)]; a signature is over the SHA-256 digest of the body's bytes")
 
 In = list[tuple[str, Observation | Inbox]]
 Out = list[tuple[str, Outbox | Command, bytes | None]]
+
+
+def digest(body: bytes) -> bytes:
+    """What an ``out``'s signatures sign: its body hashed once, so that a
+    signature per command costs a short HMAC, not one over the whole body."""
+    return hashlib.sha256(body).digest()
 
 
 def _row(p: Packet) -> list[int]:
@@ -92,16 +100,18 @@ def in_wire(observations: list[Observation], inboxes: list[Inbox]) -> bytes:
 def out_wire(outboxes: list[Outbox], commands: list[Command],
              sign: Any) -> bytes:
     """The packets and commands of one process of agents, in order; ``sign(agent,
-    body)`` is the signature of that agent's command over the body (or None)."""
+    digest)`` is the signature of that agent's command over the body's digest
+    (``digest``), or None."""
     body = msgpack.packb([
         [[o.agent, o.tick, [_row(p) for p in o.packets]] for o in outboxes],
         [c.agent for c in commands], [c.tick for c in commands],
         [v for c in commands for v in c.accel_mps2], [c.compute_s for c in commands],
         [c.belief for c in commands]])
     signs: dict[int, bytes | None] = {}
+    mark = digest(body)
     for c in commands:
         if c.agent not in signs:
-            signs[c.agent] = sign(c.agent, body)
+            signs[c.agent] = sign(c.agent, mark)
     return msgpack.packb([body, [signs[c.agent] for c in commands]])
 
 
@@ -218,9 +228,12 @@ def _contacts(con: Any) -> Contacts | None:
 
 def out_from_wire(data: bytes, first: int, last: int,
                   n_agents: int | None = None) -> tuple[bytes, Out]:
-    """The body of an ``out`` of the agents ``first`` .. ``last`` (what its
-    signatures sign) and its (kind, message, signature): the outboxes, then
-    the commands; MessageError for anything malformed."""
+    """The digest of the body of an ``out`` of the agents ``first`` .. ``last``
+    (what its signatures sign) and its (kind, message, signature): the
+    outboxes, then the commands; MessageError for anything malformed (an
+    agent of ``n_agents`` or more, too)."""
+    if n_agents is not None:
+        last = min(last, n_agents - 1)
     raw = unpack(data, "out")
     if not (type(raw) is list and len(raw) == 2 and type(raw[0]) is bytes
             and type(raw[1]) is list):
@@ -248,4 +261,4 @@ def out_from_wire(data: bytes, first: int, last: int,
                 for a, t, r in zip(who, when, rows, strict=True)]
     out += [("cmd", Command(agents[j], ticks[j], (accel[2 * j], accel[2 * j + 1]), times[j],
                             beliefs[j]), signs[j]) for j in range(k)]
-    return body, out
+    return digest(body), out

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import msgpack
 import numpy as np
+import pytest
 
 from auvhunt.fleet.agent_node import AgentMachine
 from auvhunt.fleet.auth import CommandAuth
@@ -269,6 +270,34 @@ def test_a_processes_out_carries_a_signature_of_each_command_over_the_whole() ->
     forged = msgpack.packb([msgpack.packb(fields), signs])
     back = split(("out", f"{BASE}/out/0-1", forged, False), Counters(), auth.admits, 4)
     assert [t for t, *_ in back] == ["tx", "tx"] and auth.impostor_counts(2) == [1, 1]
+
+
+def test_a_forged_out_of_many_commands_costs_one_check_per_agent() -> None:
+    """A peer's ``out`` of thousands of commands of one agent: each agent's
+    signature is checked once, over the body's digest (not once per command
+    over the whole body), and none of them is taken."""
+    from auvhunt.fleet.batching import split
+    from auvhunt.messages.columns import digest, out_wire
+    cmds = [Command(0, t, (0.0, 0.0)) for t in range(5000)]
+    data = out_wire([], cmds, lambda *_: b"forged")
+    checked: list[tuple[str, bytes]] = []
+
+    def admits(key: str, mark: bytes, sign: bytes | None) -> bool:
+        checked.append((key, mark))
+        return False
+
+    assert split(("out", f"{BASE}/out/0-1", data, False), Counters(), admits, 8) == []
+    body = msgpack.unpackb(data)[0]
+    assert checked == [(f"{BASE}/cmd/0", digest(body))]
+
+
+def test_an_agent_beyond_the_fleet_is_refused_whatever_the_key_range() -> None:
+    from auvhunt.messages import MessageError
+    from auvhunt.messages.columns import out_from_wire, out_wire
+    data = out_wire([], [Command(9, 0, (0.0, 0.0))], lambda *_: None)
+    assert out_from_wire(data, 8, 9)[1][0][1].agent == 9  # no fleet size: the key's range
+    with pytest.raises(MessageError):
+        out_from_wire(data, 8, 9, n_agents=9)
 
 
 def test_an_in_or_out_message_that_is_malformed_is_refused_whole() -> None:
