@@ -12,7 +12,12 @@ versions of the decoders back to back. A tick's inboxes are packed and
 decoded as the nodes do (each packet once for all its receivers, and in a
 process of agents each packet's bytes decoded once: ``--packed-once no``
 packs and decodes every copy, as before 74d3f64).
-Usage: python benchmarks/decode.py [--count N] [--agents-per-process K] [--steps S]
+With ``--hub`` the launch hosts the channel and the recorder in the
+world's process, and what is timed is a process of agents' ``in`` and
+``out`` (messages/columns.py) against the same messages one agent at a
+time (each observation, inbox, outbox and command's ``to_wire`` and
+``from_wire``, as on the agents' own keys), the two alternating.
+Usage: python benchmarks/decode.py [--count N] [--agents-per-process K] [--steps S] [--hub]
 """
 
 from __future__ import annotations
@@ -45,7 +50,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_static.toml"
 
 
-def bus_messages(count: int, per_process: int, steps: int) -> dict[str, list[bytes]]:
+def bus_messages(count: int, per_process: int, steps: int,
+                 hub: bool = False) -> dict[str, list[bytes]]:
     """Every payload of one launch, by kind ('rec', 'obs', ...)."""
     from mcap.reader import make_reader
 
@@ -53,7 +59,7 @@ def bus_messages(count: int, per_process: int, steps: int) -> dict[str, list[byt
         bus = Path(d) / "bus.mcap"
         cmd = [sys.executable, "-m", "auvhunt", "launch", str(SCENARIO), "--out",
                str(Path(d) / "run"), "--record-bus", str(bus), "--agents-per-process",
-               str(per_process)]
+               str(per_process), *(["--hub"] if hub else [])]
         for s in (f"fleet.count={count}", f"run.steps={steps}", f"run.settle_steps={steps}"):
             cmd += ["--set", s]
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
@@ -85,8 +91,12 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--packed-once", choices=("yes", "no"), default="yes",
                     help="a tick's packets packed and decoded once for all their inboxes")
+    ap.add_argument("--hub", action="store_true",
+                    help="a process of agents' in and out, columns against one agent at a time")
     args = ap.parse_args()
     n, k = args.count, args.agents_per_process
+    if args.hub:
+        return columns(n, k, args.steps)
     sizes = Sizes(n, len(load(SCENARIO).obstacles))
     msgs = bus_messages(n, k, args.steps)
     ticks = len(msgs["truth"])
@@ -149,6 +159,54 @@ def main() -> int:
             total += us
             print(f"| {node} | {name} | {us:.1f} |")
         print(f"| {node} | all | {total:.1f} |")
+    return 0
+
+
+def columns(n: int, k: int, steps: int) -> int:
+    """A hub launch's ``in`` and ``out`` messages, decoded and encoded as
+    columns and one agent at a time."""
+    from auvhunt.messages.columns import in_from_wire, in_wire, out_from_wire, out_wire
+
+    msgs = bus_messages(n, k, steps, hub=True)
+    ticks = len(msgs["truth"])
+    if not msgs["in"]:
+        raise SystemExit("no 'in' message on the bus: give --agents-per-process 2 or more")
+    ins = [[m for _, m in in_from_wire(d, 0, n - 1)] for d in msgs["in"]]
+    outs = [[m for _, m, _ in out_from_wire(d, 0, n - 1, n)[1]] for d in msgs["out"]]
+    obs_and_boxes = [([m for m in x if isinstance(m, Observation)],
+                      [m for m in x if isinstance(m, Inbox)]) for x in ins]
+    boxes_and_cmds = [([m for m in x if isinstance(m, Outbox)],
+                       [m for m in x if isinstance(m, Command)]) for x in outs]
+    apart_in = [[(type(m), m.to_wire()) for m in x] for x in ins]
+    apart_out = [[(type(m), m.to_wire()) for m in x] for x in outs]
+
+    def each_in(wires: list[tuple[type, bytes]]) -> object:
+        known: dict[bytes, Any] = {}  # a process decodes each packet's bytes once
+        return [Observation.from_wire(w) if cls is Observation else Inbox.from_wire(w, known)
+                for cls, w in wires]
+
+    def each_out(wires: list[tuple[type, bytes]]) -> object:
+        return [Command.from_wire(w, n) if cls is Command else Outbox.from_wire(w)
+                for cls, w in wires]
+
+    rows = [
+        ("in", "encode (the world)", lambda x: in_wire(*x), obs_and_boxes,
+         lambda x: [m.to_wire() for m in x], ins),
+        ("in", "decode and check (the agents)", lambda d: in_from_wire(d, 0, n - 1),
+         msgs["in"], each_in, apart_in),
+        ("out", "encode (the agents)", lambda x: out_wire(*x, lambda *_: None),
+         boxes_and_cmds, lambda x: [m.to_wire() for m in x], outs),
+        ("out", "decode and check (the world)", lambda d: out_from_wire(d, 0, n - 1, n),
+         msgs["out"], each_out, apart_out),
+    ]
+    print(f"{n} AUVs, {k} agents per process, hub, {ticks} ticks\n")
+    print("| message | work | columns us per tick | one agent at a time us per tick |")
+    print("|---|---|---|---|")
+    for kind, work, fn, items, alone, alone_items in rows:
+        # the two alternating, best of each: the machine swings within seconds
+        a, b = zip(*[(per_tick_us(fn, items, ticks), per_tick_us(alone, alone_items, ticks))
+                     for _ in range(5)], strict=True)
+        print(f"| `{kind}` | {work} | {min(a):.1f} | {min(b):.1f} |")
     return 0
 
 
