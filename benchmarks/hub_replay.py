@@ -112,8 +112,9 @@ def main() -> int:
     print("| per tick | ms |\n|---|---|")
     print(f"| split the 'out' messages, decode their packets and commands | "
           f"{1000 * dec / ticks:.3f} |")
-    print(f"| the channel's machine: the truth, the packets (split and decoded), each tick "
-          f"closed, the next inboxes | {1000 * chan / ticks:.3f} |")
+    print(f"| the channel's machine: the truth, the packets (each 'out' split: its packets "
+          f"and commands decoded), each tick closed, the next inboxes | "
+          f"{1000 * chan / ticks:.3f} |")
     print(f"| in-process, the whole tick of all {args.count} AUVs | {local_ms:.3f} |")
     return 0
 
