@@ -32,6 +32,7 @@ from auvhunt.messages.wire import (
     Outbox,
     Packet,
     TargetFix,
+    finite_numbers,
     valid_belief,
 )
 
@@ -134,19 +135,6 @@ def _ticks(values: Any, k: int, what: str) -> list[int]:
     return values
 
 
-def _numbers(values: Any, k: int, what: str) -> np.ndarray:
-    """``k`` finite numbers as floats (the sum is finite only when each is)."""
-    if type(values) is not list or len(values) != k:
-        raise MessageError(f"{what}: expected {k} numbers")
-    try:
-        finite = math.isfinite(sum(values))
-    except (TypeError, OverflowError):
-        finite = False
-    if not finite:
-        raise MessageError(f"{what}: expected {k} finite numbers")
-    return np.array(values, dtype=float)
-
-
 def _packets(rows: Any) -> list[Packet]:
     """Packets of their rows of 13 integers, as ``Packet.from_wire`` checks them."""
     if type(rows) is not list or not _only(rows, list) or not set(map(len, rows)) <= {13} \
@@ -167,15 +155,15 @@ def in_from_wire(data: bytes, first: int, last: int) -> In:
     agents, ticks, times, pos, vel, counts, obst, obv, targets, contacts, rows, boxes = raw
     k = len(_ids(agents, first, last, "in"))
     _ticks(ticks, k, "in")
-    t = _numbers(times, k, "in: times").tolist()
-    pos_a = _numbers(pos, 2 * k, "in: positions").reshape(-1, 2)
-    vel_a = _numbers(vel, 2 * k, "in: velocities").reshape(-1, 2)
+    t = finite_numbers(times, k, "in: times").tolist()
+    pos_a = finite_numbers(pos, 2 * k, "in: positions").reshape(-1, 2)
+    vel_a = finite_numbers(vel, 2 * k, "in: velocities").reshape(-1, 2)
     if type(counts) is not list or len(counts) != k or not _only(counts, int) or (
             counts and min(counts) < 0):
         raise MessageError(f"in: expected {k} obstacle counts")
     m = sum(counts)
-    obst_a = _numbers(obst, 2 * m, "in: obstacles").reshape(-1, 2)
-    obv_a = _numbers(obv, 2 * m, "in: obstacle velocities").reshape(-1, 2)
+    obst_a = finite_numbers(obst, 2 * m, "in: obstacles").reshape(-1, 2)
+    obv_a = finite_numbers(obv, 2 * m, "in: obstacle velocities").reshape(-1, 2)
     if type(targets) is not list or len(targets) != k or type(contacts) is not list \
             or len(contacts) != k:
         raise MessageError(f"in: expected {k} target fixes and {k} contact lists")
@@ -211,7 +199,7 @@ def _boxes(boxes: Any, first: int, last: int,
 def _fix(tgt: Any) -> TargetFix | None:
     if tgt is None:
         return None
-    ta = _numbers(tgt, 6, "in: a target fix")
+    ta = finite_numbers(tgt, 6, "in: a target fix")
     return TargetFix(ta[:2], ta[2:4], float(ta[4]), float(ta[5]))
 
 
@@ -220,7 +208,7 @@ def _contacts(con: Any) -> Contacts | None:
         return None
     if type(con) is not list or len(con) % 5:
         raise MessageError("in: contacts, expected 5 numbers a body")
-    ca = _numbers(con, len(con), "in: contacts").reshape(-1, 5)
+    ca = finite_numbers(con, len(con), "in: contacts").reshape(-1, 5)
     if np.any(ca[:, 4] < 0):
         raise MessageError("in: a negative contact radius")
     return Contacts([tuple(r) for r in ca.tolist()])

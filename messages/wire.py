@@ -218,21 +218,21 @@ class Observation:
         try:
             raw = msgpack.unpackb(data)
             agent, tick, t_s, pos, vel, obs, obv, tgt, con = raw
-            pos_a = _finite(pos, 2, "observation.pos")
-            vel_a = _finite(vel, 2, "observation.vel")
-            obs_a = _finite(obs, len(obs), "observation.obstacles").reshape(-1, 2)
-            obv_a = _finite(obv, len(obv), "observation.obstacle_vel").reshape(-1, 2)
+            pos_a = finite_numbers(pos, 2, "observation.pos")
+            vel_a = finite_numbers(vel, 2, "observation.vel")
+            obs_a = finite_numbers(obs, len(obs), "observation.obstacles").reshape(-1, 2)
+            obv_a = finite_numbers(obv, len(obv), "observation.obstacle_vel").reshape(-1, 2)
             if obs_a.shape != obv_a.shape:
                 raise MessageError("observation: obstacle arrays differ in size")
             fix = None
             if tgt is not None:
-                ta = _finite(tgt, 6, "observation.target")
+                ta = finite_numbers(tgt, 6, "observation.target")
                 fix = TargetFix(ta[:2], ta[2:4], float(ta[4]), float(ta[5]))
             contacts = None
             if con is not None:
                 if not isinstance(con, list) or len(con) % 5:
                     raise MessageError("observation.contacts: expected 5 numbers a body")
-                ca = _finite(con, len(con), "observation.contacts").reshape(-1, 5)
+                ca = finite_numbers(con, len(con), "observation.contacts").reshape(-1, 5)
                 if np.any(ca[:, 4] < 0):
                     raise MessageError("observation: a negative contact radius")
                 contacts = Contacts([tuple(r) for r in ca.tolist()])
@@ -246,7 +246,8 @@ class Observation:
             raise MessageError(f"observation: {exc}") from None
 
 
-def _finite(values: object, n: int, what: str) -> np.ndarray:
+def finite_numbers(values: object, n: int, what: str) -> np.ndarray:
+    """``n`` finite numbers as a float array, or MessageError naming ``what``."""
     if not isinstance(values, (list, tuple)) or len(values) != n or n % 1:
         raise MessageError(f"{what}: expected {n} numbers")
     # The sum is finite only when every value is a finite number (a NaN or an
