@@ -303,6 +303,9 @@ class Scenario:
     # A realised world (scenarios/generate.py): the [world.generate] table it
     # was drawn by, and how many of ``obstacles`` were drawn; empty otherwise.
     drawn: dict = field(default_factory=dict, compare=False, repr=False)
+    # The overrides in ``raw``: dotted key -> how an error names the one that
+    # set it (``--set fleet.count=8``); ``replace`` keeps naming them.
+    changed: dict = field(default_factory=dict, compare=False, repr=False)
 
     def replace(self, changes: Mapping[str, Any] | Sequence[str],
                 said: Mapping[str, str] | None = None) -> Scenario:
@@ -313,7 +316,7 @@ class Scenario:
         key's change (``{"run.seed": "--seed -3"}``)."""
         from auvhunt.scenarios.loader import from_dict
 
-        return from_dict(self.raw, self.source, changes, said)
+        return from_dict(self.raw, self.source, changes, said, self.changed)
 
     @property
     def comm_range_m(self) -> float:
@@ -324,7 +327,7 @@ class Scenario:
 
 
 # Fields of Scenario that are not scenario keys.
-_META = ("source", "raw", "drawn", "plugins")
+_META = ("source", "raw", "drawn", "changed", "plugins")
 # TOML spelling of sections whose Python name differs.
 _TOML_NAMES = {"hap_iapf": "hap-iapf"}
 _PY_NAMES = {v: k for k, v in _TOML_NAMES.items()}

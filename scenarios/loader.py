@@ -22,24 +22,30 @@ from auvhunt.scenarios.serialise import _deepcopy
 
 
 def from_dict(data: dict, source: str = "<dict>", overrides: Overrides = (),
-              said: Mapping[str, str] | None = None) -> Scenario:
+              said: Mapping[str, str] | None = None,
+              before: Mapping[str, str] | None = None) -> Scenario:
     """Build and validate a scenario from a TOML-shaped dict plus overrides
     (dotted keys and typed values, or ``KEY=VALUE`` strings; ``said``: how an
-    error names a dotted key's override, see ``_changes``)."""
+    error names a dotted key's override, see ``_changes``; ``before``: the
+    overrides already in ``data``, as ``Scenario.changed`` holds them)."""
     data = _deepcopy(data)
     changes = _changes(overrides, said)
     for path, value, what in changes:
         _apply(data, path, value, what)
     raw = _deepcopy(data)
+    # every override behind the values, the earlier ones too: a sweep's
+    # point on a scenario loaded with --set names both if they clash
+    changed = {**(before or {}), **{k: what for p, v, what in changes
+                                    for k in _leaves(".".join(p), v)}}
     try:
         _apply_preset(data, source)
         _apply_comms_aware(data)
         sc = _build(source, "", data, Scenario)
-        sc = dataclasses.replace(sc, source=source, raw=raw, **_chosen_tables(sc))
+        sc = dataclasses.replace(sc, source=source, raw=raw, changed=changed,
+                                 **_chosen_tables(sc))
         _validate(sc)
     except ScenarioError as exc:
-        raise _blamed(exc, source, {k: what for p, v, what in changes
-                                    for k in _leaves(".".join(p), v)}) from None
+        raise _blamed(exc, source, changed) from None
     return _resolve_slot(sc)
 
 

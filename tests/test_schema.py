@@ -165,6 +165,20 @@ def test_a_cross_field_error_names_the_overrides_behind_it() -> None:
         load(STATIC).replace({"fleet.max_speed_mps": 0.05})
 
 
+def test_a_change_that_clashes_with_an_earlier_override_names_both() -> None:
+    """A sweep's point on a scenario loaded with --set: the --set behind the
+    other key of the check is named too, and one the check did not read is not."""
+    base = load(STATIC, ["run.steps=10", "fleet.min_speed_mps=2"])
+    with pytest.raises(ScenarioError, match=r"^\S*paper_static.toml with --set "
+                       r"fleet.min_speed_mps=2 and --vary fleet.max_speed_mps=1: "
+                       r"fleet.min_speed_mps: V_min 2 exceeds fleet.max_speed_mps 1$"):
+        base.replace({"fleet.max_speed_mps": 1}, {"fleet.max_speed_mps":
+                                                   "--vary fleet.max_speed_mps=1"})
+    assert base.replace({"fleet.max_speed_mps": 3}).changed == {
+        "run.steps": "--set run.steps=10", "fleet.min_speed_mps": "--set fleet.min_speed_mps=2",
+        "fleet.max_speed_mps": "override fleet.max_speed_mps = 3"}
+
+
 def test_an_error_in_the_files_own_value_names_the_file_alone(tmp_path: Path) -> None:
     msg = _error(write(tmp_path, "[fleet]\ncount = 0\n"), "run.steps=5")
     assert ": fleet.count: must be at least 1" in msg and "--set" not in msg
