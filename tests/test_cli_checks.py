@@ -327,6 +327,19 @@ def test_launch_keeps_another_runs_files_and_a_bus_recording_unless_forced(
     assert bus.read_bytes() == b"an earlier recording" and not (tmp_path / "run").exists()
 
 
+def test_a_bus_recording_in_place_of_a_file_the_launch_writes_is_refused(
+        tmp_path: Path) -> None:
+    """``--record-bus`` of a run file in --out (the record would overwrite
+    it, silently) or of one under its logs (which the launch clears): one
+    line, exit 2, before any node starts; a name of the user's own is kept."""
+    out = tmp_path / "run"
+    for name in ("record.msgpack", "metrics.json", "logs/bus.mcap", ".run-before/bus.mcap"):
+        r = cli_run("launch", str(STATIC), "--out", str(out), "--record-bus", str(out / name))
+        assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+        assert "is the launch's own" in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert not (out / "nodes.json").exists()
+
+
 def test_agents_per_process_refuses_what_it_cannot_keep_apart(tmp_path: Path) -> None:
     """``--agents-per-process`` above 1: one line, exit 2, before any node
     starts, for a count below 1, secure mode, and a scripted fault that names

@@ -256,3 +256,31 @@ def test_a_move_aside_cut_short_is_finished_and_a_failed_start_is_no_launched_ru
     header_only.write(failed / "record.msgpack")
     r = cli_run("run", str(STATIC), "--set", "run.steps=4", "--out", str(failed))
     assert r.returncode == 0, r.stderr
+
+
+def test_a_stop_that_comes_after_the_records_end_marks_nothing_partial(tmp_path: Path) -> None:
+    """The metrics of a stopped launch are ``partial`` when its record has
+    no footer (the run was cut), and not when the footer is in (the stop came
+    after the end, and cut nothing)."""
+    import msgpack
+
+    import auvhunt as ah
+    from auvhunt.api.outcome import interrupted
+    from auvhunt.engine.record import footer_of
+    from auvhunt.messages import End
+    from auvhunt.scenarios.schema import load
+
+    sc = load(STATIC, ["run.steps=8", "run.settle_steps=8"])
+    rec = ah.run(sc).record
+    for footer, partial in ((None, True), (footer_of(End(
+            8, None, 0.1, [], 0, [0] * sc.fleet.count, [], {}, 1.0, 2.0,
+            [0] * sc.fleet.count, [], {}), {}), False)):
+        out = tmp_path / str(partial)
+        out.mkdir()
+        rec.write(out / "record.msgpack")
+        if footer is not None:  # as the recorder ends a record (fleet/recorder_node.py)
+            with open(out / "record.msgpack", "ab") as fh:
+                fh.write(msgpack.packb({"footer": footer}))
+        assert Record.read(out / "record.msgpack").footer == footer
+        interrupted(sc, out)
+        assert json.loads((out / "metrics.json").read_text())["partial"] is partial

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from auvhunt.api.base import ArgumentError, FleetError, file_in_the_way, with_seed
-from auvhunt.api.episodes import check_run_out, take_back
+from auvhunt.api.episodes import ASIDE, RUN_FILES, check_run_out, take_back
 from auvhunt.api.nodes import OpenWarning, check_hub, check_part, records_here, warn_if_open
 from auvhunt.api.outcome import (
     Fleet,
@@ -133,12 +133,20 @@ def _check_grouping(sc: Scenario, per_process: int, secure: str | Path | None) -
                             "process; leave it out for scenarios with faults on agents")
 
 
-def _check_bus_path(record_bus: str | Path, force: bool) -> None:
-    """``--record-bus``: a file (made, with its folder, like --out's), and not
-    one already there unless ``force``."""
+def _check_bus_path(record_bus: str | Path, force: bool, out: Path) -> None:
+    """``--record-bus``: a file (made, with its folder, like --out's), not
+    one already there unless ``force``, and none of the files the launch
+    writes or clears in ``out``."""
     if not str(record_bus).strip() or Path(record_bus).is_dir() or str(record_bus).endswith("/"):
         raise ArgumentError(f"--record-bus {str(record_bus)!r}: needs a file name (an .mcap "
                             "file to write), not a folder")
+    bus, folder = Path(record_bus).resolve(), out.resolve()
+    if bus.is_relative_to(folder):
+        first = bus.relative_to(folder).parts[0]
+        if first in (*RUN_FILES, ASIDE, ASIDE + ".part"):
+            raise ArgumentError(
+                f"--record-bus {record_bus}: {out / first} is the launch's own (it writes "
+                f"or clears it in --out {out}); give another name, e.g. {out / 'bus.mcap'}")
     if Path(record_bus).exists() and not force:
         raise ArgumentError(f"--record-bus {record_bus}: the file is already there; give "
                             "another name, or --force to replace it")
@@ -223,7 +231,7 @@ def launch(sc: Scenario, seed: int | None = None, out: str | Path | None = None,
             "viewer"] * (viewer is not None)
         zargs += _secure_args(sc, Path(secure), part, extra, start_timeout_s)
     if record_bus is not None:
-        _check_bus_path(record_bus, force)
+        _check_bus_path(record_bus, force, folder)
     make_room(folder, records_here(part, hub))
     try:
         res = start_fleet(sc, folder, start_timeout_s, nodes_to_start=part, run_id=run_id,

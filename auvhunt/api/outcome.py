@@ -110,7 +110,9 @@ def _partial_metrics(sc: Scenario, folder: Path) -> None:
         folder / "nodes.json").exists() else {}
     m = fleet_metrics(sc, rec, nodes, zenoh=refusals(folder / "logs"),
                       overrides=shown_overrides(sc))
-    m["partial"] = True  # cut short: the run did not reach its end
+    # cut short: the run did not reach its end (a stop that came after the
+    # recorder wrote the footer cut nothing)
+    m["partial"] = rec.footer is None
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png", run_title(rec, m, launched=True))
 

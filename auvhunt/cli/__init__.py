@@ -98,6 +98,10 @@ def cmd_launch(args: argparse.Namespace) -> int:
             print(f"auvhunt: interrupted before the first tick; every node stopped; the run "
                   f"from before kept in {out} ({', '.join(before)})", file=sys.stderr)
             return 130
+        if _ended(out):  # the stop came after the record's end: it cut nothing
+            print(f"auvhunt: interrupted after the run had ended; every node stopped; its "
+                  f"record, metrics and trajectory in {out}", file=sys.stderr)
+            return 130
         kept = [f"record so far in {out}/record.msgpack"] * (out / "record.msgpack").is_file()
         if (out / "metrics.json").exists():
             kept.append(f"metrics so far (partial) in {out}/metrics.json")
@@ -154,6 +158,17 @@ def cmd_status(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _ended(out: Path) -> bool:
+    """Whether the metrics in ``out`` are of a run that reached its end (its
+    record has the footer), though the launch was stopped."""
+    import json
+
+    try:
+        return json.loads((out / "metrics.json").read_text()).get("partial") is False
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def _from_before(out: Path, begun: float) -> list[str]:
     """The results in ``out`` of the run from before ``begun`` (Unix time),
     which a launch that recorded no tick leaves as they were."""
@@ -173,6 +188,7 @@ def cmd_stop(args: argparse.Namespace) -> int:
     before = _from_before(out, run["started"])
     what = (f"stopped before its first tick; the run from before kept in {out} "
             f"({', '.join(before)})" if before else
+            f"the run had ended: {', '.join(kept)} in {out}" if _ended(out) else
             f"kept {', '.join(kept)} (so far) in {out}" if "metrics.json" in kept else
             f"stopped before its first tick: {' and '.join(kept) or 'nothing'} in {out}")
     print(f"stopped {args.run_id}: every node stopped; {what}")
