@@ -282,5 +282,14 @@ def test_a_stop_that_comes_after_the_records_end_marks_nothing_partial(tmp_path:
             with open(out / "record.msgpack", "ab") as fh:
                 fh.write(msgpack.packb({"footer": footer}))
         assert Record.read(out / "record.msgpack").footer == footer
+        lines = [json.dumps({"tick": t, "tick_ms": 4.0 if t == 7 else 2.0,
+                             "arrival_ms": {"0": 1.0 + t}, "late": [], "from": "world"})
+                 for t in range(8)]
+        lines.insert(3, json.dumps({"tick": 2, "outbox_ms": {"0": 0.5}, "from": "channel"}))
+        (out / "telemetry.jsonl").write_text("\n".join(lines) + '\n{"tick": 8, "tick_')
         interrupted(sc, out)
-        assert json.loads((out / "metrics.json").read_text())["partial"] is partial
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["partial"] is partial
+        if partial:  # the ticks' wall time from telemetry.jsonl, the cut line left out
+            assert m["network"]["tick_ms"] == {"mean": 2.25, "p95": 4.0, "max": 4.0}
+            assert m["network"]["command_arrival_ms"]["0"]["max"] == 8.0

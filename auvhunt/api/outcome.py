@@ -21,7 +21,7 @@ from auvhunt.scenarios.schema import Scenario
 
 if TYPE_CHECKING:
     from auvhunt.fleet.launcher import Launched
-    from auvhunt.studies.results import FleetMetrics
+    from auvhunt.studies.results import FleetMetrics, NetworkMetrics
 
 
 @dataclass
@@ -113,8 +113,33 @@ def _partial_metrics(sc: Scenario, folder: Path) -> None:
     # cut short: the run did not reach its end (a stop that came after the
     # recorder wrote the footer cut nothing)
     m["partial"] = rec.footer is None
+    if m["partial"]:  # no footer, so no world's summary: the ticks' lines have it
+        m["network"] = ticks_network(folder / "telemetry.jsonl", sc)
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png", run_title(rec, m, launched=True))
+
+
+def ticks_network(lines: Path, sc: Scenario) -> NetworkMetrics:
+    """The network metrics of a run without its footer, from the world's
+    lines of ``telemetry.jsonl``: its ticks' wall time, the commands'
+    arrivals and the stalls, as the world's own summary makes them (of the
+    times as the lines round them); what only the footer holds (the nodes'
+    hosts, liveliness) is left out."""
+    from auvhunt.fleet.telemetry import Telemetry
+    from auvhunt.studies.metrics import NO_FOOTER, network_metrics
+
+    tel = Telemetry(realtime=sc.run.clock == "realtime")
+    with contextlib.suppress(OSError):
+        for text in lines.read_text(encoding="utf-8").splitlines():
+            try:
+                line = json.loads(text)
+                if line.get("from") == "world":
+                    tel.observe(int(line["tick"]), float(line["tick_ms"]) / 1000.0,
+                                {int(a): float(t) for a, t in line["arrival_ms"].items()},
+                                [int(a) for a in line["late"]])
+            except (ValueError, KeyError, TypeError, AttributeError):
+                continue  # a line cut short as the run was
+    return network_metrics({**NO_FOOTER, "telemetry": tel.summary()})
 
 
 def _warn_integrity(m: FleetMetrics) -> None:
