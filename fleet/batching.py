@@ -27,7 +27,7 @@ from auvhunt.fleet.machine import Payload, Put
 from auvhunt.fleet.names import key_range
 from auvhunt.fleet.watch import Sample
 from auvhunt.messages import Inbox, MessageError, inbox_wire
-from auvhunt.messages.batch import KINDS, batch_parts, batch_wire
+from auvhunt.messages.batch import KINDS, MIXED, batch_parts, batch_wire
 from auvhunt.messages.columns import Out, in_from_wire, in_wire, out_from_wire, out_wire
 
 Group = tuple[int, int]
@@ -74,6 +74,9 @@ def _bytes(payload: Payload, packed: dict[int, bytes]) -> bytes:
 
 def _wire(kinds: dict[str, list[tuple[int, Payload]]], mixed: str | None,
           sign: Callable[[str, bytes], bytes | None], packed: dict[int, bytes]) -> bytes:
+    extra = sorted(set(kinds) - set(MIXED[mixed])) if mixed else []
+    if extra:  # a node's mistake, not a peer's: nothing is left out unsaid
+        raise ValueError(f"{mixed}: cannot carry {', '.join(extra)}")
     if mixed == "in":
         return in_wire([p for _, p in kinds.get("obs", [])],  # type: ignore[misc]
                        [p for _, p in kinds.get("inbox", [])])  # type: ignore[misc]
