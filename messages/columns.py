@@ -178,8 +178,8 @@ def in_from_wire(data: bytes, first: int, last: int) -> In:
     at = list(chain.from_iterable(places))
     if at and not (_only(at, int) and 0 <= min(at) and max(at) < len(packets)):
         raise MessageError("in: an inbox names a packet the message does not hold")
-    out += [("inbox", Inbox(a, t, [packets[i] for i in p]))
-            for a, t, p in zip(who, when, places, strict=True)]
+    out += [("inbox", Inbox(a, tick, [packets[i] for i in p]))
+            for a, tick, p in zip(who, when, places, strict=True)]
     return out
 
 
@@ -245,8 +245,8 @@ def out_from_wire(data: bytes, first: int, last: int,
         raise MessageError(f"out: expected {k} signatures")
     who, when, rows = _boxes(boxes, first, last, "out")
     packets = iter(_packets(list(chain.from_iterable(rows))))  # all checked at once
-    out: Out = [("tx", Outbox(a, t, [next(packets) for _ in r]), None)
-                for a, t, r in zip(who, when, rows, strict=True)]
+    out: Out = [("tx", Outbox(a, tick, [next(packets) for _ in r]), None)
+                for a, tick, r in zip(who, when, rows, strict=True)]
     out += [("cmd", Command(agents[j], ticks[j], (accel[2 * j], accel[2 * j + 1]), times[j],
                             beliefs[j]), signs[j]) for j in range(k)]
     return digest(body), out
