@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from numbers import Real
 
@@ -13,6 +14,7 @@ from auvhunt.agents.estimation import estimator_class
 from auvhunt.agents.safety import Barrier, is_hull, safe_closing_speed
 from auvhunt.messages import Command, Observation, Packet, TargetFix, make_packet
 from auvhunt.scenarios.layout import start_positions
+from auvhunt.scenarios.registry import REGISTRY
 from auvhunt.scenarios.schema import Scenario
 
 
@@ -100,6 +102,21 @@ class ControllerError(ValueError):
     and the tick."""
 
 
+def _read_only(b: Belief) -> Belief:
+    """``b`` with read-only views of its arrays (theirs stay writable): a
+    plugin that changed one in place would change what its AUV steers and
+    reports by, and in-process the target fix every AUV that sees the
+    target shares; now it raises, and the brain names it."""
+    def view(a: np.ndarray) -> np.ndarray:
+        v = np.asarray(a).view()
+        v.flags.writeable = False
+        return v
+    return dataclasses.replace(b, pos_m=view(b.pos_m), vel_mps=view(b.vel_mps),
+                               target_m=view(b.target_m),
+                               target_vel_mps=view(b.target_vel_mps),
+                               obstacles_m=view(b.obstacles_m))
+
+
 def _one_line(text: str, limit: int = 120) -> str:
     """``text`` on one line (its whitespace collapsed), cut at ``limit``."""
     text = " ".join(text.split())
@@ -134,7 +151,17 @@ class Brain(Reporter):
 
     def __init__(self, agent_id: int, sc: Scenario, rng: np.random.Generator) -> None:
         super().__init__(agent_id, sc)
-        self.controller = make_controller(sc, rng)
+        # a plugin's controller gets read-only arrays (ours are known not to
+        # write to them, and the views cost a few us an AUV-tick)
+        self.guard = not REGISTRY.get("controller", sc.fleet.controller).builtin
+        try:
+            self.controller = make_controller(sc, rng)
+        except ControllerError:
+            raise
+        except Exception as exc:  # a plugin's constructor: named, as force() is
+            raise ControllerError(f"controller {sc.fleet.controller!r}, seed {sc.run.seed}: "
+                                  f"AUV {agent_id}: making it raised {type(exc).__name__}: "
+                                  f"{_one_line(str(exc))}") from exc
         hap = sc.controller.hap_iapf
         self.rejoin = (Rejoin(agent_id, hap.rejoin_silence_s, hap.rejoin_horizon_s,
                               0.5 * sc.fleet.sensing_range_m, hap.rejoin_keeps_fix)
@@ -185,7 +212,8 @@ class Brain(Reporter):
             vx, vy = out
             if not ((isinstance(vx, float) or isinstance(vx, Real))  # float: the fast path
                     and (isinstance(vy, float) or isinstance(vy, Real))
-                    and math.isfinite(vx) and math.isfinite(vy)):
+                    # and its speed capped, too (the cap multiplies first)
+                    and math.isfinite(math.hypot(vx, vy) * self.sc.fleet.max_speed_mps)):
                 raise ValueError
         except (TypeError, ValueError):
             raise ControllerError(f"{self._where(tick)}: force() gave {_one_line(repr(out))}, "
@@ -241,6 +269,8 @@ class Brain(Reporter):
         belief = Belief(obs.t_s, obs.pos_m, obs.vel_mps, target_m, target_vel,
                         neighbours, obs.obstacles_m, rejoin_m, search_m,
                         self.sonar_hulls(obs))
+        if self.guard:
+            belief = _read_only(belief)
         # What the controller used, for the record: [[neighbour id, x, y], ...]
         # and [target x, y].
         belief_row = [rows, target_m.tolist()]

@@ -62,6 +62,52 @@ def test_a_controller_that_raises_or_gives_no_velocity_is_named(
         ah.unregister("controller", "broken")
 
 
+def test_a_controller_that_fails_to_be_made_or_gives_a_speed_beyond_floats_is_named(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A plugin's constructor that raises, and a velocity whose components
+    are finite but whose speed is not: one line naming the controller, the
+    seed and the AUV, exit 1, as a force() that raises."""
+    class Unmade(Broken):
+        def __init__(self, sc: Scenario, rng: np.random.Generator) -> None:
+            raise ValueError("no such mode")
+
+    ah.register_controller("unmade", Unmade)
+    ah.register_controller("broken", Broken)
+    monkeypatch.setattr(Broken, "out", (1e308, 1e308))
+    try:
+        r = cli_run("run", str(STATIC), "--controller", "unmade", "--out", str(tmp_path / "a"))
+        assert r.returncode == 1 and r.stderr == (
+            "auvhunt: error: controller 'unmade', seed 0: AUV 0: making it raised "
+            "ValueError: no such mode\n"), r.stderr
+        with pytest.raises(ah.ControllerError, match=r"AUV 0 at tick 0: force\(\) gave "
+                           r"\(1e\+308, 1e\+308\), not a finite velocity"):
+            ah.run(load(STATIC, {"fleet.controller": "broken"}), seed=3)
+    finally:
+        ah.unregister("controller", "unmade")
+        ah.unregister("controller", "broken")
+
+
+class Writer(Broken):
+    """Changes its belief in place after it has its answer."""
+
+    def force(self, b: Belief) -> object:
+        b.pos_m += 0.5
+        return (0.0, 0.0)
+
+
+def test_a_controller_that_changes_its_belief_in_place_is_named() -> None:
+    """The arrays a plugin is given are read-only: changing one would change
+    what its AUV steers and reports by (and in-process the target fix every
+    AUV shares), silently; now it is an error naming the controller."""
+    ah.register_controller("writer", Writer)
+    try:
+        with pytest.raises(ah.ControllerError, match=r"controller 'writer', seed 0: AUV 0 at "
+                           r"tick 0: force\(\) raised ValueError: .*read-only"):
+            ah.run(load(STATIC, {"fleet.controller": "writer"}))
+    finally:
+        ah.unregister("controller", "writer")
+
+
 @pytest.mark.process  # the study's worker pool
 def test_a_study_whose_controller_fails_keeps_its_runs_and_says_how_to_complete_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
