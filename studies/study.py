@@ -145,12 +145,29 @@ def distinct_runs(study: Study, rows: Sequence[Row]) -> int:
     return len({(of[study.row_key(row, "")[:-1]], row[SEED]) for row in rows})
 
 
+# Keys that only one built-in model reads (channel/acoustic.py, the modem
+# and the sea; agents/kalman.py, the tracks' noise): with the other built-in
+# models a point that differs in them alone runs the same episodes
+# (tests/test_study.py runs each to check it). A plugin may read any key.
+ACOUSTIC_ONLY = ("preset", "frame_bytes", "carrier_khz", "bandwidth_hz", "bitrate_bps",
+                 "source_level_db", "modulation", "preamble_s", "spreading", "fading",
+                 "shadowing_std_db", "shipping", "wind_mps", "sound_speed_mps",
+                 "temperature_c", "salinity_ppt", "depth_m")
+KALMAN_ONLY = ("neighbour_accel_std_mps2", "target_accel_std_mps2", "prior_position_std_m")
+
+
 def runs_key(sc: Scenario) -> str:
     """What one point's runs depend on: its scenario without the tables of
-    the controllers it does not run (two points with one key run the same
+    the controllers it does not run, nor the keys its built-in channel model
+    or estimator does not read (two points with one key run the same
     episodes, seed by seed)."""
     d = to_dict(sc)
     d["controller"] = {sc.fleet.controller: d["controller"].get(sc.fleet.controller)}
+    unread = [("channel", ACOUSTIC_ONLY)] * (sc.channel.model == "ideal") + [
+        ("estimation", KALMAN_ONLY)] * (sc.fleet.estimator in ("last", "dead-reckoning"))
+    for section, keys in unread:
+        for key in keys:
+            d.get(section, {}).pop(key, None)
     return json.dumps(d, sort_keys=True, default=str)
 
 
@@ -165,7 +182,8 @@ def _note_same_runs(study: Study) -> None:
         if same is not cell:
             warnings.warn(StudyNote(
                 f"{sc.fleet.controller}: the points {_cell_text(same)} and "
-                f"{_cell_text(cell)} are the same runs ({sc.fleet.controller} reads no "
+                f"{_cell_text(cell)} are the same runs ({sc.fleet.controller}, the "
+                f"{sc.channel.model} channel and the {sc.fleet.estimator} estimator read no "
                 "key that differs between them): each seed is run once, and its row "
                 "written for both"), stacklevel=3)
 

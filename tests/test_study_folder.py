@@ -403,6 +403,56 @@ def test_points_that_are_the_same_runs_are_named() -> None:
         make_study(sc, {"channel.loss_probability": [0.0, 0.3]}, ["hap-iapf", "apf"], [0])
 
 
+def test_a_key_the_chosen_channel_or_estimator_never_reads_gives_the_same_runs() -> None:
+    """An acoustic key varied on the ideal channel, a Kalman key with the
+    dead-reckoning estimator: named as the same runs; on the acoustic
+    channel and with the Kalman tracks, distinct points."""
+    from auvhunt.studies.study import StudyNote
+
+    sc = ah.load(STATIC)
+    assert (sc.channel.model, sc.fleet.estimator) == ("ideal", "dead-reckoning")
+    for key, values in (("channel.source_level_db", [90.0, 110.0]),
+                        ("estimation.neighbour_accel_std_mps2", [0.5, 1.0])):
+        with pytest.warns(StudyNote, match=rf"the points {key}=\S+ and {key}=\S+ are the "
+                          r"same runs \(hap-iapf, the ideal channel and the dead-reckoning"):
+            make_study(sc, {key: values}, None, [0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        make_study(sc.replace({"channel.model": "acoustic"}),
+                   {"channel.source_level_db": [90.0, 110.0]}, None, [0])
+        make_study(sc.replace({"fleet.estimator": "kalman"}),
+                   {"estimation.neighbour_accel_std_mps2": [0.5, 1.0]}, None, [0])
+
+
+def test_the_keys_called_unread_by_a_built_in_model_change_no_run() -> None:
+    """What ``runs_key`` leaves out must not matter: each key of
+    ACOUSTIC_ONLY changed on the ideal channel, and of KALMAN_ONLY with
+    the dead-reckoning estimator, gives the record of the unchanged run
+    (and the same keys change the acoustic or Kalman run, so the check can
+    fail)."""
+    from auvhunt.studies.study import ACOUSTIC_ONLY, KALMAN_ONLY
+
+    sc = ah.load(STATIC, ["run.steps=12", "run.settle_steps=12"])
+    other = {"preset": "micromodem-fsk", "frame_bytes": 128, "carrier_khz": 12.0,
+             "bandwidth_hz": 2000.0, "bitrate_bps": 80.0, "source_level_db": 120.0,
+             "modulation": "bfsk", "preamble_s": 0.5, "spreading": 2.0, "fading": "rayleigh",
+             "shadowing_std_db": 6.0, "shipping": 1.0, "wind_mps": 20.0,
+             "sound_speed_mps": 0.0, "temperature_c": 25.0, "salinity_ppt": 30.0,
+             "depth_m": 500.0}
+    assert set(other) == set(ACOUSTIC_ONLY)
+    ref = ah.run(sc).record.ticks_bytes()
+    for key, value in other.items():
+        assert ah.run(sc.replace({f"channel.{key}": value})).record.ticks_bytes() == ref, key
+    acoustic = sc.replace({"channel.model": "acoustic", "channel.mac": "tdma"})
+    assert ah.run(acoustic.replace({"channel.source_level_db": 40.0})).record.ticks_bytes() \
+        != ah.run(acoustic).record.ticks_bytes()
+    for key in KALMAN_ONLY:
+        assert ah.run(sc.replace({f"estimation.{key}": 3.0})).record.ticks_bytes() == ref, key
+    kalman = sc.replace({"fleet.estimator": "kalman"})
+    assert ah.run(kalman.replace({"estimation.neighbour_accel_std_mps2": 3.0})).record \
+        .ticks_bytes() != ah.run(kalman).record.ticks_bytes()
+
+
 def test_the_same_runs_are_made_once_and_written_for_every_point(tmp_path: Path) -> None:
     from auvhunt.studies.study import StudyNote
 
