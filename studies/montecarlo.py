@@ -18,7 +18,7 @@ from auvhunt.engine.process import die_with
 from auvhunt.messages import OUTCOMES, Json, Scalar
 from auvhunt.scenarios.schema import Scenario
 from auvhunt.studies.metrics import episode
-from auvhunt.studies.paper import TABLE4, is_paper_world
+from auvhunt.studies.paper import CHOSEN_ON, TABLE4, is_paper_world
 from auvhunt.studies.results import (
     ChannelSummary,
     ControllerSummary,
@@ -304,8 +304,12 @@ def seed_text(seeds: Sequence[int]) -> str:
 
 
 def summary(sc: Scenario, results: Mapping[str, Sequence[EpisodeMetrics]]) -> Summary:
-    return {**summary_of(sc.run.name, sc.source, sc.run.steps, results),
-            "paper_world": is_paper_world(sc)}
+    out: Summary = {**summary_of(sc.run.name, sc.source, sc.run.steps, results),
+                    "paper_world": is_paper_world(sc)}
+    if out["paper_world"]:
+        seeds = {m["seed"] for r in results.values() for m in r}
+        out["seeds_chosen_on"] = len(seeds & set(CHOSEN_ON))
+    return out
 
 
 def summary_of(name: str, source: str, steps: int,
@@ -386,6 +390,11 @@ def summary_markdown(summ: Summary) -> str:
         + ("paper = Table 4 (MATLAB, i7-8700, 100 runs)." if paper else
            "the paper columns are empty: Table 4 is of the paper's two worlds as published, "
            "and this scenario is not one of them."),
+        *(["", f"{summ['seeds_chosen_on']} of these seeds are among {CHOSEN_ON.start}-"
+             f"{CHOSEN_ON.stop - 1}, which the presets' gains were chosen on "
+             "(docs/paper-notes.md): on them the figures flatter. Seeds nothing was chosen "
+             "on: `--seeds 2000-2099`, as docs/reproduction."]
+          if summ.get("seeds_chosen_on") else []),
         "",
         "| algorithm | runs | success [Wilson 95%] | safe success [Wilson 95%] "
         "| hull contacts per run | completion step ours: mean (median) [95% CI of the mean] "

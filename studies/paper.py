@@ -43,6 +43,11 @@ def scenario_path(name: str) -> Path:
     return Path(str(resources.files("auvhunt.scenarios") / f"{name}.toml"))
 
 
+# The seeds the presets' gains were chosen on (docs/paper-notes.md, open
+# point 12): figures on them flatter; seeds 2000-2099 were not looked at.
+CHOSEN_ON = range(0, 300)
+
+
 def is_paper_world(sc: Scenario) -> bool:
     """Whether ``sc`` is one of the paper's worlds as its bundled file has it
     (any controller, any seed): only then do Table 4's values stand beside ours."""

@@ -291,6 +291,9 @@ class Summary(TypedDict):
     seeds: str                      # as ranges: '0-99'
     controllers: dict[str, ControllerSummary]
     paper_world: NotRequired[bool]  # Table 4's values stand beside these
+    # of a paper world: how many of the seeds are among those the gains were
+    # chosen on (studies/paper.py: CHOSEN_ON)
+    seeds_chosen_on: NotRequired[int]
     wall_time_s: NotRequired[float]  # a Monte Carlo's: this call's wall time
     jobs: NotRequired[int]          # and its processes
 

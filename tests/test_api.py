@@ -129,6 +129,11 @@ def test_summary_md_shows_a_median_with_its_half_and_compute_per_100_runs() -> N
     assert "| compute s per 100 runs ours | paper |" in text
     row = next(line for line in text.splitlines() if line.startswith("| hap-iapf | 2 |"))
     assert row.endswith("| 10.000 | 119.8 |"), row
+    assert "2 of these seeds are among 0-299" in text
+    far = ah.monte_carlo(ah.load(STATIC),
+                         seeds=[2000], controllers=["hap-iapf"], jobs=1, progress=False)
+    assert far.summary["seeds_chosen_on"] == 0 and "chosen on" not in summary_markdown(
+        far.summary)
 
 
 @pytest.mark.parametrize("kwargs,msg", [

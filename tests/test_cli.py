@@ -53,6 +53,9 @@ def test_montecarlo_summary(tmp_path: Path) -> None:
     assert f"in {s['wall_time_s']:.2f} s on 2 process(es)" in r.stdout
     md = (out / "summary.md").read_text()
     assert "| hap-iapf |" in md and "| apf |" in md and "64" in md  # paper value beside ours
+    # seeds 0-3: among those the gains were chosen on, and it says so
+    assert s["seeds_chosen_on"] == 4
+    assert "4 of these seeds are among 0-299, which the presets' gains were chosen on" in md
     low, high = h["success_ci95"]
     assert 0 <= low <= h["success_rate"] <= high <= 1 and high - low > 0.2  # 4 runs: wide
     assert f"| hap-iapf | 4 | {h['success_rate']:.2f} [{low:.2f}, {high:.2f}] |" in md
