@@ -176,10 +176,12 @@ def compare_figure(axis: str, base: str, rows: list[Paired], path: Path,
     fig.savefig(path, dpi=110)
 
 
-def write_comparison(folder: Path, axis: str, base: str) -> tuple[list[Paired], list[Path]]:
-    """compare.json, compare.md and compare.png of the study in ``folder``;
-    the rows and the paths. A study not finished is said in the title of
-    both (its rows pair only the seeds both values ran), and in a StudyNote."""
+def write_comparison(folder: Path, axis: str, base: str,
+                     out: Path | None = None) -> tuple[list[Paired], list[Path]]:
+    """compare.json, compare.md and compare.png of the study in ``folder``,
+    written into ``out`` (default: the study's folder); the rows and the
+    paths. A study not finished is said in the title of both (its rows pair
+    only the seeds both values ran), and in a StudyNote."""
     import warnings
 
     from auvhunt.studies.study import StudyNote
@@ -196,7 +198,8 @@ def write_comparison(folder: Path, axis: str, base: str) -> tuple[list[Paired], 
         warnings.warn(f"{folder}: the study is not finished ({done} of {total} runs): each "
                       "row pairs only the seeds run at both values (its pairs)", StudyNote,
                       stacklevel=2)
-    paths = [folder / name for name in COMPARE_FILES]
+    (out or folder).mkdir(parents=True, exist_ok=True)
+    paths = [(out or folder) / name for name in COMPARE_FILES]
     paths[0].write_text(json.dumps({"axis": axis, "base": base, "runs_done": done,
                                     "runs_total": total,
                                     "rows": [asdict(r) for r in rows]}, indent=2) + "\n",

@@ -83,6 +83,17 @@ def test_compare_a_real_study_through_the_command_line(tmp_path: Path,
     assert "| hap-iapf | true | 3 |" in printed
     assert (out / "compare.png").stat().st_size > 5_000
     assert json.loads((out / "compare.json").read_text())["rows"][0]["pairs"] == 3
+    # elsewhere with --out: the study's own comparison stays as it was
+    held = (out / "compare.md").read_bytes()
+    assert main(["compare", str(out), "--axis", AXIS, "--base", "true", "--out",
+                 str(tmp_path / "against-true")]) == 0
+    capsys.readouterr()
+    assert (out / "compare.md").read_bytes() == held
+    assert "| hap-iapf | false | 3 |" in (tmp_path / "against-true" / "compare.md").read_text()
+    (tmp_path / "afile").write_text("x")
+    assert main(["compare", str(out), "--axis", AXIS, "--base", "true", "--out",
+                 str(tmp_path / "afile")]) == 2
+    assert "afile" in capsys.readouterr().err
     assert main(["compare", str(out), "--axis", "fleet.count", "--base", "8"]) == 2
     assert "not an axis" in capsys.readouterr().err
     assert main(["compare", str(out), "--axis", AXIS, "--base", "maybe"]) == 2

@@ -249,17 +249,22 @@ def finished_runs(out: str | Path) -> tuple[Path, int]:
     return table, max(0, len(table.read_text(encoding="utf-8").splitlines()) - 1)
 
 
-def compare(folder: str | Path, axis: str, base: Value) -> tuple[list[Paired], list[Path]]:
+def compare(folder: str | Path, axis: str, base: Value,
+            out: str | Path | None = None) -> tuple[list[Paired], list[Path]]:
     """The paired comparison of a study folder's points along ``axis``
     against its value ``base``, run by run on the same seeds (studies/compare.py):
     per point and value, success and safe success minus the base with their
     95 % intervals (Newcombe, paired) and McNemar's exact p, and time to
     capture minus the base. Writes compare.json, compare.md and compare.png
-    into the folder; returns the rows and the paths."""
+    into ``out`` (default: the study's folder, where a comparison along
+    another axis replaces them); returns the rows and the paths."""
     from auvhunt.studies.compare import write_comparison
     from auvhunt.studies.study import StudyError
 
+    if out is not None:
+        check_out_folder(out)
     try:
-        return write_comparison(Path(folder), axis, str(base))
+        return write_comparison(Path(folder), axis, str(base),
+                                None if out is None else Path(out))
     except StudyError as exc:
         raise ArgumentError(str(exc)) from None

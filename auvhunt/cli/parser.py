@@ -248,6 +248,9 @@ def _study_commands(sub: Commands[_Parser]) -> None:
                     "e.g. controller.hap-iapf.comms_aware or fleet.controller")
     cp.add_argument("--base", required=True, metavar="VALUE", help="the value the others "
                     "are compared with, as --vary writes it, e.g. false or hap-iapf")
+    cp.add_argument("--out", metavar="DIR", help="where compare.json, .md and .png go "
+                    "(default: the study's folder, where a comparison along another axis "
+                    "replaces them)")
 
     rp = sub.add_parser("reproduce", help="the paper's figures and tables")
     rp.add_argument("--runs", type=int, default=100, help="Monte Carlo runs per case")

@@ -147,7 +147,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    rows, paths = api.compare(args.study, args.axis, args.base)
+    rows, paths = api.compare(args.study, args.axis, args.base, out=args.out)
     print(paths[1].read_text(encoding="utf-8"))
     print(f"wrote {', '.join(map(str, paths))} ({len(rows)} comparison{'s' * (len(rows) != 1)})")
     return EXIT_OK
