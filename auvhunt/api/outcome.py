@@ -11,7 +11,7 @@ import signal
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from auvhunt.api.base import FleetError, write_json
 from auvhunt.api.episodes import clear_run, run_title, set_aside, shown_overrides, take_back
@@ -114,31 +114,32 @@ def _partial_metrics(sc: Scenario, folder: Path) -> None:
     # recorder wrote the footer cut nothing)
     m["partial"] = rec.footer is None
     if m["partial"]:  # no footer, so no world's summary: the ticks' lines have it
-        m["network"] = ticks_network(folder / "telemetry.jsonl", sc)
+        m["network"] = ticks_network(folder / "record.msgpack", sc)
     write_json(folder / "metrics.json", m)
     trajectory_figure(rec, folder / "trajectory.png", run_title(rec, m, launched=True))
 
 
-def ticks_network(lines: Path, sc: Scenario) -> NetworkMetrics:
+def ticks_network(record: Path, sc: Scenario) -> NetworkMetrics:
     """The network metrics of a run without its footer, from the world's
-    lines of ``telemetry.jsonl``: its ticks' wall time, the commands'
-    arrivals and the stalls, as the world's own summary makes them (of the
-    times as the lines round them); what only the footer holds (the nodes'
-    hosts, liveliness) is left out."""
+    lines of the ``telemetry.jsonl`` beside ``record``: its ticks' wall
+    time, the commands' arrivals and the stalls, as the world's own summary
+    makes them (of the times as the lines round them); what only the footer
+    holds (the nodes' hosts, liveliness) is left out."""
+    from auvhunt.fleet.recording import read_telemetry
     from auvhunt.fleet.telemetry import Telemetry
     from auvhunt.studies.metrics import NO_FOOTER, network_metrics
 
     tel = Telemetry(realtime=sc.run.clock == "realtime")
-    with contextlib.suppress(OSError):
-        for text in lines.read_text(encoding="utf-8").splitlines():
-            try:
-                line = json.loads(text)
-                if line.get("from") == "world":
-                    tel.observe(int(line["tick"]), float(line["tick_ms"]) / 1000.0,
-                                {int(a): float(t) for a, t in line["arrival_ms"].items()},
-                                [int(a) for a in line["late"]])
-            except (ValueError, KeyError, TypeError, AttributeError):
-                continue  # a line cut short as the run was
+    lines: list[Any] = read_telemetry(record)  # checked field by field below
+    for line in lines:
+        if line.get("from") != "world":
+            continue
+        try:
+            tel.observe(int(line["tick"]), float(line["tick_ms"]) / 1000.0,
+                        {int(a): float(t) for a, t in line["arrival_ms"].items()},
+                        [int(a) for a in line["late"]])
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue  # not a tick's line as the world writes it
     return network_metrics({**NO_FOOTER, "telemetry": tel.summary()})
 
 
