@@ -148,7 +148,7 @@ def distinct_runs(study: Study, rows: Sequence[Row]) -> int:
 # Keys that only one built-in model reads (channel/acoustic.py, the modem
 # and the sea; agents/kalman.py, the tracks' noise): with the other built-in
 # models a point that differs in them alone runs the same episodes
-# (tests/test_study.py runs each to check it). A plugin may read any key.
+# (tests/test_study_folder.py runs each to check it). A plugin may read any key.
 ACOUSTIC_ONLY = ("preset", "frame_bytes", "carrier_khz", "bandwidth_hz", "bitrate_bps",
                  "source_level_db", "modulation", "preamble_s", "spreading", "fading",
                  "shadowing_std_db", "shipping", "wind_mps", "sound_speed_mps",
